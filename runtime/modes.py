@@ -1,0 +1,306 @@
+"""Assumed-mode shape families and their modal integrals (MODEL.md section 2).
+
+A flexible link of length ``L``, mass per length ``rho`` and rigidity ``EI`` is clamped at its base
+(``w(0) = w'(0) = 0``).  Its deflection is ``w(x, t) = sum_j lam_j(t) phi_j(x)``.  The symbolic model
+depends on the shapes only through the modal integrals computed here, so a family is just a way to
+produce ``phi, phi', phi''`` on ``[0, L]``.
+
+Families
+--------
+``clamped-mass``  eigenfunctions of the cantilever carrying a tip mass and a tip rotary inertia
+                  (default; with a zero tip load this is the clamped-free family);
+``clamped-free``  the classic cantilever eigenfunctions, ``1 + cos(bL) cosh(bL) = 0``;
+``user``          shape expressions in ``x`` and ``L`` (e.g. ``"(x/L)**2"``), differentiated by sympy.
+
+Every shape is normalized to ``phi(L) = 1`` (when ``phi(L) != 0``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+__all__ = [
+    "ModeShapes",
+    "ModalIntegrals",
+    "clamped_mass_modes",
+    "clamped_free_modes",
+    "user_modes",
+    "modal_integrals",
+    "beam_fe_frequencies",
+    "characteristic_determinant",
+]
+
+
+@dataclass
+class ModeShapes:
+    """``n`` shape functions on ``[0, L]``; ``shapes(x, k)`` returns the k-th derivative, shape (n, len(x))."""
+
+    L: float
+    n: int
+    evaluate: Callable[[np.ndarray, int], np.ndarray]
+    family: str
+    betas: np.ndarray = field(default_factory=lambda: np.zeros(0))  # eigenvalue parameters b_j (1/m)
+
+    def __call__(self, x, derivative: int = 0) -> np.ndarray:
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        if self.n == 0:
+            return np.zeros((0, x.size))
+        return self.evaluate(x, derivative)
+
+
+@dataclass
+class ModalIntegrals:
+    """Modal integrals of one link with its own tip body (MODEL.md section 2).
+
+    ``m, S, I, a, b, Phi`` are the LINK's integrals of ``rho`` only; the tip mass enters the energies
+    separately (``mt``) and the tip rotary inertia through ``Jt``.  ``K`` is ``int EI phi'' phi''``.
+    """
+
+    L: float
+    m: float
+    S: float
+    I: float
+    a: np.ndarray
+    b: np.ndarray
+    Phi: np.ndarray
+    K: np.ndarray
+    phiL: np.ndarray
+    dphiL: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.a.size)
+
+
+# ----------------------------------------------------------------------------------------------
+# clamped-mass eigenfunctions
+# ----------------------------------------------------------------------------------------------
+
+def _scaled_hyperbolic(Y):
+    """cosh(Y) e^-Y, sinh(Y) e^-Y computed without overflow for Y >= 0."""
+    e2 = np.exp(-2.0 * Y)
+    return 0.5 * (1.0 + e2), 0.5 * (1.0 - e2)
+
+
+def characteristic_determinant(bL, rho: float, L: float, tip_mass: float, tip_inertia: float):
+    """Determinant of the clamped-mass boundary conditions, scaled by ``exp(-2 bL)``.
+
+    With ``phi = A (cosh bx - cos bx) + B (sinh bx - sin bx)`` the tip conditions
+    ``phi'' = (Jt b^4 / rho) phi'`` and ``phi''' = -(mt b^4 / rho) phi`` give a 2x2 system in ``(A, B)``.
+    The scaling by a positive factor keeps the sign, so the roots are those of the determinant.
+    With ``mt = Jt = 0`` it is ``2 (1 + cosh bL cos bL) e^-bL``.
+    """
+    Y = np.asarray(bL, dtype=float)
+    beta = Y / L
+    c = tip_inertia * beta**3 / rho
+    d = tip_mass * beta / rho
+    ch, sh = _scaled_hyperbolic(Y)  # cosh, sinh times e^-Y
+    ex = np.exp(-Y)
+    cs, sn = np.cos(Y), np.sin(Y)
+    # det = 2 + 2 ch cs + 2d (cs sh - ch sn) - 2c (ch sn + cs sh) + 2cd (1 - ch cs), times e^-Y:
+    # every term stays O(1), so no cancellation hides the roots of high modes.
+    det = (ex + ch * cs) + d * (cs * sh - ch * sn) - c * (ch * sn + cs * sh) + c * d * (ex - ch * cs)
+    return 2.0 * det / ((1.0 + c) * (1.0 + d))
+
+
+def _find_roots(fun, n: int, start_top: float) -> np.ndarray:
+    """The first ``n`` sign changes of ``fun`` on (0, inf), refined by Brent's method.
+
+    The scan is log-spaced near zero (a heavy tip load pushes the first root towards 0) and then
+    uniform with a step far below the asymptotic root spacing (pi in bL), so no root is skipped; the
+    caller cross-checks the count against a finite-element model.
+    """
+    from scipy.optimize import brentq
+
+    top = start_top
+    while True:
+        grid = np.concatenate([np.geomspace(1e-5, 0.5, 600), np.arange(0.5, top, 2e-3)])
+        vals = fun(grid)
+        idx = np.nonzero(np.signbit(vals[:-1]) != np.signbit(vals[1:]))[0]
+        if idx.size >= n:
+            break
+        top *= 2.0
+    roots = [brentq(fun, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15, maxiter=200) for i in idx[:n]]
+    return np.asarray(roots)
+
+
+def _clamped_mass_evaluator(betas, L, rho, tip_mass, tip_inertia):
+    """Closed-form, overflow-free evaluation of normalized clamped-mass eigenfunctions."""
+    betas = np.asarray(betas, dtype=float)
+    Y = betas * L
+    d = tip_mass * betas / rho
+    chL, shL = _scaled_hyperbolic(Y)
+    exL = np.exp(-Y)
+    csL, snL = np.cos(Y), np.sin(Y)
+    # sigma = -B/A from the shear condition (row 2; its pivot r22 > 0 for bL > 0).
+    r22 = (chL + csL * exL) + d * (shL - snL * exL)  # scaled by e^-Y
+    # 1 - sigma = (r22 - r21)/r22, numerator computed without cancellation (scaled by e^-Y)
+    num = exL * (exL * (1.0 - d) + csL + snL + d * (csL - snL))
+    one_minus_sigma = num / r22
+    sigma = 1.0 - one_minus_sigma
+
+    def raw(x, k):
+        y = np.outer(betas, x)  # (n, N)
+        ep, em = np.exp(y - Y[:, None]), np.exp(-y)  # e^{y} scaled by e^{-Y}; e^{-y}
+        oms = one_minus_sigma[:, None] / exL[:, None]  # (1 - sigma) e^{Y}: O(1)
+        sg = sigma[:, None]
+        hyp_even = 0.5 * (oms * ep + (1.0 + sg) * em)  # cosh - sigma sinh
+        hyp_odd = 0.5 * (oms * ep - (1.0 + sg) * em)  # sinh - sigma cosh
+        c, s = np.cos(y), np.sin(y)
+        k4 = k % 4
+        if k4 == 0:
+            val = hyp_even - c + sg * s
+        elif k4 == 1:
+            val = hyp_odd + s + sg * c
+        elif k4 == 2:
+            val = hyp_even + c - sg * s
+        else:
+            val = hyp_odd - s - sg * c
+        return val * betas[:, None] ** k
+
+    norm = raw(np.array([L]), 0)[:, 0]
+
+    def evaluate(x, k):
+        return raw(x, k) / norm[:, None]
+
+    return evaluate
+
+
+def clamped_mass_modes(L: float, rho: float, EI: float, n: int, tip_mass: float = 0.0,
+                       tip_inertia: float = 0.0, check: bool = True) -> ModeShapes:
+    """The first ``n`` clamped-mass eigenfunctions (MODEL.md section 2), ``phi(L) = 1``."""
+    if n == 0:
+        return ModeShapes(L, 0, lambda x, k: np.zeros((0, np.size(x))), "clamped-mass", np.zeros(0))
+
+    def f(Y):
+        return characteristic_determinant(Y, rho, L, tip_mass, tip_inertia)
+
+    bL = _find_roots(f, n, start_top=(n + 2) * np.pi)
+    if check:
+        # Independent count check: cubic Hermite beam elements (upper bounds, converge as h^4).
+        fe = beam_fe_frequencies(L, rho, EI, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n)
+        analytic = (bL / L) ** 2 * np.sqrt(EI / rho)
+        if not np.allclose(analytic, fe, rtol=1e-3):
+            raise RuntimeError(f"clamped-mass root finding disagrees with FE: {analytic} vs {fe}")
+    betas = bL / L
+    return ModeShapes(L, n, _clamped_mass_evaluator(betas, L, rho, tip_mass, tip_inertia),
+                      "clamped-mass", betas)
+
+
+def clamped_free_modes(L: float, rho: float, EI: float, n: int) -> ModeShapes:
+    """Cantilever eigenfunctions (no tip load): ``bL = 1.87510, 4.69409, 7.85476, ...``."""
+    shapes = clamped_mass_modes(L, rho, EI, n, 0.0, 0.0)
+    shapes.family = "clamped-free"
+    return shapes
+
+
+def user_modes(L: float, expressions: Sequence[str], normalize: bool = True) -> ModeShapes:
+    """User-supplied shapes: sympy expressions in ``x`` and ``L``; must satisfy ``phi(0) = phi'(0) = 0``."""
+    import sympy as sp
+
+    x, Ls = sp.symbols("x L")
+    funcs = []
+    for i, text in enumerate(expressions):
+        try:
+            e = sp.sympify(text, locals={"x": x, "L": Ls})
+        except (sp.SympifyError, TypeError, SyntaxError) as exc:
+            raise ValueError(f"shape {i + 1}: cannot parse {text!r}") from exc
+        extra = e.free_symbols - {x, Ls}
+        if extra:
+            raise ValueError(f"shape {i + 1}: unknown symbols {sorted(map(str, extra))} (use x and L)")
+        e = e.subs(Ls, L)
+        ders = [e, sp.diff(e, x), sp.diff(e, x, 2), sp.diff(e, x, 3)]
+        if abs(float(ders[0].subs(x, 0))) > 1e-12 or abs(float(ders[1].subs(x, 0))) > 1e-12:
+            raise ValueError(f"shape {i + 1}: {text!r} is not clamped (phi(0) = phi'(0) = 0 required)")
+        scale = float(e.subs(x, L)) if normalize else 1.0
+        if normalize and abs(scale) < 1e-14:
+            scale = 1.0
+        funcs.append([sp.lambdify(x, dd / scale, "numpy") for dd in ders])
+    n = len(funcs)
+
+    def evaluate(xv, k):
+        out = np.empty((n, xv.size))
+        for j in range(n):
+            out[j] = np.broadcast_to(funcs[j][k](xv), xv.shape) if k < 4 else 0.0
+        return out
+
+    return ModeShapes(L, n, evaluate, "user")
+
+
+# ----------------------------------------------------------------------------------------------
+# modal integrals
+# ----------------------------------------------------------------------------------------------
+
+def _gauss_nodes(L: float, panels: int, order: int):
+    xg, wg = np.polynomial.legendre.leggauss(order)
+    edges = np.linspace(0.0, L, panels + 1)
+    h = np.diff(edges)
+    x = (edges[:-1, None] + 0.5 * h[:, None] * (xg[None, :] + 1.0)).ravel()
+    w = (0.5 * h[:, None] * wg[None, :]).ravel()
+    return x, w
+
+
+def modal_integrals(shapes: ModeShapes, rho: float, EI: float, panels: int = 16,
+                    order: int = 24) -> ModalIntegrals:
+    """Modal integrals of one uniform link (MODEL.md section 2) by composite Gauss-Legendre.
+
+    For the analytic families 16 panels x 24 points integrate to machine precision (the integrands
+    are entire functions of moderate degree); ``tests/test_modes.py`` checks it against panel doubling.
+    """
+    L = shapes.L
+    x, w = _gauss_nodes(L, panels, order)
+    phi = shapes(x, 0)
+    dd = shapes(x, 2)
+    rw = rho * w
+    return ModalIntegrals(
+        L=L,
+        m=rho * L,
+        S=rho * L**2 / 2.0,
+        I=rho * L**3 / 3.0,
+        a=phi @ rw,
+        b=phi @ (rw * x),
+        Phi=(phi * rw) @ phi.T,
+        K=EI * (dd * w) @ dd.T,
+        phiL=shapes(np.array([L]), 0)[:, 0],
+        dphiL=shapes(np.array([L]), 1)[:, 0],
+    )
+
+
+def beam_fe_frequencies(L: float, rho: float, EI: float, tip_mass: float = 0.0,
+                        tip_inertia: float = 0.0, n_elements: int = 40, count: int = 5,
+                        hub_inertia: float | None = None) -> np.ndarray:
+    """Natural frequencies (rad/s) of a uniform beam by cubic Hermite finite elements.
+
+    Clamped at ``x = 0`` by default; with ``hub_inertia`` given, the root is pinned (``w(0) = 0``) and
+    its rotation carries that rotary inertia (the free-hub link of thesis Appendix 2.VI).  Independent of
+    the analytic eigenfunctions: used to check root finding and frequency tables.
+    """
+    from scipy.linalg import eigh
+
+    ne = n_elements
+    h = L / ne
+    ke = EI / h**3 * np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                               [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
+    me = rho * h / 420.0 * np.array([[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+                                     [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
+    ndof = 2 * (ne + 1)
+    K = np.zeros((ndof, ndof))
+    M = np.zeros((ndof, ndof))
+    for e in range(ne):
+        s = slice(2 * e, 2 * e + 4)
+        K[s, s] += ke
+        M[s, s] += me
+    M[-2, -2] += tip_mass
+    M[-1, -1] += tip_inertia
+    if hub_inertia is None:
+        keep = np.arange(2, ndof)
+    else:
+        M[1, 1] += hub_inertia
+        keep = np.arange(1, ndof)
+    w2 = eigh(K[np.ix_(keep, keep)], M[np.ix_(keep, keep)], eigvals_only=True)
+    w2 = np.sort(w2)
+    if hub_inertia is not None:
+        w2 = w2[w2 > 1e-9 * w2.max()]  # drop the rigid-body mode
+    return np.sqrt(np.abs(w2[:count]))

@@ -1,0 +1,297 @@
+"""The numeric path: SFLMB matrices evaluated numerically, assembled with a numeric NOC.
+
+An independent, vectorized numpy implementation of MODEL.md sections 3-6 (hand-derived closed
+forms of one link on a moving base, then ``M^ = sum_i T_i' M_i T_i`` with the natural orthogonal
+complement ``T`` evaluated at each state).  Every function takes a batch of states with shape
+``(N, nq)`` (or a single ``(nq,)`` state) and loops only over the links.
+
+It is the reference the symbolic/generated model is checked against and the benchmark baseline.
+Closed forms of one link (``w = lam . phi``, integrals include the tip mass):
+
+    M[0:2,0:2] = m I,   M[0:2,th] = R [-wbar, S],   M[0:2,lam_j] = a_j R [0, 1]
+    M[th,th] = I + lam' Phi lam + Jt + Ih,   M[th,lam] = b + Jt phi'(L),   M[lam,lam] = Phi + Jt phi'(L) phi'(L)'
+    C q' = [R [-S th'^2 - 2 th' wbar', -wbar th'^2],  2 th' lam' Phi lam',  -th'^2 Phi lam]
+    G = g [0, m, S cos th - wbar sin th, a cos th]
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import List
+
+import numpy as np
+
+from .arm import Arm
+
+__all__ = ["NumericModel"]
+
+
+@dataclass
+class _LinkData:
+    n: int
+    L: float
+    m: float
+    S: float
+    I: float
+    a: np.ndarray
+    b: np.ndarray
+    Phi: np.ndarray
+    K: np.ndarray
+    phiL: np.ndarray
+    dphiL: np.ndarray
+    Jt: float
+    Ih: float
+    cj: float
+    beta: float
+
+
+class NumericModel:
+    """Dynamics of an ``Arm`` in relative coordinates ``q = [theta; Lambda]`` (and in ``Z_D``)."""
+
+    def __init__(self, arm: Arm):
+        self.arm = arm
+        self.r = arm.r
+        self.modes = arm.modes
+        self.nq = arm.nq
+        self.g = float(arm.gravity)
+        self.linear = arm.model == "linear"
+        self.links: List[_LinkData] = []
+        for i, lk in enumerate(arm.links):
+            mi = arm.integrals(i)
+            mt, L = lk.tip_mass, lk.length
+            self.links.append(_LinkData(
+                n=mi.n, L=L, m=mi.m + mt, S=mi.S + mt * L, I=mi.I + mt * L * L,
+                a=mi.a + mt * mi.phiL, b=mi.b + mt * L * mi.phiL,
+                Phi=mi.Phi + mt * np.outer(mi.phiL, mi.phiL), K=mi.K, phiL=mi.phiL, dphiL=mi.dphiL,
+                Jt=lk.tip_inertia, Ih=arm.hub(i), cj=lk.joint_damping, beta=arm.rayleigh_beta(i)))
+        # index bookkeeping: Z_D = [th_1, lam_1, th_2, lam_2, ...]; q = [theta_rel (r); Lambda]
+        self.zd_th = []
+        self.zd_lam = []
+        off = 0
+        for ld in self.links:
+            self.zd_th.append(off)
+            self.zd_lam.append(np.arange(off + 1, off + 1 + ld.n))
+            off += 1 + ld.n
+        self.q_lam = []
+        off = self.r
+        for ld in self.links:
+            self.q_lam.append(np.arange(off, off + ld.n))
+            off += ld.n
+        self.P = self._relative_map()
+        self.Kq = self.P.T @ self._K_D() @ self.P
+        self.B = np.vstack([np.eye(self.r), np.zeros((self.nq - self.r, self.r))])
+
+    # ------------------------------------------------------------------ coordinates
+    def _relative_map(self) -> np.ndarray:
+        """Constant ``P`` with ``Z_D = P q``."""
+        P = np.zeros((self.nq, self.nq))
+        for i, ld in enumerate(self.links):
+            zi = self.zd_th[i]
+            P[zi, :i + 1] = 1.0
+            for k in range(i):
+                P[zi, self.q_lam[k]] = self.links[k].dphiL
+            P[self.zd_lam[i], self.q_lam[i]] = 1.0
+        return P
+
+    def _K_D(self):
+        K = np.zeros((self.nq, self.nq))
+        for i, ld in enumerate(self.links):
+            K[np.ix_(self.zd_lam[i], self.zd_lam[i])] = ld.K
+        return K
+
+    def to_ZD(self, q):
+        return q @ self.P.T
+
+    # ------------------------------------------------------------------ one link
+    def _link_terms(self, i, th, lam, dth, dlam):
+        """M_i (N, 3+n, 3+n), C_i q_i' (N, 3+n), G_i (N, 3+n) of link ``i``."""
+        ld = self.links[i]
+        N, n = th.shape[0], ld.n
+        c, s = np.cos(th), np.sin(th)
+        wb = lam @ ld.a
+        wbd = dlam @ ld.a
+        Plam = lam @ ld.Phi
+        M = np.zeros((N, 3 + n, 3 + n))
+        M[:, 0, 0] = M[:, 1, 1] = ld.m
+        M[:, 0, 2] = M[:, 2, 0] = -ld.S * s - wb * c
+        M[:, 1, 2] = M[:, 2, 1] = ld.S * c - wb * s
+        M[:, 0, 3:] = M[:, 3:, 0] = -s[:, None] * ld.a
+        M[:, 1, 3:] = M[:, 3:, 1] = c[:, None] * ld.a
+        M[:, 2, 2] = ld.I + np.einsum("nj,nj->n", Plam, lam) + ld.Jt + ld.Ih
+        M[:, 2, 3:] = M[:, 3:, 2] = ld.b + ld.Jt * ld.dphiL
+        M[:, 3:, 3:] = ld.Phi + ld.Jt * np.outer(ld.dphiL, ld.dphiL)
+        if self.linear:
+            # MODEL.md section 7: the linear single link keeps M at lam = 0 and drops the velocity terms
+            M[:, 2, 2] = ld.I + ld.Jt + ld.Ih
+            h = np.zeros((N, 3 + n))
+        else:
+            h = np.empty((N, 3 + n))
+            u = -ld.S * dth**2 - 2.0 * dth * wbd
+            v = -wb * dth**2
+            h[:, 0] = c * u - s * v
+            h[:, 1] = s * u + c * v
+            h[:, 2] = 2.0 * dth * np.einsum("nj,nj->n", Plam, dlam)
+            h[:, 3:] = -(dth**2)[:, None] * Plam
+        G = np.zeros((N, 3 + n))
+        if self.g:
+            G[:, 1] = self.g * ld.m
+            G[:, 2] = self.g * (ld.S * c - wb * s)
+            G[:, 3:] = self.g * c[:, None] * ld.a
+        return M, h, G
+
+    # ------------------------------------------------------------------ chain
+    def _split(self, ZD):
+        th = [ZD[:, self.zd_th[i]] for i in range(self.r)]
+        lam = [ZD[:, self.zd_lam[i]] for i in range(self.r)]
+        return th, lam
+
+    def _complement(self, ZD, ZDd):
+        """Per link: T_i (N, 3+n_i, nq) and the velocity part of its base acceleration (N, 2)."""
+        N = ZD.shape[0]
+        th, lam = self._split(ZD)
+        dth, dlam = self._split(ZDd)
+        Ts, biases = [], []
+        base_cols = np.zeros((N, 2, self.nq))
+        bias = np.zeros((N, 2))
+        for i, ld in enumerate(self.links):
+            Ti = np.zeros((N, 3 + ld.n, self.nq))
+            Ti[:, 0:2, :] = base_cols
+            Ti[:, 2, self.zd_th[i]] = 1.0
+            Ti[:, 3 + np.arange(ld.n), self.zd_lam[i]] = 1.0
+            Ts.append(Ti)
+            biases.append(bias.copy())
+            # the next base: + R(th_i) [L_i, delta_i]
+            c, s = np.cos(th[i]), np.sin(th[i])
+            delta = lam[i] @ ld.phiL
+            ddelta = dlam[i] @ ld.phiL
+            ux, uy = c * ld.L - s * delta, s * ld.L + c * delta
+            base_cols = base_cols.copy()
+            base_cols[:, 0, self.zd_th[i]] += -uy
+            base_cols[:, 1, self.zd_th[i]] += ux
+            base_cols[:, 0, self.zd_lam[i]] += -s[:, None] * ld.phiL
+            base_cols[:, 1, self.zd_lam[i]] += c[:, None] * ld.phiL
+            w2 = dth[i] ** 2
+            bias = bias + np.stack([-w2 * ux - 2 * dth[i] * ddelta * c, -w2 * uy - 2 * dth[i] * ddelta * s], axis=1)
+        return Ts, biases
+
+    def terms_ZD(self, ZD, ZDd):
+        """``M^ (N,nq,nq)``, ``F^ (N,nq)`` (velocity terms, gravity, damping) of (2-54) in Z_D."""
+        ZD, ZDd = np.atleast_2d(ZD), np.atleast_2d(ZDd)
+        N = ZD.shape[0]
+        th, lam = self._split(ZD)
+        dth, dlam = self._split(ZDd)
+        Ts, biases = self._complement(ZD, ZDd)
+        Mhat = np.zeros((N, self.nq, self.nq))
+        Fhat = np.zeros((N, self.nq))
+        for i in range(self.r):
+            Mi, hi, Gi = self._link_terms(i, th[i], lam[i], dth[i], dlam[i])
+            Ti = Ts[i]
+            MT = Mi @ Ti
+            Mhat += np.einsum("nki,nkj->nij", Ti, MT)
+            f = hi + Gi + np.einsum("nij,nj->ni", Mi[:, :, 0:2], biases[i])
+            Fhat += np.einsum("nki,nk->ni", Ti, f)
+        Fhat += self._damping_ZD(ZDd)
+        return Mhat, Fhat
+
+    def _damping_ZD(self, ZDd):
+        qd = ZDd @ np.linalg.inv(self.P).T
+        fq = np.zeros_like(qd)
+        for i, ld in enumerate(self.links):
+            fq[:, i] = ld.cj * qd[:, i]
+            if ld.n and ld.beta:
+                fq[:, self.q_lam[i]] = ld.beta * qd[:, self.q_lam[i]] @ ld.K
+        return fq @ np.linalg.inv(self.P)  # P^-T f_q, row-vector form
+
+    # ------------------------------------------------------------------ relative coordinates
+    def terms(self, q, qd):
+        """``M (N,nq,nq)``, ``F (N,nq)`` in relative coordinates: ``M q'' + F + K q = [tau; 0]``."""
+        q, qd = np.atleast_2d(q), np.atleast_2d(qd)
+        Mh, Fh = self.terms_ZD(self.to_ZD(q), self.to_ZD(qd))
+        M = np.einsum("ki,nkl,lj->nij", self.P, Mh, self.P)
+        F = Fh @ self.P
+        return M, F
+
+    def mass_matrix(self, q):
+        return self.terms(q, np.zeros_like(np.atleast_2d(q)))[0]
+
+    def forward_dynamics(self, q, qd, tau):
+        """``q''`` for a batch of states and torques (N, r)."""
+        q, qd, tau = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(tau)
+        M, F = self.terms(q, qd)
+        rhs = tau @ self.B.T - F - q @ self.Kq.T
+        return np.linalg.solve(M, rhs[..., None])[..., 0]
+
+    def inverse_dynamics(self, q, qd, qdd):
+        """Joint torques for a rigid arm (n_i = 0): ``tau = M q'' + F``."""
+        if sum(self.modes):
+            raise ValueError("inverse_dynamics is the rigid counterpart's; this arm has modes")
+        M, F = self.terms(q, qd)
+        return np.einsum("nij,nj->ni", M, np.atleast_2d(qdd)) + F
+
+    # ------------------------------------------------------------------ outputs
+    def energy(self, q, qd):
+        """``T + V`` (kinetic, strain and gravity) per state."""
+        q, qd = np.atleast_2d(q), np.atleast_2d(qd)
+        M = self.mass_matrix(q)
+        T = 0.5 * np.einsum("ni,nij,nj->n", qd, M, qd)
+        V = 0.5 * np.einsum("ni,ij,nj->n", q, self.Kq, q)
+        if self.g:
+            ZD = self.to_ZD(q)
+            th, lam = self._split(ZD)
+            y0 = np.zeros(q.shape[0])
+            for i, ld in enumerate(self.links):
+                c, s = np.cos(th[i]), np.sin(th[i])
+                wb = lam[i] @ ld.a
+                V += self.g * (ld.m * y0 + ld.S * s + wb * c)
+                y0 = y0 + s * ld.L + c * (lam[i] @ ld.phiL)
+        return T + V
+
+    def tips(self, q):
+        """Tip positions of every link, (N, r, 2)."""
+        ZD = self.to_ZD(np.atleast_2d(q))
+        th, lam = self._split(ZD)
+        out = np.zeros((ZD.shape[0], self.r, 2))
+        base = np.zeros((ZD.shape[0], 2))
+        for i, ld in enumerate(self.links):
+            c, s = np.cos(th[i]), np.sin(th[i])
+            d = lam[i] @ ld.phiL
+            base = base + np.stack([c * ld.L - s * d, s * ld.L + c * d], axis=1)
+            out[:, i] = base
+        return out
+
+    def end_effector(self, q, qd):
+        """End-effector position and velocity, (N, 2) each."""
+        q, qd = np.atleast_2d(q), np.atleast_2d(qd)
+        ZD, ZDd = self.to_ZD(q), self.to_ZD(qd)
+        th, lam = self._split(ZD)
+        dth, dlam = self._split(ZDd)
+        pos = np.zeros((q.shape[0], 2))
+        vel = np.zeros((q.shape[0], 2))
+        for i, ld in enumerate(self.links):
+            c, s = np.cos(th[i]), np.sin(th[i])
+            d, dd = lam[i] @ ld.phiL, dlam[i] @ ld.phiL
+            ux, uy = c * ld.L - s * d, s * ld.L + c * d
+            pos += np.stack([ux, uy], axis=1)
+            vel += np.stack([-uy * dth[i] - s * dd, ux * dth[i] + c * dd], axis=1)
+        return pos, vel
+
+    def shadow(self, q):
+        """End-effector of the rigid arm with the same lengths and relative joint angles."""
+        q = np.atleast_2d(q)
+        psi = np.cumsum(q[:, :self.r], axis=1)
+        L = np.array([ld.L for ld in self.links])
+        return np.stack([np.cos(psi) @ L, np.sin(psi) @ L], axis=1)
+
+    def chord_angles(self, q):
+        """``r = theta + W Lambda`` (5-14 ... 5-17, 6-16): (N, r)."""
+        q = np.atleast_2d(q)
+        return q[:, :self.r] + q @ self.W().T
+
+    def W(self) -> np.ndarray:
+        """The constant matrix of ``r = theta + W Lambda`` as an (r, nq) map of the full ``q``."""
+        W = np.zeros((self.r, self.nq))
+        for i, ld in enumerate(self.links):
+            W[i, self.q_lam[i]] += ld.phiL / ld.L
+            if i > 0:
+                p = self.links[i - 1]
+                W[i, self.q_lam[i - 1]] += p.dphiL - p.phiL / p.L
+        return W
