@@ -63,6 +63,7 @@ class Arm:
     model: str = "nonlinear"          # or "linear" (single link, MODEL.md section 7)
     _shapes: list = field(default_factory=list, repr=False)
     _integrals: list = field(default_factory=list, repr=False)
+    _omega1: Optional[float] = field(default=None, repr=False)
 
     def __post_init__(self):
         if not self.links:
@@ -136,11 +137,22 @@ class Arm:
         return np.sqrt(np.abs(eigh(mi.K, Mll, eigvals_only=True)))
 
     def rayleigh_beta(self, i: int) -> float:
-        """``2 zeta / omega_1`` of link ``i`` (3-9), omega_1 its first clamped frequency."""
+        """``2 zeta_i / omega_1`` (3-9): the Rayleigh factor of link ``i``'s modal damping.
+
+        ``omega_1`` is the arm's first flexible frequency with the joints free, ``eig((J_LL)_0 K_LL)``
+        at the stretched-out configuration.  With it, thesis Chapter 3 Example 2's zeros come out
+        within 1% (77.3, -71.7, -1.34 +- 52.3i against 77.58, -72.17, -1.31 +- 52.20i); with the
+        clamped link's first frequency instead, they are 104, -53, -12.6 +- 50.8i.
+        """
         lk = self.links[i]
         if lk.damping_ratio == 0.0 or lk.modes == 0:
             return 0.0
-        return 2.0 * lk.damping_ratio / self.link_frequencies(i)[0]
+        if self._omega1 is None:
+            from .analysis import frequencies
+            undamped = Arm([replace(x, damping_ratio=0.0) for x in self.links], self.gravity,
+                           self.hub_inertia, self.model)
+            self._omega1 = 2 * np.pi * frequencies(undamped)["free_hz"][0]
+        return 2.0 * lk.damping_ratio / self._omega1
 
     # ---------------------------------------------------------------- variants
     def rigid_counterpart(self) -> "Arm":

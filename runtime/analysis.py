@@ -1,0 +1,79 @@
+"""Linear analysis: natural frequencies of the arm, the linear single-link state space, zeros."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import eig, eigh
+
+from .arm import Arm
+from .numeric import NumericModel
+
+__all__ = ["frequencies", "linear_state_space", "transmission_zeros", "rosenbrock_zeros"]
+
+
+def _lambda_index(model: NumericModel):
+    return np.arange(model.r, model.nq)
+
+
+def frequencies(arm: Arm, q0=None) -> dict:
+    """Natural frequencies in Hz: each link alone, the arm with joints locked, joints free.
+
+    ``locked``: ``eig(K_LL, M_LL)``; ``free``: ``eig((J_LL)_0 K_LL)``, ``J = M^-1`` (CONTROL.md A2),
+    both at configuration ``q0`` with ``Lambda = 0``.
+    """
+    model = NumericModel(arm)
+    q = np.zeros(model.nq) if q0 is None else np.array(q0, dtype=float)
+    q[model.r:] = 0.0
+    M = model.mass_matrix(q)[0]
+    L = _lambda_index(model)
+    out = {"links_hz": [(arm.link_frequencies(i) / (2 * np.pi)).tolist() for i in range(arm.r)]}
+    if L.size == 0:
+        out["locked_hz"], out["free_hz"] = [], []
+        return out
+    KLL = model.Kq[np.ix_(L, L)]
+    out["locked_hz"] = (np.sqrt(np.abs(eigh(KLL, M[np.ix_(L, L)], eigvals_only=True))) / (2 * np.pi)).tolist()
+    JLL = np.linalg.inv(M)[np.ix_(L, L)]
+    w2 = np.sort(np.real(np.linalg.eigvals(JLL @ KLL)))
+    out["free_hz"] = (np.sqrt(np.abs(w2)) / (2 * np.pi)).tolist()
+    return out
+
+
+def linear_state_space(arm: Arm, output: str = "arc"):
+    """``x' = A x + B tau``, ``y = C x`` of the linear single link (MODEL.md section 7, 3-8 ... 3-10).
+
+    ``x = [theta, lam, theta', lam']``; ``output = "arc"``: ``y = L theta + sum phi_j(L) lam_j``,
+    ``"angle"``: ``y / L``.  Damping (hub viscous, Rayleigh) enters through ``F = D q'``.
+    """
+    if arm.r != 1:
+        raise ValueError("the linear model is the single-link model (one link)")
+    lin = Arm(arm.links, 0.0, arm.hub_inertia, "linear")
+    model = NumericModel(lin)
+    n = model.nq
+    z = np.zeros(n)
+    M = model.mass_matrix(z)[0]
+    D = np.stack([model.terms(z, e)[1][0] for e in np.eye(n)], axis=1)
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ model.Kq, -Minv @ D]])
+    B = np.concatenate([np.zeros(n), Minv @ model.B[:, 0]])[:, None]
+    L = arm.links[0].length
+    Cq = np.concatenate([[L], arm.integrals(0).phiL])
+    if output == "angle":
+        Cq = Cq / L
+    C = np.concatenate([Cq, np.zeros(n)])[None, :]
+    return A, B, C
+
+
+def rosenbrock_zeros(A, B, C) -> np.ndarray:
+    """Finite invariant zeros: generalized eigenvalues of the system matrix pencil."""
+    n = A.shape[0]
+    S = np.block([[A, B], [C, np.zeros((1, 1))]])
+    E = np.zeros_like(S)
+    E[:n, :n] = np.eye(n)
+    w = eig(S, E, right=False)
+    w = w[np.isfinite(w)]
+    w = w[np.abs(w) < 1e12]
+    return w[np.lexsort((np.imag(w), -np.real(w)))]
+
+
+def transmission_zeros(arm: Arm) -> np.ndarray:
+    """Zeros of tip arc displacement / hub torque of the linear single link (Chapter 3)."""
+    return rosenbrock_zeros(*linear_state_space(arm, "arc"))

@@ -1,0 +1,152 @@
+"""``flexlink`` command line (INTERFACE.md).  Exit 0 on success, 2 on invalid input (one line)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+__all__ = ["main"]
+
+
+class UsageError(Exception):
+    pass
+
+
+def _progress(label):
+    if not sys.stderr.isatty():
+        return None
+    def show(frac):
+        sys.stderr.write(f"\r{label}: {100 * frac:5.1f}%")
+        if frac >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+    return show
+
+
+def cmd_simulate(args):
+    from .numeric import NumericModel
+    from .output import write_run
+    from .scenario import ScenarioError, load_scenario
+    from .simulate import open_loop_input, run_open_loop
+
+    sc = load_scenario(args.scenario)
+    if sc.input["type"] == "controller":
+        raise ScenarioError("input.type: 'controller' (closed loop) is not available in this version yet")
+    if args.backend not in ("numeric", "c"):
+        raise ScenarioError(f"--backend: must be 'numeric' or 'c', got {args.backend!r}")
+    model = NumericModel(sc.arm)
+    backend = "numeric"  # the compiled C runtime is issue 3; until then simulation uses the numeric path
+    tau, breaks = open_loop_input(sc.input, sc.arm)
+    s = sc.simulation
+    res = run_open_loop(model, tau, s.t_final, s.initial_q, s.initial_qd, s.integrator, s.dt, s.rtol,
+                        s.atol, s.output_dt, breaks, _progress(sc.name))
+    summary = res.summary()
+    summary.update({"model_hash": model_hash(sc.arm), "backend": backend, "scenario": sc.name,
+                    "integrator": s.integrator, "max_abs_torque": np.abs(res.tau).max(axis=0).tolist(),
+                    "energy_final": float(res.energy[-1])})
+    write_run(args.out, res, sc.arm.modes, summary, title=sc.name)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def model_hash(arm) -> str:
+    """Hash of the topology the run used (the generated model it needs)."""
+    import hashlib
+    key = json.dumps({"modes": arm.modes, "gravity": bool(arm.gravity), "model": arm.model})
+    return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+def cmd_frequencies(args):
+    from .analysis import frequencies
+    from .scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    q0 = sc.simulation.initial_q
+    f = frequencies(sc.arm, q0)
+    if args.json:
+        print(json.dumps(f))
+        return 0
+    print(f"natural frequencies (Hz) of {sc.name}")
+    for i, row in enumerate(f["links_hz"]):
+        lk = sc.arm.links[i]
+        print(f"  link {i + 1} alone ({lk.mode_family}, tip load {lk.mode_tip_load}): "
+              + (", ".join(f"{x:.4f}" for x in row) or "rigid"))
+    print("  arm, joints locked: " + (", ".join(f"{x:.4f}" for x in f["locked_hz"]) or "-"))
+    print("  arm, joints free:   " + (", ".join(f"{x:.4f}" for x in f["free_hz"]) or "-"))
+    return 0
+
+
+def cmd_zeros(args):
+    from .analysis import transmission_zeros
+    from .scenario import ScenarioError, load_scenario
+
+    sc = load_scenario(args.scenario)
+    if sc.arm.r != 1:
+        raise ScenarioError(f"arm.link: zeros are for single-link scenarios, this arm has {sc.arm.r} links")
+    z = transmission_zeros(sc.arm)
+    if args.json:
+        print(json.dumps({"zeros": [[float(w.real), float(w.imag)] for w in z]}))
+        return 0
+    print(f"transmission zeros of tip arc displacement / hub torque (linear model), {sc.name}:")
+    for w in z:
+        print(f"  {w.real:+12.5f} {w.imag:+12.5f}i")
+    return 0
+
+
+def cmd_generate(args):
+    from codegen.generate import generate_main
+    return generate_main(args.models, check=args.check)
+
+
+def cmd_verify_fe(args):
+    raise UsageError("verify-fe: the finite-element comparison is not part of this version yet "
+                     "(it will need: pip install 'flexlink[fe]')")
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="flexlink", description="flexible-link manipulator toolchain")
+    sub = p.add_subparsers(dest="command", required=True)
+    g = sub.add_parser("generate", help="regenerate generated/ from models/*.toml")
+    g.add_argument("models", nargs="*")
+    g.add_argument("--check", action="store_true", help="fail if generated/ is stale; write nothing")
+    g.set_defaults(func=cmd_generate)
+    s = sub.add_parser("simulate", help="run one scenario")
+    s.add_argument("scenario")
+    s.add_argument("--out", required=True)
+    s.add_argument("--backend", default="c")
+    s.set_defaults(func=cmd_simulate)
+    f = sub.add_parser("frequencies", help="natural frequencies of the scenario's arm")
+    f.add_argument("scenario")
+    f.add_argument("--json", action="store_true")
+    f.set_defaults(func=cmd_frequencies)
+    z = sub.add_parser("zeros", help="transmission zeros of a single-link scenario")
+    z.add_argument("scenario")
+    z.add_argument("--json", action="store_true")
+    z.set_defaults(func=cmd_zeros)
+    v = sub.add_parser("verify-fe", help="compare with a nonlinear FE model (optional extra)")
+    v.add_argument("scenario")
+    v.add_argument("--out", required=True)
+    v.add_argument("--elements", type=int, default=None)
+    v.set_defaults(func=cmd_verify_fe)
+    return p
+
+
+def main(argv=None) -> int:
+    from .scenario import ScenarioError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ScenarioError, UsageError) as exc:
+        print(f"flexlink: {exc}", file=sys.stderr)
+        return 2
+    except FloatingPointError as exc:
+        print(f"flexlink: simulation failed: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,59 @@
+"""The output directory of a run (INTERFACE.md): timeseries.csv, summary.json, plot.png."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .simulate import SimulationResult
+
+__all__ = ["timeseries_header", "write_run"]
+
+
+def timeseries_header(modes) -> list:
+    r = len(modes)
+    lam = [f"lam_{i + 1}_{j + 1}" for i, n in enumerate(modes) for j in range(n)]
+    return (["t"] + [f"theta_{i + 1}" for i in range(r)] + lam + [f"dtheta_{i + 1}" for i in range(r)]
+            + ["d" + x for x in lam] + ["ee_x", "ee_y", "ee_vx", "ee_vy", "shadow_x", "shadow_y", "energy"])
+
+
+def write_run(out_dir, res: SimulationResult, modes, summary: dict, title: str = "") -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    data = np.column_stack([res.t, res.q, res.qd, res.ee, res.ee_v, res.shadow, res.energy])
+    np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(timeseries_header(modes)),
+               comments="", fmt="%.10g")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot_run(out / "plot.png", res, len(modes), title)
+    return out
+
+
+def plot_run(path, res: SimulationResult, r: int, title: str = ""):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
+    for i in range(r):
+        ax[0, 0].plot(res.t, res.q[:, i], label=f"theta_{i + 1}")
+    ax[0, 0].set(xlabel="t (s)", ylabel="relative joint angle (rad)", title="joint angles")
+    ax[0, 0].legend()
+    ax[0, 1].plot(res.ee[:, 0], res.ee[:, 1], label="flexible end-effector")
+    ax[0, 1].plot(res.shadow[:, 0], res.shadow[:, 1], "--", label="rigid shadow")
+    ax[0, 1].set(xlabel="X (m)", ylabel="Y (m)", title="end-effector path")
+    ax[0, 1].axis("equal")
+    ax[0, 1].legend()
+    ax[1, 0].plot(res.t, res.deviation * 1e3)
+    ax[1, 0].set(xlabel="t (s)", ylabel="|D| (mm)", title="deviation from the rigid shadow")
+    for i in range(res.tau.shape[1]):
+        ax[1, 1].plot(res.t, res.tau[:, i], label=f"tau_{i + 1}")
+    ax[1, 1].set(xlabel="t (s)", ylabel="N m", title="joint torques")
+    ax[1, 1].legend()
+    for a in ax.flat:
+        a.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

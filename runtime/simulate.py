@@ -1,0 +1,206 @@
+"""Open-loop inputs, integrators and outputs of a simulation run (INTERFACE.md)."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Dict, Optional
+
+import numpy as np
+
+from .numeric import NumericModel
+from .paths import RestToRest
+
+__all__ = ["open_loop_input", "rigid_inverse_dynamics_torque", "integrate", "deviation_index",
+           "SimulationResult", "run_open_loop"]
+
+
+# ------------------------------------------------------------------------------------- inputs
+
+def rigid_inverse_dynamics_torque(arm, initial, final, duration, order=5):
+    """Torques of the rigid counterpart following a rest-to-rest path; rigid holding torque after."""
+    rigid = NumericModel(arm.rigid_counterpart())
+    path = RestToRest(initial, final, duration, order)
+
+    def tau(t):
+        t = np.atleast_1d(t)
+        return rigid.inverse_dynamics(path(t), path(t, 1), path(t, 2))
+
+    return tau, path
+
+
+def open_loop_input(spec: Dict, arm):
+    """``(tau(t) -> (N, r), breakpoints)`` for an ``[input]`` table already validated."""
+    r = arm.r
+    kind = spec["type"]
+    if kind == "zero":
+        return (lambda t: np.zeros((np.size(t), r))), []
+    if kind == "rigid_inverse_dynamics":
+        order = int(spec["path"][4:])
+        f, _ = rigid_inverse_dynamics_torque(arm, spec["initial"], spec["final"], spec["duration"], order)
+        return f, [spec["duration"]]
+    if kind == "bang_bang":
+        a, sw, st = spec["amplitude"], spec["switch"], spec["stop"]
+
+        def f(t):
+            t = np.atleast_1d(t)[:, None]
+            return np.where(t < sw, a, np.where(t < st, -a, 0.0))
+
+        return f, sorted(set(np.concatenate([sw, st]).tolist()))
+    if kind == "table":
+        tt, tau = spec["t"], spec["tau"]
+
+        def f(t):
+            t = np.atleast_1d(t)
+            return np.stack([np.interp(t, tt, tau[:, j]) for j in range(r)], axis=1)
+
+        return f, list(tt)
+    raise ValueError(f"input.type {kind!r} is not an open-loop input")
+
+
+# ---------------------------------------------------------------------------------- integrators
+
+def _hermite(t0, t1, y0, y1, f0, f1, ts):
+    h = t1 - t0
+    s = (ts - t0) / h
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    return (h00[:, None] * y0 + h10[:, None] * h * f0 + h01[:, None] * y1 + h11[:, None] * h * f1)
+
+
+def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, method="rk4",
+              dt=1e-3, rtol=1e-8, atol=1e-10, breakpoints=(), progress=None):
+    """Integrate ``y' = rhs(t, y)`` and return states at ``t_out`` and the number of steps.
+
+    ``rk4``: fixed step ``dt`` (the last step shortened to land on ``t_final``); outputs between
+    steps by cubic Hermite interpolation, which is of the method's own order.
+    ``adaptive``: scipy's DOP853 with ``rtol, atol``, restarted at every input breakpoint so
+    discontinuous torques do not cost accuracy; its step count is reported as right-hand-side
+    evaluations.
+    """
+    n_out = t_out.size
+    Y = np.empty((n_out, y0.size))
+    if method == "rk4":
+        n_steps = int(np.ceil(t_final / dt - 1e-9))
+        t, y = 0.0, y0.astype(float).copy()
+        f = rhs(t, y)
+        k = 0
+        while k < n_out and t_out[k] <= 0.0:
+            Y[k] = y
+            k += 1
+        report = max(1, n_steps // 20)
+        for step in range(n_steps):
+            h = min(dt, t_final - t)
+            k1 = f
+            k2 = rhs(t + h / 2, y + h / 2 * k1)
+            k3 = rhs(t + h / 2, y + h / 2 * k2)
+            k4 = rhs(t + h, y + h * k3)
+            y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            t1 = t + h if step < n_steps - 1 else t_final
+            if not np.all(np.isfinite(y1)):
+                raise FloatingPointError(f"the state became non-finite at t = {t1:.6g} s "
+                                         f"(step dt = {dt:g} s too large for the stiffest mode?)")
+            f1 = rhs(t1, y1)
+            j = k
+            while j < n_out and t_out[j] <= t1 + 1e-12:
+                j += 1
+            if j > k:
+                Y[k:j] = _hermite(t, t1, y, y1, f, f1, t_out[k:j])
+                k = j
+            t, y, f = t1, y1, f1
+            if progress and (step + 1) % report == 0:
+                progress(t / t_final)
+        while k < n_out:
+            Y[k] = y
+            k += 1
+        return Y, n_steps
+    if method == "adaptive":
+        from scipy.integrate import solve_ivp
+        edges = [0.0] + sorted(b for b in breakpoints if 0.0 < b < t_final) + [t_final]
+        y = y0.astype(float).copy()
+        steps = 0
+        for a, b in zip(edges[:-1], edges[1:]):
+            last = b == t_final
+            sel = (t_out >= a) & ((t_out <= b) if last else (t_out < b))
+            t_eval = np.unique(np.concatenate([t_out[sel], [b]]))
+            sol = solve_ivp(rhs, (a, b), y, method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval)
+            if sol.status != 0:
+                raise FloatingPointError(f"adaptive integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
+            Y[sel] = sol.y.T[np.searchsorted(t_eval, t_out[sel])]
+            y = sol.y[:, -1]
+            steps += int(sol.nfev)
+            if progress:
+                progress(b / t_final)
+        return Y, steps
+    raise ValueError(f"integrator must be 'rk4' or 'adaptive', got {method!r}")
+
+
+# -------------------------------------------------------------------------------------- outputs
+
+def deviation_index(t: np.ndarray, D: np.ndarray) -> float:
+    """``||D|| = int |D| dt / (t_f max |D|)`` (2-55) over the sampled run."""
+    peak = float(np.max(D))
+    if peak == 0.0:
+        return 0.0
+    return float(np.trapezoid(D, t) / ((t[-1] - t[0]) * peak))
+
+
+@dataclass
+class SimulationResult:
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    ee: np.ndarray
+    ee_v: np.ndarray
+    shadow: np.ndarray
+    energy: np.ndarray
+    steps: int
+    wall_time_s: float
+
+    @property
+    def deviation(self) -> np.ndarray:
+        return np.linalg.norm(self.ee - self.shadow, axis=1)
+
+    def summary(self) -> Dict:
+        D = self.deviation
+        return {
+            "deviation_index": deviation_index(self.t, D),
+            "max_deviation": float(D.max()),
+            "final_time": float(self.t[-1]),
+            "steps": int(self.steps),
+            "wall_time_s": float(self.wall_time_s),
+        }
+
+
+def output_times(t_final: float, dt: float, output_dt: Optional[float]) -> np.ndarray:
+    step = output_dt if output_dt else dt
+    n = int(np.floor(t_final / step + 1e-9))
+    t = np.arange(n + 1) * step
+    if t[-1] < t_final - 1e-12:
+        t = np.append(t, t_final)
+    return t
+
+
+def run_open_loop(model: NumericModel, tau_fn, t_final, q0=None, qd0=None, method="rk4", dt=1e-3,
+                  rtol=1e-8, atol=1e-10, output_dt=None, breakpoints=(), progress=None) -> SimulationResult:
+    """Simulate ``M q'' + F + K q = [tau(t); 0]`` on the numeric path."""
+    nq = model.nq
+    q0 = np.zeros(nq) if q0 is None else np.asarray(q0, float)
+    qd0 = np.zeros(nq) if qd0 is None else np.asarray(qd0, float)
+
+    def rhs(t, y):
+        q, qd = y[:nq], y[nq:]
+        qdd = model.forward_dynamics(q, qd, tau_fn(t))[0]
+        return np.concatenate([qd, qdd])
+
+    t_out = output_times(t_final, dt, output_dt)
+    start = time.perf_counter()
+    Y, steps = integrate(rhs, np.concatenate([q0, qd0]), t_final, t_out, method, dt, rtol, atol,
+                         breakpoints, progress)
+    wall = time.perf_counter() - start
+    q, qd = Y[:, :nq], Y[:, nq:]
+    ee, ee_v = model.end_effector(q, qd)
+    return SimulationResult(t_out, q, qd, tau_fn(t_out), ee, ee_v, model.shadow(q), model.energy(q, qd),
+                            steps, wall)
