@@ -79,7 +79,6 @@ class ChainModel:
 
     def C_D(self) -> sp.Matrix:
         """The projected Coriolis matrix ``C^ = T' (M_FM T' + C_FM T)`` (2-53), on demand."""
-        rows, cols = [], []
         Td = _time_derivative(self.T, self.ZD, self.ZDd)
         C = sp.zeros(self.nq, self.nq)
         off = 0
@@ -92,7 +91,6 @@ class ChainModel:
             Ci = blk.C.subs(sub)
             C += Ti.T * (blk.M * Tdi + Ci * Ti)
             off += nb
-        del rows, cols
         return reduce_trig(C)
 
 

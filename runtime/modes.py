@@ -254,6 +254,8 @@ def modal_integrals(shapes: ModeShapes, rho: float, EI: float, panels: int = 16,
     phi = shapes(x, 0)
     dd = shapes(x, 2)
     rw = rho * w
+    Phi = (phi * rw) @ phi.T
+    K = EI * (dd * w) @ dd.T
     return ModalIntegrals(
         L=L,
         m=rho * L,
@@ -261,8 +263,8 @@ def modal_integrals(shapes: ModeShapes, rho: float, EI: float, panels: int = 16,
         I=rho * L**3 / 3.0,
         a=phi @ rw,
         b=phi @ (rw * x),
-        Phi=(phi * rw) @ phi.T,
-        K=EI * (dd * w) @ dd.T,
+        Phi=0.5 * (Phi + Phi.T),
+        K=0.5 * (K + K.T),
         phiL=shapes(np.array([L]), 0)[:, 0],
         dphiL=shapes(np.array([L]), 1)[:, 0],
     )

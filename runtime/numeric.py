@@ -77,6 +77,8 @@ class NumericModel:
             self.q_lam.append(np.arange(off, off + ld.n))
             off += ld.n
         self.P = self._relative_map()
+        self.Pinv = np.linalg.inv(self.P)
+        self.damped = any(ld.cj or (ld.n and ld.beta) for ld in self.links)
         self.Kq = self.P.T @ self._K_D() @ self.P
         self.B = np.vstack([np.eye(self.r), np.zeros((self.nq - self.r, self.r))])
 
@@ -189,17 +191,18 @@ class NumericModel:
             Mhat += np.einsum("nki,nkj->nij", Ti, MT)
             f = hi + Gi + np.einsum("nij,nj->ni", Mi[:, :, 0:2], biases[i])
             Fhat += np.einsum("nki,nk->ni", Ti, f)
-        Fhat += self._damping_ZD(ZDd)
+        if self.damped:
+            Fhat += self._damping_ZD(ZDd)
         return Mhat, Fhat
 
     def _damping_ZD(self, ZDd):
-        qd = ZDd @ np.linalg.inv(self.P).T
+        qd = ZDd @ self.Pinv.T
         fq = np.zeros_like(qd)
         for i, ld in enumerate(self.links):
             fq[:, i] = ld.cj * qd[:, i]
             if ld.n and ld.beta:
                 fq[:, self.q_lam[i]] = ld.beta * qd[:, self.q_lam[i]] @ ld.K
-        return fq @ np.linalg.inv(self.P)  # P^-T f_q, row-vector form
+        return fq @ self.Pinv  # P^-T f_q, row-vector form
 
     # ------------------------------------------------------------------ relative coordinates
     def terms(self, q, qd):
