@@ -304,5 +304,5 @@ def beam_fe_frequencies(L: float, rho: float, EI: float, tip_mass: float = 0.0,
     w2 = eigh(K[np.ix_(keep, keep)], M[np.ix_(keep, keep)], eigvals_only=True)
     w2 = np.sort(w2)
     if hub_inertia is not None:
-        w2 = w2[w2 > 1e-9 * w2.max()]  # drop the rigid-body mode
+        w2 = w2[1:]  # drop the rigid-body mode (omega = 0)
     return np.sqrt(np.abs(w2[:count]))
