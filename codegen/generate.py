@@ -44,6 +44,12 @@ def source_hash(include_templates: bool = True) -> str:
     return _hash_files(files)
 
 
+def model_hash(topology: Topology, shash: str = None) -> str:
+    """Hash of a generated model: its topology and the codegen/ + templates/ sources."""
+    shash = shash or source_hash()
+    return hashlib.sha256(f"{topology.name}|{shash}".encode()).hexdigest()[:16]
+
+
 def cache_dir() -> Path:
     base = os.environ.get("FLEXLINK_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "flexlink")
@@ -139,7 +145,7 @@ def generate_main(model_files=None, check: bool = False) -> int:
         except (ValueError, KeyError, tomllib.TOMLDecodeError) as exc:
             print(f"flexlink generate: {f}: {exc}", file=sys.stderr)
             return 2
-        mhash = hashlib.sha256(f"{topo.name}|{shash}".encode()).hexdigest()[:16]
+        mhash = model_hash(topo, shash)
         out = GENERATED / f.stem
         t0 = time.perf_counter()
         model = derive(topo, progress=None if check else (lambda msg: print(f"    {msg}", flush=True)))

@@ -52,10 +52,10 @@ def cmd_simulate(args):
 
 
 def model_hash(arm) -> str:
-    """Hash of the topology the run used (the generated model it needs)."""
-    import hashlib
-    key = json.dumps({"modes": arm.modes, "gravity": bool(arm.gravity), "model": arm.model})
-    return hashlib.sha256(key.encode()).hexdigest()[:16]
+    """The hash of the generated model this topology uses (as in generated/<model>/MODEL_HASH)."""
+    from codegen.chain import Topology
+    from codegen.generate import model_hash as generated_hash
+    return generated_hash(Topology(arm.modes, bool(arm.gravity)))
 
 
 def cmd_frequencies(args):
