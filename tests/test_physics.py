@@ -101,3 +101,20 @@ def test_linear_single_link_is_the_linearization(n, rng):
     lin = Arm(arm.links, 0.0, arm.hub_inertia, "linear")
     assert not np.allclose(f(x1), A @ x1, rtol=1e-3)
     assert np.allclose(NumericModel(lin).forward_dynamics(x1[:nq], x1[nq:], [0.0])[0], (A @ x1)[nq:])
+
+
+def test_outputs_consistent(rng):
+    """End-effector velocity is the time derivative of its position; tips chain; shadow is rigid FK."""
+    arm = random_arm(rng, (2, 1, 0))
+    nm = NumericModel(arm)
+    q, qd = rng.normal(size=arm.nq) * 0.3, rng.normal(size=arm.nq)
+    h = 1e-6
+    pp, _ = nm.end_effector(q + h * qd, qd)
+    pm, _ = nm.end_effector(q - h * qd, qd)
+    pos, vel = nm.end_effector(q, qd)
+    assert np.allclose(vel[0], (pp - pm)[0] / (2 * h), rtol=1e-7, atol=1e-9)
+    assert np.allclose(nm.tips(q)[0, -1], pos[0])
+    rigid = q.copy()
+    rigid[arm.r:] = 0.0
+    assert np.allclose(nm.shadow(q)[0], nm.end_effector(rigid, qd)[0][0])
+    assert np.allclose(nm.chord_angles(rigid)[0], rigid[:arm.r])
