@@ -89,11 +89,19 @@ def _c(expr) -> str:
     return sp.ccode(expr, standard="C99")
 
 
-def _function(name: str, doc: str, exprs: List[sp.Expr], index: List[int], unpack: List[str]) -> Dict:
+def _function(name: str, doc: str, exprs: List[sp.Expr], index: List[int], prelude) -> Dict:
+    """One C function; ``prelude`` is ``[(symbol, rhs, depends_on)]`` in order, and only the
+    entries the expressions need (directly or through later entries) are emitted."""
     temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
     ops = sum(sp.count_ops(e) for _, e in temps) + sum(sp.count_ops(e) for e in reduced)
+    needed = set().union(*(sp.sympify(e).free_symbols for e in exprs)) if exprs else set()
+    keep = []
+    for sym, rhs, deps in reversed(prelude):
+        if sym in needed:
+            keep.append(f"const double {sym} = {rhs};")
+            needed |= deps
     return {
-        "name": name, "doc": doc, "ops": int(ops), "unpack": unpack,
+        "name": name, "doc": doc, "ops": int(ops), "unpack": keep[::-1],
         "temps": [(str(s), _c(e)) for s, e in temps],
         "outputs": [(i, _c(e)) for i, e in zip(index, reduced)],
     }
@@ -106,22 +114,22 @@ def render_model(topology: Topology, model: ChainModel, model_hash: str, source:
     name = topology.name.replace("-", "_")
     nq = len(model.q)
     sub = relative_substitution(model)
-    unpack = [f"const double {s} = p[{k}];" for k, s in enumerate(model.params)]
-    unpack += [f"const double {s} = q[{k}];" for k, s in enumerate(model.q)]
-    unpack_qd = [f"const double {s} = qd[{k}];" for k, s in enumerate(model.qd)]
-    absolute = [f"const double {s} = {_c(e)};" for s, e in sub.items() if not str(s).startswith("d")]
-    absolute_d = [f"const double {s} = {_c(e)};" for s, e in sub.items() if str(s).startswith("d")]
+    prelude = [(s, f"p[{k}]", set()) for k, s in enumerate(model.params)]
+    prelude += [(s, f"q[{k}]", set()) for k, s in enumerate(model.q)]
+    prelude += [(s, f"qd[{k}]", set()) for k, s in enumerate(model.qd)]
+    # absolute angles first, then their rates (the rates do not depend on the angles)
+    prelude += [(s, _c(e), e.free_symbols) for s, e in sub.items() if not str(s).startswith("d")]
+    prelude += [(s, _c(e), e.free_symbols) for s, e in sub.items() if str(s).startswith("d")]
     M, F, K = model.M, model.F, model.K
     upper = [(i, j) for i in range(nq) for j in range(i, nq)]
     functions = [
         _function("mass_matrix", "M(q), row-major nq x nq (qd unused)",
                   [M[i, j] for i, j in upper] + [M[i, j] for i, j in upper if i != j],
-                  [i * nq + j for i, j in upper] + [j * nq + i for i, j in upper if i != j],
-                  unpack + absolute),
+                  [i * nq + j for i, j in upper] + [j * nq + i for i, j in upper if i != j], prelude),
         _function("bias", "F(q, qd): Coriolis, centrifugal, gravity and damping, length nq",
-                  list(F), list(range(nq)), unpack + unpack_qd + absolute + absolute_d),
+                  list(F), list(range(nq)), prelude),
         _function("stiffness", "K = blockdiag(0, K_LL), row-major nq x nq (q, qd unused)",
-                  list(K), list(range(nq * nq)), unpack[: len(model.params)]),
+                  list(K), list(range(nq * nq)), prelude),
     ]
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES / "c"), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined)
