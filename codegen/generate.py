@@ -89,55 +89,148 @@ def _c(expr) -> str:
     return sp.ccode(expr, standard="C99")
 
 
-def _function(name: str, doc: str, exprs: List[sp.Expr], index: List[int], prelude) -> Dict:
-    """One C function; ``prelude`` is ``[(symbol, rhs, depends_on)]`` in order, and only the
-    entries the expressions need (directly or through later entries) are emitted."""
+def _py(expr) -> str:
+    """Python source for CasADi SX: ``sin``/``cos`` resolve to ``casadi``'s, rationals to floats."""
+    return sp.pycode(expr, fully_qualified_modules=False).replace("math.", "")
+
+
+def _function(name: str, doc: str, args: str, outputs, prelude, static: bool = False,
+              batch_size: int = 0) -> Dict:
+    """One emitted function: ``outputs`` is ``[(array, index, expr)]``, CSE'd jointly.
+
+    ``prelude`` is ``[(symbol, c_rhs, py_rhs, depends_on)]`` in order; only the entries the
+    expressions need (directly or through later entries) are emitted.
+    """
+    exprs = [e for _, _, e in outputs]
     temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
     ops = sum(sp.count_ops(e) for _, e in temps) + sum(sp.count_ops(e) for e in reduced)
     needed = set().union(*(sp.sympify(e).free_symbols for e in exprs)) if exprs else set()
     keep = []
-    for sym, rhs, deps in reversed(prelude):
+    for sym, c_rhs, py_rhs, deps in reversed(prelude):
         if sym in needed:
-            keep.append(f"const double {sym} = {rhs};")
+            keep.append((str(sym), c_rhs, py_rhs))
             needed |= deps
+    keep.reverse()
     return {
-        "name": name, "doc": doc, "ops": int(ops), "unpack": keep[::-1],
-        "temps": [(str(s), _c(e)) for s, e in temps],
-        "outputs": [(i, _c(e)) for i, e in zip(index, reduced)],
+        "name": name, "doc": doc, "args": args, "static": static, "ops": int(ops), "batch": batch_size,
+        "unpack": keep,
+        "temps": [(str(s), _c(e), _py(e)) for s, e in temps],
+        "outputs": [(arr, i, _c(e), _py(e)) for (arr, i, _), e in zip(outputs, reduced)],
     }
 
 
-def render_model(topology: Topology, model: ChainModel, model_hash: str, source: str) -> Dict[str, str]:
+def _prelude(syms_by_array, extra=()):
+    """Unpack ``{array: [symbols]}`` entries, then ``extra`` ``(symbol, expr)`` definitions."""
+    out = []
+    for arr, syms in syms_by_array.items():
+        out += [(s, f"{arr}[{k}]", f"{arr}[{k}]", set()) for k, s in enumerate(syms)]
+    out += [(s, _c(e), _py(e), e.free_symbols) for s, e in extra]
+    return out
+
+
+def _symmetric(arr: str, Mx: sp.Matrix, lower_only: bool = False):
+    n = Mx.shape[0]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1)]
+    out = [(arr, i * n + j, Mx[i, j]) for i, j in pairs]
+    if not lower_only:
+        out += [(arr, j * n + i, Mx[i, j]) for i, j in pairs if i != j]
+    return out
+
+
+def _dense(arr: str, Mx: sp.Matrix):
+    return [(arr, k, e) for k, e in enumerate(Mx)]
+
+
+QQP = "const double *q, const double *qd, const double *p, double *out"
+ZZP = "const double *z, const double *zd, const double *p, double *out"
+TERMS = "const double *q, const double *qd, const double *u, const double *p, double *M, double *b"
+
+
+def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel) -> List[Dict]:
+    """Every emitted function of one model (the C and CasADi templates render the same list)."""
+    from .outputs import chain_outputs
+
+    nq, r = len(model.q), topology.r
+    u = [sp.Symbol(f"u{k + 1}", real=True) for k in range(r)]
+    U = sp.Matrix(u)
+
+    def relative(m: ChainModel, with_u: bool):
+        sub = relative_substitution(m)
+        arrays = {"p": m.params, "q": m.q, "qd": m.qd}
+        if with_u:
+            arrays["u"] = u
+        # absolute angles first, then their rates (the rates do not depend on the angles)
+        extra = [(s, e) for s, e in sub.items() if not str(s).startswith("d")]
+        extra += [(s, e) for s, e in sub.items() if str(s).startswith("d")]
+        return _prelude(arrays, extra)
+
+    rel, rel_u = relative(model, False), relative(model, True)
+    absolute = _prelude({"p": model.params, "z": model.ZD, "zd": model.ZDd})
+    absolute_u = _prelude({"p": model.params, "z": model.ZD, "zd": model.ZDd, "u": u})
+    q, z = sp.Matrix(model.q), sp.Matrix(model.ZD)
+    outs = chain_outputs(model)
+    fns = [
+        _function("mass_matrix", "M(q), row-major nq x nq (qd unused)", QQP,
+                  _symmetric("out", model.M), rel, batch_size=nq * nq),
+        _function("bias", "F(q, qd): Coriolis, centrifugal, gravity and damping, length nq", QQP,
+                  _dense("out", model.F), rel, batch_size=nq),
+        _function("stiffness", "K = blockdiag(0, K_LL), row-major nq x nq (q, qd unused)", QQP,
+                  _dense("out", model.K), rel, batch_size=nq * nq),
+        _function("input_matrix", "B = [I; 0], row-major nq x r (q, qd unused)", QQP,
+                  _dense("out", model.B), rel, batch_size=nq * r),
+        _function("terms", "M (lower triangle, row-major nq x nq) and b = B u - F - K q: M q'' = b",
+                  TERMS, _symmetric("M", model.M, lower_only=True) + _dense("b", model.B * U - model.F - model.K * q),
+                  rel_u, static=True),
+        _function("energy", "T + V: kinetic, strain and gravity energy (1 value)", QQP,
+                  _dense("out", outs["energy"]), rel, batch_size=1),
+        _function("tips", "tip positions of every link, [x_1, y_1, ..., x_r, y_r]", QQP,
+                  _dense("out", outs["tips"]), rel, batch_size=2 * r),
+        _function("end_effector", "end-effector position and velocity [x, y, vx, vy]", QQP,
+                  _dense("out", outs["end_effector"]), rel, batch_size=4),
+        _function("shadow", "end effector of the rigid arm at the same joint angles [x, y]", QQP,
+                  _dense("out", outs["shadow"]), rel, batch_size=2),
+        _function("chord", "chord angles r = theta + W Lambda (length r)", QQP,
+                  _dense("out", outs["chord"]), rel, batch_size=r),
+        _function("abs_mass_matrix", "M^(Z_D) (2-54), absolute coordinates z = Z_D, row-major", ZZP,
+                  _symmetric("out", model.M_D), absolute, batch_size=nq * nq),
+        _function("abs_bias", "F^(Z_D, Z_D') (2-54), absolute coordinates, length nq", ZZP,
+                  _dense("out", model.F_D), absolute, batch_size=nq),
+        _function("abs_stiffness", "K^ (2-54), absolute coordinates, row-major nq x nq", ZZP,
+                  _dense("out", model.K_D), absolute, batch_size=nq * nq),
+        _function("abs_input_matrix", "B^(Z_D) (2-37 ... 2-41), absolute coordinates, row-major nq x r",
+                  ZZP, _dense("out", model.B_D), absolute, batch_size=nq * r),
+        _function("abs_terms", "M^ (lower triangle) and b = B^ u - F^ - K^ z: M^ z'' = b", TERMS.replace(
+                  "*q, const double *qd", "*z, const double *zd"),
+                  _symmetric("M", model.M_D, lower_only=True)
+                  + _dense("b", model.B_D * U - model.F_D - model.K_D * z), absolute_u, static=True),
+        _function("rigid_terms", "the rigid counterpart (modes 0, parameters p_rigid): M (full) and F",
+                  "const double *q, const double *qd, const double *p, double *M, double *F",
+                  _symmetric("M", rigid.M) + _dense("F", rigid.F), relative(rigid, False)),
+    ]
+    return fns
+
+
+def render_model(topology: Topology, model: ChainModel, model_hash: str, source: str,
+                 rigid: ChainModel = None) -> Dict[str, str]:
     """The generated files of one model, as ``{filename: text}``."""
     import jinja2
 
+    if rigid is None:
+        rigid = derive(Topology((0,) * topology.r, topology.gravity))
     name = topology.name.replace("-", "_")
     nq = len(model.q)
-    sub = relative_substitution(model)
-    prelude = [(s, f"p[{k}]", set()) for k, s in enumerate(model.params)]
-    prelude += [(s, f"q[{k}]", set()) for k, s in enumerate(model.q)]
-    prelude += [(s, f"qd[{k}]", set()) for k, s in enumerate(model.qd)]
-    # absolute angles first, then their rates (the rates do not depend on the angles)
-    prelude += [(s, _c(e), e.free_symbols) for s, e in sub.items() if not str(s).startswith("d")]
-    prelude += [(s, _c(e), e.free_symbols) for s, e in sub.items() if str(s).startswith("d")]
-    M, F, K = model.M, model.F, model.K
-    upper = [(i, j) for i in range(nq) for j in range(i, nq)]
-    functions = [
-        _function("mass_matrix", "M(q), row-major nq x nq (qd unused)",
-                  [M[i, j] for i, j in upper] + [M[i, j] for i, j in upper if i != j],
-                  [i * nq + j for i, j in upper] + [j * nq + i for i, j in upper if i != j], prelude),
-        _function("bias", "F(q, qd): Coriolis, centrifugal, gravity and damping, length nq",
-                  list(F), list(range(nq)), prelude),
-        _function("stiffness", "K = blockdiag(0, K_LL), row-major nq x nq (q, qd unused)",
-                  list(K), list(range(nq * nq)), prelude),
-    ]
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES / "c"), keep_trailing_newline=True,
+    functions = model_functions(topology, model, rigid)
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined)
     ctx = dict(name=name, source=source, r=topology.r, modes=list(topology.modes),
                gravity=topology.gravity, model_hash=model_hash, nq=nq,
-               coords=[str(c) for c in model.q], params=[str(s) for s in model.params], functions=functions)
-    return {f"{name}.h": env.get_template("model.h.j2").render(**ctx),
-            f"{name}.c": env.get_template("model.c.j2").render(**ctx)}
+               coords=[str(c) for c in model.q], abs_coords=[str(c) for c in model.ZD],
+               params=[str(s) for s in model.params], rigid_params=[str(s) for s in rigid.params],
+               functions=functions)
+    return {f"{name}.h": env.get_template("c/model.h.j2").render(**ctx),
+            f"{name}.c": env.get_template("c/model.c.j2").render(**ctx),
+            f"{name}.cdef": env.get_template("c/model.cdef.j2").render(**ctx),
+            f"{name}_casadi.py": env.get_template("casadi/model.py.j2").render(**ctx)}
 
 
 def generate_main(model_files=None, check: bool = False) -> int:

@@ -25,23 +25,49 @@ def _progress(label):
     return show
 
 
+def _compiled_model(arm, requested: str):
+    """The compiled model for ``--backend c`` / ``auto``; ``None`` means use the numeric path."""
+    from .build import BuildError, CompilerNotFound
+    from .compiled import CompiledModel
+
+    if arm.model != "nonlinear":
+        if requested == "c":
+            raise UsageError("--backend c: the compiled backend has the nonlinear model only; "
+                                     f"arm.model = {arm.model!r} runs with --backend numeric")
+        return None
+    try:
+        return CompiledModel(arm, progress=lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
+    except CompilerNotFound as exc:
+        if requested == "c":
+            raise UsageError(f"--backend c: {exc}")
+        print(f"flexlink: {exc} Using the numeric path.", file=sys.stderr)
+        return None
+    except BuildError as exc:
+        raise UsageError(f"--backend c: {exc}")
+
+
 def cmd_simulate(args):
     from .numeric import NumericModel
     from .output import write_run
     from .scenario import ScenarioError, load_scenario
-    from .simulate import open_loop_input, run_open_loop
+    from .simulate import open_loop_input, run_open_loop, run_open_loop_compiled
 
     sc = load_scenario(args.scenario)
     if sc.input["type"] == "controller":
         raise ScenarioError("input.type: 'controller' (closed loop) is not available in this version yet")
-    if args.backend not in ("numeric", "c"):
-        raise ScenarioError(f"--backend: must be 'numeric' or 'c', got {args.backend!r}")
-    model = NumericModel(sc.arm)
-    backend = "numeric"  # the compiled C runtime is issue 3; until then simulation uses the numeric path
-    tau, breaks = open_loop_input(sc.input, sc.arm)
+    if args.backend not in ("auto", "numeric", "c"):
+        raise UsageError(f"--backend: must be 'c', 'numeric' or 'auto', got {args.backend!r}")
     s = sc.simulation
-    res = run_open_loop(model, tau, s.t_final, s.initial_q, s.initial_qd, s.integrator, s.dt, s.rtol,
-                        s.atol, s.output_dt, breaks, _progress(sc.name))
+    compiled = None if args.backend == "numeric" else _compiled_model(sc.arm, args.backend)
+    tau, breaks = open_loop_input(sc.input, sc.arm)
+    if compiled is not None:
+        backend = "c"
+        res = run_open_loop_compiled(compiled, sc.input, s.t_final, s.initial_q, s.initial_qd, s.integrator,
+                                     s.dt, s.rtol, s.atol, s.output_dt, breaks, _progress(sc.name))
+    else:
+        backend = "numeric"
+        res = run_open_loop(NumericModel(sc.arm), tau, s.t_final, s.initial_q, s.initial_qd, s.integrator,
+                            s.dt, s.rtol, s.atol, s.output_dt, breaks, _progress(sc.name))
     summary = res.summary()
     summary.update({"model_hash": model_hash(sc.arm), "backend": backend, "scenario": sc.name,
                     "integrator": s.integrator, "max_abs_torque": np.abs(res.tau).max(axis=0).tolist(),
@@ -115,7 +141,7 @@ def build_parser():
     s = sub.add_parser("simulate", help="run one scenario")
     s.add_argument("scenario")
     s.add_argument("--out", required=True)
-    s.add_argument("--backend", default="c")
+    s.add_argument("--backend", default="auto", help="c (compiled), numeric, or auto (default: c when a C compiler is present and the model is nonlinear)")
     s.set_defaults(func=cmd_simulate)
     f = sub.add_parser("frequencies", help="natural frequencies of the scenario's arm")
     f.add_argument("scenario")

@@ -204,3 +204,24 @@ def run_open_loop(model: NumericModel, tau_fn, t_final, q0=None, qd0=None, metho
     ee, ee_v = model.end_effector(q, qd)
     return SimulationResult(t_out, q, qd, tau_fn(t_out), ee, ee_v, model.shadow(q), model.energy(q, qd),
                             steps, wall)
+
+
+def run_open_loop_compiled(model, spec: Dict, t_final, q0=None, qd0=None, method="rk4", dt=1e-3, rtol=1e-8,
+                           atol=1e-10, output_dt=None, breakpoints=(), progress=None) -> SimulationResult:
+    """The same run as ``run_open_loop`` with the loop, the input and the outputs in C.
+
+    ``model`` is a ``runtime.compiled.CompiledModel``; ``spec`` the validated ``[input]`` table.
+    RK4 is the numeric path's algorithm step for step (same step sequence, same Hermite sampling);
+    ``adaptive`` is Dormand-Prince 5(4) in C, not scipy's DOP853, so the two agree to the tolerance.
+    """
+    nq = model.nq
+    q0 = np.zeros(nq) if q0 is None else np.asarray(q0, float)
+    qd0 = np.zeros(nq) if qd0 is None else np.asarray(qd0, float)
+    t_out = output_times(t_final, dt, output_dt)
+    start = time.perf_counter()
+    X, U, steps = model.simulate(spec, t_final, t_out, np.concatenate([q0, qd0]), method, dt, rtol, atol,
+                                 breakpoints, progress)
+    wall = time.perf_counter() - start
+    q, qd = X[:, :nq], X[:, nq:]
+    ee, ee_v = model.end_effector(q, qd)
+    return SimulationResult(t_out, q, qd, U, ee, ee_v, model.shadow(q), model.energy(q, qd), steps, wall)

@@ -1,0 +1,139 @@
+"""Compile C sources through cffi (API mode) into an on-disk cache keyed by content.
+
+The key hashes the sources, the cdef, the compiler (its ``--version`` line), the flags and the Python
+ABI, so any change rebuilds and nothing stale is ever loaded.  Builds run in a private temporary
+directory and the finished extension is moved into place with an atomic rename, under an advisory
+file lock: several processes asking for the same library at once build it once and all load the
+same file.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.machinery
+import importlib.util
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+from typing import Dict, Sequence
+
+__all__ = ["CompilerNotFound", "BuildError", "build_cache_dir", "compiler", "build_extension", "FLAGS"]
+
+FLAGS = ("-O2", "-std=c99", "-fno-math-errno")
+
+
+class CompilerNotFound(RuntimeError):
+    """No working C compiler: the compiled backend is unavailable (use the numeric path)."""
+
+
+class BuildError(RuntimeError):
+    """The C compiler rejected generated code (a bug: the message carries the compiler output)."""
+
+
+def build_cache_dir() -> Path:
+    base = os.environ.get("FLEXLINK_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "flexlink")
+    return Path(base) / "build"
+
+
+@lru_cache(maxsize=None)
+def _compiler_identity(cc: str) -> str:
+    exe = shlex.split(cc)[0]
+    if shutil.which(exe) is None:
+        raise CompilerNotFound(
+            f"no C compiler found (looked for {exe!r}; set CC to choose another). Install one "
+            "(Debian/Ubuntu: apt install gcc) or run with --backend numeric.")
+    try:
+        out = subprocess.run([*shlex.split(cc), "--version"], capture_output=True, text=True, timeout=30)
+    except OSError as exc:
+        raise CompilerNotFound(f"the C compiler {exe!r} does not run: {exc}") from exc
+    return (out.stdout or out.stderr).splitlines()[0] if (out.stdout or out.stderr) else exe
+
+
+def compiler() -> str:
+    """The compiler distutils/setuptools will use (``$CC`` or Python's build configuration)."""
+    return os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
+
+
+def build_extension(label: str, sources: Dict[str, str], cdef: str, header: str,
+                    flags: Sequence[str] = FLAGS, progress=None):
+    """Build (or load from the cache) a cffi extension; returns the imported module (``.ffi``, ``.lib``).
+
+    ``sources`` maps file names to text (``.c`` files are compiled, the others are headers beside
+    them); ``header`` is the file the cffi stub includes.
+    """
+    cc = compiler()
+    ident = _compiler_identity(cc)
+    h = hashlib.sha256()
+    for part in (label, cdef, header, cc, ident, " ".join(flags), sys.implementation.cache_tag,
+                 sysconfig.get_config_var("EXT_SUFFIX") or "", sysconfig.get_config_var("CFLAGS") or ""):
+        h.update(part.encode())
+        h.update(b"\0")
+    for name in sorted(sources):
+        h.update(name.encode())
+        h.update(sources[name].encode())
+    key = h.hexdigest()[:20]
+    modname = f"_flexlink_{label}_{key}"
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    root = build_cache_dir()
+    root.mkdir(parents=True, exist_ok=True)
+    target = root / f"{modname}{suffix}"
+    if not target.is_file():
+        with _lock(root / f"{modname}.lock"):
+            if not target.is_file():  # another process may have finished it while we waited
+                if progress:
+                    progress(f"compiling {label} ({cc}, {' '.join(flags)})")
+                _build(modname, sources, cdef, header, flags, root, target)
+    return _import(modname, target)
+
+
+def _build(modname, sources, cdef, header, flags, root: Path, target: Path):
+    import cffi
+
+    with tempfile.TemporaryDirectory(dir=root, prefix=f".{modname}-") as tmp:
+        tmp = Path(tmp)
+        for name, text in sources.items():
+            (tmp / name).write_text(text)
+        ffi = cffi.FFI()
+        ffi.cdef(cdef)
+        ffi.set_source(modname, f'#include "{header}"',
+                       sources=[str(tmp / n) for n in sorted(sources) if n.endswith(".c")],
+                       include_dirs=[str(tmp)], extra_compile_args=list(flags), libraries=["m"])
+        try:
+            built = ffi.compile(tmpdir=str(tmp), verbose=False)
+        except Exception as exc:  # distutils' CompileError and friends
+            raise BuildError(f"building {modname} failed: {exc}") from exc
+        os.replace(built, target)  # atomic: readers see the old state or the whole file
+
+
+class _lock:
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __enter__(self):
+        self.fh = open(self.path, "a+")
+        try:
+            import fcntl
+            fcntl.flock(self.fh, fcntl.LOCK_EX)
+        except ImportError:  # no advisory locks here: the atomic rename still keeps readers safe
+            pass
+        return self
+
+    def __exit__(self, *exc):
+        self.fh.close()  # closing releases the lock
+        return False
+
+
+def _import(modname: str, path: Path):
+    if modname in sys.modules:
+        return sys.modules[modname]
+    spec = importlib.util.spec_from_file_location(modname, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    sys.modules[modname] = mod
+    return mod

@@ -1,0 +1,75 @@
+"""CasADi views of a generated model: the SX ``Function``s emitted beside the C
+(``generated/<model>/<name>_casadi.py``), and CasADi's own C code generation of them, compiled
+through the same cffi build cache."""
+from __future__ import annotations
+
+import importlib.util
+from functools import lru_cache
+from typing import Dict
+
+import numpy as np
+
+from .build import build_extension
+from .compiled import _topology, model_directory
+
+__all__ = ["casadi_functions", "CasadiCompiled"]
+
+
+@lru_cache(maxsize=None)
+def _module(name: str):
+    topo = _topology(name)
+    cname = topo.name.replace("-", "_")
+    path = model_directory(topo) / f"{cname}_casadi.py"
+    spec = importlib.util.spec_from_file_location(f"_flexlink_casadi_{cname}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@lru_cache(maxsize=None)
+def casadi_functions(name: str) -> Dict:
+    """``{function name: casadi.Function}`` for model ``name`` (built once per process)."""
+    return _module(name).functions()
+
+
+class CasadiCompiled:
+    """One CasADi function generated to C by ``casadi.CodeGenerator`` and called through cffi.
+
+    Inputs and outputs are dense column vectors/matrices (CasADi's column-major layout)."""
+
+    def __init__(self, name: str, function: str):
+        import casadi as ca
+        f = casadi_functions(name)[function]
+        cname = f.name()
+        cg = ca.CodeGenerator(f"{cname}.c", {"with_header": False, "casadi_real": "double",
+                                              "casadi_int": "long long int"})
+        cg.add(f)
+        src = cg.dump()
+        cdef = (f"int {cname}(const double** arg, double** res, long long int* iw, double* w, int mem);\n")
+        header = f"{cname}_decl.h"
+        sources = {f"{cname}.c": src, header: cdef}
+        self.module = build_extension(f"casadi_{cname}", sources, cdef, header)
+        self.ffi, self.fn = self.module.ffi, getattr(self.module.lib, cname)
+        self.f = f
+        self.n_in, self.n_out = f.n_in(), f.n_out()
+        self.sz_in = [f.size_in(i) for i in range(self.n_in)]
+        self.sz_out = [f.size_out(i) for i in range(self.n_out)]
+        self.iw = np.zeros(max(f.sz_iw(), 1), dtype=np.int64)
+        self.w = np.zeros(max(f.sz_w(), 1))
+        self._args = self.ffi.new("double*[]", max(f.sz_arg(), 1))
+        self._res = self.ffi.new("double*[]", max(f.sz_res(), 1))
+        self._outs = [np.zeros(s[0] * s[1]) for s in self.sz_out]
+        for i, o in enumerate(self._outs):
+            self._res[i] = self.ffi.cast("double *", self.ffi.from_buffer(o))
+        self._iw = self.ffi.cast("long long int *", self.ffi.from_buffer(self.iw))
+        self._w = self.ffi.cast("double *", self.ffi.from_buffer(self.w))
+
+    def __call__(self, *inputs):
+        keep = []
+        for i, a in enumerate(inputs):
+            a = np.ascontiguousarray(np.asarray(a, dtype=float).ravel(order="F"))
+            keep.append(a)
+            self._args[i] = self.ffi.cast("double *", self.ffi.from_buffer(a))
+        if self.fn(self._args, self._res, self._iw, self._w, 0):
+            raise RuntimeError(f"{self.f.name()} failed")
+        return [o.reshape(s, order="F").copy() for o, s in zip(self._outs, self.sz_out)]

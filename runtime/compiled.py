@@ -1,0 +1,303 @@
+"""The compiled runtime: generated C models loaded through cffi, with numpy-friendly calls.
+
+``load_library("r2_n2-2")`` builds (or takes from the cache) the C of ``generated/r2_n2-2``;
+``CompiledModel(arm)`` binds the library of the arm's topology to the arm's parameter vector —
+lengths, masses and EI are parameters, so only the number of modes per link and gravity on/off
+select the library.  A topology without a committed ``generated/`` directory is derived and
+emitted into the cache on first use (sympy, seconds), then compiled.
+
+Every evaluation takes single states ``(nq,)`` or batches ``(N, nq)`` and runs one C call per batch.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Dict, Optional
+
+import numpy as np
+
+from .build import build_cache_dir, build_extension
+
+__all__ = ["load_library", "model_directory", "CompiledModel", "SimulationError", "STATUS"]
+
+ROOT = Path(__file__).resolve().parents[1]
+GENERATED = ROOT / "generated"
+
+STATUS = {1: "the state became non-finite", 2: "the mass matrix is not positive definite",
+          3: "the step size fell below 1e-14 t", 4: "interrupted", 5: "invalid argument"}
+KINDS = {"zero": 0, "bang_bang": 1, "table": 2, "rigid_inverse_dynamics": 3}
+
+
+class SimulationError(FloatingPointError):
+    pass
+
+
+def _topology(spec):
+    from codegen.chain import Topology
+    if isinstance(spec, Topology):
+        return spec
+    if isinstance(spec, str):
+        import re
+        m = re.fullmatch(r"r(\d+)_n([\d-]+?)(_g)?", spec)
+        if not m:
+            raise ValueError(f"model name {spec!r} is not of the form r<links>_n<modes-per-link>[_g]")
+        modes = tuple(int(x) for x in m.group(2).split("-"))
+        if len(modes) != int(m.group(1)):
+            raise ValueError(f"model name {spec!r}: {m.group(1)} links but modes {modes}")
+        return Topology(modes, bool(m.group(3)))
+    raise TypeError(f"expected a model name or Topology, got {type(spec).__name__}")
+
+
+def model_directory(topology, progress=None) -> Path:
+    """``generated/<model>`` when committed, else the model emitted into the cache (built once)."""
+    topo = _topology(topology)
+    d = GENERATED / topo.name
+    if (d / "MODEL_HASH").is_file():
+        return d
+    from codegen.generate import derive, model_hash, render_model
+    mhash = model_hash(topo)
+    d = build_cache_dir().parent / "generated" / f"{topo.name}-{mhash}"
+    if not (d / "MODEL_HASH").is_file():
+        say = progress or (lambda msg: print(f"flexlink: {msg}", file=sys.stderr, flush=True))
+        say(f"model {topo.name} is not in generated/: deriving it (once; cached in {d.parent})")
+        t0 = time.perf_counter()
+        texts = render_model(topo, derive(topo, progress=lambda m: say(f"  {m}")), mhash,
+                             f"topology {topo.name} (runtime)")
+        texts["MODEL_HASH"] = mhash + "\n"
+        tmp = d.with_name(d.name + f".{__import__('os').getpid()}.tmp")
+        tmp.mkdir(parents=True, exist_ok=True)
+        for name, text in texts.items():
+            (tmp / name).write_text(text)
+        try:
+            tmp.rename(d)
+        except OSError:  # another process won the race: use its copy
+            import shutil
+            shutil.rmtree(tmp, ignore_errors=True)
+        say(f"  derived and emitted in {time.perf_counter() - t0:.1f} s")
+    return d
+
+
+_LIBS: Dict[str, object] = {}
+
+
+class Library:
+    """One compiled model: the cffi ``ffi``/``lib`` pair and the model's sizes."""
+
+    def __init__(self, topology, progress=None):
+        self.topology = _topology(topology)
+        self.dir = model_directory(self.topology, progress)
+        self.cname = self.topology.name.replace("-", "_")
+        files = {p.name: p.read_text() for p in self.dir.iterdir()
+                 if p.suffix in (".c", ".h") and p.stem == self.cname}
+        cdef = (self.dir / f"{self.cname}.cdef").read_text()
+        self.module = build_extension(self.cname, files, cdef, f"{self.cname}.h", progress=progress)
+        self.ffi, self.lib = self.module.ffi, self.module.lib
+        up = self.cname.upper()
+        header = files[f"{self.cname}.h"]
+        self.nq = self._define(header, f"{up}_NQ")
+        self.np = self._define(header, f"{up}_NP")
+        self.np_rigid = self._define(header, f"{up}_NP_RIGID")
+        self.r = self._define(header, f"{up}_NU")
+        self.model_hash = (self.dir / "MODEL_HASH").read_text().strip()
+
+    @staticmethod
+    def _define(header: str, name: str) -> int:
+        for line in header.splitlines():
+            parts = line.split()
+            if len(parts) == 3 and parts[0] == "#define" and parts[1] == name:
+                return int(parts[2])
+        raise KeyError(name)
+
+    def fn(self, name: str):
+        return getattr(self.lib, f"{self.cname}_{name}")
+
+    def ptr(self, a: np.ndarray):
+        return self.ffi.cast("double *", self.ffi.from_buffer(a))
+
+
+def load_library(topology, progress=None) -> Library:
+    """The compiled library of a model name (``"r2_n2-2"``) or ``Topology`` (process-wide cache)."""
+    topo = _topology(topology)
+    if topo.name not in _LIBS:
+        _LIBS[topo.name] = Library(topo, progress)
+    return _LIBS[topo.name]
+
+
+def _rows(a, width: int, what: str) -> np.ndarray:
+    a = np.ascontiguousarray(np.atleast_2d(np.asarray(a, dtype=float)))
+    if a.shape[-1] != width or a.ndim != 2:
+        raise ValueError(f"{what}: expected shape (N, {width}) or ({width},), got {np.shape(a)}")
+    return a
+
+
+class CompiledModel:
+    """An arm bound to its compiled model: the numeric path's interface, evaluated in C."""
+
+    def __init__(self, arm, progress=None):
+        from codegen.chain import Topology
+        if arm.model != "nonlinear":
+            raise ValueError(f"arm.model: the compiled backend generates the nonlinear model; "
+                             f"{arm.model!r} runs on the numeric path (--backend numeric)")
+        self.arm = arm
+        self.lib = load_library(Topology(arm.modes, bool(arm.gravity)), progress)
+        self.nq, self.r = self.lib.nq, self.lib.r
+        self.p = np.ascontiguousarray(arm.parameter_vector())
+        self.p_rigid = np.ascontiguousarray(arm.rigid_counterpart().parameter_vector())
+        if self.p.size != self.lib.np or self.p_rigid.size != self.lib.np_rigid:
+            raise RuntimeError(f"parameter vector of {self.lib.topology.name} has {self.lib.np} entries, "
+                               f"the arm gives {self.p.size}: generated code and runtime disagree")
+        self.model_hash = self.lib.model_hash
+
+    # ------------------------------------------------------------------ evaluation
+    def _params(self, p, n):
+        if p is None:
+            return self.p, 0
+        p = np.ascontiguousarray(np.asarray(p, dtype=float))
+        if p.ndim == 1 and p.size == self.lib.np:
+            return p, 0
+        if p.shape == (n, self.lib.np):
+            return p, self.lib.np
+        raise ValueError(f"p: expected ({self.lib.np},) or ({n}, {self.lib.np}), got {p.shape}")
+
+    def evaluate(self, name: str, q, qd=None, p=None, shape=None) -> np.ndarray:
+        """Batched ``name`` (mass_matrix, bias, energy, ...) over rows of ``q, qd``: (N, *shape)."""
+        q = _rows(q, self.nq, "q")
+        qd = np.zeros_like(q) if qd is None else _rows(qd, self.nq, "qd")
+        if qd.shape != q.shape:
+            raise ValueError(f"qd: shape {qd.shape} differs from q's {q.shape}")
+        n = q.shape[0]
+        pp, stride = self._params(p, n)
+        size = int(np.prod(shape))
+        out = np.empty((n, size))
+        self.lib.fn(f"{name}_batch")(n, self.lib.ptr(q), self.lib.ptr(qd), self.lib.ptr(pp), stride,
+                                     self.lib.ptr(out))
+        return out.reshape((n, *shape))
+
+    def mass_matrix(self, q, p=None):
+        return self.evaluate("mass_matrix", q, None, p, (self.nq, self.nq))
+
+    def bias(self, q, qd, p=None):
+        return self.evaluate("bias", q, qd, p, (self.nq,))
+
+    def terms(self, q, qd, p=None):
+        return self.mass_matrix(q, p), self.bias(q, qd, p)
+
+    @property
+    def Kq(self):
+        return self.evaluate("stiffness", np.zeros(self.nq), None, None, (self.nq, self.nq))[0]
+
+    @property
+    def B(self):
+        return self.evaluate("input_matrix", np.zeros(self.nq), None, None, (self.nq, self.r))[0]
+
+    def abs_terms(self, z, zd, p=None):
+        """``M^, F^, K^, B^`` in absolute coordinates ``Z_D`` (2-54)."""
+        n = self.nq
+        return (self.evaluate("abs_mass_matrix", z, zd, p, (n, n)), self.evaluate("abs_bias", z, zd, p, (n,)),
+                self.evaluate("abs_stiffness", z, zd, p, (n, n)), self.evaluate("abs_input_matrix", z, zd, p, (n, self.r)))
+
+    def forward_dynamics(self, q, qd, tau, p=None) -> np.ndarray:
+        q, qd = _rows(q, self.nq, "q"), _rows(qd, self.nq, "qd")
+        tau = _rows(tau, self.r, "tau")
+        n = q.shape[0]
+        if tau.shape[0] != n:
+            tau = np.ascontiguousarray(np.broadcast_to(tau, (n, self.r)))
+        pp, stride = self._params(p, n)
+        out = np.empty((n, self.nq))
+        bad = self.lib.fn("forward_dynamics_batch")(n, self.lib.ptr(q), self.lib.ptr(qd), self.lib.ptr(tau),
+                                                    self.lib.ptr(pp), stride, self.lib.ptr(out))
+        if bad:
+            raise SimulationError(f"forward dynamics: the mass matrix of row {bad - 1} is not positive definite")
+        return out
+
+    def energy(self, q, qd, p=None):
+        return self.evaluate("energy", q, qd, p, (1,))[:, 0]
+
+    def tips(self, q, p=None):
+        return self.evaluate("tips", q, None, p, (self.r, 2))
+
+    def end_effector(self, q, qd, p=None):
+        out = self.evaluate("end_effector", q, qd, p, (4,))
+        return out[:, :2], out[:, 2:]
+
+    def shadow(self, q, p=None):
+        return self.evaluate("shadow", q, None, p, (2,))
+
+    def chord_angles(self, q, p=None):
+        return self.evaluate("chord", q, None, p, (self.r,))
+
+    def rigid_inverse_dynamics(self, q, qd, qdd):
+        """Torques of the rigid counterpart (its own parameter vector) for joint paths, (N, r)."""
+        q, qd, qdd = (_rows(a, self.r, n) for a, n in ((q, "q"), (qd, "qd"), (qdd, "qdd")))
+        out = np.empty_like(q)
+        f = self.lib.fn("rigid_inverse_dynamics")
+        pr = self.lib.ptr(self.p_rigid)
+        for k in range(q.shape[0]):
+            f(self.lib.ptr(q[k]), self.lib.ptr(qd[k]), self.lib.ptr(qdd[k]), pr, self.lib.ptr(out[k]))
+        return out
+
+    # ------------------------------------------------------------------ simulation
+    def input_struct(self, spec: Dict):
+        """A ``flexlink_input`` for an ``[input]`` table (validated), with the arrays it points to."""
+        ffi, r = self.lib.ffi, self.r
+        kind = spec["type"]
+        if kind not in KINDS:
+            raise ValueError(f"input.type {kind!r} is not an open-loop input")
+        s = ffi.new("flexlink_input *")
+        s.kind = KINDS[kind]
+        keep = []
+
+        def arr(a):
+            a = np.ascontiguousarray(np.asarray(a, dtype=float).ravel())
+            keep.append(a)
+            return self.lib.ptr(a)
+
+        if kind == "bang_bang":
+            s.u = arr(np.concatenate([np.broadcast_to(spec[k], (r,)) for k in ("amplitude", "switch", "stop")]))
+        elif kind == "table":
+            t = np.asarray(spec["t"], float)
+            s.n, s.t, s.u = t.size, arr(t), arr(np.asarray(spec["tau"], float).reshape(t.size, r))
+        elif kind == "rigid_inverse_dynamics":
+            from .paths import rest_to_rest_coefficients
+            order = int(spec["path"][4:])
+            c = rest_to_rest_coefficients(order)
+            init = np.broadcast_to(np.asarray(spec.get("initial", np.zeros(r)), float), (r,))
+            s.u = arr(np.concatenate([init, np.broadcast_to(spec["final"], (r,)),
+                                      np.broadcast_to(spec["duration"], (r,))]))
+            s.n, s.c, s.p_rigid = c.size, arr(c), self.lib.ptr(self.p_rigid)
+        return s, keep
+
+    def simulate(self, spec: Dict, t_final: float, t_out, x0=None, method="rk4", dt=1e-3, rtol=1e-8,
+                 atol=1e-10, breakpoints=(), progress=None):
+        """Run the whole simulation in C; returns ``(X (n_out, 2 nq), U (n_out, r), steps)``."""
+        ffi = self.lib.ffi
+        nx = 2 * self.nq
+        x0 = np.zeros(nx) if x0 is None else np.ascontiguousarray(np.asarray(x0, float))
+        if x0.shape != (nx,):
+            raise ValueError(f"initial state: expected {nx} values, got {x0.shape}")
+        t_out = np.ascontiguousarray(np.asarray(t_out, float))
+        breaks = np.ascontiguousarray(np.sort(np.asarray(list(breakpoints), float)))
+        if method not in ("rk4", "adaptive"):
+            raise ValueError(f"integrator must be 'rk4' or 'adaptive', got {method!r}")
+        s, keep = self.input_struct(spec)
+        X = np.empty((t_out.size, nx))
+        U = np.empty((t_out.size, self.r))
+        steps, t_fail = ffi.new("long *"), ffi.new("double *")
+        cb = ffi.NULL
+        if progress:
+            @ffi.callback("int(double)")
+            def cb(frac):
+                progress(min(frac, 1.0))
+                return 0
+        status = self.lib.fn("simulate")(
+            s, self.lib.ptr(self.p), self.lib.ptr(x0), float(t_final), 0 if method == "rk4" else 1, float(dt),
+            float(rtol), float(atol), self.lib.ptr(breaks) if breaks.size else ffi.NULL, breaks.size,
+            self.lib.ptr(t_out), t_out.size, self.lib.ptr(X), self.lib.ptr(U), steps, t_fail, cb)
+        del keep
+        if status:
+            hint = " (step dt too large for the stiffest mode?)" if status == 1 and method == "rk4" else ""
+            raise SimulationError(f"{STATUS.get(status, f'status {status}')} at t = {t_fail[0]:.6g} s{hint}")
+        if progress:
+            progress(1.0)
+        return X, U, int(steps[0])

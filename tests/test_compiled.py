@@ -1,0 +1,267 @@
+"""The compiled runtime: generated C (through cffi), CasADi SX and CasADi's own C against the numeric
+path at random states and parameter vectors, the C simulation loops, model lookup and the build cache."""
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, random_arm
+from codegen.generate import load_topology
+from runtime.numeric import NumericModel
+
+pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc").split()[0]) is None,
+                                reason="no C compiler")
+
+MODELS = sorted((ROOT / "models").glob("*.toml"))
+N_STATES = 100
+
+
+def _rel(a, b):
+    return float(np.abs(np.asarray(a) - b).max() / max(np.abs(b).max(), 1e-300))
+
+
+def _states(rng, arm, n):
+    """Random configurations: joint angles anywhere, modal amplitudes of a few percent, rates ~ 1."""
+    q = rng.normal(size=(n, arm.nq))
+    q[:, arm.r:] *= 0.03
+    return q, rng.normal(size=(n, arm.nq)), rng.normal(size=(n, arm.r))
+
+
+@pytest.fixture(scope="module")
+def cases():
+    """Per model: 100 random arms (one parameter vector each) and one random state per arm."""
+    rng = np.random.default_rng(7)
+    out = {}
+    for f in MODELS:
+        topo = load_topology(f)
+        arms = [random_arm(rng, topo.modes, gravity=9.81 if topo.gravity else 0.0, damping=True)
+                for _ in range(N_STATES)]
+        q, qd, tau = _states(rng, arms[0], N_STATES)
+        out[f.stem] = (arms, [NumericModel(a) for a in arms], q, qd, tau)
+    return out
+
+
+def _numeric_reference(nms, q, qd, tau):
+    """Row k of every output from arm k's numeric model."""
+    ref = {k: [] for k in ("M", "F", "K", "B", "E", "tips", "ee", "eev", "shadow", "chord",
+                           "MD", "FD", "KD", "BD", "rhs")}
+    for k, nm in enumerate(nms):
+        M, F = nm.terms(q[k], qd[k])
+        ref["M"].append(M[0]); ref["F"].append(F[0]); ref["K"].append(nm.Kq); ref["B"].append(nm.B)
+        ref["rhs"].append(nm.B @ tau[k] - F[0] - nm.Kq @ q[k])
+        ref["E"].append(nm.energy(q[k], qd[k])[0]); ref["tips"].append(nm.tips(q[k])[0])
+        p, v = nm.end_effector(q[k], qd[k]); ref["ee"].append(p[0]); ref["eev"].append(v[0])
+        ref["shadow"].append(nm.shadow(q[k])[0]); ref["chord"].append(nm.chord_angles(q[k])[0])
+        MD, FD = nm.terms_ZD(q[k], qd[k])  # q, qd used as Z_D, Z_D' directly
+        ref["MD"].append(MD[0]); ref["FD"].append(FD[0]); ref["KD"].append(nm._K_D())
+        ref["BD"].append(np.linalg.solve(nm.P.T, nm.B))
+    return {k: np.array(v) for k, v in ref.items()}
+
+
+@pytest.mark.parametrize("model_file", MODELS, ids=[m.stem for m in MODELS])
+def test_generated_c_equals_numeric_path(model_file, cases):
+    from runtime.compiled import CompiledModel
+    arms, nms, q, qd, tau = cases[model_file.stem]
+    cm = CompiledModel(arms[0])
+    P = np.array([a.parameter_vector() for a in arms])  # one parameter vector per row, one C call
+    ref = _numeric_reference(nms, q, qd, tau)
+    assert _rel(cm.mass_matrix(q, P), ref["M"]) < 1e-12
+    assert _rel(cm.bias(q, qd, P), ref["F"]) < 1e-12
+    nq, r = cm.nq, cm.r
+    assert _rel(cm.evaluate("stiffness", q, qd, P, (nq, nq)), ref["K"]) < 1e-12
+    assert _rel(cm.evaluate("input_matrix", q, qd, P, (nq, r)), ref["B"]) < 1e-12
+    assert _rel(cm.energy(q, qd, P), ref["E"]) < 1e-12
+    assert _rel(cm.tips(q, P), ref["tips"]) < 1e-12
+    pos, vel = cm.end_effector(q, qd, P)
+    assert _rel(pos, ref["ee"]) < 1e-12 and _rel(vel, ref["eev"]) < 1e-12
+    assert _rel(cm.shadow(q, P), ref["shadow"]) < 1e-12
+    assert _rel(cm.chord_angles(q, P), ref["chord"]) < 1e-12
+    MD, FD, KD, BD = cm.abs_terms(q, qd, P)
+    for got, key in ((MD, "MD"), (FD, "FD"), (KD, "KD"), (BD, "BD")):
+        assert _rel(got, ref[key]) < 1e-12, key
+    # forward dynamics: a linear solve, so compare its backward error (residual of the numeric M, b),
+    # which unlike the forward error does not grow with cond(M)
+    qdd = cm.forward_dynamics(q, qd, tau, P)
+    res = np.einsum("nij,nj->ni", ref["M"], qdd) - ref["rhs"]
+    scale = np.abs(ref["M"]).max(axis=(1, 2)) * np.abs(qdd).max(axis=1) + np.abs(ref["rhs"]).max(axis=1)
+    assert (np.abs(res).max(axis=1) / scale).max() < 1e-13
+    # and the forward error is what the conditioning allows
+    qdd_n = np.array([nm.forward_dynamics(q[k], qd[k], tau[k])[0] for k, nm in enumerate(nms)])
+    cond = np.linalg.cond(ref["M"])
+    assert (np.abs(qdd - qdd_n).max(axis=1) / np.abs(qdd_n).max(axis=1) / cond).max() < 1e-14
+
+
+@pytest.mark.parametrize("model_file", MODELS, ids=[m.stem for m in MODELS])
+def test_casadi_equals_numeric_path(model_file, cases):
+    from runtime.casadi_backend import CasadiCompiled, casadi_functions
+    arms, nms, q, qd, tau = cases[model_file.stem]
+    ref = _numeric_reference(nms, q, qd, tau)
+    fns = casadi_functions(model_file.stem)
+    gen_M = CasadiCompiled(model_file.stem, "mass_matrix")
+    gen_fd = CasadiCompiled(model_file.stem, "forward_dynamics")
+    for k, arm in enumerate(arms):
+        p = arm.parameter_vector()
+        M = np.array(fns["mass_matrix"](q[k], qd[k], p))
+        assert _rel(M, ref["M"][k]) < 1e-12
+        assert _rel(np.array(fns["bias"](q[k], qd[k], p)).ravel(), ref["F"][k]) < 1e-12
+        assert _rel(np.array(fns["energy"](q[k], qd[k], p)).ravel(), ref["E"][k:k + 1]) < 1e-12
+        assert _rel(np.array(fns["end_effector"](q[k], qd[k], p)).ravel()[2:], ref["eev"][k]) < 1e-12
+        assert _rel(gen_M(q[k], qd[k], p)[0], ref["M"][k]) < 1e-12
+        for qdd in (np.array(fns["forward_dynamics"](q[k], qd[k], tau[k], p)).ravel(),
+                    gen_fd(q[k], qd[k], tau[k], p)[0].ravel()):
+            res = ref["M"][k] @ qdd - ref["rhs"][k]
+            scale = np.abs(ref["M"][k]).max() * np.abs(qdd).max() + np.abs(ref["rhs"][k]).max()
+            assert np.abs(res).max() / scale < 1e-12
+
+
+def test_rigid_inverse_dynamics_in_c_equals_numeric(rng):
+    from runtime.compiled import CompiledModel
+    arm = random_arm(rng, (2, 2), gravity=0.0, damping=True)
+    cm = CompiledModel(arm)
+    rigid = NumericModel(arm.rigid_counterpart())
+    q, qd, qdd = (rng.normal(size=(20, 2)) for _ in range(3))
+    assert _rel(cm.rigid_inverse_dynamics(q, qd, qdd), rigid.inverse_dynamics(q, qd, qdd)) < 1e-12
+
+
+# ------------------------------------------------------------------------------ simulation loops
+
+def _scenario_runs(path, method="rk4", **override):
+    from runtime.compiled import CompiledModel
+    from runtime.scenario import load_scenario
+    from runtime.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
+    sc = load_scenario(path)
+    s = sc.simulation
+    kw = dict(t_final=s.t_final, q0=s.initial_q, qd0=s.initial_qd, method=method, dt=s.dt, rtol=s.rtol,
+              atol=s.atol, output_dt=s.output_dt)
+    kw.update(override)
+    tau, breaks = open_loop_input(sc.input, sc.arm)
+    c = run_open_loop_compiled(CompiledModel(sc.arm), sc.input, breakpoints=breaks, **kw)
+    n = run_open_loop(NumericModel(sc.arm), tau, breakpoints=breaks, **kw)
+    return c, n
+
+
+@pytest.mark.parametrize("scenario", ["ch2_ex3", "ch2_ex1"])
+def test_c_loop_rk4_matches_numeric_path(scenario):
+    c, n = _scenario_runs(ROOT / "scenarios" / f"{scenario}.toml")
+    assert c.steps == n.steps
+    X, Xn = np.hstack([c.q, c.qd]), np.hstack([n.q, n.qd])
+    assert _rel(X, Xn) < 1e-9
+    assert _rel(c.tau, n.tau) < 1e-12
+    assert _rel(c.ee, n.ee) < 1e-9 and _rel(c.energy, n.energy) < 1e-9
+    assert abs(c.summary()["deviation_index"] - n.summary()["deviation_index"]) < 1e-9
+
+
+def test_c_loop_table_input_and_adaptive(tmp_path):
+    """A piecewise-linear torque table, with the adaptive integrators at a tight tolerance: C's
+    Dormand-Prince 5(4) and scipy's DOP853 are different methods, so they agree to the tolerance."""
+    text = (ROOT / "scenarios" / "ch2_ex3.toml").read_text()
+    head = text.split("[input]")[0]
+    f = tmp_path / "table.toml"
+    f.write_text(head + '[input]\ntype = "table"\nt = [0.0, 0.1, 0.25, 0.4]\n'
+                 'tau = [[0.0, 0.0], [3.0, -1.0], [-2.0, 0.5], [0.0, 0.0]]\n'
+                 '[simulation]\nt_final = 0.5\nintegrator = "adaptive"\nrtol = 1e-11\natol = 1e-13\n'
+                 'dt = 1e-3\noutput_dt = 1e-3\n')
+    c, n = _scenario_runs(f, method="adaptive")
+    assert _rel(c.q[:, :2], n.q[:, :2]) < 1e-8
+    assert _rel(c.ee, n.ee) < 1e-8
+    c4, n4 = _scenario_runs(f, method="rk4", dt=4e-4)
+    assert _rel(np.hstack([c4.q, c4.qd]), np.hstack([n4.q, n4.qd])) < 1e-9
+    assert _rel(c4.tau, n4.tau) < 1e-12
+
+
+def test_c_loop_conserves_energy():
+    """Free vibration of an undamped arm from a deflected state: T + V constant (adaptive, C)."""
+    from runtime.compiled import CompiledModel
+    rng = np.random.default_rng(3)
+    arm = random_arm(rng, (2, 2), gravity=0.0)
+    cm = CompiledModel(arm)
+    x0 = np.zeros(2 * arm.nq)
+    x0[arm.r:arm.nq] = 0.01
+    x0[arm.nq:arm.nq + 2] = [1.0, -2.0]
+    t = np.linspace(0, 1.0, 201)
+    X, _, _ = cm.simulate({"type": "zero"}, 1.0, t, x0, "adaptive", rtol=1e-12, atol=1e-14)
+    E = cm.energy(X[:, :arm.nq], X[:, arm.nq:])
+    assert np.abs(E - E[0]).max() / E[0] < 1e-9
+    assert np.abs(X[:, arm.r:arm.nq]).max() > 1e-3  # it did vibrate
+
+
+def test_c_loop_reports_divergence():
+    from runtime.compiled import CompiledModel, SimulationError
+    from runtime.scenario import load_scenario
+    sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
+    cm = CompiledModel(sc.arm)
+    with pytest.raises(SimulationError, match="non-finite|not positive definite"):
+        cm.simulate(sc.input, 0.5, np.linspace(0, 0.5, 11), None, "rk4", dt=0.05)
+
+
+# ------------------------------------------------------------------------------ models and builds
+
+def test_physical_values_need_no_regeneration(rng):
+    from runtime.compiled import CompiledModel
+    a = random_arm(rng, (1, 1), gravity=0.0)
+    b = a.with_links(length=0.9, mass_per_length=2.0, EI=50.0)
+    ca, cb = CompiledModel(a), CompiledModel(b)
+    assert ca.lib is cb.lib
+    q = np.array([0.3, -0.2, 0.01, -0.02])
+    assert _rel(cb.mass_matrix(q)[0], NumericModel(b).mass_matrix(q)[0]) < 1e-12
+    assert _rel(ca.mass_matrix(q)[0], cb.mass_matrix(q)[0]) > 1e-3
+
+
+def test_new_mode_count_is_derived_and_built(tmp_path, rng):
+    """A topology not in models/ (one link, one mode, gravity on) is derived, emitted, compiled."""
+    code = f"""
+import sys, numpy as np
+sys.path.insert(0, {str(ROOT / 'tests')!r}); sys.path.insert(0, {str(ROOT)!r})
+from conftest import random_arm
+from runtime.compiled import CompiledModel
+from runtime.numeric import NumericModel
+arm = random_arm(np.random.default_rng(5), (1,), gravity=9.81, damping=True)
+cm = CompiledModel(arm)
+q, qd = np.array([0.4, 0.02]), np.array([1.0, -0.5])
+nm = NumericModel(arm)
+assert cm.lib.topology.name == 'r1_n1_g', cm.lib.topology.name
+assert np.abs(cm.bias(q, qd)[0] - nm.terms(q, qd)[1][0]).max() < 1e-12 * np.abs(nm.terms(q, qd)[1]).max()
+assert abs(cm.energy(q, qd)[0] - nm.energy(q, qd)[0]) < 1e-12 * abs(nm.energy(q, qd)[0])
+print('ok', cm.lib.dir)
+"""
+    env = dict(os.environ, FLEXLINK_CACHE=str(tmp_path / "cache"))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "not in generated/" in p.stderr
+    assert str(tmp_path) in p.stdout
+
+
+def test_concurrent_builds_share_one_library(tmp_path):
+    code = f"""
+import sys; sys.path.insert(0, {str(ROOT)!r})
+from runtime.compiled import load_library
+lib = load_library('r1_n2')
+print(lib.module.__file__)
+"""
+    env = dict(os.environ, FLEXLINK_CACHE=str(tmp_path / "cache"))
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, env=env) for _ in range(3)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    assert all(p.returncode == 0 for p in procs), outs
+    paths = {o[0].strip() for o in outs}
+    assert len(paths) == 1
+    built = list((tmp_path / "cache" / "build").glob("*.so"))
+    assert len(built) == 1 and not list((tmp_path / "cache" / "build").glob(".*-*"))  # no leftovers
+
+
+def test_missing_compiler_is_a_clear_error(tmp_path):
+    code = f"""
+import sys; sys.path.insert(0, {str(ROOT)!r})
+from runtime.build import CompilerNotFound
+from runtime.compiled import load_library
+try:
+    load_library('r1_n2')
+except CompilerNotFound as e:
+    print('CLEAR:', e)
+"""
+    env = dict(os.environ, FLEXLINK_CACHE=str(tmp_path / "cache"), CC="no-such-compiler-xyz")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert "CLEAR: no C compiler found" in p.stdout, p.stdout + p.stderr
