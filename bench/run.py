@@ -1,4 +1,11 @@
-"""`make bench`: writes bench/RESULTS.md (derivation table, numeric-path evaluation cost)."""
+"""`make bench`: writes bench/RESULTS.md. Every ratio is against the numeric path, measured in the same run.
+
+Tables: (1) per-evaluation cost of M and of forward dynamics on the ch2 arm (r = 2, n = 2) for every
+evaluation path; (2) whole simulations through the C loop against the numeric path; (3) scaling over
+topologies (bench/scaling.py, run in a subprocess with a private cache).
+"""
+import os
+import platform
 import subprocess
 import sys
 import time
@@ -9,40 +16,133 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.arm import Arm, Link  # noqa: E402
+from runtime.compiled import CompiledModel  # noqa: E402
 from runtime.numeric import NumericModel  # noqa: E402
+from runtime.scenario import load_scenario  # noqa: E402
+from runtime.simulate import open_loop_input, output_times, run_open_loop, run_open_loop_compiled  # noqa: E402
 
 
-def per_eval(fn, reps):
+def per_call(fn, min_time=0.3):
+    """Best-of-3 mean time of ``fn()`` over enough repetitions to fill ``min_time``."""
     fn()
-    t = time.perf_counter()
-    for _ in range(reps):
-        fn()
-    return (time.perf_counter() - t) / reps
+    reps, t = 1, 0.0
+    while True:
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            fn()
+        t = time.perf_counter() - t0
+        if t > min_time / 3:
+            break
+        reps *= 4
+    best = t
+    for _ in range(2):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            fn()
+        best = min(best, time.perf_counter() - t0)
+    return best / reps
 
 
-def numeric_table():
-    rows = []
-    for modes in [(2,), (1, 1), (2, 2), (2, 2, 2)]:
-        arm = Arm([Link(0.5, 0.78, 166.7, n, tip_mass=0.5, tip_inertia=1e-3) for n in modes], hub_inertia=1e-3)
-        nm = NumericModel(arm)
-        rng = np.random.default_rng(0)
-        q, qd, tau = rng.normal(size=arm.nq), rng.normal(size=arm.nq), rng.normal(size=arm.r)
-        Q, QD, TAU = rng.normal(size=(1000, arm.nq)), rng.normal(size=(1000, arm.nq)), rng.normal(size=(1000, arm.r))
-        single = per_eval(lambda: nm.forward_dynamics(q, qd, tau), 300)
-        batch = per_eval(lambda: nm.forward_dynamics(Q, QD, TAU), 5) / 1000
-        rows.append(("-".join(map(str, modes)), single * 1e6, batch * 1e6))
-    out = ["### Numeric path, forward dynamics per evaluation\n",
-           "| modes | single call (us) | batched, per state of 1000 (us) |", "|---|---|---|"]
-    out += [f"| {m} | {s:.1f} | {b:.2f} |" for m, s, b in rows]
-    return "\n".join(out) + "\n"
+def evaluation_table(sc):
+    from codegen.chain import Topology
+    from codegen.evaluate import lambdify_model
+    from codegen.generate import derive
+    from runtime.casadi_backend import CasadiCompiled, casadi_functions
+
+    arm = sc.arm
+    nm, cm = NumericModel(arm), CompiledModel(arm)
+    lib, ffi = cm.lib, cm.lib.ffi
+    nq, r = arm.nq, arm.r
+    rng = np.random.default_rng(0)
+    q, qd, u = rng.normal(size=nq) * [1, 1, .01, .01, .01, .01], rng.normal(size=nq), rng.normal(size=r)
+    p = cm.p
+    N = 10000
+    Q = np.ascontiguousarray(rng.normal(size=(N, nq)) * 0.01)
+    QD, U = np.ascontiguousarray(rng.normal(size=(N, nq))), np.ascontiguousarray(rng.normal(size=(N, r)))
+    out_M, out_a = np.empty(nq * nq), np.empty(nq)
+    P = lib.ptr
+    pq, pqd, pu, pp, pM, pa = P(q), P(qd), P(u), P(p), P(out_M), P(out_a)
+    fM, ffd = lib.fn("mass_matrix"), lib.fn("forward_dynamics")
+    cas = casadi_functions(lib.topology.name)
+    gM, gfd = CasadiCompiled(lib.topology.name, "mass_matrix"), CasadiCompiled(lib.topology.name, "forward_dynamics")
+    lam = lambdify_model(derive(Topology(arm.modes, False)), which=("M", "F", "K"))
+    Kq, B = nm.Kq, nm.B
+
+    def lambdify_fd():
+        M = lam["M"](q, qd, p)
+        F = lam["F"](q, qd, p).ravel()
+        return np.linalg.solve(M, B @ u - F - Kq @ q)
+
+    rows = {
+        "generated C via cffi, single call": (lambda: fM(pq, pqd, pp, pM), lambda: ffd(pq, pqd, pu, pp, pa)),
+        "generated C, CompiledModel (numpy in/out), single": (lambda: cm.mass_matrix(q), lambda: cm.forward_dynamics(q, qd, u)),
+        "generated C, batched over 10 000 (per state)": (lambda: cm.mass_matrix(Q), lambda: cm.forward_dynamics(Q, QD, U)),
+        "CasADi SX Function call": (lambda: cas["mass_matrix"](q, qd, p), lambda: cas["forward_dynamics"](q, qd, u, p)),
+        "CasADi-generated C via cffi": (lambda: gM(q, qd, p), lambda: gfd(q, qd, u, p)),
+        "sympy lambdify (CSE)": (lambda: lam["M"](q, qd, p), lambdify_fd),
+        "numeric path, single": (lambda: nm.mass_matrix(q), lambda: nm.forward_dynamics(q, qd, u)),
+        "numeric path, batched over 10 000 (per state)": (lambda: nm.mass_matrix(Q), lambda: nm.forward_dynamics(Q, QD, U)),
+    }
+    res = {}
+    for name, (fm, ff) in rows.items():
+        div = N if "batched" in name else 1
+        res[name] = (per_call(fm) / div, per_call(ff) / div)
+        print(f"  {name}: {res[name][0] * 1e9:.0f} ns, {res[name][1] * 1e9:.0f} ns", file=sys.stderr, flush=True)
+    ref = res["numeric path, single"]
+    lines = [f"### Per evaluation, ch2 arm (r = 2, n = 2, nq = {nq}), model `{lib.topology.name}`\n",
+             "| path | M (ns) | M: numeric single / this | forward dynamics (ns) | fwd dyn: numeric single / this |",
+             "|---|---|---|---|---|"]
+    for name, (tm, tf) in res.items():
+        lines.append(f"| {name} | {tm * 1e9:,.0f} | {ref[0] / tm:,.0f}x | {tf * 1e9:,.0f} | {ref[1] / tf:,.0f}x |")
+    return "\n".join(lines) + "\n", res
+
+
+def simulation_table(sc, res):
+    s = sc.simulation
+    arm = sc.arm
+    nm, cm = NumericModel(arm), CompiledModel(arm)
+    tau, breaks = open_loop_input(sc.input, arm)
+    lines = ["### Whole simulations (RK4, dt = 0.8 ms, outputs every step)\n",
+             "| run | steps | numeric path (s) | C loop (s) | numeric / C | C per RK4 step (us) | C per right-hand side (ns) |",
+             "|---|---|---|---|---|---|---|"]
+    per_rhs = None
+    for label, t_final, inp in (("ch2 Ex3, 0.5 s (rigid inverse-dynamics torques)", s.t_final, sc.input),
+                                ("ch2 Ex3 arm, 10 s (torques, then holding torque)", 10.0, sc.input),
+                                ("ch2 Ex3 arm, 10 s free vibration (zero input)", 10.0, {"type": "zero"})):
+        x0 = np.zeros(2 * arm.nq)
+        if inp["type"] == "zero":  # first mode of each link deflected 5 mm at the tip
+            x0[[arm.r + sum(arm.modes[:i]) for i in range(arm.r)]] = 0.005
+        f, br = open_loop_input(inp, arm)
+        tc = min(run_open_loop_compiled(cm, inp, t_final, x0[:arm.nq], x0[arm.nq:], "rk4", s.dt,
+                                        output_dt=s.output_dt, breakpoints=br).wall_time_s for _ in range(3))
+        rn = run_open_loop(nm, f, t_final, x0[:arm.nq], x0[arm.nq:], "rk4", s.dt, output_dt=s.output_dt,
+                           breakpoints=br)
+        steps = rn.steps
+        if inp["type"] == "zero":
+            per_rhs = tc / (4 * steps)
+        lines.append(f"| {label} | {steps} | {rn.wall_time_s:.2f} | {tc:.4f} | {rn.wall_time_s / tc:,.0f}x "
+                     f"| {tc / steps * 1e6:.2f} | {tc / (4 * steps) * 1e9:.0f} |")
+        print(f"  {label}: numeric {rn.wall_time_s:.2f} s, C {tc:.4f} s", file=sys.stderr, flush=True)
+    batched = res["generated C, batched over 10 000 (per state)"][1]
+    lines.append("")
+    lines.append(f"In-C forward dynamics per evaluation (free-vibration loop, includes the RK4 update and "
+                 f"output sampling): {per_rhs * 1e9:.0f} ns; batched over 10 000 states: {batched * 1e9:.0f} ns "
+                 f"per state, {batched / per_rhs:.2f}x the in-loop figure.")
+    return "\n".join(lines) + "\n"
 
 
 def main():
-    deriv = subprocess.run([sys.executable, str(ROOT / "bench" / "derivation.py")], capture_output=True,
-                           text=True, check=True).stdout
-    text = "# Benchmarks\n\nGenerated by `make bench` (bench/run.py); every number below was measured in one run.\n\n"
-    text += deriv + "\n" + numeric_table()
+    sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
+    head = (f"# Benchmarks\n\nGenerated by `make bench` (bench/run.py) on {time.strftime('%Y-%m-%d')}: "
+            f"{platform.machine()}, {os.cpu_count()} cores, {platform.processor() or 'cpu'}, Python "
+            f"{platform.python_version()}, gcc flags from runtime/build.py. Every number below was measured "
+            "in this one run; ratios are against the numeric path measured in the same run.\n\n")
+    ev, res = evaluation_table(sc)
+    sim = simulation_table(sc, res)
+    print("  scaling table (cold derivation, emission and compile per topology) ...", file=sys.stderr, flush=True)
+    scaling = subprocess.run([sys.executable, str(ROOT / "bench" / "scaling.py")], capture_output=True, text=True,
+                             check=True).stdout
+    text = head + ev + "\n" + sim + "\n### Scaling over topologies (cold, private cache)\n\n" + scaling
     (ROOT / "bench" / "RESULTS.md").write_text(text)
     print(text)
 
