@@ -54,7 +54,7 @@ def cmd_simulate(args):
 
     sc = load_scenario(args.scenario)
     if sc.input["type"] == "controller":
-        raise ScenarioError("input.type: 'controller' (closed loop) is not available in this version yet")
+        return _simulate_controller(sc, args)
     if args.backend not in ("auto", "numeric", "c"):
         raise UsageError(f"--backend: must be 'c', 'numeric' or 'auto', got {args.backend!r}")
     s = sc.simulation
@@ -75,6 +75,30 @@ def cmd_simulate(args):
     write_run(args.out, res, sc.arm.modes, summary, title=sc.name)
     print(json.dumps(summary, indent=2))
     return 0
+
+
+def _simulate_controller(sc, args):
+    from .output import write_redefinition_run
+    from .redefinition_control import parse_redefinition_input, run_output_redefinition
+    from .scenario import ScenarioError
+
+    kind = sc.input.get("controller")
+    if kind == "output_redefinition":
+        if args.backend == "c" and sc.arm.model != "nonlinear":
+            raise UsageError("--backend c: the compiled backend has the nonlinear model only; "
+                             f"arm.model = {sc.arm.model!r} runs with --backend numeric")
+        spec = parse_redefinition_input(sc.input, sc.arm)
+        run = run_output_redefinition(sc.arm, spec, sc.simulation, _progress(sc.name), args.backend)
+        summary = run.summary
+        summary.update({"model_hash": model_hash(sc.arm), "backend": summary["plant"], "scenario": sc.name,
+                        "integrator": sc.simulation.integrator})
+        write_redefinition_run(args.out, run, sc.arm.modes, summary, title=sc.name)
+        print(json.dumps(summary, indent=2))
+        return 0
+    if kind in ("imc", "rlc", "pd"):
+        raise ScenarioError(f"input.controller: {kind!r} is not available in this version yet "
+                            "(available: 'output_redefinition')")
+    raise ScenarioError(f"input.controller: must be 'imc', 'rlc', 'pd' or 'output_redefinition', got {kind!r}")
 
 
 def model_hash(arm) -> str:

@@ -8,7 +8,7 @@ import numpy as np
 
 from .simulate import SimulationResult
 
-__all__ = ["timeseries_header", "write_run"]
+__all__ = ["timeseries_header", "write_run", "write_redefinition_run"]
 
 
 def timeseries_header(modes) -> list:
@@ -57,3 +57,38 @@ def plot_run(path, res: SimulationResult, r: int, title: str = ""):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def write_redefinition_run(out_dir, run, modes, summary: dict, title: str = "") -> Path:
+    """``write_run`` plus ``tracking.csv`` (desired, redefined and actual tip displacement, torques)
+    and ``tracking.png``."""
+    out = write_run(out_dir, run.result, modes, summary, title)
+    t = run.result.t
+    data = np.column_stack([t, run.y_desired, run.y_redefined, run.y, run.y - run.y_desired,
+                            run.result.tau[:, 0], run.tau_ff])
+    np.savetxt(out / "tracking.csv", data, delimiter=",", comments="", fmt="%.10g",
+               header="t,y_desired,y_redefined,y,error,tau,tau_feedforward")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    ax[0].plot(t, run.y_desired, label="desired y_d")
+    ax[0].plot(t, run.y_redefined, "--", label="redefined y~_d")
+    ax[0].plot(t, run.y, ":", label="actual y")
+    ax[0].set(ylabel="tip displacement (m)", title="tip arc displacement")
+    ax[0].legend()
+    ax[1].plot(t, (run.y - run.y_desired) * 1e3)
+    ax[1].set(ylabel="y - y_d (mm)", title="tracking error")
+    ax[2].plot(t, run.result.tau[:, 0], label="total torque")
+    ax[2].plot(t, run.tau_ff, "--", label="feedforward (inversion)")
+    ax[2].set(xlabel="t (s)", ylabel="N m", title="hub torque")
+    ax[2].legend()
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.axvline(summary.get("trajectory_end", t[-1]), color="k", lw=0.6, alpha=0.5)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out / "tracking.png", dpi=110)
+    plt.close(fig)
+    return out

@@ -1,0 +1,101 @@
+"""Desired trajectories with their time derivatives (CONTROL.md; INTERFACE.md ``[input.trajectory]``).
+
+``PolynomialPath``: rest-to-rest ``polyN`` (N odd; derivatives 1 .. (N-1)/2 zero at both ends), from
+``initial`` to ``final`` in ``duration``, held afterwards.  ``PiecewiseAcceleration``: the
+acceleration given as polynomials on consecutive intervals (the thesis's ch3 Ex2/Ex3 use cubics),
+integrated exactly for velocity and position.  Both evaluate any derivative order, vectorized; a
+``piece`` hint selects one-sided values at interval ends.
+"""
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+from numpy.polynomial import polynomial as P
+
+from .paths import rest_to_rest_coefficients
+
+__all__ = ["PolynomialPath", "PiecewiseAcceleration", "check_smoothness"]
+
+
+class PolynomialPath:
+    """``y(t) = y0 + (y1 - y0) s(t / T)``; ``s`` the rest-to-rest polynomial of odd ``order``."""
+
+    def __init__(self, final, duration, order: int = 9, initial=0.0):
+        self.y0 = np.atleast_1d(np.asarray(initial, float))
+        self.y1 = np.atleast_1d(np.asarray(final, float))
+        self.T = np.broadcast_to(np.asarray(duration, float), self.y1.shape).astype(float)
+        self.order = int(order)
+        self.c = rest_to_rest_coefficients(self.order)
+        self.breaks = [0.0, float(self.T.max())]
+        self.smoothness = (self.order - 1) // 2  # derivatives continuous at the ends (C^k with k = this)
+
+    @property
+    def duration(self) -> float:
+        return float(self.T.max())
+
+    def __call__(self, t, derivative: int = 0, piece: Optional[int] = None) -> np.ndarray:
+        t = np.asarray(t, float)[..., None]
+        u = np.clip(t / self.T, 0.0, 1.0)
+        c = P.polyder(self.c, derivative) if derivative else self.c
+        out = (self.y1 - self.y0) * P.polyval(u, c) / self.T ** derivative
+        if derivative == 0:
+            return out + self.y0
+        return np.where(t > self.T, 0.0, out)
+
+
+class PiecewiseAcceleration:
+    """``y''(t) = sum_l c_il (t - b_i)^l`` on ``[b_i, b_{i+1})``; zero acceleration after the last break."""
+
+    def __init__(self, breaks: Sequence[float], coefficients: Sequence[Sequence[float]], initial=0.0,
+                 initial_velocity=0.0):
+        b = np.asarray(breaks, float)
+        if b.ndim != 1 or b.size < 2 or np.any(np.diff(b) <= 0):
+            raise ValueError("breaks: must be at least two strictly increasing times")
+        if len(coefficients) != b.size - 1:
+            raise ValueError(f"coefficients: need one polynomial per interval ({b.size - 1}), got {len(coefficients)}")
+        self.breaks = b.tolist()
+        self.acc = [np.asarray(c, float) for c in coefficients]
+        # position polynomials per piece, in local time: integrate twice with the running state
+        self.pos = []
+        y, v = float(initial), float(initial_velocity)
+        for i, c in enumerate(self.acc):
+            p = np.zeros(c.size + 2)
+            p[2:] = c / (np.arange(c.size) + 1) / (np.arange(c.size) + 2)
+            p[0], p[1] = y, v
+            self.pos.append(p)
+            h = b[i + 1] - b[i]
+            y, v = P.polyval(h, p), P.polyval(h, P.polyder(p))
+        self.pos.append(np.array([y, v]))  # after the last break: constant velocity (zero when at rest)
+        self.final_velocity = v
+        self.smoothness = 0
+
+    @property
+    def duration(self) -> float:
+        return self.breaks[-1]
+
+    def _piece(self, t):
+        return np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, len(self.pos) - 1)
+
+    def __call__(self, t, derivative: int = 0, piece: Optional[int] = None) -> np.ndarray:
+        t = np.asarray(t, float)
+        idx = np.full(t.shape, piece) if piece is not None else self._piece(t)
+        out = np.zeros(t.shape)
+        for i, p in enumerate(self.pos):
+            sel = idx == i
+            if np.any(sel):
+                c = P.polyder(p, derivative) if derivative else p
+                out[sel] = P.polyval(t[sel] - self.breaks[min(i, len(self.breaks) - 1)], c) if c.size else 0.0
+        return out[..., None]
+
+
+def check_smoothness(path, order: int, t_grid=None, tol: float = 1e-6) -> float:
+    """Largest relative jump of derivatives ``0 .. order`` across interior breaks (0 for a C^order path)."""
+    worst = 0.0
+    for k, b in enumerate(path.breaks[1:-1], start=1):
+        for d in range(order + 1):
+            left = float(np.ravel(path(b, d, piece=k - 1))[0])
+            right = float(np.ravel(path(b, d, piece=k))[0])
+            scale = max(abs(left), abs(right), 1e-12)
+            worst = max(worst, abs(left - right) / scale if scale > 1e-12 else 0.0)
+    return worst

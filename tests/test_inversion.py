@@ -1,0 +1,190 @@
+"""Causal inversion by output redefinition (thesis Chapter 3): internal dynamics, the redefinition's
+conditions, torque continuity and boundedness, exactness of the feedforward, the closed loop."""
+import json
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from conftest import ROOT, random_arm
+from runtime.analysis import linear_state_space, rosenbrock_zeros
+from runtime.arm import Arm
+from runtime.inversion import IllConditionedWarning, internal_dynamics, redefine
+from runtime.scenario import load_scenario
+from runtime.trajectories import PiecewiseAcceleration, PolynomialPath
+
+
+def _linear(arm):
+    return Arm(arm.links, 0.0, arm.hub_inertia, "linear")
+
+
+def _ex(n):
+    sc = load_scenario(ROOT / "scenarios" / f"ch3_ex{n}.toml")
+    from runtime.redefinition_control import parse_redefinition_input
+    spec = parse_redefinition_input(sc.input, sc.arm)
+    inv = Arm(sc.arm.with_links(modes=spec["inversion_modes"]).links, 0.0, sc.arm.hub_inertia, "linear")
+    dyn = internal_dynamics(*linear_state_space(inv))
+    red = redefine(dyn, spec["path"], spec["path"].duration, spec["segments"], spec["h"], spec["c_fast"],
+                   spec["c_slow"])
+    return sc, spec, dyn, red
+
+
+@pytest.mark.parametrize("modes", [1, 2, 3])
+@pytest.mark.parametrize("damped", [False, True])
+def test_internal_dynamics_eigenvalues_are_the_transmission_zeros(rng, modes, damped):
+    for _ in range(3):
+        arm = _linear(random_arm(rng, (modes,), gravity=0.0, damping=damped))
+        A, B, C = linear_state_space(arm)
+        dyn = internal_dynamics(A, B, C)
+        z = rosenbrock_zeros(A, B, C)  # generalized eigenvalues of the system-matrix pencil
+        assert z.size == dyn.eig.size == 2 * modes
+        for w in dyn.eig:
+            assert np.min(np.abs(z - w)) < 1e-7 * max(abs(w), 1.0)
+        # (3-20): under the inverse torque y'' is the input and X_I does not see y, y'
+        Tw = dyn.T
+        Acl = Tw @ A @ dyn.Tinv - (Tw @ B) @ (dyn.CA2[None, :] @ dyn.Tinv) / dyn.CAB
+        assert np.allclose(Acl[:2], np.eye(A.shape[0])[[1, 0]] * [[1], [0]], atol=1e-9 * np.abs(Acl).max())
+        assert dyn.nu == int(np.sum(np.real(dyn.eig) >= -1e-9 * np.abs(dyn.eig)))
+
+
+def test_purely_imaginary_zeros_count_as_unstable():
+    sc, spec, dyn, red = _ex(1)
+    imag = np.abs(np.real(dyn.eig)) < 1e-9 * np.abs(dyn.eig)
+    assert imag.sum() == 2 and np.all(dyn.unstable[imag])
+    assert dyn.nu == 3 and red.segments[0].m.size == 2 * (2 + 1) + 3
+
+
+@pytest.mark.parametrize("example", [1, 2, 3])
+def test_torque_continuous_and_bounded(example):
+    sc, spec, dyn, red = _ex(example)
+    t = np.linspace(0, red.t_final, 20001)
+    tau = red.evaluate(t)["tau"]
+    peak = np.abs(tau).max()
+    assert np.all(np.isfinite(tau))
+    assert red.torque_jumps().max() < 1e-9 * peak
+    # bounded: the internal state stays of the order of the motion, while the plain causal inverse
+    # (no redefinition) integrates an unstable or undamped internal dynamics and runs away
+    XI = red.evaluate(t)["x"][:, 1:dyn.n + 1]
+    assert np.abs(XI).max() < 0.2 * sc.arm.links[0].length
+    path = spec["path"]
+    sol = solve_ivp(lambda s, x: dyn.AI @ x + dyn.BI * float(np.ravel(path(s, 2))[0]), (0, red.t_final),
+                    np.zeros(2 * dyn.n), rtol=1e-8, atol=1e-12, max_step=red.t_final / 200)
+    naive = np.abs(sol.y[:dyn.n]).max()
+    assert naive > 1e3 * np.abs(XI).max()
+
+
+@pytest.mark.parametrize("example", [1, 2, 3])
+def test_redefinition_meets_its_conditions(example):
+    sc, spec, dyn, red = _ex(example)
+    path = spec["path"]
+    for k, s in enumerate(red.segments):
+        for t_end in (s.t0, s.t1):
+            piece = int(np.clip(np.searchsorted(getattr(path, "breaks"), 0.5 * (s.t0 + s.t1), side="right") - 1,
+                                0, len(path.breaks) - 2))
+            for d in range(red.h + 1):
+                got = float(np.exp(s.m * (t_end - s.t0)) @ (s.c * s.m**d))
+                want = float(np.ravel(path(t_end, d + 2, piece=piece))[0])
+                assert abs(got - want) < 1e-7 * max(1.0, abs(want)), (k, d)
+        # unstable modes: no complementary part, so xi_u at the segment start is the carried value
+        ev = red.evaluate([s.t0], segment=k)
+        assert np.allclose(ev["xi"][0][dyn.unstable], s.xi0[dyn.unstable], atol=1e-9)
+
+
+def test_feedforward_alone_reproduces_the_redefined_output():
+    """x' = A x + B tau_d(t) from rest: y = C x equals the redefined y~ (and x equals x_d)."""
+    for example in (1, 2):
+        sc, spec, dyn, red = _ex(example)
+        A, B, C = dyn.A, dyn.B, dyn.C
+        x = np.zeros(A.shape[0])
+        worst = 0.0
+        for k, s in enumerate(red.segments):  # restart at every segment boundary (kinks in tau')
+            f = lambda t, x, k=k: A @ x + B[:, 0] * red.evaluate([t], segment=k)["tau"][0]
+            te = np.linspace(s.t0, s.t1, 41)
+            sol = solve_ivp(f, (s.t0, s.t1), x, method="DOP853", rtol=1e-13, atol=1e-15, t_eval=te)
+            ev = red.evaluate(te, segment=k)
+            worst = max(worst, np.abs(C[0] @ sol.y - ev["y"]).max())
+            assert np.abs(sol.y.T - ev["x"]).max() < 1e-7
+            x = sol.y[:, -1]
+        assert worst < 1e-8, worst
+
+
+def test_remark_3_3_matches_velocity_and_displacement_at_segment_ends():
+    sc, spec, dyn, _ = _ex(2)
+    path = spec["path"]
+    red = redefine(dyn, path, 4.0, 8, 2, 1e-4, 1.0, match_velocity=True)
+    for k, s in enumerate(red.segments):
+        ev = red.evaluate([s.t1], segment=k)
+        assert abs(ev["yd"][0] - float(np.ravel(path(s.t1, 1))[0])) < 1e-8
+        assert abs(ev["y"][0] - float(np.ravel(path(s.t1))[0])) < 1e-8
+    # the plain redefinition of the same case misses the displacement at the segment ends
+    plain = redefine(dyn, path, 4.0, 8, 2, 1e-4, 1.0)
+    t = np.linspace(0, 4, 2001)
+    err_plain = np.abs(plain.evaluate(t)["y"] - path(t)[:, 0]).max()
+    err_matched = np.abs(red.evaluate(t)["y"] - path(t)[:, 0]).max()
+    assert err_matched < 0.1 * err_plain
+
+
+def test_remark_3_4_brings_the_internal_dynamics_to_rest():
+    sc, spec, dyn, _ = _ex(2)
+    plain = redefine(dyn, spec["path"], 4.0, 8, 2, 1e-4, 1.0)
+    red = redefine(dyn, spec["path"], 4.0, 8, 2, 1e-4, 1.0, rest_at_end=True)
+    assert np.abs(red.evaluate([4.0])["x"][0, [1, 2, 4, 5]]).max() < 1e-9
+    assert np.abs(plain.evaluate([4.0])["x"][0, [1, 2, 4, 5]]).max() > 1e-5
+    # both remarks at once need 13 exponentials in the last segment: the system's condition number
+    # (~4e13) limits the match to ~1e-8, and the user is told so
+    with pytest.warns(IllConditionedWarning, match="condition number"):
+        both = redefine(dyn, spec["path"], 4.0, 8, 2, 1e-4, 1.0, match_velocity=True, rest_at_end=True)
+    end = both.evaluate([4.0])
+    assert np.abs(end["x"][0, [1, 2, 4, 5]]).max() < 1e-7 and abs(end["yd"][0]) < 1e-6
+
+
+def test_ill_conditioned_system_warns_with_condition_number():
+    sc, spec, dyn, _ = _ex(2)
+    with pytest.warns(IllConditionedWarning, match="condition number"):
+        redefine(dyn, spec["path"], 4.0, 8, 6, 1e-4, 1.0)
+
+
+def test_piecewise_acceleration_is_exact_and_rest_to_rest():
+    pa = PiecewiseAcceleration([0, 1, 3, 4], [[0, 0, 3, -2], [1, 0, -1.5, 0.5], [-1, 0, 3, -2]])
+    t = np.linspace(0, 4, 40001)
+    a = pa(t, 2)[:, 0]
+    v_num = np.concatenate([[0], np.cumsum((a[1:] + a[:-1]) / 2 * np.diff(t))])
+    assert np.abs(v_num - pa(t, 1)[:, 0]).max() < 1e-7
+    assert abs(pa.final_velocity) < 1e-12 and pa(5.0)[0] == pa(4.0)[0]
+    p13 = PolynomialPath(1.57, 5.5, 13)
+    for d in range(1, 7):
+        assert abs(p13(0.0, d)[0]) < 1e-12 and abs(p13(5.5, d)[0]) < 1e-9
+
+
+@pytest.mark.parametrize("example,thesis", [(1, None), (3, None)])
+def test_closed_loop_final_error_on_the_linear_plant(example, thesis, tmp_path):
+    p = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(ROOT / "scenarios" / f"ch3_ex{example}.toml"),
+                        "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["final_abs_error"] < 1e-4
+    assert all(re < 0 for re, _ in s["closed_loop_eigenvalues"])
+    assert s["torque_jump_max"] < 1e-9 * s["torque_peak_feedforward"]
+    assert (tmp_path / "tracking.csv").is_file() and (tmp_path / "tracking.png").is_file()
+    for key in ("zeros", "closed_loop_eigenvalues", "final_abs_error", "torque_jump_max",
+                "redefinition_error_index", "max_abs_error", "nmse", "max_abs_torque"):
+        assert key in s
+
+
+@pytest.mark.parametrize("field,value,needle", [
+    ("kind", '"poly8"', "input.trajectory.kind"),
+    ("c_fast", "2.0", "input.redefinition.c_fast"),
+    ("segments", "0", "input.redefinition.segments"),
+])
+def test_bad_redefinition_input_names_the_field(tmp_path, field, value, needle):
+    text = (ROOT / "scenarios" / "ch3_ex1.toml").read_text()
+    import re
+    text = re.sub(rf"^{field} = .*$", f"{field} = {value}", text, count=1, flags=re.M)
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    p = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(f), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr, p.stderr
