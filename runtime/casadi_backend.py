@@ -37,9 +37,10 @@ class CasadiCompiled:
 
     Inputs and outputs are dense column vectors/matrices (CasADi's column-major layout)."""
 
-    def __init__(self, name: str, function: str):
+    def __init__(self, name, function: str = None):
+        """``CasadiCompiled("r2_n2-2", "mass_matrix")``, or ``CasadiCompiled(casadi_function)``."""
         import casadi as ca
-        f = casadi_functions(name)[function]
+        f = casadi_functions(name)[function] if function is not None else name
         cname = f.name()
         cg = ca.CodeGenerator(f"{cname}.c", {"with_header": False, "casadi_real": "double",
                                               "casadi_int": "long long int"})

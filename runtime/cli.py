@@ -95,10 +95,52 @@ def _simulate_controller(sc, args):
         write_redefinition_run(args.out, run, sc.arm.modes, summary, title=sc.name)
         print(json.dumps(summary, indent=2))
         return 0
-    if kind in ("imc", "rlc", "pd"):
-        raise ScenarioError(f"input.controller: {kind!r} is not available in this version yet "
-                            "(available: 'output_redefinition')")
+    if kind in ("imc", "rlc"):
+        return _simulate_manifold_controller(sc, args, kind)
+    if kind == "pd":
+        raise ScenarioError("input.controller: 'pd' is not available in this version yet "
+                            "(available: 'imc', 'rlc', 'output_redefinition')")
     raise ScenarioError(f"input.controller: must be 'imc', 'rlc', 'pd' or 'output_redefinition', got {kind!r}")
+
+
+def _simulate_manifold_controller(sc, args, kind):
+    from codegen.chain import Topology
+    from .imc import controller_metrics, parse_controller_input, run_controller
+    from .numeric import NumericModel
+    from .output import write_controller_run
+    from .simulate import SimulationResult
+
+    spec = parse_controller_input(sc.input, sc.arm)
+    backend = "numeric" if args.backend == "numeric" else "c"
+    if backend == "c":
+        from .build import CompilerNotFound, compiler, _compiler_identity
+        try:
+            _compiler_identity(compiler())
+        except CompilerNotFound as exc:
+            if args.backend == "c":
+                raise UsageError(f"--backend c: {exc}")
+            print(f"flexlink: {exc} The closed loop runs through CasADi's interpreter.", file=sys.stderr)
+            backend = "numeric"
+    name = Topology(sc.arm.modes, bool(sc.arm.gravity)).name
+    run = run_controller(sc.arm, spec, sc.simulation, name, backend, _progress(sc.name))
+    nm = NumericModel(sc.arm)
+    ee, ee_v = nm.end_effector(run.q, run.qd)
+    res = SimulationResult(run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd),
+                           run.steps, run.wall_time_s)
+    summary = res.summary()
+    summary.update(controller_metrics(run, sc.arm, ee))
+    summary.update({"controller": kind, "model_hash": model_hash(sc.arm),
+                    "backend": "c (CasADi-generated closed loop)" if backend == "c" else "casadi (interpreted)",
+                    "scenario": sc.name, "integrator": "rk4", "trajectory_end": float(spec.path.duration),
+                    "schedule_range_left": bool(np.any(run.q[:, spec.schedule_joint] < spec.schedule_range[0] - 1e-9)
+                                                or np.any(run.q[:, spec.schedule_joint] > spec.schedule_range[1] + 1e-9))
+                                           if spec.schedule_points > 1 else False})
+    if summary["schedule_range_left"]:
+        print(f"flexlink: warning: joint {spec.schedule_joint + 1} left the gain schedule's range "
+              f"{list(spec.schedule_range)}; the gains were held at the table's ends", file=sys.stderr)
+    write_controller_run(args.out, res, run, sc.arm.modes, summary, title=f"{sc.name} ({kind})")
+    print(json.dumps(summary, indent=2))
+    return 0
 
 
 def model_hash(arm) -> str:

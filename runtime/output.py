@@ -8,7 +8,7 @@ import numpy as np
 
 from .simulate import SimulationResult
 
-__all__ = ["timeseries_header", "write_run", "write_redefinition_run"]
+__all__ = ["timeseries_header", "write_run", "write_redefinition_run", "write_controller_run"]
 
 
 def timeseries_header(modes) -> list:
@@ -86,6 +86,45 @@ def write_redefinition_run(out_dir, run, modes, summary: dict, title: str = "") 
     for a in ax:
         a.grid(alpha=0.3)
         a.axvline(summary.get("trajectory_end", t[-1]), color="k", lw=0.6, alpha=0.5)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out / "tracking.png", dpi=110)
+    plt.close(fig)
+    return out
+
+
+def write_controller_run(out_dir, res: SimulationResult, run, modes, summary: dict, title: str = "") -> Path:
+    """``write_run`` plus ``tracking.csv`` (outputs r, desired r_d, errors, manifold output, torques)
+    and ``tracking.png``."""
+    out = write_run(out_dir, res, modes, summary, title)
+    r = run.r.shape[1]
+    e = run.r - run.r_d
+    cols = [run.t, run.r, run.r_d, e, run.r_manifold, run.tau]
+    head = (["t"] + [f"r_{i + 1}" for i in range(r)] + [f"r_d_{i + 1}" for i in range(r)]
+            + [f"error_{i + 1}" for i in range(r)] + [f"r_manifold_{i + 1}" for i in range(r)]
+            + [f"tau_{i + 1}" for i in range(r)])
+    np.savetxt(out / "tracking.csv", np.column_stack(cols), delimiter=",", comments="", fmt="%.10g",
+               header=",".join(head))
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
+    for i in range(r):
+        ax[0, 0].plot(run.t, run.r_d[:, i], label=f"r_d_{i + 1}")
+        ax[0, 0].plot(run.t, run.r[:, i], "--", label=f"r_{i + 1}")
+        ax[0, 1].plot(run.t, e[:, i], label=f"error_{i + 1}")
+        ax[1, 1].plot(run.t, run.tau[:, i], label=f"tau_{i + 1}")
+    ax[0, 0].set(xlabel="t (s)", ylabel="rad", title="outputs (chord angles) and desired")
+    ax[0, 1].set(xlabel="t (s)", ylabel="rad", title="tracking error r - r_d")
+    ax[1, 1].set(xlabel="t (s)", ylabel="N m", title="joint torques")
+    L = np.array(summary.get("link_lengths", []) or [1.0] * r)
+    ax[1, 0].plot(res.ee[:, 0], res.ee[:, 1], label="end effector")
+    ax[1, 0].set(xlabel="X (m)", ylabel="Y (m)", title="end-effector path")
+    ax[1, 0].axis("equal")
+    for a in ax.flat:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

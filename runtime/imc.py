@@ -1,0 +1,430 @@
+"""Integral-manifold end-effector tracking (IMC) and the rigid-link controller (RLC), closed loop
+(CONTROL.md A; thesis Chapters 4-6), for any arm with flexible links.
+
+Design time (numpy/scipy): ``mu``/``eps`` over the operating range, the boundary-layer matrices
+``A_z, B_z`` at the schedule's operating points, ``K_c`` by LQR or pole placement and ``K_o`` by pole
+placement at each, with Hurwitz checks. Run time: the plant, the slow law (``codegen.manifold``),
+the observer and the fast feedback form one CasADi SX right-hand side; RK4 steps are folded into one
+function, generated to C by CasADi and compiled through the cffi build cache, so the loop runs in C
+(Python only asks for the next output sample). Measurements are ``theta, theta', Lambda``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+from scipy.signal import place_poles
+
+from .trajectories import PolynomialPath
+
+__all__ = ["ControllerSpec", "parse_controller_input", "design", "Design", "build_closed_loop", "run_controller"]
+
+
+def _err(msg):
+    from .scenario import ScenarioError
+    return ScenarioError(msg)
+
+
+@dataclass
+class ControllerSpec:
+    kind: str                      # "imc" | "rlc"
+    path: PolynomialPath
+    KP: np.ndarray
+    KD: np.ndarray
+    fast_design: str = "lqr"
+    q_weight: float = 1.0
+    r_weight: float = 1.0
+    poles: Optional[np.ndarray] = None
+    observer_poles: Optional[np.ndarray] = None
+    observer_factor: float = 2.0
+    schedule_joint: int = 1        # 0-based
+    schedule_range: tuple = (0.0, 0.0)
+    schedule_points: int = 1
+    actuators: List[int] = field(default_factory=list)   # 0-based
+    saturation: Optional[np.ndarray] = None
+
+
+def _vec(where, v, n, positive=False):
+    if not isinstance(v, list):
+        v = [v] * n
+    if len(v) != n:
+        raise _err(f"{where}: needs {n} values, got {len(v)}")
+    out = []
+    for i, x in enumerate(v):
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not np.isfinite(x):
+            raise _err(f"{where}[{i + 1}]: must be a finite number, got {x!r}")
+        if positive and x <= 0:
+            raise _err(f"{where}[{i + 1}]: must be > 0, got {x}")
+        out.append(float(x))
+    return np.array(out)
+
+
+def _poles(where, v):
+    if not isinstance(v, list) or not v:
+        raise _err(f"{where}: must be a list of [re, im] pairs")
+    out = []
+    for i, z in enumerate(v):
+        if not (isinstance(z, list) and len(z) == 2 and all(isinstance(x, (int, float)) for x in z)):
+            raise _err(f"{where}[{i + 1}]: must be [re, im], got {z!r}")
+        out.append(complex(z[0], z[1]))
+    return np.array(out)
+
+
+def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
+    """``[input] type = "controller"`` with ``controller = "imc" | "rlc"`` (INTERFACE.md)."""
+    kind = raw.get("controller")
+    r = arm.r
+    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation"}
+    bad = sorted(set(raw) - allowed)
+    if bad:
+        raise _err(f"input.{bad[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
+    if sum(arm.modes) == 0:
+        raise _err("arm.link: the integral-manifold controllers need at least one flexible link")
+    tr = raw.get("trajectory")
+    if not isinstance(tr, dict):
+        raise _err("input.trajectory: missing [input.trajectory]")
+    bad = sorted(set(tr) - {"kind", "final", "initial", "duration"})
+    if bad:
+        raise _err(f"input.trajectory.{bad[0]}: unknown key")
+    k = tr.get("kind", "poly9")
+    try:
+        order = int(str(k)[4:]) if str(k).startswith("poly") else -1
+    except ValueError:
+        order = -1
+    if order < 3 or order % 2 == 0:
+        raise _err(f"input.trajectory.kind: must be 'poly5', 'poly7', 'poly9' (or any odd polyN), got {k!r}")
+    if order < 9:
+        warnings.warn("input.trajectory: the IMC needs r_d in C^4; poly5/poly7 have jumps in their "
+                      "higher derivatives at the ends", stacklevel=2)
+    if "final" not in tr or "duration" not in tr:
+        raise _err("input.trajectory.final: needs final and duration")
+    final = _vec("input.trajectory.final", tr["final"], r)
+    initial = _vec("input.trajectory.initial", tr.get("initial", [0.0] * r), r)
+    dur = _vec("input.trajectory.duration", tr["duration"], 1 if not isinstance(tr["duration"], list) else r,
+               positive=True)
+    path = PolynomialPath(final, dur if dur.size > 1 else dur[0], order, initial)
+    gains = raw.get("gains", {})
+    if not isinstance(gains, dict) or set(gains) - {"kp", "kd"}:
+        raise _err("input.gains: a table with kp and kd")
+    KP = _vec("input.gains.kp", gains.get("kp", 0.25), r, positive=True)
+    KD = _vec("input.gains.kd", gains.get("kd", 1.0), r, positive=True)
+    fast = raw.get("fast", {})
+    allowed_fast = {"design", "q_weight", "r_weight", "poles", "observer_poles", "observer_factor",
+                    "schedule_joint", "schedule_range", "schedule_points", "actuators"}
+    if not isinstance(fast, dict):
+        raise _err("input.fast: must be a table")
+    bad = sorted(set(fast) - allowed_fast)
+    if bad:
+        raise _err(f"input.fast.{bad[0]}: unknown key (allowed: {', '.join(sorted(allowed_fast))})")
+    spec = ControllerSpec(kind, path, KP, KD)
+    spec.fast_design = fast.get("design", "lqr")
+    if spec.fast_design not in ("lqr", "poles"):
+        raise _err(f"input.fast.design: must be 'lqr' or 'poles', got {spec.fast_design!r}")
+    spec.q_weight = float(_vec("input.fast.q_weight", fast.get("q_weight", 1.0), 1, positive=True)[0])
+    spec.r_weight = float(_vec("input.fast.r_weight", fast.get("r_weight", 1.0), 1, positive=True)[0])
+    nL = arm.nq - r
+    if spec.fast_design == "poles":
+        if "poles" not in fast:
+            raise _err("input.fast.poles: design = 'poles' needs the fast-time controller poles")
+        spec.poles = _poles("input.fast.poles", fast["poles"])
+        if spec.poles.size != 2 * nL:
+            raise _err(f"input.fast.poles: the boundary layer has {2 * nL} states, got {spec.poles.size} poles")
+    if "observer_poles" in fast:
+        spec.observer_poles = _poles("input.fast.observer_poles", fast["observer_poles"])
+        if spec.observer_poles.size != 2 * nL:
+            raise _err(f"input.fast.observer_poles: needs {2 * nL} poles, got {spec.observer_poles.size}")
+    spec.observer_factor = float(_vec("input.fast.observer_factor", fast.get("observer_factor", 2.0), 1,
+                                      positive=True)[0])
+    sj = fast.get("schedule_joint", 2 if r > 1 else 1)
+    if isinstance(sj, bool) or not isinstance(sj, int) or not 1 <= sj <= r:
+        raise _err(f"input.fast.schedule_joint: must be a joint number 1..{r}, got {sj!r}")
+    spec.schedule_joint = sj - 1
+    rng = _vec("input.fast.schedule_range", fast.get("schedule_range", [0.0, 0.0]), 2)
+    if rng[1] < rng[0]:
+        rng = rng[::-1]
+    spec.schedule_range = (float(rng[0]), float(rng[1]))
+    pts = fast.get("schedule_points", 1 if rng[0] == rng[1] else 14)
+    if isinstance(pts, bool) or not isinstance(pts, int) or pts < 1 or (pts == 1 and rng[0] != rng[1]):
+        raise _err(f"input.fast.schedule_points: must be a whole number >= 2 for a range (1 for a point), got {pts!r}")
+    spec.schedule_points = pts
+    acts = fast.get("actuators", list(range(1, r + 1)))
+    if not isinstance(acts, list) or not acts or any(isinstance(a, bool) or not isinstance(a, int) or not 1 <= a <= r
+                                                   for a in acts):
+        raise _err(f"input.fast.actuators: a list of joint numbers 1..{r}, got {acts!r}")
+    spec.actuators = sorted(set(a - 1 for a in acts))
+    if "saturation" in raw:
+        spec.saturation = _vec("input.saturation", raw["saturation"], r, positive=True)
+    return spec
+
+
+# ------------------------------------------------------------------------------------------ design
+
+@dataclass
+class Design:
+    mu: float
+    eps: float
+    grid: np.ndarray              # schedule points of the scheduled joint (relative angle)
+    Kc: np.ndarray                # (points, r, 2 nL)
+    Ko: np.ndarray                # (points, 2 nL, nL)
+    controller_poles: List[np.ndarray]
+    observer_poles: List[np.ndarray]
+
+
+def _operating_q(arm, spec, value):
+    q = np.zeros(arm.nq)
+    q[spec.schedule_joint] = value
+    return q
+
+
+def design(arm, spec: ControllerSpec) -> Design:
+    """``mu`` and the scheduled fast gains; raises if any operating point is not stabilized."""
+    from .numeric import NumericModel
+    nm = NumericModel(arm)
+    r, nq = arm.r, arm.nq
+    nL = nq - r
+    KLL = nm.Kq[r:, r:]
+    lo, hi = spec.schedule_range
+    grid = np.linspace(lo, hi, spec.schedule_points) if spec.schedule_points > 1 else np.array([lo])
+    fine = np.linspace(lo, hi, max(4 * spec.schedule_points, 2)) if hi > lo else grid
+    mus = []
+    for v in fine:
+        J = np.linalg.inv(nm.mass_matrix(_operating_q(arm, spec, v))[0])
+        mus.append(np.min(np.real(np.linalg.eigvals(J[r:, r:] @ KLL))))
+    mu = float(min(mus))
+    if mu <= 0:
+        raise _err("arm: (J_LL)_0 K_LL has a non-positive eigenvalue; no singular-perturbation form")
+    Kc_t, Ko_t, cps, ops = [], [], [], []
+    Cz = np.hstack([np.eye(nL), np.zeros((nL, nL))])
+    for v in grid:
+        J = np.linalg.inv(nm.mass_matrix(_operating_q(arm, spec, v))[0])
+        Az = np.block([[np.zeros((nL, nL)), np.eye(nL)], [-J[r:, r:] @ KLL / mu, np.zeros((nL, nL))]])
+        Bz = np.vstack([np.zeros((nL, r)), J[:r, r:].T])[:, spec.actuators]
+        if spec.fast_design == "lqr":
+            Q = spec.q_weight * np.eye(2 * nL)
+            R = spec.r_weight * np.eye(len(spec.actuators))
+            P = solve_continuous_are(Az, Bz, Q, R)
+            K = np.linalg.solve(R, Bz.T @ P)
+        else:
+            K = place_poles(Az, Bz, spec.poles, method="YT").gain_matrix
+        cl = np.linalg.eigvals(Az - Bz @ K)
+        if np.max(cl.real) >= 0:
+            raise _err(f"input.fast: the fast loop is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad "
+                       f"(eigenvalues {np.round(cl, 4).tolist()})")
+        obs = spec.observer_poles if spec.observer_poles is not None else spec.observer_factor * cl
+        Ko = place_poles(Az.T, Cz.T, _distinct(obs), method="YT").gain_matrix.T
+        ol = np.linalg.eigvals(Az - Ko @ Cz)
+        if np.max(ol.real) >= 0:
+            raise _err(f"input.fast: the observer is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad")
+        Kfull = np.zeros((r, 2 * nL))
+        Kfull[spec.actuators] = K
+        Kc_t.append(Kfull)
+        Ko_t.append(Ko)
+        cps.append(cl)
+        ops.append(ol)
+    return Design(mu, 1.0 / np.sqrt(mu), grid, np.array(Kc_t), np.array(Ko_t), cps, ops)
+
+
+def _distinct(poles):
+    """place_poles needs each pole's multiplicity <= rank(B): nudge exact repeats apart (1e-6)."""
+    out = np.array(poles, complex)
+    for i in range(out.size):
+        for j in range(i):
+            if abs(out[i] - out[j]) < 1e-9 * max(abs(out[i]), 1):
+                out[i] = out[i] * (1 + 1e-6)
+    return out
+
+
+# ------------------------------------------------------------------------------------- closed loop
+
+def _poly_path_sx(ca, t, path: PolynomialPath):
+    """``r x 5`` SX matrix of r_d and its derivatives 1..4 at time ``t`` (held after the duration)."""
+    c = path.c
+    cols = []
+    for k in range(5):
+        ck = np.polynomial.polynomial.polyder(c, k) if k else c
+        col = []
+        for i in range(path.y1.size):
+            T = float(path.T[i])
+            u = ca.fmin(ca.fmax(t / T, 0.0), 1.0)
+            s = 0
+            for coef in ck[::-1]:
+                s = s * u + float(coef)
+            val = float(path.y1[i] - path.y0[i]) * s / T**k
+            if k == 0:
+                val = val + float(path.y0[i])
+            else:
+                val = ca.if_else(t > T, 0.0, val)
+            col.append(val)
+        cols.append(ca.vertcat(*col))
+    return ca.horzcat(*cols)
+
+
+def _interp(ca, x, grid, table):
+    """Piecewise-linear interpolation of ``table[k]`` (SX-free numbers) at ``x``, held at the ends."""
+    if len(grid) == 1:
+        return ca.DM(table[0])
+    h = float(grid[1] - grid[0])
+    xc = ca.fmin(ca.fmax(x, float(grid[0])), float(grid[-1]))
+    out = 0
+    for g, T in zip(grid, table):
+        w = ca.fmax(0.0, 1.0 - ca.fabs(xc - float(g)) / h)
+        out = out + w * ca.DM(T)
+    return out
+
+
+def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str):
+    """SX functions ``rhs(X, t, p) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
+    of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer."""
+    import casadi as ca
+    from codegen.manifold import controller_terms, linearized_model
+
+    from .casadi_backend import casadi_functions
+    fns = casadi_functions(model_name)
+    r, nq = arm.r, arm.nq
+    nL = nq - r
+    linear = arm.model == "linear"
+    terms = controller_terms(fns, r, nq, linear=linear)
+    Mf, Ff = linearized_model(fns, nq) if linear else (fns["mass_matrix"], fns["bias"])
+    nx = 2 * nq + 2 * nL
+    X, t = ca.SX.sym("X", nx), ca.SX.sym("t")
+    p = ca.SX.sym("p", fns["mass_matrix"].size1_in(2))
+    q, qd, zh = X[:nq], X[nq:2 * nq], X[2 * nq:]
+    th, dth, lam = q[:r], qd[:r], q[r:]
+    rd = _poly_path_sx(ca, t, spec.path)
+    T = terms(theta=th, dtheta=dth, Lambda=lam, rd=rd, p=p, KP=spec.KP, KD=spec.KD, mu=des.mu)
+    eps2 = 1.0 / des.mu
+    if spec.kind == "imc":
+        tau_s = T["tau0"] + eps2 * T["tau2"]
+        h1 = T["h10"] + eps2 * T["h12"]
+    else:
+        tau_s = T["tau0"]
+        h1 = T["h10"]
+    y = lam / eps2 - h1
+    sched = q[spec.schedule_joint]
+    Kc = _interp(ca, sched, des.grid, des.Kc)
+    Ko = _interp(ca, sched, des.grid, des.Ko)
+    Az, Bz = T["Az"], T["Bz"]
+    Bz_used = ca.horzcat(*[Bz[:, j] if j in spec.actuators else ca.SX.zeros(2 * nL, 1) for j in range(r)])
+    Cz = ca.horzcat(ca.SX.eye(nL), ca.SX.zeros(nL, nL))
+    tau_f = -Kc @ zh
+    tau = tau_s + tau_f
+    if spec.saturation is not None:
+        tau = ca.fmin(ca.fmax(tau, -spec.saturation), spec.saturation)
+    zh_dot = ((Az - Bz_used @ Kc - Ko @ Cz) @ zh + Ko @ y) * np.sqrt(des.mu)
+    K = fns["stiffness"](ca.SX.zeros(nq), ca.SX.zeros(nq), p)
+    Bq = fns["input_matrix"](ca.SX.zeros(nq), ca.SX.zeros(nq), p)
+    qdd = ca.solve(Mf(q, qd, p), Bq @ tau - Ff(q, qd, p) - K @ q)
+    rhs = ca.Function("rhs", [X, t, p], [ca.vertcat(qd, qdd, zh_dot)])
+    chord = fns["chord"](q, qd, p)
+    outputs = ca.Function("outputs", [X, t, p], [tau, chord, rd[:, 0], T["r_manifold"], T["tau0"], T["tau2"]],
+                          ["X", "t", "p"], ["tau", "r", "r_d", "r_manifold", "tau0", "tau2"])
+    return rhs, outputs, nx
+
+
+def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str):
+    """``chunk(Xt, p) -> Xt`` advancing ``[X; t]`` by ``steps`` RK4 steps of ``dt`` (CasADi fold)."""
+    import casadi as ca
+    Xt, p = ca.SX.sym("Xt", nx + 1), ca.SX.sym("p", rhs.size1_in(2))
+    X, t = Xt[:nx], Xt[nx]
+    k1 = rhs(X, t, p)
+    k2 = rhs(X + dt / 2 * k1, t + dt / 2, p)
+    k3 = rhs(X + dt / 2 * k2, t + dt / 2, p)
+    k4 = rhs(X + dt * k3, t + dt, p)
+    step = ca.Function(f"{name}_step", [Xt, p], [ca.vertcat(X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt)])
+    # fold maps its non-accumulated inputs over one column per step: repeat p explicitly (MX), so the
+    # generated C loops over the step function instead of unrolling it
+    fold = step.fold(steps)
+    Xm, pm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("p", rhs.size1_in(2))
+    return ca.Function(name, [Xm, pm], [fold(Xm, ca.repmat(pm, 1, steps))])
+
+
+@dataclass
+class ControllerRun:
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    zhat: np.ndarray
+    tau: np.ndarray
+    r: np.ndarray
+    r_d: np.ndarray
+    r_manifold: np.ndarray
+    wall_time_s: float
+    steps: int
+    design: Design
+
+
+def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str = "c", progress=None,
+                   say=None) -> ControllerRun:
+    """Closed loop over ``[0, t_final]`` (RK4, ``sim.dt``), sampled every ``output_dt``."""
+    import casadi as ca
+    say = say or (lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
+    if sim.integrator != "rk4":
+        raise _err("simulation.integrator: the closed-loop controllers integrate with 'rk4' (fixed step)")
+    des = design(arm, spec)
+    rhs, outputs, nx = build_closed_loop(arm, spec, des, model_name)
+    out_dt = sim.output_dt or sim.dt
+    k = max(1, int(round(out_dt / sim.dt)))
+    if abs(k * sim.dt - out_dt) > 1e-9 * out_dt:
+        raise _err(f"simulation.output_dt: must be a whole multiple of dt ({sim.dt:g}), got {out_dt:g}")
+    n_out = int(round(sim.t_final / (k * sim.dt)))
+    chunk = rk4_chunk(rhs, nx, k, sim.dt, "imc_chunk")
+    p = arm.parameter_vector()
+    if backend == "c":
+        from .casadi_backend import CasadiCompiled
+        say(f"closed loop ({spec.kind}) -> CasADi C code -> compile (cached)")
+        fn = CasadiCompiled(chunk)
+        advance = lambda xt: fn(xt, p)[0].ravel()  # noqa: E731
+    else:
+        advance = lambda xt: np.array(chunk(xt, p)).ravel()  # noqa: E731
+    xt = np.zeros(nx + 1)
+    if sim.initial_q is not None:
+        xt[:arm.nq] = sim.initial_q
+    if sim.initial_qd is not None:
+        xt[arm.nq:2 * arm.nq] = sim.initial_qd
+    traj = np.empty((n_out + 1, nx + 1))
+    traj[0] = xt
+    start = time.perf_counter()
+    report = max(1, n_out // 20)
+    for i in range(1, n_out + 1):
+        xt = advance(xt)
+        traj[i] = xt
+        if not np.all(np.isfinite(xt)):
+            raise FloatingPointError(f"the closed loop diverged at t = {xt[-1]:.4g} s (dt = {sim.dt:g} s; "
+                                     f"fast poles at |s| up to {max(np.abs(c).max() for c in des.controller_poles) * np.sqrt(des.mu):.3g} rad/s)")
+        if progress and i % report == 0:
+            progress(i / n_out)
+    wall = time.perf_counter() - start
+    t = traj[:, -1]
+    X = traj[:, :nx]
+    outs = outputs.map(t.size)(X.T, t[None, :], p)
+    tau, rr, rdd, rman = (np.array(o).T for o in outs[:4])
+    nq = arm.nq
+    return ControllerRun(t, X[:, :nq], X[:, nq:2 * nq], X[:, 2 * nq:], tau, rr, rdd, rman, wall, n_out * k, des)
+
+
+def controller_metrics(run: ControllerRun, arm, ee: np.ndarray) -> Dict:
+    """CONTROL.md C: max |e_i|, NMSE, max DADP, torque peaks (e = r - r_d, chord angles); ``ee`` the
+    actual end-effector positions."""
+    e = run.r - run.r_d
+    t = run.t
+    L = np.array([lk.length for lk in arm.links])
+
+    def fk(angles):
+        psi = np.cumsum(angles, axis=1)
+        return np.stack([np.cos(psi) @ L, np.sin(psi) @ L], axis=1)
+
+    # the desired end-effector path is the rigid forward kinematics of r_d
+    dadp = np.linalg.norm(ee - fk(run.r_d), axis=1)
+    return {
+        "max_abs_error": np.abs(e).max(axis=0).tolist(),
+        "nmse": float(np.sqrt(np.trapezoid((e**2).sum(axis=1), t) / (t[-1] - t[0]))),
+        "max_dadp": float(dadp.max()),
+        "max_abs_torque": np.abs(run.tau).max(axis=0).tolist(),
+        "epsilon": float(run.design.eps),
+        "mu": float(run.design.mu),
+    }
