@@ -277,7 +277,7 @@ def _interp(ca, x, grid, table):
     return out
 
 
-def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str):
+def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, full_state: bool = False):
     """SX functions ``rhs(X, t, p) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
     of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer."""
     import casadi as ca
@@ -311,7 +311,12 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str):
     Az, Bz = T["Az"], T["Bz"]
     Bz_used = ca.horzcat(*[Bz[:, j] if j in spec.actuators else ca.SX.zeros(2 * nL, 1) for j in range(r)])
     Cz = ca.horzcat(ca.SX.eye(nL), ca.SX.zeros(nL, nL))
-    tau_f = -Kc @ zh
+    if full_state:  # diagnosis: the fast feedback on the true z~ (needs Lambda', which is not measured)
+        dlam = qd[r:]
+        z2t = dlam * np.sqrt(des.mu) - (T["h10d"] / np.sqrt(des.mu) if spec.kind == "imc" else 0)
+        tau_f = -Kc @ ca.vertcat(y, z2t)
+    else:
+        tau_f = -Kc @ zh
     tau = tau_s + tau_f
     if spec.saturation is not None:
         tau = ca.fmin(ca.fmax(tau, -spec.saturation), spec.saturation)
@@ -366,6 +371,11 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     if sim.integrator != "rk4":
         raise _err("simulation.integrator: the closed-loop controllers integrate with 'rk4' (fixed step)")
     des = design(arm, spec)
+    fastest = max(max(np.abs(c).max() for c in des.controller_poles),
+                  max(np.abs(o).max() for o in des.observer_poles)) * np.sqrt(des.mu)
+    if fastest * sim.dt > 2.5:  # RK4's stability boundary on the negative real axis is 2.785
+        raise _err(f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 needs "
+                   f"dt < {2.5 / fastest:.3g} s (got {sim.dt:g})")
     rhs, outputs, nx = build_closed_loop(arm, spec, des, model_name)
     out_dt = sim.output_dt or sim.dt
     k = max(1, int(round(out_dt / sim.dt)))

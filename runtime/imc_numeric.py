@@ -50,7 +50,7 @@ class NumericIMC:
         rds = [sum(rd[:, k + j] * s**j / fac[j] for j in range(5 - k)) for k in range(3)]
         return rds[0] + e, rds[1] + de, rds
 
-    def h10_derivatives(self, th, dth, rd, step=2e-3):
+    def h10_derivatives(self, th, dth, rd, step=1e-2):
         """``h10, h10', h10''``: 5-point central differences along the flow, Richardson over step, step/2."""
         def at(s):
             t_, dt_, rds = self._flow(th, dth, rd, s)
@@ -112,3 +112,47 @@ class NumericIMC:
         Bz = np.vstack([np.zeros((nL, r)), JtL0.T])
         return dict(tau0=tau0, tau2=tau2, h10=h10, h10d=h10d, h10dd=h10dd, h12=h12, V=V, d=d,
                     Ft2=2 * Ft2h, r_manifold=th + (W @ h10) / mu, Az=Az, Bz=Bz)
+
+
+def numeric_closed_loop(arm, spec, des):
+    """``rhs(X, t)`` of the same closed loop as ``runtime.imc.build_closed_loop``, on the numeric path:
+    the plant by ``NumericModel``, the law by ``NumericIMC`` (finite differences), numpy for the rest.
+    The benchmark baseline, and an independent check of the generated loop."""
+    nm = NumericModel(arm)
+    r, nq = arm.r, arm.nq
+    nL = nq - r
+    imc = NumericIMC(arm, spec.KP, spec.KD, des.mu)
+    eps2 = 1.0 / des.mu
+    Cz = np.hstack([np.eye(nL), np.zeros((nL, nL))])
+    grid = des.grid
+
+    def interp(table, x):
+        if grid.size == 1:
+            return table[0]
+        xc = min(max(x, grid[0]), grid[-1])
+        h = grid[1] - grid[0]
+        w = np.maximum(0.0, 1.0 - np.abs(xc - grid) / h)
+        return np.tensordot(w, table, axes=1)
+
+    def rd_at(t):
+        return np.stack([spec.path(t, k) for k in range(5)], axis=-1).reshape(r, 5)
+
+    def rhs(t, X):
+        q, qd, zh = X[:nq], X[nq:2 * nq], X[2 * nq:]
+        T = imc.terms(q[:r], qd[:r], rd_at(t))
+        if spec.kind == "imc":
+            tau_s, h1 = T["tau0"] + eps2 * T["tau2"], T["h10"] + eps2 * T["h12"]
+        else:
+            tau_s, h1 = T["tau0"], T["h10"]
+        y = q[r:] / eps2 - h1
+        Kc, Ko = interp(des.Kc, q[spec.schedule_joint]), interp(des.Ko, q[spec.schedule_joint])
+        Bz = T["Bz"].copy()
+        Bz[:, [j for j in range(r) if j not in spec.actuators]] = 0.0
+        tau = tau_s - Kc @ zh
+        if spec.saturation is not None:
+            tau = np.clip(tau, -spec.saturation, spec.saturation)
+        zh_dot = ((T["Az"] - Bz @ Kc - Ko @ Cz) @ zh + Ko @ y) * np.sqrt(des.mu)
+        qdd = nm.forward_dynamics(q, qd, tau)[0]
+        return np.concatenate([qd, qdd, zh_dot])
+
+    return rhs
