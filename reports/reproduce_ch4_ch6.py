@@ -120,7 +120,7 @@ def main():
             des = design(sc.arm, spec)
             rhs, _, nx = build_closed_loop(sc.arm, spec, des, model)
             X = ca.SX.sym("X", nx)
-            A = np.array(ca.Function("J", [X], [ca.jacobian(rhs(X, 0.0, sc.arm.parameter_vector()), X)])(np.zeros(nx)))
+            A = np.array(ca.Function("J", [X], [ca.jacobian(rhs(X, 0.0, sc.arm.parameter_vector(), np.zeros(rhs.size1_in(3))), X)])(np.zeros(nx)))
             vals.append(f"{np.linalg.eigvals(A).real.max():+.3g}")
         out.append(f"| {name} | {' | '.join(vals)} |")
     out += ["", "Positive: unstable. The mechanism: our two-mode clamped-mass models leave the hub light "

@@ -47,6 +47,8 @@ class ControllerSpec:
     schedule_points: int = 1
     actuators: List[int] = field(default_factory=list)   # 0-based
     saturation: Optional[np.ndarray] = None
+    noise: Optional[np.ndarray] = None   # std of theta (r), theta' (r), Lambda (nL) measurements
+    noise_seed: int = 0
 
 
 def _vec(where, v, n, positive=False):
@@ -79,7 +81,7 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
     """``[input] type = "controller"`` with ``controller = "imc" | "rlc"`` (INTERFACE.md)."""
     kind = raw.get("controller")
     r = arm.r
-    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation"}
+    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation", "noise"}
     bad = sorted(set(raw) - allowed)
     if bad:
         raise _err(f"input.{bad[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
@@ -159,6 +161,19 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
     spec.actuators = sorted(set(a - 1 for a in acts))
     if "saturation" in raw:
         spec.saturation = _vec("input.saturation", raw["saturation"], r, positive=True)
+    if "noise" in raw:
+        nz = raw["noise"]
+        if not isinstance(nz, dict) or set(nz) - {"theta", "dtheta", "lambda", "seed"}:
+            raise _err("input.noise: a table with theta, dtheta, lambda (standard deviations) and seed")
+        parts = [_vec(f"input.noise.{k}", nz.get(k, 0.0), n) for k, n in (("theta", r), ("dtheta", r),
+                                                                          ("lambda", arm.nq - r))]
+        spec.noise = np.concatenate(parts)
+        if np.any(spec.noise < 0):
+            raise _err("input.noise: standard deviations must be >= 0")
+        seed = nz.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise _err(f"input.noise.seed: must be a whole number, got {seed!r}")
+        spec.noise_seed = seed
     return spec
 
 
@@ -278,7 +293,7 @@ def _interp(ca, x, grid, table):
 
 
 def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, full_state: bool = False):
-    """SX functions ``rhs(X, t, p) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
+    """SX functions ``rhs(X, t, p, noise) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
     of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer."""
     import casadi as ca
     from codegen.manifold import controller_terms, linearized_model
@@ -293,8 +308,9 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     nx = 2 * nq + 2 * nL
     X, t = ca.SX.sym("X", nx), ca.SX.sym("t")
     p = ca.SX.sym("p", fns["mass_matrix"].size1_in(2))
+    noise = ca.SX.sym("noise", 2 * r + nL)   # measurement noise, added to theta, theta', Lambda
     q, qd, zh = X[:nq], X[nq:2 * nq], X[2 * nq:]
-    th, dth, lam = q[:r], qd[:r], q[r:]
+    th, dth, lam = q[:r] + noise[:r], qd[:r] + noise[r:2 * r], q[r:] + noise[2 * r:]
     rd = _poly_path_sx(ca, t, spec.path)
     T = terms(theta=th, dtheta=dth, Lambda=lam, rd=rd, p=p, KP=spec.KP, KD=spec.KD, mu=des.mu)
     eps2 = 1.0 / des.mu
@@ -305,7 +321,7 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         tau_s = T["tau0"]
         h1 = T["h10"]
     y = lam / eps2 - h1
-    sched = q[spec.schedule_joint]
+    sched = th[spec.schedule_joint]
     Kc = _interp(ca, sched, des.grid, des.Kc)
     Ko = _interp(ca, sched, des.grid, des.Ko)
     Az, Bz = T["Az"], T["Bz"]
@@ -324,28 +340,31 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     K = fns["stiffness"](ca.SX.zeros(nq), ca.SX.zeros(nq), p)
     Bq = fns["input_matrix"](ca.SX.zeros(nq), ca.SX.zeros(nq), p)
     qdd = ca.solve(Mf(q, qd, p), Bq @ tau - Ff(q, qd, p) - K @ q)
-    rhs = ca.Function("rhs", [X, t, p], [ca.vertcat(qd, qdd, zh_dot)])
+    rhs = ca.Function("rhs", [X, t, p, noise], [ca.vertcat(qd, qdd, zh_dot)])
     chord = fns["chord"](q, qd, p)
-    outputs = ca.Function("outputs", [X, t, p], [tau, chord, rd[:, 0], T["r_manifold"], T["tau0"], T["tau2"]],
+    outputs = ca.Function("outputs", [X, t, p], [ca.substitute(v, noise, ca.SX.zeros(2 * r + nL)) for v in
+                                                 (tau, chord, rd[:, 0], T["r_manifold"], T["tau0"], T["tau2"])],
                           ["X", "t", "p"], ["tau", "r", "r_d", "r_manifold", "tau0", "tau2"])
     return rhs, outputs, nx
 
 
 def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str):
-    """``chunk(Xt, p) -> Xt`` advancing ``[X; t]`` by ``steps`` RK4 steps of ``dt`` (CasADi fold)."""
+    """``chunk(Xt, p, N) -> Xt`` advancing ``[X; t]`` by ``steps`` RK4 steps of ``dt`` (CasADi fold);
+    column ``k`` of ``N`` is the measurement noise held over step ``k``."""
     import casadi as ca
-    Xt, p = ca.SX.sym("Xt", nx + 1), ca.SX.sym("p", rhs.size1_in(2))
+    nn = rhs.size1_in(3)
+    Xt, p, w = ca.SX.sym("Xt", nx + 1), ca.SX.sym("p", rhs.size1_in(2)), ca.SX.sym("w", nn)
     X, t = Xt[:nx], Xt[nx]
-    k1 = rhs(X, t, p)
-    k2 = rhs(X + dt / 2 * k1, t + dt / 2, p)
-    k3 = rhs(X + dt / 2 * k2, t + dt / 2, p)
-    k4 = rhs(X + dt * k3, t + dt, p)
-    step = ca.Function(f"{name}_step", [Xt, p], [ca.vertcat(X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt)])
+    k1 = rhs(X, t, p, w)
+    k2 = rhs(X + dt / 2 * k1, t + dt / 2, p, w)
+    k3 = rhs(X + dt / 2 * k2, t + dt / 2, p, w)
+    k4 = rhs(X + dt * k3, t + dt, p, w)
+    step = ca.Function(f"{name}_step", [Xt, p, w], [ca.vertcat(X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt)])
     # fold maps its non-accumulated inputs over one column per step: repeat p explicitly (MX), so the
     # generated C loops over the step function instead of unrolling it
     fold = step.fold(steps)
-    Xm, pm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("p", rhs.size1_in(2))
-    return ca.Function(name, [Xm, pm], [fold(Xm, ca.repmat(pm, 1, steps))])
+    Xm, pm, Wm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("p", rhs.size1_in(2)), ca.MX.sym("N", nn, steps)
+    return ca.Function(name, [Xm, pm, Wm], [fold(Xm, ca.repmat(pm, 1, steps), Wm)])
 
 
 @dataclass
@@ -384,13 +403,20 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     n_out = int(round(sim.t_final / (k * sim.dt)))
     chunk = rk4_chunk(rhs, nx, k, sim.dt, "imc_chunk")
     p = arm.parameter_vector()
+    n_noise = 2 * arm.r + (arm.nq - arm.r)
+    zeros = np.zeros((n_noise, k))
+    rng = np.random.default_rng(spec.noise_seed)
+
+    def noise():
+        return zeros if spec.noise is None else spec.noise[:, None] * rng.standard_normal((n_noise, k))
+
     if backend == "c":
         from .casadi_backend import CasadiCompiled
         say(f"closed loop ({spec.kind}) -> CasADi C code -> compile (cached)")
         fn = CasadiCompiled(chunk)
-        advance = lambda xt: fn(xt, p)[0].ravel()  # noqa: E731
+        advance = lambda xt: fn(xt, p, noise())[0].ravel()  # noqa: E731
     else:
-        advance = lambda xt: np.array(chunk(xt, p)).ravel()  # noqa: E731
+        advance = lambda xt: np.array(chunk(xt, p, noise())).ravel()  # noqa: E731
     xt = np.zeros(nx + 1)
     if sim.initial_q is not None:
         xt[:arm.nq] = sim.initial_q

@@ -219,3 +219,19 @@ def test_bad_controller_input_names_the_field(tmp_path, old, new, needle):
     f.write_text(text)
     p = _cli(f, tmp_path / "o")
     assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
+def test_measurement_noise_and_saturation_options():
+    """Noise on theta, theta', Lambda (held per step, seeded) perturbs the loop reproducibly; a
+    saturation bounds the torque."""
+    from runtime.imc import run_controller
+    sc, spec = _ch4_setup("imc", t_final=0.5)
+    clean = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "c", say=lambda m: None)
+    spec.noise, spec.noise_seed = np.array([1e-4, 1e-3, 1e-5, 1e-5]), 3
+    a = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "c", say=lambda m: None)
+    b = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "c", say=lambda m: None)
+    assert np.array_equal(a.q, b.q) and np.abs(a.q - clean.q).max() > 0
+    assert np.all(np.isfinite(a.q))
+    spec.noise, spec.saturation = None, np.array([0.5 * np.abs(clean.tau).max()])
+    s = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "c", say=lambda m: None)
+    assert np.abs(s.tau).max() <= spec.saturation[0] + 1e-12
