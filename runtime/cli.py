@@ -193,8 +193,20 @@ def cmd_generate(args):
 
 
 def cmd_verify_fe(args):
-    raise UsageError("verify-fe: the finite-element comparison is not part of this version yet "
-                     "(it will need: pip install 'flexlink[fe]')")
+    from .fe import FEUnavailable
+    from .scenario import load_scenario
+    from .verify_fe import verify
+
+    sc = load_scenario(args.scenario)
+    if args.elements is not None and args.elements < 1:
+        raise UsageError(f"--elements: must be >= 1, got {args.elements}")
+    try:
+        summary = verify(sc, args.out, args.elements,
+                         say=lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
+    except FEUnavailable as exc:
+        raise UsageError(f"verify-fe: {exc}")
+    print(json.dumps({k: v for k, v in summary.items() if k != "convergence"}, indent=2))
+    return 0
 
 
 def build_parser():

@@ -1,0 +1,243 @@
+"""A full nonlinear finite-element model of the same arm (Exudyn), as the thesis checked its model with
+ANSYS (section 2.5): every link meshed with geometrically exact 2D beam elements
+(``ObjectBeamGeometricallyExact2D``, Simo-Reissner: large rotations, axial and shear strain), joints as
+coincident-position constraints between the rigid-body nodes of consecutive links, hub rotors, tip
+bodies and payloads as concentrated mass and rotary inertia on those nodes, joint torques applied equal
+and opposite to the two nodes of a joint, gravity, Rayleigh (stiffness-proportional) bending damping and
+viscous joint damping; generalized-alpha time integration with Newton iterations.
+
+Conventions match the plant: the relative joint angle of joint ``i`` is the rotation of link ``i``'s
+base node minus that of link ``i-1``'s tip node (the tangent there), as ``theta_i`` is in MODEL.md.
+
+The FE model needs the optional extra ``pip install 'flexlink[fe]'`` (Exudyn).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+
+__all__ = ["FEUnavailable", "require_exudyn", "FESection", "build_arm", "cantilever_frequencies", "free_frequencies",
+           "cantilever_static_tip", "simulate_fe"]
+
+
+class FEUnavailable(RuntimeError):
+    """The optional FE extra is not installed."""
+
+
+def require_exudyn():
+    try:
+        import exudyn  # noqa: F401
+    except ImportError:
+        raise FEUnavailable("the finite-element comparison needs the optional extra: pip install 'flexlink[fe]' "
+                            "(it installs exudyn)") from None
+    import exudyn
+    return exudyn
+
+
+@dataclass
+class FESection:
+    """Section data the scenario does not give: a thin section of height ``slenderness * L`` makes the beam
+    Euler-Bernoulli-like (rotary inertia and shear negligible, axially stiff), which the assumed-mode
+    model assumes."""
+    slenderness: float = 0.03
+    poisson: float = 0.3
+
+    def parameters(self, L: float, rho: float, EI: float) -> Dict[str, float]:
+        h = self.slenderness * L
+        EA = 12.0 * EI / h**2
+        G_over_E = 1.0 / (2.0 * (1.0 + self.poisson))
+        ks = 10 * (1 + self.poisson) / (12 + 11 * self.poisson)
+        return dict(physicsMassPerLength=rho, physicsCrossSectionInertia=rho * h**2 / 12,
+                    physicsBendingStiffness=EI, physicsAxialStiffness=EA,
+                    physicsShearStiffness=ks * G_over_E * EA)
+
+
+@dataclass
+class FEModel:
+    SC: object
+    mbs: object
+    base_nodes: List[int]
+    tip_nodes: List[int]
+    sensors: Dict[str, List[int]]
+    references: Dict[int, np.ndarray]
+
+
+def _mass(mbs, node, m: float, J: float):
+    from exudyn.itemInterface import ObjectGenericODE2
+    if m > 0 or J > 0:
+        mbs.AddObject(ObjectGenericODE2(nodeNumbers=[node], massMatrix=np.diag([m, m, J]),
+                                        stiffnessMatrix=np.zeros((3, 3)), dampingMatrix=np.zeros((3, 3))))
+
+
+def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, section: FESection = FESection(),
+              clamp_base: bool = False) -> FEModel:
+    """The arm in the configuration ``q0`` (relative joint angles; modal amplitudes ignored: the FE arm
+    starts straight). ``torque(t) -> (r,)`` drives the joints."""
+    exu = require_exudyn()
+    from exudyn.itemInterface import (CoordinateConstraint, CoordinateSpringDamper, Force, LoadCoordinate,
+                                      LoadMassProportional, MarkerBodyMass, MarkerNodeCoordinate,
+                                      MarkerNodePosition, NodePointGround, NodeRigidBody2D,
+                                      ObjectBeamGeometricallyExact2D, SensorNode)
+    SC = exu.SystemContainer()
+    mbs = SC.AddSystem()
+    r = arm.r
+    rel = np.zeros(r) if q0 is None else np.asarray(q0, float)[:r]
+    ground = mbs.AddNode(NodePointGround(referenceCoordinates=[0, 0, 0]))
+    mg = [mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=ground, coordinate=k)) for k in range(3)]
+    base_pt, psi = np.zeros(2), 0.0
+    base_nodes, tip_nodes, refs = [], [], {}
+    g = float(arm.gravity)
+    for i, lk in enumerate(arm.links):
+        psi += rel[i]
+        L, n = lk.length, elements
+        d = np.array([np.cos(psi), np.sin(psi)])
+        nodes = []
+        for k in range(n + 1):
+            p = base_pt + d * (L * k / n)
+            ref = np.array([p[0], p[1], psi])
+            nodes.append(mbs.AddNode(NodeRigidBody2D(referenceCoordinates=list(ref), initialCoordinates=[0, 0, 0],
+                                                     initialVelocities=[0, 0, 0])))
+            refs[nodes[-1]] = ref
+        par = section.parameters(L, lk.mass_per_length, lk.EI)
+        beta = arm.rayleigh_beta(i) if lk.modes else 0.0
+        for k in range(n):
+            beam = mbs.AddObject(ObjectBeamGeometricallyExact2D(
+                nodeNumbers=[nodes[k], nodes[k + 1]], physicsLength=L / n,
+                physicsBendingDamping=beta * lk.EI, **par))
+            if g:
+                mbs.AddLoad(LoadMassProportional(markerNumber=mbs.AddMarker(MarkerBodyMass(bodyNumber=beam)),
+                                                 loadVector=[0, -g, 0]))
+        base, tip = nodes[0], nodes[-1]
+        _mass(mbs, base, 0.0, arm.hub(i))                  # rotor / hub turning with the link's base
+        _mass(mbs, tip, lk.tip_mass, lk.tip_inertia)        # tip body turning with the tip slope
+        if g and lk.tip_mass:
+            mbs.AddLoad(Force(markerNumber=mbs.AddMarker(MarkerNodePosition(nodeNumber=tip)),
+                              loadVector=[0, -g * lk.tip_mass, 0]))
+        mb = [mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=base, coordinate=k)) for k in range(3)]
+        if i == 0:
+            for k in range(3 if clamp_base else 2):
+                mbs.AddObject(CoordinateConstraint(markerNumbers=[mg[k], mb[k]]))
+            prev_rot = mg[2]
+        else:
+            mt = [mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=tip_nodes[-1], coordinate=k)) for k in range(3)]
+            for k in range(2):  # the revolute joint: coincident positions, free relative rotation
+                mbs.AddObject(CoordinateConstraint(markerNumbers=[mt[k], mb[k]]))
+            prev_rot = mt[2]
+        if lk.joint_damping:
+            mbs.AddObject(CoordinateSpringDamper(markerNumbers=[prev_rot, mb[2]], stiffness=0.0,
+                                                 damping=lk.joint_damping))
+        if torque is not None and not clamp_base:
+            def on_link(mbs_, t, load, i=i):
+                return float(torque(t)[i])
+
+            def on_previous(mbs_, t, load, i=i):
+                return -float(torque(t)[i])
+            mbs.AddLoad(LoadCoordinate(markerNumber=mb[2], load=0.0, loadUserFunction=on_link))
+            if i > 0:
+                mbs.AddLoad(LoadCoordinate(markerNumber=prev_rot, load=0.0, loadUserFunction=on_previous))
+        base_nodes.append(base)
+        tip_nodes.append(tip)
+        base_pt = base_pt + d * L
+    sensors = {"base": [], "tip": [], "tip_v": []}
+    for b, t in zip(base_nodes, tip_nodes):
+        sensors["base"].append(mbs.AddSensor(SensorNode(nodeNumber=b, storeInternal=True,
+                                                        outputVariableType=exu.OutputVariableType.Coordinates)))
+        sensors["tip"].append(mbs.AddSensor(SensorNode(nodeNumber=t, storeInternal=True,
+                                                       outputVariableType=exu.OutputVariableType.Coordinates)))
+        sensors["tip_v"].append(mbs.AddSensor(SensorNode(nodeNumber=t, storeInternal=True,
+                                                         outputVariableType=exu.OutputVariableType.Coordinates_t)))
+    mbs.Assemble()
+    return FEModel(SC, mbs, base_nodes, tip_nodes, sensors, refs)
+
+
+def _settings(exu):
+    s = exu.SimulationSettings()
+    try:  # Exudyn >= 1.10 names it solution.file.write; older ones solutionSettings.writeSolutionToFile
+        s.solution.file.write = False
+    except AttributeError:
+        s.solutionSettings.writeSolutionToFile = False
+    return s
+
+
+def cantilever_frequencies(link, elements: int, n: int = 3, section: FESection = FESection()) -> np.ndarray:
+    """First ``n`` bending frequencies (rad/s) of the link clamped at its base with its tip body (FE)."""
+    from .arm import Arm
+    model = build_arm(Arm([link], 0.0, 0.0), elements, clamp_base=True, section=section)
+    w2 = np.array(model.mbs.ComputeODE2Eigenvalues(ignoreAlgebraicEquations=False)[0], float)
+    w = np.sqrt(np.sort(np.abs(w2)))
+    return w[w > 1e-6][:n]
+
+
+def free_frequencies(arm, elements: int, n: int = 5, q0=None, section: FESection = FESection()) -> np.ndarray:
+    """First ``n`` nonzero frequencies (rad/s) of the whole arm with its joints free (pinned root, hubs
+    and rotors as inertia), from the FE model's linearization at ``q0``."""
+    model = build_arm(arm, elements, q0, section=section)
+    w2 = np.sort(np.abs(np.array(model.mbs.ComputeODE2Eigenvalues(ignoreAlgebraicEquations=False)[0], float)))
+    w = np.sqrt(w2)
+    return w[w > 1e-3 * max(w.max(), 1.0) * 1e-3][:n]
+
+
+def cantilever_static_tip(link, elements: int, P: float, section: FESection = FESection()) -> float:
+    """Static transverse tip deflection of the clamped link under a tip force ``P`` (FE, geometrically exact)."""
+    exu = require_exudyn()
+    from exudyn.itemInterface import Force, MarkerNodePosition
+    from .arm import Arm
+    model = build_arm(Arm([link.__class__(**{**link.__dict__, "tip_mass": 0.0, "tip_inertia": 0.0})], 0.0, 0.0),
+                      elements, clamp_base=True, section=section)
+    mbs = model.mbs
+    mbs.AddLoad(Force(markerNumber=mbs.AddMarker(MarkerNodePosition(nodeNumber=model.tip_nodes[0])),
+                      loadVector=[0, P, 0]))
+    mbs.Assemble()
+    s = _settings(exu)
+    s.staticSolver.numberOfLoadSteps = 1  # a small load: the linear regime
+    # the residual of an axially stiff thin beam does not go below ~1e-7 relative (EA / EI ~ 1e4 / L^2)
+    s.staticSolver.newton.relativeTolerance = 1e-6
+    exu.SolveStatic(mbs, s, showHints=False)
+    return float(mbs.GetNodeOutput(model.tip_nodes[0], exu.OutputVariableType.Coordinates)[1])
+
+
+def simulate_fe(arm, torque: Callable, t_final: float, dt: float, elements: int, t_out: np.ndarray, q0=None,
+                section: FESection = FESection(), spectral_radius: float = 0.9) -> Dict[str, np.ndarray]:
+    """Generalized-alpha run; returns relative joint angles, tip positions, end-effector position and
+    velocity and the tip deflections (distance of each tip from its link's base tangent), at ``t_out``."""
+    exu = require_exudyn()
+    model = build_arm(arm, elements, q0, torque, section)
+    s = _settings(exu)
+    steps = int(np.ceil(t_final / dt - 1e-9))
+    s.timeIntegration.numberOfSteps = steps
+    s.timeIntegration.endTime = steps * dt
+    s.timeIntegration.generalizedAlpha.spectralRadius = spectral_radius
+    s.timeIntegration.newton.useModifiedNewton = True
+    s.timeIntegration.verboseMode = 0
+    s.timeIntegration.newton.relativeTolerance = 1e-6
+    s.solutionSettings.sensorsWritePeriod = dt
+    s.linearSolverType = exu.LinearSolverType.EigenSparse
+    start = time.perf_counter()
+    exu.SolveDynamic(model.mbs, s)
+    wall = time.perf_counter() - start
+    get = model.mbs.GetSensorStoredData
+    base = [get(k) for k in model.sensors["base"]]
+    tip = [get(k) for k in model.sensors["tip"]]
+    tip_v = [get(k) for k in model.sensors["tip_v"]]
+    t = base[0][:, 0]
+
+    def sample(a):
+        return np.stack([np.interp(t_out, t, a[:, j]) for j in range(1, a.shape[1])], axis=1)
+
+    r = arm.r
+    base_abs = [sample(b) + model.references[n] for b, n in zip(base, model.base_nodes)]
+    tip_abs = [sample(b) + model.references[n] for b, n in zip(tip, model.tip_nodes)]
+    theta = np.empty((t_out.size, r))
+    deflection = np.empty((t_out.size, r))
+    for i in range(r):
+        prev = 0.0 if i == 0 else tip_abs[i - 1][:, 2]
+        theta[:, i] = base_abs[i][:, 2] - prev
+        psi = base_abs[i][:, 2]
+        dvec = tip_abs[i][:, :2] - base_abs[i][:, :2]
+        deflection[:, i] = -np.sin(psi) * dvec[:, 0] + np.cos(psi) * dvec[:, 1]
+    return dict(t=t_out, theta=theta, ee=tip_abs[-1][:, :2], ee_v=sample(tip_v[-1])[:, :2],
+                tips=np.stack([ta[:, :2] for ta in tip_abs], axis=1), deflection=deflection, wall_time_s=wall,
+                steps=steps)

@@ -1,0 +1,144 @@
+"""``flexlink verify-fe``: one scenario on the assumed-mode model and on the nonlinear FE model (Exudyn),
+with mesh (and step) refinement until the FE answer stops changing, side by side."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from .fe import cantilever_frequencies, simulate_fe  # noqa: F401 (exudyn is imported lazily)
+from .simulate import deviation_index
+
+__all__ = ["verify"]
+
+
+def _shadow(arm, theta):
+    psi = np.cumsum(theta, axis=1)
+    L = np.array([lk.length for lk in arm.links])
+    return np.stack([np.cos(psi) @ L, np.sin(psi) @ L], axis=1)
+
+
+def _model_run(sc, t_out, backend="auto"):
+    from .numeric import NumericModel
+    from .simulate import open_loop_input, run_open_loop, run_open_loop_compiled
+    s = sc.simulation
+    tau, breaks = open_loop_input(sc.input, sc.arm)
+    out_dt = float(t_out[1] - t_out[0])
+    if backend != "numeric" and sc.arm.model == "nonlinear":
+        try:
+            from .compiled import CompiledModel
+            res = run_open_loop_compiled(CompiledModel(sc.arm, progress=lambda m: None), sc.input, s.t_final,
+                                         s.initial_q, s.initial_qd, s.integrator, s.dt, s.rtol, s.atol, out_dt, breaks)
+            return res, tau
+        except Exception:  # no compiler: the numeric path is the same model
+            pass
+    return run_open_loop(NumericModel(sc.arm), tau, s.t_final, s.initial_q, s.initial_qd, s.integrator, s.dt,
+                         s.rtol, s.atol, out_dt, breaks), tau
+
+
+def verify(sc, out_dir, elements: Optional[int] = None, fe_dt: Optional[float] = None, tol: float = 1e-3,
+           max_elements: int = 32, say=print) -> Dict:
+    if sc.input["type"] == "controller":
+        from .scenario import ScenarioError
+        raise ScenarioError("input.type: verify-fe compares open-loop runs; closed-loop inputs are not supported")
+    from .fe import require_exudyn
+    require_exudyn()  # before any work: a clear message when the extra is missing
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    arm = sc.arm
+    s = sc.simulation
+    step = s.output_dt or s.dt
+    t_out = np.arange(int(np.floor(s.t_final / step + 1e-9)) + 1) * step
+    model, tau = _model_run(sc, t_out)
+    theta_m = model.q[:, :arm.r]
+    q0 = s.initial_q
+    torque = lambda t: tau(t)[0]  # noqa: E731
+    dt0 = fe_dt or min(s.dt, 1e-3)
+    # refinement: elements doubling (and the step halving with them) until two runs agree to tol
+    runs: List[Dict] = []
+    ne = elements or 2
+    dt = dt0
+    while True:
+        say(f"FE run: {ne} elements per link, dt = {dt:.3g} s")
+        r = simulate_fe(arm, torque, s.t_final, dt, ne, t_out, q0)
+        r["elements"], r["dt"] = ne, dt
+        if runs:
+            prev = runs[-1]
+            r["change_theta"] = float(np.abs(r["theta"] - prev["theta"]).max())
+            r["change_ee"] = float(np.abs(r["ee"] - prev["ee"]).max())
+        runs.append(r)
+        converged = len(runs) > 1 and runs[-1]["change_theta"] < tol and runs[-1]["change_ee"] < tol * arm.links[0].length
+        if converged or ne >= max_elements or (elements and len(runs) == 2):
+            break
+        ne, dt = 2 * ne, dt / 2
+    fe = runs[-1]
+    D_m = np.linalg.norm(model.ee - model.shadow, axis=1)
+    D_f = np.linalg.norm(fe["ee"] - _shadow(arm, fe["theta"]), axis=1)
+    L = np.array([lk.length for lk in arm.links])
+    freq = []
+    for i, lk in enumerate(arm.links):
+        if lk.modes:
+            an = arm.link_frequencies(i)
+            w = cantilever_frequencies(lk, max(fe["elements"], 16), len(an))
+            freq.append({"link": i + 1, "analytic_hz": (an / (2 * np.pi)).tolist(),
+                         "fe_hz": (w / (2 * np.pi)).tolist()})
+    summary = {
+        "scenario": sc.name,
+        "max_abs_dtheta": np.abs(theta_m - fe["theta"]).max(axis=0).tolist(),
+        "max_abs_dee": float(np.linalg.norm(model.ee - fe["ee"], axis=1).max()),
+        "max_abs_dvee": float(np.linalg.norm(model.ee_v - fe["ee_v"], axis=1).max()),
+        "max_abs_dvee_xy": np.abs(model.ee_v - fe["ee_v"]).max(axis=0).tolist(),
+        "deviation_index_model": deviation_index(t_out, D_m),
+        "deviation_index_fe": deviation_index(t_out, D_f),
+        "fe_elements": int(fe["elements"]),
+        "fe_dt": float(fe["dt"]),
+        "peak_deflection_ratio": float((np.abs(fe["deflection"]) / L).max()),
+        "peak_deflection_ratio_per_link": (np.abs(fe["deflection"]) / L).max(axis=0).tolist(),
+        "convergence": [{"elements": r["elements"], "dt": r["dt"], "max_change_theta": r.get("change_theta"),
+                         "max_change_ee": r.get("change_ee"), "wall_time_s": r["wall_time_s"]} for r in runs],
+        "converged": bool(len(runs) > 1 and runs[-1]["change_theta"] < tol),
+        "cantilever_frequencies": freq,
+        "model_wall_time_s": float(model.wall_time_s),
+    }
+    cols = [t_out, theta_m, fe["theta"], model.ee, fe["ee"], model.ee_v, fe["ee_v"], D_m, D_f, fe["deflection"]]
+    r = arm.r
+    head = (["t"] + [f"theta_{i + 1}_model" for i in range(r)] + [f"theta_{i + 1}_fe" for i in range(r)]
+            + ["ee_x_model", "ee_y_model", "ee_x_fe", "ee_y_fe", "ee_vx_model", "ee_vy_model", "ee_vx_fe", "ee_vy_fe",
+               "deviation_model", "deviation_fe"] + [f"tip_deflection_{i + 1}_fe" for i in range(r)])
+    np.savetxt(out / "comparison.csv", np.column_stack(cols), delimiter=",", header=",".join(head), comments="",
+               fmt="%.10g")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _plot(out / "comparison.png", t_out, theta_m, fe, model, D_m, D_f, sc.name)
+    return summary
+
+
+def _plot(path, t, theta_m, fe, model, D_m, D_f, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
+    for i in range(theta_m.shape[1]):
+        ax[0, 0].plot(t, theta_m[:, i], label=f"theta_{i + 1} model")
+        ax[0, 0].plot(t, fe["theta"][:, i], "--", label=f"theta_{i + 1} FE")
+    ax[0, 0].set(xlabel="t (s)", ylabel="rad", title="relative joint angles")
+    ax[0, 1].plot(model.ee[:, 0], model.ee[:, 1], label="assumed modes")
+    ax[0, 1].plot(fe["ee"][:, 0], fe["ee"][:, 1], "--", label=f"FE ({fe['elements']} el/link)")
+    ax[0, 1].set(xlabel="X (m)", ylabel="Y (m)", title="end-effector path")
+    ax[0, 1].axis("equal")
+    ax[1, 0].plot(t, D_m * 1e3, label="model")
+    ax[1, 0].plot(t, D_f * 1e3, "--", label="FE")
+    ax[1, 0].set(xlabel="t (s)", ylabel="mm", title="deviation from the rigid shadow")
+    ax[1, 1].plot(t, model.ee_v[:, 0], label="vx model")
+    ax[1, 1].plot(t, fe["ee_v"][:, 0], "--", label="vx FE")
+    ax[1, 1].plot(t, model.ee_v[:, 1], label="vy model")
+    ax[1, 1].plot(t, fe["ee_v"][:, 1], "--", label="vy FE")
+    ax[1, 1].set(xlabel="t (s)", ylabel="m/s", title="end-effector velocity")
+    for a in ax.flat:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.suptitle(f"{title}: assumed-mode model against nonlinear FE")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

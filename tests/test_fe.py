@@ -1,0 +1,72 @@
+"""The nonlinear FE model (Exudyn) against analytic beam results and against the assumed-mode plant."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+
+exudyn = pytest.importorskip("exudyn")
+
+from runtime.arm import Arm, Link  # noqa: E402
+from runtime.fe import cantilever_frequencies, cantilever_static_tip, simulate_fe  # noqa: E402
+
+
+def test_fe_cantilever_frequency_matches_clamped_mass_analytic():
+    lk = Link(0.5, 0.78, 166.7, 3, tip_mass=2.0, tip_inertia=0.01)
+    analytic = Arm([lk], 0.0, 0.0).link_frequencies(0)
+    fe = cantilever_frequencies(lk, 16, 3)
+    assert abs(fe[0] / analytic[0] - 1) < 1e-3
+    assert abs(fe[1] / analytic[1] - 1) < 5e-3
+
+
+def test_fe_static_tip_deflection_matches_beam_theory():
+    lk = Link(0.5, 0.78, 166.7, 2)
+    P = 0.1
+    d = cantilever_static_tip(lk, 16, P)
+    assert abs(d / (P * lk.length**3 / (3 * lk.EI)) - 1) < 1e-3
+
+
+def test_stiff_fe_arm_follows_the_rigid_path():
+    """EI x 1e4: the FE arm under the rigid inverse-dynamics torques tracks the rigid joint path, so the
+    mass distribution, torque signs and angle conventions agree with the plant's."""
+    from runtime.fe import FESection
+    from runtime.paths import RestToRest
+    from runtime.scenario import load_scenario
+    from runtime.simulate import open_loop_input
+    sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
+    arm = sc.arm.with_links(EI=166.7e4)
+    tau, _ = open_loop_input(sc.input, arm)
+    t = np.linspace(0, 0.5, 51)
+    # 1e4 times stiffer: Newton stalls on the default thin section (EA / EI = 12 / (0.03 L)^2) at the
+    # residual tolerance; a section 0.1 L high is still slender (shear, rotary inertia ~1e-3)
+    r = simulate_fe(arm, lambda s: tau(s)[0], 0.5, 1e-3, 2, t, section=FESection(slenderness=0.1))
+    path = RestToRest(sc.input["initial"], sc.input["final"], sc.input["duration"], 5)
+    assert np.abs(r["theta"] - path(t)).max() < 1e-3
+
+
+def test_ch2_ex3_model_and_fe_agree_to_the_thesis_order():
+    """Thesis section 2.5: max differences 0.0054 / 0.0308 rad, 6.3e-4 m (10-element ANSYS)."""
+    from runtime.scenario import load_scenario
+    from runtime.verify_fe import _model_run
+    sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
+    t = np.arange(0, 0.5 + 1e-9, 4e-3)
+    model, tau = _model_run(sc, t)
+    fe = simulate_fe(sc.arm, lambda s: tau(s)[0], 0.5, 4e-4, 8, t)
+    dtheta = np.abs(model.q[:, :2] - fe["theta"]).max(axis=0)
+    dee = np.linalg.norm(model.ee - fe["ee"], axis=1).max()
+    assert np.all(dtheta < [0.0054 * 2, 0.0308 * 2]) and dee < 6.3e-4 * 2
+    assert np.abs(fe["deflection"]).max() > 1e-3  # the links do bend
+
+
+def test_missing_extra_is_a_one_line_message(tmp_path):
+    code = ("import sys; sys.modules['exudyn'] = None; sys.path.insert(0, %r)\n"
+            "from runtime.cli import main\n"
+            "sys.exit(main(['verify-fe', %r, '--out', %r]))" % (str(ROOT), str(ROOT / "scenarios" / "ch2_ex3.toml"),
+                                                               str(tmp_path)))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 2, p.stderr
+    assert "pip install 'flexlink[fe]'" in p.stderr and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
