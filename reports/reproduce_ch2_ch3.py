@@ -35,7 +35,7 @@ def main():
     out = ["# Thesis Chapters 2 and 3: model cases beside the thesis", "",
            f"Made by `reports/reproduce_ch2_ch3.py` on {time.strftime('%Y-%m-%d')}; numeric path, RK4 at "
            "the thesis's dt = 0.8 ms unless stated. The thesis's deviation indices compare its model "
-           "with ANSYS; we have no FE model yet (issue 6), so only the model column can be compared.", ""]
+           "with ANSYS; our own nonlinear FE comparison (Exudyn) is in reports/fe.md.", ""]
     out += ["## Deviation index (2-55) and peak deviation from the rigid shadow", "",
             "| case | EI (N m^2) | integrator | deviation index | max D (mm) | thesis model | thesis FEA |",
             "|---|---|---|---|---|---|---|"]
