@@ -115,9 +115,25 @@ def main():
             "frequency 4.6% below it; the closed-loop pair is slower (-3.77 +- 21.0i against -4.97 +- 30.9i) "
             "while the hub roots agree (-2.174 against -2.163). The thesis's link data are therefore not "
             "exactly these (section geometry or modulus); we did not fit them.", ""]
-    out += ["## Not done", "",
-            "- Section 3.8 (experimental arm): the dry-friction compensation and the pulse-width controller "
-            "need a plant with stick-slip joint friction, which the plant does not model yet.", ""]
+    # section 3.8: stick-slip hub, friction compensation, pulse-width control
+    rows = []
+    for name in ("ch3_ex4_pd", "ch3_ex4"):
+        sc, spec, r = run(name)
+        s = r.summary
+        pul = "; ".join(f"t={p['t']:.3f} s e={p['error']:+.2e} w={p['width'] * 1e3:.1f} ms" for p in s["pwc_pulses"])
+        rows.append(f"| {name} | {s['final_hub_error']:+.2e} | {s['final_hub_error'] * sc.arm.links[0].length:+.2e} "
+                    f"| {pul or '-'} |")
+    out += ["## Section 3.8: joint dry friction (0.45 N m), compensation, pulse-width control", "",
+            "| case | final hub error (rad) | as tip arc (m) | pulses (start, hub error, width) |", "|---|---|---|---|",
+            *rows, "",
+            "The plant's hub sticks when its rate crosses zero and stays stuck while the holding friction is "
+            "within 0.45 N m (runtime/friction.py). With the PD alone after t_f the hub stalls where kp e "
+            "falls below the friction; PWC pulses of 0.46 N m, width k sqrt(|e|), bring it within the 1e-4 rad "
+            "tolerance in a few pulses (they overshoot a little: k assumes the whole arm turns rigidly with "
+            "the hub). The thesis's experiment went from 0.010 m to 0.001 m with one pulse; our simulated "
+            "stage 1 already ends much closer (the model is exact here), so the numbers are smaller, the "
+            "mechanism the same. The link's vibration on the stuck hub decays only by material damping, "
+            "as the thesis observes.", ""]
     (ROOT / "reports" / "ch3.md").write_text("\n".join(out))
     print("\n".join(out))
 

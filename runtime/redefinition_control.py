@@ -106,7 +106,7 @@ def parse_redefinition_input(raw: Dict, arm) -> Dict:
         raise _err(f"input.controller: output_redefinition is for a single link; this arm has {arm.r} links")
     if arm.links[0].modes < 1:
         raise _err("arm.link[1].modes: the output redefinition needs at least one flexible mode")
-    _keys("input", raw, {"type", "controller", "trajectory", "gains", "redefinition"})
+    _keys("input", raw, {"type", "controller", "trajectory", "gains", "redefinition", "friction"})
     if "trajectory" not in raw:
         raise _err("input.trajectory: missing [input.trajectory]")
     path = parse_trajectory(raw["trajectory"])
@@ -134,8 +134,26 @@ def parse_redefinition_input(raw: Dict, arm) -> Dict:
     inv_modes = red.get("inversion_modes", arm.links[0].modes)
     if isinstance(inv_modes, bool) or not isinstance(inv_modes, int) or inv_modes < 1:
         raise _err(f"input.redefinition.inversion_modes: must be a whole number >= 1, got {inv_modes!r}")
+    friction = None
+    if "friction" in raw:
+        from .friction import FrictionSpec
+        fr = raw["friction"]
+        _keys("input.friction", fr, {"dry_friction", "compensation", "pwc_torque", "pwc_tolerance", "rest_time"})
+        if arm.model != "linear":
+            raise _err("input.friction: the dry-friction plant is the linear single link (arm.model = 'linear')")
+        friction = FrictionSpec(
+            dry_friction=_number("input.friction.dry_friction", fr.get("dry_friction", 0.0), nonneg=True),
+            compensation=_number("input.friction.compensation", fr.get("compensation", 0.0)),
+            pwc_torque=(_number("input.friction.pwc_torque", fr["pwc_torque"], positive=True)
+                        if "pwc_torque" in fr else None),
+            pwc_tolerance=_number("input.friction.pwc_tolerance", fr.get("pwc_tolerance", 1e-4), positive=True),
+            rest_time=_number("input.friction.rest_time", fr.get("rest_time", 0.05), positive=True))
+        if friction.pwc_torque is not None and friction.pwc_torque <= friction.dry_friction:
+            raise _err(f"input.friction.pwc_torque: must exceed dry_friction ({friction.dry_friction:g}), "
+                       f"got {friction.pwc_torque:g}")
     return dict(path=path, kp=kp, kd=kd, segments=segments, h=h, c_fast=c_fast, c_slow=c_slow,
-                inversion_modes=inv_modes, **flags)
+                inversion_modes=inv_modes, friction=friction, **flags)
+
 
 
 @dataclass
@@ -231,12 +249,28 @@ def run_output_redefinition(arm, spec: Dict, sim, progress=None, backend: str = 
     q0 = np.zeros(nq) if sim.initial_q is None else sim.initial_q
     qd0 = np.zeros(nq) if sim.initial_qd is None else sim.initial_qd
     start = time.perf_counter()
-    Y, steps = integrate(rhs, np.concatenate([q0, qd0]), sim.t_final, t_out, sim.integrator, sim.dt, sim.rtol,
-                         sim.atol, breaks, progress)
+    fr = spec.get("friction")
+    pulses = []
+    if fr is not None and (fr.dry_friction > 0 or fr.pwc_torque):
+        from .friction import StickSlipPlant, run_two_stage
+        lin = NumericModel(arm)
+        z = np.zeros(nq)
+        Mq = lin.mass_matrix(z)[0]
+        Dq = np.stack([lin.terms(z, e)[1][0] for e in np.eye(nq)], axis=1)
+        plant_sf = StickSlipPlant(Mq, Dq, lin.Kq, fr.dry_friction)
+        inertia = float(Mq[0, 0])  # the arm's inertia about the hub, undeformed (I_h + link + tip bodies)
+        q, qd, tau_s, pulses = run_two_stage(plant_sf, lambda t, q_, qd_: control(t, q_, qd_)[0], t_f,
+                                             sim.t_final, sim.dt, theta_f, fr, inertia, q0, qd0, t_out)
+        steps = int(np.ceil(sim.t_final / sim.dt - 1e-9))
+        tau_ff = np.array([control(t, q[k], qd[k])[1] for k, t in enumerate(t_out)])
+        tau = tau_s
+    else:
+        Y, steps = integrate(rhs, np.concatenate([q0, qd0]), sim.t_final, t_out, sim.integrator, sim.dt,
+                             sim.rtol, sim.atol, breaks, progress)
+        q, qd = Y[:, :nq], Y[:, nq:]
+        u_tau = np.array([control(t, q[k], qd[k]) for k, t in enumerate(t_out)])
+        tau, tau_ff = u_tau[:, 0], u_tau[:, 1]
     wall = time.perf_counter() - start
-    q, qd = Y[:, :nq], Y[:, nq:]
-    u_tau = np.array([control(t, q[k], qd[k]) for k, t in enumerate(t_out)])
-    tau, tau_ff = u_tau[:, 0], u_tau[:, 1]
     plant = NumericModel(arm)
     ee, ee_v = plant.end_effector(q, qd)
     res = SimulationResult(t_out, q, qd, tau[:, None], ee, ee_v, plant.shadow(q), plant.energy(q, qd), steps, wall)
@@ -266,6 +300,7 @@ def run_output_redefinition(arm, spec: Dict, sim, progress=None, backend: str = 
         "closed_loop_eigenvalues": closed,
         "closed_loop_eigenvalues_plant": eigs(*linear_state_space(arm)[:2]),
         "final_abs_error": float(abs(err[-1])),
+        "final_hub_error": float(theta_f - q[-1, 0]),
         "torque_jump_max": float(red.torque_jumps().max()) if len(red.segments) > 1 else 0.0,
         "torque_peak_feedforward": float(np.abs(ev_grid["tau"]).max()),
         "torque_jump_at_t_f": float(abs(ff_end)),
@@ -277,5 +312,6 @@ def run_output_redefinition(arm, spec: Dict, sim, progress=None, backend: str = 
         "max_abs_torque": [float(np.abs(tau).max())],
         "trajectory_end": float(t_f),
         "warnings": notes,
+        "pwc_pulses": pulses,
     })
     return RedefinitionRun(res, y, y_des, y_red, tau_ff, summary)

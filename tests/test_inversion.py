@@ -188,3 +188,33 @@ def test_bad_redefinition_input_names_the_field(tmp_path, field, value, needle):
     p = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(f), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True, cwd=ROOT)
     assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
+def test_stick_slip_hub_holds_below_and_slides_above_the_dry_friction():
+    from runtime.friction import StickSlipPlant
+    M = np.array([[2.0, 0.3], [0.3, 0.5]])
+    D = np.zeros((2, 2))
+    K = np.diag([0.0, 50.0])
+    plant = StickSlipPlant(M, D, K, T_a=0.45)
+    q, qd = np.zeros(2), np.zeros(2)
+    for _ in range(200):
+        q, qd, tf = plant.step(q, qd, 0.40, 1e-3)
+    assert q[0] == 0.0 and plant.stuck and abs(tf) <= 0.45
+    for _ in range(200):
+        q, qd, tf = plant.step(q, qd, 0.60, 1e-3)
+    assert q[0] > 1e-3 and not plant.stuck and tf == -0.45
+
+
+def test_pulse_width_control_removes_the_error_the_pd_leaves_against_friction(tmp_path):
+    """Section 3.8: with a stick-slip hub the joint PD stalls short of the target; PWC pulses bring the
+    hub error below the tolerance."""
+    out = {}
+    for name in ("ch3_ex4", "ch3_ex4_pd"):
+        p = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(ROOT / "scenarios" / f"{name}.toml"),
+                            "--out", str(tmp_path / name)], capture_output=True, text=True, cwd=ROOT)
+        assert p.returncode == 0, p.stderr
+        out[name] = json.loads((tmp_path / name / "summary.json").read_text())
+    pd_err, pwc_err = abs(out["ch3_ex4_pd"]["final_hub_error"]), abs(out["ch3_ex4"]["final_hub_error"])
+    assert pd_err > 1e-4                      # stuck: kp * e is below the friction
+    assert pwc_err < 1e-4 and pwc_err < 0.2 * pd_err
+    assert len(out["ch3_ex4"]["pwc_pulses"]) >= 2 and out["ch3_ex4_pd"]["pwc_pulses"] == []
