@@ -96,7 +96,10 @@ def main():
             "5x (with R = 1 I it is 4.1x / 6.5x, IMC within 22% of the thesis, RLC 2x better than the thesis's).",
             "- ch6 (De Luca-Siciliano arm, eps = 0.112): our errors are several times the thesis's, growing "
             "much faster with speed (t_f = 3 s is the worst). A very stiff fast loop (R = 1e-4) or full-state "
-            "fast feedback does not close the gap, so it is the slow law on this plant, not the observer. With "
+            "fast feedback does not close the gap, so it is the slow law on this plant, not the observer: the "
+            "fast variables stay on the computed manifold (Lambda within 0.7% of eps^2 (h10 + eps^2 h12) at "
+            "t_f = 3 s), stiffer slow gains (K_P = 1, K_D = 2) still leave 0.049 / 0.056 rad, and a plant "
+            "truncated to first order in (Lambda, Lambda') changes the errors by only about 20%. With "
             "EI = 20 (eps = 0.025) the same law gives IMC 2.9e-4 / 7.6e-4 rad against RLC 6.4e-3 / 1.8e-2 rad, "
             "as the O(eps^3) theory predicts. The thesis's arm is effectively stiffer or differently "
             "normalized than ours in a way the OCR'd text does not let us pin down; CASES.md reports an "

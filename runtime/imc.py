@@ -292,7 +292,8 @@ def _interp(ca, x, grid, table):
     return out
 
 
-def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, full_state: bool = False):
+def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, full_state: bool = False,
+                      plant_first_order: bool = False):
     """SX functions ``rhs(X, t, p, noise) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
     of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer."""
     import casadi as ca
@@ -339,7 +340,21 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     zh_dot = ((Az - Bz_used @ Kc - Ko @ Cz) @ zh + Ko @ y) * np.sqrt(des.mu)
     K = fns["stiffness"](ca.SX.zeros(nq), ca.SX.zeros(nq), p)
     Bq = fns["input_matrix"](ca.SX.zeros(nq), ca.SX.zeros(nq), p)
-    qdd = ca.solve(Mf(q, qd, p), Bq @ tau - Ff(q, qd, p) - K @ q)
+    if plant_first_order:
+        # diagnosis: a plant kept to first order in (Lambda, Lambda') (as many flexible-arm models are):
+        # M, F replaced by their values at Lambda = Lambda' = 0 plus the linear terms
+        lam_s, dlam_s = ca.SX.sym("lam_s", nL), ca.SX.sym("dlam_s", nL)
+        qs, qds = ca.vertcat(q[:r], lam_s), ca.vertcat(qd[:r], dlam_s)
+        z0 = ca.SX.zeros(nL)
+
+        def first_order(ex):
+            lin = ca.jtimes(ex, lam_s, q[r:]) + ca.jtimes(ex, dlam_s, qd[r:])
+            return ca.substitute(ca.substitute(ex + lin, lam_s, z0), dlam_s, z0)
+        Mp = ca.reshape(first_order(ca.vec(Mf(qs, qds, p))), nq, nq)
+        Fp = first_order(Ff(qs, qds, p))
+        qdd = ca.solve(Mp, Bq @ tau - Fp - K @ q)
+    else:
+        qdd = ca.solve(Mf(q, qd, p), Bq @ tau - Ff(q, qd, p) - K @ q)
     rhs = ca.Function("rhs", [X, t, p, noise], [ca.vertcat(qd, qdd, zh_dot)])
     chord = fns["chord"](q, qd, p)
     outputs = ca.Function("outputs", [X, t, p], [ca.substitute(v, noise, ca.SX.zeros(2 * r + nL)) for v in
