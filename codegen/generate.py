@@ -185,6 +185,8 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel) ->
                   _dense("out", outs["energy"]), rel, batch_size=1),
         _function("tips", "tip positions of every link, [x_1, y_1, ..., x_r, y_r]", QQP,
                   _dense("out", outs["tips"]), rel, batch_size=2 * r),
+        _function("tip_velocities", "tip velocities of every link, [vx_1, vy_1, ..., vx_r, vy_r]", QQP,
+                  _dense("out", outs["tip_velocities"]), rel, batch_size=2 * r),
         _function("end_effector", "end-effector position and velocity [x, y, vx, vy]", QQP,
                   _dense("out", outs["end_effector"]), rel, batch_size=4),
         _function("shadow", "end effector of the rigid arm at the same joint angles [x, y]", QQP,
@@ -233,7 +235,7 @@ def render_model(topology: Topology, model: ChainModel, model_hash: str, source:
             f"{name}_casadi.py": env.get_template("casadi/model.py.j2").render(**ctx)}
 
 
-def generate_main(model_files=None, check: bool = False) -> int:
+def generate_main(model_files=None, check: bool = False, force: bool = False) -> int:
     files = [Path(f) for f in model_files] if model_files else sorted(MODELS.glob("*.toml"))
     if not files:
         print("flexlink generate: no model files", file=sys.stderr)
@@ -248,6 +250,10 @@ def generate_main(model_files=None, check: bool = False) -> int:
             return 2
         mhash = model_hash(topo, shash)
         out = GENERATED / f.stem
+        if not check and not force and (out / "MODEL_HASH").is_file() and \
+                (out / "MODEL_HASH").read_text().strip() == mhash:
+            print(f"[{i}/{len(files)}] {f.stem}: unchanged (model hash {mhash}; --force re-emits)", flush=True)
+            continue
         t0 = time.perf_counter()
         model = derive(topo, progress=None if check else (lambda msg: print(f"    {msg}", flush=True)))
         t1 = time.perf_counter()

@@ -16,7 +16,8 @@ __all__ = ["chain_outputs"]
 
 
 def chain_outputs(model: ChainModel) -> Dict[str, sp.Matrix]:
-    """``{energy (1), potential (1), tips (2r), end_effector (4: x, y, vx, vy), shadow (2), chord (r)}``."""
+    """``{energy (1), potential (1), tips (2r), tip_velocities (2r), end_effector (4: x, y, vx, vy),
+    shadow (2), chord (r)}``."""
     links = model.links
     zd = sp.Matrix(model.ZDd)
     base = sp.Matrix([0, 0])
@@ -27,6 +28,7 @@ def chain_outputs(model: ChainModel) -> Dict[str, sp.Matrix]:
         base = base + tip_offsets(ls, ls.th, ls.lam)
         tips += [base[0], base[1]]
     ee_v = base.jacobian(model.ZD) * zd
+    tip_v = sp.Matrix(tips).jacobian(model.ZD) * zd
     qd = sp.Matrix(model.qd)
     # T = qd' M qd / 2 in the relative rates (M is written in absolute angles, as generated)
     T = (qd.T * model.M * qd)[0, 0] / 2
@@ -45,6 +47,7 @@ def chain_outputs(model: ChainModel) -> Dict[str, sp.Matrix]:
         "energy": sp.Matrix([T + V]),
         "potential": sp.Matrix([sp.expand(V)]),
         "tips": sp.Matrix(tips),
+        "tip_velocities": tip_v,
         "end_effector": sp.Matrix([base[0], base[1], ee_v[0], ee_v[1]]),
         "shadow": shadow,
         "chord": sp.Matrix(chord),

@@ -189,7 +189,7 @@ def cmd_zeros(args):
 
 def cmd_generate(args):
     from codegen.generate import generate_main
-    return generate_main(args.models, check=args.check)
+    return generate_main(args.models, check=args.check, force=args.force)
 
 
 def cmd_verify_fe(args):
@@ -215,6 +215,7 @@ def build_parser():
     g = sub.add_parser("generate", help="regenerate generated/ from models/*.toml")
     g.add_argument("models", nargs="*")
     g.add_argument("--check", action="store_true", help="fail if generated/ is stale; write nothing")
+    g.add_argument("--force", action="store_true", help="re-emit models whose hash is unchanged")
     g.set_defaults(func=cmd_generate)
     s = sub.add_parser("simulate", help="run one scenario")
     s.add_argument("scenario")

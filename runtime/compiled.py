@@ -217,6 +217,9 @@ class CompiledModel:
     def tips(self, q, p=None):
         return self.evaluate("tips", q, None, p, (self.r, 2))
 
+    def tip_velocities(self, q, qd, p=None):
+        return self.evaluate("tip_velocities", q, qd, p, (self.r, 2))
+
     def end_effector(self, q, qd, p=None):
         out = self.evaluate("end_effector", q, qd, p, (4,))
         return out[:, :2], out[:, 2:]

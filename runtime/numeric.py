@@ -261,6 +261,22 @@ class NumericModel:
             out[:, i] = base
         return out
 
+    def tip_velocities(self, q, qd):
+        """Tip velocities of every link, (N, r, 2)."""
+        q, qd = np.atleast_2d(q), np.atleast_2d(qd)
+        ZD, ZDd = self.to_ZD(q), self.to_ZD(qd)
+        th, lam = self._split(ZD)
+        dth, dlam = self._split(ZDd)
+        out = np.zeros((q.shape[0], self.r, 2))
+        vel = np.zeros((q.shape[0], 2))
+        for i, ld in enumerate(self.links):
+            c, s = np.cos(th[i]), np.sin(th[i])
+            d, dd = lam[i] @ ld.phiL, dlam[i] @ ld.phiL
+            ux, uy = c * ld.L - s * d, s * ld.L + c * d
+            vel = vel + np.stack([-uy * dth[i] - s * dd, ux * dth[i] + c * dd], axis=1)
+            out[:, i] = vel
+        return out
+
     def end_effector(self, q, qd):
         """End-effector position and velocity, (N, 2) each."""
         q, qd = np.atleast_2d(q), np.atleast_2d(qd)

@@ -46,13 +46,14 @@ def cases():
 
 def _numeric_reference(nms, q, qd, tau):
     """Row k of every output from arm k's numeric model."""
-    ref = {k: [] for k in ("M", "F", "K", "B", "E", "tips", "ee", "eev", "shadow", "chord",
+    ref = {k: [] for k in ("M", "F", "K", "B", "E", "tips", "tipv", "ee", "eev", "shadow", "chord",
                            "MD", "FD", "KD", "BD", "rhs")}
     for k, nm in enumerate(nms):
         M, F = nm.terms(q[k], qd[k])
         ref["M"].append(M[0]); ref["F"].append(F[0]); ref["K"].append(nm.Kq); ref["B"].append(nm.B)
         ref["rhs"].append(nm.B @ tau[k] - F[0] - nm.Kq @ q[k])
         ref["E"].append(nm.energy(q[k], qd[k])[0]); ref["tips"].append(nm.tips(q[k])[0])
+        ref["tipv"].append(nm.tip_velocities(q[k], qd[k])[0])
         p, v = nm.end_effector(q[k], qd[k]); ref["ee"].append(p[0]); ref["eev"].append(v[0])
         ref["shadow"].append(nm.shadow(q[k])[0]); ref["chord"].append(nm.chord_angles(q[k])[0])
         MD, FD = nm.terms_ZD(q[k], qd[k])  # q, qd used as Z_D, Z_D' directly
@@ -75,6 +76,7 @@ def test_generated_c_equals_numeric_path(model_file, cases):
     assert _rel(cm.evaluate("input_matrix", q, qd, P, (nq, r)), ref["B"]) < 1e-12
     assert _rel(cm.energy(q, qd, P), ref["E"]) < 1e-12
     assert _rel(cm.tips(q, P), ref["tips"]) < 1e-12
+    assert _rel(cm.tip_velocities(q, qd, P), ref["tipv"]) < 1e-12
     pos, vel = cm.end_effector(q, qd, P)
     assert _rel(pos, ref["ee"]) < 1e-12 and _rel(vel, ref["eev"]) < 1e-12
     assert _rel(cm.shadow(q, P), ref["shadow"]) < 1e-12

@@ -118,3 +118,16 @@ def test_outputs_consistent(rng):
     rigid[arm.r:] = 0.0
     assert np.allclose(nm.shadow(q)[0], nm.end_effector(rigid, qd)[0][0])
     assert np.allclose(nm.chord_angles(rigid)[0], rigid[:arm.r])
+
+
+def test_tip_velocities_are_the_time_derivative_of_the_tips(rng):
+    """Numeric tip velocities against a central difference of the tip positions along (q, qd)."""
+    from conftest import random_arm
+    from runtime.numeric import NumericModel
+    arm = random_arm(rng, (2, 1, 0), gravity=0.0)
+    nm = NumericModel(arm)
+    q, qd = rng.normal(size=arm.nq) * 0.3, rng.normal(size=arm.nq)
+    h = 1e-6
+    fd = (nm.tips(q + h * qd) - nm.tips(q - h * qd)) / (2 * h)
+    assert np.allclose(nm.tip_velocities(q, qd), fd, rtol=1e-7, atol=1e-8)
+    assert np.allclose(nm.tip_velocities(q, qd)[0, -1], nm.end_effector(q, qd)[1][0], rtol=1e-13, atol=1e-14)
