@@ -50,9 +50,8 @@ class FESection:
         EA = 12.0 * EI / h**2
         G_over_E = 1.0 / (2.0 * (1.0 + self.poisson))
         ks = 10 * (1 + self.poisson) / (12 + 11 * self.poisson)
-        return dict(physicsMassPerLength=rho, physicsCrossSectionInertia=rho * h**2 / 12,
-                    physicsBendingStiffness=EI, physicsAxialStiffness=EA,
-                    physicsShearStiffness=ks * G_over_E * EA)
+        return dict(massPerLength=rho, crossSectionInertia=rho * h**2 / 12, bendingStiffness=EI,
+                    axialStiffness=EA, shearStiffness=ks * G_over_E * EA)
 
 
 @dataclass
@@ -105,8 +104,7 @@ def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, se
         beta = arm.rayleigh_beta(i) if lk.modes else 0.0
         for k in range(n):
             beam = mbs.AddObject(ObjectBeamGeometricallyExact2D(
-                nodeNumbers=[nodes[k], nodes[k + 1]], physicsLength=L / n,
-                physicsBendingDamping=beta * lk.EI, **par))
+                nodeNumbers=[nodes[k], nodes[k + 1]], length=L / n, bendingDamping=beta * lk.EI, **par))
             if g:
                 mbs.AddLoad(LoadMassProportional(markerNumber=mbs.AddMarker(MarkerBodyMass(bodyNumber=beam)),
                                                  loadVector=[0, -g, 0]))
@@ -155,10 +153,7 @@ def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, se
 
 def _settings(exu):
     s = exu.SimulationSettings()
-    try:  # Exudyn >= 1.10 names it solution.file.write; older ones solutionSettings.writeSolutionToFile
-        s.solution.file.write = False
-    except AttributeError:
-        s.solutionSettings.writeSolutionToFile = False
+    s.solution.file.write = False
     return s
 
 
@@ -213,8 +208,8 @@ def simulate_fe(arm, torque: Callable, t_final: float, dt: float, elements: int,
     s.timeIntegration.newton.useModifiedNewton = True
     s.timeIntegration.verboseMode = 0
     s.timeIntegration.newton.relativeTolerance = 1e-6
-    s.solutionSettings.sensorsWritePeriod = dt
-    s.linearSolverType = exu.LinearSolverType.EigenSparse
+    s.solution.sensors.writePeriod = dt
+    s.linearSolver.solverType = exu.LinearSolverType.EigenSparse
     start = time.perf_counter()
     exu.SolveDynamic(model.mbs, s)
     wall = time.perf_counter() - start

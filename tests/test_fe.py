@@ -12,6 +12,7 @@ exudyn = pytest.importorskip("exudyn")
 
 from runtime.arm import Arm, Link  # noqa: E402
 from runtime.fe import cantilever_frequencies, cantilever_static_tip, simulate_fe  # noqa: E402
+from runtime.numeric import NumericModel  # noqa: E402
 
 
 def test_fe_cantilever_frequency_matches_clamped_mass_analytic():
@@ -70,3 +71,18 @@ def test_missing_extra_is_a_one_line_message(tmp_path):
     assert p.returncode == 2, p.stderr
     assert "pip install 'flexlink[fe]'" in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_gravity_swing_agrees_with_the_plant():
+    """Unactuated ch2 arm released in gravity (-Y): the FE and the assumed-mode plant fall together,
+    which checks the gravity sign and the mass distribution of both."""
+    from runtime.simulate import run_open_loop
+    from runtime.scenario import load_scenario
+    sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
+    arm = type(sc.arm)(sc.arm.links, 9.81, sc.arm.hub_inertia)
+    t = np.linspace(0, 0.3, 31)
+    m = run_open_loop(NumericModel(arm), lambda s: np.zeros((np.size(s), 2)), 0.3, method="rk4", dt=4e-4,
+                      output_dt=0.01)
+    fe = simulate_fe(arm, lambda s: np.zeros(2), 0.3, 5e-4, 4, t)
+    assert m.ee[-1, 1] < -0.3                     # it did fall
+    assert np.linalg.norm(m.ee - fe["ee"], axis=1).max() < 1e-4
