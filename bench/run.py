@@ -19,7 +19,7 @@ sys.path.insert(0, str(ROOT))
 from runtime.compiled import CompiledModel  # noqa: E402
 from runtime.numeric import NumericModel  # noqa: E402
 from runtime.scenario import load_scenario  # noqa: E402
-from runtime.simulate import open_loop_input, output_times, run_open_loop, run_open_loop_compiled  # noqa: E402
+from runtime.simulate import open_loop_input, run_open_loop, run_open_loop_compiled  # noqa: E402
 
 
 def per_call(fn, min_time=0.3):
@@ -51,7 +51,7 @@ def evaluation_table(sc):
 
     arm = sc.arm
     nm, cm = NumericModel(arm), CompiledModel(arm)
-    lib, ffi = cm.lib, cm.lib.ffi
+    lib = cm.lib
     nq, r = arm.nq, arm.r
     rng = np.random.default_rng(0)
     q, qd, u = rng.normal(size=nq) * [1, 1, .01, .01, .01, .01], rng.normal(size=nq), rng.normal(size=r)

@@ -22,7 +22,7 @@ from typing import List, Sequence
 import sympy as sp
 
 from .sflmb import SFLMB, rotation, sflmb
-from .symbols import GRAVITY, LinkSymbols, link_symbols, parameter_layout
+from .symbols import LinkSymbols, link_symbols, parameter_layout
 from .trig import reduce_trig
 
 __all__ = ["Topology", "ChainModel", "chain_model", "tip_offsets", "relative_angle_map"]

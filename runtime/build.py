@@ -22,7 +22,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Dict, Sequence
 
-__all__ = ["CompilerNotFound", "BuildError", "build_cache_dir", "compiler", "build_extension", "FLAGS"]
+__all__ = ["CompilerNotFound", "BuildError", "build_cache_dir", "compiler", "require_compiler", "build_extension",
+           "FLAGS"]
 
 FLAGS = ("-O2", "-std=c99", "-fno-math-errno")
 
@@ -58,6 +59,11 @@ def _compiler_identity(cc: str) -> str:
 def compiler() -> str:
     """The compiler distutils/setuptools will use (``$CC`` or Python's build configuration)."""
     return os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
+
+
+def require_compiler() -> str:
+    """The C compiler's ``--version`` line; raises ``CompilerNotFound`` when there is none."""
+    return _compiler_identity(compiler())
 
 
 def build_extension(label: str, sources: Dict[str, str], cdef: str, header: str,

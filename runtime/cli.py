@@ -49,7 +49,7 @@ def _compiled_model(arm, requested: str):
 def cmd_simulate(args):
     from .numeric import NumericModel
     from .output import write_run
-    from .scenario import ScenarioError, load_scenario
+    from .scenario import load_scenario
     from .simulate import open_loop_input, run_open_loop, run_open_loop_compiled
 
     sc = load_scenario(args.scenario)
@@ -113,9 +113,9 @@ def _simulate_manifold_controller(sc, args, kind):
     spec = parse_controller_input(sc.input, sc.arm)
     backend = "numeric" if args.backend == "numeric" else "c"
     if backend == "c":
-        from .build import CompilerNotFound, compiler, _compiler_identity
+        from .build import CompilerNotFound, require_compiler
         try:
-            _compiler_identity(compiler())
+            require_compiler()
         except CompilerNotFound as exc:
             if args.backend == "c":
                 raise UsageError(f"--backend c: {exc}")

@@ -10,10 +10,12 @@ Every evaluation takes single states ``(nq,)`` or batches ``(N, nq)`` and runs o
 """
 from __future__ import annotations
 
+import os
+import shutil
 import sys
 import time
 from pathlib import Path
-from typing import Dict, Optional
+from typing import Dict
 
 import numpy as np
 
@@ -65,14 +67,13 @@ def model_directory(topology, progress=None) -> Path:
         texts = render_model(topo, derive(topo, progress=lambda m: say(f"  {m}")), mhash,
                              f"topology {topo.name} (runtime)")
         texts["MODEL_HASH"] = mhash + "\n"
-        tmp = d.with_name(d.name + f".{__import__('os').getpid()}.tmp")
+        tmp = d.with_name(d.name + f".{os.getpid()}.tmp")
         tmp.mkdir(parents=True, exist_ok=True)
         for name, text in texts.items():
             (tmp / name).write_text(text)
         try:
             tmp.rename(d)
         except OSError:  # another process won the race: use its copy
-            import shutil
             shutil.rmtree(tmp, ignore_errors=True)
         say(f"  derived and emitted in {time.perf_counter() - t0:.1f} s")
     return d
@@ -289,10 +290,10 @@ class CompiledModel:
         steps, t_fail = ffi.new("long *"), ffi.new("double *")
         cb = ffi.NULL
         if progress:
-            @ffi.callback("int(double)")
-            def cb(frac):
+            def report(frac):
                 progress(min(frac, 1.0))
                 return 0
+            cb = ffi.callback("int(double)", report)
         status = self.lib.fn("simulate")(
             s, self.lib.ptr(self.p), self.lib.ptr(x0), float(t_final), 0 if method == "rk4" else 1, float(dt),
             float(rtol), float(atol), self.lib.ptr(breaks) if breaks.size else ffi.NULL, breaks.size,

@@ -14,7 +14,7 @@ The FE model needs the optional extra ``pip install 'flexlink[fe]'`` (Exudyn).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Dict, List, Optional
 
 import numpy as np
@@ -29,11 +29,10 @@ class FEUnavailable(RuntimeError):
 
 def require_exudyn():
     try:
-        import exudyn  # noqa: F401
+        import exudyn
     except ImportError:
         raise FEUnavailable("the finite-element comparison needs the optional extra: pip install 'flexlink[fe]' "
                             "(it installs exudyn)") from None
-    import exudyn
     return exudyn
 
 
@@ -180,7 +179,7 @@ def cantilever_static_tip(link, elements: int, P: float, section: FESection = FE
     exu = require_exudyn()
     from exudyn.itemInterface import Force, MarkerNodePosition
     from .arm import Arm
-    model = build_arm(Arm([link.__class__(**{**link.__dict__, "tip_mass": 0.0, "tip_inertia": 0.0})], 0.0, 0.0),
+    model = build_arm(Arm([replace(link, tip_mass=0.0, tip_inertia=0.0)], 0.0, 0.0),
                       elements, clamp_base=True, section=section)
     mbs = model.mbs
     mbs.AddLoad(Force(markerNumber=mbs.AddMarker(MarkerNodePosition(nodeNumber=model.tip_nodes[0])),

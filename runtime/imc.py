@@ -400,7 +400,6 @@ class ControllerRun:
 def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str = "c", progress=None,
                    say=None) -> ControllerRun:
     """Closed loop over ``[0, t_final]`` (RK4, ``sim.dt``), sampled every ``output_dt``."""
-    import casadi as ca
     say = say or (lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
     if sim.integrator != "rk4":
         raise _err("simulation.integrator: the closed-loop controllers integrate with 'rk4' (fixed step)")

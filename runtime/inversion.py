@@ -24,8 +24,6 @@ from typing import List, Optional
 
 import numpy as np
 
-from .analysis import linear_state_space, rosenbrock_zeros
-
 __all__ = ["InternalDynamics", "internal_dynamics", "Redefinition", "redefine", "IllConditionedWarning",
            "closed_loop_matrix"]
 
@@ -290,6 +288,3 @@ def redefine(dyn: InternalDynamics, path, t_final: float, segments: int = 8, h: 
 def _piece_of(breaks, t):
     return int(np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, max(len(breaks) - 2, 0)))
 
-
-def zeros_of(arm) -> np.ndarray:
-    return rosenbrock_zeros(*linear_state_space(arm, "arc"))

@@ -118,7 +118,6 @@ def write_controller_run(out_dir, res: SimulationResult, run, modes, summary: di
     ax[0, 0].set(xlabel="t (s)", ylabel="rad", title="outputs (chord angles) and desired")
     ax[0, 1].set(xlabel="t (s)", ylabel="rad", title="tracking error r - r_d")
     ax[1, 1].set(xlabel="t (s)", ylabel="N m", title="joint torques")
-    L = np.array(summary.get("link_lengths", []) or [1.0] * r)
     ax[1, 0].plot(res.ee[:, 0], res.ee[:, 1], label="end effector")
     ax[1, 0].set(xlabel="X (m)", ylabel="Y (m)", title="end-effector path")
     ax[1, 0].axis("equal")

@@ -15,7 +15,7 @@ from numpy.polynomial import polynomial as P
 
 from .paths import rest_to_rest_coefficients
 
-__all__ = ["PolynomialPath", "PiecewiseAcceleration", "check_smoothness"]
+__all__ = ["PolynomialPath", "PiecewiseAcceleration"]
 
 
 class PolynomialPath:
@@ -88,14 +88,3 @@ class PiecewiseAcceleration:
                 out[sel] = P.polyval(t[sel] - self.breaks[min(i, len(self.breaks) - 1)], c) if c.size else 0.0
         return out[..., None]
 
-
-def check_smoothness(path, order: int, t_grid=None, tol: float = 1e-6) -> float:
-    """Largest relative jump of derivatives ``0 .. order`` across interior breaks (0 for a C^order path)."""
-    worst = 0.0
-    for k, b in enumerate(path.breaks[1:-1], start=1):
-        for d in range(order + 1):
-            left = float(np.ravel(path(b, d, piece=k - 1))[0])
-            right = float(np.ravel(path(b, d, piece=k))[0])
-            scale = max(abs(left), abs(right), 1e-12)
-            worst = max(worst, abs(left - right) / scale if scale > 1e-12 else 0.0)
-    return worst

@@ -1,5 +1,4 @@
 """The nonlinear FE model (Exudyn) against analytic beam results and against the assumed-mode plant."""
-import os
 import subprocess
 import sys
 

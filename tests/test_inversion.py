@@ -3,7 +3,6 @@ conditions, torque continuity and boundedness, exactness of the feedforward, the
 import json
 import subprocess
 import sys
-import warnings
 
 import numpy as np
 import pytest

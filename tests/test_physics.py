@@ -7,7 +7,7 @@ from conftest import chain, random_arm
 from runtime.analysis import linear_state_space
 from runtime.arm import Arm, Link
 from runtime.numeric import NumericModel
-from runtime.simulate import RestToRest, rigid_inverse_dynamics_torque, run_open_loop
+from runtime.simulate import rigid_inverse_dynamics_torque, run_open_loop
 
 
 @pytest.mark.parametrize("modes", [(2, 2), (2, 1, 0), (0, 3), (1, 1, 1, 1)])
