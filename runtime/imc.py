@@ -263,15 +263,15 @@ def _poly_path_sx(ca, t, path: PolynomialPath):
     for k in range(5):
         ck = np.polynomial.polynomial.polyder(c, k) if k else c
         col = []
-        for i in range(path.y1.size):
+        for i in range(path.x1.size):
             T = float(path.T[i])
             u = ca.fmin(ca.fmax(t / T, 0.0), 1.0)
             s = 0
             for coef in ck[::-1]:
                 s = s * u + float(coef)
-            val = float(path.y1[i] - path.y0[i]) * s / T**k
+            val = float(path.x1[i] - path.x0[i]) * s / T**k
             if k == 0:
-                val = val + float(path.y0[i])
+                val = val + float(path.x0[i])
             else:
                 val = ca.if_else(t > T, 0.0, val)
             col.append(val)

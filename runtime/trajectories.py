@@ -13,35 +13,27 @@ from typing import Optional, Sequence
 import numpy as np
 from numpy.polynomial import polynomial as P
 
-from .paths import rest_to_rest_coefficients
+from .paths import RestToRest
 
 __all__ = ["PolynomialPath", "PiecewiseAcceleration"]
 
 
-class PolynomialPath:
-    """``y(t) = y0 + (y1 - y0) s(t / T)``; ``s`` the rest-to-rest polynomial of odd ``order``."""
+class PolynomialPath(RestToRest):
+    """``y(t) = y0 + (y1 - y0) s(t / T)`` (``runtime.paths.RestToRest``) with the piecewise-path
+    interface of this module: ``breaks``, ``duration`` and a ``piece`` argument (the path is smooth
+    inside ``[0, T]``, so it is ignored)."""
 
     def __init__(self, final, duration, order: int = 9, initial=0.0):
-        self.y0 = np.atleast_1d(np.asarray(initial, float))
-        self.y1 = np.atleast_1d(np.asarray(final, float))
-        self.T = np.broadcast_to(np.asarray(duration, float), self.y1.shape).astype(float)
-        self.order = int(order)
-        self.c = rest_to_rest_coefficients(self.order)
-        self.breaks = [0.0, float(self.T.max())]
-        self.smoothness = (self.order - 1) // 2  # derivatives continuous at the ends (C^k with k = this)
+        final = np.atleast_1d(np.asarray(final, float))
+        super().__init__(np.broadcast_to(np.asarray(initial, float), final.shape), final, duration, order)
+        self.breaks = [0.0, self.duration]
 
     @property
     def duration(self) -> float:
         return float(self.T.max())
 
     def __call__(self, t, derivative: int = 0, piece: Optional[int] = None) -> np.ndarray:
-        t = np.asarray(t, float)[..., None]
-        u = np.clip(t / self.T, 0.0, 1.0)
-        c = P.polyder(self.c, derivative) if derivative else self.c
-        out = (self.y1 - self.y0) * P.polyval(u, c) / self.T ** derivative
-        if derivative == 0:
-            return out + self.y0
-        return np.where(t > self.T, 0.0, out)
+        return super().__call__(t, derivative)
 
 
 class PiecewiseAcceleration:
@@ -68,7 +60,6 @@ class PiecewiseAcceleration:
             y, v = P.polyval(h, p), P.polyval(h, P.polyder(p))
         self.pos.append(np.array([y, v]))  # after the last break: constant velocity (zero when at rest)
         self.final_velocity = v
-        self.smoothness = 0
 
     @property
     def duration(self) -> float:
