@@ -7,7 +7,7 @@ from scipy.linalg import eig, eigh
 from .arm import Arm
 from .numeric import NumericModel
 
-__all__ = ["frequencies", "linear_state_space", "transmission_zeros", "rosenbrock_zeros"]
+__all__ = ["frequencies", "linear_second_order", "linear_state_space", "transmission_zeros", "rosenbrock_zeros"]
 
 
 def _lambda_index(model: NumericModel):
@@ -37,23 +37,28 @@ def frequencies(arm: Arm, q0=None) -> dict:
     return out
 
 
+def linear_second_order(arm: Arm):
+    """``M q'' + D q' + K q = b tau`` of the linear single link (MODEL.md section 7): ``M, D, K, b``."""
+    if arm.r != 1:
+        raise ValueError("the linear model is the single-link model (one link)")
+    model = NumericModel(Arm(arm.links, 0.0, arm.hub_inertia, "linear"))
+    z = np.zeros(model.nq)
+    M = model.mass_matrix(z)[0]
+    D = np.stack([model.terms(z, e)[1][0] for e in np.eye(model.nq)], axis=1)
+    return M, D, model.Kq, model.B[:, 0]
+
+
 def linear_state_space(arm: Arm, output: str = "arc"):
     """``x' = A x + B tau``, ``y = C x`` of the linear single link (MODEL.md section 7, 3-8 ... 3-10).
 
     ``x = [theta, lam, theta', lam']``; ``output = "arc"``: ``y = L theta + sum phi_j(L) lam_j``,
     ``"angle"``: ``y / L``.  Damping (hub viscous, Rayleigh) enters through ``F = D q'``.
     """
-    if arm.r != 1:
-        raise ValueError("the linear model is the single-link model (one link)")
-    lin = Arm(arm.links, 0.0, arm.hub_inertia, "linear")
-    model = NumericModel(lin)
-    n = model.nq
-    z = np.zeros(n)
-    M = model.mass_matrix(z)[0]
-    D = np.stack([model.terms(z, e)[1][0] for e in np.eye(n)], axis=1)
+    M, D, K, b = linear_second_order(arm)
+    n = M.shape[0]
     Minv = np.linalg.inv(M)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ model.Kq, -Minv @ D]])
-    B = np.concatenate([np.zeros(n), Minv @ model.B[:, 0]])[:, None]
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ D]])
+    B = np.concatenate([np.zeros(n), Minv @ b])[:, None]
     L = arm.links[0].length
     Cq = np.concatenate([[L], arm.integrals(0).phiL])
     if output == "angle":

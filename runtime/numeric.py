@@ -22,7 +22,7 @@ import numpy as np
 
 from .arm import Arm
 
-__all__ = ["NumericModel"]
+__all__ = ["NumericModel", "rigid_end_effector"]
 
 
 @dataclass
@@ -42,6 +42,13 @@ class _LinkData:
     Ih: float
     cj: float
     beta: float
+
+
+def rigid_end_effector(lengths, angles) -> np.ndarray:
+    """End effector (N, 2) of a rigid planar chain with link ``lengths`` at relative joint ``angles`` (N, r)."""
+    psi = np.cumsum(np.atleast_2d(angles), axis=1)
+    L = np.asarray(lengths, float)
+    return np.stack([np.cos(psi) @ L, np.sin(psi) @ L], axis=1)
 
 
 class NumericModel:
@@ -295,10 +302,7 @@ class NumericModel:
 
     def shadow(self, q):
         """End-effector of the rigid arm with the same lengths and relative joint angles."""
-        q = np.atleast_2d(q)
-        psi = np.cumsum(q[:, :self.r], axis=1)
-        L = np.array([ld.L for ld in self.links])
-        return np.stack([np.cos(psi) @ L, np.sin(psi) @ L], axis=1)
+        return rigid_end_effector([ld.L for ld in self.links], np.atleast_2d(q)[:, :self.r])
 
     def chord_angles(self, q):
         """``r = theta + W Lambda`` (5-14 ... 5-17, 6-16): (N, r)."""

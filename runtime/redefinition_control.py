@@ -11,9 +11,10 @@ from typing import Dict
 
 import numpy as np
 
-from .analysis import linear_state_space
+from .analysis import linear_second_order, linear_state_space
 from .inversion import IllConditionedWarning, closed_loop_matrix, internal_dynamics, redefine
 from .numeric import NumericModel
+from .scenario import ScenarioError, _check_keys, _num
 from .simulate import SimulationResult, integrate, output_times
 from .trajectories import PiecewiseAcceleration, PolynomialPath
 
@@ -24,35 +25,12 @@ RED_KEYS = {"segments", "h", "c_fast", "c_slow", "match_velocity", "rest_at_end"
 GAIN_KEYS = {"kp", "kd"}
 
 
-def _err(msg):
-    from .scenario import ScenarioError
-    return ScenarioError(msg)
-
-
-def _number(where, v, positive=False, nonneg=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-        raise _err(f"{where}: must be a finite number, got {v!r}")
-    if positive and v <= 0:
-        raise _err(f"{where}: must be > 0, got {v}")
-    if nonneg and v < 0:
-        raise _err(f"{where}: must be >= 0, got {v}")
-    return float(v)
-
-
 def _scalar_or_single(where, v, **kw):
     if isinstance(v, list):
         if len(v) != 1:
-            raise _err(f"{where}: the single link has one output, got {len(v)} values")
+            raise ScenarioError(f"{where}: the single link has one output, got {len(v)} values")
         v = v[0]
-    return _number(where, v, **kw)
-
-
-def _keys(where, table, allowed):
-    if not isinstance(table, dict):
-        raise _err(f"{where}: must be a table")
-    bad = sorted(set(table) - allowed)
-    if bad:
-        raise _err(f"{where}.{bad[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
+    return _num(where, v, **kw)
 
 
 def parse_trajectory(raw: Dict):
@@ -60,96 +38,96 @@ def parse_trajectory(raw: Dict):
     ``duration`` (and ``initial``), or ``kind = "piecewise_acceleration"`` with ``breaks`` and one
     polynomial (coefficients in local time, lowest first) per interval, optionally scaled so the
     displacement at the last break is ``final``."""
-    _keys("input.trajectory", raw, TRAJ_KEYS)
+    _check_keys("input.trajectory", raw, TRAJ_KEYS)
     kind = raw.get("kind", "poly9")
     if not isinstance(kind, str):
-        raise _err("input.trajectory.kind: must be a string")
+        raise ScenarioError("input.trajectory.kind: must be a string")
     if kind.startswith("poly"):
         try:
             order = int(kind[4:])
         except ValueError:
-            raise _err(f"input.trajectory.kind: 'polyN' needs an odd N >= 3, got {kind!r}") from None
+            raise ScenarioError(f"input.trajectory.kind: 'polyN' needs an odd N >= 3, got {kind!r}") from None
         if order < 3 or order % 2 == 0:
-            raise _err(f"input.trajectory.kind: 'polyN' needs an odd N >= 3, got {kind!r}")
+            raise ScenarioError(f"input.trajectory.kind: 'polyN' needs an odd N >= 3, got {kind!r}")
         if "final" not in raw or "duration" not in raw:
-            raise _err("input.trajectory.final: a polynomial path needs final and duration")
+            raise ScenarioError("input.trajectory.final: a polynomial path needs final and duration")
         return PolynomialPath(_scalar_or_single("input.trajectory.final", raw["final"]),
                               _scalar_or_single("input.trajectory.duration", raw["duration"], positive=True),
                               order, _scalar_or_single("input.trajectory.initial", raw.get("initial", 0.0)))
     if kind == "piecewise_acceleration":
         if "breaks" not in raw or "coefficients" not in raw:
-            raise _err("input.trajectory.breaks: a piecewise acceleration needs breaks and coefficients")
-        breaks = [_number(f"input.trajectory.breaks[{i + 1}]", b) for i, b in enumerate(raw["breaks"])]
+            raise ScenarioError("input.trajectory.breaks: a piecewise acceleration needs breaks and coefficients")
+        breaks = [_num(f"input.trajectory.breaks[{i + 1}]", b) for i, b in enumerate(raw["breaks"])]
         coeffs = raw["coefficients"]
         if not isinstance(coeffs, list) or not all(isinstance(c, list) and c for c in coeffs):
-            raise _err("input.trajectory.coefficients: must be a list of non-empty coefficient lists")
-        coeffs = [[_number(f"input.trajectory.coefficients[{i + 1}][{j + 1}]", x) for j, x in enumerate(c)]
+            raise ScenarioError("input.trajectory.coefficients: must be a list of non-empty coefficient lists")
+        coeffs = [[_num(f"input.trajectory.coefficients[{i + 1}][{j + 1}]", x) for j, x in enumerate(c)]
                   for i, c in enumerate(coeffs)]
         try:
             path = PiecewiseAcceleration(breaks, coeffs)
         except ValueError as exc:
-            raise _err(f"input.trajectory.{exc}") from None
+            raise ScenarioError(f"input.trajectory.{exc}") from None
         if "final" in raw:
             y_end = float(np.ravel(path(path.duration))[0])
             if y_end == 0.0:
-                raise _err("input.trajectory.final: the given acceleration has zero displacement; cannot scale")
+                raise ScenarioError("input.trajectory.final: the given acceleration has zero displacement; cannot scale")
             k = _scalar_or_single("input.trajectory.final", raw["final"]) / y_end
             path = PiecewiseAcceleration(breaks, [[k * x for x in c] for c in coeffs])
         if abs(path.final_velocity) > 1e-9 * max(1.0, abs(float(np.ravel(path(path.duration))[0]))):
-            raise _err(f"input.trajectory.coefficients: not rest-to-rest (final velocity {path.final_velocity:g})")
+            raise ScenarioError(f"input.trajectory.coefficients: not rest-to-rest (final velocity {path.final_velocity:g})")
         return path
-    raise _err(f"input.trajectory.kind: must be 'polyN' (N odd) or 'piecewise_acceleration', got {kind!r}")
+    raise ScenarioError(f"input.trajectory.kind: must be 'polyN' (N odd) or 'piecewise_acceleration', got {kind!r}")
 
 
 def parse_redefinition_input(raw: Dict, arm) -> Dict:
     if arm.r != 1:
-        raise _err(f"input.controller: output_redefinition is for a single link; this arm has {arm.r} links")
+        raise ScenarioError(f"input.controller: output_redefinition is for a single link; this arm has {arm.r} links")
     if arm.links[0].modes < 1:
-        raise _err("arm.link[1].modes: the output redefinition needs at least one flexible mode")
-    _keys("input", raw, {"type", "controller", "trajectory", "gains", "redefinition", "friction"})
+        raise ScenarioError("arm.link[1].modes: the output redefinition needs at least one flexible mode")
+    _check_keys("input", raw, {"type", "controller", "trajectory", "gains", "redefinition", "friction"})
     if "trajectory" not in raw:
-        raise _err("input.trajectory: missing [input.trajectory]")
+        raise ScenarioError("input.trajectory: missing [input.trajectory]")
     path = parse_trajectory(raw["trajectory"])
     gains = raw.get("gains", {})
-    _keys("input.gains", gains, GAIN_KEYS)
+    _check_keys("input.gains", gains, GAIN_KEYS)
     kp = _scalar_or_single("input.gains.kp", gains.get("kp", 15.0), nonneg=True)
     kd = _scalar_or_single("input.gains.kd", gains.get("kd", 30.0), nonneg=True)
     red = raw.get("redefinition", {})
-    _keys("input.redefinition", red, RED_KEYS)
+    _check_keys("input.redefinition", red, RED_KEYS)
     segments = red.get("segments", 8)
     h = red.get("h", 2)
     for name, v in (("segments", segments), ("h", h)):
         if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name == "segments" else 0):
-            raise _err(f"input.redefinition.{name}: must be a whole number >= {1 if name == 'segments' else 0}, got {v!r}")
-    c_fast = _number("input.redefinition.c_fast", red.get("c_fast", 1e-4), positive=True)
-    c_slow = _number("input.redefinition.c_slow", red.get("c_slow", 1.0), positive=True)
+            raise ScenarioError(f"input.redefinition.{name}: must be a whole number >= {1 if name == 'segments' else 0}, got {v!r}")
+    c_fast = _num("input.redefinition.c_fast", red.get("c_fast", 1e-4), positive=True)
+    c_slow = _num("input.redefinition.c_slow", red.get("c_slow", 1.0), positive=True)
     if not c_fast < c_slow <= 1.0:
-        raise _err(f"input.redefinition.c_fast: decays need 0 < c_fast < c_slow <= 1, got {c_fast:g}, {c_slow:g}")
+        raise ScenarioError(f"input.redefinition.c_fast: decays need 0 < c_fast < c_slow <= 1, got {c_fast:g}, {c_slow:g}")
     flags = {}
     for key in ("match_velocity", "rest_at_end"):
         v = red.get(key, False)
         if not isinstance(v, bool):
-            raise _err(f"input.redefinition.{key}: must be true or false")
+            raise ScenarioError(f"input.redefinition.{key}: must be true or false")
         flags[key] = v
     inv_modes = red.get("inversion_modes", arm.links[0].modes)
     if isinstance(inv_modes, bool) or not isinstance(inv_modes, int) or inv_modes < 1:
-        raise _err(f"input.redefinition.inversion_modes: must be a whole number >= 1, got {inv_modes!r}")
+        raise ScenarioError(f"input.redefinition.inversion_modes: must be a whole number >= 1, got {inv_modes!r}")
     friction = None
     if "friction" in raw:
         from .friction import FrictionSpec
         fr = raw["friction"]
-        _keys("input.friction", fr, {"dry_friction", "compensation", "pwc_torque", "pwc_tolerance", "rest_time"})
+        _check_keys("input.friction", fr, {"dry_friction", "compensation", "pwc_torque", "pwc_tolerance", "rest_time"})
         if arm.model != "linear":
-            raise _err("input.friction: the dry-friction plant is the linear single link (arm.model = 'linear')")
+            raise ScenarioError("input.friction: the dry-friction plant is the linear single link (arm.model = 'linear')")
         friction = FrictionSpec(
-            dry_friction=_number("input.friction.dry_friction", fr.get("dry_friction", 0.0), nonneg=True),
-            compensation=_number("input.friction.compensation", fr.get("compensation", 0.0)),
-            pwc_torque=(_number("input.friction.pwc_torque", fr["pwc_torque"], positive=True)
+            dry_friction=_num("input.friction.dry_friction", fr.get("dry_friction", 0.0), nonneg=True),
+            compensation=_num("input.friction.compensation", fr.get("compensation", 0.0)),
+            pwc_torque=(_num("input.friction.pwc_torque", fr["pwc_torque"], positive=True)
                         if "pwc_torque" in fr else None),
-            pwc_tolerance=_number("input.friction.pwc_tolerance", fr.get("pwc_tolerance", 1e-4), positive=True),
-            rest_time=_number("input.friction.rest_time", fr.get("rest_time", 0.05), positive=True))
+            pwc_tolerance=_num("input.friction.pwc_tolerance", fr.get("pwc_tolerance", 1e-4), positive=True),
+            rest_time=_num("input.friction.rest_time", fr.get("rest_time", 0.05), positive=True))
         if friction.pwc_torque is not None and friction.pwc_torque <= friction.dry_friction:
-            raise _err(f"input.friction.pwc_torque: must exceed dry_friction ({friction.dry_friction:g}), "
+            raise ScenarioError(f"input.friction.pwc_torque: must exceed dry_friction ({friction.dry_friction:g}), "
                        f"got {friction.pwc_torque:g}")
     return dict(path=path, kp=kp, kd=kd, segments=segments, h=h, c_fast=c_fast, c_slow=c_slow,
                 inversion_modes=inv_modes, friction=friction, **flags)
@@ -253,11 +231,8 @@ def run_output_redefinition(arm, spec: Dict, sim, progress=None, backend: str = 
     pulses = []
     if fr is not None and (fr.dry_friction > 0 or fr.pwc_torque):
         from .friction import StickSlipPlant, run_two_stage
-        lin = NumericModel(arm)
-        z = np.zeros(nq)
-        Mq = lin.mass_matrix(z)[0]
-        Dq = np.stack([lin.terms(z, e)[1][0] for e in np.eye(nq)], axis=1)
-        plant_sf = StickSlipPlant(Mq, Dq, lin.Kq, fr.dry_friction)
+        Mq, Dq, Kq, _ = linear_second_order(arm)
+        plant_sf = StickSlipPlant(Mq, Dq, Kq, fr.dry_friction)
         inertia = float(Mq[0, 0])  # the arm's inertia about the hub, undeformed (I_h + link + tip bodies)
         q, qd, tau_s, pulses = run_two_stage(plant_sf, lambda t, q_, qd_: control(t, q_, qd_)[0], t_f,
                                              sim.t_final, sim.dt, theta_f, fr, inertia, q0, qd0, t_out)

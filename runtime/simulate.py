@@ -183,12 +183,23 @@ def output_times(t_final: float, dt: float, output_dt: Optional[float]) -> np.nd
     return t
 
 
+def _initial_state(nq, q0, qd0) -> np.ndarray:
+    q0 = np.zeros(nq) if q0 is None else np.asarray(q0, float)
+    qd0 = np.zeros(nq) if qd0 is None else np.asarray(qd0, float)
+    return np.concatenate([q0, qd0])
+
+
+def _result(model, t_out, X, tau, steps, wall) -> SimulationResult:
+    """A run's outputs from its sampled states, through ``model``'s batched output functions."""
+    q, qd = X[:, :model.nq], X[:, model.nq:]
+    ee, ee_v = model.end_effector(q, qd)
+    return SimulationResult(t_out, q, qd, tau, ee, ee_v, model.shadow(q), model.energy(q, qd), steps, wall)
+
+
 def run_open_loop(model: NumericModel, tau_fn, t_final, q0=None, qd0=None, method="rk4", dt=1e-3,
                   rtol=1e-8, atol=1e-10, output_dt=None, breakpoints=(), progress=None) -> SimulationResult:
     """Simulate ``M q'' + F + K q = [tau(t); 0]`` on the numeric path."""
     nq = model.nq
-    q0 = np.zeros(nq) if q0 is None else np.asarray(q0, float)
-    qd0 = np.zeros(nq) if qd0 is None else np.asarray(qd0, float)
 
     def rhs(t, y):
         q, qd = y[:nq], y[nq:]
@@ -197,13 +208,9 @@ def run_open_loop(model: NumericModel, tau_fn, t_final, q0=None, qd0=None, metho
 
     t_out = output_times(t_final, dt, output_dt)
     start = time.perf_counter()
-    Y, steps = integrate(rhs, np.concatenate([q0, qd0]), t_final, t_out, method, dt, rtol, atol,
+    Y, steps = integrate(rhs, _initial_state(nq, q0, qd0), t_final, t_out, method, dt, rtol, atol,
                          breakpoints, progress)
-    wall = time.perf_counter() - start
-    q, qd = Y[:, :nq], Y[:, nq:]
-    ee, ee_v = model.end_effector(q, qd)
-    return SimulationResult(t_out, q, qd, tau_fn(t_out), ee, ee_v, model.shadow(q), model.energy(q, qd),
-                            steps, wall)
+    return _result(model, t_out, Y, tau_fn(t_out), steps, time.perf_counter() - start)
 
 
 def run_open_loop_compiled(model, spec: Dict, t_final, q0=None, qd0=None, method="rk4", dt=1e-3, rtol=1e-8,
@@ -214,14 +221,8 @@ def run_open_loop_compiled(model, spec: Dict, t_final, q0=None, qd0=None, method
     RK4 is the numeric path's algorithm step for step (same step sequence, same Hermite sampling);
     ``adaptive`` is Dormand-Prince 5(4) in C, not scipy's DOP853, so the two agree to the tolerance.
     """
-    nq = model.nq
-    q0 = np.zeros(nq) if q0 is None else np.asarray(q0, float)
-    qd0 = np.zeros(nq) if qd0 is None else np.asarray(qd0, float)
     t_out = output_times(t_final, dt, output_dt)
     start = time.perf_counter()
-    X, U, steps = model.simulate(spec, t_final, t_out, np.concatenate([q0, qd0]), method, dt, rtol, atol,
+    X, U, steps = model.simulate(spec, t_final, t_out, _initial_state(model.nq, q0, qd0), method, dt, rtol, atol,
                                  breakpoints, progress)
-    wall = time.perf_counter() - start
-    q, qd = X[:, :nq], X[:, nq:]
-    ee, ee_v = model.end_effector(q, qd)
-    return SimulationResult(t_out, q, qd, U, ee, ee_v, model.shadow(q), model.energy(q, qd), steps, wall)
+    return _result(model, t_out, X, U, steps, time.perf_counter() - start)

@@ -9,15 +9,10 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from .fe import cantilever_frequencies, simulate_fe  # noqa: F401 (exudyn is imported lazily)
+from .numeric import rigid_end_effector
 from .simulate import deviation_index
 
 __all__ = ["verify"]
-
-
-def _shadow(arm, theta):
-    psi = np.cumsum(theta, axis=1)
-    L = np.array([lk.length for lk in arm.links])
-    return np.stack([np.cos(psi) @ L, np.sin(psi) @ L], axis=1)
 
 
 def _model_run(sc, t_out, backend="auto"):
@@ -75,7 +70,7 @@ def verify(sc, out_dir, elements: Optional[int] = None, fe_dt: Optional[float] =
         ne, dt = 2 * ne, dt / 2
     fe = runs[-1]
     D_m = np.linalg.norm(model.ee - model.shadow, axis=1)
-    D_f = np.linalg.norm(fe["ee"] - _shadow(arm, fe["theta"]), axis=1)
+    D_f = np.linalg.norm(fe["ee"] - rigid_end_effector([lk.length for lk in arm.links], fe["theta"]), axis=1)
     L = np.array([lk.length for lk in arm.links])
     freq = []
     for i, lk in enumerate(arm.links):
