@@ -24,8 +24,12 @@ FIG = ROOT / "reports" / "figures"
 CASES = ["ch4_ex1", "ch4_ex2", "ch5", "ch6_tf3", "ch6_tf4", "ch6_tf5", "ch6_tf6"]
 
 
-def run(name, kind, **spec_override):
+def run(name, kind, diagnostics=None, link_changes=None, dt=None, **spec_override):
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    if link_changes:
+        sc.arm = sc.arm.with_links(**link_changes)
+    if dt:
+        sc.simulation.dt = dt
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         spec = parse_controller_input(sc.input, sc.arm)
@@ -33,7 +37,7 @@ def run(name, kind, **spec_override):
     for k, v in spec_override.items():
         setattr(spec, k, v)
     model = Topology(sc.arm.modes, bool(sc.arm.gravity)).name
-    r = run_controller(sc.arm, spec, sc.simulation, model, "c", say=lambda m: None)
+    r = run_controller(sc.arm, spec, sc.simulation, model, "c", say=lambda m: None, **(diagnostics or {}))
     nm = NumericModel(sc.arm)
     ee, ee_v = nm.end_effector(r.q, r.qd)
     m = controller_metrics(r, sc.arm, ee)
@@ -96,11 +100,11 @@ def main():
             "5x (with R = 1 I it is 4.1x / 6.5x, IMC within 22% of the thesis, RLC 2x better than the thesis's).",
             "- ch6 (De Luca-Siciliano arm, eps = 0.112): our errors are several times the thesis's, growing "
             "much faster with speed (t_f = 3 s is the worst). A very stiff fast loop (R = 1e-4) or full-state "
-            "fast feedback does not close the gap, so it is the slow law on this plant, not the observer: the "
-            "fast variables stay on the computed manifold (Lambda within 0.7% of eps^2 (h10 + eps^2 h12) at "
-            "t_f = 3 s), stiffer slow gains (K_P = 1, K_D = 2) still leave 0.049 / 0.056 rad, and a plant "
-            "truncated to first order in (Lambda, Lambda') changes the errors by only about 20%. With "
-            "EI = 20 (eps = 0.025) the same law gives IMC 2.9e-4 / 7.6e-4 rad against RLC 6.4e-3 / 1.8e-2 rad, "
+            "fast feedback does not close the gap (table below), so it is the slow law on this plant, not the "
+            "observer: the fast variables stay on the computed manifold (Lambda within 0.7% of "
+            "eps^2 (h10 + eps^2 h12) at t_f = 3 s), stiffer slow gains still leave large errors, and a plant "
+            "truncated to first order in (Lambda, Lambda') changes them by only about 20%. With "
+            "EI = 20 (eps = 0.025) the same law gives IMC errors some 20x below RLC's (table below), "
             "as the O(eps^3) theory predicts. The thesis's arm is effectively stiffer or differently "
             "normalized than ours in a way the OCR'd text does not let us pin down; CASES.md reports an "
             "independent implementation within 25% with the same weights, so this stays an open difference.", ""]
@@ -126,16 +130,41 @@ def main():
             A = np.array(ca.Function("J", [X], [ca.jacobian(rhs(X, 0.0, sc.arm.parameter_vector(), np.zeros(rhs.size1_in(3))), X)])(np.zeros(nx)))
             vals.append(f"{np.linalg.eigvals(A).real.max():+.3g}")
         out.append(f"| {name} | {' | '.join(vals)} |")
+    # the same case simulated with the thesis's poles and full-state fast feedback (needs Lambda')
+    full = []
+    for kind in ("imc", "rlc"):
+        try:
+            _, _, m, _ = run("ch5", kind, {"full_state": True}, fast_design="poles",
+                             poles=np.array([-0.5 + 2j, -0.5 - 2j, -0.4 + 1j, -0.4 - 1j]),
+                             observer_poles=np.array([-1 + 4j, -1 - 4j, -0.8 + 2j, -0.8 - 2j]))
+            full.append(f"{kind.upper()} {fmt(m['max_abs_error'])} rad")
+        except FloatingPointError as exc:
+            full.append(f"{kind.upper()} diverged ({exc})")
+    arm4 = load_scenario(ROOT / "scenarios" / "ch4_ex1.toml").arm
+    M4 = NumericModel(arm4).mass_matrix(np.zeros(arm4.nq))[0]
+    hub = 1.0 / np.linalg.inv(M4)[0, 0]
     out += ["", "Positive: unstable. The mechanism: our two-mode clamped-mass models leave the hub light "
-            "(`1 / (J_tt)_0` = 0.013 kg m^2 in ch4 against `I_h` = 0.0018 and a total of 7.6), so the slow "
-            "computed torque moves the hub at hundreds of rad/s (the slow law alone puts a root at -300 /s "
-            "in ch4), and the observer, which models only `B_z tau_f`, closes a fast loop through it: in a "
-            "hand-built linear model of ch4 (RLC structure) the observer with the slow torque alone already "
-            "gives +263 /s, while the same gains as full-state feedback (which needs the unmeasured Lambda') "
-            "are stable. With the thesis's ch5 poles and full-state fast feedback the simulation runs and "
-            "gives IMC 6.9e-3 / 9.6e-3 rad and RLC 0.060 / 0.088 rad. The same light hub is why our ch3 "
-            "fast closed-loop root is -2230 against the thesis's -573 (reports/ch3.md), and why the "
+            f"(`1 / (J_tt)_0` = {hub:.3f} kg m^2 in ch4 against `I_h` = {arm4.hub(0):.4f} and a total of "
+            f"{M4[0, 0]:.1f}), so the slow computed torque `(M_tt)_0 a` moves the hub at hundreds of rad/s, "
+            "and the observer, which models only `B_z tau_f`, closes a fast loop through it. "
+            "Full-state fast feedback with the same gains (it needs the unmeasured Lambda') has no such loop: "
+            "with the thesis's ch5 poles it runs and gives " + "; ".join(full) + ". The same light hub is why "
+            "our ch3 fast closed-loop root is -2230 against the thesis's -573 (reports/ch3.md), and why the "
             "thesis's numbers look like a model whose hub is heavier.", ""]
+    # ch6 at t_f = 3 s: what the gap is not
+    rows = []
+    for label, diag, over in (("as in the table", None, {}),
+                              ("full-state fast feedback", {"full_state": True}, {}),
+                              ("K_P = 1, K_D = 2", None, {"KP": np.array([1.0, 1.0]), "KD": np.array([2.0, 2.0])}),
+                              ("plant to first order in (Lambda, Lambda')", {"plant_first_order": True}, {}),
+                              ("EI = 20 (eps = 0.025), dt = 1e-5", None, {"link_changes": {"EI": 20.0}, "dt": 1e-5})):
+        cells = []
+        for kind in ("imc", "rlc"):
+            _, _, m, _ = run("ch6_tf3", kind, diag, **over)
+            cells.append(fmt(m["max_abs_error"]))
+        rows.append(f"| {label} | {cells[0]} | {cells[1]} |")
+    out += ["## ch6, t_f = 3 s: variations of the loop (max abs e_i, rad)", "",
+            "| variation | IMC | RLC |", "|---|---|---|", *rows, ""]
     (ROOT / "reports" / "ch4_ch6.md").write_text("\n".join(out))
     print("\n".join(out))
 

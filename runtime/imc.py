@@ -387,8 +387,9 @@ class ControllerRun:
 
 
 def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str = "c", progress=None,
-                   say=None) -> ControllerRun:
-    """Closed loop over ``[0, t_final]`` (RK4, ``sim.dt``), sampled every ``output_dt``."""
+                   say=None, **diagnostics) -> ControllerRun:
+    """Closed loop over ``[0, t_final]`` (RK4, ``sim.dt``), sampled every ``output_dt``.
+    ``diagnostics`` (``full_state``, ``plant_first_order``) go to ``build_closed_loop``."""
     say = say or (lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
     if sim.integrator != "rk4":
         raise ScenarioError("simulation.integrator: the closed-loop controllers integrate with 'rk4' (fixed step)")
@@ -396,9 +397,9 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     fastest = max(max(np.abs(c).max() for c in des.controller_poles),
                   max(np.abs(o).max() for o in des.observer_poles)) * np.sqrt(des.mu)
     if fastest * sim.dt > 2.5:  # RK4's stability boundary on the negative real axis is 2.785
-        raise ScenarioError(f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 needs "
-                   f"dt < {2.5 / fastest:.3g} s (got {sim.dt:g})")
-    rhs, outputs, nx = build_closed_loop(arm, spec, des, model_name)
+        raise ScenarioError(f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 "
+                            f"needs dt < {2.5 / fastest:.3g} s (got {sim.dt:g})")
+    rhs, outputs, nx = build_closed_loop(arm, spec, des, model_name, **diagnostics)
     out_dt = sim.output_dt or sim.dt
     k = max(1, int(round(out_dt / sim.dt)))
     if abs(k * sim.dt - out_dt) > 1e-9 * out_dt:
