@@ -25,23 +25,36 @@ def _progress(label):
     return show
 
 
+def _compiler_usable(requested: str, fallback: str) -> bool:
+    """Whether to compile for ``--backend`` ``requested``: no compiler is an error for ``c`` and a note
+    (saying ``fallback``) for ``auto``."""
+    from .build import CompilerNotFound, require_compiler
+    if requested == "numeric":
+        return False
+    try:
+        require_compiler()
+        return True
+    except CompilerNotFound as exc:
+        if requested == "c":
+            raise UsageError(f"--backend c: {exc}")
+        print(f"flexlink: {exc} {fallback}", file=sys.stderr)
+        return False
+
+
 def _compiled_model(arm, requested: str):
     """The compiled model for ``--backend c`` / ``auto``; ``None`` means use the numeric path."""
-    from .build import BuildError, CompilerNotFound
+    from .build import BuildError
     from .compiled import CompiledModel
 
     if arm.model != "nonlinear":
         if requested == "c":
             raise UsageError("--backend c: the compiled backend has the nonlinear model only; "
-                                     f"arm.model = {arm.model!r} runs with --backend numeric")
+                             f"arm.model = {arm.model!r} runs with --backend numeric")
+        return None
+    if not _compiler_usable(requested, "Using the numeric path."):
         return None
     try:
         return CompiledModel(arm, progress=lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
-    except CompilerNotFound as exc:
-        if requested == "c":
-            raise UsageError(f"--backend c: {exc}")
-        print(f"flexlink: {exc} Using the numeric path.", file=sys.stderr)
-        return None
     except BuildError as exc:
         raise UsageError(f"--backend c: {exc}")
 
@@ -111,16 +124,8 @@ def _simulate_manifold_controller(sc, args, kind):
     from .simulate import SimulationResult
 
     spec = parse_controller_input(sc.input, sc.arm)
-    backend = "numeric" if args.backend == "numeric" else "c"
-    if backend == "c":
-        from .build import CompilerNotFound, require_compiler
-        try:
-            require_compiler()
-        except CompilerNotFound as exc:
-            if args.backend == "c":
-                raise UsageError(f"--backend c: {exc}")
-            print(f"flexlink: {exc} The closed loop runs through CasADi's interpreter.", file=sys.stderr)
-            backend = "numeric"
+    backend = "c" if _compiler_usable(args.backend, "The closed loop runs through CasADi's interpreter.") \
+        else "numeric"
     name = Topology(sc.arm.modes, bool(sc.arm.gravity)).name
     run = run_controller(sc.arm, spec, sc.simulation, name, backend, _progress(sc.name))
     nm = NumericModel(sc.arm)
