@@ -11,7 +11,7 @@ all: test
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e ".[test,fe]"
+	$(BIN)/pip install --quiet -e ".[test,fe,sweep,control,docs]"
 	touch $(STAMP)
 
 venv: $(STAMP)
