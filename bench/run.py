@@ -16,10 +16,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.compiled import CompiledModel  # noqa: E402
-from runtime.numeric import NumericModel  # noqa: E402
-from runtime.scenario import load_scenario  # noqa: E402
-from runtime.simulate import open_loop_input, run_open_loop, run_open_loop_compiled  # noqa: E402
+from runtime.backends.compiled import CompiledModel  # noqa: E402
+from runtime.model.numeric import NumericModel  # noqa: E402
+from runtime.app.scenario import load_scenario  # noqa: E402
+from runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled  # noqa: E402
 
 
 def per_call(fn, min_time=0.3):
@@ -47,7 +47,7 @@ def evaluation_table(sc):
     from codegen.chain import Topology
     from codegen.evaluate import lambdify_model
     from codegen.generate import derive
-    from runtime.casadi_backend import CasadiCompiled, casadi_functions
+    from runtime.backends.casadi_backend import CasadiCompiled, casadi_functions
 
     arm = sc.arm
     nm, cm = NumericModel(arm), CompiledModel(arm)
@@ -136,8 +136,8 @@ def closed_loop_table():
     the same loop on the numeric path (numpy plant + finite-difference law, RK4 in Python) and through
     CasADi's interpreter, both timed over a short window and compared per RK4 step."""
     import warnings
-    from runtime.imc import design, parse_controller_input, run_controller
-    from runtime.imc_numeric import numeric_closed_loop
+    from runtime.control.imc import design, parse_controller_input, run_controller
+    from runtime.verify.imc_numpy import numeric_closed_loop
     sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

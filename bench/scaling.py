@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 
 from codegen.chain import Topology  # noqa: E402
 from codegen.generate import derive, model_hash, render_model  # noqa: E402
-from runtime.build import build_extension  # noqa: E402
+from runtime.backends.build import build_extension  # noqa: E402
 
 CASES = [(1,), (2,), (1, 1), (2, 2), (2, 2, 2), (2, 2, 2, 2)]  # (r, n) = (1,1) (1,2) (2,1) (2,2) (3,2) (4,2)
 
@@ -38,7 +38,7 @@ def measure(modes):
     header = texts[f"{name}.h"]
     ops = {line.split(":")[0].strip(" *"): int(line.split(":")[1]) for line in header.splitlines()
            if line.startswith(" *   ") and ":" in line and line.split(":")[1].strip().isdigit()}
-    from runtime.arm import Arm, Link
+    from runtime.model.arm import Arm, Link
     arm = Arm([Link(0.5, 0.78, 166.7, n, tip_mass=0.5, tip_inertia=1e-3) for n in modes], hub_inertia=1e-3)
     n_states = 20000
     rng = np.random.default_rng(0)

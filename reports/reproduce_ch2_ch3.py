@@ -13,11 +13,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.analysis import frequencies, transmission_zeros  # noqa: E402
-from runtime.modes import beam_fe_frequencies  # noqa: E402
-from runtime.numeric import NumericModel  # noqa: E402
-from runtime.scenario import load_scenario  # noqa: E402
-from runtime.simulate import open_loop_input, run_open_loop  # noqa: E402
+from runtime.model.analysis import frequencies, transmission_zeros  # noqa: E402
+from runtime.model.modes import beam_fe_frequencies  # noqa: E402
+from runtime.model.numeric import NumericModel  # noqa: E402
+from runtime.app.scenario import load_scenario  # noqa: E402
+from runtime.sim.simulate import open_loop_input, run_open_loop  # noqa: E402
 
 
 def run(name, **override):

@@ -12,12 +12,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.analysis import linear_state_space, transmission_zeros  # noqa: E402
-from runtime.arm import Arm  # noqa: E402
-from runtime.inversion import closed_loop_matrix  # noqa: E402
-from runtime.output import write_redefinition_run  # noqa: E402
-from runtime.redefinition_control import parse_redefinition_input, run_output_redefinition  # noqa: E402
-from runtime.scenario import load_scenario  # noqa: E402
+from runtime.model.analysis import linear_state_space, transmission_zeros  # noqa: E402
+from runtime.model.arm import Arm  # noqa: E402
+from runtime.control.inversion import closed_loop_matrix  # noqa: E402
+from runtime.app.output import write_redefinition_run  # noqa: E402
+from runtime.control.redefinition import parse_redefinition_input, run_output_redefinition  # noqa: E402
+from runtime.app.scenario import load_scenario  # noqa: E402
 
 FIG = ROOT / "reports" / "figures"
 

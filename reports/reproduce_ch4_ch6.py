@@ -14,11 +14,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from codegen.chain import Topology  # noqa: E402
-from runtime.imc import build_closed_loop, controller_metrics, design, parse_controller_input, run_controller  # noqa: E402
-from runtime.numeric import NumericModel  # noqa: E402
-from runtime.output import write_controller_run  # noqa: E402
-from runtime.scenario import load_scenario  # noqa: E402
-from runtime.simulate import SimulationResult  # noqa: E402
+from runtime.control.imc import build_closed_loop, controller_metrics, design, parse_controller_input, run_controller  # noqa: E402
+from runtime.model.numeric import NumericModel  # noqa: E402
+from runtime.app.output import write_controller_run  # noqa: E402
+from runtime.app.scenario import load_scenario  # noqa: E402
+from runtime.sim.simulate import SimulationResult  # noqa: E402
 
 FIG = ROOT / "reports" / "figures"
 CASES = ["ch4_ex1", "ch4_ex2", "ch5", "ch6_tf3", "ch6_tf4", "ch6_tf5", "ch6_tf6"]

@@ -11,12 +11,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.analysis import frequencies  # noqa: E402
-from runtime.fe import cantilever_frequencies, free_frequencies, simulate_fe  # noqa: E402
-from runtime.numeric import NumericModel  # noqa: E402
-from runtime.scenario import load_scenario  # noqa: E402
-from runtime.simulate import open_loop_input, run_open_loop  # noqa: E402
-from runtime.verify_fe import verify  # noqa: E402
+from runtime.model.analysis import frequencies  # noqa: E402
+from runtime.verify.fe import cantilever_frequencies, free_frequencies, simulate_fe  # noqa: E402
+from runtime.model.numeric import NumericModel  # noqa: E402
+from runtime.app.scenario import load_scenario  # noqa: E402
+from runtime.sim.simulate import open_loop_input, run_open_loop  # noqa: E402
+from runtime.verify.verify_fe import verify  # noqa: E402
 
 
 def main():

@@ -11,17 +11,17 @@ __all__ = ["load_model", "compiled_model", "casadi_functions"]
 
 def load_model(name, progress=None):
     """The compiled library of model ``name`` (``"r2_n2-2"``, as in ``generated/``), built on first use."""
-    from .compiled import load_library
+    from .backends.compiled import load_library
     return load_library(name, progress)
 
 
 def compiled_model(arm, progress=None):
     """``CompiledModel`` for an ``Arm``: the generated model of its topology with its parameter vector."""
-    from .compiled import CompiledModel
+    from .backends.compiled import CompiledModel
     return CompiledModel(arm, progress)
 
 
 def casadi_functions(name):
     """``{function name: casadi.Function}`` (SX) of model ``name``."""
-    from .casadi_backend import casadi_functions as f
+    from .backends.casadi_backend import casadi_functions as f
     return f(name)

@@ -24,7 +24,7 @@ def brute(modes, gravity=True):
 
 def random_arm(rng, modes, gravity=9.81, damping=False, **kw):
     """A physically sensible random arm (positive lengths, masses, stiffness; tip bodies; hubs)."""
-    from runtime.arm import Arm, Link
+    from runtime.model.arm import Arm, Link
     links = []
     for n in modes:
         links.append(Link(length=0.3 + 0.7 * rng.random(), mass_per_length=0.2 + rng.random(),

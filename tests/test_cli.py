@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from runtime.cli import main
-from runtime.output import timeseries_header
+from runtime.app.cli import main
+from runtime.app.output import timeseries_header
 
 BASE = """
 [arm]

@@ -10,7 +10,7 @@ import pytest
 
 from conftest import ROOT, random_arm
 from codegen.generate import load_topology
-from runtime.numeric import NumericModel
+from runtime.model.numeric import NumericModel
 
 pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc").split()[0]) is None,
                                 reason="no C compiler")
@@ -64,7 +64,7 @@ def _numeric_reference(nms, q, qd, tau):
 
 @pytest.mark.parametrize("model_file", MODELS, ids=[m.stem for m in MODELS])
 def test_generated_c_equals_numeric_path(model_file, cases):
-    from runtime.compiled import CompiledModel
+    from runtime.backends.compiled import CompiledModel
     arms, nms, q, qd, tau = cases[model_file.stem]
     cm = CompiledModel(arms[0])
     P = np.array([a.parameter_vector() for a in arms])  # one parameter vector per row, one C call
@@ -98,7 +98,7 @@ def test_generated_c_equals_numeric_path(model_file, cases):
 
 @pytest.mark.parametrize("model_file", MODELS, ids=[m.stem for m in MODELS])
 def test_casadi_equals_numeric_path(model_file, cases):
-    from runtime.casadi_backend import CasadiCompiled, casadi_functions
+    from runtime.backends.casadi_backend import CasadiCompiled, casadi_functions
     arms, nms, q, qd, tau = cases[model_file.stem]
     ref = _numeric_reference(nms, q, qd, tau)
     fns = casadi_functions(model_file.stem)
@@ -120,7 +120,7 @@ def test_casadi_equals_numeric_path(model_file, cases):
 
 
 def test_rigid_inverse_dynamics_in_c_equals_numeric(rng):
-    from runtime.compiled import CompiledModel
+    from runtime.backends.compiled import CompiledModel
     arm = random_arm(rng, (2, 2), gravity=0.0, damping=True)
     cm = CompiledModel(arm)
     rigid = NumericModel(arm.rigid_counterpart())
@@ -131,9 +131,9 @@ def test_rigid_inverse_dynamics_in_c_equals_numeric(rng):
 # ------------------------------------------------------------------------------ simulation loops
 
 def _scenario_runs(path, method="rk4", **override):
-    from runtime.compiled import CompiledModel
-    from runtime.scenario import load_scenario
-    from runtime.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
+    from runtime.backends.compiled import CompiledModel
+    from runtime.app.scenario import load_scenario
+    from runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
     sc = load_scenario(path)
     s = sc.simulation
     kw = dict(t_final=s.t_final, q0=s.initial_q, qd0=s.initial_qd, method=method, dt=s.dt, rtol=s.rtol,
@@ -176,7 +176,7 @@ def test_c_loop_table_input_and_adaptive(tmp_path):
 
 def test_c_loop_conserves_energy():
     """Free vibration of an undamped arm from a deflected state: T + V constant (adaptive, C)."""
-    from runtime.compiled import CompiledModel
+    from runtime.backends.compiled import CompiledModel
     rng = np.random.default_rng(3)
     arm = random_arm(rng, (2, 2), gravity=0.0)
     cm = CompiledModel(arm)
@@ -191,8 +191,8 @@ def test_c_loop_conserves_energy():
 
 
 def test_c_loop_reports_divergence():
-    from runtime.compiled import CompiledModel, SimulationError
-    from runtime.scenario import load_scenario
+    from runtime.backends.compiled import CompiledModel, SimulationError
+    from runtime.app.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     cm = CompiledModel(sc.arm)
     with pytest.raises(SimulationError, match="non-finite|not positive definite"):
@@ -202,7 +202,7 @@ def test_c_loop_reports_divergence():
 # ------------------------------------------------------------------------------ models and builds
 
 def test_physical_values_need_no_regeneration(rng):
-    from runtime.compiled import CompiledModel
+    from runtime.backends.compiled import CompiledModel
     a = random_arm(rng, (1, 1), gravity=0.0)
     b = a.with_links(length=0.9, mass_per_length=2.0, EI=50.0)
     ca, cb = CompiledModel(a), CompiledModel(b)
@@ -218,8 +218,8 @@ def test_new_mode_count_is_derived_and_built(tmp_path, rng):
 import sys, numpy as np
 sys.path.insert(0, {str(ROOT / 'tests')!r}); sys.path.insert(0, {str(ROOT)!r})
 from conftest import random_arm
-from runtime.compiled import CompiledModel
-from runtime.numeric import NumericModel
+from runtime.backends.compiled import CompiledModel
+from runtime.model.numeric import NumericModel
 arm = random_arm(np.random.default_rng(5), (1,), gravity=9.81, damping=True)
 cm = CompiledModel(arm)
 q, qd = np.array([0.4, 0.02]), np.array([1.0, -0.5])
@@ -239,7 +239,7 @@ print('ok', cm.lib.dir)
 def test_concurrent_builds_share_one_library(tmp_path):
     code = f"""
 import sys; sys.path.insert(0, {str(ROOT)!r})
-from runtime.compiled import load_library
+from runtime.backends.compiled import load_library
 lib = load_library('r1_n2')
 print(lib.module.__file__)
 """
@@ -257,8 +257,8 @@ print(lib.module.__file__)
 def test_missing_compiler_is_a_clear_error(tmp_path):
     code = f"""
 import sys; sys.path.insert(0, {str(ROOT)!r})
-from runtime.build import CompilerNotFound
-from runtime.compiled import load_library
+from runtime.backends.build import CompilerNotFound
+from runtime.backends.compiled import load_library
 try:
     load_library('r1_n2')
 except CompilerNotFound as e:

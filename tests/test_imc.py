@@ -10,15 +10,15 @@ import pytest
 
 from conftest import ROOT, random_arm
 from codegen.generate import load_topology
-from runtime.arm import Arm
-from runtime.numeric import NumericModel
+from runtime.model.arm import Arm
+from runtime.model.numeric import NumericModel
 
 MODELS = sorted((ROOT / "models").glob("*.toml"))
 
 
 def _terms(model_name, arm, linear, KP, KD, mu):
-    from codegen.manifold import controller_terms
-    from runtime.casadi_backend import casadi_functions
+    from runtime.control.manifold import controller_terms
+    from runtime.backends.casadi_backend import casadi_functions
     f = controller_terms(casadi_functions(model_name), arm.r, arm.nq, linear=linear)
     p = arm.parameter_vector()
 
@@ -35,7 +35,7 @@ CASES = [(m.stem, False) for m in MODELS] + [("r1_n2", True)]
 def test_generated_terms_equal_the_numeric_formulas(model_name, linear, rng):
     """AD on the generated SX graph against numpy + finite differences of the CONTROL.md formulas
     (the literal d and h12, which the generated code simplifies with the identities 6-4)."""
-    from runtime.imc_numeric import NumericIMC
+    from runtime.verify.imc_numpy import NumericIMC
     topo = load_topology(ROOT / "models" / f"{model_name}.toml")
     if sum(topo.modes) == 0:
         pytest.skip("rigid")
@@ -56,7 +56,7 @@ def test_generated_terms_equal_the_numeric_formulas(model_name, linear, rng):
 
 
 def _ch4_arm():
-    from runtime.scenario import load_scenario
+    from runtime.app.scenario import load_scenario
     return load_scenario(ROOT / "scenarios" / "ch4_ex1.toml").arm
 
 
@@ -139,8 +139,8 @@ def test_mass_matrix_identities_6_4(rng, modes):
 
 
 def _ch4_setup(kind="imc", t_final=0.05):
-    from runtime.imc import parse_controller_input
-    from runtime.scenario import load_scenario
+    from runtime.control.imc import parse_controller_input
+    from runtime.app.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch4_ex1.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -153,8 +153,8 @@ def _ch4_setup(kind="imc", t_final=0.05):
 @pytest.mark.parametrize("kind", ["imc", "rlc"])
 def test_generated_c_loop_equals_the_numeric_path_loop(kind):
     """The CasADi-generated C closed loop against a numpy RK4 loop over NumericModel + NumericIMC."""
-    from runtime.imc import design, run_controller
-    from runtime.imc_numeric import numeric_closed_loop
+    from runtime.control.imc import design, run_controller
+    from runtime.verify.imc_numpy import numeric_closed_loop
     sc, spec = _ch4_setup(kind, t_final=0.02)
     run = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "c", say=lambda m: None)
     des = design(sc.arm, spec)
@@ -170,7 +170,7 @@ def test_generated_c_loop_equals_the_numeric_path_loop(kind):
 
 
 def test_compiled_loop_equals_casadi_interpreter():
-    from runtime.imc import run_controller
+    from runtime.control.imc import run_controller
     sc, spec = _ch4_setup("imc", t_final=0.05)
     a = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "c", say=lambda m: None)
     b = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "numeric", say=lambda m: None)
@@ -224,7 +224,7 @@ def test_bad_controller_input_names_the_field(tmp_path, old, new, needle):
 def test_measurement_noise_and_saturation_options():
     """Noise on theta, theta', Lambda (held per step, seeded) perturbs the loop reproducibly; a
     saturation bounds the torque."""
-    from runtime.imc import run_controller
+    from runtime.control.imc import run_controller
     sc, spec = _ch4_setup("imc", t_final=0.5)
     clean = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "c", say=lambda m: None)
     spec.noise, spec.noise_seed = np.array([1e-4, 1e-3, 1e-5, 1e-5]), 3

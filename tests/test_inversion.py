@@ -9,11 +9,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from conftest import ROOT, random_arm
-from runtime.analysis import linear_state_space, rosenbrock_zeros
-from runtime.arm import Arm
-from runtime.inversion import IllConditionedWarning, internal_dynamics, redefine
-from runtime.scenario import load_scenario
-from runtime.trajectories import PiecewiseAcceleration, PolynomialPath
+from runtime.model.analysis import linear_state_space, rosenbrock_zeros
+from runtime.model.arm import Arm
+from runtime.control.inversion import IllConditionedWarning, internal_dynamics, redefine
+from runtime.app.scenario import load_scenario
+from runtime.model.trajectories import PiecewiseAcceleration, PolynomialPath
 
 
 def _linear(arm):
@@ -22,7 +22,7 @@ def _linear(arm):
 
 def _ex(n):
     sc = load_scenario(ROOT / "scenarios" / f"ch3_ex{n}.toml")
-    from runtime.redefinition_control import parse_redefinition_input
+    from runtime.control.redefinition import parse_redefinition_input
     spec = parse_redefinition_input(sc.input, sc.arm)
     inv = Arm(sc.arm.with_links(modes=spec["inversion_modes"]).links, 0.0, sc.arm.hub_inertia, "linear")
     dyn = internal_dynamics(*linear_state_space(inv))
@@ -190,7 +190,7 @@ def test_bad_redefinition_input_names_the_field(tmp_path, field, value, needle):
 
 
 def test_stick_slip_hub_holds_below_and_slides_above_the_dry_friction():
-    from runtime.friction import StickSlipPlant
+    from runtime.control.friction import StickSlipPlant
     M = np.array([[2.0, 0.3], [0.3, 0.5]])
     D = np.zeros((2, 2))
     K = np.diag([0.0, 50.0])

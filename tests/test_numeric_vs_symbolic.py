@@ -4,8 +4,8 @@ import pytest
 
 from codegen.evaluate import lambdify_model
 from conftest import chain, random_arm
-from runtime.arm import parameter_names
-from runtime.numeric import NumericModel
+from runtime.model.arm import parameter_names
+from runtime.model.numeric import NumericModel
 
 
 @pytest.mark.parametrize("modes", [(2, 2), (2, 1, 0), (0, 3), (1,), (3,)])

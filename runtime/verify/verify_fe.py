@@ -9,21 +9,21 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from .fe import cantilever_frequencies, simulate_fe  # noqa: F401 (exudyn is imported lazily)
-from .numeric import rigid_end_effector
-from .simulate import deviation_index
+from ..model.numeric import rigid_end_effector
+from ..sim.simulate import deviation_index
 
 __all__ = ["verify"]
 
 
 def _model_run(sc, t_out, backend="auto"):
-    from .numeric import NumericModel
-    from .simulate import open_loop_input, run_open_loop, run_open_loop_compiled
+    from ..model.numeric import NumericModel
+    from ..sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
     s = sc.simulation
     tau, breaks = open_loop_input(sc.input, sc.arm)
     out_dt = float(t_out[1] - t_out[0])
     if backend != "numeric" and sc.arm.model == "nonlinear":
         try:
-            from .compiled import CompiledModel
+            from ..backends.compiled import CompiledModel
             res = run_open_loop_compiled(CompiledModel(sc.arm, progress=lambda m: None), sc.input, s.t_final,
                                          s.initial_q, s.initial_qd, s.integrator, s.dt, s.rtol, s.atol, out_dt, breaks)
             return res, tau
@@ -36,7 +36,7 @@ def _model_run(sc, t_out, backend="auto"):
 def verify(sc, out_dir, elements: Optional[int] = None, fe_dt: Optional[float] = None, tol: float = 1e-3,
            max_elements: int = 32, say=print) -> Dict:
     if sc.input["type"] == "controller":
-        from .scenario import ScenarioError
+        from ..app.scenario import ScenarioError
         raise ScenarioError("input.type: verify-fe compares open-loop runs; closed-loop inputs are not supported")
     from .fe import require_exudyn
     require_exudyn()  # before any work: a clear message when the extra is missing

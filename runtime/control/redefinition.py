@@ -11,12 +11,12 @@ from typing import Dict
 
 import numpy as np
 
-from .analysis import linear_second_order, linear_state_space
+from ..model.analysis import linear_second_order, linear_state_space
 from .inversion import IllConditionedWarning, closed_loop_matrix, internal_dynamics, redefine
-from .numeric import NumericModel
-from .scenario import ScenarioError, _check_keys, _num
-from .simulate import SimulationResult, integrate, output_times
-from .trajectories import PiecewiseAcceleration, PolynomialPath
+from ..model.numeric import NumericModel
+from ..app.scenario import ScenarioError, _check_keys, _num
+from ..sim.simulate import SimulationResult, integrate, output_times
+from ..model.trajectories import PiecewiseAcceleration, PolynomialPath
 
 __all__ = ["parse_redefinition_input", "run_output_redefinition", "RedefinitionRun"]
 
@@ -153,7 +153,7 @@ def _plant(arm, backend: str):
         return (lambda q, qd, u: Aq @ np.concatenate([q, qd]) + Bq * u), "numeric (linear state space)"
     if backend != "numeric":
         try:
-            from .compiled import CompiledModel
+            from ..backends.compiled import CompiledModel
             cm = CompiledModel(arm)
             lib, fd = cm.lib, cm.lib.fn("forward_dynamics")
             p, out, uu = cm.p, np.empty(nq), np.empty(1)

@@ -20,8 +20,8 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 from scipy.signal import place_poles
 
-from .scenario import ScenarioError, _num
-from .trajectories import PolynomialPath
+from ..app.scenario import ScenarioError, _num
+from ..model.trajectories import PolynomialPath
 
 __all__ = ["ControllerSpec", "parse_controller_input", "design", "Design", "build_closed_loop", "run_controller"]
 
@@ -187,7 +187,7 @@ def _operating_q(arm, spec, value):
 
 def design(arm, spec: ControllerSpec) -> Design:
     """``mu`` and the scheduled fast gains; raises if any operating point is not stabilized."""
-    from .numeric import NumericModel
+    from ..model.numeric import NumericModel
     nm = NumericModel(arm)
     r, nq = arm.r, arm.nq
     nL = nq - r
@@ -286,9 +286,9 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     """SX functions ``rhs(X, t, p, noise) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
     of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer."""
     import casadi as ca
-    from codegen.manifold import controller_terms, linearized_model
+    from .manifold import controller_terms, linearized_model
 
-    from .casadi_backend import casadi_functions
+    from ..backends.casadi_backend import casadi_functions
     fns = casadi_functions(model_name)
     r, nq = arm.r, arm.nq
     nL = nq - r
@@ -415,7 +415,7 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
         return zeros if spec.noise is None else spec.noise[:, None] * rng.standard_normal((n_noise, k))
 
     if backend == "c":
-        from .casadi_backend import CasadiCompiled
+        from ..backends.casadi_backend import CasadiCompiled
         say(f"closed loop ({spec.kind}) -> CasADi C code -> compile (cached)")
         fn = CasadiCompiled(chunk)
         advance = lambda xt: fn(xt, p, noise())[0].ravel()  # noqa: E731
@@ -451,7 +451,7 @@ def controller_metrics(run: ControllerRun, arm, ee: np.ndarray) -> Dict:
     """CONTROL.md C: max |e_i|, NMSE, max DADP, torque peaks (e = r - r_d, chord angles); ``ee`` the
     actual end-effector positions."""
     e = run.r - run.r_d
-    from .numeric import rigid_end_effector
+    from ..model.numeric import rigid_end_effector
     t = run.t
     # the desired end-effector path is the rigid forward kinematics of r_d
     dadp = np.linalg.norm(ee - rigid_end_effector([lk.length for lk in arm.links], run.r_d), axis=1)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .simulate import SimulationResult
+from ..sim.simulate import SimulationResult
 
 __all__ = ["timeseries_header", "write_run", "write_redefinition_run", "write_controller_run"]
 

@@ -9,7 +9,7 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
-from .arm import Arm, Link
+from ..model.arm import Arm, Link
 
 __all__ = ["ScenarioError", "Scenario", "load_scenario", "parse_scenario"]
 

@@ -23,7 +23,7 @@ from .build import build_cache_dir, build_extension
 
 __all__ = ["load_library", "model_directory", "CompiledModel", "SimulationError", "STATUS"]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 GENERATED = ROOT / "generated"
 
 STATUS = {1: "the state became non-finite", 2: "the mass matrix is not positive definite",
@@ -263,7 +263,7 @@ class CompiledModel:
             t = np.asarray(spec["t"], float)
             s.n, s.t, s.u = t.size, arr(t), arr(np.asarray(spec["tau"], float).reshape(t.size, r))
         elif kind == "rigid_inverse_dynamics":
-            from .paths import rest_to_rest_coefficients
+            from ..model.paths import rest_to_rest_coefficients
             order = int(spec["path"][4:])
             c = rest_to_rest_coefficients(order)
             init = np.broadcast_to(np.asarray(spec.get("initial", np.zeros(r)), float), (r,))

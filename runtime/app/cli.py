@@ -28,7 +28,7 @@ def _progress(label):
 def _compiler_usable(requested: str, fallback: str) -> bool:
     """Whether to compile for ``--backend`` ``requested``: no compiler is an error for ``c`` and a note
     (saying ``fallback``) for ``auto``."""
-    from .build import CompilerNotFound, require_compiler
+    from ..backends.build import CompilerNotFound, require_compiler
     if requested == "numeric":
         return False
     try:
@@ -43,8 +43,8 @@ def _compiler_usable(requested: str, fallback: str) -> bool:
 
 def _compiled_model(arm, requested: str):
     """The compiled model for ``--backend c`` / ``auto``; ``None`` means use the numeric path."""
-    from .build import BuildError
-    from .compiled import CompiledModel
+    from ..backends.build import BuildError
+    from ..backends.compiled import CompiledModel
 
     if arm.model != "nonlinear":
         if requested == "c":
@@ -60,10 +60,10 @@ def _compiled_model(arm, requested: str):
 
 
 def cmd_simulate(args):
-    from .numeric import NumericModel
+    from ..model.numeric import NumericModel
     from .output import write_run
     from .scenario import load_scenario
-    from .simulate import open_loop_input, run_open_loop, run_open_loop_compiled
+    from ..sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
 
     sc = load_scenario(args.scenario)
     if sc.input["type"] == "controller":
@@ -92,7 +92,7 @@ def cmd_simulate(args):
 
 def _simulate_controller(sc, args):
     from .output import write_redefinition_run
-    from .redefinition_control import parse_redefinition_input, run_output_redefinition
+    from ..control.redefinition import parse_redefinition_input, run_output_redefinition
     from .scenario import ScenarioError
 
     kind = sc.input.get("controller")
@@ -118,10 +118,10 @@ def _simulate_controller(sc, args):
 
 def _simulate_manifold_controller(sc, args, kind):
     from codegen.chain import Topology
-    from .imc import controller_metrics, parse_controller_input, run_controller
-    from .numeric import NumericModel
+    from ..control.imc import controller_metrics, parse_controller_input, run_controller
+    from ..model.numeric import NumericModel
     from .output import write_controller_run
-    from .simulate import SimulationResult
+    from ..sim.simulate import SimulationResult
 
     spec = parse_controller_input(sc.input, sc.arm)
     backend = "c" if _compiler_usable(args.backend, "The closed loop runs through CasADi's interpreter.") \
@@ -156,7 +156,7 @@ def model_hash(arm) -> str:
 
 
 def cmd_frequencies(args):
-    from .analysis import frequencies
+    from ..model.analysis import frequencies
     from .scenario import load_scenario
 
     sc = load_scenario(args.scenario)
@@ -176,7 +176,7 @@ def cmd_frequencies(args):
 
 
 def cmd_zeros(args):
-    from .analysis import transmission_zeros
+    from ..model.analysis import transmission_zeros
     from .scenario import ScenarioError, load_scenario
 
     sc = load_scenario(args.scenario)
@@ -198,9 +198,9 @@ def cmd_generate(args):
 
 
 def cmd_verify_fe(args):
-    from .fe import FEUnavailable
+    from ..verify.fe import FEUnavailable
     from .scenario import load_scenario
-    from .verify_fe import verify
+    from ..verify.verify_fe import verify
 
     sc = load_scenario(args.scenario)
     if args.elements is not None and args.elements < 1:

@@ -158,7 +158,7 @@ def _settings(exu):
 
 def cantilever_frequencies(link, elements: int, n: int = 3, section: FESection = FESection()) -> np.ndarray:
     """First ``n`` bending frequencies (rad/s) of the link clamped at its base with its tip body (FE)."""
-    from .arm import Arm
+    from ..model.arm import Arm
     model = build_arm(Arm([link], 0.0, 0.0), elements, clamp_base=True, section=section)
     w2 = np.array(model.mbs.ComputeODE2Eigenvalues(ignoreAlgebraicEquations=False)[0], float)
     w = np.sqrt(np.sort(np.abs(w2)))
@@ -178,7 +178,7 @@ def cantilever_static_tip(link, elements: int, P: float, section: FESection = FE
     """Static transverse tip deflection of the clamped link under a tip force ``P`` (FE, geometrically exact)."""
     exu = require_exudyn()
     from exudyn.itemInterface import Force, MarkerNodePosition
-    from .arm import Arm
+    from ..model.arm import Arm
     model = build_arm(Arm([replace(link, tip_mass=0.0, tip_inertia=0.0)], 0.0, 0.0),
                       elements, clamp_base=True, section=section)
     mbs = model.mbs

@@ -10,7 +10,7 @@ from typing import Dict
 import numpy as np
 from scipy.linalg import expm
 
-from .numeric import NumericModel
+from ..model.numeric import NumericModel
 
 __all__ = ["NumericIMC"]
 

@@ -7,8 +7,8 @@ from typing import Callable, Dict, Optional
 
 import numpy as np
 
-from .numeric import NumericModel
-from .paths import RestToRest
+from ..model.numeric import NumericModel
+from ..model.paths import RestToRest
 
 __all__ = ["open_loop_input", "rigid_inverse_dynamics_torque", "integrate", "deviation_index",
            "SimulationResult", "run_open_loop"]
