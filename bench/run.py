@@ -136,7 +136,8 @@ def closed_loop_table():
     the same loop on the numeric path (numpy plant + finite-difference law, RK4 in Python) and through
     CasADi's interpreter, both timed over a short window and compared per RK4 step."""
     import warnings
-    from runtime.control.imc import design, parse_controller_input, run_controller
+    from runtime.app.controllers import parse_controller_input
+    from runtime.control.imc import design, run_controller
     from runtime.verify.imc_numpy import numeric_closed_loop
     sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
     with warnings.catch_warnings():

@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 from codegen.chain import Topology  # noqa: E402
 from codegen.generate import derive, model_hash, render_model  # noqa: E402
 from runtime.backends.build import build_extension  # noqa: E402
+from runtime.model.parameters import parameter_vector  # noqa: E402
 
 CASES = [(1,), (2,), (1, 1), (2, 2), (2, 2, 2), (2, 2, 2, 2)]  # (r, n) = (1,1) (1,2) (2,1) (2,2) (3,2) (4,2)
 
@@ -45,7 +46,7 @@ def measure(modes):
     q = np.ascontiguousarray(rng.normal(size=(n_states, arm.nq)) * 0.01)
     qd = np.ascontiguousarray(rng.normal(size=(n_states, arm.nq)))
     u = np.ascontiguousarray(rng.normal(size=(n_states, arm.r)))
-    p = np.ascontiguousarray(arm.parameter_vector())
+    p = np.ascontiguousarray(parameter_vector(arm))
     out = np.empty((n_states, arm.nq))
     ffi, f = mod.ffi, getattr(mod.lib, f"{name}_forward_dynamics_batch")
     ptr = lambda a: ffi.cast("double *", ffi.from_buffer(a))

@@ -16,7 +16,8 @@ from runtime.model.analysis import linear_state_space, transmission_zeros  # noq
 from runtime.model.arm import Arm  # noqa: E402
 from runtime.control.inversion import closed_loop_matrix  # noqa: E402
 from runtime.app.output import write_redefinition_run  # noqa: E402
-from runtime.control.redefinition import parse_redefinition_input, run_output_redefinition  # noqa: E402
+from runtime.app.controllers import parse_redefinition_input  # noqa: E402
+from runtime.control.redefinition import run_output_redefinition  # noqa: E402
 from runtime.app.scenario import load_scenario  # noqa: E402
 
 FIG = ROOT / "reports" / "figures"

@@ -14,10 +14,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from codegen.chain import Topology  # noqa: E402
-from runtime.control.imc import build_closed_loop, controller_metrics, design, parse_controller_input, run_controller  # noqa: E402
+from runtime.app.controllers import parse_controller_input  # noqa: E402
+from runtime.control.imc import build_closed_loop, controller_metrics, design, run_controller  # noqa: E402
 from runtime.model.numeric import NumericModel  # noqa: E402
 from runtime.app.output import write_controller_run  # noqa: E402
 from runtime.app.scenario import load_scenario  # noqa: E402
+from runtime.model.parameters import parameter_vector  # noqa: E402
 from runtime.sim.simulate import SimulationResult  # noqa: E402
 
 FIG = ROOT / "reports" / "figures"
@@ -127,7 +129,7 @@ def main():
             des = design(sc.arm, spec)
             rhs, _, nx = build_closed_loop(sc.arm, spec, des, model)
             X = ca.SX.sym("X", nx)
-            A = np.array(ca.Function("J", [X], [ca.jacobian(rhs(X, 0.0, sc.arm.parameter_vector(), np.zeros(rhs.size1_in(3))), X)])(np.zeros(nx)))
+            A = np.array(ca.Function("J", [X], [ca.jacobian(rhs(X, 0.0, parameter_vector(sc.arm), np.zeros(rhs.size1_in(3))), X)])(np.zeros(nx)))
             vals.append(f"{np.linalg.eigvals(A).real.max():+.3g}")
         out.append(f"| {name} | {' | '.join(vals)} |")
     # the same case simulated with the thesis's poles and full-state fast feedback (needs Lambda')

@@ -11,6 +11,7 @@ import pytest
 from conftest import ROOT, random_arm
 from codegen.generate import load_topology
 from runtime.model.numeric import NumericModel
+from runtime.model.parameters import parameter_vector
 
 pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc").split()[0]) is None,
                                 reason="no C compiler")
@@ -67,7 +68,7 @@ def test_generated_c_equals_numeric_path(model_file, cases):
     from runtime.backends.compiled import CompiledModel
     arms, nms, q, qd, tau = cases[model_file.stem]
     cm = CompiledModel(arms[0])
-    P = np.array([a.parameter_vector() for a in arms])  # one parameter vector per row, one C call
+    P = np.array([parameter_vector(a) for a in arms])  # one parameter vector per row, one C call
     ref = _numeric_reference(nms, q, qd, tau)
     assert _rel(cm.mass_matrix(q, P), ref["M"]) < 1e-12
     assert _rel(cm.bias(q, qd, P), ref["F"]) < 1e-12
@@ -105,7 +106,7 @@ def test_casadi_equals_numeric_path(model_file, cases):
     gen_M = CasadiCompiled(model_file.stem, "mass_matrix")
     gen_fd = CasadiCompiled(model_file.stem, "forward_dynamics")
     for k, arm in enumerate(arms):
-        p = arm.parameter_vector()
+        p = parameter_vector(arm)
         M = np.array(fns["mass_matrix"](q[k], qd[k], p))
         assert _rel(M, ref["M"][k]) < 1e-12
         assert _rel(np.array(fns["bias"](q[k], qd[k], p)).ravel(), ref["F"][k]) < 1e-12
@@ -220,6 +221,7 @@ sys.path.insert(0, {str(ROOT / 'tests')!r}); sys.path.insert(0, {str(ROOT)!r})
 from conftest import random_arm
 from runtime.backends.compiled import CompiledModel
 from runtime.model.numeric import NumericModel
+from runtime.model.parameters import parameter_vector
 arm = random_arm(np.random.default_rng(5), (1,), gravity=9.81, damping=True)
 cm = CompiledModel(arm)
 q, qd = np.array([0.4, 0.02]), np.array([1.0, -0.5])

@@ -50,10 +50,10 @@ def test_stiff_fe_arm_follows_the_rigid_path():
 def test_ch2_ex3_model_and_fe_agree_to_the_thesis_order():
     """Thesis section 2.5: max differences 0.0054 / 0.0308 rad, 6.3e-4 m (10-element ANSYS)."""
     from runtime.app.scenario import load_scenario
-    from runtime.verify.verify_fe import _model_run
+    from runtime.app.run import fe_model_runner
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     t = np.arange(0, 0.5 + 1e-9, 4e-3)
-    model, tau = _model_run(sc, t)
+    model, tau = fe_model_runner(sc, say=lambda m: None)(t)
     fe = simulate_fe(sc.arm, lambda s: tau(s)[0], 0.5, 4e-4, 8, t)
     dtheta = np.abs(model.q[:, :2] - fe["theta"]).max(axis=0)
     dee = np.linalg.norm(model.ee - fe["ee"], axis=1).max()

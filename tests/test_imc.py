@@ -12,6 +12,7 @@ from conftest import ROOT, random_arm
 from codegen.generate import load_topology
 from runtime.model.arm import Arm
 from runtime.model.numeric import NumericModel
+from runtime.model.parameters import parameter_vector
 
 MODELS = sorted((ROOT / "models").glob("*.toml"))
 
@@ -20,7 +21,7 @@ def _terms(model_name, arm, linear, KP, KD, mu):
     from runtime.control.manifold import controller_terms
     from runtime.backends.casadi_backend import casadi_functions
     f = controller_terms(casadi_functions(model_name), arm.r, arm.nq, linear=linear)
-    p = arm.parameter_vector()
+    p = parameter_vector(arm)
 
     def call(th, dth, rd):
         out = f(th, dth, np.zeros(arm.nq - arm.r), rd, p, KP, KD, mu)
@@ -139,7 +140,7 @@ def test_mass_matrix_identities_6_4(rng, modes):
 
 
 def _ch4_setup(kind="imc", t_final=0.05):
-    from runtime.control.imc import parse_controller_input
+    from runtime.app.controllers import parse_controller_input
     from runtime.app.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch4_ex1.toml")
     with warnings.catch_warnings():

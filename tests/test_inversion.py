@@ -22,7 +22,7 @@ def _linear(arm):
 
 def _ex(n):
     sc = load_scenario(ROOT / "scenarios" / f"ch3_ex{n}.toml")
-    from runtime.control.redefinition import parse_redefinition_input
+    from runtime.app.controllers import parse_redefinition_input
     spec = parse_redefinition_input(sc.input, sc.arm)
     inv = Arm(sc.arm.with_links(modes=spec["inversion_modes"]).links, 0.0, sc.arm.hub_inertia, "linear")
     dyn = internal_dynamics(*linear_state_space(inv))

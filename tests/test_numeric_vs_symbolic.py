@@ -4,7 +4,7 @@ import pytest
 
 from codegen.evaluate import lambdify_model
 from conftest import chain, random_arm
-from runtime.model.arm import parameter_names
+from runtime.model.parameters import parameter_names, parameter_vector
 from runtime.model.numeric import NumericModel
 
 
@@ -17,7 +17,7 @@ def test_numeric_path_equals_symbolic(modes, rng):
     for trial in range(10):
         arm = random_arm(rng, modes, damping=True)
         nm = NumericModel(arm)
-        p = arm.parameter_vector()
+        p = parameter_vector(arm)
         q, qd = rng.normal(size=(5, arm.nq)), rng.normal(size=(5, arm.nq))
         M, F = nm.terms(q, qd)  # batched
         for k in range(5):
@@ -36,7 +36,7 @@ def test_numeric_detects_a_wrong_parameter(rng):
     f = lambdify_model(chain(modes))
     arm = random_arm(rng, modes)
     nm = NumericModel(arm)
-    p = arm.parameter_vector()
+    p = parameter_vector(arm)
     p[parameter_names(modes).index("b2_1")] *= 1.0 + 1e-6
     q, qd = rng.normal(size=arm.nq), rng.normal(size=arm.nq)
     M, _ = nm.terms(q, qd)

@@ -5,7 +5,7 @@ import argparse
 import json
 import sys
 
-import numpy as np
+from ..backends.select import BACKENDS
 
 __all__ = ["main"]
 
@@ -25,134 +25,21 @@ def _progress(label):
     return show
 
 
-def _compiler_usable(requested: str, fallback: str) -> bool:
-    """Whether to compile for ``--backend`` ``requested``: no compiler is an error for ``c`` and a note
-    (saying ``fallback``) for ``auto``."""
-    from ..backends.build import CompilerNotFound, require_compiler
-    if requested == "numeric":
-        return False
-    try:
-        require_compiler()
-        return True
-    except CompilerNotFound as exc:
-        if requested == "c":
-            raise UsageError(f"--backend c: {exc}")
-        print(f"flexlink: {exc} {fallback}", file=sys.stderr)
-        return False
-
-
-def _compiled_model(arm, requested: str):
-    """The compiled model for ``--backend c`` / ``auto``; ``None`` means use the numeric path."""
-    from ..backends.build import BuildError
-    from ..backends.compiled import CompiledModel
-
-    if arm.model != "nonlinear":
-        if requested == "c":
-            raise UsageError("--backend c: the compiled backend has the nonlinear model only; "
-                             f"arm.model = {arm.model!r} runs with --backend numeric")
-        return None
-    if not _compiler_usable(requested, "Using the numeric path."):
-        return None
-    try:
-        return CompiledModel(arm, progress=lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
-    except BuildError as exc:
-        raise UsageError(f"--backend c: {exc}")
+def _say(message: str):
+    print(f"flexlink: {message}", file=sys.stderr, flush=True)
 
 
 def cmd_simulate(args):
-    from ..model.numeric import NumericModel
-    from .output import write_run
+    from .run import run_scenario
     from .scenario import load_scenario
-    from ..sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
 
     sc = load_scenario(args.scenario)
-    if sc.input["type"] == "controller":
-        return _simulate_controller(sc, args)
-    if args.backend not in ("auto", "numeric", "c"):
-        raise UsageError(f"--backend: must be 'c', 'numeric' or 'auto', got {args.backend!r}")
-    s = sc.simulation
-    compiled = None if args.backend == "numeric" else _compiled_model(sc.arm, args.backend)
-    tau, breaks = open_loop_input(sc.input, sc.arm)
-    if compiled is not None:
-        backend = "c"
-        res = run_open_loop_compiled(compiled, sc.input, s.t_final, s.initial_q, s.initial_qd, s.integrator,
-                                     s.dt, s.rtol, s.atol, s.output_dt, breaks, _progress(sc.name))
-    else:
-        backend = "numeric"
-        res = run_open_loop(NumericModel(sc.arm), tau, s.t_final, s.initial_q, s.initial_qd, s.integrator,
-                            s.dt, s.rtol, s.atol, s.output_dt, breaks, _progress(sc.name))
-    summary = res.summary()
-    summary.update({"model_hash": model_hash(sc.arm), "backend": backend, "scenario": sc.name,
-                    "integrator": s.integrator, "max_abs_torque": np.abs(res.tau).max(axis=0).tolist(),
-                    "energy_final": float(res.energy[-1])})
-    write_run(args.out, res, sc.arm.modes, summary, title=sc.name)
-    print(json.dumps(summary, indent=2))
+    run = run_scenario(sc, args.backend, _progress(sc.name), say=_say)
+    for note in run.notes:
+        _say(note)
+    run.write(args.out)
+    print(json.dumps(run.summary, indent=2))
     return 0
-
-
-def _simulate_controller(sc, args):
-    from .output import write_redefinition_run
-    from ..control.redefinition import parse_redefinition_input, run_output_redefinition
-    from .scenario import ScenarioError
-
-    kind = sc.input.get("controller")
-    if kind == "output_redefinition":
-        if args.backend == "c" and sc.arm.model != "nonlinear":
-            raise UsageError("--backend c: the compiled backend has the nonlinear model only; "
-                             f"arm.model = {sc.arm.model!r} runs with --backend numeric")
-        spec = parse_redefinition_input(sc.input, sc.arm)
-        run = run_output_redefinition(sc.arm, spec, sc.simulation, _progress(sc.name), args.backend)
-        summary = run.summary
-        summary.update({"model_hash": model_hash(sc.arm), "backend": summary["plant"], "scenario": sc.name,
-                        "integrator": sc.simulation.integrator})
-        write_redefinition_run(args.out, run, sc.arm.modes, summary, title=sc.name)
-        print(json.dumps(summary, indent=2))
-        return 0
-    if kind in ("imc", "rlc"):
-        return _simulate_manifold_controller(sc, args, kind)
-    if kind == "pd":
-        raise ScenarioError("input.controller: 'pd' is not available in this version yet "
-                            "(available: 'imc', 'rlc', 'output_redefinition')")
-    raise ScenarioError(f"input.controller: must be 'imc', 'rlc', 'pd' or 'output_redefinition', got {kind!r}")
-
-
-def _simulate_manifold_controller(sc, args, kind):
-    from codegen.chain import Topology
-    from ..control.imc import controller_metrics, parse_controller_input, run_controller
-    from ..model.numeric import NumericModel
-    from .output import write_controller_run
-    from ..sim.simulate import SimulationResult
-
-    spec = parse_controller_input(sc.input, sc.arm)
-    backend = "c" if _compiler_usable(args.backend, "The closed loop runs through CasADi's interpreter.") \
-        else "numeric"
-    name = Topology(sc.arm.modes, bool(sc.arm.gravity)).name
-    run = run_controller(sc.arm, spec, sc.simulation, name, backend, _progress(sc.name))
-    nm = NumericModel(sc.arm)
-    ee, ee_v = nm.end_effector(run.q, run.qd)
-    res = SimulationResult(run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd),
-                           run.steps, run.wall_time_s)
-    summary = res.summary()
-    summary.update(controller_metrics(run, sc.arm, ee))
-    summary.update({"controller": kind, "model_hash": model_hash(sc.arm),
-                    "backend": "c (CasADi-generated closed loop)" if backend == "c" else "casadi (interpreted)",
-                    "scenario": sc.name, "integrator": "rk4", "trajectory_end": float(spec.path.duration),
-                    "schedule_range_left": bool(np.any(run.q[:, spec.schedule_joint] < spec.schedule_range[0] - 1e-9)
-                                                or np.any(run.q[:, spec.schedule_joint] > spec.schedule_range[1] + 1e-9))
-                                           if spec.schedule_points > 1 else False})
-    if summary["schedule_range_left"]:
-        print(f"flexlink: warning: joint {spec.schedule_joint + 1} left the gain schedule's range "
-              f"{list(spec.schedule_range)}; the gains were held at the table's ends", file=sys.stderr)
-    write_controller_run(args.out, res, run, sc.arm.modes, summary, title=f"{sc.name} ({kind})")
-    print(json.dumps(summary, indent=2))
-    return 0
-
-
-def model_hash(arm) -> str:
-    """The hash of the generated model this topology uses (as in generated/<model>/MODEL_HASH)."""
-    from codegen.chain import Topology
-    from codegen.generate import model_hash as generated_hash
-    return generated_hash(Topology(arm.modes, bool(arm.gravity)))
 
 
 def cmd_frequencies(args):
@@ -199,15 +86,15 @@ def cmd_generate(args):
 
 def cmd_verify_fe(args):
     from ..verify.fe import FEUnavailable
-    from .scenario import load_scenario
     from ..verify.verify_fe import verify
+    from .run import fe_model_runner
+    from .scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     if args.elements is not None and args.elements < 1:
         raise UsageError(f"--elements: must be >= 1, got {args.elements}")
     try:
-        summary = verify(sc, args.out, args.elements,
-                         say=lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
+        summary = verify(sc, args.out, fe_model_runner(sc, args.backend, _say), args.elements, say=_say)
     except FEUnavailable as exc:
         raise UsageError(f"verify-fe: {exc}")
     print(json.dumps({k: v for k, v in summary.items() if k != "convergence"}, indent=2))
@@ -225,7 +112,8 @@ def build_parser():
     s = sub.add_parser("simulate", help="run one scenario")
     s.add_argument("scenario")
     s.add_argument("--out", required=True)
-    s.add_argument("--backend", default="auto", help="c (compiled), numeric, or auto (default: c when a C compiler is present and the model is nonlinear)")
+    s.add_argument("--backend", default="auto", choices=BACKENDS,
+                   help="c (compiled), numeric, or auto (default: c when a C compiler is present and the model is nonlinear)")
     s.set_defaults(func=cmd_simulate)
     f = sub.add_parser("frequencies", help="natural frequencies of the scenario's arm")
     f.add_argument("scenario")
@@ -239,18 +127,20 @@ def build_parser():
     v.add_argument("scenario")
     v.add_argument("--out", required=True)
     v.add_argument("--elements", type=int, default=None)
+    v.add_argument("--backend", default="auto", choices=BACKENDS, help="the assumed-mode model's backend")
     v.set_defaults(func=cmd_verify_fe)
     return p
 
 
 def main(argv=None) -> int:
+    from ..backends.select import BackendUnavailable
     from .scenario import ScenarioError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, UsageError) as exc:
+    except (ScenarioError, UsageError, BackendUnavailable) as exc:
         print(f"flexlink: {exc}", file=sys.stderr)
         return 2
     except FloatingPointError as exc:

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..model.arm import Arm, Link
 
-__all__ = ["ScenarioError", "Scenario", "load_scenario", "parse_scenario"]
+__all__ = ["ScenarioError", "Scenario", "load_scenario", "parse_scenario", "polynomial_order"]
 
 
 class ScenarioError(ValueError):
@@ -77,6 +77,23 @@ def _vec(where: str, v, length: Optional[int] = None) -> np.ndarray:
     return out
 
 
+MAX_POLY_ORDER = 21
+
+
+def polynomial_order(where: str, kind) -> int:
+    """The one rule for rest-to-rest polynomial names: ``"quintic"`` (= ``"poly5"``) or ``"polyN"``
+    with N odd, 3 <= N <= 21 (derivatives 1 .. (N-1)/2 vanish at both ends)."""
+    if kind == "quintic":
+        return 5
+    order = -1
+    if isinstance(kind, str) and kind.startswith("poly") and kind[4:].isdigit() and len(kind) <= 8:
+        order = int(kind[4:])
+    if order < 3 or order % 2 == 0 or order > MAX_POLY_ORDER:
+        raise ScenarioError(f"{where}: must be 'quintic' or 'polyN' with N odd, 3..{MAX_POLY_ORDER} "
+                            f"(e.g. 'poly5', 'poly9'), got {kind!r}")
+    return order
+
+
 def _check_keys(where: str, table: dict, allowed: set):
     if not isinstance(table, dict):
         raise ScenarioError(f"{where}: must be a table")
@@ -139,10 +156,7 @@ def parse_input(raw: dict, arm: Arm) -> Dict[str, Any]:
     r = arm.r
     out: Dict[str, Any] = {"type": kind}
     if kind == "rigid_inverse_dynamics":
-        path = raw.get("path", "quintic")
-        if path not in ("quintic", "poly5", "poly7", "poly9"):
-            raise ScenarioError(f"input.path: must be 'quintic', 'poly7' or 'poly9', got {path!r}")
-        out["path"] = {"quintic": "poly5"}.get(path, path)
+        out["path"] = f"poly{polynomial_order('input.path', raw.get('path', 'quintic'))}"
         if "final" not in raw:
             raise ScenarioError("input.final: missing")
         out["final"] = _vec("input.final", raw["final"], r)

@@ -19,6 +19,7 @@ from typing import Dict
 
 import numpy as np
 
+from ..model.parameters import parameter_vector
 from .build import build_cache_dir, build_extension
 
 __all__ = ["load_library", "model_directory", "CompiledModel", "SimulationError", "STATUS"]
@@ -143,8 +144,8 @@ class CompiledModel:
         self.arm = arm
         self.lib = load_library(Topology(arm.modes, bool(arm.gravity)), progress)
         self.nq, self.r = self.lib.nq, self.lib.r
-        self.p = np.ascontiguousarray(arm.parameter_vector())
-        self.p_rigid = np.ascontiguousarray(arm.rigid_counterpart().parameter_vector())
+        self.p = np.ascontiguousarray(parameter_vector(arm))
+        self.p_rigid = np.ascontiguousarray(parameter_vector(arm.rigid_counterpart()))
         if self.p.size != self.lib.np or self.p_rigid.size != self.lib.np_rigid:
             raise RuntimeError(f"parameter vector of {self.lib.topology.name} has {self.lib.np} entries, "
                                f"the arm gives {self.p.size}: generated code and runtime disagree")

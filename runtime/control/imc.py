@@ -20,10 +20,11 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 from scipy.signal import place_poles
 
-from ..app.scenario import ScenarioError, _num
+from .errors import DesignError
+from ..model.parameters import parameter_vector
 from ..model.trajectories import PolynomialPath
 
-__all__ = ["ControllerSpec", "parse_controller_input", "design", "Design", "build_closed_loop", "run_controller"]
+__all__ = ["ControllerSpec", "design", "Design", "build_closed_loop", "run_controller"]
 
 
 @dataclass
@@ -45,125 +46,6 @@ class ControllerSpec:
     saturation: Optional[np.ndarray] = None
     noise: Optional[np.ndarray] = None   # std of theta (r), theta' (r), Lambda (nL) measurements
     noise_seed: int = 0
-
-
-def _vec(where, v, n, positive=False):
-    """``n`` numbers; a single number stands for all ``n`` (scenario._num checks each)."""
-    v = v if isinstance(v, list) else [v] * n
-    if len(v) != n:
-        raise ScenarioError(f"{where}: needs {n} values, got {len(v)}")
-    return np.array([_num(f"{where}[{i + 1}]", x, positive=positive) for i, x in enumerate(v)])
-
-
-def _poles(where, v):
-    if not isinstance(v, list) or not v:
-        raise ScenarioError(f"{where}: must be a list of [re, im] pairs")
-    out = []
-    for i, z in enumerate(v):
-        if not (isinstance(z, list) and len(z) == 2 and all(isinstance(x, (int, float)) for x in z)):
-            raise ScenarioError(f"{where}[{i + 1}]: must be [re, im], got {z!r}")
-        out.append(complex(z[0], z[1]))
-    return np.array(out)
-
-
-def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
-    """``[input] type = "controller"`` with ``controller = "imc" | "rlc"`` (INTERFACE.md)."""
-    kind = raw.get("controller")
-    r = arm.r
-    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation", "noise"}
-    bad = sorted(set(raw) - allowed)
-    if bad:
-        raise ScenarioError(f"input.{bad[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
-    if sum(arm.modes) == 0:
-        raise ScenarioError("arm.link: the integral-manifold controllers need at least one flexible link")
-    tr = raw.get("trajectory")
-    if not isinstance(tr, dict):
-        raise ScenarioError("input.trajectory: missing [input.trajectory]")
-    bad = sorted(set(tr) - {"kind", "final", "initial", "duration"})
-    if bad:
-        raise ScenarioError(f"input.trajectory.{bad[0]}: unknown key")
-    k = tr.get("kind", "poly9")
-    try:
-        order = int(str(k)[4:]) if str(k).startswith("poly") else -1
-    except ValueError:
-        order = -1
-    if order < 3 or order % 2 == 0:
-        raise ScenarioError(f"input.trajectory.kind: must be 'poly5', 'poly7', 'poly9' (or any odd polyN), got {k!r}")
-    if order < 9:
-        warnings.warn("input.trajectory: the IMC needs r_d in C^4; poly5/poly7 have jumps in their "
-                      "higher derivatives at the ends", stacklevel=2)
-    if "final" not in tr or "duration" not in tr:
-        raise ScenarioError("input.trajectory.final: needs final and duration")
-    final = _vec("input.trajectory.final", tr["final"], r)
-    initial = _vec("input.trajectory.initial", tr.get("initial", [0.0] * r), r)
-    dur = _vec("input.trajectory.duration", tr["duration"], 1 if not isinstance(tr["duration"], list) else r,
-               positive=True)
-    path = PolynomialPath(final, dur if dur.size > 1 else dur[0], order, initial)
-    gains = raw.get("gains", {})
-    if not isinstance(gains, dict) or set(gains) - {"kp", "kd"}:
-        raise ScenarioError("input.gains: a table with kp and kd")
-    KP = _vec("input.gains.kp", gains.get("kp", 0.25), r, positive=True)
-    KD = _vec("input.gains.kd", gains.get("kd", 1.0), r, positive=True)
-    fast = raw.get("fast", {})
-    allowed_fast = {"design", "q_weight", "r_weight", "poles", "observer_poles", "observer_factor",
-                    "schedule_joint", "schedule_range", "schedule_points", "actuators"}
-    if not isinstance(fast, dict):
-        raise ScenarioError("input.fast: must be a table")
-    bad = sorted(set(fast) - allowed_fast)
-    if bad:
-        raise ScenarioError(f"input.fast.{bad[0]}: unknown key (allowed: {', '.join(sorted(allowed_fast))})")
-    spec = ControllerSpec(kind, path, KP, KD)
-    spec.fast_design = fast.get("design", "lqr")
-    if spec.fast_design not in ("lqr", "poles"):
-        raise ScenarioError(f"input.fast.design: must be 'lqr' or 'poles', got {spec.fast_design!r}")
-    spec.q_weight = float(_vec("input.fast.q_weight", fast.get("q_weight", 1.0), 1, positive=True)[0])
-    spec.r_weight = float(_vec("input.fast.r_weight", fast.get("r_weight", 1.0), 1, positive=True)[0])
-    nL = arm.nq - r
-    if spec.fast_design == "poles":
-        if "poles" not in fast:
-            raise ScenarioError("input.fast.poles: design = 'poles' needs the fast-time controller poles")
-        spec.poles = _poles("input.fast.poles", fast["poles"])
-        if spec.poles.size != 2 * nL:
-            raise ScenarioError(f"input.fast.poles: the boundary layer has {2 * nL} states, got {spec.poles.size} poles")
-    if "observer_poles" in fast:
-        spec.observer_poles = _poles("input.fast.observer_poles", fast["observer_poles"])
-        if spec.observer_poles.size != 2 * nL:
-            raise ScenarioError(f"input.fast.observer_poles: needs {2 * nL} poles, got {spec.observer_poles.size}")
-    spec.observer_factor = float(_vec("input.fast.observer_factor", fast.get("observer_factor", 2.0), 1,
-                                      positive=True)[0])
-    sj = fast.get("schedule_joint", 2 if r > 1 else 1)
-    if isinstance(sj, bool) or not isinstance(sj, int) or not 1 <= sj <= r:
-        raise ScenarioError(f"input.fast.schedule_joint: must be a joint number 1..{r}, got {sj!r}")
-    spec.schedule_joint = sj - 1
-    rng = _vec("input.fast.schedule_range", fast.get("schedule_range", [0.0, 0.0]), 2)
-    if rng[1] < rng[0]:
-        rng = rng[::-1]
-    spec.schedule_range = (float(rng[0]), float(rng[1]))
-    pts = fast.get("schedule_points", 1 if rng[0] == rng[1] else 14)
-    if isinstance(pts, bool) or not isinstance(pts, int) or pts < 1 or (pts == 1 and rng[0] != rng[1]):
-        raise ScenarioError(f"input.fast.schedule_points: must be a whole number >= 2 for a range (1 for a point), got {pts!r}")
-    spec.schedule_points = pts
-    acts = fast.get("actuators", list(range(1, r + 1)))
-    if not isinstance(acts, list) or not acts or any(isinstance(a, bool) or not isinstance(a, int) or not 1 <= a <= r
-                                                   for a in acts):
-        raise ScenarioError(f"input.fast.actuators: a list of joint numbers 1..{r}, got {acts!r}")
-    spec.actuators = sorted(set(a - 1 for a in acts))
-    if "saturation" in raw:
-        spec.saturation = _vec("input.saturation", raw["saturation"], r, positive=True)
-    if "noise" in raw:
-        nz = raw["noise"]
-        if not isinstance(nz, dict) or set(nz) - {"theta", "dtheta", "lambda", "seed"}:
-            raise ScenarioError("input.noise: a table with theta, dtheta, lambda (standard deviations) and seed")
-        parts = [_vec(f"input.noise.{k}", nz.get(k, 0.0), n) for k, n in (("theta", r), ("dtheta", r),
-                                                                          ("lambda", arm.nq - r))]
-        spec.noise = np.concatenate(parts)
-        if np.any(spec.noise < 0):
-            raise ScenarioError("input.noise: standard deviations must be >= 0")
-        seed = nz.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int):
-            raise ScenarioError(f"input.noise.seed: must be a whole number, got {seed!r}")
-        spec.noise_seed = seed
-    return spec
 
 
 # ------------------------------------------------------------------------------------------ design
@@ -201,7 +83,7 @@ def design(arm, spec: ControllerSpec) -> Design:
         mus.append(np.min(np.real(np.linalg.eigvals(J[r:, r:] @ KLL))))
     mu = float(min(mus))
     if mu <= 0:
-        raise ScenarioError("arm: (J_LL)_0 K_LL has a non-positive eigenvalue; no singular-perturbation form")
+        raise DesignError("arm: (J_LL)_0 K_LL has a non-positive eigenvalue; no singular-perturbation form")
     Kc_t, Ko_t, cps, ops = [], [], [], []
     Cz = np.hstack([np.eye(nL), np.zeros((nL, nL))])
     for v in grid:
@@ -217,13 +99,13 @@ def design(arm, spec: ControllerSpec) -> Design:
             K = place_poles(Az, Bz, spec.poles, method="YT").gain_matrix
         cl = np.linalg.eigvals(Az - Bz @ K)
         if np.max(cl.real) >= 0:
-            raise ScenarioError(f"input.fast: the fast loop is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad "
+            raise DesignError(f"input.fast: the fast loop is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad "
                        f"(eigenvalues {np.round(cl, 4).tolist()})")
         obs = spec.observer_poles if spec.observer_poles is not None else spec.observer_factor * cl
         Ko = place_poles(Az.T, Cz.T, _distinct(obs), method="YT").gain_matrix.T
         ol = np.linalg.eigvals(Az - Ko @ Cz)
         if np.max(ol.real) >= 0:
-            raise ScenarioError(f"input.fast: the observer is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad")
+            raise DesignError(f"input.fast: the observer is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad")
         Kfull = np.zeros((r, 2 * nL))
         Kfull[spec.actuators] = K
         Kc_t.append(Kfull)
@@ -392,21 +274,21 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     ``diagnostics`` (``full_state``, ``plant_first_order``) go to ``build_closed_loop``."""
     say = say or (lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
     if sim.integrator != "rk4":
-        raise ScenarioError("simulation.integrator: the closed-loop controllers integrate with 'rk4' (fixed step)")
+        raise DesignError("simulation.integrator: the closed-loop controllers integrate with 'rk4' (fixed step)")
     des = design(arm, spec)
     fastest = max(max(np.abs(c).max() for c in des.controller_poles),
                   max(np.abs(o).max() for o in des.observer_poles)) * np.sqrt(des.mu)
     if fastest * sim.dt > 2.5:  # RK4's stability boundary on the negative real axis is 2.785
-        raise ScenarioError(f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 "
+        raise DesignError(f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 "
                             f"needs dt < {2.5 / fastest:.3g} s (got {sim.dt:g})")
     rhs, outputs, nx = build_closed_loop(arm, spec, des, model_name, **diagnostics)
     out_dt = sim.output_dt or sim.dt
     k = max(1, int(round(out_dt / sim.dt)))
     if abs(k * sim.dt - out_dt) > 1e-9 * out_dt:
-        raise ScenarioError(f"simulation.output_dt: must be a whole multiple of dt ({sim.dt:g}), got {out_dt:g}")
+        raise DesignError(f"simulation.output_dt: must be a whole multiple of dt ({sim.dt:g}), got {out_dt:g}")
     n_out = int(round(sim.t_final / (k * sim.dt)))
     chunk = rk4_chunk(rhs, nx, k, sim.dt, "imc_chunk")
-    p = arm.parameter_vector()
+    p = parameter_vector(arm)
     n_noise = 2 * arm.r + (arm.nq - arm.r)
     zeros = np.zeros((n_noise, k))
     rng = np.random.default_rng(spec.noise_seed)

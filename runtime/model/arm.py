@@ -1,6 +1,6 @@
 """Physical description of an arm: links, tip bodies, hubs, damping, mode shapes (MODEL.md section 1).
 
-``Arm`` is what the numeric path and (through ``parameter_vector``) the generated code evaluate.
+``Arm`` is what the numeric path and (through ``parameters.parameter_vector``) the generated code evaluate.
 Mode shapes and modal integrals are computed here, once per arm.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 from .modes import (ModalIntegrals, ModeShapes, clamped_free_modes, clamped_mass_modes,
                     modal_integrals, user_modes)
 
-__all__ = ["Link", "Arm", "parameter_names"]
+__all__ = ["Link", "Arm"]
 
 FAMILIES = ("clamped-mass", "clamped-free", "user")
 TIP_LOADS = ("own", "distal")
@@ -63,7 +63,6 @@ class Arm:
     model: str = "nonlinear"          # or "linear" (single link, MODEL.md section 7)
     _shapes: list = field(default_factory=list, repr=False)
     _integrals: list = field(default_factory=list, repr=False)
-    _omega1: Optional[float] = field(default=None, repr=False)
 
     def __post_init__(self):
         if not self.links:
@@ -136,24 +135,6 @@ class Arm:
         Mll = mi.Phi + lk.tip_mass * np.outer(mi.phiL, mi.phiL) + lk.tip_inertia * np.outer(mi.dphiL, mi.dphiL)
         return np.sqrt(np.abs(eigh(mi.K, Mll, eigvals_only=True)))
 
-    def rayleigh_beta(self, i: int) -> float:
-        """``2 zeta_i / omega_1`` (3-9): the Rayleigh factor of link ``i``'s modal damping.
-
-        ``omega_1`` is the arm's first flexible frequency with the joints free, ``eig((J_LL)_0 K_LL)``
-        at the stretched-out configuration.  With it, thesis Chapter 3 Example 2's zeros come out
-        within 1% (77.3, -71.7, -1.34 +- 52.3i against 77.58, -72.17, -1.31 +- 52.20i); with the
-        clamped link's first frequency instead, they are 104, -53, -12.6 +- 50.8i.
-        """
-        lk = self.links[i]
-        if lk.damping_ratio == 0.0 or lk.modes == 0:
-            return 0.0
-        if self._omega1 is None:
-            from .analysis import frequencies
-            undamped = Arm([replace(x, damping_ratio=0.0) for x in self.links], self.gravity,
-                           self.hub_inertia, self.model)
-            self._omega1 = 2 * np.pi * frequencies(undamped)["free_hz"][0]
-        return 2.0 * lk.damping_ratio / self._omega1
-
     # ---------------------------------------------------------------- variants
     def rigid_counterpart(self) -> "Arm":
         """The same arm with every link rigid (same masses, tip bodies and hubs)."""
@@ -162,31 +143,3 @@ class Arm:
 
     def with_links(self, **changes) -> "Arm":
         return Arm([replace(lk, **changes) for lk in self.links], self.gravity, self.hub_inertia, self.model)
-
-    # ---------------------------------------------------------------- parameters
-    def parameter_vector(self) -> np.ndarray:
-        """Numeric parameter vector in the layout of ``codegen.symbols.parameter_layout``."""
-        out: List[float] = []
-        for i, lk in enumerate(self.links):
-            mi = self._integrals[i]
-            n = mi.n
-            out += [lk.length, mi.m, mi.S, mi.I, *mi.a, *mi.b]
-            out += [mi.Phi[j, k] for j in range(n) for k in range(j, n)]
-            out += [mi.K[j, k] for j in range(n) for k in range(j, n)]
-            out += [*mi.phiL, *mi.dphiL, lk.tip_mass, lk.tip_inertia, self.hub(i), lk.joint_damping,
-                    self.rayleigh_beta(i)]
-        out.append(self.gravity)
-        return np.asarray(out, dtype=float)
-
-
-def parameter_names(modes: Sequence[int]) -> List[str]:
-    """Names of the parameter vector entries (same order as ``Arm.parameter_vector``)."""
-    names: List[str] = []
-    for i, n in enumerate(modes, start=1):
-        names += [f"L{i}", f"m{i}", f"S{i}", f"I{i}"]
-        names += [f"a{i}_{j + 1}" for j in range(n)] + [f"b{i}_{j + 1}" for j in range(n)]
-        names += [f"Phi{i}_{j + 1}{k + 1}" for j in range(n) for k in range(j, n)]
-        names += [f"K{i}_{j + 1}{k + 1}" for j in range(n) for k in range(j, n)]
-        names += [f"phiL{i}_{j + 1}" for j in range(n)] + [f"dphiL{i}_{j + 1}" for j in range(n)]
-        names += [f"mt{i}", f"Jt{i}", f"Ih{i}", f"cj{i}", f"beta{i}"]
-    return names + ["g"]

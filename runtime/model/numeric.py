@@ -22,7 +22,7 @@ import numpy as np
 
 from .arm import Arm
 
-__all__ = ["NumericModel", "rigid_end_effector"]
+__all__ = ["NumericModel", "rigid_end_effector", "rayleigh_factors"]
 
 
 @dataclass
@@ -69,7 +69,7 @@ class NumericModel:
                 n=mi.n, L=L, m=mi.m + mt, S=mi.S + mt * L, I=mi.I + mt * L * L,
                 a=mi.a + mt * mi.phiL, b=mi.b + mt * L * mi.phiL,
                 Phi=mi.Phi + mt * np.outer(mi.phiL, mi.phiL), K=mi.K, phiL=mi.phiL, dphiL=mi.dphiL,
-                Jt=lk.tip_inertia, Ih=arm.hub(i), cj=lk.joint_damping, beta=arm.rayleigh_beta(i)))
+                Jt=lk.tip_inertia, Ih=arm.hub(i), cj=lk.joint_damping, beta=0.0))
         # index bookkeeping: Z_D = [th_1, lam_1, th_2, lam_2, ...]; q = [theta_rel (r); Lambda]
         self.zd_th = []
         self.zd_lam = []
@@ -85,9 +85,30 @@ class NumericModel:
             off += ld.n
         self.P = self._relative_map()
         self.Pinv = np.linalg.inv(self.P)
-        self.damped = any(ld.cj or (ld.n and ld.beta) for ld in self.links)
         self.Kq = self.P.T @ self._K_D() @ self.P
         self.B = np.vstack([np.eye(self.r), np.zeros((self.nq - self.r, self.r))])
+        self.damped = any(ld.cj for ld in self.links)   # the mass matrix below needs no damping
+        for ld, beta in zip(self.links, self._rayleigh_factors()):
+            ld.beta = beta
+        self.damped = any(ld.cj or (ld.n and ld.beta) for ld in self.links)
+
+    def _rayleigh_factors(self) -> List[float]:
+        """``beta_i = 2 zeta_i / omega_1`` (3-9), the Rayleigh factor of each link's modal damping.
+
+        ``omega_1`` is the arm's first flexible frequency with the joints free, ``eig((J_LL)_0 K_LL)``
+        at the stretched-out configuration (the mass matrix does not depend on the damping, so it is
+        computed here, where the matrices are).  With it, thesis Chapter 3 Example 2's zeros come out
+        within 1% (77.3, -71.7, -1.34 +- 52.3i against 77.58, -72.17, -1.31 +- 52.20i); with the
+        clamped link's first frequency instead, they are 104, -53, -12.6 +- 50.8i.
+        """
+        zetas = [lk.damping_ratio if lk.modes else 0.0 for lk in self.arm.links]
+        if not any(zetas):
+            return [0.0] * self.r
+        L = np.arange(self.r, self.nq)
+        J = np.linalg.inv(self.mass_matrix(np.zeros(self.nq))[0])
+        w2 = np.sort(np.real(np.linalg.eigvals(J[np.ix_(L, L)] @ self.Kq[np.ix_(L, L)])))
+        omega1 = float(np.sqrt(abs(w2[0])))
+        return [2.0 * z / omega1 for z in zetas]
 
     # ------------------------------------------------------------------ coordinates
     def _relative_map(self) -> np.ndarray:
@@ -318,3 +339,8 @@ class NumericModel:
                 p = self.links[i - 1]
                 W[i, self.q_lam[i - 1]] += p.dphiL - p.phiL / p.L
         return W
+
+
+def rayleigh_factors(arm: Arm) -> List[float]:
+    """The Rayleigh factor ``beta_i`` of each link of ``arm`` (0 for undamped or rigid links)."""
+    return [ld.beta for ld in NumericModel(arm).links]

@@ -19,6 +19,8 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
+from ..model.numeric import rayleigh_factors
+
 __all__ = ["FEUnavailable", "require_exudyn", "FESection", "build_arm", "cantilever_frequencies", "free_frequencies",
            "cantilever_static_tip", "simulate_fe"]
 
@@ -88,6 +90,7 @@ def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, se
     base_pt, psi = np.zeros(2), 0.0
     base_nodes, tip_nodes, refs = [], [], {}
     g = float(arm.gravity)
+    betas = rayleigh_factors(arm)
     for i, lk in enumerate(arm.links):
         psi += rel[i]
         L, n = lk.length, elements
@@ -100,7 +103,7 @@ def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, se
                                                      initialVelocities=[0, 0, 0])))
             refs[nodes[-1]] = ref
         par = section.parameters(L, lk.mass_per_length, lk.EI)
-        beta = arm.rayleigh_beta(i) if lk.modes else 0.0
+        beta = betas[i] if lk.modes else 0.0
         for k in range(n):
             beam = mbs.AddObject(ObjectBeamGeometricallyExact2D(
                 nodeNumbers=[nodes[k], nodes[k + 1]], length=L / n, bendingDamping=beta * lk.EI, **par))

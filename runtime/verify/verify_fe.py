@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
@@ -15,29 +15,11 @@ from ..sim.simulate import deviation_index
 __all__ = ["verify"]
 
 
-def _model_run(sc, t_out, backend="auto"):
-    from ..model.numeric import NumericModel
-    from ..sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
-    s = sc.simulation
-    tau, breaks = open_loop_input(sc.input, sc.arm)
-    out_dt = float(t_out[1] - t_out[0])
-    if backend != "numeric" and sc.arm.model == "nonlinear":
-        try:
-            from ..backends.compiled import CompiledModel
-            res = run_open_loop_compiled(CompiledModel(sc.arm, progress=lambda m: None), sc.input, s.t_final,
-                                         s.initial_q, s.initial_qd, s.integrator, s.dt, s.rtol, s.atol, out_dt, breaks)
-            return res, tau
-        except Exception:  # no compiler: the numeric path is the same model
-            pass
-    return run_open_loop(NumericModel(sc.arm), tau, s.t_final, s.initial_q, s.initial_qd, s.integrator, s.dt,
-                         s.rtol, s.atol, out_dt, breaks), tau
-
-
-def verify(sc, out_dir, elements: Optional[int] = None, fe_dt: Optional[float] = None, tol: float = 1e-3,
-           max_elements: int = 32, say=print) -> Dict:
-    if sc.input["type"] == "controller":
-        from ..app.scenario import ScenarioError
-        raise ScenarioError("input.type: verify-fe compares open-loop runs; closed-loop inputs are not supported")
+def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_dt: Optional[float] = None,
+           tol: float = 1e-3, max_elements: int = 32, say=print) -> Dict:
+    """The open-loop scenario ``sc`` (``arm``, ``simulation``, ``name``) on the FE model beside the
+    assumed-mode model; ``model_run(t_out) -> (SimulationResult, tau(t))`` runs the latter (the
+    application layer picks its backend)."""
     from .fe import require_exudyn
     require_exudyn()  # before any work: a clear message when the extra is missing
     out = Path(out_dir)
@@ -46,7 +28,7 @@ def verify(sc, out_dir, elements: Optional[int] = None, fe_dt: Optional[float] =
     s = sc.simulation
     step = s.output_dt or s.dt
     t_out = np.arange(int(np.floor(s.t_final / step + 1e-9)) + 1) * step
-    model, tau = _model_run(sc, t_out)
+    model, tau = model_run(t_out)
     theta_m = model.q[:, :arm.r]
     q0 = s.initial_q
     torque = lambda t: tau(t)[0]  # noqa: E731

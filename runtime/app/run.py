@@ -1,0 +1,165 @@
+"""Running a scenario: the one path the CLI, the reports, the benchmarks and the sweeps share.
+
+``run_scenario(scenario, backend)`` picks the backend (``runtime.backends.select``), runs the open
+loop or the registered controller, and returns a ``Run``: the ``SimulationResult``, the summary that
+``summary.json`` holds, the controller's own run object (``detail``) and the notes to show the user.
+``Run.write(out_dir)`` writes the output directory.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+
+from ..backends.select import select
+from ..control.errors import DesignError
+from ..model.numeric import NumericModel
+from ..sim.simulate import SimulationResult, open_loop_input, run_open_loop, run_open_loop_compiled
+from .controllers import controller_entry
+from .scenario import Scenario, ScenarioError
+
+__all__ = ["Run", "run_scenario", "model_hash", "open_loop_runner", "fe_model_runner"]
+
+
+@dataclass
+class Run:
+    scenario: Scenario
+    result: SimulationResult
+    summary: Dict
+    kind: str                       # "open_loop" or the controller's registry name
+    detail: object = None           # ControllerRun / RedefinitionRun for closed loops
+    notes: List[str] = field(default_factory=list)
+
+    def write(self, out_dir):
+        """``timeseries.csv``, ``summary.json``, ``plot.png`` (+ ``tracking.*`` for controllers)."""
+        from .output import write_controller_run, write_redefinition_run, write_run
+        modes, name = self.scenario.arm.modes, self.scenario.name
+        if self.kind == "open_loop":
+            return write_run(out_dir, self.result, modes, self.summary, title=name)
+        if self.kind == "output_redefinition":
+            return write_redefinition_run(out_dir, self.detail, modes, self.summary, title=name)
+        return write_controller_run(out_dir, self.result, self.detail, modes, self.summary,
+                                    title=f"{name} ({self.kind})")
+
+
+def model_hash(arm) -> str:
+    """The hash of the generated model this topology uses (as in generated/<model>/MODEL_HASH)."""
+    from codegen.chain import Topology
+    from codegen.generate import model_hash as generated_hash
+    return generated_hash(Topology(arm.modes, bool(arm.gravity)))
+
+
+def _say_default(message: str):
+    import sys
+    print(f"flexlink: {message}", file=sys.stderr, flush=True)
+
+
+def open_loop_runner(sc: Scenario, backend: str = "auto", say: Callable[[str], None] = _say_default):
+    """``(run(t_out=None, progress=None) -> SimulationResult, tau(t), backend name)`` of an open-loop
+    scenario on the selected backend (also used by ``verify-fe`` with its own output times)."""
+    if sc.input["type"] == "controller":
+        raise ScenarioError("input.type: this command compares open-loop runs; closed-loop inputs are not supported")
+    sel = select(sc.arm, backend, progress=say)
+    if sel.note:
+        say(sel.note)
+    s = sc.simulation
+    tau, breaks = open_loop_input(sc.input, sc.arm)
+
+    def run(output_dt=None, progress=None) -> SimulationResult:
+        out_dt = output_dt if output_dt is not None else s.output_dt
+        if sel.compiled is not None:
+            return run_open_loop_compiled(sel.compiled, sc.input, s.t_final, s.initial_q, s.initial_qd,
+                                          s.integrator, s.dt, s.rtol, s.atol, out_dt, breaks, progress)
+        return run_open_loop(NumericModel(sc.arm), tau, s.t_final, s.initial_q, s.initial_qd, s.integrator,
+                             s.dt, s.rtol, s.atol, out_dt, breaks, progress)
+
+    return run, tau, sel.name
+
+
+def _open_loop(sc: Scenario, backend, progress, say) -> Run:
+    run, _, name = open_loop_runner(sc, backend, say)
+    res = run(progress=progress)
+    summary = res.summary()
+    summary.update({"model_hash": model_hash(sc.arm), "backend": name, "scenario": sc.name,
+                    "integrator": sc.simulation.integrator,
+                    "max_abs_torque": np.abs(res.tau).max(axis=0).tolist(),
+                    "energy_final": float(res.energy[-1])})
+    return Run(sc, res, summary, "open_loop")
+
+
+def _manifold_controller(sc: Scenario, entry, backend, progress, say) -> Run:
+    from codegen.chain import Topology
+    from ..control.imc import controller_metrics, run_controller
+    spec = entry.parse(sc.input, sc.arm)
+    sel = select(sc.arm, backend, closed_loop=True)
+    if sel.note:
+        say(sel.note)
+    name = Topology(sc.arm.modes, bool(sc.arm.gravity)).name
+    run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say)
+    nm = NumericModel(sc.arm)
+    ee, ee_v = nm.end_effector(run.q, run.qd)
+    res = SimulationResult(run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd),
+                           run.steps, run.wall_time_s)
+    summary = res.summary()
+    summary.update(controller_metrics(run, sc.arm, ee))
+    sj = spec.schedule_joint
+    left = spec.schedule_points > 1 and bool(np.any(run.q[:, sj] < spec.schedule_range[0] - 1e-9)
+                                             or np.any(run.q[:, sj] > spec.schedule_range[1] + 1e-9))
+    summary.update({"controller": entry.name, "model_hash": model_hash(sc.arm),
+                    "backend": "c (CasADi-generated closed loop)" if sel.name == "c" else "casadi (interpreted)",
+                    "scenario": sc.name, "integrator": "rk4", "trajectory_end": float(spec.path.duration),
+                    "schedule_range_left": left})
+    notes = []
+    if left:
+        notes.append(f"warning: joint {sj + 1} left the gain schedule's range {list(spec.schedule_range)}; "
+                     "the gains were held at the table's ends")
+    return Run(sc, res, summary, entry.name, run, notes)
+
+
+def _redefinition_controller(sc: Scenario, entry, backend, progress, say) -> Run:
+    from ..control.redefinition import run_output_redefinition
+    spec = entry.parse(sc.input, sc.arm)
+    compiled = None
+    if sc.arm.model == "nonlinear":
+        sel = select(sc.arm, backend, progress=say)
+        if sel.note:
+            say(f"{sel.note} (the plant)")
+        compiled = sel.compiled
+    else:
+        select(sc.arm, backend)  # --backend c on the linear model: the one-line refusal
+    run = run_output_redefinition(sc.arm, spec, sc.simulation, progress, compiled, say=say)
+    summary = run.summary
+    summary.update({"model_hash": model_hash(sc.arm), "backend": summary["plant"], "scenario": sc.name,
+                    "integrator": sc.simulation.integrator})
+    return Run(sc, run.result, summary, entry.name, run)
+
+
+_FAMILIES = {"manifold": _manifold_controller, "redefinition": _redefinition_controller}
+
+
+def run_scenario(sc: Scenario, backend: str = "auto", progress: Optional[Callable[[float], None]] = None,
+                 say: Callable[[str], None] = _say_default) -> Run:
+    """Run the validated scenario ``sc`` on ``backend`` (``"auto"``, ``"c"``, ``"numeric"``).
+
+    Design errors of a controller become ``ScenarioError`` naming the setting; a run that blows up
+    raises ``FloatingPointError``; an unavailable backend ``BackendUnavailable``.
+    """
+    try:
+        if sc.input["type"] != "controller":
+            return _open_loop(sc, backend, progress, say)
+        entry = controller_entry(sc.input)
+        return _FAMILIES[entry.family](sc, entry, backend, progress, say)
+    except DesignError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def fe_model_runner(sc: Scenario, backend: str = "auto", say: Callable[[str], None] = _say_default):
+    """``model_run(t_out) -> (SimulationResult, tau)`` for ``verify-fe``: the assumed-mode model on
+    the selected backend, sampled at ``t_out``'s spacing."""
+    run, tau, _ = open_loop_runner(sc, backend, say)
+
+    def model_run(t_out):
+        return run(output_dt=float(t_out[1] - t_out[0])), tau
+
+    return model_run

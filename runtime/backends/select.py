@@ -1,0 +1,56 @@
+"""The one backend policy: which path evaluates a run, and what happens when the compiled one cannot.
+
+``--backend`` (and the ``backend=`` argument of the Python API) takes one of ``BACKENDS``:
+
+- ``"c"``: the generated C (open loop) or the CasADi-generated C closed loop; anything that prevents
+  it (no compiler, a build failure, the linear single-link model, which has no generated code) is a
+  ``BackendUnavailable`` error, one line;
+- ``"numeric"``: the numpy path (open loop) or CasADi's SX interpreter (closed loop);
+- ``"auto"`` (default): ``"c"`` where it can be had, else ``"numeric"`` with a note saying why.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+from .build import BuildError, CompilerNotFound, require_compiler
+
+__all__ = ["BACKENDS", "BackendUnavailable", "Selection", "select"]
+
+BACKENDS = ("auto", "c", "numeric")
+
+
+class BackendUnavailable(RuntimeError):
+    """The requested backend cannot run this arm here (the message says why, in one line)."""
+
+
+@dataclass
+class Selection:
+    name: str                       # "c" or "numeric"
+    compiled: object = None         # CompiledModel of the arm (open loop, "c"), else None
+    note: Optional[str] = None      # why "auto" fell back to "numeric"
+
+
+def select(arm, requested: str = "auto", *, closed_loop: bool = False,
+           progress: Optional[Callable[[str], None]] = None) -> Selection:
+    """The backend for ``arm``; ``closed_loop`` runs need a C compiler but no compiled plant model."""
+    if requested not in BACKENDS:
+        raise BackendUnavailable(f"--backend: must be one of {', '.join(BACKENDS)}, got {requested!r}")
+    if requested == "numeric":
+        return Selection("numeric")
+    if not closed_loop and arm.model != "nonlinear":
+        if requested == "c":
+            raise BackendUnavailable("--backend c: the compiled backend has the nonlinear model only; "
+                                     f"arm.model = {arm.model!r} runs with --backend numeric")
+        return Selection("numeric")
+    fallback = "The closed loop runs through CasADi's interpreter." if closed_loop else "Using the numeric path."
+    try:
+        require_compiler()
+        if closed_loop:
+            return Selection("c")
+        from .compiled import CompiledModel
+        return Selection("c", CompiledModel(arm, progress=progress))
+    except (CompilerNotFound, BuildError) as exc:
+        if requested == "c":
+            raise BackendUnavailable(f"--backend c: {exc}") from None
+        return Selection("numeric", note=f"{exc} {fallback}")

@@ -1,0 +1,119 @@
+"""The layers of runtime/ import one way, and nothing imports in a circle.
+
+Layers, bottom to top: model < backends < sim < {control, verify} < app. `codegen/` (the symbolic
+derivation) never imports `runtime/`. `control` and `verify` stand side by side and do not import each
+other: the verification layer holds independent oracles (the FE model, the numpy twin of the closed
+loop), which must not reuse the code they check. The package facade `runtime/__init__.py` and
+`runtime/__main__.py` sit above everything.
+"""
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "app": 4}
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def _imports(path: Path):
+    """Absolute names of the project modules ``path`` imports (top level and inside functions)."""
+    mod = _module_name(path)
+    package = mod if path.name == "__init__.py" else mod.rsplit(".", 1)[0]
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[:len(base) - (node.level - 1)]
+                stem = ".".join(base + ([node.module] if node.module else []))
+            else:
+                stem = node.module
+            # ``from pkg import mod`` may name a submodule
+            names = [stem] + [f"{stem}.{a.name}" for a in node.names]
+        else:
+            continue
+        for n in names:
+            if n and n.split(".")[0] in ("runtime", "codegen"):
+                yield n
+
+
+def _graph():
+    files = [p for d in ("runtime", "codegen") for p in (ROOT / d).rglob("*.py")]
+    modules = {_module_name(p): p for p in files}
+    graph = {}
+    for name, p in modules.items():
+        deps = set()
+        for n in _imports(p):
+            while n and n not in modules:  # ``from runtime.model.arm import Arm`` -> runtime.model.arm
+                n = n.rpartition(".")[0]
+            if n and n != name and not (modules[n].name == "__init__.py" and name.startswith(n + ".")):
+                deps.add(n)
+        graph[name] = deps
+    return graph
+
+
+def _layer(mod: str):
+    parts = mod.split(".")
+    if parts[0] == "codegen":
+        return "codegen"
+    return parts[1] if len(parts) > 1 and parts[1] in LAYER else None
+
+
+def test_no_upward_or_sideways_imports():
+    bad = []
+    for mod, deps in _graph().items():
+        lm = _layer(mod)
+        for d in deps:
+            ld = _layer(d)
+            if lm == "codegen":
+                if ld != "codegen":
+                    bad.append(f"{mod} -> {d} (codegen/ never imports runtime/)")
+            elif lm in LAYER and ld in LAYER:
+                if LAYER[ld] > LAYER[lm] or (LAYER[ld] == LAYER[lm] and ld != lm):
+                    bad.append(f"{mod} ({lm}) -> {d} ({ld})")
+            elif lm in LAYER and ld is None and d.startswith("runtime"):
+                bad.append(f"{mod} ({lm}) -> {d} (the package facade is above every layer)")
+    assert not bad, "imports against the layers:\n" + "\n".join(sorted(bad))
+
+
+def test_no_import_cycles():
+    graph = _graph()
+    state, stack, cycles = {}, [], []
+
+    def visit(n):
+        state[n] = 1
+        stack.append(n)
+        for d in sorted(graph.get(n, ())):
+            if state.get(d) == 1:
+                cycles.append(stack[stack.index(d):] + [d])
+            elif d not in state:
+                visit(d)
+        stack.pop()
+        state[n] = 2
+
+    for n in sorted(graph):
+        if n not in state:
+            visit(n)
+    assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_checker_sees_a_planted_upward_import(tmp_path, monkeypatch):
+    """The walk is not vacuous: an upward import planted in a copy of the model layer is reported."""
+    import shutil
+    for d in ("runtime", "codegen"):
+        shutil.copytree(ROOT / d, tmp_path / d)
+    planted = tmp_path / "runtime" / "model" / "arm.py"
+    planted.write_text(planted.read_text() + "\nfrom ..app.scenario import ScenarioError\n")
+    monkeypatch.setattr(__import__(__name__), "ROOT", tmp_path)
+    try:
+        test_no_upward_or_sideways_imports()
+    except AssertionError as exc:
+        assert "runtime.model.arm (model) -> runtime.app.scenario (app)" in str(exc)
+    else:
+        raise AssertionError("the planted upward import was not reported")
