@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 from codegen.chain import Topology  # noqa: E402
 from codegen.generate import derive, model_hash, render_model  # noqa: E402
 from runtime.backends.build import build_extension  # noqa: E402
+from runtime.backends.compiled import runtime_sources  # noqa: E402
 from runtime.model.parameters import parameter_vector  # noqa: E402
 
 CASES = [(1,), (2,), (1, 1), (2, 2), (2, 2, 2), (2, 2, 2, 2)]  # (r, n) = (1,1) (1,2) (2,1) (2,2) (3,2) (4,2)
@@ -33,8 +34,8 @@ def measure(modes):
     texts = render_model(topo, model, model_hash(topo), f"bench {topo.name}")
     t2 = time.perf_counter()
     name = topo.name.replace("-", "_")
-    sources = {k: v for k, v in texts.items() if k.endswith((".c", ".h"))}
-    mod = build_extension(name, sources, texts[f"{name}.cdef"], f"{name}.h")
+    sources, cdef, stub = runtime_sources(name, texts[f"{name}.h"], texts[f"{name}.c"], texts[f"{name}.cdef"])
+    mod = build_extension(name, sources, cdef, stub)
     t3 = time.perf_counter()
     header = texts[f"{name}.h"]
     ops = {line.split(":")[0].strip(" *"): int(line.split(":")[1]) for line in header.splitlines()

@@ -15,7 +15,8 @@ import sys
 import time
 import tomllib
 from pathlib import Path
-from typing import Dict, List
+from dataclasses import dataclass
+from typing import Callable, Dict, List
 
 import sympy as sp
 
@@ -37,10 +38,18 @@ def _hash_files(paths) -> str:
     return h.hexdigest()
 
 
+# What a derived model depends on (the derivation cache key), and what an emitted model depends on
+# (its MODEL_HASH): only these, so that editing a check (brute_force.py), an evaluator or anything in
+# runtime/ (the controllers, the C runtime) leaves generated/ valid.
+DERIVATION_SOURCES = ("symbols.py", "trig.py", "sflmb.py", "chain.py")
+EMISSION_SOURCES = DERIVATION_SOURCES + ("outputs.py", "generate.py")
+
+
 def source_hash(include_templates: bool = True) -> str:
-    files = list((ROOT / "codegen").glob("*.py"))
+    names = EMISSION_SOURCES if include_templates else DERIVATION_SOURCES
+    files = [ROOT / "codegen" / n for n in names]
     if include_templates:
-        files += [p for p in TEMPLATES.rglob("*") if p.is_file()]
+        files += [p for b in BACKENDS.values() for t in b.templates.values() for p in [TEMPLATES / t]]
     return _hash_files(files)
 
 
@@ -86,36 +95,54 @@ def load_topology(path: Path) -> Topology:
 # ----------------------------------------------------------------------------------- emission
 
 def _c(expr) -> str:
-    return sp.ccode(expr, standard="C99")
+    return expr if isinstance(expr, str) else sp.ccode(expr, standard="C99")
 
 
 def _py(expr) -> str:
     """Python source for CasADi SX: ``sin``/``cos`` resolve to ``casadi``'s, rationals to floats."""
-    return sp.pycode(expr, fully_qualified_modules=False).replace("math.", "")
+    return expr if isinstance(expr, str) else sp.pycode(expr, fully_qualified_modules=False).replace("math.", "")
+
+
+@dataclass(frozen=True)
+class Backend:
+    """An emission target: a printer (sympy expression -> source text; array references such as
+    ``p[3]`` pass through) and its templates (``{output file: template}``, ``{name}`` the model's C name)."""
+    name: str
+    printer: Callable[[object], str]
+    templates: Dict[str, str]
+
+
+# The one table of emission backends: a new target is a printer, its templates and a row here.
+BACKENDS: Dict[str, Backend] = {
+    "c": Backend("c", _c, {"{name}.h": "c/model.h.j2", "{name}.c": "c/model.c.j2",
+                           "{name}.cdef": "c/model.cdef.j2"}),
+    "casadi": Backend("casadi", _py, {"{name}_casadi.py": "casadi/model.py.j2"}),
+}
 
 
 def _function(name: str, doc: str, args: str, outputs, prelude, static: bool = False,
               batch_size: int = 0) -> Dict:
     """One emitted function: ``outputs`` is ``[(array, index, expr)]``, CSE'd jointly.
 
-    ``prelude`` is ``[(symbol, c_rhs, py_rhs, depends_on)]`` in order; only the entries the
-    expressions need (directly or through later entries) are emitted.
+    ``prelude`` is ``[(symbol, rhs, depends_on)]`` in order (``rhs`` an expression or an array
+    reference); only the entries the expressions need (directly or through later entries) are kept.
+    Everything stays symbolic: each backend prints it with its own printer.
     """
     exprs = [e for _, _, e in outputs]
     temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
     ops = sum(sp.count_ops(e) for _, e in temps) + sum(sp.count_ops(e) for e in reduced)
     needed = set().union(*(sp.sympify(e).free_symbols for e in exprs)) if exprs else set()
     keep = []
-    for sym, c_rhs, py_rhs, deps in reversed(prelude):
+    for sym, rhs, deps in reversed(prelude):
         if sym in needed:
-            keep.append((str(sym), c_rhs, py_rhs))
+            keep.append((str(sym), rhs))
             needed |= deps
     keep.reverse()
     return {
         "name": name, "doc": doc, "args": args, "static": static, "ops": int(ops), "batch": batch_size,
         "unpack": keep,
-        "temps": [(str(s), _c(e), _py(e)) for s, e in temps],
-        "outputs": [(arr, i, _c(e), _py(e)) for (arr, i, _), e in zip(outputs, reduced)],
+        "temps": [(str(t), e) for t, e in temps],
+        "outputs": [(arr, i, e) for (arr, i, _), e in zip(outputs, reduced)],
     }
 
 
@@ -123,8 +150,8 @@ def _prelude(syms_by_array, extra=()):
     """Unpack ``{array: [symbols]}`` entries, then ``extra`` ``(symbol, expr)`` definitions."""
     out = []
     for arr, syms in syms_by_array.items():
-        out += [(s, f"{arr}[{k}]", f"{arr}[{k}]", set()) for k, s in enumerate(syms)]
-    out += [(s, _c(e), _py(e), e.free_symbols) for s, e in extra]
+        out += [(s, f"{arr}[{k}]", set()) for k, s in enumerate(syms)]
+    out += [(s, e, e.free_symbols) for s, e in extra]
     return out
 
 
@@ -222,17 +249,19 @@ def render_model(topology: Topology, model: ChainModel, model_hash: str, source:
     name = topology.name.replace("-", "_")
     nq = len(model.q)
     functions = model_functions(topology, model, rigid)
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True,
-                             undefined=jinja2.StrictUndefined)
     ctx = dict(name=name, source=source, r=topology.r, modes=list(topology.modes),
                gravity=topology.gravity, model_hash=model_hash, nq=nq,
                coords=[str(c) for c in model.q], abs_coords=[str(c) for c in model.ZD],
                params=[str(s) for s in model.params], rigid_params=[str(s) for s in rigid.params],
                functions=functions)
-    return {f"{name}.h": env.get_template("c/model.h.j2").render(**ctx),
-            f"{name}.c": env.get_template("c/model.c.j2").render(**ctx),
-            f"{name}.cdef": env.get_template("c/model.cdef.j2").render(**ctx),
-            f"{name}_casadi.py": env.get_template("casadi/model.py.j2").render(**ctx)}
+    texts = {}
+    for backend in BACKENDS.values():
+        env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True,
+                                 undefined=jinja2.StrictUndefined)
+        env.filters["code"] = backend.printer
+        for pattern, template in backend.templates.items():
+            texts[pattern.format(name=name)] = env.get_template(template).render(**ctx)
+    return texts
 
 
 def generate_main(model_files=None, check: bool = False, force: bool = False) -> int:

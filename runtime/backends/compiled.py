@@ -81,6 +81,31 @@ def model_directory(topology, progress=None) -> Path:
 
 
 _LIBS: Dict[str, object] = {}
+RUNTIME_C = Path(__file__).resolve().parent / "c"
+
+
+def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str):
+    """``(sources, cdef, stub header)`` that compile one generated model with the C runtime.
+
+    The generated files hold the model's mathematics only; the solver, inputs, batch wrappers and
+    simulation loops are the hand-written ``runtime/backends/c/flexlink_runtime.{h,c}``, compiled in
+    the same translation unit as the model (so the model's static helpers stay private) through a
+    glue header that names the model and its sizes.
+    """
+    up = cname.upper()
+    glue_h = (f"/* glue: the flexlink C runtime for model {cname} */\n"
+              f"#ifndef FLEXLINK_GLUE_{up}_H\n#define FLEXLINK_GLUE_{up}_H\n"
+              f'#include "{cname}.h"\n'
+              f"#define FLEXLINK_MODEL {cname}\n#define FLEXLINK_NQ {up}_NQ\n#define FLEXLINK_NU {up}_NU\n"
+              f"#define FLEXLINK_BATCH_FUNCTIONS {up}_BATCH_FUNCTIONS\n"
+              f'#include "flexlink_runtime.h"\n#endif\n')
+    glue_c = f'#include "{cname}_runtime.h"\n#include "{cname}.c.inc"\n#include "flexlink_runtime.c.inc"\n'
+    sources = {f"{cname}.h": header, f"{cname}.c.inc": model_c, f"{cname}_runtime.h": glue_h,
+               f"{cname}_runtime.c": glue_c,
+               "flexlink_runtime.h": (RUNTIME_C / "flexlink_runtime.h").read_text(),
+               "flexlink_runtime.c.inc": (RUNTIME_C / "flexlink_runtime.c").read_text()}
+    cdef = (RUNTIME_C / "flexlink_runtime.cdef").read_text().replace("@MODEL@", cname) + model_cdef
+    return sources, cdef, f"{cname}_runtime.h"
 
 
 class Library:
@@ -90,13 +115,12 @@ class Library:
         self.topology = _topology(topology)
         self.dir = model_directory(self.topology, progress)
         self.cname = self.topology.name.replace("-", "_")
-        files = {p.name: p.read_text() for p in self.dir.iterdir()
-                 if p.suffix in (".c", ".h") and p.stem == self.cname}
-        cdef = (self.dir / f"{self.cname}.cdef").read_text()
-        self.module = build_extension(self.cname, files, cdef, f"{self.cname}.h", progress=progress)
+        header = (self.dir / f"{self.cname}.h").read_text()
+        sources, cdef, stub = runtime_sources(self.cname, header, (self.dir / f"{self.cname}.c").read_text(),
+                                              (self.dir / f"{self.cname}.cdef").read_text())
+        self.module = build_extension(self.cname, sources, cdef, stub, progress=progress)
         self.ffi, self.lib = self.module.ffi, self.module.lib
         up = self.cname.upper()
-        header = files[f"{self.cname}.h"]
         self.nq = self._define(header, f"{up}_NQ")
         self.np = self._define(header, f"{up}_NP")
         self.np_rigid = self._define(header, f"{up}_NP_RIGID")

@@ -1,0 +1,400 @@
+/* flexlink C runtime: the solver, the inputs, the batch wrappers and the simulation loops, written
+ * once for every generated model.  Hand-written (not generated); compiled with each model through a
+ * small glue header that defines the model's name and sizes:
+ *
+ *   FLEXLINK_MODEL            the model's C name (r2_n2_2): every function here is FL(name) = r2_n2_2_name
+ *   FLEXLINK_NQ, FLEXLINK_NU  coordinates and inputs (FLEXLINK_NX = 2 FLEXLINK_NQ)
+ *   FLEXLINK_BATCH_FUNCTIONS  X(function, output size) for each generated function with a batch wrapper
+ *
+ * The generated model code (generated/<model>/<name>.c) holds only the model's mathematics.
+ */
+#include <math.h>
+#include "flexlink_runtime.h"
+
+/* ------------------------------------------------------------------ dense SPD solve (Cholesky) */
+
+/* Solve A x = b for symmetric positive definite A (lower triangle used, overwritten by L); b -> x. */
+static int FL(cholesky_solve)(double *A, double *b)
+{
+    for (int j = 0; j < FLEXLINK_NQ; ++j) {
+        double d = A[j * FLEXLINK_NQ + j];
+        for (int k = 0; k < j; ++k)
+            d -= A[j * FLEXLINK_NQ + k] * A[j * FLEXLINK_NQ + k];
+        if (!(d > 0.0))
+            return FLEXLINK_NOT_SPD;
+        d = sqrt(d);
+        A[j * FLEXLINK_NQ + j] = d;
+        for (int i = j + 1; i < FLEXLINK_NQ; ++i) {
+            double s = A[i * FLEXLINK_NQ + j];
+            for (int k = 0; k < j; ++k)
+                s -= A[i * FLEXLINK_NQ + k] * A[j * FLEXLINK_NQ + k];
+            A[i * FLEXLINK_NQ + j] = s / d;
+        }
+    }
+    for (int i = 0; i < FLEXLINK_NQ; ++i) {
+        double s = b[i];
+        for (int k = 0; k < i; ++k)
+            s -= A[i * FLEXLINK_NQ + k] * b[k];
+        b[i] = s / A[i * FLEXLINK_NQ + i];
+    }
+    for (int i = FLEXLINK_NQ - 1; i >= 0; --i) {
+        double s = b[i];
+        for (int k = i + 1; k < FLEXLINK_NQ; ++k)
+            s -= A[k * FLEXLINK_NQ + i] * b[k];
+        b[i] = s / A[i * FLEXLINK_NQ + i];
+    }
+    return FLEXLINK_OK;
+}
+
+int FL(forward_dynamics)(const double *q, const double *qd, const double *u, const double *p, double *qdd)
+{
+    double M[FLEXLINK_NQ * FLEXLINK_NQ];
+    FL(terms)(q, qd, u, p, M, qdd);
+    return FL(cholesky_solve)(M, qdd);
+}
+
+int FL(abs_forward_dynamics)(const double *z, const double *zd, const double *u, const double *p, double *zdd)
+{
+    double M[FLEXLINK_NQ * FLEXLINK_NQ];
+    FL(abs_terms)(z, zd, u, p, M, zdd);
+    return FL(cholesky_solve)(M, zdd);
+}
+
+int FL(state_derivative)(const double *x, const double *u, const double *p, double *xdot)
+{
+    for (int i = 0; i < FLEXLINK_NQ; ++i)
+        xdot[i] = x[FLEXLINK_NQ + i];
+    return FL(forward_dynamics)(x, x + FLEXLINK_NQ, u, p, xdot + FLEXLINK_NQ);
+}
+
+int FL(abs_state_derivative)(const double *x, const double *u, const double *p, double *xdot)
+{
+    for (int i = 0; i < FLEXLINK_NQ; ++i)
+        xdot[i] = x[FLEXLINK_NQ + i];
+    return FL(abs_forward_dynamics)(x, x + FLEXLINK_NQ, u, p, xdot + FLEXLINK_NQ);
+}
+
+void FL(rigid_inverse_dynamics)(const double *q, const double *qd, const double *qdd, const double *p_rigid, double *tau)
+{
+    double M[FLEXLINK_NU * FLEXLINK_NU], F[FLEXLINK_NU];
+    FL(rigid_terms)(q, qd, p_rigid, M, F);
+    for (int i = 0; i < FLEXLINK_NU; ++i) {
+        double s = F[i];
+        for (int j = 0; j < FLEXLINK_NU; ++j)
+            s += M[i * FLEXLINK_NU + j] * qdd[j];
+        tau[i] = s;
+    }
+}
+
+/* ------------------------------------------------------------------ batched evaluation */
+
+long FL(forward_dynamics_batch)(long n, const double *q, const double *qd, const double *u, const double *p,
+                                    long p_stride, double *qdd)
+{
+    long failed = 0;
+    for (long k = 0; k < n; ++k)
+        if (FL(forward_dynamics)(q + k * FLEXLINK_NQ, qd + k * FLEXLINK_NQ, u + k * FLEXLINK_NU, p + k * p_stride,
+                                     qdd + k * FLEXLINK_NQ) != FLEXLINK_OK && !failed)
+            failed = k + 1;
+    return failed;
+}
+#define FLEXLINK_DEFINE_BATCH(fn, size)                                                                  \
+void FL(fn##_batch)(long n, const double *q, const double *qd, const double *p, long p_stride, double *out)  \
+{                                                                                                           \
+    for (long k = 0; k < n; ++k)                                                                            \
+        FL(fn)(q + k * FLEXLINK_NQ, qd + k * FLEXLINK_NQ, p + k * p_stride, out + k * (size));               \
+}
+FLEXLINK_BATCH_FUNCTIONS(FLEXLINK_DEFINE_BATCH)
+#undef FLEXLINK_DEFINE_BATCH
+/* ------------------------------------------------------------------ inputs */
+
+/* s(v) and its first two derivatives by Horner's rule on the coefficients (as numpy evaluates them) */
+static void FL(path)(const double *c, int n, double v, double *s)
+{
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0;
+    for (int k = n - 1; k >= 0; --k)
+        s0 = s0 * v + c[k];
+    for (int k = n - 1; k >= 1; --k)
+        s1 = s1 * v + k * c[k];
+    for (int k = n - 1; k >= 2; --k)
+        s2 = s2 * v + (double)k * (k - 1) * c[k];
+    s[0] = s0; s[1] = s1; s[2] = s2;
+}
+
+void FL(input)(const flexlink_input *in, double t, double *u)
+{
+    int j;
+    switch (in->kind) {
+    case FLEXLINK_BANG_BANG:
+        for (j = 0; j < FLEXLINK_NU; ++j) {
+            const double a = in->u[j], sw = in->u[FLEXLINK_NU + j], st = in->u[2 * FLEXLINK_NU + j];
+            u[j] = t < sw ? a : (t < st ? -a : 0.0);
+        }
+        return;
+    case FLEXLINK_TABLE: {
+        const int n = in->n;
+        if (t <= in->t[0]) {
+            for (j = 0; j < FLEXLINK_NU; ++j) u[j] = in->u[j];
+            return;
+        }
+        if (t >= in->t[n - 1]) {
+            for (j = 0; j < FLEXLINK_NU; ++j) u[j] = in->u[(n - 1) * FLEXLINK_NU + j];
+            return;
+        }
+        int lo = 0, hi = n - 1;  /* t[lo] <= t < t[hi] */
+        while (hi - lo > 1) {
+            const int mid = (lo + hi) / 2;
+            if (in->t[mid] <= t) lo = mid; else hi = mid;
+        }
+        const double w = (t - in->t[lo]) / (in->t[hi] - in->t[lo]);
+        for (j = 0; j < FLEXLINK_NU; ++j)
+            u[j] = in->u[lo * FLEXLINK_NU + j] + w * (in->u[hi * FLEXLINK_NU + j] - in->u[lo * FLEXLINK_NU + j]);
+        return;
+    }
+    case FLEXLINK_RIGID_INVERSE: {
+        double q[FLEXLINK_NU], qd[FLEXLINK_NU], qdd[FLEXLINK_NU], s[3];
+        for (j = 0; j < FLEXLINK_NU; ++j) {
+            const double x0 = in->u[j], dx = in->u[FLEXLINK_NU + j] - x0, T = in->u[2 * FLEXLINK_NU + j];
+            double v = t / T;
+            v = v < 0.0 ? 0.0 : (v > 1.0 ? 1.0 : v);
+            FL(path)(in->c, in->n, v, s);
+            q[j] = x0 + dx * s[0];
+            qd[j] = t > T ? 0.0 : dx * s[1] / T;
+            qdd[j] = t > T ? 0.0 : dx * s[2] / (T * T);
+        }
+        FL(rigid_inverse_dynamics)(q, qd, qdd, in->p_rigid, u);
+        return;
+    }
+    default:
+        for (j = 0; j < FLEXLINK_NU; ++j) u[j] = 0.0;
+    }
+}
+
+/* ------------------------------------------------------------------ simulation loops */
+
+static int FL(f)(const flexlink_input *in, const double *p, double t, const double *x, double *xdot)
+{
+    double u[FLEXLINK_NU];
+    FL(input)(in, t, u);
+    return FL(state_derivative)(x, u, p, xdot);
+}
+
+static int FL(finite)(const double *x)
+{
+    for (int i = 0; i < FLEXLINK_NX; ++i)
+        if (!isfinite(x[i])) return 0;
+    return 1;
+}
+
+/* cubic Hermite interpolation of the state on [t0, t1] at ts -> out */
+static void FL(hermite)(double t0, double t1, const double *y0, const double *y1, const double *f0,
+                            const double *f1, double ts, double *out)
+{
+    const double h = t1 - t0, s = (ts - t0) / h;
+    const double h00 = 2 * s * s * s - 3 * s * s + 1, h10 = s * s * s - 2 * s * s + s;
+    const double h01 = -2 * s * s * s + 3 * s * s, h11 = s * s * s - s * s;
+    for (int i = 0; i < FLEXLINK_NX; ++i)
+        out[i] = h00 * y0[i] + h10 * h * f0[i] + h01 * y1[i] + h11 * h * f1[i];
+}
+
+/* write every output time t_out[*k] <= t1 (+1e-12) by interpolation on [t0, t1] */
+static void FL(sample)(const flexlink_input *in, double t0, double t1, const double *y0, const double *y1,
+                           const double *f0, const double *f1, const double *t_out, long n_out, long *k,
+                           double *x_out, double *u_out)
+{
+    while (*k < n_out && t_out[*k] <= t1 + 1e-12) {
+        FL(hermite)(t0, t1, y0, y1, f0, f1, t_out[*k], x_out + *k * FLEXLINK_NX);
+        FL(input)(in, t_out[*k], u_out + *k * FLEXLINK_NU);
+        ++*k;
+    }
+}
+
+static int FL(rk4)(const flexlink_input *in, const double *p, const double *x0, double t_final, double dt,
+                       const double *t_out, long n_out, double *x_out, double *u_out, long *steps,
+                       double *t_fail, flexlink_progress progress)
+{
+    double y[FLEXLINK_NX], y1[FLEXLINK_NX], tmp[FLEXLINK_NX], f[FLEXLINK_NX], f1[FLEXLINK_NX];
+    double k2[FLEXLINK_NX], k3[FLEXLINK_NX], k4[FLEXLINK_NX];
+    const long n_steps = (long)ceil(t_final / dt - 1e-9);
+    const long report = n_steps / 20 > 1 ? n_steps / 20 : 1;
+    double t = 0.0;
+    long k = 0;
+    int st, i;
+    for (i = 0; i < FLEXLINK_NX; ++i) y[i] = x0[i];
+    *steps = 0;
+    *t_fail = 0.0;
+    if ((st = FL(f)(in, p, t, y, f))) return st;
+    while (k < n_out && t_out[k] <= 0.0) {
+        for (i = 0; i < FLEXLINK_NX; ++i) x_out[k * FLEXLINK_NX + i] = y[i];
+        FL(input)(in, t_out[k], u_out + k * FLEXLINK_NU);
+        ++k;
+    }
+    for (long step = 0; step < n_steps; ++step) {
+        const double h = dt < t_final - t ? dt : t_final - t;
+        *t_fail = t;
+        for (i = 0; i < FLEXLINK_NX; ++i) tmp[i] = y[i] + h / 2 * f[i];
+        if ((st = FL(f)(in, p, t + h / 2, tmp, k2))) return st;
+        for (i = 0; i < FLEXLINK_NX; ++i) tmp[i] = y[i] + h / 2 * k2[i];
+        if ((st = FL(f)(in, p, t + h / 2, tmp, k3))) return st;
+        for (i = 0; i < FLEXLINK_NX; ++i) tmp[i] = y[i] + h * k3[i];
+        if ((st = FL(f)(in, p, t + h, tmp, k4))) return st;
+        for (i = 0; i < FLEXLINK_NX; ++i) y1[i] = y[i] + h / 6 * (f[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+        const double t1 = step < n_steps - 1 ? t + h : t_final;
+        if (!FL(finite)(y1)) { *t_fail = t1; return FLEXLINK_NONFINITE; }
+        if ((st = FL(f)(in, p, t1, y1, f1))) { *t_fail = t1; return st; }
+        FL(sample)(in, t, t1, y, y1, f, f1, t_out, n_out, &k, x_out, u_out);
+        t = t1;
+        for (i = 0; i < FLEXLINK_NX; ++i) { y[i] = y1[i]; f[i] = f1[i]; }
+        *steps = step + 1;
+        if (progress && (step + 1) % report == 0 && progress(t / t_final)) return FLEXLINK_INTERRUPTED;
+    }
+    for (; k < n_out; ++k) {
+        for (i = 0; i < FLEXLINK_NX; ++i) x_out[k * FLEXLINK_NX + i] = y[i];
+        FL(input)(in, t_out[k], u_out + k * FLEXLINK_NU);
+    }
+    return FLEXLINK_OK;
+}
+
+static double FL(err_norm)(const double *e, const double *y0, const double *y1, double rtol, double atol)
+{
+    double s = 0.0;
+    for (int i = 0; i < FLEXLINK_NX; ++i) {
+        const double a = fabs(y0[i]) > fabs(y1[i]) ? fabs(y0[i]) : fabs(y1[i]);
+        const double r = e[i] / (atol + rtol * a);
+        s += r * r;
+    }
+    return sqrt(s / FLEXLINK_NX);
+}
+
+/* Dormand-Prince 5(4), local extrapolation, FSAL; Hairer-Norsett-Wanner's starting step and
+ * step-size control (safety 0.9, factor in [0.2, 10], no growth right after a rejection). */
+static int FL(dopri)(const flexlink_input *in, const double *p, const double *x0, double t_final,
+                         double rtol, double atol, const double *breaks, long n_breaks, const double *t_out,
+                         long n_out, double *x_out, double *u_out, long *steps, double *t_fail,
+                         flexlink_progress progress)
+{
+    static const double c2 = 1.0 / 5, c3 = 3.0 / 10, c4 = 4.0 / 5, c5 = 8.0 / 9;
+    static const double a21 = 1.0 / 5, a31 = 3.0 / 40, a32 = 9.0 / 40, a41 = 44.0 / 45, a42 = -56.0 / 15,
+        a43 = 32.0 / 9, a51 = 19372.0 / 6561, a52 = -25360.0 / 2187, a53 = 64448.0 / 6561,
+        a54 = -212.0 / 729, a61 = 9017.0 / 3168, a62 = -355.0 / 33, a63 = 46732.0 / 5247,
+        a64 = 49.0 / 176, a65 = -5103.0 / 18656, a71 = 35.0 / 384, a73 = 500.0 / 1113,
+        a74 = 125.0 / 192, a75 = -2187.0 / 6784, a76 = 11.0 / 84;
+    static const double e1 = 71.0 / 57600, e3 = -71.0 / 16695, e4 = 71.0 / 1920, e5 = -17253.0 / 339200,
+        e6 = 22.0 / 525, e7 = -1.0 / 40;
+    double y[FLEXLINK_NX], y1[FLEXLINK_NX], tmp[FLEXLINK_NX], f[FLEXLINK_NX], err[FLEXLINK_NX];
+    double k2[FLEXLINK_NX], k3[FLEXLINK_NX], k4[FLEXLINK_NX], k5[FLEXLINK_NX], k6[FLEXLINK_NX], k7[FLEXLINK_NX];
+    long k = 0, nfev = 0;
+    int st, i;
+    double t = 0.0, next_report = 0.05;
+    for (i = 0; i < FLEXLINK_NX; ++i) y[i] = x0[i];
+    *steps = 0;
+    *t_fail = 0.0;
+    while (k < n_out && t_out[k] <= 0.0) {
+        for (i = 0; i < FLEXLINK_NX; ++i) x_out[k * FLEXLINK_NX + i] = y[i];
+        FL(input)(in, t_out[k], u_out + k * FLEXLINK_NU);
+        ++k;
+    }
+    long seg = 0;
+    while (t < t_final) {
+        /* the segment [t, b): up to the next breakpoint inside (t, t_final) */
+        double b = t_final;
+        while (seg < n_breaks && breaks[seg] <= t) ++seg;
+        if (seg < n_breaks && breaks[seg] < t_final) b = breaks[seg];
+        if ((st = FL(f)(in, p, t, y, f))) { *t_fail = t; return st; }
+        ++nfev;
+        /* starting step */
+        double d0 = 0, d1 = 0, d2 = 0;
+        for (i = 0; i < FLEXLINK_NX; ++i) {
+            const double sc = atol + rtol * fabs(y[i]);
+            d0 += (y[i] / sc) * (y[i] / sc);
+            d1 += (f[i] / sc) * (f[i] / sc);
+        }
+        d0 = sqrt(d0 / FLEXLINK_NX); d1 = sqrt(d1 / FLEXLINK_NX);
+        double h = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+        if (h > b - t) h = b - t;
+        for (i = 0; i < FLEXLINK_NX; ++i) tmp[i] = y[i] + h * f[i];
+        if ((st = FL(f)(in, p, t + h, tmp, k2))) { *t_fail = t; return st; }
+        ++nfev;
+        for (i = 0; i < FLEXLINK_NX; ++i) {
+            const double sc = atol + rtol * fabs(y[i]);
+            d2 += ((k2[i] - f[i]) / sc) * ((k2[i] - f[i]) / sc);
+        }
+        d2 = sqrt(d2 / FLEXLINK_NX) / h;
+        const double dm = d1 > d2 ? d1 : d2;
+        const double h1 = dm <= 1e-15 ? (h * 1e-3 > 1e-6 ? h * 1e-3 : 1e-6) : pow(0.01 / dm, 1.0 / 5);
+        h = 100 * h < h1 ? 100 * h : h1;
+        int rejected = 0;
+        while (t < b) {
+            int last = 0;
+            if (h >= b - t) { h = b - t; last = 1; }
+            if (h < 1e-14 * (fabs(t) > 1.0 ? fabs(t) : 1.0)) { *t_fail = t; *steps = nfev; return FLEXLINK_STEP_UNDERFLOW; }
+            for (i = 0; i < FLEXLINK_NX; ++i) tmp[i] = y[i] + h * a21 * f[i];
+            if ((st = FL(f)(in, p, t + c2 * h, tmp, k2))) goto fail;
+            for (i = 0; i < FLEXLINK_NX; ++i) tmp[i] = y[i] + h * (a31 * f[i] + a32 * k2[i]);
+            if ((st = FL(f)(in, p, t + c3 * h, tmp, k3))) goto fail;
+            for (i = 0; i < FLEXLINK_NX; ++i) tmp[i] = y[i] + h * (a41 * f[i] + a42 * k2[i] + a43 * k3[i]);
+            if ((st = FL(f)(in, p, t + c4 * h, tmp, k4))) goto fail;
+            for (i = 0; i < FLEXLINK_NX; ++i)
+                tmp[i] = y[i] + h * (a51 * f[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i]);
+            if ((st = FL(f)(in, p, t + c5 * h, tmp, k5))) goto fail;
+            for (i = 0; i < FLEXLINK_NX; ++i)
+                tmp[i] = y[i] + h * (a61 * f[i] + a62 * k2[i] + a63 * k3[i] + a64 * k4[i] + a65 * k5[i]);
+            if ((st = FL(f)(in, p, t + h, tmp, k6))) goto fail;
+            for (i = 0; i < FLEXLINK_NX; ++i)
+                y1[i] = y[i] + h * (a71 * f[i] + a73 * k3[i] + a74 * k4[i] + a75 * k5[i] + a76 * k6[i]);
+            const double t1 = last ? b : t + h;
+            if ((st = FL(f)(in, p, t1, y1, k7))) goto fail;
+            nfev += 6;
+            for (i = 0; i < FLEXLINK_NX; ++i)
+                err[i] = h * (e1 * f[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i] + e7 * k7[i]);
+            const double en = FL(finite)(y1) ? FL(err_norm)(err, y, y1, rtol, atol) : INFINITY;
+            if (en <= 1.0) {
+                FL(sample)(in, t, t1, y, y1, f, k7, t_out, n_out, &k, x_out, u_out);
+                t = t1;
+                for (i = 0; i < FLEXLINK_NX; ++i) { y[i] = y1[i]; f[i] = k7[i]; }
+                double fac = en == 0.0 ? 10.0 : 0.9 * pow(en, -0.2);
+                if (fac > 10.0) fac = 10.0;
+                if (rejected && fac > 1.0) fac = 1.0;
+                h *= fac;
+                rejected = 0;
+                if (progress && t / t_final >= next_report) {
+                    next_report += 0.05;
+                    if (progress(t / t_final)) { *t_fail = t; *steps = nfev; return FLEXLINK_INTERRUPTED; }
+                }
+            } else {
+                double fac = isfinite(en) ? 0.9 * pow(en, -0.2) : 0.2;
+                h *= fac < 0.2 ? 0.2 : fac;
+                rejected = 1;
+            }
+            continue;
+        fail:
+            *t_fail = t;
+            *steps = nfev;
+            return st;
+        }
+    }
+    for (; k < n_out; ++k) {
+        for (i = 0; i < FLEXLINK_NX; ++i) x_out[k * FLEXLINK_NX + i] = y[i];
+        FL(input)(in, t_out[k], u_out + k * FLEXLINK_NU);
+    }
+    *steps = nfev;
+    return FLEXLINK_OK;
+}
+
+int FL(simulate)(const flexlink_input *in, const double *p, const double *x0, double t_final, int method,
+                     double dt, double rtol, double atol, const double *breaks, long n_breaks,
+                     const double *t_out, long n_out, double *x_out, double *u_out, long *steps,
+                     double *t_fail, flexlink_progress progress)
+{
+    if (!(t_final > 0.0))
+        return FLEXLINK_BAD_ARGUMENT;
+    if (method == 0)
+        return dt > 0.0 ? FL(rk4)(in, p, x0, t_final, dt, t_out, n_out, x_out, u_out, steps, t_fail, progress)
+                        : FLEXLINK_BAD_ARGUMENT;
+    if (method == 1)
+        return rtol > 0.0 && atol > 0.0
+                   ? FL(dopri)(in, p, x0, t_final, rtol, atol, breaks, n_breaks, t_out, n_out, x_out, u_out,
+                                   steps, t_fail, progress)
+                   : FLEXLINK_BAD_ARGUMENT;
+    return FLEXLINK_BAD_ARGUMENT;
+}
