@@ -170,6 +170,27 @@ def test_c_loop_table_input_and_adaptive(tmp_path):
     c, n = _scenario_runs(f, method="adaptive")
     assert _rel(c.q[:, :2], n.q[:, :2]) < 1e-8
     assert _rel(c.ee, n.ee) < 1e-8
+    # The C error control does what it says: against scipy's DOP853 at rtol 1e-13 on the numeric
+    # path (another integrator, another implementation of the model), the C Dormand-Prince joint
+    # angles err by 0.04-0.06 rtol (measured at rtol 1e-6 ... 1e-11: DP5 controls the local error
+    # to rtol |y| + atol, and the global error here stays below it).  Bounding it by rtol leaves a
+    # 16x margin; an error estimate 1000x too lenient would put it 40x over.  The error must also
+    # shrink in proportion to rtol (measured: 750x over three decades; required: 300x).
+    from runtime.backends.compiled import CompiledModel
+    from runtime.app.scenario import load_scenario
+    from runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
+    sc = load_scenario(f)
+    tau, breaks = open_loop_input(sc.input, sc.arm)
+    ref = run_open_loop(NumericModel(sc.arm), tau, 0.5, method="adaptive", rtol=1e-13, atol=1e-15,
+                        output_dt=1e-3, breakpoints=breaks)
+    cm = CompiledModel(sc.arm)
+    errs = {}
+    for rtol in (1e-7, 1e-10):
+        r = run_open_loop_compiled(cm, sc.input, 0.5, method="adaptive", rtol=rtol, atol=1e-2 * rtol,
+                                   output_dt=1e-3, breakpoints=breaks)
+        errs[rtol] = _rel(r.q[:, :2], ref.q[:, :2])
+        assert errs[rtol] < rtol, (rtol, errs[rtol])
+    assert errs[1e-7] / errs[1e-10] > 300, errs
     c4, n4 = _scenario_runs(f, method="rk4", dt=4e-4)
     assert _rel(np.hstack([c4.q, c4.qd]), np.hstack([n4.q, n4.qd])) < 1e-9
     assert _rel(c4.tau, n4.tau) < 1e-12
@@ -269,3 +290,27 @@ except CompilerNotFound as e:
     env = dict(os.environ, FLEXLINK_CACHE=str(tmp_path / "cache"), CC="no-such-compiler-xyz")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert "CLEAR: no C compiler found" in p.stdout, p.stdout + p.stderr
+
+
+def test_c_cholesky_refuses_an_indefinite_mass_matrix():
+    """The in-C Cholesky checks its pivots: a parameter vector whose M is indefinite (a negative link
+    mass, confirmed by numpy's eigenvalues) makes the batch call name the failing row, and a
+    positive-definite row beside it still solves."""
+    from runtime.backends.compiled import CompiledModel, SimulationError
+    from runtime.model.parameters import parameter_names
+    rng = np.random.default_rng(11)
+    arm = random_arm(rng, (2, 2), gravity=0.0)
+    cm = CompiledModel(arm)
+    q, qd, _ = _states(rng, arm, 2)
+    tau = np.zeros((2, arm.r))
+    bad = cm.p.copy()
+    names = parameter_names(arm.modes)
+    for k in ("m2", "S2", "I2"):  # link 2 with negative inertia: M loses definiteness
+        bad[names.index(k)] *= -50.0
+    P = np.vstack([cm.p, bad])
+    assert np.linalg.eigvalsh(cm.mass_matrix(q[1], bad)[0]).min() < 0
+    assert np.linalg.eigvalsh(cm.mass_matrix(q[0])[0]).min() > 0
+    with pytest.raises(SimulationError, match="row 1 is not positive definite"):
+        cm.forward_dynamics(q, qd, tau, P)
+    good = cm.forward_dynamics(q[:1], qd[:1], tau[:1])
+    assert np.all(np.isfinite(good))

@@ -85,3 +85,32 @@ def test_gravity_swing_agrees_with_the_plant():
     fe = simulate_fe(arm, lambda s: np.zeros(2), 0.3, 5e-4, 4, t)
     assert m.ee[-1, 1] < -0.3                     # it did fall
     assert np.linalg.norm(m.ee - fe["ee"], axis=1).max() < 1e-4
+
+
+def test_verify_refines_until_both_checks_pass(tmp_path):
+    """verify() doubles the mesh until the joint angles AND the end effector stop changing; the
+    summary's ``converged`` is that same test, read off its own convergence table."""
+    pytest.importorskip("exudyn")
+    import dataclasses
+    from runtime.app.run import fe_model_runner
+    from runtime.app.scenario import load_scenario
+    from runtime.verify.verify_fe import verify
+    sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
+    sc.simulation = dataclasses.replace(sc.simulation, t_final=0.05, output_dt=5e-3)
+    runner = fe_model_runner(sc, say=lambda m: None)
+    loose = verify(sc, tmp_path / "loose", runner, tol=1.0, max_elements=8, say=lambda m: None)
+    assert loose["converged"] and len(loose["convergence"]) == 2      # one doubling suffices
+    tight = verify(sc, tmp_path / "tight", runner, tol=1e-12, max_elements=4, say=lambda m: None)
+    table = tight["convergence"]
+    assert not tight["converged"] and [r["elements"] for r in table] == [2, 4]   # stopped at the cap
+    # the rule itself: angles within tolerance but the end effector not is NOT converged
+    from runtime.verify.verify_fe import _converged
+    assert not _converged([{}, {"change_theta": 1e-4, "change_ee": 1e-2}], 1e-3, 1.0)
+    assert not _converged([{}, {"change_theta": 1e-2, "change_ee": 1e-4}], 1e-3, 1.0)
+    assert _converged([{}, {"change_theta": 1e-4, "change_ee": 1e-4}], 1e-3, 1.0)
+    assert not _converged([{}], 1e-3, 1.0)                              # one run proves nothing
+    for s in (loose, tight):
+        last = s["convergence"][-1]
+        assert s["converged"] == (last["max_change_theta"] < s["tolerance"]["theta_rad"]
+                                  and last["max_change_ee"] < s["tolerance"]["ee_m"])
+        assert (tmp_path / "loose" / "comparison.csv").is_file()

@@ -1,5 +1,6 @@
 """Integral-manifold controller: generated terms against the numeric formulas, the reductions to the
 thesis's Chapters 4 and 5, the mass-matrix identities, the closed loop in C, IMC against RLC."""
+import dataclasses
 import json
 import subprocess
 import sys
@@ -170,6 +171,65 @@ def test_generated_c_loop_equals_the_numeric_path_loop(kind):
     assert np.all(np.abs(Xc - X) <= 1e-6 * np.maximum(scale, 1e-12)), np.abs(Xc - X) / scale
 
 
+def _rk4_twin(f, X, dt, steps):
+    t = 0.0
+    for _ in range(steps):
+        k1 = f(t, X); k2 = f(t + dt / 2, X + dt / 2 * k1); k3 = f(t + dt / 2, X + dt / 2 * k2)
+        k4 = f(t + dt, X + dt * k3)
+        X, t = X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
+    return X
+
+
+def test_scheduled_two_link_loop_equals_the_numpy_twin():
+    """ch6's two-link arm with the fast gains scheduled over the elbow (14 points), the elbow
+    started between two schedule points: the generated C loop and the numpy twin (its own
+    interpolation, plant and law) agree, so the C loop looks its gains up at the right angle."""
+    from runtime.app.controllers import parse_controller_input
+    from runtime.app.scenario import load_scenario
+    from runtime.control.imc import design, run_controller
+    from runtime.verify.imc_numpy import numeric_closed_loop
+    sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = parse_controller_input(sc.input, sc.arm)
+    assert spec.schedule_points > 2
+    des = design(sc.arm, spec)
+    q0 = np.zeros(sc.arm.nq)
+    q0[spec.schedule_joint] = 0.5 * (des.grid[5] + des.grid[6])
+    sc.simulation.initial_q, sc.simulation.t_final = q0, 0.02
+    run = run_controller(sc.arm, spec, sc.simulation, "r2_n1-1", "c", say=lambda m: None)
+    nx = 2 * sc.arm.nq + run.zhat.shape[1]
+    X0 = np.zeros(nx)
+    X0[:sc.arm.nq] = q0
+    X = _rk4_twin(numeric_closed_loop(sc.arm, spec, des), X0, sc.simulation.dt, int(round(0.02 / sc.simulation.dt)))
+    Xc = np.concatenate([run.q[-1], run.qd[-1], run.zhat[-1]])
+    scale = np.abs(np.concatenate([run.q, run.qd, run.zhat], axis=1)).max(axis=0)
+    assert np.all(np.abs(Xc - X) <= 1e-6 * np.maximum(scale, 1e-12)), np.abs(Xc - X) / scale
+
+
+def test_gain_schedule_interpolates_the_design_at_each_angle():
+    """At a schedule point the interpolated gains ARE the design at that angle (designed afresh,
+    unscheduled); between points they are the linear blend of the two neighbours."""
+    import casadi as ca
+    from runtime.app.controllers import parse_controller_input
+    from runtime.app.scenario import load_scenario
+    from runtime.control.imc import _interp, design
+    sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = parse_controller_input(sc.input, sc.arm)
+    des = design(sc.arm, spec)
+    x = ca.SX.sym("x")
+    Kc = ca.Function("Kc", [x], [_interp(ca, x, des.grid, des.Kc.reshape(des.grid.size, -1))])
+    for k in (0, 4, len(des.grid) - 1):
+        v = float(des.grid[k])
+        alone = design(sc.arm, dataclasses.replace(spec, schedule_range=(v, v), schedule_points=1))
+        assert np.allclose(np.array(Kc(v)).ravel(), alone.Kc[0].ravel(), rtol=1e-9, atol=1e-12)
+    mid = 0.3 * des.grid[2] + 0.7 * des.grid[3]
+    blend = 0.3 * des.Kc[2] + 0.7 * des.Kc[3]
+    assert np.allclose(np.array(Kc(mid)).ravel(), blend.ravel(), rtol=1e-12, atol=1e-14)
+
+
 def test_compiled_loop_equals_casadi_interpreter():
     from runtime.control.imc import run_controller
     sc, spec = _ch4_setup("imc", t_final=0.05)
@@ -236,3 +296,17 @@ def test_measurement_noise_and_saturation_options():
     spec.noise, spec.saturation = None, np.array([0.5 * np.abs(clean.tau).max()])
     s = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "c", say=lambda m: None)
     assert np.abs(s.tau).max() <= spec.saturation[0] + 1e-12
+    # ... and the PLANT received the clipped torque (the recorded tau is the same clip expression,
+    # so check physics instead): for one link in the horizontal plane theta is cyclic, so the hub
+    # momentum p = (M q')_theta changes by exactly the integral of the hub torque; with |tau| <= S
+    # every sampled interval has |dp| <= S dt.  The unsaturated run must violate it (the check can fail).
+    from runtime.model.numeric import NumericModel
+    nm = NumericModel(sc.arm)
+
+    def momentum_excess(run):
+        p = np.einsum("nj,nj->n", nm.mass_matrix(run.q)[:, 0, :], run.qd)
+        return np.max(np.abs(np.diff(p)) - spec.saturation[0] * np.diff(run.t))
+
+    tol = 1e-6 * spec.saturation[0] * (s.t[1] - s.t[0])  # RK4 at this step integrates p to ~1e-9 relative
+    assert momentum_excess(s) <= tol
+    assert momentum_excess(clean) > 100 * tol

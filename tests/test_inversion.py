@@ -199,9 +199,22 @@ def test_stick_slip_hub_holds_below_and_slides_above_the_dry_friction():
     for _ in range(200):
         q, qd, tf = plant.step(q, qd, 0.40, 1e-3)
     assert q[0] == 0.0 and plant.stuck and abs(tf) <= 0.45
+    # the holding friction balances the applied torque: it points against it (at rest, lam = 0, it is
+    # exactly -tau; a flipped sign would still pass the magnitude check above)
+    assert tf == pytest.approx(-0.40, abs=1e-12)
+    # breakaway: friction of magnitude T_a against the motion, so the first step's hub acceleration
+    # is the at-rest solution of M qdd = [tau - T_a, 0] (RK4 over one 1e-4 s step from rest: q = a dt^2 / 2)
+    q, qd = np.zeros(2), np.zeros(2)
+    plant = StickSlipPlant(M, D, K, T_a=0.45)
+    plant.stuck = True
+    dt = 1e-4
+    q1, qd1, tf = plant.step(q, qd, 0.60, dt)
+    a0 = np.linalg.solve(M, [0.60 - 0.45, 0.0])[0]
+    assert tf == -0.45 and not plant.stuck
+    assert 2 * q1[0] / dt**2 == pytest.approx(a0, rel=1e-3)
     for _ in range(200):
-        q, qd, tf = plant.step(q, qd, 0.60, 1e-3)
-    assert q[0] > 1e-3 and not plant.stuck and tf == -0.45
+        q1, qd1, tf = plant.step(q1, qd1, 0.60, 1e-3)
+    assert q1[0] > 1e-3 and not plant.stuck and tf == -0.45
 
 
 def test_pulse_width_control_removes_the_error_the_pd_leaves_against_friction(tmp_path):

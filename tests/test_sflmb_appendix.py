@@ -7,6 +7,7 @@ rotational terms (Appendix 2.II), ``G_l`` and ``(K_l)_s`` (Appendix 2.III).  Int
 MODEL.md: ``m, S (= int rho x), I (= int rho x^2), a_j (= Phi_j0), b_j, Phi_jk, K_jk``.
 The hub inertia ``Ih`` is not part of the SFLMB appendices (Remark 2.3 adds it to the theta entry).
 """
+import pytest
 import sympy as sp
 
 from codegen.sflmb import sflmb
@@ -62,52 +63,76 @@ def appendix_gravity(g, m, S, a, lam, th):
 def test_sflmb_n2_matches_appendices():
     ls = link_symbols(1, 2)
     blk = sflmb(ls, gravity=True)
+    assert _mismatches(blk, ls, *_appendix_matrices(ls)) == []
+
+
+def _appendix_matrices(ls):
+    """The appendices' M, C, G, K of one link with n = 2: the link (Appendix 2.I), the tip mass's
+    translation by the substitution rho -> mt delta(x - L) in the same expressions (2-14 ... 2-16),
+    the tip's rotation with the tip slopes (Appendix 2.II), the hub (Remark 2.3), G and K (2.III)."""
     lam, dlam, th, dth = ls.lam, ls.dlam, ls.th, ls.dth
     Phi = [[ls.Phi[0, 0], ls.Phi[0, 1]], [ls.Phi[1, 0], ls.Phi[1, 1]]]
-    # the link
     Ml, Cl = appendix_link(ls.m, ls.S, ls.I, ls.a, ls.b, Phi, lam, dlam, th, dth)
-    # the tip mass, translation: rho -> mt delta(x - L) in the same expressions (2-14 ... 2-16)
     mt, L, pL = ls.mt, ls.L, ls.phiL
     Mt, Ct = appendix_link(mt, mt * L, mt * L**2, [mt * pL[0], mt * pL[1]], [mt * L * pL[0], mt * L * pL[1]],
                            [[mt * pL[j] * pL[k] for k in range(2)] for j in range(2)], lam, dlam, th, dth)
-    # the tip mass, rotation (Appendix 2.II), with the tip slopes dphiL
     Jt, d = ls.Jt, ls.dphiL
     Mr = sp.zeros(5, 5)
     Mr[2, 2] = Jt
     Mr[2, 3] = Mr[3, 2] = Jt * d[0]; Mr[2, 4] = Mr[4, 2] = Jt * d[1]
     Mr[3, 3] = Jt * d[0] ** 2; Mr[3, 4] = Mr[4, 3] = Jt * d[0] * d[1]; Mr[4, 4] = Jt * d[1] ** 2
     Mh = sp.zeros(5, 5)
-    Mh[2, 2] = ls.Ih  # Remark 2.3
-    M_app = Ml + Mt + Mr + Mh
-    C_app = Cl + Ct
+    Mh[2, 2] = ls.Ih
     from codegen.symbols import GRAVITY as g
     G_app = appendix_gravity(g, ls.m, ls.S, ls.a, lam, th) + appendix_gravity(
         g, mt, mt * L, [mt * pL[0], mt * pL[1]], lam, th)
     K_app = sp.zeros(5, 5)
     K_app[3, 3] = ls.K[0, 0]; K_app[3, 4] = K_app[4, 3] = ls.K[0, 1]; K_app[4, 4] = ls.K[1, 1]
+    return Ml + Mt + Mr + Mh, Cl + Ct, G_app, K_app
 
+
+def _mismatches(blk, ls, M_app, C_app, G_app, K_app):
+    """The entries where the derivation and the appendix reading differ (an empty list: they agree)."""
+    bad = []
     for i in range(5):
         for j in range(5):
-            assert is_zero(blk.M[i, j] - M_app[i, j]), f"M[{i},{j}]"
-            assert is_zero(blk.K[i, j] - K_app[i, j]), f"K[{i},{j}]"
-        assert is_zero(blk.G[i] - G_app[i]), f"G[{i}]"
+            if not is_zero(blk.M[i, j] - M_app[i, j]):
+                bad.append(f"M[{i},{j}]")
+            if not is_zero(blk.K[i, j] - K_app[i, j]):
+                bad.append(f"K[{i},{j}]")
+        if not is_zero(blk.G[i] - G_app[i]):
+            bad.append(f"G[{i}]")
     # The thesis's C is not the Christoffel one entry by entry (both are valid factorizations);
     # the Coriolis/centrifugal vector C q' must agree exactly, and so must the Christoffel matrix
     # on every entry the appendix's decomposition shares with it (the lam-theta block).
     qd = sp.Matrix(ls.qd)
-    assert is_zero(blk.C * qd - C_app * qd)
+    if not is_zero(blk.C * qd - C_app * qd):
+        bad.append("C q'")
     for i in range(2, 5):
         for j in range(2, 5):
-            assert is_zero(blk.C[i, j] - C_app[i, j]), f"C[{i},{j}]"
+            if not is_zero(blk.C[i, j] - C_app[i, j]):
+                bad.append(f"C[{i},{j}]")
+    return bad
 
 
-def test_appendix_reading_is_not_vacuous():
-    """A one-term slip in the transcription (or the derivation) must be caught."""
+@pytest.mark.parametrize("slip", ["tip slope term", "Coriolis sign", "gravity coupling"])
+def test_appendix_comparison_catches_a_one_term_slip(slip):
+    """The comparison above is not vacuous: one plausible slip in the reading (a dropped tip-slope
+    term, a flipped Coriolis sign, a dropped gravity coupling) is reported at the entry it touches."""
     ls = link_symbols(1, 2)
     blk = sflmb(ls, gravity=True)
-    wrong = blk.M.copy()
-    wrong[2, 3] += ls.Jt * ls.dphiL[1]
-    assert not is_zero(wrong - blk.M)
+    M_app, C_app, G_app, K_app = _appendix_matrices(ls)
+    assert _mismatches(blk, ls, M_app, C_app, G_app, K_app) == []
+    if slip == "tip slope term":
+        M_app[2, 4] -= ls.Jt * ls.dphiL[1]
+        expect = "M[2,4]"
+    elif slip == "Coriolis sign":
+        C_app[3, 2] = -C_app[3, 2]
+        expect = "C[3,2]"
+    else:
+        G_app[3] = 0
+        expect = "G[3]"
+    assert expect in _mismatches(blk, ls, M_app, C_app, G_app, K_app)
 
 
 def test_tip_mass_is_the_delta_substitution():

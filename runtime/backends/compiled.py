@@ -223,7 +223,45 @@ class CompiledModel:
         return (self.evaluate("abs_mass_matrix", z, zd, p, (n, n)), self.evaluate("abs_bias", z, zd, p, (n,)),
                 self.evaluate("abs_stiffness", z, zd, p, (n, n)), self.evaluate("abs_input_matrix", z, zd, p, (n, self.r)))
 
+    # ------------------------------------------------------------------ one state, cheaply
+    def _single(self):
+        """Preallocated buffers and their C pointers for one-state calls (made once)."""
+        if getattr(self, "_one", None) is None:
+            ffi, nq = self.lib.ffi, self.nq
+            bufs = {k: np.zeros(n) for k, n in (("x", 2 * nq), ("u", self.r), ("out", 2 * nq))}
+            ptr = {k: ffi.cast("double *", ffi.from_buffer(b)) for k, b in bufs.items()}
+            ptr["p"] = ffi.cast("double *", ffi.from_buffer(self.p))
+            ptr["qd"] = ptr["x"] + nq
+            self._one = (bufs, ptr, self.lib.fn("state_derivative"), self.lib.fn("forward_dynamics"))
+        return self._one
+
+    def state_derivative(self, x, u) -> np.ndarray:
+        """``x' = f(x, u)`` for ONE state ``x = [q; qd]`` (2 nq,) and torques ``u`` (r,), with the
+        arm's parameters: the cheap single call (preallocated buffers, no per-call conversion)."""
+        bufs, ptr, fx, _ = self._single()
+        bufs["x"][:] = x
+        bufs["u"][:] = u
+        if fx(ptr["x"], ptr["u"], ptr["p"], ptr["out"]):
+            raise SimulationError(f"state_derivative: the mass matrix is not positive definite at x = {bufs['x']}")
+        return bufs["out"].copy()
+
+    def rhs(self, t, x, u=None) -> np.ndarray:
+        """``rhs(t, x, u)`` for ``scipy.integrate.solve_ivp`` (``u`` defaults to zero torque):
+        ``solve_ivp(lambda t, x: cm.rhs(t, x, policy(t, x)), ...)``."""
+        return self.state_derivative(x, 0.0 if u is None else u)
+
     def forward_dynamics(self, q, qd, tau, p=None) -> np.ndarray:
+        """``q''`` (N, nq) for rows of ``q, qd, tau`` (one state: shape (1, nq)); ``p`` a parameter
+        vector, or one per row."""
+        if p is None and type(q) is np.ndarray and type(qd) is np.ndarray and q.shape == qd.shape == (self.nq,):
+            bufs, ptr, _, fd = self._single()
+            nq = self.nq
+            bufs["x"][:nq] = q
+            bufs["x"][nq:] = qd
+            bufs["u"][:] = tau
+            if fd(ptr["x"], ptr["qd"], ptr["u"], ptr["p"], ptr["out"]):
+                raise SimulationError("forward dynamics: the mass matrix of row 0 is not positive definite")
+            return bufs["out"][:nq].copy()[None, :]
         q, qd = _rows(q, self.nq, "q"), _rows(qd, self.nq, "qd")
         tau = _rows(tau, self.r, "tau")
         n = q.shape[0]

@@ -127,12 +127,12 @@ def numeric_closed_loop(arm, spec, des):
     grid = des.grid
 
     def interp(table, x):
+        """Entry by entry with ``np.interp`` (held at the ends): written independently of the
+        generated loop's hat-function form, so that the comparison tests the schedule too."""
         if grid.size == 1:
             return table[0]
-        xc = min(max(x, grid[0]), grid[-1])
-        h = grid[1] - grid[0]
-        w = np.maximum(0.0, 1.0 - np.abs(xc - grid) / h)
-        return np.tensordot(w, table, axes=1)
+        flat = table.reshape(grid.size, -1)
+        return np.array([np.interp(x, grid, flat[:, k]) for k in range(flat.shape[1])]).reshape(table.shape[1:])
 
     def rd_at(t):
         return np.stack([spec.path(t, k) for k in range(5)], axis=-1).reshape(r, 5)

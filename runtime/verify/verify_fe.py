@@ -15,6 +15,12 @@ from ..sim.simulate import deviation_index
 __all__ = ["verify"]
 
 
+def _converged(runs: List[Dict], tol: float, length: float) -> bool:
+    """The refinement has converged when the last doubling changed the joint angles by less than
+    ``tol`` (rad) AND the end effector by less than ``tol`` times the first link's length (m)."""
+    return len(runs) > 1 and runs[-1]["change_theta"] < tol and runs[-1]["change_ee"] < tol * length
+
+
 def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_dt: Optional[float] = None,
            tol: float = 1e-3, max_elements: int = 32, say=print) -> Dict:
     """The open-loop scenario ``sc`` (``arm``, ``simulation``, ``name``) on the FE model beside the
@@ -46,7 +52,7 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
             r["change_theta"] = float(np.abs(r["theta"] - prev["theta"]).max())
             r["change_ee"] = float(np.abs(r["ee"] - prev["ee"]).max())
         runs.append(r)
-        converged = len(runs) > 1 and runs[-1]["change_theta"] < tol and runs[-1]["change_ee"] < tol * arm.links[0].length
+        converged = _converged(runs, tol, arm.links[0].length)
         if converged or ne >= max_elements or (elements and len(runs) == 2):
             break
         ne, dt = 2 * ne, dt / 2
@@ -75,7 +81,8 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
         "peak_deflection_ratio_per_link": (np.abs(fe["deflection"]) / L).max(axis=0).tolist(),
         "convergence": [{"elements": r["elements"], "dt": r["dt"], "max_change_theta": r.get("change_theta"),
                          "max_change_ee": r.get("change_ee"), "wall_time_s": r["wall_time_s"]} for r in runs],
-        "converged": bool(len(runs) > 1 and runs[-1]["change_theta"] < tol),
+        "converged": bool(converged),
+        "tolerance": {"theta_rad": tol, "ee_m": tol * arm.links[0].length},
         "cantilever_frequencies": freq,
         "model_wall_time_s": float(model.wall_time_s),
     }
