@@ -13,7 +13,6 @@ import os
 import pickle
 import sys
 import time
-import tomllib
 from pathlib import Path
 from dataclasses import dataclass
 from typing import Callable, Dict, List
@@ -21,19 +20,26 @@ from typing import Callable, Dict, List
 import sympy as sp
 
 from .chain import ChainModel, Topology, chain_model, relative_substitution
+from .data import SOURCE_ROOT as ROOT, data_path, installed, logical_name
 
-ROOT = Path(__file__).resolve().parents[1]
-MODELS = ROOT / "models"
-GENERATED = ROOT / "generated"
-TEMPLATES = ROOT / "templates"
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+# a source checkout's top-level folders, or the installed package data (codegen/data.py)
+MODELS = data_path("models")
+GENERATED = data_path("generated")
+TEMPLATES = data_path("templates")
+CODEGEN = Path(__file__).resolve().parent
 
 __all__ = ["derive", "render_model", "generate_main", "source_hash", "load_topology"]
 
 
 def _hash_files(paths) -> str:
     h = hashlib.sha256()
-    for p in sorted(paths):
-        h.update(p.relative_to(ROOT).as_posix().encode())
+    for name, p in sorted((logical_name(p), p) for p in paths):  # the same order installed or not
+        h.update(name.encode())
         h.update(p.read_bytes())
     return h.hexdigest()
 
@@ -47,7 +53,7 @@ EMISSION_SOURCES = DERIVATION_SOURCES + ("outputs.py", "generate.py")
 
 def source_hash(include_templates: bool = True) -> str:
     names = EMISSION_SOURCES if include_templates else DERIVATION_SOURCES
-    files = [ROOT / "codegen" / n for n in names]
+    files = [CODEGEN / n for n in names]
     if include_templates:
         files += [p for b in BACKENDS.values() for t in b.templates.values() for p in [TEMPLATES / t]]
     return _hash_files(files)
@@ -265,6 +271,11 @@ def render_model(topology: Topology, model: ChainModel, model_hash: str, source:
 
 
 def generate_main(model_files=None, check: bool = False, force: bool = False) -> int:
+    if installed() and not check:
+        print("flexlink generate: this is an installed copy, whose generated/ is read-only; run it in a "
+              "source checkout (models not in generated/ are derived into the cache on first use)",
+              file=sys.stderr)
+        return 2
     files = [Path(f) for f in model_files] if model_files else sorted(MODELS.glob("*.toml"))
     if not files:
         print("flexlink generate: no model files", file=sys.stderr)
@@ -291,7 +302,8 @@ def generate_main(model_files=None, check: bool = False, force: bool = False) ->
         if check:
             # compare every file byte for byte: a hand edit is as stale as an old hash
             differ = [n for n, t in texts.items() if not (out / n).is_file() or (out / n).read_text() != t]
-            extra = [p.name for p in out.glob("*") if p.name not in texts] if out.is_dir() else []
+            extra = [p.name for p in out.glob("*") if p.name not in texts and p.name != "__pycache__"] \
+                if out.is_dir() else []  # bytecode of the CasADi module is not an emitted file
             if differ or extra:
                 stale.append(f.stem)
                 print(f"[{i}/{len(files)}] {f.stem}: STALE ({', '.join(differ + extra)})")

@@ -101,8 +101,24 @@ def cmd_verify_fe(args):
     return 0
 
 
+def cmd_init(args):
+    import importlib.resources
+    from pathlib import Path
+    path = Path(args.path)
+    if path.exists():
+        raise UsageError(f"init: {str(path)!r} exists; not overwriting it (choose another path)")
+    text = (importlib.resources.files("runtime.app") / "template.toml").read_text()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "x") as fh:  # "x": never overwrite, even if the file appeared meanwhile
+        fh.write(text)
+    print(f"wrote {path}; run it with: flexlink simulate {path} --out out/{path.stem}")
+    return 0
+
+
 def build_parser():
+    from .version import version
     p = argparse.ArgumentParser(prog="flexlink", description="flexible-link manipulator toolchain")
+    p.add_argument("--version", action="version", version=f"flexlink {version()}")
     sub = p.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="regenerate generated/ from models/*.toml")
     g.add_argument("models", nargs="*")
@@ -129,6 +145,9 @@ def build_parser():
     v.add_argument("--elements", type=int, default=None)
     v.add_argument("--backend", default="auto", choices=BACKENDS, help="the assumed-mode model's backend")
     v.set_defaults(func=cmd_verify_fe)
+    i = sub.add_parser("init", help="write a commented template scenario to start from")
+    i.add_argument("path", help="the scenario file to write (an existing file is never overwritten)")
+    i.set_defaults(func=cmd_init)
     return p
 
 

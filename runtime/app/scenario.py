@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Optional
@@ -10,6 +9,11 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from ..model.arm import Arm, Link
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 __all__ = ["ScenarioError", "Scenario", "load_scenario", "parse_scenario", "polynomial_order"]
 

@@ -19,13 +19,16 @@ from typing import Dict
 
 import numpy as np
 
+from codegen.data import data_path
+
 from ..model.parameters import parameter_vector
 from .build import build_cache_dir, build_extension
 
 __all__ = ["load_library", "model_directory", "CompiledModel", "SimulationError", "STATUS"]
 
-ROOT = Path(__file__).resolve().parents[2]
-GENERATED = ROOT / "generated"
+# generated/ of a source checkout, or the installed package data (codegen/data.py); read-only here:
+# topologies that are not in it are emitted into the cache
+GENERATED = data_path("generated")
 
 STATUS = {1: "the state became non-finite", 2: "the mass matrix is not positive definite",
           3: "the step size fell below 1e-14 t", 4: "interrupted", 5: "invalid argument"}
