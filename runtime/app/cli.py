@@ -1,4 +1,4 @@
-"""``flexlink`` command line (INTERFACE.md).  Exit 0 on success, 2 on invalid input (one line)."""
+"""``flexlink`` command line.  Exit 0 on success, 2 on invalid input (one line)."""
 from __future__ import annotations
 
 import argparse

@@ -40,7 +40,7 @@ def _poles(where, v):
 
 
 def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
-    """``[input] type = "controller"`` with ``controller = "imc" | "rlc"`` (INTERFACE.md)."""
+    """``[input] type = "controller"`` with ``controller = "imc" | "rlc"``."""
     kind = raw.get("controller")
     r = arm.r
     allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation", "noise"}

@@ -1,4 +1,4 @@
-"""The output directory of a run (INTERFACE.md): timeseries.csv, summary.json, plot.png."""
+"""The output directory of a run: timeseries.csv, summary.json, plot.png."""
 from __future__ import annotations
 
 import json

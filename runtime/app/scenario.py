@@ -1,4 +1,4 @@
-"""Scenario files (INTERFACE.md): parsing and validation with errors that name the field."""
+"""Scenario files: parsing and validation with errors that name the field."""
 from __future__ import annotations
 
 import math

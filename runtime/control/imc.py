@@ -1,5 +1,5 @@
 """Integral-manifold end-effector tracking (IMC) and the rigid-link controller (RLC), closed loop
-(CONTROL.md A; thesis Chapters 4-6), for any arm with flexible links.
+(thesis Chapters 4-6), for any arm with flexible links.
 
 Design time (numpy/scipy): ``mu``/``eps`` over the operating range, the boundary-layer matrices
 ``A_z, B_z`` at the schedule's operating points, ``K_c`` by LQR or pole placement and ``K_o`` by pole
@@ -330,7 +330,7 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
 
 
 def controller_metrics(run: ControllerRun, arm, ee: np.ndarray) -> Dict:
-    """CONTROL.md C: max |e_i|, NMSE, max DADP, torque peaks (e = r - r_d, chord angles); ``ee`` the
+    """Tracking metrics: max |e_i|, NMSE, max DADP, torque peaks (e = r - r_d, chord angles); ``ee`` the
     actual end-effector positions."""
     e = run.r - run.r_d
     from ..model.numeric import rigid_end_effector

@@ -1,5 +1,4 @@
-"""Causal end-effector inversion by output redefinition, for the linear single link (thesis Chapter 3,
-CONTROL.md part B).
+"""Causal end-effector inversion by output redefinition, for the linear single link (thesis Chapter 3).
 
 The plant ``x' = A x + B tau``, ``y = C x`` (tip arc displacement) has relative degree two.  The
 inverse torque (3-14) is ``tau = (y'' - C A^2 x) / (C A B)``; under it the state transforms to
@@ -83,7 +82,7 @@ def internal_dynamics(A, B, C, imaginary_tol: float = 1e-9) -> InternalDynamics:
     Bcl = Bw / CAB
     coupling = np.abs(Acl[2:, :2]).max() / max(np.abs(Acl[2:, 2:]).max(), 1e-300)
     if coupling > 1e-9:
-        raise ValueError("the internal dynamics depend on y, y' (not a single link of MODEL.md section 7)")
+        raise ValueError("the internal dynamics depend on y, y' (not the linear single link)")
     AI, BI = Acl[2:, 2:], Bcl[2:, 0]
     ev, G = np.linalg.eig(AI)
     order = np.lexsort((np.imag(ev), -np.real(ev)))

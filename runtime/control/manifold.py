@@ -1,4 +1,4 @@
-"""Integral-manifold controller terms (CONTROL.md part A; thesis 6-5 ... 6-38), derived symbolically.
+"""Integral-manifold controller terms (thesis 6-5 ... 6-38), derived symbolically.
 
 The derivation works on the CasADi SX graph of a generated model (``generated/<m>/<m>_casadi.py``,
 the same CSE'd expressions as the C), by algorithmic differentiation, which is exact:
@@ -25,7 +25,7 @@ __all__ = ["controller_terms", "linearized_model"]
 
 
 def linearized_model(fns: Dict, nq: int):
-    """``M(q), F(q, qd)`` of the linear model (MODEL.md section 7): ``M`` at ``q = 0``, ``F`` its
+    """``M(q), F(q, qd)`` of the linear model: ``M`` at ``q = 0``, ``F`` its
     Jacobian in ``qd`` at rest times ``qd`` (the damping); same call signatures as the nonlinear."""
     import casadi as ca
     q, qd, p = ca.SX.sym("q", nq), ca.SX.sym("qd", nq), ca.SX.sym("p", fns["mass_matrix"].size1_in(2))

@@ -1,4 +1,4 @@
-"""The output-redefinition controller of thesis Chapter 3 as a scenario run (INTERFACE.md):
+"""The output-redefinition controller of thesis Chapter 3 as a scenario run:
 feedforward ``tau_d`` from the causal inversion of the LINEAR single link plus a joint PD on the
 redefined joint trajectory until ``t_f``, the joint PD alone afterwards (3-47), applied to the
 scenario's plant (linear or nonlinear numeric model)."""

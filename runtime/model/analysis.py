@@ -17,7 +17,7 @@ def _lambda_index(model: NumericModel):
 def frequencies(arm: Arm, q0=None) -> dict:
     """Natural frequencies in Hz: each link alone, the arm with joints locked, joints free.
 
-    ``locked``: ``eig(K_LL, M_LL)``; ``free``: ``eig((J_LL)_0 K_LL)``, ``J = M^-1`` (CONTROL.md A2),
+    ``locked``: ``eig(K_LL, M_LL)``; ``free``: ``eig((J_LL)_0 K_LL)``, ``J = M^-1``,
     both at configuration ``q0`` with ``Lambda = 0``.
     """
     model = NumericModel(arm)
@@ -38,7 +38,7 @@ def frequencies(arm: Arm, q0=None) -> dict:
 
 
 def linear_second_order(arm: Arm):
-    """``M q'' + D q' + K q = b tau`` of the linear single link (MODEL.md section 7): ``M, D, K, b``."""
+    """``M q'' + D q' + K q = b tau`` of the linear single link: ``M, D, K, b``."""
     if arm.r != 1:
         raise ValueError("the linear model is the single-link model (one link)")
     model = NumericModel(Arm(arm.links, 0.0, arm.hub_inertia, "linear"))
@@ -49,7 +49,7 @@ def linear_second_order(arm: Arm):
 
 
 def linear_state_space(arm: Arm, output: str = "arc"):
-    """``x' = A x + B tau``, ``y = C x`` of the linear single link (MODEL.md section 7, 3-8 ... 3-10).
+    """``x' = A x + B tau``, ``y = C x`` of the linear single link (thesis 3-8 ... 3-10).
 
     ``x = [theta, lam, theta', lam']``; ``output = "arc"``: ``y = L theta + sum phi_j(L) lam_j``,
     ``"angle"``: ``y / L``.  Damping (hub viscous, Rayleigh) enters through ``F = D q'``.

@@ -1,4 +1,4 @@
-"""Physical description of an arm: links, tip bodies, hubs, damping, mode shapes (MODEL.md section 1).
+"""Physical description of an arm: links, tip bodies, hubs, damping, mode shapes.
 
 ``Arm`` is what the numeric path and (through ``parameters.parameter_vector``) the generated code evaluate.
 Mode shapes and modal integrals are computed here, once per arm.
@@ -60,7 +60,7 @@ class Arm:
     links: List[Link]
     gravity: float = 0.0
     hub_inertia: float = 0.0          # shoulder hub, adds to link 1's hub_inertia
-    model: str = "nonlinear"          # or "linear" (single link, MODEL.md section 7)
+    model: str = "nonlinear"          # or "linear" (the linearized horizontal single link)
     _shapes: list = field(default_factory=list, repr=False)
     _integrals: list = field(default_factory=list, repr=False)
 

@@ -1,4 +1,4 @@
-"""Assumed-mode shape families and their modal integrals (MODEL.md section 2).
+"""Assumed-mode shape families and their modal integrals.
 
 A flexible link of length ``L``, mass per length ``rho`` and rigidity ``EI`` is clamped at its base
 (``w(0) = w'(0) = 0``).  Its deflection is ``w(x, t) = sum_j lam_j(t) phi_j(x)``.  The symbolic model
@@ -52,7 +52,7 @@ class ModeShapes:
 
 @dataclass
 class ModalIntegrals:
-    """Modal integrals of one link with its own tip body (MODEL.md section 2).
+    """Modal integrals of one link with its own tip body.
 
     ``m, S, I, a, b, Phi`` are the LINK's integrals of ``rho`` only; the tip mass enters the energies
     separately (``mt``) and the tip rotary inertia through ``Jt``.  ``K`` is ``int EI phi'' phi''``.
@@ -170,7 +170,7 @@ def _clamped_mass_evaluator(betas, L, rho, tip_mass, tip_inertia):
 
 def clamped_mass_modes(L: float, rho: float, EI: float, n: int, tip_mass: float = 0.0,
                        tip_inertia: float = 0.0, check: bool = True) -> ModeShapes:
-    """The first ``n`` clamped-mass eigenfunctions (MODEL.md section 2), ``phi(L) = 1``."""
+    """The first ``n`` clamped-mass eigenfunctions, ``phi(L) = 1``."""
     if n == 0:
         return ModeShapes(L, 0, lambda x, k: np.zeros((0, np.size(x))), "clamped-mass", np.zeros(0))
 
@@ -244,7 +244,7 @@ def _gauss_nodes(L: float, panels: int, order: int):
 
 def modal_integrals(shapes: ModeShapes, rho: float, EI: float, panels: int = 16,
                     order: int = 24) -> ModalIntegrals:
-    """Modal integrals of one uniform link (MODEL.md section 2) by composite Gauss-Legendre.
+    """Modal integrals of one uniform link by composite Gauss-Legendre.
 
     For the analytic families 16 panels x 24 points integrate to machine precision (the integrands
     are entire functions of moderate degree); ``tests/test_modes.py`` checks it against panel doubling.

@@ -1,7 +1,7 @@
 """The numeric path: SFLMB matrices evaluated numerically, assembled with a numeric NOC.
 
-An independent, vectorized numpy implementation of MODEL.md sections 3-6 (hand-derived closed
-forms of one link on a moving base, then ``M^ = sum_i T_i' M_i T_i`` with the natural orthogonal
+An independent, vectorized numpy implementation of the model (hand-derived closed forms of one
+link on a moving base, then ``M^ = sum_i T_i' M_i T_i`` with the natural orthogonal
 complement ``T`` evaluated at each state).  Every function takes a batch of states with shape
 ``(N, nq)`` (or a single ``(nq,)`` state) and loops only over the links.
 
@@ -150,7 +150,7 @@ class NumericModel:
         M[:, 2, 3:] = M[:, 3:, 2] = ld.b + ld.Jt * ld.dphiL
         M[:, 3:, 3:] = ld.Phi + ld.Jt * np.outer(ld.dphiL, ld.dphiL)
         if self.linear:
-            # MODEL.md section 7: the linear single link keeps M at lam = 0 and drops the velocity terms
+            # the linear single link keeps M at lam = 0 and drops the velocity terms
             M[:, 2, 2] = ld.I + ld.Jt + ld.Ih
             h = np.zeros((N, 3 + n))
         else:

@@ -1,4 +1,4 @@
-"""Desired trajectories with their time derivatives (CONTROL.md; INTERFACE.md ``[input.trajectory]``).
+"""Desired trajectories with their time derivatives (the scenario's ``[input.trajectory]``).
 
 ``PolynomialPath``: rest-to-rest ``polyN`` (N odd; derivatives 1 .. (N-1)/2 zero at both ends), from
 ``initial`` to ``final`` in ``duration``, held afterwards.  ``PiecewiseAcceleration``: the

@@ -1,4 +1,4 @@
-"""Open-loop inputs, integrators and outputs of a simulation run (INTERFACE.md)."""
+"""Open-loop inputs, integrators and outputs of a simulation run."""
 from __future__ import annotations
 
 import time

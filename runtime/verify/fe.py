@@ -7,7 +7,7 @@ and opposite to the two nodes of a joint, gravity, Rayleigh (stiffness-proportio
 viscous joint damping; generalized-alpha time integration with Newton iterations.
 
 Conventions match the plant: the relative joint angle of joint ``i`` is the rotation of link ``i``'s
-base node minus that of link ``i-1``'s tip node (the tangent there), as ``theta_i`` is in MODEL.md.
+base node minus that of link ``i-1``'s tip node (the tangent there), as ``theta_i`` is in the model.
 
 The FE model needs the optional extra ``pip install 'flexlink[fe]'`` (Exudyn).
 """

@@ -1,4 +1,4 @@
-"""The integral-manifold controller terms evaluated numerically (CONTROL.md A2 ... A5) — the twin of
+"""The integral-manifold controller terms evaluated numerically — the twin of
 ``codegen.manifold``: the numeric path's ``M, F`` (numpy), ``eps``-derivatives by differences in the
 manifold coordinate and total time derivatives of ``h10`` by differences along the exact rigid-manifold
 error flow, both Richardson-extrapolated. Used by the tests and as the controller of the numeric-path

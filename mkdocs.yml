@@ -1,0 +1,31 @@
+site_name: flexlink
+site_description: Symbolic code generation, simulation and control of planar flexible-link manipulators
+docs_dir: docs
+strict: true
+theme:
+  name: mkdocs
+nav:
+  - Home: index.md
+  - Describe your own arm: own-arm.md
+  - Scenario reference: scenario.md
+  - Coordinates: coordinates.md
+  - Outputs: outputs.md
+  - Parameter vector: parameters.md
+  - Command line: cli.md
+  - Python API: api.md
+  - Limits: limits.md
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            show_source: false
+            show_root_heading: true
+            heading_level: 3
+            members_order: source
+            docstring_style: sphinx
+            show_signature_annotations: true
+            separate_signature: true
