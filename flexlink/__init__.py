@@ -9,6 +9,9 @@ the models, ``runtime`` simulates and controls them)::
     run.write("out/")                               # timeseries.csv, summary.json, plot.png
     cm = flexlink.compiled_model(sc.arm)            # the arm's generated C model, parameters bound
     fns = flexlink.casadi_functions("r2_n2-2")      # CasADi SX Functions of a generated model
+    res = flexlink.simulate(arm, {"type": "bang_bang", ...}, t_final=1.0)   # validated like TOML
+    f = flexlink.rhs(arm)                           # f(t, x, u) for scipy.integrate.solve_ivp
+    A, B, C, D = flexlink.linearize(arm, q0)        # numeric, any arm; .to_control() -> control.ss
 
 Names are imported on first use, so ``import flexlink`` stays cheap.
 """
@@ -40,6 +43,12 @@ _API = {
     "load_model": ("runtime", "load_model"),
     "casadi_functions": ("runtime", "casadi_functions"),
     "BackendUnavailable": ("runtime.backends.select", "BackendUnavailable"),
+    "simulate": ("runtime.app.api", "simulate"),
+    "rhs": ("runtime.sim.dynamics", "rhs"),
+    "simulate_policy": ("runtime.sim.dynamics", "simulate_policy"),
+    "linearize": ("runtime.model.linearize", "linearize"),
+    "LinearModel": ("runtime.model.linearize", "LinearModel"),
+    "state_names": ("runtime.model.linearize", "state_names"),
 }
 
 __all__ = ["__version__", *_API]

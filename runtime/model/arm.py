@@ -143,3 +143,15 @@ class Arm:
 
     def with_links(self, **changes) -> "Arm":
         return Arm([replace(lk, **changes) for lk in self.links], self.gravity, self.hub_inertia, self.model)
+
+    def with_link(self, i: int, **changes) -> "Arm":
+        """A copy of the arm with link ``i`` (0-based, as in ``arm.links``) changed, for example
+        ``arm.with_link(1, tip_mass=0.5)``; the keys are ``Link``'s fields, validated the same way."""
+        if not -self.r <= i < self.r:
+            raise IndexError(f"link index {i}: the arm has {self.r} links (0 .. {self.r - 1})")
+        unknown = sorted(set(changes) - set(Link.__dataclass_fields__))
+        if unknown:
+            raise TypeError(f"with_link: {unknown[0]!r} is not a Link field")
+        links = list(self.links)
+        links[i] = replace(links[i], **changes)
+        return Arm(links, self.gravity, self.hub_inertia, self.model)

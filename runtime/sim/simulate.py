@@ -148,6 +148,15 @@ def deviation_index(t: np.ndarray, D: np.ndarray) -> float:
 
 @dataclass
 class SimulationResult:
+    """One run, sampled at the output times: ``N`` rows, ``nq`` coordinates, ``r`` joints.
+
+    ``t`` (N,) s; ``q`` (N, nq) and ``qd`` (N, nq): ``[theta (rad), lambda (m)]`` and their rates;
+    ``tau`` (N, r) joint torques, N m; ``ee``, ``ee_v`` (N, 2) end-effector position (m) and velocity
+    (m/s); ``shadow`` (N, 2) the rigid arm's end effector at the same joint angles (m); ``energy``
+    (N,) J; ``steps`` integrator steps; ``wall_time_s`` s.  ``status`` is ``"ok"`` for a completed
+    run (a failed one raises ``FloatingPointError`` instead) and ``message`` carries the run's notes
+    (a backend fallback, warnings); ``modes`` (modes per link) names the columns.
+    """
     t: np.ndarray
     q: np.ndarray
     qd: np.ndarray
@@ -158,10 +167,74 @@ class SimulationResult:
     energy: np.ndarray
     steps: int
     wall_time_s: float
+    status: str = "ok"
+    message: str = ""
+    modes: Optional[tuple] = None
 
     @property
     def deviation(self) -> np.ndarray:
+        """``|ee - shadow|`` (N,), m: how far the flexible end effector is from the rigid one."""
         return np.linalg.norm(self.ee - self.shadow, axis=1)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state ``[q, qd]`` (N, 2 nq)."""
+        return np.hstack([self.q, self.qd])
+
+    def columns(self) -> list:
+        """Column names of ``to_dataframe()``: ``timeseries.csv``'s, then ``tau_i``."""
+        nq, r = self.q.shape[1], self.tau.shape[1]
+        modes = self.modes if self.modes is not None else None
+        if modes is not None and (len(modes) != r or r + sum(modes) != nq):
+            modes = None
+        if modes is None:
+            states = [f"q_{k + 1}" for k in range(nq)] + [f"qd_{k + 1}" for k in range(nq)]
+        else:
+            lam = [f"lam_{i + 1}_{j + 1}" for i, n in enumerate(modes) for j in range(n)]
+            states = ([f"theta_{i + 1}" for i in range(r)] + lam + [f"dtheta_{i + 1}" for i in range(r)]
+                      + ["d" + x for x in lam])
+        return (["t"] + states + ["ee_x", "ee_y", "ee_vx", "ee_vy", "shadow_x", "shadow_y", "energy"]
+                + [f"tau_{i + 1}" for i in range(r)])
+
+    def to_dataframe(self):
+        """The run as a ``pandas.DataFrame``, one row per output time (needs pandas)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("to_dataframe() needs pandas: pip install pandas") from None
+        data = np.column_stack([self.t, self.q, self.qd, self.ee, self.ee_v, self.shadow, self.energy, self.tau])
+        return pd.DataFrame(data, columns=self.columns())
+
+    def plot(self, path=None, title: str = ""):
+        """Joint angles, modal coordinates, end-effector path against the rigid shadow, torques;
+        returns the matplotlib ``Figure`` (saved to ``path`` when given)."""
+        import matplotlib.pyplot as plt
+        r = self.tau.shape[1]
+        names = self.columns()
+        fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
+        for k in range(r):
+            ax[0, 0].plot(self.t, self.q[:, k], label=names[1 + k])
+        for k in range(r, self.q.shape[1]):
+            ax[0, 1].plot(self.t, self.q[:, k] * 1e3, label=names[1 + k])
+        ax[1, 0].plot(self.ee[:, 0], self.ee[:, 1], label="end effector")
+        ax[1, 0].plot(self.shadow[:, 0], self.shadow[:, 1], "--", label="rigid shadow")
+        ax[1, 0].axis("equal")
+        for k in range(r):
+            ax[1, 1].plot(self.t, self.tau[:, k], label=f"tau_{k + 1}")
+        ax[0, 0].set(xlabel="t (s)", ylabel="rad", title="joint angles")
+        ax[0, 1].set(xlabel="t (s)", ylabel="mm", title="modal coordinates")
+        ax[1, 0].set(xlabel="x (m)", ylabel="y (m)", title="end-effector path")
+        ax[1, 1].set(xlabel="t (s)", ylabel="N m", title="joint torques")
+        for a in ax.flat:
+            a.grid(alpha=0.3)
+            if a.lines:
+                a.legend(fontsize=8)
+        if title:
+            fig.suptitle(title)
+        fig.tight_layout()
+        if path is not None:
+            fig.savefig(path, dpi=110)
+        return fig
 
     def summary(self) -> Dict:
         D = self.deviation
@@ -193,7 +266,8 @@ def _result(model, t_out, X, tau, steps, wall) -> SimulationResult:
     """A run's outputs from its sampled states, through ``model``'s batched output functions."""
     q, qd = X[:, :model.nq], X[:, model.nq:]
     ee, ee_v = model.end_effector(q, qd)
-    return SimulationResult(t_out, q, qd, tau, ee, ee_v, model.shadow(q), model.energy(q, qd), steps, wall)
+    return SimulationResult(t_out, q, qd, tau, ee, ee_v, model.shadow(q), model.energy(q, qd), steps, wall,
+                            modes=tuple(model.arm.modes))
 
 
 def run_open_loop(model: NumericModel, tau_fn, t_final, q0=None, qd0=None, method="rk4", dt=1e-3,

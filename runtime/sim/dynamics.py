@@ -1,0 +1,66 @@
+"""The equations of motion as a plain function, for your own integrators and controllers.
+
+``f = rhs(arm)`` gives ``f(t, x, u) -> x'`` with ``x = [q; qd]`` (2 nq) and ``u`` the joint torques
+(``r`` values, N m) or a state-feedback policy ``u(t, x)``: ready for ``scipy.integrate.solve_ivp``
+(``solve_ivp(f, (0, T), x0, args=(policy,))``).  ``simulate_policy(arm, policy, ...)`` runs such a
+closed loop with the project's own integrators and returns a ``SimulationResult``.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable, Optional
+
+import numpy as np
+
+from ..backends.select import select
+from ..model.numeric import NumericModel
+from .simulate import SimulationResult, _initial_state, _result, integrate, output_times
+
+__all__ = ["rhs", "simulate_policy"]
+
+
+def rhs(arm, backend: str = "auto") -> Callable:
+    """``f(t, x, u=None) -> x'`` (2 nq,) of ``arm`` on ``backend`` (``"auto"``, ``"c"``, ``"numeric"``).
+
+    ``u``: ``None`` (no torque), an array of ``r`` torques (N m), or a callable ``u(t, x)`` returning
+    one.  The function carries ``f.nq``, ``f.r``, ``f.backend`` and ``f.policy_torque(t, x, u)``.
+    """
+    sel = select(arm, backend)
+    fd = sel.compiled.forward_dynamics if sel.compiled is not None else NumericModel(arm).forward_dynamics
+    nq, r = arm.nq, arm.r
+
+    def torque(t, x, u):
+        if u is None:
+            return np.zeros(r)
+        v = u(t, x) if callable(u) else u
+        v = np.asarray(v, dtype=float).ravel()
+        if v.size != r:
+            raise ValueError(f"u: expected {r} joint torques, got {v.size}")
+        return v
+
+    def f(t, x, u=None):
+        x = np.asarray(x, dtype=float)
+        if x.shape != (2 * nq,):
+            raise ValueError(f"x: expected the state [q; qd] of {2 * nq} values, got shape {x.shape}")
+        qdd = fd(x[:nq], x[nq:], torque(t, x, u))[0]
+        return np.concatenate([x[nq:], qdd])
+
+    f.nq, f.r, f.backend, f.policy_torque = nq, r, sel.name, torque
+    return f
+
+
+def simulate_policy(arm, policy: Callable, t_final: float, q0=None, qd0=None, method: str = "rk4",
+                    dt: float = 1e-3, rtol: float = 1e-8, atol: float = 1e-10, output_dt: Optional[float] = None,
+                    backend: str = "auto", progress=None) -> SimulationResult:
+    """Simulate ``arm`` under the state feedback ``tau = policy(t, x)`` (``x = [q; qd]``).
+
+    The policy is evaluated at every integrator stage; ``tau`` in the result is the policy at the
+    sampled states.  ``method``: ``"rk4"`` (step ``dt``) or ``"adaptive"`` (DOP853, ``rtol``/``atol``).
+    """
+    f = rhs(arm, backend)
+    t_out = output_times(t_final, dt, output_dt)
+    start = time.perf_counter()
+    X, steps = integrate(lambda t, y: f(t, y, policy), _initial_state(arm.nq, q0, qd0), t_final, t_out,
+                         method, dt, rtol, atol, (), progress)
+    tau = np.array([f.policy_torque(t, x, policy) for t, x in zip(t_out, X)])
+    return _result(NumericModel(arm), t_out, X, tau, steps, time.perf_counter() - start)
