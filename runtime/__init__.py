@@ -21,7 +21,12 @@ def compiled_model(arm, progress=None):
     return CompiledModel(arm, progress)
 
 
-def casadi_functions(name):
-    """``{function name: casadi.Function}`` (SX) of model ``name``."""
+def casadi_functions(model):
+    """``{function name: casadi.Function}`` (SX) of ``model``: a model name (``"r2_n2-2"``) or an
+    ``Arm`` (its topology's model).  The functions take ``(q, qd, p)``, ``(q, qd, u, p)`` for the
+    forward dynamics, ``(x, u, p)`` for ``state_derivative``; ``p`` is ``parameter_vector(arm)``."""
     from .backends.casadi_backend import casadi_functions as f
-    return f(name)
+    if not isinstance(model, str):
+        from codegen.chain import Topology
+        model = Topology(tuple(model.modes), bool(model.gravity)).name
+    return f(model)
