@@ -161,7 +161,16 @@ def _rows(a, width: int, what: str) -> np.ndarray:
 
 
 class CompiledModel:
-    """An arm bound to its compiled model: the numeric path's interface, evaluated in C."""
+    """An arm bound to its compiled model: the numeric path's interface, evaluated in C.
+
+    Every method takes one state (``q``, ``qd`` of shape ``(nq,)``, ``tau`` ``(r,)``) or a batch
+    (``(N, nq)``, ``(N, r)``) and returns a batch: ``mass_matrix`` ``(N, nq, nq)``, ``bias`` (Coriolis,
+    centrifugal, gravity, damping) ``(N, nq)``, ``forward_dynamics`` ``q''`` ``(N, nq)``, ``energy``
+    ``(N,)`` J, ``tips`` ``(N, r, 2)`` m, ``end_effector`` (position, velocity) ``(N, 2)`` each,
+    ``shadow`` ``(N, 2)``, ``chord_angles`` ``(N, r)`` rad.  ``p`` (optional) replaces the arm's
+    parameter vector: ``(np,)`` for all rows or ``(N, np)`` one per row.  ``simulate`` runs a whole
+    open-loop simulation in C.
+    """
 
     def __init__(self, arm, progress=None):
         from codegen.chain import Topology

@@ -21,6 +21,15 @@ TIP_LOADS = ("own", "distal")
 
 @dataclass
 class Link:
+    """One link: a uniform beam from its joint to its tip (SI units; the scenario's ``[[arm.link]]``).
+
+    ``length`` m, ``mass_per_length`` kg/m (``rho A``), ``EI`` N m^2 (bending in the plane of
+    motion), ``modes`` assumed modes (0: rigid), ``mode_family`` ``"clamped-mass"`` |
+    ``"clamped-free"`` | ``"user"`` (with ``shapes``, expressions in ``x`` and ``L``),
+    ``mode_tip_load`` ``"own"`` | ``"distal"``, ``tip_mass`` kg and ``tip_inertia`` kg m^2 (the tip
+    body), ``hub_inertia`` kg m^2 (at the joint), ``joint_damping`` N m s/rad, ``damping_ratio``
+    (modal, Rayleigh).  Invalid values raise ``ValueError`` naming the field.
+    """
     length: float
     mass_per_length: float
     EI: float
@@ -57,6 +66,12 @@ class Link:
 
 @dataclass
 class Arm:
+    """A planar serial arm: ``links`` from the shoulder out, ``gravity`` m/s^2 along ``-y``,
+    ``hub_inertia`` kg m^2 of the shoulder (added to link 1's), ``model`` ``"nonlinear"`` or
+    ``"linear"`` (the linearized single link).  ``r`` links, ``modes`` per link, ``nq = r + sum(modes)``
+    coordinates ``q = [theta_1..theta_r, lambda_11, ...]``; the mode shapes and modal integrals are
+    computed on construction.
+    """
     links: List[Link]
     gravity: float = 0.0
     hub_inertia: float = 0.0          # shoulder hub, adds to link 1's hub_inertia
