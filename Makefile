@@ -4,7 +4,7 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: all venv generate test demo bench clean
+.PHONY: all venv generate test demo bench docs clean
 
 all: test
 
@@ -28,5 +28,8 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/run.py
 
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict --site-dir site
+
 clean:
-	rm -rf out .cache build *.egg-info
+	rm -rf out .cache build site *.egg-info

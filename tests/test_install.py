@@ -50,7 +50,11 @@ def installed(tmp_path_factory):
 
 def test_wheel_builds_without_warnings_and_carries_the_data(installed):
     out = installed["build"].stdout + installed["build"].stderr
-    assert not re.search(r"warning|deprecat", out, re.IGNORECASE), out
+    # the build backend's warnings (setuptools deprecations, undeclared data packages), not pip's own
+    # notes about the machine's index configuration
+    lines = [ln for ln in out.splitlines() if re.search(r"warn|deprecat", ln, re.IGNORECASE)
+             and not re.match(r"\s*(WARNING: (Location|Retrying|The directory)|\[notice\])", ln)]
+    assert not lines, out
     names = set(zipfile.ZipFile(installed["wheel"]).namelist())
     expected = [f"codegen/_{p.relative_to(ROOT).as_posix()}" for d in ("models", "templates", "generated")
                 for p in (ROOT / d).rglob("*") if p.is_file() and "__pycache__" not in p.parts]
