@@ -24,6 +24,9 @@ __all__ = ["Run", "run_scenario", "model_hash", "open_loop_runner", "fe_model_ru
 
 @dataclass
 class Run:
+    """One scenario run: ``result`` (the ``SimulationResult``), ``summary`` (what ``summary.json``
+    holds), ``kind`` (``"open_loop"`` or the controller's name), ``detail`` (the controller's own run
+    object: tracking signals, design), ``notes`` (messages for the user); ``write(out_dir)``."""
     scenario: Scenario
     result: SimulationResult
     summary: Dict

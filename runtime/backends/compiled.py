@@ -301,7 +301,7 @@ class CompiledModel:
             s.n, s.t, s.u = t.size, arr(t), arr(np.asarray(spec["tau"], float).reshape(t.size, r))
         elif kind == "rigid_inverse_dynamics":
             from ..model.paths import rest_to_rest_coefficients
-            order = int(spec["path"][4:])
+            order = 5 if spec["path"] == "quintic" else int(spec["path"][4:])  # validated: "polyN"
             c = rest_to_rest_coefficients(order)
             init = np.broadcast_to(np.asarray(spec.get("initial", np.zeros(r)), float), (r,))
             s.u = arr(np.concatenate([init, np.broadcast_to(spec["final"], (r,)),
@@ -311,7 +311,10 @@ class CompiledModel:
 
     def simulate(self, spec: Dict, t_final: float, t_out, x0=None, method="rk4", dt=1e-3, rtol=1e-8,
                  atol=1e-10, breakpoints=(), progress=None):
-        """Run the whole simulation in C; returns ``(X (n_out, 2 nq), U (n_out, r), steps)``."""
+        """Run the whole simulation in C; returns ``(X (n_out, 2 nq), U (n_out, r), steps)``.
+
+        ``spec`` is an ``[input]`` table as the scenario parser leaves it; ``flexlink.simulate`` takes
+        the same table from Python, validates it and returns a ``SimulationResult``."""
         ffi = self.lib.ffi
         nx = 2 * self.nq
         x0 = np.zeros(nx) if x0 is None else np.ascontiguousarray(np.asarray(x0, float))

@@ -35,7 +35,7 @@ def open_loop_input(spec: Dict, arm):
     if kind == "zero":
         return (lambda t: np.zeros((np.size(t), r))), []
     if kind == "rigid_inverse_dynamics":
-        order = int(spec["path"][4:])
+        order = 5 if spec["path"] == "quintic" else int(spec["path"][4:])  # validated: "polyN"
         f, _ = rigid_inverse_dynamics_torque(arm, spec["initial"], spec["final"], spec["duration"], order)
         return f, [spec["duration"]]
     if kind == "bang_bang":
