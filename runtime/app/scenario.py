@@ -212,6 +212,8 @@ def parse_simulation(raw: dict, arm: Arm) -> Simulation:
 
 
 def parse_scenario(raw: dict, name: str = "scenario") -> Scenario:
+    """A ``Scenario`` (``arm``, ``input``, ``simulation``, ``name``) from the TOML document as a dict;
+    a mistake raises ``ScenarioError`` naming the field."""
     _check_keys("scenario", raw, TOP_KEYS)
     if "arm" not in raw:
         raise ScenarioError("arm: missing [arm] table")
@@ -222,6 +224,7 @@ def parse_scenario(raw: dict, name: str = "scenario") -> Scenario:
 
 
 def load_scenario(path) -> Scenario:
+    """Read and validate the scenario file ``path`` (TOML); see the scenario reference for its keys."""
     p = Path(path)
     if not p.is_file():
         raise ScenarioError(f"scenario: no such file {str(p)!r}")
