@@ -1,8 +1,7 @@
-"""Scenario files (INTERFACE.md): parsing and validation with errors that name the field."""
+"""Scenario files: parsing and validation with errors that name the field."""
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Optional
@@ -10,6 +9,11 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from ..model.arm import Arm, Link
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 __all__ = ["ScenarioError", "Scenario", "load_scenario", "parse_scenario", "polynomial_order"]
 
@@ -208,6 +212,8 @@ def parse_simulation(raw: dict, arm: Arm) -> Simulation:
 
 
 def parse_scenario(raw: dict, name: str = "scenario") -> Scenario:
+    """A ``Scenario`` (``arm``, ``input``, ``simulation``, ``name``) from the TOML document as a dict;
+    a mistake raises ``ScenarioError`` naming the field."""
     _check_keys("scenario", raw, TOP_KEYS)
     if "arm" not in raw:
         raise ScenarioError("arm: missing [arm] table")
@@ -218,6 +224,7 @@ def parse_scenario(raw: dict, name: str = "scenario") -> Scenario:
 
 
 def load_scenario(path) -> Scenario:
+    """Read and validate the scenario file ``path`` (TOML); see the scenario reference for its keys."""
     p = Path(path)
     if not p.is_file():
         raise ScenarioError(f"scenario: no such file {str(p)!r}")

@@ -19,13 +19,16 @@ from typing import Dict
 
 import numpy as np
 
+from codegen.data import data_path
+
 from ..model.parameters import parameter_vector
 from .build import build_cache_dir, build_extension
 
 __all__ = ["load_library", "model_directory", "CompiledModel", "SimulationError", "STATUS"]
 
-ROOT = Path(__file__).resolve().parents[2]
-GENERATED = ROOT / "generated"
+# generated/ of a source checkout, or the installed package data (codegen/data.py); read-only here:
+# topologies that are not in it are emitted into the cache
+GENERATED = data_path("generated")
 
 STATUS = {1: "the state became non-finite", 2: "the mass matrix is not positive definite",
           3: "the step size fell below 1e-14 t", 4: "interrupted", 5: "invalid argument"}
@@ -158,7 +161,16 @@ def _rows(a, width: int, what: str) -> np.ndarray:
 
 
 class CompiledModel:
-    """An arm bound to its compiled model: the numeric path's interface, evaluated in C."""
+    """An arm bound to its compiled model: the numeric path's interface, evaluated in C.
+
+    Every method takes one state (``q``, ``qd`` of shape ``(nq,)``, ``tau`` ``(r,)``) or a batch
+    (``(N, nq)``, ``(N, r)``) and returns a batch: ``mass_matrix`` ``(N, nq, nq)``, ``bias`` (Coriolis,
+    centrifugal, gravity, damping) ``(N, nq)``, ``forward_dynamics`` ``q''`` ``(N, nq)``, ``energy``
+    ``(N,)`` J, ``tips`` ``(N, r, 2)`` m, ``end_effector`` (position, velocity) ``(N, 2)`` each,
+    ``shadow`` ``(N, 2)``, ``chord_angles`` ``(N, r)`` rad.  ``p`` (optional) replaces the arm's
+    parameter vector: ``(np,)`` for all rows or ``(N, np)`` one per row.  ``simulate`` runs a whole
+    open-loop simulation in C.
+    """
 
     def __init__(self, arm, progress=None):
         from codegen.chain import Topology
@@ -327,7 +339,7 @@ class CompiledModel:
             s.n, s.t, s.u = t.size, arr(t), arr(np.asarray(spec["tau"], float).reshape(t.size, r))
         elif kind == "rigid_inverse_dynamics":
             from ..model.paths import rest_to_rest_coefficients
-            order = int(spec["path"][4:])
+            order = 5 if spec["path"] == "quintic" else int(spec["path"][4:])  # validated: "polyN"
             c = rest_to_rest_coefficients(order)
             init = np.broadcast_to(np.asarray(spec.get("initial", np.zeros(r)), float), (r,))
             s.u = arr(np.concatenate([init, np.broadcast_to(spec["final"], (r,)),
@@ -337,7 +349,10 @@ class CompiledModel:
 
     def simulate(self, spec: Dict, t_final: float, t_out, x0=None, method="rk4", dt=1e-3, rtol=1e-8,
                  atol=1e-10, breakpoints=(), progress=None):
-        """Run the whole simulation in C; returns ``(X (n_out, 2 nq), U (n_out, r), steps)``."""
+        """Run the whole simulation in C; returns ``(X (n_out, 2 nq), U (n_out, r), steps)``.
+
+        ``spec`` is an ``[input]`` table as the scenario parser leaves it; ``flexlink.simulate`` takes
+        the same table from Python, validates it and returns a ``SimulationResult``."""
         ffi = self.lib.ffi
         nx = 2 * self.nq
         x0 = np.zeros(nx) if x0 is None else np.ascontiguousarray(np.asarray(x0, float))

@@ -1,4 +1,4 @@
-"""Physical description of an arm: links, tip bodies, hubs, damping, mode shapes (MODEL.md section 1).
+"""Physical description of an arm: links, tip bodies, hubs, damping, mode shapes.
 
 ``Arm`` is what the numeric path and (through ``parameters.parameter_vector``) the generated code evaluate.
 Mode shapes and modal integrals are computed here, once per arm.
@@ -21,6 +21,15 @@ TIP_LOADS = ("own", "distal")
 
 @dataclass
 class Link:
+    """One link: a uniform beam from its joint to its tip (SI units; the scenario's ``[[arm.link]]``).
+
+    ``length`` m, ``mass_per_length`` kg/m (``rho A``), ``EI`` N m^2 (bending in the plane of
+    motion), ``modes`` assumed modes (0: rigid), ``mode_family`` ``"clamped-mass"`` |
+    ``"clamped-free"`` | ``"user"`` (with ``shapes``, expressions in ``x`` and ``L``),
+    ``mode_tip_load`` ``"own"`` | ``"distal"``, ``tip_mass`` kg and ``tip_inertia`` kg m^2 (the tip
+    body), ``hub_inertia`` kg m^2 (at the joint), ``joint_damping`` N m s/rad, ``damping_ratio``
+    (modal, Rayleigh).  Invalid values raise ``ValueError`` naming the field.
+    """
     length: float
     mass_per_length: float
     EI: float
@@ -57,10 +66,16 @@ class Link:
 
 @dataclass
 class Arm:
+    """A planar serial arm: ``links`` from the shoulder out, ``gravity`` m/s^2 along ``-y``,
+    ``hub_inertia`` kg m^2 of the shoulder (added to link 1's), ``model`` ``"nonlinear"`` or
+    ``"linear"`` (the linearized single link).  ``r`` links, ``modes`` per link, ``nq = r + sum(modes)``
+    coordinates ``q = [theta_1..theta_r, lambda_11, ...]``; the mode shapes and modal integrals are
+    computed on construction.
+    """
     links: List[Link]
     gravity: float = 0.0
     hub_inertia: float = 0.0          # shoulder hub, adds to link 1's hub_inertia
-    model: str = "nonlinear"          # or "linear" (single link, MODEL.md section 7)
+    model: str = "nonlinear"          # or "linear" (the linearized horizontal single link)
     _shapes: list = field(default_factory=list, repr=False)
     _integrals: list = field(default_factory=list, repr=False)
 
@@ -143,3 +158,15 @@ class Arm:
 
     def with_links(self, **changes) -> "Arm":
         return Arm([replace(lk, **changes) for lk in self.links], self.gravity, self.hub_inertia, self.model)
+
+    def with_link(self, i: int, **changes) -> "Arm":
+        """A copy of the arm with link ``i`` (0-based, as in ``arm.links``) changed, for example
+        ``arm.with_link(1, tip_mass=0.5)``; the keys are ``Link``'s fields, validated the same way."""
+        if not -self.r <= i < self.r:
+            raise IndexError(f"link index {i}: the arm has {self.r} links (0 .. {self.r - 1})")
+        unknown = sorted(set(changes) - set(Link.__dataclass_fields__))
+        if unknown:
+            raise TypeError(f"with_link: {unknown[0]!r} is not a Link field")
+        links = list(self.links)
+        links[i] = replace(links[i], **changes)
+        return Arm(links, self.gravity, self.hub_inertia, self.model)
