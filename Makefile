@@ -4,11 +4,11 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: all venv generate test demo bench docs clean
+.PHONY: all venv generate test test-fast demo bench docs clean
 
 all: test
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e ".[test,fe,sweep,control,docs]"
@@ -21,6 +21,10 @@ generate: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# the quick tests (everything not marked slow); the whole suite stays in `make test` and CI
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
 
 demo: $(STAMP)
 	$(BIN)/flexlink simulate scenarios/ch2_ex3.toml --out out/ch2_ex3
