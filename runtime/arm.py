@@ -11,11 +11,11 @@ from typing import List, Optional, Sequence
 import numpy as np
 
 from .modes import (ModalIntegrals, ModeShapes, clamped_free_modes, clamped_mass_modes,
-                    modal_integrals, user_modes)
+                    modal_integrals, slewing_modes, user_modes)
 
 __all__ = ["Link", "Arm", "parameter_names"]
 
-FAMILIES = ("clamped-mass", "clamped-free", "user")
+FAMILIES = ("clamped-mass", "clamped-free", "slewing", "user")
 TIP_LOADS = ("own", "distal")
 
 
@@ -125,10 +125,27 @@ class Arm:
         if lk.mode_family == "clamped-free":
             return clamped_free_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes)
         mt, jt = self.boundary_tip_load(i)
+        if lk.mode_family == "slewing":
+            return slewing_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes, self.hub(i), mt, jt)
         return clamped_mass_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes, mt, jt)
 
     def link_frequencies(self, i: int) -> np.ndarray:
-        """Natural frequencies (rad/s) of link ``i`` alone, clamped, carrying its own tip body (Ritz)."""
+        """Natural frequencies (rad/s) of the eigenproblem link ``i``'s modes solve.
+
+        clamped-mass: the clamped link with the tip load of its boundary conditions (its own tip body,
+        or the distal load for ``mode_tip_load = "distal"``); clamped-free: the bare cantilever;
+        slewing: the link pinned at its hub inertia with that tip load.  These are exact
+        eigenfunctions, so the frequencies are ``b_j^2 sqrt(EI / rho)``.  The user family solves no
+        eigenproblem: its values are the Ritz frequencies of the clamped link with its own tip body.
+        """
+        lk = self.links[i]
+        betas = self._shapes[i].betas
+        if lk.modes and betas.size == lk.modes:
+            return betas**2 * np.sqrt(lk.EI / lk.mass_per_length)
+        return self.own_tip_ritz_frequencies(i)
+
+    def own_tip_ritz_frequencies(self, i: int) -> np.ndarray:
+        """Ritz frequencies (rad/s) of link ``i`` alone, clamped, carrying its own tip body."""
         from scipy.linalg import eigh
         mi, lk = self._integrals[i], self.links[i]
         if mi.n == 0:

@@ -10,6 +10,8 @@ Families
 ``clamped-mass``  eigenfunctions of the cantilever carrying a tip mass and a tip rotary inertia
                   (default; with a zero tip load this is the clamped-free family);
 ``clamped-free``  the classic cantilever eigenfunctions, ``1 + cos(bL) cosh(bL) = 0``;
+``slewing``      eigenfunctions of the link pinned at a hub of rotary inertia ``I_h`` with the tip
+                  load, written relative to the hub tangent, ``phi = y - x y'(0)`` (the thesis's);
 ``user``          shape expressions in ``x`` and ``L`` (e.g. ``"(x/L)**2"``), differentiated by sympy.
 
 Every shape is normalized to ``phi(L) = 1`` (when ``phi(L) != 0``).
@@ -26,6 +28,8 @@ __all__ = [
     "ModalIntegrals",
     "clamped_mass_modes",
     "clamped_free_modes",
+    "slewing_modes",
+    "slewing_determinant",
     "user_modes",
     "modal_integrals",
     "beam_fe_frequencies",
@@ -306,3 +310,134 @@ def beam_fe_frequencies(L: float, rho: float, EI: float, tip_mass: float = 0.0,
     if hub_inertia is not None:
         w2 = w2[1:]  # drop the rigid-body mode (omega = 0)
     return np.sqrt(np.abs(w2[:count]))
+
+
+# ----------------------------------------------------------------------------------------------
+# slewing-link eigenfunctions (pinned hub with rotary inertia, tip body), in the clamped frame
+# ----------------------------------------------------------------------------------------------
+
+def _slewing_basis(beta: float, L: float, x: np.ndarray, k: int) -> np.ndarray:
+    """k-th derivative / beta^k of the overflow-free basis e^{b(x-L)}, e^{-bx}, cos bx, sin bx: (4, N)."""
+    y = beta * np.asarray(x, dtype=float)
+    ep, em = np.exp(y - beta * L), np.exp(-y)
+    c, s = np.cos(y), np.sin(y)
+    trig = [(c, s), (-s, c), (-c, -s), (s, -c)][k % 4]
+    return np.vstack([ep, (-1.0) ** k * em, trig[0], trig[1]])
+
+
+def _slewing_matrix(beta: float, L: float, rho: float, hub_inertia: float, tip_mass: float,
+                    tip_inertia: float) -> np.ndarray:
+    """Boundary conditions of the pinned slewing link on the basis of ``_slewing_basis`` (4x4).
+
+    Rows (each divided by a positive factor so every entry stays O(1)):
+    ``y(0) = 0``; hub ``EI y''(0) + I_h w^2 y'(0) = 0``; tip moment ``EI y''(L) - J_t w^2 y'(L) = 0``;
+    tip shear ``EI y'''(L) + m_t w^2 y(L) = 0``, with ``w^2 = EI b^4 / rho``.  Dividing by ``EI b^k``
+    leaves the dimensionless loads ``h = I_h b^3/rho``, ``c = J_t b^3/rho``, ``d = m_t b/rho``.
+    """
+    h = hub_inertia * beta**3 / rho
+    c = tip_inertia * beta**3 / rho
+    d = tip_mass * beta / rho
+    x0, xL = np.array([0.0]), np.array([L])
+    B = {(k, 0): _slewing_basis(beta, L, x0, k)[:, 0] for k in range(3)}
+    B.update({(k, 1): _slewing_basis(beta, L, xL, k)[:, 0] for k in range(4)})
+    return np.vstack([
+        B[0, 0],
+        (B[2, 0] + h * B[1, 0]) / (1.0 + h),
+        (B[2, 1] - c * B[1, 1]) / (1.0 + c),
+        (B[3, 1] + d * B[0, 1]) / (1.0 + d),
+    ])
+
+
+def slewing_determinant(bL, rho: float, L: float, hub_inertia: float, tip_mass: float = 0.0,
+                        tip_inertia: float = 0.0) -> np.ndarray:
+    """Characteristic function of the slewing link (its roots in ``bL`` are the elastic modes).
+
+    The determinant of the 4x4 boundary-condition matrix on the bounded exponential/trigonometric
+    basis: it differs from the determinant on ``cosh, sinh, cos, sin`` by a positive factor, so its
+    sign changes are the eigenvalues, and no term overflows for high modes.
+    """
+    Y = np.atleast_1d(np.asarray(bL, dtype=float))
+    return np.array([np.linalg.det(_slewing_matrix(y / L, L, rho, hub_inertia, tip_mass, tip_inertia))
+                     for y in Y])
+
+
+def slewing_root_bracket(n: int) -> float:
+    """Upper end (in ``bL``) of the scan for the first ``n`` elastic roots of the slewing link.
+
+    Interlacing: freeing the hub's rotation removes one constraint, so elastic root ``k`` of the
+    pinned link lies between the clamped-mass roots ``k`` and ``k + 1`` with the same tip body, and a
+    tip body only lowers the clamped roots below the clamped-free ``(2k - 1) pi / 2`` (asymptotically;
+    ``bL_1 = 1.875 < pi/2 + 0.31``).  So ``bL_n < (2n + 1) pi / 2 + 0.31``; the scan goes to
+    ``(n + 1) pi + 1`` with a fixed number of points.
+    """
+    return (n + 1) * np.pi + 1.0
+
+
+def _bounded_roots(fun, n: int, top: float, points_per_unit: int = 64) -> np.ndarray:
+    """The first ``n`` sign changes of ``fun`` on ``(0, top]``: one fixed grid (log-spaced below 0.5,
+    uniform above, ``points_per_unit`` per unit of ``bL``, far below the root spacing of ~pi), refined by
+    Brent's method.  Never loops: too few sign changes is an error, not a reason to widen the grid."""
+    from scipy.optimize import brentq
+
+    grid = np.concatenate([np.geomspace(1e-4, 0.5, 200, endpoint=False),
+                           np.linspace(0.5, top, int(np.ceil((top - 0.5) * points_per_unit)) + 1)])
+    vals = fun(grid)
+    idx = np.nonzero(np.signbit(vals[:-1]) != np.signbit(vals[1:]))[0]
+    if idx.size < n:
+        raise RuntimeError(f"slewing modes: found {idx.size} roots below bL = {top:.3g}, {n} needed")
+    return np.array([brentq(lambda y: float(fun(np.array([y]))[0]), grid[i], grid[i + 1],
+                            xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=200) for i in idx[:n]])
+
+
+def slewing_modes(L: float, rho: float, EI: float, n: int, hub_inertia: float, tip_mass: float = 0.0,
+                  tip_inertia: float = 0.0, check: bool = True) -> ModeShapes:
+    """The first ``n`` elastic eigenfunctions of a SLEWING link, written in the clamped frame.
+
+    The link is pinned at a hub of rotary inertia ``hub_inertia`` (``y(0) = 0``, rotation free) and
+    carries ``tip_mass``/``tip_inertia``; ``y(x)`` is the deflection from the pinned axis.  The shapes
+    the clamped-frame model uses are ``phi(x) = y(x) - x y'(0)`` (so ``phi(0) = phi'(0) = 0``,
+    ``phi'' = y''``), normalised ``phi(L) = 1``; ``hub_inertia -> inf`` gives the clamped family.
+    ``betas`` are the eigenvalue parameters; ``omega_j = betas_j^2 sqrt(EI / rho)`` are the frequencies
+    of the pinned link, checked against a pinned-hub finite-element beam.
+    """
+    if n == 0:
+        return ModeShapes(L, 0, lambda x, k: np.zeros((0, np.size(x))), "slewing", np.zeros(0))
+
+    def f(Y):
+        return slewing_determinant(Y, rho, L, hub_inertia, tip_mass, tip_inertia)
+
+    bL = _bounded_roots(f, n, slewing_root_bracket(n))
+    betas = bL / L
+    if check:
+        fe = beam_fe_frequencies(L, rho, EI, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n,
+                                 hub_inertia=hub_inertia)
+        analytic = betas**2 * np.sqrt(EI / rho)
+        if not np.allclose(analytic, fe, rtol=1e-3):
+            raise RuntimeError(f"slewing root finding disagrees with FE: {analytic} vs {fe}")
+    coef = []
+    for b in betas:
+        _, _, vt = np.linalg.svd(_slewing_matrix(b, L, rho, hub_inertia, tip_mass, tip_inertia))
+        coef.append(vt[-1])
+    coef = np.array(coef)  # (n, 4)
+
+    def raw_y(x, k):
+        return np.array([(coef[j] @ _slewing_basis(betas[j], L, x, k)) * betas[j] ** k for j in range(n)])
+
+    dy0 = raw_y(np.array([0.0]), 1)[:, 0]
+
+    def raw_phi(x, k):
+        val = raw_y(x, k)
+        if k == 0:
+            val = val - np.outer(dy0, x)
+        elif k == 1:
+            val = val - dy0[:, None]
+        return val
+
+    norm = raw_phi(np.array([L]), 0)[:, 0]
+    if np.any(np.abs(norm) < 1e-12 * np.abs(raw_y(np.array([L]), 0)[:, 0]).clip(1e-300)):
+        raise RuntimeError("slewing modes: a shape has phi(L) = 0 and cannot be normalised")
+
+    def evaluate(x, k):
+        return raw_phi(x, k) / norm[:, None]
+
+    return ModeShapes(L, n, evaluate, "slewing", betas)

@@ -75,7 +75,7 @@ def verify(sc, out_dir, elements: Optional[int] = None, fe_dt: Optional[float] =
     freq = []
     for i, lk in enumerate(arm.links):
         if lk.modes:
-            an = arm.link_frequencies(i)
+            an = arm.own_tip_ritz_frequencies(i)
             w = cantilever_frequencies(lk, max(fe["elements"], 16), len(an))
             freq.append({"link": i + 1, "analytic_hz": (an / (2 * np.pi)).tolist(),
                          "fe_hz": (w / (2 * np.pi)).tolist()})
