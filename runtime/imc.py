@@ -38,6 +38,7 @@ class ControllerSpec:
     poles: Optional[np.ndarray] = None
     observer_poles: Optional[np.ndarray] = None
     observer_factor: float = 2.0
+    observer_placement: str = "yt"  # "yt": scipy place_poles (Yang-Tits); "modal": one pole pair per mode
     schedule_joint: int = 1        # 0-based
     schedule_range: tuple = (0.0, 0.0)
     schedule_points: int = 1
@@ -106,7 +107,7 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
     KD = _vec("input.gains.kd", gains.get("kd", 1.0), r, positive=True)
     fast = raw.get("fast", {})
     allowed_fast = {"design", "q_weight", "r_weight", "poles", "observer_poles", "observer_factor",
-                    "schedule_joint", "schedule_range", "schedule_points", "actuators"}
+                    "observer_placement", "schedule_joint", "schedule_range", "schedule_points", "actuators"}
     if not isinstance(fast, dict):
         raise ScenarioError("input.fast: must be a table")
     bad = sorted(set(fast) - allowed_fast)
@@ -131,6 +132,9 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
             raise ScenarioError(f"input.fast.observer_poles: needs {2 * nL} poles, got {spec.observer_poles.size}")
     spec.observer_factor = float(_vec("input.fast.observer_factor", fast.get("observer_factor", 2.0), 1,
                                       positive=True)[0])
+    spec.observer_placement = fast.get("observer_placement", "yt")
+    if spec.observer_placement not in ("yt", "modal"):
+        raise ScenarioError(f"input.fast.observer_placement: must be 'yt' or 'modal', got {spec.observer_placement!r}")
     sj = fast.get("schedule_joint", 2 if r > 1 else 1)
     if isinstance(sj, bool) or not isinstance(sj, int) or not 1 <= sj <= r:
         raise ScenarioError(f"input.fast.schedule_joint: must be a joint number 1..{r}, got {sj!r}")
@@ -220,7 +224,10 @@ def design(arm, spec: ControllerSpec) -> Design:
             raise ScenarioError(f"input.fast: the fast loop is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad "
                        f"(eigenvalues {np.round(cl, 4).tolist()})")
         obs = spec.observer_poles if spec.observer_poles is not None else spec.observer_factor * cl
-        Ko = place_poles(Az.T, Cz.T, _distinct(obs), method="YT").gain_matrix.T
+        if spec.observer_placement == "modal":
+            Ko = modal_observer_gain(J[r:, r:] @ KLL / mu, obs)
+        else:
+            Ko = place_poles(Az.T, Cz.T, _distinct(obs), method="YT").gain_matrix.T
         ol = np.linalg.eigvals(Az - Ko @ Cz)
         if np.max(ol.real) >= 0:
             raise ScenarioError(f"input.fast: the observer is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad")
@@ -231,6 +238,50 @@ def design(arm, spec: ControllerSpec) -> Design:
         cps.append(cl)
         ops.append(ol)
     return Design(mu, 1.0 / np.sqrt(mu), grid, np.array(Kc_t), np.array(Ko_t), cps, ops)
+
+
+def _pole_pairs(poles):
+    """Split ``2 n`` poles into ``n`` pairs (conjugate pairs, then the real poles two by two in order of
+    magnitude), sorted by the pair's mean magnitude."""
+    p = np.asarray(poles, complex)
+    used, pairs = np.zeros(p.size, bool), []
+    tol = 1e-9 * max(np.abs(p).max(), 1.0)
+    for i in np.argsort(np.abs(p)):
+        if used[i] or abs(p[i].imag) <= tol:
+            continue
+        j = [k for k in range(p.size) if not used[k] and k != i and abs(p[k] - np.conj(p[i])) <= 1e-6 * abs(p[i])]
+        if not j:
+            raise ScenarioError(f"input.fast.observer_poles: {p[i]} has no complex-conjugate partner")
+        used[[i, j[0]]] = True
+        pairs.append((p[i], p[j[0]]))
+    reals = sorted((p[k].real for k in range(p.size) if not used[k]), key=abs)
+    pairs += [(complex(a), complex(b)) for a, b in zip(reals[0::2], reals[1::2])]
+    return sorted(pairs, key=lambda ab: abs(ab[0]) + abs(ab[1]))
+
+
+def modal_observer_gain(Abar, poles):
+    """Observer gain for ``A_z = [[0, I], [-Abar, 0]]``, ``C_z = [I, 0]`` placing one pole pair per mode.
+
+    ``Abar = (J_LL)_0 K_LL / mu`` is a product of two symmetric positive-definite matrices, so
+    ``Abar = V diag(w^2) V^-1`` with real ``V`` and ``w^2 > 0``.  In the modal coordinates ``eta = V^-1 z1``
+    the error dynamics separate into ``s^2 + l1_k s + w_k^2 + l2_k`` per mode; the k-th slowest mode
+    gets the k-th smallest pole pair ``(a, b)``: ``l1_k = -(a + b)``, ``l2_k = a b - w_k^2``.  With
+    several measured outputs the poles alone do not fix the gain; this choice does (scipy's Yang-Tits
+    placement, ``observer_placement = "yt"``, picks another gain for the same poles).
+    """
+    w2, V = np.linalg.eig(Abar)
+    if np.max(np.abs(np.imag(w2))) > 1e-9 * np.max(np.abs(w2)) or np.min(np.real(w2)) <= 0:
+        raise ScenarioError("arm: (J_LL)_0 K_LL has complex or non-positive eigenvalues; no modal observer")
+    order = np.argsort(np.real(w2))
+    w2, V = np.real(w2[order]), np.real(V[:, order])
+    pairs = _pole_pairs(poles)
+    n = w2.size
+    if len(pairs) != n:
+        raise ScenarioError(f"input.fast.observer_poles: need {n} pairs (conjugate or two real), got {len(pairs)}")
+    l1 = np.array([-(a + b).real for a, b in pairs])
+    l2 = np.array([(a * b).real for a, b in pairs]) - w2
+    Vi = np.linalg.inv(V)
+    return np.vstack([V @ np.diag(l1) @ Vi, V @ np.diag(l2) @ Vi])
 
 
 def _distinct(poles):
