@@ -57,7 +57,7 @@ def test_generated_terms_equal_the_numeric_formulas(model_name, linear, rng):
 
 def _ch4_arm():
     from runtime.scenario import load_scenario
-    return load_scenario(ROOT / "scenarios" / "ch4_ex1.toml").arm
+    return load_scenario(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml").arm
 
 
 def test_reduces_to_chapter_4_for_the_linear_single_link(rng):
@@ -141,7 +141,7 @@ def test_mass_matrix_identities_6_4(rng, modes):
 def _ch4_setup(kind="imc", t_final=0.05):
     from runtime.imc import parse_controller_input
     from runtime.scenario import load_scenario
-    sc = load_scenario(ROOT / "scenarios" / "ch4_ex1.toml")
+    sc = load_scenario(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         spec = parse_controller_input(sc.input, sc.arm)
@@ -184,7 +184,7 @@ def _cli(path, out):
 
 
 def test_imc_beats_rlc_on_chapter_4_example_1(tmp_path):
-    text = (ROOT / "scenarios" / "ch4_ex1.toml").read_text()
+    text = (ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml").read_text()
     res = {}
     for kind in ("imc", "rlc"):
         f = tmp_path / f"{kind}.toml"
@@ -201,7 +201,7 @@ def test_imc_beats_rlc_on_chapter_4_example_1(tmp_path):
 
 
 def test_step_too_large_for_the_fast_poles_is_refused(tmp_path):
-    text = (ROOT / "scenarios" / "ch4_ex1.toml").read_text().replace("dt = 2e-5", "dt = 1e-3")
+    text = (ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml").read_text().replace("dt = 2e-5", "dt = 1e-3")
     f = tmp_path / "big_dt.toml"
     f.write_text(text)
     p = _cli(f, tmp_path / "o")

@@ -12,7 +12,7 @@ def _match(z, ref):
 
 
 def test_ch3_ex2_zeros_within_one_percent():
-    sc = load_scenario(ROOT / "scenarios" / "ch3_ex2.toml")
+    sc = load_scenario(ROOT / "scenarios" / "ch3_ex2_clamped_mass.toml")
     z = transmission_zeros(sc.arm)
     ref = [77.58, -72.17, -1.31 + 52.20j, -1.31 - 52.20j]
     assert len(z) == 4
@@ -21,7 +21,7 @@ def test_ch3_ex2_zeros_within_one_percent():
 
 def test_zeros_are_transfer_function_zeros(rng):
     """Independent check: the transfer function C (sI - A)^-1 B vanishes at each zero."""
-    sc = load_scenario(ROOT / "scenarios" / "ch3_ex2.toml")
+    sc = load_scenario(ROOT / "scenarios" / "ch3_ex2_clamped_mass.toml")
     A, B, C = linear_state_space(sc.arm)
     for w in rosenbrock_zeros(A, B, C):
         G = (C @ np.linalg.solve(w * np.eye(A.shape[0]) - A, B))[0, 0]
@@ -30,7 +30,7 @@ def test_zeros_are_transfer_function_zeros(rng):
 
 
 def test_undamped_zeros_symmetric():
-    sc = load_scenario(ROOT / "scenarios" / "ch3_ex2.toml")
+    sc = load_scenario(ROOT / "scenarios" / "ch3_ex2_clamped_mass.toml")
     undamped = type(sc.arm)([l.__class__(**{**l.__dict__, "damping_ratio": 0.0}) for l in sc.arm.links],
                             0.0, sc.arm.hub_inertia, "linear")
     z = transmission_zeros(undamped)
