@@ -1,6 +1,6 @@
 """Thesis Chapter 3 (causal inversion by output redefinition) beside the thesis -> reports/ch3.md,
-with tracking plots in reports/figures/.  Every number is computed here; the thesis's come from the
-scenario files' `reference` tables (copied from ../shared/spec/CASES.md)."""
+with tracking plots in reports/figures/.  Every number and every result-dependent sentence is
+computed here; the thesis's numbers come from the scenario files' `reference` tables."""
 import shutil
 import sys
 import tempfile
@@ -20,13 +20,35 @@ from runtime.redefinition_control import parse_redefinition_input, run_output_re
 from runtime.scenario import load_scenario  # noqa: E402
 
 FIG = ROOT / "reports" / "figures"
+FAMILIES = ("slewing", "clamped-mass")
 
 
 def fmt(z):
     z = complex(z[0], z[1]) if isinstance(z, (list, tuple)) else complex(z)
     if abs(z.real) < 1e-9 * abs(z):
         z = complex(0.0, z.imag)
-    return f"{z.real:.4g}" if abs(z.imag) < 1e-9 * max(abs(z), 1) else f"{z.real:.4g} {'+' if z.imag > 0 else '-'} {abs(z.imag):.4g}i"
+    if abs(z.imag) < 1e-9 * max(abs(z), 1):
+        return f"{z.real:.4g}"
+    return f"{z.real:.4g} {'+' if z.imag > 0 else '-'} {abs(z.imag):.4g}i"
+
+
+def cplx(pairs):
+    return [complex(a, b) for a, b in pairs]
+
+
+def worst_match(ours, ref):
+    """Largest relative distance of a reference value to the nearest of ours."""
+    ours = np.asarray(ours, complex)
+    return max(np.min(np.abs(ours - r)) / abs(r) for r in ref)
+
+
+def pct(x):
+    return f"{100 * x:.2f}%"
+
+
+def linear(arm, **changes):
+    a = arm.with_links(**changes) if changes else arm
+    return Arm(a.links, 0.0, a.hub_inertia, "linear")
 
 
 def run(name, **red_override):
@@ -39,57 +61,104 @@ def run(name, **red_override):
 
 def main():
     FIG.mkdir(parents=True, exist_ok=True)
+    scs = {n: load_scenario(ROOT / "scenarios" / f"{n}.toml") for n in ("ch3_ex1", "ch3_ex2", "ch3_ex3")}
+    fam = {n: sc.arm.links[0].mode_family for n, sc in scs.items()}
     out = ["# Thesis Chapter 3: causal end-effector inversion by output redefinition", "",
            f"Made by `reports/reproduce_ch3.py` on {time.strftime('%Y-%m-%d')}. Inversion on the linear "
-           "single-link model (clamped-mass modes), joint PD on the redefined joint angle until t_f, PD alone "
-           "after (3-47); RK4. The scenarios are `scenarios/ch3_ex{1,2,3}.toml`.", ""]
-    rows, eig_rows = [], []
-    runs = {}
-    for name in ("ch3_ex1", "ch3_ex2", "ch3_ex3"):
+           "single-link model, joint PD on the redefined joint angle until t_f, PD alone after (3-47); RK4. "
+           "Scenarios: " + ", ".join(f"`scenarios/{n}.toml` ({fam[n]} modes)" for n in scs) + "; the "
+           "clamped-mass variants `scenarios/ch3_ex1_clamped_mass.toml`, `ch3_ex2_clamped_mass.toml`.", "",
+           "Mode families: `slewing` = eigenfunctions of the link pinned at its hub inertia with its tip body, "
+           "written relative to the hub tangent (the thesis's shapes, its section 3.2); `clamped-mass` = "
+           "eigenfunctions of the link clamped at the hub with its tip body.", ""]
+
+    # ------------------------------------------------------------------ zeros and roots, both families
+    ztab = ["| case | modes | zeros (ours) | zeros (thesis) | worst rel. diff |", "|---|---|---|---|---|"]
+    etab = ["| case | modes | closed-loop eigenvalues (ours) | thesis | worst rel. diff |", "|---|---|---|---|---|"]
+    worst = {}
+    for name, sc in scs.items():
+        ref = sc.raw["reference"]
+        spec = parse_redefinition_input(sc.input, sc.arm)
+        n_inv = spec["inversion_modes"]
+        for f in FAMILIES:
+            arm = linear(sc.arm, mode_family=f, modes=n_inv)
+            z = transmission_zeros(arm)
+            A, B, _ = linear_state_space(arm)
+            w = np.linalg.eigvals(closed_loop_matrix(A, B, spec["kp"], spec["kd"]))
+            w = w[np.lexsort((w.imag, w.real))]
+            wz, ww = worst_match(z, cplx(ref["zeros"])), worst_match(w, cplx(ref["closed_loop_eigenvalues"]))
+            worst[name, f] = (wz, ww, z, w)
+            label = f"{f}, {n_inv}" + (" (the scenario's)" if f == fam[name] else "")
+            ztab.append(f"| {name} | {label} | {', '.join(fmt(v) for v in z)} | "
+                        f"{', '.join(fmt(v) for v in ref['zeros'])} | {pct(wz)} |")
+            etab.append(f"| {name} | {label} | {', '.join(fmt(v) for v in w)} | "
+                        f"{', '.join(fmt(v) for v in ref['closed_loop_eigenvalues'])} | {pct(ww)} |")
+    out += ["## Transmission zeros (tip arc displacement / hub torque), thesis Tables 3-1, 3-2 and section 3.7.3", "",
+            *ztab, "",
+            "## Closed-loop eigenvalues (Appendix 3.III: eig(A - B K_x) with the joint PD)", "", *etab, ""]
+    s1, c1 = worst["ch3_ex1", "slewing"], worst["ch3_ex1", "clamped-mass"]
+    s2, c2 = worst["ch3_ex2", "slewing"], worst["ch3_ex2", "clamped-mass"]
+    fast = {k: float(np.min(v[3].real)) for k, v in worst.items()}
+    th_fast = {n: min(z.real for z in cplx(scs[n].raw["reference"]["closed_loop_eigenvalues"])) for n in scs}
+    # ch3 Ex2: is the slewing zeros' gap a common scale factor?
+    ref2 = cplx(scs["ch3_ex2"].raw["reference"]["zeros"])
+    ratios = np.array([abs(min(s2[2], key=lambda v: abs(v - r))) / abs(r) for r in ref2])
+    lines = ["## What the table shows", ""]
+    lines.append(f"- ch3 Ex1 on slewing modes: zeros within {pct(s1[0])} and every closed-loop eigenvalue within "
+                 f"{pct(s1[1])} of Table 3-1 (fastest root {fast['ch3_ex1', 'slewing']:.2f} against "
+                 f"{th_fast['ch3_ex1']}). " + ("Table 3-1 is therefore read right; " if max(s1[:2]) < 0.01 else "")
+                 + f"on clamped-mass modes the zeros are {pct(c1[0])} off and the fastest root is "
+                 f"{fast['ch3_ex1', 'clamped-mass']:.0f}, {fast['ch3_ex1', 'clamped-mass'] / th_fast['ch3_ex1']:.1f}x "
+                 "the thesis's" + (": the difference was the mode family." if min(c1[:2]) > 10 * max(s1[:2]) else "."))
+    text = (f"- ch3 Ex2 (Rayleigh damping) on slewing modes: fastest root {fast['ch3_ex2', 'slewing']:.1f} against "
+            f"{th_fast['ch3_ex2']} ({pct(abs(fast['ch3_ex2', 'slewing'] / th_fast['ch3_ex2'] - 1))}); clamped-mass "
+            f"gives {fast['ch3_ex2', 'clamped-mass']:.0f}. The four slewing zeros are the thesis's times "
+            f"{ratios.min():.4f} ... {ratios.max():.4f}")
+    if np.ptp(ratios) < 2e-3:
+        text += (f", one common factor, {pct(abs(ratios.mean() - 1))} {'below' if ratios.mean() < 1 else 'above'}: "
+                 "what a slightly different EI / rho ratio would give, not a mode-shape effect (we keep Table 3-2's "
+                 "parameters as printed)")
+    text += f"; the clamped-mass zeros are within {pct(c2[0])}"
+    if abs(fast['ch3_ex2', 'clamped-mass'] / th_fast['ch3_ex2'] - 1) > 0.1:
+        text += " but its fast root is not"
+    lines.append(text + ".")
+    s3 = worst["ch3_ex3", "slewing"]
+    agree = abs(fast['ch3_ex3', 'slewing'] / fast['ch3_ex3', 'clamped-mass'] - 1) < 0.01
+    lines.append(f"- ch3 Ex3 (lab arm, hub {scs['ch3_ex3'].arm.hub(0):g} kg m^2): the two families "
+                 f"{'agree' if agree else 'differ'} (fastest roots {fast['ch3_ex3', 'slewing']:.2f} and "
+                 f"{fast['ch3_ex3', 'clamped-mass']:.2f}); the zero is {pct(s3[0])} from the thesis's and the closed-loop "
+                 f"eigenvalues up to {pct(s3[1])}"
+                 + (", with either family, so the link data we derived from the thesis's text (section geometry, "
+                    "modulus, density) are not exactly the thesis's; we did not fit them." if s3[0] > 0.02 and agree else "."))
+    out += lines + [""]
+
+    # ------------------------------------------------------------------ the scenarios' runs
+    rows, runs = [], {}
+    for name in scs:
         sc, spec, r = run(name)
         runs[name] = (sc, spec, r)
         s = r.summary
-        ref = sc.raw.get("reference", {})
         tmp = Path(tempfile.mkdtemp())
         write_redefinition_run(tmp, r, sc.arm.modes, s, title=name)
         shutil.copy(tmp / "tracking.png", FIG / f"{name}_tracking.png")
-        rows.append(f"| {name} | {s['plant']}, {sc.arm.links[0].modes} modes (inversion {s['inversion_modes']}) "
-                    f"| {', '.join(fmt(z) for z in s['zeros'])} | {', '.join(fmt(z) for z in ref.get('zeros', []))} "
+        rows.append(f"| {name} | {fam[name]} | {s['plant']}, {sc.arm.links[0].modes} modes (inversion {s['inversion_modes']}) "
                     f"| {s['unstable_zeros']} | {s['exponentials_per_segment']} | {s['redefinition_condition_max']:.2g} "
                     f"| {s['torque_peak_feedforward']:.3f} | {s['torque_jump_max']:.1e} | {s['torque_jump_at_t_f']:.3g} "
                     f"| {s['redefinition_error_index']:.2e} | {s['max_abs_error'][0]:.2e} | {s['final_abs_error']:.1e} |")
-        eig_rows.append(f"| {name} | {', '.join(fmt(z) for z in s['closed_loop_eigenvalues'])} | "
-                        f"{', '.join(fmt(z) for z in ref.get('closed_loop_eigenvalues', []))} |")
-    out += ["## Zeros, redefinition and tracking", "",
-            "| case | plant | zeros (ours) | zeros (thesis) | nu | R | max cond | peak tau_d (N m) | max torque jump at segment ends (N m) "
+    out += ["## Redefinition and tracking (the scenario files)", "",
+            "| case | modes | plant | nu | R | max cond | peak tau_d (N m) | max torque jump at segment ends (N m) "
             "| torque jump at t_f (N m) | redefinition error index | max abs(y - y_d) (m) | final abs error (m) |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|", *rows, "",
-            "Plots: `reports/figures/ch3_ex{1,2,3}_tracking.png` (desired, redefined and actual tip "
-            "displacement; tracking error; total and feedforward torque).", ""]
-    out += ["## Closed-loop eigenvalues (Appendix 3.III: eig(A - B K_x) with the PD gains)", "",
-            "| case | ours | thesis |", "|---|---|---|", *eig_rows, ""]
-    # the hub's fast root against the number of modes: the thesis's values sit near our one-mode model
-    fast = ["| case | 1 mode | 2 modes | 3 modes | thesis |", "|---|---|---|---|---|"]
-    for name, thesis in (("ch3_ex1", -573.2), ("ch3_ex2", -769.4)):
-        sc, spec, _ = runs[name]
-        vals = []
-        for n in (1, 2, 3):
-            arm = Arm(sc.arm.with_links(modes=n).links, 0.0, sc.arm.hub_inertia, "linear")
-            A, B, _C = linear_state_space(arm)
-            w = np.linalg.eigvals(closed_loop_matrix(A, B, spec["kp"], spec["kd"]))
-            vals.append(f"{np.min(w.real):.1f}")
-        fast.append(f"| {name} | {' | '.join(vals)} | {thesis} |")
-    out += ["## Why the fastest closed-loop root differs", "",
-            "The fastest root is the hub's, about `-k_d / J_eff` with `J_eff` the hub inertia the PD sees "
-            "through the flexible link; it depends strongly on how many modes the model keeps (more modes "
-            "decouple the hub from the link, `J_eff -> I_h`):", "", *fast, "",
-            "The thesis's -573.2 and -769.4 are close to our ONE-mode models (-568 and -706), while its zeros "
-            "(ch3 Ex2 within 0.5%) match our two-mode model. The slowest root, the rigid-body PD root "
-            "-0.585, agrees to three digits in both examples. We report the two-mode values and leave the "
-            "fast root as an explained difference of the reference model, not of the method.", ""]
-    # Remark 3.3 on ch3 Ex2
+            "|---|---|---|---|---|---|---|---|---|---|---|---|", *rows, "",
+            "The thesis gives these runs only as figures, so there is no number to set beside them. "
+            "Plots: `reports/figures/ch3_ex{1,2,3}_tracking.png` (desired, redefined and actual tip displacement; "
+            "tracking error; total and feedforward torque).", ""]
+
+    # ------------------------------------------------------------------ Remark 3.3 on ch3 Ex2
     sc, spec, r_mv = run("ch3_ex2", match_velocity=True)
     base = runs["ch3_ex2"][2].summary
+    unstable = [complex(a, b) for a, b in base["zeros"] if a >= 0]
+    seg = spec["path"].duration / spec["segments"]
+    slowest = np.log(spec["c_fast"]) / seg
     out += ["## Remark 3.3 on ch3 Ex2 (match velocity and displacement at segment ends)", "",
             "| variant | redefinition error index | max abs(y - y_d) (m) | final abs error (m) | peak tau_d (N m) |",
             "|---|---|---|---|---|",
@@ -97,44 +166,56 @@ def main():
             f"| {base['final_abs_error']:.1e} | {base['torque_peak_feedforward']:.3f} |",
             f"| + velocity and displacement (3-37b) | {r_mv.summary['redefinition_error_index']:.2e} "
             f"| {r_mv.summary['max_abs_error'][0]:.2e} | {r_mv.summary['final_abs_error']:.1e} "
-            f"| {r_mv.summary['torque_peak_feedforward']:.3f} |", "",
-            "Without (3-37b) a velocity deficit the redefinition takes on in one segment is never made up "
-            "in later ones (only accelerations are matched), so the redefined displacement drifts from the "
-            "desired one; the unstable zero at 77 rad/s is fast against the slowest usable exponential "
-            "(`ln(1e-4)/0.5 s = -18.4 /s`), which is what forces the distortion. ch3 Ex2's desired "
-            "acceleration is our reading of Fig. 3-7 (see the scenario file), so its tracking numbers are "
-            "ours, not a reproduction.", ""]
-    # ch3 Ex3 against its own thesis numbers
-    sc3 = runs["ch3_ex3"][0]
-    arm1 = Arm(sc3.arm.with_links(modes=1).links, 0.0, sc3.arm.hub_inertia, "linear")
+            f"| {r_mv.summary['torque_peak_feedforward']:.3f} |", ""]
+    if r_mv.summary["redefinition_error_index"] < base["redefinition_error_index"]:
+        out += ["Without (3-37b) a velocity deficit the redefinition takes on in one segment is never made up in "
+                "later ones (only accelerations are matched), so the redefined displacement drifts from the desired "
+                f"one; the unstable zero at {max(abs(u) for u in unstable):.1f} rad/s is fast against the exponentials "
+                f"the segments allow (`ln(C_fast) / T_seg` = {slowest:.1f} /s for T_seg = {seg:g} s), which is what "
+                "forces the distortion. ch3 Ex2's desired acceleration is our reading of Fig. 3-7 (see the scenario "
+                "file), so its tracking numbers are ours, not a reproduction.", ""]
+
+    # ------------------------------------------------------------------ ch3 Ex3 details
+    sc3 = scs["ch3_ex3"]
+    ref3 = sc3.raw["reference"]
+    f2 = sc3.arm.link_frequencies(0)[1] / (2 * np.pi)
     out += ["## ch3 Ex3 (lab arm): the model's numbers", "",
-            f"- zeros with one mode: {', '.join(fmt(z) for z in transmission_zeros(arm1))} (thesis +-212.0)",
-            f"- second natural frequency (clamped link, 2 modes): {sc3.arm.link_frequencies(0)[1] / (2 * np.pi):.2f} Hz "
-            "(thesis 54.25 Hz)",
-            "- with E = 193 GPa and 7900 kg/m^3 (CASES.md) the zero is 7% above the thesis's and the second "
-            "frequency 4.6% below it; the closed-loop pair is slower (-3.77 +- 21.0i against -4.97 +- 30.9i) "
-            "while the hub roots agree (-2.174 against -2.163). The thesis's link data are therefore not "
-            "exactly these (section geometry or modulus); we did not fit them.", ""]
-    # section 3.8: stick-slip hub, friction compensation, pulse-width control
+            f"- zeros with the inversion's one mode ({fam['ch3_ex3']}): "
+            f"{', '.join(fmt(z) for z in worst['ch3_ex3', 'slewing'][2])} (thesis "
+            f"{', '.join(fmt(z) for z in ref3['zeros'])})",
+            f"- second natural frequency of the two-mode link ({fam['ch3_ex3']} problem): {f2:.2f} Hz "
+            f"(thesis {ref3['second_mode_hz']} Hz, {pct(f2 / ref3['second_mode_hz'] - 1)})", ""]
+
+    # ------------------------------------------------------------------ section 3.8
     rows = []
+    res38 = {}
     for name in ("ch3_ex4_pd", "ch3_ex4"):
         sc, spec, r = run(name)
         s = r.summary
+        res38[name] = (sc, spec, s)
         pul = "; ".join(f"t={p['t']:.3f} s e={p['error']:+.2e} w={p['width'] * 1e3:.1f} ms" for p in s["pwc_pulses"])
-        rows.append(f"| {name} | {s['final_hub_error']:+.2e} | {s['final_hub_error'] * sc.arm.links[0].length:+.2e} "
-                    f"| {pul or '-'} |")
-    out += ["## Section 3.8: joint dry friction (0.45 N m), compensation, pulse-width control", "",
-            "| case | final hub error (rad) | as tip arc (m) | pulses (start, hub error, width) |", "|---|---|---|---|",
-            *rows, "",
-            "The plant's hub sticks when its rate crosses zero and stays stuck while the holding friction is "
-            "within 0.45 N m (runtime/friction.py). With the PD alone after t_f the hub stalls where kp e "
-            "falls below the friction; PWC pulses of 0.46 N m, width k sqrt(|e|), bring it within the 1e-4 rad "
-            "tolerance in a few pulses (they overshoot a little: k assumes the whole arm turns rigidly with "
-            "the hub). The thesis's experiment went from 0.010 m to 0.001 m with one pulse; our simulated "
-            "stage 1 already ends much closer (the model is exact here), so the numbers are smaller, the "
-            "mechanism the same. The link's vibration on the stuck hub decays only by material damping, "
-            "as the thesis observes.", ""]
-    (ROOT / "reports" / "ch3.md").write_text("\n".join(out))
+        rows.append(f"| {name} | {sc.arm.links[0].mode_family} | {s['final_hub_error']:+.2e} "
+                    f"| {s['final_hub_error'] * sc.arm.links[0].length:+.2e} | {pul or '-'} |")
+    sc4, spec4, s4 = res38["ch3_ex4"]
+    _, _, s4pd = res38["ch3_ex4_pd"]
+    fr, ref4 = spec4["friction"], sc4.raw["reference"]
+    L4 = sc4.arm.links[0].length
+    out += [f"## Section 3.8: joint dry friction ({fr.dry_friction:g} N m), compensation, pulse-width control", "",
+            "| case | modes | final hub error (rad) | as tip arc (m) | pulses (start, hub error, width) |",
+            "|---|---|---|---|---|", *rows, "",
+            f"| | thesis (experiment) | ours, PD alone | ours, with PWC |", "|---|---|---|---|",
+            f"| steady tip error (m) | {ref4['steady_error_pd_m']} -> {ref4['steady_error_pwc_m']} "
+            f"| {abs(s4pd['final_hub_error']) * L4:.2e} | {abs(s4['final_hub_error']) * L4:.2e} |",
+            f"| pulses | {ref4['pulses']} | - | {len(s4['pwc_pulses'])} |", "",
+            f"The plant's hub sticks when its rate crosses zero and stays stuck while the holding friction is within "
+            f"{fr.dry_friction:g} N m (runtime/friction.py). With the PD alone after t_f the hub stalls where kp e falls "
+            f"below the friction; pulses of {fr.pwc_torque:g} N m, width k sqrt(|e|), "
+            + (f"bring it within the {fr.pwc_tolerance:g} rad tolerance. " if abs(s4["final_hub_error"]) <= fr.pwc_tolerance
+               else f"leave it at {abs(s4['final_hub_error']):.2e} rad, above the {fr.pwc_tolerance:g} rad tolerance. ")
+            + ("Our simulated stage 1 already ends closer than the experiment (the model is exact here), so the "
+               "numbers are smaller, the mechanism the same."
+               if abs(s4pd["final_hub_error"]) * L4 < ref4["steady_error_pd_m"] else "")]
+    (ROOT / "reports" / "ch3.md").write_text("\n".join(out) + "\n")
     print("\n".join(out))
 
 
