@@ -17,6 +17,9 @@ def _lambda_index(model: NumericModel):
 def frequencies(arm: Arm, q0=None) -> dict:
     """Natural frequencies in Hz: each link alone, the arm with joints locked, joints free.
 
+    ``links``: the eigenproblem each link's modes solve (``Arm.link_frequencies``: clamped with the
+    tip load of its mode family's boundary conditions, or pinned at its hub for ``slewing``).
+
     ``locked``: ``eig(K_LL, M_LL)``; ``free``: ``eig((J_LL)_0 K_LL)``, ``J = M^-1`` (CONTROL.md A2),
     both at configuration ``q0`` with ``Lambda = 0``.
     """

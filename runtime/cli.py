@@ -168,7 +168,8 @@ def cmd_frequencies(args):
     print(f"natural frequencies (Hz) of {sc.name}")
     for i, row in enumerate(f["links_hz"]):
         lk = sc.arm.links[i]
-        print(f"  link {i + 1} alone ({lk.mode_family}, tip load {lk.mode_tip_load}): "
+        held = "pinned at its hub" if lk.mode_family == "slewing" else "clamped"
+        print(f"  link {i + 1} alone, {held} ({lk.mode_family}, tip load {lk.mode_tip_load}): "
               + (", ".join(f"{x:.4f}" for x in row) or "rigid"))
     print("  arm, joints locked: " + (", ".join(f"{x:.4f}" for x in f["locked_hz"]) or "-"))
     print("  arm, joints free:   " + (", ".join(f"{x:.4f}" for x in f["free_hz"]) or "-"))
