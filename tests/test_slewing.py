@@ -188,6 +188,7 @@ def test_modal_observer_places_each_pole_pair_on_its_mode(rng):
         assert np.max(_rel_match(got, poles)) < 1e-9
 
 
+@pytest.mark.slow
 def test_ch5_with_the_thesis_poles_within_a_factor_2_of_table_5_1():
     """ch5 on slewing modes with the thesis's poles and the per-mode observer: IMC and RLC max errors
     within a factor 2 of Table 5-1 (the thesis does not state its observer placement; the errors
