@@ -13,7 +13,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.analysis import frequencies, linear_second_order, rosenbrock_zeros, transmission_zeros  # noqa: E402
+from runtime.analysis import (frequencies, linear_second_order, linear_state_space, rosenbrock_zeros,  # noqa: E402
+                              transmission_zeros)
+from runtime.arm import Arm  # noqa: E402
+from runtime.inversion import closed_loop_matrix  # noqa: E402
+from runtime.redefinition_control import parse_redefinition_input  # noqa: E402
 from runtime.modes import beam_fe_frequencies  # noqa: E402
 from runtime.numeric import NumericModel  # noqa: E402
 from runtime.scenario import load_scenario  # noqa: E402
@@ -91,26 +95,35 @@ def main():
     lk = sc.arm.links[0]
     fe_ref = beam_fe_frequencies(lk.length, lk.mass_per_length, lk.EI, lk.tip_mass, lk.tip_inertia,
                                  n_elements=400, count=5, hub_inertia=sc.arm.hub_inertia) / (2 * np.pi)
-    out += [f"Assumed modes of the `{lk.mode_family}` family.", "",
-            "| mode | converged FE (400 el.) | 10 Hermite el. | assumed modes n=2 | n=5 | n=8 |", "|---|---|---|---|---|---|"]
+    out += [f"Assumed modes of the `{lk.mode_family}` family (the scenario's), and two `slewing` modes (the "
+            "free-hub link's own eigenfunctions).", "",
+            f"| mode | converged FE (400 el.) | 10 Hermite el. | {lk.mode_family} n=2 | n=5 | n=8 | slewing n=2 |",
+            "|---|---|---|---|---|---|---|"]
     fe10 = beam_fe_frequencies(lk.length, lk.mass_per_length, lk.EI, lk.tip_mass, lk.tip_inertia,
                                n_elements=10, count=5, hub_inertia=sc.arm.hub_inertia) / (2 * np.pi)
     cols = {}
     for n in (2, 5, 8):
         cols[n] = frequencies(sc.arm.with_links(modes=n))["free_hz"]
+    cols["s"] = frequencies(sc.arm.with_links(modes=2, mode_family="slewing"))["free_hz"]
     for k in range(5):
-        cells = [f"{cols[n][k]:.3f}" if k < len(cols[n]) else "-" for n in (2, 5, 8)]
+        cells = [f"{cols[n][k]:.3f}" if k < len(cols[n]) else "-" for n in (2, 5, 8, "s")]
         out.append(f"| {k + 1} | {fe_ref[k]:.3f} | {fe10[k]:.3f} | " + " | ".join(cells) + " |")
 
     # ------------------------------------------------------------------ reading the gaps (computed)
     gaps = ["", "## Reading the gaps", ""]
+    spec2 = parse_redefinition_input(sc2.input, sc2.arm)
+    fast_of = lambda arm: float(np.min(np.linalg.eigvals(closed_loop_matrix(
+        *linear_state_space(Arm(arm.links, 0.0, arm.hub_inertia, "linear"))[:2], spec2["kp"], spec2["kd"])).real))
+    fast_sl, fast_cm = fast_of(sc2.arm), fast_of(cm2.arm)
+    fast_th = min(a for a, _ in sc2.raw["reference"]["closed_loop_eigenvalues"])
     k_sl, k_cm, k_alt = list(worst)
     gaps.append(f"- **ch3 Ex2 zeros**: within {worst[k_sl]:.2%} on slewing modes and {worst[k_cm]:.2%} on clamped-mass "
                 f"modes, with the Rayleigh factor `2 zeta / omega_1` taking `omega_1` as the arm's first joint-free "
                 f"frequency ({w_free / (2 * np.pi):.2f} Hz on the clamped-mass variant). With the clamped link's first "
                 f"frequency ({w_link / (2 * np.pi):.2f} Hz) the damping is {w_free / w_link:.0f}x larger and the zeros "
-                f"are {worst[k_alt]:.0%} off. reports/ch3.md shows the slewing family (the thesis's) reproducing the "
-                "closed-loop roots as well.")
+                f"are {worst[k_alt]:.0%} off. On slewing modes (the thesis's) the fastest closed-loop root with the "
+                f"joint PD is {fast_sl:.1f} against the thesis's {fast_th:.1f}, on clamped-mass modes {fast_cm:.0f} "
+                "(reports/ch3.md).")
     e1r, e1a = rows_dev.get(("ch2_ex1", "rk4")), rows_dev.get(("ch2_ex1", "adaptive"))
     sc1 = load_scenario(ROOT / "scenarios" / "ch2_ex1.toml")
     f12 = frequencies(sc1.arm)["links_hz"][0][1]
@@ -138,10 +151,12 @@ def main():
                     + (", and RK4 at the thesis's step diverges" if eor and eor[3] == "diverged" else "")
                     + ": it cannot be the thesis's arm.")
     rel8 = max(abs(cols[8][k] / fe_ref[k] - 1) for k in range(5))
+    rels = max(abs(cols["s"][k] / fe_ref[k] - 1) for k in range(2))
     gaps.append(f"- **Appendix 2.VI**: with 8 {lk.mode_family} modes the free-hub frequencies match the converged FE "
                 f"to {rel8:.2%} over the first five; two modes give the first within "
                 f"{abs(cols[2][0] / fe_ref[0] - 1):.2%} and the second {cols[2][1] / fe_ref[1] - 1:+.0%} "
-                "(Ritz values are upper bounds).")
+                f"(Ritz values are upper bounds). Two slewing modes give the first two within {rels:.1e}: they are "
+                "this link's exact eigenfunctions.")
     out += gaps
     text = "\n".join(out) + "\n"
     (ROOT / "reports" / "ch2_ch3.md").write_text(text)
