@@ -16,6 +16,7 @@ from runtime.verify.fe import cantilever_frequencies, free_frequencies, simulate
 from runtime.model.numeric import NumericModel  # noqa: E402
 from runtime.app.scenario import load_scenario  # noqa: E402
 from runtime.sim.simulate import open_loop_input, run_open_loop  # noqa: E402
+from runtime.app.run import fe_model_runner  # noqa: E402
 from runtime.verify.verify_fe import verify  # noqa: E402
 
 
@@ -32,7 +33,8 @@ def main():
     for name in ("ch2_ex3", "ch2_ex1"):
         sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
         print(f"  {name} ...", file=sys.stderr, flush=True)
-        s = verify(sc, tempfile.mkdtemp(), max_elements=16, say=lambda m: print("   ", m, file=sys.stderr))
+        s = verify(sc, tempfile.mkdtemp(), fe_model_runner(sc, say=lambda m: None), max_elements=16,
+                   say=lambda m: print("   ", m, file=sys.stderr))
         out.append(f"| {name} | {s['fe_elements']} | {', '.join(f'{x:.4f}' for x in s['max_abs_dtheta'])} "
                    f"| {s['max_abs_dee']:.2e} | {', '.join(f'{x:.4f}' for x in s['max_abs_dvee_xy'])} "
                    f"| {s['deviation_index_model']:.3f} / {s['deviation_index_fe']:.3f} | {s['peak_deflection_ratio']:.3f} |")

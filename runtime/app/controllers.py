@@ -73,7 +73,7 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
     KD = _values("input.gains.kd", gains.get("kd", 1.0), r, positive=True)
     fast = raw.get("fast", {})
     allowed_fast = {"design", "q_weight", "r_weight", "poles", "observer_poles", "observer_factor",
-                    "schedule_joint", "schedule_range", "schedule_points", "actuators"}
+                    "observer_placement", "schedule_joint", "schedule_range", "schedule_points", "actuators"}
     if not isinstance(fast, dict):
         raise ScenarioError("input.fast: must be a table")
     bad = sorted(set(fast) - allowed_fast)
@@ -98,6 +98,9 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
             raise ScenarioError(f"input.fast.observer_poles: needs {2 * nL} poles, got {spec.observer_poles.size}")
     spec.observer_factor = float(_values("input.fast.observer_factor", fast.get("observer_factor", 2.0), 1,
                                       positive=True)[0])
+    spec.observer_placement = fast.get("observer_placement", "yt")
+    if spec.observer_placement not in ("yt", "modal"):
+        raise ScenarioError(f"input.fast.observer_placement: must be 'yt' or 'modal', got {spec.observer_placement!r}")
     sj = fast.get("schedule_joint", 2 if r > 1 else 1)
     if isinstance(sj, bool) or not isinstance(sj, int) or not 1 <= sj <= r:
         raise ScenarioError(f"input.fast.schedule_joint: must be a joint number 1..{r}, got {sj!r}")
