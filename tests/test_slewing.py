@@ -147,7 +147,8 @@ def test_ch3_ex2_fast_root_and_zeros_on_the_slewing_family():
 
 def _controller(name, kind, **spec_changes):
     from codegen.chain import Topology
-    from runtime.control.imc import controller_metrics, parse_controller_input, run_controller
+    from runtime.app.controllers import parse_controller_input
+    from runtime.control.imc import controller_metrics, run_controller
     from runtime.model.numeric import NumericModel
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
     with warnings.catch_warnings():
