@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import sympy as sp
 
 from .chain import Topology, relative_angle_map, tip_offsets
-from .sflmb import _X, _shape_symbols, integrate_over_link, lagrange_bias, rotation
+from .sflmb import (_X, _psi_symbols, _shape_symbols, foreshortening, integrate_gs, integrate_over_link,
+                    lagrange_bias, rotation, truncate_order)
 from .symbols import GRAVITY, link_symbols
 from .trig import reduce_trig
 
@@ -32,8 +33,30 @@ class BruteForceChain:
     B_D: sp.Matrix
 
 
+def _brute_force_gs_link(ls, ph, w, base, ZD, zd, gravity, acc):
+    """A stiffened link's energies placed directly in ``Z_D`` (second order in its own ``lam``).
+
+    The base is exact forward kinematics (outboard links' foreshortening included through
+    ``tip_offsets``); only the link's own coordinates are truncated, as in its SFLMB."""
+    psi = _psi_symbols(ls.n)
+    p = base + rotation(ls.th) * sp.Matrix([_X + foreshortening(ls.lam, psi), w])
+    v = p.jacobian(ZD) * zd
+    own = [*ls.lam, *ls.dlam]
+    tip = {_X: ls.L, **{ph[j]: ls.phiL[j] for j in range(ls.n)},
+           **{psi[j, k]: ls.PsiL[j, k] for j in range(ls.n) for k in range(ls.n)}}
+    vt = v.subs(tip)
+    slope_rate = ls.dth + sum((ls.dphiL[j] * ls.dlam[j] for j in range(ls.n)), sp.Integer(0))
+    acc["T"] = (integrate_gs(truncate_order((v.T * v)[0, 0] / 2, own), ls, ph, psi)
+                + ls.mt * truncate_order((vt.T * vt)[0, 0] / 2, own)
+                + ls.Jt * slope_rate**2 / 2 + ls.Ih * ls.dth**2 / 2)
+    acc["Vg"] = sp.Integer(0)
+    if gravity:
+        acc["Vg"] = GRAVITY * (integrate_gs(truncate_order(p[1], own), ls, ph, psi)
+                               + ls.mt * truncate_order(p[1].subs(tip), own))
+
+
 def brute_force_chain(topology: Topology) -> BruteForceChain:
-    links = [link_symbols(i + 1, n) for i, n in enumerate(topology.modes)]
+    links = [link_symbols(i + 1, n, gs) for i, (n, gs) in enumerate(zip(topology.modes, topology.stiffening))]
     ZD, ZDd = [], []
     for ls in links:
         ZD += [ls.th, *ls.lam]
@@ -46,6 +69,14 @@ def brute_force_chain(topology: Topology) -> BruteForceChain:
     for ls in links:
         ph = _shape_symbols(ls.n)
         w = sum((ls.lam[j] * ph[j] for j in range(ls.n)), sp.Integer(0))
+        if ls.gs:
+            _brute_force_gs_link(ls, ph, w, base, ZD, zd, topology.gravity, acc := {})
+            T += acc["T"]
+            Vg += acc["Vg"]
+            lam = sp.Matrix(ls.lam)
+            Vs += (lam.T * ls.K * lam)[0, 0] / 2
+            base = base + tip_offsets(ls, ls.th, ls.lam)
+            continue
         p = base + rotation(ls.th) * sp.Matrix([_X, w])
         v = p.jacobian(ZD) * zd
         T += integrate_over_link((v.T * v)[0, 0] / 2, ls, ph)

@@ -30,10 +30,13 @@ __all__ = ["Topology", "ChainModel", "chain_model", "tip_offsets", "relative_ang
 
 @dataclass(frozen=True)
 class Topology:
-    """What a generated model depends on: modes per link and whether gravity is present."""
+    """What a generated model depends on: modes per link, whether gravity is present and which links
+    carry geometric stiffening (``stiffening``: one flag per link, default none; a rigid link's flag
+    is ignored)."""
 
     modes: tuple
     gravity: bool = False
+    stiffening: tuple = ()
 
     def __post_init__(self):
         if len(self.modes) < 1:
@@ -41,6 +44,10 @@ class Topology:
         if any(int(n) != n or n < 0 for n in self.modes):
             raise ValueError(f"modes must be whole numbers >= 0, got {self.modes}")
         object.__setattr__(self, "modes", tuple(int(n) for n in self.modes))
+        gs = tuple(bool(x) for x in self.stiffening) or (False,) * len(self.modes)
+        if len(gs) != len(self.modes):
+            raise ValueError(f"stiffening needs one flag per link, got {self.stiffening}")
+        object.__setattr__(self, "stiffening", tuple(g and n > 0 for g, n in zip(gs, self.modes)))
 
     @property
     def r(self) -> int:
@@ -48,7 +55,12 @@ class Topology:
 
     @property
     def name(self) -> str:
-        return "r{}_n{}{}".format(self.r, "-".join(map(str, self.modes)), "_g" if self.gravity else "")
+        name = "r{}_n{}{}".format(self.r, "-".join(map(str, self.modes)), "_g" if self.gravity else "")
+        if any(self.stiffening):
+            # a new key, so models without stiffening keep their names, files and hashes
+            name += "_gs" if all(g for g, n in zip(self.stiffening, self.modes) if n) else \
+                "_gs" + "".join("1" if g else "0" for g in self.stiffening)
+        return name
 
 
 @dataclass
@@ -99,9 +111,15 @@ def _time_derivative(expr, coords, rates):
 
 
 def tip_offsets(ls: LinkSymbols, th, lam) -> sp.Matrix:
-    """Position of link ``ls``'s tip relative to its base: ``R(th) [L, sum phiL_j lam_j]`` (2-42)."""
+    """Position of link ``ls``'s tip relative to its base: ``R(th) [L, sum phiL_j lam_j]`` (2-42).
+
+    With geometric stiffening the axial coordinate carries the foreshortening ``u_c(L)``."""
     delta = sum((ls.phiL[j] * lam[j] for j in range(ls.n)), sp.Integer(0))
-    return rotation(th) * sp.Matrix([ls.L, delta])
+    axial = ls.L
+    if ls.gs:
+        lv = sp.Matrix(lam)
+        axial = axial - (lv.T * ls.PsiL * lv)[0, 0] / 2
+    return rotation(th) * sp.Matrix([axial, delta])
 
 
 def relative_angle_map(links: Sequence[LinkSymbols]):
@@ -120,7 +138,7 @@ def relative_angle_map(links: Sequence[LinkSymbols]):
 def chain_model(topology: Topology, progress=None) -> ChainModel:
     """Assemble the chain by constraints and the natural orthogonal complement (MODEL.md 4-5)."""
     say = progress or (lambda msg: None)
-    links = [link_symbols(i + 1, n) for i, n in enumerate(topology.modes)]
+    links = [link_symbols(i + 1, n, gs) for i, (n, gs) in enumerate(zip(topology.modes, topology.stiffening))]
     blocks = []
     for ls in links:
         say(f"SFLMB of link {ls.i} ({ls.n} modes)")

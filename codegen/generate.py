@@ -77,10 +77,13 @@ def derive(topology: Topology, progress=None) -> ChainModel:
 
 def load_topology(path: Path) -> Topology:
     raw = tomllib.loads(Path(path).read_text())
-    unknown = set(raw) - {"modes", "gravity"}
+    unknown = set(raw) - {"modes", "gravity", "geometric_stiffening"}
     if unknown:
         raise ValueError(f"{path.name}: unknown key {sorted(unknown)[0]!r}")
-    return Topology(tuple(raw["modes"]), bool(raw.get("gravity", False)))
+    gs = raw.get("geometric_stiffening", ())
+    if isinstance(gs, bool):
+        gs = (gs,) * len(raw["modes"])
+    return Topology(tuple(raw["modes"]), bool(raw.get("gravity", False)), tuple(gs))
 
 
 # ----------------------------------------------------------------------------------- emission

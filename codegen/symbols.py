@@ -50,6 +50,13 @@ class LinkSymbols:
     dY0: sp.Symbol = None
     dth: sp.Symbol = None
     dlam: List[sp.Symbol] = field(default_factory=list)
+    # geometric stiffening (MODEL.md section 8): the foreshortening u_c(x) = -1/2 lam' psi(x) lam,
+    # psi_jk(x) = int_0^x phi_j' phi_k' dxi, enters through Dg = int rho psi dx, Eg = int rho x psi dx
+    # and PsiL = psi(L) (tip body and the next link's base); None when the link has no stiffening
+    gs: bool = False
+    Dg: sp.Matrix = None
+    Eg: sp.Matrix = None
+    PsiL: sp.Matrix = None
 
     @property
     def q(self) -> List[sp.Symbol]:
@@ -66,6 +73,9 @@ class LinkSymbols:
         out += [self.Phi[j, k] for j in range(n) for k in range(j, n)]
         out += [self.K[j, k] for j in range(n) for k in range(j, n)]
         out += [*self.phiL, *self.dphiL, self.mt, self.Jt, self.Ih, self.cj, self.beta]
+        if self.gs:
+            for Mx in (self.Dg, self.Eg, self.PsiL):
+                out += [Mx[j, k] for j in range(n) for k in range(j, n)]
         return out
 
 
@@ -78,8 +88,10 @@ def _sym_matrix(name: str, n: int) -> sp.Matrix:
     return M
 
 
-def link_symbols(i: int, n: int) -> LinkSymbols:
-    """Symbols of link ``i`` (1-based) with ``n`` modes; names carry the link index."""
+def link_symbols(i: int, n: int, gs: bool = False) -> LinkSymbols:
+    """Symbols of link ``i`` (1-based) with ``n`` modes; names carry the link index.
+
+    ``gs``: the link carries geometric stiffening (only meaningful with ``n > 0``)."""
     if n < 0:
         raise ValueError("modes must be >= 0")
     R = dict(real=True)
@@ -106,6 +118,9 @@ def link_symbols(i: int, n: int) -> LinkSymbols:
     s.dX0, s.dY0, s.dth = (sp.Symbol(f"{c}{p}", **R) for c in ("dX0_", "dY0_", "dth"))
     s.lam = [sp.Symbol(f"lam{p}_{j + 1}", **R) for j in range(n)]
     s.dlam = [sp.Symbol(f"dlam{p}_{j + 1}", **R) for j in range(n)]
+    if gs and n:
+        s.gs = True
+        s.Dg, s.Eg, s.PsiL = (_sym_matrix(f"{c}{p}", n) for c in ("Dg", "Eg", "PsiL"))
     return s
 
 

@@ -11,7 +11,7 @@ from typing import List, Optional, Sequence
 import numpy as np
 
 from .modes import (ModalIntegrals, ModeShapes, clamped_free_modes, clamped_mass_modes,
-                    modal_integrals, user_modes)
+                    modal_integrals, stiffening_integrals, user_modes)
 
 __all__ = ["Link", "Arm", "parameter_names"]
 
@@ -33,6 +33,7 @@ class Link:
     joint_damping: float = 0.0
     damping_ratio: float = 0.0
     shapes: Optional[Sequence[str]] = None  # user family: expressions in x and L
+    geometric_stiffening: bool = False      # foreshortening terms (centrifugal / axial / gravity pre-stress)
 
     def __post_init__(self):
         for name in ("length", "mass_per_length", "EI"):
@@ -49,6 +50,8 @@ class Link:
             raise ValueError(f"mode_family: must be one of {', '.join(FAMILIES)}, got {self.mode_family!r}")
         if self.mode_tip_load not in TIP_LOADS:
             raise ValueError(f"mode_tip_load: must be 'own' or 'distal', got {self.mode_tip_load!r}")
+        if not isinstance(self.geometric_stiffening, bool):
+            raise ValueError(f"geometric_stiffening: must be true or false, got {self.geometric_stiffening!r}")
         if self.mode_family == "user":
             if not self.shapes or len(self.shapes) != self.modes:
                 raise ValueError(f"shapes: the user family needs {self.modes} expressions, "
@@ -77,6 +80,10 @@ class Arm:
         self._shapes = [self._mode_shapes(i) for i in range(self.r)]
         self._integrals = [modal_integrals(s, lk.mass_per_length, lk.EI)
                            for s, lk in zip(self._shapes, self.links)]
+        if any(self.stiffening) and self.model == "linear":
+            raise ValueError("geometric_stiffening: needs the nonlinear model (model = 'nonlinear')")
+        self._gs_integrals = [stiffening_integrals(s, lk.mass_per_length) if g else None
+                              for s, lk, g in zip(self._shapes, self.links, self.stiffening)]
 
     # ---------------------------------------------------------------- topology
     @property
@@ -86,6 +93,15 @@ class Arm:
     @property
     def modes(self) -> tuple:
         return tuple(int(lk.modes) for lk in self.links)
+
+    @property
+    def stiffening(self) -> tuple:
+        """Per link: geometric stiffening on (only for links with modes)."""
+        return tuple(bool(lk.geometric_stiffening) and int(lk.modes) > 0 for lk in self.links)
+
+    def gs_integrals(self, i: int):
+        """``(Dg, Eg, PsiL)`` of link ``i`` (``runtime.modes.stiffening_integrals``), or None."""
+        return self._gs_integrals[i]
 
     @property
     def nq(self) -> int:
@@ -175,13 +191,17 @@ class Arm:
             out += [mi.K[j, k] for j in range(n) for k in range(j, n)]
             out += [*mi.phiL, *mi.dphiL, lk.tip_mass, lk.tip_inertia, self.hub(i), lk.joint_damping,
                     self.rayleigh_beta(i)]
+            if self._gs_integrals[i] is not None:
+                for A in self._gs_integrals[i]:
+                    out += [A[j, k] for j in range(n) for k in range(j, n)]
         out.append(self.gravity)
         return np.asarray(out, dtype=float)
 
 
-def parameter_names(modes: Sequence[int]) -> List[str]:
+def parameter_names(modes: Sequence[int], stiffening: Sequence[bool] = ()) -> List[str]:
     """Names of the parameter vector entries (same order as ``Arm.parameter_vector``)."""
     names: List[str] = []
+    gs = list(stiffening) or [False] * len(modes)
     for i, n in enumerate(modes, start=1):
         names += [f"L{i}", f"m{i}", f"S{i}", f"I{i}"]
         names += [f"a{i}_{j + 1}" for j in range(n)] + [f"b{i}_{j + 1}" for j in range(n)]
@@ -189,4 +209,7 @@ def parameter_names(modes: Sequence[int]) -> List[str]:
         names += [f"K{i}_{j + 1}{k + 1}" for j in range(n) for k in range(j, n)]
         names += [f"phiL{i}_{j + 1}" for j in range(n)] + [f"dphiL{i}_{j + 1}" for j in range(n)]
         names += [f"mt{i}", f"Jt{i}", f"Ih{i}", f"cj{i}", f"beta{i}"]
+        if gs[i - 1] and n:
+            for c in ("Dg", "Eg", "PsiL"):
+                names += [f"{c}{i}_{j + 1}{k + 1}" for j in range(n) for k in range(j, n)]
     return names + ["g"]

@@ -126,7 +126,7 @@ def _simulate_manifold_controller(sc, args, kind):
     spec = parse_controller_input(sc.input, sc.arm)
     backend = "c" if _compiler_usable(args.backend, "The closed loop runs through CasADi's interpreter.") \
         else "numeric"
-    name = Topology(sc.arm.modes, bool(sc.arm.gravity)).name
+    name = Topology(sc.arm.modes, bool(sc.arm.gravity), sc.arm.stiffening).name
     run = run_controller(sc.arm, spec, sc.simulation, name, backend, _progress(sc.name))
     nm = NumericModel(sc.arm)
     ee, ee_v = nm.end_effector(run.q, run.qd)
@@ -152,7 +152,7 @@ def model_hash(arm) -> str:
     """The hash of the generated model this topology uses (as in generated/<model>/MODEL_HASH)."""
     from codegen.chain import Topology
     from codegen.generate import model_hash as generated_hash
-    return generated_hash(Topology(arm.modes, bool(arm.gravity)))
+    return generated_hash(Topology(arm.modes, bool(arm.gravity), arm.stiffening))
 
 
 def cmd_frequencies(args):

@@ -41,13 +41,20 @@ def _topology(spec):
         return spec
     if isinstance(spec, str):
         import re
-        m = re.fullmatch(r"r(\d+)_n([\d-]+?)(_g)?", spec)
+        m = re.fullmatch(r"r(\d+)_n([\d-]+?)(_g)?(_gs[01]*)?", spec)
         if not m:
-            raise ValueError(f"model name {spec!r} is not of the form r<links>_n<modes-per-link>[_g]")
+            raise ValueError(f"model name {spec!r} is not of the form r<links>_n<modes-per-link>[_g][_gs]")
         modes = tuple(int(x) for x in m.group(2).split("-"))
         if len(modes) != int(m.group(1)):
             raise ValueError(f"model name {spec!r}: {m.group(1)} links but modes {modes}")
-        return Topology(modes, bool(m.group(3)))
+        gs = ()
+        if m.group(4):
+            flags = m.group(4)[3:]
+            gs = tuple(c == "1" for c in flags) if flags else tuple(n > 0 for n in modes)
+        topo = Topology(modes, bool(m.group(3)), gs)
+        if topo.name != spec:
+            raise ValueError(f"model name {spec!r} is not canonical (expected {topo.name!r})")
+        return topo
     raise TypeError(f"expected a model name or Topology, got {type(spec).__name__}")
 
 
@@ -141,7 +148,7 @@ class CompiledModel:
             raise ValueError(f"arm.model: the compiled backend generates the nonlinear model; "
                              f"{arm.model!r} runs on the numeric path (--backend numeric)")
         self.arm = arm
-        self.lib = load_library(Topology(arm.modes, bool(arm.gravity)), progress)
+        self.lib = load_library(Topology(arm.modes, bool(arm.gravity), arm.stiffening), progress)
         self.nq, self.r = self.lib.nq, self.lib.r
         self.p = np.ascontiguousarray(arm.parameter_vector())
         self.p_rigid = np.ascontiguousarray(arm.rigid_counterpart().parameter_vector())

@@ -29,6 +29,7 @@ __all__ = [
     "user_modes",
     "modal_integrals",
     "beam_fe_frequencies",
+    "stiffening_integrals",
     "characteristic_determinant",
 ]
 
@@ -268,6 +269,28 @@ def modal_integrals(shapes: ModeShapes, rho: float, EI: float, panels: int = 16,
         phiL=shapes(np.array([L]), 0)[:, 0],
         dphiL=shapes(np.array([L]), 1)[:, 0],
     )
+
+
+def stiffening_integrals(shapes: ModeShapes, rho: float, panels: int = 16, order: int = 24):
+    """Geometric-stiffening integrals ``(Dg, Eg, PsiL)`` of one uniform link (MODEL.md section 8).
+
+    With ``psi_jk(x) = int_0^x phi_j' phi_k' dxi`` (the foreshortening is ``u_c = -lam' psi lam / 2``):
+
+        PsiL = psi(L),   Dg = int_0^L rho psi dx,   Eg = int_0^L rho x psi dx.
+
+    Exchanging the order of integration turns the double integrals into single ones over ``xi``
+    with the outboard mass and first moment as weights (``rho`` uniform):
+
+        Dg_jk = int_0^L phi_j' phi_k' rho (L - xi) dxi,   Eg_jk = int_0^L phi_j' phi_k' rho (L^2 - xi^2)/2 dxi.
+    """
+    L = shapes.L
+    x, w = _gauss_nodes(L, panels, order)
+    d = shapes(x, 1)
+    sym = lambda A: 0.5 * (A + A.T)
+    PsiL = sym((d * w) @ d.T)
+    Dg = sym((d * (w * rho * (L - x))) @ d.T)
+    Eg = sym((d * (w * rho * (L * L - x * x) / 2.0)) @ d.T)
+    return Dg, Eg, PsiL
 
 
 def beam_fe_frequencies(L: float, rho: float, EI: float, tip_mass: float = 0.0,

@@ -12,6 +12,16 @@ Closed forms of one link (``w = lam . phi``, integrals include the tip mass):
     M[th,th] = I + lam' Phi lam + Jt + Ih,   M[th,lam] = b + Jt phi'(L),   M[lam,lam] = Phi + Jt phi'(L) phi'(L)'
     C q' = [R [-S th'^2 - 2 th' wbar', -wbar th'^2],  2 th' lam' Phi lam',  -th'^2 Phi lam]
     G = g [0, m, S cos th - wbar sin th, a cos th]
+
+With geometric stiffening (MODEL.md section 8; ``A = Dg + mt PsiL``, ``B = Eg + mt L PsiL``,
+``Ua = -lam' A lam / 2``, ``Ub = -lam' B lam / 2``, ``Ua' = -lam' A lam'``; hand-derived from
+``T += P0' . d/dt(R e1 Ua) + th'^2 Ub`` and ``V += g sin(th) Ua``):
+
+    M[0:2,th] += R [0, Ua],   M[0:2,lam] += R [1, 0] (-A lam)',   M[th,th] += 2 Ub
+    C q' += [R [-th'^2 Ua - lam'' A lam', 2 th' Ua'],  -2 th' lam' B lam',  th'^2 B lam]
+    G += g [0, 0, cos th Ua, -sin th A lam]
+
+and the next link's base moves with the tip's foreshortening ``u_c(L) = -lam' PsiL lam / 2``.
 """
 from __future__ import annotations
 
@@ -42,6 +52,10 @@ class _LinkData:
     Ih: float
     cj: float
     beta: float
+    gs: bool = False
+    A: np.ndarray = None      # Dg + mt PsiL (axial: moving base, gravity)
+    Bc: np.ndarray = None     # Eg + mt L PsiL (centrifugal)
+    PsiL: np.ndarray = None
 
 
 def rigid_end_effector(lengths, angles) -> np.ndarray:
@@ -70,6 +84,12 @@ class NumericModel:
                 a=mi.a + mt * mi.phiL, b=mi.b + mt * L * mi.phiL,
                 Phi=mi.Phi + mt * np.outer(mi.phiL, mi.phiL), K=mi.K, phiL=mi.phiL, dphiL=mi.dphiL,
                 Jt=lk.tip_inertia, Ih=arm.hub(i), cj=lk.joint_damping, beta=arm.rayleigh_beta(i)))
+            gsi = arm.gs_integrals(i) if hasattr(arm, "gs_integrals") else None
+            if gsi is not None:
+                Dg, Eg, PsiL = gsi
+                ld = self.links[-1]
+                ld.gs, ld.PsiL = True, PsiL
+                ld.A, ld.Bc = Dg + mt * PsiL, Eg + mt * L * PsiL
         # index bookkeeping: Z_D = [th_1, lam_1, th_2, lam_2, ...]; q = [theta_rel (r); Lambda]
         self.zd_th = []
         self.zd_lam = []
@@ -145,7 +165,34 @@ class NumericModel:
             G[:, 1] = self.g * ld.m
             G[:, 2] = self.g * (ld.S * c - wb * s)
             G[:, 3:] = self.g * c[:, None] * ld.a
+        if ld.gs:
+            self._gs_terms(ld, c, s, lam, dth, dlam, M, h, G)
         return M, h, G
+
+    def _gs_terms(self, ld, c, s, lam, dth, dlam, M, h, G):
+        """Geometric-stiffening additions to one link's ``M, C q', G`` (module docstring)."""
+        Al, Bl = lam @ ld.A, lam @ ld.Bc
+        Ua = -0.5 * np.einsum("nj,nj->n", Al, lam)
+        Ub = -0.5 * np.einsum("nj,nj->n", Bl, lam)
+        Uad = -np.einsum("nj,nj->n", Al, dlam)
+        M[:, 0, 2] += -s * Ua
+        M[:, 2, 0] += -s * Ua
+        M[:, 1, 2] += c * Ua
+        M[:, 2, 1] += c * Ua
+        M[:, 0, 3:] += -c[:, None] * Al
+        M[:, 3:, 0] += -c[:, None] * Al
+        M[:, 1, 3:] += -s[:, None] * Al
+        M[:, 3:, 1] += -s[:, None] * Al
+        M[:, 2, 2] += 2.0 * Ub
+        ax = -dth**2 * Ua - np.einsum("nj,jk,nk->n", dlam, ld.A, dlam)
+        tr = 2.0 * dth * Uad
+        h[:, 0] += c * ax - s * tr
+        h[:, 1] += s * ax + c * tr
+        h[:, 2] += -2.0 * dth * np.einsum("nj,nj->n", Bl, dlam)
+        h[:, 3:] += (dth**2)[:, None] * Bl
+        if self.g:
+            G[:, 2] += self.g * c * Ua
+            G[:, 3:] += -self.g * s[:, None] * Al
 
     # ------------------------------------------------------------------ chain
     def _split(self, ZD):
@@ -172,7 +219,8 @@ class NumericModel:
             c, s = np.cos(th[i]), np.sin(th[i])
             delta = lam[i] @ ld.phiL
             ddelta = dlam[i] @ ld.phiL
-            ux, uy = c * ld.L - s * delta, s * ld.L + c * delta
+            axial = self._axial(ld, lam[i])
+            ux, uy = c * axial - s * delta, s * axial + c * delta
             base_cols = base_cols.copy()
             base_cols[:, 0, self.zd_th[i]] += -uy
             base_cols[:, 1, self.zd_th[i]] += ux
@@ -180,7 +228,28 @@ class NumericModel:
             base_cols[:, 1, self.zd_lam[i]] += c[:, None] * ld.phiL
             w2 = dth[i] ** 2
             bias = bias + np.stack([-w2 * ux - 2 * dth[i] * ddelta * c, -w2 * uy - 2 * dth[i] * ddelta * s], axis=1)
+            if ld.gs:
+                # foreshortening of the tip: d u_c(L)/d lam = -PsiL lam, its rate and curvature terms
+                Pl = lam[i] @ ld.PsiL
+                base_cols[:, 0, self.zd_lam[i]] += -c[:, None] * Pl
+                base_cols[:, 1, self.zd_lam[i]] += -s[:, None] * Pl
+                ud = -np.einsum("nj,nj->n", Pl, dlam[i])
+                udd = -np.einsum("nj,jk,nk->n", dlam[i], ld.PsiL, dlam[i])
+                bias = bias + np.stack([c * udd - 2 * dth[i] * ud * s, s * udd + 2 * dth[i] * ud * c], axis=1)
         return Ts, biases
+
+    @staticmethod
+    def _axial(ld, lam):
+        """Axial coordinate of the tip in the link frame: ``L`` (+ ``u_c(L)`` with stiffening)."""
+        if not ld.gs:
+            return ld.L
+        return ld.L - 0.5 * np.einsum("nj,jk,nk->n", lam, ld.PsiL, lam)
+
+    @staticmethod
+    def _axial_rate(ld, lam, dlam):
+        if not ld.gs:
+            return 0.0
+        return -np.einsum("nj,jk,nk->n", lam, ld.PsiL, dlam)
 
     def terms_ZD(self, ZD, ZDd):
         """``M^ (N,nq,nq)``, ``F^ (N,nq)`` (velocity terms, gravity, damping) of (2-54) in Z_D."""
@@ -252,7 +321,9 @@ class NumericModel:
                 c, s = np.cos(th[i]), np.sin(th[i])
                 wb = lam[i] @ ld.a
                 V += self.g * (ld.m * y0 + ld.S * s + wb * c)
-                y0 = y0 + s * ld.L + c * (lam[i] @ ld.phiL)
+                if ld.gs:
+                    V += self.g * s * (-0.5 * np.einsum("nj,jk,nk->n", lam[i], ld.A, lam[i]))
+                y0 = y0 + s * self._axial(ld, lam[i]) + c * (lam[i] @ ld.phiL)
         return T + V
 
     def tips(self, q):
@@ -264,7 +335,8 @@ class NumericModel:
         for i, ld in enumerate(self.links):
             c, s = np.cos(th[i]), np.sin(th[i])
             d = lam[i] @ ld.phiL
-            base = base + np.stack([c * ld.L - s * d, s * ld.L + c * d], axis=1)
+            ax = self._axial(ld, lam[i])
+            base = base + np.stack([c * ax - s * d, s * ax + c * d], axis=1)
             out[:, i] = base
         return out
 
@@ -279,8 +351,9 @@ class NumericModel:
         for i, ld in enumerate(self.links):
             c, s = np.cos(th[i]), np.sin(th[i])
             d, dd = lam[i] @ ld.phiL, dlam[i] @ ld.phiL
-            ux, uy = c * ld.L - s * d, s * ld.L + c * d
-            vel = vel + np.stack([-uy * dth[i] - s * dd, ux * dth[i] + c * dd], axis=1)
+            ax, axd = self._axial(ld, lam[i]), self._axial_rate(ld, lam[i], dlam[i])
+            ux, uy = c * ax - s * d, s * ax + c * d
+            vel = vel + np.stack([-uy * dth[i] - s * dd + c * axd, ux * dth[i] + c * dd + s * axd], axis=1)
             out[:, i] = vel
         return out
 
@@ -295,9 +368,10 @@ class NumericModel:
         for i, ld in enumerate(self.links):
             c, s = np.cos(th[i]), np.sin(th[i])
             d, dd = lam[i] @ ld.phiL, dlam[i] @ ld.phiL
-            ux, uy = c * ld.L - s * d, s * ld.L + c * d
+            ax, axd = self._axial(ld, lam[i]), self._axial_rate(ld, lam[i], dlam[i])
+            ux, uy = c * ax - s * d, s * ax + c * d
             pos += np.stack([ux, uy], axis=1)
-            vel += np.stack([-uy * dth[i] - s * dd, ux * dth[i] + c * dd], axis=1)
+            vel += np.stack([-uy * dth[i] - s * dd + c * axd, ux * dth[i] + c * dd + s * axd], axis=1)
         return pos, vel
 
     def shadow(self, q):

@@ -20,7 +20,8 @@ class ScenarioError(ValueError):
 
 ARM_KEYS = {"gravity", "hub_inertia", "model", "link", "name"}
 LINK_KEYS = {"length", "mass_per_length", "EI", "modes", "mode_family", "mode_tip_load", "tip_mass",
-             "tip_inertia", "hub_inertia", "joint_damping", "damping_ratio", "shapes"}
+             "tip_inertia", "hub_inertia", "joint_damping", "damping_ratio", "shapes",
+             "geometric_stiffening"}
 SIM_KEYS = {"t_final", "integrator", "dt", "rtol", "atol", "output_dt", "initial_q", "initial_qd"}
 INPUT_KEYS = {
     "rigid_inverse_dynamics": {"type", "path", "final", "initial", "duration"},
@@ -113,6 +114,11 @@ def parse_arm(raw: dict) -> Arm:
                 kw[key] = lr[key]
         if "shapes" in lr:
             kw["shapes"] = list(lr["shapes"])
+        if "geometric_stiffening" in lr:
+            if not isinstance(lr["geometric_stiffening"], bool):
+                raise ScenarioError(f"{where}.geometric_stiffening: must be true or false, "
+                                    f"got {lr['geometric_stiffening']!r}")
+            kw["geometric_stiffening"] = lr["geometric_stiffening"]
         try:
             links.append(Link(**kw))
         except ValueError as exc:
