@@ -68,6 +68,8 @@ def cmd_simulate(args):
     sc = load_scenario(args.scenario)
     if sc.input["type"] == "controller":
         return _simulate_controller(sc, args)
+    if sc.input["type"] == "prescribed_motion":
+        return _simulate_prescribed(sc, args)
     if args.backend not in ("auto", "numeric", "c"):
         raise UsageError(f"--backend: must be 'c', 'numeric' or 'auto', got {args.backend!r}")
     s = sc.simulation
@@ -87,6 +89,27 @@ def cmd_simulate(args):
                     "energy_final": float(res.energy[-1])})
     write_run(args.out, res, sc.arm.modes, summary, title=sc.name)
     print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _simulate_prescribed(sc, args):
+    """A joint driven along a prescribed angle; the model in C (``--backend c``) or numpy (default)."""
+    from .numeric import NumericModel
+    from .prescribed import prescribed_summary, run_prescribed, write_prescribed_run
+    if args.backend not in ("auto", "numeric", "c"):
+        raise UsageError(f"--backend: must be 'c', 'numeric' or 'auto', got {args.backend!r}")
+    s = sc.simulation
+    compiled = _compiled_model(sc.arm, "c") if args.backend == "c" else None
+    model = compiled if compiled is not None else NumericModel(sc.arm)
+    pr = run_prescribed(model, sc.arm, sc.input, s.t_final, s.initial_q, s.initial_qd, s.integrator, s.dt,
+                        s.rtol, s.atol, s.output_dt, _progress(sc.name))
+    summary = prescribed_summary(pr, sc.arm)
+    summary.update({"model_hash": model_hash(sc.arm), "scenario": sc.name, "integrator": s.integrator,
+                    "backend": "c (model functions in C, loop in Python)" if compiled is not None else "numeric"})
+    write_prescribed_run(args.out, pr, sc.arm, summary, title=sc.name)
+    print(json.dumps(summary, indent=2))
+    if pr.diverged:
+        print(f"flexlink: {pr.message}; output written up to t = {pr.result.t[-1]:.6g} s", file=sys.stderr)
     return 0
 
 

@@ -29,6 +29,7 @@ INPUT_KEYS = {
     "table": {"type", "t", "tau"},
     "zero": {"type"},
     "controller": None,  # validated by the controller modules (issues 4 and 5)
+    "prescribed_motion": None,  # validated by runtime.prescribed
 }
 TOP_KEYS = {"arm", "input", "simulation", "name", "description", "reference"}
 
@@ -175,6 +176,9 @@ def parse_input(raw: dict, arm: Arm) -> Dict[str, Any]:
         out["tau"] = np.array([_vec(f"input.tau[{k + 1}]", row, r) for k, row in enumerate(tau_raw)])
     elif kind == "controller":
         out.update(raw)
+    elif kind == "prescribed_motion":
+        from .prescribed import parse_prescribed_input
+        out.update(parse_prescribed_input(raw, arm))
     return out
 
 

@@ -1,0 +1,297 @@
+"""Prescribed joint motion: one joint follows a given angle exactly, the rest of the arm moves freely.
+
+``[input] type = "prescribed_motion"``, ``joint = i`` and a profile:
+
+- ``profile = "spin_up"`` with ``omega`` (rad/s) and ``ramp_time`` T (s), the spin-up manoeuvre of
+  Kane, Ryan and Banerjee (1987):
+  ``theta(t) = (omega/T) [t^2/2 + (T/2pi)^2 (cos(2 pi t/T) - 1)]`` for ``t <= T``, then
+  ``omega (t - T/2)`` (velocity and acceleration continuous at ``T``).
+- ``profile = "table"`` with ``t = [...]`` and ``angle = [...]``: a C2 cubic spline through the
+  samples with zero rate at both ends, held at the last angle after the last sample.
+
+The driven relative angle ``q_i`` is removed from the state: with ``M q'' + F + K q = [tau; 0]``
+split into the driven row/column ``d`` and the rest ``f``, the remaining coordinates obey
+
+    M_ff q_f'' = -F_f - (K q)_f - M_fd theta_i''(t)        (the other joints carry no torque)
+
+and the driven joint's torque is the removed row, ``tau_i = M_d. q'' + F_d + (K q)_d``.
+
+A run stops, and says so, when the model leaves its range: a state that is not finite, or a link
+tip deflection larger than the link (the assumed-mode model's small-deflection premise is gone).
+Nothing non-finite is written: the result ends at the last good output sample.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Dict, Optional
+
+import numpy as np
+
+from .simulate import SimulationResult, integrate, output_times
+
+__all__ = ["SpinUp", "TableProfile", "parse_prescribed_input", "profile_of", "run_prescribed",
+           "Diverged", "PrescribedResult"]
+
+
+class Diverged(FloatingPointError):
+    """The model left its range at ``t`` (see the module docstring)."""
+
+    def __init__(self, t: float, why: str):
+        super().__init__(f"the run diverged at t = {t:.6g} s: {why}")
+        self.t = t
+        self.why = why
+
+
+@dataclass
+class SpinUp:
+    omega: float
+    ramp_time: float
+
+    def __call__(self, t, derivative: int = 0) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        W, T = self.omega, self.ramp_time
+        k = 2.0 * math.pi / T
+        ramp = t <= T
+        if derivative == 0:
+            a = (W / T) * (t**2 / 2 + (1.0 / k) ** 2 * (np.cos(k * t) - 1.0))
+            b = W * (t - T / 2)
+        elif derivative == 1:
+            a = (W / T) * (t - np.sin(k * t) / k)
+            b = np.full_like(t, W)
+        elif derivative == 2:
+            a = (W / T) * (1.0 - np.cos(k * t))
+            b = np.zeros_like(t)
+        else:
+            raise ValueError("derivative must be 0, 1 or 2")
+        return np.where(ramp, a, b)
+
+    @property
+    def breakpoints(self):
+        return [self.ramp_time]
+
+
+class TableProfile:
+    """C2 cubic spline through ``(t, angle)``, zero rate at the ends, held after the last sample."""
+
+    def __init__(self, t, angle):
+        from scipy.interpolate import CubicSpline
+        self.t = np.asarray(t, float)
+        self.angle = np.asarray(angle, float)
+        self.spline = CubicSpline(self.t, self.angle, bc_type="clamped")
+
+    def __call__(self, t, derivative: int = 0) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        tc = np.clip(t, self.t[0], self.t[-1])
+        v = self.spline(tc, derivative)
+        if derivative:
+            v = np.where((t < self.t[0]) | (t > self.t[-1]), 0.0, v)
+        return v
+
+    @property
+    def breakpoints(self):
+        return [float(self.t[-1])]
+
+
+def parse_prescribed_input(raw: dict, arm) -> Dict:
+    """Validate an ``[input] type = "prescribed_motion"`` table (errors name the field)."""
+    from .scenario import ScenarioError, _num, _vec
+    allowed = {"type", "joint", "profile", "omega", "ramp_time", "t", "angle"}
+    for key in raw:
+        if key not in allowed:
+            raise ScenarioError(f"input.{key}: unknown key for a prescribed_motion input "
+                                f"(allowed: {', '.join(sorted(allowed))})")
+    joint = raw.get("joint", 1)
+    if isinstance(joint, bool) or not isinstance(joint, int) or not 1 <= joint <= arm.r:
+        raise ScenarioError(f"input.joint: must be a joint number 1..{arm.r}, got {joint!r}")
+    profile = raw.get("profile")
+    out = {"type": "prescribed_motion", "joint": joint, "profile": profile}
+    if profile == "spin_up":
+        for key in ("omega", "ramp_time"):
+            if key not in raw:
+                raise ScenarioError(f"input.{key}: missing (needed by profile = 'spin_up')")
+        out["omega"] = _num("input.omega", raw["omega"])
+        out["ramp_time"] = _num("input.ramp_time", raw["ramp_time"], positive=True)
+    elif profile == "table":
+        if "t" not in raw or "angle" not in raw:
+            raise ScenarioError("input.t: profile = 'table' needs t and angle")
+        t = _vec("input.t", raw["t"])
+        if t.size < 2 or np.any(np.diff(t) <= 0):
+            raise ScenarioError("input.t: needs at least two strictly increasing times")
+        out["t"] = t
+        out["angle"] = _vec("input.angle", raw["angle"], t.size)
+    else:
+        raise ScenarioError(f"input.profile: must be 'spin_up' or 'table', got {profile!r}")
+    return out
+
+
+def profile_of(spec: Dict):
+    if spec["profile"] == "spin_up":
+        return SpinUp(spec["omega"], spec["ramp_time"])
+    return TableProfile(spec["t"], spec["angle"])
+
+
+@dataclass
+class PrescribedResult:
+    result: SimulationResult       # full q, qd (driven joint included); tau: the driven joint's torque column
+    joint: int
+    diverged: bool = False
+    t_diverged: Optional[float] = None
+    message: str = ""
+
+
+def _reduced_rhs(model, joint: int, profile, Kq):
+    nq = model.nq
+    d = joint - 1
+    free = np.array([k for k in range(nq) if k != d])
+    nf = free.size
+
+    def full(t, y):
+        q = np.empty(nq)
+        qd = np.empty(nq)
+        q[free], qd[free] = y[:nf], y[nf:]
+        q[d], qd[d] = float(profile(t)), float(profile(t, 1))
+        return q, qd
+
+    def accel(t, y):
+        q, qd = full(t, y)
+        M, F = model.terms(q, qd)
+        M, F = M[0], F[0]
+        a_d = float(profile(t, 2))
+        rhs = -F[free] - Kq[free] @ q - M[free, d] * a_d
+        a_f = np.linalg.solve(M[np.ix_(free, free)], rhs)
+        qdd = np.empty(nq)
+        qdd[free], qdd[d] = a_f, a_d
+        tau_d = M[d] @ qdd + F[d] + Kq[d] @ q
+        return q, qd, qdd, tau_d
+
+    return free, full, accel
+
+
+def _tip_check(model, arm, q, t):
+    lam_off = arm.r
+    for i, lk in enumerate(arm.links):
+        n = int(lk.modes)
+        if n:
+            defl = abs(float(q[lam_off:lam_off + n] @ arm.integrals(i).phiL))
+            if not np.isfinite(defl):
+                raise Diverged(t, "the state became non-finite")
+            if defl > lk.length:
+                raise Diverged(t, f"link {i + 1}'s tip deflection {defl:.3g} m exceeds its length "
+                                  f"{lk.length:g} m (outside the small-deflection model)")
+        lam_off += n
+
+
+def run_prescribed(model, arm, spec: Dict, t_final: float, q0=None, qd0=None, method="rk4", dt=1e-3,
+                   rtol=1e-8, atol=1e-10, output_dt=None, progress=None) -> PrescribedResult:
+    """Simulate with joint ``spec['joint']`` following its profile exactly (module docstring).
+
+    ``model``: a ``NumericModel`` or a ``CompiledModel`` (then ``M`` and ``F`` are evaluated in the
+    generated C, the loop is this Python one).  ``q0, qd0`` are full states; the driven entries are
+    replaced by the profile at ``t = 0``.
+    """
+    joint = int(spec["joint"])
+    profile = profile_of(spec)
+    Kq = np.asarray(model.Kq)
+    free, full, accel = _reduced_rhs(model, joint, profile, Kq)
+    nq, nf = model.nq, free.size
+    q0 = np.zeros(nq) if q0 is None else np.asarray(q0, float)
+    qd0 = np.zeros(nq) if qd0 is None else np.asarray(qd0, float)
+    y0 = np.concatenate([q0[free], qd0[free]])
+
+    def rhs(t, y):
+        q, qd, qdd, _ = accel(t, y)
+        _tip_check(model, arm, q, t)
+        return np.concatenate([qd[free], qdd[free]])
+
+    t_out = output_times(t_final, dt, output_dt)
+    breaks = [b for b in profile.breakpoints if 0 < b < t_final]
+    start = time.perf_counter()
+    diverged, t_div, msg = False, None, ""
+    try:
+        Y, steps = integrate(rhs, y0, t_final, t_out, method, dt, rtol, atol, breaks, progress)
+    except FloatingPointError as exc:
+        # stop cleanly: rerun up to the last output sample before the failure (nothing non-finite kept)
+        diverged, msg = True, str(exc)
+        t_div = exc.t if isinstance(exc, Diverged) else _failure_time(msg, t_final)
+        keep = t_out[t_out < t_div - 2 * dt]
+        if keep.size < 2:
+            keep = t_out[:1]
+        t_out = keep
+        try:
+            Y, steps = integrate(rhs, y0, float(t_out[-1]), t_out, method, dt, rtol, atol,
+                                 [b for b in breaks if b < t_out[-1]], progress) if t_out[-1] > 0 else \
+                (y0[None, :], 0)
+        except FloatingPointError:
+            Y, steps, t_out = y0[None, :], 0, t_out[:1]
+    Q = np.empty((t_out.size, nq))
+    QD = np.empty((t_out.size, nq))
+    tau = np.empty((t_out.size, 1))
+    for k, t in enumerate(t_out):
+        q, qd, _, tau_d = accel(float(t), Y[k])
+        Q[k], QD[k], tau[k, 0] = q, qd, tau_d
+    ee, ee_v = model.end_effector(Q, QD)
+    res = SimulationResult(t_out, Q, QD, tau, ee, ee_v, model.shadow(Q), model.energy(Q, QD), steps,
+                           time.perf_counter() - start)
+    return PrescribedResult(res, joint, diverged, t_div, msg)
+
+
+def _failure_time(msg: str, t_final: float) -> float:
+    import re
+    m = re.search(r"t = ([-+0-9.eE]+) s", msg)
+    return float(m.group(1)) if m else t_final
+
+
+# ---------------------------------------------------------------------------------------- outputs
+
+def write_prescribed_run(out_dir, pr: PrescribedResult, arm, summary: Dict, title: str = ""):
+    """The run directory: ``timeseries.csv`` (the usual columns plus ``tau_i`` of the driven joint and
+    every link's tip deflection ``w_i(L)``), ``summary.json`` and ``plot.png``."""
+    import json
+    from pathlib import Path
+
+    from .output import plot_run, timeseries_header
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    res = pr.result
+    defl = tip_deflections(arm, res.q)
+    data = np.column_stack([res.t, res.q, res.qd, res.ee, res.ee_v, res.shadow, res.energy, res.tau, defl])
+    head = timeseries_header(arm.modes) + [f"tau_{pr.joint}"] + [f"tip_deflection_{i + 1}" for i in range(arm.r)]
+    if not np.all(np.isfinite(data)):  # cannot happen by construction; never write NaN
+        raise FloatingPointError("non-finite values in a prescribed-motion result")
+    np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(head), comments="", fmt="%.10g")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot_run(out / "plot.png", res, arm.r, title)
+    return out
+
+
+def tip_deflections(arm, q) -> np.ndarray:
+    """``w_i(L_i) = sum_j phi_ij(L_i) lam_ij`` per link (N, r): the tip deflection in the link frame."""
+    q = np.atleast_2d(q)
+    out = np.zeros((q.shape[0], arm.r))
+    off = arm.r
+    for i, lk in enumerate(arm.links):
+        n = int(lk.modes)
+        if n:
+            out[:, i] = q[:, off:off + n] @ arm.integrals(i).phiL
+        off += n
+    return out
+
+
+def prescribed_summary(pr: PrescribedResult, arm) -> Dict:
+    res = pr.result
+    defl = tip_deflections(arm, res.q)
+    s = res.summary()
+    s.update({
+        "status": "diverged" if pr.diverged else "ok",
+        "driven_joint": pr.joint,
+        "max_abs_tip_deflection": np.abs(defl).max(axis=0).tolist(),
+        "max_abs_torque": [float(np.abs(res.tau).max())],
+        "geometric_stiffening": list(arm.stiffening),
+    })
+    if pr.diverged:
+        s.update({"t_diverged": pr.t_diverged, "message": pr.message,
+                  "note": "the run stopped where the model left its range; the files end at the last "
+                          "good sample"})
+    return s
