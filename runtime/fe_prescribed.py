@@ -83,8 +83,10 @@ def cantilever_frequencies_gravity(link, gravity: float, angle: float, elements:
     model = build_arm(arm, elements, q0=[angle], clamp_base=True, section=section)
     mbs = model.mbs
     s = _settings(exu)
-    s.staticSolver.newton.relativeTolerance = 1e-10
-    s.staticSolver.numberOfLoadSteps = 5
+    # the residual of an axially stiff thin beam stalls near 1e-7 relative (as in runtime.fe)
+    s.staticSolver.newton.relativeTolerance = 1e-7
+    s.staticSolver.numberOfLoadSteps = 2
+    s.staticSolver.verboseMode = 0
     exu.SolveStatic(mbs, s, showHints=False)
     # linearize about the static solution: make it the initial state, then eigenvalues there
     mbs.systemData.SetODE2Coordinates(mbs.systemData.GetODE2Coordinates(), exu.ConfigurationType.Initial)

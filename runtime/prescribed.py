@@ -295,3 +295,53 @@ def prescribed_summary(pr: PrescribedResult, arm) -> Dict:
                   "note": "the run stopped where the model left its range; the files end at the last "
                           "good sample"})
     return s
+
+
+# ------------------------------------------------------------------------------ held-joint frequencies
+
+def held_joint_frequencies(model, angles, tol: float = 1e-12, max_iter: int = 50):
+    """Frequencies (rad/s) of the arm with every joint held at ``angles`` (relative, rad), linearized
+    about the static equilibrium of the modal coordinates (the deflection under gravity).
+
+    Newton on ``F(q, 0) + K q = 0`` in the modal block, Jacobian by central differences (step 1e-6
+    of the coordinates, second-order accurate: ~1e-12 relative against exact for these smooth terms);
+    then ``eig(K_eff, M_LL)`` at that state.  With geometric stiffening ``K_eff`` carries the gravity
+    pre-stress; without it, only the (here vanishing) change of the gravity load with the deflection.
+    Returns ``(frequencies, lambda_equilibrium)``.
+    """
+    from scipy.linalg import eigh
+    r, nq = model.r, model.nq
+    Kq = np.asarray(model.Kq)
+    lam_idx = np.arange(r, nq)
+    q = np.zeros(nq)
+    q[:r] = angles
+    zero = np.zeros(nq)
+
+    def resid(lam):
+        qq = q.copy()
+        qq[lam_idx] = lam
+        F = model.terms(qq, zero)[1][0]
+        return (F + Kq @ qq)[lam_idx]
+
+    def jac(lam, h=1e-6):
+        J = np.empty((lam.size, lam.size))
+        for k in range(lam.size):
+            e = np.zeros(lam.size)
+            e[k] = h
+            J[:, k] = (resid(lam + e) - resid(lam - e)) / (2 * h)
+        return J
+
+    lam = np.zeros(lam_idx.size)
+    for _ in range(max_iter):
+        res = resid(lam)
+        step = np.linalg.solve(jac(lam), -res)
+        lam = lam + step
+        if np.abs(step).max() < tol * max(1.0, np.abs(lam).max()):
+            break
+    qq = q.copy()
+    qq[lam_idx] = lam
+    M = model.mass_matrix(qq)[0][np.ix_(lam_idx, lam_idx)]
+    Keff = jac(lam)
+    Keff = 0.5 * (Keff + Keff.T)
+    w2 = eigh(Keff, M, eigvals_only=True)
+    return np.sqrt(np.abs(w2)) * np.sign(w2), lam

@@ -30,7 +30,9 @@ def gs_arm(rng, modes, stiff, **kw):
                arm.gravity, arm.hub_inertia)
 
 
-CASES = [((2,), (True,)), ((2, 2), (True, True)), ((2, 1), (False, True)), ((1, 2), (True, False))]
+# kept small for CI: two stiffened links in a chain, and each of the mixed orders (the (2, 2) chain
+# passes the same checks but costs ~80 s of sympy)
+CASES = [((2,), (True,)), ((1, 1), (True, True)), ((2, 1), (False, True)), ((1, 2), (True, False))]
 
 
 @pytest.mark.parametrize("modes,stiff", CASES)
@@ -57,7 +59,7 @@ def test_symbolic_equals_numeric_twin(modes, stiff, rng):
     assert worst < 1e-10, worst
 
 
-@pytest.mark.parametrize("modes,stiff", CASES[:3])
+@pytest.mark.parametrize("modes,stiff", [CASES[0], CASES[1], CASES[3]])
 def test_noc_equals_brute_force(modes, stiff, rng):
     """SFLMB + NOC against the whole-chain Lagrangian in Z_D, both with stiffening, at random states
     (numerically; 1e-10 relative, as above)."""
@@ -87,3 +89,149 @@ def _damping(m):
                 out[off + 1 + j] += fl[j]
         off += 1 + ls.n
     return out
+
+
+# ------------------------------------------------------------------ stiffening off: nothing changes
+
+def test_stiffening_off_leaves_the_model_unchanged(rng):
+    """With the flag off the topology key, the parameter vector and the matrices are the old ones: the
+    numeric path against the committed generated C of r2_n2-2 (emitted before stiffening existed),
+    1e-12 relative (both double-precision evaluations of the same formulas; observed ~1e-15)."""
+    from codegen.chain import Topology
+    from runtime.compiled import CompiledModel
+    assert Topology((2, 2)).name == Topology((2, 2), False, (False, False)).name == "r2_n2-2"
+    assert Topology((2, 0), False, (True, True)).name == "r2_n2-0_gs"
+    assert Topology((2, 2), False, (False, True)).name == "r2_n2-2_gs01"
+    arm = random_arm(rng, (2, 2), gravity=0.0, damping=True)
+    off = Arm([Link(**{**lk.__dict__, "geometric_stiffening": False}) for lk in arm.links], 0.0, arm.hub_inertia)
+    assert np.array_equal(arm.parameter_vector(), off.parameter_vector())
+    cm = CompiledModel(off)
+    assert cm.lib.topology.name == "r2_n2-2"
+    nm = NumericModel(off)
+    q, qd = rng.normal(size=(6, off.nq)), rng.normal(size=(6, off.nq))
+    for a, b in zip(nm.terms(q, qd), cm.terms(q, qd)):
+        assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
+    for a, b in zip(nm.end_effector(q, qd), cm.end_effector(q, qd)):
+        assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
+    assert np.abs(nm.energy(q, qd) - cm.energy(q, qd)).max() <= 1e-12 * np.abs(cm.energy(q, qd)).max()
+
+
+def test_stiffening_integrals_by_double_quadrature():
+    """Dg, Eg (single integrals after exchanging the order) against the nested double integral."""
+    from runtime.modes import clamped_free_modes, stiffening_integrals
+    L, rho = 2.0, 1.7
+    sh = clamped_free_modes(L, rho, 3.0, 3)
+    Dg, Eg, PsiL = stiffening_integrals(sh, rho)
+    x = np.linspace(0, L, 4001)
+    d = sh(x, 1)
+    psi = np.array([[np.concatenate([[0], np.cumsum((d[j, 1:] * d[k, 1:] + d[j, :-1] * d[k, :-1]) / 2 * np.diff(x))])
+                     for k in range(3)] for j in range(3)])
+    trap = lambda f: np.sum((f[..., 1:] + f[..., :-1]) / 2 * np.diff(x), axis=-1)
+    # trapezoid on 4000 panels: O(h^2) ~ 1e-6 relative for these shapes
+    assert np.allclose(PsiL, psi[..., -1], rtol=1e-5, atol=1e-6)
+    assert np.allclose(Dg, rho * trap(psi), rtol=1e-5, atol=1e-6)
+    assert np.allclose(Eg, rho * trap(psi * x), rtol=1e-5, atol=1e-6)
+
+
+# ------------------------------------------------------------------ spin-up beam
+
+SPIN = dict(length=10.0, mass_per_length=1.2, EI=14000.0, modes=3, mode_family="clamped-free")
+
+
+def _spin_arm(gs):
+    return Arm([Link(**SPIN, geometric_stiffening=gs)])
+
+
+def test_spin_up_against_fe_bounded():
+    """Omega = 6 rad/s, the first 10 s (ramp and peak): with stiffening, against the FE model.
+
+    Tolerances are the issue's: peak within 3 %, the whole v(t) within 5 % of the peak.  The FE mesh
+    (16 elements, dt = 5 ms) is within 0.1 % of 32 elements at the peak (reports/spin_up.md)."""
+    pytest.importorskip("exudyn")
+    from runtime.fe_prescribed import simulate_fe_prescribed
+    from runtime.prescribed import SpinUp, run_prescribed, tip_deflections
+    arm = _spin_arm(True)
+    spec = {"joint": 1, "profile": "spin_up", "omega": 6.0, "ramp_time": 15.0}
+    pr = run_prescribed(NumericModel(arm), arm, spec, 10.0, method="adaptive", output_dt=0.05)
+    assert not pr.diverged
+    v = tip_deflections(arm, pr.result.q)[:, 0]
+    fe = simulate_fe_prescribed(arm, SpinUp(6.0, 15.0), 10.0, 0.005, 16, pr.result.t)
+    vfe = fe["deflection"][:, 0]
+    # the FE hub follows the profile (its samples every 5 ms, linearly interpolated: <= theta'' dt^2 / 8)
+    assert np.allclose(fe["hub"], SpinUp(6.0, 15.0)(pr.result.t), rtol=0, atol=1e-5)
+    peak, peak_fe = np.abs(v).max(), np.abs(vfe).max()
+    assert 0.5 < peak_fe < 0.65  # the literature's ~0.57 m
+    assert abs(peak - peak_fe) <= 0.03 * peak_fe
+    assert np.abs(v - vfe).max() <= 0.05 * peak_fe
+
+
+def test_spin_up_without_stiffening_diverges_cleanly(tmp_path):
+    """Omega = 10 rad/s without stiffening: the run stops, says so, and writes no NaN."""
+    from runtime.prescribed import prescribed_summary, run_prescribed, write_prescribed_run
+    arm = _spin_arm(False)
+    spec = {"joint": 1, "profile": "spin_up", "omega": 10.0, "ramp_time": 15.0}
+    pr = run_prescribed(NumericModel(arm), arm, spec, 20.0, method="adaptive", output_dt=0.05)
+    assert pr.diverged and 0 < pr.t_diverged < 15.0
+    assert "diverged" in pr.message
+    s = prescribed_summary(pr, arm)
+    assert s["status"] == "diverged"
+    write_prescribed_run(tmp_path, pr, arm, s)
+    data = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)
+    assert np.all(np.isfinite(data)) and data[-1, 0] < pr.t_diverged
+
+
+def test_prescribed_motion_follows_profile_and_integrators_agree():
+    """The driven joint follows theta(t) exactly; RK4 and DOP853 agree; a table profile sampled from
+    the spin-up reproduces it (C2 spline, 0.1 s samples: interpolation error ~1e-5 rad)."""
+    from runtime.prescribed import SpinUp, run_prescribed
+    arm = _spin_arm(True)
+    nm = NumericModel(arm)
+    spec = {"joint": 1, "profile": "spin_up", "omega": 6.0, "ramp_time": 15.0}
+    a = run_prescribed(nm, arm, spec, 3.0, method="rk4", dt=2e-3, output_dt=0.1)
+    b = run_prescribed(nm, arm, spec, 3.0, method="adaptive", output_dt=0.1)
+    assert np.array_equal(a.result.q[:, 0], SpinUp(6.0, 15.0)(a.result.t))
+    # RK4 at dt = 2 ms against DOP853 at rtol 1e-8: both converged far below the deflection (~0.1 m)
+    assert np.abs(a.result.q - b.result.q).max() < 1e-6
+    assert np.abs(a.result.tau - b.result.tau).max() < 1e-4 * np.abs(b.result.tau).max()
+    ts = np.arange(0.0, 16.0, 0.1)
+    tab = {"joint": 1, "profile": "table", "t": ts, "angle": SpinUp(6.0, 15.0)(ts)}
+    c = run_prescribed(nm, arm, {**tab}, 3.0, method="adaptive", output_dt=0.1)
+    assert np.abs(c.result.q[:, 0] - b.result.q[:, 0]).max() < 1e-4
+    assert np.abs(c.result.q[:, 1:] - b.result.q[:, 1:]).max() < 1e-3 * np.abs(b.result.q[:, 1:]).max() + 1e-6
+
+
+def test_prescribed_input_errors_name_the_field():
+    from runtime.scenario import ScenarioError, parse_scenario
+    base = {"arm": {"link": [{"length": 1.0, "mass_per_length": 1.0, "EI": 1.0}]}}
+    for inp, field in [({"type": "prescribed_motion", "profile": "spin"}, "input.profile"),
+                       ({"type": "prescribed_motion", "profile": "spin_up", "omega": 1.0}, "input.ramp_time"),
+                       ({"type": "prescribed_motion", "joint": 2, "profile": "spin_up"}, "input.joint"),
+                       ({"type": "prescribed_motion", "profile": "table", "t": [0, 1], "angle": [0]}, "input.angle")]:
+        with pytest.raises(ScenarioError, match=field):
+            parse_scenario({**base, "input": inp})
+    with pytest.raises(ScenarioError, match="geometric_stiffening"):
+        parse_scenario({"arm": {"link": [{"length": 1.0, "mass_per_length": 1.0, "EI": 1.0,
+                                          "geometric_stiffening": "yes"}]}})
+
+
+# ------------------------------------------------------------------ gravity pre-stress
+
+def test_gravity_prestress_frequencies_against_fe():
+    """A hanging link's first frequency rises and an upright one's falls (stiffening on; off, both stay
+    at the clamped value); against the FE model (exact beams, linearized at the static state) within 1 %."""
+    pytest.importorskip("exudyn")
+    from runtime.fe_prescribed import cantilever_frequencies_gravity
+    from runtime.prescribed import held_joint_frequencies
+    w = {}
+    for gs in (False, True):
+        arm = Arm([Link(**SPIN, geometric_stiffening=gs)], gravity=9.81)
+        nm = NumericModel(arm)
+        for name, ang in (("hanging", -np.pi / 2), ("upright", np.pi / 2)):
+            w[gs, name] = held_joint_frequencies(nm, [ang])[0][0]
+    w0 = _spin_arm(False).link_frequencies(0)[0]
+    assert abs(w[False, "hanging"] - w0) < 1e-9 * w0 and abs(w[False, "upright"] - w0) < 1e-9 * w0
+    assert w[True, "hanging"] > 1.03 * w0 and w[True, "upright"] < 0.97 * w0
+    lk = Link(**SPIN)
+    for name, ang in (("hanging", -np.pi / 2), ("upright", np.pi / 2)):
+        fe = cantilever_frequencies_gravity(lk, 9.81, ang, 16, 1)[0]
+        assert abs(w[True, name] - fe) <= 0.01 * fe, (name, w[True, name], fe)
