@@ -212,19 +212,25 @@ def run_prescribed(model, arm, spec: Dict, t_final: float, q0=None, qd0=None, me
     try:
         Y, steps = integrate(rhs, y0, t_final, t_out, method, dt, rtol, atol, breaks, progress)
     except FloatingPointError as exc:
-        # stop cleanly: rerun up to the last output sample before the failure (nothing non-finite kept)
+        # stop cleanly: rerun up to the last output sample before the failure (nothing non-finite kept).
+        # An adaptive step's trial stages can leave the range a little before the accepted solution does,
+        # so a rerun that fails again backs off to before its own failure time.
         diverged, msg = True, str(exc)
         t_div = exc.t if isinstance(exc, Diverged) else _failure_time(msg, t_final)
-        keep = t_out[t_out < t_div - 2 * dt]
-        if keep.size < 2:
-            keep = t_out[:1]
-        t_out = keep
-        try:
-            Y, steps = integrate(rhs, y0, float(t_out[-1]), t_out, method, dt, rtol, atol,
-                                 [b for b in breaks if b < t_out[-1]], progress) if t_out[-1] > 0 else \
-                (y0[None, :], 0)
-        except FloatingPointError:
-            Y, steps, t_out = y0[None, :], 0, t_out[:1]
+        t_lim, all_out = t_div, t_out
+        Y, steps, t_out = y0[None, :], 0, all_out[:1]
+        for _ in range(10):
+            keep = all_out[all_out < t_lim - 2 * dt]
+            if keep.size < 2:
+                break
+            try:
+                Y, steps = integrate(rhs, y0, float(keep[-1]), keep, method, dt, rtol, atol,
+                                     [b for b in breaks if b < keep[-1]], progress)
+                t_out = keep
+                break
+            except FloatingPointError as again:
+                t_again = again.t if isinstance(again, Diverged) else _failure_time(str(again), t_lim)
+                t_lim = min(t_again, float(keep[-1]))
     Q = np.empty((t_out.size, nq))
     QD = np.empty((t_out.size, nq))
     tau = np.empty((t_out.size, 1))

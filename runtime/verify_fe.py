@@ -38,6 +38,9 @@ def verify(sc, out_dir, elements: Optional[int] = None, fe_dt: Optional[float] =
     if sc.input["type"] == "controller":
         from .scenario import ScenarioError
         raise ScenarioError("input.type: verify-fe compares open-loop runs; closed-loop inputs are not supported")
+    if sc.input["type"] == "prescribed_motion":
+        from .verify_prescribed import verify_prescribed
+        return verify_prescribed(sc, out_dir, elements, fe_dt, tol, max_elements, say)
     from .fe import require_exudyn
     require_exudyn()  # before any work: a clear message when the extra is missing
     out = Path(out_dir)

@@ -235,3 +235,25 @@ def test_gravity_prestress_frequencies_against_fe():
     for name, ang in (("hanging", -np.pi / 2), ("upright", np.pi / 2)):
         fe = cantilever_frequencies_gravity(lk, 9.81, ang, 16, 1)[0]
         assert abs(w[True, name] - fe) <= 0.01 * fe, (name, w[True, name], fe)
+
+
+# ------------------------------------------------------------------ generated C and CasADi with stiffening
+
+def test_generated_c_and_casadi_with_stiffening(rng):
+    """The ``_gs`` topology is derived, emitted and compiled like every model; C and CasADi SX agree with
+    the numeric twin (1e-12 relative: double-precision evaluations of one formula), tips included (the
+    foreshortening of the tip is in the output functions too)."""
+    from runtime.casadi_backend import casadi_functions
+    from runtime.compiled import CompiledModel
+    arm = Arm([Link(**SPIN, tip_mass=0.4, geometric_stiffening=True)])
+    cm = CompiledModel(arm, progress=lambda m: None)  # models/r1_n3_gs.toml, committed in generated/
+    assert cm.lib.topology.name == "r1_n3_gs"
+    nm = NumericModel(arm)
+    q, qd = rng.normal(size=(4, arm.nq)), rng.normal(size=(4, arm.nq))
+    for a, b in zip(nm.terms(q, qd), cm.terms(q, qd)):
+        assert np.abs(a - b).max() <= 1e-12 * np.abs(a).max()
+    assert np.abs(nm.tips(q) - cm.tips(q)).max() <= 1e-12 * np.abs(nm.tips(q)).max()
+    assert np.abs(nm.energy(q, qd) - cm.energy(q, qd)).max() <= 1e-12 * np.abs(nm.energy(q, qd)).max()
+    f = casadi_functions("r1_n3_gs")["mass_matrix"]
+    Mc = np.array(f(q[0], qd[0], arm.parameter_vector()))
+    assert np.abs(Mc - nm.mass_matrix(q[0])[0]).max() <= 1e-12 * np.abs(Mc).max()
