@@ -129,7 +129,7 @@ def main():
         a.set_ylim(-lim, lim)
         a.set(ylabel="tip deflection (m)", title=f"W = {W:g} rad/s")
         a.grid(alpha=0.3)
-        a.legend(fontsize=7, loc="lower left")
+        a.legend(fontsize=7, loc="upper right")
     ax[-1].set_xlabel("t (s)")
     fig.tight_layout()
     fig.savefig(figs / "spin_up_deflection.png", dpi=110)

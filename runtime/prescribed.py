@@ -9,10 +9,13 @@
 - ``profile = "table"`` with ``t = [...]`` and ``angle = [...]``: a C2 cubic spline through the
   samples with zero rate at both ends, held at the last angle after the last sample.
 
+The other joints are free, or driven by an optional ``[input.others]`` table: any open-loop input
+(``bang_bang``, ``table``, ``zero``) for all ``r`` joints, whose driven-joint entry is ignored.
+
 The driven relative angle ``q_i`` is removed from the state: with ``M q'' + F + K q = [tau; 0]``
 split into the driven row/column ``d`` and the rest ``f``, the remaining coordinates obey
 
-    M_ff q_f'' = -F_f - (K q)_f - M_fd theta_i''(t)        (the other joints carry no torque)
+    M_ff q_f'' = [tau_o; 0]_f - F_f - (K q)_f - M_fd theta_i''(t)     (tau_o: the other joints' inputs)
 
 and the driven joint's torque is the removed row, ``tau_i = M_d. q'' + F_d + (K q)_d``.
 
@@ -97,7 +100,7 @@ class TableProfile:
 def parse_prescribed_input(raw: dict, arm) -> Dict:
     """Validate an ``[input] type = "prescribed_motion"`` table (errors name the field)."""
     from .scenario import ScenarioError, _num, _vec
-    allowed = {"type", "joint", "profile", "omega", "ramp_time", "t", "angle"}
+    allowed = {"type", "joint", "profile", "omega", "ramp_time", "t", "angle", "others"}
     for key in raw:
         if key not in allowed:
             raise ScenarioError(f"input.{key}: unknown key for a prescribed_motion input "
@@ -123,6 +126,17 @@ def parse_prescribed_input(raw: dict, arm) -> Dict:
         out["angle"] = _vec("input.angle", raw["angle"], t.size)
     else:
         raise ScenarioError(f"input.profile: must be 'spin_up' or 'table', got {profile!r}")
+    if "others" in raw:
+        from .scenario import parse_input
+        if not isinstance(raw["others"], dict):
+            raise ScenarioError("input.others: must be a table (an open-loop input for the other joints)")
+        kind = raw["others"].get("type", "zero")
+        if kind not in ("zero", "bang_bang", "table"):
+            raise ScenarioError(f"input.others.type: must be 'zero', 'bang_bang' or 'table', got {kind!r}")
+        try:
+            out["others"] = parse_input(raw["others"], arm)
+        except ScenarioError as exc:
+            raise ScenarioError(str(exc).replace("input.", "input.others.", 1)) from None
     return out
 
 
@@ -141,8 +155,8 @@ class PrescribedResult:
     message: str = ""
 
 
-def _reduced_rhs(model, joint: int, profile, Kq):
-    nq = model.nq
+def _reduced_rhs(model, joint: int, profile, Kq, others=None):
+    nq, r = model.nq, model.r
     d = joint - 1
     free = np.array([k for k in range(nq) if k != d])
     nf = free.size
@@ -160,6 +174,10 @@ def _reduced_rhs(model, joint: int, profile, Kq):
         M, F = M[0], F[0]
         a_d = float(profile(t, 2))
         rhs = -F[free] - Kq[free] @ q - M[free, d] * a_d
+        if others is not None:  # B = [I; 0]: the other joints' torques on their own rows
+            u = np.zeros(nq)
+            u[:r] = others(t)[0]
+            rhs = rhs + u[free]
         a_f = np.linalg.solve(M[np.ix_(free, free)], rhs)
         qdd = np.empty(nq)
         qdd[free], qdd[d] = a_f, a_d
@@ -194,7 +212,11 @@ def run_prescribed(model, arm, spec: Dict, t_final: float, q0=None, qd0=None, me
     joint = int(spec["joint"])
     profile = profile_of(spec)
     Kq = np.asarray(model.Kq)
-    free, full, accel = _reduced_rhs(model, joint, profile, Kq)
+    others, other_breaks = None, []
+    if spec.get("others") is not None and spec["others"]["type"] != "zero":
+        from .simulate import open_loop_input
+        others, other_breaks = open_loop_input(spec["others"], arm)
+    free, full, accel = _reduced_rhs(model, joint, profile, Kq, others)
     nq, nf = model.nq, free.size
     q0 = np.zeros(nq) if q0 is None else np.asarray(q0, float)
     qd0 = np.zeros(nq) if qd0 is None else np.asarray(qd0, float)
@@ -206,7 +228,7 @@ def run_prescribed(model, arm, spec: Dict, t_final: float, q0=None, qd0=None, me
         return np.concatenate([qd[free], qdd[free]])
 
     t_out = output_times(t_final, dt, output_dt)
-    breaks = [b for b in profile.breakpoints if 0 < b < t_final]
+    breaks = sorted({b for b in [*profile.breakpoints, *other_breaks] if 0 < b < t_final})
     start = time.perf_counter()
     diverged, t_div, msg = False, None, ""
     try:

@@ -257,3 +257,55 @@ def test_generated_c_and_casadi_with_stiffening(rng):
     f = casadi_functions("r1_n3_gs")["mass_matrix"]
     Mc = np.array(f(q[0], qd[0], arm.parameter_vector()))
     assert np.abs(Mc - nm.mass_matrix(q[0])[0]).max() <= 1e-12 * np.abs(Mc).max()
+
+
+def test_prescribed_reduced_equations_are_the_full_model(rng):
+    """Joint 1 driven, joint 2 under its own bang-bang input, stiffening on both links, gravity: at the
+    run's samples the full forward dynamics with tau = [tau_1 (the output column), tau_2 (the input)]
+    gives back the profile's acceleration and the reduced equations' accelerations (an algebraic
+    identity: 1e-9 relative, the conditioning of M times round-off)."""
+    from runtime.prescribed import SpinUp, _reduced_rhs, parse_prescribed_input, run_prescribed
+    arm = gs_arm(rng, (1, 2), (True, True))
+    nm = NumericModel(arm)
+    spec = parse_prescribed_input({"type": "prescribed_motion", "joint": 1, "profile": "spin_up", "omega": 3.0,
+                                   "ramp_time": 1.0, "others": {"type": "bang_bang", "amplitude": [0.0, 0.3],
+                                                                "switch": [0.4, 0.4], "stop": [0.8, 0.8]}}, arm)
+    pr = run_prescribed(nm, arm, spec, 1.2, method="adaptive", output_dt=0.1)
+    assert not pr.diverged
+    from runtime.simulate import open_loop_input
+    others, _ = open_loop_input(spec["others"], arm)
+    free, _, accel = _reduced_rhs(nm, 1, SpinUp(3.0, 1.0), nm.Kq, others)
+    res = pr.result
+    for k, t in enumerate(res.t):
+        y = np.concatenate([res.q[k, free], res.qd[k, free]])
+        _, _, qdd, tau1 = accel(float(t), y)
+        assert np.isclose(tau1, res.tau[k, 0], rtol=1e-12, atol=0)
+        tau = np.array([tau1, others(float(t))[0, 1]])
+        full = nm.forward_dynamics(res.q[k], res.qd[k], tau)[0]
+        assert np.abs(full - qdd).max() <= 1e-9 * max(1.0, np.abs(qdd).max())
+        assert np.isclose(full[0], SpinUp(3.0, 1.0)(t, 2), rtol=1e-9, atol=1e-9)
+
+
+def test_cli_prescribed_run_and_bad_input(tmp_path):
+    """``flexlink simulate`` on a shortened spin-up: exit 0, ``tau_1`` and tip-deflection columns; a bad
+    profile is one line naming the field, exit 2."""
+    import json
+    import subprocess
+    import sys
+    from conftest import ROOT
+    text = (ROOT / "scenarios" / "spin_up.toml").read_text()
+    text = text.replace("t_final = 20.0", "t_final = 1.0").replace('integrator = "rk4"', 'integrator = "adaptive"')
+    sc = tmp_path / "short.toml"
+    sc.write_text(text)
+    env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
+    r = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(sc), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, env=env, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    head = (tmp_path / "o" / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert head[-2:] == ["tau_1", "tip_deflection_1"]
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["status"] == "ok"
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace('profile = "spin_up"', 'profile = "spin"'))
+    r = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(bad), "--out", str(tmp_path / "b")],
+                       capture_output=True, text=True, env=env, cwd=ROOT)
+    assert r.returncode == 2 and "input.profile" in r.stderr and "Traceback" not in r.stderr
