@@ -37,7 +37,8 @@ def cases():
     out = {}
     for f in MODELS:
         topo = load_topology(f)
-        arms = [random_arm(rng, topo.modes, gravity=9.81 if topo.gravity else 0.0, damping=True)
+        arms = [random_arm(rng, topo.modes, gravity=9.81 if topo.gravity else 0.0, damping=True,
+                           geometric_stiffening=any(topo.stiffening))
                 for _ in range(N_STATES)]
         q, qd, tau = _states(rng, arms[0], N_STATES)
         out[f.stem] = (arms, [NumericModel(a) for a in arms], q, qd, tau)

@@ -41,7 +41,8 @@ def test_generated_terms_equal_the_numeric_formulas(model_name, linear, rng):
         pytest.skip("rigid")
     worst = {}
     for _ in range(4):
-        arm = random_arm(rng, topo.modes, gravity=9.81 if topo.gravity else 0.0, damping=True)
+        arm = random_arm(rng, topo.modes, gravity=9.81 if topo.gravity else 0.0, damping=True,
+                         geometric_stiffening=any(topo.stiffening))
         if linear:
             arm = Arm(arm.links, 0.0, arm.hub_inertia, "linear")
         KP, KD, mu = rng.uniform(0.1, 1, arm.r), rng.uniform(0.5, 2, arm.r), float(rng.uniform(20, 200))
