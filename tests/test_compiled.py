@@ -41,6 +41,18 @@ def cases():
                            geometric_stiffening=any(topo.stiffening))
                 for _ in range(N_STATES)]
         q, qd, tau = _states(rng, arms[0], N_STATES)
+        if any(topo.stiffening):
+            # the foreshortening model is second order in the slopes (its M_th,th loses
+            # lam' (Eg + mt L PsiL) lam) and positive definite only while they are small; with phi(L) = 1 a
+            # high clamped-mass mode under a heavy tip body has slopes of many times 1/L, so scale each
+            # mode to a slope of a few percent instead of a tip deflection of a few percent
+            for k, a in enumerate(arms):
+                off = a.r
+                for i, lk in enumerate(a.links):
+                    x = np.linspace(0.0, lk.length, 401)
+                    slope = np.abs(a.shapes(i)(x, 1)).max(axis=1)
+                    q[k, off:off + lk.modes] /= slope * lk.length
+                    off += lk.modes
         out[f.stem] = (arms, [NumericModel(a) for a in arms], q, qd, tau)
     return out
 
