@@ -170,6 +170,38 @@ def main():
     out += ["", "With stiffening the hanging link's first frequency rises and the upright one's falls, as the FE "
             "model's do; without it the assumed-mode model has no gravity pre-stress at all (the frequency stays "
             "at the clamped value in both positions).", ""]
+    # ---------------------------------------------------------------- range of the second-order model
+    arm = Arm([Link(base.length, base.mass_per_length, base.EI, modes=3, mode_family="clamped-free",
+                    geometric_stiffening=True)])
+    nm = NumericModel(arm)
+
+    def min_eig(a):
+        q = np.zeros(arm.nq)
+        q[1] = a
+        return np.linalg.eigvalsh(nm.mass_matrix(q)[0]).min()
+
+    lo, hi = 0.0, 2.0 * base.length
+    if min_eig(hi) < 0:
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if min_eig(mid) > 0 else (lo, mid)
+        limit = f"up to a first-mode tip deflection of {lo:.2f} m ({100 * lo / base.length:.0f} % of L)"
+    else:
+        limit = f"beyond a first-mode tip deflection of {hi:.0f} m"
+    q = np.zeros(arm.nq)
+    q[1:] = [0.9, 0.05, -0.01]
+    nm_off = NumericModel(Arm([Link(base.length, base.mass_per_length, base.EI, modes=3, mode_family="clamped-free")]))
+    same_ff = np.array_equal(nm.mass_matrix(q)[0][1:, 1:], nm_off.mass_matrix(q)[0][1:, 1:])
+    out += ["## Range of the model", "",
+            "The foreshortening enters the energies to second order in the link's own modal coordinates (the "
+            "order of the strain energy); the hub-row inertia loses lam' (Eg + mt L PsiL) lam (the dropped "
+            "fourth-order terms would restore it), so the full mass matrix of a free hub is positive definite only "
+            f"for moderate slopes: for this beam (3 modes, no hub inertia; a hub inertia widens the range) {limit}. The prescribed-motion runs solve with the modal "
+            "block of the mass matrix only, which the stiffening leaves "
+            + ("unchanged for a fixed base (checked at a deflected state: identical entries)" if same_ff else
+               "changed (checked at a deflected state)")
+            + f", so the spin-up peaks above ({np.abs(fe[OMEGAS[-1]]).max() / base.length * 100:.0f} % of L at most) "
+            "are not limited by it; a free-hub run with deflections of that size would be.", ""]
     (ROOT / "reports" / "spin_up.md").write_text("\n".join(out) + "\n")
     say("wrote reports/spin_up.md")
 
