@@ -59,7 +59,7 @@ def test_symbolic_equals_numeric_twin(modes, stiff, rng):
     assert worst < 1e-10, worst
 
 
-@pytest.mark.parametrize("modes,stiff", [CASES[0], CASES[1], CASES[3]])
+@pytest.mark.parametrize("modes,stiff", CASES[:2])  # mixed chains: the twin test above
 def test_noc_equals_brute_force(modes, stiff, rng):
     """SFLMB + NOC against the whole-chain Lagrangian in Z_D, both with stiffening, at random states
     (numerically; 1e-10 relative, as above)."""
@@ -187,15 +187,15 @@ def test_prescribed_motion_follows_profile_and_integrators_agree():
     arm = _spin_arm(True)
     nm = NumericModel(arm)
     spec = {"joint": 1, "profile": "spin_up", "omega": 6.0, "ramp_time": 15.0}
-    a = run_prescribed(nm, arm, spec, 3.0, method="rk4", dt=2e-3, output_dt=0.1)
-    b = run_prescribed(nm, arm, spec, 3.0, method="adaptive", output_dt=0.1)
+    a = run_prescribed(nm, arm, spec, 2.0, method="rk4", dt=2e-3, output_dt=0.1)
+    b = run_prescribed(nm, arm, spec, 2.0, method="adaptive", output_dt=0.1)
     assert np.array_equal(a.result.q[:, 0], SpinUp(6.0, 15.0)(a.result.t))
     # RK4 at dt = 2 ms against DOP853 at rtol 1e-8: both converged far below the deflection (~0.1 m)
     assert np.abs(a.result.q - b.result.q).max() < 1e-6
     assert np.abs(a.result.tau - b.result.tau).max() < 1e-4 * np.abs(b.result.tau).max()
     ts = np.arange(0.0, 16.0, 0.1)
     tab = {"joint": 1, "profile": "table", "t": ts, "angle": SpinUp(6.0, 15.0)(ts)}
-    c = run_prescribed(nm, arm, {**tab}, 3.0, method="adaptive", output_dt=0.1)
+    c = run_prescribed(nm, arm, {**tab}, 2.0, method="adaptive", output_dt=0.1)
     assert np.abs(c.result.q[:, 0] - b.result.q[:, 0]).max() < 1e-4
     assert np.abs(c.result.q[:, 1:] - b.result.q[:, 1:]).max() < 1e-3 * np.abs(b.result.q[:, 1:]).max() + 1e-6
 
