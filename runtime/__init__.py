@@ -28,5 +28,5 @@ def casadi_functions(model):
     from .backends.casadi_backend import casadi_functions as f
     if not isinstance(model, str):
         from codegen.chain import Topology
-        model = Topology(tuple(model.modes), bool(model.gravity)).name
+        model = Topology(tuple(model.modes), bool(model.gravity), model.stiffening).name
     return f(model)

@@ -95,7 +95,14 @@ def cmd_verify_fe(args):
     if args.elements is not None and args.elements < 1:
         raise UsageError(f"--elements: must be >= 1, got {args.elements}")
     try:
-        summary = verify(sc, args.out, fe_model_runner(sc, args.backend, _say), args.elements, say=_say)
+        if sc.input["type"] == "prescribed_motion":
+            from ..verify.verify_prescribed import verify_prescribed
+            try:
+                summary = verify_prescribed(sc, args.out, args.elements, say=_say)
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+        else:
+            summary = verify(sc, args.out, fe_model_runner(sc, args.backend, _say), args.elements, say=_say)
     except FEUnavailable as exc:
         raise UsageError(f"verify-fe: {exc}")
     print(json.dumps({k: v for k, v in summary.items() if k != "convergence"}, indent=2))

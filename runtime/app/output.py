@@ -3,9 +3,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Dict
 
 import numpy as np
 
+from ..sim.prescribed import PrescribedResult, tip_deflections
 from ..sim.simulate import SimulationResult
 
 __all__ = ["timeseries_header", "write_run", "write_redefinition_run", "write_controller_run"]
@@ -129,4 +131,24 @@ def write_controller_run(out_dir, res: SimulationResult, run, modes, summary: di
     fig.tight_layout()
     fig.savefig(out / "tracking.png", dpi=110)
     plt.close(fig)
+    return out
+
+
+def write_prescribed_run(out_dir, pr: PrescribedResult, arm, summary: Dict, title: str = ""):
+    """The run directory: ``timeseries.csv`` (the usual columns plus ``tau_i`` of the driven joint and
+    every link's tip deflection ``w_i(L)``), ``summary.json`` and ``plot.png``."""
+    import json
+    from pathlib import Path
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    res = pr.result
+    defl = tip_deflections(arm, res.q)
+    data = np.column_stack([res.t, res.q, res.qd, res.ee, res.ee_v, res.shadow, res.energy, res.tau, defl])
+    head = timeseries_header(arm.modes) + [f"tau_{pr.joint}"] + [f"tip_deflection_{i + 1}" for i in range(arm.r)]
+    if not np.all(np.isfinite(data)):  # cannot happen by construction; never write NaN
+        raise FloatingPointError("non-finite values in a prescribed-motion result")
+    np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(head), comments="", fmt="%.10g")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot_run(out / "plot.png", res, arm.r, title)
     return out

@@ -36,10 +36,12 @@ class Run:
 
     def write(self, out_dir):
         """``timeseries.csv``, ``summary.json``, ``plot.png`` (+ ``tracking.*`` for controllers)."""
-        from .output import write_controller_run, write_redefinition_run, write_run
+        from .output import write_controller_run, write_prescribed_run, write_redefinition_run, write_run
         modes, name = self.scenario.arm.modes, self.scenario.name
         if self.kind == "open_loop":
             return write_run(out_dir, self.result, modes, self.summary, title=name)
+        if self.kind == "prescribed_motion":
+            return write_prescribed_run(out_dir, self.detail, self.scenario.arm, self.summary, title=name)
         if self.kind == "output_redefinition":
             return write_redefinition_run(out_dir, self.detail, modes, self.summary, title=name)
         return write_controller_run(out_dir, self.result, self.detail, modes, self.summary,
@@ -50,7 +52,7 @@ def model_hash(arm) -> str:
     """The hash of the generated model this topology uses (as in generated/<model>/MODEL_HASH)."""
     from codegen.chain import Topology
     from codegen.generate import model_hash as generated_hash
-    return generated_hash(Topology(arm.modes, bool(arm.gravity)))
+    return generated_hash(Topology(arm.modes, bool(arm.gravity), arm.stiffening))
 
 
 def _say_default(message: str):
@@ -80,6 +82,24 @@ def open_loop_runner(sc: Scenario, backend: str = "auto", say: Callable[[str], N
     return run, tau, sel.name
 
 
+def _prescribed(sc: Scenario, backend, progress, say) -> Run:
+    """A joint driven along a prescribed angle; the model in C (``--backend c``, the loop in
+    Python) or numpy (default and ``auto``: the loop dominates, so C buys little here)."""
+    from ..sim.prescribed import prescribed_summary, run_prescribed
+    sel = select(sc.arm, backend, progress=say) if backend == "c" else select(sc.arm, "numeric")
+    model = sel.compiled if sel.compiled is not None else NumericModel(sc.arm)
+    s = sc.simulation
+    pr = run_prescribed(model, sc.arm, sc.input, s.t_final, s.initial_q, s.initial_qd, s.integrator, s.dt,
+                        s.rtol, s.atol, s.output_dt, progress)
+    summary = prescribed_summary(pr, sc.arm)
+    summary.update({"model_hash": model_hash(sc.arm), "scenario": sc.name, "integrator": s.integrator,
+                    "backend": "c (model functions in C, loop in Python)" if sel.compiled is not None else "numeric"})
+    notes = []
+    if pr.diverged:
+        notes.append(f"{pr.message}; output written up to t = {pr.result.t[-1]:.6g} s")
+    return Run(sc, pr.result, summary, "prescribed_motion", pr, notes)
+
+
 def _open_loop(sc: Scenario, backend, progress, say) -> Run:
     run, _, name = open_loop_runner(sc, backend, say)
     res = run(progress=progress)
@@ -98,7 +118,7 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say) -> Run:
     sel = select(sc.arm, backend, closed_loop=True)
     if sel.note:
         say(sel.note)
-    name = Topology(sc.arm.modes, bool(sc.arm.gravity)).name
+    name = Topology(sc.arm.modes, bool(sc.arm.gravity), sc.arm.stiffening).name
     run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say)
     nm = NumericModel(sc.arm)
     ee, ee_v = nm.end_effector(run.q, run.qd)
@@ -149,6 +169,8 @@ def run_scenario(sc: Scenario, backend: str = "auto", progress: Optional[Callabl
     raises ``FloatingPointError``; an unavailable backend ``BackendUnavailable``.
     """
     try:
+        if sc.input["type"] == "prescribed_motion":
+            return _prescribed(sc, backend, progress, say)
         if sc.input["type"] != "controller":
             return _open_loop(sc, backend, progress, say)
         entry = controller_entry(sc.input)

@@ -24,7 +24,8 @@ class ScenarioError(ValueError):
 
 ARM_KEYS = {"gravity", "hub_inertia", "model", "link", "name"}
 LINK_KEYS = {"length", "mass_per_length", "EI", "modes", "mode_family", "mode_tip_load", "tip_mass",
-             "tip_inertia", "hub_inertia", "joint_damping", "damping_ratio", "shapes"}
+             "tip_inertia", "hub_inertia", "joint_damping", "damping_ratio", "shapes",
+             "geometric_stiffening"}
 SIM_KEYS = {"t_final", "integrator", "dt", "rtol", "atol", "output_dt", "initial_q", "initial_qd"}
 INPUT_KEYS = {
     "rigid_inverse_dynamics": {"type", "path", "final", "initial", "duration"},
@@ -32,6 +33,7 @@ INPUT_KEYS = {
     "table": {"type", "t", "tau"},
     "zero": {"type"},
     "controller": None,  # validated by the controller modules (issues 4 and 5)
+    "prescribed_motion": None,  # validated by parse_prescribed_input
 }
 TOP_KEYS = {"arm", "input", "simulation", "name", "description", "reference"}
 
@@ -134,6 +136,11 @@ def parse_arm(raw: dict) -> Arm:
                 kw[key] = lr[key]
         if "shapes" in lr:
             kw["shapes"] = list(lr["shapes"])
+        if "geometric_stiffening" in lr:
+            if not isinstance(lr["geometric_stiffening"], bool):
+                raise ScenarioError(f"{where}.geometric_stiffening: must be true or false, "
+                                    f"got {lr['geometric_stiffening']!r}")
+            kw["geometric_stiffening"] = lr["geometric_stiffening"]
         try:
             links.append(Link(**kw))
         except ValueError as exc:
@@ -187,6 +194,49 @@ def parse_input(raw: dict, arm: Arm) -> Dict[str, Any]:
         out["tau"] = np.array([_vec(f"input.tau[{k + 1}]", row, r) for k, row in enumerate(tau_raw)])
     elif kind == "controller":
         out.update(raw)
+    elif kind == "prescribed_motion":
+        out.update(parse_prescribed_input(raw, arm))
+    return out
+
+
+def parse_prescribed_input(raw: dict, arm) -> Dict:
+    """Validate an ``[input] type = "prescribed_motion"`` table (errors name the field)."""
+    allowed = {"type", "joint", "profile", "omega", "ramp_time", "t", "angle", "others"}
+    for key in raw:
+        if key not in allowed:
+            raise ScenarioError(f"input.{key}: unknown key for a prescribed_motion input "
+                                f"(allowed: {', '.join(sorted(allowed))})")
+    joint = raw.get("joint", 1)
+    if isinstance(joint, bool) or not isinstance(joint, int) or not 1 <= joint <= arm.r:
+        raise ScenarioError(f"input.joint: must be a joint number 1..{arm.r}, got {joint!r}")
+    profile = raw.get("profile")
+    out = {"type": "prescribed_motion", "joint": joint, "profile": profile}
+    if profile == "spin_up":
+        for key in ("omega", "ramp_time"):
+            if key not in raw:
+                raise ScenarioError(f"input.{key}: missing (needed by profile = 'spin_up')")
+        out["omega"] = _num("input.omega", raw["omega"])
+        out["ramp_time"] = _num("input.ramp_time", raw["ramp_time"], positive=True)
+    elif profile == "table":
+        if "t" not in raw or "angle" not in raw:
+            raise ScenarioError("input.t: profile = 'table' needs t and angle")
+        t = _vec("input.t", raw["t"])
+        if t.size < 2 or np.any(np.diff(t) <= 0):
+            raise ScenarioError("input.t: needs at least two strictly increasing times")
+        out["t"] = t
+        out["angle"] = _vec("input.angle", raw["angle"], t.size)
+    else:
+        raise ScenarioError(f"input.profile: must be 'spin_up' or 'table', got {profile!r}")
+    if "others" in raw:
+        if not isinstance(raw["others"], dict):
+            raise ScenarioError("input.others: must be a table (an open-loop input for the other joints)")
+        kind = raw["others"].get("type", "zero")
+        if kind not in ("zero", "bang_bang", "table"):
+            raise ScenarioError(f"input.others.type: must be 'zero', 'bang_bang' or 'table', got {kind!r}")
+        try:
+            out["others"] = parse_input(raw["others"], arm)
+        except ScenarioError as exc:
+            raise ScenarioError(str(exc).replace("input.", "input.others.", 1)) from None
     return out
 
 

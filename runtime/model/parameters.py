@@ -23,13 +23,18 @@ def parameter_vector(arm: Arm) -> np.ndarray:
         out += [mi.Phi[j, k] for j in range(n) for k in range(j, n)]
         out += [mi.K[j, k] for j in range(n) for k in range(j, n)]
         out += [*mi.phiL, *mi.dphiL, lk.tip_mass, lk.tip_inertia, arm.hub(i), lk.joint_damping, betas[i]]
+        gs = arm.gs_integrals(i)
+        if gs is not None:  # geometric stiffening: the three foreshortening matrices (upper triangles)
+            for A in gs:
+                out += [A[j, k] for j in range(n) for k in range(j, n)]
     out.append(arm.gravity)
     return np.asarray(out, dtype=float)
 
 
-def parameter_names(modes: Sequence[int]) -> List[str]:
+def parameter_names(modes: Sequence[int], stiffening: Sequence[bool] = ()) -> List[str]:
     """Names of the parameter vector entries (same order as ``parameter_vector``)."""
     names: List[str] = []
+    gs = list(stiffening) or [False] * len(modes)
     for i, n in enumerate(modes, start=1):
         names += [f"L{i}", f"m{i}", f"S{i}", f"I{i}"]
         names += [f"a{i}_{j + 1}" for j in range(n)] + [f"b{i}_{j + 1}" for j in range(n)]
@@ -37,4 +42,7 @@ def parameter_names(modes: Sequence[int]) -> List[str]:
         names += [f"K{i}_{j + 1}{k + 1}" for j in range(n) for k in range(j, n)]
         names += [f"phiL{i}_{j + 1}" for j in range(n)] + [f"dphiL{i}_{j + 1}" for j in range(n)]
         names += [f"mt{i}", f"Jt{i}", f"Ih{i}", f"cj{i}", f"beta{i}"]
+        if gs[i - 1] and n:
+            for c in ("Dg", "Eg", "PsiL"):
+                names += [f"{c}{i}_{j + 1}{k + 1}" for j in range(n) for k in range(j, n)]
     return names + ["g"]
