@@ -15,9 +15,8 @@ sys.path.insert(0, str(ROOT))
 from runtime.model.analysis import linear_state_space, transmission_zeros  # noqa: E402
 from runtime.model.arm import Arm  # noqa: E402
 from runtime.control.inversion import closed_loop_matrix  # noqa: E402
-from runtime.app.output import write_redefinition_run  # noqa: E402
 from runtime.app.controllers import parse_redefinition_input  # noqa: E402
-from runtime.control.redefinition import run_output_redefinition  # noqa: E402
+from runtime.app.run import run_scenario  # noqa: E402
 from runtime.app.scenario import load_scenario  # noqa: E402
 
 FIG = ROOT / "reports" / "figures"
@@ -53,10 +52,12 @@ def linear(arm, **changes):
 
 
 def run(name, **red_override):
+    """One run through the same API as ``flexlink simulate`` (``run_scenario``), with the study's
+    overrides of the redefinition settings; returns the scenario, its settings and the run."""
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
     spec = parse_redefinition_input(sc.input, sc.arm)
     spec.update(red_override)
-    r = run_output_redefinition(sc.arm, spec, sc.simulation)
+    r = run_scenario(sc, "c", say=lambda m: None, spec_overrides=red_override)
     return sc, spec, r
 
 
@@ -136,11 +137,12 @@ def main():
     # ------------------------------------------------------------------ the scenarios' runs
     rows, runs = [], {}
     for name in scs:
-        sc, spec, r = run(name)
+        sc, spec, run_ = run(name)
+        r = run_.detail
         runs[name] = (sc, spec, r)
-        s = r.summary
+        s = run_.summary
         tmp = Path(tempfile.mkdtemp())
-        write_redefinition_run(tmp, r, sc.arm.modes, s, title=name)
+        run_.write(tmp)
         shutil.copy(tmp / "tracking.png", FIG / f"{name}_tracking.png")
         rows.append(f"| {name} | {fam[name]} | {s['plant']}, {sc.arm.links[0].modes} modes (inversion {s['inversion_modes']}) "
                     f"| {s['unstable_zeros']} | {s['exponentials_per_segment']} | {s['redefinition_condition_max']:.2g} "

@@ -17,13 +17,11 @@ sys.path.insert(0, str(ROOT))
 from codegen.chain import Topology  # noqa: E402
 from runtime.model.analysis import frequencies  # noqa: E402
 from runtime.app.controllers import parse_controller_input  # noqa: E402
-from runtime.control.imc import build_closed_loop, controller_metrics, design, run_controller  # noqa: E402
-from runtime.model.numeric import NumericModel  # noqa: E402
-from runtime.app.output import write_controller_run  # noqa: E402
+from runtime.control.imc import build_closed_loop, design  # noqa: E402
+from runtime.app.run import run_scenario  # noqa: E402
 from runtime.app.scenario import ScenarioError, load_scenario  # noqa: E402
 from runtime.control.errors import DesignError  # noqa: E402
 from runtime.model.parameters import parameter_vector  # noqa: E402
-from runtime.sim.simulate import SimulationResult  # noqa: E402
 
 FIG = ROOT / "reports" / "figures"
 KINDS = ("rlc", "imc")
@@ -34,31 +32,23 @@ def scenario(name):
 
 
 def run(name, kind, diagnostics=None, link_changes=None, dt=None, figure=None, **spec_override):
+    """One closed-loop run through the same API as ``flexlink simulate`` (``run_scenario``), with
+    the study's variations: the controller, link changes, the step, design overrides."""
     sc = scenario(name)
     if link_changes:
         sc.arm = sc.arm.with_links(**link_changes)
     if dt:
         sc.simulation.dt = dt
+    sc.input = dict(sc.input, controller=kind)
+    print(f"  {name} {kind} {link_changes or ''} {sorted(spec_override)} ...", file=sys.stderr, flush=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        spec = parse_controller_input(sc.input, sc.arm)
-    spec.kind = kind
-    for k, v in spec_override.items():
-        setattr(spec, k, v)
-    model = Topology(sc.arm.modes, bool(sc.arm.gravity)).name
-    print(f"  {name} {kind} {link_changes or ''} {sorted(spec_override)} ...", file=sys.stderr, flush=True)
-    r = run_controller(sc.arm, spec, sc.simulation, model, "c", say=lambda m: None, **(diagnostics or {}))
-    nm = NumericModel(sc.arm)
-    ee, ee_v = nm.end_effector(r.q, r.qd)
-    m = controller_metrics(r, sc.arm, ee)
+        r = run_scenario(sc, "c", say=lambda m: None, spec_overrides=spec_override, diagnostics=diagnostics)
     if figure:
-        res = SimulationResult(r.t, r.q, r.qd, r.tau, ee, ee_v, nm.shadow(r.q), nm.energy(r.q, r.qd), r.steps,
-                               r.wall_time_s)
         tmp = Path(tempfile.mkdtemp())
-        write_controller_run(tmp, res, r, sc.arm.modes, m, title=f"{name} ({kind})")
+        r.write(tmp)
         shutil.copy(tmp / "tracking.png", FIG / figure)
-    m["wall_time_s"], m["steps"] = r.wall_time_s, r.steps
-    return sc, m
+    return sc, dict(r.summary)
 
 
 def safe_run(*a, **kw):
@@ -103,7 +93,7 @@ def linearized_max_real(name, link_changes, spec_over):
     for k, v in spec_over.items():
         setattr(spec, k, v)
     des = design(sc.arm, spec)
-    rhs, _, nx = build_closed_loop(sc.arm, spec, des, Topology(sc.arm.modes, bool(sc.arm.gravity)).name)
+    rhs, _, nx = build_closed_loop(sc.arm, spec, des, Topology(sc.arm.modes, bool(sc.arm.gravity), sc.arm.stiffening).name)
     X = ca.SX.sym("X", nx)
     J = ca.Function("J", [X], [ca.jacobian(rhs(X, 0.0, parameter_vector(sc.arm), np.zeros(rhs.size1_in(3))), X)])
     return float(np.linalg.eigvals(np.array(J(np.zeros(nx)))).real.max())

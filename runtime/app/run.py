@@ -111,15 +111,19 @@ def _open_loop(sc: Scenario, backend, progress, say) -> Run:
     return Run(sc, res, summary, "open_loop")
 
 
-def _manifold_controller(sc: Scenario, entry, backend, progress, say) -> Run:
+def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overrides=None, diagnostics=None) -> Run:
     from codegen.chain import Topology
     from ..control.imc import controller_metrics, run_controller
     spec = entry.parse(sc.input, sc.arm)
+    for key, value in (spec_overrides or {}).items():  # a study's variations of the parsed design
+        if not hasattr(spec, key):
+            raise ScenarioError(f"input: the {entry.name} controller has no setting {key!r}")
+        setattr(spec, key, value)
     sel = select(sc.arm, backend, closed_loop=True)
     if sel.note:
         say(sel.note)
     name = Topology(sc.arm.modes, bool(sc.arm.gravity), sc.arm.stiffening).name
-    run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say)
+    run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say, **(diagnostics or {}))
     nm = NumericModel(sc.arm)
     ee, ee_v = nm.end_effector(run.q, run.qd)
     res = SimulationResult(run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd),
@@ -140,9 +144,14 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say) -> Run:
     return Run(sc, res, summary, entry.name, run, notes)
 
 
-def _redefinition_controller(sc: Scenario, entry, backend, progress, say) -> Run:
+def _redefinition_controller(sc: Scenario, entry, backend, progress, say, spec_overrides=None,
+                             diagnostics=None) -> Run:
     from ..control.redefinition import run_output_redefinition
     spec = entry.parse(sc.input, sc.arm)
+    for key, value in (spec_overrides or {}).items():
+        if key not in spec:
+            raise ScenarioError(f"input: the {entry.name} controller has no setting {key!r}")
+        spec[key] = value
     compiled = None
     if sc.arm.model == "nonlinear":
         sel = select(sc.arm, backend, progress=say)
@@ -162,8 +171,13 @@ _FAMILIES = {"manifold": _manifold_controller, "redefinition": _redefinition_con
 
 
 def run_scenario(sc: Scenario, backend: str = "auto", progress: Optional[Callable[[float], None]] = None,
-                 say: Callable[[str], None] = _say_default) -> Run:
+                 say: Callable[[str], None] = _say_default, spec_overrides: Optional[Dict] = None,
+                 diagnostics: Optional[Dict] = None) -> Run:
     """Run the validated scenario ``sc`` on ``backend`` (``"auto"``, ``"c"``, ``"numeric"``).
+
+    ``spec_overrides`` replace settings of a controller's parsed specification (studies that vary a
+    design, e.g. ``{"r_weight": 0.01}``); ``diagnostics`` go to the closed-loop builder
+    (``full_state``, ``plant_first_order``).
 
     Design errors of a controller become ``ScenarioError`` naming the setting; a run that blows up
     raises ``FloatingPointError``; an unavailable backend ``BackendUnavailable``.
@@ -174,7 +188,7 @@ def run_scenario(sc: Scenario, backend: str = "auto", progress: Optional[Callabl
         if sc.input["type"] != "controller":
             return _open_loop(sc, backend, progress, say)
         entry = controller_entry(sc.input)
-        return _FAMILIES[entry.family](sc, entry, backend, progress, say)
+        return _FAMILIES[entry.family](sc, entry, backend, progress, say, spec_overrides, diagnostics)
     except DesignError as exc:
         raise ScenarioError(str(exc)) from None
 
