@@ -74,9 +74,19 @@ class Arm:
             raise ValueError("model: 'linear' is the horizontal single-link model (one link, gravity 0)")
         if self.hub_inertia < 0:
             raise ValueError(f"hub_inertia: must be >= 0, got {self.hub_inertia}")
-        self._shapes = [self._mode_shapes(i) for i in range(self.r)]
-        self._integrals = [modal_integrals(s, lk.mass_per_length, lk.EI)
-                           for s, lk in zip(self._shapes, self.links)]
+        self._shapes, self._integrals = [], []
+        for i, lk in enumerate(self.links):
+            try:
+                with np.errstate(over="raise", invalid="raise", divide="raise"):
+                    self._shapes.append(self._mode_shapes(i))
+                    self._integrals.append(modal_integrals(self._shapes[-1], lk.mass_per_length, lk.EI))
+            except (ValueError, ArithmeticError) as exc:  # LinAlgError is a ValueError
+                msg = str(exc)
+                if msg.startswith(("shapes[", "modes:")):
+                    raise ValueError(f"link[{i + 1}].{msg}") from None
+                raise ValueError(f"link[{i + 1}]: the mode shapes cannot be computed for these values "
+                                 f"({type(exc).__name__}: {msg}); check length, mass_per_length, EI and "
+                                 "the tip load") from None
 
     # ---------------------------------------------------------------- topology
     @property

@@ -105,6 +105,9 @@ def characteristic_determinant(bL, rho: float, L: float, tip_mass: float, tip_in
     return 2.0 * det / ((1.0 + c) * (1.0 + d))
 
 
+MAX_ROOT_DOUBLINGS = 4  # the root scan range grows to at most 16 times its start (see runtime/limits.py)
+
+
 def _find_roots(fun, n: int, start_top: float) -> np.ndarray:
     """The first ``n`` sign changes of ``fun`` on (0, inf), refined by Brent's method.
 
@@ -115,13 +118,21 @@ def _find_roots(fun, n: int, start_top: float) -> np.ndarray:
     from scipy.optimize import brentq
 
     top = start_top
-    while True:
+    for _ in range(MAX_ROOT_DOUBLINGS + 1):  # bounded: the scan grid grows with top
         grid = np.concatenate([np.geomspace(1e-5, 0.5, 600), np.arange(0.5, top, 2e-3)])
-        vals = fun(grid)
+        with np.errstate(all="ignore"):
+            vals = fun(grid)
+        if not np.all(np.isfinite(vals)):
+            raise ValueError("modes: the clamped-mass frequency equation overflows for this link "
+                             "(its tip load, length, mass_per_length or EI are too extreme for the family; "
+                             "try mode_family = \"user\" or values of ordinary magnitude)")
         idx = np.nonzero(np.signbit(vals[:-1]) != np.signbit(vals[1:]))[0]
         if idx.size >= n:
             break
         top *= 2.0
+    else:
+        raise ValueError(f"modes: only {idx.size} of {n} clamped-mass eigenvalues found below bL = {top / 2:.4g} "
+                         "(the tip load, length, mass_per_length or EI are too extreme for the family)")
     roots = [brentq(fun, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15, maxiter=200) for i in idx[:n]]
     return np.asarray(roots)
 
@@ -183,7 +194,9 @@ def clamped_mass_modes(L: float, rho: float, EI: float, n: int, tip_mass: float 
         fe = beam_fe_frequencies(L, rho, EI, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n)
         analytic = (bL / L) ** 2 * np.sqrt(EI / rho)
         if not np.allclose(analytic, fe, rtol=1e-3):
-            raise RuntimeError(f"clamped-mass root finding disagrees with FE: {analytic} vs {fe}")
+            raise ValueError(f"modes: the clamped-mass eigenvalues disagree with a finite-element check "
+                             f"({analytic[0]:.6g} vs {fe[0]:.6g} rad/s first); the tip load, length, "
+                             "mass_per_length or EI are too extreme for the family")
     betas = bL / L
     return ModeShapes(L, n, _clamped_mass_evaluator(betas, L, rho, tip_mass, tip_inertia),
                       "clamped-mass", betas)
@@ -197,23 +210,21 @@ def clamped_free_modes(L: float, rho: float, EI: float, n: int) -> ModeShapes:
 
 
 def user_modes(L: float, expressions: Sequence[str], normalize: bool = True) -> ModeShapes:
-    """User-supplied shapes: sympy expressions in ``x`` and ``L``; must satisfy ``phi(0) = phi'(0) = 0``."""
+    """User-supplied shapes: formulas in ``x`` and ``L``; must satisfy ``phi(0) = phi'(0) = 0``.
+
+    The formulas go through the whitelist of ``runtime.safe_expr`` (never ``sympify``/``eval``).
+    """
     import sympy as sp
 
-    x, Ls = sp.symbols("x L")
+    from .safe_expr import ExpressionError, shape_expression
+
     funcs = []
     for i, text in enumerate(expressions):
-        try:
-            e = sp.sympify(text, locals={"x": x, "L": Ls})
-        except (sp.SympifyError, TypeError, SyntaxError) as exc:
-            raise ValueError(f"shape {i + 1}: cannot parse {text!r}") from exc
-        extra = e.free_symbols - {x, Ls}
-        if extra:
-            raise ValueError(f"shape {i + 1}: unknown symbols {sorted(map(str, extra))} (use x and L)")
-        e = e.subs(Ls, L)
-        ders = [e, sp.diff(e, x), sp.diff(e, x, 2), sp.diff(e, x, 3)]
-        if abs(float(ders[0].subs(x, 0))) > 1e-12 or abs(float(ders[1].subs(x, 0))) > 1e-12:
-            raise ValueError(f"shape {i + 1}: {text!r} is not clamped (phi(0) = phi'(0) = 0 required)")
+        try:  # whitelisted parse: nothing of the text is ever evaluated as code
+            ders, x = shape_expression(text, L)
+        except ExpressionError as exc:
+            raise ValueError(f"shapes[{i + 1}]: {exc}") from None
+        e = ders[0]
         scale = float(e.subs(x, L)) if normalize else 1.0
         if normalize and abs(scale) < 1e-14:
             scale = 1.0

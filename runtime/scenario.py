@@ -9,13 +9,18 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
+from . import limits
 from .arm import Arm, Link
 
-__all__ = ["ScenarioError", "Scenario", "load_scenario", "parse_scenario"]
+__all__ = ["ScenarioError", "LimitError", "Scenario", "load_scenario", "parse_scenario"]
 
 
 class ScenarioError(ValueError):
     """A user mistake in a scenario; the message names the field (``arm.link[2].EI: ...``)."""
+
+
+class LimitError(ScenarioError):
+    """A request beyond a documented size limit (runtime/limits.py); ``--allow-large`` lifts it."""
 
 
 ARM_KEYS = {"gravity", "hub_inertia", "model", "link", "name"}
@@ -56,7 +61,10 @@ class Scenario:
 def _num(where: str, v, positive=False, nonneg=False) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ScenarioError(f"{where}: must be a number, got {v!r}")
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:
+        raise ScenarioError(f"{where}: the number {str(v)[:12]}... is too large") from None
     if not math.isfinite(v):
         raise ScenarioError(f"{where}: must be finite, got {v}")
     if positive and v <= 0:
@@ -90,6 +98,7 @@ def parse_arm(raw: dict) -> Arm:
     links_raw = raw.get("link")
     if not isinstance(links_raw, list) or not links_raw:
         raise ScenarioError("arm.link: at least one [[arm.link]] table is needed")
+    limits.check_size("arm.link", "links", len(links_raw))
     links: List[Link] = []
     for i, lr in enumerate(links_raw):
         where = f"arm.link[{i + 1}]"
@@ -99,12 +108,15 @@ def parse_arm(raw: dict) -> Arm:
             if key not in lr:
                 raise ScenarioError(f"{where}.{key}: missing")
             kw[key] = _num(f"{where}.{key}", lr[key], positive=True)
+            limits.check_range(f"{where}.{key}", key, kw[key])
         for key in ("tip_mass", "tip_inertia", "hub_inertia", "joint_damping", "damping_ratio"):
             if key in lr:
                 kw[key] = _num(f"{where}.{key}", lr[key], nonneg=True)
+                limits.check_range(f"{where}.{key}", key, kw[key])
         modes = lr.get("modes", 2)
         if isinstance(modes, bool) or not isinstance(modes, int) or modes < 0:
             raise ScenarioError(f"{where}.modes: must be a whole number >= 0, got {modes!r}")
+        limits.check_size(f"{where}.modes", "modes_per_link", modes)
         kw["modes"] = modes
         for key in ("mode_family", "mode_tip_load"):
             if key in lr:
@@ -112,14 +124,26 @@ def parse_arm(raw: dict) -> Arm:
                     raise ScenarioError(f"{where}.{key}: must be a string")
                 kw[key] = lr[key]
         if "shapes" in lr:
+            if not isinstance(lr["shapes"], list):
+                raise ScenarioError(f"{where}.shapes: must be a list of formulas in x and L, got {lr['shapes']!r}")
+            for j, text in enumerate(lr["shapes"]):
+                if not isinstance(text, str):
+                    raise ScenarioError(f"{where}.shapes[{j + 1}]: must be a string formula in x and L, "
+                                        f"got {text!r}")
             kw["shapes"] = list(lr["shapes"])
         try:
             links.append(Link(**kw))
         except ValueError as exc:
             raise ScenarioError(f"{where}.{exc}") from None
+    limits.check_size("arm.link", "coordinates", len(links) + sum(lk.modes for lk in links),
+                      "the number of coordinates (links + modes)")
     gravity = _num("arm.gravity", raw.get("gravity", 0.0))
+    limits.check_range("arm.gravity", "gravity", gravity)
     hub = _num("arm.hub_inertia", raw.get("hub_inertia", 0.0), nonneg=True)
+    limits.check_range("arm.hub_inertia", "hub_inertia", hub)
     model = raw.get("model", "nonlinear")
+    if not isinstance(model, str):
+        raise ScenarioError(f"arm.model: must be 'nonlinear' or 'linear', got {model!r}")
     try:
         return Arm(links, gravity=gravity, hub_inertia=hub, model=model)
     except ValueError as exc:
@@ -131,7 +155,7 @@ def parse_input(raw: dict, arm: Arm) -> Dict[str, Any]:
     if not isinstance(raw, dict):
         raise ScenarioError("input: must be a table")
     kind = raw.get("type", "zero")
-    if kind not in INPUT_KEYS:
+    if not isinstance(kind, str) or kind not in INPUT_KEYS:
         raise ScenarioError(f"input.type: must be one of {', '.join(INPUT_KEYS)}, got {kind!r}")
     allowed = INPUT_KEYS[kind]
     if allowed is not None:
@@ -158,6 +182,8 @@ def parse_input(raw: dict, arm: Arm) -> Dict[str, Any]:
     elif kind == "table":
         if "t" not in raw or "tau" not in raw:
             raise ScenarioError("input.t: a table input needs t and tau")
+        if isinstance(raw["t"], list):
+            limits.check_size("input.t", "table_rows", len(raw["t"]))
         t = _vec("input.t", raw["t"])
         if t.size < 1 or np.any(np.diff(t) <= 0):
             raise ScenarioError("input.t: must be strictly increasing")
@@ -177,7 +203,7 @@ def parse_simulation(raw: dict, arm: Arm) -> Simulation:
     s = Simulation()
     s.t_final = _num("simulation.t_final", raw.get("t_final", 1.0), positive=True)
     s.integrator = raw.get("integrator", "rk4")
-    if s.integrator not in ("rk4", "adaptive"):
+    if not isinstance(s.integrator, str) or s.integrator not in ("rk4", "adaptive"):
         raise ScenarioError(f"simulation.integrator: must be 'rk4' or 'adaptive', got {s.integrator!r}")
     s.dt = _num("simulation.dt", raw.get("dt", 1e-3), positive=True)
     if s.dt > s.t_final:
@@ -190,7 +216,26 @@ def parse_simulation(raw: dict, arm: Arm) -> Simulation:
         s.initial_q = _vec("simulation.initial_q", raw["initial_q"], arm.nq)
     if "initial_qd" in raw:
         s.initial_qd = _vec("simulation.initial_qd", raw["initial_qd"], arm.nq)
+    check_simulation_size(s, arm)
     return s
+
+
+def check_simulation_size(s: Simulation, arm: Arm):
+    """Ranges of t_final and the tolerances, and the step / output / memory limits (runtime/limits.py)."""
+    limits.check_range("simulation.t_final", "t_final", s.t_final)
+    limits.check_range("simulation.rtol", "rtol", s.rtol)
+    limits.check_range("simulation.atol", "atol", s.atol)
+    if s.integrator == "rk4":
+        limits.check_size("simulation.dt", "steps", s.t_final / s.dt,
+                          f"t_final / dt = {s.t_final:g} / {s.dt:g}, the number of RK4 steps,")
+    rows = s.t_final / (s.output_dt or s.dt) + 1
+    limits.check_size("simulation.output_dt" if s.output_dt else "simulation.dt", "output_rows", rows,
+                      "the number of output samples (t_final / output_dt, or / dt without output_dt)")
+    # t, q, qd, tau, end effector and its velocity, shadow, energy, deviation; held about 3 times over
+    # (states, derived outputs, the CSV formatting) before the files are written
+    columns = 1 + 2 * arm.nq + arm.r + 4 + 2 + 2
+    limits.check_size("simulation.output_dt" if s.output_dt else "simulation.dt", "memory_bytes",
+                      3 * 8 * columns * rows, "the memory of the sampled outputs (bytes)")
 
 
 def parse_scenario(raw: dict, name: str = "scenario") -> Scenario:
@@ -200,7 +245,10 @@ def parse_scenario(raw: dict, name: str = "scenario") -> Scenario:
     arm = parse_arm(raw["arm"])
     inp = parse_input(raw.get("input", {"type": "zero"}), arm)
     sim = parse_simulation(raw.get("simulation", {}), arm)
-    return Scenario(arm, inp, sim, raw.get("name", name), raw)
+    title = raw.get("name", name)
+    if not isinstance(title, str) or len(title) > 200:
+        raise ScenarioError(f"name: must be a string of at most 200 characters, got {str(title)[:40]!r}")
+    return Scenario(arm, inp, sim, title, raw)
 
 
 def load_scenario(path) -> Scenario:
@@ -208,7 +256,20 @@ def load_scenario(path) -> Scenario:
     if not p.is_file():
         raise ScenarioError(f"scenario: no such file {str(p)!r}")
     try:
-        raw = tomllib.loads(p.read_text())
+        size = p.stat().st_size
+        limits.check_size("scenario", "scenario_bytes", size, f"the size of {p.name} (bytes)")
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"scenario: cannot read {str(p)!r} ({exc.strerror or exc})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"scenario: {p.name} is not UTF-8 text (byte {exc.start}); "
+                            "save it as UTF-8") from None
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"scenario: {p.name} is not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ScenarioError(f"scenario: {p.name} nests arrays or tables too deeply to be a scenario") from None
     return parse_scenario(raw, p.stem)
