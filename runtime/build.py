@@ -5,6 +5,11 @@ ABI, so any change rebuilds and nothing stale is ever loaded.  Builds run in a p
 directory and the finished extension is moved into place with an atomic rename, under an advisory
 file lock: several processes asking for the same library at once build it once and all load the
 same file.
+
+Each entry is verified before it is loaded: ``<module>.ok``, written last, records the key and the
+SHA-256 of the finished extension; an entry whose record is missing or does not match (zero bytes,
+truncated, corrupted, foreign) is rebuilt under the lock and never loaded.  An unusable cache
+directory (read-only, not a directory) raises ``CacheUnavailable`` with one line.
 """
 from __future__ import annotations
 
@@ -22,8 +27,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Dict, Sequence
 
-__all__ = ["CompilerNotFound", "BuildError", "build_cache_dir", "compiler", "require_compiler", "build_extension",
-           "FLAGS"]
+__all__ = ["CompilerNotFound", "BuildError", "CacheUnavailable", "build_cache_dir", "compiler",
+           "require_compiler", "require_cache", "build_extension", "file_digest", "FLAGS"]
 
 FLAGS = ("-O2", "-std=c99", "-fno-math-errno")
 
@@ -34,6 +39,41 @@ class CompilerNotFound(RuntimeError):
 
 class BuildError(RuntimeError):
     """The C compiler rejected generated code (a bug: the message carries the compiler output)."""
+
+
+class CacheUnavailable(BuildError):
+    """The compile cache directory cannot be created or written (the numeric path still works)."""
+
+
+def file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def require_cache() -> Path:
+    """The build cache directory, created and checked writable; ``CacheUnavailable`` otherwise."""
+    root = build_cache_dir()
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=root, prefix=".probe-"):
+            pass
+    except OSError as exc:
+        raise CacheUnavailable(
+            f"the compile cache {str(root)!r} is not usable ({exc.strerror or exc}); set FLEXLINK_CACHE "
+            "to a writable directory") from None
+    return root
+
+
+def _entry_ok(target: Path, record: Path, key: str) -> bool:
+    """Whether a cache entry is complete and is what ``key`` was built into (checked before loading)."""
+    try:
+        want_key, want_digest = record.read_text().split()
+        return want_key == key and target.is_file() and file_digest(target) == want_digest
+    except (OSError, ValueError):
+        return False
 
 
 def build_cache_dir() -> Path:
@@ -86,16 +126,29 @@ def build_extension(label: str, sources: Dict[str, str], cdef: str, header: str,
     key = h.hexdigest()[:20]
     modname = f"_flexlink_{label}_{key}"
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-    root = build_cache_dir()
-    root.mkdir(parents=True, exist_ok=True)
+    if modname in sys.modules:
+        return sys.modules[modname]
+    root = require_cache()
     target = root / f"{modname}{suffix}"
-    if not target.is_file():
-        with _lock(root / f"{modname}.lock"):
-            if not target.is_file():  # another process may have finished it while we waited
-                if progress:
-                    progress(f"compiling {label} ({cc}, {' '.join(flags)})")
-                _build(modname, sources, cdef, header, flags, root, target)
-    return _import(modname, target)
+    record = root / f"{modname}.ok"
+    for attempt in range(2):  # a second build only if the first one's file cannot be imported
+        if attempt or not _entry_ok(target, record, key):
+            with _lock(root / f"{modname}.lock"):
+                if attempt or not _entry_ok(target, record, key):  # another process may have built it
+                    if progress:
+                        broken = target.exists() or record.exists()
+                        progress(f"{'rebuilding the broken cache entry of' if broken else 'compiling'} {label} "
+                                 f"({cc}, {' '.join(flags)})")
+                    _build(modname, sources, cdef, header, flags, root, target)
+                    tmp = record.with_name(f".{record.name}.{os.getpid()}")
+                    tmp.write_text(f"{key} {file_digest(target)}\n")
+                    os.replace(tmp, record)  # written last: the entry counts only once this exists
+        try:
+            return _import(modname, target)
+        except ImportError as exc:
+            if attempt:
+                raise BuildError(f"the freshly built {target.name} cannot be loaded ({exc})") from exc
+    raise AssertionError("unreachable")
 
 
 def _build(modname, sources, cdef, header, flags, root: Path, target: Path):
@@ -114,6 +167,7 @@ def _build(modname, sources, cdef, header, flags, root: Path, target: Path):
             built = ffi.compile(tmpdir=str(tmp), verbose=False)
         except Exception as exc:  # distutils' CompileError and friends
             raise BuildError(f"building {modname} failed: {exc}") from exc
+        (root / f"{modname}.ok").unlink(missing_ok=True)  # the old file's record is void from here on
         os.replace(built, target)  # atomic: readers see the old state or the whole file
 
 

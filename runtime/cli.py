@@ -1,4 +1,5 @@
-"""``flexlink`` command line (INTERFACE.md).  Exit 0 on success, 2 on invalid input (one line)."""
+"""``flexlink`` command line (INTERFACE.md).  Exit 0 on success, 2 on invalid input, 1 for a run that
+fails, 130 on Ctrl-C (one line each; runtime/errors.py maps the exceptions)."""
 from __future__ import annotations
 
 import argparse
@@ -10,8 +11,27 @@ import numpy as np
 __all__ = ["main"]
 
 
-class UsageError(Exception):
-    pass
+from .errors import RunError, UsageError  # noqa: E402  (UsageError: re-exported for the commands)
+
+
+def _write_atomic(out, writer, *a, **kw):
+    """Write a run's files into a temporary sibling of ``out`` and rename it into place when complete."""
+    from .outdir import atomic_output
+    with atomic_output(out) as tmp:
+        writer(tmp, *a, **kw)
+
+
+def _check_out(args):
+    from .outdir import check_out
+    check_out(getattr(args, "out", None))
+
+
+def _load(args):
+    """The scenario, validated as a whole (every command), with the limits of runtime/limits.py."""
+    from .guards import load_checked
+    from .limits import set_allow_large
+    set_allow_large(getattr(args, "allow_large", False))
+    return load_checked(args.scenario)
 
 
 def _progress(label):
@@ -28,13 +48,14 @@ def _progress(label):
 def _compiler_usable(requested: str, fallback: str) -> bool:
     """Whether to compile for ``--backend`` ``requested``: no compiler is an error for ``c`` and a note
     (saying ``fallback``) for ``auto``."""
-    from .build import CompilerNotFound, require_compiler
+    from .build import CacheUnavailable, CompilerNotFound, require_cache, require_compiler
     if requested == "numeric":
         return False
     try:
         require_compiler()
+        require_cache()
         return True
-    except CompilerNotFound as exc:
+    except (CompilerNotFound, CacheUnavailable) as exc:
         if requested == "c":
             raise UsageError(f"--backend c: {exc}")
         print(f"flexlink: {exc} {fallback}", file=sys.stderr)
@@ -53,8 +74,14 @@ def _compiled_model(arm, requested: str):
         return None
     if not _compiler_usable(requested, "Using the numeric path."):
         return None
+    from .build import CacheUnavailable
     try:
         return CompiledModel(arm, progress=lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
+    except CacheUnavailable as exc:
+        if requested == "c":
+            raise UsageError(f"--backend c: {exc}")
+        print(f"flexlink: {exc}. Using the numeric path.", file=sys.stderr)
+        return None
     except BuildError as exc:
         raise UsageError(f"--backend c: {exc}")
 
@@ -65,12 +92,16 @@ def cmd_simulate(args):
     from .scenario import load_scenario
     from .simulate import open_loop_input, run_open_loop, run_open_loop_compiled
 
-    sc = load_scenario(args.scenario)
-    if sc.input["type"] == "controller":
-        return _simulate_controller(sc, args)
+    from .guards import blowup_message, check_step_size
+
+    _check_out(args)
     if args.backend not in ("auto", "numeric", "c"):
         raise UsageError(f"--backend: must be 'c', 'numeric' or 'auto', got {args.backend!r}")
+    sc = _load(args)
+    if sc.input["type"] == "controller":
+        return _simulate_controller(sc, args)
     s = sc.simulation
+    check_step_size(sc)
     compiled = None if args.backend == "numeric" else _compiled_model(sc.arm, args.backend)
     tau, breaks = open_loop_input(sc.input, sc.arm)
     if compiled is not None:
@@ -79,13 +110,20 @@ def cmd_simulate(args):
                                      s.dt, s.rtol, s.atol, s.output_dt, breaks, _progress(sc.name))
     else:
         backend = "numeric"
-        res = run_open_loop(NumericModel(sc.arm), tau, s.t_final, s.initial_q, s.initial_qd, s.integrator,
-                            s.dt, s.rtol, s.atol, s.output_dt, breaks, _progress(sc.name))
+        try:
+            res = run_open_loop(NumericModel(sc.arm), tau, s.t_final, s.initial_q, s.initial_qd, s.integrator,
+                                s.dt, s.rtol, s.atol, s.output_dt, breaks, _progress(sc.name))
+        except (FloatingPointError, np.linalg.LinAlgError) as exc:
+            t_fail = getattr(exc, "t_fail", None)
+            if t_fail is None:
+                raise
+            raise RunError(blowup_message(sc.arm, getattr(exc, "what", "the state became non-finite"),
+                                          t_fail, s.dt, s.integrator)) from None
     summary = res.summary()
     summary.update({"model_hash": model_hash(sc.arm), "backend": backend, "scenario": sc.name,
                     "integrator": s.integrator, "max_abs_torque": np.abs(res.tau).max(axis=0).tolist(),
                     "energy_final": float(res.energy[-1])})
-    write_run(args.out, res, sc.arm.modes, summary, title=sc.name)
+    _write_atomic(args.out, write_run, res, sc.arm.modes, summary, title=sc.name)
     print(json.dumps(summary, indent=2))
     return 0
 
@@ -105,7 +143,7 @@ def _simulate_controller(sc, args):
         summary = run.summary
         summary.update({"model_hash": model_hash(sc.arm), "backend": summary["plant"], "scenario": sc.name,
                         "integrator": sc.simulation.integrator})
-        write_redefinition_run(args.out, run, sc.arm.modes, summary, title=sc.name)
+        _write_atomic(args.out, write_redefinition_run, run, sc.arm.modes, summary, title=sc.name)
         print(json.dumps(summary, indent=2))
         return 0
     if kind in ("imc", "rlc"):
@@ -143,7 +181,7 @@ def _simulate_manifold_controller(sc, args, kind):
     if summary["schedule_range_left"]:
         print(f"flexlink: warning: joint {spec.schedule_joint + 1} left the gain schedule's range "
               f"{list(spec.schedule_range)}; the gains were held at the table's ends", file=sys.stderr)
-    write_controller_run(args.out, res, run, sc.arm.modes, summary, title=f"{sc.name} ({kind})")
+    _write_atomic(args.out, write_controller_run, res, run, sc.arm.modes, summary, title=f"{sc.name} ({kind})")
     print(json.dumps(summary, indent=2))
     return 0
 
@@ -157,9 +195,8 @@ def model_hash(arm) -> str:
 
 def cmd_frequencies(args):
     from .analysis import frequencies
-    from .scenario import load_scenario
 
-    sc = load_scenario(args.scenario)
+    sc = _load(args)
     q0 = sc.simulation.initial_q
     f = frequencies(sc.arm, q0)
     if args.json:
@@ -177,9 +214,9 @@ def cmd_frequencies(args):
 
 def cmd_zeros(args):
     from .analysis import transmission_zeros
-    from .scenario import ScenarioError, load_scenario
+    from .scenario import ScenarioError
 
-    sc = load_scenario(args.scenario)
+    sc = _load(args)
     if sc.arm.r != 1:
         raise ScenarioError(f"arm.link: zeros are for single-link scenarios, this arm has {sc.arm.r} links")
     z = transmission_zeros(sc.arm)
@@ -193,21 +230,36 @@ def cmd_zeros(args):
 
 
 def cmd_generate(args):
+    from pathlib import Path
+
     from codegen.generate import generate_main
+    for m in args.models:
+        p = Path(m)
+        if not p.is_file():
+            raise UsageError(f"generate: no such model file {m!r} (model files are models/*.toml)")
+        try:
+            p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UsageError(f"generate: cannot read {m!r} as UTF-8 text ({exc})") from None
     return generate_main(args.models, check=args.check, force=args.force)
 
 
 def cmd_verify_fe(args):
     from .fe import FEUnavailable
-    from .scenario import load_scenario
+    from .limits import check_size
+    from .outdir import atomic_output
     from .verify_fe import verify
 
-    sc = load_scenario(args.scenario)
+    _check_out(args)
     if args.elements is not None and args.elements < 1:
         raise UsageError(f"--elements: must be >= 1, got {args.elements}")
+    sc = _load(args)
+    if args.elements is not None:
+        check_size("--elements", "fe_elements", args.elements)
     try:
-        summary = verify(sc, args.out, args.elements,
-                         say=lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
+        with atomic_output(args.out) as tmp:
+            summary = verify(sc, tmp, args.elements,
+                             say=lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
     except FEUnavailable as exc:
         raise UsageError(f"verify-fe: {exc}")
     print(json.dumps({k: v for k, v in summary.items() if k != "convergence"}, indent=2))
@@ -240,22 +292,24 @@ def build_parser():
     v.add_argument("--out", required=True)
     v.add_argument("--elements", type=int, default=None)
     v.set_defaults(func=cmd_verify_fe)
+    add_limit_flag(p, s, f, z, v)
     return p
 
 
+def add_limit_flag(*parsers):
+    """``--allow-large``: lift the size limits of runtime/limits.py (for any subcommand parser)."""
+    for parser in parsers:
+        parser.add_argument("--allow-large", action="store_true", default=argparse.SUPPRESS,
+                            help="run even beyond the documented size limits (steps, output rows, "
+                                 "memory, modes, FE elements)")
+
+
 def main(argv=None) -> int:
-    from .scenario import ScenarioError
+    from .errors import run_guarded
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ScenarioError, UsageError) as exc:
-        print(f"flexlink: {exc}", file=sys.stderr)
-        return 2
-    except FloatingPointError as exc:
-        print(f"flexlink: simulation failed: {exc}", file=sys.stderr)
-        return 1
+    return run_guarded(args.func, args)
 
 
 if __name__ == "__main__":

@@ -58,25 +58,66 @@ def model_directory(topology, progress=None) -> Path:
     if (d / "MODEL_HASH").is_file():
         return d
     from codegen.generate import derive, model_hash, render_model
+
+    from .build import BuildError, _lock, require_cache
     mhash = model_hash(topo)
-    d = build_cache_dir().parent / "generated" / f"{topo.name}-{mhash}"
-    if not (d / "MODEL_HASH").is_file():
+    d = require_cache().parent / "generated" / f"{topo.name}-{mhash}"
+    if _model_dir_ok(d, mhash):
+        return d
+    d.parent.mkdir(parents=True, exist_ok=True)
+    with _lock(d.with_name(d.name + ".lock")):  # one derivation, however many processes ask at once
+        if _model_dir_ok(d, mhash):  # another process derived it while we waited
+            return d
         say = progress or (lambda msg: print(f"flexlink: {msg}", file=sys.stderr, flush=True))
+        if d.exists():
+            say(f"model {topo.name}: the cached derivation in {d} is incomplete or corrupted; deriving it again")
+            shutil.rmtree(d, ignore_errors=True)
         say(f"model {topo.name} is not in generated/: deriving it (once; cached in {d.parent})")
         t0 = time.perf_counter()
         texts = render_model(topo, derive(topo, progress=lambda m: say(f"  {m}")), mhash,
                              f"topology {topo.name} (runtime)")
         texts["MODEL_HASH"] = mhash + "\n"
         tmp = d.with_name(d.name + f".{os.getpid()}.tmp")
-        tmp.mkdir(parents=True, exist_ok=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
         for name, text in texts.items():
             (tmp / name).write_text(text)
+        # the manifest is written last: a directory without a matching one is never used
+        (tmp / MANIFEST).write_text("".join(f"{_digest(tmp / n)} {n}\n" for n in sorted(texts)))
         try:
             tmp.rename(d)
-        except OSError:  # another process won the race: use its copy
+        except OSError as exc:
             shutil.rmtree(tmp, ignore_errors=True)
+            raise BuildError(f"cannot move the derived model into {d} ({exc.strerror or exc})") from None
+        if not _model_dir_ok(d, mhash):
+            raise BuildError(f"the derived model in {d} does not verify after writing")
         say(f"  derived and emitted in {time.perf_counter() - t0:.1f} s")
     return d
+
+
+MANIFEST = "MANIFEST"
+
+
+def _digest(path: Path) -> str:
+    from .build import file_digest
+    return file_digest(path)
+
+
+def _model_dir_ok(d: Path, mhash: str) -> bool:
+    """A cached derivation is used only when its MODEL_HASH and every file's SHA-256 match its manifest."""
+    try:
+        if (d / "MODEL_HASH").read_text().strip() != mhash:
+            return False
+        lines = (d / MANIFEST).read_text().splitlines()
+        if not lines:
+            return False
+        for line in lines:
+            digest, name = line.split(" ", 1)
+            if _digest(d / name) != digest:
+                return False
+        return True
+    except (OSError, ValueError):
+        return False
 
 
 _LIBS: Dict[str, object] = {}
@@ -299,9 +340,16 @@ class CompiledModel:
             float(rtol), float(atol), self.lib.ptr(breaks) if breaks.size else ffi.NULL, breaks.size,
             self.lib.ptr(t_out), t_out.size, self.lib.ptr(X), self.lib.ptr(U), steps, t_fail, cb)
         del keep
+        if status == 4:
+            raise KeyboardInterrupt
+        if status in (1, 2, 3):
+            from .guards import blowup_message
+            what = {1: "the state became non-finite",
+                    2: "the mass matrix became indefinite: the state left the range the model resolves",
+                    3: "the adaptive step size fell below 1e-14 t"}[status]
+            raise SimulationError(blowup_message(self.arm, what, t_fail[0], dt, method, t_out, X))
         if status:
-            hint = " (step dt too large for the stiffest mode?)" if status == 1 and method == "rk4" else ""
-            raise SimulationError(f"{STATUS.get(status, f'status {status}')} at t = {t_fail[0]:.6g} s{hint}")
+            raise SimulationError(f"{STATUS.get(status, f'status {status}')} at t = {t_fail[0]:.6g} s")
         if progress:
             progress(1.0)
         return X, U, int(steps[0])

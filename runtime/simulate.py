@@ -99,8 +99,10 @@ def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, 
             y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             t1 = t + h if step < n_steps - 1 else t_final
             if not np.all(np.isfinite(y1)):
-                raise FloatingPointError(f"the state became non-finite at t = {t1:.6g} s "
+                exc = FloatingPointError(f"the state became non-finite at t = {t1:.6g} s "
                                          f"(step dt = {dt:g} s too large for the stiffest mode?)")
+                exc.t_fail, exc.what = t1, "the state became non-finite"
+                raise exc
             f1 = rhs(t1, y1)
             j = k
             while j < n_out and t_out[j] <= t1 + 1e-12:
@@ -126,7 +128,9 @@ def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, 
             t_eval = np.unique(np.concatenate([t_out[sel], [b]]))
             sol = solve_ivp(rhs, (a, b), y, method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval)
             if sol.status != 0:
-                raise FloatingPointError(f"adaptive integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
+                exc = FloatingPointError(f"adaptive integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
+                exc.t_fail, exc.what = float(sol.t[-1]), f"adaptive integration failed: {sol.message}"
+                raise exc
             Y[sel] = sol.y.T[np.searchsorted(t_eval, t_out[sel])]
             y = sol.y[:, -1]
             steps += int(sol.nfev)

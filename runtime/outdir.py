@@ -1,0 +1,114 @@
+"""Output directories: checked before any work, written atomically.
+
+``check_out(path)`` runs first (an empty path, an existing file, a directory that is not a previous
+flexlink output, an unwritable parent are refused in one line).  ``atomic_output(path)`` yields a
+fresh temporary sibling directory; only when everything is written is it renamed into place,
+replacing a previous output directory.  Ctrl-C or a crash leaves the previous directory (or none) and
+removes the temporary one; concurrent runs on the same ``--out`` each write their own temporary
+directory and swap under a lock, so the result is one run's complete set of files, never a mix.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+__all__ = ["OutputError", "check_out", "atomic_output", "MARKER"]
+
+MARKER = ".flexlink-output"  # written into every output directory; marks it as safe to replace
+KNOWN = {"timeseries.csv", "summary.json", "plot.png", "tracking.csv", "tracking.png", "comparison.csv",
+         "comparison.png", MARKER}
+
+
+class OutputError(ValueError):
+    """A bad ``--out`` (exit 2)."""
+
+
+def _replaceable(d: Path) -> bool:
+    try:
+        names = {p.name for p in d.iterdir()}
+    except OSError:
+        return False
+    return not names or MARKER in names or names <= KNOWN
+
+
+def check_out(path, flag: str = "--out") -> Path:
+    if path is None or not str(path).strip():
+        raise OutputError(f"{flag}: empty path (give the directory to write, e.g. {flag} out/run1)")
+    p = Path(path)
+    if p.exists() or p.is_symlink():
+        if not p.is_dir():
+            raise OutputError(f"{flag}: {str(p)!r} exists and is not a directory")
+        if not _replaceable(p):
+            raise OutputError(f"{flag}: {str(p)!r} is a directory with other files in it; flexlink only "
+                              "replaces its own output directories (choose a new or empty directory)")
+    parent = p.absolute().parent
+    probe = parent
+    while not probe.exists():  # the directories that will be created
+        probe = probe.parent
+    if not probe.is_dir():
+        raise OutputError(f"{flag}: {str(probe)!r} is not a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputError(f"{flag}: cannot write in {str(probe)!r} (permission denied)")
+    return p
+
+
+@contextlib.contextmanager
+def atomic_output(path, flag: str = "--out"):
+    """Yield a temporary directory that becomes ``path`` once the block completes without error."""
+    final = check_out(path, flag).absolute()
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+    try:
+        yield tmp
+        (tmp / MARKER).write_text("written by flexlink; this directory is replaced by the next run\n")
+        with _lock(final.parent / f".{final.name}.lock"), _no_interrupt():
+            old = None
+            if final.exists() or final.is_symlink():
+                if not final.is_dir() or not _replaceable(final):
+                    raise OutputError(f"{flag}: {str(final)!r} changed during the run and is no longer "
+                                      "replaceable; nothing was written")
+                old = Path(tempfile.mkdtemp(prefix=f".{final.name}.old-", dir=final.parent))
+                os.replace(final, old / "d")
+            os.replace(tmp, final)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+@contextlib.contextmanager
+def _no_interrupt():
+    """Hold SIGINT/SIGTERM for the two renames of the swap (delivered right after it)."""
+    import signal
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    except (AttributeError, OSError, ValueError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+class _lock:
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __enter__(self):
+        self.fh = open(self.path, "a+")
+        try:
+            import fcntl
+            fcntl.flock(self.fh, fcntl.LOCK_EX)
+        except ImportError:
+            pass
+        return self
+
+    def __exit__(self, *exc):
+        self.fh.close()
+        return False
