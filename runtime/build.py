@@ -137,8 +137,8 @@ def build_extension(label: str, sources: Dict[str, str], cdef: str, header: str,
                 if attempt or not _entry_ok(target, record, key):  # another process may have built it
                     if progress:
                         broken = target.exists() or record.exists()
-                        progress(f"{'rebuilding the broken cache entry of' if broken else 'compiling'} {label} "
-                                 f"({cc}, {' '.join(flags)})")
+                        why = " (the cache entry's build record is missing or does not match)" if broken else ""
+                        progress(f"compiling {label} ({cc}, {' '.join(flags)}){why}")
                     _build(modname, sources, cdef, header, flags, root, target)
                     tmp = record.with_name(f".{record.name}.{os.getpid()}")
                     tmp.write_text(f"{key} {file_digest(target)}\n")

@@ -329,12 +329,14 @@ class CompiledModel:
         X = np.empty((t_out.size, nx))
         U = np.empty((t_out.size, self.r))
         steps, t_fail = ffi.new("long *"), ffi.new("double *")
-        cb = ffi.NULL
-        if progress:
-            def report(frac):
+        # always a callback (every 5% of the run): Python runs a pending Ctrl-C handler there, and the
+        # KeyboardInterrupt it raises makes the callback return 1, which stops the C loop (status 4)
+        def report(frac):
+            if progress:
                 progress(min(frac, 1.0))
-                return 0
-            cb = ffi.callback("int(double)", report)
+            return 0
+
+        cb = ffi.callback("int(double)", report, onerror=lambda *exc: 1)
         status = self.lib.fn("simulate")(
             s, self.lib.ptr(self.p), self.lib.ptr(x0), float(t_final), 0 if method == "rk4" else 1, float(dt),
             float(rtol), float(atol), self.lib.ptr(breaks) if breaks.size else ffi.NULL, breaks.size,
