@@ -220,6 +220,10 @@ def mutate(rng: random.Random, raw: dict, marker: str):
     if kind < 0.45 and isinstance(value, str):
         parent[path[-1]] = rng.choice(PROBES).format(m=marker)
         return f"probe at {path}", path[-1] not in ("name",) and path[0] != "name", path
+    if is_num and rng.random() < 0.45:  # a plausible change: the run should go through or fail cleanly
+        new = type(value)(value * rng.choice([0.5, 0.9, 1.1, 2.0, 10.0])) if value else rng.choice([0.1, 1])
+        parent[path[-1]] = new
+        return f"{path} = {new!r} (scaled)", False, path
     if is_num:
         new = rng.choice(EXTREME + WRONG_TYPES)
         parent[path[-1]] = new
