@@ -34,7 +34,10 @@ def validate_input(sc):
             return parse_redefinition_input(sc.input, sc.arm)
         if kind in ("imc", "rlc"):
             from .imc import parse_controller_input
-            return parse_controller_input(sc.input, sc.arm)
+            from .limits import check_size
+            spec = parse_controller_input(sc.input, sc.arm)
+            check_size("input.fast.schedule_points", "schedule_points", spec.schedule_points)
+            return spec
     if kind == "pd":
         raise ScenarioError("input.controller: 'pd' is not available in this version yet "
                             "(available: 'imc', 'rlc', 'output_redefinition')")

@@ -434,3 +434,9 @@ def test_eight_concurrent_builders_derive_once(tmp_path):
     p = subprocess.run([PY, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0 and "deriving it" in p.stderr, p.stderr
     assert p.stdout == outs[0][0]
+
+
+def test_docs_limits_table_is_the_code_s():
+    from runtime.limits import limits_table
+    doc = (ROOT / "docs" / "limits.md").read_text()
+    assert limits_table() in doc
