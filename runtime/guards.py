@@ -34,9 +34,11 @@ def validate_input(sc):
             return parse_redefinition_input(sc.input, sc.arm)
         if kind in ("imc", "rlc"):
             from .imc import parse_controller_input
-            from .limits import check_size
+            from .limits import check_range, check_size
             spec = parse_controller_input(sc.input, sc.arm)
             check_size("input.fast.schedule_points", "schedule_points", spec.schedule_points)
+            check_range("input.fast.q_weight", "q_weight", spec.q_weight)
+            check_range("input.fast.r_weight", "r_weight", spec.r_weight)
             return spec
     if kind == "pd":
         raise ScenarioError("input.controller: 'pd' is not available in this version yet "

@@ -56,6 +56,8 @@ RANGES = {
     "rtol": (1e-13, 1.0, ""),
     "atol": (1e-300, 1e3, ""),
     "t_final": (0.0, 1e7, "s"),
+    "q_weight": (1e-9, 1e9, ""),   # the LQR weights of the fast controller: beyond this ratio the
+    "r_weight": (1e-9, 1e9, ""),   # Riccati equation is solved to no significant digit
 }
 
 _ALLOW = {"large": os.environ.get("FLEXLINK_ALLOW_LARGE", "") not in ("", "0")}

@@ -195,7 +195,7 @@ def test_c_loop_reports_divergence():
     from runtime.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     cm = CompiledModel(sc.arm)
-    with pytest.raises(SimulationError, match="non-finite|not positive definite"):
+    with pytest.raises(SimulationError, match="blew up at t = .*(non-finite|indefinite)"):
         cm.simulate(sc.input, 0.5, np.linspace(0, 0.5, 11), None, "rk4", dt=0.05)
 
 

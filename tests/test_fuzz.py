@@ -332,6 +332,7 @@ class Stats:
         self.counts = {"cases": 0, "exit0": 0, "exit1": 0, "exit2": 0, "tracebacks": 0, "hangs": 0,
                        "exit0_on_invalid": 0, "probes_executed": 0, "other_exit": 0}
         self.failures = []
+        self.failed_runs = []  # exit 1: runs that failed cleanly (shown with the local counts)
 
     def record(self, desc, code, err, invalid, marker: Path, hung=False):
         c = self.counts
@@ -341,6 +342,8 @@ class Stats:
             self.failures.append(("hang", desc))
             return
         c[f"exit{code}" if code in (0, 1, 2) else "other_exit"] += 1
+        if code == 1:
+            self.failed_runs.append((desc, err.strip().splitlines()[-1:] if err.strip() else ""))
         if "Traceback" in err or "internal error" in err:
             c["tracebacks"] += 1
             self.failures.append(("traceback", desc, err[-800:]))
@@ -360,6 +363,8 @@ class Stats:
     def check(self, label):
         if CASES:
             print(f"\nfuzz {label}: {json.dumps(self.counts)}")
+            for desc, line in self.failed_runs[:20]:
+                print(f"  exit 1: {desc}: {line}")
             report = os.environ.get("FLEXLINK_FUZZ_REPORT")
             if report:
                 with open(report, "a") as fh:
