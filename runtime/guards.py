@@ -81,10 +81,16 @@ def fastest_rate(arm, q0=None) -> float:
 def check_step_size(sc) -> Optional[float]:
     """Refuse an RK4 step beyond the stability bound of the arm's fastest mode (open loop)."""
     from .scenario import ScenarioError
+    from .limits import check_size
     s = sc.simulation
-    if s.integrator != "rk4" or sum(sc.arm.modes) == 0 and sc.arm.links[0].joint_damping == 0.0:
-        return None
     rate = fastest_rate(sc.arm, s.initial_q)
+    if s.integrator == "adaptive":
+        # an explicit Dormand-Prince step is stability-limited to |s| h < ~3.3 on a stiff mode, so the
+        # run needs at least t_final |s| / 3.3 steps whatever the tolerances: bound that up front
+        check_size("simulation.integrator", "steps", s.t_final * rate / 3.3,
+                   f"the adaptive integrator's steps (at least t_final |s| / 3.3 with the fastest mode's "
+                   f"|s| = {rate:.4g} rad/s)")
+        return rate
     if rate * s.dt > RK4_MARGIN:
         raise ScenarioError(
             f"simulation.dt: the arm's fastest mode has |s| = {rate:.4g} rad/s ({rate / (2 * np.pi):.4g} Hz), so "

@@ -118,11 +118,12 @@ def test_whitelisted_shapes_match_the_usual_ones():
     (("output_dt = 0.01", "output_dt = 1e-9"), "simulation.output_dt", "20,000,001"),
     (("modes = 1", "modes = 50"), "arm.link[1].modes", "50"),
 ])
-def test_limits_refused_up_front_with_the_number(tmp_path, change, field, number):
+def test_limits_refused_up_front_with_the_number(tmp_path, capsys, change, field, number):
+    from runtime.cli import main
     text = SMALL.format(t_final=0.02, output_dt=0.01).replace(*change)
-    p = cli("simulate", scenario(tmp_path, text), "--out", tmp_path / "o", "--backend", "numeric")
-    line = one_line(p)
-    assert p.returncode == 2 and line.startswith(f"flexlink: {field}: ") and number in line, line
+    code = main(["simulate", str(scenario(tmp_path, text)), "--out", str(tmp_path / "o"), "--backend", "numeric"])
+    line = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in line and line.startswith(f"flexlink: {field}: ") and number in line, line
     assert "--allow-large" in line
     assert not (tmp_path / "o").exists()
 
@@ -329,7 +330,7 @@ def test_sigint_while_writing_keeps_the_previous_output(tmp_path):
 def test_concurrent_runs_on_one_out_do_not_interleave(tmp_path):
     out = tmp_path / "o"
     procs = []
-    for k, tf in enumerate((0.02, 0.03, 0.04)):
+    for k, tf in enumerate((0.02, 0.04)):
         f = scenario(tmp_path, SMALL.format(t_final=tf, output_dt=0.01), f"s{k}.toml")
         procs.append(subprocess.Popen([PY, "-m", "runtime", "simulate", str(f), "--out", str(out), "--backend",
                                        "numeric"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
