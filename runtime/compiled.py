@@ -70,7 +70,9 @@ def model_directory(topology, progress=None) -> Path:
             return d
         say = progress or (lambda msg: print(f"flexlink: {msg}", file=sys.stderr, flush=True))
         if d.exists():
-            say(f"model {topo.name}: the cached derivation in {d} is incomplete or corrupted; deriving it again")
+            why = "has no manifest (an older flexlink or an interrupted write)" if not (d / MANIFEST).exists() \
+                else "does not match its manifest (incomplete or corrupted)"
+            say(f"model {topo.name}: the cached derivation in {d} {why}; deriving it again")
             shutil.rmtree(d, ignore_errors=True)
         say(f"model {topo.name} is not in generated/: deriving it (once; cached in {d.parent})")
         t0 = time.perf_counter()
