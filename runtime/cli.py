@@ -89,10 +89,8 @@ def _compiled_model(arm, requested: str):
 def cmd_simulate(args):
     from .numeric import NumericModel
     from .output import write_run
-    from .scenario import load_scenario
-    from .simulate import open_loop_input, run_open_loop, run_open_loop_compiled
-
     from .guards import blowup_message, check_step_size
+    from .simulate import open_loop_input, run_open_loop, run_open_loop_compiled
 
     _check_out(args)
     if args.backend not in ("auto", "numeric", "c"):
