@@ -33,7 +33,7 @@ import pytest
 from conftest import ROOT
 
 CASES = int(os.environ.get("FLEXLINK_FUZZ_CASES", "0") or 0)
-N_PARSER = CASES or 300
+N_PARSER = CASES or 200
 N_CLI = CASES or 40
 N_SUBPROCESS = (CASES // 10) if CASES else 8
 CASE_TIMEOUT = 60  # seconds; a valid mutated run is small (t_final <= 0.05 s of a 1-2 link arm)

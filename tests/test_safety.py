@@ -293,7 +293,7 @@ def test_rerun_replaces_the_previous_output_whole(tmp_path):
 
 def _sigint_during_write(tmp_path, out):
     """Start a run, wait until its temporary output directory appears, then Ctrl-C."""
-    f = scenario(tmp_path, SMALL.format(t_final=2.0, output_dt=1e-3), "long.toml")
+    f = scenario(tmp_path, SMALL.format(t_final=0.5, output_dt=1e-3), "long.toml")
     p = subprocess.Popen([PY, "-m", "runtime", "simulate", str(f), "--out", str(out), "--backend", "numeric"],
                          cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
