@@ -72,6 +72,8 @@ def set_allow_large(flag: bool):
 
 
 def _fmt(v) -> str:
+    if isinstance(v, int) and abs(v) >= 10**15:
+        return f"{str(v)[:6]}...({len(str(abs(v)))} digits)"
     v = float(v)
     return f"{int(v):,}" if v.is_integer() and abs(v) < 1e15 else f"{v:.3g}"
 

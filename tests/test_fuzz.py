@@ -22,6 +22,7 @@ import json
 import math
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -269,6 +270,9 @@ def raw_text_case(rng: random.Random, text: str):
         depth = rng.choice([100, 1000, 5000])
         return (text + f"\n[extra]\nx = {'[' * depth}{']' * depth}\n").encode(), f"nesting {depth}", True
     if k == 4:
+        if rng.random() < 0.5 and "modes = " in text:
+            return re.sub(r"modes = \d+", "modes = " + "9" * rng.choice([20, 400]), text, count=1).encode(), \
+                "huge integer modes", True
         return text.replace("[simulation]", "[simulation]\nt_final = " + "9" * 400, 1).encode(), \
             "huge integer", True
     return (text + "\n" + text).encode(), "duplicated tables", True
