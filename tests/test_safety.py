@@ -441,3 +441,18 @@ def test_docs_limits_table_is_the_code_s():
     from runtime.limits import limits_table
     doc = (ROOT / "docs" / "limits.md").read_text()
     assert limits_table() in doc
+
+
+def test_numpy_warnings_become_one_clear_line(capsys):
+    import numpy as np
+
+    from runtime import errors
+
+    def noisy(args):
+        for _ in range(3):
+            np.exp(np.array([1000.0]))  # overflow: a RuntimeWarning each time
+        return 0
+    with np.errstate(over="warn"):
+        assert errors.run_guarded(noisy, None) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("flexlink: warning: numerical warning: overflow"), err
