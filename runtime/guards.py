@@ -119,11 +119,18 @@ def blowup_message(arm, what: str, t_fail: float, dt: float, method: str, t_out=
     if method == "rk4":
         try:
             rate = fastest_rate(arm)
-            msg += (f"; dt = {dt:g} s against the fastest mode's |s| = {rate:.4g} rad/s "
-                    f"(|s| dt = {rate * dt:.3g}; RK4 needs well below 2.8)")
         except Exception:  # the message must not fail: the rate is a hint only
-            pass
-        msg += '; try a smaller simulation.dt or integrator = "adaptive"'
+            rate = None
+        if rate is not None and rate * dt < 1.0:
+            msg += (f"; dt = {dt:g} s is well within RK4's stability for the fastest mode at rest "
+                    f"(|s| = {rate:.4g} rad/s, |s| dt = {rate * dt:.3g}, the bound is 2.8), so most likely the "
+                    "motion itself leaves the range of the model (large deflections or speeds: check the input "
+                    'torques and the initial state); integrator = "adaptive" shows whether the step matters')
+        else:
+            if rate is not None:
+                msg += (f"; dt = {dt:g} s against the fastest mode's |s| = {rate:.4g} rad/s "
+                        f"(|s| dt = {rate * dt:.3g}; RK4 needs well below 2.8)")
+            msg += '; try a smaller simulation.dt or integrator = "adaptive"'
     else:
         msg += "; the motion leaves the model's range (check the input torques and initial state)"
     return msg
