@@ -119,6 +119,20 @@ def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, 
         return Y, n_steps
     if method == "adaptive":
         from scipy.integrate import solve_ivp
+
+        from .limits import LIMITS, allow_large
+        budget = [12 * LIMITS["steps"].value]  # DOP853: 12 evaluations a step; bounded like RK4's steps
+        inner = rhs
+
+        def rhs(t, y):
+            budget[0] -= 1
+            if budget[0] < 0 and not allow_large():
+                exc = FloatingPointError(f"adaptive integration needed more than {LIMITS['steps'].value:,.0f} "
+                                         "steps (the step-count limit)")
+                exc.t_fail, exc.what = float(t), "the adaptive integrator reached the step-count limit"
+                raise exc
+            return inner(t, y)
+
         edges = [0.0] + sorted(b for b in breakpoints if 0.0 < b < t_final) + [t_final]
         y = y0.astype(float).copy()
         steps = 0
