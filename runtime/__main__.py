@@ -1,5 +1,9 @@
 import sys
 
-from .cli import main
+try:
+    from .cli import main
+except KeyboardInterrupt:  # Ctrl-C while the libraries load: the same line and code as during a run
+    print("flexlink: interrupted", file=sys.stderr)
+    sys.exit(130)
 
 sys.exit(main())

@@ -456,3 +456,12 @@ def test_numpy_warnings_become_one_clear_line(capsys):
         assert errors.run_guarded(noisy, None) == 0
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("flexlink: warning: numerical warning: overflow"), err
+
+
+def test_verify_fe_elements_limit(tmp_path, capsys):
+    from runtime.cli import main
+    f = scenario(tmp_path, SMALL.format(t_final=0.02, output_dt=0.01))
+    assert main(["verify-fe", str(f), "--out", str(tmp_path / "o"), "--elements", "100000"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("flexlink: --elements: ") and "100,000" in err and "256" in err, err
+    assert not (tmp_path / "o").exists()
