@@ -1,4 +1,5 @@
-"""``flexlink`` command line.  Exit 0 on success, 2 on invalid input (one line)."""
+"""``flexlink`` command line.  Exit 0 on success, 2 on invalid input, 1 for a run that fails, 130 on
+Ctrl-C (one line each; ``runtime.app.errors`` maps the exceptions)."""
 from __future__ import annotations
 
 import argparse
@@ -10,8 +11,27 @@ from ..backends.select import BACKENDS
 __all__ = ["main"]
 
 
-class UsageError(Exception):
-    pass
+from .errors import RunError, UsageError  # noqa: E402,F401  (UsageError: re-exported for the commands)
+
+
+def _write_atomic(out, writer, *a, **kw):
+    """Write a run's files into a temporary sibling of ``out`` and rename it into place when complete."""
+    from .outdir import atomic_output
+    with atomic_output(out) as tmp:
+        writer(tmp, *a, **kw)
+
+
+def _check_out(args):
+    from .outdir import check_out
+    check_out(getattr(args, "out", None))
+
+
+def _load(args):
+    """The scenario, validated as a whole (every command), within the documented limits."""
+    from ..model.limits import set_allow_large
+    from .guards import load_checked
+    set_allow_large(getattr(args, "allow_large", False))
+    return load_checked(args.scenario)
 
 
 def _progress(label):
@@ -31,22 +51,21 @@ def _say(message: str):
 
 def cmd_simulate(args):
     from .run import run_scenario
-    from .scenario import load_scenario
 
-    sc = load_scenario(args.scenario)
+    _check_out(args)
+    sc = _load(args)
     run = run_scenario(sc, args.backend, _progress(sc.name), say=_say)
     for note in run.notes:
         _say(note)
-    run.write(args.out)
+    _write_atomic(args.out, run.write)
     print(json.dumps(run.summary, indent=2))
     return 0
 
 
 def cmd_frequencies(args):
     from ..model.analysis import frequencies
-    from .scenario import load_scenario
 
-    sc = load_scenario(args.scenario)
+    sc = _load(args)
     q0 = sc.simulation.initial_q
     f = frequencies(sc.arm, q0)
     if args.json:
@@ -65,9 +84,9 @@ def cmd_frequencies(args):
 
 def cmd_zeros(args):
     from ..model.analysis import transmission_zeros
-    from .scenario import ScenarioError, load_scenario
+    from .scenario import ScenarioError
 
-    sc = load_scenario(args.scenario)
+    sc = _load(args)
     if sc.arm.r != 1:
         raise ScenarioError(f"arm.link: zeros are for single-link scenarios, this arm has {sc.arm.r} links")
     z = transmission_zeros(sc.arm)
@@ -81,28 +100,69 @@ def cmd_zeros(args):
 
 
 def cmd_generate(args):
+    from pathlib import Path
+
     from codegen.generate import generate_main
+    for m in args.models:
+        p = Path(m)
+        if not p.is_file():
+            raise UsageError(f"generate: no such model file {m!r} (model files are models/*.toml)")
+        _check_model_file(p)
     return generate_main(args.models, check=args.check, force=args.force)
 
 
+def _check_model_file(p):
+    """A models/*.toml file: ``modes = [n1, ...]`` (whole numbers within the limits), ``gravity`` a bool."""
+    from ..model.limits import check_size
+    from .scenario import ScenarioError, tomllib
+    try:
+        raw = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"generate: cannot read {str(p)!r} as UTF-8 text ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UsageError(f"generate: {p.name} is not valid TOML ({exc})") from None
+    except RecursionError:
+        raise UsageError(f"generate: {p.name} nests too deeply to be a model file") from None
+    unknown = sorted(set(raw) - {"modes", "gravity", "geometric_stiffening"})
+    if unknown:
+        raise UsageError(f"{p.name}: {unknown[0]}: unknown key (allowed: geometric_stiffening, gravity, modes)")
+    modes = raw.get("modes")
+    if not isinstance(modes, list) or not modes or any(isinstance(n, bool) or not isinstance(n, int) or n < 0
+                                                       for n in modes):
+        raise UsageError(f"{p.name}: modes: must be a list of whole numbers >= 0, one per link, got {modes!r}")
+    if not isinstance(raw.get("gravity", False), bool):
+        raise UsageError(f"{p.name}: gravity: must be true or false, got {raw['gravity']!r}")
+    try:
+        check_size(f"{p.name}: modes", "links", len(modes))
+        for n in modes:
+            check_size(f"{p.name}: modes", "modes_per_link", n)
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+
+
 def cmd_verify_fe(args):
+    from ..model.limits import check_size
     from ..verify.fe import FEUnavailable
     from ..verify.verify_fe import verify
+    from .outdir import atomic_output
     from .run import fe_model_runner
-    from .scenario import load_scenario
 
-    sc = load_scenario(args.scenario)
+    _check_out(args)
     if args.elements is not None and args.elements < 1:
         raise UsageError(f"--elements: must be >= 1, got {args.elements}")
+    sc = _load(args)
+    if args.elements is not None:
+        check_size("--elements", "fe_elements", args.elements)
     try:
-        if sc.input["type"] == "prescribed_motion":
-            from ..verify.verify_prescribed import verify_prescribed
-            try:
-                summary = verify_prescribed(sc, args.out, args.elements, say=_say)
-            except ValueError as exc:
-                raise UsageError(str(exc)) from None
-        else:
-            summary = verify(sc, args.out, fe_model_runner(sc, args.backend, _say), args.elements, say=_say)
+        with atomic_output(args.out) as tmp:
+            if sc.input["type"] == "prescribed_motion":
+                from ..verify.verify_prescribed import verify_prescribed
+                try:
+                    summary = verify_prescribed(sc, tmp, args.elements, say=_say)
+                except ValueError as exc:
+                    raise UsageError(str(exc)) from None
+            else:
+                summary = verify(sc, tmp, fe_model_runner(sc, args.backend, _say), args.elements, say=_say)
     except FEUnavailable as exc:
         raise UsageError(f"verify-fe: {exc}")
     print(json.dumps({k: v for k, v in summary.items() if k != "convergence"}, indent=2))
@@ -156,23 +216,24 @@ def build_parser():
     i = sub.add_parser("init", help="write a commented template scenario to start from")
     i.add_argument("path", help="the scenario file to write (an existing file is never overwritten)")
     i.set_defaults(func=cmd_init)
+    add_limit_flag(s, f, z, v)
     return p
 
 
+def add_limit_flag(*parsers):
+    """``--allow-large``: lift the documented size limits (for any subcommand parser)."""
+    for parser in parsers:
+        parser.add_argument("--allow-large", action="store_true", default=argparse.SUPPRESS,
+                            help="run even beyond the documented size limits (steps, output rows, "
+                                 "memory, modes, FE elements)")
+
+
 def main(argv=None) -> int:
-    from ..backends.select import BackendUnavailable
-    from .scenario import ScenarioError
+    from .errors import run_guarded
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ScenarioError, UsageError, BackendUnavailable) as exc:
-        print(f"flexlink: {exc}", file=sys.stderr)
-        return 2
-    except FloatingPointError as exc:
-        print(f"flexlink: simulation failed: {exc}", file=sys.stderr)
-        return 1
+    return run_guarded(args.func, args)
 
 
 if __name__ == "__main__":

@@ -101,8 +101,20 @@ def _prescribed(sc: Scenario, backend, progress, say) -> Run:
 
 
 def _open_loop(sc: Scenario, backend, progress, say) -> Run:
+    from ..model.stability import blowup_message
+    from .errors import RunError
+    from .guards import check_step_size
+    check_step_size(sc)  # RK4's step against the arm's fastest mode, before any work
     run, _, name = open_loop_runner(sc, backend, say)
-    res = run(progress=progress)
+    s = sc.simulation
+    try:
+        res = run(progress=progress)
+    except (FloatingPointError, np.linalg.LinAlgError) as exc:
+        t_fail = getattr(exc, "t_fail", None)  # the numeric path's blow-ups (the C path says it itself)
+        if t_fail is None:
+            raise
+        raise RunError(blowup_message(sc.arm, getattr(exc, "what", "the state became non-finite"), t_fail,
+                                      s.dt, s.integrator)) from None
     summary = res.summary()
     summary.update({"model_hash": model_hash(sc.arm), "backend": name, "scenario": sc.name,
                     "integrator": sc.simulation.integrator,

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from .build import BuildError, CompilerNotFound, require_compiler
+from .build import BuildError, CompilerNotFound, require_cache, require_compiler
 
 __all__ = ["BACKENDS", "BackendUnavailable", "Selection", "select"]
 
@@ -46,11 +46,12 @@ def select(arm, requested: str = "auto", *, closed_loop: bool = False,
     fallback = "The closed loop runs through CasADi's interpreter." if closed_loop else "Using the numeric path."
     try:
         require_compiler()
+        require_cache()  # an unusable cache directory: one line (c) or the numeric path (auto)
         if closed_loop:
             return Selection("c")
         from .compiled import CompiledModel
         return Selection("c", CompiledModel(arm, progress=progress))
-    except (CompilerNotFound, BuildError) as exc:
+    except (CompilerNotFound, BuildError) as exc:  # CacheUnavailable is a BuildError
         if requested == "c":
             raise BackendUnavailable(f"--backend c: {exc}") from None
         return Selection("numeric", note=f"{exc} {fallback}")

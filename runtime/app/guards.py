@@ -1,0 +1,64 @@
+"""Checks that run before the work, and messages for runs that fail.
+
+``load_checked``: every command validates the whole scenario file the same way (the arm, the
+simulation and the whole ``[input]`` table, controllers included), with the size limits of
+``runtime.model.limits``.  ``check_step_size``: RK4's step against the fastest mode of the arm, up front
+(the closed loop has its own check on its poles).  ``blowup_message``: what a failed integration
+says (where, which coordinates, the step against the fastest mode, what to try).
+"""
+from __future__ import annotations
+
+import warnings
+from typing import Optional
+
+import numpy as np
+
+from ..model.limits import check_range, check_size
+from ..model.stability import RK4_MARGIN, blowup_message, fastest_rate  # noqa: F401 (re-exported)
+from .controllers import controller_entry
+from .scenario import ScenarioError, load_scenario
+
+__all__ = ["load_checked", "validate_input", "check_step_size", "blowup_message", "fastest_rate"]
+
+
+def validate_input(sc):
+    """Validate the controller part of ``[input]`` (the open-loop kinds are checked by the parser)."""
+    if sc.input.get("type") != "controller":
+        return None
+    entry = controller_entry(sc.input)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # parse only: simulate repeats the parse and shows the warnings
+        spec = entry.parse(sc.input, sc.arm)
+    if entry.family == "manifold":
+        check_size("input.fast.schedule_points", "schedule_points", spec.schedule_points)
+        check_range("input.fast.q_weight", "q_weight", spec.q_weight)
+        check_range("input.fast.r_weight", "r_weight", spec.r_weight)
+    return spec
+
+
+def load_checked(path):
+    """``load_scenario`` plus the whole ``[input]`` table: what every command runs first."""
+    sc = load_scenario(path)
+    validate_input(sc)
+    return sc
+
+
+def check_step_size(sc) -> Optional[float]:
+    """Refuse an RK4 step beyond the stability bound of the arm's fastest mode (open loop)."""
+    s = sc.simulation
+    rate = fastest_rate(sc.arm, s.initial_q)
+    if s.integrator == "adaptive":
+        # an explicit Dormand-Prince step is stability-limited to |s| h < ~3.3 on a stiff mode, so the
+        # run needs at least t_final |s| / 3.3 steps whatever the tolerances: bound that up front
+        check_size("simulation.integrator", "steps", s.t_final * rate / 3.3,
+                   f"the adaptive integrator's steps (at least t_final |s| / 3.3 with the fastest mode's "
+                   f"|s| = {rate:.4g} rad/s)")
+        return rate
+    if rate * s.dt > RK4_MARGIN:
+        raise ScenarioError(
+            f"simulation.dt: the arm's fastest mode has |s| = {rate:.4g} rad/s ({rate / (2 * np.pi):.4g} Hz), so "
+            f"RK4 needs dt < {RK4_MARGIN / rate:.3g} s to stay stable (got {s.dt:g}); use a smaller dt or "
+            'integrator = "adaptive"')
+    return rate
+
+
