@@ -209,9 +209,11 @@ def test_scheduled_two_link_loop_equals_the_numpy_twin():
 
 
 def test_gain_schedule_interpolates_the_design_at_each_angle():
-    """At a schedule point the interpolated gains ARE the design at that angle (designed afresh,
-    unscheduled); between points they are the linear blend of the two neighbours."""
+    """At a schedule point the interpolated gains ARE the LQR of the boundary layer at that angle
+    (solved here afresh from the numeric mass matrix, with the design's mu); between points they are
+    the linear blend of the two neighbours.  A reversed or shifted table fails both."""
     import casadi as ca
+    from scipy.linalg import solve_continuous_are
     from runtime.app.controllers import parse_controller_input
     from runtime.app.scenario import load_scenario
     from runtime.control.imc import _interp, design
@@ -219,13 +221,24 @@ def test_gain_schedule_interpolates_the_design_at_each_angle():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         spec = parse_controller_input(sc.input, sc.arm)
+    assert spec.fast_design == "lqr" and spec.schedule_points > 2
     des = design(sc.arm, spec)
     x = ca.SX.sym("x")
     Kc = ca.Function("Kc", [x], [_interp(ca, x, des.grid, des.Kc.reshape(des.grid.size, -1))])
+    nm, r, nq = NumericModel(sc.arm), sc.arm.r, sc.arm.nq
+    nL = nq - r
+    KLL = nm.Kq[r:, r:]
     for k in (0, 4, len(des.grid) - 1):
-        v = float(des.grid[k])
-        alone = design(sc.arm, dataclasses.replace(spec, schedule_range=(v, v), schedule_points=1))
-        assert np.allclose(np.array(Kc(v)).ravel(), alone.Kc[0].ravel(), rtol=1e-9, atol=1e-12)
+        q = np.zeros(nq)
+        q[spec.schedule_joint] = des.grid[k]
+        J = np.linalg.inv(nm.mass_matrix(q)[0])
+        Az = np.block([[np.zeros((nL, nL)), np.eye(nL)], [-J[r:, r:] @ KLL / des.mu, np.zeros((nL, nL))]])
+        Bz = np.vstack([np.zeros((nL, r)), J[:r, r:].T])[:, spec.actuators]
+        R = spec.r_weight * np.eye(len(spec.actuators))
+        P = solve_continuous_are(Az, Bz, spec.q_weight * np.eye(2 * nL), R)
+        K = np.zeros((r, 2 * nL))
+        K[spec.actuators] = np.linalg.solve(R, Bz.T @ P)
+        assert np.allclose(np.array(Kc(float(des.grid[k]))).ravel(), K.ravel(), rtol=1e-8, atol=1e-12)
     mid = 0.3 * des.grid[2] + 0.7 * des.grid[3]
     blend = 0.3 * des.Kc[2] + 0.7 * des.Kc[3]
     assert np.allclose(np.array(Kc(mid)).ravel(), blend.ravel(), rtol=1e-12, atol=1e-14)

@@ -231,7 +231,7 @@ def test_frequencies_and_zeros_validate_input(tmp_path):
 
 
 def test_internal_error_is_named_and_debug_shows_traceback(monkeypatch, capsys):
-    from runtime import errors
+    from runtime.app import errors
     def boom(args):
         raise KeyError("oops")
     assert errors.run_guarded(boom, None) == 1
@@ -446,7 +446,7 @@ def test_docs_limits_table_is_the_code_s():
 def test_numpy_warnings_become_one_clear_line(capsys):
     import numpy as np
 
-    from runtime import errors
+    from runtime.app import errors
 
     def noisy(args):
         for _ in range(3):
