@@ -13,7 +13,7 @@ Closed forms of one link (``w = lam . phi``, integrals include the tip mass):
     C q' = [R [-S th'^2 - 2 th' wbar', -wbar th'^2],  2 th' lam' Phi lam',  -th'^2 Phi lam]
     G = g [0, m, S cos th - wbar sin th, a cos th]
 
-With geometric stiffening (MODEL.md section 8; ``A = Dg + mt PsiL``, ``B = Eg + mt L PsiL``,
+With geometric stiffening (the foreshortening terms; ``A = Dg + mt PsiL``, ``B = Eg + mt L PsiL``,
 ``Ua = -lam' A lam / 2``, ``Ub = -lam' B lam / 2``, ``Ua' = -lam' A lam'``; hand-derived from
 ``T += P0' . d/dt(R e1 Ua) + th'^2 Ub`` and ``V += g sin(th) Ua``):
 

@@ -8,7 +8,7 @@
 #define FL(name) FL_CAT(FLEXLINK_MODEL, name)
 #define FLEXLINK_NX (2 * FLEXLINK_NQ)
 
-/* Open-loop torque input (INTERFACE.md [input]), evaluated inside the simulation loop. */
+/* Open-loop torque input (a scenario's [input]), evaluated inside the simulation loop. */
 enum { FLEXLINK_ZERO = 0, FLEXLINK_BANG_BANG = 1, FLEXLINK_TABLE = 2, FLEXLINK_RIGID_INVERSE = 3 };
 /* Status codes of the forward dynamics and the simulation loop. */
 enum { FLEXLINK_OK = 0, FLEXLINK_NONFINITE = 1, FLEXLINK_NOT_SPD = 2, FLEXLINK_STEP_UNDERFLOW = 3,
