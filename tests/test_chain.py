@@ -19,6 +19,21 @@ def test_symbolic_equality_r2_n11():
     assert is_zero(m.B_D - b.B_D)
 
 
+def test_brute_force_catches_a_tip_kinematics_bug(monkeypatch):
+    """The oracle has its own kinematics: a plausible bug in the chain's tip offsets (the tip
+    deflection entering with the wrong sign) is caught against the brute-force model."""
+    import codegen.chain as chain_mod
+    from codegen.chain import Topology, chain_model
+    right = chain_mod.tip_offsets
+
+    def wrong(ls, th, lam):
+        return right(ls, th, [-x for x in lam])
+
+    monkeypatch.setattr(chain_mod, "tip_offsets", wrong)
+    m, b = chain_model(Topology((1, 1), True)), brute((1, 1))
+    assert not is_zero(m.M_D - b.M_D)
+
+
 def test_complement_annihilated_by_constraint_jacobian():
     """A_J T = 0: the constraints (2-42), differentiated, vanish along every column of T."""
     m = chain((2, 1))
