@@ -4,7 +4,7 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: all venv generate test test-fast demo bench docs clean
+.PHONY: all venv generate test test-fast demo bench docs reports clean
 
 all: test
 
@@ -28,6 +28,12 @@ test-fast: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/flexlink simulate scenarios/ch2_ex3.toml --out out/ch2_ex3
+
+# every report and its figures, regenerated from its script (tests/test_reports.py checks the
+# committed markdown is what the scripts write)
+REPORTS := $(wildcard reports/reproduce_*.py)
+reports: $(STAMP)
+	@for s in $(REPORTS); do echo "== $$s"; $(BIN)/python $$s > /dev/null || exit 1; done
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py

@@ -4,6 +4,7 @@ Runs scenarios/ch2_ex1.toml, ch2_ex3.toml, ch2_ex3_ocr_ei.toml (numeric path), t
 and the Appendix 2.VI frequencies; every number and result-dependent sentence is computed here, the
 thesis's numbers come from the scenario files' `reference` tables.
 """
+import os
 import sys
 import time
 from pathlib import Path
@@ -11,6 +12,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# where the report and its figures go (FLEXLINK_REPORT_DIR: a check writes them elsewhere)
+OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
 
 from runtime.model.analysis import (frequencies, linear_second_order, linear_state_space, rosenbrock_zeros,  # noqa: E402
@@ -159,7 +162,7 @@ def main():
                 "this link's exact eigenfunctions.")
     out += gaps
     text = "\n".join(out) + "\n"
-    (ROOT / "reports" / "ch2_ch3.md").write_text(text)
+    (OUT / "ch2_ch3.md").write_text(text)
     print(text)
 
 

@@ -1,6 +1,7 @@
 """Thesis Chapter 3 (causal inversion by output redefinition) beside the thesis -> reports/ch3.md,
 with tracking plots in reports/figures/.  Every number and every result-dependent sentence is
 computed here; the thesis's numbers come from the scenario files' `reference` tables."""
+import os
 import shutil
 import sys
 import tempfile
@@ -10,6 +11,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# where the report and its figures go (FLEXLINK_REPORT_DIR: a check writes them elsewhere)
+OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
 
 from runtime.model.analysis import linear_state_space, transmission_zeros  # noqa: E402
@@ -19,7 +22,7 @@ from runtime.app.controllers import parse_redefinition_input  # noqa: E402
 from runtime.app.run import run_scenario  # noqa: E402
 from runtime.app.scenario import load_scenario  # noqa: E402
 
-FIG = ROOT / "reports" / "figures"
+FIG = OUT / "figures"
 FAMILIES = ("slewing", "clamped-mass")
 
 
@@ -218,7 +221,7 @@ def main():
             + ("Our simulated stage 1 already ends closer than the experiment (the model is exact here), so the "
                "numbers are smaller, the mechanism the same."
                if abs(s4pd["final_hub_error"]) * L4 < ref4["steady_error_pd_m"] else "")]
-    (ROOT / "reports" / "ch3.md").write_text("\n".join(out) + "\n")
+    (OUT / "ch3.md").write_text("\n".join(out) + "\n")
     print("\n".join(out))
 
 

@@ -2,6 +2,7 @@
 thesis -> reports/ch4_ch6.md, with tracking plots in reports/figures/. Every number and every
 result-dependent sentence is computed here; the thesis's numbers come from the scenario files'
 `reference` tables."""
+import os
 import shutil
 import sys
 import tempfile
@@ -12,6 +13,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# where the report and its figures go (FLEXLINK_REPORT_DIR: a check writes them elsewhere)
+OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
 
 from codegen.chain import Topology  # noqa: E402
@@ -23,7 +26,7 @@ from runtime.app.scenario import ScenarioError, load_scenario  # noqa: E402
 from runtime.control.errors import DesignError  # noqa: E402
 from runtime.model.parameters import parameter_vector  # noqa: E402
 
-FIG = ROOT / "reports" / "figures"
+FIG = OUT / "figures"
 KINDS = ("rlc", "imc")
 
 
@@ -305,7 +308,7 @@ def main():
                      if "error" not in m else f"{kind.upper()} diverged")
     out += [f"With R = 0.01 I instead (a stiff fast loop) at t_f = 3 s: {'; '.join(cells)}.", ""]
     out += ["Plots: `reports/figures/<case>_{imc,rlc}.png` (the scenario rows).", ""]
-    (ROOT / "reports" / "ch4_ch6.md").write_text("\n".join(out))
+    (OUT / "ch4_ch6.md").write_text("\n".join(out))
     print("\n".join(out))
 
 

@@ -1,6 +1,7 @@
 """Assumed-mode model against the nonlinear FE model (Exudyn) -> reports/fe.md, beside the thesis's
 section 2.5 (ANSYS): ch2 Ex3 and Ex1 with mesh refinement, the Appendix 2.VI frequencies, and where the
 model departs from FE as the torques grow."""
+import os
 import sys
 import tempfile
 import time
@@ -9,6 +10,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# where the report and its figures go (FLEXLINK_REPORT_DIR: a check writes them elsewhere)
+OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
 
 from runtime.model.analysis import frequencies  # noqa: E402
@@ -95,7 +98,7 @@ def main():
     out += ["", "As the deflection grows past about a tenth of the link length the assumed-mode model (linear "
             "modal kinematics: no foreshortening of the tip along the link, no geometric stiffening) drifts from "
             "the geometrically exact FE: the end-effector difference grows faster than the deflection itself.", ""]
-    (ROOT / "reports" / "fe.md").write_text("\n".join(out))
+    (OUT / "fe.md").write_text("\n".join(out))
     print("\n".join(out))
 
 

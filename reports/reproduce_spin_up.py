@@ -2,6 +2,7 @@
 and reports/figures/spin_up_*.png; plus the gravity pre-stress of a hanging and an upright link.
 
 Every number and sentence of the report is produced here."""
+import os
 import sys
 import time
 from pathlib import Path
@@ -9,6 +10,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# where the report and its figures go (FLEXLINK_REPORT_DIR: a check writes them elsewhere)
+OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
 
 from runtime.model.arm import Arm, Link  # noqa: E402
@@ -32,7 +35,8 @@ def main():
     base = sc.arm.links[0]
     T = sc.input["ramp_time"]
     t_out = np.round(np.arange(0.0, T_FINAL + 1e-9, OUT_DT), 10)
-    figs = ROOT / "reports" / "figures"
+    figs = OUT / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
     figs.mkdir(parents=True, exist_ok=True)
     w1 = Arm([base]).link_frequencies(0)[0]
 
@@ -51,15 +55,15 @@ def main():
     # ---------------------------------------------------------------- FE convergence
     say("FE runs ...")
     fe = {}
-    out += ["## FE mesh and step", "", "| W (rad/s) | elements, dt | peak abs v (m) | max abs change vs the coarser run (m) | wall (s) |",
-            "|---|---|---|---|---|"]
+    out += ["## FE mesh and step", "", "| W (rad/s) | elements, dt | peak abs v (m) | max abs change vs the coarser run (m) |",
+            "|---|---|---|---|"]
     for W in OMEGAS:
         prev = None
         for ne, dt in FE_MESHES:
             r = simulate_fe_prescribed(Arm([base]), SpinUp(W, T), T_FINAL, dt, ne, t_out)
             v = r["deflection"][:, 0]
             change = "" if prev is None else f"{np.abs(v - prev).max():.2e}"
-            out.append(f"| {W:g} | {ne}, {dt:g} s | {np.abs(v).max():.4f} | {change} | {r['wall_time_s']:.1f} |")
+            out.append(f"| {W:g} | {ne}, {dt:g} s | {np.abs(v).max():.4f} | {change} |")
             prev = v
         fe[W] = prev
     ne_f, dt_f = FE_MESHES[-1]
@@ -92,10 +96,10 @@ def main():
                                  f"{100 * np.abs(v - fe[W][:k]).max() / peak_fe:.2f} %",
                                  f"{np.abs(pr.result.tau).max():.0f}", wall))
     out += ["## Tip deflection: model against FE", "",
-            "| W (rad/s) | modes | stiffening | peak abs v (m) | peak vs FE | max abs (v - v_FE) / FE peak | max abs hub torque (N m) | wall (s) |",
-            "|---|---|---|---|---|---|---|---|"]
+            "| W (rad/s) | modes | stiffening | peak abs v (m) | peak vs FE | max abs (v - v_FE) / FE peak | max abs hub torque (N m) |",
+            "|---|---|---|---|---|---|---|"]
     for W, n, gs, peak, dpk, dv, tau, wall in rows:
-        out.append(f"| {W:g} | {n} | {'on' if gs else 'off'} | {peak} | {dpk} | {dv} | {tau} | {wall:.1f} |")
+        out.append(f"| {W:g} | {n} | {'on' if gs else 'off'} | {peak} | {dpk} | {dv} | {tau} |")
     out += ["", "| W (rad/s) | FE peak abs v (m) | at t (s) | FE v at t = 20 s (m) |", "|---|---|---|---|"]
     for W in OMEGAS:
         k = int(np.argmax(np.abs(fe[W])))
@@ -154,7 +158,7 @@ def main():
     out += ["## Gravity pre-stress: first frequency of the clamped link", "",
             f"The same link clamped at its hub, g = {g:g} m/s^2 (rho A g L^3 / EI = "
             f"{base.mass_per_length * g * base.length**3 / base.EI:.3f}), linearized about its static equilibrium "
-            "(model: `runtime.prescribed.held_joint_frequencies`; FE: static solution, then the eigenvalues of "
+            "(model: `runtime.sim.prescribed.held_joint_frequencies`; FE: static solution, then the eigenvalues of "
             f"the linearization there). Clamped without gravity: {w1:.4f} rad/s.", "",
             "| configuration | model, no stiffening (rad/s) | model, stiffening, 2 / 3 / 4 modes (rad/s) | FE 16 / 32 elements (rad/s) | model (4 modes) vs FE 32 |",
             "|---|---|---|---|---|"]
@@ -202,7 +206,7 @@ def main():
                "changed (checked at a deflected state)")
             + f", so the spin-up peaks above ({np.abs(fe[OMEGAS[-1]]).max() / base.length * 100:.0f} % of L at most) "
             "are not limited by it; a free-hub run with deflections of that size would be.", ""]
-    (ROOT / "reports" / "spin_up.md").write_text("\n".join(out) + "\n")
+    (OUT / "spin_up.md").write_text("\n".join(out) + "\n")
     say("wrote reports/spin_up.md")
 
 
