@@ -60,74 +60,90 @@ def _compiled_model(arm, requested: str):
 
 
 def cmd_simulate(args):
-    from .numeric import NumericModel
-    from .output import write_run
     from .scenario import load_scenario
-    from .simulate import open_loop_input, run_open_loop, run_open_loop_compiled
 
     sc = load_scenario(args.scenario)
-    if sc.input["type"] == "controller":
-        return _simulate_controller(sc, args)
-    if args.backend not in ("auto", "numeric", "c"):
-        raise UsageError(f"--backend: must be 'c', 'numeric' or 'auto', got {args.backend!r}")
-    s = sc.simulation
-    compiled = None if args.backend == "numeric" else _compiled_model(sc.arm, args.backend)
-    tau, breaks = open_loop_input(sc.input, sc.arm)
-    if compiled is not None:
-        backend = "c"
-        res = run_open_loop_compiled(compiled, sc.input, s.t_final, s.initial_q, s.initial_qd, s.integrator,
-                                     s.dt, s.rtol, s.atol, s.output_dt, breaks, _progress(sc.name))
-    else:
-        backend = "numeric"
-        res = run_open_loop(NumericModel(sc.arm), tau, s.t_final, s.initial_q, s.initial_qd, s.integrator,
-                            s.dt, s.rtol, s.atol, s.output_dt, breaks, _progress(sc.name))
-    summary = res.summary()
-    summary.update({"model_hash": model_hash(sc.arm), "backend": backend, "scenario": sc.name,
-                    "integrator": s.integrator, "max_abs_torque": np.abs(res.tau).max(axis=0).tolist(),
-                    "energy_final": float(res.energy[-1])})
-    write_run(args.out, res, sc.arm.modes, summary, title=sc.name)
+    result, summary = run_scenario(sc, args.backend, _progress(sc.name))
+    write_scenario_run(args.out, sc, result, summary)
     print(json.dumps(summary, indent=2))
     return 0
 
 
-def _simulate_controller(sc, args):
-    from .output import write_redefinition_run
+def run_scenario(sc, backend: str = "auto", progress=None, say=None):
+    """Run one parsed scenario as ``simulate`` does, writing nothing: ``(result, summary)``, ``result``
+    being ``(kind, ...)`` for ``write_scenario_run`` (``flexlink sweep`` calls this for every case)."""
+    from .numeric import NumericModel
+    from .simulate import open_loop_input, run_open_loop, run_open_loop_compiled
+
+    if sc.input["type"] == "controller":
+        return _simulate_controller(sc, backend, progress, say)
+    if backend not in ("auto", "numeric", "c"):
+        raise UsageError(f"--backend: must be 'c', 'numeric' or 'auto', got {backend!r}")
+    s = sc.simulation
+    compiled = None if backend == "numeric" else _compiled_model(sc.arm, backend)
+    tau, breaks = open_loop_input(sc.input, sc.arm)
+    if compiled is not None:
+        backend = "c"
+        res = run_open_loop_compiled(compiled, sc.input, s.t_final, s.initial_q, s.initial_qd, s.integrator,
+                                     s.dt, s.rtol, s.atol, s.output_dt, breaks, progress)
+    else:
+        backend = "numeric"
+        res = run_open_loop(NumericModel(sc.arm), tau, s.t_final, s.initial_q, s.initial_qd, s.integrator,
+                            s.dt, s.rtol, s.atol, s.output_dt, breaks, progress)
+    summary = res.summary()
+    summary.update({"model_hash": model_hash(sc.arm), "backend": backend, "scenario": sc.name,
+                    "integrator": s.integrator, "max_abs_torque": np.abs(res.tau).max(axis=0).tolist(),
+                    "energy_final": float(res.energy[-1])})
+    return ("open_loop", res), summary
+
+
+def write_scenario_run(out, sc, result, summary):
+    """The output directory of a ``run_scenario`` result (timeseries, summary, plots)."""
+    from .output import write_controller_run, write_redefinition_run, write_run
+
+    kind = result[0]
+    if kind == "open_loop":
+        write_run(out, result[1], sc.arm.modes, summary, title=sc.name)
+    elif kind == "output_redefinition":
+        write_redefinition_run(out, result[1], sc.arm.modes, summary, title=sc.name)
+    else:
+        write_controller_run(out, result[1], result[2], sc.arm.modes, summary, title=f"{sc.name} ({kind})")
+
+
+def _simulate_controller(sc, backend, progress=None, say=None):
     from .redefinition_control import parse_redefinition_input, run_output_redefinition
     from .scenario import ScenarioError
 
     kind = sc.input.get("controller")
     if kind == "output_redefinition":
-        if args.backend == "c" and sc.arm.model != "nonlinear":
+        if backend == "c" and sc.arm.model != "nonlinear":
             raise UsageError("--backend c: the compiled backend has the nonlinear model only; "
                              f"arm.model = {sc.arm.model!r} runs with --backend numeric")
         spec = parse_redefinition_input(sc.input, sc.arm)
-        run = run_output_redefinition(sc.arm, spec, sc.simulation, _progress(sc.name), args.backend)
+        run = run_output_redefinition(sc.arm, spec, sc.simulation, progress, backend)
         summary = run.summary
         summary.update({"model_hash": model_hash(sc.arm), "backend": summary["plant"], "scenario": sc.name,
                         "integrator": sc.simulation.integrator})
-        write_redefinition_run(args.out, run, sc.arm.modes, summary, title=sc.name)
-        print(json.dumps(summary, indent=2))
-        return 0
+        return ("output_redefinition", run), summary
     if kind in ("imc", "rlc"):
-        return _simulate_manifold_controller(sc, args, kind)
+        return _simulate_manifold_controller(sc, backend, kind, progress, say)
     if kind == "pd":
         raise ScenarioError("input.controller: 'pd' is not available in this version yet "
                             "(available: 'imc', 'rlc', 'output_redefinition')")
     raise ScenarioError(f"input.controller: must be 'imc', 'rlc', 'pd' or 'output_redefinition', got {kind!r}")
 
 
-def _simulate_manifold_controller(sc, args, kind):
+def _simulate_manifold_controller(sc, requested, kind, progress=None, say=None):
     from codegen.chain import Topology
     from .imc import controller_metrics, parse_controller_input, run_controller
     from .numeric import NumericModel
-    from .output import write_controller_run
     from .simulate import SimulationResult
 
     spec = parse_controller_input(sc.input, sc.arm)
-    backend = "c" if _compiler_usable(args.backend, "The closed loop runs through CasADi's interpreter.") \
+    backend = "c" if _compiler_usable(requested, "The closed loop runs through CasADi's interpreter.") \
         else "numeric"
     name = Topology(sc.arm.modes, bool(sc.arm.gravity)).name
-    run = run_controller(sc.arm, spec, sc.simulation, name, backend, _progress(sc.name))
+    run = run_controller(sc.arm, spec, sc.simulation, name, backend, progress, say)
     nm = NumericModel(sc.arm)
     ee, ee_v = nm.end_effector(run.q, run.qd)
     res = SimulationResult(run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd),
@@ -143,9 +159,7 @@ def _simulate_manifold_controller(sc, args, kind):
     if summary["schedule_range_left"]:
         print(f"flexlink: warning: joint {spec.schedule_joint + 1} left the gain schedule's range "
               f"{list(spec.schedule_range)}; the gains were held at the table's ends", file=sys.stderr)
-    write_controller_run(args.out, res, run, sc.arm.modes, summary, title=f"{sc.name} ({kind})")
-    print(json.dumps(summary, indent=2))
-    return 0
+    return (kind, res, run), summary
 
 
 def model_hash(arm) -> str:
