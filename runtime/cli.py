@@ -228,6 +228,13 @@ def cmd_verify_fe(args):
     return 0
 
 
+def cmd_sweep(args):
+    from .sweep import cli_sweep
+    if args.backend not in ("auto", "numeric", "c"):
+        raise UsageError(f"--backend: must be 'c', 'numeric' or 'auto', got {args.backend!r}")
+    return cli_sweep(args)
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="flexlink", description="flexible-link manipulator toolchain")
     sub = p.add_subparsers(dest="command", required=True)
@@ -254,6 +261,20 @@ def build_parser():
     v.add_argument("--out", required=True)
     v.add_argument("--elements", type=int, default=None)
     v.set_defaults(func=cmd_verify_fe)
+    w = sub.add_parser("sweep", help="parameter grids and Monte Carlo of one scenario on Dask")
+    w.add_argument("scenario")
+    w.add_argument("--vary", action="append", metavar="PATH=START:STOP:COUNT|PATH=v1,v2,...",
+                   help="a dotted scenario path (1-based link index, e.g. arm.link.2.tip_mass) and its values; "
+                        "several --vary make a full grid")
+    w.add_argument("--samples", type=int, default=None, help="Monte-Carlo draws of the --perturb values")
+    w.add_argument("--perturb", action="append", metavar="PATH=normal:REL_SD|PATH=uniform:REL_HALFWIDTH")
+    w.add_argument("--seed", type=int, default=0)
+    w.add_argument("--workers", type=int, default=None, help="size of the local Dask cluster (default: CPU count)")
+    w.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:8786)")
+    w.add_argument("--chunk-size", type=int, default=None, help="cases per Dask task (default: about 4 tasks per worker)")
+    w.add_argument("--backend", default="auto", help="as for simulate")
+    w.add_argument("--out", required=True)
+    w.set_defaults(func=cmd_sweep)
     return p
 
 
