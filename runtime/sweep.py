@@ -338,7 +338,8 @@ def local_cluster(workers: Optional[int] = None):
     n = workers or os.cpu_count() or 1
     env = {"PYTHONPATH": os.pathsep.join(p for p in (_repo_root(), os.environ.get("PYTHONPATH", "")) if p),
            "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                        scheduler_kwargs={"dashboard": False},
                         env=env, silence_logs=40)
 
 

@@ -1,0 +1,158 @@
+"""flexlink sweep on a real LocalCluster of 2 worker processes: each row is what `flexlink simulate`
+writes for the same modified scenario (bit for bit), bad paths exit 2 before anything runs, a failing
+case is recorded while the others finish, and the output directory follows INTERFACE.md."""
+import json
+import tomllib
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import ROOT
+from runtime.cli import main
+from runtime.sweep import apply_override, get_path, local_cluster, parse_vary, sweep
+
+pytest.importorskip("distributed")
+
+
+def _toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)  # repr round-trips a float64 exactly
+    if isinstance(v, str):
+        return json.dumps(v)  # JSON string escapes are valid TOML basic-string escapes
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(v)
+
+
+def dump_toml(d, prefix=""):
+    """Enough TOML for scenario dicts: scalars and arrays, tables, arrays of tables."""
+    lines, tables = [], []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            tables.append((f"[{prefix}{k}]", v, f"{prefix}{k}."))
+        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            tables.extend((f"[[{prefix}{k}]]", x, f"{prefix}{k}.") for x in v)
+        else:
+            lines.append(f"{k} = {_toml_value(v)}")
+    for head, sub, pre in tables:
+        lines += ["", head, dump_toml(sub, pre)]
+    return "\n".join(lines)
+
+
+def direct_simulate(tmp_path, raw, tag):
+    """`flexlink simulate` on the modified scenario, written as a file; its summary.json."""
+    f = tmp_path / f"{tag}.toml"
+    f.write_text(dump_toml(raw) + "\n")
+    assert tomllib.loads(f.read_text()) == raw  # the file is the case, exactly
+    assert main(["simulate", str(f), "--out", str(tmp_path / tag)]) == 0
+    return json.loads((tmp_path / tag / "summary.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def client():
+    from distributed import Client
+    cluster = local_cluster(2)
+    c = Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def load(name):
+    return tomllib.loads((ROOT / "scenarios" / name).read_text())
+
+
+def test_paths_and_specs():
+    raw = load("ch2_ex3.toml")
+    assert get_path(raw, "arm.link.2.tip_mass") == 2.0
+    assert get_path(apply_override(raw, "arm.link.1.EI", 7.5), "arm.link.1.EI") == 7.5
+    assert get_path(raw, "arm.link.1.EI") == 166.7  # the copy, not the original, was changed
+    assert parse_vary("input.duration=0.3:0.5:3") == ("input.duration", [0.3, 0.4, 0.5])
+    assert parse_vary("arm.link.1.modes=1:3:3") == ("arm.link.1.modes", [1, 2, 3])
+    assert parse_vary('input.controller=imc,"rlc"') == ("input.controller", ["imc", "rlc"])
+
+
+def test_controller_rows_equal_direct_simulate_and_a_failing_case_is_recorded(client, tmp_path):
+    # ch4 Example 1 (single link, IMC) cut to 0.3 s; the rk4 / adaptive axis makes the adaptive cases
+    # fail at run time (the closed loop integrates with rk4 only) while the rk4 cases finish
+    raw = apply_override(load("ch4_ex1.toml"), "simulation.t_final", 0.3)
+    vary = {"input.controller": "imc,rlc", "arm.link.1.tip_mass": [4.0, 3.2],
+            "simulation.integrator": "rk4,adaptive"}
+    df = sweep(raw, vary=vary, client=client)
+    assert len(df) == 8
+    assert df.attrs["summary"]["workers"] == 2
+    bad = df[df["simulation.integrator"] == "adaptive"]
+    good = df[df["simulation.integrator"] == "rk4"]
+    assert (bad["status"] == "failed").all() and bad["message"].str.contains("simulation.integrator").all()
+    assert (good["status"] == "ok").all() and len(good) == 4
+    for k, row in good.iterrows():
+        case = raw
+        for path in vary:
+            case = apply_override(case, path, row[path])
+        ref = direct_simulate(tmp_path, case, f"c{k}")
+        # exact: the same scenario through the same parser and the same compiled closed loop
+        assert row["max_abs_error_1"] == ref["max_abs_error"][0]
+        assert row["nmse"] == ref["nmse"] and row["max_dadp"] == ref["max_dadp"]
+        assert row["deviation_index"] == ref["deviation_index"]
+        assert row["max_abs_torque_1"] == ref["max_abs_torque"][0]
+        assert row["controller"] == row["input.controller"] == ref["controller"]
+    # the varied values did something
+    assert good["max_abs_error_1"].nunique() == 4
+
+
+def test_cli_grid_on_two_workers(tmp_path):
+    out = tmp_path / "grid"
+    args = ["sweep", str(ROOT / "scenarios" / "ch2_ex3.toml"), "--vary", "arm.link.2.tip_mass=0.5:2.0:2",
+            "--vary", "input.duration=0.3,0.5", "--workers", "2", "--out", str(out)]
+    assert main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["cases"] == 4 and summary["failed"] == 0 and summary["workers"] == 2
+    assert summary["scheduler"].startswith("tcp://")
+    df = pd.read_csv(out / "results.csv")
+    pq = pd.read_parquet(out / "results.parquet")
+    assert list(df.columns) == list(pq.columns)
+    for c in ("arm.link.2.tip_mass", "input.duration", "deviation_index", "max_abs_torque_1",
+              "max_abs_torque_2", "status", "message"):
+        assert c in df.columns
+    assert (out / "vs_arm_link_2_tip_mass.png").is_file() and (out / "vs_input_duration.png").is_file()
+    raw = load("ch2_ex3.toml")
+    for k, row in pq.iterrows():
+        case = apply_override(apply_override(raw, "arm.link.2.tip_mass", row["arm.link.2.tip_mass"]),
+                              "input.duration", row["input.duration"])
+        ref = direct_simulate(tmp_path, case, f"g{k}")
+        assert row["deviation_index"] == ref["deviation_index"]
+        assert row["max_deviation"] == ref["max_deviation"]
+        assert [row["max_abs_torque_1"], row["max_abs_torque_2"]] == ref["max_abs_torque"]
+        # the CSV carries the same numbers (pandas writes floats with round-trip precision)
+        assert df.loc[k, "deviation_index"] == ref["deviation_index"]
+    assert not list(tmp_path.glob(".grid.tmp-*"))  # the temporary sibling was renamed into place
+
+
+def test_monte_carlo_is_seeded(client):
+    raw = load("ch2_ex3.toml")
+    kw = dict(perturb={"arm.link.1.EI": "uniform:0.2", "arm.link.2.tip_mass": "normal:0.1"}, samples=6,
+              client=client)
+    a = sweep(raw, seed=3, **kw)
+    b = sweep(raw, seed=3, **kw)
+    assert a["arm.link.1.EI"].tolist() == b["arm.link.1.EI"].tolist()
+    assert a["deviation_index"].tolist() == b["deviation_index"].tolist()
+    ei = a["arm.link.1.EI"].to_numpy()
+    assert np.all(np.abs(ei / 166.7 - 1) <= 0.2) and np.ptp(ei) > 0
+    assert a.attrs["summary"]["kind"] == "monte_carlo"
+
+
+@pytest.mark.parametrize("spec, named", [
+    ("arm.link.3.EI=1,2", "arm.link.3.EI"),              # no third link
+    ("arm.link.1.EIx=1,2", "arm.link[1].EIx"),           # not a link key
+    ("arm.link.1.EI=1,-2", "arm.link[1].EI"),            # a bad value (EI > 0)
+    ("input.duratoin=0.1", "input.duratoin"),
+])
+def test_bad_path_exits_2_naming_it_before_anything_runs(tmp_path, capsys, spec, named):
+    out = tmp_path / "o"
+    assert main(["sweep", str(ROOT / "scenarios" / "ch2_ex3.toml"), "--vary", spec, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert named in err and "Traceback" not in err and len(err.splitlines()) == 1
+    assert not out.exists()
