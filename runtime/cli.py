@@ -135,7 +135,7 @@ def _simulate_controller(sc, backend, progress=None, say=None):
 
 def _simulate_manifold_controller(sc, requested, kind, progress=None, say=None):
     from codegen.chain import Topology
-    from .imc import controller_metrics, parse_controller_input, run_controller
+    from .imc import controller_metrics, parse_controller_input, plant_arm, run_controller
     from .numeric import NumericModel
     from .simulate import SimulationResult
 
@@ -144,7 +144,7 @@ def _simulate_manifold_controller(sc, requested, kind, progress=None, say=None):
         else "numeric"
     name = Topology(sc.arm.modes, bool(sc.arm.gravity)).name
     run = run_controller(sc.arm, spec, sc.simulation, name, backend, progress, say)
-    nm = NumericModel(sc.arm)
+    nm = NumericModel(plant_arm(sc.arm, spec))  # the simulated arm ([input.plant_factors])
     ee, ee_v = nm.end_effector(run.q, run.qd)
     res = SimulationResult(run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd),
                            run.steps, run.wall_time_s)

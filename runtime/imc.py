@@ -23,7 +23,12 @@ from scipy.signal import place_poles
 from .scenario import ScenarioError, _num
 from .trajectories import PolynomialPath
 
-__all__ = ["ControllerSpec", "parse_controller_input", "design", "Design", "build_closed_loop", "run_controller"]
+__all__ = ["ControllerSpec", "parse_controller_input", "design", "Design", "build_closed_loop", "run_controller",
+           "plant_arm", "design_vector"]
+
+# [input.plant_factors]: the simulated arm's value = factor x the scenario's (the controller is designed
+# and runs on the scenario's arm), per link
+PLANT_FACTOR_KEYS = ("EI", "mass_per_length", "tip_mass", "tip_inertia", "hub_inertia")
 
 
 @dataclass
@@ -45,6 +50,7 @@ class ControllerSpec:
     saturation: Optional[np.ndarray] = None
     noise: Optional[np.ndarray] = None   # std of theta (r), theta' (r), Lambda (nL) measurements
     noise_seed: int = 0
+    plant_factors: Dict[str, np.ndarray] = field(default_factory=dict)   # model error, see plant_arm
 
 
 def _vec(where, v, n, positive=False):
@@ -70,7 +76,7 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
     """``[input] type = "controller"`` with ``controller = "imc" | "rlc"`` (INTERFACE.md)."""
     kind = raw.get("controller")
     r = arm.r
-    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation", "noise"}
+    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation", "noise", "plant_factors"}
     bad = sorted(set(raw) - allowed)
     if bad:
         raise ScenarioError(f"input.{bad[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
@@ -163,7 +169,27 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ScenarioError(f"input.noise.seed: must be a whole number, got {seed!r}")
         spec.noise_seed = seed
+    if "plant_factors" in raw:
+        pf = raw["plant_factors"]
+        if not isinstance(pf, dict):
+            raise ScenarioError("input.plant_factors: a table of per-link factors (" + ", ".join(PLANT_FACTOR_KEYS) + ")")
+        bad = sorted(set(pf) - set(PLANT_FACTOR_KEYS))
+        if bad:
+            raise ScenarioError(f"input.plant_factors.{bad[0]}: unknown key (allowed: {', '.join(PLANT_FACTOR_KEYS)})")
+        spec.plant_factors = {k: _vec(f"input.plant_factors.{k}", v, r, positive=True) for k, v in pf.items()}
     return spec
+
+
+def plant_arm(arm, spec: ControllerSpec):
+    """The arm that is simulated: ``arm`` with ``[input.plant_factors]`` applied (``arm`` itself when there
+    are none).  The controller (design, manifold terms) always uses ``arm``: a model error."""
+    if not spec.plant_factors:
+        return arm
+    from dataclasses import replace
+    from .arm import Arm
+    links = [replace(lk, **{k: getattr(lk, k) * float(f[i]) for k, f in spec.plant_factors.items()})
+             for i, lk in enumerate(arm.links)]
+    return Arm(links, gravity=arm.gravity, hub_inertia=arm.hub_inertia, model=arm.model)
 
 
 # ------------------------------------------------------------------------------------------ design
@@ -269,22 +295,44 @@ def _poly_path_sx(ca, t, path: PolynomialPath):
 
 
 def _interp(ca, x, grid, table):
-    """Piecewise-linear interpolation of ``table[k]`` (SX-free numbers) at ``x``, held at the ends."""
+    """Piecewise-linear interpolation of ``table[k]`` (numbers, or SX inputs) at ``x``, held at the ends."""
+    const = lambda T: T if isinstance(T, ca.SX) else ca.DM(T)  # noqa: E731
     if len(grid) == 1:
-        return ca.DM(table[0])
+        return const(table[0])
     h = float(grid[1] - grid[0])
     xc = ca.fmin(ca.fmax(x, float(grid[0])), float(grid[-1]))
     out = 0
     for g, T in zip(grid, table):
         w = ca.fmax(0.0, 1.0 - ca.fabs(xc - float(g)) / h)
-        out = out + w * ca.DM(T)
+        out = out + w * const(T)
     return out
 
 
+def design_vector(des: Design) -> np.ndarray:
+    """``mu`` and the gain tables as one vector (each matrix column-major), the trailing part of the
+    closed loop's ``p`` when it is built with ``design_input=True``."""
+    return np.concatenate([[des.mu]] + [K.ravel(order="F") for K in des.Kc] + [K.ravel(order="F") for K in des.Ko])
+
+
+def _design_symbols(ca, d, points, r, nL):
+    """``mu``, the ``Kc`` and ``Ko`` tables as SX slices of ``d`` (the layout of ``design_vector``)."""
+    k, Kc, Ko = 1, [], []
+    for _ in range(points):
+        Kc.append(ca.reshape(d[k:k + r * 2 * nL], r, 2 * nL))
+        k += r * 2 * nL
+    for _ in range(points):
+        Ko.append(ca.reshape(d[k:k + 2 * nL * nL], 2 * nL, nL))
+        k += 2 * nL * nL
+    return d[0], Kc, Ko
+
+
 def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, full_state: bool = False,
-                      plant_first_order: bool = False):
+                      plant_first_order: bool = False, design_input: bool = False):
     """SX functions ``rhs(X, t, p, noise) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
-    of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer."""
+    of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer.
+    ``design_input``: ``p`` is the controller's arm parameter vector, ``design_vector(des)`` (``mu`` and the
+    gain tables are inputs, not constants, so one compiled loop serves every arm of a topology), then
+    the simulated plant's parameter vector (``plant_arm``; the same as the first without model error)."""
     import casadi as ca
     from codegen.manifold import controller_terms, linearized_model
 
@@ -297,13 +345,22 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     Mf, Ff = linearized_model(fns, nq) if linear else (fns["mass_matrix"], fns["bias"])
     nx = 2 * nq + 2 * nL
     X, t = ca.SX.sym("X", nx), ca.SX.sym("t")
-    p = ca.SX.sym("p", fns["mass_matrix"].size1_in(2))
+    n_par = fns["mass_matrix"].size1_in(2)
+    if design_input:
+        n_d = design_vector(des).size
+        p = ca.SX.sym("p", 2 * n_par + n_d)
+        mu, Kc_tab, Ko_tab = _design_symbols(ca, p[n_par:n_par + n_d], len(des.grid), r, nL)
+        sqrt_mu = ca.sqrt(mu)
+        p_arm, p_plant = p[:n_par], p[n_par + n_d:]
+    else:
+        p = ca.SX.sym("p", n_par)
+        mu, Kc_tab, Ko_tab, sqrt_mu, p_arm, p_plant = des.mu, des.Kc, des.Ko, np.sqrt(des.mu), p, p
     noise = ca.SX.sym("noise", 2 * r + nL)   # measurement noise, added to theta, theta', Lambda
     q, qd, zh = X[:nq], X[nq:2 * nq], X[2 * nq:]
     th, dth, lam = q[:r] + noise[:r], qd[:r] + noise[r:2 * r], q[r:] + noise[2 * r:]
     rd = _poly_path_sx(ca, t, spec.path)
-    T = terms(theta=th, dtheta=dth, Lambda=lam, rd=rd, p=p, KP=spec.KP, KD=spec.KD, mu=des.mu)
-    eps2 = 1.0 / des.mu
+    T = terms(theta=th, dtheta=dth, Lambda=lam, rd=rd, p=p_arm, KP=spec.KP, KD=spec.KD, mu=mu)
+    eps2 = 1.0 / mu
     if spec.kind == "imc":
         tau_s = T["tau0"] + eps2 * T["tau2"]
         h1 = T["h10"] + eps2 * T["h12"]
@@ -312,23 +369,23 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         h1 = T["h10"]
     y = lam / eps2 - h1
     sched = th[spec.schedule_joint]
-    Kc = _interp(ca, sched, des.grid, des.Kc)
-    Ko = _interp(ca, sched, des.grid, des.Ko)
+    Kc = _interp(ca, sched, des.grid, Kc_tab)
+    Ko = _interp(ca, sched, des.grid, Ko_tab)
     Az, Bz = T["Az"], T["Bz"]
     Bz_used = ca.horzcat(*[Bz[:, j] if j in spec.actuators else ca.SX.zeros(2 * nL, 1) for j in range(r)])
     Cz = ca.horzcat(ca.SX.eye(nL), ca.SX.zeros(nL, nL))
     if full_state:  # diagnosis: the fast feedback on the true z~ (needs Lambda', which is not measured)
         dlam = qd[r:]
-        z2t = dlam * np.sqrt(des.mu) - (T["h10d"] / np.sqrt(des.mu) if spec.kind == "imc" else 0)
+        z2t = dlam * sqrt_mu - (T["h10d"] / sqrt_mu if spec.kind == "imc" else 0)
         tau_f = -Kc @ ca.vertcat(y, z2t)
     else:
         tau_f = -Kc @ zh
     tau = tau_s + tau_f
     if spec.saturation is not None:
         tau = ca.fmin(ca.fmax(tau, -spec.saturation), spec.saturation)
-    zh_dot = ((Az - Bz_used @ Kc - Ko @ Cz) @ zh + Ko @ y) * np.sqrt(des.mu)
-    K = fns["stiffness"](ca.SX.zeros(nq), ca.SX.zeros(nq), p)
-    Bq = fns["input_matrix"](ca.SX.zeros(nq), ca.SX.zeros(nq), p)
+    zh_dot = ((Az - Bz_used @ Kc - Ko @ Cz) @ zh + Ko @ y) * sqrt_mu
+    K = fns["stiffness"](ca.SX.zeros(nq), ca.SX.zeros(nq), p_plant)
+    Bq = fns["input_matrix"](ca.SX.zeros(nq), ca.SX.zeros(nq), p_plant)
     if plant_first_order:
         # diagnosis: a plant kept to first order in (Lambda, Lambda') (as many flexible-arm models are):
         # M, F replaced by their values at Lambda = Lambda' = 0 plus the linear terms
@@ -339,13 +396,13 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         def first_order(ex):
             lin = ca.jtimes(ex, lam_s, q[r:]) + ca.jtimes(ex, dlam_s, qd[r:])
             return ca.substitute(ca.substitute(ex + lin, lam_s, z0), dlam_s, z0)
-        Mp = ca.reshape(first_order(ca.vec(Mf(qs, qds, p))), nq, nq)
-        Fp = first_order(Ff(qs, qds, p))
+        Mp = ca.reshape(first_order(ca.vec(Mf(qs, qds, p_plant))), nq, nq)
+        Fp = first_order(Ff(qs, qds, p_plant))
         qdd = ca.solve(Mp, Bq @ tau - Fp - K @ q)
     else:
-        qdd = ca.solve(Mf(q, qd, p), Bq @ tau - Ff(q, qd, p) - K @ q)
+        qdd = ca.solve(Mf(q, qd, p_plant), Bq @ tau - Ff(q, qd, p_plant) - K @ q)
     rhs = ca.Function("rhs", [X, t, p, noise], [ca.vertcat(qd, qdd, zh_dot)])
-    chord = fns["chord"](q, qd, p)
+    chord = fns["chord"](q, qd, p_plant)  # the measured output of the simulated arm
     outputs = ca.Function("outputs", [X, t, p], [ca.substitute(v, noise, ca.SX.zeros(2 * r + nL)) for v in
                                                  (tau, chord, rd[:, 0], T["r_manifold"], T["tau0"], T["tau2"])],
                           ["X", "t", "p"], ["tau", "r", "r_d", "r_manifold", "tau0", "tau2"])
@@ -399,14 +456,15 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     if fastest * sim.dt > 2.5:  # RK4's stability boundary on the negative real axis is 2.785
         raise ScenarioError(f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 "
                             f"needs dt < {2.5 / fastest:.3g} s (got {sim.dt:g})")
-    rhs, outputs, nx = build_closed_loop(arm, spec, des, model_name, **diagnostics)
+    # mu and the gains enter as inputs: arms that differ only in their numbers share one compiled loop
+    rhs, outputs, nx = build_closed_loop(arm, spec, des, model_name, design_input=True, **diagnostics)
     out_dt = sim.output_dt or sim.dt
     k = max(1, int(round(out_dt / sim.dt)))
     if abs(k * sim.dt - out_dt) > 1e-9 * out_dt:
         raise ScenarioError(f"simulation.output_dt: must be a whole multiple of dt ({sim.dt:g}), got {out_dt:g}")
     n_out = int(round(sim.t_final / (k * sim.dt)))
     chunk = rk4_chunk(rhs, nx, k, sim.dt, "imc_chunk")
-    p = arm.parameter_vector()
+    p = np.concatenate([arm.parameter_vector(), design_vector(des), plant_arm(arm, spec).parameter_vector()])
     n_noise = 2 * arm.r + (arm.nq - arm.r)
     zeros = np.zeros((n_noise, k))
     rng = np.random.default_rng(spec.noise_seed)
