@@ -156,3 +156,25 @@ def test_bad_path_exits_2_naming_it_before_anything_runs(tmp_path, capsys, spec,
     err = capsys.readouterr().err.strip()
     assert named in err and "Traceback" not in err and len(err.splitlines()) == 1
     assert not out.exists()
+
+
+def test_plant_factors_model_error(tmp_path, capsys):
+    """[input.plant_factors]: the simulated arm differs, the controller keeps the scenario's arm."""
+    from runtime.cli import run_scenario
+    from runtime.scenario import parse_scenario
+    raw = apply_override(load("ch4_ex1.toml"), "simulation.t_final", 0.3)
+
+    def run(r):
+        return run_scenario(parse_scenario(r, "ch4"), "auto", say=lambda m: None)[1]
+    base = run(raw)
+    ones = run(apply_override(raw, "input.plant_factors", {"EI": [1.0], "tip_mass": [1.0]}))
+    assert ones["max_abs_error"] == base["max_abs_error"] and ones["max_dadp"] == base["max_dadp"]
+    off = run(apply_override(raw, "input.plant_factors", {"EI": [0.8], "tip_mass": [1.2]}))
+    # with the exact model the IMC's residual error is the singular-perturbation remainder (1e-5 rad
+    # here); a 20 % stiffness / payload error adds a model-error term on top, so it must grow
+    assert off["max_abs_error"][0] > base["max_abs_error"][0]
+    assert off["epsilon"] == base["epsilon"]  # the design is the nominal arm's
+    f = tmp_path / "bad.toml"
+    f.write_text(dump_toml(apply_override(raw, "input.plant_factors", {"length": [1.1]})) + "\n")
+    assert main(["simulate", str(f), "--out", str(tmp_path / "o")]) == 2
+    assert "input.plant_factors.length" in capsys.readouterr().err
