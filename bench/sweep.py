@@ -19,6 +19,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+# one BLAS thread here too, as in the sweep's workers: the same configuration on both sides (with
+# OpenBLAS's default two threads the serial loop was 5x slower on this loaded machine)
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_v] = "1"
 
 import numpy as np  # noqa: E402
 
@@ -68,7 +72,8 @@ def main():
              f"(shared with other jobs: 1-minute load average {', '.join(f'{x:.1f}' for x in load)} after each round; "
              f"best of {a.rounds} interleaved rounds). Grid: arm.link.2.tip_mass x arm.link.1.EI x "
              f"input.duration, {n} values each; each case is 625 RK4 steps of the compiled 2-link, 2+2-mode "
-             "model plus parsing the scenario (mode shapes, modal integrals).", "",
+             "model plus parsing the scenario (mode shapes, modal integrals). One BLAS thread per process "
+             "everywhere (the serial loop too).", "",
              "| how | workers | run (s) | cases/s (run) | total incl. validation + cluster (s) | same numbers as serial |",
              "|---|---|---|---|---|---|"]
     for how, w, t_run, t_tot, same in rows:
