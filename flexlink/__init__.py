@@ -12,6 +12,7 @@ the models, ``runtime`` simulates and controls them)::
     res = flexlink.simulate(arm, {"type": "bang_bang", ...}, t_final=1.0)   # validated like TOML
     f = flexlink.rhs(arm)                           # f(t, x, u) for scipy.integrate.solve_ivp
     A, B, C, D = flexlink.linearize(arm, q0)        # numeric, any arm; .to_control() -> control.ss
+    df = flexlink.sweep(sc, vary={"arm.link.2.tip_mass": [0.5, 1.0]})   # pandas DataFrame, on Dask
 
 Names are imported on first use, so ``import flexlink`` stays cheap.
 """
@@ -49,6 +50,7 @@ _API = {
     "linearize": ("runtime.model.linearize", "linearize"),
     "LinearModel": ("runtime.model.linearize", "LinearModel"),
     "state_names": ("runtime.model.linearize", "state_names"),
+    "sweep": ("runtime.app.sweep", "sweep"),
 }
 
 __all__ = ["__version__", *_API]

@@ -12,7 +12,7 @@ from typing import Callable, Dict
 
 import numpy as np
 
-from ..control.imc import ControllerSpec
+from ..control.imc import PLANT_FACTOR_KEYS, ControllerSpec
 from ..model.trajectories import PiecewiseAcceleration, PolynomialPath
 from .scenario import ScenarioError, _check_keys, _num, polynomial_order
 
@@ -43,7 +43,7 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
     """``[input] type = "controller"`` with ``controller = "imc" | "rlc"``."""
     kind = raw.get("controller")
     r = arm.r
-    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation", "noise"}
+    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation", "noise", "plant_factors"}
     bad = sorted(set(raw) - allowed)
     if bad:
         raise ScenarioError(f"input.{bad[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
@@ -133,6 +133,14 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ScenarioError(f"input.noise.seed: must be a whole number, got {seed!r}")
         spec.noise_seed = seed
+    if "plant_factors" in raw:
+        pf = raw["plant_factors"]
+        if not isinstance(pf, dict):
+            raise ScenarioError("input.plant_factors: a table of per-link factors (" + ", ".join(PLANT_FACTOR_KEYS) + ")")
+        bad = sorted(set(pf) - set(PLANT_FACTOR_KEYS))
+        if bad:
+            raise ScenarioError(f"input.plant_factors.{bad[0]}: unknown key (allowed: {', '.join(PLANT_FACTOR_KEYS)})")
+        spec.plant_factors = {k: _values(f"input.plant_factors.{k}", v, r, positive=True) for k, v in pf.items()}
     return spec
 
 

@@ -125,7 +125,7 @@ def _open_loop(sc: Scenario, backend, progress, say) -> Run:
 
 def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overrides=None, diagnostics=None) -> Run:
     from codegen.chain import Topology
-    from ..control.imc import controller_metrics, run_controller
+    from ..control.imc import controller_metrics, plant_arm, run_controller
     spec = entry.parse(sc.input, sc.arm)
     for key, value in (spec_overrides or {}).items():  # a study's variations of the parsed design
         if not hasattr(spec, key):
@@ -136,7 +136,7 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
         say(sel.note)
     name = Topology(sc.arm.modes, bool(sc.arm.gravity), sc.arm.stiffening).name
     run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say, **(diagnostics or {}))
-    nm = NumericModel(sc.arm)
+    nm = NumericModel(plant_arm(sc.arm, spec))  # the simulated arm ([input.plant_factors])
     ee, ee_v = nm.end_effector(run.q, run.qd)
     res = SimulationResult(run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd),
                            run.steps, run.wall_time_s)

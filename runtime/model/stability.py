@@ -2,10 +2,9 @@
 one line a failed integration prints (where, which coordinates, the step against the fastest mode)."""
 from __future__ import annotations
 
-from typing import List, Sequence
-
 import numpy as np
 
+from .linearize import state_names
 from .numeric import NumericModel
 
 __all__ = ["RK4_MARGIN", "fastest_rate", "blowup_message", "state_names"]
@@ -13,14 +12,6 @@ __all__ = ["RK4_MARGIN", "fastest_rate", "blowup_message", "state_names"]
 # RK4's stability region reaches |h s| = 2.785 on the negative real axis and 2.828 on the imaginary
 # axis; 2.5 leaves a margin for the nonlinear terms (the same bound the closed loop uses).
 RK4_MARGIN = 2.5
-
-
-def state_names(modes: Sequence[int]) -> List[str]:
-    """Names of the state ``x = [q; qd]``: ``theta_i, lam_i_j, dtheta_i, dlam_i_j`` (relative joint
-    angles, modal amplitudes, their rates; 1-based)."""
-    r = len(modes)
-    lam = [f"lam_{i + 1}_{j + 1}" for i, n in enumerate(modes) for j in range(n)]
-    return [f"theta_{i + 1}" for i in range(r)] + lam + [f"dtheta_{i + 1}" for i in range(r)] + ["d" + x for x in lam]
 
 
 def fastest_rate(arm, q0=None) -> float:
