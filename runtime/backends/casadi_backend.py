@@ -26,10 +26,58 @@ def _module(name: str):
     return mod
 
 
+def _matrix(ca, entries, n, m):
+    out = ca.SX(n, m)
+    for k, e in enumerate(entries):
+        out[k // m, k % m] = e
+    return out
+
+
+def _symmetric_from_lower(ca, entries, n):
+    out = ca.SX(n, n)
+    for i in range(n):
+        for j in range(i + 1):
+            out[i, j] = out[j, i] = entries[i * n + j]
+    return out
+
+
+_SQUARE = ("mass_matrix", "stiffness", "abs_mass_matrix", "abs_stiffness")
+_INPUT = ("input_matrix", "abs_input_matrix")
+
+
+def assemble_functions(mod) -> Dict:
+    """``{name: casadi.Function}`` of a generated CasADi module (its math: ``BATCH``, ``TERMS``,
+    ``RIGID_TERMS`` and the sizes): dense SX matrices, forward dynamics by ``casadi.solve``."""
+    import casadi as ca
+    NQ, NU = mod.NQ, mod.NU
+    q, qd, u = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ), ca.SX.sym("u", NU)
+    p, p_rigid, qdd_r = ca.SX.sym("p", mod.NP), ca.SX.sym("p_rigid", mod.NP_RIGID), ca.SX.sym("qdd", NU)
+    qr, qdr = ca.SX.sym("q", NU), ca.SX.sym("qd", NU)
+    fns = {}
+    for key, (fn, size) in mod.BATCH.items():
+        n, m = (NQ, NQ) if key in _SQUARE else (NQ, NU) if key in _INPUT else (size, 1)
+        a, b = ("z", "zd") if key.startswith("abs_") else ("q", "qd")
+        fns[key] = ca.Function(f"{mod.NAME}_{key}", [q, qd, p], [_matrix(ca, fn(q, qd, p), n, m)], [a, b, "p"],
+                               ["out"])
+    for key, terms in mod.TERMS.items():
+        a, b = ("z", "zd") if key.startswith("abs_") else ("q", "qd")
+        Ml, rhs = terms(q, qd, u, p)
+        qdd = ca.solve(_symmetric_from_lower(ca, Ml, NQ), ca.vertcat(*rhs))
+        fns[key] = ca.Function(f"{mod.NAME}_{key}", [q, qd, u, p], [qdd], [a, b, "u", "p"], ["qdd"])
+        sd = key.replace("forward_dynamics", "state_derivative")
+        fns[sd] = ca.Function(f"{mod.NAME}_{sd}", [ca.vertcat(q, qd), u, p], [ca.vertcat(qd, qdd)],
+                              ["x", "u", "p"], ["xdot"])
+    Mr, Fr = mod.RIGID_TERMS(qr, qdr, p_rigid)
+    tau = _matrix(ca, Mr, NU, NU) @ qdd_r + ca.vertcat(*Fr)
+    fns["rigid_inverse_dynamics"] = ca.Function(f"{mod.NAME}_rigid_inverse_dynamics", [qr, qdr, qdd_r, p_rigid],
+                                                [tau], ["q", "qd", "qdd", "p_rigid"], ["tau"])
+    return fns
+
+
 @lru_cache(maxsize=None)
 def casadi_functions(name: str) -> Dict:
     """``{function name: casadi.Function}`` for model ``name`` (built once per process)."""
-    return _module(name).functions()
+    return assemble_functions(_module(name))
 
 
 class CasadiCompiled:
