@@ -214,6 +214,23 @@ def cmd_verify_fe(args):
     return 0
 
 
+def cmd_optimize(args):
+    from .optimize import parse_optimize, run_optimize
+    from .scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    spec = parse_optimize(sc.raw.get("optimize"), sc.arm)  # bad input: one line, exit 2, before any work
+    if spec.compile == "c":
+        _compiler_usable("c", "")
+    summary = run_optimize(sc, args.out, say=lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True),
+                           progress=not args.quiet)
+    print(json.dumps({k: v for k, v in summary.items() if k != "definitions"}, indent=2))
+    if not summary["success"]:
+        print(f"flexlink: optimize: ipopt: {summary['status']} (best iterate written to {args.out})", file=sys.stderr)
+        return 1
+    return 0
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="flexlink", description="flexible-link manipulator toolchain")
     sub = p.add_subparsers(dest="command", required=True)
@@ -240,6 +257,11 @@ def build_parser():
     v.add_argument("--out", required=True)
     v.add_argument("--elements", type=int, default=None)
     v.set_defaults(func=cmd_verify_fe)
+    o = sub.add_parser("optimize", help="rest-to-rest motion planning on the model ([optimize] section)")
+    o.add_argument("scenario")
+    o.add_argument("--out", required=True)
+    o.add_argument("--quiet", action="store_true", help="no ipopt iteration table on stderr")
+    o.set_defaults(func=cmd_optimize)
     return p
 
 

@@ -29,7 +29,7 @@ INPUT_KEYS = {
     "zero": {"type"},
     "controller": None,  # validated by the controller modules (issues 4 and 5)
 }
-TOP_KEYS = {"arm", "input", "simulation", "name", "description", "reference"}
+TOP_KEYS = {"arm", "input", "simulation", "name", "description", "reference", "optimize"}
 
 
 @dataclass

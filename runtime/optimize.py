@@ -1,0 +1,635 @@
+"""Rest-to-rest motion planning on the flexible model (``flexlink optimize``).
+
+The ``[optimize]`` section of a scenario asks for the joint torques that take the arm from rest at
+``initial`` to rest at ``final`` (relative joint angles): every rate zero and the state derivative
+zero at the end, which with gravity off means every modal amplitude zero and the torque zero, and
+with gravity on means the static equilibrium of the flexible arm at ``final`` (the modal amplitudes
+of its static sag and the holding torque).  ``objective = "effort"`` minimises ``int |tau|^2 dt``
+over a fixed ``duration``; ``"time"`` minimises the duration under the bounds (``duration`` is the
+initial guess).
+
+Transcription: direct multiple shooting on ``intervals`` knots of a piecewise LINEAR torque (so the
+written table, replayed through the ``table`` input, which interpolates linearly, is the optimised
+input itself).  Inside each interval the generated ``state_derivative`` is integrated by classical
+RK4 with enough sub-steps that ``h |lambda|_max <= rk4_h_omega`` (default 0.25), ``lambda`` the
+eigenvalues of the model linearised at rest at the initial and final configurations (the
+joints-free modes: the fastest is several hundred Hz on the 2-mode arms).  RK4's stability limit
+on the imaginary axis is ``h omega = 2.83``, but stability is not the criterion: the plan cancels
+the fast modes' motion at the end, so their PHASE must be right.  RK4's relative phase error is
+``(h omega)^4 / 120`` per step and its amplitude error ``(h omega)^6 / 144``: at 1.0 the fastest
+mode is damped by 0.7 % per step, numerically, and the optimiser uses that damping (measured: the
+replay misses the target by 0.03 rad); at 0.5 the residual vibration of the replay was still 1/3
+of the rigid quintic's; at 0.25 the phase error is 3e-5 per step, 16x smaller again.  (Replayed
+with RK4 at the planner's own sub-step the plan is at rest to 1e-13: the whole gap to the true
+plant is this discretisation error, which is why the replay uses a finer step and an adaptive
+integrator.)  Every sub-step state carries the path constraints (tip deflection, end-effector
+tolerance), so the bounds hold between knots, not only at them.
+
+Speed: the sub-step is one SX function (the model with the arm's parameters folded in as
+constants), folded by ``mapaccum`` and mapped over the intervals; ipopt's oracle functions are
+compiled to C by CasADi's JIT with the system compiler (``compile = "c"``, default) or interpreted
+(``"none"``).  The Hessian is exact for small problems and limited-memory (L-BFGS) above
+``EXACT_HESSIAN_MAX_SUBSTEPS`` sub-steps in total (``bench/optimize.py`` measures both).
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from .scenario import ScenarioError, _check_keys, _num, _vec
+
+__all__ = ["OptimizeSpec", "parse_optimize", "Plan", "plan_motion", "run_optimize", "quintic_min_duration",
+           "residual_metrics", "EXACT_HESSIAN_MAX_SUBSTEPS"]
+
+OPT_KEYS = {"objective", "final", "initial", "duration", "intervals", "torque_limit", "torque_rate_limit",
+            "deflection_limit", "end_effector_path_tolerance", "substeps", "rk4_h_omega", "hessian",
+            "compile", "coast_time", "max_iter", "tolerance", "min_duration", "max_duration"}
+EXACT_HESSIAN_MAX_SUBSTEPS = 1500  # above this many RK4 sub-steps in total, L-BFGS (see bench/OPTIMIZE.md)
+JIT_FLAGS = tuple(os.environ.get("FLEXLINK_OPTIMIZE_CFLAGS", "-O0").split())  # compile time dominates on small machines
+
+
+@dataclass
+class OptimizeSpec:
+    objective: str
+    final: np.ndarray
+    initial: np.ndarray
+    duration: float
+    intervals: int
+    torque_limit: np.ndarray
+    torque_rate_limit: Optional[np.ndarray] = None
+    deflection_limit: Optional[np.ndarray] = None
+    end_effector_path_tolerance: Optional[float] = None
+    substeps: Optional[int] = None
+    rk4_h_omega: float = 0.25
+    hessian: str = "auto"
+    compile: str = "c"
+    coast_time: Optional[float] = None
+    max_iter: int = 500
+    tolerance: float = 1e-8
+    min_duration: Optional[float] = None
+    max_duration: Optional[float] = None
+
+
+def _int(where, v, lo=1):
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+        raise ScenarioError(f"{where}: must be a whole number >= {lo}, got {v!r}")
+    return v
+
+
+def _choice(where, v, allowed):
+    if v not in allowed:
+        raise ScenarioError(f"{where}: must be one of {', '.join(repr(a) for a in allowed)}, got {v!r}")
+    return v
+
+
+def _positive_vec(where, v, r):
+    out = _vec(where, v, r)
+    bad = np.flatnonzero(out <= 0)
+    if bad.size:
+        raise ScenarioError(f"{where}[{bad[0] + 1}]: must be > 0, got {out[bad[0]]:g}")
+    return out
+
+
+def parse_optimize(raw, arm) -> OptimizeSpec:
+    """The ``[optimize]`` table, validated; errors name the field (``ScenarioError``)."""
+    if raw is None:
+        raise ScenarioError("optimize: missing [optimize] table")
+    _check_keys("optimize", raw, OPT_KEYS)
+    r = arm.r
+    if arm.model != "nonlinear":
+        raise ScenarioError(f"arm.model: optimize plans on the nonlinear model, got {arm.model!r}")
+    for key in ("objective", "final", "duration", "intervals", "torque_limit"):
+        if key not in raw:
+            raise ScenarioError(f"optimize.{key}: missing")
+    s = OptimizeSpec(
+        objective=_choice("optimize.objective", raw["objective"], ("effort", "time")),
+        final=_vec("optimize.final", raw["final"], r),
+        initial=_vec("optimize.initial", raw.get("initial", [0.0] * r), r),
+        duration=_num("optimize.duration", raw["duration"], positive=True),
+        intervals=_int("optimize.intervals", raw["intervals"], 2),
+        torque_limit=_positive_vec("optimize.torque_limit", raw["torque_limit"], r))
+    if "torque_rate_limit" in raw:
+        s.torque_rate_limit = _positive_vec("optimize.torque_rate_limit", raw["torque_rate_limit"], r)
+    if "deflection_limit" in raw:
+        s.deflection_limit = _positive_vec("optimize.deflection_limit", raw["deflection_limit"], r)
+    if "end_effector_path_tolerance" in raw:
+        s.end_effector_path_tolerance = _num("optimize.end_effector_path_tolerance",
+                                             raw["end_effector_path_tolerance"], positive=True)
+    if "substeps" in raw:
+        s.substeps = _int("optimize.substeps", raw["substeps"], 1)
+    if "rk4_h_omega" in raw:
+        s.rk4_h_omega = _num("optimize.rk4_h_omega", raw["rk4_h_omega"], positive=True)
+        if s.rk4_h_omega >= 2.8:
+            raise ScenarioError(f"optimize.rk4_h_omega: must be < 2.8 (RK4's stability limit), got {s.rk4_h_omega:g}")
+    s.hessian = _choice("optimize.hessian", raw.get("hessian", "auto"), ("auto", "exact", "limited-memory"))
+    s.compile = _choice("optimize.compile", raw.get("compile", "c"), ("c", "none"))
+    if "coast_time" in raw:
+        s.coast_time = _num("optimize.coast_time", raw["coast_time"], positive=True)
+    if "max_iter" in raw:
+        s.max_iter = _int("optimize.max_iter", raw["max_iter"], 1)
+    if "tolerance" in raw:
+        s.tolerance = _num("optimize.tolerance", raw["tolerance"], positive=True)
+    for key in ("min_duration", "max_duration"):
+        if key in raw:
+            if s.objective != "time":
+                raise ScenarioError(f"optimize.{key}: only with objective = 'time'")
+            setattr(s, key, _num(f"optimize.{key}", raw[key], positive=True))
+    if s.objective == "time":
+        s.min_duration = s.min_duration or 0.1 * s.duration
+        s.max_duration = s.max_duration or 1.5 * s.duration
+        if not s.min_duration <= s.duration <= s.max_duration:
+            raise ScenarioError(f"optimize.duration: the initial guess {s.duration:g} s must lie in "
+                                f"[min_duration, max_duration] = [{s.min_duration:g}, {s.max_duration:g}]")
+    return s
+
+
+# ----------------------------------------------------------------------------------- the model
+
+def _model_name(arm) -> str:
+    from codegen.chain import Topology
+    return Topology(arm.modes, bool(arm.gravity)).name
+
+
+def _tip_matrix(arm) -> np.ndarray:
+    """``W`` (r x nq): ``W q`` are the links' tip deflections in their base frames (``sum phi_j(L) lam_j``)."""
+    W = np.zeros((arm.r, arm.nq))
+    k = arm.r
+    for i, n in enumerate(arm.modes):
+        if n:
+            W[i, k:k + n] = arm.integrals(i).phiL
+        k += n
+    return W
+
+
+def static_equilibrium(arm, angles) -> tuple:
+    """``(q, tau)``: the flexible arm at rest at relative joint ``angles`` (modal sag and holding torque).
+
+    Newton on ``qdd(q, 0, tau) = 0`` in the unknowns ``lam, tau``; with gravity off it is ``(0, 0)``."""
+    import casadi as ca
+    nq, r = arm.nq, arm.r
+    q = np.concatenate([np.asarray(angles, float), np.zeros(nq - r)])
+    tau = np.zeros(r)
+    if not arm.gravity:
+        return q, tau
+    fd = __import__("runtime.casadi_backend", fromlist=["casadi_functions"]).casadi_functions(
+        _model_name(arm))["forward_dynamics"]
+    z = ca.SX.sym("z", nq)
+    qq = ca.vertcat(ca.DM(q[:r]), z[:nq - r])
+    res = fd(qq, ca.DM.zeros(nq), z[nq - r:], arm.parameter_vector())
+    newton = ca.Function("eq", [z], [res, ca.jacobian(res, z)])
+    zk = np.zeros(nq)
+    for _ in range(50):
+        g, J = (np.array(a) for a in newton(zk))
+        step = np.linalg.solve(J, g.ravel())
+        zk = zk - step
+        if np.max(np.abs(step)) < 1e-13 * (1 + np.max(np.abs(zk))):
+            break
+    q[r:] = zk[:nq - r]
+    return q, zk[nq - r:]
+
+
+def fastest_rate(arm, configurations) -> float:
+    """``max |eig|`` (rad/s) of the state derivative linearised at rest at each configuration."""
+    import casadi as ca
+    from .casadi_backend import casadi_functions
+    f = casadi_functions(_model_name(arm))["state_derivative"]
+    nx = 2 * arm.nq
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", arm.r)
+    A = ca.Function("A", [x, u], [ca.jacobian(f(x, u, arm.parameter_vector()), x)])
+    out = 0.0
+    for q, tau in configurations:
+        ev = np.linalg.eigvals(np.array(A(np.concatenate([q, np.zeros(arm.nq)]), tau)))
+        out = max(out, float(np.max(np.abs(ev))))
+    return out
+
+
+# ------------------------------------------------------------------------------------ the plan
+
+@dataclass
+class Plan:
+    t: np.ndarray              # knot times (N + 1,)
+    tau: np.ndarray            # torques at the knots (N + 1, r), linear in between
+    x: np.ndarray              # states at the knots (N + 1, 2 nq)
+    duration: float
+    objective: float
+    status: str
+    success: bool
+    iterations: int
+    solve_time_s: float
+    build_time_s: float
+    substeps: int
+    hessian: str
+    compile: str
+    omega_max: float
+    q_initial: np.ndarray
+    q_final: np.ndarray
+    tau_final: np.ndarray
+    stats: Dict = field(default_factory=dict)
+
+
+class _StdoutToStderr:
+    """ipopt writes its iteration table to the C stdout; send it to stderr (stdout carries the JSON)."""
+
+    def __init__(self, enabled=True):
+        self.enabled = enabled
+
+    def __enter__(self):
+        if self.enabled:
+            sys.stdout.flush()
+            self.saved = os.dup(1)
+            os.dup2(2, 1)
+        return self
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            try:
+                ctypes.CDLL(None).fflush(None)
+            except (OSError, AttributeError):
+                pass
+            os.dup2(self.saved, 1)
+            os.close(self.saved)
+        return False
+
+
+def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
+    """Solve the rest-to-rest problem of ``spec`` on ``arm``'s generated CasADi model."""
+    import casadi as ca
+    from .casadi_backend import casadi_functions
+    from .compiled import CompiledModel
+
+    say = say or (lambda m: None)
+    t_build = time.perf_counter()
+    name = _model_name(arm)
+    fns = casadi_functions(name)
+    fsd, ffd = fns["state_derivative"], fns["forward_dynamics"]
+    p = ca.DM(arm.parameter_vector())
+    nq, r = arm.nq, arm.r
+    nx, N = 2 * nq, spec.intervals
+    q0, tau0 = static_equilibrium(arm, spec.initial)
+    q1, tau1 = static_equilibrium(arm, spec.final)
+    omega = fastest_rate(arm, [(q0, tau0), (q1, tau1)])
+    T_max = spec.max_duration if spec.objective == "time" else spec.duration
+    if spec.substeps is not None:
+        m = spec.substeps
+    else:
+        m = max(1, math.ceil(omega * T_max / N / spec.rk4_h_omega)) if omega > 0 else 1
+    h_omega = omega * T_max / (N * m)
+    say(f"fastest linearised rate {omega:.1f} rad/s ({omega / 2 / np.pi:.1f} Hz): {m} RK4 sub-steps per "
+        f"interval, h |lambda| = {h_omega:.3f} at the longest duration")
+
+    # one RK4 sub-step of the model (parameters folded in as constants), u linear across the interval
+    x, u0, u1 = ca.SX.sym("x", nx), ca.SX.sym("u0", r), ca.SX.sym("u1", r)
+    s, H = ca.SX.sym("s"), ca.SX.sym("H")
+    ds = 1.0 / m
+    h = H * ds
+    fx = lambda xx, uu: fsd(xx, uu, p)  # noqa: E731
+    ua, um, ub = u0 + s * (u1 - u0), u0 + (s + ds / 2) * (u1 - u0), u0 + (s + ds) * (u1 - u0)
+    k1 = fx(x, ua)
+    k2 = fx(x + h / 2 * k1, um)
+    k3 = fx(x + h / 2 * k2, um)
+    k4 = fx(x + h * k3, ub)
+    step_opts = {}
+    if spec.compile == "c":
+        from .build import compiler, require_compiler
+        require_compiler()
+        jit = {"jit": True, "compiler": "shell",
+               "jit_options": {"compiler": compiler(), "flags": list(JIT_FLAGS), "verbose": False}}
+        # the sub-step and every derivative CasADi takes of it (to second order) compiled to C
+        step_opts = dict(jit, der_options=dict(jit, der_options=dict(jit, der_options=jit)))
+    step = ca.Function("rk4_step", [x, u0, u1, s, H], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], step_opts)
+    acc = step.mapaccum("rk4_interval", m)
+    xm, u0m, u1m, Hm = ca.MX.sym("x", nx), ca.MX.sym("u0", r), ca.MX.sym("u1", r), ca.MX.sym("H")
+    svals = ca.DM(np.arange(m) / m).T
+    Xs = acc(xm, ca.repmat(u0m, 1, m), ca.repmat(u1m, 1, m), svals, ca.repmat(Hm, 1, m))
+    interval = ca.Function("interval", [xm, u0m, u1m, Hm], [Xs])
+    shoot = interval.map(N)
+
+    # decision variables
+    X = ca.MX.sym("X", nx, N + 1)
+    U = ca.MX.sym("U", r, N + 1)
+    Tvar = ca.MX.sym("T") if spec.objective == "time" else None
+    T = Tvar if Tvar is not None else spec.duration
+    Hk = T / N
+    XS = shoot(X[:, :N], U[:, :N], U[:, 1:], ca.repmat(Hk, 1, N))  # nx x (N m)
+    ends = XS[:, m - 1::m]
+    g, lbg, ubg = [], [], []
+
+    def add(expr, lo, hi):
+        expr = ca.vec(expr)
+        g.append(expr)
+        n = expr.shape[0]
+        lbg.append(np.broadcast_to(lo, (n,)) if np.ndim(lo) == 0 else np.asarray(lo, float))
+        ubg.append(np.broadcast_to(hi, (n,)) if np.ndim(hi) == 0 else np.asarray(hi, float))
+
+    add(ends - X[:, 1:], 0.0, 0.0)                                      # continuity
+    add(ffd(X[:nq, N], X[nq:, N], U[:, N], p), 0.0, 0.0)                # at rest: qdd = 0 at the end
+    if spec.torque_rate_limit is not None:
+        rl = np.repeat(spec.torque_rate_limit[:, None], N, axis=1).ravel(order="F")
+        add((U[:, 1:] - U[:, :-1]) / Hk, -rl, rl)
+    W = _tip_matrix(arm)
+    if spec.deflection_limit is not None:
+        dl = np.tile(spec.deflection_limit, N * m)
+        add(ca.mtimes(ca.DM(W), XS[:nq, :]), -dl, dl)
+    if spec.end_effector_path_tolerance is not None:
+        ee = fns["end_effector"].map(N * m)(XS[:nq, :], XS[nq:, :], ca.repmat(p, 1, N * m))[:2, :]
+        sh = fns["shadow"].map(N * m)(XS[:nq, :], XS[nq:, :], ca.repmat(p, 1, N * m))
+        add(ca.sum1((ee - sh) ** 2), -np.inf, spec.end_effector_path_tolerance ** 2)
+
+    # objective
+    Ua, Ub = U[:, :-1], U[:, 1:]
+    effort = ca.sum2(ca.sum1(Ua ** 2 + Ua * Ub + Ub ** 2)) * Hk / 3  # exact for linear pieces
+    J = Tvar if Tvar is not None else effort
+
+    # bounds: x0 fixed, joints and rates at the end fixed, torques within the limits
+    lbX = -np.inf * np.ones((nx, N + 1))
+    ubX = np.inf * np.ones((nx, N + 1))
+    x0 = np.concatenate([q0, np.zeros(nq)])
+    lbX[:, 0] = ubX[:, 0] = x0
+    lbX[:r, N] = ubX[:r, N] = spec.final
+    lbX[nq:, N] = ubX[nq:, N] = 0.0
+    lim = np.repeat(spec.torque_limit[:, None], N + 1, axis=1)
+    w = [ca.vec(X), ca.vec(U)] + ([Tvar] if Tvar is not None else [])
+    lbw = [lbX.ravel(order="F"), (-lim).ravel(order="F")]
+    ubw = [ubX.ravel(order="F"), lim.ravel(order="F")]
+    if Tvar is not None:
+        lbw.append([spec.min_duration])
+        ubw.append([spec.max_duration])
+
+    # warm start: the rigid inverse-dynamics quintic of the guessed duration
+    from .paths import RestToRest
+    tk = np.linspace(0, spec.duration, N + 1)
+    path = RestToRest(spec.initial, spec.final, spec.duration, 5)
+    cm = CompiledModel(arm)
+    tau_guess = cm.rigid_inverse_dynamics(path(tk), path(tk, 1), path(tk, 2))
+    # the nodes are the flexible arm's own response to those torques (integrated by the same
+    # sub-steps), so the guess has no continuity defects; only the end conditions are violated
+    Ug = np.clip(tau_guess.T, -lim, lim)
+    Xg = np.zeros((nx, N + 1))
+    Xg[:, 0] = x0
+    for k in range(N):
+        Xg[:, k + 1] = np.array(interval(Xg[:, k], Ug[:, k], Ug[:, k + 1], spec.duration / N))[:, -1]
+    if not np.all(np.isfinite(Xg)):  # the guess diverged: fall back to the rigid path, modes at rest
+        Xg[:] = 0.0
+        Xg[:r] = path(tk).T
+        Xg[nq:nq + r] = path(tk, 1).T
+    w0 = [Xg.ravel(order="F"), Ug.ravel(order="F")]
+    if Tvar is not None:
+        w0.append([spec.duration])
+
+    total = N * m
+    hessian = spec.hessian
+    if hessian == "auto":
+        hessian = "exact" if total <= EXACT_HESSIAN_MAX_SUBSTEPS else "limited-memory"
+    opts = {"ipopt.max_iter": spec.max_iter, "ipopt.tol": spec.tolerance, "ipopt.print_level": 5 if progress else 0,
+            "ipopt.hessian_approximation": hessian, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.acceptable_tol": 1e-6, "ipopt.mu_strategy": "adaptive"}
+    if hessian == "limited-memory":
+        opts["ipopt.limited_memory_max_history"] = 20
+    nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g)}
+    say(f"{N} intervals x {m} sub-steps, {nlp['x'].shape[0]} variables, {nlp['g'].shape[0]} constraints, "
+        f"{hessian} Hessian, oracle {'compiled to C (CasADi JIT)' if spec.compile == 'c' else 'interpreted (SX/MX VM)'}")
+    solver = ca.nlpsol("flexlink_optimize", "ipopt", nlp, opts)
+    build_time = time.perf_counter() - t_build
+    say(f"problem built in {build_time:.1f} s; solving")
+    t0 = time.perf_counter()
+    with _StdoutToStderr(progress):
+        sol = solver(x0=np.concatenate([np.ravel(a) for a in w0]), lbx=np.concatenate([np.ravel(a) for a in lbw]),
+                     ubx=np.concatenate([np.ravel(a) for a in ubw]), lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+    solve_time = time.perf_counter() - t0
+    st = solver.stats()
+    wopt = np.array(sol["x"]).ravel()
+    Xo = wopt[:nx * (N + 1)].reshape((nx, N + 1), order="F")
+    Uo = wopt[nx * (N + 1):nx * (N + 1) + r * (N + 1)].reshape((r, N + 1), order="F")
+    Topt = float(wopt[-1]) if Tvar is not None else spec.duration
+    eff = float(np.sum(Uo[:, :-1] ** 2 + Uo[:, :-1] * Uo[:, 1:] + Uo[:, 1:] ** 2) * Topt / N / 3)
+    return Plan(t=np.linspace(0, Topt, N + 1), tau=Uo.T.copy(), x=Xo.T.copy(), duration=Topt,
+                objective=float(sol["f"]) if Tvar is not None else eff, status=str(st.get("return_status")),
+                success=bool(st.get("success")), iterations=int(st.get("iter_count", -1)), solve_time_s=solve_time,
+                build_time_s=build_time, substeps=m, hessian=hessian, compile=spec.compile, omega_max=omega,
+                q_initial=q0, q_final=q1, tau_final=tau1,
+                stats={"effort": eff, "h_omega": h_omega, "n_variables": int(nlp["x"].shape[0]),
+                       "n_constraints": int(nlp["g"].shape[0])})
+
+
+# ------------------------------------------------------------------------------------ baseline
+
+def quintic_min_duration(arm, initial, final, torque_limit, samples=2001) -> float:
+    """The shortest duration whose rigid inverse-dynamics quintic keeps ``|tau_j| <= torque_limit_j``.
+
+    With gravity off the rigid torques of ``x(t / T)`` scale exactly: ``tau = M(q) x'' / T^2 + C(q, q')
+    / T^2``, so ``max |tau_j|`` at ``T`` is that at ``T = 1`` over ``T^2`` and the answer is closed-form;
+    with gravity it is found by bisection (the peak torque then is monotone in ``T`` only piecewise,
+    so the bisection runs on a fine scan's first feasible bracket)."""
+    from .compiled import CompiledModel
+    from .paths import RestToRest
+    cm = CompiledModel(arm)
+    s = np.linspace(0.0, 1.0, samples)
+
+    def peak(T):
+        path = RestToRest(initial, final, T, 5)
+        tt = s * T
+        return np.max(np.abs(cm.rigid_inverse_dynamics(path(tt), path(tt, 1), path(tt, 2))) / torque_limit)
+
+    if not arm.gravity:
+        return float(np.sqrt(peak(1.0)))
+    Ts = np.geomspace(1e-2, 1e2, 400)
+    ok = np.array([peak(T) <= 1.0 for T in Ts])
+    if not ok.any():
+        return float("inf")
+    k = int(np.argmax(ok))
+    if k == 0:
+        return float(Ts[0])
+    lo, hi = Ts[k - 1], Ts[k]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if peak(mid) <= 1.0 else (mid, hi)
+    return float(hi)
+
+
+# ------------------------------------------------------------------------------------ the replay
+
+def residual_metrics(arm, t, q, duration, final, q_final_eq) -> Dict:
+    """Residual motion of a run over its coasting window ``t >= duration``.
+
+    ``residual_vibration``: ``max_i max_t |w_i(t) - w_i*|`` (m), ``w_i`` link ``i``'s tip deflection in
+    its base frame and ``w_i*`` its static value at rest at ``final`` (0 with gravity off).
+    ``final_abs_error``: ``max_j max_t |theta_j(t) - final_j|`` (rad) over the same window."""
+    W = _tip_matrix(arm)
+    win = t >= duration - 1e-12
+    w = q @ W.T
+    w_eq = W @ q_final_eq
+    return {"residual_vibration": float(np.max(np.abs(w[win] - w_eq))),
+            "final_abs_error": float(np.max(np.abs(q[win, :arm.r] - final))),
+            "end_abs_error": float(np.max(np.abs(q[-1, :arm.r] - final))),
+            "max_tip_deflection": float(np.max(np.abs(w)))}
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _toml_table(name, table) -> List[str]:
+    lines = [f"[{name}]"]
+    subs = []
+    for k, v in table.items():
+        if isinstance(v, dict):
+            subs.append((f"{name}.{k}", v))
+        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            subs.extend((f"[{name}.{k}]", x) for x in v)
+        else:
+            lines.append(f"{k} = {_toml_value(v)}")
+    out = lines + [""]
+    for sub, t in subs:
+        if sub.startswith("["):
+            body = _toml_table(sub[1:-1], t)
+            body[0] = f"[{body[0]}]"
+            out += body
+        else:
+            out += _toml_table(sub, t)
+    return out
+
+
+def replay_scenario(raw_arm: dict, plan: Plan, t_final: float, dt: float, name: str) -> str:
+    """The replay scenario: the arm, the optimised torques as a ``table`` input, and the coast."""
+    lines = [f"name = {json.dumps(name)}",
+             f"description = {json.dumps('Replay of the torques planned by flexlink optimize (table input, linear between knots).')}",
+             ""]
+    lines += _toml_table("arm", raw_arm)
+    lines += ["[input]", 'type = "table"', f"t = {_toml_value(plan.t)}",
+              "tau = [" + ", ".join(_toml_value(row) for row in plan.tau) + "]", ""]
+    sim = {"t_final": t_final, "integrator": "rk4", "dt": dt, "output_dt": dt}
+    if np.any(plan.q_initial != 0):
+        sim["initial_q"] = plan.q_initial
+    lines += _toml_table("simulation", sim)
+    return "\n".join(lines)
+
+
+def _plot(path, runs: Dict, duration, r, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(3, 1, figsize=(10, 10), sharex=True)
+    styles = {"optimised": "-", "rigid quintic": "--"}
+    for label, (res, W) in runs.items():
+        ls = styles.get(label, ":")
+        for i in range(r):
+            ax[0].plot(res.t, res.tau[:, i], ls, label=f"tau_{i + 1} {label}")
+            ax[1].plot(res.t, res.q[:, i], ls, label=f"theta_{i + 1} {label}")
+            ax[2].plot(res.t, 1e3 * (res.q @ W.T)[:, i], ls, label=f"w_{i + 1} {label}")
+    ax[0].set(ylabel="N m", title="joint torques")
+    ax[1].set(ylabel="rad", title="relative joint angles")
+    ax[2].set(ylabel="mm", xlabel="t (s)", title="link tip deflections (base frame)")
+    for a in ax:
+        a.axvline(duration, color="k", lw=0.8, alpha=0.5)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, ncol=2)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
+    """Plan, write ``torques.csv``, ``replay.toml``, replay it (RK4 and adaptive, in C), compare with
+    the rigid quintic of the same duration, write ``summary.json`` and ``plot.png``; returns the summary."""
+    from .compiled import CompiledModel
+    from .scenario import load_scenario
+    from .simulate import run_open_loop_compiled
+    from .analysis import frequencies
+
+    say = say or (lambda m: None)
+    arm = sc.arm
+    spec = parse_optimize(sc.raw.get("optimize"), arm)
+    plan = plan_motion(arm, spec, progress=progress, say=say)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    header = "t," + ",".join(f"tau_{i + 1}" for i in range(arm.r))
+    np.savetxt(out / "torques.csv", np.column_stack([plan.t, plan.tau]), delimiter=",", header=header,
+               comments="", fmt="%.17g")
+    locked = frequencies(arm, plan.q_final)["locked_hz"]
+    coast = spec.coast_time or (max(plan.duration, 3.0 / min(locked)) if locked else plan.duration)
+    t_final = plan.duration + coast
+    h_sub = plan.duration / (spec.intervals * plan.substeps)
+    dt = min(sc.simulation.dt if "simulation" in sc.raw and "dt" in sc.raw["simulation"] else np.inf, h_sub / 2)
+    replay_path = out / "replay.toml"
+    replay_path.write_text(replay_scenario(sc.raw["arm"], plan, t_final, dt, f"{sc.name}_replay"))
+    rep = load_scenario(replay_path)  # the written scenario is what is replayed
+    cm = CompiledModel(rep.arm)
+    s = rep.simulation
+    say(f"replaying {replay_path.name} through the C loop (RK4 dt = {dt:.3g} s, and adaptive) to t = {t_final:.3g} s")
+    breaks = list(rep.input["t"])
+    try:
+        run_rk4 = run_open_loop_compiled(cm, rep.input, s.t_final, s.initial_q, None, "rk4", s.dt,
+                                         output_dt=s.output_dt)
+        run_ad = run_open_loop_compiled(cm, rep.input, s.t_final, s.initial_q, None, "adaptive", s.dt, rtol=1e-9,
+                                        atol=1e-12, output_dt=s.output_dt, breakpoints=breaks)
+    except FloatingPointError as exc:  # a failed plan's best iterate may not replay: still write what we have
+        summary = {"objective": plan.objective, "objective_kind": spec.objective, "duration": plan.duration,
+                   "solve_time_s": plan.solve_time_s, "iterations": plan.iterations, "status": plan.status,
+                   "success": False, "replay_error": str(exc)}
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        return summary
+    W = _tip_matrix(arm)
+    m_rk4 = residual_metrics(arm, run_rk4.t, run_rk4.q, plan.duration, spec.final, plan.q_final)
+    m_ad = residual_metrics(arm, run_ad.t, run_ad.q, plan.duration, spec.final, plan.q_final)
+    summary = {
+        "objective": plan.objective, "objective_kind": spec.objective, "duration": plan.duration,
+        "effort": plan.stats["effort"], "solve_time_s": plan.solve_time_s, "build_time_s": plan.build_time_s,
+        "iterations": plan.iterations, "status": plan.status, "success": plan.success,
+        "final_abs_error": max(m_rk4["final_abs_error"], m_ad["final_abs_error"]),
+        "residual_vibration": max(m_rk4["residual_vibration"], m_ad["residual_vibration"]),
+        "max_abs_torque": np.abs(run_rk4.tau).max(axis=0).tolist(),
+        "max_tip_deflection": np.abs(run_rk4.q @ W.T).max(axis=0).tolist(),
+        "max_abs_torque_rate": (np.abs(np.diff(plan.tau, axis=0)).max(axis=0) / (plan.duration / spec.intervals)).tolist(),
+        "max_ee_deviation": float(run_rk4.deviation.max()),
+        "replay": {"rk4": {**m_rk4, "dt": dt, "steps": run_rk4.steps},
+                   "adaptive": {**m_ad, "rtol": 1e-9, "steps": run_ad.steps}},
+        "coast_time": coast, "intervals": spec.intervals, "substeps": plan.substeps, "hessian": plan.hessian,
+        "compile": plan.compile, "omega_max": plan.omega_max, "h_omega": plan.stats["h_omega"],
+        "n_variables": plan.stats["n_variables"], "n_constraints": plan.stats["n_constraints"],
+        "holding_torque": plan.tau_final.tolist(),
+        "definitions": {
+            "residual_vibration": "max over links and over the coasting window t >= duration of |w_i(t) - w_i*| (m), "
+                                  "w_i the tip deflection of link i in its base frame, w_i* its static value at rest "
+                                  "at final; the larger of the RK4 and adaptive replays",
+            "final_abs_error": "max over joints and over the coasting window of |theta_j(t) - final_j| (rad); the larger "
+                               "of the two replays",
+            "objective": "int |tau|^2 dt (N^2 m^2 s) for effort, the duration (s) for time"},
+    }
+    runs = {"optimised": (run_rk4, W)}
+    if baseline:
+        qspec = {"type": "rigid_inverse_dynamics", "path": "poly5", "initial": spec.initial, "final": spec.final,
+                 "duration": plan.duration}
+        base = run_open_loop_compiled(cm, qspec, t_final, s.initial_q, None, "rk4", dt, output_dt=dt,
+                                      breakpoints=[plan.duration])
+        mb = residual_metrics(arm, base.t, base.q, plan.duration, spec.final, plan.q_final)
+        summary["rigid_quintic"] = {**mb, "max_abs_torque": np.abs(base.tau).max(axis=0).tolist(),
+                                    "duration": plan.duration}
+        summary["vibration_ratio"] = (mb["residual_vibration"] / summary["residual_vibration"]
+                                      if summary["residual_vibration"] > 0 else float("inf"))
+        tq = quintic_min_duration(arm, spec.initial, spec.final, spec.torque_limit)
+        summary["quintic_min_duration"] = tq
+        runs["rigid quintic"] = (base, W)
+    _plot(out / "plot.png", runs, plan.duration, arm.r,
+          f"{sc.name}: {spec.objective}-optimal rest-to-rest plan vs rigid inverse-dynamics quintic")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary

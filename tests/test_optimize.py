@@ -1,0 +1,173 @@
+"""``flexlink optimize``: rest-to-rest plans that the plant actually follows (replayed through the C
+loop and an adaptive integrator), bounds that hold on the replay, minimum time against the rigid
+quintic, one-line errors.
+
+CI cost: the solves run on a single flexible link (two modes, model r1_n2), whose fastest
+joints-free mode (22 Hz) keeps the RK4 sub-steps few; the two-link cases (the ch2 Example 3 arm and
+a more flexible arm) are in bench/optimize.py (bench/OPTIMIZE.md).  The C oracle path is exercised
+by the bench; here the oracle is interpreted, which needs no compile time."""
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
+from runtime.cli import main
+from runtime.scenario import ScenarioError, parse_scenario
+
+LINK = """
+[arm]
+gravity = 0.0
+hub_inertia = 1.8e-3
+[[arm.link]]
+length = 1.005
+mass_per_length = 2.032
+EI = 47.25
+modes = 2
+tip_mass = 6.79
+tip_inertia = 4.742e-2
+"""
+
+EFFORT = LINK + """
+[optimize]
+objective = "effort"
+final = [1.0]
+duration = 1.5
+intervals = 15
+torque_limit = [20.0]
+torque_rate_limit = [200.0]
+deflection_limit = [0.09]
+compile = "none"
+"""
+
+TIME = LINK + """
+[optimize]
+objective = "time"
+final = [1.0]
+duration = 1.5
+intervals = 15
+torque_limit = [20.0]
+compile = "none"
+"""
+
+
+def _scenario(text, name="t"):
+    return parse_scenario(tomllib.loads(text), name)
+
+
+@pytest.fixture(scope="module")
+def effort_run(tmp_path_factory):
+    from runtime.optimize import run_optimize
+    out = tmp_path_factory.mktemp("effort")
+    return out, run_optimize(_scenario(EFFORT, "effort"), out, progress=False)
+
+
+@pytest.fixture(scope="module")
+def time_run(tmp_path_factory):
+    from runtime.optimize import run_optimize
+    out = tmp_path_factory.mktemp("time")
+    return out, run_optimize(_scenario(TIME, "time"), out, progress=False)
+
+
+def test_effort_plan_is_followed_by_the_plant(effort_run):
+    out, s = effort_run
+    assert s["success"], s["status"]
+    # the target within 1e-3 rad over the whole coasting window, in both replays (RK4 at half the
+    # planner's sub-step, and the adaptive Dormand-Prince in C with rtol 1e-9)
+    for kind in ("rk4", "adaptive"):
+        assert s["replay"][kind]["final_abs_error"] < 1e-3, (kind, s["replay"][kind])
+    # residual vibration at least 20x below the rigid inverse-dynamics quintic of the same duration
+    assert s["rigid_quintic"]["duration"] == pytest.approx(s["duration"])
+    assert s["rigid_quintic"]["residual_vibration"] >= 20 * s["residual_vibration"], s
+    for name in ("torques.csv", "replay.toml", "summary.json", "plot.png"):
+        assert (out / name).is_file()
+
+
+def test_bounds_hold_on_the_replay(effort_run):
+    out, s = effort_run
+    spec = tomllib.loads(EFFORT)["optimize"]
+    # the torque is linear between knots, so its peak and slope on the replay are the knots' (exact);
+    # 1e-6 relative: ipopt's bound_relax_factor (1e-8) and the interior-point tolerance
+    assert max(s["max_abs_torque"]) <= spec["torque_limit"][0] * (1 + 1e-6)
+    assert max(s["max_abs_torque_rate"]) <= spec["torque_rate_limit"][0] * (1 + 1e-6)
+    # deflection: constrained at every sub-step of the plan; the replay samples between them
+    # (RK4 at half the step, Hermite output), so this checks the bound between the constrained points
+    assert max(s["max_tip_deflection"]) <= spec["deflection_limit"][0] * (1 + 1e-3)
+    assert s["replay"]["adaptive"]["max_tip_deflection"] <= spec["deflection_limit"][0] * (1 + 1e-3)
+
+
+def test_torques_csv_is_the_replayed_input(effort_run):
+    out, s = effort_run
+    data = np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1)
+    rep = tomllib.loads((out / "replay.toml").read_text())
+    assert rep["input"]["type"] == "table"
+    np.testing.assert_array_equal(np.asarray(rep["input"]["t"]), data[:, 0])
+    np.testing.assert_array_equal(np.asarray(rep["input"]["tau"])[:, 0], data[:, 1])
+    assert rep["simulation"]["t_final"] == pytest.approx(s["duration"] + s["coast_time"])
+    # rest-to-rest: the last torque is the holding torque (0 with gravity off)
+    assert abs(data[-1, 1]) < 1e-6
+
+
+def test_minimum_time_beats_the_shortest_admissible_quintic(time_run):
+    out, s = time_run
+    assert s["success"], s["status"]
+    # the comparison: the shortest rigid quintic whose torques stay within the same limit
+    from runtime.optimize import quintic_min_duration
+    arm = _scenario(TIME).arm
+    tq = quintic_min_duration(arm, np.zeros(1), np.ones(1), np.array([20.0]))
+    assert s["quintic_min_duration"] == pytest.approx(tq)
+    assert s["duration"] < tq
+    assert max(s["max_abs_torque"]) <= 20.0 * (1 + 1e-6)
+    for kind in ("rk4", "adaptive"):
+        assert s["replay"][kind]["final_abs_error"] < 1e-3, (kind, s["replay"][kind])
+
+
+def test_quintic_min_duration_scales_as_sqrt_of_the_torque():
+    from runtime.optimize import quintic_min_duration
+    arm = _scenario(TIME).arm
+    t1 = quintic_min_duration(arm, np.zeros(1), np.ones(1), np.array([20.0]))
+    t4 = quintic_min_duration(arm, np.zeros(1), np.ones(1), np.array([80.0]))
+    assert t4 == pytest.approx(t1 / 2, rel=1e-9)  # gravity off: tau ~ 1/T^2 exactly
+
+
+@pytest.mark.parametrize("edit, field", [
+    (('objective = "effort"', 'objective = "fast"'), "optimize.objective"),
+    (("final = [1.0]", "final = [1.0, 2.0]"), "optimize.final"),
+    (("intervals = 15", "intervals = 1"), "optimize.intervals"),
+    (("torque_limit = [20.0]", "torque_limit = [-1.0]"), "optimize.torque_limit[1]"),
+    (("duration = 1.5", 'duration = "long"'), "optimize.duration"),
+    (("intervals = 15", "intervals = 15\nspeed = 2"), "optimize.speed"),
+    (("deflection_limit = [0.09]", "deflection_limit = [0.0]"), "optimize.deflection_limit[1]"),
+])
+def test_bad_fields_name_the_field(tmp_path, capsys, edit, field):
+    text = EFFORT.replace(*edit)
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    assert main(["optimize", str(f), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and field in err[0], err
+
+
+def test_missing_section(tmp_path, capsys):
+    f = tmp_path / "s.toml"
+    f.write_text(LINK)
+    assert main(["optimize", str(f), "--out", str(tmp_path / "o")]) == 2
+    assert "optimize" in capsys.readouterr().err
+
+
+def test_failed_solve_exits_1_with_the_status_and_the_best_iterate(tmp_path, capsys):
+    # 1 N m cannot move 6.8 kg at 1 m through 1 rad in 0.3 s: ipopt stops (iteration cap or
+    # infeasibility), the command says so in one line and still writes the last iterate
+    text = EFFORT.replace("duration = 1.5", "duration = 0.3").replace("torque_limit = [20.0]", "torque_limit = [1.0]") \
+        .replace("intervals = 15", "intervals = 6\nmax_iter = 15")
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    out = tmp_path / "o"
+    assert main(["optimize", str(f), "--out", str(out), "--quiet"]) == 1
+    captured = capsys.readouterr()
+    last = captured.err.strip().splitlines()[-1]
+    assert last.startswith("flexlink: optimize: ipopt: ") and "best iterate" in last, last
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["success"] is False
+    assert (out / "torques.csv").is_file()
