@@ -270,7 +270,7 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     t_build = time.perf_counter()
     name = _model_name(arm)
     fns = casadi_functions(name)
-    fsd, ffd = fns["state_derivative"], fns["forward_dynamics"]
+    fsd = fns["state_derivative"]
     p = ca.DM(arm.parameter_vector())
     nq, r = arm.nq, arm.r
     nx, N = 2 * nq, spec.intervals
@@ -331,7 +331,6 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         ubg.append(np.broadcast_to(hi, (n,)) if np.ndim(hi) == 0 else np.asarray(hi, float))
 
     add(ends - X[:, 1:], 0.0, 0.0)                                      # continuity
-    add(ffd(X[:nq, N], X[nq:, N], U[:, N], p), 0.0, 0.0)                # at rest: qdd = 0 at the end
     if spec.torque_rate_limit is not None:
         rl = np.repeat(spec.torque_rate_limit[:, None], N, axis=1).ravel(order="F")
         add((U[:, 1:] - U[:, :-1]) / Hk, -rl, rl)
@@ -354,12 +353,18 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     ubX = np.inf * np.ones((nx, N + 1))
     x0 = np.concatenate([q0, np.zeros(nq)])
     lbX[:, 0] = ubX[:, 0] = x0
-    lbX[:r, N] = ubX[:r, N] = spec.final
+    # at rest at the end: the static equilibrium at ``final`` (modal sag, zero rates, holding torque),
+    # as bounds; equivalent to qd = 0, qdd = 0 there and better conditioned than qdd(x, u) = 0
+    lbX[:nq, N] = ubX[:nq, N] = q1
     lbX[nq:, N] = ubX[nq:, N] = 0.0
     lim = np.repeat(spec.torque_limit[:, None], N + 1, axis=1)
+    if np.any(np.abs(tau1) > spec.torque_limit):
+        raise ScenarioError(f"optimize.torque_limit: below the holding torque {np.round(tau1, 6).tolist()} at final")
     w = [ca.vec(X), ca.vec(U)] + ([Tvar] if Tvar is not None else [])
-    lbw = [lbX.ravel(order="F"), (-lim).ravel(order="F")]
-    ubw = [ubX.ravel(order="F"), lim.ravel(order="F")]
+    lbU, ubU = -lim.copy(), lim.copy()
+    lbU[:, N] = ubU[:, N] = tau1
+    lbw = [lbX.ravel(order="F"), lbU.ravel(order="F")]
+    ubw = [ubX.ravel(order="F"), ubU.ravel(order="F")]
     if Tvar is not None:
         lbw.append([spec.min_duration])
         ubw.append([spec.max_duration])
@@ -400,11 +405,11 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     solver = ca.nlpsol("flexlink_optimize", "ipopt", nlp, opts)
     build_time = time.perf_counter() - t_build
     say(f"problem built in {build_time:.1f} s; solving")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with _StdoutToStderr(progress):
         sol = solver(x0=np.concatenate([np.ravel(a) for a in w0]), lbx=np.concatenate([np.ravel(a) for a in lbw]),
                      ubx=np.concatenate([np.ravel(a) for a in ubw]), lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
-    solve_time = time.perf_counter() - t0
+    solve_time, solve_cpu = time.perf_counter() - t0, time.process_time() - c0
     st = solver.stats()
     wopt = np.array(sol["x"]).ravel()
     Xo = wopt[:nx * (N + 1)].reshape((nx, N + 1), order="F")
@@ -416,7 +421,7 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
                 success=bool(st.get("success")), iterations=int(st.get("iter_count", -1)), solve_time_s=solve_time,
                 build_time_s=build_time, substeps=m, hessian=hessian, compile=spec.compile, omega_max=omega,
                 q_initial=q0, q_final=q1, tau_final=tau1,
-                stats={"effort": eff, "h_omega": h_omega, "n_variables": int(nlp["x"].shape[0]),
+                stats={"solve_cpu_s": solve_cpu, "effort": eff, "h_omega": h_omega, "n_variables": int(nlp["x"].shape[0]),
                        "n_constraints": int(nlp["g"].shape[0])})
 
 
@@ -593,12 +598,13 @@ def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
     m_ad = residual_metrics(arm, run_ad.t, run_ad.q, plan.duration, spec.final, plan.q_final)
     summary = {
         "objective": plan.objective, "objective_kind": spec.objective, "duration": plan.duration,
-        "effort": plan.stats["effort"], "solve_time_s": plan.solve_time_s, "build_time_s": plan.build_time_s,
+        "effort": plan.stats["effort"], "solve_time_s": plan.solve_time_s, "solve_cpu_s": plan.stats["solve_cpu_s"], "build_time_s": plan.build_time_s,
         "iterations": plan.iterations, "status": plan.status, "success": plan.success,
         "final_abs_error": max(m_rk4["final_abs_error"], m_ad["final_abs_error"]),
         "residual_vibration": max(m_rk4["residual_vibration"], m_ad["residual_vibration"]),
         "max_abs_torque": np.abs(run_rk4.tau).max(axis=0).tolist(),
         "max_tip_deflection": np.abs(run_rk4.q @ W.T).max(axis=0).tolist(),
+        "max_tip_deflection_adaptive": np.abs(run_ad.q @ W.T).max(axis=0).tolist(),
         "max_abs_torque_rate": (np.abs(np.diff(plan.tau, axis=0)).max(axis=0) / (plan.duration / spec.intervals)).tolist(),
         "max_ee_deviation": float(run_rk4.deviation.max()),
         "replay": {"rk4": {**m_rk4, "dt": dt, "steps": run_rk4.steps},

@@ -2,9 +2,10 @@
 loop and an adaptive integrator), bounds that hold on the replay, minimum time against the rigid
 quintic, one-line errors.
 
-CI cost: the solves run on a single flexible link (two modes, model r1_n2), whose fastest
-joints-free mode (22 Hz) keeps the RK4 sub-steps few; the two-link cases (the ch2 Example 3 arm and
-a more flexible arm) are in bench/optimize.py (bench/OPTIMIZE.md).  The C oracle path is exercised
+CI cost: the solves run on a light two-link arm with one mode per link (model r2_n1-1), whose
+fastest joints-free mode (32 Hz) keeps the RK4 sub-steps few (650 for the 0.8 s move; about 50 s
+of CPU per solve, interpreted); the ch2 Example 3 arm and the more flexible arm of
+scenarios/optimize_flexible.toml are in bench/optimize.py (bench/OPTIMIZE.md).  The C oracle path is exercised
 by the bench; here the oracle is interpreted, which needs no compile time."""
 import json
 import tomllib
@@ -16,38 +17,49 @@ from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
 from runtime.cli import main
 from runtime.scenario import ScenarioError, parse_scenario
 
-LINK = """
+ARM = """
 [arm]
 gravity = 0.0
-hub_inertia = 1.8e-3
+hub_inertia = 1.2e-4
 [[arm.link]]
-length = 1.005
-mass_per_length = 2.032
-EI = 47.25
-modes = 2
-tip_mass = 6.79
-tip_inertia = 4.742e-2
+length = 0.5
+mass_per_length = 0.78
+EI = 5.0
+modes = 1
+tip_mass = 0.01
+tip_inertia = 1.2e-4
+[[arm.link]]
+length = 0.5
+mass_per_length = 0.78
+EI = 5.0
+modes = 1
+tip_mass = 0.2
+tip_inertia = 1e-3
 """
 
-EFFORT = LINK + """
+# the unconstrained plan of this move peaks at 0.052 m (link 1 tip) and 31.5 N m/s (joint 1):
+# the bounds below are active
+EFFORT = ARM + """
 [optimize]
 objective = "effort"
-final = [1.0]
-duration = 1.5
-intervals = 15
-torque_limit = [20.0]
-torque_rate_limit = [200.0]
-deflection_limit = [0.09]
+final = [0.785, -0.785]
+duration = 0.8
+intervals = 10
+torque_limit = [5.0, 2.0]
+torque_rate_limit = [30.0, 15.0]
+deflection_limit = [0.045, 0.03]
 compile = "none"
 """
 
-TIME = LINK + """
+TIME = ARM + """
 [optimize]
 objective = "time"
-final = [1.0]
-duration = 1.5
-intervals = 15
-torque_limit = [20.0]
+final = [0.785, -0.785]
+duration = 0.8
+max_duration = 0.8
+min_duration = 0.2
+intervals = 10
+torque_limit = [5.0, 2.0]
 compile = "none"
 """
 
@@ -89,12 +101,14 @@ def test_bounds_hold_on_the_replay(effort_run):
     spec = tomllib.loads(EFFORT)["optimize"]
     # the torque is linear between knots, so its peak and slope on the replay are the knots' (exact);
     # 1e-6 relative: ipopt's bound_relax_factor (1e-8) and the interior-point tolerance
-    assert max(s["max_abs_torque"]) <= spec["torque_limit"][0] * (1 + 1e-6)
-    assert max(s["max_abs_torque_rate"]) <= spec["torque_rate_limit"][0] * (1 + 1e-6)
-    # deflection: constrained at every sub-step of the plan; the replay samples between them
-    # (RK4 at half the step, Hermite output), so this checks the bound between the constrained points
-    assert max(s["max_tip_deflection"]) <= spec["deflection_limit"][0] * (1 + 1e-3)
-    assert s["replay"]["adaptive"]["max_tip_deflection"] <= spec["deflection_limit"][0] * (1 + 1e-3)
+    assert np.all(np.array(s["max_abs_torque"]) <= np.array(spec["torque_limit"]) * (1 + 1e-6))
+    assert np.all(np.array(s["max_abs_torque_rate"]) <= np.array(spec["torque_rate_limit"]) * (1 + 1e-6))
+    # deflection: constrained at every sub-step of the plan; the replays sample between them and
+    # integrate more finely, so this checks the bound on the plant, between the constrained points
+    # (1e-3 relative: the planner's RK4 error at h |lambda| = 0.25 over the move, see the module)
+    lim = np.array(spec["deflection_limit"])
+    assert np.all(np.array(s["max_tip_deflection"]) <= lim * (1 + 1e-3)), s["max_tip_deflection"]
+    assert np.all(np.array(s["max_tip_deflection_adaptive"]) <= lim * (1 + 1e-3))
 
 
 def test_torques_csv_is_the_replayed_input(effort_run):
@@ -103,10 +117,10 @@ def test_torques_csv_is_the_replayed_input(effort_run):
     rep = tomllib.loads((out / "replay.toml").read_text())
     assert rep["input"]["type"] == "table"
     np.testing.assert_array_equal(np.asarray(rep["input"]["t"]), data[:, 0])
-    np.testing.assert_array_equal(np.asarray(rep["input"]["tau"])[:, 0], data[:, 1])
+    np.testing.assert_array_equal(np.asarray(rep["input"]["tau"]), data[:, 1:])
     assert rep["simulation"]["t_final"] == pytest.approx(s["duration"] + s["coast_time"])
     # rest-to-rest: the last torque is the holding torque (0 with gravity off)
-    assert abs(data[-1, 1]) < 1e-6
+    assert np.all(np.abs(data[-1, 1:]) < 1e-6)
 
 
 def test_minimum_time_beats_the_shortest_admissible_quintic(time_run):
@@ -115,10 +129,12 @@ def test_minimum_time_beats_the_shortest_admissible_quintic(time_run):
     # the comparison: the shortest rigid quintic whose torques stay within the same limit
     from runtime.optimize import quintic_min_duration
     arm = _scenario(TIME).arm
-    tq = quintic_min_duration(arm, np.zeros(1), np.ones(1), np.array([20.0]))
+    lim = np.array([5.0, 2.0])
+    tq = quintic_min_duration(arm, np.zeros(2), np.array([0.785, -0.785]), lim)
     assert s["quintic_min_duration"] == pytest.approx(tq)
+    # the quintic at tq does touch the limit (so tq is the shortest, not just an admissible one)
     assert s["duration"] < tq
-    assert max(s["max_abs_torque"]) <= 20.0 * (1 + 1e-6)
+    assert np.all(np.array(s["max_abs_torque"]) <= lim * (1 + 1e-6))
     for kind in ("rk4", "adaptive"):
         assert s["replay"][kind]["final_abs_error"] < 1e-3, (kind, s["replay"][kind])
 
@@ -126,19 +142,20 @@ def test_minimum_time_beats_the_shortest_admissible_quintic(time_run):
 def test_quintic_min_duration_scales_as_sqrt_of_the_torque():
     from runtime.optimize import quintic_min_duration
     arm = _scenario(TIME).arm
-    t1 = quintic_min_duration(arm, np.zeros(1), np.ones(1), np.array([20.0]))
-    t4 = quintic_min_duration(arm, np.zeros(1), np.ones(1), np.array([80.0]))
+    t1 = quintic_min_duration(arm, np.zeros(2), np.array([0.785, -0.785]), np.array([5.0, 2.0]))
+    t4 = quintic_min_duration(arm, np.zeros(2), np.array([0.785, -0.785]), np.array([20.0, 8.0]))
     assert t4 == pytest.approx(t1 / 2, rel=1e-9)  # gravity off: tau ~ 1/T^2 exactly
 
 
 @pytest.mark.parametrize("edit, field", [
     (('objective = "effort"', 'objective = "fast"'), "optimize.objective"),
-    (("final = [1.0]", "final = [1.0, 2.0]"), "optimize.final"),
-    (("intervals = 15", "intervals = 1"), "optimize.intervals"),
-    (("torque_limit = [20.0]", "torque_limit = [-1.0]"), "optimize.torque_limit[1]"),
-    (("duration = 1.5", 'duration = "long"'), "optimize.duration"),
-    (("intervals = 15", "intervals = 15\nspeed = 2"), "optimize.speed"),
-    (("deflection_limit = [0.09]", "deflection_limit = [0.0]"), "optimize.deflection_limit[1]"),
+    (("final = [0.785, -0.785]", "final = [1.0]"), "optimize.final"),
+    (("intervals = 10", "intervals = 1"), "optimize.intervals"),
+    (("torque_limit = [5.0, 2.0]", "torque_limit = [5.0, -1.0]"), "optimize.torque_limit[2]"),
+    (("duration = 0.8", 'duration = "long"'), "optimize.duration"),
+    (("intervals = 10", "intervals = 10\nspeed = 2"), "optimize.speed"),
+    (("deflection_limit = [0.045, 0.03]", "deflection_limit = [0.0, 0.03]"), "optimize.deflection_limit[1]"),
+    (('compile = "none"', 'compile = "fast"'), "optimize.compile"),
 ])
 def test_bad_fields_name_the_field(tmp_path, capsys, edit, field):
     text = EFFORT.replace(*edit)
@@ -151,16 +168,17 @@ def test_bad_fields_name_the_field(tmp_path, capsys, edit, field):
 
 def test_missing_section(tmp_path, capsys):
     f = tmp_path / "s.toml"
-    f.write_text(LINK)
+    f.write_text(ARM)
     assert main(["optimize", str(f), "--out", str(tmp_path / "o")]) == 2
     assert "optimize" in capsys.readouterr().err
 
 
 def test_failed_solve_exits_1_with_the_status_and_the_best_iterate(tmp_path, capsys):
-    # 1 N m cannot move 6.8 kg at 1 m through 1 rad in 0.3 s: ipopt stops (iteration cap or
-    # infeasibility), the command says so in one line and still writes the last iterate
-    text = EFFORT.replace("duration = 1.5", "duration = 0.3").replace("torque_limit = [20.0]", "torque_limit = [1.0]") \
-        .replace("intervals = 15", "intervals = 6\nmax_iter = 15")
+    # 0.05 N m cannot make this move in 0.3 s: ipopt stops (iteration cap or infeasibility), the
+    # command says so in one line and still writes the last iterate
+    text = EFFORT.replace("duration = 0.8", "duration = 0.3").replace("torque_limit = [5.0, 2.0]",
+                                                                      "torque_limit = [0.05, 0.05]") \
+        .replace("intervals = 10", "intervals = 4\nmax_iter = 5")
     f = tmp_path / "s.toml"
     f.write_text(text)
     out = tmp_path / "o"
