@@ -23,7 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.optimize import parse_optimize, plan_motion, run_optimize  # noqa: E402
+from runtime.optimize import JIT_FLAGS, parse_optimize, plan_motion, run_optimize  # noqa: E402
 from runtime.scenario import parse_scenario  # noqa: E402
 
 ARM = """
@@ -68,7 +68,7 @@ def timing(rows, modes=(1, 2), intervals=(10, 20), compiles=("none", "c"), hw=0.
                 spec = parse_optimize(sc.raw["optimize"], sc.arm)
                 say(f"timing: {n} mode(s)/link, {N} intervals, oracle {comp}")
                 p = plan_motion(sc.arm, spec, progress=False)
-                rows.append({"modes": n, "intervals": N, "oracle": "C (JIT)" if comp == "c" else "SX interpreted",
+                rows.append({"modes": n, "intervals": N, "oracle": f"C (JIT {' '.join(JIT_FLAGS)})" if comp == "c" else "SX interpreted",
                              "substeps": p.substeps, "hessian": p.hessian, "build_s": p.build_time_s,
                              "solve_s": p.solve_time_s, "solve_cpu_s": p.stats["solve_cpu_s"],
                              "iterations": p.iterations, "status": p.status, "objective": p.objective})

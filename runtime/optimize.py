@@ -27,8 +27,11 @@ tolerance), so the bounds hold between knots, not only at them.
 
 Speed: the sub-step is one SX function (the model with the arm's parameters folded in as
 constants), folded by ``mapaccum`` and mapped over the intervals; ipopt's oracle functions are
-compiled to C by CasADi's JIT with the system compiler (``compile = "c"``, default) or interpreted
-(``"none"``).  The Hessian is exact for small problems and limited-memory (L-BFGS) above
+interpreted by CasADi's virtual machine (``compile = "none"``, default) or the sub-step and its
+derivatives are compiled to C by CasADi's JIT with the system compiler (``compile = "c"``, flags
+``$FLEXLINK_OPTIMIZE_CFLAGS``, default -O1).  Measured (bench/OPTIMIZE.md): at -O0 the compiled
+oracle is no faster than the interpreter; at -O1 the solve is several times faster but the
+compile takes minutes, so it pays only for long or repeated solves.  The Hessian is exact for small problems and limited-memory (L-BFGS) above
 ``EXACT_HESSIAN_MAX_SUBSTEPS`` sub-steps in total (``bench/optimize.py`` measures both).
 """
 from __future__ import annotations
@@ -54,7 +57,9 @@ OPT_KEYS = {"objective", "final", "initial", "duration", "intervals", "torque_li
             "deflection_limit", "end_effector_path_tolerance", "substeps", "rk4_h_omega", "hessian",
             "compile", "coast_time", "max_iter", "tolerance", "min_duration", "max_duration"}
 EXACT_HESSIAN_MAX_SUBSTEPS = 1500  # above this many RK4 sub-steps in total, L-BFGS (see bench/OPTIMIZE.md)
-JIT_FLAGS = tuple(os.environ.get("FLEXLINK_OPTIMIZE_CFLAGS", "-O0").split())  # compile time dominates on small machines
+# -O0 compiles faster but measured no faster than the interpreter (bench/OPTIMIZE.md); -O1 pays
+# only for long or repeated solves, so the interpreted oracle is the default (compile = "none")
+JIT_FLAGS = tuple(os.environ.get("FLEXLINK_OPTIMIZE_CFLAGS", "-O1").split())
 
 
 @dataclass
@@ -71,7 +76,7 @@ class OptimizeSpec:
     substeps: Optional[int] = None
     rk4_h_omega: float = 0.25
     hessian: str = "auto"
-    compile: str = "c"
+    compile: str = "none"
     coast_time: Optional[float] = None
     max_iter: int = 500
     tolerance: float = 1e-8
@@ -131,7 +136,7 @@ def parse_optimize(raw, arm) -> OptimizeSpec:
         if s.rk4_h_omega >= 2.8:
             raise ScenarioError(f"optimize.rk4_h_omega: must be < 2.8 (RK4's stability limit), got {s.rk4_h_omega:g}")
     s.hessian = _choice("optimize.hessian", raw.get("hessian", "auto"), ("auto", "exact", "limited-memory"))
-    s.compile = _choice("optimize.compile", raw.get("compile", "c"), ("c", "none"))
+    s.compile = _choice("optimize.compile", raw.get("compile", "none"), ("c", "none"))
     if "coast_time" in raw:
         s.coast_time = _num("optimize.coast_time", raw["coast_time"], positive=True)
     if "max_iter" in raw:
