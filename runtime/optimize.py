@@ -55,7 +55,7 @@ __all__ = ["OptimizeSpec", "parse_optimize", "Plan", "plan_motion", "run_optimiz
 
 OPT_KEYS = {"objective", "final", "initial", "duration", "intervals", "torque_limit", "torque_rate_limit",
             "deflection_limit", "end_effector_path_tolerance", "substeps", "rk4_h_omega", "hessian",
-            "compile", "coast_time", "max_iter", "tolerance", "min_duration", "max_duration"}
+            "compile", "coast_time", "max_iter", "tolerance", "min_duration", "max_duration", "time_effort_weight"}
 EXACT_HESSIAN_MAX_SUBSTEPS = 1500  # above this many RK4 sub-steps in total, L-BFGS (see bench/OPTIMIZE.md)
 # -O0 compiles faster but measured no faster than the interpreter (bench/OPTIMIZE.md); -O1 pays
 # only for long or repeated solves, so the interpreted oracle is the default (compile = "none")
@@ -82,6 +82,7 @@ class OptimizeSpec:
     tolerance: float = 1e-8
     min_duration: Optional[float] = None
     max_duration: Optional[float] = None
+    time_effort_weight: float = 1e-3
 
 
 def _int(where, v, lo=1):
@@ -148,6 +149,10 @@ def parse_optimize(raw, arm) -> OptimizeSpec:
             if s.objective != "time":
                 raise ScenarioError(f"optimize.{key}: only with objective = 'time'")
             setattr(s, key, _num(f"optimize.{key}", raw[key], positive=True))
+    if "time_effort_weight" in raw:
+        if s.objective != "time":
+            raise ScenarioError("optimize.time_effort_weight: only with objective = 'time'")
+        s.time_effort_weight = _num("optimize.time_effort_weight", raw["time_effort_weight"], nonneg=True)
     if s.objective == "time":
         s.min_duration = s.min_duration or 0.1 * s.duration
         s.max_duration = s.max_duration or 1.5 * s.duration
@@ -351,7 +356,14 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     # objective
     Ua, Ub = U[:, :-1], U[:, 1:]
     effort = ca.sum2(ca.sum1(Ua ** 2 + Ua * Ub + Ub ** 2)) * Hk / 3  # exact for linear pieces
-    J = Tvar if Tvar is not None else effort
+    if Tvar is not None:
+        # minimum time, regularised by the normalised effort int sum (tau_j / limit_j)^2 dt <= r T:
+        # time-optimal controls are bang-bang with singular arcs, which leaves ipopt a flat valley;
+        # the weight moves the optimum's duration by at most time_effort_weight * r (relative)
+        Ua_n, Ub_n = Ua / spec.torque_limit, Ub / spec.torque_limit
+        J = Tvar + spec.time_effort_weight * ca.sum2(ca.sum1(Ua_n ** 2 + Ua_n * Ub_n + Ub_n ** 2)) * Hk / 3
+    else:
+        J = effort
 
     # bounds: x0 fixed, joints and rates at the end fixed, torques within the limits
     lbX = -np.inf * np.ones((nx, N + 1))
@@ -422,7 +434,7 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     Topt = float(wopt[-1]) if Tvar is not None else spec.duration
     eff = float(np.sum(Uo[:, :-1] ** 2 + Uo[:, :-1] * Uo[:, 1:] + Uo[:, 1:] ** 2) * Topt / N / 3)
     return Plan(t=np.linspace(0, Topt, N + 1), tau=Uo.T.copy(), x=Xo.T.copy(), duration=Topt,
-                objective=float(sol["f"]) if Tvar is not None else eff, status=str(st.get("return_status")),
+                objective=Topt if Tvar is not None else eff, status=str(st.get("return_status")),
                 success=bool(st.get("success")), iterations=int(st.get("iter_count", -1)), solve_time_s=solve_time,
                 build_time_s=build_time, substeps=m, hessian=hessian, compile=spec.compile, omega_max=omega,
                 q_initial=q0, q_final=q1, tau_final=tau1,
