@@ -56,7 +56,7 @@ __all__ = ["OptimizeSpec", "parse_optimize", "Plan", "plan_motion", "run_optimiz
 OPT_KEYS = {"objective", "final", "initial", "duration", "intervals", "torque_limit", "torque_rate_limit",
             "deflection_limit", "end_effector_path_tolerance", "substeps", "rk4_h_omega", "hessian",
             "compile", "coast_time", "max_iter", "tolerance", "min_duration", "max_duration", "time_effort_weight"}
-EXACT_HESSIAN_MAX_SUBSTEPS = 1500  # above this many RK4 sub-steps in total, L-BFGS (see bench/OPTIMIZE.md)
+EXACT_HESSIAN_MAX_SUBSTEPS = 4000  # exact measured to 2040 sub-steps (22 iterations); above, L-BFGS (memory)
 # -O0 compiles faster but measured no faster than the interpreter (bench/OPTIMIZE.md); -O1 pays
 # only for long or repeated solves, so the interpreted oracle is the default (compile = "none")
 JIT_FLAGS = tuple(os.environ.get("FLEXLINK_OPTIMIZE_CFLAGS", "-O1").split())
