@@ -3,8 +3,9 @@ loop and an adaptive integrator), bounds that hold on the replay, minimum time a
 quintic, one-line errors.
 
 CI cost: the solves run on a light two-link arm with one mode per link (model r2_n1-1), whose
-fastest joints-free mode (32 Hz) keeps the RK4 sub-steps few (650 for the 0.8 s move; about 50 s
-of CPU per solve, interpreted); the ch2 Example 3 arm and the more flexible arm of
+fastest joints-free mode (32 Hz) keeps the RK4 sub-steps few (650 for the 0.8 s move): the effort
+solve takes about 30 s of CPU (interpreted oracle), the minimum-time solve about 210 s (marked
+slow); the ch2 Example 3 arm and the more flexible arm of
 scenarios/optimize_flexible.toml are in bench/optimize.py (bench/OPTIMIZE.md).  The C oracle path is exercised
 by the bench; here the oracle is interpreted, which needs no compile time."""
 import json
@@ -123,6 +124,7 @@ def test_torques_csv_is_the_replayed_input(effort_run):
     assert np.all(np.abs(data[-1, 1:]) < 1e-6)
 
 
+@pytest.mark.slow  # ~180 ipopt iterations, about 3.5 min of CPU: the minimum-time valley is flat
 def test_minimum_time_beats_the_shortest_admissible_quintic(time_run):
     out, s = time_run
     assert s["success"], s["status"]
