@@ -307,12 +307,15 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     k2 = fx(x + h / 2 * k1, um)
     k3 = fx(x + h / 2 * k2, um)
     k4 = fx(x + h * k3, ub)
-    step_opts = {}
+    step_opts, tmp = {}, None
     if spec.compile == "c":
         from .build import compiler, require_compiler
         require_compiler()
-        jit = {"jit": True, "compiler": "shell",
-               "jit_options": {"compiler": compiler(), "flags": list(JIT_FLAGS), "verbose": False}}
+        import tempfile
+        tmp = tempfile.mkdtemp(prefix="flexlink_jit_")  # CasADi writes its sources and objects here, not in cwd
+        jit = {"jit": True, "compiler": "shell", "jit_name": "jit", "jit_cleanup": True,
+               "jit_options": {"compiler": compiler(), "flags": list(JIT_FLAGS), "verbose": False,
+                               "directory": tmp, "cleanup": True}}
         # the sub-step and every derivative CasADi takes of it (to second order) compiled to C
         step_opts = dict(jit, der_options=dict(jit, der_options=dict(jit, der_options=jit)))
     step = ca.Function("rk4_step", [x, u0, u1, s, H], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], step_opts)
@@ -427,6 +430,9 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         sol = solver(x0=np.concatenate([np.ravel(a) for a in w0]), lbx=np.concatenate([np.ravel(a) for a in lbw]),
                      ubx=np.concatenate([np.ravel(a) for a in ubw]), lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
     solve_time, solve_cpu = time.perf_counter() - t0, time.process_time() - c0
+    if tmp is not None:  # the compiled objects are loaded: their files can go
+        import shutil
+        shutil.rmtree(tmp, ignore_errors=True)
     st = solver.stats()
     wopt = np.array(sol["x"]).ravel()
     Xo = wopt[:nx * (N + 1)].reshape((nx, N + 1), order="F")
