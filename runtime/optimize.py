@@ -430,9 +430,6 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         sol = solver(x0=np.concatenate([np.ravel(a) for a in w0]), lbx=np.concatenate([np.ravel(a) for a in lbw]),
                      ubx=np.concatenate([np.ravel(a) for a in ubw]), lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
     solve_time, solve_cpu = time.perf_counter() - t0, time.process_time() - c0
-    if tmp is not None:  # the compiled objects are loaded: their files can go
-        import shutil
-        shutil.rmtree(tmp, ignore_errors=True)
     st = solver.stats()
     wopt = np.array(sol["x"]).ravel()
     Xo = wopt[:nx * (N + 1)].reshape((nx, N + 1), order="F")
