@@ -16,7 +16,7 @@ import pytest
 
 from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
 from runtime.cli import main
-from runtime.scenario import ScenarioError, parse_scenario
+from runtime.scenario import parse_scenario
 
 ARM = """
 [arm]
