@@ -183,6 +183,22 @@ def cmd_init(args):
     return 0
 
 
+def cmd_optimize(args):
+    from ..backends.select import select
+    from .optimize import parse_optimize, run_optimize
+
+    _check_out(args)
+    sc = _load(args)
+    spec = parse_optimize(sc.raw.get("optimize"), sc.arm)  # bad input: one line, exit 2, before any work
+    if spec.compile == "c":
+        select(sc.arm, "c", closed_loop=True)  # the compiled path needs a compiler: one line if there is none
+    summary = run_optimize(sc, args.out, say=_say, progress=not args.quiet)
+    print(json.dumps({k: v for k, v in summary.items() if k != "definitions"}, indent=2))
+    if not summary["success"]:
+        raise RunError(f"optimize: ipopt: {summary['status']} (best iterate written to {args.out})")
+    return 0
+
+
 def cmd_sweep(args):
     from .sweep import cli_sweep
     return cli_sweep(args)
@@ -221,6 +237,11 @@ def build_parser():
     i = sub.add_parser("init", help="write a commented template scenario to start from")
     i.add_argument("path", help="the scenario file to write (an existing file is never overwritten)")
     i.set_defaults(func=cmd_init)
+    o = sub.add_parser("optimize", help="rest-to-rest motion planning on the model ([optimize] section)")
+    o.add_argument("scenario")
+    o.add_argument("--out", required=True)
+    o.add_argument("--quiet", action="store_true", help="no ipopt iteration table on stderr")
+    o.set_defaults(func=cmd_optimize)
     w = sub.add_parser("sweep", help="parameter grids and Monte Carlo of one scenario on Dask")
     w.add_argument("scenario")
     w.add_argument("--vary", action="append", metavar="PATH=START:STOP:COUNT|PATH=v1,v2,...",
@@ -235,7 +256,7 @@ def build_parser():
     w.add_argument("--backend", default="auto", choices=BACKENDS, help="as for simulate")
     w.add_argument("--out", required=True)
     w.set_defaults(func=cmd_sweep)
-    add_limit_flag(s, f, z, v, w)
+    add_limit_flag(s, f, z, v, w, o)
     return p
 
 

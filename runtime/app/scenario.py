@@ -36,7 +36,7 @@ INPUT_KEYS = {
     "controller": None,  # validated by the controller modules (issues 4 and 5)
     "prescribed_motion": None,  # validated by parse_prescribed_input
 }
-TOP_KEYS = {"arm", "input", "simulation", "name", "description", "reference"}
+TOP_KEYS = {"arm", "input", "simulation", "name", "description", "reference", "optimize"}
 
 
 @dataclass
