@@ -60,6 +60,8 @@ def missing_keys(text):
     expect = {"Top level": TOP_KEYS, "`[arm]`": ARM_KEYS, "`[[arm.link]]`": LINK_KEYS,
               "`[simulation]`": SIM_KEYS}
     expect.update({f'`type = "{kind}"`': keys for kind, keys in INPUT_KEYS.items() if keys is not None})
+    from runtime.app.optimize import OPT_KEYS
+    expect["`[optimize]`: motion planning (`flexlink optimize`)"] = OPT_KEYS
     missing = [f"{heading}: {key}" for heading, keys in expect.items()
                for key in sorted(keys - sections.get(heading, set()))]
     closed = [h for h in order if h.startswith("`[input]`: closed loop")]

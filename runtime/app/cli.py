@@ -194,8 +194,9 @@ def cmd_optimize(args):
         select(sc.arm, "c", closed_loop=True)  # the compiled path needs a compiler: one line if there is none
     summary = run_optimize(sc, args.out, say=_say, progress=not args.quiet)
     print(json.dumps({k: v for k, v in summary.items() if k != "definitions"}, indent=2))
-    if not summary["success"]:
-        raise RunError(f"optimize: ipopt: {summary['status']} (best iterate written to {args.out})")
+    if not summary["success"]:  # a failed solve: ipopt's status in one line, the best iterate kept
+        _say(f"optimize: ipopt: {summary['status']} (best iterate written to {args.out})")
+        return 1
     return 0
 
 
