@@ -54,9 +54,14 @@ def test_simulate_writes_the_output_contract(tmp_path):
         assert key in s
     assert s["final_time"] == pytest.approx(0.2)
     header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
-    assert header == timeseries_header((1, 1))
+    assert header == timeseries_header((1, 1)) + ["tau_1", "tau_2", "tip_w_1", "tip_w_2"]
     data = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
     assert data.shape == (21, len(header))
+    col = {name: data[:, k] for k, name in enumerate(header)}
+    # phi(L) = 1: a link's tip deflection is the sum of its modal amplitudes; the torques are the input's
+    assert np.allclose(col["tip_w_1"], col["lam_1_1"]) and np.allclose(col["tip_w_2"], col["lam_2_1"])
+    assert np.abs(col["tau_1"]).max() == pytest.approx(s["max_abs_torque"][0], rel=1e-8)
+    assert len(s["max_tip_deflection_ratio"]) == 2
     assert (out / "plot.png").stat().st_size > 10000
 
 
@@ -100,3 +105,37 @@ def test_frequencies_and_zeros_json(tmp_path, capsys):
     z = json.loads(capsys.readouterr().out)["zeros"]
     assert len(z) == 4
     assert main(["zeros", str(ROOT / "scenarios" / "ch2_ex3.toml")]) == 2
+
+
+@pytest.mark.parametrize("amplitude, warned", [(0.05, False), (0.6, True)])
+def test_large_tip_deflection_is_flagged(amplitude, warned):
+    """Past 10% of a link's length the assumed-mode (small-deflection) model is flagged, with the
+    largest ratio per link in the summary."""
+    from runtime.app.run import run_scenario
+    from runtime.app.scenario import parse_scenario
+    raw = {"arm": {"hub_inertia": 0.01, "link": [{"length": 1.0, "mass_per_length": 1.0, "EI": 2.0, "modes": 1,
+                                                  "tip_mass": 0.1}]},
+           "input": {"type": "bang_bang", "amplitude": [amplitude], "switch": [0.3], "stop": [0.6]},
+           "simulation": {"t_final": 0.8, "dt": 1e-3}}
+    run = run_scenario(parse_scenario(raw), "numeric", say=lambda m: None)
+    ratio = run.summary["max_tip_deflection_ratio"][0]
+    assert (ratio > 0.1) == warned
+    assert any("verify-fe" in n for n in run.notes) == warned
+
+
+def test_design_prints_the_design_without_simulating(capsys):
+    """`flexlink design`: the IMC's fast poles are the scenario's own pole set (design = "poles"), the
+    observer's too; the redefinition's closed loop has the thesis's fast root (ch3 Ex1: -573.2)."""
+    import tomllib
+    from runtime.app.cli import main
+    assert main(["design", str(ROOT / "scenarios" / "ch4_ex1.toml"), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    fast = tomllib.loads((ROOT / "scenarios" / "ch4_ex1.toml").read_text())["input"]["fast"]
+    want = sorted((complex(a, b) for a, b in fast["poles"]), key=lambda z: z.imag)
+    got = sorted((complex(a, b) for a, b in d["schedule"][0]["controller_poles"]), key=lambda z: z.imag)
+    assert np.allclose(got, want, atol=1e-8) and d["epsilon"] == pytest.approx(1 / np.sqrt(d["mu"]))
+    assert main(["design", str(ROOT / "scenarios" / "ch3_ex1.toml"), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    fastest = min(a for a, _ in d["closed_loop_eigenvalues"])
+    assert fastest == pytest.approx(-573.2, rel=0.01)
+    assert main(["design", str(ROOT / "scenarios" / "ch2_ex3.toml")]) == 2   # not a closed loop

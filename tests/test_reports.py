@@ -15,7 +15,7 @@ from conftest import ROOT
 # the report, its script, and whether it is cheap enough for `make test-fast`
 REPORTS = [("ch3.md", "reproduce_ch3.py", False), ("ch2_ch3.md", "reproduce_ch2_ch3.py", True),
            ("ch4_ch6.md", "reproduce_ch4_ch6.py", True), ("fe.md", "reproduce_fe.py", True),
-           ("spin_up.md", "reproduce_spin_up.py", True)]
+           ("spin_up.md", "reproduce_spin_up.py", True), ("robustness.md", "reproduce_robustness.py", True)]
 
 
 def test_every_report_has_its_script_listed():

@@ -200,6 +200,61 @@ def cmd_optimize(args):
     return 0
 
 
+def cmd_design(args):
+    """A controller's design without simulating: eps and mu, the fast-loop and observer poles at each
+    schedule point (IMC/RLC), or the zeros and closed-loop eigenvalues (output redefinition)."""
+    import warnings
+
+    import numpy as np
+
+    from .controllers import controller_entry
+    from .scenario import ScenarioError
+
+    sc = _load(args)
+    if sc.input.get("type") != "controller":
+        raise ScenarioError("input.type: `design` needs a closed-loop scenario (type = \"controller\")")
+    entry = controller_entry(sc.input)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = entry.parse(sc.input, sc.arm)
+    pairs = lambda z: [[float(np.real(w)), float(np.imag(w))] for w in np.sort_complex(np.asarray(z))]  # noqa: E731
+    if entry.family == "manifold":
+        from ..control.errors import DesignError
+        from ..control.imc import design
+        try:
+            des = design(sc.arm, spec)
+        except DesignError as exc:
+            raise ScenarioError(str(exc)) from None
+        out = {"controller": entry.name, "epsilon": float(des.eps), "mu": float(des.mu),
+               "fast_design": spec.fast_design, "observer_placement": spec.observer_placement,
+               "schedule_joint": spec.schedule_joint + 1, "schedule": [
+                   {"angle": float(v), "controller_poles": pairs(c), "observer_poles": pairs(o)}
+                   for v, c, o in zip(des.grid, des.controller_poles, des.observer_poles)]}
+    else:
+        from ..control.inversion import closed_loop_matrix, internal_dynamics
+        from ..model.analysis import linear_state_space
+        from ..model.arm import Arm
+        inv = sc.arm.with_links(modes=spec["inversion_modes"])
+        A, B, C = linear_state_space(Arm(inv.links, 0.0, inv.hub_inertia, "linear"))
+        out = {"controller": entry.name, "zeros": pairs(internal_dynamics(A, B, C).eig),
+               "closed_loop_eigenvalues": pairs(np.linalg.eigvals(closed_loop_matrix(A, B, spec["kp"], spec["kd"])))}
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"design of {sc.name} ({entry.name}: {entry.summary})")
+    if entry.family == "manifold":
+        print(f"  epsilon = {out['epsilon']:.6g}, mu = {out['mu']:.6g}; fast design {out['fast_design']}, "
+              f"observer placement {out['observer_placement']} (poles on the fast time scale)")
+        for row in out["schedule"]:
+            fmt = lambda ps: ", ".join(f"{a:+.4g}{b:+.4g}i" for a, b in ps)  # noqa: E731
+            print(f"  joint {out['schedule_joint']} = {row['angle']:+.4f} rad: controller {fmt(row['controller_poles'])}")
+            print(f"  {'':>{len(str(out['schedule_joint'])) + 17}}  observer   {fmt(row['observer_poles'])}")
+    else:
+        print("  zeros: " + ", ".join(f"{a:+.5g}{b:+.5g}i" for a, b in out["zeros"]))
+        print("  closed-loop eigenvalues: " + ", ".join(f"{a:+.5g}{b:+.5g}i" for a, b in out["closed_loop_eigenvalues"]))
+    return 0
+
+
 def cmd_sweep(args):
     from .sweep import cli_sweep
     return cli_sweep(args)
@@ -207,7 +262,18 @@ def cmd_sweep(args):
 
 def build_parser():
     from .version import version
-    p = argparse.ArgumentParser(prog="flexlink", description="flexible-link manipulator toolchain")
+    p = argparse.ArgumentParser(
+        prog="flexlink", description="flexible-link manipulator toolchain: derive, simulate, control, plan",
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog="""examples:
+  flexlink init my_arm.toml                                   a commented template scenario
+  flexlink simulate my_arm.toml --out out/my_arm              timeseries.csv, summary.json, plot.png
+  flexlink frequencies my_arm.toml --json                     natural frequencies (Hz)
+  flexlink design scenarios/ch4_ex1.toml                      a controller's eps and poles
+  flexlink verify-fe scenarios/ch2_ex3.toml --out out/fe      against a nonlinear FE model
+  flexlink optimize scenarios/optimize_flexible.toml --out out/plan
+  flexlink sweep scenarios/ch2_ex3.toml --vary arm.link.2.tip_mass=0.5:2.5:5 --out out/grid
+
+exit status: 0 success, 2 invalid input (one line naming the field), 1 a run that failed, 130 Ctrl-C""")
     p.add_argument("--version", action="version", version=f"flexlink {version()}")
     sub = p.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="regenerate generated/ from models/*.toml")
@@ -238,6 +304,10 @@ def build_parser():
     i = sub.add_parser("init", help="write a commented template scenario to start from")
     i.add_argument("path", help="the scenario file to write (an existing file is never overwritten)")
     i.set_defaults(func=cmd_init)
+    d = sub.add_parser("design", help="a controller's design summary (eps, poles) without simulating")
+    d.add_argument("scenario")
+    d.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+    d.set_defaults(func=cmd_design)
     o = sub.add_parser("optimize", help="rest-to-rest motion planning on the model ([optimize] section)")
     o.add_argument("scenario")
     o.add_argument("--out", required=True)
@@ -257,7 +327,7 @@ def build_parser():
     w.add_argument("--backend", default="auto", choices=BACKENDS, help="as for simulate")
     w.add_argument("--out", required=True)
     w.set_defaults(func=cmd_sweep)
-    add_limit_flag(s, f, z, v, w, o)
+    add_limit_flag(s, f, z, v, w, o, d)
     return p
 
 

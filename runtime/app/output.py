@@ -20,12 +20,27 @@ def timeseries_header(modes) -> list:
             + ["d" + x for x in lam] + ["ee_x", "ee_y", "ee_vx", "ee_vy", "shadow_x", "shadow_y", "energy"])
 
 
+def tip_w(q, modes) -> np.ndarray:
+    """Each link's tip deflection in its base frame, ``w_i(L_i) = sum_j lam_ij`` (every mode family is
+    normalised to ``phi(L) = 1``): (N, r)."""
+    q = np.atleast_2d(q)
+    r, off, out = len(modes), len(modes), np.zeros((q.shape[0], len(modes)))
+    for i, n in enumerate(modes):
+        out[:, i] = q[:, off:off + n].sum(axis=1)
+        off += n
+    return out
+
+
 def write_run(out_dir, res: SimulationResult, modes, summary: dict, title: str = "") -> Path:
+    """``timeseries.csv`` (the state, end effector, shadow, energy, then the joint torques ``tau_i``
+    (N m) and the tip deflections ``tip_w_i`` (m)), ``summary.json`` and ``plot.png``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    data = np.column_stack([res.t, res.q, res.qd, res.ee, res.ee_v, res.shadow, res.energy])
-    np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(timeseries_header(modes)),
-               comments="", fmt="%.10g")
+    r = len(modes)
+    data = np.column_stack([res.t, res.q, res.qd, res.ee, res.ee_v, res.shadow, res.energy,
+                            np.asarray(res.tau).reshape(len(res.t), -1)[:, :r], tip_w(res.q, modes)])
+    head = timeseries_header(modes) + [f"tau_{i + 1}" for i in range(r)] + [f"tip_w_{i + 1}" for i in range(r)]
+    np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(head), comments="", fmt="%.10g")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot_run(out / "plot.png", res, len(modes), title)
     return out

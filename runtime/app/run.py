@@ -181,6 +181,24 @@ def _redefinition_controller(sc: Scenario, entry, backend, progress, say, spec_o
 
 _FAMILIES = {"manifold": _manifold_controller, "redefinition": _redefinition_controller}
 
+DEFLECTION_WARNING = 0.10  # tip deflection / link length beyond which the assumed modes lose accuracy
+
+
+def _deflection_check(run: Run) -> Run:
+    """``max_tip_deflection_ratio`` in the summary (largest tip deflection over link length, per link)
+    and a note when it passes 10%: the assumed-mode model is a small-deflection model."""
+    from .output import tip_w
+    arm = run.scenario.arm
+    L = np.array([lk.length for lk in arm.links])
+    ratio = np.abs(tip_w(run.result.q, arm.modes)).max(axis=0) / L
+    run.summary["max_tip_deflection_ratio"] = ratio.tolist()
+    worst = int(np.argmax(ratio))
+    if ratio[worst] > DEFLECTION_WARNING:
+        run.notes.append(f"warning: link {worst + 1}'s tip deflection reaches {100 * ratio[worst]:.0f}% of its "
+                         "length, beyond the small-deflection range of the assumed modes; consider "
+                         "`flexlink verify-fe` to compare with a geometrically exact model")
+    return run
+
 
 def run_scenario(sc: Scenario, backend: str = "auto", progress: Optional[Callable[[float], None]] = None,
                  say: Callable[[str], None] = _say_default, spec_overrides: Optional[Dict] = None,
@@ -198,9 +216,10 @@ def run_scenario(sc: Scenario, backend: str = "auto", progress: Optional[Callabl
         if sc.input["type"] == "prescribed_motion":
             return _prescribed(sc, backend, progress, say)
         if sc.input["type"] != "controller":
-            return _open_loop(sc, backend, progress, say)
+            return _deflection_check(_open_loop(sc, backend, progress, say))
         entry = controller_entry(sc.input)
-        return _FAMILIES[entry.family](sc, entry, backend, progress, say, spec_overrides, diagnostics)
+        return _deflection_check(_FAMILIES[entry.family](sc, entry, backend, progress, say, spec_overrides,
+                                                          diagnostics))
     except DesignError as exc:
         raise ScenarioError(str(exc)) from None
 

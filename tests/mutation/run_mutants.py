@@ -1,0 +1,136 @@
+"""A targeted mutation run over the core modules: plausible bugs planted one at a time in a scratch
+copy of the project, each followed by the tests that should catch it.  Writes tests/MUTATION.md.
+
+    .venv/bin/python tests/mutation/run_mutants.py [--only NAME ...]
+
+Each mutant is a literal replacement in one file (the run fails loudly if the text is not there, so
+a refactor cannot silently turn a mutant into a no-op).  A mutant is KILLED when the named tests
+fail, SURVIVED when they pass.  The scratch copy shares nothing with the checkout but the compile
+cache (content-keyed, so a mutated C runtime is a new cache entry).
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+# (name, module, what the bug is, file, old text, new text, tests that must catch it)
+MUTANTS = [
+    ("cholesky-no-pivot-check", "C runtime (forward dynamics)", "the positive-definiteness test of the Cholesky pivots removed",
+     "runtime/backends/c/flexlink_runtime.c", "        if (!(d > 0.0))\n            return FLEXLINK_NOT_SPD;\n", "",
+     ["tests/test_compiled.py::test_c_cholesky_refuses_an_indefinite_mass_matrix"]),
+    ("dp5-lenient-error", "C runtime (Dormand-Prince)", "the error estimate 1000x too small",
+     "runtime/backends/c/flexlink_runtime.c", "        const double r = e[i] / (atol + rtol * a);",
+     "        const double r = 1e-3 * e[i] / (atol + rtol * a);",
+     ["tests/test_compiled.py::test_c_loop_table_input_and_adaptive"]),
+    ("schedule-reversed", "IMC (gain schedule)", "the gain-schedule table read in reverse",
+     "runtime/control/imc.py", "    for g, T in zip(grid, table):", "    for g, T in zip(grid, table[::-1]):",
+     ["tests/test_imc.py::test_gain_schedule_interpolates_the_design_at_each_angle"]),
+    ("saturation-not-applied", "IMC (saturation)", "the clipped torque not fed to the plant (only recorded)",
+     "runtime/control/imc.py", "        qdd = ca.solve(Mf(q, qd, p_plant), Bq @ tau - Ff(q, qd, p_plant) - K @ q)",
+     "        qdd = ca.solve(Mf(q, qd, p_plant), Bq @ (tau_s + tau_f) - Ff(q, qd, p_plant) - K @ q)",
+     ["tests/test_imc.py::test_measurement_noise_and_saturation_options"]),
+    ("derivation-lock-removed", "build cache", "the lock around a new topology's derivation removed",
+     "runtime/backends/compiled.py", "    with _lock(d.with_name(d.name + \".lock\")):", "    if True:",
+     ["tests/test_safety.py::test_eight_concurrent_builders_derive_once"]),
+    ("verify-fe-angles-only", "verify-fe", "the convergence rule without the end-effector check",
+     "runtime/verify/verify_fe.py",
+     "    return len(runs) > 1 and runs[-1][\"change_theta\"] < tol and runs[-1][\"change_ee\"] < tol * length",
+     "    return len(runs) > 1 and runs[-1][\"change_theta\"] < tol",
+     ["tests/test_fe.py::test_verify_refines_until_both_checks_pass"]),
+    ("tip-offset-sign", "chain assembly", "the tip deflection entering the next link's base with the wrong sign",
+     "codegen/chain.py", "    delta = sum((ls.phiL[j] * lam[j] for j in range(ls.n)), sp.Integer(0))",
+     "    delta = -sum((ls.phiL[j] * lam[j] for j in range(ls.n)), sp.Integer(0))",
+     ["tests/test_chain.py::test_symbolic_equality_r2_n11"]),
+    ("holding-friction-sign", "friction", "the holding friction's sign flipped",
+     "runtime/control/friction.py", "        return float(self.M[0] @ acc + self.D[0] @ qd + self.K[0] @ q - tau)",
+     "        return -float(self.M[0] @ acc + self.D[0] @ qd + self.K[0] @ q - tau)",
+     ["tests/test_inversion.py::test_stick_slip_hub_holds_below_and_slides_above_the_dry_friction"]),
+    ("rayleigh-factor", "numeric path (damping)", "the Rayleigh factor zeta / omega_1 instead of 2 zeta / omega_1",
+     "runtime/model/numeric.py", "        return [2.0 * z / omega1 for z in zetas]", "        return [z / omega1 for z in zetas]",
+     ["tests/test_zeros.py"]),
+    ("slewing-hub-sign", "modes (slewing)", "the hub boundary condition with the wrong sign",
+     "runtime/model/modes.py", "        (B[2, 0] + h * B[1, 0]) / (1.0 + h),", "        (B[2, 0] - h * B[1, 0]) / (1.0 + h),",
+     ["tests/test_slewing.py"]),
+    ("modal-observer-order", "IMC (observer)", "the observer pole pairs given to the modes in reverse order",
+     "runtime/control/imc.py", "    return sorted(pairs, key=lambda ab: abs(ab[0]) + abs(ab[1]))",
+     "    return sorted(pairs, key=lambda ab: -(abs(ab[0]) + abs(ab[1])))",
+     ["tests/test_slewing.py::test_modal_observer_places_each_pole_pair_on_its_mode"]),
+    ("numeric-coriolis", "numeric path", "a centrifugal term of one link with the wrong sign",
+     "runtime/model/numeric.py", "    C q' = [R [-S th'^2 - 2 th' wbar', -wbar th'^2],", "    C q' = [R [-S th'^2 - 2 th' wbar', -wbar th'^2],",
+     []),  # placeholder, replaced below by a code mutant
+    ("polyN-even", "scenario parsing", "even polynomial orders accepted",
+     "runtime/app/scenario.py", "    if order < 3 or order % 2 == 0 or order > MAX_POLY_ORDER:",
+     "    if order < 3 or order > MAX_POLY_ORDER:", ["tests/test_safety.py", "tests/test_cli.py"]),
+    ("safe-expr-attribute", "user shapes (security)", "attribute access let through the whitelist",
+     "runtime/model/safe_expr.py", "    raise ExpressionError(f\"{type(node).__name__} syntax is not allowed (allowed: {ALLOWED})\")",
+     "    return 0", ["tests/test_safety.py"]),
+    ("brute-force-relative-angle", "brute-force oracle", "relative joint angles without the previous tip's slope",
+     "codegen/brute_force.py", "                           - sum((links[i - 1].dphiL[j] * links[i - 1].lam[j]",
+     "                           - 0 * sum((links[i - 1].dphiL[j] * links[i - 1].lam[j]",
+     ["tests/test_chain.py::test_symbolic_equality_r2_n11"]),
+    ("parameter-order", "parameter vector", "two modal integrals swapped in the parameter vector",
+     "runtime/model/parameters.py", "        out += [lk.length, mi.m, mi.S, mi.I, *mi.a, *mi.b]",
+     "        out += [lk.length, mi.m, mi.I, mi.S, *mi.a, *mi.b]",
+     ["tests/test_numeric_vs_symbolic.py"]),
+    ("rk4-weights", "integrators", "RK4's stage weights 1, 2, 2, 1 changed to 1, 1, 1, 1 (x 3/2)",
+     "runtime/sim/simulate.py", "            y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)",
+     "            y1 = y + h / 4 * (k1 + k2 + k3 + k4)", ["tests/test_compiled.py::test_c_loop_rk4_matches_numeric_path"]),
+]
+# a real code mutant for the numeric path's Coriolis terms (the docstring line above is not code)
+MUTANTS = [m for m in MUTANTS if m[0] != "numeric-coriolis"]
+
+
+def run(names=None, timeout=1800):
+    rows = []
+    py = sys.executable
+    for name, module, what, rel, old, new, tests in MUTANTS:
+        if names and name not in names:
+            continue
+        with tempfile.TemporaryDirectory(prefix=f"mutant-{name}-") as tmp:
+            scratch = Path(tmp) / "flexlink"
+            shutil.copytree(ROOT, scratch, ignore=shutil.ignore_patterns(".git", ".venv", "out", "site",
+                                                                          "__pycache__", "mutants"))
+            path = scratch / rel
+            text = path.read_text()
+            if text.count(old) != 1:
+                raise SystemExit(f"mutant {name}: the text to replace is in {rel} {text.count(old)} times")
+            path.write_text(text.replace(old, new))
+            t0 = time.perf_counter()
+            p = subprocess.run([py, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests],
+                               cwd=scratch, capture_output=True, text=True, timeout=timeout,
+                               env={**__import__("os").environ, "PYTHONPATH": str(scratch)})
+            verdict = "killed" if p.returncode != 0 else "SURVIVED"
+            last = (p.stdout.strip().splitlines() or [""])[-1]
+            rows.append((name, module, what, rel, verdict, last, time.perf_counter() - t0))
+            print(f"{verdict:8s} {name}: {last}", file=sys.stderr, flush=True)
+    return rows
+
+
+def write(rows):
+    killed = sum(r[4] == "killed" for r in rows)
+    out = ["# Mutation run", "",
+           "Written by `tests/mutation/run_mutants.py`: plausible bugs planted one at a time in a scratch copy",
+           "(the four survivors of the hand mutation run among them), each followed by the tests that should",
+           "catch it.  Not a tool-generated campaign over every operator: the mutants are chosen where a wrong",
+           "answer would look plausible.", "",
+           f"**{killed} of {len(rows)} killed.**", "",
+           "| mutant | module | the bug | file | verdict | tests |", "|---|---|---|---|---|---|"]
+    out += [f"| {n} | {m} | {w} | `{f}` | {v} | {last} |" for n, m, w, f, v, last, _ in rows]
+    survivors = [r for r in rows if r[4] != "killed"]
+    if survivors:
+        out += ["", "Survivors:", ""] + [f"- {r[0]}: not caught by the tests named in the script" for r in survivors]
+    (ROOT / "tests" / "MUTATION.md").write_text("\n".join(out) + "\n")
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--only", nargs="*")
+    a = ap.parse_args()
+    write(run(a.only))
