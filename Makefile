@@ -4,7 +4,7 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: all venv generate test test-fast demo bench docs reports clean
+.PHONY: all venv generate test test-fast demo bench docs reports reports-check clean
 
 all: test
 
@@ -34,6 +34,10 @@ demo: $(STAMP)
 REPORTS := $(wildcard reports/reproduce_*.py)
 reports: $(STAMP)
 	@for s in $(REPORTS); do echo "== $$s"; $(BIN)/python $$s > /dev/null || exit 1; done
+
+# the byte-for-byte check of every report, the heavy studies included
+reports-check: $(STAMP)
+	FLEXLINK_ALL_REPORTS=1 $(BIN)/python -m pytest -q tests/test_reports.py
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py

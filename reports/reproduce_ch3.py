@@ -60,7 +60,7 @@ def run(name, **red_override):
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
     spec = parse_redefinition_input(sc.input, sc.arm)
     spec.update(red_override)
-    r = run_scenario(sc, "c", say=lambda m: None, spec_overrides=red_override)
+    r = run_scenario(sc, "auto", say=lambda m: None, spec_overrides=red_override)
     return sc, spec, r
 
 

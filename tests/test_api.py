@@ -44,7 +44,7 @@ def test_result_object():
     from runtime.app.output import timeseries_header
     arm = two_link()
     res = flexlink.simulate(arm, {"type": "bang_bang", "amplitude": [0.5, 0.1], "switch": [0.05, 0.05],
-                                  "stop": [0.1, 0.1]}, t_final=0.2, dt=1e-3, output_dt=1e-2, backend="numeric")
+                                  "stop": [0.1, 0.1]}, t_final=0.2, dt=5e-4, output_dt=1e-2, backend="numeric")
     n = 21
     assert res.t.shape == (n,) and res.q.shape == (n, 6) and res.qd.shape == (n, 6)
     assert res.tau.shape == (n, 2) and res.ee.shape == (n, 2) and res.x.shape == (n, 12)

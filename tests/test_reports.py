@@ -12,10 +12,14 @@ import pytest
 
 from conftest import ROOT
 
-# the report, its script, and whether it is cheap enough for `make test-fast`
+# the report, its script, and whether it is slow (not in `make test-fast`)
 REPORTS = [("ch3.md", "reproduce_ch3.py", False), ("ch2_ch3.md", "reproduce_ch2_ch3.py", True),
            ("ch4_ch6.md", "reproduce_ch4_ch6.py", True), ("fe.md", "reproduce_fe.py", True),
            ("spin_up.md", "reproduce_spin_up.py", True), ("robustness.md", "reproduce_robustness.py", True)]
+# The robustness study is 120 closed-loop runs on a Dask cluster (about 4 minutes on two cores): it
+# is checked with FLEXLINK_ALL_REPORTS=1 (`make reports-check`), not in every CI run, which stays
+# within its time budget.
+HEAVY = {"robustness.md"}
 
 
 def test_every_report_has_its_script_listed():
@@ -26,6 +30,8 @@ def test_every_report_has_its_script_listed():
 @pytest.mark.parametrize("report,script", [pytest.param(r, s, marks=[pytest.mark.slow] if slow else [])
                                            for r, s, slow in REPORTS])
 def test_report_regenerates_byte_for_byte(report, script, tmp_path):
+    if report in HEAVY and not os.environ.get("FLEXLINK_ALL_REPORTS"):
+        pytest.skip(f"{report}: set FLEXLINK_ALL_REPORTS=1 (make reports-check) to regenerate the heavy studies")
     env = dict(os.environ, FLEXLINK_REPORT_DIR=str(tmp_path), MPLBACKEND="Agg")
     p = subprocess.run([sys.executable, str(ROOT / "reports" / script)], capture_output=True, text=True,
                        cwd=ROOT, env=env, timeout=3600)
