@@ -187,6 +187,10 @@ def test_modal_observer_places_each_pole_pair_on_its_mode(rng):
         Cz = np.hstack([np.eye(nL), np.zeros((nL, nL))])
         got = np.linalg.eigvals(Az - Ko @ Cz)
         assert np.max(_rel_match(got, poles)) < 1e-9
+    # ... and each pair on ITS mode, the slower pair on the slower mode: with uncoupled modes the
+    # error dynamics of mode k are s^2 + l1_k s + (w_k^2 + l2_k), so l1_k = -(a_k + b_k)
+    Ko = modal_observer_gain(np.diag([1.0, 9.0]), [-0.4 + 4j, -0.4 - 4j, -0.2 + 2j, -0.2 - 2j])
+    assert np.allclose(np.diag(Ko[:2]), [0.4, 0.8]) and np.allclose(np.diag(Ko[2:]), [0.04 + 4 - 1, 0.16 + 16 - 9])
 
 
 @pytest.mark.slow
