@@ -139,3 +139,15 @@ def test_design_prints_the_design_without_simulating(capsys):
     fastest = min(a for a, _ in d["closed_loop_eigenvalues"])
     assert fastest == pytest.approx(-573.2, rel=0.01)
     assert main(["design", str(ROOT / "scenarios" / "ch2_ex3.toml")]) == 2   # not a closed loop
+
+
+@pytest.mark.parametrize("kind, ok", [("quintic", 5), ("poly5", 5), ("poly9", 9), ("poly21", 21), ("poly6", None),
+                                      ("poly1", None), ("poly23", None), ("poly", None), ("cubic", None), (7, None)])
+def test_one_polynomial_rule(kind, ok):
+    """Rest-to-rest paths are 'quintic' or polyN with N odd in 3..21, for every input that takes one."""
+    from runtime.app.scenario import ScenarioError, polynomial_order
+    if ok:
+        assert polynomial_order("input.path", kind) == ok
+    else:
+        with pytest.raises(ScenarioError, match="input.path: must be 'quintic' or 'polyN' with N odd"):
+            polynomial_order("input.path", kind)

@@ -67,7 +67,7 @@ MUTANTS = [
      []),  # placeholder, replaced below by a code mutant
     ("polyN-even", "scenario parsing", "even polynomial orders accepted",
      "runtime/app/scenario.py", "    if order < 3 or order % 2 == 0 or order > MAX_POLY_ORDER:",
-     "    if order < 3 or order > MAX_POLY_ORDER:", ["tests/test_safety.py", "tests/test_cli.py"]),
+     "    if order < 3 or order > MAX_POLY_ORDER:", ["tests/test_cli.py::test_one_polynomial_rule"]),
     ("safe-expr-attribute", "user shapes (security)", "attribute access let through the whitelist",
      "runtime/model/safe_expr.py", "    raise ExpressionError(f\"{type(node).__name__} syntax is not allowed (allowed: {ALLOWED})\")",
      "    return 0", ["tests/test_safety.py"]),
