@@ -113,6 +113,12 @@ def run(names=None, timeout=1800):
     return rows
 
 
+# what earlier passes found (kept so the table's history is not lost when the tests improve)
+HISTORY = ("The first pass of this run (2026-12-15) left two survivors, both now killed by new tests: "
+           "`modal-observer-order` (the observer test checked the eigenvalues, not which mode gets which pair) "
+           "and `polyN-even` (no test of the polyN parity rule).")
+
+
 def write(rows):
     killed = sum(r[4] == "killed" for r in rows)
     out = ["# Mutation run", "",
@@ -120,7 +126,7 @@ def write(rows):
            "(the four survivors of the hand mutation run among them), each followed by the tests that should",
            "catch it.  Not a tool-generated campaign over every operator: the mutants are chosen where a wrong",
            "answer would look plausible.", "",
-           f"**{killed} of {len(rows)} killed.**", "",
+           f"**{killed} of {len(rows)} killed.** {HISTORY}", "",
            "| mutant | module | the bug | file | verdict | tests |", "|---|---|---|---|---|---|"]
     out += [f"| {n} | {m} | {w} | `{f}` | {v} | {last} |" for n, m, w, f, v, last, _ in rows]
     survivors = [r for r in rows if r[4] != "killed"]
