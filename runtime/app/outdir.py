@@ -15,6 +15,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from ..backends.build import file_lock
+
 __all__ = ["OutputError", "check_out", "atomic_output", "MARKER"]
 
 MARKER = ".flexlink-output"  # written into every output directory; marks it as safe to replace
@@ -64,7 +66,7 @@ def atomic_output(path, flag: str = "--out"):
     try:
         yield tmp
         (tmp / MARKER).write_text("written by flexlink; this directory is replaced by the next run\n")
-        with _lock(final.parent / f".{final.name}.lock"), _no_interrupt():
+        with file_lock(final.parent / f".{final.name}.lock"), _no_interrupt():
             old = None
             if final.exists() or final.is_symlink():
                 if not final.is_dir() or not _replaceable(final):
@@ -94,21 +96,3 @@ def _no_interrupt():
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-class _lock:
-    def __init__(self, path: Path):
-        self.path = path
-
-    def __enter__(self):
-        self.fh = open(self.path, "a+")
-        try:
-            import fcntl
-            fcntl.flock(self.fh, fcntl.LOCK_EX)
-        except ImportError:
-            pass
-        return self
-
-    def __exit__(self, *exc):
-        self.fh.close()
-        return False

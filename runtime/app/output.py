@@ -7,6 +7,7 @@ from typing import Dict
 
 import numpy as np
 
+from ..model.linearize import state_names
 from ..sim.prescribed import PrescribedResult, tip_deflections
 from ..sim.simulate import SimulationResult
 
@@ -14,10 +15,8 @@ __all__ = ["timeseries_header", "write_run", "write_redefinition_run", "write_co
 
 
 def timeseries_header(modes) -> list:
-    r = len(modes)
-    lam = [f"lam_{i + 1}_{j + 1}" for i, n in enumerate(modes) for j in range(n)]
-    return (["t"] + [f"theta_{i + 1}" for i in range(r)] + lam + [f"dtheta_{i + 1}" for i in range(r)]
-            + ["d" + x for x in lam] + ["ee_x", "ee_y", "ee_vx", "ee_vy", "shadow_x", "shadow_y", "energy"])
+    """The state columns of ``timeseries.csv`` (``t``, the state ``[q; qd]``, end effector, shadow, energy)."""
+    return ["t"] + state_names(modes) + ["ee_x", "ee_y", "ee_vx", "ee_vy", "shadow_x", "shadow_y", "energy"]
 
 
 def tip_w(q, modes) -> np.ndarray:

@@ -133,7 +133,7 @@ def build_extension(label: str, sources: Dict[str, str], cdef: str, header: str,
     record = root / f"{modname}.ok"
     for attempt in range(2):  # a second build only if the first one's file cannot be imported
         if attempt or not _entry_ok(target, record, key):
-            with _lock(root / f"{modname}.lock"):
+            with file_lock(root / f"{modname}.lock"):
                 if attempt or not _entry_ok(target, record, key):  # another process may have built it
                     if progress:
                         broken = target.exists() or record.exists()
@@ -171,7 +171,9 @@ def _build(modname, sources, cdef, header, flags, root: Path, target: Path):
         os.replace(built, target)  # atomic: readers see the old state or the whole file
 
 
-class _lock:
+class file_lock:
+    """An exclusive advisory lock on ``path`` (created if missing) for the ``with`` block."""
+
     def __init__(self, path: Path):
         self.path = path
 
@@ -197,3 +199,4 @@ def _import(modname: str, path: Path):
     spec.loader.exec_module(mod)
     sys.modules[modname] = mod
     return mod
+

@@ -70,13 +70,13 @@ def model_directory(topology, progress=None) -> Path:
         return d
     from codegen.generate import derive, model_hash, render_model
 
-    from .build import BuildError, _lock, require_cache
+    from .build import BuildError, file_lock, require_cache
     mhash = model_hash(topo)
     d = require_cache().parent / "generated" / f"{topo.name}-{mhash}"
     if _model_dir_ok(d, mhash):
         return d
     d.parent.mkdir(parents=True, exist_ok=True)
-    with _lock(d.with_name(d.name + ".lock")):  # one derivation, however many processes ask at once
+    with file_lock(d.with_name(d.name + ".lock")):  # one derivation, however many processes ask at once
         if _model_dir_ok(d, mhash):  # another process derived it while we waited
             return d
         say = progress or (lambda msg: print(f"flexlink: {msg}", file=sys.stderr, flush=True))

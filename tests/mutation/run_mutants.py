@@ -37,7 +37,7 @@ MUTANTS = [
      "        qdd = ca.solve(Mf(q, qd, p_plant), Bq @ (tau_s + tau_f) - Ff(q, qd, p_plant) - K @ q)",
      ["tests/test_imc.py::test_measurement_noise_and_saturation_options"]),
     ("derivation-lock-removed", "build cache", "the lock around a new topology's derivation removed",
-     "runtime/backends/compiled.py", "    with _lock(d.with_name(d.name + \".lock\")):", "    if True:",
+     "runtime/backends/compiled.py", "    with file_lock(d.with_name(d.name + \".lock\")):", "    if True:",
      ["tests/test_safety.py::test_eight_concurrent_builders_derive_once"]),
     ("verify-fe-angles-only", "verify-fe", "the convergence rule without the end-effector check",
      "runtime/verify/verify_fe.py",
