@@ -257,6 +257,7 @@ def cmd_design(args):
 
 def cmd_sweep(args):
     from .sweep import cli_sweep
+    _check_out(args)  # before the cluster starts
     return cli_sweep(args)
 
 

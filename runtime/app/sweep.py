@@ -17,9 +17,7 @@ import itertools
 import json
 import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 import warnings
 from copy import deepcopy
@@ -588,12 +586,10 @@ def plot_monte_carlo(directory: Path, frame, varied: Sequence[str], perturbed: S
 
 
 def write_sweep(out, res: SweepResult) -> Path:
-    """``out/`` with results.csv, results.parquet, summary.json and the plots, written into a
-    temporary sibling and renamed into place (readers never see a half-written directory)."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-"))
-    try:
+    """``out/`` with results.csv, results.parquet, summary.json and the plots, written the way every
+    command writes its ``--out`` (``outdir.atomic_output``: a temporary sibling renamed into place)."""
+    from .outdir import atomic_output
+    with atomic_output(out) as tmp:
         frame, meta = res.frame, dict(res.meta)
         frame.to_csv(tmp / "results.csv", index=False)
         frame.to_parquet(tmp / "results.parquet", index=False)
@@ -605,17 +601,7 @@ def write_sweep(out, res: SweepResult) -> Path:
             plots = plot_monte_carlo(tmp, frame, varied, perturbed)
         meta["plots"] = plots
         (tmp / "summary.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
-        old = None
-        if out.exists():
-            old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
-            os.rename(out, old / "x")
-        os.rename(tmp, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
+    return Path(out)
 
 
 # -------------------------------------------------------------------------------------------- CLI
