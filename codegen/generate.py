@@ -59,8 +59,14 @@ def source_hash(include_templates: bool = True) -> str:
     return _hash_files(files)
 
 
-def model_hash(topology: Topology, shash: str = None) -> str:
-    """Hash of a generated model: its topology and the codegen/ + templates/ sources."""
+def model_hash(topology: Topology, shash: str = None, assembly: str = "symbolic") -> str:
+    """Hash of a generated model: its topology and the codegen/ + templates/ sources
+    (``assembly = "noc"``: the scalable path's own sources, ``kernels.KERNEL_SOURCES``)."""
+    if assembly == "noc":
+        from .kernels import KERNEL_SOURCES
+        files = [CODEGEN / n for n in KERNEL_SOURCES] + [TEMPLATES / t for t in NOC_TEMPLATES.values()] + \
+            [TEMPLATES / "c/noc_chain.c"]
+        return hashlib.sha256(f"{topology.name}|noc|{_hash_files(files)}".encode()).hexdigest()[:16]
     shash = shash or source_hash()
     return hashlib.sha256(f"{topology.name}|{shash}".encode()).hexdigest()[:16]
 
@@ -182,6 +188,32 @@ ZZP = "const double *z, const double *zd, const double *p, double *out"
 TERMS = "const double *q, const double *qd, const double *u, const double *p, double *M, double *b"
 
 
+def _API(nq: int, r: int):
+    """The functions every emitted model has: ``(name, doc, args, static, batch output size or 0)``.
+    The symbolic path emits each from its expression; the scalable path implements the same ones."""
+    ZT = TERMS.replace("*q, const double *qd", "*z, const double *zd")
+    return [
+        ("mass_matrix", "M(q), row-major nq x nq (qd unused)", QQP, False, nq * nq),
+        ("bias", "F(q, qd): Coriolis, centrifugal, gravity and damping, length nq", QQP, False, nq),
+        ("stiffness", "K = blockdiag(0, K_LL), row-major nq x nq (q, qd unused)", QQP, False, nq * nq),
+        ("input_matrix", "B = [I; 0], row-major nq x r (q, qd unused)", QQP, False, nq * r),
+        ("terms", "M (lower triangle, row-major nq x nq) and b = B u - F - K q: M q'' = b", TERMS, True, 0),
+        ("energy", "T + V: kinetic, strain and gravity energy (1 value)", QQP, False, 1),
+        ("tips", "tip positions of every link, [x_1, y_1, ..., x_r, y_r]", QQP, False, 2 * r),
+        ("tip_velocities", "tip velocities of every link, [vx_1, vy_1, ..., vx_r, vy_r]", QQP, False, 2 * r),
+        ("end_effector", "end-effector position and velocity [x, y, vx, vy]", QQP, False, 4),
+        ("shadow", "end effector of the rigid arm at the same joint angles [x, y]", QQP, False, 2),
+        ("chord", "chord angles r = theta + W Lambda (length r)", QQP, False, r),
+        ("abs_mass_matrix", "M^(Z_D) (2-54), absolute coordinates z = Z_D, row-major", ZZP, False, nq * nq),
+        ("abs_bias", "F^(Z_D, Z_D') (2-54), absolute coordinates, length nq", ZZP, False, nq),
+        ("abs_stiffness", "K^ (2-54), absolute coordinates, row-major nq x nq", ZZP, False, nq * nq),
+        ("abs_input_matrix", "B^(Z_D) (2-37 ... 2-41), absolute coordinates, row-major nq x r", ZZP, False, nq * r),
+        ("abs_terms", "M^ (lower triangle) and b = B^ u - F^ - K^ z: M^ z'' = b", ZT, True, 0),
+        ("rigid_terms", "the rigid counterpart (modes 0, parameters p_rigid): M (full) and F",
+         "const double *q, const double *qd, const double *p, double *M, double *F", False, 0),
+    ]
+
+
 def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel) -> List[Dict]:
     """Every emitted function of one model (the C and CasADi templates render the same list)."""
     from .outputs import chain_outputs
@@ -205,46 +237,29 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel) ->
     absolute_u = _prelude({"p": model.params, "z": model.ZD, "zd": model.ZDd, "u": u})
     q, z = sp.Matrix(model.q), sp.Matrix(model.ZD)
     outs = chain_outputs(model)
-    fns = [
-        _function("mass_matrix", "M(q), row-major nq x nq (qd unused)", QQP,
-                  _symmetric("out", model.M), rel, batch_size=nq * nq),
-        _function("bias", "F(q, qd): Coriolis, centrifugal, gravity and damping, length nq", QQP,
-                  _dense("out", model.F), rel, batch_size=nq),
-        _function("stiffness", "K = blockdiag(0, K_LL), row-major nq x nq (q, qd unused)", QQP,
-                  _dense("out", model.K), rel, batch_size=nq * nq),
-        _function("input_matrix", "B = [I; 0], row-major nq x r (q, qd unused)", QQP,
-                  _dense("out", model.B), rel, batch_size=nq * r),
-        _function("terms", "M (lower triangle, row-major nq x nq) and b = B u - F - K q: M q'' = b",
-                  TERMS, _symmetric("M", model.M, lower_only=True) + _dense("b", model.B * U - model.F - model.K * q),
-                  rel_u, static=True),
-        _function("energy", "T + V: kinetic, strain and gravity energy (1 value)", QQP,
-                  _dense("out", outs["energy"]), rel, batch_size=1),
-        _function("tips", "tip positions of every link, [x_1, y_1, ..., x_r, y_r]", QQP,
-                  _dense("out", outs["tips"]), rel, batch_size=2 * r),
-        _function("tip_velocities", "tip velocities of every link, [vx_1, vy_1, ..., vx_r, vy_r]", QQP,
-                  _dense("out", outs["tip_velocities"]), rel, batch_size=2 * r),
-        _function("end_effector", "end-effector position and velocity [x, y, vx, vy]", QQP,
-                  _dense("out", outs["end_effector"]), rel, batch_size=4),
-        _function("shadow", "end effector of the rigid arm at the same joint angles [x, y]", QQP,
-                  _dense("out", outs["shadow"]), rel, batch_size=2),
-        _function("chord", "chord angles r = theta + W Lambda (length r)", QQP,
-                  _dense("out", outs["chord"]), rel, batch_size=r),
-        _function("abs_mass_matrix", "M^(Z_D) (2-54), absolute coordinates z = Z_D, row-major", ZZP,
-                  _symmetric("out", model.M_D), absolute, batch_size=nq * nq),
-        _function("abs_bias", "F^(Z_D, Z_D') (2-54), absolute coordinates, length nq", ZZP,
-                  _dense("out", model.F_D), absolute, batch_size=nq),
-        _function("abs_stiffness", "K^ (2-54), absolute coordinates, row-major nq x nq", ZZP,
-                  _dense("out", model.K_D), absolute, batch_size=nq * nq),
-        _function("abs_input_matrix", "B^(Z_D) (2-37 ... 2-41), absolute coordinates, row-major nq x r",
-                  ZZP, _dense("out", model.B_D), absolute, batch_size=nq * r),
-        _function("abs_terms", "M^ (lower triangle) and b = B^ u - F^ - K^ z: M^ z'' = b", TERMS.replace(
-                  "*q, const double *qd", "*z, const double *zd"),
-                  _symmetric("M", model.M_D, lower_only=True)
-                  + _dense("b", model.B_D * U - model.F_D - model.K_D * z), absolute_u, static=True),
-        _function("rigid_terms", "the rigid counterpart (modes 0, parameters p_rigid): M (full) and F",
-                  "const double *q, const double *qd, const double *p, double *M, double *F",
-                  _symmetric("M", rigid.M) + _dense("F", rigid.F), relative(rigid, False)),
-    ]
+    rigid_u = relative(rigid, False)
+    body = {
+        "mass_matrix": (_symmetric("out", model.M), rel),
+        "bias": (_dense("out", model.F), rel),
+        "stiffness": (_dense("out", model.K), rel),
+        "input_matrix": (_dense("out", model.B), rel),
+        "terms": (_symmetric("M", model.M, lower_only=True) + _dense("b", model.B * U - model.F - model.K * q), rel_u),
+        "energy": (_dense("out", outs["energy"]), rel),
+        "tips": (_dense("out", outs["tips"]), rel),
+        "tip_velocities": (_dense("out", outs["tip_velocities"]), rel),
+        "end_effector": (_dense("out", outs["end_effector"]), rel),
+        "shadow": (_dense("out", outs["shadow"]), rel),
+        "chord": (_dense("out", outs["chord"]), rel),
+        "abs_mass_matrix": (_symmetric("out", model.M_D), absolute),
+        "abs_bias": (_dense("out", model.F_D), absolute),
+        "abs_stiffness": (_dense("out", model.K_D), absolute),
+        "abs_input_matrix": (_dense("out", model.B_D), absolute),
+        "abs_terms": (_symmetric("M", model.M_D, lower_only=True)
+                      + _dense("b", model.B_D * U - model.F_D - model.K_D * z), absolute_u),
+        "rigid_terms": (_symmetric("M", rigid.M) + _dense("F", rigid.F), rigid_u),
+    }
+    fns = [_function(name, doc, args, *body[name], static=static, batch_size=batch)
+           for name, doc, args, static, batch in _API(nq, r)]
     return fns
 
 
@@ -271,6 +286,39 @@ def render_model(topology: Topology, model: ChainModel, model_hash: str, source:
         for pattern, template in backend.templates.items():
             texts[pattern.format(name=name)] = env.get_template(template).render(**ctx)
     return texts
+
+
+# the scalable path's files: the same header and cdef as the symbolic models, its own C
+NOC_TEMPLATES = {"{name}.h": "c/model.h.j2", "{name}.c": "c/noc_model.c.j2", "{name}.cdef": "c/model.cdef.j2"}
+
+def render_noc_model(topology: Topology, model_hash: str, source: str) -> Dict[str, str]:
+    """The scalable path's files of ``topology``: one-link kernels, the chain assembled in C."""
+    import jinja2
+
+    from .kernels import kernel_functions, link_layouts
+
+    name = topology.name.replace("-", "_")
+    links, rigid_links = link_layouts(topology), link_layouts(topology, rigid=True)
+    kernels = kernel_functions([l.key for l in links + rigid_links])
+    nq = sum(1 + n for n in topology.modes)
+    coords = [f"q{i + 1}" for i in range(topology.r)] + \
+        [f"lam{i + 1}_{j + 1}" for i, n in enumerate(topology.modes) for j in range(n)]
+    abs_coords = [c for i, n in enumerate(topology.modes) for c in [f"th{i + 1}"] + [f"lam{i + 1}_{j + 1}" for j in range(n)]]
+    from .symbols import link_symbols, parameter_layout
+    params = parameter_layout([link_symbols(i + 1, n, gs) for i, (n, gs) in
+                               enumerate(zip(topology.modes, topology.stiffening))])
+    rigid_params = parameter_layout([link_symbols(i + 1, 0) for i in range(topology.r)])
+    functions = [dict(name=n, doc=d, args=a, static=st, batch=b, ops="assembled in C from the kernels")
+                 for n, d, a, st, b in _API(nq, topology.r)]
+    ctx = dict(name=name, source=source, r=topology.r, modes=list(topology.modes), gravity=topology.gravity,
+               model_hash=model_hash, nq=nq, coords=coords, abs_coords=abs_coords,
+               params=[str(s) for s in params], rigid_params=[str(s) for s in rigid_params],
+               functions=functions, kernels=kernels, links=links, rigid_links=rigid_links,
+               nmax=max(topology.modes))
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True,
+                             undefined=jinja2.StrictUndefined)
+    env.filters["code"] = _c
+    return {pattern.format(name=name): env.get_template(t).render(**ctx) for pattern, t in NOC_TEMPLATES.items()}
 
 
 def generate_main(model_files=None, check: bool = False, force: bool = False) -> int:

@@ -52,7 +52,20 @@ def model_hash(arm) -> str:
     """The hash of the generated model this topology uses (as in generated/<model>/MODEL_HASH)."""
     from codegen.chain import Topology
     from codegen.generate import model_hash as generated_hash
-    return generated_hash(Topology(arm.modes, bool(arm.gravity), arm.stiffening))
+
+    from ..backends.compiled import choose_assembly
+    topo = Topology(arm.modes, bool(arm.gravity), arm.stiffening)
+    return generated_hash(topo, assembly=choose_assembly(topo))
+
+
+def _assembly(arm, backend: str) -> dict:
+    """``{"assembly": "symbolic" | "noc"}`` for runs on the generated C (which path built the model)."""
+    if backend != "c":
+        return {}
+    from codegen.chain import Topology
+
+    from ..backends.compiled import choose_assembly
+    return {"assembly": choose_assembly(Topology(arm.modes, bool(arm.gravity), arm.stiffening))}
 
 
 def _say_default(message: str):
@@ -117,7 +130,7 @@ def _open_loop(sc: Scenario, backend, progress, say) -> Run:
                                       s.dt, s.integrator)) from None
     summary = res.summary()
     summary.update({"model_hash": model_hash(sc.arm), "backend": name, "scenario": sc.name,
-                    "integrator": sc.simulation.integrator,
+                    "integrator": sc.simulation.integrator, **_assembly(sc.arm, name),
                     "max_abs_torque": np.abs(res.tau).max(axis=0).tolist(),
                     "energy_final": float(res.energy[-1])})
     return Run(sc, res, summary, "open_loop")

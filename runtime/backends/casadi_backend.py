@@ -19,7 +19,8 @@ __all__ = ["casadi_functions", "CasadiCompiled"]
 def _module(name: str):
     topo = _topology(name)
     cname = topo.name.replace("-", "_")
-    path = model_directory(topo) / f"{cname}_casadi.py"
+    # CasADi graphs come from the full symbolic expansion (the scalable path emits C only)
+    path = model_directory(topo, assembly="symbolic") / f"{cname}_casadi.py"
     spec = importlib.util.spec_from_file_location(f"_flexlink_casadi_{cname}", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

@@ -62,16 +62,36 @@ def _topology(spec):
     raise TypeError(f"expected a model name or Topology, got {type(spec).__name__}")
 
 
-def model_directory(topology, progress=None) -> Path:
-    """``generated/<model>`` when committed, else the model emitted into the cache (built once)."""
+# Which assembly a model is emitted with (see codegen/kernels.py): "symbolic" expands the whole chain
+# into one expression (the golden reference; fastest for one and two links), "noc" emits one-link
+# kernels and assembles the chain in C (builds in seconds for any number of links; faster from three
+# links on: bench/RESULTS.md).  "auto" takes the symbolic path up to AUTO_SYMBOLIC_LINKS links.
+ASSEMBLIES = ("auto", "symbolic", "noc")
+AUTO_SYMBOLIC_LINKS = 2
+
+
+def choose_assembly(topology, assembly: str = None) -> str:
+    """``"symbolic"`` or ``"noc"`` for ``topology``; ``assembly`` (or ``$FLEXLINK_ASSEMBLY``) may force one."""
     topo = _topology(topology)
+    want = assembly or os.environ.get("FLEXLINK_ASSEMBLY") or "auto"
+    if want not in ASSEMBLIES:
+        raise ValueError(f"assembly: expected one of {', '.join(ASSEMBLIES)}, got {want!r}")
+    if want != "auto":
+        return want
+    return "symbolic" if topo.r <= AUTO_SYMBOLIC_LINKS else "noc"
+
+
+def model_directory(topology, progress=None, assembly: str = None) -> Path:
+    """``generated/<model>`` when committed (symbolic), else the model emitted into the cache (built once)."""
+    topo = _topology(topology)
+    path = choose_assembly(topo, assembly)
     d = GENERATED / topo.name
-    if (d / "MODEL_HASH").is_file():
+    if path == "symbolic" and (d / "MODEL_HASH").is_file():
         return d
-    from codegen.generate import derive, model_hash, render_model
+    from codegen.generate import derive, model_hash, render_model, render_noc_model
 
     from .build import BuildError, file_lock, require_cache
-    mhash = model_hash(topo)
+    mhash = model_hash(topo, assembly=path)
     d = require_cache().parent / "generated" / f"{topo.name}-{mhash}"
     if _model_dir_ok(d, mhash):
         return d
@@ -85,10 +105,15 @@ def model_directory(topology, progress=None) -> Path:
                 else "does not match its manifest (incomplete or corrupted)"
             say(f"model {topo.name}: the cached derivation in {d} {why}; deriving it again")
             shutil.rmtree(d, ignore_errors=True)
-        say(f"model {topo.name} is not in generated/: deriving it (once; cached in {d.parent})")
         t0 = time.perf_counter()
-        texts = render_model(topo, derive(topo, progress=lambda m: say(f"  {m}")), mhash,
-                             f"topology {topo.name} (runtime)")
+        if path == "noc":
+            say(f"model {topo.name}: emitting one-link kernels, the chain assembled in C (scalable path; "
+                f"once, cached in {d.parent})")
+            texts = render_noc_model(topo, mhash, f"topology {topo.name} (runtime, scalable path)")
+        else:
+            say(f"model {topo.name} is not in generated/: deriving it (once; cached in {d.parent})")
+            texts = render_model(topo, derive(topo, progress=lambda m: say(f"  {m}")), mhash,
+                                 f"topology {topo.name} (runtime)")
         texts["MODEL_HASH"] = mhash + "\n"
         tmp = d.with_name(d.name + f".{os.getpid()}.tmp")
         shutil.rmtree(tmp, ignore_errors=True)
@@ -164,9 +189,10 @@ def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str):
 class Library:
     """One compiled model: the cffi ``ffi``/``lib`` pair and the model's sizes."""
 
-    def __init__(self, topology, progress=None):
+    def __init__(self, topology, progress=None, assembly: str = None):
         self.topology = _topology(topology)
-        self.dir = model_directory(self.topology, progress)
+        self.assembly = choose_assembly(self.topology, assembly)
+        self.dir = model_directory(self.topology, progress, self.assembly)
         self.cname = self.topology.name.replace("-", "_")
         header = (self.dir / f"{self.cname}.h").read_text()
         sources, cdef, stub = runtime_sources(self.cname, header, (self.dir / f"{self.cname}.c").read_text(),
@@ -195,12 +221,14 @@ class Library:
         return self.ffi.cast("double *", self.ffi.from_buffer(a))
 
 
-def load_library(topology, progress=None) -> Library:
-    """The compiled library of a model name (``"r2_n2-2"``) or ``Topology`` (process-wide cache)."""
+def load_library(topology, progress=None, assembly: str = None) -> Library:
+    """The compiled library of a model name (``"r2_n2-2"``) or ``Topology`` (process-wide cache);
+    ``assembly``: "auto" (default), "symbolic" or "noc" (see ``choose_assembly``)."""
     topo = _topology(topology)
-    if topo.name not in _LIBS:
-        _LIBS[topo.name] = Library(topo, progress)
-    return _LIBS[topo.name]
+    key = (topo.name, choose_assembly(topo, assembly))
+    if key not in _LIBS:
+        _LIBS[key] = Library(topo, progress, key[1])
+    return _LIBS[key]
 
 
 def _rows(a, width: int, what: str) -> np.ndarray:
@@ -222,13 +250,14 @@ class CompiledModel:
     open-loop simulation in C.
     """
 
-    def __init__(self, arm, progress=None):
+    def __init__(self, arm, progress=None, assembly: str = None):
         from codegen.chain import Topology
         if arm.model != "nonlinear":
             raise ValueError(f"arm.model: the compiled backend generates the nonlinear model; "
                              f"{arm.model!r} runs on the numeric path (--backend numeric)")
         self.arm = arm
-        self.lib = load_library(Topology(arm.modes, bool(arm.gravity), arm.stiffening), progress)
+        self.lib = load_library(Topology(arm.modes, bool(arm.gravity), arm.stiffening), progress, assembly)
+        self.assembly = self.lib.assembly
         self.nq, self.r = self.lib.nq, self.lib.r
         self.p = np.ascontiguousarray(parameter_vector(arm))
         self.p_rigid = np.ascontiguousarray(parameter_vector(arm.rigid_counterpart()))

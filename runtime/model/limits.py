@@ -36,11 +36,12 @@ class Limit:
 # size limits: lifted by --allow-large
 LIMITS = {
     "scenario_bytes": Limit(1_000_000, "size of a scenario file (bytes)", "a scenario is a page of TOML"),
-    "links": Limit(8, "links of an arm", "each new topology is derived symbolically (minutes beyond this)"),
+    "links": Limit(12, "links of an arm", "each new topology compiles once (seconds); controllers and motion "
+                   "planning derive its full symbolic expansion (minutes from three links)"),
     "modes_per_link": Limit(8, "assumed modes of one link", "the modal series converges long before; "
                             "higher clamped-mass roots lose accuracy"),
-    "coordinates": Limit(32, "generalized coordinates of an arm (links + modes)",
-                         "symbolic derivation and emitted C grow steeply with the size"),
+    "coordinates": Limit(48, "generalized coordinates of an arm (links + modes)",
+                         "the dense solve grows as nq^3 and the symbolic expansion far faster"),
     "steps": Limit(5_000_000, "integration steps (t_final / dt)", "hours on the numeric path"),
     "output_rows": Limit(1_000_000, "output samples (t_final / output_dt)", "a CSV of ~1 GB"),
     "memory_bytes": Limit(2_000_000_000, "estimated memory of the sampled outputs (bytes)",
