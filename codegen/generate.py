@@ -222,6 +222,17 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel) ->
     u = [sp.Symbol(f"u{k + 1}", real=True) for k in range(r)]
     U = sp.Matrix(u)
 
+    # Rotating the whole arm changes neither its inertia nor (without gravity) its velocity and damping
+    # terms, so those are emitted in the angles relative to link 1, rth_i = th_i - th_1 (th_1 = 0):
+    # cos(th2 - th1) instead of its expansion, about 40% fewer ops for two links (bench/RESULTS.md).
+    # rth_i is computed directly from q (or as z_i - z_1), never by rounding th_i first.
+    rth = {ls.th: sp.Symbol(f"rth{ls.i}", real=True) for ls in model.links[1:]}
+
+    def invariant(expr):
+        th1 = model.links[0].th
+        sub = {th1: 0, **rth}
+        return expr.subs(sub).applyfunc(sp.expand) if isinstance(expr, sp.MatrixBase) else sp.expand(expr.subs(sub))
+
     def relative(m: ChainModel, with_u: bool):
         sub = relative_substitution(m)
         arrays = {"p": m.params, "q": m.q, "qd": m.qd}
@@ -230,33 +241,40 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel) ->
         # absolute angles first, then their rates (the rates do not depend on the angles)
         extra = [(s, e) for s, e in sub.items() if not str(s).startswith("d")]
         extra += [(s, e) for s, e in sub.items() if str(s).startswith("d")]
+        th1 = m.links[0].th
+        extra += [(rth[ls.th], sp.expand(sub[ls.th] - sub[th1])) for ls in m.links[1:]]
         return _prelude(arrays, extra)
 
     rel, rel_u = relative(model, False), relative(model, True)
-    absolute = _prelude({"p": model.params, "z": model.ZD, "zd": model.ZDd})
-    absolute_u = _prelude({"p": model.params, "z": model.ZD, "zd": model.ZDd, "u": u})
+    rth_abs = [(rth[ls.th], ls.th - model.links[0].th) for ls in model.links[1:]]
+    absolute = _prelude({"p": model.params, "z": model.ZD, "zd": model.ZDd}, rth_abs)
+    absolute_u = _prelude({"p": model.params, "z": model.ZD, "zd": model.ZDd, "u": u}, rth_abs)
+    # what is invariant: M always; the velocity and damping terms, and the energy, without gravity
+    inv = invariant
+    invF = invariant if not topology.gravity else (lambda e: e)
     q, z = sp.Matrix(model.q), sp.Matrix(model.ZD)
     outs = chain_outputs(model)
     rigid_u = relative(rigid, False)
     body = {
-        "mass_matrix": (_symmetric("out", model.M), rel),
-        "bias": (_dense("out", model.F), rel),
+        "mass_matrix": (_symmetric("out", inv(model.M)), rel),
+        "bias": (_dense("out", invF(model.F)), rel),
         "stiffness": (_dense("out", model.K), rel),
         "input_matrix": (_dense("out", model.B), rel),
-        "terms": (_symmetric("M", model.M, lower_only=True) + _dense("b", model.B * U - model.F - model.K * q), rel_u),
-        "energy": (_dense("out", outs["energy"]), rel),
+        "terms": (_symmetric("M", inv(model.M), lower_only=True)
+                  + _dense("b", invF(model.B * U - model.F - model.K * q)), rel_u),
+        "energy": (_dense("out", invF(outs["energy"])), rel),
         "tips": (_dense("out", outs["tips"]), rel),
         "tip_velocities": (_dense("out", outs["tip_velocities"]), rel),
         "end_effector": (_dense("out", outs["end_effector"]), rel),
         "shadow": (_dense("out", outs["shadow"]), rel),
         "chord": (_dense("out", outs["chord"]), rel),
-        "abs_mass_matrix": (_symmetric("out", model.M_D), absolute),
-        "abs_bias": (_dense("out", model.F_D), absolute),
+        "abs_mass_matrix": (_symmetric("out", inv(model.M_D)), absolute),
+        "abs_bias": (_dense("out", invF(model.F_D)), absolute),
         "abs_stiffness": (_dense("out", model.K_D), absolute),
         "abs_input_matrix": (_dense("out", model.B_D), absolute),
-        "abs_terms": (_symmetric("M", model.M_D, lower_only=True)
-                      + _dense("b", model.B_D * U - model.F_D - model.K_D * z), absolute_u),
-        "rigid_terms": (_symmetric("M", rigid.M) + _dense("F", rigid.F), rigid_u),
+        "abs_terms": (_symmetric("M", inv(model.M_D), lower_only=True)
+                      + _dense("b", invF(model.B_D * U - model.F_D - model.K_D * z)), absolute_u),
+        "rigid_terms": (_symmetric("M", inv(rigid.M)) + _dense("F", invF(rigid.F)), rigid_u),
     }
     fns = [_function(name, doc, args, *body[name], static=static, batch_size=batch)
            for name, doc, args, static, batch in _API(nq, r)]
