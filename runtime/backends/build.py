@@ -30,7 +30,8 @@ from typing import Dict, Sequence
 __all__ = ["CompilerNotFound", "BuildError", "CacheUnavailable", "build_cache_dir", "compiler",
            "require_compiler", "require_cache", "build_extension", "file_digest", "FLAGS"]
 
-FLAGS = ("-O2", "-std=c99", "-fno-math-errno")
+# -g0: no debug information in generated code (Python's own CFLAGS carry -g; it only adds compile time)
+FLAGS = ("-O2", "-std=c99", "-fno-math-errno", "-g0")
 
 
 class CompilerNotFound(RuntimeError):
