@@ -39,16 +39,26 @@ static double flx_K(const flx_link *L, const double *pl, int j, int k)
 }
 
 /* M^ (full, row-major), F^ (with the joint and modal damping), the tips, the tip velocities and the
- * potential, in absolute coordinates; any output may be NULL. */
+ * potential, in absolute coordinates; any output may be NULL.
+ *
+ * A forward pass over the links gives each base's velocity and velocity-dependent acceleration (from
+ * the tip kernels) and each link's M_i, h_i (body kernels).  Link i's base block M_i,bb (2 x 2) enters
+ * every pair of columns of the links before it, as A_c' M_i,bb A_d with A_c the base Jacobian's column
+ * c; summed over i > max(link(c), link(d)) with suffix sums, that is O(nq^2) instead of O(r nq^2).
+ * The force on the base, f_i,b, enters the columns before link i the same way. */
 static void flx_assemble(const flx_chain *c, const double *z, const double *zd, const double *p,
                          double *MD, double *FD, double *tips, double *tipv, double *V)
 {
-    const int nq = c->nq;
+    const int nq = c->nq, r = c->r;
     const double g = p[c->ig];
-    double A[2][FLX_NQMAX];   /* d(base position)/dZ_D, columns < zo of the current link */
+    double A[2][FLX_NQMAX];    /* column c: d(tip of link(c))/d z_c, i.e. the base Jacobian of later links */
+    int owner[FLX_NQMAX];      /* the link each Z_D column belongs to */
     double base[2] = {0.0, 0.0}, vb[2] = {0.0, 0.0}, ab[2] = {0.0, 0.0};
     double Mi[FLX_NBMAX * FLX_NBMAX], hi[FLX_NBMAX], v[FLX_NBMAX], f[FLX_NBMAX];
     double o[2], J[2 * (FLX_NMAX + 1)], a[2];
+    double Sbb[FLX_NQMAX + 1][4];  /* Sbb[i] = sum_{k >= i} M_k,bb (row-major 2 x 2) */
+    double Sf[FLX_NQMAX + 1][2];   /* Sf[i] = sum_{k >= i} f_k,b */
+    const int dyn = MD || FD;
     if (MD)
         for (int k = 0; k < nq * nq; ++k)
             MD[k] = 0.0;
@@ -57,48 +67,52 @@ static void flx_assemble(const flx_chain *c, const double *z, const double *zd, 
             FD[k] = 0.0;
     if (V)
         *V = 0.0;
-    for (int i = 0; i < c->r; ++i) {
+    for (int i = 0; i < r; ++i) {
         const flx_link *L = &c->link[i];
         const double *pl = p + L->po;
         const int n = L->n, nb = 3 + n, no = 1 + n, zo = L->zo;
         const double *x = z + zo, *xd = zd + zo;
-        if (MD || FD) {
+        for (int k = 0; k < no; ++k)
+            owner[zo + k] = i;
+        if (dyn) {
             v[0] = vb[0];
             v[1] = vb[1];
             for (int k = 0; k < no; ++k)
                 v[2 + k] = xd[k];
             L->body(pl, g, x, v, Mi, hi);
+            Sbb[i][0] = Mi[0];
+            Sbb[i][1] = Mi[1];
+            Sbb[i][2] = Mi[nb];
+            Sbb[i][3] = Mi[nb + 1];
         }
         if (MD) {
-            for (int r = 0; r < no; ++r)
-                for (int s = 0; s < no; ++s)
-                    MD[(zo + r) * nq + zo + s] += Mi[(2 + r) * nb + 2 + s];
+            /* own-own block, and own-earlier through the base: A_c' M_i,bo */
+            for (int rr = 0; rr < no; ++rr)
+                for (int ss = 0; ss < no; ++ss)
+                    MD[(zo + rr) * nq + zo + ss] += Mi[(2 + rr) * nb + 2 + ss];
             for (int cc = 0; cc < zo; ++cc) {
                 const double A0 = A[0][cc], A1 = A[1][cc];
-                for (int s = 0; s < no; ++s) {
-                    const double w = A0 * Mi[2 + s] + A1 * Mi[nb + 2 + s];
-                    MD[cc * nq + zo + s] += w;
-                    MD[(zo + s) * nq + cc] += w;
+                for (int ss = 0; ss < no; ++ss) {
+                    const double w = A0 * Mi[2 + ss] + A1 * Mi[nb + 2 + ss];
+                    MD[cc * nq + zo + ss] += w;
+                    MD[(zo + ss) * nq + cc] += w;
                 }
-                const double w0 = A0 * Mi[0] + A1 * Mi[nb], w1 = A0 * Mi[1] + A1 * Mi[nb + 1];
-                for (int d = 0; d < zo; ++d)
-                    MD[cc * nq + d] += w0 * A[0][d] + w1 * A[1][d];
             }
         }
         if (FD) {
             for (int k = 0; k < nb; ++k)
                 f[k] = hi[k] + Mi[k * nb] * ab[0] + Mi[k * nb + 1] * ab[1];
-            for (int cc = 0; cc < zo; ++cc)
-                FD[cc] += A[0][cc] * f[0] + A[1][cc] * f[1];
-            for (int s = 0; s < no; ++s)
-                FD[zo + s] += f[2 + s];
+            Sf[i][0] = f[0];
+            Sf[i][1] = f[1];
+            for (int ss = 0; ss < no; ++ss)
+                FD[zo + ss] += f[2 + ss];
         }
         if (V) {
             double Vi;
             L->pot(pl, g, base, x, &Vi);
             *V += Vi;
         }
-        if (i + 1 == c->r && !tips && !tipv)
+        if (i + 1 == r && !tips && !tipv)
             break;  /* the last tip is only an output */
         L->tip(pl, x, xd, o, J, a);
         for (int k = 0; k < no; ++k) {
@@ -118,6 +132,41 @@ static void flx_assemble(const flx_chain *c, const double *z, const double *zd, 
         if (tipv) {
             tipv[2 * i] = vb[0];
             tipv[2 * i + 1] = vb[1];
+        }
+    }
+    if (dyn) {
+        /* suffix sums: entry i holds the links i .. r-1; entry r is zero */
+        for (int k = 0; k < 4; ++k)
+            Sbb[r][k] = 0.0;
+        Sf[r][0] = Sf[r][1] = 0.0;
+        for (int i = r - 1; i >= 0; --i) {
+            for (int k = 0; k < 4; ++k)
+                Sbb[i][k] += Sbb[i + 1][k];
+            if (FD) {
+                Sf[i][0] += Sf[i + 1][0];
+                Sf[i][1] += Sf[i + 1][1];
+            }
+        }
+    }
+    if (MD) {
+        /* earlier-earlier: column pair (cc, d), d <= cc, gets A_cc' (sum of M_i,bb over i > owner[cc]) A_d */
+        const int last = c->link[r - 1].zo;  /* the last link's columns move no base */
+        for (int cc = 0; cc < last; ++cc) {
+            const double *S = Sbb[owner[cc] + 1];
+            const double w0 = A[0][cc] * S[0] + A[1][cc] * S[2], w1 = A[0][cc] * S[1] + A[1][cc] * S[3];
+            for (int d = 0; d < cc; ++d) {
+                const double w = w0 * A[0][d] + w1 * A[1][d];
+                MD[cc * nq + d] += w;
+                MD[d * nq + cc] += w;
+            }
+            MD[cc * nq + cc] += w0 * A[0][cc] + w1 * A[1][cc];
+        }
+    }
+    if (FD) {
+        const int last = c->link[r - 1].zo;
+        for (int cc = 0; cc < last; ++cc) {
+            const double *S = Sf[owner[cc] + 1];
+            FD[cc] += A[0][cc] * S[0] + A[1][cc] * S[1];
         }
     }
     if (!FD)
@@ -181,13 +230,30 @@ static void flx_Pt(const flx_chain *c, const double *p, const double *y, int ys,
     }
 }
 
-/* M = P' M^ P, both full row-major nq x nq */
+/* M = P' M^ P, both full row-major nq x nq: P' on the rows as suffix sums of whole rows (contiguous),
+ * then P' on each row of the result (= P on the columns) */
 static void flx_PtMP(const flx_chain *c, const double *p, const double *MD, double *M)
 {
     const int nq = c->nq;
     double W[FLX_NQMAX * FLX_NQMAX];  /* P' M^: q rows, Z_D columns */
-    for (int col = 0; col < nq; ++col)
-        flx_Pt(c, p, MD + col, nq, W + col, nq);
+    double S[FLX_NQMAX];              /* the sum of the th rows of the links after the current one */
+    for (int k = 0; k < nq; ++k)
+        S[k] = 0.0;
+    for (int i = c->r - 1; i >= 0; --i) {
+        const flx_link *L = &c->link[i];
+        const double *pl = p + L->po;
+        for (int j = 0; j < L->n; ++j) {
+            const double s = pl[L->idphiL + j];
+            const double *src = MD + (L->zo + 1 + j) * nq;
+            double *dst = W + (L->lo + j) * nq;
+            for (int k = 0; k < nq; ++k)
+                dst[k] = src[k] + s * S[k];
+        }
+        const double *th = MD + L->zo * nq;
+        double *dst = W + i * nq;
+        for (int k = 0; k < nq; ++k)
+            dst[k] = S[k] += th[k];
+    }
     for (int row = 0; row < nq; ++row)
         flx_Pt(c, p, W + row * nq, 1, M + row * nq, 1);
 }
