@@ -248,6 +248,10 @@ class CompiledModel:
     ``shadow`` ``(N, 2)``, ``chord_angles`` ``(N, r)`` rad.  ``p`` (optional) replaces the arm's
     parameter vector: ``(np,)`` for all rows or ``(N, np)`` one per row.  ``simulate`` runs a whole
     open-loop simulation in C.
+
+    ``assembly``: ``"auto"`` (default; ``$FLEXLINK_ASSEMBLY`` if set), ``"symbolic"`` (the whole chain
+    expanded into one expression) or ``"noc"`` (one-link kernels assembled in C, for any number of
+    links); ``self.assembly`` says which one was built.
     """
 
     def __init__(self, arm, progress=None, assembly: str = None):
