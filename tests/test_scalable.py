@@ -184,3 +184,27 @@ def test_the_choice_of_assembly_is_automatic_and_can_be_forced(monkeypatch):
     monkeypatch.setenv("FLEXLINK_ASSEMBLY", "fast")
     with pytest.raises(ValueError, match="assembly"):
         choose_assembly(Topology((2, 2)))
+
+
+def test_a_six_link_scenario_runs_on_the_scalable_path_and_says_so(tmp_path, monkeypatch):
+    """`flexlink simulate` on a six-link arm: built on the scalable path, reported in summary.json, and
+    the same trajectory as the numeric path (RK4 at the same step: the two differ by rounding only)."""
+    import json
+
+    from runtime.app.cli import main
+    monkeypatch.delenv("FLEXLINK_ASSEMBLY", raising=False)
+    links = "".join("\n[[arm.link]]\nlength = 0.3\nmass_per_length = 0.5\nEI = 20.0\nmodes = 2\n"
+                    "tip_mass = 0.05\n" for _ in range(6))
+    text = ('name = "six"\n[arm]\ngravity = 0.0\nhub_inertia = 1e-3\n' + links +
+            '\n[input]\ntype = "bang_bang"\namplitude = [0.2, 0.1, 0.05, 0.02, 0.01, 0.005]\n'
+            f'switch = {[0.05] * 6}\nstop = {[0.1] * 6}\n\n[simulation]\nt_final = 0.1\nintegrator = "rk4"\ndt = 2e-4\n'
+            'output_dt = 1e-2\n')
+    (tmp_path / "six.toml").write_text(text)
+    out = {}
+    for backend in ("c", "numeric"):
+        assert main(["simulate", str(tmp_path / "six.toml"), "--out", str(tmp_path / backend),
+                     "--backend", backend]) == 0
+        out[backend] = np.loadtxt(tmp_path / backend / "timeseries.csv", delimiter=",", skiprows=1)
+    summary = json.loads((tmp_path / "c" / "summary.json").read_text())
+    assert summary["backend"] == "c" and summary["assembly"] == "noc"
+    assert np.abs(out["c"] - out["numeric"]).max() < 1e-9 * max(1.0, np.abs(out["numeric"]).max())
