@@ -43,20 +43,20 @@ def _arm(modes):
     return Arm([Link(0.5, 0.78, 166.7, n, tip_mass=0.5, tip_inertia=1e-3) for n in modes], hub_inertia=1e-3)
 
 
-def build(modes, path):
+def build(modes, path, relative_angles=True):
     topo = Topology(modes, False)
     name = topo.name.replace("-", "_")
     t0 = time.perf_counter()
     if path == "symbolic":
         model = derive(topo)
         t1 = time.perf_counter()
-        texts = render_model(topo, model, model_hash(topo), f"bench {topo.name}")
+        texts = render_model(topo, model, model_hash(topo), f"bench {topo.name}", relative_angles=relative_angles)
     else:
         t1 = t0
         texts = render_noc_model(topo, model_hash(topo, assembly="noc"), f"bench {topo.name}")
     t2 = time.perf_counter()
     sources, cdef, stub = runtime_sources(name, texts[f"{name}.h"], texts[f"{name}.c"], texts[f"{name}.cdef"])
-    mod = build_extension(f"{name}_{path}", sources, cdef, stub)
+    mod = build_extension(f"{name}_{path}{'' if relative_angles else '_abs'}", sources, cdef, stub)
     t3 = time.perf_counter()
     header = texts[f"{name}.h"]
     ops = {line.split(":")[0].strip(" *"): int(line.split(":")[1]) for line in header.splitlines()
@@ -141,6 +141,16 @@ def main():
         sym_fd[modes] = forward(b, arm, q, qd, u)[0]
         rows.append(dict(path="symbolic", modes=modes, nq=arm.nq, ns=ns_per_call(b, arm), agree="reference", **b))
         print(f"    {rows[-1]['total']:.1f} s, {rows[-1]['ns']:.0f} ns", file=sys.stderr, flush=True)
+    # the symbolic emission before the rotation-invariant rewrite (every function in absolute angles)
+    before = []
+    for modes in [(2, 2)]:
+        print(f"  scaling: symbolic {modes}, absolute-angle emission ...", file=sys.stderr, flush=True)
+        b = build(modes, "symbolic", relative_angles=False)
+        arm = _arm(modes)
+        q, qd, u = states(arm, 2000, seed=1)
+        agree = f"{rel(forward(b, arm, q, qd, u)[0], sym_fd[modes]):.1e} (relative-angle emission)" if modes in sym_fd else ""
+        before.append(dict(path="symbolic, absolute angles", modes=modes, nq=arm.nq, ns=ns_per_call(b, arm),
+                           agree=agree, **b))
     for modes in noc_cases:
         print(f"  scaling: scalable {modes} ...", file=sys.stderr, flush=True)
         b = build(modes, "noc")
@@ -163,9 +173,9 @@ def main():
     print("| path | r | modes | nq | derive (s) | emit (s) | compile (s) | build total (s) | C source (KiB) "
           "| ops M + (Bu - F - Kq) | forward dynamics in C (ns) | symbolic / scalable | forward dynamics agree to |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for w in rows:
+    for w in before + rows:
         m = w["modes"]
-        ratio = ns.get(("symbolic", m), np.nan) / ns.get(("scalable", m), np.nan)
+        ratio = ns.get(("symbolic", m), np.nan) / ns.get(("scalable", m), np.nan) if w in rows else np.nan
         ops = w["ops"].get("terms", "")
         print(f"| {w['path']} | {len(m)} | {'-'.join(map(str, m))} | {w['nq']} | {w['derive']:.2f} | {w['emit']:.2f} "
               f"| {w['compile']:.2f} | {w['total']:.1f} | {w['size_kb']:.0f} | {ops} | {w['ns']:.0f} "

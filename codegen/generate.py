@@ -214,8 +214,12 @@ def _API(nq: int, r: int):
     ]
 
 
-def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel) -> List[Dict]:
-    """Every emitted function of one model (the C and CasADi templates render the same list)."""
+def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel,
+                    relative_angles: bool = True) -> List[Dict]:
+    """Every emitted function of one model (the C and CasADi templates render the same list).
+
+    ``relative_angles=False`` emits every function in the absolute angles (the form before the
+    rotation-invariant rewrite; bench/scaling.py measures both)."""
     from .outputs import chain_outputs
 
     nq, r = len(model.q), topology.r
@@ -250,8 +254,8 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel) ->
     absolute = _prelude({"p": model.params, "z": model.ZD, "zd": model.ZDd}, rth_abs)
     absolute_u = _prelude({"p": model.params, "z": model.ZD, "zd": model.ZDd, "u": u}, rth_abs)
     # what is invariant: M always; the velocity and damping terms, and the energy, without gravity
-    inv = invariant
-    invF = invariant if not topology.gravity else (lambda e: e)
+    inv = invariant if relative_angles else (lambda e: e)
+    invF = invariant if relative_angles and not topology.gravity else (lambda e: e)
     q, z = sp.Matrix(model.q), sp.Matrix(model.ZD)
     outs = chain_outputs(model)
     rigid_u = relative(rigid, False)
@@ -282,7 +286,7 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel) ->
 
 
 def render_model(topology: Topology, model: ChainModel, model_hash: str, source: str,
-                 rigid: ChainModel = None) -> Dict[str, str]:
+                 rigid: ChainModel = None, relative_angles: bool = True) -> Dict[str, str]:
     """The generated files of one model, as ``{filename: text}``."""
     import jinja2
 
@@ -290,7 +294,7 @@ def render_model(topology: Topology, model: ChainModel, model_hash: str, source:
         rigid = derive(Topology((0,) * topology.r, topology.gravity))
     name = topology.name.replace("-", "_")
     nq = len(model.q)
-    functions = model_functions(topology, model, rigid)
+    functions = model_functions(topology, model, rigid, relative_angles)
     ctx = dict(name=name, source=source, r=topology.r, modes=list(topology.modes),
                gravity=topology.gravity, model_hash=model_hash, nq=nq,
                coords=[str(c) for c in model.q], abs_coords=[str(c) for c in model.ZD],
