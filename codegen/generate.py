@@ -65,7 +65,7 @@ def model_hash(topology: Topology, shash: str = None, assembly: str = "symbolic"
     if assembly == "noc":
         from .kernels import KERNEL_SOURCES
         files = [CODEGEN / n for n in KERNEL_SOURCES] + [TEMPLATES / t for t in NOC_TEMPLATES.values()] + \
-            [TEMPLATES / "c/noc_chain.c"]
+            [TEMPLATES / "c/noc_chain.c", TEMPLATES / "casadi/noc_chain.py"]
         return hashlib.sha256(f"{topology.name}|noc|{_hash_files(files)}".encode()).hexdigest()[:16]
     shash = shash or source_hash()
     return hashlib.sha256(f"{topology.name}|{shash}".encode()).hexdigest()[:16]
@@ -311,7 +311,8 @@ def render_model(topology: Topology, model: ChainModel, model_hash: str, source:
 
 
 # the scalable path's files: the same header and cdef as the symbolic models, its own C
-NOC_TEMPLATES = {"{name}.h": "c/model.h.j2", "{name}.c": "c/noc_model.c.j2", "{name}.cdef": "c/model.cdef.j2"}
+NOC_TEMPLATES = {"{name}.h": "c/model.h.j2", "{name}.c": "c/noc_model.c.j2", "{name}.cdef": "c/model.cdef.j2",
+                 "{name}_casadi.py": "casadi/noc_model.py.j2"}
 
 def render_noc_model(topology: Topology, model_hash: str, source: str) -> Dict[str, str]:
     """The scalable path's files of ``topology``: one-link kernels, the chain assembled in C."""
@@ -339,8 +340,11 @@ def render_noc_model(topology: Topology, model_hash: str, source: str) -> Dict[s
                nmax=max(topology.modes))
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined)
-    env.filters["code"] = _c
-    return {pattern.format(name=name): env.get_template(t).render(**ctx) for pattern, t in NOC_TEMPLATES.items()}
+    out = {}
+    for pattern, t in NOC_TEMPLATES.items():
+        env.filters["code"] = _py if t.startswith("casadi/") else _c
+        out[pattern.format(name=name)] = env.get_template(t).render(**ctx)
+    return out
 
 
 def generate_main(model_files=None, check: bool = False, force: bool = False) -> int:

@@ -61,6 +61,7 @@ class LinkLayout:
     iK: int
     icj: int
     ibeta: int
+    np: int       # the slice's length
 
 
 def link_layouts(topology: Topology, rigid: bool = False) -> List[LinkLayout]:
@@ -76,7 +77,7 @@ def link_layouts(topology: Topology, rigid: bool = False) -> List[LinkLayout]:
         idx = names.index
         out.append(LinkLayout(KernelKey(n, gs, topology.gravity), po, zo, lo, idx("L1"),
                               idx("phiL1_1") if n else 0, idx("dphiL1_1") if n else 0,
-                              idx("K1_11") if n else 0, idx("cj1"), idx("beta1")))
+                              idx("K1_11") if n else 0, idx("cj1"), idx("beta1"), len(names)))
         po += len(names)
         zo += 1 + n
         lo += n
@@ -120,4 +121,13 @@ def kernel_functions(keys) -> List[Dict]:
                              "const double *pl, double g, const double *b, const double *x, double *V",
                              _dense("V", sp.Matrix([V])),
                              _prelude({"pl": pl, "b": [ls.X0, ls.Y0], "x": x}), static=True))
+    for f in fns:  # the CasADi module's Python form: argument names and the output arrays it returns
+        sizes = {}
+        for arr, i, _ in f["outputs"]:
+            sizes[arr] = max(sizes.get(arr, 0), i + 1)
+        outs = [a.strip().split("*")[-1] for a in f["args"].split(",")
+                if "*" in a and not a.strip().startswith("const")]
+        f["arrays"] = [(a, sizes.get(a, 0)) for a in outs]
+        f["pyargs"] = ", ".join(a.strip().split("*")[-1].split()[-1] for a in f["args"].split(",")
+                                if a.strip().startswith("const") or a.strip().startswith("double g"))
     return fns

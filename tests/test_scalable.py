@@ -208,3 +208,48 @@ def test_a_six_link_scenario_runs_on_the_scalable_path_and_says_so(tmp_path, mon
     summary = json.loads((tmp_path / "c" / "summary.json").read_text())
     assert summary["backend"] == "c" and summary["assembly"] == "noc"
     assert np.abs(out["c"] - out["numeric"]).max() < 1e-9 * max(1.0, np.abs(out["numeric"]).max())
+
+
+@pytest.mark.parametrize("name", ["r2_n2-2", "r2_n1-2_g_gs"])
+def test_scalable_casadi_graphs_equal_the_symbolic_ones(name, rng):
+    """The scalable path's CasADi module (the same assembly on SX) against the symbolic module:
+    every function, the forward dynamics and the rigid inverse dynamics, to 1e-12."""
+    from runtime.backends.casadi_backend import casadi_functions
+    from runtime.backends.compiled import load_library
+    from runtime.model.parameters import parameter_vector
+    noc, sym = casadi_functions(name, "noc"), casadi_functions(name, "symbolic")
+    lib = load_library(name, assembly="noc")
+    nq, r = lib.nq, lib.r
+    p = rng.uniform(0.2, 2.0, size=lib.np)
+    q, qd, u = rng.normal(size=nq), rng.normal(size=nq), rng.normal(size=r)
+    for fn, _ in _sizes(nq, r):
+        a, b = np.array(noc[fn](q, qd, p)), np.array(sym[fn](q, qd, p))
+        assert _rel(a, b) < TOL, fn
+    arm = _arm_for(lib.topology, rng)
+    pa = parameter_vector(arm)
+    qs = np.concatenate([q[:r], 1e-4 * q[r:]])
+    # the same solve of inputs that differ by rounding: the difference grows by cond(M) (1e4..1e6 here)
+    cond = np.linalg.cond(np.array(sym["mass_matrix"](qs, qd, pa)))
+    assert _rel(np.array(noc["forward_dynamics"](qs, qd, u, pa)),
+                np.array(sym["forward_dynamics"](qs, qd, u, pa))) < max(TOL, nq * 2.2e-16 * cond)
+    pr = parameter_vector(arm.rigid_counterpart())
+    a = np.array(noc["rigid_inverse_dynamics"](q[:r], qd[:r], u, pr))
+    assert _rel(a, np.array(sym["rigid_inverse_dynamics"](q[:r], qd[:r], u, pr))) < TOL
+
+
+def test_scalable_casadi_graph_of_six_links_equals_its_c(rng):
+    """Six links: the CasADi state derivative (SX) and the C state derivative of the scalable path."""
+    from runtime.backends.casadi_backend import casadi_functions
+    from runtime.backends.compiled import CompiledModel
+    from runtime.model.parameters import parameter_vector
+    arm = random_arm(rng, (2,) * 6, gravity=9.81, damping=True)
+    cm = CompiledModel(arm)
+    assert cm.assembly == "noc"
+    f = casadi_functions("r6_n2-2-2-2-2-2_g")["state_derivative"]
+    x = np.concatenate([rng.normal(size=arm.r), 1e-3 * rng.normal(size=arm.nq - arm.r), rng.normal(size=arm.nq)])
+    u = rng.normal(size=arm.r)
+    got = np.array(f(x, u, parameter_vector(arm))).ravel()
+    want = cm.state_derivative(x, u).ravel()
+    M = cm.mass_matrix(x[:arm.nq])[0]
+    # CasADi's SX solve (QR, no pivoting) against the C Cholesky: both backward stable for SPD M
+    assert _rel(got, want) < max(TOL, arm.nq * 2.2e-16 * np.linalg.cond(M))

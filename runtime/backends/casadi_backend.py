@@ -16,12 +16,11 @@ __all__ = ["casadi_functions", "CasadiCompiled"]
 
 
 @lru_cache(maxsize=None)
-def _module(name: str):
+def _module(name: str, assembly: str = None):
     topo = _topology(name)
     cname = topo.name.replace("-", "_")
-    # CasADi graphs come from the full symbolic expansion (the scalable path emits C only)
-    path = model_directory(topo, assembly="symbolic") / f"{cname}_casadi.py"
-    spec = importlib.util.spec_from_file_location(f"_flexlink_casadi_{cname}", path)
+    path = model_directory(topo, assembly=assembly) / f"{cname}_casadi.py"
+    spec = importlib.util.spec_from_file_location(f"_flexlink_casadi_{cname}_{path.parent.name}", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -76,9 +75,10 @@ def assemble_functions(mod) -> Dict:
 
 
 @lru_cache(maxsize=None)
-def casadi_functions(name: str) -> Dict:
-    """``{function name: casadi.Function}`` for model ``name`` (built once per process)."""
-    return assemble_functions(_module(name))
+def casadi_functions(name: str, assembly: str = None) -> Dict:
+    """``{function name: casadi.Function}`` for model ``name`` (built once per process); ``assembly`` as
+    for ``compiled.load_library`` (the scalable path's graphs are assembled on SX from the kernels)."""
+    return assemble_functions(_module(name, assembly))
 
 
 class CasadiCompiled:

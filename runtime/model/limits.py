@@ -36,8 +36,8 @@ class Limit:
 # size limits: lifted by --allow-large
 LIMITS = {
     "scenario_bytes": Limit(1_000_000, "size of a scenario file (bytes)", "a scenario is a page of TOML"),
-    "links": Limit(12, "links of an arm", "each new topology compiles once (seconds); controllers and motion "
-                   "planning derive its full symbolic expansion (minutes from three links)"),
+    "links": Limit(12, "links of an arm", "each new topology compiles once (seconds); the dense solve and the "
+                   "closed-loop graphs grow with the square of the coordinates"),
     "modes_per_link": Limit(8, "assumed modes of one link", "the modal series converges long before; "
                             "higher clamped-mass roots lose accuracy"),
     "coordinates": Limit(48, "generalized coordinates of an arm (links + modes)",
