@@ -250,6 +250,5 @@ def test_scalable_casadi_graph_of_six_links_equals_its_c(rng):
     u = rng.normal(size=arm.r)
     got = np.array(f(x, u, parameter_vector(arm))).ravel()
     want = cm.state_derivative(x, u).ravel()
-    M = cm.mass_matrix(x[:arm.nq])[0]
-    # CasADi's SX solve (QR, no pivoting) against the C Cholesky: both backward stable for SPD M
-    assert _rel(got, want) < max(TOL, arm.nq * 2.2e-16 * np.linalg.cond(M))
+    # the same Cholesky on the same M and b, in CasADi and in C: rounding only
+    assert _rel(got, want) < TOL

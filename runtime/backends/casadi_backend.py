@@ -41,6 +41,38 @@ def _symmetric_from_lower(ca, entries, n):
     return out
 
 
+def _spd_solve(ca, Ml, rhs, n):
+    """``M^-1 b`` for a symmetric positive definite ``M`` given by its lower triangle (row-major entries
+    ``Ml``): Cholesky on SX, the algorithm of the C runtime.  CasADi's default SX ``solve`` is a QR
+    factorization without pivoting, which on an ill-conditioned mass matrix (many links, high modes:
+    cond(M) ~ 1e9) loses digits the Cholesky keeps."""
+    L = [[0] * n for _ in range(n)]
+    for j in range(n):
+        d = Ml[j * n + j]
+        for k in range(j):
+            d = d - L[j][k] * L[j][k]
+        d = ca.sqrt(d)
+        L[j][j] = d
+        for i in range(j + 1, n):
+            s = Ml[i * n + j]
+            for k in range(j):
+                s = s - L[i][k] * L[j][k]
+            L[i][j] = s / d
+    y = []
+    for i in range(n):
+        s = rhs[i]
+        for k in range(i):
+            s = s - L[i][k] * y[k]
+        y.append(s / L[i][i])
+    x = [0] * n
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s = s - L[k][i] * x[k]
+        x[i] = s / L[i][i]
+    return ca.vertcat(*x)
+
+
 _SQUARE = ("mass_matrix", "stiffness", "abs_mass_matrix", "abs_stiffness")
 _INPUT = ("input_matrix", "abs_input_matrix")
 
@@ -62,7 +94,7 @@ def assemble_functions(mod) -> Dict:
     for key, terms in mod.TERMS.items():
         a, b = ("z", "zd") if key.startswith("abs_") else ("q", "qd")
         Ml, rhs = terms(q, qd, u, p)
-        qdd = ca.solve(_symmetric_from_lower(ca, Ml, NQ), ca.vertcat(*rhs))
+        qdd = _spd_solve(ca, Ml, rhs, NQ)
         fns[key] = ca.Function(f"{mod.NAME}_{key}", [q, qd, u, p], [qdd], [a, b, "u", "p"], ["qdd"])
         sd = key.replace("forward_dynamics", "state_derivative")
         fns[sd] = ca.Function(f"{mod.NAME}_{sd}", [ca.vertcat(q, qd), u, p], [ca.vertcat(qd, qdd)],
