@@ -4,7 +4,7 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: all venv generate test test-fast demo bench docs reports reports-check clean
+.PHONY: all venv generate test test-fast demo bench docs reports reports-check mutation clean
 
 all: test
 
@@ -38,6 +38,12 @@ reports: $(STAMP)
 # the byte-for-byte check of every report, the heavy studies included
 reports-check: $(STAMP)
 	FLEXLINK_ALL_REPORTS=1 $(BIN)/python -m pytest -q tests/test_reports.py
+
+# the tool-driven mutation run (cosmic-ray, ~1 h on 2 cores): its section of tests/MUTATION.md
+mutation: $(STAMP)
+	$(BIN)/pip install --quiet -e ".[mutation]"
+	nice -n 10 $(BIN)/python tests/mutation/run_tool.py
+	$(BIN)/python tests/mutation/run_tool.py --recheck
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py

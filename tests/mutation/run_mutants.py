@@ -1,5 +1,6 @@
 """A targeted mutation run over the core modules: plausible bugs planted one at a time in a scratch
-copy of the project, each followed by the tests that should catch it.  Writes tests/MUTATION.md.
+copy of the project, each followed by the tests that should catch it.  Writes the "targeted"
+section of tests/MUTATION.md (tests/mutation/run_tool.py owns the "tool" section).
 
     .venv/bin/python tests/mutation/run_mutants.py [--only NAME ...]
 
@@ -121,7 +122,7 @@ HISTORY = ("The first pass of this run (2026-12-15) left two survivors, both now
 
 def write(rows):
     killed = sum(r[4] == "killed" for r in rows)
-    out = ["# Mutation run", "",
+    out = ["## Targeted run (hand-chosen mutants)", "",
            "Written by `tests/mutation/run_mutants.py`: plausible bugs planted one at a time in a scratch copy",
            "(the four survivors of the hand mutation run among them), each followed by the tests that should",
            "catch it.  Not a tool-generated campaign over every operator: the mutants are chosen where a wrong",
@@ -132,7 +133,10 @@ def write(rows):
     survivors = [r for r in rows if r[4] != "killed"]
     if survivors:
         out += ["", "Survivors:", ""] + [f"- {r[0]}: not caught by the tests named in the script" for r in survivors]
-    (ROOT / "tests" / "MUTATION.md").write_text("\n".join(out) + "\n")
+    # its own marked section of MUTATION.md: the tool-driven run (run_tool.py) keeps its own
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from sections import write_section
+    write_section("targeted", "\n".join(out))
 
 
 if __name__ == "__main__":

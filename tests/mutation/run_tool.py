@@ -1,0 +1,347 @@
+"""A tool-driven mutation run (cosmic-ray) over the core modules; writes the "tool" section of
+tests/MUTATION.md (tests/mutation/run_mutants.py owns the "targeted" one).
+
+    nice -n 10 .venv/bin/python tests/mutation/run_tool.py            # the whole run (~1 h on 2 cores)
+    .venv/bin/python tests/mutation/run_tool.py --only imc manifold    # some modules
+    .venv/bin/python tests/mutation/run_tool.py --recheck              # rerun the survivors only
+    .venv/bin/python tests/mutation/run_tool.py --write                # rewrite MUTATION.md from results
+
+Why cosmic-ray (not mutmut): cosmic-ray mutates one source file on disk, runs an arbitrary shell
+command with a per-mutant timeout and restores the file, so the project runs exactly as it always
+does (cffi builds, the generated C, the derivation cache, the templates found next to the code).
+mutmut 3 instead rewrites every function into a trampoline in a copied ``mutants/`` tree and first
+runs the whole suite to map tests to functions (5+ minutes here), which does not fit a C/cffi
+project nor the time budget.
+
+How the run is made reproducible and honest:
+- everything runs in a scratch copy of the checkout, with its own compile cache copied afresh from
+  a seed before EVERY mutant (a mutated derivation or a corrupted build must not leak into the next
+  mutant, nor into the shared cache);
+- per module a fast test command (seconds) and a per-mutant timeout (a timeout is reported as its
+  own column, not folded into the kills as cosmic-ray does);
+- operators that only make a numeric program raise a TypeError (bitwise and shift operators, ``is``
+  comparisons on numbers) and cosmic-ray's random VariableReplacer / VariableInserter are excluded
+  from the population; of the rest a seeded random sample is run when the population is larger than
+  the module's budget (population, sample size and seed are in the results and the report).
+Results go to tests/mutation/tool_results/<module>.json (committed); verdicts for survivors are in VERDICTS
+below, keyed by the mutant's id (module, line, column, operator).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sections import write_section  # noqa: E402
+
+RESULTS = Path(__file__).resolve().parent / "tool_results"  # one JSON per module (runs can go in parallel)
+SEED = 20261215
+NOT_SLOW = ["-m", "not slow"]
+KILLS = "tests/test_mutation_kills.py"
+
+# module -> file, the fast tests that should catch its mutants, per-mutant timeout (s), sample size
+MODULES = {
+    "chain": ("codegen/chain.py",
+              ["tests/test_chain.py::test_symbolic_equality_r2_n11",
+               "tests/test_chain.py::test_complement_annihilated_by_constraint_jacobian",
+               "tests/test_chain.py::test_input_matrix_is_identity_in_relative_coordinates",
+               "tests/test_numeric_vs_symbolic.py"], 90, 30),
+    "sflmb": ("codegen/sflmb.py",
+              ["tests/test_sflmb_appendix.py", "tests/test_chain.py::test_symbolic_equality_r2_n11"], 60, 30),
+    "modes": ("runtime/model/modes.py",
+              ["tests/test_modes.py", "tests/test_slewing.py::test_slewing_boundary_conditions_and_beam_equation",
+               "tests/test_slewing.py::test_slewing_with_a_very_heavy_hub_is_clamped_mass",
+               "tests/test_slewing.py::test_slewing_many_modes_bounded_search_and_modal_integrals",
+               "tests/test_stiffening.py::test_stiffening_integrals_by_double_quadrature"], 60, 30),
+    "numeric": ("runtime/model/numeric.py",
+                ["tests/test_numeric_vs_symbolic.py", "tests/test_physics.py"], 90, 30),
+    "imc": ("runtime/control/imc.py",
+            ["tests/test_imc.py::test_gain_schedule_interpolates_the_design_at_each_angle",
+             "tests/test_imc.py::test_measurement_noise_and_saturation_options",
+             "tests/test_imc.py::test_step_too_large_for_the_fast_poles_is_refused",
+             "tests/test_imc.py::test_compiled_loop_equals_casadi_interpreter",
+             "tests/test_slewing.py::test_modal_observer_places_each_pole_pair_on_its_mode",
+             "tests/test_imc.py::test_scheduled_two_link_loop_equals_the_numpy_twin"], 150, 25),
+    "manifold": ("runtime/control/manifold.py",
+                 ["tests/test_imc.py::test_generated_terms_equal_the_numeric_formulas",
+                  "tests/test_imc.py::test_reduces_to_chapter_4_for_the_linear_single_link",
+                  "tests/test_imc.py::test_mass_matrix_identities_6_4"], 90, 25),
+    "inversion": ("runtime/control/inversion.py",
+                  ["tests/test_inversion.py::test_internal_dynamics_eigenvalues_are_the_transmission_zeros",
+                   "tests/test_inversion.py::test_purely_imaginary_zeros_count_as_unstable",
+                   "tests/test_inversion.py::test_redefinition_meets_its_conditions",
+                   "tests/test_inversion.py::test_remark_3_3_matches_velocity_and_displacement_at_segment_ends",
+                   "tests/test_inversion.py::test_remark_3_4_brings_the_internal_dynamics_to_rest",
+                   "tests/test_inversion.py::test_ill_conditioned_system_warns_with_condition_number",
+                   "tests/test_inversion.py::test_piecewise_acceleration_is_exact_and_rest_to_rest"], 90, 30),
+    "simulate": ("runtime/sim/simulate.py",
+                 ["tests/test_compiled.py::test_c_loop_rk4_matches_numeric_path",
+                  "tests/test_physics.py::test_energy_conserved_without_torque_or_damping",
+                  "tests/test_physics.py::test_stiff_arm_follows_the_rigid_arm"], 120, 30),
+    "build": ("runtime/backends/build.py",
+              ["tests/test_compiled.py::test_concurrent_builds_share_one_library",
+               "tests/test_compiled.py::test_missing_compiler_is_a_clear_error",
+               "tests/test_safety.py::test_broken_cache_entries_are_rebuilt",
+               "tests/test_safety.py::test_unusable_cache_one_line_or_numeric_fallback",
+               "tests/test_safety.py::test_read_only_cache", "tests/test_safety.py::test_no_compiler",
+               "tests/test_safety.py::test_eight_concurrent_builders_derive_once"], 120, 25),
+}
+
+# excluded from the population (see the module docstring)
+EXCLUDE = re.compile(r"core/ReplaceBinaryOperator_\w+_(BitOr|BitAnd|BitXor|LShift|RShift)$"
+                     r"|core/ReplaceBinaryOperator_(BitOr|BitAnd|BitXor|LShift|RShift)_\w+$"
+                     r"|core/ReplaceComparisonOperator_\w+_(Is|IsNot)$"
+                     r"|core/ReplaceUnaryOperator_\w+_Invert$"
+                     r"|core/Variable(Replacer|Inserter)$")
+
+# survivor id -> verdict ("killed by new test X" / "equivalent: why" / "not killed: why, left");
+# a "killed by" verdict is checked by --recheck (the mutant is applied and the test must fail)
+VERDICTS: dict = {}
+
+
+def mutant_id(module, m):
+    return f"{module}:{m['line']}:{m['col']}:{m['operator'].split('/')[-1]}:{m['occurrence']}"
+
+
+def _scratch():
+    tmp = Path(tempfile.mkdtemp(prefix="flexlink-cr-"))
+    work = tmp / "flexlink"
+    shutil.copytree(ROOT, work, ignore=shutil.ignore_patterns(".git", ".venv", "out", "site", "__pycache__",
+                                                              "mutants", "*.egg-info", "build"))
+    seed = tmp / "cache-seed"
+    src = Path(os.environ.get("FLEXLINK_CACHE") or Path.home() / ".cache" / "flexlink")
+    if src.is_dir():  # only the finished entries: never a lock or a half-written temp
+        shutil.copytree(src, seed, ignore=shutil.ignore_patterns("*.lock", "*.tmp*", "tmp*"))
+    else:
+        seed.mkdir()
+    return tmp, work, seed
+
+
+def _script(work, tests, extra=()):
+    """What runs per mutant: a fresh compile cache from the seed, then the fast tests."""
+    pytest = " ".join([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
+                       "-m", shlex.quote("not slow"), *tests, *extra])
+    return (f"rm -rf {work.parent}/cache && cp -a {work.parent}/cache-seed {work.parent}/cache && "
+            f"cd {work} && exec {pytest}")
+
+
+def _test_command(work, tests, extra=()):
+    return "bash -c " + shlex.quote(_script(work, tests, extra))
+
+
+def _env(work):
+    return {**os.environ, "PYTHONPATH": str(work), "FLEXLINK_CACHE": str(work.parent / "cache"),
+            "PYTHONDONTWRITEBYTECODE": "1"}
+
+
+def _items(db_path):
+    from cosmic_ray.work_db import WorkDB, use_db
+    with use_db(str(db_path), WorkDB.Mode.open) as db:
+        return [(it.job_id, it.mutations[0]) for it in db.work_items], dict(
+            (jid, r) for jid, r in db.results)
+
+
+def run_module(module, tmp, work, log):
+    import toml
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import WorkResult, WorkerOutcome
+    rel, tests, timeout, budget = MODULES[module]
+    cr = str(Path(sys.executable).with_name("cosmic-ray"))
+    cfg = tmp / f"{module}.toml"
+    db_path = tmp / f"{module}.sqlite"
+    cfg.write_text(toml.dumps({"cosmic-ray": {
+        "module-path": str(work / rel), "timeout": float(timeout), "excluded-modules": [],
+        "test-command": _test_command(work, tests), "distributor": {"name": "local"}}}))
+    env = _env(work)
+    # the unmutated code must pass the fast tests, or every mutant would look killed
+    t0 = time.perf_counter()
+    base = subprocess.run(["bash", "-c", _script(work, tests)], env=env, capture_output=True, text=True)
+    t_base = time.perf_counter() - t0
+    if base.returncode != 0:
+        raise SystemExit(f"{module}: the fast tests fail on the unmutated code:\n{base.stdout[-3000:]}")
+    print(f"{module}: baseline passes in {t_base:.1f} s", file=log, flush=True)
+    subprocess.run([cr, "init", str(cfg), str(db_path)], env=env, check=True, capture_output=True)
+    with use_db(str(db_path), WorkDB.Mode.open) as db:
+        items = list(db.work_items)
+        def key(it):
+            m = it.mutations[0]
+            return (m.start_pos[0], m.start_pos[1], m.operator_name, m.occurrence)
+        items.sort(key=key)
+        eligible = [it for it in items if not EXCLUDE.match(it.mutations[0].operator_name)]
+        chosen = eligible if len(eligible) <= budget else random.Random(f"{SEED}:{module}").sample(eligible, budget)
+        chosen_ids = {it.job_id for it in chosen}
+        for it in items:
+            if it.job_id not in chosen_ids:
+                db.set_result(it.job_id, WorkResult(output="not in the sample", worker_outcome=WorkerOutcome.SKIPPED))
+    t0 = time.perf_counter()
+    subprocess.run([cr, "exec", str(cfg), str(db_path)], env=env, check=True, capture_output=True)
+    wall = time.perf_counter() - t0
+    rows = []
+    with use_db(str(db_path), WorkDB.Mode.open) as db:
+        results = dict(db.results)
+        for it in sorted(db.work_items, key=key):
+            if it.job_id not in chosen_ids:
+                continue
+            m = it.mutations[0]
+            r = results.get(it.job_id)
+            if r is None or r.worker_outcome != WorkerOutcome.NORMAL:
+                outcome = "error" if r is None else str(r.worker_outcome.value)
+            elif r.output == "timeout":
+                outcome = "timeout"
+            else:
+                outcome = str(r.test_outcome.value)  # killed / survived / incompetent
+            d = dict(operator=m.operator_name, occurrence=m.occurrence, line=m.start_pos[0], col=m.start_pos[1],
+                     end=list(m.end_pos), definition=m.definition_name, outcome=outcome,
+                     diff=_short_diff(r.diff if r else ""), tail=_tail(r.output if r else ""))
+            d["id"] = mutant_id(module, d)
+            rows.append(d)
+    n = {k: sum(r["outcome"] == k for r in rows) for k in ("killed", "survived", "timeout")}
+    print(f"{module}: {len(rows)} run in {wall:.0f} s: {n}", file=log, flush=True)
+    return dict(file=rel, tests=tests, timeout=timeout, population=len(items), eligible=len(eligible),
+                sample=len(chosen), seed=f"{SEED}:{module}", wall_s=round(wall), baseline_s=round(t_base, 1),
+                mutants=rows)
+
+
+def _short_diff(diff):
+    lines = [ln for ln in (diff or "").splitlines() if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
+    return "\n".join(lines)
+
+
+def _tail(output):
+    lines = [ln for ln in (output or "").strip().splitlines() if ln.strip()]
+    return lines[-1][:200] if lines else ""
+
+
+def recheck(data, log, only=None):
+    """Apply each survivor again and run the module's tests plus the new kill tests: a verdict
+    "killed by new test" stands only when this run fails."""
+    from cosmic_ray.mutating import mutate_and_test
+    from cosmic_ray.work_item import MutationSpec
+    tmp, work, _ = _scratch()
+    try:
+        for module, res in data.items():
+            if only and module not in only:
+                continue
+            for m in res["mutants"]:
+                if m["outcome"] != "survived":
+                    continue
+                spec = MutationSpec(module_path=str(work / res["file"]), operator_name=m["operator"],
+                                    occurrence=m["occurrence"], start_pos=(m["line"], m["col"]),
+                                    end_pos=tuple(m["end"]), operator_args={})
+                os.environ.update(_env(work))  # run_tests passes os.environ to the test command
+                extra = [KILLS] if (work / KILLS).exists() else []
+                r = mutate_and_test([spec], _test_command(work, res["tests"], extra), res["timeout"])
+                m["recheck"] = ("timeout" if r.output == "timeout" else str(r.test_outcome.value)) if r.test_outcome else "error"
+                m["recheck_tail"] = _tail(r.output)
+                print(f"recheck {m['id']}: {m['recheck']} ({m['recheck_tail']})", file=log, flush=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return data
+
+
+def write(data):
+    out = ["## Tool-driven run (cosmic-ray)", "",
+           "Written by `tests/mutation/run_tool.py` (cosmic-ray "
+           f"{_cr_version()}): every mutation operator of cosmic-ray over each core module, less the "
+           "operators that on numeric code can only raise a TypeError (bitwise and shift operators, `is` "
+           "comparisons, `~`) and the random variable replacer/inserter. Each mutant runs the module's fast "
+           "tests (below) in a scratch copy with a fresh compile cache, under a per-mutant timeout. Where "
+           "the population exceeds the module's budget a seeded random sample is run (seed in the table).", "",
+           "| module | file | population | eligible | sampled (seed) | killed | survived | timeout | other | kill rate | run time |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    tot = dict(run=0, killed=0, survived=0, timeout=0)
+    for module, r in data.items():
+        ms = r["mutants"]
+        k = sum(m["outcome"] == "killed" for m in ms)
+        s = sum(m["outcome"] == "survived" for m in ms)
+        t = sum(m["outcome"] == "timeout" for m in ms)
+        o = len(ms) - k - s - t
+        tot["run"] += len(ms); tot["killed"] += k; tot["survived"] += s; tot["timeout"] += t
+        rate = f"{100 * (k + t) / max(1, k + s + t):.0f}%"
+        samp = f"{r['sample']} (`{r['seed']}`)" if r["sample"] < r["eligible"] else f"all {r['sample']}"
+        out.append(f"| {module} | `{r['file']}` | {r['population']} | {r['eligible']} | {samp} | {k} | {s} | {t} | {o} "
+                   f"| {rate} | {r['wall_s']} s |")
+    out += ["", f"**{tot['killed'] + tot['timeout']} of {tot['run']} sampled mutants killed "
+                f"({tot['timeout']} of them by timeout), {tot['survived']} survived.** The kill rate counts a "
+                "timeout as a kill (the mutant made the tests hang); `other` is a mutant cosmic-ray could not "
+                "run (incompetent).", ""]
+    surv = [(module, m) for module, r in data.items() for m in r["mutants"] if m["outcome"] == "survived"]
+    counts = {"killed": 0, "equivalent": 0, "left": 0, "open": 0}
+    rows = []
+    for module, m in surv:
+        v = VERDICTS.get(m["id"], "")
+        check = m.get("recheck")
+        if v.startswith("killed by"):
+            counts["killed"] += 1
+            v += f" (recheck: {check})" if check else " (recheck: not run)"
+        elif v.startswith("equivalent"):
+            counts["equivalent"] += 1
+        elif v:
+            counts["left"] += 1
+        else:
+            counts["open"] += 1
+            v = "no verdict yet"
+        diff = m["diff"].replace("|", "\\|").replace("\n", "<br>")
+        rows.append(f"| `{m['id']}` | {m['definition']} | <code>{diff}</code> | {v} |")
+    out += [f"Survivors: {len(surv)}; {counts['killed']} killed by new tests, {counts['equivalent']} equivalent, "
+            f"{counts['left']} left (reason given), {counts['open']} without a verdict.", "",
+            "| mutant (module:line:col:operator:occurrence) | in | the change | verdict |", "|---|---|---|---|", *rows,
+            "", "Fast tests per module (each mutant also runs `-m \"not slow\"`, `-x`):", ""]
+    out += [f"- {module} (timeout {r['timeout']} s, unmutated {r['baseline_s']} s): "
+            + ", ".join(f"`{t}`" for t in r["tests"]) for module, r in data.items()]
+    write_section("tool", "\n".join(out))
+
+
+def _cr_version():
+    try:
+        from importlib.metadata import version
+        return version("cosmic-ray")
+    except Exception:  # noqa: BLE001
+        return "?"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--only", nargs="*")
+    ap.add_argument("--recheck", action="store_true")
+    ap.add_argument("--write", action="store_true")
+    ap.add_argument("--budget", type=int, help="override every module's sample size (a smoke run)")
+    a = ap.parse_args()
+    data = {p.stem: json.loads(p.read_text()) for p in sorted(RESULTS.glob("*.json"))}
+    if a.recheck:
+        data = recheck(data, sys.stderr, a.only)
+    elif not a.write:
+        tmp, work, _ = _scratch()
+        try:
+            for module in (a.only or MODULES):
+                if a.budget is not None:
+                    MODULES[module] = (*MODULES[module][:3], a.budget)
+                data[module] = run_module(module, tmp, work, sys.stderr)
+                _save(module, data[module])
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    data = {m: data[m] for m in MODULES if m in data}
+    if a.recheck:
+        for module in data:
+            _save(module, data[module])
+    write(data)
+
+
+def _save(module, res):
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / f"{module}.json").write_text(json.dumps(res, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
