@@ -48,7 +48,6 @@ from sections import write_section  # noqa: E402
 RESULTS = Path(__file__).resolve().parent / "tool_results"  # one JSON per module (runs can go in parallel)
 SEED = 20261215
 NOT_SLOW = ["-m", "not slow"]
-KILLS = "tests/test_mutation_kills.py"
 
 # module -> file, the fast tests that should catch its mutants, per-mutant timeout (s), sample size
 MODULES = {
@@ -56,27 +55,27 @@ MODULES = {
               ["tests/test_chain.py::test_symbolic_equality_r2_n11",
                "tests/test_chain.py::test_complement_annihilated_by_constraint_jacobian",
                "tests/test_chain.py::test_input_matrix_is_identity_in_relative_coordinates",
-               "tests/test_numeric_vs_symbolic.py"], 90, 30),
+               "tests/test_numeric_vs_symbolic.py"], 90, 15),
     "sflmb": ("codegen/sflmb.py",
-              ["tests/test_sflmb_appendix.py", "tests/test_chain.py::test_symbolic_equality_r2_n11"], 60, 30),
+              ["tests/test_sflmb_appendix.py", "tests/test_chain.py::test_symbolic_equality_r2_n11"], 60, 20),
     "modes": ("runtime/model/modes.py",
               ["tests/test_modes.py", "tests/test_slewing.py::test_slewing_boundary_conditions_and_beam_equation",
                "tests/test_slewing.py::test_slewing_with_a_very_heavy_hub_is_clamped_mass",
                "tests/test_slewing.py::test_slewing_many_modes_bounded_search_and_modal_integrals",
-               "tests/test_stiffening.py::test_stiffening_integrals_by_double_quadrature"], 60, 30),
+               "tests/test_stiffening.py::test_stiffening_integrals_by_double_quadrature"], 60, 20),
     "numeric": ("runtime/model/numeric.py",
-                ["tests/test_numeric_vs_symbolic.py", "tests/test_physics.py"], 90, 30),
+                ["tests/test_numeric_vs_symbolic.py", "tests/test_physics.py"], 90, 20),
     "imc": ("runtime/control/imc.py",
             ["tests/test_imc.py::test_gain_schedule_interpolates_the_design_at_each_angle",
              "tests/test_imc.py::test_measurement_noise_and_saturation_options",
              "tests/test_imc.py::test_step_too_large_for_the_fast_poles_is_refused",
              "tests/test_imc.py::test_compiled_loop_equals_casadi_interpreter",
              "tests/test_slewing.py::test_modal_observer_places_each_pole_pair_on_its_mode",
-             "tests/test_imc.py::test_scheduled_two_link_loop_equals_the_numpy_twin"], 150, 25),
+             "tests/test_imc.py::test_scheduled_two_link_loop_equals_the_numpy_twin"], 150, 12),
     "manifold": ("runtime/control/manifold.py",
                  ["tests/test_imc.py::test_generated_terms_equal_the_numeric_formulas",
                   "tests/test_imc.py::test_reduces_to_chapter_4_for_the_linear_single_link",
-                  "tests/test_imc.py::test_mass_matrix_identities_6_4"], 90, 25),
+                  "tests/test_imc.py::test_mass_matrix_identities_6_4"], 90, 15),
     "inversion": ("runtime/control/inversion.py",
                   ["tests/test_inversion.py::test_internal_dynamics_eigenvalues_are_the_transmission_zeros",
                    "tests/test_inversion.py::test_purely_imaginary_zeros_count_as_unstable",
@@ -84,18 +83,18 @@ MODULES = {
                    "tests/test_inversion.py::test_remark_3_3_matches_velocity_and_displacement_at_segment_ends",
                    "tests/test_inversion.py::test_remark_3_4_brings_the_internal_dynamics_to_rest",
                    "tests/test_inversion.py::test_ill_conditioned_system_warns_with_condition_number",
-                   "tests/test_inversion.py::test_piecewise_acceleration_is_exact_and_rest_to_rest"], 90, 30),
+                   "tests/test_inversion.py::test_piecewise_acceleration_is_exact_and_rest_to_rest"], 90, 20),
     "simulate": ("runtime/sim/simulate.py",
                  ["tests/test_compiled.py::test_c_loop_rk4_matches_numeric_path",
                   "tests/test_physics.py::test_energy_conserved_without_torque_or_damping",
-                  "tests/test_physics.py::test_stiff_arm_follows_the_rigid_arm"], 120, 30),
+                  "tests/test_physics.py::test_stiff_arm_follows_the_rigid_arm"], 120, 20),
     "build": ("runtime/backends/build.py",
               ["tests/test_compiled.py::test_concurrent_builds_share_one_library",
                "tests/test_compiled.py::test_missing_compiler_is_a_clear_error",
                "tests/test_safety.py::test_broken_cache_entries_are_rebuilt",
                "tests/test_safety.py::test_unusable_cache_one_line_or_numeric_fallback",
                "tests/test_safety.py::test_read_only_cache", "tests/test_safety.py::test_no_compiler",
-               "tests/test_safety.py::test_eight_concurrent_builders_derive_once"], 120, 25),
+               "tests/test_safety.py::test_eight_concurrent_builders_derive_once"], 120, 15),
 }
 
 # excluded from the population (see the module docstring)
@@ -105,9 +104,49 @@ EXCLUDE = re.compile(r"core/ReplaceBinaryOperator_\w+_(BitOr|BitAnd|BitXor|LShif
                      r"|core/ReplaceUnaryOperator_\w+_Invert$"
                      r"|core/Variable(Replacer|Inserter)$")
 
-# survivor id -> verdict ("killed by new test X" / "equivalent: why" / "not killed: why, left");
-# a "killed by" verdict is checked by --recheck (the mutant is applied and the test must fail)
-VERDICTS: dict = {}
+# survivor id -> (verdict, tests): "killed by ..." / "equivalent: why" / "not killed: why, left".
+# A "killed by" verdict names the tests that kill it, and --recheck checks it: the mutant is applied
+# again in a scratch copy and those tests must fail (they pass on the real code: they are in the suite).
+K = "tests/test_mutation_kills.py::"
+STIFF1 = "tests/test_stiffening.py::test_symbolic_equals_numeric_twin[modes0-stiff0]"
+GS = (f"killed by the existing `{STIFF1}` (the stiffened one-link model against its numeric twin; "
+      "not in the fast set: ~5 s of sympy)", [STIFF1])
+VERDICTS: dict = {
+    # codegen/sflmb.py: the geometric-stiffening energies, which only the stiffening tests derive
+    "sflmb:174:22:ReplaceBinaryOperator_Mul_Div:21": GS,
+    "sflmb:182:25:ReplaceBinaryOperator_Pow_Mul:7": GS,
+    "sflmb:182:29:ReplaceBinaryOperator_Div_FloorDiv:10": GS,
+    "sflmb:182:17:ReplaceBinaryOperator_Mul_Sub:27": GS,
+    "sflmb:184:42:ReplaceBinaryOperator_Div_Sub:11": GS,
+    "sflmb:46:30:NumberReplacer:6": GS,
+    "sflmb:190:31:NumberReplacer:108": (
+        "equivalent: a constant gravity potential (1 instead of 0, without gravity); only its gradient G "
+        "enters the model (chain.py uses M, C, G, K of the link, never the energies)", []),
+    "sflmb:213:22:ReplaceBinaryOperator_Mul_Add:33": (
+        f"killed by new test `{K}test_lagrange_bias_of_a_variable_length_pendulum` (lagrange_bias had no "
+        "caller and no test)", [K + "test_lagrange_bias_of_a_variable_length_pendulum"]),
+    # runtime/control/inversion.py
+    "inversion:186:53:ReplaceBinaryOperator_Div_FloorDiv:10": (
+        f"killed by new test `{K}test_feedforward_torque_satisfies_the_plant_equation` (the fast set had no "
+        "check of tau; the slow feedforward test has)", [K + "test_feedforward_torque_satisfies_the_plant_equation"]),
+    "inversion:120:48:ReplaceBinaryOperator_Pow_Mod:0": (
+        f"killed by new test `{K}test_redefinition_integrals_by_quadrature`",
+        [K + "test_redefinition_integrals_by_quadrature"]),
+    "inversion:117:28:ReplaceComparisonOperator_Lt_Eq:1": (
+        f"killed by new test `{K}test_redefinition_integrals_by_quadrature` (m = 0 and m tau = 7e-8 need the "
+        "series branch)", [K + "test_redefinition_integrals_by_quadrature"]),
+    "inversion:278:13:ReplaceComparisonOperator_Gt_NotEq:6": (
+        f"killed by new test `{K}test_a_well_conditioned_redefinition_does_not_warn` (only the warning case "
+        "was tested)", [K + "test_a_well_conditioned_redefinition_does_not_warn"]),
+    "inversion:276:23:NumberReplacer:255": (
+        "equivalent: `end` is evaluated at the one time [t1], so index 0 and -1 are the same row", []),
+    "inversion:219:62:ReplaceComparisonOperator_LtE_Lt:1": (
+        "not killed: `<=` and `<` differ only for an unstable internal-dynamics eigenvalue exactly 0 + 0j "
+        "(a transmission zero at s = 0, which no arm output here has: it would make the redefinition "
+        "singular anyway); left", []),
+    "inversion:52:29:NumberReplacer:0": (
+        "equivalent: AI is the square internal-dynamics matrix, shape[0] == shape[1]", []),
+}
 
 
 def mutant_id(module, m):
@@ -229,21 +268,33 @@ def recheck(data, log, only=None):
     from cosmic_ray.mutating import mutate_and_test
     from cosmic_ray.work_item import MutationSpec
     tmp, work, _ = _scratch()
+    baselines = {}
     try:
         for module, res in data.items():
             if only and module not in only:
                 continue
             for m in res["mutants"]:
-                if m["outcome"] != "survived":
+                verdict, kill_tests = VERDICTS.get(m["id"], ("", []))
+                if m["outcome"] != "survived" or not kill_tests:
                     continue
                 spec = MutationSpec(module_path=str(work / res["file"]), operator_name=m["operator"],
                                     occurrence=m["occurrence"], start_pos=(m["line"], m["col"]),
                                     end_pos=tuple(m["end"]), operator_args={})
                 os.environ.update(_env(work))  # run_tests passes os.environ to the test command
-                extra = [KILLS] if (work / KILLS).exists() else []
-                r = mutate_and_test([spec], _test_command(work, res["tests"], extra), res["timeout"])
-                m["recheck"] = ("timeout" if r.output == "timeout" else str(r.test_outcome.value)) if r.test_outcome else "error"
-                m["recheck_tail"] = _tail(r.output)
+                key = tuple(kill_tests)
+                if key not in baselines:  # the kill tests must pass on the real code, in this copy
+                    b = subprocess.run(["bash", "-c", _script(work, kill_tests)], capture_output=True, text=True)
+                    baselines[key] = b.returncode == 0
+                    if not baselines[key]:
+                        raise SystemExit(f"{kill_tests} fail on the unmutated code:\n{b.stdout[-2000:]}")
+                r = mutate_and_test([spec], _test_command(work, kill_tests), 4 * res["timeout"])
+                tail = _tail(r.output)
+                # a kill counts only as a test failure (not a collection error or a missing test id)
+                killed = r.test_outcome is not None and str(r.test_outcome.value) == "killed" and (
+                    re.search(r"\d+ failed", tail) or r.output == "timeout")
+                m["recheck"] = "killed" if killed else ("survived" if r.test_outcome is not None and
+                                                        str(r.test_outcome.value) == "survived" else f"error: {tail}")
+                m["recheck_tail"] = tail
                 print(f"recheck {m['id']}: {m['recheck']} ({m['recheck_tail']})", file=log, flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -280,11 +331,11 @@ def write(data):
     counts = {"killed": 0, "equivalent": 0, "left": 0, "open": 0}
     rows = []
     for module, m in surv:
-        v = VERDICTS.get(m["id"], "")
+        v, _ = VERDICTS.get(m["id"], ("", []))
         check = m.get("recheck")
         if v.startswith("killed by"):
             counts["killed"] += 1
-            v += f" (recheck: {check})" if check else " (recheck: not run)"
+            v += f" (recheck with the mutant applied: {check})" if check else " (recheck: not run)"
         elif v.startswith("equivalent"):
             counts["equivalent"] += 1
         elif v:

@@ -1,0 +1,86 @@
+"""Tests written to kill survivors of the tool-driven mutation run (tests/mutation/run_tool.py; the
+table in tests/MUTATION.md names the mutant each one kills).  Each checks behaviour against an
+expectation of its own (an analytic value, a quadrature, the plant equation), not the code restated."""
+import numpy as np
+import pytest
+import sympy as sp
+from scipy.integrate import quad
+
+from conftest import ROOT
+
+
+# ------------------------------------------------------------------------------------ codegen.sflmb
+
+def test_lagrange_bias_of_a_variable_length_pendulum():
+    """T = m/2 (r'^2 + r^2 th'^2): d/dt(dT/dq') - dT/dq at zero acceleration is, by hand,
+    [-m r th'^2, 2 m r r' th'] (centrifugal and Coriolis)."""
+    from codegen.sflmb import lagrange_bias
+    m, r, th, dr, dth = sp.symbols("m r th dr dth")
+    T = m / 2 * (dr**2 + r**2 * dth**2)
+    h = lagrange_bias(T, [r, th], [dr, dth])
+    assert sp.simplify(h - sp.Matrix([-m * r * dth**2, 2 * m * r * dr * dth])) == sp.zeros(2, 1)
+
+
+# -------------------------------------------------------------------------------- control.inversion
+
+@pytest.mark.parametrize("m", [-3.0, -0.2, 0.0, 1e-7, 0.5, 2.0])
+@pytest.mark.parametrize("tau", [0.05, 0.7])
+def test_redefinition_integrals_by_quadrature(m, tau):
+    """phi1 = int_0^tau e^{ms} ds, phi2 = int_0^tau int_0^s e^{mu} du ds and the convolution
+    int_0^tau e^{a(tau-s)} e^{ms} ds against adaptive quadrature at epsrel 1e-13.  Bound 1e-11
+    relative: quad's 1e-13, plus the closed forms' rounding (phi2's expm1(x) - x cancels to
+    ~2 eps / x relative, 5e-14 at the smallest x = m tau used here, 0.01) and the series branches'
+    truncation ((m tau)^2 / 12 < 1e-14 here).  The convolution's near-resonant branch
+    (|a - m| tau < 1e-8) is exact to |a - m| tau / 2 = 5e-11: its bound is 1e-9."""
+    from runtime.control.inversion import _conv, _phi1, _phi2
+    p1 = quad(lambda s: np.exp(m * s), 0, tau, epsabs=0, epsrel=1e-13)[0]
+    p2 = quad(lambda s: quad(lambda u: np.exp(m * u), 0, s, epsabs=0, epsrel=1e-13)[0], 0, tau,
+              epsabs=0, epsrel=1e-13)[0]
+    assert abs(float(_phi1(m, tau)) - p1) <= 1e-11 * abs(p1)
+    assert abs(float(_phi2(m, tau)) - p2) <= 1e-11 * abs(p2)
+    for a in (-1.0 + 4.0j, m + 1e-10, -2.5):
+        re = quad(lambda s: (np.exp(a * (tau - s)) * np.exp(m * s)).real, 0, tau, epsabs=0, epsrel=1e-13)[0]
+        im = quad(lambda s: (np.exp(a * (tau - s)) * np.exp(m * s)).imag, 0, tau, epsabs=0, epsrel=1e-13)[0]
+        got = complex(np.asarray(_conv(m, a, tau)).item())
+        assert abs(got - (re + 1j * im)) <= 1e-9 * abs(re + 1j * im), (a, got, re + 1j * im)
+
+
+def _ch3_ex1_redefinition():
+    from runtime.app.controllers import parse_redefinition_input
+    from runtime.app.scenario import load_scenario
+    from runtime.control.inversion import internal_dynamics, redefine
+    from runtime.model.analysis import linear_state_space
+    from runtime.model.arm import Arm
+    sc = load_scenario(ROOT / "scenarios" / "ch3_ex1.toml")
+    spec = parse_redefinition_input(sc.input, sc.arm)
+    inv = Arm(sc.arm.with_links(modes=spec["inversion_modes"]).links, 0.0, sc.arm.hub_inertia, "linear")
+    dyn = internal_dynamics(*linear_state_space(inv))
+    return dyn, redefine(dyn, spec["path"], spec["path"].duration, spec["segments"], spec["h"],
+                         spec["c_fast"], spec["c_slow"])
+
+
+def test_a_well_conditioned_redefinition_does_not_warn():
+    """The ill-conditioning warning is for ill-conditioned systems only (test_inversion checks that
+    one warns): the thesis's Example 1, its condition number (4.3e9) below the threshold (1e12),
+    stays quiet."""
+    import warnings
+    from runtime.control.inversion import IllConditionedWarning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IllConditionedWarning)
+        _, red = _ch3_ex1_redefinition()
+    assert 0 < red.options["condition_max"] < 1e12
+
+
+def test_feedforward_torque_satisfies_the_plant_equation():
+    """The feedforward of output redefinition is the input of the linear plant x' = A x + B tau
+    along the redefined state x_d(t): check it with the plant equation, x_d' by central differences
+    of x_d (step 1e-4 s: the O(h^2 x''') error is ~1e-8 of |x'|, the bound is 1e-6)."""
+    dyn, red = _ch3_ex1_redefinition()
+    h = 1e-4
+    for k, s in enumerate(red.segments):
+        t = np.linspace(s.t0 + 2 * h, s.t1 - 2 * h, 7)
+        mid = red.evaluate(t, segment=k)
+        xdot = (red.evaluate(t + h, segment=k)["x"] - red.evaluate(t - h, segment=k)["x"]) / (2 * h)
+        rhs = mid["x"] @ dyn.A.T + np.outer(mid["tau"], dyn.B[:, 0])
+        assert np.abs(xdot - rhs).max() <= 1e-6 * np.abs(rhs).max(), k
+        assert np.abs(mid["tau"]).max() > 0
