@@ -21,6 +21,56 @@ def test_lagrange_bias_of_a_variable_length_pendulum():
     assert sp.simplify(h - sp.Matrix([-m * r * dth**2, 2 * m * r * dr * dth])) == sp.zeros(2, 1)
 
 
+# ------------------------------------------------------------------------------------- model.modes
+
+def test_slewing_defaults_are_the_bare_pinned_link():
+    """With no hub inertia and the default (no) tip body, the slewing link is the pinned-free beam,
+    whose roots solve tan(bL) = tanh(bL) (3.9266, 7.0686, 10.2102).  Both root finders are Brent's
+    to ~1e-14, so 1e-10 relative is loose only for rounding in the determinant."""
+    from scipy.optimize import brentq
+    from runtime.model.modes import slewing_modes
+    L = 0.7
+    sh = slewing_modes(L, 1.3, 2.1, 3, hub_inertia=0.0)
+    exact = [brentq(lambda x: np.tan(x) - np.tanh(x), (k + 1) * np.pi - 0.5, (k + 1) * np.pi + 1.2, xtol=1e-14)
+             for k in range(3)]
+    assert np.allclose(sh.betas * L, exact, rtol=1e-10, atol=0)
+
+
+def test_rigid_link_integrals_are_the_moments_of_the_mass():
+    """m, S, I of a uniform link are int rho x^k dx, k = 0, 1, 2, over [0, L]; a and b are
+    int rho phi and int rho x phi.  Against scipy's quad at L = 0.7 (not 1, where L^2 = L^3 would
+    hide a wrong power); 1e-12 relative: both integrate smooth functions to ~1e-15."""
+    from runtime.model.modes import clamped_mass_modes, modal_integrals
+    L, rho, EI = 0.7, 1.9, 3.0
+    sh = clamped_mass_modes(L, rho, EI, 2, 0.3, 0.002)
+    mi = modal_integrals(sh, rho, EI)
+    for k, got in enumerate((mi.m, mi.S, mi.I)):
+        want = quad(lambda x: rho * x**k, 0, L, epsabs=0, epsrel=1e-13)[0]
+        assert abs(got - want) <= 1e-12 * want, (k, got, want)
+    for j in range(2):
+        a = quad(lambda x: rho * sh(np.array([x]), 0)[j, 0], 0, L, epsabs=0, epsrel=1e-13)[0]
+        b = quad(lambda x: rho * x * sh(np.array([x]), 0)[j, 0], 0, L, epsabs=0, epsrel=1e-13)[0]
+        assert abs(mi.a[j] - a) <= 1e-12 * abs(a) and abs(mi.b[j] - b) <= 1e-12 * abs(b), j
+
+
+# ---------------------------------------------------------------------------------- sim.simulate
+
+def test_numeric_rk4_reports_progress_and_is_fourth_order():
+    """integrate('rk4') on y' = -y: progress is reported 20 times, increasing, ending at 1 (the CLI's
+    progress line and Ctrl-C rely on it), and the error at t = 1 is RK4's: it drops 16x when the step
+    halves (between 14x and 18x: the next term of the error is O(h^5))."""
+    from runtime.sim.simulate import integrate
+    errs = []
+    for dt in (0.01, 0.005):  # 100 and 200 steps: a report every 5 and 10 steps
+        seen = []
+        Y, steps = integrate(lambda t, y: -y, np.array([1.0]), 1.0, np.array([0.0, 0.5, 1.0]), "rk4", dt=dt,
+                             progress=seen.append)
+        assert steps == round(1.0 / dt) and len(seen) == 20 and seen[-1] == pytest.approx(1.0)
+        assert all(b > a for a, b in zip(seen, seen[1:]))
+        errs.append(abs(Y[-1, 0] - np.exp(-1.0)))
+    assert 14 < errs[0] / errs[1] < 18, errs
+
+
 # -------------------------------------------------------------------------------- control.inversion
 
 @pytest.mark.parametrize("m", [-3.0, -0.2, 0.0, 1e-7, 0.5, 2.0])

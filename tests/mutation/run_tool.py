@@ -86,8 +86,7 @@ MODULES = {
                    "tests/test_inversion.py::test_piecewise_acceleration_is_exact_and_rest_to_rest"], 90, 20),
     "simulate": ("runtime/sim/simulate.py",
                  ["tests/test_compiled.py::test_c_loop_rk4_matches_numeric_path",
-                  "tests/test_physics.py::test_energy_conserved_without_torque_or_damping",
-                  "tests/test_physics.py::test_stiff_arm_follows_the_rigid_arm"], 120, 20),
+                  "tests/test_compiled.py::test_c_loop_reports_divergence"], 120, 20),
     "build": ("runtime/backends/build.py",
               ["tests/test_compiled.py::test_concurrent_builds_share_one_library",
                "tests/test_compiled.py::test_missing_compiler_is_a_clear_error",
@@ -125,6 +124,38 @@ VERDICTS: dict = {
     "sflmb:213:22:ReplaceBinaryOperator_Mul_Add:33": (
         f"killed by new test `{K}test_lagrange_bias_of_a_variable_length_pendulum` (lagrange_bias had no "
         "caller and no test)", [K + "test_lagrange_bias_of_a_variable_length_pendulum"]),
+    # runtime/model/modes.py
+    "modes:407:14:ReplaceBinaryOperator_Add_FloorDiv:36": (
+        "equivalent: the scan's top becomes n pi + 1 instead of (n + 1) pi + 1, still above every root of the "
+        "family: the largest, those of the pinned-free link (no hub inertia, no tip body; tan = tanh), are "
+        "(4n + 1) pi / 4 < n pi + 1, and hub inertia and tip bodies only lower them", []),
+    "modes:326:85:NumberReplacer:233": (
+        "equivalent: the entry [1, 2] of the element mass matrix is above the diagonal, and scipy's eigh "
+        "reads only the lower triangle (its mirror [2, 1] still holds 13 h)", []),
+    "modes:426:97:NumberReplacer:379": (
+        f"killed by new test `{K}test_slewing_defaults_are_the_bare_pinned_link` (every caller passed the "
+        "tip body; the pinned-free roots tan = tanh are the oracle)", [K + "test_slewing_defaults_are_the_bare_pinned_link"]),
+    "modes:203:57:NumberReplacer:106": (
+        "not killed: the second number in the message of the finite-element cross-check's failure (which "
+        "needs a root finder that is wrong); left", []),
+    "modes:278:19:NumberReplacer:146": (
+        f"killed by new test `{K}test_rigid_link_integrals_are_the_moments_of_the_mass` (m, S, I were never "
+        "checked, and the symbolic and numeric paths share them)", [K + "test_rigid_link_integrals_are_the_moments_of_the_mass"]),
+    "modes:139:104:ReplaceBinaryOperator_Div_Add:4": (
+        "not killed: a number in the message of the root finder's failure (never reached by a valid link); left", []),
+    "modes:416:51:NumberReplacer:355": (
+        "equivalent: 199 instead of 200 log-spaced scan points below bL = 0.5, where the slewing determinant "
+        "has no root (the first elastic root is above 1.8); the roots found are refined by Brent's method "
+        "to the same values", []),
+    # runtime/sim/simulate.py
+    "simulate:100:31:ReplaceComparisonOperator_Lt_NotEq:3": (
+        "equivalent: `step` runs over range(n_steps), so `step < n_steps - 1` and `step != n_steps - 1` agree", []),
+    "simulate:114:39:ReplaceBinaryOperator_Mod_Div:0": (
+        f"killed by new test `{K}test_numeric_rk4_reports_progress_and_is_fourth_order` (no test watched the "
+        "numeric path's progress)", [K + "test_numeric_rk4_reports_progress_and_is_fourth_order"]),
+    "simulate:238:14:NumberReplacer:180": (
+        "not killed: which panel of the summary figure the rigid shadow is drawn in (the PNG is not compared); "
+        "left", []),
     # runtime/control/inversion.py
     "inversion:186:53:ReplaceBinaryOperator_Div_FloorDiv:10": (
         f"killed by new test `{K}test_feedforward_torque_satisfies_the_plant_equation` (the fast set had no "
@@ -199,9 +230,6 @@ def run_module(module, tmp, work, log):
     cr = str(Path(sys.executable).with_name("cosmic-ray"))
     cfg = tmp / f"{module}.toml"
     db_path = tmp / f"{module}.sqlite"
-    cfg.write_text(toml.dumps({"cosmic-ray": {
-        "module-path": str(work / rel), "timeout": float(timeout), "excluded-modules": [],
-        "test-command": _test_command(work, tests), "distributor": {"name": "local"}}}))
     env = _env(work)
     # the unmutated code must pass the fast tests, or every mutant would look killed
     t0 = time.perf_counter()
@@ -209,7 +237,12 @@ def run_module(module, tmp, work, log):
     t_base = time.perf_counter() - t0
     if base.returncode != 0:
         raise SystemExit(f"{module}: the fast tests fail on the unmutated code:\n{base.stdout[-3000:]}")
-    print(f"{module}: baseline passes in {t_base:.1f} s", file=log, flush=True)
+    # a loaded machine slows every run alike: never time a mutant out below 3x the unmutated run
+    timeout = max(timeout, round(3 * t_base))
+    cfg.write_text(toml.dumps({"cosmic-ray": {
+        "module-path": str(work / rel), "timeout": float(timeout), "excluded-modules": [],
+        "test-command": _test_command(work, tests), "distributor": {"name": "local"}}}))
+    print(f"{module}: baseline passes in {t_base:.1f} s (timeout {timeout} s)", file=log, flush=True)
     subprocess.run([cr, "init", str(cfg), str(db_path)], env=env, check=True, capture_output=True)
     with use_db(str(db_path), WorkDB.Mode.open) as db:
         items = list(db.work_items)
