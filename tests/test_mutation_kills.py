@@ -71,6 +71,28 @@ def test_numeric_rk4_reports_progress_and_is_fourth_order():
     assert 14 < errs[0] / errs[1] < 18, errs
 
 
+def test_each_panel_of_the_run_figure_holds_what_its_title_says():
+    """The run's PNG: the end-effector panel holds the end-effector path and the rigid shadow (the
+    very data of the result), the torque panel the torques only."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from runtime.app.scenario import load_scenario
+    from runtime.model.numeric import NumericModel
+    from runtime.sim.simulate import open_loop_input, run_open_loop
+    sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
+    tau, breaks = open_loop_input(sc.input, sc.arm)
+    res = run_open_loop(NumericModel(sc.arm), tau, 0.05, method="rk4", dt=1e-3, breakpoints=breaks)
+    fig = res.plot()
+    panels = {a.get_title(): {ln.get_label(): ln for ln in a.lines} for a in fig.axes}
+    path = panels["end-effector path"]
+    assert set(path) == {"end effector", "rigid shadow"}
+    assert np.array_equal(path["rigid shadow"].get_xydata(), res.shadow[:, :2])
+    assert np.array_equal(path["end effector"].get_xydata(), res.ee[:, :2])
+    assert set(panels["joint torques"]) == {f"tau_{k + 1}" for k in range(res.tau.shape[1])}
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+
+
 # -------------------------------------------------------------------------------- control.inversion
 
 @pytest.mark.parametrize("m", [-3.0, -0.2, 0.0, 1e-7, 0.5, 2.0])

@@ -154,8 +154,8 @@ VERDICTS: dict = {
         f"killed by new test `{K}test_numeric_rk4_reports_progress_and_is_fourth_order` (no test watched the "
         "numeric path's progress)", [K + "test_numeric_rk4_reports_progress_and_is_fourth_order"]),
     "simulate:238:14:NumberReplacer:180": (
-        "not killed: which panel of the summary figure the rigid shadow is drawn in (the PNG is not compared); "
-        "left", []),
+        f"killed by new test `{K}test_each_panel_of_the_run_figure_holds_what_its_title_says` (the rigid shadow "
+        "drawn in the torque panel)", [K + "test_each_panel_of_the_run_figure_holds_what_its_title_says"]),
     # runtime/control/inversion.py
     "inversion:186:53:ReplaceBinaryOperator_Div_FloorDiv:10": (
         f"killed by new test `{K}test_feedforward_torque_satisfies_the_plant_equation` (the fast set had no "
