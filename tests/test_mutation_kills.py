@@ -71,6 +71,13 @@ def test_numeric_rk4_reports_progress_and_is_fourth_order():
     assert 14 < errs[0] / errs[1] < 18, errs
 
 
+def test_output_times_are_the_sampling_grid_and_the_final_time():
+    from runtime.sim.simulate import output_times
+    assert np.allclose(output_times(1.0, 1e-3, 0.01), np.linspace(0.0, 1.0, 101), rtol=0, atol=1e-15)
+    assert np.allclose(output_times(0.25, 1e-3, 0.1), [0.0, 0.1, 0.2, 0.25], rtol=0, atol=1e-15)
+    assert np.allclose(output_times(0.5, 0.25, None), [0.0, 0.25, 0.5], rtol=0, atol=1e-15)  # dt when no output_dt
+
+
 def test_each_panel_of_the_run_figure_holds_what_its_title_says():
     """The run's PNG: the end-effector panel holds the end-effector path and the rigid shadow (the
     very data of the result), the torque panel the torques only."""

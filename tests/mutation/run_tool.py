@@ -156,6 +156,23 @@ VERDICTS: dict = {
     "simulate:238:14:NumberReplacer:180": (
         f"killed by new test `{K}test_each_panel_of_the_run_figure_holds_what_its_title_says` (the rigid shadow "
         "drawn in the torque panel)", [K + "test_each_panel_of_the_run_figure_holds_what_its_title_says"]),
+    "simulate:114:39:ReplaceBinaryOperator_Mod_Mul:0": (
+        f"killed by new test `{K}test_numeric_rk4_reports_progress_and_is_fourth_order`",
+        [K + "test_numeric_rk4_reports_progress_and_is_fourth_order"]),
+    "simulate:141:67:ReplaceComparisonOperator_Lt_LtE:9": (
+        "equivalent: an output time exactly at an interior breakpoint b is written by both segments, and the "
+        "second one's value wins; that value is the first segment's end state itself (the second segment "
+        "starts from it, and solve_ivp returns y0 at t0)", []),
+    "simulate:270:29:ReplaceBinaryOperator_Div_Pow:10": (
+        f"killed by new test `{K}test_output_times_are_the_sampling_grid_and_the_final_time` (both paths of "
+        "every comparison take the same grid, so none could see it)",
+        [K + "test_output_times_are_the_sampling_grid_and_the_final_time"]),
+    "simulate:230:27:NumberReplacer:145": (
+        f"killed by new test `{K}test_each_panel_of_the_run_figure_holds_what_its_title_says` (no fast test "
+        "draws the figure)", [K + "test_each_panel_of_the_run_figure_holds_what_its_title_says"]),
+    "modes:325:50:NumberReplacer:208": (
+        "equivalent: the entry [2, 3] of the element stiffness matrix is above the diagonal, and scipy's eigh "
+        "reads only the lower triangle (its mirror [3, 2] still holds -6 h)", []),
     # runtime/control/inversion.py
     "inversion:186:53:ReplaceBinaryOperator_Div_FloorDiv:10": (
         f"killed by new test `{K}test_feedforward_torque_satisfies_the_plant_equation` (the fast set had no "
