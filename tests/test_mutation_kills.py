@@ -36,6 +36,28 @@ def test_slewing_defaults_are_the_bare_pinned_link():
     assert np.allclose(sh.betas * L, exact, rtol=1e-10, atol=0)
 
 
+def test_root_finder_failure_names_the_last_scan_top():
+    """A frequency equation without roots: the scan doubles its top MAX_ROOT_DOUBLINGS times and the
+    message names the last top it scanned (start x 2^MAX_ROOT_DOUBLINGS)."""
+    from runtime.model import modes
+    top = 3.0 * 2.0 ** modes.MAX_ROOT_DOUBLINGS
+    with pytest.raises(ValueError, match=rf"only 0 of 1 clamped-mass eigenvalues found below bL = {top:.4g} "):
+        modes._find_roots(lambda Y: np.ones_like(Y), 1, start_top=3.0)
+
+
+def test_finite_element_cross_check_failure_names_both_first_frequencies(monkeypatch):
+    """When the analytic roots and the finite-element check disagree, the message quotes the FIRST
+    frequency of each (the FE model is replaced by one 10% off, with distinct later entries)."""
+    from runtime.model import modes
+    L, rho, EI = 0.5, 0.78, 166.7
+    good = modes.clamped_mass_modes(L, rho, EI, 3, 2.0, 0.01)
+    analytic = good.betas**2 * np.sqrt(EI / rho)
+    fake = 1.1 * analytic * np.array([1.0, 2.0, 3.0])
+    monkeypatch.setattr(modes, "beam_fe_frequencies", lambda *a, **k: fake)
+    with pytest.raises(ValueError, match=rf"\({analytic[0]:.6g} vs {fake[0]:.6g} rad/s first\)"):
+        modes.clamped_mass_modes(L, rho, EI, 3, 2.0, 0.01)
+
+
 def test_rigid_link_integrals_are_the_moments_of_the_mass():
     """m, S, I of a uniform link are int rho x^k dx, k = 0, 1, 2, over [0, L]; a and b are
     int rho phi and int rho x phi.  Against scipy's quad at L = 0.7 (not 1, where L^2 = L^3 would

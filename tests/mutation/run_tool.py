@@ -136,13 +136,17 @@ VERDICTS: dict = {
         f"killed by new test `{K}test_slewing_defaults_are_the_bare_pinned_link` (every caller passed the "
         "tip body; the pinned-free roots tan = tanh are the oracle)", [K + "test_slewing_defaults_are_the_bare_pinned_link"]),
     "modes:203:57:NumberReplacer:106": (
-        "not killed: the second number in the message of the finite-element cross-check's failure (which "
-        "needs a root finder that is wrong); left", []),
+        f"killed by new test `{K}test_finite_element_cross_check_failure_names_both_first_frequencies` (the FE "
+        "model replaced by a wrong one)", [K + "test_finite_element_cross_check_failure_names_both_first_frequencies"]),
+    "modes:203:57:NumberReplacer:107": (
+        f"killed by new test `{K}test_finite_element_cross_check_failure_names_both_first_frequencies`",
+        [K + "test_finite_element_cross_check_failure_names_both_first_frequencies"]),
     "modes:278:19:NumberReplacer:146": (
         f"killed by new test `{K}test_rigid_link_integrals_are_the_moments_of_the_mass` (m, S, I were never "
         "checked, and the symbolic and numeric paths share them)", [K + "test_rigid_link_integrals_are_the_moments_of_the_mass"]),
     "modes:139:104:ReplaceBinaryOperator_Div_Add:4": (
-        "not killed: a number in the message of the root finder's failure (never reached by a valid link); left", []),
+        f"killed by new test `{K}test_root_finder_failure_names_the_last_scan_top`",
+        [K + "test_root_finder_failure_names_the_last_scan_top"]),
     "modes:416:51:NumberReplacer:355": (
         "equivalent: 199 instead of 200 log-spaced scan points below bL = 0.5, where the slewing determinant "
         "has no root (the first elastic root is above 1.8); the roots found are refined by Brent's method "
