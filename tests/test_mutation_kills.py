@@ -100,17 +100,25 @@ def test_output_times_are_the_sampling_grid_and_the_final_time():
     assert np.allclose(output_times(0.5, 0.25, None), [0.0, 0.25, 0.5], rtol=0, atol=1e-15)  # dt when no output_dt
 
 
-def test_each_panel_of_the_run_figure_holds_what_its_title_says():
-    """The run's PNG: the end-effector panel holds the end-effector path and the rigid shadow (the
-    very data of the result), the torque panel the torques only."""
-    import matplotlib
-    matplotlib.use("Agg")
+@pytest.fixture(scope="module")
+def ch2_ex3_run():
+    """A 50 ms numeric-path run of the Chapter 2 Example 3 arm (two links, two modes each)."""
     from runtime.app.scenario import load_scenario
     from runtime.model.numeric import NumericModel
     from runtime.sim.simulate import open_loop_input, run_open_loop
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
+    assert sc.arm.modes == (2, 2)
     tau, breaks = open_loop_input(sc.input, sc.arm)
-    res = run_open_loop(NumericModel(sc.arm), tau, 0.05, method="rk4", dt=1e-3, breakpoints=breaks)
+    return run_open_loop(NumericModel(sc.arm), tau, 0.05, method="rk4", dt=1e-3, breakpoints=breaks)
+
+
+def test_each_panel_of_the_run_figure_holds_what_its_title_says(ch2_ex3_run):
+    """The run's PNG: the end-effector panel holds the end-effector path and the rigid shadow (the
+    very data of the result), the torque panel the torques only."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    res = ch2_ex3_run
     fig = res.plot()
     panels = {a.get_title(): {ln.get_label(): ln for ln in a.lines} for a in fig.axes}
     path = panels["end-effector path"]
@@ -118,8 +126,26 @@ def test_each_panel_of_the_run_figure_holds_what_its_title_says():
     assert np.array_equal(path["rigid shadow"].get_xydata(), res.shadow[:, :2])
     assert np.array_equal(path["end effector"].get_xydata(), res.ee[:, :2])
     assert set(panels["joint torques"]) == {f"tau_{k + 1}" for k in range(res.tau.shape[1])}
-    import matplotlib.pyplot as plt
     plt.close(fig)
+
+
+def test_run_columns_follow_the_documented_coordinate_order(ch2_ex3_run):
+    """q = [theta_1 .. theta_r, lambda_11 .. lambda_1n1, .., lambda_r1 ..] (docs/coordinates.md), then
+    the rates, the end effector, the rigid shadow, the energy and the torques."""
+    lam = ["lam_1_1", "lam_1_2", "lam_2_1", "lam_2_2"]
+    assert ch2_ex3_run.columns() == (["t", "theta_1", "theta_2", *lam, "dtheta_1", "dtheta_2",
+                                      *["d" + x for x in lam], "ee_x", "ee_y", "ee_vx", "ee_vy",
+                                      "shadow_x", "shadow_y", "energy", "tau_1", "tau_2"])
+
+
+def test_numeric_adaptive_with_its_default_tolerances():
+    """integrate('adaptive') with the default rtol 1e-8 / atol 1e-10 on y' = -y: DOP853's global
+    error here stays below 10 rtol (measured ~1e-10); an unknown method name is refused."""
+    from runtime.sim.simulate import integrate
+    Y, nfev = integrate(lambda t, y: -y, np.array([1.0]), 1.0, np.array([0.0, 1.0]), "adaptive")
+    assert abs(Y[-1, 0] - np.exp(-1.0)) < 1e-7 and nfev > 0
+    with pytest.raises(ValueError, match="integrator must be"):
+        integrate(lambda t, y: -y, np.array([1.0]), 1.0, np.array([0.0, 1.0]), "euler")
 
 
 # -------------------------------------------------------------------------------- control.inversion

@@ -92,8 +92,7 @@ MODULES = {
                "tests/test_compiled.py::test_missing_compiler_is_a_clear_error",
                "tests/test_safety.py::test_broken_cache_entries_are_rebuilt",
                "tests/test_safety.py::test_unusable_cache_one_line_or_numeric_fallback",
-               "tests/test_safety.py::test_read_only_cache", "tests/test_safety.py::test_no_compiler",
-               "tests/test_safety.py::test_eight_concurrent_builders_derive_once"], 120, 15),
+               "tests/test_safety.py::test_read_only_cache", "tests/test_safety.py::test_no_compiler"], 120, 12),
 }
 
 # excluded from the population (see the module docstring)
@@ -177,6 +176,17 @@ VERDICTS: dict = {
     "modes:325:50:NumberReplacer:208": (
         "equivalent: the entry [2, 3] of the element stiffness matrix is above the diagonal, and scipy's eigh "
         "reads only the lower triangle (its mirror [3, 2] still holds -6 h)", []),
+    "simulate:73:39:NumberReplacer:47": (
+        f"killed by new test `{K}test_numeric_adaptive_with_its_default_tolerances` (every caller passed its own atol)", [K + "test_numeric_adaptive_with_its_default_tolerances"]),
+    "simulate:120:7:AddNot:13": (
+        f"killed by new test `{K}test_numeric_adaptive_with_its_default_tolerances` (the fast set ran the numeric path at RK4 only)", [K + "test_numeric_adaptive_with_its_default_tolerances"]),
+    "simulate:129:27:NumberReplacer:96": (
+        "not killed: the step-count limit of the adaptive numeric path off by one right-hand-side evaluation "
+        "(of 12 x 5,000,000); hitting that exact count from a test needs a run of known evaluation count; left", []),
+    "simulate:211:30:NumberReplacer:134": (
+        f"killed by new test `{K}test_run_columns_follow_the_documented_coordinate_order` (no test read the column names)", [K + "test_run_columns_follow_the_documented_coordinate_order"]),
+    "simulate:212:34:ReplaceBinaryOperator_Add_FloorDiv:27": (f"killed by new test `{K}test_run_columns_follow_the_documented_coordinate_order`", [K + "test_run_columns_follow_the_documented_coordinate_order"]),
+    "simulate:212:82:NumberReplacer:140": (f"killed by new test `{K}test_run_columns_follow_the_documented_coordinate_order`", [K + "test_run_columns_follow_the_documented_coordinate_order"]),
     # runtime/control/inversion.py
     "inversion:186:53:ReplaceBinaryOperator_Div_FloorDiv:10": (
         f"killed by new test `{K}test_feedforward_torque_satisfies_the_plant_equation` (the fast set had no "
@@ -439,7 +449,8 @@ def main():
     data = {m: data[m] for m in MODULES if m in data}
     if a.recheck:
         for module in data:
-            _save(module, data[module])
+            if not a.only or module in a.only:
+                _save(module, data[module])
     write(data)
 
 
