@@ -211,3 +211,13 @@ def test_feedforward_torque_satisfies_the_plant_equation():
         rhs = mid["x"] @ dyn.A.T + np.outer(mid["tau"], dyn.B[:, 0])
         assert np.abs(xdot - rhs).max() <= 1e-6 * np.abs(rhs).max(), k
         assert np.abs(mid["tau"]).max() > 0
+
+
+# --------------------------------------------------------------------------------- control.manifold
+
+def test_integral_manifold_refuses_a_rigid_arm():
+    """The integral manifold is an expansion in the flexible modes: without one there is none, and
+    the controller says so instead of failing inside CasADi."""
+    from runtime.control.manifold import controller_terms
+    with pytest.raises(ValueError, match="at least one flexible mode"):
+        controller_terms({}, 2, 2)

@@ -187,6 +187,10 @@ VERDICTS: dict = {
         f"killed by new test `{K}test_run_columns_follow_the_documented_coordinate_order` (no test read the column names)", [K + "test_run_columns_follow_the_documented_coordinate_order"]),
     "simulate:212:34:ReplaceBinaryOperator_Add_FloorDiv:27": (f"killed by new test `{K}test_run_columns_follow_the_documented_coordinate_order`", [K + "test_run_columns_follow_the_documented_coordinate_order"]),
     "simulate:212:82:NumberReplacer:140": (f"killed by new test `{K}test_run_columns_follow_the_documented_coordinate_order`", [K + "test_run_columns_follow_the_documented_coordinate_order"]),
+    # runtime/control/manifold.py
+    "manifold:49:12:NumberReplacer:3": (
+        f"killed by new test `{K}test_integral_manifold_refuses_a_rigid_arm`",
+        [K + "test_integral_manifold_refuses_a_rigid_arm"]),
     # runtime/control/inversion.py
     "inversion:186:53:ReplaceBinaryOperator_Div_FloorDiv:10": (
         f"killed by new test `{K}test_feedforward_torque_satisfies_the_plant_equation` (the fast set had no "
