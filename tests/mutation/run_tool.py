@@ -377,8 +377,9 @@ def write(data):
            "comparisons, `~`) and the random variable replacer/inserter. Each mutant runs the module's fast "
            "tests (below) in a scratch copy with a fresh compile cache, under a per-mutant timeout. Where "
            "the population exceeds the module's budget a seeded random sample is run (seed in the table).", "",
-           "| module | file | population | eligible | sampled (seed) | killed | survived | timeout | other | kill rate | run time |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "| module | file | population | eligible | sampled (seed) | killed | survived | timeout | other | kill rate "
+           "| after the new tests | run time |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     tot = dict(run=0, killed=0, survived=0, timeout=0)
     for module, r in data.items():
         ms = r["mutants"]
@@ -388,21 +389,27 @@ def write(data):
         o = len(ms) - k - s - t
         tot["run"] += len(ms); tot["killed"] += k; tot["survived"] += s; tot["timeout"] += t
         rate = f"{100 * (k + t) / max(1, k + s + t):.0f}%"
+        # afterwards: survivors whose kill is confirmed count as killed, equivalent ones leave the count
+        sv = [m for m in ms if m["outcome"] == "survived"]
+        later = sum(VERDICTS.get(m["id"], ("",))[0].startswith("killed by") and m.get("recheck") == "killed" for m in sv)
+        equiv = sum(VERDICTS.get(m["id"], ("",))[0].startswith("equivalent") for m in sv)
+        after = f"{100 * (k + t + later) / max(1, k + s + t - equiv):.0f}% ({equiv} equivalent out)"
         samp = f"{r['sample']} (`{r['seed']}`)" if r["sample"] < r["eligible"] else f"all {r['sample']}"
         out.append(f"| {module} | `{r['file']}` | {r['population']} | {r['eligible']} | {samp} | {k} | {s} | {t} | {o} "
-                   f"| {rate} | {r['wall_s']} s |")
+                   f"| {rate} | {after} | {r['wall_s']} s |")
     out += ["", f"**{tot['killed'] + tot['timeout']} of {tot['run']} sampled mutants killed "
                 f"({tot['timeout']} of them by timeout), {tot['survived']} survived.** The kill rate counts a "
                 "timeout as a kill (the mutant made the tests hang); `other` is a mutant cosmic-ray could not "
                 "run (incompetent).", ""]
     surv = [(module, m) for module, r in data.items() for m in r["mutants"] if m["outcome"] == "survived"]
-    counts = {"killed": 0, "equivalent": 0, "left": 0, "open": 0}
+    counts = {"new": 0, "existing": 0, "equivalent": 0, "left": 0, "open": 0, "unconfirmed": 0}
     rows = []
     for module, m in surv:
         v, _ = VERDICTS.get(m["id"], ("", []))
         check = m.get("recheck")
         if v.startswith("killed by"):
-            counts["killed"] += 1
+            counts["new" if v.startswith("killed by new") else "existing"] += 1
+            counts["unconfirmed"] += check != "killed"
             v += f" (recheck with the mutant applied: {check})" if check else " (recheck: not run)"
         elif v.startswith("equivalent"):
             counts["equivalent"] += 1
@@ -413,8 +420,11 @@ def write(data):
             v = "no verdict yet"
         diff = m["diff"].replace("|", "\\|").replace("\n", "<br>")
         rows.append(f"| `{m['id']}` | {m['definition']} | <code>{diff}</code> | {v} |")
-    out += [f"Survivors: {len(surv)}; {counts['killed']} killed by new tests, {counts['equivalent']} equivalent, "
-            f"{counts['left']} left (reason given), {counts['open']} without a verdict.", "",
+    out += [f"Survivors: {len(surv)}; {counts['new']} killed by new tests, {counts['existing']} killed by existing "
+            f"tests outside the module's fast set, {counts['equivalent']} equivalent, {counts['left']} left (reason "
+            f"given), {counts['open']} without a verdict. Every kill is checked by `--recheck` (the mutant applied "
+            f"again, the named tests must FAIL; they pass on the real code): {counts['unconfirmed']} not confirmed.",
+            "",
             "| mutant (module:line:col:operator:occurrence) | in | the change | verdict |", "|---|---|---|---|", *rows,
             "", "Fast tests per module (each mutant also runs `-m \"not slow\"`, `-x`):", ""]
     out += [f"- {module} (timeout {r['timeout']} s, unmutated {r['baseline_s']} s): "
