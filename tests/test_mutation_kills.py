@@ -148,6 +148,25 @@ def test_numeric_adaptive_with_its_default_tolerances():
         integrate(lambda t, y: -y, np.array([1.0]), 1.0, np.array([0.0, 1.0]), "euler")
 
 
+# ----------------------------------------------------------------------- codegen.sflmb (stiffening)
+
+def test_stiffened_link_stiffness_is_its_modal_stiffness(rng):
+    """With geometric stiffening on, the strain energy is still lam' K lam / 2, so the model's
+    stiffness matrix is [0, 0; 0, K] with K the modal stiffness int EI phi'' phi'' of the numeric
+    twin (the twin test compares M and F only).  1e-12 relative: the same numbers, rounded once."""
+    from codegen.evaluate import lambdify_model
+    from runtime.model.numeric import NumericModel
+    from runtime.model.parameters import parameter_vector
+    from test_stiffening import gs_arm, gs_chain
+    m = gs_chain((2,), (True,))
+    arm = gs_arm(rng, (2,), (True,))
+    q, qd = rng.normal(size=arm.nq), rng.normal(size=arm.nq)
+    K = lambdify_model(m, which=("K",))["K"](q, qd, parameter_vector(arm))
+    want = NumericModel(arm)._K_D()
+    assert np.all(np.diag(want)[1:] > 0) and np.all(want[0] == 0)  # elastic modes, a rigid joint
+    assert np.abs(K - want).max() <= 1e-12 * np.abs(want).max(), (K, want)
+
+
 # -------------------------------------------------------------------------------- control.inversion
 
 @pytest.mark.parametrize("m", [-3.0, -0.2, 0.0, 1e-7, 0.5, 2.0])

@@ -115,7 +115,10 @@ VERDICTS: dict = {
     "sflmb:182:25:ReplaceBinaryOperator_Pow_Mul:7": GS,
     "sflmb:182:29:ReplaceBinaryOperator_Div_FloorDiv:10": GS,
     "sflmb:182:17:ReplaceBinaryOperator_Mul_Sub:27": GS,
-    "sflmb:184:42:ReplaceBinaryOperator_Div_Sub:11": GS,
+    "sflmb:184:42:ReplaceBinaryOperator_Div_Sub:11": (
+        f"killed by new test `{K}test_stiffened_link_stiffness_is_its_modal_stiffness` (K doubled in the "
+        "stiffened model; the stiffening tests compared M and F only, so the existing one let it pass)",
+        [K + "test_stiffened_link_stiffness_is_its_modal_stiffness"]),
     "sflmb:46:30:NumberReplacer:6": GS,
     "sflmb:190:31:NumberReplacer:108": (
         "equivalent: a constant gravity potential (1 instead of 0, without gravity); only its gradient G "
