@@ -55,7 +55,7 @@ MODULES = {
               ["tests/test_chain.py::test_symbolic_equality_r2_n11",
                "tests/test_chain.py::test_complement_annihilated_by_constraint_jacobian",
                "tests/test_chain.py::test_input_matrix_is_identity_in_relative_coordinates",
-               "tests/test_numeric_vs_symbolic.py"], 90, 15),
+               "tests/test_numeric_vs_symbolic.py::test_numeric_detects_a_wrong_parameter"], 90, 10),
     "sflmb": ("codegen/sflmb.py",
               ["tests/test_sflmb_appendix.py", "tests/test_chain.py::test_symbolic_equality_r2_n11"], 60, 20),
     "modes": ("runtime/model/modes.py",
@@ -64,14 +64,14 @@ MODULES = {
                "tests/test_slewing.py::test_slewing_many_modes_bounded_search_and_modal_integrals",
                "tests/test_stiffening.py::test_stiffening_integrals_by_double_quadrature"], 60, 20),
     "numeric": ("runtime/model/numeric.py",
-                ["tests/test_numeric_vs_symbolic.py", "tests/test_physics.py"], 90, 20),
+                ["tests/test_numeric_vs_symbolic.py", "tests/test_physics.py::test_outputs_consistent",
+                 "tests/test_physics.py::test_tip_velocities_are_the_time_derivative_of_the_tips"], 90, 10),
     "imc": ("runtime/control/imc.py",
             ["tests/test_imc.py::test_gain_schedule_interpolates_the_design_at_each_angle",
              "tests/test_imc.py::test_measurement_noise_and_saturation_options",
              "tests/test_imc.py::test_step_too_large_for_the_fast_poles_is_refused",
              "tests/test_imc.py::test_compiled_loop_equals_casadi_interpreter",
-             "tests/test_slewing.py::test_modal_observer_places_each_pole_pair_on_its_mode",
-             "tests/test_imc.py::test_scheduled_two_link_loop_equals_the_numpy_twin"], 150, 12),
+             "tests/test_slewing.py::test_modal_observer_places_each_pole_pair_on_its_mode"], 150, 8),
     "manifold": ("runtime/control/manifold.py",
                  ["tests/test_imc.py::test_generated_terms_equal_the_numeric_formulas",
                   "tests/test_imc.py::test_reduces_to_chapter_4_for_the_linear_single_link",
@@ -92,7 +92,7 @@ MODULES = {
                "tests/test_compiled.py::test_missing_compiler_is_a_clear_error",
                "tests/test_safety.py::test_broken_cache_entries_are_rebuilt",
                "tests/test_safety.py::test_unusable_cache_one_line_or_numeric_fallback",
-               "tests/test_safety.py::test_read_only_cache", "tests/test_safety.py::test_no_compiler"], 120, 12),
+               "tests/test_safety.py::test_read_only_cache", "tests/test_safety.py::test_no_compiler"], 120, 8),
 }
 
 # excluded from the population (see the module docstring)
@@ -216,6 +216,14 @@ VERDICTS: dict = {
     "inversion:52:29:NumberReplacer:0": (
         "equivalent: AI is the square internal-dynamics matrix, shape[0] == shape[1]", []),
 }
+
+
+# how the committed run was made (the numbers in the tables are the run's own)
+NOTE = ("The committed run (2026-12-15) shared 2 cores with three other agents (load average 8 to 14), so the "
+        "samples are small (8 to 20 mutants a module, ~1 h of run time in all) and a kill rate is good to "
+        "about +-10-20 points; the fast sets were trimmed where the unmutated run took minutes under that "
+        "load (noted per module below). The sample is drawn from the eligible mutants sorted by position, "
+        "so the same seed gives the same mutants as long as the module's code is unchanged.")
 
 
 def mutant_id(module, m):
@@ -380,6 +388,7 @@ def write(data):
            "comparisons, `~`) and the random variable replacer/inserter. Each mutant runs the module's fast "
            "tests (below) in a scratch copy with a fresh compile cache, under a per-mutant timeout. Where "
            "the population exceeds the module's budget a seeded random sample is run (seed in the table).", "",
+           NOTE, "",
            "| module | file | population | eligible | sampled (seed) | killed | survived | timeout | other | kill rate "
            "| after the new tests | run time |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
