@@ -226,6 +226,16 @@ NOTE = ("The committed run (2026-12-15) shared 2 cores with three other agents (
         "so the same seed gives the same mutants as long as the module's code is unchanged.")
 
 
+TRIMMED = {
+    "simulate": "the adaptive-integrator and energy tests left out (unmutated run 150 s under the load)",
+    "imc": "the scheduled two-link numpy-twin test left out (unmutated run 363 s under the load)",
+    "numeric": "test_physics.py cut to two tests (unmutated run 335 s under the load)",
+    "build": "the eight-concurrent-builders test left out (unmutated run 110 s under the load; the targeted "
+             "run covers the lock)",
+    "chain": "the random-state numeric equality left out (sympy minutes under the load)",
+}
+
+
 def mutant_id(module, m):
     return f"{module}:{m['line']}:{m['col']}:{m['operator'].split('/')[-1]}:{m['occurrence']}"
 
@@ -440,7 +450,8 @@ def write(data):
             "| mutant (module:line:col:operator:occurrence) | in | the change | verdict |", "|---|---|---|---|", *rows,
             "", "Fast tests per module (each mutant also runs `-m \"not slow\"`, `-x`):", ""]
     out += [f"- {module} (timeout {r['timeout']} s, unmutated {r['baseline_s']} s): "
-            + ", ".join(f"`{t}`" for t in r["tests"]) for module, r in data.items()]
+            + ", ".join(f"`{t}`" for t in r["tests"]) + (f"; {TRIMMED[module]}" if module in TRIMMED else "")
+            for module, r in data.items()]
     write_section("tool", "\n".join(out))
 
 
