@@ -240,3 +240,52 @@ def test_integral_manifold_refuses_a_rigid_arm():
     from runtime.control.manifold import controller_terms
     with pytest.raises(ValueError, match="at least one flexible mode"):
         controller_terms({}, 2, 2)
+
+
+# -------------------------------------------------------------------------------------- control.imc
+
+def test_repeated_poles_are_nudged_apart_for_place_poles():
+    """place_poles needs each pole's multiplicity <= rank(B): exact repeats are moved apart by a
+    relative 1e-6 each, distinct poles are left alone."""
+    from runtime.control.imc import _distinct
+    out = _distinct([-1.0, -1.0, -2.0, -1.0])
+    assert out[0] == -1.0 and out[2] == -2.0
+    assert len({complex(v) for v in out}) == 4
+    assert np.allclose(out, [-1, -1, -2, -1], rtol=3e-6, atol=0)
+
+
+def test_first_order_plant_diagnostic_runs_the_loop():
+    """The plant_first_order diagnostic (M, F kept to first order in Lambda, Lambda') closes the same
+    loop on the Chapter 4 one-link arm: measured identical to the full plant there to the last bit
+    (bound 1e-9 of the motion); a wrong first-order plant would not be."""
+    import warnings
+    from runtime.app.controllers import parse_controller_input
+    from runtime.app.scenario import load_scenario
+    from runtime.control.imc import run_controller
+    sc = load_scenario(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = parse_controller_input(sc.input, sc.arm)
+    spec.kind = "imc"
+    sc.simulation.t_final = 0.2
+    full = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "numeric", say=lambda m: None)
+    fo = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "numeric", say=lambda m: None,
+                        plant_first_order=True)
+    assert np.abs(full.q[:, 1:]).max() > 1e-3  # the modes were excited
+    assert np.abs(fo.q - full.q).max() <= 1e-9 * np.abs(full.q).max()
+
+
+# ---------------------------------------------------------------------------------- backends.build
+
+def test_compiler_identity_in_the_cache_key_names_the_version():
+    """The build cache key holds the compiler's identity so that another compiler (or version)
+    builds its own entries: it must be the version line of `cc --version` (gcc and clang print a
+    version number on it; their last line, a licence notice, is the same for every version)."""
+    import re
+    import shutil
+    from runtime.backends.build import _compiler_identity
+    cc = "gcc" if shutil.which("gcc") else ("cc" if shutil.which("cc") else None)
+    if cc is None:
+        pytest.skip("no C compiler")
+    ident = _compiler_identity(cc)
+    assert re.search(r"\d+\.\d+", ident), ident

@@ -20,6 +20,8 @@ def test_numeric_path_equals_symbolic(modes, rng):
         p = parameter_vector(arm)
         q, qd = rng.normal(size=(5, arm.nq)), rng.normal(size=(5, arm.nq))
         M, F = nm.terms(q, qd)  # batched
+        # max() below skips a NaN (nan > x is False): a non-finite numeric path must fail here
+        assert np.all(np.isfinite(M)) and np.all(np.isfinite(F))
         for k in range(5):
             Ms = f["M"](q[k], qd[k], p)
             Fs = f["F"](q[k], qd[k], p).ravel()

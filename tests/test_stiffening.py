@@ -52,6 +52,7 @@ def test_symbolic_equals_numeric_twin(modes, stiff, rng):
         p = parameter_vector(arm)
         q, qd = rng.normal(size=(3, arm.nq)), rng.normal(size=(3, arm.nq))
         M, F = nm.terms(q, qd)
+        assert np.all(np.isfinite(M)) and np.all(np.isfinite(F))  # max() below would skip a NaN
         for k in range(3):
             Ms = f["M"](q[k], qd[k], p)
             Fs = f["F"](q[k], qd[k], p).ravel()

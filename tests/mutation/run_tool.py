@@ -194,6 +194,33 @@ VERDICTS: dict = {
     "manifold:49:12:NumberReplacer:3": (
         f"killed by new test `{K}test_integral_manifold_refuses_a_rigid_arm`",
         [K + "test_integral_manifold_refuses_a_rigid_arm"]),
+    # runtime/model/numeric.py
+    "numeric:289:19:ReplaceBinaryOperator_Add_FloorDiv:34": (
+        "killed by the existing `tests/test_numeric_vs_symbolic.py::test_numeric_path_equals_symbolic`, strengthened: the numeric path turned NaN and the test's "
+        "`worst = max(worst, err)` skips a NaN (nan > x is False), so it passed; it now asserts M, F finite "
+        "(and so does the stiffening twin test)", ["tests/test_numeric_vs_symbolic.py::test_numeric_path_equals_symbolic"]),
+    "numeric:200:25:ReplaceBinaryOperator_Mul_Add:40": (
+        f"killed by the existing `{STIFF1}` (the stiffening terms of the numeric twin; not in the fast set)",
+        [STIFF1]),
+    # codegen/chain.py
+    "chain:97:20:ReplaceBinaryOperator_Mul_Pow:1": (
+        "killed by the existing `tests/test_physics.py::test_mdot_minus_2c_is_skew` (the only user of C_D; "
+        "not in the fast set)", ["tests/test_physics.py::test_mdot_minus_2c_is_skew[modes0]"]),
+    # runtime/control/imc.py
+    "imc:188:17:ZeroIterationForLoop:4": (
+        f"killed by new test `{K}test_repeated_poles_are_nudged_apart_for_place_poles`",
+        [K + "test_repeated_poles_are_nudged_apart_for_place_poles"]),
+    "imc:323:41:ReplaceBinaryOperator_Sub_Pow:16": (
+        f"killed by new test `{K}test_first_order_plant_diagnostic_runs_the_loop` (the diagnostic had no test)",
+        [K + "test_first_order_plant_diagnostic_runs_the_loop"]),
+    "imc:323:41:ReplaceBinaryOperator_Sub_Mod:16": (
+        f"killed by new test `{K}test_first_order_plant_diagnostic_runs_the_loop`",
+        [K + "test_first_order_plant_diagnostic_runs_the_loop"]),
+    # runtime/backends/build.py
+    "build:96:51:NumberReplacer:9": (
+        f"killed by new test `{K}test_compiler_identity_in_the_cache_key_names_the_version` (the last line "
+        "of `gcc --version` is the licence notice: every gcc version would share one cache key)",
+        [K + "test_compiler_identity_in_the_cache_key_names_the_version"]),
     # runtime/control/inversion.py
     "inversion:186:53:ReplaceBinaryOperator_Div_FloorDiv:10": (
         f"killed by new test `{K}test_feedforward_torque_satisfies_the_plant_equation` (the fast set had no "
