@@ -289,3 +289,17 @@ def test_compiler_identity_in_the_cache_key_names_the_version():
         pytest.skip("no C compiler")
     ident = _compiler_identity(cc)
     assert re.search(r"\d+\.\d+", ident), ident
+
+
+def test_c_that_does_not_compile_is_a_build_error_naming_the_module(tmp_path, monkeypatch):
+    """A compile failure is the project's BuildError (one line, the module named), not a setuptools
+    traceback; and nothing is left in the cache to be loaded later."""
+    import shutil
+    from runtime.backends.build import BuildError, build_extension
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("FLEXLINK_CACHE", str(tmp_path / "cache"))
+    src = {"bad.h": "double bad(double x);\n", "bad.c": "double bad(double x) { return x +; }\n"}
+    with pytest.raises(BuildError, match=r"building _flexlink_bad\w* failed"):
+        build_extension("bad", src, "double bad(double x);", "bad.h")
+    assert not list((tmp_path / "cache" / "build").glob("*.so"))

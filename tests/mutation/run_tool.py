@@ -221,6 +221,12 @@ VERDICTS: dict = {
         f"killed by new test `{K}test_compiler_identity_in_the_cache_key_names_the_version` (the last line "
         "of `gcc --version` is the licence notice: every gcc version would share one cache key)",
         [K + "test_compiler_identity_in_the_cache_key_names_the_version"]),
+    "build:51:47:NumberReplacer:2": (
+        "equivalent: the file is hashed in 2 MiB blocks instead of 1 MiB; the SHA-256 of the whole file is "
+        "the same", []),
+    "build:168:15:ExceptionReplacer:5": (
+        f"killed by new test `{K}test_c_that_does_not_compile_is_a_build_error_naming_the_module` (no test "
+        "compiled broken C)", [K + "test_c_that_does_not_compile_is_a_build_error_naming_the_module"]),
     # runtime/control/inversion.py
     "inversion:186:53:ReplaceBinaryOperator_Div_FloorDiv:10": (
         f"killed by new test `{K}test_feedforward_torque_satisfies_the_plant_equation` (the fast set had no "
