@@ -194,6 +194,13 @@ VERDICTS: dict = {
     "manifold:49:12:NumberReplacer:3": (
         f"killed by new test `{K}test_integral_manifold_refuses_a_rigid_arm`",
         [K + "test_integral_manifold_refuses_a_rigid_arm"]),
+    "chain:110:29:ReplaceBinaryOperator_Mul_Div:5": (
+        "killed by the existing `tests/test_physics.py::test_mdot_minus_2c_is_skew` (_time_derivative serves "
+        "C_D only; not in the fast set)", ["tests/test_physics.py::test_mdot_minus_2c_is_skew[modes0]"]),
+    "chain:121:40:ReplaceBinaryOperator_Mul_Div:8": (
+        "killed by the existing `tests/test_stiffening.py::test_symbolic_equals_numeric_twin[modes1-stiff1]` "
+        "(the foreshortened tip of a stiffened link 1 carrying link 2; not in the fast set)",
+        ["tests/test_stiffening.py::test_symbolic_equals_numeric_twin[modes1-stiff1]"]),
     # runtime/model/numeric.py
     "numeric:289:19:ReplaceBinaryOperator_Add_FloorDiv:34": (
         "killed by the existing `tests/test_numeric_vs_symbolic.py::test_numeric_path_equals_symbolic`, strengthened: the numeric path turned NaN and the test's "
