@@ -9,9 +9,10 @@ tests/MUTATION.md (tests/mutation/run_mutants.py owns the "targeted" one).
 Why cosmic-ray (not mutmut): cosmic-ray mutates one source file on disk, runs an arbitrary shell
 command with a per-mutant timeout and restores the file, so the project runs exactly as it always
 does (cffi builds, the generated C, the derivation cache, the templates found next to the code).
-mutmut 3 instead rewrites every function into a trampoline in a copied ``mutants/`` tree and first
-runs the whole suite to map tests to functions (5+ minutes here), which does not fit a C/cffi
-project nor the time budget.
+mutmut 3 instead rewrites every function into a trampoline in a copied ``mutants/`` tree (which
+would have to carry generated/, templates/ and the C runtime the code finds beside itself) and first
+runs the whole suite to map tests to functions (5+ minutes alone here, far more under load), which
+does not fit the time budget; per-module test commands are not its model either.
 
 How the run is made reproducible and honest:
 - everything runs in a scratch copy of the checkout, with its own compile cache copied afresh from
@@ -207,8 +208,10 @@ VERDICTS: dict = {
         "`worst = max(worst, err)` skips a NaN (nan > x is False), so it passed; it now asserts M, F finite "
         "(and so does the stiffening twin test)", ["tests/test_numeric_vs_symbolic.py::test_numeric_path_equals_symbolic"]),
     "numeric:200:25:ReplaceBinaryOperator_Mul_Add:40": (
-        f"killed by the existing `{STIFF1}` (the stiffening terms of the numeric twin; not in the fast set)",
-        [STIFF1]),
+        "killed by the existing `tests/test_stiffening.py::test_symbolic_equals_numeric_twin[modes1-stiff1]` "
+        "(a stiffening term coupling a link's base motion: it acts only on a link with a moving base, so the "
+        "one-link case passes it; not in the fast set)",
+        ["tests/test_stiffening.py::test_symbolic_equals_numeric_twin[modes1-stiff1]"]),
     # codegen/chain.py
     "chain:97:20:ReplaceBinaryOperator_Mul_Pow:1": (
         "killed by the existing `tests/test_physics.py::test_mdot_minus_2c_is_skew` (the only user of C_D; "
