@@ -262,8 +262,10 @@ VERDICTS: dict = {
 
 
 # how the committed run was made (the numbers in the tables are the run's own)
-NOTE = ("The committed run (2026-12-15) shared 2 cores with three other agents (load average 8 to 14), so the "
-        "samples are small (8 to 20 mutants a module, ~1 h of run time in all) and a kill rate is good to "
+NOTE = ("The committed run (2026-12-15) shared 2 cores with three other agents (load average 8 to 14, "
+        "read off uptime during the run), so the "
+        "samples are small ({smallest} to {largest} mutants a module, {minutes:.0f} min of mutant runs plus the "
+        "unmutated baselines) and a kill rate is good to "
         "about +-10-20 points; the fast sets were trimmed where the unmutated run took minutes under that "
         "load (noted per module below). The sample is drawn from the eligible mutants sorted by position, "
         "so the same seed gives the same mutants as long as the module's code is unchanged.")
@@ -441,9 +443,11 @@ def write(data):
            "comparisons, `~`) and the random variable replacer/inserter. Each mutant runs the module's fast "
            "tests (below) in a scratch copy with a fresh compile cache, under a per-mutant timeout. Where "
            "the population exceeds the module's budget a seeded random sample is run (seed in the table).", "",
-           NOTE, "",
+           NOTE.format(smallest=min(len(r["mutants"]) for r in data.values()),
+                       largest=max(len(r["mutants"]) for r in data.values()),
+                       minutes=sum(r["wall_s"] for r in data.values()) / 60), "",
            "| module | file | population | eligible | sampled (seed) | killed | survived | timeout | other | kill rate "
-           "| after the new tests | run time |",
+           "| with the survivors' kills (equivalents out) | run time |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     tot = dict(run=0, killed=0, survived=0, timeout=0)
     for module, r in data.items():
