@@ -64,6 +64,7 @@ def test_numeric_equality_random_states(modes, rng):
         p = rng.uniform(0.1, 2.0, size=len(m.params))
         for f1, f2 in zip(fm, fb):
             x1, x2 = np.asarray(f1(*z, *p), float), np.asarray(f2(*z, *p), float)
+            assert np.all(np.isfinite(x1)) and np.all(np.isfinite(x2))  # max() below skips a NaN
             err = np.abs(x1 - x2).max() / max(np.abs(x2).max(), 1e-300)
             worst = max(worst, err)
     assert worst < 1e-10, worst
