@@ -83,6 +83,25 @@ MUTANTS = [
     ("rk4-weights", "integrators", "RK4's stage weights 1, 2, 2, 1 changed to 1, 1, 1, 1 (x 3/2)",
      "runtime/sim/simulate.py", "            y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)",
      "            y1 = y + h / 4 * (k1 + k2 + k3 + k4)", ["tests/test_compiled.py::test_c_loop_rk4_matches_numeric_path"]),
+    ("noc-base-force-y", "scalable path (chain assembly in C)",
+     "the y component of the later links' base force dropped from the earlier columns",
+     "templates/c/noc_chain.c", "            FD[cc] += A[0][cc] * S[0] + A[1][cc] * S[1];",
+     "            FD[cc] += A[0][cc] * S[0];",
+     ["tests/test_scalable.py::test_scalable_path_equals_the_symbolic_expansion[r2_n2-2]"]),
+    ("noc-suffix-own-link", "scalable path (chain assembly in C)",
+     "a link's own base block counted among the links after it (suffix sum off by one)",
+     "templates/c/noc_chain.c", "            const double *S = Sbb[owner[cc] + 1];",
+     "            const double *S = Sbb[owner[cc]];",
+     ["tests/test_scalable.py::test_scalable_path_equals_the_numeric_path_many_links"]),
+    ("noc-relative-angle-slope", "scalable path (relative angles)",
+     "the absolute angle of the next link without the previous tip's slope",
+     "templates/c/noc_chain.c", "            acc += pl[L->idphiL + j] * q[L->lo + j];\n", "",
+     ["tests/test_scalable.py::test_scalable_path_equals_the_symbolic_expansion[r2_n2-2]"]),
+    ("relative-emission-gravity", "symbolic emission (relative angles)",
+     "the velocity and gravity terms emitted at th_1 = 0 also when gravity is on (gravity is not rotation-invariant)",
+     "codegen/generate.py", "    invF = invariant if relative_angles and not topology.gravity else (lambda e: e)",
+     "    invF = invariant if relative_angles else (lambda e: e)",
+     ["tests/test_scalable.py::test_scalable_path_equals_the_symbolic_expansion[r2_n1-2_g_gs]"]),
 ]
 # a real code mutant for the numeric path's Coriolis terms (the docstring line above is not code)
 MUTANTS = [m for m in MUTANTS if m[0] != "numeric-coriolis"]
@@ -120,7 +139,28 @@ HISTORY = ("The first pass of this run (2026-12-15) left two survivors, both now
            "and `polyN-even` (no test of the polyN parity rule).")
 
 
-def write(rows):
+def _previous_rows():
+    """The rows of the targeted section as last written (so ``--only`` updates rows, not the table)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from sections import MUTATION_MD
+    rows = {}
+    if MUTATION_MD.exists():
+        text = MUTATION_MD.read_text()
+        if "<!-- begin targeted" in text:
+            body = text.split("<!-- begin targeted", 1)[1].split("<!-- end targeted", 1)[0]
+            for line in body.splitlines():
+                cells = [c.strip() for c in line.strip().strip("|").split("|")]
+                if len(cells) == 6 and cells[0] not in ("mutant", "---"):
+                    rows[cells[0]] = (cells[0], cells[1], cells[2], cells[3].strip("`"), cells[4], cells[5], 0.0)
+    return rows
+
+
+def write(rows, only=None):
+    if only:  # keep the other mutants' rows from the last full run, in the script's order
+        fresh = {r[0]: r for r in rows}
+        old = _previous_rows()
+        rows = [fresh.get(m[0]) or old.get(m[0]) for m in MUTANTS]
+        rows = [r for r in rows if r is not None]
     killed = sum(r[4] == "killed" for r in rows)
     out = ["## Targeted run (hand-chosen mutants)", "",
            "Written by `tests/mutation/run_mutants.py`: plausible bugs planted one at a time in a scratch copy",
@@ -143,4 +183,4 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", nargs="*")
     a = ap.parse_args()
-    write(run(a.only))
+    write(run(a.only), a.only)
