@@ -21,6 +21,28 @@ def _converged(runs: List[Dict], tol: float, length: float) -> bool:
     return len(runs) > 1 and runs[-1]["change_theta"] < tol and runs[-1]["change_ee"] < tol * length
 
 
+def step_torque(tau: Callable, dt: float, t_final: float) -> Callable:
+    """``tau(t) -> (1, r)`` as the FE loads ask for it: one torque per joint load, each load (a joint's
+    torque on its link and, equal and opposite, on the previous link) called at every Newton iteration,
+    always at a step time. The torques at the step times ``k dt`` are evaluated in one batch up front;
+    a time off that grid (beyond 1e-9 dt) falls back to ``tau`` itself, remembered per time, so every
+    value is the scenario's own torque at (within 1e-9 dt of) the time asked."""
+    n = int(np.ceil(t_final / dt - 1e-9))
+    table = np.asarray(tau(np.arange(n + 1) * dt), float).reshape(n + 1, -1)
+    other: Dict[float, np.ndarray] = {}
+
+    def torque(t):
+        k = int(round(t / dt))
+        if 0 <= k <= n and abs(t - k * dt) <= 1e-9 * dt:
+            return table[k]
+        v = other.get(t)
+        if v is None:
+            v = other[t] = np.asarray(tau(t), float).reshape(-1)
+        return v
+
+    return torque
+
+
 def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_dt: Optional[float] = None,
            tol: float = 1e-3, max_elements: int = 32, say=print) -> Dict:
     """The open-loop scenario ``sc`` (``arm``, ``simulation``, ``name``) on the FE model beside the
@@ -37,7 +59,6 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
     model, tau = model_run(t_out)
     theta_m = model.q[:, :arm.r]
     q0 = s.initial_q
-    torque = lambda t: tau(t)[0]  # noqa: E731
     dt0 = fe_dt or min(s.dt, 1e-3)
     # refinement: elements doubling (and the step halving with them) until two runs agree to tol
     runs: List[Dict] = []
@@ -45,7 +66,7 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
     dt = dt0
     while True:
         say(f"FE run: {ne} elements per link, dt = {dt:.3g} s")
-        r = simulate_fe(arm, torque, s.t_final, dt, ne, t_out, q0)
+        r = simulate_fe(arm, step_torque(tau, dt, s.t_final), s.t_final, dt, ne, t_out, q0)
         r["elements"], r["dt"] = ne, dt
         if runs:
             prev = runs[-1]
