@@ -20,7 +20,7 @@ from runtime.model.numeric import NumericModel  # noqa: E402
 from runtime.app.scenario import load_scenario  # noqa: E402
 from runtime.sim.simulate import open_loop_input, run_open_loop  # noqa: E402
 from runtime.app.run import fe_model_runner  # noqa: E402
-from runtime.verify.verify_fe import verify  # noqa: E402
+from runtime.verify.verify_fe import memo_torque, verify  # noqa: E402
 
 
 def main():
@@ -86,7 +86,7 @@ def main():
         f = lambda s, k=k: k * tau(s)  # noqa: E731
         m = run_open_loop(NumericModel(sc.arm), f, 0.5, method="rk4", dt=4e-4, output_dt=4e-3, breakpoints=br)
         try:
-            fe = simulate_fe(sc.arm, lambda s, k=k: k * tau(s)[0], 0.5, 4e-4, 8, t)
+            fe = simulate_fe(sc.arm, memo_torque(f, 4e-4, 0.5), 0.5, 4e-4, 8, t)
         except Exception as exc:  # noqa: BLE001
             out.append(f"| {k} | FE failed: {type(exc).__name__} | | | |")
             continue

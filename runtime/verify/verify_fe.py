@@ -21,23 +21,28 @@ def _converged(runs: List[Dict], tol: float, length: float) -> bool:
     return len(runs) > 1 and runs[-1]["change_theta"] < tol and runs[-1]["change_ee"] < tol * length
 
 
-def step_torque(tau: Callable, dt: float, t_final: float) -> Callable:
-    """``tau(t) -> (1, r)`` as the FE loads ask for it: one torque per joint load, each load (a joint's
-    torque on its link and, equal and opposite, on the previous link) called at every Newton iteration,
-    always at a step time. The torques at the step times ``k dt`` are evaluated in one batch up front;
-    a time off that grid (beyond 1e-9 dt) falls back to ``tau`` itself, remembered per time, so every
-    value is the scenario's own torque at (within 1e-9 dt of) the time asked."""
-    n = int(np.ceil(t_final / dt - 1e-9))
-    table = np.asarray(tau(np.arange(n + 1) * dt), float).reshape(n + 1, -1)
-    other: Dict[float, np.ndarray] = {}
+def memo_torque(tau: Callable, dt: Optional[float] = None, t_end: Optional[float] = None,
+                block: int = 256) -> Callable:
+    """``tau(t) -> (1, r)`` as the FE loads ask for it: every joint load (a joint's torque on its link
+    and, equal and opposite, on the previous link) is called at every Newton iteration of a step, all at
+    the same time ``t``. Each value is remembered per exact ``t``, so it is the scenario's torque at the
+    time asked (no table, no snapping to a grid: a bang-bang switch falls on the same side as before).
+    With ``dt``, a time not seen yet also evaluates, in one batch, the next ``block`` times the solver
+    will reach by adding ``dt`` (the FE solver advances ``t += dt``, so these keys are the same floats;
+    any other time, e.g. after a step reduction, is a miss and is evaluated as asked), up to ``t_end``."""
+    seen: Dict[float, np.ndarray] = {}
 
     def torque(t):
-        k = int(round(t / dt))
-        if 0 <= k <= n and abs(t - k * dt) <= 1e-9 * dt:
-            return table[k]
-        v = other.get(t)
+        v = seen.get(t)
         if v is None:
-            v = other[t] = np.asarray(tau(t), float).reshape(-1)
+            ts = [t]
+            if dt is not None:
+                while len(ts) < block and (t_end is None or ts[-1] < t_end):
+                    ts.append(ts[-1] + dt)
+            vals = np.asarray(tau(np.array(ts)), float).reshape(len(ts), -1)
+            for tk, vk in zip(ts, vals):
+                seen.setdefault(tk, vk)
+            v = seen[t]
         return v
 
     return torque
@@ -66,7 +71,7 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
     dt = dt0
     while True:
         say(f"FE run: {ne} elements per link, dt = {dt:.3g} s")
-        r = simulate_fe(arm, step_torque(tau, dt, s.t_final), s.t_final, dt, ne, t_out, q0)
+        r = simulate_fe(arm, memo_torque(tau, dt, s.t_final), s.t_final, dt, ne, t_out, q0)
         r["elements"], r["dt"] = ne, dt
         if runs:
             prev = runs[-1]
