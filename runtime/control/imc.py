@@ -249,13 +249,14 @@ def _design_symbols(ca, d, points, r, nL):
 
 
 def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, full_state: bool = False,
-                      plant_first_order: bool = False, design_input: bool = False):
+                      plant_first_order: bool = False, design_input: bool = False, with_law: bool = False):
     """SX functions ``rhs(X, t, p, noise) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
     of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer.
     ``design_input``: ``p`` is the controller's arm parameter vector, ``design_vector(des)`` (``mu`` and the
     gain tables are inputs, not constants, so one compiled loop serves every arm of a topology), then
     the simulated plant's parameter vector (``plant_arm``; the same as the first without model error)."""
     import casadi as ca
+    from .loopgraph import spd_solve
     from .manifold import controller_terms, linearized_model
 
     from ..backends.casadi_backend import casadi_functions
@@ -291,8 +292,10 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         h1 = T["h10"]
     y = lam / eps2 - h1
     sched = th[spec.schedule_joint]
-    Kc = _interp(ca, sched, des.grid, Kc_tab)
-    Ko = _interp(ca, sched, des.grid, Ko_tab)
+    Kc, Ko = ca.SX.sym("Kc", r, 2 * nL), ca.SX.sym("Ko", 2 * nL, nL)   # the scheduled gains (below)
+    gains = ca.vertcat(ca.vec(Kc), ca.vec(Ko))
+    gains_at = ca.vertcat(ca.vec(ca.SX(_interp(ca, sched, des.grid, Kc_tab))),
+                          ca.vec(ca.SX(_interp(ca, sched, des.grid, Ko_tab))))
     Az, Bz = T["Az"], T["Bz"]
     Bz_used = ca.horzcat(*[Bz[:, j] if j in spec.actuators else ca.SX.zeros(2 * nL, 1) for j in range(r)])
     Cz = ca.horzcat(ca.SX.eye(nL), ca.SX.zeros(nL, nL))
@@ -322,16 +325,22 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         Fp = first_order(Ff(qs, qds, p_plant))
         qdd = ca.solve(Mp, Bq @ tau - Fp - K @ q)
     else:
-        qdd = ca.solve(Mf(q, qd, p_plant), Bq @ tau - Ff(q, qd, p_plant) - K @ q)
-    rhs = ca.Function("rhs", [X, t, p, noise], [ca.vertcat(qd, qdd, zh_dot)])
+        qdd = spd_solve(ca, Mf(q, qd, p_plant), Bq @ tau - Ff(q, qd, p_plant) - K @ q)
+    xdot = ca.vertcat(qd, qdd, zh_dot)
+    rhs = ca.Function("rhs", [X, t, p, noise], [ca.substitute(xdot, gains, gains_at)])
     chord = fns["chord"](q, qd, p_plant)  # the measured output of the simulated arm
+    tau = ca.substitute(tau, gains, gains_at)
     outputs = ca.Function("outputs", [X, t, p], [ca.substitute(v, noise, ca.SX.zeros(2 * r + nL)) for v in
                                                  (tau, chord, rd[:, 0], T["r_manifold"], T["tau0"], T["tau2"])],
                           ["X", "t", "p"], ["tau", "r", "r_d", "r_manifold", "tau0", "tau2"])
+    if with_law:
+        # the right-hand side with the scheduled gains [vec(Kc); vec(Ko)] as an input (looked up by
+        # interval outside the SX graph, see loopgraph.scheduled_rk4_chunk)
+        return rhs, outputs, nx, ca.Function("law", [X, t, p, noise, gains], [xdot])
     return rhs, outputs, nx
 
 
-def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str):
+def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str, hoisted: bool = False):
     """``chunk(Xt, p, N) -> Xt`` advancing ``[X; t]`` by ``steps`` RK4 steps of ``dt`` (CasADi fold);
     column ``k`` of ``N`` is the measurement noise held over step ``k``."""
     import casadi as ca
@@ -342,7 +351,19 @@ def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str):
     k2 = rhs(X + dt / 2 * k1, t + dt / 2, p, w)
     k3 = rhs(X + dt / 2 * k2, t + dt / 2, p, w)
     k4 = rhs(X + dt * k3, t + dt, p, w)
-    step = ca.Function(f"{name}_step", [Xt, p, w], [ca.vertcat(X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt)])
+    Xn = ca.vertcat(X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt)
+    if hoisted:
+        # what depends on p alone is computed once per chunk call (the trailing part of the chunk's p),
+        # and repeated subexpressions (r_d at t + dt / 2 in k2 and k3, ...) once per step
+        from .loopgraph import hoist
+        main, pre = hoist(ca, f"{name}_step", [Xt, p, w], [Xn], p)
+        c = ca.SX.sym("c", main.size1_in(3))
+        step = ca.Function(f"{name}_step", [Xt, ca.vertcat(p, c), w], [main(Xt, p, w, c)])
+        Xm, pm, Wm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("p", rhs.size1_in(2)), ca.MX.sym("N", nn, steps)
+        fold = step.fold(steps)
+        pc = ca.vertcat(pm, pre(pm))
+        return ca.Function(name, [Xm, pm, Wm], [fold(Xm, ca.repmat(pc, 1, steps), Wm)])
+    step = ca.Function(f"{name}_step", [Xt, p, w], [Xn])
     # fold maps its non-accumulated inputs over one column per step: repeat p explicitly (MX), so the
     # generated C loops over the step function instead of unrolling it
     fold = step.fold(steps)
@@ -379,13 +400,19 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
         raise DesignError(f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 "
                             f"needs dt < {2.5 / fastest:.3g} s (got {sim.dt:g})")
     # mu and the gains enter as inputs: arms that differ only in their numbers share one compiled loop
-    rhs, outputs, nx = build_closed_loop(arm, spec, des, model_name, design_input=True, **diagnostics)
+    rhs, outputs, nx, law = build_closed_loop(arm, spec, des, model_name, design_input=True, with_law=True,
+                                              **diagnostics)
     out_dt = sim.output_dt or sim.dt
     k = max(1, int(round(out_dt / sim.dt)))
     if abs(k * sim.dt - out_dt) > 1e-9 * out_dt:
         raise DesignError(f"simulation.output_dt: must be a whole multiple of dt ({sim.dt:g}), got {out_dt:g}")
     n_out = int(round(sim.t_final / (k * sim.dt)))
-    chunk = rk4_chunk(rhs, nx, k, sim.dt, "imc_chunk")
+    from .loopgraph import scheduled_rk4_chunk
+    n_par, pts, nL = parameter_vector(arm).size, len(des.grid), arm.nq - arm.r
+    kc0 = n_par + 1
+    ko0 = kc0 + pts * arm.r * 2 * nL
+    chunk = scheduled_rk4_chunk(law, nx, k, sim.dt, "imc_chunk", des.grid, slice(kc0, ko0),
+                                slice(ko0, ko0 + pts * 2 * nL * nL), spec.schedule_joint)
     p = np.concatenate([parameter_vector(arm), design_vector(des), parameter_vector(plant_arm(arm, spec))])
     n_noise = 2 * arm.r + (arm.nq - arm.r)
     zeros = np.zeros((n_noise, k))

@@ -44,6 +44,7 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False):
     is the linear one (``M`` constant, ``F`` = damping).
     """
     import casadi as ca
+    from .loopgraph import spd_inverse
     SX = ca.SX
     nL = nq - r
     if nL < 1:
@@ -92,7 +93,7 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False):
 
     M2 = 2 * ca.reshape(half2(ca.vec(M)), nq, nq)
     Ft2h, FL2h = (lambda f: (f[:r], f[r:]))(half2(F))
-    J0 = ca.inv(M0)
+    J0 = spd_inverse(ca, M0)  # M0 is symmetric positive definite
     JtL0, JLL0 = J0[:r, r:], J0[r:, r:]
     tau0 = Mtt0 @ a + Ft0
     W = at0(ca.jacobian(fns["chord"](ca.vertcat(th, lam), SX.zeros(nq), p), lam))

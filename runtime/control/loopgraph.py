@@ -1,0 +1,123 @@
+"""Leaner CasADi graphs for the closed loop (issue 17, item 3): the same arithmetic in fewer operations.
+
+- ``spd_solve``: ``A^-1 B`` for a symmetric positive-definite SX matrix (the mass matrix and its
+  ``Lambda = 0`` value) by a root-free LDL^T factorization, ``n^3 / 6`` multiply-adds for the factor
+  and ``2 n^2`` per right-hand side, where ``casadi.solve`` / ``casadi.inv`` on a symbolic matrix
+  expand a pivoting QR / cofactor form several times larger. Same mathematics, different rounding
+  (relative differences of order the condition number times 1e-16).
+- ``hoist``: the parts of a graph that depend only on the parameter vector (sums and products of
+  masses, lengths, modal integrals, ``K_LL^-1``, the gain tables' arithmetic) are computed once per
+  run instead of in every right-hand side (``casadi.extract_parametric``), and common subexpressions
+  of what is left are merged (``casadi.cse``).
+"""
+from __future__ import annotations
+
+__all__ = ["spd_solve", "spd_inverse", "hoist"]
+
+
+def _ldl(ca, A):
+    n = A.size1()
+    L = [[None] * n for _ in range(n)]
+    d = [None] * n
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s = s - L[j][k] * L[j][k] * d[k]
+        d[j] = s
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s = s - L[i][k] * L[j][k] * d[k]
+            L[i][j] = s / d[j]
+    return L, d
+
+
+def spd_solve(ca, A, B):
+    """``A^-1 B`` for symmetric positive-definite ``A`` (only its lower triangle is read)."""
+    n = A.size1()
+    L, d = _ldl(ca, A)
+    cols = []
+    for c in range(B.size2()):
+        y = [None] * n
+        for i in range(n):  # L y = b
+            s = B[i, c]
+            for k in range(i):
+                s = s - L[i][k] * y[k]
+            y[i] = s
+        x = [None] * n
+        for i in reversed(range(n)):  # D L^T x = y
+            s = y[i] / d[i]
+            for k in range(i + 1, n):
+                s = s - L[k][i] * x[k]
+            x[i] = s
+        cols.append(ca.vertcat(*x))
+    return ca.horzcat(*cols)
+
+
+def spd_inverse(ca, A):
+    """``A^-1`` for symmetric positive-definite ``A``."""
+    return spd_solve(ca, A, ca.SX.eye(A.size1()))
+
+
+def hoist(ca, name, inputs, outputs, p, names_in=None, names_out=None):
+    """``(main, pre)``: ``main(*inputs, c)`` computes ``outputs`` given ``c = pre(p)``, the parameter-only
+    subexpressions of ``outputs`` (``p`` one of ``inputs``), with common subexpressions merged."""
+    ex = ca.vertcat(*[ca.vec(o) for o in outputs])
+    ex, syms, par = ca.extract_parametric(ex, p)
+    c = ca.vcat(syms) if syms else ca.SX.sym("c", 0)
+    ex = ca.cse(ex)
+    shapes = [o.shape for o in outputs]
+    outs, k = [], 0
+    for (a, b) in shapes:
+        outs.append(ca.reshape(ex[k:k + a * b], a, b))
+        k += a * b
+    main = ca.Function(name, list(inputs) + [c], outs)
+    pre = ca.Function(f"{name}_pre", [p], [ca.vcat(par) if par else ca.SX(0, 1)])
+    return main, pre
+
+
+def scheduled_rk4_chunk(law, nx: int, steps: int, dt: float, name: str, grid, kc_slice, ko_slice,
+                        sched_index: int):
+    """``chunk(Xt, p, N) -> Xt``: ``steps`` RK4 steps of ``law(X, t, p, noise, gains)`` (the closed loop
+    with the scheduled gains ``[vec(Kc); vec(Ko)]`` as an input), the gains looked up at each stage by
+    interval (``casadi.interpolant``, linear, held at the ends of ``grid``) from the tables in ``p``
+    (``p[kc_slice]``, ``p[ko_slice]``: one gain matrix after the other, each column-major), at the
+    measured value ``X[sched_index] + noise[sched_index]`` of the scheduled joint. The hat-function sum
+    over every schedule point that the SX graph needs is the same interpolation: only the two points
+    around the measured angle carry weight.
+
+    Parameter-only subexpressions of ``law`` are evaluated once per chunk call (``hoist``)."""
+    import casadi as ca
+    X, t, p, w, g = law.sx_in()
+    main, pre = hoist(ca, f"{name}_law", [X, t, p, w, g], [law(X, t, p, w, g)], p)
+    n_p, n_n = p.numel(), w.numel()
+    n_c = main.size1_in(5)
+    grid = [float(v) for v in grid]
+    m_kc = (kc_slice.stop - kc_slice.start) // len(grid)
+    m_ko = (ko_slice.stop - ko_slice.start) // len(grid)
+    if len(grid) > 1:
+        f_kc = ca.interpolant(f"{name}_Kc", "linear", [grid], m_kc)
+        f_ko = ca.interpolant(f"{name}_Ko", "linear", [grid], m_ko)
+    Xt, pc, wm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("pc", n_p + n_c), ca.MX.sym("w", n_n)
+    P, C = pc[:n_p], pc[n_p:]
+    tab_kc, tab_ko = P[kc_slice.start:kc_slice.stop], P[ko_slice.start:ko_slice.stop]
+
+    def f(Xs, ts):
+        if len(grid) > 1:
+            s = ca.fmin(ca.fmax(Xs[sched_index] + wm[sched_index], grid[0]), grid[-1])
+            gains = ca.vertcat(f_kc(s, tab_kc), f_ko(s, tab_ko))
+        else:
+            gains = ca.vertcat(tab_kc, tab_ko)
+        return main(Xs, ts, P, wm, gains, C)
+
+    Xs, ts = Xt[:nx], Xt[nx]
+    k1 = f(Xs, ts)
+    k2 = f(Xs + dt / 2 * k1, ts + dt / 2)
+    k3 = f(Xs + dt / 2 * k2, ts + dt / 2)
+    k4 = f(Xs + dt * k3, ts + dt)
+    step = ca.Function(f"{name}_step", [Xt, pc, wm],
+                       [ca.vertcat(Xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), ts + dt)])
+    fold = step.fold(steps)
+    Xm, pm, Wm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("p", n_p), ca.MX.sym("N", n_n, steps)
+    pcm = ca.vertcat(pm, pre(pm))
+    return ca.Function(name, [Xm, pm, Wm], [fold(Xm, ca.repmat(pcm, 1, steps), Wm)])
