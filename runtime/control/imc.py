@@ -264,7 +264,9 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     r, nq = arm.r, arm.nq
     nL = nq - r
     linear = arm.model == "linear"
-    terms = controller_terms(fns, r, nq, linear=linear)
+    # without gravity M and F do not depend on the first joint angle: evaluated at 0 (exact, fewer operations)
+    invariant = not arm.gravity
+    terms = controller_terms(fns, r, nq, linear=linear, invariant_first_angle=invariant)
     Mf, Ff = linearized_model(fns, nq) if linear else (fns["mass_matrix"], fns["bias"])
     nx = 2 * nq + 2 * nL
     X, t = ca.SX.sym("X", nx), ca.SX.sym("t")
@@ -325,7 +327,8 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         Fp = first_order(Ff(qs, qds, p_plant))
         qdd = ca.solve(Mp, Bq @ tau - Fp - K @ q)
     else:
-        qdd = spd_solve(ca, Mf(q, qd, p_plant), Bq @ tau - Ff(q, qd, p_plant) - K @ q)
+        qm = ca.vertcat(0, *[q[i] for i in range(1, nq)]) if invariant else q
+        qdd = spd_solve(ca, Mf(qm, qd, p_plant), Bq @ tau - Ff(qm, qd, p_plant) - K @ q)
     xdot = ca.vertcat(qd, qdd, zh_dot)
     rhs = ca.Function("rhs", [X, t, p, noise], [ca.substitute(xdot, gains, gains_at)])
     chord = fns["chord"](q, qd, p_plant)  # the measured output of the simulated arm

@@ -36,12 +36,15 @@ def linearized_model(fns: Dict, nq: int):
     return (ca.Function("M_lin", [q, qd, p], [M0]), ca.Function("F_lin", [q, qd, p], [D @ qd]))
 
 
-def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False):
+def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant_first_angle: bool = False):
     """``casadi.Function`` ``imc_terms(theta, dtheta, Lambda, rd[r x 5], p, KP[r], KD[r], mu)``.
 
     Outputs (one per name in ``OUTPUTS``): ``tau0, tau2, h10, h10d, h10dd, h12, V, d, Ft2, r_manifold,
     Az, Bz``; ``rd`` holds ``r_d, r_d', ..., r_d''''`` as columns. ``linear``: the controller's model
-    is the linear one (``M`` constant, ``F`` = damping).
+    is the linear one (``M`` constant, ``F`` = damping). ``invariant_first_angle``: the arm has no
+    gravity, so ``M`` and ``F`` do not depend on the first joint angle (a rotation of the whole arm about
+    its base): they are evaluated at ``theta_1 = 0``, which is exact and drops the first angle's
+    trigonometry (and its derivatives, which vanish) from the graph.
     """
     import casadi as ca
     from .loopgraph import spd_inverse
@@ -64,8 +67,9 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False):
         Mf, Ff = fns["mass_matrix"], fns["bias"]
     q = ca.vertcat(th, lam)
     qd = ca.vertcat(dth, dlam)
-    M = Mf(q, qd, p)
-    F = Ff(q, qd, p)
+    qm = ca.vertcat(0, *[th[i] for i in range(1, r)], lam) if invariant_first_angle else q
+    M = Mf(qm, qd, p)
+    F = Ff(qm, qd, p)
     zero = SX.zeros(nL)
     at0 = lambda ex: ca.substitute(ca.substitute(ex, lam, zero), dlam, zero)  # noqa: E731
     M0, F0 = at0(M), at0(F)
