@@ -374,6 +374,9 @@ def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str, hoisted: bool = Fa
     return ca.Function(name, [Xm, pm, Wm], [fold(Xm, ca.repmat(pm, 1, steps), Wm)])
 
 
+SAMPLES_PER_CALL = 100   # output samples advanced per call into the compiled loop
+
+
 @dataclass
 class ControllerRun:
     t: np.ndarray
@@ -414,23 +417,27 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     n_par, pts, nL = parameter_vector(arm).size, len(des.grid), arm.nq - arm.r
     kc0 = n_par + 1
     ko0 = kc0 + pts * arm.r * 2 * nL
+    # one call advances S output samples (the last call's extra samples, past t_final, are dropped)
+    S = min(SAMPLES_PER_CALL, n_out)
     chunk = scheduled_rk4_chunk(law, nx, k, sim.dt, "imc_chunk", des.grid, slice(kc0, ko0),
-                                slice(ko0, ko0 + pts * 2 * nL * nL), spec.schedule_joint)
+                                slice(ko0, ko0 + pts * 2 * nL * nL), spec.schedule_joint, samples=S)
     p = np.concatenate([parameter_vector(arm), design_vector(des), parameter_vector(plant_arm(arm, spec))])
     n_noise = 2 * arm.r + (arm.nq - arm.r)
-    zeros = np.zeros((n_noise, k))
+    zeros = np.zeros((n_noise, k * S))
     rng = np.random.default_rng(spec.noise_seed)
 
-    def noise():
-        return zeros if spec.noise is None else spec.noise[:, None] * rng.standard_normal((n_noise, k))
+    def noise():  # the same draws, in the same order, as one (n_noise, k) block per output sample
+        if spec.noise is None:
+            return zeros
+        return spec.noise[:, None] * rng.standard_normal((S, n_noise, k)).transpose(1, 0, 2).reshape(n_noise, S * k)
 
     if backend == "c":
         from ..backends.casadi_backend import CasadiCompiled
         say(f"closed loop ({spec.kind}) -> CasADi C code -> compile (cached)")
         fn = CasadiCompiled(chunk)
-        advance = lambda xt: fn(xt, p, noise())[0].ravel()  # noqa: E731
+        advance = lambda xt: fn(xt, p, noise())[0].T  # noqa: E731
     else:
-        advance = lambda xt: np.array(chunk(xt, p, noise())).ravel()  # noqa: E731
+        advance = lambda xt: np.array(chunk(xt, p, noise())).T  # noqa: E731
     xt = np.zeros(nx + 1)
     if sim.initial_q is not None:
         xt[:arm.nq] = sim.initial_q
@@ -440,14 +447,19 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     traj[0] = xt
     start = time.perf_counter()
     report = max(1, n_out // 20)
-    for i in range(1, n_out + 1):
-        xt = advance(xt)
-        traj[i] = xt
-        if not np.all(np.isfinite(xt)):
-            raise FloatingPointError(f"the closed loop diverged at t = {xt[-1]:.4g} s (dt = {sim.dt:g} s; "
+    i = 1
+    while i <= n_out:
+        block = advance(xt)[:n_out + 1 - i]
+        traj[i:i + len(block)] = block
+        bad = ~np.all(np.isfinite(block), axis=1)
+        if bad.any():
+            t_bad = (i + int(np.argmax(bad))) * k * sim.dt
+            raise FloatingPointError(f"the closed loop diverged at t = {t_bad:.4g} s (dt = {sim.dt:g} s; "
                                      f"fast poles at |s| up to {max(np.abs(c).max() for c in des.controller_poles) * np.sqrt(des.mu):.3g} rad/s)")
-        if progress and i % report == 0:
-            progress(i / n_out)
+        if progress and (i + len(block) - 1) // report > (i - 1) // report:
+            progress((i + len(block) - 1) / n_out)
+        i += len(block)
+        xt = block[-1]
     wall = time.perf_counter() - start
     t = traj[:, -1]
     X = traj[:, :nx]

@@ -77,8 +77,10 @@ def hoist(ca, name, inputs, outputs, p, names_in=None, names_out=None):
 
 
 def scheduled_rk4_chunk(law, nx: int, steps: int, dt: float, name: str, grid, kc_slice, ko_slice,
-                        sched_index: int):
-    """``chunk(Xt, p, N) -> Xt``: ``steps`` RK4 steps of ``law(X, t, p, noise, gains)`` (the closed loop
+                        sched_index: int, samples: int = 1):
+    """``chunk(Xt, p, N) -> [Xt_1, ..., Xt_samples]``: ``samples`` times ``steps`` RK4 steps (column ``k``
+    of ``N`` is the noise held over step ``k``; the state after every ``steps`` steps is returned, one
+    column per output sample, so one C call covers many samples) of ``law(X, t, p, noise, gains)`` (the closed loop
     with the scheduled gains ``[vec(Kc); vec(Ko)]`` as an input), the gains looked up at each stage by
     interval (``casadi.interpolant``, linear, held at the ends of ``grid``) from the tables in ``p``
     (``p[kc_slice]``, ``p[ko_slice]``: one gain matrix after the other, each column-major), at the
@@ -118,6 +120,9 @@ def scheduled_rk4_chunk(law, nx: int, steps: int, dt: float, name: str, grid, kc
     step = ca.Function(f"{name}_step", [Xt, pc, wm],
                        [ca.vertcat(Xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), ts + dt)])
     fold = step.fold(steps)
-    Xm, pm, Wm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("p", n_p), ca.MX.sym("N", n_n, steps)
+    Xa, pa, Wa = ca.MX.sym("Xt", nx + 1), ca.MX.sym("pc", n_p + n_c), ca.MX.sym("N", n_n, steps)
+    sample = ca.Function(f"{name}_sample", [Xa, pa, Wa], [fold(Xa, ca.repmat(pa, 1, steps), Wa)])
+    block = sample.mapaccum(samples)
+    Xm, pm, Wm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("p", n_p), ca.MX.sym("N", n_n, steps * samples)
     pcm = ca.vertcat(pm, pre(pm))
-    return ca.Function(name, [Xm, pm, Wm], [fold(Xm, ca.repmat(pcm, 1, steps), Wm)])
+    return ca.Function(name, [Xm, pm, Wm], [block(Xm, ca.repmat(pcm, 1, samples), Wm)])
