@@ -283,7 +283,9 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     noise = ca.SX.sym("noise", 2 * r + nL)   # measurement noise, added to theta, theta', Lambda
     q, qd, zh = X[:nq], X[nq:2 * nq], X[2 * nq:]
     th, dth, lam = q[:r] + noise[:r], qd[:r] + noise[r:2 * r], q[r:] + noise[2 * r:]
-    rd = _poly_path_sx(ca, t, spec.path)
+    rd_at = _poly_path_sx(ca, t, spec.path)
+    rdv = ca.SX.sym("rd", r * 5)   # r_d and its derivatives at t: substituted below, or a law input
+    rd = ca.reshape(rdv, r, 5)
     T = terms(theta=th, dtheta=dth, Lambda=lam, rd=rd, p=p_arm, KP=spec.KP, KD=spec.KD, mu=mu)
     eps2 = 1.0 / mu
     if spec.kind == "imc":
@@ -330,16 +332,18 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         qm = ca.vertcat(0, *[q[i] for i in range(1, nq)]) if invariant else q
         qdd = spd_solve(ca, Mf(qm, qd, p_plant), Bq @ tau - Ff(qm, qd, p_plant) - K @ q)
     xdot = ca.vertcat(qd, qdd, zh_dot)
-    rhs = ca.Function("rhs", [X, t, p, noise], [ca.substitute(xdot, gains, gains_at)])
+    at = lambda v: ca.substitute([v], [gains, rdv], [gains_at, ca.vec(rd_at)])[0]  # noqa: E731
+    rhs = ca.Function("rhs", [X, t, p, noise], [at(xdot)])
     chord = fns["chord"](q, qd, p_plant)  # the measured output of the simulated arm
-    tau = ca.substitute(tau, gains, gains_at)
-    outputs = ca.Function("outputs", [X, t, p], [ca.substitute(v, noise, ca.SX.zeros(2 * r + nL)) for v in
+    outputs = ca.Function("outputs", [X, t, p], [ca.substitute(at(v), noise, ca.SX.zeros(2 * r + nL)) for v in
                                                  (tau, chord, rd[:, 0], T["r_manifold"], T["tau0"], T["tau2"])],
                           ["X", "t", "p"], ["tau", "r", "r_d", "r_manifold", "tau0", "tau2"])
     if with_law:
-        # the right-hand side with the scheduled gains [vec(Kc); vec(Ko)] as an input (looked up by
-        # interval outside the SX graph, see loopgraph.scheduled_rk4_chunk)
-        return rhs, outputs, nx, ca.Function("law", [X, t, p, noise, gains], [xdot])
+        # the right-hand side with the scheduled gains [vec(Kc); vec(Ko)] and r_d(t) (column-major r x 5)
+        # as inputs, and the path alone: the gains are looked up by interval and r_d is evaluated once
+        # per stage time outside the law (see loopgraph.scheduled_rk4_chunk)
+        return rhs, outputs, nx, ca.Function("law", [X, t, p, noise, gains, rdv], [xdot]), \
+            ca.Function("path", [t], [ca.vec(rd_at)])
     return rhs, outputs, nx
 
 
@@ -406,7 +410,7 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
         raise DesignError(f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 "
                             f"needs dt < {2.5 / fastest:.3g} s (got {sim.dt:g})")
     # mu and the gains enter as inputs: arms that differ only in their numbers share one compiled loop
-    rhs, outputs, nx, law = build_closed_loop(arm, spec, des, model_name, design_input=True, with_law=True,
+    rhs, outputs, nx, law, path = build_closed_loop(arm, spec, des, model_name, design_input=True, with_law=True,
                                               **diagnostics)
     out_dt = sim.output_dt or sim.dt
     k = max(1, int(round(out_dt / sim.dt)))
@@ -419,7 +423,7 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     ko0 = kc0 + pts * arm.r * 2 * nL
     # one call advances S output samples (the last call's extra samples, past t_final, are dropped)
     S = min(SAMPLES_PER_CALL, n_out)
-    chunk = scheduled_rk4_chunk(law, nx, k, sim.dt, "imc_chunk", des.grid, slice(kc0, ko0),
+    chunk = scheduled_rk4_chunk(law, path, nx, k, sim.dt, "imc_chunk", des.grid, slice(kc0, ko0),
                                 slice(ko0, ko0 + pts * 2 * nL * nL), spec.schedule_joint, samples=S)
     p = np.concatenate([parameter_vector(arm), design_vector(des), parameter_vector(plant_arm(arm, spec))])
     n_noise = 2 * arm.r + (arm.nq - arm.r)

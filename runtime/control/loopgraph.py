@@ -76,53 +76,61 @@ def hoist(ca, name, inputs, outputs, p, names_in=None, names_out=None):
     return main, pre
 
 
-def scheduled_rk4_chunk(law, nx: int, steps: int, dt: float, name: str, grid, kc_slice, ko_slice,
+def scheduled_rk4_chunk(law, path, nx: int, steps: int, dt: float, name: str, grid, kc_slice, ko_slice,
                         sched_index: int, samples: int = 1):
     """``chunk(Xt, p, N) -> [Xt_1, ..., Xt_samples]``: ``samples`` times ``steps`` RK4 steps (column ``k``
     of ``N`` is the noise held over step ``k``; the state after every ``steps`` steps is returned, one
-    column per output sample, so one C call covers many samples) of ``law(X, t, p, noise, gains)`` (the closed loop
-    with the scheduled gains ``[vec(Kc); vec(Ko)]`` as an input), the gains looked up at each stage by
-    interval (``casadi.interpolant``, linear, held at the ends of ``grid``) from the tables in ``p``
-    (``p[kc_slice]``, ``p[ko_slice]``: one gain matrix after the other, each column-major), at the
-    measured value ``X[sched_index] + noise[sched_index]`` of the scheduled joint. The hat-function sum
-    over every schedule point that the SX graph needs is the same interpolation: only the two points
-    around the measured angle carry weight.
+    column per output sample, so one C call covers many samples) of ``law(X, t, p, noise, gains, rd)``,
+    the closed loop with the scheduled gains ``[vec(Kc); vec(Ko)]`` and the desired path ``rd =
+    path(t)`` as inputs.
 
-    Parameter-only subexpressions of ``law`` are evaluated once per chunk call (``hoist``)."""
+    - The gains are looked up at each stage by interval (``casadi.interpolant``, linear, held at the
+      ends of ``grid``) from the tables in ``p`` (``p[kc_slice]``, ``p[ko_slice]``: one gain matrix after
+      the other, each column-major), at the measured value ``X[sched_index] + noise[sched_index]`` of the
+      scheduled joint: the hat-function sum over every schedule point that an SX graph needs is the same
+      interpolation, with weight only on the two points around the measured angle.
+    - ``path`` is evaluated twice per step, at ``t + dt / 2`` (stages 2 and 3) and ``t + dt`` (stage 4,
+      carried to the next step's stage 1, whose time is that same number), and once per sample.
+    - Parameter-only subexpressions of ``law`` are evaluated once per call (``hoist``).
+    """
     import casadi as ca
-    X, t, p, w, g = law.sx_in()
-    main, pre = hoist(ca, f"{name}_law", [X, t, p, w, g], [law(X, t, p, w, g)], p)
-    n_p, n_n = p.numel(), w.numel()
-    n_c = main.size1_in(5)
+    X, t, p, w, g, rd = law.sx_in()
+    main, pre = hoist(ca, f"{name}_law", [X, t, p, w, g, rd], [law(X, t, p, w, g, rd)], p)
+    n_p, n_n, n_rd = p.numel(), w.numel(), rd.numel()
+    n_c = main.size1_in(6)
     grid = [float(v) for v in grid]
     m_kc = (kc_slice.stop - kc_slice.start) // len(grid)
     m_ko = (ko_slice.stop - ko_slice.start) // len(grid)
+    Xt, pc, wm = ca.MX.sym("Xt", nx + 1 + n_rd), ca.MX.sym("pc", n_p + n_c + len(grid) * (m_kc + m_ko)), \
+        ca.MX.sym("w", n_n)
+    P, C, tab = pc[:n_p], pc[n_p:n_p + n_c], pc[n_p + n_c:]
     if len(grid) > 1:
-        f_kc = ca.interpolant(f"{name}_Kc", "linear", [grid], m_kc)
-        f_ko = ca.interpolant(f"{name}_Ko", "linear", [grid], m_ko)
-    Xt, pc, wm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("pc", n_p + n_c), ca.MX.sym("w", n_n)
-    P, C = pc[:n_p], pc[n_p:]
-    tab_kc, tab_ko = P[kc_slice.start:kc_slice.stop], P[ko_slice.start:ko_slice.stop]
+        f_g = ca.interpolant(f"{name}_gains", "linear", [grid], m_kc + m_ko)
 
-    def f(Xs, ts):
+    def f(Xs, ts, rds):
         if len(grid) > 1:
             s = ca.fmin(ca.fmax(Xs[sched_index] + wm[sched_index], grid[0]), grid[-1])
-            gains = ca.vertcat(f_kc(s, tab_kc), f_ko(s, tab_ko))
+            gains = f_g(s, tab)
         else:
-            gains = ca.vertcat(tab_kc, tab_ko)
-        return main(Xs, ts, P, wm, gains, C)
+            gains = tab
+        return main(Xs, ts, P, wm, gains, rds, C)
 
-    Xs, ts = Xt[:nx], Xt[nx]
-    k1 = f(Xs, ts)
-    k2 = f(Xs + dt / 2 * k1, ts + dt / 2)
-    k3 = f(Xs + dt / 2 * k2, ts + dt / 2)
-    k4 = f(Xs + dt * k3, ts + dt)
+    Xs, ts, rd0 = Xt[:nx], Xt[nx], Xt[nx + 1:]
+    rd_half, rd_end = path(ts + dt / 2), path(ts + dt)
+    k1 = f(Xs, ts, rd0)
+    k2 = f(Xs + dt / 2 * k1, ts + dt / 2, rd_half)
+    k3 = f(Xs + dt / 2 * k2, ts + dt / 2, rd_half)
+    k4 = f(Xs + dt * k3, ts + dt, rd_end)
     step = ca.Function(f"{name}_step", [Xt, pc, wm],
-                       [ca.vertcat(Xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), ts + dt)])
+                       [ca.vertcat(Xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), ts + dt, rd_end)])
     fold = step.fold(steps)
-    Xa, pa, Wa = ca.MX.sym("Xt", nx + 1), ca.MX.sym("pc", n_p + n_c), ca.MX.sym("N", n_n, steps)
-    sample = ca.Function(f"{name}_sample", [Xa, pa, Wa], [fold(Xa, ca.repmat(pa, 1, steps), Wa)])
+    Xa, pa, Wa = ca.MX.sym("Xt", nx + 1), ca.MX.sym("pc", pc.numel()), ca.MX.sym("N", n_n, steps)
+    Xe = fold(ca.vertcat(Xa, path(Xa[nx])), ca.repmat(pa, 1, steps), Wa)
+    sample = ca.Function(f"{name}_sample", [Xa, pa, Wa], [Xe[:nx + 1]])
     block = sample.mapaccum(samples)
     Xm, pm, Wm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("p", n_p), ca.MX.sym("N", n_n, steps * samples)
-    pcm = ca.vertcat(pm, pre(pm))
+    # the gain tables point by point, [vec(Kc_k); vec(Ko_k)] for each schedule point k: one lookup
+    per_point = [ca.vertcat(pm[kc_slice.start + k * m_kc:kc_slice.start + (k + 1) * m_kc],
+                            pm[ko_slice.start + k * m_ko:ko_slice.start + (k + 1) * m_ko]) for k in range(len(grid))]
+    pcm = ca.vertcat(pm, pre(pm), *per_point)
     return ca.Function(name, [Xm, pm, Wm], [block(Xm, ca.repmat(pcm, 1, samples), Wm)])
