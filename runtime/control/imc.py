@@ -347,7 +347,7 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     return rhs, outputs, nx
 
 
-def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str, hoisted: bool = False):
+def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str):
     """``chunk(Xt, p, N) -> Xt`` advancing ``[X; t]`` by ``steps`` RK4 steps of ``dt`` (CasADi fold);
     column ``k`` of ``N`` is the measurement noise held over step ``k``."""
     import casadi as ca
@@ -358,19 +358,7 @@ def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str, hoisted: bool = Fa
     k2 = rhs(X + dt / 2 * k1, t + dt / 2, p, w)
     k3 = rhs(X + dt / 2 * k2, t + dt / 2, p, w)
     k4 = rhs(X + dt * k3, t + dt, p, w)
-    Xn = ca.vertcat(X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt)
-    if hoisted:
-        # what depends on p alone is computed once per chunk call (the trailing part of the chunk's p),
-        # and repeated subexpressions (r_d at t + dt / 2 in k2 and k3, ...) once per step
-        from .loopgraph import hoist
-        main, pre = hoist(ca, f"{name}_step", [Xt, p, w], [Xn], p)
-        c = ca.SX.sym("c", main.size1_in(3))
-        step = ca.Function(f"{name}_step", [Xt, ca.vertcat(p, c), w], [main(Xt, p, w, c)])
-        Xm, pm, Wm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("p", rhs.size1_in(2)), ca.MX.sym("N", nn, steps)
-        fold = step.fold(steps)
-        pc = ca.vertcat(pm, pre(pm))
-        return ca.Function(name, [Xm, pm, Wm], [fold(Xm, ca.repmat(pc, 1, steps), Wm)])
-    step = ca.Function(f"{name}_step", [Xt, p, w], [Xn])
+    step = ca.Function(f"{name}_step", [Xt, p, w], [ca.vertcat(X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt)])
     # fold maps its non-accumulated inputs over one column per step: repeat p explicitly (MX), so the
     # generated C loops over the step function instead of unrolling it
     fold = step.fold(steps)
@@ -423,8 +411,6 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     ko0 = kc0 + pts * arm.r * 2 * nL
     # one call advances S output samples (the last call's extra samples, past t_final, are dropped)
     S = min(SAMPLES_PER_CALL, n_out)
-    chunk = scheduled_rk4_chunk(law, path, nx, k, sim.dt, "imc_chunk", des.grid, slice(kc0, ko0),
-                                slice(ko0, ko0 + pts * 2 * nL * nL), spec.schedule_joint, samples=S)
     p = np.concatenate([parameter_vector(arm), design_vector(des), parameter_vector(plant_arm(arm, spec))])
     n_noise = 2 * arm.r + (arm.nq - arm.r)
     zeros = np.zeros((n_noise, k * S))
@@ -436,11 +422,14 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
         return spec.noise[:, None] * rng.standard_normal((S, n_noise, k)).transpose(1, 0, 2).reshape(n_noise, S * k)
 
     if backend == "c":
-        from ..backends.casadi_backend import CasadiCompiled
+        from .loopgraph import CompiledScheduledLoop
         say(f"closed loop ({spec.kind}) -> CasADi C code -> compile (cached)")
-        fn = CasadiCompiled(chunk)
-        advance = lambda xt: fn(xt, p, noise())[0].T  # noqa: E731
-    else:
+        loop = CompiledScheduledLoop(law, path, nx, k, sim.dt, "imc_loop", des.grid, slice(kc0, ko0),
+                                     slice(ko0, ko0 + pts * 2 * nL * nL), spec.schedule_joint)
+        advance = lambda xt: loop.advance(xt, p, noise(), S)  # noqa: E731
+    else:  # the same loop through CasADi's interpreter
+        chunk = scheduled_rk4_chunk(law, path, nx, k, sim.dt, "imc_chunk", des.grid, slice(kc0, ko0),
+                                    slice(ko0, ko0 + pts * 2 * nL * nL), spec.schedule_joint, samples=S)
         advance = lambda xt: np.array(chunk(xt, p, noise())).T  # noqa: E731
     xt = np.zeros(nx + 1)
     if sim.initial_q is not None:
