@@ -131,10 +131,38 @@ def simulation_table(sc, res):
     return "\n".join(lines) + "\n"
 
 
+def _closed_loop_before(sc, spec, say):
+    """The closed loop as it ran before issue 17 item 3, rebuilt from the same code (``lean=False``):
+    the SX right-hand side with general solves, the first joint angle kept, every schedule point in
+    the gain interpolation and r_d inline, folded over one output sample and called from Python once
+    per sample. Returns (wall time of the loop, steps, trajectory)."""
+    from runtime.backends.casadi_backend import CasadiCompiled
+    from runtime.control.imc import build_closed_loop, design, design_vector, plant_arm, rk4_chunk
+    from runtime.model.parameters import parameter_vector
+    arm, sim = sc.arm, sc.simulation
+    des = design(arm, spec)
+    rhs, _, nx = build_closed_loop(arm, spec, des, "r2_n1-1", design_input=True, lean=False)
+    k = int(round(sim.output_dt / sim.dt))
+    fn = CasadiCompiled(rk4_chunk(rhs, nx, k, sim.dt, "imc_chunk"))
+    p = np.concatenate([parameter_vector(arm), design_vector(des), parameter_vector(plant_arm(arm, spec))])
+    zeros = np.zeros((2 * arm.r + arm.nq - arm.r, k))
+    n_out = int(round(sim.t_final / (k * sim.dt)))
+    xt = np.zeros(nx + 1)
+    traj = np.empty((n_out + 1, nx + 1))
+    traj[0] = xt
+    t0 = time.perf_counter()
+    for i in range(1, n_out + 1):
+        xt = fn(xt, p, zeros)[0].ravel()
+        traj[i] = xt
+    return time.perf_counter() - t0, n_out * k, traj
+
+
 def closed_loop_table():
-    """ch6 (t_f = 3 s) IMC closed loop: the whole 10 s run at dt = 1e-4 in CasADi-generated C, against
-    the same loop on the numeric path (numpy plant + finite-difference law, RK4 in Python) and through
-    CasADi's interpreter, both timed over a short window and compared per RK4 step."""
+    """ch6 (t_f = 3 s) IMC closed loop: the whole 10 s run at dt = 1e-4 in C, against the same loop on
+    the numeric path (numpy plant + finite-difference law, RK4 in Python) and through CasADi's
+    interpreter, both timed over a short window and compared per RK4 step; and the closed loop per
+    step against the plant alone (the same arm in the C simulation loop, RK4 at the same dt, free
+    vibration, output every 10 steps), before and after issue 17 item 3, all in this run."""
     import warnings
     from runtime.app.controllers import parse_controller_input
     from runtime.control.imc import design, run_controller
@@ -144,14 +172,31 @@ def closed_loop_table():
         warnings.simplefilter("ignore")
         spec = parse_controller_input(sc.input, sc.arm)
     quiet = lambda m: None  # noqa: E731
-    run_controller(sc.arm, spec, sc.simulation, "r2_n1-1", "c", say=quiet)  # build once
-    c = min(run_controller(sc.arm, spec, sc.simulation, "r2_n1-1", "c", say=quiet).wall_time_s for _ in range(3))
-    steps_c = int(round(sc.simulation.t_final / sc.simulation.dt))
-    short = type(sc.simulation)(**{**sc.simulation.__dict__, "t_final": 0.05})
-    interp = run_controller(sc.arm, spec, short, "r2_n1-1", "numeric", say=quiet)
-    des = design(sc.arm, spec)
-    f = numeric_closed_loop(sc.arm, spec, des)
-    dt, X, t = sc.simulation.dt, np.zeros(2 * sc.arm.nq + 2 * (sc.arm.nq - sc.arm.r)), 0.0
+    arm, s = sc.arm, sc.simulation
+    steps_c = int(round(s.t_final / s.dt))
+    run_controller(arm, spec, s, "r2_n1-1", "c", say=quiet)  # build once
+    _closed_loop_before(sc, spec, quiet)  # build once
+    cm = CompiledModel(arm)
+    x0 = np.zeros(2 * arm.nq)
+    x0[arm.r:arm.nq] = 0.005
+    plant, after, before = [], [], []
+    for _ in range(3):  # interleaved, best of 3 each
+        plant.append(run_open_loop_compiled(cm, {"type": "zero"}, s.t_final, x0[:arm.nq], x0[arm.nq:], "rk4", s.dt,
+                                            output_dt=s.output_dt, breakpoints=[]).wall_time_s)
+        run = run_controller(arm, spec, s, "r2_n1-1", "c", say=quiet)
+        after.append(run.wall_time_s)
+        wb, steps_b, traj_b = _closed_loop_before(sc, spec, quiet)
+        before.append(wb)
+    c, cb, pl = min(after), min(before), min(plant)
+    # the two loops compute the same closed loop: largest difference of the 10 s state histories
+    X_after = np.column_stack([run.q, run.qd, run.zhat])
+    X_before = traj_b[:, :-1]
+    rel = float((np.abs(X_after - X_before).max(axis=0) / np.maximum(np.abs(X_before).max(axis=0), 1e-300)).max())
+    short = type(s)(**{**s.__dict__, "t_final": 0.05})
+    interp = run_controller(arm, spec, short, "r2_n1-1", "numeric", say=quiet)
+    des = design(arm, spec)
+    f = numeric_closed_loop(arm, spec, des)
+    dt, X, t = s.dt, np.zeros(2 * arm.nq + 2 * (arm.nq - arm.r)), 0.0
     n_num = 50
     t0 = time.perf_counter()
     for _ in range(n_num):
@@ -159,16 +204,29 @@ def closed_loop_table():
         k4 = f(t + dt, X + dt * k3)
         X, t = X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
     per_num = (time.perf_counter() - t0) / n_num
-    per_c = c / steps_c
+    per_c, per_b, per_p = c / steps_c, cb / steps_b, pl / steps_c
     per_i = interp.wall_time_s / interp.steps
-    print(f"  closed loop: C {c:.3f} s for {steps_c} steps; numeric {per_num * 1e3:.2f} ms/step", file=sys.stderr)
+    print(f"  closed loop: C {c:.3f} s (before {cb:.3f} s), plant alone {pl:.3f} s for {steps_c} steps; "
+          f"numeric {per_num * 1e3:.2f} ms/step", file=sys.stderr)
     return "\n".join([
         "### Closed loop: ch6 IMC, 10 s at dt = 1e-4 s (RK4, 100 000 steps)\n",
         "| path | measured over | per RK4 step | whole 10 s run | numeric / this |", "|---|---|---|---|---|",
-        f"| CasADi-generated C (plant + law + observer, folded RK4) | 10 s | {per_c * 1e6:.2f} us | {c:.3f} s | {per_num / per_c:,.0f}x |",
-        f"| the same CasADi graph, interpreted | 0.05 s | {per_i * 1e6:.1f} us | {per_i * steps_c:.1f} s (extrapolated) | {per_num / per_i:,.0f}x |",
+        f"| C: CasADi-generated law and path, hand-written RK4 driver (plant + law + observer) | 10 s | {per_c * 1e6:.2f} us | {c:.3f} s | {per_num / per_c:,.0f}x |",
+        f"| the same loop through CasADi's interpreter | 0.05 s | {per_i * 1e6:.1f} us | {per_i * steps_c:.1f} s (extrapolated) | {per_num / per_i:,.0f}x |",
         f"| numeric path (numpy plant, finite-difference law, Python RK4) | {n_num} steps | {per_num * 1e3:.2f} ms "
-        f"| {per_num * steps_c / 60:.0f} min (extrapolated) | 1x |", ""])
+        f"| {per_num * steps_c / 60:.0f} min (extrapolated) | 1x |", "",
+        "Closed loop against the plant alone (the same arm, `r2_n1-1`, in the C simulation loop: RK4 at "
+        "dt = 1e-4 s, free vibration, output every 10 steps), whole 10 s runs, best of 3, interleaved:\n",
+        "| loop | per RK4 step | closed loop / plant alone |", "|---|---|---|",
+        f"| plant alone (generated C) | {per_p * 1e6:.2f} us | 1 |",
+        f"| closed loop before (one SX graph: general solves, the first joint angle's trigonometry, a "
+        f"hat sum over all 14 schedule points, r_d four times per step; CasADi fold called once per output "
+        f"sample) | {per_b * 1e6:.2f} us | {per_b / per_p:.2f} |",
+        f"| closed loop after (LDL solves, M and F at theta_1 = 0, parameter-only terms once per run, CSE; "
+        f"gains by interval lookup, r_d twice per step; C driver, 100 samples per call) | {per_c * 1e6:.2f} us "
+        f"| {per_c / per_p:.2f} |", "",
+        f"The two closed loops' 10 s state histories agree to {rel:.1e} (largest difference over the largest "
+        "value, per state, worst state): the same arithmetic, reordered.", ""])
 
 
 def main():

@@ -249,7 +249,8 @@ def _design_symbols(ca, d, points, r, nL):
 
 
 def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, full_state: bool = False,
-                      plant_first_order: bool = False, design_input: bool = False, with_law: bool = False):
+                      plant_first_order: bool = False, design_input: bool = False, with_law: bool = False,
+                      lean: bool = True):
     """SX functions ``rhs(X, t, p, noise) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
     of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer.
     ``design_input``: ``p`` is the controller's arm parameter vector, ``design_vector(des)`` (``mu`` and the
@@ -265,8 +266,10 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     nL = nq - r
     linear = arm.model == "linear"
     # without gravity M and F do not depend on the first joint angle: evaluated at 0 (exact, fewer operations)
-    invariant = not arm.gravity
-    terms = controller_terms(fns, r, nq, linear=linear, invariant_first_angle=invariant)
+    # (lean=False: the graph as first written, general solves and the first angle kept; bench/run.py
+    # times it beside the lean one)
+    invariant = lean and not arm.gravity
+    terms = controller_terms(fns, r, nq, linear=linear, invariant_first_angle=invariant, spd=lean)
     Mf, Ff = linearized_model(fns, nq) if linear else (fns["mass_matrix"], fns["bias"])
     nx = 2 * nq + 2 * nL
     X, t = ca.SX.sym("X", nx), ca.SX.sym("t")
@@ -330,7 +333,8 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         qdd = ca.solve(Mp, Bq @ tau - Fp - K @ q)
     else:
         qm = ca.vertcat(0, *[q[i] for i in range(1, nq)]) if invariant else q
-        qdd = spd_solve(ca, Mf(qm, qd, p_plant), Bq @ tau - Ff(qm, qd, p_plant) - K @ q)
+        solve = (lambda A, b: spd_solve(ca, A, b)) if lean else ca.solve
+        qdd = solve(Mf(qm, qd, p_plant), Bq @ tau - Ff(qm, qd, p_plant) - K @ q)
     xdot = ca.vertcat(qd, qdd, zh_dot)
     at = lambda v: ca.substitute([v], [gains, rdv], [gains_at, ca.vec(rd_at)])[0]  # noqa: E731
     rhs = ca.Function("rhs", [X, t, p, noise], [at(xdot)])

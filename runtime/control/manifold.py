@@ -36,7 +36,8 @@ def linearized_model(fns: Dict, nq: int):
     return (ca.Function("M_lin", [q, qd, p], [M0]), ca.Function("F_lin", [q, qd, p], [D @ qd]))
 
 
-def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant_first_angle: bool = False):
+def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant_first_angle: bool = False,
+                     spd: bool = True):
     """``casadi.Function`` ``imc_terms(theta, dtheta, Lambda, rd[r x 5], p, KP[r], KD[r], mu)``.
 
     Outputs (one per name in ``OUTPUTS``): ``tau0, tau2, h10, h10d, h10dd, h12, V, d, Ft2, r_manifold,
@@ -44,7 +45,8 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant
     is the linear one (``M`` constant, ``F`` = damping). ``invariant_first_angle``: the arm has no
     gravity, so ``M`` and ``F`` do not depend on the first joint angle (a rotation of the whole arm about
     its base): they are evaluated at ``theta_1 = 0``, which is exact and drops the first angle's
-    trigonometry (and its derivatives, which vanish) from the graph.
+    trigonometry (and its derivatives, which vanish) from the graph. ``spd``: ``(M)_0^-1`` by an LDL^T
+    factorization (``loopgraph.spd_inverse``) rather than ``casadi.inv``'s general form.
     """
     import casadi as ca
     from .loopgraph import spd_inverse
@@ -97,7 +99,7 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant
 
     M2 = 2 * ca.reshape(half2(ca.vec(M)), nq, nq)
     Ft2h, FL2h = (lambda f: (f[:r], f[r:]))(half2(F))
-    J0 = spd_inverse(ca, M0)  # M0 is symmetric positive definite
+    J0 = spd_inverse(ca, M0) if spd else ca.inv(M0)  # M0 is symmetric positive definite
     JtL0, JLL0 = J0[:r, r:], J0[r:, r:]
     tau0 = Mtt0 @ a + Ft0
     W = at0(ca.jacobian(fns["chord"](ca.vertcat(th, lam), SX.zeros(nq), p), lam))
