@@ -2,7 +2,8 @@
 
 Tables: (1) per-evaluation cost of M and of forward dynamics on the ch2 arm (r = 2, n = 2) for every
 evaluation path; (2) whole simulations through the C loop against the numeric path; (3) scaling over
-topologies (bench/scaling.py, run in a subprocess with a private cache).
+topologies (bench/scaling.py, run in a subprocess with a private cache); the closed loop against the plant
+alone; verify-fe against one standalone FE run (bench/verify_fe.py, in a subprocess).
 """
 import os
 import platform
@@ -238,10 +239,13 @@ def main():
     ev, res = evaluation_table(sc)
     sim = simulation_table(sc, res)
     loop = closed_loop_table()
+    print("  verify-fe against a standalone FE run ...", file=sys.stderr, flush=True)
+    fe = subprocess.run([sys.executable, str(ROOT / "bench" / "verify_fe.py")], capture_output=True, text=True,
+                        check=True).stdout
     print("  scaling table (cold derivation, emission and compile per topology) ...", file=sys.stderr, flush=True)
     scaling = subprocess.run([sys.executable, str(ROOT / "bench" / "scaling.py")], capture_output=True, text=True,
                              check=True).stdout
-    text = head + ev + "\n" + sim + "\n" + loop + "\n### Scaling over topologies (cold, private cache)\n\n" + scaling
+    text = head + ev + "\n" + sim + "\n" + loop + "\n" + fe + "\n### Scaling over topologies (cold, private cache)\n\n" + scaling
     (ROOT / "bench" / "RESULTS.md").write_text(text)
     print(text)
 
