@@ -249,13 +249,15 @@ def _design_symbols(ca, d, points, r, nL):
 
 
 def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, full_state: bool = False,
-                      plant_first_order: bool = False, design_input: bool = False):
+                      plant_first_order: bool = False, design_input: bool = False, with_law: bool = False,
+                      lean: bool = True):
     """SX functions ``rhs(X, t, p, noise) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
     of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer.
     ``design_input``: ``p`` is the controller's arm parameter vector, ``design_vector(des)`` (``mu`` and the
     gain tables are inputs, not constants, so one compiled loop serves every arm of a topology), then
     the simulated plant's parameter vector (``plant_arm``; the same as the first without model error)."""
     import casadi as ca
+    from .loopgraph import spd_solve
     from .manifold import controller_terms, linearized_model
 
     from ..backends.casadi_backend import casadi_functions
@@ -263,7 +265,11 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     r, nq = arm.r, arm.nq
     nL = nq - r
     linear = arm.model == "linear"
-    terms = controller_terms(fns, r, nq, linear=linear)
+    # without gravity M and F do not depend on the first joint angle: evaluated at 0 (exact, fewer operations)
+    # (lean=False: the graph as first written, general solves and the first angle kept; bench/run.py
+    # times it beside the lean one)
+    invariant = lean and not arm.gravity
+    terms = controller_terms(fns, r, nq, linear=linear, invariant_first_angle=invariant, spd=lean)
     Mf, Ff = linearized_model(fns, nq) if linear else (fns["mass_matrix"], fns["bias"])
     nx = 2 * nq + 2 * nL
     X, t = ca.SX.sym("X", nx), ca.SX.sym("t")
@@ -280,7 +286,9 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     noise = ca.SX.sym("noise", 2 * r + nL)   # measurement noise, added to theta, theta', Lambda
     q, qd, zh = X[:nq], X[nq:2 * nq], X[2 * nq:]
     th, dth, lam = q[:r] + noise[:r], qd[:r] + noise[r:2 * r], q[r:] + noise[2 * r:]
-    rd = _poly_path_sx(ca, t, spec.path)
+    rd_at = _poly_path_sx(ca, t, spec.path)
+    rdv = ca.SX.sym("rd", r * 5)   # r_d and its derivatives at t: substituted below, or a law input
+    rd = ca.reshape(rdv, r, 5)
     T = terms(theta=th, dtheta=dth, Lambda=lam, rd=rd, p=p_arm, KP=spec.KP, KD=spec.KD, mu=mu)
     eps2 = 1.0 / mu
     if spec.kind == "imc":
@@ -291,8 +299,10 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         h1 = T["h10"]
     y = lam / eps2 - h1
     sched = th[spec.schedule_joint]
-    Kc = _interp(ca, sched, des.grid, Kc_tab)
-    Ko = _interp(ca, sched, des.grid, Ko_tab)
+    Kc, Ko = ca.SX.sym("Kc", r, 2 * nL), ca.SX.sym("Ko", 2 * nL, nL)   # the scheduled gains (below)
+    gains = ca.vertcat(ca.vec(Kc), ca.vec(Ko))
+    gains_at = ca.vertcat(ca.vec(ca.SX(_interp(ca, sched, des.grid, Kc_tab))),
+                          ca.vec(ca.SX(_interp(ca, sched, des.grid, Ko_tab))))
     Az, Bz = T["Az"], T["Bz"]
     Bz_used = ca.horzcat(*[Bz[:, j] if j in spec.actuators else ca.SX.zeros(2 * nL, 1) for j in range(r)])
     Cz = ca.horzcat(ca.SX.eye(nL), ca.SX.zeros(nL, nL))
@@ -322,12 +332,22 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         Fp = first_order(Ff(qs, qds, p_plant))
         qdd = ca.solve(Mp, Bq @ tau - Fp - K @ q)
     else:
-        qdd = ca.solve(Mf(q, qd, p_plant), Bq @ tau - Ff(q, qd, p_plant) - K @ q)
-    rhs = ca.Function("rhs", [X, t, p, noise], [ca.vertcat(qd, qdd, zh_dot)])
+        qm = ca.vertcat(0, *[q[i] for i in range(1, nq)]) if invariant else q
+        solve = (lambda A, b: spd_solve(ca, A, b)) if lean else ca.solve
+        qdd = solve(Mf(qm, qd, p_plant), Bq @ tau - Ff(qm, qd, p_plant) - K @ q)
+    xdot = ca.vertcat(qd, qdd, zh_dot)
+    at = lambda v: ca.substitute([v], [gains, rdv], [gains_at, ca.vec(rd_at)])[0]  # noqa: E731
+    rhs = ca.Function("rhs", [X, t, p, noise], [at(xdot)])
     chord = fns["chord"](q, qd, p_plant)  # the measured output of the simulated arm
-    outputs = ca.Function("outputs", [X, t, p], [ca.substitute(v, noise, ca.SX.zeros(2 * r + nL)) for v in
+    outputs = ca.Function("outputs", [X, t, p], [ca.substitute(at(v), noise, ca.SX.zeros(2 * r + nL)) for v in
                                                  (tau, chord, rd[:, 0], T["r_manifold"], T["tau0"], T["tau2"])],
                           ["X", "t", "p"], ["tau", "r", "r_d", "r_manifold", "tau0", "tau2"])
+    if with_law:
+        # the right-hand side with the scheduled gains [vec(Kc); vec(Ko)] and r_d(t) (column-major r x 5)
+        # as inputs, and the path alone: the gains are looked up by interval and r_d is evaluated once
+        # per stage time outside the law (see loopgraph.scheduled_rk4_chunk)
+        return rhs, outputs, nx, ca.Function("law", [X, t, p, noise, gains, rdv], [xdot]), \
+            ca.Function("path", [t], [ca.vec(rd_at)])
     return rhs, outputs, nx
 
 
@@ -348,6 +368,9 @@ def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str):
     fold = step.fold(steps)
     Xm, pm, Wm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("p", rhs.size1_in(2)), ca.MX.sym("N", nn, steps)
     return ca.Function(name, [Xm, pm, Wm], [fold(Xm, ca.repmat(pm, 1, steps), Wm)])
+
+
+SAMPLES_PER_CALL = 100   # output samples advanced per call into the compiled loop
 
 
 @dataclass
@@ -379,28 +402,39 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
         raise DesignError(f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 "
                             f"needs dt < {2.5 / fastest:.3g} s (got {sim.dt:g})")
     # mu and the gains enter as inputs: arms that differ only in their numbers share one compiled loop
-    rhs, outputs, nx = build_closed_loop(arm, spec, des, model_name, design_input=True, **diagnostics)
+    rhs, outputs, nx, law, path = build_closed_loop(arm, spec, des, model_name, design_input=True, with_law=True,
+                                              **diagnostics)
     out_dt = sim.output_dt or sim.dt
     k = max(1, int(round(out_dt / sim.dt)))
     if abs(k * sim.dt - out_dt) > 1e-9 * out_dt:
         raise DesignError(f"simulation.output_dt: must be a whole multiple of dt ({sim.dt:g}), got {out_dt:g}")
     n_out = int(round(sim.t_final / (k * sim.dt)))
-    chunk = rk4_chunk(rhs, nx, k, sim.dt, "imc_chunk")
+    from .loopgraph import scheduled_rk4_chunk
+    n_par, pts, nL = parameter_vector(arm).size, len(des.grid), arm.nq - arm.r
+    kc0 = n_par + 1
+    ko0 = kc0 + pts * arm.r * 2 * nL
+    # one call advances S output samples (the last call's extra samples, past t_final, are dropped)
+    S = min(SAMPLES_PER_CALL, n_out)
     p = np.concatenate([parameter_vector(arm), design_vector(des), parameter_vector(plant_arm(arm, spec))])
     n_noise = 2 * arm.r + (arm.nq - arm.r)
-    zeros = np.zeros((n_noise, k))
+    zeros = np.zeros((n_noise, k * S))
     rng = np.random.default_rng(spec.noise_seed)
 
-    def noise():
-        return zeros if spec.noise is None else spec.noise[:, None] * rng.standard_normal((n_noise, k))
+    def noise():  # the same draws, in the same order, as one (n_noise, k) block per output sample
+        if spec.noise is None:
+            return zeros
+        return spec.noise[:, None] * rng.standard_normal((S, n_noise, k)).transpose(1, 0, 2).reshape(n_noise, S * k)
 
     if backend == "c":
-        from ..backends.casadi_backend import CasadiCompiled
+        from .loopgraph import CompiledScheduledLoop
         say(f"closed loop ({spec.kind}) -> CasADi C code -> compile (cached)")
-        fn = CasadiCompiled(chunk)
-        advance = lambda xt: fn(xt, p, noise())[0].ravel()  # noqa: E731
-    else:
-        advance = lambda xt: np.array(chunk(xt, p, noise())).ravel()  # noqa: E731
+        loop = CompiledScheduledLoop(law, path, nx, k, sim.dt, "imc_loop", des.grid, slice(kc0, ko0),
+                                     slice(ko0, ko0 + pts * 2 * nL * nL), spec.schedule_joint)
+        advance = lambda xt: loop.advance(xt, p, noise(), S)  # noqa: E731
+    else:  # the same loop through CasADi's interpreter
+        chunk = scheduled_rk4_chunk(law, path, nx, k, sim.dt, "imc_chunk", des.grid, slice(kc0, ko0),
+                                    slice(ko0, ko0 + pts * 2 * nL * nL), spec.schedule_joint, samples=S)
+        advance = lambda xt: np.array(chunk(xt, p, noise())).T  # noqa: E731
     xt = np.zeros(nx + 1)
     if sim.initial_q is not None:
         xt[:arm.nq] = sim.initial_q
@@ -410,14 +444,19 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     traj[0] = xt
     start = time.perf_counter()
     report = max(1, n_out // 20)
-    for i in range(1, n_out + 1):
-        xt = advance(xt)
-        traj[i] = xt
-        if not np.all(np.isfinite(xt)):
-            raise FloatingPointError(f"the closed loop diverged at t = {xt[-1]:.4g} s (dt = {sim.dt:g} s; "
+    i = 1
+    while i <= n_out:
+        block = advance(xt)[:n_out + 1 - i]
+        traj[i:i + len(block)] = block
+        bad = ~np.all(np.isfinite(block), axis=1)
+        if bad.any():
+            t_bad = (i + int(np.argmax(bad))) * k * sim.dt
+            raise FloatingPointError(f"the closed loop diverged at t = {t_bad:.4g} s (dt = {sim.dt:g} s; "
                                      f"fast poles at |s| up to {max(np.abs(c).max() for c in des.controller_poles) * np.sqrt(des.mu):.3g} rad/s)")
-        if progress and i % report == 0:
-            progress(i / n_out)
+        if progress and (i + len(block) - 1) // report > (i - 1) // report:
+            progress((i + len(block) - 1) / n_out)
+        i += len(block)
+        xt = block[-1]
     wall = time.perf_counter() - start
     t = traj[:, -1]
     X = traj[:, :nx]

@@ -21,6 +21,33 @@ def _converged(runs: List[Dict], tol: float, length: float) -> bool:
     return len(runs) > 1 and runs[-1]["change_theta"] < tol and runs[-1]["change_ee"] < tol * length
 
 
+def memo_torque(tau: Callable, dt: Optional[float] = None, t_end: Optional[float] = None,
+                block: int = 256) -> Callable:
+    """``tau(t) -> (1, r)`` as the FE loads ask for it: every joint load (a joint's torque on its link
+    and, equal and opposite, on the previous link) is called at every Newton iteration of a step, all at
+    the same time ``t``. Each value is remembered per exact ``t``, so it is the scenario's torque at the
+    time asked (no table, no snapping to a grid: a bang-bang switch falls on the same side as before).
+    With ``dt``, a time not seen yet also evaluates, in one batch, the next ``block`` times the solver
+    will reach by adding ``dt`` (the FE solver advances ``t += dt``, so these keys are the same floats;
+    any other time, e.g. after a step reduction, is a miss and is evaluated as asked), up to ``t_end``."""
+    seen: Dict[float, np.ndarray] = {}
+
+    def torque(t):
+        v = seen.get(t)
+        if v is None:
+            ts = [t]
+            if dt is not None:
+                while len(ts) < block and (t_end is None or ts[-1] < t_end):
+                    ts.append(ts[-1] + dt)
+            vals = np.asarray(tau(np.array(ts)), float).reshape(len(ts), -1)
+            for tk, vk in zip(ts, vals):
+                seen.setdefault(tk, vk)
+            v = seen[t]
+        return v
+
+    return torque
+
+
 def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_dt: Optional[float] = None,
            tol: float = 1e-3, max_elements: int = 32, say=print) -> Dict:
     """The open-loop scenario ``sc`` (``arm``, ``simulation``, ``name``) on the FE model beside the
@@ -37,7 +64,6 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
     model, tau = model_run(t_out)
     theta_m = model.q[:, :arm.r]
     q0 = s.initial_q
-    torque = lambda t: tau(t)[0]  # noqa: E731
     dt0 = fe_dt or min(s.dt, 1e-3)
     # refinement: elements doubling (and the step halving with them) until two runs agree to tol
     runs: List[Dict] = []
@@ -45,7 +71,7 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
     dt = dt0
     while True:
         say(f"FE run: {ne} elements per link, dt = {dt:.3g} s")
-        r = simulate_fe(arm, torque, s.t_final, dt, ne, t_out, q0)
+        r = simulate_fe(arm, memo_torque(tau, dt, s.t_final), s.t_final, dt, ne, t_out, q0)
         r["elements"], r["dt"] = ne, dt
         if runs:
             prev = runs[-1]
