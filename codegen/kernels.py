@@ -28,13 +28,14 @@ from typing import Dict, List
 import sympy as sp
 
 from .chain import Topology, tip_offsets
+from .emit import _dense, _function, _prelude
 from .sflmb import sflmb
 from .symbols import link_symbols
 
 __all__ = ["KernelKey", "LinkLayout", "kernel_functions", "link_layouts", "KERNEL_SOURCES"]
 
 # what the scalable path's emitted code depends on (its model hash); see generate.model_hash
-KERNEL_SOURCES = ("symbols.py", "trig.py", "sflmb.py", "chain.py", "kernels.py", "generate.py")
+KERNEL_SOURCES = ("symbols.py", "trig.py", "sflmb.py", "chain.py", "kernels.py", "emit.py", "generate.py")
 
 
 @dataclass(frozen=True)
@@ -99,8 +100,6 @@ def _kernel_exprs(key: KernelKey):
 
 def kernel_functions(keys) -> List[Dict]:
     """The emitted kernel functions (``generate._function`` dicts, CSE'd) of every key, in order."""
-    from .generate import _dense, _function, _prelude
-
     fns = []
     for key in sorted(set(keys), key=lambda k: (k.n, k.gs, k.gravity)):
         ls, M, h, o, J, a, V = _kernel_exprs(key)
