@@ -81,12 +81,12 @@ def forward(b, arm, q, qd, u):
     ptr = lambda a: ffi.cast("double *", ffi.from_buffer(a))  # noqa: E731
     args = (q.shape[0], ptr(q), ptr(qd), ptr(u), ptr(p), 0, ptr(out))
     f(*args)
-    return out, args, f
+    return out, (args, p), f  # the pointers are only valid while the arrays live: keep p with them
 
 
 def ns_per_call(b, arm, n_states=20000):
     q, qd, u = states(arm, n_states)
-    _, args, f = forward(b, arm, q, qd, u)
+    _, (args, _keep), f = forward(b, arm, q, qd, u)
     best = np.inf
     for _ in range(5):  # CPU time of the call: the same as wall time on an idle machine, robust on a busy one
         t = time.process_time()
