@@ -15,13 +15,14 @@ def load_model(name, progress=None):
     return load_library(name, progress)
 
 
-def compiled_model(arm, progress=None):
-    """``CompiledModel`` for an ``Arm``: the generated model of its topology with its parameter vector."""
+def compiled_model(arm, progress=None, assembly=None):
+    """``CompiledModel`` for an ``Arm``: the generated model of its topology with its parameter vector.
+    ``assembly``: ``"auto"`` (default), ``"symbolic"`` or ``"noc"`` (see ``CompiledModel``)."""
     from .backends.compiled import CompiledModel
-    return CompiledModel(arm, progress)
+    return CompiledModel(arm, progress, assembly)
 
 
-def casadi_functions(model):
+def casadi_functions(model, assembly=None):
     """``{function name: casadi.Function}`` (SX) of ``model``: a model name (``"r2_n2-2"``) or an
     ``Arm`` (its topology's model).  The functions take ``(q, qd, p)``, ``(q, qd, u, p)`` for the
     forward dynamics, ``(x, u, p)`` for ``state_derivative``; ``p`` is ``parameter_vector(arm)``."""
@@ -29,4 +30,4 @@ def casadi_functions(model):
     if not isinstance(model, str):
         from codegen.chain import Topology
         model = Topology(tuple(model.modes), bool(model.gravity), model.stiffening).name
-    return f(model)
+    return f(model, assembly)
