@@ -86,12 +86,13 @@ def forward(b, arm, q, qd, u):
 
 def ns_per_call(b, arm, n_states=20000):
     q, qd, u = states(arm, n_states)
-    _, (args, _keep), f = forward(b, arm, q, qd, u)
+    out, (args, keep), f = forward(b, arm, q, qd, u)  # out and keep must outlive the calls below
     best = np.inf
-    for _ in range(5):  # CPU time of the call: the same as wall time on an idle machine, robust on a busy one
+    for _rep in range(5):  # CPU time of the call: the same as wall time on an idle machine, robust on a busy one
         t = time.process_time()
         f(*args)
         best = min(best, time.process_time() - t)
+    del out, keep
     return best / n_states * 1e9
 
 
