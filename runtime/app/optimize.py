@@ -56,8 +56,14 @@ __all__ = ["OptimizeSpec", "parse_optimize", "Plan", "plan_motion", "run_optimiz
 
 OPT_KEYS = {"objective", "final", "initial", "duration", "intervals", "torque_limit", "torque_rate_limit",
             "deflection_limit", "end_effector_path_tolerance", "substeps", "rk4_h_omega", "hessian",
-            "compile", "coast_time", "max_iter", "tolerance", "min_duration", "max_duration", "time_effort_weight"}
+            "compile", "coast_time", "max_iter", "tolerance", "min_duration", "max_duration", "time_effort_weight",
+            "transcription", "collocation_degree", "collocation_h_omega", "elements"}
 EXACT_HESSIAN_MAX_SUBSTEPS = 4000  # exact measured to 2040 sub-steps (22 iterations); above, L-BFGS (memory)
+# transcription = "auto": RK4 multiple shooting up to this many sub-steps in all (the 1-mode arms:
+# 2040 on ch2 Ex3), Radau collocation above (the 2-mode ch2 Ex3 arm needs 5860 RK4 sub-steps)
+RK4_MAX_SUBSTEPS = 2500
+# Radau: the Lagrangian's Hessian is block-diagonal per element, so exact up to this many points
+EXACT_HESSIAN_MAX_POINTS = 20000
 # -O0 compiles faster but measured no faster than the interpreter (bench/OPTIMIZE.md); -O1 pays
 # only for long or repeated solves, so the interpreted oracle is the default (compile = "none")
 JIT_FLAGS = tuple(os.environ.get("FLEXLINK_OPTIMIZE_CFLAGS", "-O1").split())
@@ -84,6 +90,10 @@ class OptimizeSpec:
     min_duration: Optional[float] = None
     max_duration: Optional[float] = None
     time_effort_weight: float = 1e-3
+    transcription: str = "auto"
+    collocation_degree: int = 5
+    collocation_h_omega: float = 3.0
+    elements: Optional[int] = None
 
 
 def _int(where, v, lo=1):
@@ -154,6 +164,15 @@ def parse_optimize(raw, arm) -> OptimizeSpec:
         if s.objective != "time":
             raise ScenarioError("optimize.time_effort_weight: only with objective = 'time'")
         s.time_effort_weight = _num("optimize.time_effort_weight", raw["time_effort_weight"], nonneg=True)
+    s.transcription = _choice("optimize.transcription", raw.get("transcription", "auto"), ("auto", "rk4", "radau"))
+    if "collocation_degree" in raw:
+        s.collocation_degree = _int("optimize.collocation_degree", raw["collocation_degree"], 1)
+        if s.collocation_degree > 9:
+            raise ScenarioError(f"optimize.collocation_degree: must be <= 9, got {s.collocation_degree}")
+    if "collocation_h_omega" in raw:
+        s.collocation_h_omega = _num("optimize.collocation_h_omega", raw["collocation_h_omega"], positive=True)
+    if "elements" in raw:
+        s.elements = _int("optimize.elements", raw["elements"], 1)
     if s.objective == "time":
         s.min_duration = s.min_duration or 0.1 * s.duration
         s.max_duration = s.max_duration or 1.5 * s.duration
@@ -206,6 +225,16 @@ def static_equilibrium(arm, angles) -> tuple:
             break
     q[r:] = zk[:nq - r]
     return q, zk[nq - r:]
+
+
+def _state_matrix(arm, q, tau) -> np.ndarray:
+    """The state derivative's Jacobian at rest at ``(q, tau)``."""
+    import casadi as ca
+    from ..backends.casadi_backend import casadi_functions
+    f = casadi_functions(_model_name(arm))["state_derivative"]
+    x, u = ca.SX.sym("x", 2 * arm.nq), ca.SX.sym("u", arm.r)
+    A = ca.Function("A", [x, u], [ca.jacobian(f(x, u, parameter_vector(arm)), x)])
+    return np.array(A(np.concatenate([q, np.zeros(arm.nq)]), tau))
 
 
 def fastest_rate(arm, configurations) -> float:
@@ -294,8 +323,20 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     else:
         m = max(1, math.ceil(omega * T_max / N / spec.rk4_h_omega)) if omega > 0 else 1
     h_omega = omega * T_max / (N * m)
-    say(f"fastest linearised rate {omega:.1f} rad/s ({omega / 2 / np.pi:.1f} Hz): {m} RK4 sub-steps per "
-        f"interval, h |lambda| = {h_omega:.3f} at the longest duration")
+    method = spec.transcription
+    if method == "auto":
+        method = "rk4" if N * m <= RK4_MAX_SUBSTEPS or spec.substeps is not None else "radau"
+    d = spec.collocation_degree
+    if method == "radau":
+        K = spec.elements or (max(1, math.ceil(omega * T_max / N / spec.collocation_h_omega)) if omega > 0 else 1)
+        h_omega = omega * T_max / (N * K)
+        say(f"fastest linearised rate {omega:.1f} rad/s ({omega / 2 / np.pi:.1f} Hz): RK4 would need {N * m} "
+            f"sub-steps (auto: RK4 up to {RK4_MAX_SUBSTEPS}); Radau IIA collocation, degree {d}, {K} elements per interval, "
+            f"h |lambda| = {h_omega:.3f} per element at the longest duration")
+    else:
+        K = 0
+        say(f"fastest linearised rate {omega:.1f} rad/s ({omega / 2 / np.pi:.1f} Hz): RK4 multiple shooting, {m} "
+            f"sub-steps per interval, h |lambda| = {h_omega:.3f} at the longest duration")
 
     # one RK4 sub-step of the model (parameters folded in as constants), u linear across the interval
     x, u0, u1 = ca.SX.sym("x", nx), ca.SX.sym("u0", r), ca.SX.sym("u1", r)
@@ -319,13 +360,14 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
                                "directory": tmp, "cleanup": True}}
         # the sub-step and every derivative CasADi takes of it (to second order) compiled to C
         step_opts = dict(jit, der_options=dict(jit, der_options=dict(jit, der_options=jit)))
-    step = ca.Function("rk4_step", [x, u0, u1, s, H], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], step_opts)
-    acc = step.mapaccum("rk4_interval", m)
-    xm, u0m, u1m, Hm = ca.MX.sym("x", nx), ca.MX.sym("u0", r), ca.MX.sym("u1", r), ca.MX.sym("H")
-    svals = ca.DM(np.arange(m) / m).T
-    Xs = acc(xm, ca.repmat(u0m, 1, m), ca.repmat(u1m, 1, m), svals, ca.repmat(Hm, 1, m))
-    interval = ca.Function("interval", [xm, u0m, u1m, Hm], [Xs])
-    shoot = interval.map(N)
+    if method == "rk4":
+        step = ca.Function("rk4_step", [x, u0, u1, s, H], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], step_opts)
+        acc = step.mapaccum("rk4_interval", m)
+        xm, u0m, u1m, Hm = ca.MX.sym("x", nx), ca.MX.sym("u0", r), ca.MX.sym("u1", r), ca.MX.sym("H")
+        svals = ca.DM(np.arange(m) / m).T
+        Xs = acc(xm, ca.repmat(u0m, 1, m), ca.repmat(u1m, 1, m), svals, ca.repmat(Hm, 1, m))
+        interval = ca.Function("interval", [xm, u0m, u1m, Hm], [Xs])
+        shoot = interval.map(N)
 
     # decision variables
     X = ca.MX.sym("X", nx, N + 1)
@@ -333,9 +375,16 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     Tvar = ca.MX.sym("T") if spec.objective == "time" else None
     T = Tvar if Tvar is not None else spec.duration
     Hk = T / N
-    XS = shoot(X[:, :N], U[:, :N], U[:, 1:], ca.repmat(Hk, 1, N))  # nx x (N m)
-    ends = XS[:, m - 1::m]
     g, lbg, ubg = [], [], []
+    if method == "rk4":
+        XS = shoot(X[:, :N], U[:, :N], U[:, 1:], ca.repmat(Hk, 1, N))  # nx x (N m)
+        ends = XS[:, m - 1::m]
+        Z = None
+    else:
+        from .optimize_collocation import build_radau
+        from .optimize_collocation import state_scale
+        Sx = state_scale(_state_matrix(arm, q0, tau0), nq, r)
+        Z, XS, continuity, defects = build_radau(fx, X, U, Hk, N, K, d, nx, r, step_opts, Sx)  # XS: nx x (N K d)
 
     def add(expr, lo, hi):
         expr = ca.vec(expr)
@@ -344,17 +393,22 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         lbg.append(np.broadcast_to(lo, (n,)) if np.ndim(lo) == 0 else np.asarray(lo, float))
         ubg.append(np.broadcast_to(hi, (n,)) if np.ndim(hi) == 0 else np.asarray(hi, float))
 
-    add(ends - X[:, 1:], 0.0, 0.0)                                      # continuity
+    if Z is None:
+        add(ends - X[:, 1:], 0.0, 0.0)                                  # continuity
+    else:
+        add(continuity, 0.0, 0.0)
+        add(defects, 0.0, 0.0)                                          # collocation equations
+    npath = XS.shape[1]
     if spec.torque_rate_limit is not None:
         rl = np.repeat(spec.torque_rate_limit[:, None], N, axis=1).ravel(order="F")
         add((U[:, 1:] - U[:, :-1]) / Hk, -rl, rl)
     W = _tip_matrix(arm)
     if spec.deflection_limit is not None:
-        dl = np.tile(spec.deflection_limit, N * m)
+        dl = np.tile(spec.deflection_limit, npath)
         add(ca.mtimes(ca.DM(W), XS[:nq, :]), -dl, dl)
     if spec.end_effector_path_tolerance is not None:
-        ee = fns["end_effector"].map(N * m)(XS[:nq, :], XS[nq:, :], ca.repmat(p, 1, N * m))[:2, :]
-        sh = fns["shadow"].map(N * m)(XS[:nq, :], XS[nq:, :], ca.repmat(p, 1, N * m))
+        ee = fns["end_effector"].map(npath)(XS[:nq, :], XS[nq:, :], ca.repmat(p, 1, npath))[:2, :]
+        sh = fns["shadow"].map(npath)(XS[:nq, :], XS[nq:, :], ca.repmat(p, 1, npath))
         add(ca.sum1((ee - sh) ** 2), -np.inf, spec.end_effector_path_tolerance ** 2)
 
     # objective
@@ -389,6 +443,10 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     if Tvar is not None:
         lbw.append([spec.min_duration])
         ubw.append([spec.max_duration])
+    if Z is not None:  # the collocation states come last
+        w.append(ca.vec(Z))
+        lbw.append(-np.inf * np.ones(Z.numel()))
+        ubw.append(np.inf * np.ones(Z.numel()))
 
     # warm start: the rigid inverse-dynamics quintic of the guessed duration
     from ..model.paths import RestToRest
@@ -401,8 +459,27 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     Ug = np.clip(tau_guess.T, -lim, lim)
     Xg = np.zeros((nx, N + 1))
     Xg[:, 0] = x0
-    for k in range(N):
-        Xg[:, k + 1] = np.array(interval(Xg[:, k], Ug[:, k], Ug[:, k + 1], spec.duration / N))[:, -1]
+    if method == "rk4":
+        for k in range(N):
+            Xg[:, k + 1] = np.array(interval(Xg[:, k], Ug[:, k], Ug[:, k + 1], spec.duration / N))[:, -1]
+    else:
+        # collocation: the plant's response to those torques, from the C loop (RK4 at a stable step),
+        # sampled at the knots and the collocation points
+        from .optimize_collocation import collocation_times
+        tc = collocation_times(N, K, d, spec.duration)
+        m_fine = max(1, math.ceil(omega * spec.duration / N / 0.25)) if omega > 0 else 1
+        table = {"type": "table", "t": tk.tolist(), "tau": Ug.T.tolist()}
+        tall = np.unique(np.concatenate([tk, tc]))
+        try:
+            Xall, _, _ = cm.simulate(table, spec.duration, tall, x0, "rk4", spec.duration / (N * m_fine))
+        except FloatingPointError:
+            Xall = np.full((tall.size, nx), np.nan)
+        Xg = np.array([Xall[np.searchsorted(tall, t)] for t in tk]).T
+        Zg = np.array([Xall[np.searchsorted(tall, t)] for t in tc]).T
+        if not np.all(np.isfinite(Zg)):
+            Zg = np.zeros((nx, tc.size))
+            Zg[:r] = path(tc).T
+            Zg[nq:nq + r] = path(tc, 1).T
     if not np.all(np.isfinite(Xg)):  # the guess diverged: fall back to the rigid path, modes at rest
         Xg[:] = 0.0
         Xg[:r] = path(tk).T
@@ -410,20 +487,30 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     w0 = [Xg.ravel(order="F"), Ug.ravel(order="F")]
     if Tvar is not None:
         w0.append([spec.duration])
+    if Z is not None:
+        w0.append((Zg * Sx[:, None]).ravel(order="F"))
 
     total = N * m
     hessian = spec.hessian
     if hessian == "auto":
-        hessian = "exact" if total <= EXACT_HESSIAN_MAX_SUBSTEPS else "limited-memory"
+        if method == "rk4":
+            hessian = "exact" if total <= EXACT_HESSIAN_MAX_SUBSTEPS else "limited-memory"
+        else:
+            hessian = "exact" if N * K * d <= EXACT_HESSIAN_MAX_POINTS else "limited-memory"
     opts = {"ipopt.max_iter": spec.max_iter, "ipopt.tol": spec.tolerance, "ipopt.print_level": 5 if progress else 0,
             "ipopt.hessian_approximation": hessian, "ipopt.sb": "yes", "print_time": False,
             "ipopt.acceptable_tol": 1e-6, "ipopt.mu_strategy": "adaptive"}
     if hessian == "limited-memory":
         opts["ipopt.limited_memory_max_history"] = 20
+    if os.environ.get("FLEXLINK_OPTIMIZE_IPOPT"):  # experiments: extra ipopt options as JSON
+        opts.update(json.loads(os.environ["FLEXLINK_OPTIMIZE_IPOPT"]))
     nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g)}
-    say(f"{N} intervals x {m} sub-steps, {nlp['x'].shape[0]} variables, {nlp['g'].shape[0]} constraints, "
+    say(f"{N} intervals x " + (f"{m} RK4 sub-steps" if method == "rk4" else f"{K} Radau elements x {d} points")
+        + f", {nlp['x'].shape[0]} variables, {nlp['g'].shape[0]} constraints, "
         f"{hessian} Hessian, oracle {'compiled to C (CasADi JIT)' if spec.compile == 'c' else 'interpreted (SX/MX VM)'}")
     solver = ca.nlpsol("flexlink_optimize", "ipopt", nlp, opts)
+    if os.environ.get("FLEXLINK_OPTIMIZE_DEBUG"):
+        say(f"nnz jac_g {solver.get_function('nlp_jac_g').sparsity_out(1).nnz()}, hess_l {solver.get_function('nlp_hess_l').sparsity_out(0).nnz()}")
     build_time = time.perf_counter() - t_build
     say(f"problem built in {build_time:.1f} s; solving")
     t0, c0 = time.perf_counter(), time.process_time()
@@ -435,14 +522,16 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     wopt = np.array(sol["x"]).ravel()
     Xo = wopt[:nx * (N + 1)].reshape((nx, N + 1), order="F")
     Uo = wopt[nx * (N + 1):nx * (N + 1) + r * (N + 1)].reshape((r, N + 1), order="F")
-    Topt = float(wopt[-1]) if Tvar is not None else spec.duration
+    Topt = float(wopt[nx * (N + 1) + r * (N + 1)]) if Tvar is not None else spec.duration
     eff = float(np.sum(Uo[:, :-1] ** 2 + Uo[:, :-1] * Uo[:, 1:] + Uo[:, 1:] ** 2) * Topt / N / 3)
     return Plan(t=np.linspace(0, Topt, N + 1), tau=Uo.T.copy(), x=Xo.T.copy(), duration=Topt,
                 objective=Topt if Tvar is not None else eff, status=str(st.get("return_status")),
                 success=bool(st.get("success")), iterations=int(st.get("iter_count", -1)), solve_time_s=solve_time,
                 build_time_s=build_time, substeps=m, hessian=hessian, compile=spec.compile, omega_max=omega,
                 q_initial=q0, q_final=q1, tau_final=tau1,
-                stats={"solve_cpu_s": solve_cpu, "effort": eff, "h_omega": h_omega, "n_variables": int(nlp["x"].shape[0]),
+                stats={"timers_cpu_s": {k[7:]: float(v) for k, v in st.items() if k.startswith("t_proc_")},
+                       "transcription": method, "elements": K, "collocation_degree": d if method == "radau" else None,
+                       "solve_cpu_s": solve_cpu, "effort": eff, "h_omega": h_omega, "n_variables": int(nlp["x"].shape[0]),
                        "n_constraints": int(nlp["g"].shape[0])})
 
 
@@ -632,6 +721,8 @@ def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
                    "adaptive": {**m_ad, "rtol": 1e-9, "steps": run_ad.steps}},
         "coast_time": coast, "intervals": spec.intervals, "substeps": plan.substeps, "hessian": plan.hessian,
         "compile": plan.compile, "omega_max": plan.omega_max, "h_omega": plan.stats["h_omega"],
+        "transcription": plan.stats["transcription"], "elements_per_interval": plan.stats["elements"],
+        "collocation_degree": plan.stats["collocation_degree"],
         "n_variables": plan.stats["n_variables"], "n_constraints": plan.stats["n_constraints"],
         "holding_torque": plan.tau_final.tolist(),
         "definitions": {

@@ -1,0 +1,109 @@
+"""Radau IIA orthogonal collocation for ``flexlink optimize`` on stiff arms.
+
+Why: with two modes per link the fastest joints-free mode of the ch2 Example 3 arm is near 466 Hz.
+Explicit RK4 must keep ``h |lambda|`` small for that mode whether or not the move excites it (its
+STABILITY limit is ``h omega = 2.83``, and the plan needs phase accuracy, so 0.25: about 5900
+sub-steps for a 0.5 s move), and multiple shooting then differentiates long chains of sub-steps.
+Radau IIA with ``d`` points per element is implicit, of order ``2 d - 1`` and L-stable: on a mode
+with ``h omega`` of a few radians it is still accurate (the stability function is the
+``(d - 1, d)`` Pade approximant of ``exp``, error ``~ (d-1)! d! / ((2d-1)! (2d)!) (h omega)^(2d)``
+per element: 2e-9 (h omega)^10 for d = 5), and a mode it cannot resolve is DAMPED, never
+amplified, so an unresolved fast mode cannot blow the discretisation up.  The flip side is that the
+planner's model damps what it does not resolve: the only honest check is the replay through the
+true plant (C RK4 at a fine step and adaptive Dormand-Prince), which ``run_optimize`` always does.
+
+The transcription: each control interval (torque linear across it) is split into ``K`` equal
+elements; in each, the state is the degree-``d`` polynomial through the element's start and its
+``d`` Radau points (the last is the element's end), and the generated ``state_derivative`` is
+enforced at the ``d`` points.  Every collocation state is a decision variable, so the constraint
+Jacobian and the Lagrangian's Hessian are block-sparse (one ``nx d`` block per element) instead of
+the dense interval blocks of multiple shooting.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["radau_matrices", "build_radau", "collocation_times"]
+
+
+def radau_matrices(d):
+    """``(tau, C)``: the Radau IIA points on (0, 1] (``tau[-1] = 1``) and ``C`` (``(d + 1) x d``),
+    ``C[k, j]`` the derivative at ``tau_j`` of the Lagrange basis polynomial of node ``k`` of
+    ``(0, tau_1 .. tau_d)``, so ``x'(tau_j) = sum_k C[k, j] x_k`` on the unit element."""
+    import casadi as ca
+    tau = np.array(ca.collocation_points(d, "radau"), float)
+    nodes = np.concatenate([[0.0], tau])
+    C = np.zeros((d + 1, d))
+    for k in range(d + 1):
+        others = np.delete(nodes, k)
+        poly = np.poly1d(others, r=True) / np.prod(nodes[k] - others)
+        dp = poly.deriv()
+        C[k] = dp(tau)
+    return tau, C
+
+
+def collocation_times(N, K, d, duration):
+    """The collocation times (``N K d``,): element by element, interval by interval."""
+    tau, _ = radau_matrices(d)
+    H = duration / N
+    he = H / K
+    starts = np.arange(N * K) * he
+    return (starts[:, None] + tau[None, :] * he).ravel()
+
+
+def state_scale(A, nq, r):
+    """``S`` (``2 nq``,): 1 for the joint angles and every rate, ``omega_j = sqrt(|A[nq + j, j]|)`` for
+    modal coordinate ``j`` (``A`` the state matrix linearised at rest).  The collocation states are
+    ``S x``: a mode's amplitude times its frequency is of the size of its rate, so the collocation
+    equations' Jacobian has entries of order ``h omega`` instead of ``h omega^2`` next to 1 (which
+    left MUMPS with a wrong inertia and ipopt with a Hessian regularisation of 1e12)."""
+    S = np.ones(2 * nq)
+    for j in range(r, nq):
+        S[j] = max(1.0, float(np.sqrt(abs(A[nq + j, j]))))
+    return S
+
+
+def build_radau(fx, X, U, Hk, N, K, d, nx, r, opts=None, S=None):
+    """The collocation part of the NLP.
+
+    ``fx(x, u)``: the state derivative (SX); ``X`` (``nx x (N + 1)``), ``U`` (``r x (N + 1)``) the
+    knot states and torques (MX); ``Hk`` the interval length (MX or float); ``S`` the state scale
+    (``state_scale``).  Returns ``(Z, XS, continuity, defects)``: ``Z`` the scaled collocation
+    states ``S x`` (MX symbol, ``nx x (N K d)``, the extra decision variables), ``XS`` the physical
+    states at every collocation point (for the path constraints), ``continuity`` the intervals'
+    end states minus ``X[:, 1:]`` (scaled) and ``defects`` the scaled collocation equations
+    (``nx d x N K``); both zero at a solution."""
+    import casadi as ca
+    tau, C = radau_matrices(d)
+    S = np.ones(nx) if S is None else np.asarray(S, float)
+    Sd = ca.DM(S)
+    x0 = ca.SX.sym("x0", nx)
+    Zs = ca.SX.sym("Z", nx, d)
+    u0, u1 = ca.SX.sym("u0", r), ca.SX.sym("u1", r)
+    s0, H = ca.SX.sym("s0"), ca.SX.sym("H")
+    he = H / K
+    res = []
+    for j in range(d):
+        xp = C[0, j] * Sd * x0                # x0 physical (a knot or an element end / S)
+        for k in range(d):
+            xp = xp + C[k + 1, j] * Zs[:, k]
+        uj = u0 + (s0 + tau[j] / K) * (u1 - u0)
+        res.append(xp - he * Sd * fx(Zs[:, j] / Sd, uj))  # scaled state units
+    element = ca.Function("radau_element", [x0, Zs, u0, u1, s0, H], [ca.vertcat(*res)], opts or {})
+    E = N * K
+    Z = ca.MX.sym("Z", nx, E * d)
+    elem_end = Z[:, d - 1::d]                     # nx x E, scaled
+    Sm = ca.DM(S)
+    starts = []
+    for k in range(N):
+        starts.append(X[:, k])
+        if K > 1:
+            starts.append(elem_end[:, k * K:(k + 1) * K - 1] / ca.repmat(Sm, 1, K - 1))
+    starts = ca.horzcat(*starts)                  # nx x E
+    U0 = ca.horzcat(*[ca.repmat(U[:, k], 1, K) for k in range(N)])
+    U1 = ca.horzcat(*[ca.repmat(U[:, k + 1], 1, K) for k in range(N)])
+    S0 = ca.DM(np.tile(np.arange(K) / K, N)).T
+    defects = element.map(E)(starts, Z, U0, U1, S0, ca.repmat(Hk, 1, E))
+    continuity = elem_end[:, K - 1::K] - X[:, 1:] * ca.repmat(Sm, 1, N)
+    XS = Z / ca.repmat(Sm, 1, E * d)
+    return Z, XS, continuity, defects
