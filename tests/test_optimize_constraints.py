@@ -1,0 +1,90 @@
+"""``flexlink optimize``: gravity, ``initial`` != 0 and ``end_effector_path_tolerance``, each checked on
+the replay through the plant so that the test fails if the planner ignored it.
+
+CI cost: one flexible link with one mode (models r1_n1 and r1_n1_g, nx = 4), 8 intervals, about 40
+RK4 sub-steps each: every solve is well under a second of ipopt; the replays and the baseline
+dominate (a few seconds per plan).  Three plans in all."""
+import tomllib
+
+import numpy as np
+import pytest
+
+from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
+from runtime.app.scenario import parse_scenario
+
+LINK = """
+[arm]
+gravity = {g}
+hub_inertia = 1e-3
+[[arm.link]]
+length = 0.5
+mass_per_length = 0.78
+EI = 5.0
+modes = 1
+tip_mass = 0.1
+tip_inertia = 1e-4
+[optimize]
+objective = "effort"
+initial = [{initial}]
+final = [0.4]
+duration = 0.6
+intervals = 8
+torque_limit = [5.0]
+{extra}
+"""
+
+
+def _run(tmp_path_factory, name, **kw):
+    from runtime.app.optimize import run_optimize
+    text = LINK.format(**{"g": 0.0, "initial": 0.0, "extra": "", **kw})
+    sc = parse_scenario(tomllib.loads(text), name)
+    out = tmp_path_factory.mktemp(name)
+    return out, run_optimize(sc, out, progress=False)
+
+
+@pytest.fixture(scope="module")
+def gravity_run(tmp_path_factory):
+    return _run(tmp_path_factory, "gravity", g=9.81, initial=-0.3)
+
+
+@pytest.fixture(scope="module")
+def free_run(tmp_path_factory):
+    return _run(tmp_path_factory, "free")
+
+
+def test_gravity_and_initial_pose(gravity_run):
+    out, s = gravity_run
+    assert s["success"], s["status"]
+    rep = tomllib.loads((out / "replay.toml").read_text())
+    # the replay starts at `initial` (with the link's static sag under gravity: a nonzero modal
+    # coordinate), not at 0: a planner that ignored `initial` would start the replay at 0
+    q0 = rep["simulation"]["initial_q"]
+    assert q0[0] == pytest.approx(-0.3, abs=1e-12)
+    assert abs(q0[1]) > 1e-4, q0
+    # the plant, under gravity, ends at `final` and stays there: with gravity ignored by the plan the
+    # last torque would be 0 and the link would fall away from 0.4 rad during the coast
+    for kind in ("rk4", "adaptive"):
+        assert s["replay"][kind]["final_abs_error"] < 1e-3, (kind, s["replay"][kind])
+    assert s["rigid_quintic"]["residual_vibration"] >= 20 * s["residual_vibration"], s
+    # the last torque is the holding torque; against the rigid link's g (rho L^2 / 2 + m_tip L) cos(theta):
+    # 5 %, because the static sag w (|w| / L ~ 3 % here) moves the masses' lever arms by about
+    # |w| sin(theta) / (L cos(theta)) ~ 1.3 %
+    tau = np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1)
+    rigid = 9.81 * (0.78 * 0.5 ** 2 / 2 + 0.1 * 0.5) * np.cos(0.4)
+    assert tau[-1, 1] == pytest.approx(s["holding_torque"][0], abs=1e-6)
+    assert tau[-1, 1] == pytest.approx(rigid, rel=0.05)
+
+
+def test_end_effector_path_tolerance_holds_on_the_replay(tmp_path_factory, free_run):
+    _, free = free_run
+    assert free["success"], free["status"]
+    d0 = free["max_ee_deviation"]  # the unconstrained plan's largest end-effector deviation
+    tol = 0.75 * d0                # so the unconstrained plan violates the tolerance by a third
+    _, s = _run(tmp_path_factory, "ee", extra=f"end_effector_path_tolerance = {tol!r}")
+    assert s["success"], s["status"]
+    # constrained at every RK4 sub-step of the plan; the replay samples between them (RK4 at half the
+    # sub-step): 1 % relative, the sampling error of a peak, (omega h)^2 / 8 at h omega <= 0.25
+    assert s["max_ee_deviation"] <= tol * 1.01, (s["max_ee_deviation"], tol)
+    assert s["max_ee_deviation"] > 0.9 * tol  # the bound is active, not met by accident
+    for kind in ("rk4", "adaptive"):
+        assert s["replay"][kind]["final_abs_error"] < 1e-3, (kind, s["replay"][kind])
