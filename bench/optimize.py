@@ -52,26 +52,42 @@ torque_limit = {limits}
 rk4_h_omega = {hw}
 compile = "{compile}"
 hessian = "{hessian}"
+transcription = "{transcription}"
+max_iter = {max_iter}
 """
 
 
-def timing(rows, modes=(1, 2), intervals=(10, 20), compiles=("none", "c"), hw=0.5, say=print):
+def timing(rows, modes=(1, 2), intervals=(10, 20), compiles=("none", "c"), hw=0.5, say=print,
+           transcriptions=("rk4",), hessians=("auto",), max_iter=500, path=None):
     """A light two-link arm (EI = 5, 0.2 kg payload), a 0.4 s move: the same problem at each size,
-    both oracles (kept small so the whole grid runs in minutes on a shared machine)."""
+    both oracles (kept small so the whole grid runs in minutes on a shared machine).  ``path``:
+    a JSON file the rows are appended to as they come (a partial grid survives an interrupt)."""
     for n in modes:
         for N in intervals:
-            for comp in compiles:
-                text = ARM.format(EI=5.0, n=n, T=0.4, N=N, hw=hw, compile=comp, hessian="auto",
-                                  payload=0.2, payload_inertia=1e-3, limits="[50.0, 20.0]")
-                sc = parse_scenario(tomllib.loads(text), f"timing_n{n}_N{N}_{comp}")
-                spec = parse_optimize(sc.raw["optimize"], sc.arm)
-                say(f"timing: {n} mode(s)/link, {N} intervals, oracle {comp}")
-                p = plan_motion(sc.arm, spec, progress=False)
-                rows.append({"modes": n, "intervals": N, "oracle": f"C (JIT {' '.join(JIT_FLAGS)})" if comp == "c" else "SX interpreted",
-                             "substeps": p.substeps, "hessian": p.hessian, "build_s": p.build_time_s,
-                             "solve_s": p.solve_time_s, "solve_cpu_s": p.stats["solve_cpu_s"],
-                             "iterations": p.iterations, "status": p.status, "objective": p.objective})
-                say("   " + json.dumps(rows[-1]))
+            for tr in transcriptions:
+                for comp in compiles:
+                    for hess in hessians:
+                        text = ARM.format(EI=5.0, n=n, T=0.4, N=N, hw=hw, compile=comp, hessian=hess,
+                                          payload=0.2, payload_inertia=1e-3, limits="[50.0, 20.0]",
+                                          transcription=tr, max_iter=max_iter)
+                        sc = parse_scenario(tomllib.loads(text), f"timing_n{n}_N{N}_{comp}")
+                        spec = parse_optimize(sc.raw["optimize"], sc.arm)
+                        say(f"timing: {n} mode(s)/link, {N} intervals, {tr}, oracle {comp}, Hessian {hess}")
+                        p = plan_motion(sc.arm, spec, progress=False)
+                        rows.append({"modes": n, "intervals": N, "transcription": p.stats["transcription"],
+                                     "oracle": f"C (JIT {' '.join(JIT_FLAGS)})" if comp == "c" else "SX interpreted",
+                                     "substeps": p.substeps if p.stats["transcription"] == "rk4" else None,
+                                     "elements": p.stats["elements"] or None,
+                                     "n_variables": p.stats["n_variables"], "hessian": p.hessian,
+                                     "build_s": p.build_time_s, "solve_s": p.solve_time_s,
+                                     "solve_cpu_s": p.stats["solve_cpu_s"], "iterations": p.iterations,
+                                     "status": p.status, "objective": p.objective,
+                                     "oracle_cpu_s": sum(p.stats["timers_cpu_s"].get(k, 0.0) for k in (
+                                         "nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l"))})
+                        say("   " + json.dumps(rows[-1]))
+                        if path is not None:
+                            with open(path, "a") as fh:
+                                fh.write(json.dumps(rows[-1]) + "\n")
 
 
 def evidence(rows, out_root, say=print, names=("optimize_ch2_ex3", "optimize_ch2_ex3_1mode", "optimize_flexible"),
@@ -117,12 +133,13 @@ def write(path, timing_rows, evidence_rows, meta, notes=()):
                   "effort-optimal 0.4 s rest-to-rest move to [0.785, -0.785] rad; RK4 sub-steps at `rk4_h_omega = 0.5` (the timing "
                   "grid; the planning default is 0.25). `solve_cpu_s` is the ipopt solve's CPU time in this "
                   "process, `build_s` the problem construction plus (C) the compiler's run.", "",
-                  "| modes/link | intervals | sub-steps/interval | oracle | Hessian | build_s | solve_s | solve_cpu_s | iterations | status |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "| modes/link | intervals | transcription | sub-steps/interval (RK4) | elements/interval (Radau) | variables | oracle | Hessian | build_s | solve_s | solve_cpu_s | oracle_cpu_s | iterations | status |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in timing_rows:
-            lines.append("| " + " | ".join(_fmt(r[k]) for k in ("modes", "intervals", "substeps", "oracle", "hessian",
-                                                                  "build_s", "solve_s", "solve_cpu_s", "iterations",
-                                                                  "status")) + " |")
+            r = {"transcription": "rk4", **r}
+            lines.append("| " + " | ".join(_fmt(r.get(k, "")) for k in (
+                "modes", "intervals", "transcription", "substeps", "elements", "n_variables", "oracle", "hessian",
+                "build_s", "solve_s", "solve_cpu_s", "oracle_cpu_s", "iterations", "status")) + " |")
         lines.append("")
     if evidence_rows:
         lines += ["## Replay of the planning scenarios", "",
@@ -148,7 +165,12 @@ def main(argv=None):
     ap.add_argument("--modes", default="1,2")
     ap.add_argument("--intervals", default="10,20")
     ap.add_argument("--scenarios", default="optimize_ch2_ex3,optimize_ch2_ex3_1mode,optimize_flexible")
-    ap.add_argument("--reuse", action="store_true", help="evidence from summaries already in --runs")
+    ap.add_argument("--compiles", default="none,c")
+    ap.add_argument("--transcriptions", default="rk4", help="rk4,radau")
+    ap.add_argument("--hessians", default="auto", help="auto,exact,limited-memory")
+    ap.add_argument("--max-iter", type=int, default=500)
+    ap.add_argument("--reuse", action="store_true", help="evidence from summaries already in --runs, timing rows "
+                                                          "from --runs/timing_rows.jsonl (appended row by row)")
     args = ap.parse_args(argv)
     cases = set(args.cases.split(","))
     t0 = time.time()
@@ -162,8 +184,15 @@ def main(argv=None):
         notes = old.get("notes", [])
     try:
         if "timing" in cases:
-            timing(trows, tuple(int(x) for x in args.modes.split(",")),
-                   tuple(int(x) for x in args.intervals.split(",")), say=say)
+            jl = Path(args.runs) / "timing_rows.jsonl"
+            if args.reuse and jl.is_file():  # rows of earlier (possibly interrupted) runs
+                trows.extend(json.loads(line) for line in jl.read_text().splitlines() if line.strip())
+            else:
+                jl.parent.mkdir(parents=True, exist_ok=True)
+                timing(trows, tuple(int(x) for x in args.modes.split(",")),
+                       tuple(int(x) for x in args.intervals.split(",")), say=say,
+                       compiles=tuple(args.compiles.split(",")), transcriptions=tuple(args.transcriptions.split(",")),
+                       hessians=tuple(args.hessians.split(",")), max_iter=args.max_iter, path=jl)
         if "evidence" in cases:
             evidence(erows, Path(args.runs), say=say, names=tuple(args.scenarios.split(",")), reuse=args.reuse)
     finally:

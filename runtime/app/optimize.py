@@ -502,6 +502,11 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
             "ipopt.acceptable_tol": 1e-6, "ipopt.mu_strategy": "adaptive"}
     if hessian == "limited-memory":
         opts["ipopt.limited_memory_max_history"] = 20
+    if method == "radau":
+        # a path constraint on the collocation states enters the KKT matrix as a slack row with small
+        # coefficients: at MUMPS's default pivot tolerance (1e-6) its inertia came out wrong and ipopt
+        # regularised the Hessian by 1e12 and stalled, even with the bound inactive; 1e-4 is stable
+        opts["ipopt.mumps_pivtol"] = 1e-4
     if os.environ.get("FLEXLINK_OPTIMIZE_IPOPT"):  # experiments: extra ipopt options as JSON
         opts.update(json.loads(os.environ["FLEXLINK_OPTIMIZE_IPOPT"]))
     nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g)}
