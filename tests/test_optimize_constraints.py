@@ -3,7 +3,8 @@ the replay through the plant so that the test fails if the planner ignored it.
 
 CI cost: one flexible link with one mode (models r1_n1 and r1_n1_g, nx = 4), 8 intervals, about 40
 RK4 sub-steps each: every solve is well under a second of ipopt; the replays and the baseline
-dominate (a few seconds per plan).  Three plans in all."""
+dominate (a few seconds per plan).  Plus the Radau transcription on tests/test_optimize.py's
+two-link problem (about 3 s of ipopt CPU, 19 iterations, against about 30 s for its RK4 shooting)."""
 import tomllib
 
 import numpy as np
@@ -88,3 +89,31 @@ def test_end_effector_path_tolerance_holds_on_the_replay(tmp_path_factory, free_
     assert s["max_ee_deviation"] > 0.9 * tol  # the bound is active, not met by accident
     for kind in ("rk4", "adaptive"):
         assert s["replay"][kind]["final_abs_error"] < 1e-3, (kind, s["replay"][kind])
+
+
+def test_radau_collocation_plan_is_followed_and_keeps_its_bounds(tmp_path_factory):
+    """The Radau transcription on the shooting tests' problem (tests/test_optimize.py: two links, one
+    mode each, active deflection and torque-rate bounds): judged by the same replay."""
+    import sys
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_optimize import EFFORT
+    from runtime.app.optimize import run_optimize
+    text = EFFORT.replace('compile = "none"', 'compile = "none"\ntranscription = "radau"')
+    out = tmp_path_factory.mktemp("radau")
+    s = run_optimize(parse_scenario(tomllib.loads(text), "radau"), out, progress=False)
+    assert s["success"], s["status"]
+    assert s["transcription"] == "radau" and s["elements_per_interval"] >= 1
+    for kind in ("rk4", "adaptive"):
+        assert s["replay"][kind]["final_abs_error"] < 1e-3, (kind, s["replay"][kind])
+    assert s["rigid_quintic"]["residual_vibration"] >= 20 * s["residual_vibration"], s
+    spec = tomllib.loads(text)["optimize"]
+    assert np.all(np.array(s["max_abs_torque"]) <= np.array(spec["torque_limit"]) * (1 + 1e-6))
+    assert np.all(np.array(s["max_abs_torque_rate"]) <= np.array(spec["torque_rate_limit"]) * (1 + 1e-6))
+    # deflection: constrained at the collocation points only; the widest gap between two of them is
+    # 0.31 of an element (degree 5), 4.1 ms at the 0.8 s / 60 elements used, which for the first
+    # joints-free mode (21.7 Hz, 136 rad/s) is 0.56 rad: a peak between points can exceed the sampled
+    # one by (0.56)^2 / 8 = 4 % (measured: 0.2 %)
+    lim = np.array(spec["deflection_limit"])
+    assert s["elements_per_interval"] == 6  # the element size the 4 % assumes
+    assert np.all(np.array(s["max_tip_deflection"]) <= lim * 1.04), s["max_tip_deflection"]
+    assert np.all(np.array(s["max_tip_deflection_adaptive"]) <= lim * 1.04)
