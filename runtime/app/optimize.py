@@ -25,6 +25,14 @@ plant is this discretisation error, which is why the replay uses a finer step an
 integrator.)  Every sub-step state carries the path constraints (tip deflection, end-effector
 tolerance), so the bounds hold between knots, not only at them.
 
+Stiff arms (``transcription = "auto"`` above ``RK4_MAX_SUBSTEPS`` sub-steps in all, or ``"radau"``):
+RK4's sub-step is bound by the fastest mode whether or not the move excites it, so with two modes per
+link (466 Hz on the ch2 Example 3 arm: 5860 sub-steps for 0.5 s) the shooting problem becomes huge.
+There the transcription is Radau IIA orthogonal collocation (``optimize_collocation``): implicit,
+order ``2 d - 1``, L-stable, accurate at a few radians per element, and it damps a mode it cannot
+resolve instead of amplifying it.  The planner's model then damps what the arm does not, so the
+replay through the true plant (RK4 at the fine step above and adaptive Dormand-Prince) decides.
+
 Speed: the sub-step is one SX function (the model with the arm's parameters folded in as
 constants), folded by ``mapaccum`` and mapped over the intervals; ipopt's oracle functions are
 interpreted by CasADi's virtual machine (``compile = "none"``, default) or the sub-step and its
