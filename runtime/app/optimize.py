@@ -696,6 +696,8 @@ def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
     locked = frequencies(arm, plan.q_final)["locked_hz"]
     coast = spec.coast_time or (max(plan.duration, 3.0 / min(locked)) if locked else plan.duration)
     t_final = plan.duration + coast
+    # the replay's RK4 step: half the planner's RK4 sub-step (with Radau, the sub-step RK4 would have
+    # needed, h |lambda| = rk4_h_omega / 2: stable and phase-accurate for the fastest mode)
     h_sub = plan.duration / (spec.intervals * plan.substeps)
     dt = min(sc.simulation.dt if "simulation" in sc.raw and "dt" in sc.raw["simulation"] else np.inf, h_sub / 2)
     replay_path = out / "replay.toml"
@@ -713,7 +715,7 @@ def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
     except FloatingPointError as exc:  # a failed plan's best iterate may not replay: still write what we have
         summary = {"objective": plan.objective, "objective_kind": spec.objective, "duration": plan.duration,
                    "solve_time_s": plan.solve_time_s, "iterations": plan.iterations, "status": plan.status,
-                   "success": False, "replay_error": str(exc)}
+                   "success": False, "replay_error": str(exc), "transcription": plan.stats["transcription"]}
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         return summary
     W = _tip_matrix(arm)
