@@ -107,7 +107,8 @@ def evidence(rows, out_root, say=print, names=("optimize_ch2_ex3", "optimize_ch2
         rows.append({"scenario": name, **{k: s.get(k) for k in (
             "duration", "objective", "solve_time_s", "solve_cpu_s", "build_time_s", "iterations", "status",
             "substeps", "hessian", "compile", "final_abs_error", "residual_vibration", "vibration_ratio",
-            "max_abs_torque", "max_tip_deflection", "quintic_min_duration")},
+            "max_abs_torque", "max_tip_deflection", "quintic_min_duration", "transcription",
+            "elements_per_interval")},
                      "quintic_residual_vibration": s.get("rigid_quintic", {}).get("residual_vibration"),
                      "rk4_final_abs_error": s.get("replay", {}).get("rk4", {}).get("final_abs_error"),
                      "adaptive_final_abs_error": s.get("replay", {}).get("adaptive", {}).get("final_abs_error")})
@@ -131,14 +132,14 @@ def write(path, timing_rows, evidence_rows, meta, notes=()):
         lines += ["## Solve time against intervals, modes per link and oracle", "",
                   "Two-link arm of ch2 Example 3's link geometry, EI = 5 N m^2, 0.2 kg payload, "
                   "effort-optimal 0.4 s rest-to-rest move to [0.785, -0.785] rad; RK4 sub-steps at `rk4_h_omega = 0.5` (the timing "
-                  "grid; the planning default is 0.25). `solve_cpu_s` is the ipopt solve's CPU time in this "
-                  "process, `build_s` the problem construction plus (C) the compiler's run.", "",
-                  "| modes/link | intervals | transcription | sub-steps/interval (RK4) | elements/interval (Radau) | variables | oracle | Hessian | build_s | solve_s | solve_cpu_s | oracle_cpu_s | iterations | status |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "grid; the planning default is 0.25); Radau rows at the defaults (degree 5, `collocation_h_omega = 3`). `solve_cpu_s` is the ipopt solve's CPU time in this "
+                  "process (ipopt's linear algebra included), `oracle_cpu_s` the part spent in the NLP's functions and derivatives, `build_s` the problem construction plus (C) the compiler's run.", "",
+                  "| run | modes/link | intervals | transcription | sub-steps/interval (RK4) | elements/interval (Radau) | variables | oracle | Hessian | build_s | solve_s | solve_cpu_s | oracle_cpu_s | iterations | status |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in timing_rows:
-            r = {"transcription": "rk4", **r}
+            r = {"transcription": "rk4", "run": "", **r}
             lines.append("| " + " | ".join(_fmt(r.get(k, "")) for k in (
-                "modes", "intervals", "transcription", "substeps", "elements", "n_variables", "oracle", "hessian",
+                "run", "modes", "intervals", "transcription", "substeps", "elements", "n_variables", "oracle", "hessian",
                 "build_s", "solve_s", "solve_cpu_s", "oracle_cpu_s", "iterations", "status")) + " |")
         lines.append("")
     if evidence_rows:
@@ -147,7 +148,8 @@ def write(path, timing_rows, evidence_rows, meta, notes=()):
                   "worse of the RK4 replay (half the planner's sub-step) and the adaptive Dormand-Prince replay "
                   "(rtol 1e-9), both in C; `residual_vibration`: max tip deflection (m) over the coasting window; "
                   "`vibration_ratio`: the rigid quintic's of the same duration over the plan's.", ""]
-        keys = ("scenario", "duration", "solve_time_s", "solve_cpu_s", "iterations", "status", "substeps", "hessian",
+        keys = ("scenario", "transcription", "duration", "solve_time_s", "solve_cpu_s", "iterations", "status", "substeps",
+                "elements_per_interval", "hessian",
                 "rk4_final_abs_error", "adaptive_final_abs_error", "residual_vibration", "quintic_residual_vibration",
                 "vibration_ratio", "max_abs_torque", "max_tip_deflection")
         lines += ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
