@@ -102,6 +102,7 @@ def evidence(rows, out_root, say=print, names=("optimize_ch2_ex3", "optimize_ch2
         if reuse and done.is_file():
             s = json.loads(done.read_text())
             s["from"] = str(done)
+            s.setdefault("transcription", "rk4")  # summaries from before the option were all RK4 shooting
         else:
             s = run_optimize(sc, out_root / name, say=lambda m: say("   " + m), progress=False)
         rows.append({"scenario": name, **{k: s.get(k) for k in (
