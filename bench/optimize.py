@@ -117,6 +117,8 @@ def evidence(rows, out_root, say=print, names=("optimize_ch2_ex3", "optimize_ch2
 
 
 def _fmt(v):
+    if v is None:
+        return ""
     if isinstance(v, float):
         return f"{v:.3g}"
     if isinstance(v, list):
