@@ -158,13 +158,15 @@ def main():
         arm = _arm(modes)
         q, qd, u = states(arm, 2000, seed=1)
         fd = forward(b, arm, q, qd, u)[0]
+        agree = []
         if modes in sym_fd:
-            agree = f"{rel(fd, sym_fd[modes]):.1e} (symbolic)"
-        elif len(modes) == 4 and not args.quick:
+            agree.append(f"{rel(fd, sym_fd[modes]):.1e} (symbolic)")
+        if len(modes) == 4 and not args.quick:
             k = 200
-            agree = f"{rel(fd[:k], brute_force_fd(modes, arm, q[:k], qd[:k], u[:k])):.1e} (brute force, {k} states)"
-        else:
-            agree = ""
+            print("    brute-force Lagrangian of four links (minutes) ...", file=sys.stderr, flush=True)
+            agree.append(f"{rel(fd[:k], brute_force_fd(modes, arm, q[:k], qd[:k], u[:k])):.1e} "
+                         f"(brute force, {k} states)")
+        agree = "; ".join(agree)
         rows.append(dict(path="scalable", modes=modes, nq=arm.nq, ns=ns_per_call(b, arm), agree=agree, **b))
         print(f"    {rows[-1]['total']:.1f} s, {rows[-1]['ns']:.0f} ns, {agree}", file=sys.stderr, flush=True)
     ns = {(w["path"], w["modes"]): w["ns"] for w in rows}
