@@ -124,7 +124,7 @@ def test_torques_csv_is_the_replayed_input(effort_run):
     assert np.all(np.abs(data[-1, 1:]) < 1e-6)
 
 
-@pytest.mark.slow  # ~180 ipopt iterations, about 3.5 min of CPU: the minimum-time valley is flat
+@pytest.mark.slow  # about 30 s: ipopt from the shortest admissible quintic (the minimum-time valley is flat)
 def test_minimum_time_beats_the_shortest_admissible_quintic(time_run):
     out, s = time_run
     assert s["success"], s["status"]

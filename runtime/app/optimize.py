@@ -456,10 +456,19 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         lbw.append(-np.inf * np.ones(Z.numel()))
         ubw.append(np.inf * np.ones(Z.numel()))
 
-    # warm start: the rigid inverse-dynamics quintic of the guessed duration
+    # warm start: the rigid inverse-dynamics quintic of the guessed duration; for minimum time, of the
+    # shorter of the guess and the shortest quintic within the torque limits (the minimum-time valley
+    # is flat: started from a long guess, ipopt can stop in a local minimum slower than that quintic)
     from ..model.paths import RestToRest
-    tk = np.linspace(0, spec.duration, N + 1)
-    path = RestToRest(spec.initial, spec.final, spec.duration, 5)
+    T0 = spec.duration
+    if Tvar is not None:
+        try:
+            tq = quintic_min_duration(arm, spec.initial, spec.final, spec.torque_limit)
+            T0 = float(np.clip(min(T0, tq), spec.min_duration, spec.max_duration))
+        except (ValueError, FloatingPointError):
+            pass
+    tk = np.linspace(0, T0, N + 1)
+    path = RestToRest(spec.initial, spec.final, T0, 5)
     cm = CompiledModel(arm)
     tau_guess = cm.rigid_inverse_dynamics(path(tk), path(tk, 1), path(tk, 2))
     # the nodes are the flexible arm's own response to those torques (integrated by the same
@@ -469,17 +478,17 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     Xg[:, 0] = x0
     if method == "rk4":
         for k in range(N):
-            Xg[:, k + 1] = np.array(interval(Xg[:, k], Ug[:, k], Ug[:, k + 1], spec.duration / N))[:, -1]
+            Xg[:, k + 1] = np.array(interval(Xg[:, k], Ug[:, k], Ug[:, k + 1], T0 / N))[:, -1]
     else:
         # collocation: the plant's response to those torques, from the C loop (RK4 at a stable step),
         # sampled at the knots and the collocation points
         from .optimize_collocation import collocation_times
-        tc = collocation_times(N, K, d, spec.duration)
-        m_fine = max(1, math.ceil(omega * spec.duration / N / 0.25)) if omega > 0 else 1
+        tc = collocation_times(N, K, d, T0)
+        m_fine = max(1, math.ceil(omega * T0 / N / 0.25)) if omega > 0 else 1
         table = {"type": "table", "t": tk.tolist(), "tau": Ug.T.tolist()}
         tall = np.unique(np.concatenate([tk, tc]))
         try:
-            Xall, _, _ = cm.simulate(table, spec.duration, tall, x0, "rk4", spec.duration / (N * m_fine))
+            Xall, _, _ = cm.simulate(table, T0, tall, x0, "rk4", T0 / (N * m_fine))
         except FloatingPointError:
             Xall = np.full((tall.size, nx), np.nan)
         Xg = np.array([Xall[np.searchsorted(tall, t)] for t in tk]).T
@@ -494,7 +503,7 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         Xg[nq:nq + r] = path(tk, 1).T
     w0 = [Xg.ravel(order="F"), Ug.ravel(order="F")]
     if Tvar is not None:
-        w0.append([spec.duration])
+        w0.append([T0])
     if Z is not None:
         w0.append((Zg * Sx[:, None]).ravel(order="F"))
 
