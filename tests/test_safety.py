@@ -465,3 +465,21 @@ def test_verify_fe_elements_limit(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("flexlink: --elements: ") and "100,000" in err and "256" in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_swallowed_ctrl_c_while_writing_still_aborts_the_output(tmp_path):
+    """A SIGINT whose KeyboardInterrupt is lost inside the block (Python drops exceptions raised in an
+    import lock's callback; here a bare except stands in for it) must still leave no output."""
+    import signal
+
+    from runtime.app.outdir import atomic_output
+    out = tmp_path / "o"
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_output(out) as d:
+            (d / "x.txt").write_text("partial")
+            try:
+                signal.raise_signal(signal.SIGINT)
+            except KeyboardInterrupt:
+                pass  # swallowed
+    assert not out.exists()
+    assert [q.name for q in tmp_path.iterdir() if ".tmp-" in q.name] == []

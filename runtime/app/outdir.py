@@ -64,7 +64,10 @@ def atomic_output(path, flag: str = "--out"):
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
     try:
-        yield tmp
+        with _interrupt_seen() as seen:
+            yield tmp
+        if seen:  # a Ctrl-C that Python swallowed (raised inside a lazy import's lock callback) still aborts
+            raise KeyboardInterrupt
         (tmp / MARKER).write_text("written by flexlink; this directory is replaced by the next run\n")
         with file_lock(final.parent / f".{final.name}.lock"), _no_interrupt():
             old = None
@@ -80,6 +83,29 @@ def atomic_output(path, flag: str = "--out"):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+@contextlib.contextmanager
+def _interrupt_seen():
+    """Record every SIGINT while the block runs (and raise it as usual): Python ignores exceptions in
+    some callbacks (an import lock's), so a Ctrl-C while writing could be lost and the run committed."""
+    import signal
+    import threading
+    seen = []
+    prev = signal.getsignal(signal.SIGINT) if threading.current_thread() is threading.main_thread() else None
+    if not callable(prev):  # not the main thread, or SIGINT ignored / default: leave it alone
+        yield seen
+        return
+
+    def handler(signum, frame):
+        seen.append(signum)
+        prev(signum, frame)
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield seen
+    finally:
+        signal.signal(signal.SIGINT, prev)
 
 
 @contextlib.contextmanager
