@@ -474,12 +474,18 @@ def test_a_swallowed_ctrl_c_while_writing_still_aborts_the_output(tmp_path):
 
     from runtime.app.outdir import atomic_output
     out = tmp_path / "o"
-    with pytest.raises(KeyboardInterrupt):
-        with atomic_output(out) as d:
-            (d / "x.txt").write_text("partial")
-            try:
-                signal.raise_signal(signal.SIGINT)
-            except KeyboardInterrupt:
-                pass  # swallowed
+    # Python's own handler, as in a `flexlink` process (an earlier test in this process may have left
+    # SIGINT ignored, or a library's handler in place)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with atomic_output(out) as d:
+                (d / "x.txt").write_text("partial")
+                try:
+                    signal.raise_signal(signal.SIGINT)
+                except KeyboardInterrupt:
+                    pass  # swallowed
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert not out.exists()
     assert [q.name for q in tmp_path.iterdir() if ".tmp-" in q.name] == []
