@@ -65,7 +65,13 @@ __all__ = ["OptimizeSpec", "parse_optimize", "Plan", "plan_motion", "run_optimiz
 OPT_KEYS = {"objective", "final", "initial", "duration", "intervals", "torque_limit", "torque_rate_limit",
             "deflection_limit", "end_effector_path_tolerance", "substeps", "rk4_h_omega", "hessian",
             "compile", "coast_time", "max_iter", "tolerance", "min_duration", "max_duration", "time_effort_weight",
-            "transcription", "collocation_degree", "collocation_h_omega", "elements"}
+            "transcription", "collocation_degree", "collocation_h_omega", "elements", "ipopt"}
+# [optimize.ipopt]: ipopt options a scenario may set, with their types (an allowlist: nothing that
+# names a file or a library, and only plain values; anything else is one line and exit 2)
+IPOPT_OPTIONS = {"mu_strategy": ("adaptive", "monotone"), "mu_init": float, "mumps_pivtol": float,
+                 "acceptable_tol": float, "acceptable_iter": int, "max_cpu_time": float, "bound_push": float,
+                 "bound_frac": float, "nlp_scaling_method": ("gradient-based", "none"),
+                 "constr_viol_tol": float, "dual_inf_tol": float, "limited_memory_max_history": int}
 EXACT_HESSIAN_MAX_SUBSTEPS = 4000  # exact measured to 2040 sub-steps (22 iterations); above, L-BFGS (memory)
 # transcription = "auto": RK4 multiple shooting up to this many sub-steps in all (the 1-mode arms:
 # 2040 on ch2 Ex3), Radau collocation above (the 2-mode ch2 Ex3 arm needs 5860 RK4 sub-steps)
@@ -74,6 +80,10 @@ RK4_MAX_SUBSTEPS = 2500
 EXACT_HESSIAN_MAX_POINTS = 20000
 # -O0 compiles faster but measured no faster than the interpreter (bench/OPTIMIZE.md); -O1 pays
 # only for long or repeated solves, so the interpreted oracle is the default (compile = "none")
+# compile = "auto": the oracle is compiled (the state derivative at one point and its derivatives,
+# seconds of compiling) for Radau problems above this many variables; below, the interpreter's
+# solve is short enough that the compile would not pay (bench/OPTIMIZE.md)
+AUTO_COMPILE_MIN_VARIABLES = 15000
 JIT_FLAGS = tuple(os.environ.get("FLEXLINK_OPTIMIZE_CFLAGS", "-O1").split())
 
 
@@ -91,7 +101,7 @@ class OptimizeSpec:
     substeps: Optional[int] = None
     rk4_h_omega: float = 0.25
     hessian: str = "auto"
-    compile: str = "none"
+    compile: str = "auto"
     coast_time: Optional[float] = None
     max_iter: int = 500
     tolerance: float = 1e-8
@@ -100,8 +110,27 @@ class OptimizeSpec:
     time_effort_weight: float = 1e-3
     transcription: str = "auto"
     collocation_degree: int = 5
-    collocation_h_omega: float = 3.0
+    collocation_h_omega: Optional[float] = None   # None: from the damping budget (element_h_omega)
     elements: Optional[int] = None
+    ipopt: Dict[str, object] = field(default_factory=dict)
+
+
+def _ipopt_options(raw) -> Dict[str, object]:
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"optimize.ipopt: must be a table of ipopt options, got {type(raw).__name__}")
+    out = {}
+    for key, v in raw.items():
+        where = f"optimize.ipopt.{key}"
+        kind = IPOPT_OPTIONS.get(key)
+        if kind is None:
+            raise ScenarioError(f"{where}: not an option a scenario may set (allowed: {', '.join(sorted(IPOPT_OPTIONS))})")
+        if isinstance(kind, tuple):
+            out[key] = _choice(where, v, kind)
+        elif kind is int:
+            out[key] = _int(where, v, 1)
+        else:
+            out[key] = _num(where, v, positive=True)
+    return out
 
 
 def _int(where, v, lo=1):
@@ -156,7 +185,7 @@ def parse_optimize(raw, arm) -> OptimizeSpec:
         if s.rk4_h_omega >= 2.8:
             raise ScenarioError(f"optimize.rk4_h_omega: must be < 2.8 (RK4's stability limit), got {s.rk4_h_omega:g}")
     s.hessian = _choice("optimize.hessian", raw.get("hessian", "auto"), ("auto", "exact", "limited-memory"))
-    s.compile = _choice("optimize.compile", raw.get("compile", "none"), ("c", "none"))
+    s.compile = _choice("optimize.compile", raw.get("compile", "auto"), ("auto", "c", "none"))
     if "coast_time" in raw:
         s.coast_time = _num("optimize.coast_time", raw["coast_time"], positive=True)
     if "max_iter" in raw:
@@ -181,6 +210,8 @@ def parse_optimize(raw, arm) -> OptimizeSpec:
         s.collocation_h_omega = _num("optimize.collocation_h_omega", raw["collocation_h_omega"], positive=True)
     if "elements" in raw:
         s.elements = _int("optimize.elements", raw["elements"], 1)
+    if "ipopt" in raw:
+        s.ipopt = _ipopt_options(raw["ipopt"])
     if s.objective == "time":
         s.min_duration = s.min_duration or 0.1 * s.duration
         s.max_duration = s.max_duration or 1.5 * s.duration
@@ -336,29 +367,33 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         method = "rk4" if N * m <= RK4_MAX_SUBSTEPS or spec.substeps is not None else "radau"
     d = spec.collocation_degree
     if method == "radau":
-        K = spec.elements or (max(1, math.ceil(omega * T_max / N / spec.collocation_h_omega)) if omega > 0 else 1)
+        from .optimize_collocation import DAMPING_BUDGET, element_h_omega, numerical_damping
+        hw = spec.collocation_h_omega or element_h_omega(omega * T_max, d)
+        K = spec.elements or (max(1, math.ceil(omega * T_max / N / hw)) if omega > 0 else 1)
         h_omega = omega * T_max / (N * K)
+        damping = numerical_damping(omega * T_max, h_omega, d) if omega > 0 else 0.0
         say(f"fastest linearised rate {omega:.1f} rad/s ({omega / 2 / np.pi:.1f} Hz): RK4 would need {N * m} "
             f"sub-steps (auto: RK4 up to {RK4_MAX_SUBSTEPS}); Radau IIA collocation, degree {d}, {K} elements per interval, "
-            f"h |lambda| = {h_omega:.3f} per element at the longest duration")
+            f"h |lambda| = {h_omega:.3f} per element at the longest duration (numerical damping of that mode "
+            f"over the move {100 * damping:.2g} %" + (f", budget {100 * DAMPING_BUDGET:g} %)" if
+                                                       spec.collocation_h_omega is None and not spec.elements else ")"))
     else:
         K = 0
         say(f"fastest linearised rate {omega:.1f} rad/s ({omega / 2 / np.pi:.1f} Hz): RK4 multiple shooting, {m} "
             f"sub-steps per interval, h |lambda| = {h_omega:.3f} at the longest duration")
 
-    # one RK4 sub-step of the model (parameters folded in as constants), u linear across the interval
-    x, u0, u1 = ca.SX.sym("x", nx), ca.SX.sym("u0", r), ca.SX.sym("u1", r)
-    s, H = ca.SX.sym("s"), ca.SX.sym("H")
-    ds = 1.0 / m
-    h = H * ds
-    fx = lambda xx, uu: fsd(xx, uu, p)  # noqa: E731
-    ua, um, ub = u0 + s * (u1 - u0), u0 + (s + ds / 2) * (u1 - u0), u0 + (s + ds) * (u1 - u0)
-    k1 = fx(x, ua)
-    k2 = fx(x + h / 2 * k1, um)
-    k3 = fx(x + h / 2 * k2, um)
-    k4 = fx(x + h * k3, ub)
-    step_opts, tmp = {}, None
-    if spec.compile == "c":
+    n_vars = nx * (N + 1) + r * (N + 1) + (nx * N * K * d if method == "radau" else 0)
+    compile_c = spec.compile == "c"
+    if spec.compile == "auto" and method == "radau" and n_vars > AUTO_COMPILE_MIN_VARIABLES:
+        from ..backends.build import CompilerNotFound, require_compiler
+        try:
+            require_compiler()
+            compile_c = True
+        except CompilerNotFound:
+            say("no C compiler: the oracle stays interpreted")
+    fx = lambda xx, uu: fsd(xx, uu, p)  # noqa: E731  (parameters folded in as constants)
+    point_opts, tmp = {}, None
+    if compile_c:
         from ..backends.build import compiler, require_compiler
         require_compiler()
         import tempfile
@@ -366,10 +401,25 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         jit = {"jit": True, "compiler": "shell", "jit_name": "jit", "jit_cleanup": True,
                "jit_options": {"compiler": compiler(), "flags": list(JIT_FLAGS), "verbose": False,
                                "directory": tmp, "cleanup": True}}
-        # the sub-step and every derivative CasADi takes of it (to second order) compiled to C
-        step_opts = dict(jit, der_options=dict(jit, der_options=dict(jit, der_options=jit)))
+        # the state derivative at ONE point and every derivative CasADi takes of it (to second
+        # order) compiled to C; the sub-steps / elements are MX graphs of calls to it
+        point_opts = dict(jit, der_options=dict(jit, der_options=dict(jit, der_options=jit)))
     if method == "rk4":
-        step = ca.Function("rk4_step", [x, u0, u1, s, H], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], step_opts)
+        # one RK4 sub-step, u linear across the interval
+        Sym = ca.MX if compile_c else ca.SX
+        if compile_c:
+            xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", r)
+            fx = ca.Function("flexlink_point", [xs, us], [fsd(xs, us, p)], point_opts)
+        x, u0, u1 = Sym.sym("x", nx), Sym.sym("u0", r), Sym.sym("u1", r)
+        s, H = Sym.sym("s"), Sym.sym("H")
+        ds = 1.0 / m
+        h = H * ds
+        ua, um, ub = u0 + s * (u1 - u0), u0 + (s + ds / 2) * (u1 - u0), u0 + (s + ds) * (u1 - u0)
+        k1 = fx(x, ua)
+        k2 = fx(x + h / 2 * k1, um)
+        k3 = fx(x + h / 2 * k2, um)
+        k4 = fx(x + h * k3, ub)
+        step = ca.Function("rk4_step", [x, u0, u1, s, H], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
         acc = step.mapaccum("rk4_interval", m)
         xm, u0m, u1m, Hm = ca.MX.sym("x", nx), ca.MX.sym("u0", r), ca.MX.sym("u1", r), ca.MX.sym("H")
         svals = ca.DM(np.arange(m) / m).T
@@ -392,7 +442,7 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         from .optimize_collocation import build_radau
         from .optimize_collocation import state_scale
         Sx = state_scale(_state_matrix(arm, q0, tau0), nq, r)
-        Z, XS, continuity, defects = build_radau(fx, X, U, Hk, N, K, d, nx, r, step_opts, Sx)  # XS: nx x (N K d)
+        Z, XS, continuity, defects = build_radau(fx, X, U, Hk, N, K, d, nx, r, point_opts, Sx)  # XS: nx x (N K d)
 
     def add(expr, lo, hi):
         expr = ca.vec(expr)
@@ -512,6 +562,13 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     if hessian == "auto":
         if method == "rk4":
             hessian = "exact" if total <= EXACT_HESSIAN_MAX_SUBSTEPS else "limited-memory"
+        elif Tvar is not None:
+            # minimum time on collocation: the exact Lagrangian Hessian (T multiplies every element's
+            # dynamics) is far from convex and ipopt regularised it by 1e4-1e7 and crawled (tests'
+            # two-link problem, 6 elements: 150 iterations without converging, any mu strategy or
+            # MUMPS pivot tolerance); L-BFGS solved it in 69 iterations, 2.1 s, to the same duration
+            # as RK4 shooting (0.44652 s against 0.44652 s)
+            hessian = "limited-memory"
         else:
             hessian = "exact" if N * K * d <= EXACT_HESSIAN_MAX_POINTS else "limited-memory"
     opts = {"ipopt.max_iter": spec.max_iter, "ipopt.tol": spec.tolerance, "ipopt.print_level": 5 if progress else 0,
@@ -524,15 +581,12 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         # coefficients: at MUMPS's default pivot tolerance (1e-6) its inertia came out wrong and ipopt
         # regularised the Hessian by 1e12 and stalled, even with the bound inactive; 1e-4 is stable
         opts["ipopt.mumps_pivtol"] = 1e-4
-    if os.environ.get("FLEXLINK_OPTIMIZE_IPOPT"):  # experiments: extra ipopt options as JSON
-        opts.update(json.loads(os.environ["FLEXLINK_OPTIMIZE_IPOPT"]))
+    opts.update({f"ipopt.{k}": v for k, v in spec.ipopt.items()})  # the scenario's own (allowlisted)
     nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g)}
     say(f"{N} intervals x " + (f"{m} RK4 sub-steps" if method == "rk4" else f"{K} Radau elements x {d} points")
         + f", {nlp['x'].shape[0]} variables, {nlp['g'].shape[0]} constraints, "
-        f"{hessian} Hessian, oracle {'compiled to C (CasADi JIT)' if spec.compile == 'c' else 'interpreted (SX/MX VM)'}")
+        f"{hessian} Hessian, oracle {'compiled to C (CasADi JIT)' if compile_c else 'interpreted (SX/MX VM)'}")
     solver = ca.nlpsol("flexlink_optimize", "ipopt", nlp, opts)
-    if os.environ.get("FLEXLINK_OPTIMIZE_DEBUG"):
-        say(f"nnz jac_g {solver.get_function('nlp_jac_g').sparsity_out(1).nnz()}, hess_l {solver.get_function('nlp_hess_l').sparsity_out(0).nnz()}")
     build_time = time.perf_counter() - t_build
     say(f"problem built in {build_time:.1f} s; solving")
     t0, c0 = time.perf_counter(), time.process_time()
@@ -549,7 +603,7 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     return Plan(t=np.linspace(0, Topt, N + 1), tau=Uo.T.copy(), x=Xo.T.copy(), duration=Topt,
                 objective=Topt if Tvar is not None else eff, status=str(st.get("return_status")),
                 success=bool(st.get("success")), iterations=int(st.get("iter_count", -1)), solve_time_s=solve_time,
-                build_time_s=build_time, substeps=m, hessian=hessian, compile=spec.compile, omega_max=omega,
+                build_time_s=build_time, substeps=m, hessian=hessian, compile="c" if compile_c else "none", omega_max=omega,
                 q_initial=q0, q_final=q1, tau_final=tau1,
                 stats={"timers_cpu_s": {k[7:]: float(v) for k, v in st.items() if k.startswith("t_proc_")},
                        "transcription": method, "elements": K, "collocation_degree": d if method == "radau" else None,

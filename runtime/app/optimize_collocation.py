@@ -23,7 +23,17 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["radau_matrices", "build_radau", "collocation_times"]
+__all__ = ["radau_matrices", "build_radau", "collocation_times", "butcher_matrix", "stability_modulus",
+           "numerical_damping", "element_h_omega", "DAMPING_BUDGET", "MAX_H_OMEGA"]
+
+# The default element size (``collocation_h_omega = "auto"``): the largest ``h omega`` (at most
+# MAX_H_OMEGA, for phase accuracy) at which Radau's numerical damping of the fastest mode, summed
+# over the whole move, stays under DAMPING_BUDGET.  Evidence for the budget (bench/OPTIMIZE.md): the
+# planner exploits damping its model has and the arm has not; on the 1-mode ch2 Ex3 arm RK4 plans
+# with 0.35 % total damping replayed with a vibration ratio 39 (11 %: ratio 3.3), and on the 2-mode
+# arm Radau plans with 0.15 % replayed with ratio 2585 (100 %: 0.18).
+DAMPING_BUDGET = 0.003
+MAX_H_OMEGA = 3.0
 
 
 def radau_matrices(d):
@@ -40,6 +50,48 @@ def radau_matrices(d):
         dp = poly.deriv()
         C[k] = dp(tau)
     return tau, C
+
+
+def butcher_matrix(d):
+    """``A`` (``d x d``): Radau IIA's Butcher matrix, ``A[j, k] = integral_0^tau_j l_k``, ``l_k`` the
+    Lagrange basis polynomials of the points ``tau``; its last row is the weights ``b``."""
+    tau, _ = radau_matrices(d)
+    A = np.zeros((d, d))
+    for k in range(d):
+        others = np.delete(tau, k)
+        lk = (np.poly1d(others, r=True) / np.prod(tau[k] - others)).integ()
+        A[:, k] = lk(tau) - lk(0.0)
+    return A
+
+
+def stability_modulus(y, d):
+    """``|R(i y)|``, Radau IIA's stability function on the imaginary axis (an undamped mode of
+    frequency ``omega`` stepped with ``h omega = y``): ``R(z) = 1 + z b^T (I - z A)^-1 1``."""
+    A = butcher_matrix(d)
+    z = 1j * float(y)
+    R = 1.0 + z * A[-1] @ np.linalg.solve(np.eye(d) - z * A, np.ones(d))
+    return float(abs(R))
+
+
+def numerical_damping(omega_T, y, d):
+    """The fraction of an undamped mode's amplitude that Radau (``h omega = y``) removes over a move
+    of ``omega T`` radians: ``(omega T / y) (1 - |R(i y)|)`` (first order; small values matter)."""
+    return omega_T / y * (1.0 - stability_modulus(y, d))
+
+
+def element_h_omega(omega_T, d, budget=DAMPING_BUDGET, cap=MAX_H_OMEGA):
+    """The largest ``h omega <= cap`` whose total numerical damping over ``omega T`` radians is at
+    most ``budget`` (bisection: the damping per radian grows like ``y^(2d - 1)``)."""
+    if omega_T <= 0 or numerical_damping(omega_T, cap, d) <= budget:
+        return cap
+    lo, hi = 0.0, cap
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if mid > 0 and numerical_damping(omega_T, mid, d) <= budget:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 def collocation_times(N, K, d, duration):
@@ -81,6 +133,16 @@ def build_radau(fx, X, U, Hk, N, K, d, nx, r, opts=None, S=None):
     Zs = ca.SX.sym("Z", nx, d)
     u0, u1 = ca.SX.sym("u0", r), ca.SX.sym("u1", r)
     s0, H = ca.SX.sym("s0"), ca.SX.sym("H")
+    if opts:
+        # compiled oracle: only the state derivative at ONE point (and the derivatives CasADi takes
+        # of it) goes to C; the element is an MX graph of calls to it.  Compiling the whole element
+        # (d state derivatives) and its Hessian instead took 170-740 s of compiling per problem.
+        xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", r)
+        point = ca.Function("flexlink_point", [xs, us], [fx(xs, us)], opts)
+        fx = point
+        x0, Zs = ca.MX.sym("x0", nx), ca.MX.sym("Z", nx, d)
+        u0, u1 = ca.MX.sym("u0", r), ca.MX.sym("u1", r)
+        s0, H = ca.MX.sym("s0"), ca.MX.sym("H")
     he = H / K
     res = []
     for j in range(d):
@@ -89,7 +151,7 @@ def build_radau(fx, X, U, Hk, N, K, d, nx, r, opts=None, S=None):
             xp = xp + C[k + 1, j] * Zs[:, k]
         uj = u0 + (s0 + tau[j] / K) * (u1 - u0)
         res.append(xp - he * Sd * fx(Zs[:, j] / Sd, uj))  # scaled state units
-    element = ca.Function("radau_element", [x0, Zs, u0, u1, s0, H], [ca.vertcat(*res)], opts or {})
+    element = ca.Function("radau_element", [x0, Zs, u0, u1, s0, H], [ca.vertcat(*res)])
     E = N * K
     Z = ca.MX.sym("Z", nx, E * d)
     elem_end = Z[:, d - 1::d]                     # nx x E, scaled

@@ -1,0 +1,140 @@
+"""``flexlink optimize``: the compiled oracle, the Radau element-size rule, minimum time with Radau and
+the scenario's ``[optimize.ipopt]`` options.
+
+CI cost: the compiled-oracle tests JIT-compile one state derivative and its derivatives (a few
+seconds each, one-mode models); the solves are the small problems of tests/test_optimize*.py."""
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
+from runtime.app.scenario import ScenarioError, parse_scenario
+
+sys.path.insert(0, str(ROOT / "tests"))
+from test_optimize import EFFORT, TIME  # noqa: E402
+from test_optimize_constraints import LINK  # noqa: E402
+
+
+def _spec(text, name="t"):
+    from runtime.app.optimize import parse_optimize
+    sc = parse_scenario(tomllib.loads(text), name)
+    return sc, parse_optimize(sc.raw["optimize"], sc.arm)
+
+
+# ------------------------------------------------------------------ Radau's stability function
+
+@pytest.mark.parametrize("d, pade", [
+    # the (d - 1, d) Pade approximants of exp(z), written out (an independent oracle for the
+    # function built from the collocation points)
+    (1, lambda z: 1 / (1 - z)),
+    (2, lambda z: (1 + z / 3) / (1 - 2 * z / 3 + z ** 2 / 6)),
+    (3, lambda z: (1 + 2 * z / 5 + z ** 2 / 20) / (1 - 3 * z / 5 + 3 * z ** 2 / 20 - z ** 3 / 60)),
+])
+def test_stability_modulus_is_the_pade_approximant(d, pade):
+    from runtime.app.optimize_collocation import stability_modulus
+    for y in (0.1, 0.7, 2.0, 5.0):
+        assert stability_modulus(y, d) == pytest.approx(abs(pade(1j * y)), rel=1e-13)
+
+
+def test_element_size_rule_meets_the_damping_budget():
+    from runtime.app.optimize_collocation import (DAMPING_BUDGET, MAX_H_OMEGA, element_h_omega,
+                                                  numerical_damping)
+    # the two-modes-per-link ch2 Example 3 arm: omega T = 1464 rad over the 0.5 s move
+    y = element_h_omega(1464.0, 5)
+    assert numerical_damping(1464.0, y, 5) == pytest.approx(DAMPING_BUDGET, rel=1e-6)
+    assert numerical_damping(1464.0, 1.01 * y, 5) > DAMPING_BUDGET  # the largest such step
+    assert 2.0 < y < 2.5  # between the two measured plans' element sizes (0.15 % and 1.0 %)
+    # a slow arm: the cap (phase accuracy), not the budget, sets the element
+    assert element_h_omega(50.0, 5) == MAX_H_OMEGA
+    # more points per element: a larger admissible step
+    assert element_h_omega(1464.0, 7) > y
+
+
+def test_default_elements_follow_the_rule():
+    """No ``collocation_h_omega`` in the scenario: the elements per interval come from the budget."""
+    import math
+    from runtime.app.optimize import fastest_rate, plan_motion, static_equilibrium
+    from runtime.app.optimize_collocation import element_h_omega
+    text = LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\nmax_iter = 1\ncompile = "none"')
+    sc, spec = _spec(text)
+    q0, t0 = static_equilibrium(sc.arm, spec.initial)
+    q1, t1 = static_equilibrium(sc.arm, spec.final)
+    wT = fastest_rate(sc.arm, [(q0, t0), (q1, t1)]) * spec.duration
+    plan = plan_motion(sc.arm, spec, progress=False)
+    assert plan.stats["elements"] == math.ceil(wT / spec.intervals / element_h_omega(wT, 5))
+
+
+# ------------------------------------------------------------------ the compiled oracle
+
+@pytest.mark.parametrize("transcription", ["radau", "rk4"])
+def test_compiled_oracle_gives_the_interpreted_plan(transcription):
+    """The same NLP with the state derivative compiled to C: the same iterates up to rounding, so the
+    same iteration count and the same optimum (both converge to ipopt's tol = 1e-8 from the same
+    start; the objective agrees to far better than the tolerance because the paths coincide)."""
+    from runtime.app.optimize import plan_motion
+    plans = {}
+    for comp in ("none", "c"):
+        text = LINK.format(g=0.0, initial=0.0, extra=f'transcription = "{transcription}"\ncompile = "{comp}"')
+        sc, spec = _spec(text)
+        plans[comp] = plan_motion(sc.arm, spec, progress=False)
+    a, b = plans["none"], plans["c"]
+    assert a.success and b.success, (a.status, b.status)
+    assert (a.compile, b.compile) == ("none", "c")
+    assert a.iterations == b.iterations
+    assert b.objective == pytest.approx(a.objective, rel=1e-9)
+    assert np.max(np.abs(b.tau - a.tau)) < 1e-6 * np.max(np.abs(a.tau))
+
+
+def test_auto_compiles_only_large_radau_problems():
+    from runtime.app.optimize import plan_motion
+    text = LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\nmax_iter = 1')
+    sc, spec = _spec(text)
+    assert spec.compile == "auto"
+    assert plan_motion(sc.arm, spec, progress=False).compile == "none"  # ~200 variables
+
+
+# ------------------------------------------------------------------ minimum time with Radau
+
+def test_minimum_time_with_radau(tmp_path):
+    """Radau with ``hessian = "auto"`` (limited-memory for minimum time: with the exact Hessian this
+    problem did not converge in 500 iterations); RK4 shooting on the same problem reached 0.44652 s."""
+    from runtime.app.optimize import quintic_min_duration, run_optimize
+    text = TIME.replace('compile = "none"', 'compile = "none"\ntranscription = "radau"')
+    sc = parse_scenario(tomllib.loads(text), "time_radau")
+    s = run_optimize(sc, tmp_path, progress=False)
+    assert s["success"], s["status"]
+    assert s["transcription"] == "radau" and s["hessian"] == "limited-memory"
+    lim = np.array([5.0, 2.0])
+    tq = quintic_min_duration(sc.arm, np.zeros(2), np.array([0.785, -0.785]), lim)
+    assert s["duration"] < tq
+    assert np.all(np.array(s["max_abs_torque"]) <= lim * (1 + 1e-6))
+    for kind in ("rk4", "adaptive"):
+        assert s["replay"][kind]["final_abs_error"] < 1e-3, (kind, s["replay"][kind])
+
+
+# ------------------------------------------------------------------ [optimize.ipopt]
+
+def test_ipopt_options_reach_ipopt():
+    from runtime.app.optimize import plan_motion
+    text = LINK.format(g=0.0, initial=0.0, extra="[optimize.ipopt]\nmax_cpu_time = 1e-9")
+    sc, spec = _spec(text)
+    assert spec.ipopt == {"max_cpu_time": 1e-9}
+    plan = plan_motion(sc.arm, spec, progress=False)
+    assert plan.status == "Maximum_CpuTime_Exceeded"
+
+
+@pytest.mark.parametrize("body, where", [
+    ('output_file = "/tmp/x"', "optimize.ipopt.output_file"),   # names a file: not allowed
+    ('linear_solver = "ma57"', "optimize.ipopt.linear_solver"),
+    ('mu_strategy = "fast"', "optimize.ipopt.mu_strategy"),
+    ("mumps_pivtol = -1.0", "optimize.ipopt.mumps_pivtol"),
+    ("acceptable_iter = 2.5", "optimize.ipopt.acceptable_iter"),
+])
+def test_bad_ipopt_options_name_the_option(body, where):
+    text = LINK.format(g=0.0, initial=0.0, extra=f"[optimize.ipopt]\n{body}")
+    with pytest.raises(ScenarioError) as e:
+        _spec(text)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith(where), msg
