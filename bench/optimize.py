@@ -58,13 +58,15 @@ max_iter = {max_iter}
 
 
 def timing(rows, modes=(1, 2), intervals=(10, 20), compiles=("none", "c"), hw=0.5, say=print,
-           transcriptions=("rk4",), hessians=("auto",), max_iter=500, path=None):
+           transcriptions=("rk4",), hessians=("auto",), max_iter=500, path=None, rk4_modes=(1, 2)):
     """A light two-link arm (EI = 5, 0.2 kg payload), a 0.4 s move: the same problem at each size,
     both oracles (kept small so the whole grid runs in minutes on a shared machine).  ``path``:
     a JSON file the rows are appended to as they come (a partial grid survives an interrupt)."""
     for n in modes:
         for N in intervals:
             for tr in transcriptions:
+                if tr == "rk4" and n not in rk4_modes:
+                    continue
                 for comp in compiles:
                     for hess in hessians:
                         text = ARM.format(EI=5.0, n=n, T=0.4, N=N, hw=hw, compile=comp, hessian=hess,
@@ -75,7 +77,7 @@ def timing(rows, modes=(1, 2), intervals=(10, 20), compiles=("none", "c"), hw=0.
                         say(f"timing: {n} mode(s)/link, {N} intervals, {tr}, oracle {comp}, Hessian {hess}")
                         p = plan_motion(sc.arm, spec, progress=False)
                         rows.append({"modes": n, "intervals": N, "transcription": p.stats["transcription"],
-                                     "oracle": f"C (JIT {' '.join(JIT_FLAGS)})" if comp == "c" else "SX interpreted",
+                                     "oracle": f"C (CasADi JIT {' '.join(JIT_FLAGS)})" if p.compile == "c" else "SX interpreted",
                                      "substeps": p.substeps if p.stats["transcription"] == "rk4" else None,
                                      "elements": p.stats["elements"] or None,
                                      "n_variables": p.stats["n_variables"], "hessian": p.hessian,
@@ -135,7 +137,7 @@ def write(path, timing_rows, evidence_rows, meta, notes=()):
         lines += ["## Solve time against intervals, modes per link and oracle", "",
                   "Two-link arm of ch2 Example 3's link geometry, EI = 5 N m^2, 0.2 kg payload, "
                   "effort-optimal 0.4 s rest-to-rest move to [0.785, -0.785] rad; RK4 sub-steps at `rk4_h_omega = 0.5` (the timing "
-                  "grid; the planning default is 0.25); Radau rows at the defaults (degree 5, `collocation_h_omega = 3`). `solve_cpu_s` is the ipopt solve's CPU time in this "
+                  "grid; the planning default is 0.25); Radau rows at the defaults (degree 5, elements from the numerical-damping budget). The C oracle is the state derivative at one point and the derivatives ipopt needs of it, JIT-compiled by CasADi, called from the MX graph of the sub-steps or elements; `build_s` includes that compile. `solve_cpu_s` is the ipopt solve's CPU time in this "
                   "process (ipopt's linear algebra included), `oracle_cpu_s` the part spent in the NLP's functions and derivatives, `build_s` the problem construction plus (C) the compiler's run.", "",
                   "| run | modes/link | intervals | transcription | sub-steps/interval (RK4) | elements/interval (Radau) | variables | oracle | Hessian | build_s | solve_s | solve_cpu_s | oracle_cpu_s | iterations | status |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -174,6 +176,7 @@ def main(argv=None):
     ap.add_argument("--transcriptions", default="rk4", help="rk4,radau")
     ap.add_argument("--hessians", default="auto", help="auto,exact,limited-memory")
     ap.add_argument("--max-iter", type=int, default=500)
+    ap.add_argument("--rk4-modes", default="1,2", help="modes per link for which RK4 rows are run")
     ap.add_argument("--reuse", action="store_true", help="evidence from summaries already in --runs, timing rows "
                                                           "from --runs/timing_rows.jsonl (appended row by row)")
     args = ap.parse_args(argv)
@@ -197,7 +200,8 @@ def main(argv=None):
                 timing(trows, tuple(int(x) for x in args.modes.split(",")),
                        tuple(int(x) for x in args.intervals.split(",")), say=say,
                        compiles=tuple(args.compiles.split(",")), transcriptions=tuple(args.transcriptions.split(",")),
-                       hessians=tuple(args.hessians.split(",")), max_iter=args.max_iter, path=jl)
+                       hessians=tuple(args.hessians.split(",")), max_iter=args.max_iter, path=jl,
+                       rk4_modes=tuple(int(x) for x in args.rk4_modes.split(",")))
         if "evidence" in cases:
             evidence(erows, Path(args.runs), say=say, names=tuple(args.scenarios.split(",")), reuse=args.reuse)
     finally:

@@ -33,14 +33,16 @@ order ``2 d - 1``, L-stable, accurate at a few radians per element, and it damps
 resolve instead of amplifying it.  The planner's model then damps what the arm does not, so the
 replay through the true plant (RK4 at the fine step above and adaptive Dormand-Prince) decides.
 
-Speed: the sub-step is one SX function (the model with the arm's parameters folded in as
-constants), folded by ``mapaccum`` and mapped over the intervals; ipopt's oracle functions are
-interpreted by CasADi's virtual machine (``compile = "none"``, default) or the sub-step and its
-derivatives are compiled to C by CasADi's JIT with the system compiler (``compile = "c"``, flags
-``$FLEXLINK_OPTIMIZE_CFLAGS``, default -O1).  Measured (bench/OPTIMIZE.md): at -O0 the compiled
-oracle is no faster than the interpreter; at -O1 the solve is several times faster but the
-compile takes minutes, so it pays only for long or repeated solves.  The Hessian is exact for small problems and limited-memory (L-BFGS) above
-``EXACT_HESSIAN_MAX_SUBSTEPS`` sub-steps in total (``bench/optimize.py`` measures both).
+Speed: the model (the arm's parameters folded in as constants) is one SX function; the sub-steps
+are folded by ``mapaccum`` and mapped over the intervals, the collocation elements mapped over all
+elements.  ipopt's oracle functions are interpreted by CasADi's virtual machine (``compile =
+"none"``) or the state derivative at one point and every derivative ipopt needs of it are compiled
+to C by CasADi's JIT (``compile = "c"``, flags ``$FLEXLINK_OPTIMIZE_CFLAGS``, default -O1), called
+from the MX graph of the sub-steps or elements: seconds of compiling, each iteration 2-3 times
+faster (bench/OPTIMIZE.md).  Compiling whole sub-steps or elements instead took 170-740 s.
+``compile = "auto"`` (default) compiles Radau problems above AUTO_COMPILE_MIN_VARIABLES.  The Hessian
+is exact for small problems and limited-memory (L-BFGS) above ``EXACT_HESSIAN_MAX_SUBSTEPS`` sub-steps
+in total, and for minimum time on Radau (``bench/optimize.py`` measures both).
 """
 from __future__ import annotations
 
