@@ -65,6 +65,22 @@ def test_simulate_writes_the_output_contract(tmp_path):
     assert (out / "plot.png").stat().st_size > 10000
 
 
+def test_tip_deflection_columns_use_each_shapes_tip_value(tmp_path):
+    """A user shape that vanishes at the tip (``(x/L)^2 (1 - x/L)``, left unnormalised: phi(L) = 0) adds
+    nothing to ``tip_w``; summing modal amplitudes (right only for phi(L) = 1) would count it."""
+    text = BASE.replace("EI = 1.0\nmodes = 1\ntip_mass = 0.1",
+                        'EI = 1.0\nmodes = 2\nmode_family = "user"\nshapes = ["(x/L)**2", "(x/L)**2*(1 - x/L)"]\n'
+                        "tip_mass = 0.1")
+    p = run_cli(tmp_path, text, "--backend", "numeric")
+    assert p.returncode == 0, p.stderr
+    out = tmp_path / "out"
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    data = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
+    col = {name: data[:, k] for k, name in enumerate(header)}
+    assert np.abs(col["lam_2_2"]).max() > 1e-6  # the interior shape is excited
+    assert np.allclose(col["tip_w_2"], col["lam_2_1"], rtol=1e-9, atol=1e-12)
+
+
 BAD = [
     ("EI = 1.0\nmodes = 1\ntip_mass = 1.0", "EI = -1.0\nmodes = 1\ntip_mass = 1.0", "arm.link[1].EI"),
     ("length = 0.5\nmass_per_length = 0.2\nEI = 1.0\nmodes = 1\ntip_mass = 0.1",

@@ -230,17 +230,6 @@ def _model_name(arm) -> str:
     return Topology(arm.modes, bool(arm.gravity), arm.stiffening).name
 
 
-def _tip_matrix(arm) -> np.ndarray:
-    """``W`` (r x nq): ``W q`` are the links' tip deflections in their base frames (``sum phi_j(L) lam_j``)."""
-    W = np.zeros((arm.r, arm.nq))
-    k = arm.r
-    for i, n in enumerate(arm.modes):
-        if n:
-            W[i, k:k + n] = arm.integrals(i).phiL
-        k += n
-    return W
-
-
 def static_equilibrium(arm, angles) -> tuple:
     """``(q, tau)``: the flexible arm at rest at relative joint ``angles`` (modal sag and holding torque).
 
@@ -462,7 +451,7 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     if spec.torque_rate_limit is not None:
         rl = np.repeat(spec.torque_rate_limit[:, None], N, axis=1).ravel(order="F")
         add((U[:, 1:] - U[:, :-1]) / Hk, -rl, rl)
-    W = _tip_matrix(arm)
+    W = arm.tip_matrix()
     if spec.deflection_limit is not None:
         dl = np.tile(spec.deflection_limit, npath)
         add(ca.mtimes(ca.DM(W), XS[:nq, :]), -dl, dl)
@@ -656,7 +645,7 @@ def residual_metrics(arm, t, q, duration, final, q_final_eq) -> Dict:
     ``residual_vibration``: ``max_i max_t |w_i(t) - w_i*|`` (m), ``w_i`` link ``i``'s tip deflection in
     its base frame and ``w_i*`` its static value at rest at ``final`` (0 with gravity off).
     ``final_abs_error``: ``max_j max_t |theta_j(t) - final_j|`` (rad) over the same window."""
-    W = _tip_matrix(arm)
+    W = arm.tip_matrix()
     win = t >= duration - 1e-12
     w = q @ W.T
     w_eq = W @ q_final_eq
@@ -783,7 +772,7 @@ def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
                    "success": False, "replay_error": str(exc), "transcription": plan.stats["transcription"]}
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         return summary
-    W = _tip_matrix(arm)
+    W = arm.tip_matrix()
     m_rk4 = residual_metrics(arm, run_rk4.t, run_rk4.q, plan.duration, spec.final, plan.q_final)
     m_ad = residual_metrics(arm, run_ad.t, run_ad.q, plan.duration, spec.final, plan.q_final)
     summary = {

@@ -19,25 +19,15 @@ def timeseries_header(modes) -> list:
     return ["t"] + state_names(modes) + ["ee_x", "ee_y", "ee_vx", "ee_vy", "shadow_x", "shadow_y", "energy"]
 
 
-def tip_w(q, modes) -> np.ndarray:
-    """Each link's tip deflection in its base frame, ``w_i(L_i) = sum_j lam_ij`` (every mode family is
-    normalised to ``phi(L) = 1``): (N, r)."""
-    q = np.atleast_2d(q)
-    r, off, out = len(modes), len(modes), np.zeros((q.shape[0], len(modes)))
-    for i, n in enumerate(modes):
-        out[:, i] = q[:, off:off + n].sum(axis=1)
-        off += n
-    return out
-
-
-def write_run(out_dir, res: SimulationResult, modes, summary: dict, title: str = "") -> Path:
+def write_run(out_dir, res: SimulationResult, arm, summary: dict, title: str = "") -> Path:
     """``timeseries.csv`` (the state, end effector, shadow, energy, then the joint torques ``tau_i``
     (N m) and the tip deflections ``tip_w_i`` (m)), ``summary.json`` and ``plot.png``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    modes = arm.modes
     r = len(modes)
     data = np.column_stack([res.t, res.q, res.qd, res.ee, res.ee_v, res.shadow, res.energy,
-                            np.asarray(res.tau).reshape(len(res.t), -1)[:, :r], tip_w(res.q, modes)])
+                            np.asarray(res.tau).reshape(len(res.t), -1)[:, :r], tip_deflections(arm, res.q)])
     head = timeseries_header(modes) + [f"tau_{i + 1}" for i in range(r)] + [f"tip_w_{i + 1}" for i in range(r)]
     np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(head), comments="", fmt="%.10g")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -75,10 +65,10 @@ def plot_run(path, res: SimulationResult, r: int, title: str = ""):
     plt.close(fig)
 
 
-def write_redefinition_run(out_dir, run, modes, summary: dict, title: str = "") -> Path:
+def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "") -> Path:
     """``write_run`` plus ``tracking.csv`` (desired, redefined and actual tip displacement, torques)
     and ``tracking.png``."""
-    out = write_run(out_dir, run.result, modes, summary, title)
+    out = write_run(out_dir, run.result, arm, summary, title)
     t = run.result.t
     data = np.column_stack([t, run.y_desired, run.y_redefined, run.y, run.y - run.y_desired,
                             run.result.tau[:, 0], run.tau_ff])
@@ -110,10 +100,10 @@ def write_redefinition_run(out_dir, run, modes, summary: dict, title: str = "") 
     return out
 
 
-def write_controller_run(out_dir, res: SimulationResult, run, modes, summary: dict, title: str = "") -> Path:
+def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict, title: str = "") -> Path:
     """``write_run`` plus ``tracking.csv`` (outputs r, desired r_d, errors, manifold output, torques)
     and ``tracking.png``."""
-    out = write_run(out_dir, res, modes, summary, title)
+    out = write_run(out_dir, res, arm, summary, title)
     r = run.r.shape[1]
     e = run.r - run.r_d
     cols = [run.t, run.r, run.r_d, e, run.r_manifold, run.tau]

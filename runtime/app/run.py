@@ -37,35 +37,37 @@ class Run:
     def write(self, out_dir):
         """``timeseries.csv``, ``summary.json``, ``plot.png`` (+ ``tracking.*`` for controllers)."""
         from .output import write_controller_run, write_prescribed_run, write_redefinition_run, write_run
-        modes, name = self.scenario.arm.modes, self.scenario.name
+        arm, name = self.scenario.arm, self.scenario.name
         if self.kind == "open_loop":
-            return write_run(out_dir, self.result, modes, self.summary, title=name)
+            return write_run(out_dir, self.result, arm, self.summary, title=name)
         if self.kind == "prescribed_motion":
             return write_prescribed_run(out_dir, self.detail, self.scenario.arm, self.summary, title=name)
         if self.kind == "output_redefinition":
-            return write_redefinition_run(out_dir, self.detail, modes, self.summary, title=name)
-        return write_controller_run(out_dir, self.result, self.detail, modes, self.summary,
+            return write_redefinition_run(out_dir, self.detail, arm, self.summary, title=name)
+        return write_controller_run(out_dir, self.result, self.detail, arm, self.summary,
                                     title=f"{name} ({self.kind})")
+
+
+def _topology_and_assembly(arm):
+    """``(Topology, "symbolic" | "noc")``: the arm's generated-model topology and the assembly the
+    compiled runtime chooses for it."""
+    from codegen.chain import Topology
+
+    from ..backends.compiled import choose_assembly
+    topo = Topology(arm.modes, bool(arm.gravity), arm.stiffening)
+    return topo, choose_assembly(topo)
 
 
 def model_hash(arm) -> str:
     """The hash of the generated model this topology uses (as in generated/<model>/MODEL_HASH)."""
-    from codegen.chain import Topology
     from codegen.generate import model_hash as generated_hash
-
-    from ..backends.compiled import choose_assembly
-    topo = Topology(arm.modes, bool(arm.gravity), arm.stiffening)
-    return generated_hash(topo, assembly=choose_assembly(topo))
+    topo, assembly = _topology_and_assembly(arm)
+    return generated_hash(topo, assembly=assembly)
 
 
 def _assembly(arm, backend: str) -> dict:
     """``{"assembly": "symbolic" | "noc"}`` for runs on the generated C (which path built the model)."""
-    if backend != "c":
-        return {}
-    from codegen.chain import Topology
-
-    from ..backends.compiled import choose_assembly
-    return {"assembly": choose_assembly(Topology(arm.modes, bool(arm.gravity), arm.stiffening))}
+    return {"assembly": _topology_and_assembly(arm)[1]} if backend == "c" else {}
 
 
 def _say_default(message: str):
@@ -137,7 +139,6 @@ def _open_loop(sc: Scenario, backend, progress, say) -> Run:
 
 
 def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overrides=None, diagnostics=None) -> Run:
-    from codegen.chain import Topology
     from ..control.imc import controller_metrics, plant_arm, run_controller
     spec = entry.parse(sc.input, sc.arm)
     for key, value in (spec_overrides or {}).items():  # a study's variations of the parsed design
@@ -147,7 +148,7 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
     sel = select(sc.arm, backend, closed_loop=True)
     if sel.note:
         say(sel.note)
-    name = Topology(sc.arm.modes, bool(sc.arm.gravity), sc.arm.stiffening).name
+    name = _topology_and_assembly(sc.arm)[0].name
     run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say, **(diagnostics or {}))
     nm = NumericModel(plant_arm(sc.arm, spec))  # the simulated arm ([input.plant_factors])
     ee, ee_v = nm.end_effector(run.q, run.qd)
@@ -200,10 +201,10 @@ DEFLECTION_WARNING = 0.10  # tip deflection / link length beyond which the assum
 def _deflection_check(run: Run) -> Run:
     """``max_tip_deflection_ratio`` in the summary (largest tip deflection over link length, per link)
     and a note when it passes 10%: the assumed-mode model is a small-deflection model."""
-    from .output import tip_w
+    from ..sim.prescribed import tip_deflections
     arm = run.scenario.arm
     L = np.array([lk.length for lk in arm.links])
-    ratio = np.abs(tip_w(run.result.q, arm.modes)).max(axis=0) / L
+    ratio = np.abs(tip_deflections(arm, run.result.q)).max(axis=0) / L
     run.summary["max_tip_deflection_ratio"] = ratio.tolist()
     worst = int(np.argmax(ratio))
     if ratio[worst] > DEFLECTION_WARNING:

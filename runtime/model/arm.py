@@ -137,6 +137,17 @@ class Arm:
     def integrals(self, i: int) -> ModalIntegrals:
         return self._integrals[i]
 
+    def tip_matrix(self) -> np.ndarray:
+        """``W`` (r x nq): ``W q`` are the links' tip deflections in their base frames,
+        ``w_i(L_i) = sum_j phi_ij(L_i) lam_ij``."""
+        W = np.zeros((self.r, self.nq))
+        k = self.r
+        for i, n in enumerate(self.modes):
+            if n:
+                W[i, k:k + n] = self.integrals(i).phiL
+            k += n
+        return W
+
     def hub(self, i: int) -> float:
         return self.links[i].hub_inertia + (self.hub_inertia if i == 0 else 0.0)
 

@@ -230,15 +230,7 @@ def _failure_time(msg: str, t_final: float) -> float:
 
 def tip_deflections(arm, q) -> np.ndarray:
     """``w_i(L_i) = sum_j phi_ij(L_i) lam_ij`` per link (N, r): the tip deflection in the link frame."""
-    q = np.atleast_2d(q)
-    out = np.zeros((q.shape[0], arm.r))
-    off = arm.r
-    for i, lk in enumerate(arm.links):
-        n = int(lk.modes)
-        if n:
-            out[:, i] = q[:, off:off + n] @ arm.integrals(i).phiL
-        off += n
-    return out
+    return np.atleast_2d(q) @ arm.tip_matrix().T
 
 
 def prescribed_summary(pr: PrescribedResult, arm) -> Dict:
