@@ -59,20 +59,33 @@ def spd_inverse(ca, A):
     return spd_solve(ca, A, ca.SX.eye(A.size1()))
 
 
-def hoist(ca, name, inputs, outputs, p, names_in=None, names_out=None):
+def hoist(ca, name, inputs, outputs, p, names_in=None, names_out=None, reciprocals=True):
     """``(main, pre)``: ``main(*inputs, c)`` computes ``outputs`` given ``c = pre(p)``, the parameter-only
-    subexpressions of ``outputs`` (``p`` one of ``inputs``), with common subexpressions merged."""
+    subexpressions of ``outputs`` (``p`` one of ``inputs``), with common subexpressions merged.
+    ``reciprocals``: a division of a varying value by a parameter-only one becomes a multiplication by
+    its reciprocal, which ``pre`` computes (``graphpass.parametric_reciprocals``)."""
     ex = ca.vertcat(*[ca.vec(o) for o in outputs])
     ex, syms, par = ca.extract_parametric(ex, p)
     c = ca.vcat(syms) if syms else ca.SX.sym("c", 0)
     ex = ca.cse(ex)
+    cpar = ca.vcat(par) if par else ca.SX(0, 1)
+    if reciprocals:
+        # divisions by parameter-only values -> multiplications by their reciprocals, computed in pre
+        from .graphpass import parametric_reciprocals
+        i_p = next(k for k, v in enumerate(inputs) if v is p)
+        g, d = parametric_reciprocals(ca, ca.Function(f"{name}_raw", list(inputs) + [c], [ex]),
+                                      [i_p, len(inputs)])
+        rsym = g.sx_in(len(inputs) + 1)
+        ex = ca.cse(g(*inputs, c, rsym))
+        c = ca.vertcat(c, rsym)
+        cpar = ca.vertcat(cpar, 1 / ca.substitute(d, ca.vcat(syms) if syms else ca.SX(0, 1), cpar))
     shapes = [o.shape for o in outputs]
     outs, k = [], 0
     for (a, b) in shapes:
         outs.append(ca.reshape(ex[k:k + a * b], a, b))
         k += a * b
     main = ca.Function(name, list(inputs) + [c], outs)
-    pre = ca.Function(f"{name}_pre", [p], [ca.vcat(par) if par else ca.SX(0, 1)])
+    pre = ca.Function(f"{name}_pre", [p], [cpar])
     return main, pre
 
 
