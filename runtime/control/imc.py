@@ -197,20 +197,28 @@ def _poly_path_sx(ca, t, path: PolynomialPath):
     """``r x 5`` SX matrix of r_d and its derivatives 1..4 at time ``t`` (held after the duration)."""
     c = path.c
     cols = []
+    # u, t > T and the normalised polynomial (the same for every joint) once per distinct duration; the
+    # scale (x1 - x0) / T^k folded into one constant (a product per entry, not a division)
+    us = {}
     for k in range(5):
         ck = np.polynomial.polynomial.polyder(c, k) if k else c
         col = []
         for i in range(path.x1.size):
             T = float(path.T[i])
-            u = ca.fmin(ca.fmax(t / T, 0.0), 1.0)
-            s = 0
-            for coef in ck[::-1]:
-                s = s * u + float(coef)
-            val = float(path.x1[i] - path.x0[i]) * s / T**k
+            if T not in us:
+                us[T] = (ca.fmin(ca.fmax(t / T, 0.0), 1.0), t > T)
+            u, after = us[T]
+            if (T, k) not in us:
+                s = 0
+                for coef in ck[::-1]:
+                    s = s * u + float(coef)
+                us[T, k] = s
+            s = us[T, k]
+            val = s * (float(path.x1[i] - path.x0[i]) / T**k)
             if k == 0:
                 val = val + float(path.x0[i])
             else:
-                val = ca.if_else(t > T, 0.0, val)
+                val = ca.if_else(after, 0.0, val)
             col.append(val)
         cols.append(ca.vertcat(*col))
     return ca.horzcat(*cols)
