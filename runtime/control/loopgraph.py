@@ -2,7 +2,7 @@
 
 - ``spd_solve``: ``A^-1 B`` for a symmetric positive-definite SX matrix (the mass matrix and its
   ``Lambda = 0`` value) by a root-free LDL^T factorization, ``n^3 / 6`` multiply-adds for the factor
-  and ``2 n^2`` per right-hand side, where ``casadi.solve`` / ``casadi.inv`` on a symbolic matrix
+  and ``2 n^2`` per right-hand side, one division per column (by ``-1 / d``), where ``casadi.solve`` / ``casadi.inv`` on a symbolic matrix
   expand a pivoting QR / cofactor form several times larger. Same mathematics, different rounding
   (relative differences of order the condition number times 1e-16).
 - ``hoist``: the parts of a graph that depend only on the parameter vector (sums and products of
@@ -16,40 +16,46 @@ __all__ = ["spd_solve", "spd_inverse", "hoist"]
 
 
 def _ldl(ca, A):
+    """``(N, d, n)`` with ``A = L D L^T``: ``d`` the diagonal of ``D``, ``n[j] = -1 / d[j]`` and
+    ``N = -L`` below the diagonal (``N[i][j] = s n[j]``). One division per column, the rest
+    multiplications: CasADi folds ``x * (1 / d)`` back into ``x / d`` on construction, but not
+    ``x * (-1 / d)``, so the factor carries the negated reciprocal and ``-L``; the signs cancel in every
+    product below (no extra operations)."""
     n = A.size1()
-    L = [[None] * n for _ in range(n)]
-    d = [None] * n
+    N = [[None] * n for _ in range(n)]
+    d, nr = [None] * n, [None] * n
     for j in range(n):
         s = A[j, j]
         for k in range(j):
-            s = s - L[j][k] * L[j][k] * d[k]
+            s = s - N[j][k] * N[j][k] * d[k]
         d[j] = s
+        nr[j] = -1 / s
         for i in range(j + 1, n):
             s = A[i, j]
             for k in range(j):
-                s = s - L[i][k] * L[j][k] * d[k]
-            L[i][j] = s / d[j]
-    return L, d
+                s = s - N[i][k] * N[j][k] * d[k]
+            N[i][j] = s * nr[j]
+    return N, d, nr
 
 
 def spd_solve(ca, A, B):
     """``A^-1 B`` for symmetric positive-definite ``A`` (only its lower triangle is read)."""
     n = A.size1()
-    L, d = _ldl(ca, A)
+    N, d, nr = _ldl(ca, A)
     cols = []
     for c in range(B.size2()):
         y = [None] * n
         for i in range(n):  # L y = b
             s = B[i, c]
             for k in range(i):
-                s = s - L[i][k] * y[k]
+                s = s + N[i][k] * y[k]
             y[i] = s
         x = [None] * n
-        for i in reversed(range(n)):  # D L^T x = y
-            s = y[i] / d[i]
+        for i in reversed(range(n)):  # D L^T x = y: x_i = y_i / d_i - sum_k L_ki x_k
+            s = None
             for k in range(i + 1, n):
-                s = s - L[k][i] * x[k]
-            x[i] = s
+                s = N[k][i] * x[k] if s is None else s + N[k][i] * x[k]
+            x[i] = -(y[i] * nr[i]) if s is None else s - y[i] * nr[i]
         cols.append(ca.vertcat(*x))
     return ca.horzcat(*cols)
 
