@@ -175,14 +175,23 @@ class CompiledScheduledLoop:
                                              "casadi_int": "long long int"})
         cg.add(main)
         cg.add(path_fn)
-        glue = (f"#define CL_LAW {name}_law\n#define CL_LAW_WORK {name}_law_work\n"
+        # one translation unit, as the plant's generated C and its runtime are, with the CasADi code's
+        # symbols hidden: its helpers (casadi_sq, fmin, ...) and the law are then direct calls the
+        # compiler may inline, not calls through the shared object's PLT (an exported function of a
+        # -fPIC object may be interposed, so the compiler keeps every call to it)
+        # (the C library's headers first: their functions keep default visibility)
+        glue = ("#include <math.h>\n#include <stdlib.h>\n"
+                "#if defined(__GNUC__)\n#pragma GCC visibility push(hidden)\n#endif\n"
+                f'#include "{name}_casadi.c.inc"\n'
+                f"#define CL_LAW {name}_law\n#define CL_LAW_WORK {name}_law_work\n"
                 f"#define CL_PATH {name}_path\n#define CL_PATH_WORK {name}_path_work\n"
-                '#include "closed_loop.c.inc"\n')
+                '#include "closed_loop.c.inc"\n'
+                "#if defined(__GNUC__)\n#pragma GCC visibility pop\n#endif\n")
         cdef = ("int flexlink_closed_loop(const double *xt0, const double *p, const double *c, const double *tab, "
                 "const double *grid, long n_grid, long m_gain, long sched, long nx, long nrd, long nn, double dt, "
                 "long steps, long samples, const double *noise, double *out);\n")
         header = f"{name}_loop.h"
-        sources = {f"{name}.c": cg.dump(), f"{name}_driver.c": glue, header: cdef,
+        sources = {f"{name}_casadi.c.inc": cg.dump(), f"{name}_driver.c": glue, header: cdef,
                    "closed_loop.c.inc": (RUNTIME_C / "closed_loop.c").read_text()}
         self.module = build_extension(f"closed_loop_{name}", sources, cdef, header)
         self.ffi, self.lib = self.module.ffi, self.module.lib
