@@ -277,7 +277,7 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     # (lean=False: the graph as first written, general solves and the first angle kept; bench/run.py
     # times it beside the lean one)
     invariant = lean and not arm.gravity
-    terms = controller_terms(fns, r, nq, linear=linear, invariant_first_angle=invariant, spd=lean)
+    terms = controller_terms(fns, r, nq, linear=linear, invariant_first_angle=invariant, spd=lean, fused=lean)
     Mf, Ff = linearized_model(fns, nq) if linear else (fns["mass_matrix"], fns["bias"])
     nx = 2 * nq + 2 * nL
     X, t = ca.SX.sym("X", nx), ca.SX.sym("t")

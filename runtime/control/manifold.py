@@ -37,7 +37,7 @@ def linearized_model(fns: Dict, nq: int):
 
 
 def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant_first_angle: bool = False,
-                     spd: bool = True):
+                     spd: bool = True, fused: bool = True):
     """``casadi.Function`` ``imc_terms(theta, dtheta, Lambda, rd[r x 5], p, KP[r], KD[r], mu)``.
 
     Outputs (one per name in ``OUTPUTS``): ``tau0, tau2, h10, h10d, h10dd, h12, V, d, Ft2, r_manifold,
@@ -46,7 +46,10 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant
     gravity, so ``M`` and ``F`` do not depend on the first joint angle (a rotation of the whole arm about
     its base): they are evaluated at ``theta_1 = 0``, which is exact and drops the first angle's
     trigonometry (and its derivatives, which vanish) from the graph. ``spd``: ``(M)_0^-1`` by an LDL^T
-    factorization (``loopgraph.spd_inverse``) rather than ``casadi.inv``'s general form.
+    factorization (``loopgraph.spd_inverse``) rather than ``casadi.inv``'s general form. ``fused``:
+    each total time derivative and each ``eps`` expansion is one directional derivative along the
+    whole seed (one forward sweep of the graph, ``jtimes`` of the stacked arguments) instead of a sum
+    of one sweep per argument; the same derivative, with one tangent per node instead of several.
     """
     import casadi as ca
     from .loopgraph import spd_inverse
@@ -85,6 +88,8 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant
 
     # total time derivative along the rigid-manifold flow: theta' = dtheta, dtheta' = a, rd_k' = rd_{k+1}
     def ddt(ex):
+        if fused:
+            return ca.jtimes(ex, ca.vertcat(th, dth, ca.vec(rd[:, :4])), ca.vertcat(dth, a, ca.vec(rd[:, 1:])))
         out = ca.jtimes(ex, th, dth) + ca.jtimes(ex, dth, a)
         for k in range(4):
             out += ca.jtimes(ex, rd[:, k], rd[:, k + 1])
@@ -95,6 +100,8 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant
 
     # eps expansions on the manifold: (g)_2 / 2 = dg/dLambda h10 + dg/dLambda' h10'
     def half2(ex):
+        if fused:
+            return at0(ca.jtimes(ex, ca.vertcat(lam, dlam), ca.vertcat(h10, h10d)))
         return at0(ca.jtimes(ex, lam, h10) + ca.jtimes(ex, dlam, h10d))
 
     M2 = 2 * ca.reshape(half2(ca.vec(M)), nq, nq)
