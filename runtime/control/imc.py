@@ -193,10 +193,26 @@ def _distinct(poles):
 
 # ------------------------------------------------------------------------------------- closed loop
 
-def _poly_path_sx(ca, t, path: PolynomialPath):
-    """``r x 5`` SX matrix of r_d and its derivatives 1..4 at time ``t`` (held after the duration)."""
+def _poly_path_sx(ca, t, path: PolynomialPath, lean: bool = True):
+    """``r x 5`` SX matrix of r_d and its derivatives 1..4 at time ``t`` (held after the duration).
+    ``lean=False``: the graph as first written (everything per entry, a division by ``T^k``)."""
     c = path.c
     cols = []
+    if not lean:
+        for k in range(5):
+            ck = np.polynomial.polynomial.polyder(c, k) if k else c
+            col = []
+            for i in range(path.x1.size):
+                T = float(path.T[i])
+                u = ca.fmin(ca.fmax(t / T, 0.0), 1.0)
+                s = 0
+                for coef in ck[::-1]:
+                    s = s * u + float(coef)
+                val = float(path.x1[i] - path.x0[i]) * s / T**k
+                val = val + float(path.x0[i]) if k == 0 else ca.if_else(t > T, 0.0, val)
+                col.append(val)
+            cols.append(ca.vertcat(*col))
+        return ca.horzcat(*cols)
     # u, t > T and the normalised polynomial (the same for every joint) once per distinct duration; the
     # scale (x1 - x0) / T^k folded into one constant (a product per entry, not a division)
     us = {}
@@ -294,7 +310,7 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     noise = ca.SX.sym("noise", 2 * r + nL)   # measurement noise, added to theta, theta', Lambda
     q, qd, zh = X[:nq], X[nq:2 * nq], X[2 * nq:]
     th, dth, lam = q[:r] + noise[:r], qd[:r] + noise[r:2 * r], q[r:] + noise[2 * r:]
-    rd_at = _poly_path_sx(ca, t, spec.path)
+    rd_at = _poly_path_sx(ca, t, spec.path, lean=lean)
     rdv = ca.SX.sym("rd", r * 5)   # r_d and its derivatives at t: substituted below, or a law input
     rd = ca.reshape(rdv, r, 5)
     T = terms(theta=th, dtheta=dth, Lambda=lam, rd=rd, p=p_arm, KP=spec.KP, KD=spec.KD, mu=mu)
