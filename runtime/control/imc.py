@@ -339,7 +339,10 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     tau = tau_s + tau_f
     if spec.saturation is not None:
         tau = ca.fmin(ca.fmax(tau, -spec.saturation), spec.saturation)
-    zh_dot = ((Az - Bz_used @ Kc - Ko @ Cz) @ zh + Ko @ y) * sqrt_mu
+    if lean:  # the same observer, its matrix products applied to vectors (Kc zh is tau_f's)
+        zh_dot = (Az @ zh - Bz_used @ (Kc @ zh) + Ko @ (y - Cz @ zh)) * sqrt_mu
+    else:
+        zh_dot = ((Az - Bz_used @ Kc - Ko @ Cz) @ zh + Ko @ y) * sqrt_mu
     K = fns["stiffness"](ca.SX.zeros(nq), ca.SX.zeros(nq), p_plant)
     Bq = fns["input_matrix"](ca.SX.zeros(nq), ca.SX.zeros(nq), p_plant)
     if plant_first_order:
