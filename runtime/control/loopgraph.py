@@ -8,7 +8,9 @@
 - ``hoist``: the parts of a graph that depend only on the parameter vector (sums and products of
   masses, lengths, modal integrals, ``K_LL^-1``, the gain tables' arithmetic) are computed once per
   run instead of in every right-hand side (``casadi.extract_parametric``), and common subexpressions
-  of what is left are merged (``casadi.cse``).
+  of what is left are merged (``casadi.cse``); a division by a parameter-only value becomes a product
+  with its reciprocal, which is computed with the other hoisted values (``graphpass``).
+- ``CompiledScheduledLoop``: the law, the path and the RK4 driver in one C translation unit.
 """
 from __future__ import annotations
 
