@@ -151,11 +151,21 @@ def _closed_loop_before(sc, spec, say):
     xt = np.zeros(nx + 1)
     traj = np.empty((n_out + 1, nx + 1))
     traj[0] = xt
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     for i in range(1, n_out + 1):
         xt = fn(xt, p, zeros)[0].ravel()
         traj[i] = xt
-    return time.perf_counter() - t0, n_out * k, traj
+    return time.thread_time() - t0, n_out * k, traj
+
+
+def _plant_cpu_time(cm, s, x0):
+    """CPU time of the plant alone over the scenario's run: the C simulation call that
+    ``run_open_loop_compiled`` times (free vibration, the same output times)."""
+    from runtime.sim.simulate import output_times
+    t_out = output_times(s.t_final, s.dt, s.output_dt)
+    t0 = time.thread_time()
+    cm.simulate({"type": "zero"}, s.t_final, t_out, x0, "rk4", s.dt, 1e-8, 1e-10, [], None)
+    return time.thread_time() - t0
 
 
 def closed_loop_table():
@@ -182,10 +192,9 @@ def closed_loop_table():
     x0[arm.r:arm.nq] = 0.005
     plant, after, before = [], [], []
     for _ in range(REPEATS):  # interleaved, best of REPEATS each
-        plant.append(run_open_loop_compiled(cm, {"type": "zero"}, s.t_final, x0[:arm.nq], x0[arm.nq:], "rk4", s.dt,
-                                            output_dt=s.output_dt, breakpoints=[]).wall_time_s)
+        plant.append(_plant_cpu_time(cm, s, x0))
         run = run_controller(arm, spec, s, "r2_n1-1", "c", say=quiet)
-        after.append(run.wall_time_s)
+        after.append(run.cpu_time_s)
         wb, steps_b, traj_b = _closed_loop_before(sc, spec, quiet)
         before.append(wb)
     c, cb, pl = min(after), min(before), min(plant)
@@ -199,14 +208,14 @@ def closed_loop_table():
     f = numeric_closed_loop(arm, spec, des)
     dt, X, t = s.dt, np.zeros(2 * arm.nq + 2 * (arm.nq - arm.r)), 0.0
     n_num = 50
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     for _ in range(n_num):
         k1 = f(t, X); k2 = f(t + dt / 2, X + dt / 2 * k1); k3 = f(t + dt / 2, X + dt / 2 * k2)
         k4 = f(t + dt, X + dt * k3)
         X, t = X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
-    per_num = (time.perf_counter() - t0) / n_num
+    per_num = (time.thread_time() - t0) / n_num
     per_c, per_b, per_p = c / steps_c, cb / steps_b, pl / steps_c
-    per_i = interp.wall_time_s / interp.steps
+    per_i = interp.cpu_time_s / interp.steps
     print(f"  closed loop: C {c:.3f} s (before {cb:.3f} s), plant alone {pl:.3f} s for {steps_c} steps; "
           f"numeric {per_num * 1e3:.2f} ms/step", file=sys.stderr)
     return "\n".join([
@@ -218,7 +227,8 @@ def closed_loop_table():
         f"| {per_num * steps_c / 60:.0f} min (extrapolated) | 1x |", "",
         "Closed loop against the plant alone (the same arm, `r2_n1-1`, in the C simulation loop: RK4 at "
         f"dt = 1e-4 s, free vibration, output every 10 steps), whole 10 s runs, best of {REPEATS}, interleaved "
-        f"(each loop's own timer, perf_counter; measured {time.strftime('%Y-%m-%d')}):\n",
+        f"(CPU time of the loop alone, `time.thread_time`; measured {time.strftime('%Y-%m-%d')}, load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end):\n",
         "| loop | per RK4 step | closed loop / plant alone |", "|---|---|---|",
         f"| plant alone (generated C) | {per_p * 1e6:.2f} us | 1 |",
         f"| closed loop before (one SX graph: general solves, the first joint angle's trigonometry, a "
@@ -233,7 +243,7 @@ def closed_loop_table():
         "value, per state, worst state): the same arithmetic, reordered.", ""])
 
 
-REPEATS = 5   # interleaved repetitions of each whole 10 s loop in the closed-loop table (best of)
+REPEATS = 7   # interleaved repetitions of each whole 10 s loop in the closed-loop table (best of)
 LOOP_HEADER = "### Closed loop: ch6 IMC"
 
 

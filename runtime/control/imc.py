@@ -413,6 +413,7 @@ class ControllerRun:
     wall_time_s: float
     steps: int
     design: Design
+    cpu_time_s: float = 0.0   # the loop's CPU time (this thread), beside its wall time
 
 
 def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str = "c", progress=None,
@@ -469,7 +470,7 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
         xt[arm.nq:2 * arm.nq] = sim.initial_qd
     traj = np.empty((n_out + 1, nx + 1))
     traj[0] = xt
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.thread_time()
     report = max(1, n_out // 20)
     i = 1
     while i <= n_out:
@@ -484,13 +485,13 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
             progress((i + len(block) - 1) / n_out)
         i += len(block)
         xt = block[-1]
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.thread_time() - cpu
     t = traj[:, -1]
     X = traj[:, :nx]
     outs = outputs.map(t.size)(X.T, t[None, :], p)
     tau, rr, rdd, rman = (np.array(o).T for o in outs[:4])
     nq = arm.nq
-    return ControllerRun(t, X[:, :nq], X[:, nq:2 * nq], X[:, 2 * nq:], tau, rr, rdd, rman, wall, n_out * k, des)
+    return ControllerRun(t, X[:, :nq], X[:, nq:2 * nq], X[:, 2 * nq:], tau, rr, rdd, rman, wall, n_out * k, des, cpu)
 
 
 def controller_metrics(run: ControllerRun, arm, ee: np.ndarray) -> Dict:
