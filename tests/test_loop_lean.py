@@ -38,6 +38,23 @@ def test_parametric_reciprocals_rewrites_only_divisions_by_fixed_values():
     assert _count(ca, g, ca.OP_DIV) == 2        # the varying divisor's and the parameter-only one
 
 
+def test_parametric_reciprocals_rebuilds_every_elementary_operation():
+    """A graph without divisions comes back operation for operation: bitwise the same values."""
+    import casadi as ca
+    from runtime.control.graphpass import parametric_reciprocals
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p")
+    ex = ca.vertcat(ca.fmin(x[0], p) + ca.fmax(x[1], 0.5), ca.if_else(x[0] > p, ca.sqrt(ca.fabs(x[1])), x[0] ** 3),
+                    ca.atan2(x[0], x[1]) * ca.exp(-x[0] ** 2) - ca.log(1 + x[1] ** 2), -ca.tanh(p * x[0]),
+                    ca.fabs(x[0]) ** p)
+    f = ca.Function("f", [x, p], [ex])
+    g, d = parametric_reciprocals(ca, f, [1])
+    assert d.numel() == 0 and g.n_instructions() == f.n_instructions()
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        xv, pv = rng.normal(size=2), rng.uniform(0.5, 2.0)
+        assert np.array_equal(np.array(f(xv, pv)), np.array(g(xv, pv, np.zeros(0))))
+
+
 def test_hoist_with_reciprocals_is_the_same_function():
     import casadi as ca
     from runtime.control.loopgraph import hoist

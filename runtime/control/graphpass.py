@@ -21,6 +21,9 @@ def parametric_reciprocals(ca, f, fixed):
     ``r = 1 / d``. Divisors are shared: one element of ``r`` per distinct divisor node."""
     fixed = set(fixed)
     ins = f.sx_in()
+    if any(f.instruction_id(k) == ca.OP_CALL for k in range(f.n_instructions())):
+        # an embedded function call (not an elementary operation): left as it is
+        return ca.Function(f.name(), list(ins) + [ca.SX.sym("r", 0)], f.call(ins)), ca.SX(0, 1)
     val, owner, varies = {}, {}, {}
     recip, divisors, syms = {}, [], []
     outs = [ca.SX.zeros(f.sparsity_out(i)) for i in range(f.n_out())]
