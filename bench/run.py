@@ -258,10 +258,12 @@ def only_closed_loop():
     old = text[start:end]
     when = old.split("measured ", 1)[1][:10] if "measured 20" in old else \
         text.split(" on ", 1)[1][:10]   # the whole file's run date
-    kept = [ln for ln in old.splitlines() if ln.startswith("| closed loop") and not ln.startswith("| closed loop before")]
+    kept = [ln for ln in old.splitlines()
+            if ln.startswith("| closed loop") and not ln.startswith("| closed loop before")]
     plant = [ln.split("|")[2].strip() for ln in old.splitlines() if ln.startswith("| plant alone")]
     clock = "CPU time" if "thread_time" in old else "wall time"
-    label = f"| closed loop, earlier run ({when}, {clock}; the ratio against that run's plant alone, {plant[0]}): ("
+    label = (f"| closed loop, earlier run ({when}, {clock}; the ratio against that run's plant alone, "
+             f"{plant[0]}): (")
     kept = [ln if ln.startswith("| closed loop, earlier") else
             ln.replace("| closed loop now (", label, 1).replace("| closed loop after (", label, 1) for ln in kept]
     new = closed_loop_table().rstrip("\n").split("\n")

@@ -2,9 +2,10 @@
 
 - ``spd_solve``: ``A^-1 B`` for a symmetric positive-definite SX matrix (the mass matrix and its
   ``Lambda = 0`` value) by a root-free LDL^T factorization, ``n^3 / 6`` multiply-adds for the factor
-  and ``2 n^2`` per right-hand side, one division per column (by ``-1 / d``), where ``casadi.solve`` / ``casadi.inv`` on a symbolic matrix
-  expand a pivoting QR / cofactor form several times larger. Same mathematics, different rounding
-  (relative differences of order the condition number times 1e-16).
+  and ``2 n^2`` per right-hand side, one division per column (``-1 / d``), where ``casadi.solve`` /
+  ``casadi.inv`` on a symbolic matrix expand a pivoting QR / cofactor form several times larger.
+  Same mathematics, different rounding (relative differences of order the condition number times
+  1e-16).
 - ``hoist``: the parts of a graph that depend only on the parameter vector (sums and products of
   masses, lengths, modal integrals, ``K_LL^-1``, the gain tables' arithmetic) are computed once per
   run instead of in every right-hand side (``casadi.extract_parametric``), and common subexpressions
@@ -21,8 +22,8 @@ def _ldl(ca, A):
     """``(N, d, n)`` with ``A = L D L^T``: ``d`` the diagonal of ``D``, ``n[j] = -1 / d[j]`` and
     ``N = -L`` below the diagonal (``N[i][j] = s n[j]``). One division per column, the rest
     multiplications: CasADi folds ``x * (1 / d)`` back into ``x / d`` on construction, but not
-    ``x * (-1 / d)``, so the factor carries the negated reciprocal and ``-L``; the signs cancel in every
-    product below (no extra operations)."""
+    ``x * (-1 / d)``, so the factor carries the negated reciprocal and ``-L``; the signs cancel in the
+    products of the solve (one negation per right-hand side is left)."""
     n = A.size1()
     N = [[None] * n for _ in range(n)]
     d, nr = [None] * n, [None] * n
