@@ -151,11 +151,21 @@ def _closed_loop_before(sc, spec, say):
     xt = np.zeros(nx + 1)
     traj = np.empty((n_out + 1, nx + 1))
     traj[0] = xt
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     for i in range(1, n_out + 1):
         xt = fn(xt, p, zeros)[0].ravel()
         traj[i] = xt
-    return time.perf_counter() - t0, n_out * k, traj
+    return time.thread_time() - t0, n_out * k, traj
+
+
+def _plant_cpu_time(cm, s, x0):
+    """CPU time of the plant alone over the scenario's run: the C simulation call that
+    ``run_open_loop_compiled`` times (free vibration, the same output times)."""
+    from runtime.sim.simulate import output_times
+    t_out = output_times(s.t_final, s.dt, s.output_dt)
+    t0 = time.thread_time()
+    cm.simulate({"type": "zero"}, s.t_final, t_out, x0, "rk4", s.dt, 1e-8, 1e-10, [], None)
+    return time.thread_time() - t0
 
 
 def closed_loop_table():
@@ -181,11 +191,10 @@ def closed_loop_table():
     x0 = np.zeros(2 * arm.nq)
     x0[arm.r:arm.nq] = 0.005
     plant, after, before = [], [], []
-    for _ in range(3):  # interleaved, best of 3 each
-        plant.append(run_open_loop_compiled(cm, {"type": "zero"}, s.t_final, x0[:arm.nq], x0[arm.nq:], "rk4", s.dt,
-                                            output_dt=s.output_dt, breakpoints=[]).wall_time_s)
+    for _ in range(REPEATS):  # interleaved, best of REPEATS each
+        plant.append(_plant_cpu_time(cm, s, x0))
         run = run_controller(arm, spec, s, "r2_n1-1", "c", say=quiet)
-        after.append(run.wall_time_s)
+        after.append(run.cpu_time_s)
         wb, steps_b, traj_b = _closed_loop_before(sc, spec, quiet)
         before.append(wb)
     c, cb, pl = min(after), min(before), min(plant)
@@ -199,14 +208,14 @@ def closed_loop_table():
     f = numeric_closed_loop(arm, spec, des)
     dt, X, t = s.dt, np.zeros(2 * arm.nq + 2 * (arm.nq - arm.r)), 0.0
     n_num = 50
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     for _ in range(n_num):
         k1 = f(t, X); k2 = f(t + dt / 2, X + dt / 2 * k1); k3 = f(t + dt / 2, X + dt / 2 * k2)
         k4 = f(t + dt, X + dt * k3)
         X, t = X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
-    per_num = (time.perf_counter() - t0) / n_num
+    per_num = (time.thread_time() - t0) / n_num
     per_c, per_b, per_p = c / steps_c, cb / steps_b, pl / steps_c
-    per_i = interp.wall_time_s / interp.steps
+    per_i = interp.cpu_time_s / interp.steps
     print(f"  closed loop: C {c:.3f} s (before {cb:.3f} s), plant alone {pl:.3f} s for {steps_c} steps; "
           f"numeric {per_num * 1e3:.2f} ms/step", file=sys.stderr)
     return "\n".join([
@@ -217,20 +226,61 @@ def closed_loop_table():
         f"| numeric path (numpy plant, finite-difference law, Python RK4) | {n_num} steps | {per_num * 1e3:.2f} ms "
         f"| {per_num * steps_c / 60:.0f} min (extrapolated) | 1x |", "",
         "Closed loop against the plant alone (the same arm, `r2_n1-1`, in the C simulation loop: RK4 at "
-        "dt = 1e-4 s, free vibration, output every 10 steps), whole 10 s runs, best of 3, interleaved:\n",
+        f"dt = 1e-4 s, free vibration, output every 10 steps), whole 10 s runs, best of {REPEATS}, interleaved "
+        f"(CPU time of the loop alone, `time.thread_time`; measured {time.strftime('%Y-%m-%d')}, load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end):\n",
         "| loop | per RK4 step | closed loop / plant alone |", "|---|---|---|",
         f"| plant alone (generated C) | {per_p * 1e6:.2f} us | 1 |",
         f"| closed loop before (one SX graph: general solves, the first joint angle's trigonometry, a "
         f"hat sum over all 14 schedule points, r_d four times per step; CasADi fold called once per output "
         f"sample) | {per_b * 1e6:.2f} us | {per_b / per_p:.2f} |",
-        f"| closed loop after (LDL solves, M and F at theta_1 = 0, parameter-only terms once per run, CSE; "
-        f"gains by interval lookup, r_d twice per step; C driver, 100 samples per call) | {per_c * 1e6:.2f} us "
-        f"| {per_c / per_p:.2f} |", "",
+        f"| closed loop now (LDL solves with one division per column, M and F at theta_1 = 0, parameter-only "
+        f"terms once per run and divisions by them as products with their reciprocals, CSE; each total time "
+        f"derivative and eps expansion one directional derivative; gains by interval lookup, r_d twice per "
+        f"step, its polynomial once per duration; C driver, 100 samples per call, one translation unit) "
+        f"| {per_c * 1e6:.2f} us | {per_c / per_p:.2f} |", "",
         f"The two closed loops' 10 s state histories agree to {rel:.1e} (largest difference over the largest "
         "value, per state, worst state): the same arithmetic, reordered.", ""])
 
 
+REPEATS = 7   # interleaved repetitions of each whole 10 s loop in the closed-loop table (best of)
+LOOP_HEADER = "### Closed loop: ch6 IMC"
+
+
+def only_closed_loop():
+    """``bench/run.py --only closed-loop``: rerun the closed-loop section alone and put it in place of the
+    old one in bench/RESULTS.md. The old section's closed-loop rows other than "before" are kept below
+    the new table, labelled as an earlier run's (they are not rerun)."""
+    path = ROOT / "bench" / "RESULTS.md"
+    text = path.read_text()
+    start = text.index(LOOP_HEADER)
+    end = text.index("\n### ", start + 1) + 1
+    old = text[start:end]
+    when = old.split("measured ", 1)[1][:10] if "measured 20" in old else \
+        text.split(" on ", 1)[1][:10]   # the whole file's run date
+    kept = [ln for ln in old.splitlines()
+            if ln.startswith("| closed loop") and not ln.startswith("| closed loop before")]
+    plant = [ln.split("|")[2].strip() for ln in old.splitlines() if ln.startswith("| plant alone")]
+    clock = "CPU time" if "thread_time" in old else "wall time"
+    label = (f"| closed loop, earlier run ({when}, {clock}; the ratio against that run's plant alone, "
+             f"{plant[0]}): (")
+    kept = [ln if ln.startswith("| closed loop, earlier") else
+            ln.replace("| closed loop now (", label, 1).replace("| closed loop after (", label, 1) for ln in kept]
+    new = closed_loop_table().rstrip("\n").split("\n")
+    i = max(k for k, ln in enumerate(new) if ln.startswith("| closed loop before"))
+    new[i + 1:i + 1] = kept
+    section = "\n".join(new) + "\n\n" + (f"This section: `python bench/run.py --only closed-loop` on "
+                                           f"{time.strftime('%Y-%m-%d')} (the other sections are from the "
+                                           "run named at the top).\n\n")
+    path.write_text(text[:start] + section + text[end:])
+    print(section)
+
+
 def main():
+    if sys.argv[1:] == ["--only", "closed-loop"]:
+        return only_closed_loop()
+    if sys.argv[1:]:
+        sys.exit("usage: bench/run.py [--only closed-loop]")
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     head = (f"# Benchmarks\n\nGenerated by `make bench` (bench/run.py) on {time.strftime('%Y-%m-%d')}: "
             f"{platform.machine()}, {os.cpu_count()} cores, {platform.processor() or 'cpu'}, Python "

@@ -193,24 +193,48 @@ def _distinct(poles):
 
 # ------------------------------------------------------------------------------------- closed loop
 
-def _poly_path_sx(ca, t, path: PolynomialPath):
-    """``r x 5`` SX matrix of r_d and its derivatives 1..4 at time ``t`` (held after the duration)."""
+def _poly_path_sx(ca, t, path: PolynomialPath, lean: bool = True):
+    """``r x 5`` SX matrix of r_d and its derivatives 1..4 at time ``t`` (held after the duration).
+    ``lean=False``: the graph as first written (everything per entry, a division by ``T^k``)."""
     c = path.c
     cols = []
+    if not lean:
+        for k in range(5):
+            ck = np.polynomial.polynomial.polyder(c, k) if k else c
+            col = []
+            for i in range(path.x1.size):
+                T = float(path.T[i])
+                u = ca.fmin(ca.fmax(t / T, 0.0), 1.0)
+                s = 0
+                for coef in ck[::-1]:
+                    s = s * u + float(coef)
+                val = float(path.x1[i] - path.x0[i]) * s / T**k
+                val = val + float(path.x0[i]) if k == 0 else ca.if_else(t > T, 0.0, val)
+                col.append(val)
+            cols.append(ca.vertcat(*col))
+        return ca.horzcat(*cols)
+    # u, t > T and the normalised polynomial (the same for every joint) once per distinct duration; the
+    # scale (x1 - x0) / T^k folded into one constant (a product per entry, not a division)
+    us = {}
     for k in range(5):
         ck = np.polynomial.polynomial.polyder(c, k) if k else c
         col = []
         for i in range(path.x1.size):
             T = float(path.T[i])
-            u = ca.fmin(ca.fmax(t / T, 0.0), 1.0)
-            s = 0
-            for coef in ck[::-1]:
-                s = s * u + float(coef)
-            val = float(path.x1[i] - path.x0[i]) * s / T**k
+            if T not in us:
+                us[T] = (ca.fmin(ca.fmax(t / T, 0.0), 1.0), t > T)
+            u, after = us[T]
+            if (T, k) not in us:
+                s = 0
+                for coef in ck[::-1]:
+                    s = s * u + float(coef)
+                us[T, k] = s
+            s = us[T, k]
+            val = s * (float(path.x1[i] - path.x0[i]) / T**k)
             if k == 0:
                 val = val + float(path.x0[i])
             else:
-                val = ca.if_else(t > T, 0.0, val)
+                val = ca.if_else(after, 0.0, val)
             col.append(val)
         cols.append(ca.vertcat(*col))
     return ca.horzcat(*cols)
@@ -269,7 +293,7 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     # (lean=False: the graph as first written, general solves and the first angle kept; bench/run.py
     # times it beside the lean one)
     invariant = lean and not arm.gravity
-    terms = controller_terms(fns, r, nq, linear=linear, invariant_first_angle=invariant, spd=lean)
+    terms = controller_terms(fns, r, nq, linear=linear, invariant_first_angle=invariant, spd=lean, fused=lean)
     Mf, Ff = linearized_model(fns, nq) if linear else (fns["mass_matrix"], fns["bias"])
     nx = 2 * nq + 2 * nL
     X, t = ca.SX.sym("X", nx), ca.SX.sym("t")
@@ -286,7 +310,7 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     noise = ca.SX.sym("noise", 2 * r + nL)   # measurement noise, added to theta, theta', Lambda
     q, qd, zh = X[:nq], X[nq:2 * nq], X[2 * nq:]
     th, dth, lam = q[:r] + noise[:r], qd[:r] + noise[r:2 * r], q[r:] + noise[2 * r:]
-    rd_at = _poly_path_sx(ca, t, spec.path)
+    rd_at = _poly_path_sx(ca, t, spec.path, lean=lean)
     rdv = ca.SX.sym("rd", r * 5)   # r_d and its derivatives at t: substituted below, or a law input
     rd = ca.reshape(rdv, r, 5)
     T = terms(theta=th, dtheta=dth, Lambda=lam, rd=rd, p=p_arm, KP=spec.KP, KD=spec.KD, mu=mu)
@@ -315,7 +339,10 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     tau = tau_s + tau_f
     if spec.saturation is not None:
         tau = ca.fmin(ca.fmax(tau, -spec.saturation), spec.saturation)
-    zh_dot = ((Az - Bz_used @ Kc - Ko @ Cz) @ zh + Ko @ y) * sqrt_mu
+    if lean:  # the same observer, its matrix products applied to vectors (Kc zh is tau_f's)
+        zh_dot = (Az @ zh - Bz_used @ (Kc @ zh) + Ko @ (y - Cz @ zh)) * sqrt_mu
+    else:
+        zh_dot = ((Az - Bz_used @ Kc - Ko @ Cz) @ zh + Ko @ y) * sqrt_mu
     K = fns["stiffness"](ca.SX.zeros(nq), ca.SX.zeros(nq), p_plant)
     Bq = fns["input_matrix"](ca.SX.zeros(nq), ca.SX.zeros(nq), p_plant)
     if plant_first_order:
@@ -386,6 +413,7 @@ class ControllerRun:
     wall_time_s: float
     steps: int
     design: Design
+    cpu_time_s: float = 0.0   # the loop's CPU time (this thread), beside its wall time
 
 
 def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str = "c", progress=None,
@@ -442,7 +470,7 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
         xt[arm.nq:2 * arm.nq] = sim.initial_qd
     traj = np.empty((n_out + 1, nx + 1))
     traj[0] = xt
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.thread_time()
     report = max(1, n_out // 20)
     i = 1
     while i <= n_out:
@@ -457,13 +485,13 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
             progress((i + len(block) - 1) / n_out)
         i += len(block)
         xt = block[-1]
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.thread_time() - cpu
     t = traj[:, -1]
     X = traj[:, :nx]
     outs = outputs.map(t.size)(X.T, t[None, :], p)
     tau, rr, rdd, rman = (np.array(o).T for o in outs[:4])
     nq = arm.nq
-    return ControllerRun(t, X[:, :nq], X[:, nq:2 * nq], X[:, 2 * nq:], tau, rr, rdd, rman, wall, n_out * k, des)
+    return ControllerRun(t, X[:, :nq], X[:, nq:2 * nq], X[:, 2 * nq:], tau, rr, rdd, rman, wall, n_out * k, des, cpu)
 
 
 def controller_metrics(run: ControllerRun, arm, ee: np.ndarray) -> Dict:

@@ -2,13 +2,16 @@
 
 - ``spd_solve``: ``A^-1 B`` for a symmetric positive-definite SX matrix (the mass matrix and its
   ``Lambda = 0`` value) by a root-free LDL^T factorization, ``n^3 / 6`` multiply-adds for the factor
-  and ``2 n^2`` per right-hand side, where ``casadi.solve`` / ``casadi.inv`` on a symbolic matrix
-  expand a pivoting QR / cofactor form several times larger. Same mathematics, different rounding
-  (relative differences of order the condition number times 1e-16).
+  and ``2 n^2`` per right-hand side, one division per column (``-1 / d``), where ``casadi.solve`` /
+  ``casadi.inv`` on a symbolic matrix expand a pivoting QR / cofactor form several times larger.
+  Same mathematics, different rounding (relative differences of order the condition number times
+  1e-16).
 - ``hoist``: the parts of a graph that depend only on the parameter vector (sums and products of
   masses, lengths, modal integrals, ``K_LL^-1``, the gain tables' arithmetic) are computed once per
   run instead of in every right-hand side (``casadi.extract_parametric``), and common subexpressions
-  of what is left are merged (``casadi.cse``).
+  of what is left are merged (``casadi.cse``); a division by a parameter-only value becomes a product
+  with its reciprocal, which is computed with the other hoisted values (``graphpass``).
+- ``CompiledScheduledLoop``: the law, the path and the RK4 driver in one C translation unit.
 """
 from __future__ import annotations
 
@@ -16,40 +19,46 @@ __all__ = ["spd_solve", "spd_inverse", "hoist"]
 
 
 def _ldl(ca, A):
+    """``(N, d, n)`` with ``A = L D L^T``: ``d`` the diagonal of ``D``, ``n[j] = -1 / d[j]`` and
+    ``N = -L`` below the diagonal (``N[i][j] = s n[j]``). One division per column, the rest
+    multiplications: CasADi folds ``x * (1 / d)`` back into ``x / d`` on construction, but not
+    ``x * (-1 / d)``, so the factor carries the negated reciprocal and ``-L``; the signs cancel in the
+    products of the solve (one negation per right-hand side is left)."""
     n = A.size1()
-    L = [[None] * n for _ in range(n)]
-    d = [None] * n
+    N = [[None] * n for _ in range(n)]
+    d, nr = [None] * n, [None] * n
     for j in range(n):
         s = A[j, j]
         for k in range(j):
-            s = s - L[j][k] * L[j][k] * d[k]
+            s = s - N[j][k] * N[j][k] * d[k]
         d[j] = s
+        nr[j] = -1 / s
         for i in range(j + 1, n):
             s = A[i, j]
             for k in range(j):
-                s = s - L[i][k] * L[j][k] * d[k]
-            L[i][j] = s / d[j]
-    return L, d
+                s = s - N[i][k] * N[j][k] * d[k]
+            N[i][j] = s * nr[j]
+    return N, d, nr
 
 
 def spd_solve(ca, A, B):
     """``A^-1 B`` for symmetric positive-definite ``A`` (only its lower triangle is read)."""
     n = A.size1()
-    L, d = _ldl(ca, A)
+    N, d, nr = _ldl(ca, A)
     cols = []
     for c in range(B.size2()):
         y = [None] * n
         for i in range(n):  # L y = b
             s = B[i, c]
             for k in range(i):
-                s = s - L[i][k] * y[k]
+                s = s + N[i][k] * y[k]
             y[i] = s
         x = [None] * n
-        for i in reversed(range(n)):  # D L^T x = y
-            s = y[i] / d[i]
+        for i in reversed(range(n)):  # D L^T x = y: x_i = y_i / d_i - sum_k L_ki x_k
+            s = None
             for k in range(i + 1, n):
-                s = s - L[k][i] * x[k]
-            x[i] = s
+                s = N[k][i] * x[k] if s is None else s + N[k][i] * x[k]
+            x[i] = -(y[i] * nr[i]) if s is None else s - y[i] * nr[i]
         cols.append(ca.vertcat(*x))
     return ca.horzcat(*cols)
 
@@ -59,20 +68,33 @@ def spd_inverse(ca, A):
     return spd_solve(ca, A, ca.SX.eye(A.size1()))
 
 
-def hoist(ca, name, inputs, outputs, p, names_in=None, names_out=None):
+def hoist(ca, name, inputs, outputs, p, names_in=None, names_out=None, reciprocals=True):
     """``(main, pre)``: ``main(*inputs, c)`` computes ``outputs`` given ``c = pre(p)``, the parameter-only
-    subexpressions of ``outputs`` (``p`` one of ``inputs``), with common subexpressions merged."""
+    subexpressions of ``outputs`` (``p`` one of ``inputs``), with common subexpressions merged.
+    ``reciprocals``: a division of a varying value by a parameter-only one becomes a multiplication by
+    its reciprocal, which ``pre`` computes (``graphpass.parametric_reciprocals``)."""
     ex = ca.vertcat(*[ca.vec(o) for o in outputs])
     ex, syms, par = ca.extract_parametric(ex, p)
     c = ca.vcat(syms) if syms else ca.SX.sym("c", 0)
     ex = ca.cse(ex)
+    cpar = ca.vcat(par) if par else ca.SX(0, 1)
+    if reciprocals:
+        # divisions by parameter-only values -> multiplications by their reciprocals, computed in pre
+        from .graphpass import parametric_reciprocals
+        i_p = next(k for k, v in enumerate(inputs) if v is p)
+        g, d = parametric_reciprocals(ca, ca.Function(f"{name}_raw", list(inputs) + [c], [ex]),
+                                      [i_p, len(inputs)])
+        rsym = g.sx_in(len(inputs) + 1)
+        ex = ca.cse(g(*inputs, c, rsym))
+        c = ca.vertcat(c, rsym)
+        cpar = ca.vertcat(cpar, 1 / ca.substitute(d, ca.vcat(syms) if syms else ca.SX(0, 1), cpar))
     shapes = [o.shape for o in outputs]
     outs, k = [], 0
     for (a, b) in shapes:
         outs.append(ca.reshape(ex[k:k + a * b], a, b))
         k += a * b
     main = ca.Function(name, list(inputs) + [c], outs)
-    pre = ca.Function(f"{name}_pre", [p], [ca.vcat(par) if par else ca.SX(0, 1)])
+    pre = ca.Function(f"{name}_pre", [p], [cpar])
     return main, pre
 
 
@@ -156,14 +178,23 @@ class CompiledScheduledLoop:
                                              "casadi_int": "long long int"})
         cg.add(main)
         cg.add(path_fn)
-        glue = (f"#define CL_LAW {name}_law\n#define CL_LAW_WORK {name}_law_work\n"
+        # one translation unit, as the plant's generated C and its runtime are, with the CasADi code's
+        # symbols hidden: its helpers (casadi_sq, fmin, ...) and the law are then direct calls the
+        # compiler may inline, not calls through the shared object's PLT (an exported function of a
+        # -fPIC object may be interposed, so the compiler keeps every call to it)
+        # (the C library's headers first: their functions keep default visibility)
+        glue = ("#include <math.h>\n#include <stdlib.h>\n"
+                "#if defined(__GNUC__)\n#pragma GCC visibility push(hidden)\n#endif\n"
+                f'#include "{name}_casadi.c.inc"\n'
+                f"#define CL_LAW {name}_law\n#define CL_LAW_WORK {name}_law_work\n"
                 f"#define CL_PATH {name}_path\n#define CL_PATH_WORK {name}_path_work\n"
-                '#include "closed_loop.c.inc"\n')
+                '#include "closed_loop.c.inc"\n'
+                "#if defined(__GNUC__)\n#pragma GCC visibility pop\n#endif\n")
         cdef = ("int flexlink_closed_loop(const double *xt0, const double *p, const double *c, const double *tab, "
                 "const double *grid, long n_grid, long m_gain, long sched, long nx, long nrd, long nn, double dt, "
                 "long steps, long samples, const double *noise, double *out);\n")
         header = f"{name}_loop.h"
-        sources = {f"{name}.c": cg.dump(), f"{name}_driver.c": glue, header: cdef,
+        sources = {f"{name}_casadi.c.inc": cg.dump(), f"{name}_driver.c": glue, header: cdef,
                    "closed_loop.c.inc": (RUNTIME_C / "closed_loop.c").read_text()}
         self.module = build_extension(f"closed_loop_{name}", sources, cdef, header)
         self.ffi, self.lib = self.module.ffi, self.module.lib
