@@ -474,8 +474,10 @@ def test_a_swallowed_ctrl_c_while_writing_still_aborts_the_output(tmp_path):
 
     from runtime.app.outdir import atomic_output
     out = tmp_path / "o"
-    # Python's own handler, as in a `flexlink` process (an earlier test in this process may have left
-    # SIGINT ignored, or a library's handler in place)
+    # Python's own handler, as in a `flexlink` process started from a terminal.  A process started
+    # as a background job of a non-interactive shell (`make test &`, some CI runners) inherits SIGINT
+    # IGNORED, and Python then installs no handler (found: the "leaked" ignored SIGINT of an earlier
+    # session's fresh-clone run was this, not a test; a per-test check over 160 tests saw no change)
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with pytest.raises(KeyboardInterrupt):
