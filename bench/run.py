@@ -98,6 +98,74 @@ def evaluation_table(sc):
     return "\n".join(lines) + "\n", res
 
 
+def _single_calls_before(cm):
+    """``CompiledModel.forward_dynamics`` / ``state_derivative`` on one state as they were before issue 17
+    item 5 (the same code, kept here for the before rows): a dict of buffers, slice assignments, five C
+    arguments, the output sliced, copied and reshaped."""
+    ffi, nq = cm.lib.ffi, cm.nq
+    bufs = {k: np.zeros(n) for k, n in (("x", 2 * nq), ("u", cm.r), ("out", 2 * nq))}
+    ptr = {k: ffi.cast("double *", ffi.from_buffer(b)) for k, b in bufs.items()}
+    ptr["p"] = ffi.cast("double *", ffi.from_buffer(cm.p))
+    ptr["qd"] = ptr["x"] + nq
+    one = (bufs, ptr, cm.lib.fn("state_derivative"), cm.lib.fn("forward_dynamics"))
+
+    def forward_dynamics(q, qd, tau, p=None):
+        if p is None and type(q) is np.ndarray and type(qd) is np.ndarray and q.shape == qd.shape == (cm.nq,):
+            bufs, ptr, _, fd = one
+            nq = cm.nq
+            bufs["x"][:nq] = q
+            bufs["x"][nq:] = qd
+            bufs["u"][:] = tau
+            if fd(ptr["x"], ptr["qd"], ptr["u"], ptr["p"], ptr["out"]):
+                raise RuntimeError("forward dynamics: the mass matrix of row 0 is not positive definite")
+            return bufs["out"][:nq].copy()[None, :]
+        raise NotImplementedError
+
+    def state_derivative(x, u):
+        bufs, ptr, fx, _ = one
+        bufs["x"][:] = x
+        bufs["u"][:] = u
+        if fx(ptr["x"], ptr["u"], ptr["p"], ptr["out"]):
+            raise RuntimeError("state_derivative: the mass matrix is not positive definite")
+        return bufs["out"].copy()
+
+    return forward_dynamics, state_derivative
+
+
+def single_call_table(sc):
+    """One state per call (solve_ivp's way): the raw C call, and CompiledModel's forward_dynamics and
+    state_derivative before and after issue 17 item 5, interleaved, best of 3 each."""
+    arm = sc.arm
+    cm = CompiledModel(arm)
+    nq, r = arm.nq, arm.r
+    rng = np.random.default_rng(0)
+    q, qd, u = rng.normal(size=nq) * 0.01, rng.normal(size=nq), rng.normal(size=r)
+    x = np.concatenate([q, qd])
+    fd_before, sd_before = _single_calls_before(cm)
+    for a, b in ((fd_before(q, qd, u), cm.forward_dynamics(q, qd, u)), (sd_before(x, u), cm.state_derivative(x, u))):
+        assert np.array_equal(a, b) and a.shape == b.shape  # the same C arithmetic, the same result
+    P = cm.lib.ptr
+    out = np.empty(nq)
+    pq, pqd, pu, pp, pa = P(q), P(qd), P(u), P(cm.p), P(out)
+    ffd = cm.lib.fn("forward_dynamics")
+    rows = {"raw C forward_dynamics via cffi (pre-cast pointers)": lambda: ffd(pq, pqd, pu, pp, pa),
+            "CompiledModel.forward_dynamics(q, qd, tau), before": lambda: fd_before(q, qd, u),
+            "CompiledModel.forward_dynamics(q, qd, tau), after": lambda: cm.forward_dynamics(q, qd, u),
+            "CompiledModel.state_derivative(x, u), before": lambda: sd_before(x, u),
+            "CompiledModel.state_derivative(x, u), after": lambda: cm.state_derivative(x, u)}
+    best = {k: float("inf") for k in rows}
+    for _ in range(3):
+        for k, f in rows.items():
+            best[k] = min(best[k], per_call(f, 0.2))
+    raw = best["raw C forward_dynamics via cffi (pre-cast pointers)"]
+    lines = [f"### One state per call, ch2 arm (`{cm.lib.topology.name}`): Python overhead (issue 17 item 5)\n",
+             "| call | ns | / raw C call |", "|---|---|---|"]
+    for k, t in best.items():
+        lines.append(f"| {k} | {t * 1e9:,.0f} | {t / raw:.2f} |")
+        print(f"  {k}: {t * 1e9:.0f} ns", file=sys.stderr, flush=True)
+    return "\n".join(lines) + "\n"
+
+
 def simulation_table(sc, res):
     s = sc.simulation
     arm = sc.arm
@@ -237,6 +305,7 @@ def main():
             f"{platform.python_version()}, gcc flags from runtime/build.py. Every number below was measured "
             "in this one run; ratios are against the numeric path measured in the same run.\n\n")
     ev, res = evaluation_table(sc)
+    ev += "\n" + single_call_table(sc)
     sim = simulation_table(sc, res)
     loop = closed_loop_table()
     print("  verify-fe against a standalone FE run ...", file=sys.stderr, flush=True)

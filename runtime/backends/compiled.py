@@ -238,6 +238,25 @@ def _rows(a, width: int, what: str) -> np.ndarray:
     return a
 
 
+_NDARRAY = np.ndarray
+
+
+class _OneState:
+    """Buffers of one-state calls: ``xu = [q; qd; u]`` with views ``q, qd, x = [q; qd], u``, the outputs
+    ``fd_out`` (1, nq) and ``sd_out`` (2 nq,), their C pointers cast once, and the packed C wrappers."""
+    __slots__ = ("p", "pp", "xu", "q", "qd", "x", "u", "pxu", "fd_out", "pfd", "sd_out", "psd", "fd", "sd", "shape")
+
+    def __init__(self, lib, p, nq, r):
+        ptr = lambda a: lib.ffi.cast("double *", lib.ffi.from_buffer(a))  # noqa: E731
+        self.p, self.pp = p, ptr(p)  # p is kept: the pointer points into it
+        self.xu = np.zeros(2 * nq + r)
+        self.q, self.qd, self.x, self.u = self.xu[:nq], self.xu[nq:2 * nq], self.xu[:2 * nq], self.xu[2 * nq:]
+        self.fd_out, self.sd_out = np.zeros((1, nq)), np.zeros(2 * nq)
+        self.pxu, self.pfd, self.psd = ptr(self.xu), ptr(self.fd_out), ptr(self.sd_out)
+        self.fd, self.sd = lib.fn("forward_dynamics_xu"), lib.fn("state_derivative_xu")
+        self.shape = (nq,)
+
+
 class CompiledModel:
     """An arm bound to its compiled model: the numeric path's interface, evaluated in C.
 
@@ -319,26 +338,31 @@ class CompiledModel:
                 self.evaluate("abs_stiffness", z, zd, p, (n, n)), self.evaluate("abs_input_matrix", z, zd, p, (n, self.r)))
 
     # ------------------------------------------------------------------ one state, cheaply
-    def _single(self):
-        """Preallocated buffers and their C pointers for one-state calls (made once)."""
-        if getattr(self, "_one", None) is None:
-            ffi, nq = self.lib.ffi, self.nq
-            bufs = {k: np.zeros(n) for k, n in (("x", 2 * nq), ("u", self.r), ("out", 2 * nq))}
-            ptr = {k: ffi.cast("double *", ffi.from_buffer(b)) for k, b in bufs.items()}
-            ptr["p"] = ffi.cast("double *", ffi.from_buffer(self.p))
-            ptr["qd"] = ptr["x"] + nq
-            self._one = (bufs, ptr, self.lib.fn("state_derivative"), self.lib.fn("forward_dynamics"))
-        return self._one
+    # One call per state (solve_ivp's way) costs Python overhead on top of the C; each step below was
+    # timed (bench/run.py's single-call rows, before and after).  The state goes into ONE preallocated
+    # buffer xu = [q; qd; u] through prebuilt views (numpy converts the dtype and checks the length), a C
+    # wrapper takes that one pointer, the result is a fresh copy of a preallocated output of the final
+    # shape; the pointers are cast once.
+    _one = None
+
+    def _single(self) -> "_OneState":
+        """The one-state buffers, views and C pointers (made once; again when ``self.p`` was replaced)."""
+        one = self._one
+        if one is None or one.p is not self.p:
+            one = self._one = _OneState(self.lib, self.p, self.nq, self.r)
+        return one
 
     def state_derivative(self, x, u) -> np.ndarray:
         """``x' = f(x, u)`` for ONE state ``x = [q; qd]`` (2 nq,) and torques ``u`` (r,), with the
         arm's parameters: the cheap single call (preallocated buffers, no per-call conversion)."""
-        bufs, ptr, fx, _ = self._single()
-        bufs["x"][:] = x
-        bufs["u"][:] = u
-        if fx(ptr["x"], ptr["u"], ptr["p"], ptr["out"]):
-            raise SimulationError(f"state_derivative: the mass matrix is not positive definite at x = {bufs['x']}")
-        return bufs["out"].copy()
+        one = self._one
+        if one is None or one.p is not self.p:
+            one = self._single()
+        one.x[...] = x
+        one.u[...] = u
+        if one.sd(one.pxu, one.pp, one.psd):
+            raise SimulationError(f"state_derivative: the mass matrix is not positive definite at x = {one.x}")
+        return one.sd_out.copy()
 
     def rhs(self, t, x, u=None) -> np.ndarray:
         """``rhs(t, x, u)`` for ``scipy.integrate.solve_ivp`` (``u`` defaults to zero torque):
@@ -348,15 +372,16 @@ class CompiledModel:
     def forward_dynamics(self, q, qd, tau, p=None) -> np.ndarray:
         """``q''`` (N, nq) for rows of ``q, qd, tau`` (one state: shape (1, nq)); ``p`` a parameter
         vector, or one per row."""
-        if p is None and type(q) is np.ndarray and type(qd) is np.ndarray and q.shape == qd.shape == (self.nq,):
-            bufs, ptr, _, fd = self._single()
-            nq = self.nq
-            bufs["x"][:nq] = q
-            bufs["x"][nq:] = qd
-            bufs["u"][:] = tau
-            if fd(ptr["x"], ptr["qd"], ptr["u"], ptr["p"], ptr["out"]):
+        one = self._one
+        if one is None or one.p is not self.p:
+            one = self._single()
+        if p is None and type(q) is _NDARRAY and type(qd) is _NDARRAY and q.shape == qd.shape == one.shape:
+            one.q[...] = q
+            one.qd[...] = qd
+            one.u[...] = tau
+            if one.fd(one.pxu, one.pp, one.pfd):
                 raise SimulationError("forward dynamics: the mass matrix of row 0 is not positive definite")
-            return bufs["out"][:nq].copy()[None, :]
+            return one.fd_out.copy()
         q, qd = _rows(q, self.nq, "q"), _rows(qd, self.nq, "qd")
         tau = _rows(tau, self.r, "tau")
         n = q.shape[0]

@@ -67,6 +67,17 @@ int FL(state_derivative)(const double *x, const double *u, const double *p, doub
     return FL(forward_dynamics)(x, x + FLEXLINK_NQ, u, p, xdot + FLEXLINK_NQ);
 }
 
+/* one state packed as xu = [q; qd; u] = [x; u]: the cheap single call from Python (one buffer, three arguments) */
+int FL(forward_dynamics_xu)(const double *xu, const double *p, double *qdd)
+{
+    return FL(forward_dynamics)(xu, xu + FLEXLINK_NQ, xu + 2 * FLEXLINK_NQ, p, qdd);
+}
+
+int FL(state_derivative_xu)(const double *xu, const double *p, double *xdot)
+{
+    return FL(state_derivative)(xu, xu + 2 * FLEXLINK_NQ, p, xdot);
+}
+
 int FL(abs_state_derivative)(const double *x, const double *u, const double *p, double *xdot)
 {
     for (int i = 0; i < FLEXLINK_NQ; ++i)

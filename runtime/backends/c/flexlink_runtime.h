@@ -31,6 +31,9 @@ int FL(abs_forward_dynamics)(const double *z, const double *zd, const double *u,
 /* state-space right-hand side x' = f(x, u), x = [q; qd] (relative) or [z; zd] (absolute) */
 int FL(state_derivative)(const double *x, const double *u, const double *p, double *xdot);
 int FL(abs_state_derivative)(const double *x, const double *u, const double *p, double *xdot);
+/* one state packed as xu = [q; qd; u] = [x; u] (2 nq + r values): the cheap single call from Python */
+int FL(forward_dynamics_xu)(const double *xu, const double *p, double *qdd);
+int FL(state_derivative_xu)(const double *xu, const double *p, double *xdot);
 /* rigid-counterpart inverse dynamics tau = M q'' + F (p_rigid) */
 void FL(rigid_inverse_dynamics)(const double *q, const double *qd, const double *qdd, const double *p_rigid, double *tau);
 
