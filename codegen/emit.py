@@ -6,7 +6,7 @@ from typing import Dict
 
 import sympy as sp
 
-__all__ = ["_c", "_py", "_function", "_prelude", "_symmetric", "_dense"]
+__all__ = ["_c", "_py", "_cse", "_function", "_composed", "_prelude", "_symmetric", "_dense"]
 
 
 def _c(expr) -> str:
@@ -18,17 +18,13 @@ def _py(expr) -> str:
     return expr if isinstance(expr, str) else sp.pycode(expr, fully_qualified_modules=False).replace("math.", "")
 
 
-def _function(name: str, doc: str, args: str, outputs, prelude, static: bool = False,
-              batch_size: int = 0) -> Dict:
-    """One emitted function: ``outputs`` is ``[(array, index, expr)]``, CSE'd jointly.
+def _cse(outputs):
+    """``(temps, reduced)``: sympy's CSE of the expressions of ``outputs`` ``[(array, index, expr)]``."""
+    return sp.cse([e for _, _, e in outputs], symbols=sp.numbered_symbols("t"), optimizations="basic")
 
-    ``prelude`` is ``[(symbol, rhs, depends_on)]`` in order (``rhs`` an expression or an array
-    reference); only the entries the expressions need (directly or through later entries) are kept.
-    Everything stays symbolic: each backend prints it with its own printer.
-    """
-    exprs = [e for _, _, e in outputs]
-    temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
-    ops = sum(sp.count_ops(e) for _, e in temps) + sum(sp.count_ops(e) for e in reduced)
+
+def _kept_prelude(prelude, exprs):
+    """The prelude entries ``exprs`` need (directly or through later entries), in order."""
     needed = set().union(*(sp.sympify(e).free_symbols for e in exprs)) if exprs else set()
     keep = []
     for sym, rhs, deps in reversed(prelude):
@@ -36,11 +32,68 @@ def _function(name: str, doc: str, args: str, outputs, prelude, static: bool = F
             keep.append((str(sym), rhs))
             needed |= deps
     keep.reverse()
+    return keep
+
+
+def _function(name: str, doc: str, args: str, outputs, prelude, static: bool = False,
+              batch_size: int = 0, cse=None) -> Dict:
+    """One emitted function: ``outputs`` is ``[(array, index, expr)]``, CSE'd jointly.
+
+    ``prelude`` is ``[(symbol, rhs, depends_on)]`` in order (``rhs`` an expression or an array
+    reference); only the entries the expressions need (directly or through later entries) are kept.
+    Everything stays symbolic: each backend prints it with its own printer.  ``cse``: the outputs'
+    ``_cse`` when the caller has it already (to share it with a ``_composed`` function).
+    """
+    exprs = [e for _, _, e in outputs]
+    temps, reduced = cse or _cse(outputs)
+    ops = sum(sp.count_ops(e) for _, e in temps) + sum(sp.count_ops(e) for e in reduced)
     return {
         "name": name, "doc": doc, "args": args, "static": static, "ops": int(ops), "batch": batch_size,
-        "unpack": keep,
+        "unpack": _kept_prelude(prelude, exprs),
         "temps": [(str(t), e) for t, e in temps],
         "outputs": [(arr, i, e) for (arr, i, _), e in zip(outputs, reduced)],
+    }
+
+
+def _composed(name: str, doc: str, args: str, pieces, free_exprs, prelude, static: bool = False,
+              batch_size: int = 0) -> Dict:
+    """One emitted function made of pieces that were CSE'd once for other functions (``terms`` from
+    the CSE of ``mass_matrix`` and of ``bias``), so no expression is CSE'd twice.
+
+    ``pieces``: ``[(temps, outputs)]``, each a ``_cse``'s temporaries and ``[(array, index, expr)]``
+    outputs written in them.  The temporaries are renamed so the pieces do not clash, one equal to an
+    earlier one (say ``cos(rth2)`` in both) is replaced by it, only those the outputs need are kept
+    (dead-code elimination) and the survivors are numbered ``t0, t1, ...``.  ``free_exprs``: the
+    unreduced outputs' expressions (or any with the same free symbols), for the prelude.
+    """
+    fresh = sp.numbered_symbols("_cse_")
+    temps, seen, outs = [], {}, []
+    for ptemps, pouts in pieces:
+        ren = {}
+        for t, e in ptemps:
+            e = e.xreplace(ren)
+            if e in seen:
+                ren[t] = seen[e]
+            else:
+                ren[t] = seen[e] = sym = next(fresh)
+                temps.append((sym, e))
+        outs += [(arr, i, sp.sympify(e).xreplace(ren)) for arr, i, e in pouts]
+    need = set().union(*(e.free_symbols for _, _, e in outs)) if outs else set()
+    kept = []
+    for t, e in reversed(temps):
+        if t in need:
+            kept.append((t, e))
+            need |= e.free_symbols
+    kept.reverse()
+    names = {t: sp.Symbol(f"t{k}") for k, (t, _) in enumerate(kept)}
+    kept = [(names[t], e.xreplace(names)) for t, e in kept]
+    outs = [(arr, i, e.xreplace(names)) for arr, i, e in outs]
+    ops = sum(sp.count_ops(e) for _, e in kept) + sum(sp.count_ops(e) for _, _, e in outs)
+    return {
+        "name": name, "doc": doc, "args": args, "static": static, "ops": int(ops), "batch": batch_size,
+        "unpack": _kept_prelude(prelude, free_exprs),
+        "temps": [(str(t), e) for t, e in kept],
+        "outputs": outs,
     }
 
 

@@ -21,7 +21,7 @@ import sympy as sp
 
 from .chain import ChainModel, Topology, chain_model, relative_substitution
 from .data import SOURCE_ROOT as ROOT, data_path, installed, logical_name
-from .emit import _c, _dense, _function, _prelude, _py, _symmetric
+from .emit import _c, _composed, _cse, _dense, _function, _prelude, _py, _symmetric
 
 try:
     import tomllib
@@ -158,12 +158,19 @@ def _API(nq: int, r: int):
     ]
 
 
+# ``terms`` is M (lower triangle) and b = B u - F - K q: built from the CSE of ``mass_matrix`` and of
+# ``bias``, run once each (before, ``terms`` CSE'd M and F a second time, ~40% of the emission; the
+# functions it reuses are emitted exactly as before).  {composed: (its M, its F)}
+COMPOSED = {"terms": ("mass_matrix", "bias"), "abs_terms": ("abs_mass_matrix", "abs_bias")}
+
+
 def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel,
-                    relative_angles: bool = True) -> List[Dict]:
+                    relative_angles: bool = True, shared_cse: bool = True) -> List[Dict]:
     """Every emitted function of one model (the C and CasADi templates render the same list).
 
     ``relative_angles=False`` emits every function in the absolute angles (the form before the
-    rotation-invariant rewrite; bench/scaling.py measures both)."""
+    rotation-invariant rewrite; bench/scaling.py measures both).  ``shared_cse=False`` CSEs ``terms``
+    and ``abs_terms`` on their own, M and F a second time (the emission before; bench/emission.py)."""
     from .outputs import chain_outputs
 
     nq, r = len(model.q), topology.r
@@ -203,34 +210,52 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel,
     q, z = sp.Matrix(model.q), sp.Matrix(model.ZD)
     outs = chain_outputs(model)
     rigid_u = relative(rigid, False)
-    body = {
-        "mass_matrix": (_symmetric("out", inv(model.M)), rel),
-        "bias": (_dense("out", invF(model.F)), rel),
-        "stiffness": (_dense("out", model.K), rel),
-        "input_matrix": (_dense("out", model.B), rel),
-        "terms": (_symmetric("M", inv(model.M), lower_only=True)
-                  + _dense("b", invF(model.B * U - model.F - model.K * q)), rel_u),
-        "energy": (_dense("out", invF(outs["energy"])), rel),
-        "tips": (_dense("out", outs["tips"]), rel),
-        "tip_velocities": (_dense("out", outs["tip_velocities"]), rel),
-        "end_effector": (_dense("out", outs["end_effector"]), rel),
-        "shadow": (_dense("out", outs["shadow"]), rel),
-        "chord": (_dense("out", outs["chord"]), rel),
-        "abs_mass_matrix": (_symmetric("out", inv(model.M_D)), absolute),
-        "abs_bias": (_dense("out", invF(model.F_D)), absolute),
-        "abs_stiffness": (_dense("out", model.K_D), absolute),
-        "abs_input_matrix": (_dense("out", model.B_D), absolute),
-        "abs_terms": (_symmetric("M", inv(model.M_D), lower_only=True)
-                      + _dense("b", invF(model.B_D * U - model.F_D - model.K_D * z)), absolute_u),
-        "rigid_terms": (_symmetric("M", inv(rigid.M)) + _dense("F", invF(rigid.F)), rigid_u),
+    Minv, MDinv = inv(model.M), inv(model.M_D)
+    Finv, FDinv = invF(model.F), invF(model.F_D)
+    body = {  # lazily: a composed function needs only its linear part
+        "mass_matrix": lambda: (_symmetric("out", Minv), rel),
+        "bias": lambda: (_dense("out", Finv), rel),
+        "stiffness": lambda: (_dense("out", model.K), rel),
+        "input_matrix": lambda: (_dense("out", model.B), rel),
+        "terms": lambda: (_symmetric("M", Minv, lower_only=True)
+                          + _dense("b", invF(model.B * U - model.F - model.K * q)), rel_u),
+        "energy": lambda: (_dense("out", invF(outs["energy"])), rel),
+        "tips": lambda: (_dense("out", outs["tips"]), rel),
+        "tip_velocities": lambda: (_dense("out", outs["tip_velocities"]), rel),
+        "end_effector": lambda: (_dense("out", outs["end_effector"]), rel),
+        "shadow": lambda: (_dense("out", outs["shadow"]), rel),
+        "chord": lambda: (_dense("out", outs["chord"]), rel),
+        "abs_mass_matrix": lambda: (_symmetric("out", MDinv), absolute),
+        "abs_bias": lambda: (_dense("out", FDinv), absolute),
+        "abs_stiffness": lambda: (_dense("out", model.K_D), absolute),
+        "abs_input_matrix": lambda: (_dense("out", model.B_D), absolute),
+        "abs_terms": lambda: (_symmetric("M", MDinv, lower_only=True)
+                              + _dense("b", invF(model.B_D * U - model.F_D - model.K_D * z)), absolute_u),
+        "rigid_terms": lambda: (_symmetric("M", inv(rigid.M)) + _dense("F", invF(rigid.F)), rigid_u),
     }
-    fns = [_function(name, doc, args, *body[name], static=static, batch_size=batch)
-           for name, doc, args, static, batch in _API(nq, r)]
+    # b = lin - F with lin = B u - K q (the same invariant rewrite as F: it is linear)
+    linear = {"terms": (lambda: invF(model.B * U - model.K * q), Minv, rel_u),
+              "abs_terms": (lambda: invF(model.B_D * U - model.K_D * z), MDinv, absolute_u)}
+    cses, fns = {}, []
+    for name, doc, args, static, batch in _API(nq, r):
+        if shared_cse and name in COMPOSED:
+            (tM, rM), (tF, rF) = (cses[n] for n in COMPOSED[name])
+            lin, Mx, prelude = linear[name]
+            lin = lin()
+            lower = _symmetric("M", Mx, lower_only=True)  # the first entries of mass_matrix's outputs
+            pieces = [(tM, [(arr, i, e) for (arr, i, _), e in zip(lower, rM)]),
+                      (tF, [("b", k, lin[k] - e) for k, e in enumerate(rF)])]
+            free = [e for _, _, e in lower] + list(lin) + [e for _, _, e in body[COMPOSED[name][1]]()[0]]
+            fns.append(_composed(name, doc, args, pieces, free, prelude, static=static, batch_size=batch))
+            continue
+        outputs, prelude = body[name]()
+        cses[name] = _cse(outputs)
+        fns.append(_function(name, doc, args, outputs, prelude, static=static, batch_size=batch, cse=cses[name]))
     return fns
 
 
 def render_model(topology: Topology, model: ChainModel, model_hash: str, source: str,
-                 rigid: ChainModel = None, relative_angles: bool = True) -> Dict[str, str]:
+                 rigid: ChainModel = None, relative_angles: bool = True, shared_cse: bool = True) -> Dict[str, str]:
     """The generated files of one model, as ``{filename: text}``."""
     import jinja2
 
@@ -238,7 +263,7 @@ def render_model(topology: Topology, model: ChainModel, model_hash: str, source:
         rigid = derive(Topology((0,) * topology.r, topology.gravity))
     name = topology.name.replace("-", "_")
     nq = len(model.q)
-    functions = model_functions(topology, model, rigid, relative_angles)
+    functions = model_functions(topology, model, rigid, relative_angles, shared_cse)
     ctx = dict(name=name, source=source, r=topology.r, modes=list(topology.modes),
                gravity=topology.gravity, model_hash=model_hash, nq=nq,
                coords=[str(c) for c in model.q], abs_coords=[str(c) for c in model.ZD],
