@@ -254,6 +254,23 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel,
     return fns
 
 
+# The symbolic model's C is compiled as this many translation units in parallel (both cores of a small
+# machine; runtime/backends/build.py).  The static functions (terms, abs_terms, rigid_terms) go with
+# the runtime that calls them into unit 0, about half of the ops; more units would not shorten that one.
+COMPILE_UNITS = 2
+
+
+def assign_units(functions: List[Dict], units: int = COMPILE_UNITS) -> None:
+    """Set ``f["unit"]`` of every function: static ones in unit 0, then the others largest first,
+    each into the unit with the fewest ops so far (deterministic: ties by the list's order)."""
+    load = [0] * units
+    order = sorted(range(len(functions)), key=lambda k: (not functions[k]["static"], -functions[k]["ops"], k))
+    for k in order:
+        f = functions[k]
+        f["unit"] = 0 if f["static"] else min(range(units), key=lambda u: (load[u], u))
+        load[f["unit"]] += f["ops"]
+
+
 def render_model(topology: Topology, model: ChainModel, model_hash: str, source: str,
                  rigid: ChainModel = None, relative_angles: bool = True, shared_cse: bool = True) -> Dict[str, str]:
     """The generated files of one model, as ``{filename: text}``."""
@@ -264,11 +281,12 @@ def render_model(topology: Topology, model: ChainModel, model_hash: str, source:
     name = topology.name.replace("-", "_")
     nq = len(model.q)
     functions = model_functions(topology, model, rigid, relative_angles, shared_cse)
+    assign_units(functions)
     ctx = dict(name=name, source=source, r=topology.r, modes=list(topology.modes),
                gravity=topology.gravity, model_hash=model_hash, nq=nq,
                coords=[str(c) for c in model.q], abs_coords=[str(c) for c in model.ZD],
                params=[str(s) for s in model.params], rigid_params=[str(s) for s in rigid.params],
-               functions=functions)
+               functions=functions, units=COMPILE_UNITS)
     texts = {}
     for backend in BACKENDS.values():
         env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True,
@@ -306,7 +324,7 @@ def render_noc_model(topology: Topology, model_hash: str, source: str) -> Dict[s
                model_hash=model_hash, nq=nq, coords=coords, abs_coords=abs_coords,
                params=[str(s) for s in params], rigid_params=[str(s) for s in rigid_params],
                functions=functions, kernels=kernels, links=links, rigid_links=rigid_links,
-               nmax=max(topology.modes))
+               nmax=max(topology.modes), units=1)
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined)
     out = {}

@@ -152,6 +152,24 @@ def build_extension(label: str, sources: Dict[str, str], cdef: str, header: str,
     raise AssertionError("unreachable")
 
 
+def _compile_objects(paths, include_dir: Path, flags, out_dir: Path):
+    """Compile C files to objects in parallel (one compiler process per file, as many at once as
+    there are CPUs), with the compiler and options distutils gives cffi's own compile; object paths."""
+    from concurrent.futures import ThreadPoolExecutor
+    import setuptools  # noqa: F401  (first: distutils is then setuptools' copy, which cffi's build uses)
+    from distutils.ccompiler import new_compiler
+    from distutils.sysconfig import customize_compiler
+
+    def one(path):
+        cc = new_compiler()  # one per thread: a compiler object keeps state between calls
+        customize_compiler(cc)
+        return cc.compile([str(path)], output_dir=str(out_dir / path.stem), include_dirs=[str(include_dir)],
+                          extra_postargs=list(flags))[0]
+
+    with ThreadPoolExecutor(max_workers=max(1, min(len(paths), os.cpu_count() or 1))) as pool:
+        return list(pool.map(one, paths))
+
+
 def _build(modname, sources, cdef, header, flags, root: Path, target: Path):
     import cffi
 
@@ -161,10 +179,13 @@ def _build(modname, sources, cdef, header, flags, root: Path, target: Path):
             (tmp / name).write_text(text)
         ffi = cffi.FFI()
         ffi.cdef(cdef)
-        ffi.set_source(modname, f'#include "{header}"',
-                       sources=[str(tmp / n) for n in sorted(sources) if n.endswith(".c")],
-                       include_dirs=[str(tmp)], extra_compile_args=list(flags), libraries=["m"])
         try:
+            # the sources' translation units in parallel (a big model is split into several), then
+            # cffi's own stub, linked with their objects
+            objects = _compile_objects([tmp / n for n in sorted(sources) if n.endswith(".c")], tmp, flags,
+                                       tmp / "objects")
+            ffi.set_source(modname, f'#include "{header}"', extra_objects=objects,
+                           include_dirs=[str(tmp)], extra_compile_args=list(flags), libraries=["m"])
             built = ffi.compile(tmpdir=str(tmp), verbose=False)
         except Exception as exc:  # distutils' CompileError and friends
             raise BuildError(f"building {modname} failed: {exc}") from exc

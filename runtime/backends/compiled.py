@@ -162,26 +162,37 @@ _LIBS: Dict[str, object] = {}
 RUNTIME_C = Path(__file__).resolve().parent / "c"
 
 
-def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str):
+def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str, units: int = None):
     """``(sources, cdef, stub header)`` that compile one generated model with the C runtime.
 
     The generated files hold the model's mathematics only; the solver, inputs, batch wrappers and
     simulation loops are the hand-written ``runtime/backends/c/flexlink_runtime.{h,c}``, compiled in
-    the same translation unit as the model (so the model's static helpers stay private) through a
-    glue header that names the model and its sizes.
+    the same translation unit as the model's static functions (which stay private) through a glue
+    header that names the model and its sizes.  A model whose header asks for several compile units
+    (``<NAME>_COMPILE_UNITS``) is compiled once per unit k, with ``FLEXLINK_UNIT(k)`` selecting its
+    functions, and the build compiles the units in parallel; ``units=1`` forces one unit.
     """
     up = cname.upper()
+    if units is None:
+        units = next((int(line.split()[2]) for line in header.splitlines()
+                      if line.startswith(f"#define {up}_COMPILE_UNITS ")), 1)
     glue_h = (f"/* glue: the flexlink C runtime for model {cname} */\n"
               f"#ifndef FLEXLINK_GLUE_{up}_H\n#define FLEXLINK_GLUE_{up}_H\n"
               f'#include "{cname}.h"\n'
               f"#define FLEXLINK_MODEL {cname}\n#define FLEXLINK_NQ {up}_NQ\n#define FLEXLINK_NU {up}_NU\n"
               f"#define FLEXLINK_BATCH_FUNCTIONS {up}_BATCH_FUNCTIONS\n"
               f'#include "flexlink_runtime.h"\n#endif\n')
-    glue_c = f'#include "{cname}_runtime.h"\n#include "{cname}.c.inc"\n#include "flexlink_runtime.c.inc"\n'
+
+    def unit(k):
+        select = f"#define FLEXLINK_UNIT(k) ((k) == {k})\n" if units > 1 else ""
+        runtime = '#include "flexlink_runtime.c.inc"\n' if k == 0 else ""
+        return f'{select}#include "{cname}_runtime.h"\n#include "{cname}.c.inc"\n{runtime}'
+
     sources = {f"{cname}.h": header, f"{cname}.c.inc": model_c, f"{cname}_runtime.h": glue_h,
-               f"{cname}_runtime.c": glue_c,
+               f"{cname}_runtime.c": unit(0),
                "flexlink_runtime.h": (RUNTIME_C / "flexlink_runtime.h").read_text(),
                "flexlink_runtime.c.inc": (RUNTIME_C / "flexlink_runtime.c").read_text()}
+    sources.update({f"{cname}_unit{k}.c": unit(k) for k in range(1, units)})
     cdef = (RUNTIME_C / "flexlink_runtime.cdef").read_text().replace("@MODEL@", cname) + model_cdef
     return sources, cdef, f"{cname}_runtime.h"
 
