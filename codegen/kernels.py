@@ -98,6 +98,26 @@ def _kernel_exprs(key: KernelKey):
     return ls, blk.M, h, o, J, a, V
 
 
+def _args(inputs, outputs) -> str:
+    """The C argument list: the inputs ``[(C type, name)]``, then each output as ``double *name``."""
+    return ", ".join([f"{t}{n}" if t.endswith("*") else f"{t} {n}" for t, n in inputs] +
+                     [f"double *{n}" for n in outputs])
+
+
+# The kernels of one link, by name suffix: (doc, inputs [(C type, name)], output arrays).  The C function
+# takes the inputs then the outputs; the CasADi form takes the inputs (``pyargs``) and returns the
+# outputs (``arrays``, with their sizes).  The docs with {n} and {size} are filled per key.
+KERNEL_TABLE = {
+    "body": ("SFLMB M (full, {size}x{size}) and h = C q' + G of one link with {n} modes",
+             [("const double *", "pl"), ("double", "g"), ("const double *", "x"), ("const double *", "v")],
+             ("M", "h")),
+    "tip": ("tip offset o, its Jacobian J in [th, lam] (2 x (1+n)) and J' [th', lam']",
+            [("const double *", "pl"), ("const double *", "x"), ("const double *", "xd")], ("o", "J", "a")),
+    "pot": ("strain and gravity potential of the link on its base b = [X0, Y0]",
+            [("const double *", "pl"), ("double", "g"), ("const double *", "b"), ("const double *", "x")], ("V",)),
+}
+
+
 def kernel_functions(keys) -> List[Dict]:
     """The emitted kernel functions (``generate._function`` dicts, CSE'd) of every key, in order."""
     fns = []
@@ -107,26 +127,17 @@ def kernel_functions(keys) -> List[Dict]:
         x = [ls.th, *ls.lam]
         v = [ls.dX0, ls.dY0, ls.dth, *ls.dlam]
         xd = [ls.dth, *ls.dlam]
-        c = key.cname
-        fns.append(_function(f"{c}_body", f"SFLMB M (full, {M.shape[0]}x{M.shape[0]}) and h = C q' + G of "
-                             f"one link with {key.n} modes", "const double *pl, double g, const double *x, "
-                             "const double *v, double *M, double *h",
-                             _dense("M", M) + _dense("h", h), _prelude({"pl": pl, "x": x, "v": v}), static=True))
-        fns.append(_function(f"{c}_tip", "tip offset o, its Jacobian J in [th, lam] (2 x (1+n)) and J' [th', lam']",
-                             "const double *pl, const double *x, const double *xd, double *o, double *J, double *a",
-                             _dense("o", o) + _dense("J", J) + _dense("a", a),
-                             _prelude({"pl": pl, "x": x, "xd": xd}), static=True))
-        fns.append(_function(f"{c}_pot", "strain and gravity potential of the link on its base b = [X0, Y0]",
-                             "const double *pl, double g, const double *b, const double *x, double *V",
-                             _dense("V", sp.Matrix([V])),
-                             _prelude({"pl": pl, "b": [ls.X0, ls.Y0], "x": x}), static=True))
-    for f in fns:  # the CasADi module's Python form: argument names and the output arrays it returns
-        sizes = {}
-        for arr, i, _ in f["outputs"]:
-            sizes[arr] = max(sizes.get(arr, 0), i + 1)
-        outs = [a.strip().split("*")[-1] for a in f["args"].split(",")
-                if "*" in a and not a.strip().startswith("const")]
-        f["arrays"] = [(a, sizes.get(a, 0)) for a in outs]
-        f["pyargs"] = ", ".join(a.strip().split("*")[-1].split()[-1] for a in f["args"].split(",")
-                                if a.strip().startswith("const") or a.strip().startswith("double g"))
+        parts = {"body": (_dense("M", M) + _dense("h", h), {"pl": pl, "x": x, "v": v}),
+                 "tip": (_dense("o", o) + _dense("J", J) + _dense("a", a), {"pl": pl, "x": x, "xd": xd}),
+                 "pot": (_dense("V", sp.Matrix([V])), {"pl": pl, "b": [ls.X0, ls.Y0], "x": x})}
+        for kind, (doc, inputs, outputs) in KERNEL_TABLE.items():
+            exprs, arrays = parts[kind]
+            f = _function(f"{key.cname}_{kind}", doc.format(n=key.n, size=M.shape[0]), _args(inputs, outputs),
+                          exprs, _prelude(arrays), static=True)
+            sizes = {}
+            for arr, i, _ in f["outputs"]:
+                sizes[arr] = max(sizes.get(arr, 0), i + 1)
+            f["arrays"] = [(name, sizes.get(name, 0)) for name in outputs]  # the CasADi form returns these
+            f["pyargs"] = ", ".join(name for _, name in inputs)  # and takes these
+            fns.append(f)
     return fns
