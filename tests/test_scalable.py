@@ -18,12 +18,10 @@ from conftest import brute, chain, random_arm
 
 TOL = 1e-12
 
-# every function of the model API with a batch wrapper: (name, output size)
+# every function of the model API with a batch wrapper: (name, output size), from the API's own table
 def _sizes(nq, r):
-    return [("mass_matrix", nq * nq), ("bias", nq), ("stiffness", nq * nq), ("input_matrix", nq * r),
-            ("energy", 1), ("tips", 2 * r), ("tip_velocities", 2 * r), ("end_effector", 4), ("shadow", 2),
-            ("chord", r), ("abs_mass_matrix", nq * nq), ("abs_bias", nq), ("abs_stiffness", nq * nq),
-            ("abs_input_matrix", nq * r)]
+    from codegen.generate import _API
+    return [(name, batch) for name, _, _, _, batch in _API(nq, r) if batch]
 
 
 def _batch(lib, fn, q, qd, p, size):
