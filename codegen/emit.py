@@ -85,6 +85,7 @@ def _composed(name: str, doc: str, args: str, pieces, free_exprs, prelude, stati
             kept.append((t, e))
             need |= e.free_symbols
     kept.reverse()
+    kept, outs = _recse(kept, outs)
     names = {t: sp.Symbol(f"t{k}") for k, (t, _) in enumerate(kept)}
     kept = [(names[t], e.xreplace(names)) for t, e in kept]
     outs = [(arr, i, e.xreplace(names)) for arr, i, e in outs]
@@ -95,6 +96,32 @@ def _composed(name: str, doc: str, args: str, pieces, free_exprs, prelude, stati
         "temps": [(str(t), e) for t, e in kept],
         "outputs": outs,
     }
+
+
+def _recse(temps, outs):
+    """A light second CSE over a composed function's temporaries and outputs (small expressions, so
+    cheap): what the pieces share beyond equal temporaries (a product in both M's and F's) is computed
+    once.  The old and new temporaries are put in dependency order."""
+    exprs = [e for _, e in temps] + [e for _, _, e in outs]
+    new, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_cse2_"), optimizations="basic")
+    defs = dict(new)
+    defs.update((t, reduced[k]) for k, (t, _) in enumerate(temps))
+    order, done = [], set()
+    for root in [t for t, _ in temps] + [t for t, _ in new]:  # depth first, iteratively: deps first
+        stack = [(root, False)]
+        while stack:
+            sym, ready = stack.pop()
+            if sym in done:
+                continue
+            if ready:
+                done.add(sym)
+                order.append((sym, defs[sym]))
+                continue
+            stack.append((sym, True))
+            stack += [(d, False) for d in sorted(defs[sym].free_symbols & defs.keys(), key=str, reverse=True)
+                      if d not in done]
+    n = len(temps)
+    return order, [(arr, i, e) for (arr, i, _), e in zip(outs, reduced[n:])]
 
 
 def _prelude(syms_by_array, extra=()):
