@@ -3,7 +3,9 @@
 Tables: (1) per-evaluation cost of M and of forward dynamics on the ch2 arm (r = 2, n = 2) for every
 evaluation path; (2) whole simulations through the C loop against the numeric path; (3) scaling over
 topologies (bench/scaling.py, run in a subprocess with a private cache); the closed loop against the plant
-alone; verify-fe against one standalone FE run (bench/verify_fe.py, in a subprocess).
+alone; verify-fe against one standalone FE run (bench/verify_fe.py, in a subprocess); one state per call
+before and after issue 17 item 5; the emission with M and F CSE'd once and the split compile units
+(bench/emission.py, bench/compile_units.py, in subprocesses).
 """
 import os
 import platform
@@ -314,7 +316,14 @@ def main():
     print("  scaling table (cold derivation, emission and compile per topology) ...", file=sys.stderr, flush=True)
     scaling = subprocess.run([sys.executable, str(ROOT / "bench" / "scaling.py")], capture_output=True, text=True,
                              check=True).stdout
+    print("  emission (M and F CSE'd once) and split compile units ...", file=sys.stderr, flush=True)
+    emission = subprocess.run([sys.executable, str(ROOT / "bench" / "emission.py")], capture_output=True,
+                              text=True, check=True).stdout
+    units = subprocess.run([sys.executable, str(ROOT / "bench" / "compile_units.py")], capture_output=True,
+                           text=True, check=True).stdout
     text = head + ev + "\n" + sim + "\n" + loop + "\n" + fe + "\n### Scaling over topologies (cold, private cache)\n\n" + scaling
+    text += ("\n### Emission: M and F CSE'd once (bench/emission.py)\n\n" + emission
+             + "\n### Compile units built in parallel (bench/compile_units.py)\n\n" + units)
     (ROOT / "bench" / "RESULTS.md").write_text(text)
     print(text)
 
