@@ -3,8 +3,6 @@ built from the CSE of ``mass_matrix`` and ``bias`` instead of CSE'ing M and F ag
 emitted functions themselves (evaluated by a small interpreter of their unpack / temps / outputs,
 independent of any printer or compiler): the same numbers as the per-function emission, the reused
 functions emitted identically, no function with more ops."""
-import math
-
 import numpy as np
 import pytest
 import sympy as sp
@@ -14,17 +12,22 @@ from codegen.generate import COMPOSED, derive, model_functions
 
 
 def _run(f, arrays):
-    """Evaluate an emitted function dict on ``{array name: values}``; returns ``{out array: {index: value}}``."""
+    """Evaluate an emitted function dict on ``{array name: (samples, n) values}``, every sample at once;
+    returns ``{out array: {index: values}}``."""
     env = {}
+
+    def evaluate(e):
+        e = sp.sympify(e)
+        args = sorted(e.free_symbols, key=str)
+        return np.broadcast_to(sp.lambdify(args, e, "numpy")(*[env[str(s)] for s in args]), (n,)).astype(float)
+
+    n = len(next(iter(arrays.values())))
     for sym, rhs in f["unpack"]:
         if isinstance(rhs, str):  # an array reference such as "p[3]"
             name, idx = rhs[:-1].split("[")
-            env[sym] = arrays[name][int(idx)]
+            env[sym] = arrays[name][:, int(idx)]
         else:
-            env[sym] = float(rhs.subs({s: env[str(s)] for s in rhs.free_symbols}))
-    funcs = {"sin": math.sin, "cos": math.cos, "sqrt": math.sqrt}
-    evaluate = lambda e: float(sp.lambdify(sorted(e.free_symbols, key=str), e, [funcs, "math"])(  # noqa: E731
-        *[env[str(s)] for s in sorted(e.free_symbols, key=str)])) if getattr(e, "free_symbols", None) else float(e)
+            env[sym] = evaluate(rhs)
     for lhs, rhs in f["temps"]:
         env[lhs] = evaluate(rhs)
     out = {}
@@ -50,12 +53,13 @@ def test_composed_terms_equal_the_per_function_emission(modes):
     assert after["terms"]["ops"] < before["terms"]["ops"]
     rng = np.random.default_rng(3)
     nq, r, npar = len(model.q), topo.r, len(model.params)
-    for _ in range(3):
-        a = {"q": rng.normal(size=nq) * 0.3, "qd": rng.normal(size=nq), "u": rng.normal(size=r),
-             "p": rng.uniform(0.5, 2.0, size=npar), "z": rng.normal(size=nq) * 0.3, "zd": rng.normal(size=nq)}
-        for name in COMPOSED:
-            b, c = _run(before[name], a), _run(after[name], a)
-            assert b.keys() == c.keys() and all(b[k].keys() == c[k].keys() for k in b)
-            for arr in b:
-                x, y = np.array(list(b[arr].values())), np.array([c[arr][i] for i in b[arr]])
-                assert np.abs(x - y).max() <= 1e-12 * np.abs(x).max(), (name, arr)
+    S = 5  # random states and parameter vectors, evaluated together
+    a = {"q": rng.normal(size=(S, nq)) * 0.3, "qd": rng.normal(size=(S, nq)), "u": rng.normal(size=(S, r)),
+         "p": rng.uniform(0.5, 2.0, size=(S, npar)), "z": rng.normal(size=(S, nq)) * 0.3,
+         "zd": rng.normal(size=(S, nq))}
+    for name in COMPOSED:
+        b, c = _run(before[name], a), _run(after[name], a)
+        assert b.keys() == c.keys() and all(b[k].keys() == c[k].keys() for k in b)
+        for arr in b:
+            x, y = np.array(list(b[arr].values())), np.array([c[arr][i] for i in b[arr]])
+            assert np.abs(x).max() > 0 and np.abs(x - y).max() <= 1e-12 * np.abs(x).max(), (name, arr)
