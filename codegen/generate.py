@@ -159,8 +159,10 @@ def _API(nq: int, r: int):
 
 
 # ``terms`` is M (lower triangle) and b = B u - F - K q: built from the CSE of ``mass_matrix`` and of
-# ``bias``, run once each (before, ``terms`` CSE'd M and F a second time, ~40% of the emission; the
-# functions it reuses are emitted exactly as before).  {composed: (its M, its F)}
+# ``bias``, run once each, plus a light CSE pass over the result (emit._composed).  Before, ``terms``
+# CSE'd M and F a second time: a quarter of the emission's CPU time for r = 2 and 3, and more ops in
+# ``terms`` (bench/RESULTS.md).  The functions it reuses are emitted exactly as before.
+# {composed: (its M, its F)}
 COMPOSED = {"terms": ("mass_matrix", "bias"), "abs_terms": ("abs_mass_matrix", "abs_bias")}
 
 
