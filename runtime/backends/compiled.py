@@ -162,26 +162,37 @@ _LIBS: Dict[str, object] = {}
 RUNTIME_C = Path(__file__).resolve().parent / "c"
 
 
-def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str):
+def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str, units: int = None):
     """``(sources, cdef, stub header)`` that compile one generated model with the C runtime.
 
     The generated files hold the model's mathematics only; the solver, inputs, batch wrappers and
     simulation loops are the hand-written ``runtime/backends/c/flexlink_runtime.{h,c}``, compiled in
-    the same translation unit as the model (so the model's static helpers stay private) through a
-    glue header that names the model and its sizes.
+    the same translation unit as the model's static functions (which stay private) through a glue
+    header that names the model and its sizes.  A model whose header asks for several compile units
+    (``<NAME>_COMPILE_UNITS``) is compiled once per unit k, with ``FLEXLINK_UNIT(k)`` selecting its
+    functions, and the build compiles the units in parallel; ``units=1`` forces one unit.
     """
     up = cname.upper()
+    if units is None:
+        units = next((int(line.split()[2]) for line in header.splitlines()
+                      if line.startswith(f"#define {up}_COMPILE_UNITS ")), 1)
     glue_h = (f"/* glue: the flexlink C runtime for model {cname} */\n"
               f"#ifndef FLEXLINK_GLUE_{up}_H\n#define FLEXLINK_GLUE_{up}_H\n"
               f'#include "{cname}.h"\n'
               f"#define FLEXLINK_MODEL {cname}\n#define FLEXLINK_NQ {up}_NQ\n#define FLEXLINK_NU {up}_NU\n"
               f"#define FLEXLINK_BATCH_FUNCTIONS {up}_BATCH_FUNCTIONS\n"
               f'#include "flexlink_runtime.h"\n#endif\n')
-    glue_c = f'#include "{cname}_runtime.h"\n#include "{cname}.c.inc"\n#include "flexlink_runtime.c.inc"\n'
+
+    def unit(k):
+        select = f"#define FLEXLINK_UNIT(k) ((k) == {k})\n" if units > 1 else ""
+        runtime = '#include "flexlink_runtime.c.inc"\n' if k == 0 else ""
+        return f'{select}#include "{cname}_runtime.h"\n#include "{cname}.c.inc"\n{runtime}'
+
     sources = {f"{cname}.h": header, f"{cname}.c.inc": model_c, f"{cname}_runtime.h": glue_h,
-               f"{cname}_runtime.c": glue_c,
+               f"{cname}_runtime.c": unit(0),
                "flexlink_runtime.h": (RUNTIME_C / "flexlink_runtime.h").read_text(),
                "flexlink_runtime.c.inc": (RUNTIME_C / "flexlink_runtime.c").read_text()}
+    sources.update({f"{cname}_unit{k}.c": unit(k) for k in range(1, units)})
     cdef = (RUNTIME_C / "flexlink_runtime.cdef").read_text().replace("@MODEL@", cname) + model_cdef
     return sources, cdef, f"{cname}_runtime.h"
 
@@ -236,6 +247,25 @@ def _rows(a, width: int, what: str) -> np.ndarray:
     if a.shape[-1] != width or a.ndim != 2:
         raise ValueError(f"{what}: expected shape (N, {width}) or ({width},), got {np.shape(a)}")
     return a
+
+
+_NDARRAY = np.ndarray
+
+
+class _OneState:
+    """Buffers of one-state calls: ``xu = [q; qd; u]`` with views ``q, qd, x = [q; qd], u``, the outputs
+    ``fd_out`` (1, nq) and ``sd_out`` (2 nq,), their C pointers cast once, and the packed C wrappers."""
+    __slots__ = ("p", "pp", "xu", "q", "qd", "x", "u", "pxu", "fd_out", "pfd", "sd_out", "psd", "fd", "sd", "shape")
+
+    def __init__(self, lib, p, nq, r):
+        ptr = lambda a: lib.ffi.cast("double *", lib.ffi.from_buffer(a))  # noqa: E731
+        self.p, self.pp = p, ptr(p)  # p is kept: the pointer points into it
+        self.xu = np.zeros(2 * nq + r)
+        self.q, self.qd, self.x, self.u = self.xu[:nq], self.xu[nq:2 * nq], self.xu[:2 * nq], self.xu[2 * nq:]
+        self.fd_out, self.sd_out = np.zeros((1, nq)), np.zeros(2 * nq)
+        self.pxu, self.pfd, self.psd = ptr(self.xu), ptr(self.fd_out), ptr(self.sd_out)
+        self.fd, self.sd = lib.fn("forward_dynamics_xu"), lib.fn("state_derivative_xu")
+        self.shape = (nq,)
 
 
 class CompiledModel:
@@ -319,26 +349,31 @@ class CompiledModel:
                 self.evaluate("abs_stiffness", z, zd, p, (n, n)), self.evaluate("abs_input_matrix", z, zd, p, (n, self.r)))
 
     # ------------------------------------------------------------------ one state, cheaply
-    def _single(self):
-        """Preallocated buffers and their C pointers for one-state calls (made once)."""
-        if getattr(self, "_one", None) is None:
-            ffi, nq = self.lib.ffi, self.nq
-            bufs = {k: np.zeros(n) for k, n in (("x", 2 * nq), ("u", self.r), ("out", 2 * nq))}
-            ptr = {k: ffi.cast("double *", ffi.from_buffer(b)) for k, b in bufs.items()}
-            ptr["p"] = ffi.cast("double *", ffi.from_buffer(self.p))
-            ptr["qd"] = ptr["x"] + nq
-            self._one = (bufs, ptr, self.lib.fn("state_derivative"), self.lib.fn("forward_dynamics"))
-        return self._one
+    # One call per state (solve_ivp's way) costs Python overhead on top of the C; each step below was
+    # timed (bench/run.py's single-call rows, before and after).  The state goes into ONE preallocated
+    # buffer xu = [q; qd; u] through prebuilt views (numpy converts the dtype and checks the length), a C
+    # wrapper takes that one pointer, the result is a fresh copy of a preallocated output of the final
+    # shape; the pointers are cast once.
+    _one = None
+
+    def _single(self) -> "_OneState":
+        """The one-state buffers, views and C pointers (made once; again when ``self.p`` was replaced)."""
+        one = self._one
+        if one is None or one.p is not self.p:
+            one = self._one = _OneState(self.lib, self.p, self.nq, self.r)
+        return one
 
     def state_derivative(self, x, u) -> np.ndarray:
         """``x' = f(x, u)`` for ONE state ``x = [q; qd]`` (2 nq,) and torques ``u`` (r,), with the
         arm's parameters: the cheap single call (preallocated buffers, no per-call conversion)."""
-        bufs, ptr, fx, _ = self._single()
-        bufs["x"][:] = x
-        bufs["u"][:] = u
-        if fx(ptr["x"], ptr["u"], ptr["p"], ptr["out"]):
-            raise SimulationError(f"state_derivative: the mass matrix is not positive definite at x = {bufs['x']}")
-        return bufs["out"].copy()
+        one = self._one
+        if one is None or one.p is not self.p:
+            one = self._single()
+        one.x[...] = x
+        one.u[...] = u
+        if one.sd(one.pxu, one.pp, one.psd):
+            raise SimulationError(f"state_derivative: the mass matrix is not positive definite at x = {one.x}")
+        return one.sd_out.copy()
 
     def rhs(self, t, x, u=None) -> np.ndarray:
         """``rhs(t, x, u)`` for ``scipy.integrate.solve_ivp`` (``u`` defaults to zero torque):
@@ -348,15 +383,16 @@ class CompiledModel:
     def forward_dynamics(self, q, qd, tau, p=None) -> np.ndarray:
         """``q''`` (N, nq) for rows of ``q, qd, tau`` (one state: shape (1, nq)); ``p`` a parameter
         vector, or one per row."""
-        if p is None and type(q) is np.ndarray and type(qd) is np.ndarray and q.shape == qd.shape == (self.nq,):
-            bufs, ptr, _, fd = self._single()
-            nq = self.nq
-            bufs["x"][:nq] = q
-            bufs["x"][nq:] = qd
-            bufs["u"][:] = tau
-            if fd(ptr["x"], ptr["qd"], ptr["u"], ptr["p"], ptr["out"]):
+        one = self._one
+        if one is None or one.p is not self.p:
+            one = self._single()
+        if p is None and type(q) is _NDARRAY and type(qd) is _NDARRAY and q.shape == qd.shape == one.shape:
+            one.q[...] = q
+            one.qd[...] = qd
+            one.u[...] = tau
+            if one.fd(one.pxu, one.pp, one.pfd):
                 raise SimulationError("forward dynamics: the mass matrix of row 0 is not positive definite")
-            return bufs["out"][:nq].copy()[None, :]
+            return one.fd_out.copy()
         q, qd = _rows(q, self.nq, "q"), _rows(qd, self.nq, "qd")
         tau = _rows(tau, self.r, "tau")
         n = q.shape[0]
