@@ -326,8 +326,9 @@ def only_closed_loop():
     start = text.index(LOOP_HEADER)
     end = text.index("\n### ", start + 1) + 1
     old = text[start:end]
-    when = old.split("measured ", 1)[1][:10] if "measured 20" in old else \
-        text.split(" on ", 1)[1][:10]   # the whole file's run date
+    import re
+    m = re.search(r"measured (20\d\d-\d\d-\d\d)", old)
+    when = m.group(1) if m else text.split(" on ", 1)[1][:10]   # else the whole file's run date
     kept = [ln for ln in old.splitlines()
             if ln.startswith("| closed loop") and not ln.startswith("| closed loop before")]
     plant = [ln.split("|")[2].strip() for ln in old.splitlines() if ln.startswith("| plant alone")]
