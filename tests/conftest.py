@@ -45,6 +45,8 @@ def rng():
 # set (`pytest -m "not slow" --durations=0`, 2026-12-15; 531 s in all, 81 s without them).  `make test`
 # and CI run everything.
 SLOW_IN_FAST_LOOP = {
+    'tests/test_optimize_oracle.py::test_minimum_time_with_radau',  # 5.6 s (added session 5)
+    'tests/test_cli.py::test_tip_deflection_columns_use_each_shapes_tip_value',  # 5 s (added session 5)
     'tests/test_chain.py::test_numeric_equality_random_states[modes0]',  # 2.7 s
     'tests/test_chain.py::test_numeric_equality_random_states[modes1]',  # 4.1 s
     'tests/test_cli.py::test_simulate_writes_the_output_contract',  # 2.1 s
