@@ -91,3 +91,38 @@ def test_single_follows_a_replaced_parameter_vector_and_refuses_an_indefinite_ma
             cm.state_derivative(np.concatenate([q, qd]), tau)
     finally:
         cm.p = old
+
+
+def test_two_threads_sharing_one_model_get_their_own_answers(model):
+    """The C call runs without the GIL; with buffers shared between threads another thread's inputs
+    overwrote them mid-call (found in review: about 19 wrong results in 20000 calls per thread)."""
+    import threading
+    cm, rng = model
+    states = [np.concatenate(_state(rng, cm)[:2]) for _ in range(2)]
+    u = rng.normal(size=cm.r)
+    want = [cm.state_derivative(x, u) for x in states]
+    wrong = [0, 0]
+
+    def work(k):
+        for _ in range(20000):
+            if not np.array_equal(cm.state_derivative(states[k], u), want[k]):
+                wrong[k] += 1
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert wrong == [0, 0]
+
+
+@pytest.mark.parametrize("call", [
+    lambda cm: cm.state_derivative(np.zeros(1), np.zeros(cm.r)),       # x of length 1 would broadcast
+    lambda cm: cm.state_derivative(np.zeros(2 * cm.nq), np.zeros(1)),  # tau of length 1 with r = 2
+    lambda cm: cm.forward_dynamics(np.zeros(cm.nq), np.zeros(cm.nq), np.zeros(1)),
+    lambda cm: cm.state_derivative([0.0] * (2 * cm.nq + 1), 0.0),
+])
+def test_single_calls_refuse_wrong_lengths(model, call):
+    cm, _ = model
+    with pytest.raises(ValueError):
+        call(cm)

@@ -303,3 +303,19 @@ def test_c_that_does_not_compile_is_a_build_error_naming_the_module(tmp_path, mo
     with pytest.raises(BuildError, match=r"building _flexlink_bad\w* failed"):
         build_extension("bad", src, "double bad(double x);", "bad.h")
     assert not list((tmp_path / "cache" / "build").glob("*.so"))
+
+
+def test_environment_cflags_are_part_of_the_cache_key(tmp_path, monkeypatch):
+    """distutils adds $CFLAGS to the compile line: a library built with CFLAGS=-DVAL=2 must not be
+    loaded later by a process without it (found in review: the cached 2 came back)."""
+    import shutil
+    from runtime.backends.build import build_extension
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("FLEXLINK_CACHE", str(tmp_path / "cache"))
+    src = {"probe.h": "double probe(void);\n",
+           "probe.c": "#ifndef VAL\n#define VAL 1\n#endif\ndouble probe(void) { return VAL; }\n"}
+    monkeypatch.setenv("CFLAGS", "-DVAL=2")
+    assert build_extension("probe", src, "double probe(void);", "probe.h").lib.probe() == 2.0
+    monkeypatch.delenv("CFLAGS")
+    assert build_extension("probe", src, "double probe(void);", "probe.h").lib.probe() == 1.0

@@ -87,12 +87,44 @@ def test_compiled_oracle_gives_the_interpreted_plan(transcription):
     assert np.max(np.abs(b.tau - a.tau)) < 1e-6 * np.max(np.abs(a.tau))
 
 
-def test_auto_compiles_only_large_radau_problems():
-    from runtime.app.optimize import plan_motion
+def test_auto_compiles_only_large_radau_problems(monkeypatch):
+    import runtime.app.optimize as opt
     text = LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\nmax_iter = 1')
     sc, spec = _spec(text)
     assert spec.compile == "auto"
-    assert plan_motion(sc.arm, spec, progress=False).compile == "none"  # ~200 variables
+    plan = opt.plan_motion(sc.arm, spec, progress=False)
+    assert plan.compile == "none" and plan.stats["n_variables"] < opt.AUTO_COMPILE_MIN_VARIABLES
+    monkeypatch.setattr(opt, "AUTO_COMPILE_MIN_VARIABLES", plan.stats["n_variables"] - 1)
+    assert opt.plan_motion(sc.arm, spec, progress=False).compile == "c"  # just above the threshold
+
+
+def test_a_failed_oracle_compile_falls_back_under_auto_and_is_one_error_under_c(monkeypatch):
+    """A compiler that runs but fails on the oracle: "auto" plans with the interpreter and says so,
+    "c" is CompilerNotFound (one line); no JIT directory is left behind."""
+    import glob
+    import tempfile
+    import runtime.app.optimize as opt
+    from runtime.backends.build import CompilerNotFound
+    real = opt.point_function
+
+    def failing(ca, fsd, p, nx, r, opts=None):
+        if opts:
+            raise opt._OracleBuildFailed("Compilation failed (simulated)")
+        return real(ca, fsd, p, nx, r, opts)
+
+    monkeypatch.setattr(opt, "point_function", failing)
+    monkeypatch.setattr(opt, "AUTO_COMPILE_MIN_VARIABLES", 0)
+    before = set(glob.glob(f"{tempfile.gettempdir()}/flexlink_jit_*"))
+    said = []
+    sc, spec = _spec(LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\nmax_iter = 1'))
+    plan = opt.plan_motion(sc.arm, spec, progress=False, say=said.append)
+    assert plan.compile == "none"
+    assert any("could not build the oracle" in m and "interpreted" in m for m in said), said
+    sc, spec = _spec(LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\ncompile = "c"'))
+    with pytest.raises(CompilerNotFound) as e:
+        opt.plan_motion(sc.arm, spec, progress=False)
+    assert "\n" not in str(e.value) and 'compile = "none"' in str(e.value)
+    assert set(glob.glob(f"{tempfile.gettempdir()}/flexlink_jit_*")) <= before
 
 
 # ------------------------------------------------------------------ minimum time with Radau
@@ -131,6 +163,12 @@ def test_ipopt_options_reach_ipopt():
     ('mu_strategy = "fast"', "optimize.ipopt.mu_strategy"),
     ("mumps_pivtol = -1.0", "optimize.ipopt.mumps_pivtol"),
     ("acceptable_iter = 2.5", "optimize.ipopt.acceptable_iter"),
+    # inside the type but outside ipopt's range: ipopt would refuse them (an internal error before)
+    ("bound_frac = 0.9", "optimize.ipopt.bound_frac"),
+    ("mumps_pivtol = 5.0", "optimize.ipopt.mumps_pivtol"),
+    ("acceptable_iter = 9223372036854775807", "optimize.ipopt.acceptable_iter"),
+    ("limited_memory_max_history = 3000000000", "optimize.ipopt.limited_memory_max_history"),
+    ("max_cpu_time = 0.0", "optimize.ipopt.max_cpu_time"),
 ])
 def test_bad_ipopt_options_name_the_option(body, where):
     text = LINK.format(g=0.0, initial=0.0, extra=f"[optimize.ipopt]\n{body}")
@@ -138,3 +176,25 @@ def test_bad_ipopt_options_name_the_option(body, where):
         _spec(text)
     msg = str(e.value)
     assert "\n" not in msg and msg.startswith(where), msg
+
+
+def test_every_allowed_ipopt_option_at_its_range_ends_is_accepted_by_ipopt():
+    """The allowlist's ranges are ipopt's: each option at the closed ends of its range (or a value
+    inside an open end) is taken by ipopt itself, on a one-variable problem."""
+    import casadi as ca
+    from runtime.app.optimize import IPOPT_OPTIONS, _ipopt_options
+    x = ca.SX.sym("x")
+    for key, kind in IPOPT_OPTIONS.items():
+        if isinstance(kind[0], str):
+            values = list(kind)
+        else:
+            typ, lo, hi, lo_open, hi_open = kind
+            a = lo if not lo_open else (lo + 1e-3 if typ is float else lo + 1)
+            b = hi if not hi_open and np.isfinite(hi) else a * 10 + 1
+            values = [typ(a), typ(b)]
+        for v in values:
+            opts = {f"ipopt.{k}": w for k, w in _ipopt_options({key: v}).items()}
+            opts.update({"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"})
+            solver = ca.nlpsol("s", "ipopt", {"x": x, "f": (x - 1) ** 2}, opts)
+            solver(x0=0.0)
+            assert solver.stats()["return_status"] != "Invalid_Option", (key, v)

@@ -20,8 +20,17 @@ TOL = 1e-12
 
 # every function of the model API with a batch wrapper: (name, output size), from the API's own table
 def _sizes(nq, r):
+    # written out from the functions' meaning, deliberately NOT read from codegen.generate._API (the
+    # table the batch wrappers are generated from): a wrong size there must fail here, not agree
+    return [("mass_matrix", nq * nq), ("bias", nq), ("stiffness", nq * nq), ("input_matrix", nq * r),
+            ("energy", 1), ("tips", 2 * r), ("tip_velocities", 2 * r), ("end_effector", 4), ("shadow", 2),
+            ("chord", r), ("abs_mass_matrix", nq * nq), ("abs_bias", nq), ("abs_stiffness", nq * nq),
+            ("abs_input_matrix", nq * r)]
+
+
+def test_the_size_table_covers_every_batched_function():
     from codegen.generate import _API
-    return [(name, batch) for name, _, _, _, batch in _API(nq, r) if batch]
+    assert {name for name, _, _, _, batch in _API(6, 2) if batch} == {name for name, _ in _sizes(6, 2)}
 
 
 def _batch(lib, fn, q, qd, p, size):

@@ -68,20 +68,27 @@ OPT_KEYS = {"objective", "final", "initial", "duration", "intervals", "torque_li
             "deflection_limit", "end_effector_path_tolerance", "substeps", "rk4_h_omega", "hessian",
             "compile", "coast_time", "max_iter", "tolerance", "min_duration", "max_duration", "time_effort_weight",
             "transcription", "collocation_degree", "collocation_h_omega", "elements", "ipopt"}
-# [optimize.ipopt]: ipopt options a scenario may set, with their types (an allowlist: nothing that
-# names a file or a library, and only plain values; anything else is one line and exit 2)
-IPOPT_OPTIONS = {"mu_strategy": ("adaptive", "monotone"), "mu_init": float, "mumps_pivtol": float,
-                 "acceptable_tol": float, "acceptable_iter": int, "max_cpu_time": float, "bound_push": float,
-                 "bound_frac": float, "nlp_scaling_method": ("gradient-based", "none"),
-                 "constr_viol_tol": float, "dual_inf_tol": float, "limited_memory_max_history": int}
+# [optimize.ipopt]: ipopt options a scenario may set, with their types and ipopt's own ranges (an
+# allowlist: nothing that names a file or a library, and only plain values; anything else, or a value
+# ipopt would reject, is one line and exit 2).  Numbers: (kind, low, high, low_open, high_open).
+_INT_MAX = 2 ** 31 - 1
+IPOPT_OPTIONS = {"mu_strategy": ("adaptive", "monotone"), "nlp_scaling_method": ("gradient-based", "none"),
+                 "mu_init": (float, 0.0, math.inf, True, True), "mumps_pivtol": (float, 0.0, 1.0, False, False),
+                 "acceptable_tol": (float, 0.0, math.inf, True, True),
+                 "acceptable_iter": (int, 0, _INT_MAX, False, False),
+                 "max_cpu_time": (float, 0.0, math.inf, True, True),
+                 "bound_push": (float, 0.0, math.inf, True, True), "bound_frac": (float, 0.0, 0.5, True, False),
+                 "constr_viol_tol": (float, 0.0, math.inf, True, True),
+                 "dual_inf_tol": (float, 0.0, math.inf, True, True),
+                 "limited_memory_max_history": (int, 0, _INT_MAX, False, False)}
 EXACT_HESSIAN_MAX_SUBSTEPS = 4000  # exact measured to 2040 sub-steps (22 iterations); above, L-BFGS (memory)
 # transcription = "auto": RK4 multiple shooting up to this many sub-steps in all (the 1-mode arms:
 # 2040 on ch2 Ex3), Radau collocation above (the 2-mode ch2 Ex3 arm needs 5860 RK4 sub-steps)
 RK4_MAX_SUBSTEPS = 2500
 # Radau: the Lagrangian's Hessian is block-diagonal per element, so exact up to this many points
 EXACT_HESSIAN_MAX_POINTS = 20000
-# -O0 compiles faster but measured no faster than the interpreter (bench/OPTIMIZE.md); -O1 pays
-# only for long or repeated solves, so the interpreted oracle is the default (compile = "none")
+# the JIT's optimisation level (-O0 measured no faster than the interpreter when whole sub-steps
+# were compiled; -O1 compiles the point function in seconds)
 # compile = "auto": the oracle is compiled (the state derivative at one point and its derivatives,
 # seconds of compiling) for Radau problems above this many variables; below, the interpreter's
 # solve is short enough that the compile would not pay (bench/OPTIMIZE.md)
@@ -126,12 +133,19 @@ def _ipopt_options(raw) -> Dict[str, object]:
         kind = IPOPT_OPTIONS.get(key)
         if kind is None:
             raise ScenarioError(f"{where}: not an option a scenario may set (allowed: {', '.join(sorted(IPOPT_OPTIONS))})")
-        if isinstance(kind, tuple):
+        if isinstance(kind[0], str):
             out[key] = _choice(where, v, kind)
-        elif kind is int:
-            out[key] = _int(where, v, 1)
+            continue
+        typ, lo, hi, lo_open, hi_open = kind
+        if typ is int:
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ScenarioError(f"{where}: must be a whole number, got {v!r}")
         else:
-            out[key] = _num(where, v, positive=True)
+            v = _num(where, v)
+        if v < lo or v > hi or (lo_open and v == lo) or (hi_open and v == hi):
+            raise ScenarioError(f"{where}: must be in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}, "
+                                f"got {v:g}")
+        out[key] = v
     return out
 
 
@@ -330,8 +344,53 @@ class _StdoutToStderr:
         return False
 
 
+class _OracleBuildFailed(RuntimeError):
+    """CasADi's JIT could not compile the oracle (the compiler runs but fails on the code)."""
+
+
+def point_function(ca, fsd, p, nx: int, r: int, opts=None):
+    """The model's state derivative at ONE point, ``f(x, u)`` with the parameters ``p`` folded in, as a
+    CasADi Function; with JIT ``opts`` it and every derivative CasADi takes of it are compiled to C."""
+    xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", r)
+    try:
+        return ca.Function("flexlink_point", [xs, us], [fsd(xs, us, p)], opts or {})
+    except RuntimeError as exc:
+        if opts:
+            raise _OracleBuildFailed(str(exc).strip().splitlines()[-1][:200]) from None
+        raise
+
+
 def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
-    """Solve the rest-to-rest problem of ``spec`` on ``arm``'s generated CasADi model."""
+    """Solve the rest-to-rest problem of ``spec`` on ``arm``'s generated CasADi model.
+
+    ``compile = "auto"``: the oracle is compiled for Radau problems above AUTO_COMPILE_MIN_VARIABLES
+    when there is a C compiler, and stays interpreted (one progress line says why) if the compiler
+    fails on it; ``compile = "c"``: a failure is an error (``CompilerNotFound``, one line)."""
+    import shutil
+    import tempfile
+    from ..backends.build import CompilerNotFound
+    say_ = say or (lambda m: None)
+    jit_dir = [None]
+
+    def make_dir():
+        jit_dir[0] = tempfile.mkdtemp(prefix="flexlink_jit_")  # CasADi writes sources and objects here
+        return jit_dir[0]
+
+    try:
+        try:
+            return _plan_motion(arm, spec, progress, say, make_dir, allow_c=True)
+        except _OracleBuildFailed as exc:
+            if spec.compile == "c":
+                raise CompilerNotFound(f"optimize: the C compiler could not build the oracle ({exc}); "
+                                       "use compile = \"none\"") from None
+            say_(f"the C compiler could not build the oracle ({exc}): the oracle stays interpreted")
+            return _plan_motion(arm, spec, progress, say, make_dir, allow_c=False)
+    finally:
+        if jit_dir[0]:
+            shutil.rmtree(jit_dir[0], ignore_errors=True)
+
+
+def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool) -> Plan:
     import casadi as ca
     from ..backends.casadi_backend import casadi_functions
     from ..backends.compiled import CompiledModel
@@ -374,24 +433,23 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
             f"sub-steps per interval, h |lambda| = {h_omega:.3f} at the longest duration")
 
     n_vars = nx * (N + 1) + r * (N + 1) + (nx * N * K * d if method == "radau" else 0)
-    compile_c = spec.compile == "c"
-    if spec.compile == "auto" and method == "radau" and n_vars > AUTO_COMPILE_MIN_VARIABLES:
-        from ..backends.build import CompilerNotFound, require_compiler
+    from ..backends.build import CompilerNotFound, compiler, require_compiler
+    compile_c = allow_c and (spec.compile == "c" or (spec.compile == "auto" and method == "radau"
+                                                     and n_vars > AUTO_COMPILE_MIN_VARIABLES))
+    if compile_c:
         try:
             require_compiler()
-            compile_c = True
         except CompilerNotFound:
+            if spec.compile == "c":
+                raise
             say("no C compiler: the oracle stays interpreted")
+            compile_c = False
     fx = lambda xx, uu: fsd(xx, uu, p)  # noqa: E731  (parameters folded in as constants)
-    point_opts, tmp = {}, None
+    point_opts = {}
     if compile_c:
-        from ..backends.build import compiler, require_compiler
-        require_compiler()
-        import tempfile
-        tmp = tempfile.mkdtemp(prefix="flexlink_jit_")  # CasADi writes its sources and objects here, not in cwd
         jit = {"jit": True, "compiler": "shell", "jit_name": "jit", "jit_cleanup": True,
                "jit_options": {"compiler": compiler(), "flags": list(JIT_FLAGS), "verbose": False,
-                               "directory": tmp, "cleanup": True}}
+                               "directory": make_dir(), "cleanup": True}}
         # the state derivative at ONE point and every derivative CasADi takes of it (to second
         # order) compiled to C; the sub-steps / elements are MX graphs of calls to it
         point_opts = dict(jit, der_options=dict(jit, der_options=dict(jit, der_options=jit)))
@@ -399,8 +457,7 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         # one RK4 sub-step, u linear across the interval
         Sym = ca.MX if compile_c else ca.SX
         if compile_c:
-            xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", r)
-            fx = ca.Function("flexlink_point", [xs, us], [fsd(xs, us, p)], point_opts)
+            fx = point_function(ca, fsd, p, nx, r, point_opts)
         x, u0, u1 = Sym.sym("x", nx), Sym.sym("u0", r), Sym.sym("u1", r)
         s, H = Sym.sym("s"), Sym.sym("H")
         ds = 1.0 / m
@@ -433,7 +490,8 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
         from .optimize_collocation import build_radau
         from .optimize_collocation import state_scale
         Sx = state_scale(_state_matrix(arm, q0, tau0), nq, r)
-        Z, XS, continuity, defects = build_radau(fx, X, U, Hk, N, K, d, nx, r, point_opts, Sx)  # XS: nx x (N K d)
+        point = point_function(ca, fsd, p, nx, r, point_opts) if compile_c else None
+        Z, XS, continuity, defects = build_radau(fx, X, U, Hk, N, K, d, nx, r, point, Sx)  # XS: nx x (N K d)
 
     def add(expr, lo, hi):
         expr = ca.vec(expr)
@@ -577,7 +635,12 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     say(f"{N} intervals x " + (f"{m} RK4 sub-steps" if method == "rk4" else f"{K} Radau elements x {d} points")
         + f", {nlp['x'].shape[0]} variables, {nlp['g'].shape[0]} constraints, "
         f"{hessian} Hessian, oracle {'compiled to C (CasADi JIT)' if compile_c else 'interpreted (SX/MX VM)'}")
-    solver = ca.nlpsol("flexlink_optimize", "ipopt", nlp, opts)
+    try:
+        solver = ca.nlpsol("flexlink_optimize", "ipopt", nlp, opts)  # compiles the oracle's derivatives
+    except RuntimeError as exc:
+        if compile_c:
+            raise _OracleBuildFailed(str(exc).strip().splitlines()[-1][:200]) from None
+        raise
     build_time = time.perf_counter() - t_build
     say(f"problem built in {build_time:.1f} s; solving")
     t0, c0 = time.perf_counter(), time.process_time()

@@ -26,7 +26,7 @@ import numpy as np
 __all__ = ["radau_matrices", "build_radau", "collocation_times", "butcher_matrix", "stability_modulus",
            "numerical_damping", "element_h_omega", "DAMPING_BUDGET", "MAX_H_OMEGA"]
 
-# The default element size (``collocation_h_omega = "auto"``): the largest ``h omega`` (at most
+# The default element size (no ``collocation_h_omega`` in the scenario): the largest ``h omega`` (at most
 # MAX_H_OMEGA, for phase accuracy) at which Radau's numerical damping of the fastest mode, summed
 # over the whole move, stays under DAMPING_BUDGET.  Evidence for the budget (bench/OPTIMIZE.md): the
 # planner exploits damping its model has and the arm has not; on the 1-mode ch2 Ex3 arm RK4 plans
@@ -115,10 +115,11 @@ def state_scale(A, nq, r):
     return S
 
 
-def build_radau(fx, X, U, Hk, N, K, d, nx, r, opts=None, S=None):
+def build_radau(fx, X, U, Hk, N, K, d, nx, r, point=None, S=None):
     """The collocation part of the NLP.
 
-    ``fx(x, u)``: the state derivative (SX); ``X`` (``nx x (N + 1)``), ``U`` (``r x (N + 1)``) the
+    ``fx(x, u)``: the state derivative (SX), or ``point`` (a compiled CasADi Function of ``(x, u)``,
+    ``optimize.point_function``) to call from an MX element instead; ``X`` (``nx x (N + 1)``), ``U`` (``r x (N + 1)``) the
     knot states and torques (MX); ``Hk`` the interval length (MX or float); ``S`` the state scale
     (``state_scale``).  Returns ``(Z, XS, continuity, defects)``: ``Z`` the scaled collocation
     states ``S x`` (MX symbol, ``nx x (N K d)``, the extra decision variables), ``XS`` the physical
@@ -133,12 +134,10 @@ def build_radau(fx, X, U, Hk, N, K, d, nx, r, opts=None, S=None):
     Zs = ca.SX.sym("Z", nx, d)
     u0, u1 = ca.SX.sym("u0", r), ca.SX.sym("u1", r)
     s0, H = ca.SX.sym("s0"), ca.SX.sym("H")
-    if opts:
+    if point is not None:
         # compiled oracle: only the state derivative at ONE point (and the derivatives CasADi takes
         # of it) goes to C; the element is an MX graph of calls to it.  Compiling the whole element
         # (d state derivatives) and its Hessian instead took 170-740 s of compiling per problem.
-        xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", r)
-        point = ca.Function("flexlink_point", [xs, us], [fx(xs, us)], opts)
         fx = point
         x0, Zs = ca.MX.sym("x0", nx), ca.MX.sym("Z", nx, d)
         u0, u1 = ca.MX.sym("u0", r), ca.MX.sym("u1", r)

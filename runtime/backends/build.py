@@ -1,7 +1,7 @@
 """Compile C sources through cffi (API mode) into an on-disk cache keyed by content.
 
-The key hashes the sources, the cdef, the compiler (its ``--version`` line), the flags and the Python
-ABI, so any change rebuilds and nothing stale is ever loaded.  Builds run in a private temporary
+The key hashes the sources, the cdef, the compiler (its ``--version`` line), the flags, the build
+variables of the environment (``BUILD_ENV``) and the Python ABI, so any change rebuilds and nothing stale is ever loaded.  Builds run in a private temporary
 directory and the finished extension is moved into place with an atomic rename, under an advisory
 file lock: several processes asking for the same library at once build it once and all load the
 same file.
@@ -32,6 +32,11 @@ __all__ = ["CompilerNotFound", "BuildError", "CacheUnavailable", "build_cache_di
 
 # -g0: no debug information in generated code (Python's own CFLAGS carry -g; it only adds compile time)
 FLAGS = ("-O2", "-std=c99", "-fno-math-errno", "-g0")
+
+
+# environment variables distutils adds to the compile and link lines (customize_compiler): part of
+# the key, or a build with CFLAGS=-DX would be loaded later without it
+BUILD_ENV = ("CC", "CFLAGS", "CPPFLAGS", "LDFLAGS", "LDSHARED", "CCSHARED", "AR", "ARFLAGS")
 
 
 class CompilerNotFound(RuntimeError):
@@ -118,7 +123,8 @@ def build_extension(label: str, sources: Dict[str, str], cdef: str, header: str,
     ident = _compiler_identity(cc)
     h = hashlib.sha256()
     for part in (label, cdef, header, cc, ident, " ".join(flags), sys.implementation.cache_tag,
-                 sysconfig.get_config_var("EXT_SUFFIX") or "", sysconfig.get_config_var("CFLAGS") or ""):
+                 sysconfig.get_config_var("EXT_SUFFIX") or "", sysconfig.get_config_var("CFLAGS") or "",
+                 *(f"{v}={os.environ.get(v, '')}" for v in BUILD_ENV)):
         h.update(part.encode())
         h.update(b"\0")
     for name in sorted(sources):

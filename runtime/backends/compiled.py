@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import shutil
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Dict
@@ -174,8 +175,10 @@ def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str, unit
     """
     up = cname.upper()
     if units is None:
-        units = next((int(line.split()[2]) for line in header.splitlines()
-                      if line.startswith(f"#define {up}_COMPILE_UNITS ")), 1)
+        try:
+            units = Library._define(header, f"{up}_COMPILE_UNITS")
+        except KeyError:  # a model generated before split units: one unit
+            units = 1
     glue_h = (f"/* glue: the flexlink C runtime for model {cname} */\n"
               f"#ifndef FLEXLINK_GLUE_{up}_H\n#define FLEXLINK_GLUE_{up}_H\n"
               f'#include "{cname}.h"\n'
@@ -255,17 +258,29 @@ _NDARRAY = np.ndarray
 class _OneState:
     """Buffers of one-state calls: ``xu = [q; qd; u]`` with views ``q, qd, x = [q; qd], u``, the outputs
     ``fd_out`` (1, nq) and ``sd_out`` (2 nq,), their C pointers cast once, and the packed C wrappers."""
-    __slots__ = ("p", "pp", "xu", "q", "qd", "x", "u", "pxu", "fd_out", "pfd", "sd_out", "psd", "fd", "sd", "shape")
+    __slots__ = ("p", "pp", "xu", "q", "qd", "x", "u", "pxu", "fd_out", "pfd", "sd_out", "psd", "fd", "sd", "shape",
+                 "xshape", "ushape")
 
     def __init__(self, lib, p, nq, r):
-        ptr = lambda a: lib.ffi.cast("double *", lib.ffi.from_buffer(a))  # noqa: E731
+        ptr = lib.ptr
         self.p, self.pp = p, ptr(p)  # p is kept: the pointer points into it
         self.xu = np.zeros(2 * nq + r)
         self.q, self.qd, self.x, self.u = self.xu[:nq], self.xu[nq:2 * nq], self.xu[:2 * nq], self.xu[2 * nq:]
         self.fd_out, self.sd_out = np.zeros((1, nq)), np.zeros(2 * nq)
         self.pxu, self.pfd, self.psd = ptr(self.xu), ptr(self.fd_out), ptr(self.sd_out)
         self.fd, self.sd = lib.fn("forward_dynamics_xu"), lib.fn("state_derivative_xu")
-        self.shape = (nq,)
+        self.shape, self.xshape, self.ushape = (nq,), (2 * nq,), (r,)
+
+
+def _put_u(one: _OneState, u):
+    """The torques into the one-state buffer: a scalar (every joint) or exactly ``r`` values."""
+    if type(u) is _NDARRAY and u.shape == one.ushape:
+        one.u[...] = u
+        return
+    a = np.asarray(u, dtype=float)
+    if a.shape != () and a.shape != one.ushape:
+        raise ValueError(f"tau: expected a number or shape {one.ushape}, got {a.shape}")
+    one.u[...] = a
 
 
 class CompiledModel:
@@ -299,6 +314,7 @@ class CompiledModel:
             raise RuntimeError(f"parameter vector of {self.lib.topology.name} has {self.lib.np} entries, "
                                f"the arm gives {self.p.size}: generated code and runtime disagree")
         self.model_hash = self.lib.model_hash
+        self._tls = threading.local()  # the one-state buffers, one set per thread (cffi drops the GIL)
 
     # ------------------------------------------------------------------ evaluation
     def _params(self, p, n):
@@ -354,23 +370,28 @@ class CompiledModel:
     # buffer xu = [q; qd; u] through prebuilt views (numpy converts the dtype and checks the length), a C
     # wrapper takes that one pointer, the result is a fresh copy of a preallocated output of the final
     # shape; the pointers are cast once.
-    _one = None
-
     def _single(self) -> "_OneState":
-        """The one-state buffers, views and C pointers (made once; again when ``self.p`` was replaced)."""
-        one = self._one
+        """The calling thread's one-state buffers, views and C pointers (made once per thread; again
+        when ``self.p`` was replaced).  Per thread because the C call runs without the GIL: buffers
+        shared between threads would be overwritten mid-call."""
+        tls = self._tls
+        one = getattr(tls, "one", None)
         if one is None or one.p is not self.p:
-            one = self._one = _OneState(self.lib, self.p, self.nq, self.r)
+            one = tls.one = _OneState(self.lib, self.p, self.nq, self.r)
         return one
 
     def state_derivative(self, x, u) -> np.ndarray:
         """``x' = f(x, u)`` for ONE state ``x = [q; qd]`` (2 nq,) and torques ``u`` (r,), with the
         arm's parameters: the cheap single call (preallocated buffers, no per-call conversion)."""
-        one = self._one
+        one = getattr(self._tls, "one", None)
         if one is None or one.p is not self.p:
             one = self._single()
+        if type(x) is not _NDARRAY or x.shape != one.xshape:
+            x = np.asarray(x, dtype=float)
+            if x.shape != one.xshape:
+                raise ValueError(f"x: expected shape {one.xshape}, got {x.shape}")
         one.x[...] = x
-        one.u[...] = u
+        _put_u(one, u)
         if one.sd(one.pxu, one.pp, one.psd):
             raise SimulationError(f"state_derivative: the mass matrix is not positive definite at x = {one.x}")
         return one.sd_out.copy()
@@ -383,13 +404,13 @@ class CompiledModel:
     def forward_dynamics(self, q, qd, tau, p=None) -> np.ndarray:
         """``q''`` (N, nq) for rows of ``q, qd, tau`` (one state: shape (1, nq)); ``p`` a parameter
         vector, or one per row."""
-        one = self._one
+        one = getattr(self._tls, "one", None)
         if one is None or one.p is not self.p:
             one = self._single()
         if p is None and type(q) is _NDARRAY and type(qd) is _NDARRAY and q.shape == qd.shape == one.shape:
             one.q[...] = q
             one.qd[...] = qd
-            one.u[...] = tau
+            _put_u(one, tau)
             if one.fd(one.pxu, one.pp, one.pfd):
                 raise SimulationError("forward dynamics: the mass matrix of row 0 is not positive definite")
             return one.fd_out.copy()

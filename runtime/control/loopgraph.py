@@ -225,8 +225,10 @@ class CompiledScheduledLoop:
         out = np.empty((samples, self.nx + 1))
         P = self.ffi.from_buffer
         cast = lambda a: self.ffi.cast("double *", P(a))  # noqa: E731
-        status = self.lib.flexlink_closed_loop(cast(xt), cast(self._p), cast(self._c), cast(self._tab),
-                                               cast(self.grid), self.grid.size, self.m_gain, self.sched, self.nx,
+        # locals: the arrays must outlive the C call even if another thread rebinds p meanwhile
+        pv, c, tab, m_gain = self._p, self._c, self._tab, self.m_gain
+        status = self.lib.flexlink_closed_loop(cast(xt), cast(pv), cast(c), cast(tab),
+                                               cast(self.grid), self.grid.size, m_gain, self.sched, self.nx,
                                                self.nrd, self.nn, self.dt, self.steps, samples, cast(nz),
                                                cast(out))
         if status:
