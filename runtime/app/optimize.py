@@ -37,7 +37,7 @@ Speed: the model (the arm's parameters folded in as constants) is one SX functio
 are folded by ``mapaccum`` and mapped over the intervals, the collocation elements mapped over all
 elements.  ipopt's oracle functions are interpreted by CasADi's virtual machine (``compile =
 "none"``) or the state derivative at one point and every derivative ipopt needs of it are compiled
-to C by CasADi's JIT (``compile = "c"``, flags ``$FLEXLINK_OPTIMIZE_CFLAGS``, default -O1), called
+to C by CasADi's JIT (``compile = "c"``, flags ``$FLEXLINK_OPTIMIZE_CFLAGS``, default ``-O1 -ffp-contract=off``), called
 from the MX graph of the sub-steps or elements: seconds of compiling, each iteration 2-3 times
 faster (bench/OPTIMIZE.md).  Compiling whole sub-steps or elements instead took 170-740 s.
 ``compile = "auto"`` (default) compiles Radau problems above AUTO_COMPILE_MIN_VARIABLES.  The Hessian
@@ -87,13 +87,14 @@ EXACT_HESSIAN_MAX_SUBSTEPS = 4000  # exact measured to 2040 sub-steps (22 iterat
 RK4_MAX_SUBSTEPS = 2500
 # Radau: the Lagrangian's Hessian is block-diagonal per element, so exact up to this many points
 EXACT_HESSIAN_MAX_POINTS = 20000
-# the JIT's optimisation level (-O0 measured no faster than the interpreter when whole sub-steps
-# were compiled; -O1 compiles the point function in seconds)
+# the JIT's flags: -O1 compiles the point function in seconds (-O0 measured no faster than the
+# interpreter when whole sub-steps were compiled); no fused multiply-adds, so the C rounds like
+# CasADi's virtual machine on every platform (GCC contracts a*b+c by default where FMA exists)
 # compile = "auto": the oracle is compiled (the state derivative at one point and its derivatives,
 # seconds of compiling) for Radau problems above this many variables; below, the interpreter's
 # solve is short enough that the compile would not pay (bench/OPTIMIZE.md)
 AUTO_COMPILE_MIN_VARIABLES = 15000
-JIT_FLAGS = tuple(os.environ.get("FLEXLINK_OPTIMIZE_CFLAGS", "-O1").split())
+JIT_FLAGS = tuple(os.environ.get("FLEXLINK_OPTIMIZE_CFLAGS", "-O1 -ffp-contract=off").split())
 
 
 @dataclass
