@@ -134,6 +134,7 @@ def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, 
             return inner(t, y)
 
         edges = [0.0] + sorted(b for b in breakpoints if 0.0 < b < t_final) + [t_final]
+        filled = np.zeros(n_out, bool)
         y = y0.astype(float).copy()
         steps = 0
         for a, b in zip(edges[:-1], edges[1:]):
@@ -146,10 +147,13 @@ def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, 
                 exc.t_fail, exc.what = float(sol.t[-1]), f"adaptive integration failed: {sol.message}"
                 raise exc
             Y[sel] = sol.y.T[np.searchsorted(t_eval, t_out[sel])]
+            filled |= sel
             y = sol.y[:, -1]
             steps += int(sol.nfev)
             if progress:
                 progress(b / t_final)
+        if not filled.all():  # never return np.empty's leftovers as states
+            raise RuntimeError(f"adaptive integration: output time {t_out[~filled][0]!r} outside [0, {t_final!r}]")
         return Y, steps
     raise ValueError(f"integrator must be 'rk4' or 'adaptive', got {method!r}")
 
@@ -271,6 +275,9 @@ def output_times(t_final: float, dt: float, output_dt: Optional[float]) -> np.nd
     t = np.arange(n + 1) * step
     if t[-1] < t_final - 1e-12:
         t = np.append(t, t_final)
+    # n * step can round above t_final (12 * 0.1 = 1.2000000000000002): the last sample IS t_final,
+    # or the adaptive integrator (which samples within [0, t_final]) would never fill it
+    t[-1] = min(t[-1], t_final)
     return t
 
 
