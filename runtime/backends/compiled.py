@@ -374,30 +374,24 @@ class CompiledModel:
         """The calling thread's one-state buffers, views and C pointers (made once per thread; again
         when ``self.p`` was replaced).  Per thread because the C call runs without the GIL: buffers
         shared between threads would be overwritten mid-call."""
-        tls = self._tls
-        one = getattr(tls, "one", None)
+        try:
+            one = self._tls.one
+        except AttributeError:
+            one = None
         if one is None or one.p is not self.p:
-            one = tls.one = _OneState(self.lib, self.p, self.nq, self.r)
+            one = self._tls.one = _OneState(self.lib, self.p, self.nq, self.r)
         return one
 
     def state_derivative(self, x, u) -> np.ndarray:
         """``x' = f(x, u)`` for ONE state ``x = [q; qd]`` (2 nq,) and torques ``u`` (r,), with the
         arm's parameters: the cheap single call (preallocated buffers, no per-call conversion)."""
-        try:
-            one = self._tls.one
-        except AttributeError:
-            one = self._single()
-        if one.p is not self.p:
-            one = self._single()
+        one = self._single()
         if type(x) is not _NDARRAY or x.shape != one.xshape:
             x = np.asarray(x, dtype=float)
             if x.shape != one.xshape:
                 raise ValueError(f"x: expected shape {one.xshape}, got {x.shape}")
         one.x[...] = x
-        if type(u) is _NDARRAY and u.shape == one.ushape:
-            one.u[...] = u
-        else:
-            _put_u(one, u)
+        _put_u(one, u)
         if one.sd(one.pxu, one.pp, one.psd):
             raise SimulationError(f"state_derivative: the mass matrix is not positive definite at x = {one.x}")
         return one.sd_out.copy()
@@ -410,19 +404,11 @@ class CompiledModel:
     def forward_dynamics(self, q, qd, tau, p=None) -> np.ndarray:
         """``q''`` (N, nq) for rows of ``q, qd, tau`` (one state: shape (1, nq)); ``p`` a parameter
         vector, or one per row."""
-        try:
-            one = self._tls.one
-        except AttributeError:
-            one = self._single()
-        if one.p is not self.p:
-            one = self._single()
+        one = self._single()
         if p is None and type(q) is _NDARRAY and type(qd) is _NDARRAY and q.shape == qd.shape == one.shape:
             one.q[...] = q
             one.qd[...] = qd
-            if type(tau) is _NDARRAY and tau.shape == one.ushape:
-                one.u[...] = tau
-            else:
-                _put_u(one, tau)
+            _put_u(one, tau)
             if one.fd(one.pxu, one.pp, one.pfd):
                 raise SimulationError("forward dynamics: the mass matrix of row 0 is not positive definite")
             return one.fd_out.copy()
