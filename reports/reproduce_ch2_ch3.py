@@ -4,17 +4,17 @@ Runs scenarios/ch2_ex1.toml, ch2_ex3.toml, ch2_ex3_ocr_ei.toml (numeric path), t
 and the Appendix 2.VI frequencies; every number and result-dependent sentence is computed here, the
 thesis's numbers come from the scenario files' `reference` tables.
 """
-import os
+import re
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-# where the report and its figures go (FLEXLINK_REPORT_DIR: a check writes them elsewhere)
-OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "reports"))
+
+from _report import write_report  # noqa: E402
 
 from runtime.model.analysis import (frequencies, linear_second_order, linear_state_space, rosenbrock_zeros,  # noqa: E402
                               transmission_zeros)
@@ -22,25 +22,37 @@ from runtime.model.arm import Arm  # noqa: E402
 from runtime.control.inversion import closed_loop_matrix  # noqa: E402
 from runtime.app.controllers import parse_redefinition_input  # noqa: E402
 from runtime.model.modes import beam_fe_frequencies  # noqa: E402
-from runtime.model.numeric import NumericModel  # noqa: E402
-from runtime.app.scenario import load_scenario  # noqa: E402
-from runtime.sim.simulate import deviation_index, open_loop_input, run_open_loop  # noqa: E402
+from runtime.app.errors import RunError  # noqa: E402
+from runtime.app.run import run_scenario  # noqa: E402
+from runtime.app.scenario import ScenarioError, load_scenario  # noqa: E402
+from runtime.sim.simulate import deviation_index  # noqa: E402
+
+# every number is compared to one unit in its last printed digit (reports/_report.py)
+TOLERANCES = []
 
 
 def run(name, **override):
+    """The scenario on the numeric path through the run API ``flexlink simulate`` uses (its checks,
+    its errors), with the study's simulation settings."""
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
     s = sc.simulation
     for k, v in override.items():
         setattr(s, k, v)
-    tau, br = open_loop_input(sc.input, sc.arm)
-    res = run_open_loop(NumericModel(sc.arm), tau, s.t_final, method=s.integrator, dt=s.dt, rtol=s.rtol,
-                        atol=s.atol, output_dt=s.output_dt, breakpoints=br)
-    return sc, res
+    return sc, run_scenario(sc, "numeric", say=lambda m: None).result
+
+
+def failure(exc):
+    """A failed run's row text: what stopped it and when (from the project's one-line message)."""
+    msg = str(exc)
+    when = re.search(r"at t = ([-+0-9.e]+) s", msg)
+    kind = ("left the model's range" if "left its range" in msg else "blew up" if "blew up" in msg
+            else "refused" if isinstance(exc, ScenarioError) else "failed")
+    return kind + (f" at t = {float(when.group(1)):.3f} s" if when else "")
 
 
 def main():
     out = ["# Thesis Chapters 2 and 3: model cases beside the thesis", "",
-           f"Made by `reports/reproduce_ch2_ch3.py` on {time.strftime('%Y-%m-%d')}; numeric path, RK4 at "
+           "Made by `reports/reproduce_ch2_ch3.py`; numeric path, RK4 at "
            "the thesis's dt = 0.8 ms unless stated. The thesis's deviation indices compare its model "
            "with ANSYS; our own nonlinear FE comparison (Exudyn) is in reports/fe.md.", ""]
     out += ["## Deviation index (2-55) and peak deviation from the rigid shadow", "",
@@ -55,8 +67,8 @@ def main():
                 sc, res = run(name, **kw)
                 s = res.summary()
                 dev, mx = f"{s['deviation_index']:.4f}", f"{1e3 * s['max_deviation']:.3f}"
-            except FloatingPointError as exc:
-                sc, dev, mx = load_scenario(ROOT / "scenarios" / f"{name}.toml"), "diverged", str(exc)[:40]
+            except (RunError, ScenarioError, FloatingPointError) as exc:  # the project's errors: a row
+                sc, dev, mx = load_scenario(ROOT / "scenarios" / f"{name}.toml"), "diverged", failure(exc)
             ref = sc.raw.get("reference", {})
             tm = ref.get("deviation_index_model", "")
             tf = ref.get("deviation_index_fea", ref.get("deviation_index_fea_10_elements", ""))
@@ -148,11 +160,16 @@ def main():
                     "compares it with a geometrically exact FE of the same arm.")
     eo = rows_dev.get(("ch2_ex3_ocr_ei", "adaptive"))
     eor = rows_dev.get(("ch2_ex3_ocr_ei", "rk4"))
-    if eo:
-        gaps.append(f"- **The literal OCR EI ({eo[1]} N m^2)**: the 2 kg payload's deviation from the rigid shadow "
-                    f"peaks at {float(eo[4]) / 1e3:.2f} m on 0.5 m links"
-                    + (", and RK4 at the thesis's step diverges" if eor and eor[3] == "diverged" else "")
-                    + ": it cannot be the thesis's arm.")
+    if eo and eor:
+        if eo[3] == "diverged":
+            gaps.append(f"- **The literal OCR EI ({eo[1]} N m^2)**: with the 2 kg payload on 0.5 m links the arm "
+                        f"{eo[4]} with DOP853 (a tip deflection larger than its link, or a non-finite state) and "
+                        f"{eor[4]} with RK4 at the thesis's step: it cannot be the thesis's arm.")
+        else:
+            gaps.append(f"- **The literal OCR EI ({eo[1]} N m^2)**: the 2 kg payload's deviation from the rigid "
+                        f"shadow peaks at {float(eo[4]) / 1e3:.2f} m on 0.5 m links"
+                        + (", and RK4 at the thesis's step diverges" if eor[3] == "diverged" else "")
+                        + ": it cannot be the thesis's arm.")
     rel8 = max(abs(cols[8][k] / fe_ref[k] - 1) for k in range(5))
     rels = max(abs(cols["s"][k] / fe_ref[k] - 1) for k in range(2))
     gaps.append(f"- **Appendix 2.VI**: with 8 {lk.mode_family} modes the free-hub frequencies match the converged FE "
@@ -162,7 +179,7 @@ def main():
                 "this link's exact eigenfunctions.")
     out += gaps
     text = "\n".join(out) + "\n"
-    (OUT / "ch2_ch3.md").write_text(text)
+    write_report("ch2_ch3.md", text, TOLERANCES)
     print(text)
 
 

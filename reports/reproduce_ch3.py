@@ -1,28 +1,35 @@
 """Thesis Chapter 3 (causal inversion by output redefinition) beside the thesis -> reports/ch3.md,
 with tracking plots in reports/figures/.  Every number and every result-dependent sentence is
 computed here; the thesis's numbers come from the scenario files' `reference` tables."""
-import os
 import shutil
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-# where the report and its figures go (FLEXLINK_REPORT_DIR: a check writes them elsewhere)
-OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "reports"))
 
-from runtime.model.analysis import linear_state_space, transmission_zeros  # noqa: E402
+from _report import Tolerance, out_dir, write_report  # noqa: E402
+
+from runtime.model.analysis import canonical_order, linear_state_space, transmission_zeros  # noqa: E402
 from runtime.model.arm import Arm  # noqa: E402
 from runtime.control.inversion import closed_loop_matrix  # noqa: E402
 from runtime.app.controllers import parse_redefinition_input  # noqa: E402
 from runtime.app.run import run_scenario  # noqa: E402
 from runtime.app.scenario import load_scenario  # noqa: E402
 
+OUT = out_dir()
 FIG = OUT / "figures"
+# How the regenerated report is compared with the committed one (reports/_report.py); the quantities
+# that need more than one unit in their last printed digit, and why.
+_STICK = ("The dry-friction hub sticks at the first RK4 step where its rate changes sign and the pulse-width "
+          "stage ends at such events, so a rounding difference can move an event by one step and the final "
+          "position by the hub's travel over that step (the committed run and one on another CPU differed by 0.4%).")
+TOLERANCES = [Tolerance(0.02, _STICK, column=c) for c in
+              ("final hub error (rad)", "as tip arc (m)", "pulses (start, hub error, width)", "ours, with PWC")]
 FAMILIES = ("slewing", "clamped-mass")
 
 
@@ -64,12 +71,22 @@ def run(name, **red_override):
     return sc, spec, r
 
 
+JUMP_FLOOR = 1e-9
+
+
+def jump(s):
+    """The torque jump at the segment ends, against the rounding floor ``JUMP_FLOOR`` x peak torque (its
+    computed value, 1e-13 ... 1e-11 N m, is rounding and differs between CPUs)."""
+    rel = s["torque_jump_max"] / s["torque_peak_feedforward"]
+    return f"< {JUMP_FLOOR:g} x peak" if rel < JUMP_FLOOR else f"{s['torque_jump_max']:.1e} N m"
+
+
 def main():
     FIG.mkdir(parents=True, exist_ok=True)
     scs = {n: load_scenario(ROOT / "scenarios" / f"{n}.toml") for n in ("ch3_ex1", "ch3_ex2", "ch3_ex3")}
     fam = {n: sc.arm.links[0].mode_family for n, sc in scs.items()}
     out = ["# Thesis Chapter 3: causal end-effector inversion by output redefinition", "",
-           f"Made by `reports/reproduce_ch3.py` on {time.strftime('%Y-%m-%d')}. Inversion on the linear "
+           "Made by `reports/reproduce_ch3.py`. Inversion on the linear "
            "single-link model, joint PD on the redefined joint angle until t_f, PD alone after (3-47); RK4. "
            "Scenarios: " + ", ".join(f"`scenarios/{n}.toml` ({fam[n]} modes)" for n in scs) + "; the "
            "clamped-mass variants `scenarios/ch3_ex1_clamped_mass.toml`, `ch3_ex2_clamped_mass.toml`.", "",
@@ -90,7 +107,7 @@ def main():
             z = transmission_zeros(arm)
             A, B, _ = linear_state_space(arm)
             w = np.linalg.eigvals(closed_loop_matrix(A, B, spec["kp"], spec["kd"]))
-            w = w[np.lexsort((w.imag, w.real))]
+            w = w[canonical_order(w, descending=False)]
             wz, ww = worst_match(z, cplx(ref["zeros"])), worst_match(w, cplx(ref["closed_loop_eigenvalues"]))
             worst[name, f] = (wz, ww, z, w)
             label = f"{f}, {n_inv}" + (" (the scenario's)" if f == fam[name] else "")
@@ -149,12 +166,15 @@ def main():
         shutil.copy(tmp / "tracking.png", FIG / f"{name}_tracking.png")
         rows.append(f"| {name} | {fam[name]} | {s['plant']}, {sc.arm.links[0].modes} modes (inversion {s['inversion_modes']}) "
                     f"| {s['unstable_zeros']} | {s['exponentials_per_segment']} | {s['redefinition_condition_max']:.2g} "
-                    f"| {s['torque_peak_feedforward']:.3f} | {s['torque_jump_max']:.1e} | {s['torque_jump_at_t_f']:.3g} "
+                    f"| {s['torque_peak_feedforward']:.3f} | {jump(s)} | {s['torque_jump_at_t_f']:.3g} "
                     f"| {s['redefinition_error_index']:.2e} | {s['max_abs_error'][0]:.2e} | {s['final_abs_error']:.1e} |")
     out += ["## Redefinition and tracking (the scenario files)", "",
-            "| case | modes | plant | nu | R | max cond | peak tau_d (N m) | max torque jump at segment ends (N m) "
+            "| case | modes | plant | nu | R | max cond | peak tau_d (N m) | max torque jump at segment ends "
             "| torque jump at t_f (N m) | redefinition error index | max abs(y - y_d) (m) | final abs error (m) |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|", *rows, "",
+            "The torque is continuous at the segment ends by construction (the coefficients match the "
+            "acceleration and its derivatives there); its computed jump is rounding, shown against "
+            f"{JUMP_FLOOR:g} of the peak feedforward torque. "
             "The thesis gives these runs only as figures, so there is no number to set beside them. "
             "Plots: `reports/figures/ch3_ex{1,2,3}_tracking.png` (desired, redefined and actual tip displacement; "
             "tracking error; total and feedforward torque).", ""]
@@ -209,19 +229,19 @@ def main():
     out += [f"## Section 3.8: joint dry friction ({fr.dry_friction:g} N m), compensation, pulse-width control", "",
             "| case | modes | final hub error (rad) | as tip arc (m) | pulses (start, hub error, width) |",
             "|---|---|---|---|---|", *rows, "",
-            f"| | thesis (experiment) | ours, PD alone | ours, with PWC |", "|---|---|---|---|",
+            "| | thesis (experiment) | ours, PD alone | ours, with PWC |", "|---|---|---|---|",
             f"| steady tip error (m) | {ref4['steady_error_pd_m']} -> {ref4['steady_error_pwc_m']} "
             f"| {abs(s4pd['final_hub_error']) * L4:.2e} | {abs(s4['final_hub_error']) * L4:.2e} |",
             f"| pulses | {ref4['pulses']} | - | {len(s4['pwc_pulses'])} |", "",
             f"The plant's hub sticks when its rate crosses zero and stays stuck while the holding friction is within "
-            f"{fr.dry_friction:g} N m (runtime/friction.py). With the PD alone after t_f the hub stalls where kp e falls "
+            f"{fr.dry_friction:g} N m (runtime/control/friction.py). With the PD alone after t_f the hub stalls where kp e falls "
             f"below the friction; pulses of {fr.pwc_torque:g} N m, width k sqrt(|e|), "
             + (f"bring it within the {fr.pwc_tolerance:g} rad tolerance. " if abs(s4["final_hub_error"]) <= fr.pwc_tolerance
                else f"leave it at {abs(s4['final_hub_error']):.2e} rad, above the {fr.pwc_tolerance:g} rad tolerance. ")
             + ("Our simulated stage 1 already ends closer than the experiment (the model is exact here), so the "
                "numbers are smaller, the mechanism the same."
                if abs(s4pd["final_hub_error"]) * L4 < ref4["steady_error_pd_m"] else "")]
-    (OUT / "ch3.md").write_text("\n".join(out) + "\n")
+    write_report("ch3.md", "\n".join(out), TOLERANCES)
     print("\n".join(out))
 
 

@@ -2,20 +2,23 @@
 thesis -> reports/ch4_ch6.md, with tracking plots in reports/figures/. Every number and every
 result-dependent sentence is computed here; the thesis's numbers come from the scenario files'
 `reference` tables."""
-import os
 import shutil
 import sys
 import tempfile
-import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-# where the report and its figures go (FLEXLINK_REPORT_DIR: a check writes them elsewhere)
-OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "reports"))
+
+from _report import out_dir, write_report  # noqa: E402
+
+OUT = out_dir()
+# every number is compared to one unit in its last printed digit (reports/_report.py)
+TOLERANCES: list = []
 
 from codegen.chain import Topology  # noqa: E402
 from runtime.model.analysis import frequencies  # noqa: E402
@@ -105,7 +108,7 @@ def linearized_max_real(name, link_changes, spec_over):
 def main():
     FIG.mkdir(parents=True, exist_ok=True)
     out = ["# Thesis Chapters 4-6: integral-manifold controller (IMC) against the rigid-link controller (RLC)", "",
-           f"Made by `reports/reproduce_ch4_ch6.py` on {time.strftime('%Y-%m-%d')}: the closed loop (plant, slow law, "
+           "Made by `reports/reproduce_ch4_ch6.py`: the closed loop (plant, slow law, "
            "observer, fast feedback) runs in CasADi-generated C, RK4. Errors are of the chord-angle outputs "
            "`r = theta + W Lambda` (rad); DADP is the distance of the actual end effector from the rigid "
            "kinematics of `r_d` (m). Mode families: `slewing` = eigenfunctions of each link pinned at its hub "
@@ -308,7 +311,7 @@ def main():
                      if "error" not in m else f"{kind.upper()} diverged")
     out += [f"With R = 0.01 I instead (a stiff fast loop) at t_f = 3 s: {'; '.join(cells)}.", ""]
     out += ["Plots: `reports/figures/<case>_{imc,rlc}.png` (the scenario rows).", ""]
-    (OUT / "ch4_ch6.md").write_text("\n".join(out))
+    write_report("ch4_ch6.md", "\n".join(out), TOLERANCES)
     print("\n".join(out))
 
 

@@ -1,18 +1,21 @@
 """Assumed-mode model against the nonlinear FE model (Exudyn) -> reports/fe.md, beside the thesis's
 section 2.5 (ANSYS): ch2 Ex3 and Ex1 with mesh refinement, the Appendix 2.VI frequencies, and where the
 model departs from FE as the torques grow."""
-import os
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-# where the report and its figures go (FLEXLINK_REPORT_DIR: a check writes them elsewhere)
-OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "reports"))
+
+from _report import out_dir, write_report  # noqa: E402
+
+OUT = out_dir()
+# every number is compared to one unit in its last printed digit (reports/_report.py)
+TOLERANCES: list = []
 
 from runtime.model.analysis import frequencies  # noqa: E402
 from runtime.verify.fe import cantilever_frequencies, free_frequencies, simulate_fe  # noqa: E402
@@ -25,7 +28,7 @@ from runtime.verify.verify_fe import memo_torque, verify  # noqa: E402
 
 def main():
     out = ["# Assumed-mode model against nonlinear finite elements (Exudyn)", "",
-           f"Made by `reports/reproduce_fe.py` on {time.strftime('%Y-%m-%d')}. FE: geometrically exact 2D beams "
+           "Made by `reports/reproduce_fe.py`. FE: geometrically exact 2D beams "
            "(Simo-Reissner), thin section (height 0.03 L), generalized-alpha (spectral radius 0.9); the "
            "elements per link double and the step halves until two runs agree to 1e-3 rad. Model: the "
            "assumed-mode plant (2 clamped-mass modes per link), RK4 at the scenario's step.", ""]
@@ -98,7 +101,7 @@ def main():
     out += ["", "As the deflection grows past about a tenth of the link length the assumed-mode model (linear "
             "modal kinematics: no foreshortening of the tip along the link, no geometric stiffening) drifts from "
             "the geometrically exact FE: the end-effector difference grows faster than the deflection itself.", ""]
-    (OUT / "fe.md").write_text("\n".join(out))
+    write_report("fe.md", "\n".join(out), TOLERANCES)
     print("\n".join(out))
 
 

@@ -6,7 +6,6 @@ in the report is computed here, by `runtime.app.sweep` on a local Dask cluster.
     PYTHONPATH=$PWD .venv/bin/python reports/reproduce_robustness.py [--samples N] [--workers N]
 """
 import argparse
-import os
 import shutil
 import sys
 import tempfile
@@ -18,9 +17,14 @@ except ModuleNotFoundError:  # Python 3.10
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-# where the report and its figures go (FLEXLINK_REPORT_DIR: a check writes them elsewhere)
-OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "reports"))
+
+from _report import out_dir, write_report  # noqa: E402
+
+OUT = out_dir()
+# every number is compared to one unit in its last printed digit (reports/_report.py)
+TOLERANCES: list = []
 
 # the scenarios studied (edit here; everything else is read from the files)
 SCENARIOS = ["scenarios/ch6_tf3.toml"]
@@ -138,7 +142,6 @@ def main():
     from distributed import Client
     cluster = local_cluster(a.workers)
     client = Client(cluster)
-    t0 = time.perf_counter()
     try:
         studies = [study(p, a.samples, client, figures) for p in SCENARIOS]
     finally:
@@ -172,7 +175,7 @@ def main():
               "redesigned for each sampled arm (no model error, only a different arm) is a different "
               "question; `flexlink sweep SCENARIO --samples N --perturb arm.link.1.EI=uniform:0.2 ...` "
               "answers that one.", ""]
-    (OUT / "robustness.md").write_text("\n".join(lines))
+    write_report("robustness.md", "\n".join(lines), TOLERANCES)
     print("\n".join(lines))
 
 

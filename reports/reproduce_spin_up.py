@@ -2,7 +2,6 @@
 and reports/figures/spin_up_*.png; plus the gravity pre-stress of a hanging and an upright link.
 
 Every number and sentence of the report is produced here."""
-import os
 import sys
 import time
 from pathlib import Path
@@ -10,9 +9,14 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-# where the report and its figures go (FLEXLINK_REPORT_DIR: a check writes them elsewhere)
-OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "reports"))
+
+from _report import out_dir, write_report  # noqa: E402
+
+OUT = out_dir()
+# every number is compared to one unit in its last printed digit (reports/_report.py)
+TOLERANCES: list = []
 
 from runtime.model.arm import Arm, Link  # noqa: E402
 from runtime.verify.fe_prescribed import cantilever_frequencies_gravity, simulate_fe_prescribed  # noqa: E402
@@ -41,7 +45,7 @@ def main():
     w1 = Arm([base]).link_frequencies(0)[0]
 
     out = ["# The spin-up beam: geometric stiffening against finite elements", "",
-           f"Made by `reports/reproduce_spin_up.py` on {time.strftime('%Y-%m-%d')}. Beam of "
+           f"Made by `reports/reproduce_spin_up.py`. Beam of "
            f"`scenarios/spin_up.toml`: L = {base.length:g} m, rho A = {base.mass_per_length:g} kg/m, "
            f"EI = {base.EI:g} N m^2, clamped to a hub whose angle is prescribed "
            f"(theta(t) = (W/T)[t^2/2 + (T/2 pi)^2 (cos(2 pi t/T) - 1)] for t <= T = {T:g} s, then W (t - T/2)); "
@@ -113,8 +117,8 @@ def main():
             f"{np.abs(fe[6.0]).max():.3f} m. Without stiffening the model loses its bending stiffness to the "
             f"centrifugal softening (-W^2 Phi) once W exceeds {w1:.2f} rad/s: "
             + "; ".join(f"W = {r[0]:g}: {r[3]}" for r in div)
-            + ". The run then stops where a tip deflection exceeds the link length and reports it "
-              "(`status = \"diverged\"` in summary.json; the timeseries ends at the last good sample, no NaN).", ""]
+            + ". The run stops where a tip deflection exceeds the link length (`run_prescribed` returns the run up "
+              "to there with `diverged` set; `flexlink simulate` fails with one line and writes nothing).", ""]
 
     # ---------------------------------------------------------------- figures
     import matplotlib
@@ -206,7 +210,7 @@ def main():
                "changed (checked at a deflected state)")
             + f", so the spin-up peaks above ({np.abs(fe[OMEGAS[-1]]).max() / base.length * 100:.0f} % of L at most) "
             "are not limited by it; a free-hub run with deflections of that size would be.", ""]
-    (OUT / "spin_up.md").write_text("\n".join(out) + "\n")
+    write_report("spin_up.md", "\n".join(out) + "\n", TOLERANCES)
     say("wrote reports/spin_up.md")
 
 

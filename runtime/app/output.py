@@ -8,7 +8,8 @@ from typing import Dict
 import numpy as np
 
 from ..model.linearize import state_names
-from ..sim.prescribed import PrescribedResult, tip_deflections
+from ..model.stability import tip_deflections
+from ..sim.prescribed import PrescribedResult
 from ..sim.simulate import SimulationResult
 
 __all__ = ["timeseries_header", "write_run", "write_redefinition_run", "write_controller_run"]

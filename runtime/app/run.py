@@ -109,10 +109,11 @@ def _prescribed(sc: Scenario, backend, progress, say) -> Run:
     summary = prescribed_summary(pr, sc.arm)
     summary.update({"model_hash": model_hash(sc.arm), "scenario": sc.name, "integrator": s.integrator,
                     "backend": "c (model functions in C, loop in Python)" if sel.compiled is not None else "numeric"})
-    notes = []
-    if pr.diverged:
-        notes.append(f"{pr.message}; output written up to t = {pr.result.t[-1]:.6g} s")
-    return Run(sc, pr.result, summary, "prescribed_motion", pr, notes)
+    if pr.diverged:  # the one rule (runtime.model.stability.RANGE_RULE): a failed run, nothing written
+        from .errors import RunError
+        raise RunError(f"{pr.message}; nothing written (runtime.sim.prescribed.run_prescribed returns the "
+                       "run up to there)")
+    return Run(sc, pr.result, summary, "prescribed_motion", pr, [])
 
 
 def _open_loop(sc: Scenario, backend, progress, say) -> Run:
@@ -200,9 +201,14 @@ DEFLECTION_WARNING = 0.10  # tip deflection / link length beyond which the assum
 
 def _deflection_check(run: Run) -> Run:
     """``max_tip_deflection_ratio`` in the summary (largest tip deflection over link length, per link)
-    and a note when it passes 10%: the assumed-mode model is a small-deflection model."""
-    from ..sim.prescribed import tip_deflections
+    and a note when it passes 10%: the assumed-mode model is a small-deflection model. A run that
+    left the model's range (``runtime.model.stability.RANGE_RULE``, at any output sample) fails."""
+    from ..model.stability import RANGE_RULE, range_violation, tip_deflections
+    from .errors import RunError
     arm = run.scenario.arm
+    bad = range_violation(arm, run.result.q, run.result.t)
+    if bad is not None:
+        raise RunError(f"the model left its range ({RANGE_RULE}): {bad[1]}; nothing written")
     L = np.array([lk.length for lk in arm.links])
     ratio = np.abs(tip_deflections(arm, run.result.q)).max(axis=0) / L
     run.summary["max_tip_deflection_ratio"] = ratio.tolist()

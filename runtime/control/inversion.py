@@ -23,6 +23,8 @@ from typing import List, Optional
 
 import numpy as np
 
+from ..model.analysis import canonical_order
+
 __all__ = ["InternalDynamics", "internal_dynamics", "Redefinition", "redefine", "IllConditionedWarning",
            "closed_loop_matrix"]
 
@@ -85,7 +87,7 @@ def internal_dynamics(A, B, C, imaginary_tol: float = 1e-9) -> InternalDynamics:
         raise ValueError("the internal dynamics depend on y, y' (not the linear single link)")
     AI, BI = Acl[2:, 2:], Bcl[2:, 0]
     ev, G = np.linalg.eig(AI)
-    order = np.lexsort((np.imag(ev), -np.real(ev)))
+    order = canonical_order(ev)
     ev, G = ev[order], G[:, order]
     b = np.linalg.solve(G, BI.astype(complex))
     unstable = np.real(ev) >= -imaginary_tol * np.abs(ev)

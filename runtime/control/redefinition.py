@@ -11,7 +11,7 @@ from typing import Dict
 
 import numpy as np
 
-from ..model.analysis import linear_second_order, linear_state_space
+from ..model.analysis import canonical_order, linear_second_order, linear_state_space
 from .inversion import IllConditionedWarning, closed_loop_matrix, internal_dynamics, redefine
 from ..model.numeric import NumericModel
 from ..sim.simulate import SimulationResult, integrate, output_times
@@ -136,7 +136,7 @@ def run_output_redefinition(arm, spec: Dict, sim, progress=None, compiled=None, 
     desired_pt = L * np.column_stack([np.cos(y_des / L), np.sin(y_des / L)])
     def eigs(A_, B_):
         w = np.linalg.eigvals(closed_loop_matrix(A_, B_, kp, kd))
-        w = w[np.lexsort((np.imag(w), np.real(w)))]
+        w = w[canonical_order(w, descending=False)]
         return [[float(z.real), float(z.imag)] for z in w]
     closed = eigs(A, B)  # Appendix 3.III, on the model the inversion used
     summary = res.summary()

@@ -79,7 +79,27 @@ def rosenbrock_zeros(A, B, C) -> np.ndarray:
     w = eig(S, E, right=False)
     w = w[np.isfinite(w)]
     w = w[np.abs(w) < 1e12]
-    return w[np.lexsort((np.imag(w), -np.real(w)))]
+    return w[canonical_order(w)]
+
+
+def canonical_order(w, descending: bool = True, real_tol: float = 1e-9) -> np.ndarray:
+    """Indices that put roots in an order that does not depend on rounding: by real part (descending,
+    or ascending with ``descending=False``), a conjugate pair as one entry at its members' mean real
+    part, the member with positive imaginary part first; roots with ``|Im| <= real_tol |w|`` are real.
+    (Sorting by the computed real part alone lets the two members of a pair, whose real parts differ
+    in the last bits, trade places between CPUs.)"""
+    w = np.asarray(w, complex).ravel()
+    re, im = w.real.copy(), w.imag.copy()
+    cplx = np.abs(im) > real_tol * np.abs(w)
+    im[~cplx] = 0.0
+    free = set(np.flatnonzero(cplx & (im < 0)).tolist())
+    for i in np.flatnonzero(cplx & (im > 0)):
+        if not free:
+            break
+        j = min(free, key=lambda k: abs(w[k] - np.conj(w[i])))
+        free.discard(j)
+        re[i] = re[j] = 0.5 * (w[i].real + w[j].real)
+    return np.lexsort((-np.sign(im), np.abs(im), -re if descending else re))
 
 
 def transmission_zeros(arm: Arm) -> np.ndarray:

@@ -32,7 +32,19 @@ import numpy as np
 
 from .arm import Arm
 
-__all__ = ["NumericModel", "rigid_end_effector", "rayleigh_factors"]
+__all__ = ["NumericModel", "rigid_end_effector", "rayleigh_factors", "ModelRangeError", "INDEFINITE"]
+
+# what the C runtime says of the same failure (runtime/backends/compiled.py, status 2)
+INDEFINITE = "the mass matrix became indefinite: the state left the range the model resolves"
+
+
+class ModelRangeError(FloatingPointError):
+    """The state left the range the model resolves (``what``); the integrator that met it sets
+    ``t_fail``, and the run reports it like the C path's blow-ups (``stability.blowup_message``)."""
+
+    def __init__(self, what: str, t_fail=None):
+        super().__init__(what)
+        self.what, self.t_fail = what, t_fail
 
 
 @dataclass
@@ -318,6 +330,10 @@ class NumericModel:
         q, qd, tau = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(tau)
         M, F = self.terms(q, qd)
         rhs = tau @ self.B.T - F - q @ self.Kq.T
+        try:  # the same test as the C path's Cholesky: a mass matrix that is not positive definite
+            np.linalg.cholesky(M)
+        except np.linalg.LinAlgError:
+            raise ModelRangeError(INDEFINITE) from None
         return np.linalg.solve(M, rhs[..., None])[..., 0]
 
     def inverse_dynamics(self, q, qd, qdd):

@@ -7,7 +7,14 @@ import numpy as np
 from .linearize import state_names
 from .numeric import NumericModel
 
-__all__ = ["RK4_MARGIN", "fastest_rate", "blowup_message", "state_names"]
+__all__ = ["RK4_MARGIN", "fastest_rate", "blowup_message", "state_names", "tip_deflections", "range_violation",
+           "RANGE_RULE"]
+
+# The one rule for "the model left its range", for every integrator, backend and command: a state
+# that is not finite, or a link whose tip deflection exceeds its length. The assumed-mode model is a
+# small-deflection model (its accuracy already fades past ~10% of the link length, which runs note);
+# a deflection as large as the link itself is outside anything it describes.
+RANGE_RULE = "a non-finite state, or a tip deflection larger than its link"
 
 # RK4's stability region reaches |h s| = 2.785 on the negative real axis and 2.828 on the imaginary
 # axis; 2.5 leaves a margin for the nonlinear terms (the same bound the closed loop uses).
@@ -35,6 +42,30 @@ def fastest_rate(arm, q0=None) -> float:
         s = eigvals(A)
     s = s[np.isfinite(s)]
     return float(np.abs(s).max()) if s.size else 0.0
+
+
+def tip_deflections(arm, q) -> np.ndarray:
+    """``w_i(L_i) = sum_j phi_ij(L_i) lam_ij`` per link (N, r): the tip deflection in the link frame."""
+    return np.atleast_2d(q) @ arm.tip_matrix().T
+
+
+def range_violation(arm, q, t=None):
+    """The first sample of ``q`` (N, nq) outside the model's range (``RANGE_RULE``), as
+    ``(index, why)``, or ``None``. ``t`` (N,) puts the time into ``why``."""
+    q = np.atleast_2d(np.asarray(q, float))
+    L = np.array([lk.length for lk in arm.links])
+    with np.errstate(invalid="ignore"):
+        defl = np.abs(tip_deflections(arm, np.where(np.isfinite(q), q, 0.0)))
+        bad = ~np.all(np.isfinite(q), axis=1) | np.any(defl > L, axis=1)
+    if not bad.any():
+        return None
+    k = int(np.argmax(bad))
+    at = f" at t = {float(np.ravel(t)[k]):.6g} s" if t is not None else ""
+    if not np.all(np.isfinite(q[k])):
+        return k, f"the state became non-finite{at}"
+    i = int(np.argmax(defl[k] / L))
+    return k, (f"link {i + 1}'s tip deflection {defl[k, i]:.3g} m exceeds its length {L[i]:g} m{at} (outside "
+               "the small-deflection model)")
 
 
 def blowup_message(arm, what: str, t_fail: float, dt: float, method: str, t_out=None, X=None) -> str:

@@ -32,10 +32,11 @@ from typing import Dict, Optional
 
 import numpy as np
 
+from ..model.stability import range_violation, tip_deflections
 from .simulate import SimulationResult, integrate, output_times
 
-__all__ = ["SpinUp", "TableProfile", "parse_prescribed_input", "profile_of", "run_prescribed",
-           "Diverged", "PrescribedResult"]
+__all__ = ["SpinUp", "TableProfile", "profile_of", "run_prescribed",
+           "Diverged", "PrescribedResult", "tip_deflections"]
 
 
 class Diverged(FloatingPointError):
@@ -145,17 +146,9 @@ def _reduced_rhs(model, joint: int, profile, Kq, others=None):
 
 
 def _tip_check(model, arm, q, t):
-    lam_off = arm.r
-    for i, lk in enumerate(arm.links):
-        n = int(lk.modes)
-        if n:
-            defl = abs(float(q[lam_off:lam_off + n] @ arm.integrals(i).phiL))
-            if not np.isfinite(defl):
-                raise Diverged(t, "the state became non-finite")
-            if defl > lk.length:
-                raise Diverged(t, f"link {i + 1}'s tip deflection {defl:.3g} m exceeds its length "
-                                  f"{lk.length:g} m (outside the small-deflection model)")
-        lam_off += n
+    bad = range_violation(arm, q)  # the one rule of runtime.model.stability
+    if bad is not None:
+        raise Diverged(t, bad[1])
 
 
 def run_prescribed(model, arm, spec: Dict, t_final: float, q0=None, qd0=None, method="rk4", dt=1e-3,
@@ -226,11 +219,6 @@ def _failure_time(msg: str, t_final: float) -> float:
     import re
     m = re.search(r"t = ([-+0-9.eE]+) s", msg)
     return float(m.group(1)) if m else t_final
-
-
-def tip_deflections(arm, q) -> np.ndarray:
-    """``w_i(L_i) = sum_j phi_ij(L_i) lam_ij`` per link (N, r): the tip deflection in the link frame."""
-    return np.atleast_2d(q) @ arm.tip_matrix().T
 
 
 def prescribed_summary(pr: PrescribedResult, arm) -> Dict:

@@ -69,6 +69,15 @@ def _hermite(t0, t1, y0, y1, f0, f1, ts):
     return (h00[:, None] * y0 + h10[:, None] * h * f0 + h01[:, None] * y1 + h11[:, None] * h * f1)
 
 
+def _stamp(exc: FloatingPointError, t: float):
+    """Give a failure met inside the right-hand side (the model's own, e.g. an indefinite mass matrix)
+    the time and the description the run's one-line message reports."""
+    if getattr(exc, "t_fail", None) is None:
+        exc.t_fail = t
+    if getattr(exc, "what", None) is None:
+        exc.what = str(exc)
+
+
 def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, method="rk4",
               dt=1e-3, rtol=1e-8, atol=1e-10, breakpoints=(), progress=None):
     """Integrate ``y' = rhs(t, y)`` and return states at ``t_out`` and the number of steps.
@@ -92,18 +101,22 @@ def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, 
         report = max(1, n_steps // 20)
         for step in range(n_steps):
             h = min(dt, t_final - t)
-            k1 = f
-            k2 = rhs(t + h / 2, y + h / 2 * k1)
-            k3 = rhs(t + h / 2, y + h / 2 * k2)
-            k4 = rhs(t + h, y + h * k3)
-            y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             t1 = t + h if step < n_steps - 1 else t_final
-            if not np.all(np.isfinite(y1)):
-                exc = FloatingPointError(f"the state became non-finite at t = {t1:.6g} s "
-                                         f"(step dt = {dt:g} s too large for the stiffest mode?)")
-                exc.t_fail, exc.what = t1, "the state became non-finite"
-                raise exc
-            f1 = rhs(t1, y1)
+            try:
+                k1 = f
+                k2 = rhs(t + h / 2, y + h / 2 * k1)
+                k3 = rhs(t + h / 2, y + h / 2 * k2)
+                k4 = rhs(t + h, y + h * k3)
+                y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                if not np.all(np.isfinite(y1)):
+                    exc = FloatingPointError(f"the state became non-finite at t = {t1:.6g} s "
+                                             f"(step dt = {dt:g} s too large for the stiffest mode?)")
+                    exc.t_fail, exc.what = t1, "the state became non-finite"
+                    raise exc
+                f1 = rhs(t1, y1)
+            except FloatingPointError as exc:
+                _stamp(exc, t1)
+                raise
             j = k
             while j < n_out and t_out[j] <= t1 + 1e-12:
                 j += 1
@@ -131,7 +144,11 @@ def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, 
                                          "steps (the step-count limit)")
                 exc.t_fail, exc.what = float(t), "the adaptive integrator reached the step-count limit"
                 raise exc
-            return inner(t, y)
+            try:
+                return inner(t, y)
+            except FloatingPointError as exc:
+                _stamp(exc, float(t))
+                raise
 
         edges = [0.0] + sorted(b for b in breakpoints if 0.0 < b < t_final) + [t_final]
         filled = np.zeros(n_out, bool)
