@@ -10,10 +10,7 @@ import shutil
 import sys
 import tempfile
 import time
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -138,20 +138,9 @@ def test_generate_is_read_only_installed(installed):
     _run([installed["flexlink"], "generate", "--check", model], work, env)
 
 
-@pytest.mark.skipif(not os.environ.get("FLEXLINK_LOWEST_PYTHON"),
-                    reason="set FLEXLINK_LOWEST_PYTHON to a Python 3.10 that has the dependencies installed")
-def test_lowest_supported_python(installed, tmp_path):
-    """The same wheel on the oldest Python that pyproject.toml admits (3.10: tomli instead of tomllib)."""
-    py = os.environ["FLEXLINK_LOWEST_PYTHON"]
-    env = {k: v for k, v in installed["env"].items() if k != "PYTHONPATH"}
-    p = _run([py, "-c", "import sys; print('%d.%d' % sys.version_info[:2])"], tmp_path, env)
-    assert p.stdout.strip() == "3.10"
-    target = tmp_path / "site"
-    _run([sys.executable, "-m", "pip", "--python", py, "install", "--no-deps", "--no-index", "--target", target,
-          installed["wheel"]], tmp_path, env)
-    env["PYTHONPATH"] = str(target)
-    p = _run([py, "-c", "import flexlink, sys; print(flexlink.__file__)"], tmp_path, env)
-    assert Path(p.stdout.strip()).is_relative_to(target)
-    (tmp_path / "ex3.toml").write_text((ROOT / "scenarios" / "ch2_ex3.toml").read_text())
-    _run([py, "-m", "flexlink", "simulate", "ex3.toml", "--out", "out", "--backend", "c"], tmp_path, env)
-    assert (tmp_path / "out" / "summary.json").is_file()
+def test_declared_python_is_the_tested_one():
+    """pyproject.toml admits no Python older than the one the suite runs on in CI (3.11): a
+    declaration that no run tests is not made."""
+    text = (ROOT / "pyproject.toml").read_text()
+    low = tuple(int(x) for x in re.search(r'requires-python = ">=(\d+)\.(\d+)"', text).groups())
+    assert low == (3, 11) and sys.version_info[:2] >= low

@@ -131,13 +131,23 @@ def test_a_failed_oracle_compile_falls_back_under_auto_and_is_one_error_under_c(
 
 def test_minimum_time_with_radau(tmp_path):
     """Radau with ``hessian = "auto"`` (limited-memory for minimum time: with the exact Hessian this
-    problem did not converge in 500 iterations); RK4 shooting on the same problem reached 0.44652 s."""
+    problem did not converge in 500 iterations), started from the RK4 shooting solution of the same
+    problem, so the solve does not depend on a lucky iterate path. Checked on the solution's
+    properties: converged well inside its iteration limit, the duration of RK4 shooting (both
+    transcriptions resolve the same dynamics: RK4 at h |lambda| <= 0.25, Radau within its damping
+    budget, each to well under 1e-3 of the motion), shorter than the shortest admissible rigid
+    quintic, within the torque limits, and the replay lands."""
     from runtime.app.optimize import quintic_min_duration, run_optimize
     text = TIME.replace('compile = "none"', 'compile = "none"\ntranscription = "radau"')
     sc = parse_scenario(tomllib.loads(text), "time_radau")
     s = run_optimize(sc, tmp_path, progress=False)
     assert s["success"], s["status"]
     assert s["transcription"] == "radau" and s["hessian"] == "limited-memory"
+    assert s["warm_start"] == "rk4 shooting"
+    max_iter = sc.raw["optimize"].get("max_iter", 500)  # the default
+    assert s["iterations"] <= max_iter // 4, s["iterations"]
+    t_rk4 = s["warm_start_duration"]  # the converged RK4 shooting solution it started from
+    assert abs(s["duration"] - t_rk4) <= 1e-3 * t_rk4, (s["duration"], t_rk4)
     lim = np.array([5.0, 2.0])
     tq = quintic_min_duration(sc.arm, np.zeros(2), np.array([0.785, -0.785]), lim)
     assert s["duration"] < tq

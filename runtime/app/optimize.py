@@ -567,10 +567,24 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
             T0 = float(np.clip(min(T0, tq), spec.min_duration, spec.max_duration))
         except (ValueError, FloatingPointError):
             pass
+    # Minimum time on Radau: started from the quintic, L-BFGS's path to the optimum depends on
+    # rounding (the same problem converged on one CPU and ran out of iterations on another). When RK4
+    # shooting of the same problem is cheap, its solution (a feasible point of a transcription of the
+    # same dynamics) is the start instead, and Radau only refines it.
+    warm = None
+    if method == "radau" and Tvar is not None and spec.substeps is None and N * m <= RK4_MAX_SUBSTEPS:
+        from dataclasses import replace
+        say("minimum time on Radau: first RK4 shooting of the same problem, as the start")
+        warm = _plan_motion(arm, replace(spec, transcription="rk4", hessian="auto"), False, say, make_dir, allow_c)
+        if warm.success:
+            T0 = float(warm.duration)
+        else:
+            say(f"the RK4 start did not converge ({warm.status}): Radau starts from the quintic")
+            warm = None
     tk = np.linspace(0, T0, N + 1)
     path = RestToRest(spec.initial, spec.final, T0, 5)
     cm = CompiledModel(arm)
-    tau_guess = cm.rigid_inverse_dynamics(path(tk), path(tk, 1), path(tk, 2))
+    tau_guess = warm.tau if warm is not None else cm.rigid_inverse_dynamics(path(tk), path(tk, 1), path(tk, 2))
     # the nodes are the flexible arm's own response to those torques (integrated by the same
     # sub-steps), so the guess has no continuity defects; only the end conditions are violated
     Ug = np.clip(tau_guess.T, -lim, lim)
@@ -661,7 +675,9 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
                 build_time_s=build_time, substeps=m, hessian=hessian, compile="c" if compile_c else "none", omega_max=omega,
                 q_initial=q0, q_final=q1, tau_final=tau1,
                 stats={"timers_cpu_s": {k[7:]: float(v) for k, v in st.items() if k.startswith("t_proc_")},
-                       "transcription": method, "elements": K, "collocation_degree": d if method == "radau" else None,
+                       "transcription": method, "warm_start": "rk4 shooting" if warm is not None else "rigid quintic",
+                       "warm_start_duration": float(warm.duration) if warm is not None else None,
+                       "elements": K, "collocation_degree": d if method == "radau" else None,
                        "solve_cpu_s": solve_cpu, "effort": eff, "h_omega": h_omega, "n_variables": int(nlp["x"].shape[0]),
                        "n_constraints": int(nlp["g"].shape[0])})
 
@@ -854,7 +870,9 @@ def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
                    "adaptive": {**m_ad, "rtol": 1e-9, "steps": run_ad.steps}},
         "coast_time": coast, "intervals": spec.intervals, "substeps": plan.substeps, "hessian": plan.hessian,
         "compile": plan.compile, "omega_max": plan.omega_max, "h_omega": plan.stats["h_omega"],
-        "transcription": plan.stats["transcription"], "elements_per_interval": plan.stats["elements"],
+        "transcription": plan.stats["transcription"], "warm_start": plan.stats["warm_start"],
+        "warm_start_duration": plan.stats["warm_start_duration"],
+        "elements_per_interval": plan.stats["elements"],
         "collocation_degree": plan.stats["collocation_degree"],
         "n_variables": plan.stats["n_variables"], "n_constraints": plan.stats["n_constraints"],
         "holding_torque": plan.tau_final.tolist(),

@@ -12,10 +12,7 @@ from ..model import limits
 from ..model.arm import Arm, Link
 from ..model.limits import InputError, LimitError
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+import tomllib
 
 __all__ = ["ScenarioError", "LimitError", "Scenario", "load_scenario", "parse_scenario", "polynomial_order"]
 

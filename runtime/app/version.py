@@ -18,10 +18,7 @@ def version() -> str:
         pass
     pyproject = Path(__file__).resolve().parents[2] / "pyproject.toml"
     try:
-        try:
-            import tomllib
-        except ModuleNotFoundError:  # Python 3.10
-            import tomli as tomllib
+        import tomllib
         return str(tomllib.loads(pyproject.read_text())["project"]["version"])
     except (OSError, KeyError, ValueError, ImportError):
         return "0+unknown"
