@@ -30,10 +30,12 @@ demo: $(STAMP)
 	$(BIN)/flexlink simulate scenarios/ch2_ex3.toml --out out/ch2_ex3
 
 # every report and its figures, regenerated from its script (tests/test_reports.py checks the
-# committed markdown is what the scripts write)
+# committed markdown is what the scripts write, as reports/_report.py compares); a report or figure
+# that says the same as the committed one is left as it is, so an unchanged tree stays clean
 REPORTS := $(wildcard reports/reproduce_*.py)
 reports: $(STAMP)
 	@for s in $(REPORTS); do echo "== $$s"; $(BIN)/python $$s > /dev/null || exit 1; done
+	@$(BIN)/python reports/_settle_figures.py
 
 # the byte-for-byte check of every report, the heavy studies included
 reports-check: $(STAMP)
