@@ -425,6 +425,27 @@ class CompiledModel:
             raise SimulationError(f"forward dynamics: the mass matrix of row {bad - 1} is not positive definite")
         return out
 
+    def rk4_hold(self, x, u, h: float, substeps: int, p=None, end_effector: bool = False):
+        """Advance rows of ``x = [q; qd]`` (N, 2 nq) by ``substeps`` RK4 steps of ``h`` with the
+        torques ``u`` (N, r) held, in ONE C call; returns ``(x_new, status, ee)``: ``status`` (N,) 0, or
+        1 (non-finite) / 2 (mass matrix not positive definite) for a row that failed and kept its
+        state, ``ee`` (N, 4) the end effector ``[x, y, vx, vy]`` after the step (None unless asked)."""
+        x = _rows(x, 2 * self.nq, "x").copy()
+        n = x.shape[0]
+        u = _rows(u, self.r, "u")
+        if u.shape[0] != n:
+            u = np.ascontiguousarray(np.broadcast_to(u, (n, self.r)))
+        if not (h > 0) or int(substeps) < 1:
+            raise ValueError(f"rk4_hold: needs h > 0 and substeps >= 1, got h = {h!r}, substeps = {substeps!r}")
+        pp, stride = self._params(p, n)
+        status = np.zeros(n, dtype=np.intc)
+        ee = np.empty((n, 4)) if end_effector else None
+        ffi = self.lib.ffi
+        self.lib.fn("rk4_hold_batch")(n, self.lib.ptr(x), self.lib.ptr(u), self.lib.ptr(pp), stride, float(h),
+                                      int(substeps), self.lib.ptr(ee) if ee is not None else ffi.NULL,
+                                      ffi.cast("int *", ffi.from_buffer(status)))
+        return x, status, ee
+
     def energy(self, q, qd, p=None):
         return self.evaluate("energy", q, qd, p, (1,))[:, 0]
 

@@ -117,6 +117,51 @@ void FL(fn##_batch)(long n, const double *q, const double *qd, const double *p, 
 }
 FLEXLINK_BATCH_FUNCTIONS(FLEXLINK_DEFINE_BATCH)
 #undef FLEXLINK_DEFINE_BATCH
+
+/* ------------------------------------------------------------------ batched RK4 with held torques */
+
+static int FL(finite)(const double *x);
+
+/* Advance n states x (rows of FLEXLINK_NX, in place) by `substeps` RK4 steps of h with the torques u
+ * (rows of FLEXLINK_NU) held over the whole interval; p advances by p_stride (0: one vector for all).
+ * Each step is the simulation loop's arithmetic: tmp = y + h/2 k, y1 = y + h/6 (k1 + 2 k2 + 2 k3 + k4).
+ * A row whose interval fails (a non-finite state or a mass matrix that is not positive definite) keeps
+ * the state it started with and gets FLEXLINK_NONFINITE / FLEXLINK_NOT_SPD in status[k]; the others 0.
+ * ee (NULL: not wanted) receives the end effector [x, y, vx, vy] at the new state, rows of 4.
+ * Returns the number of rows that failed. */
+long FL(rk4_hold_batch)(long n, double *x, const double *u, const double *p, long p_stride, double h,
+                        long substeps, double *ee, int *status)
+{
+    long failed = 0;
+    for (long k = 0; k < n; ++k) {
+        double y[FLEXLINK_NX], tmp[FLEXLINK_NX], k1[FLEXLINK_NX], k2[FLEXLINK_NX], k3[FLEXLINK_NX],
+            k4[FLEXLINK_NX];
+        double *xk = x + k * FLEXLINK_NX;
+        const double *uk = u + k * FLEXLINK_NU, *pk = p + k * p_stride;
+        int st = FLEXLINK_OK, i;
+        for (i = 0; i < FLEXLINK_NX; ++i) y[i] = xk[i];
+        for (long s = 0; s < substeps && st == FLEXLINK_OK; ++s) {
+            if ((st = FL(state_derivative)(y, uk, pk, k1))) break;
+            for (i = 0; i < FLEXLINK_NX; ++i) tmp[i] = y[i] + h / 2 * k1[i];
+            if ((st = FL(state_derivative)(tmp, uk, pk, k2))) break;
+            for (i = 0; i < FLEXLINK_NX; ++i) tmp[i] = y[i] + h / 2 * k2[i];
+            if ((st = FL(state_derivative)(tmp, uk, pk, k3))) break;
+            for (i = 0; i < FLEXLINK_NX; ++i) tmp[i] = y[i] + h * k3[i];
+            if ((st = FL(state_derivative)(tmp, uk, pk, k4))) break;
+            for (i = 0; i < FLEXLINK_NX; ++i) y[i] = y[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+            if (!FL(finite)(y)) st = FLEXLINK_NONFINITE;
+        }
+        status[k] = st;
+        if (st != FLEXLINK_OK) {
+            ++failed;
+        } else {
+            for (i = 0; i < FLEXLINK_NX; ++i) xk[i] = y[i];
+        }
+        if (ee)
+            FL(end_effector)(xk, xk + FLEXLINK_NQ, pk, ee + 4 * k);
+    }
+    return failed;
+}
 /* ------------------------------------------------------------------ inputs */
 
 /* s(v) and its first two derivatives by Horner's rule on the coefficients (as numpy evaluates them) */

@@ -45,6 +45,11 @@ long FL(forward_dynamics_batch)(long n, const double *q, const double *qd, const
 void FL(fn##_batch)(long n, const double *q, const double *qd, const double *p, long p_stride, double *out);
 FLEXLINK_BATCH_FUNCTIONS(FLEXLINK_DECLARE_BATCH)
 #undef FLEXLINK_DECLARE_BATCH
+/* Advance n states x (rows of 2 nq, in place) by `substeps` RK4 steps of h with the torques u (rows of r)
+ * held; a failing row keeps its state and gets its status in status[k]; ee (or NULL) the end effector
+ * [x, y, vx, vy] after the interval (rows of 4).  Returns the number of failed rows. */
+long FL(rk4_hold_batch)(long n, double *x, const double *u, const double *p, long p_stride, double h,
+                            long substeps, double *ee, int *status);
 /* the input torques at time t */
 void FL(input)(const flexlink_input *in, double t, double *u);
 
