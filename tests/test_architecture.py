@@ -1,6 +1,6 @@
 """The layers of runtime/ import one way, and nothing imports in a circle.
 
-Layers, bottom to top: model < backends < sim < {control, verify} < app. `codegen/` (the symbolic
+Layers, bottom to top: model < backends < sim < {control, verify} < app < envs. `codegen/` (the symbolic
 derivation) never imports `runtime/`. `control` and `verify` stand side by side and do not import each
 other: the verification layer holds independent oracles (the FE model, the numpy twin of the closed
 loop), which must not reuse the code they check. The package facade `runtime/__init__.py` and
@@ -10,7 +10,9 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "app": 4}
+# envs (the Gymnasium environments) sits above app: an environment is built from a scenario file
+# validated as every command validates it (app.guards), and nothing below needs it
+LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "app": 4, "envs": 5}
 
 
 def _module_name(path: Path) -> str:

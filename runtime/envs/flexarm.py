@@ -1,0 +1,456 @@
+"""Gymnasium environments on the compiled model: ``FlexArmEnv`` (one arm) and ``FlexArmVectorEnv``.
+
+Both are built on one ``FlexArmTask`` (everything a scenario file and the arguments fix: the compiled
+plant, the substeps, the bounds, the target draw, the reward) whose methods work on batches of rows,
+so the single environment is the vector environment's arithmetic at one row: the same C call
+(``rk4_hold_batch``: every row advanced by the RK4 substeps of one control period with its torques
+held), the same numpy expressions.
+
+State ``x = [theta (r), lambda (sum modes), dtheta (r), dlambda]``: relative joint angles (rad), modal
+amplitudes (m: each mode shape is 1 at its link's tip) and their rates.  See docs/gym.md.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, Optional, Sequence
+
+import numpy as np
+
+from ..app.guards import load_checked, validate_input
+from ..app.scenario import Scenario, ScenarioError
+from ..backends.compiled import CompiledModel
+from ..model.stability import RK4_MARGIN, fastest_rate
+
+__all__ = ["TASKS", "OBSERVATIONS", "DEFAULT_WEIGHTS", "FlexArmTask", "FlexArmEnv", "FlexArmVectorEnv"]
+
+TASKS = ("reach", "rest_to_rest", "track")
+OBSERVATIONS = ("modes", "tips")
+# reward = -sum(weight * term); every term >= 0 (docs/gym.md gives their definitions)
+DEFAULT_WEIGHTS = {
+    "reach": {"distance": 1.0, "vibration": 100.0, "effort": 1e-3},
+    "rest_to_rest": {"angle": 1.0, "rate": 0.1, "vibration": 100.0, "effort": 1e-3},
+    "track": {"angle": 1.0, "rate": 0.1, "vibration": 100.0, "effort": 1e-3},
+}
+
+
+def _vector(where: str, value, r: int, positive: bool = False) -> np.ndarray:
+    try:
+        a = np.broadcast_to(np.asarray(value, dtype=float), (r,)).copy()
+    except (ValueError, TypeError):
+        raise ScenarioError(f"{where}: expected a number or {r} numbers, got {value!r}") from None
+    if not np.all(np.isfinite(a)) or (positive and np.any(a <= 0)):
+        raise ScenarioError(f"{where}: expected {'positive ' if positive else ''}finite values, got {a.tolist()}")
+    return a
+
+
+def _positive(where: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{where}: expected a positive number, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ScenarioError(f"{where}: expected a positive number, got {value!r}")
+    return v
+
+
+class FlexArmTask:
+    """What the environments share: the plant, the integration, the bounds, the draw, the reward.
+
+    Every method takes rows (one per environment); see ``FlexArmEnv`` for the arguments.
+    """
+
+    def __init__(self, scenario, task: str = "reach", control_period: float = 1e-3,
+                 episode_time: Optional[float] = None, torque_limit=None, observation: str = "modes",
+                 substeps: Optional[int] = None, target: Any = "scenario", target_range: float = 1.0,
+                 initial_noise: float = 0.0, angle_limit: float = 2 * math.pi, rate_limit: float = 50.0,
+                 deflection_limit: float = 0.1, reward_weights: Optional[Dict[str, float]] = None):
+        sc = scenario if isinstance(scenario, Scenario) else load_checked(scenario)
+        if task not in TASKS:
+            raise ScenarioError(f"task: must be one of {', '.join(TASKS)}, got {task!r}")
+        if observation not in OBSERVATIONS:
+            raise ScenarioError(f"observation: must be one of {', '.join(OBSERVATIONS)}, got {observation!r}")
+        arm = sc.arm
+        if arm.model != "nonlinear":
+            raise ScenarioError(f"arm.model: the environment runs the compiled nonlinear model, got {arm.model!r}")
+        self.scenario, self.arm, self.task, self.observation = sc, arm, task, observation
+        self.r, self.nq = arm.r, arm.nq
+        self.nx = 2 * self.nq
+        self.control_period = _positive("control_period", control_period)
+        self.episode_time = _positive("episode_time", sc.simulation.t_final if episode_time is None else episode_time)
+        self.max_steps = max(1, int(math.ceil(self.episode_time / self.control_period - 1e-9)))
+        self.angle_limit = _positive("angle_limit", angle_limit)
+        self.rate_limit = _positive("rate_limit", rate_limit)
+        self.deflection_limit = _positive("deflection_limit", deflection_limit)
+        self.target_range = _positive("target_range", target_range)
+        if not (math.isfinite(float(initial_noise)) and float(initial_noise) >= 0):
+            raise ScenarioError(f"initial_noise: expected a number >= 0, got {initial_noise!r}")
+        self.initial_noise = float(initial_noise)
+
+        # the step: RK4 substeps sized by the fastest mode, the same bound `simulate` checks up front
+        q0 = np.zeros(self.nq) if sc.simulation.initial_q is None else np.asarray(sc.simulation.initial_q, float)
+        self.fastest = fastest_rate(arm, q0)
+        need = max(1, int(math.ceil(self.control_period * self.fastest / RK4_MARGIN - 1e-12)))
+        if substeps is None:
+            self.substeps = need
+        else:
+            if int(substeps) != substeps or int(substeps) < 1:
+                raise ScenarioError(f"substeps: expected an integer >= 1, got {substeps!r}")
+            self.substeps = int(substeps)
+            if self.fastest * self.control_period / self.substeps > RK4_MARGIN:
+                raise ScenarioError(
+                    f"substeps: the arm's fastest mode has |s| = {self.fastest:.4g} rad/s, so RK4 needs a step "
+                    f"below {RK4_MARGIN / self.fastest:.3g} s: at least {need} substeps of the control period "
+                    f"{self.control_period:g} s (got {self.substeps})")
+        self.h = self.control_period / self.substeps
+
+        self.limit = self._torque_limit(sc, torque_limit)
+        self.cm = CompiledModel(arm)
+        self.p = self.cm.p
+        self.x_initial = np.concatenate([q0, np.zeros(self.nq) if sc.simulation.initial_qd is None
+                                         else np.asarray(sc.simulation.initial_qd, float)])
+
+        # geometry: tip deflections w = W q, link lengths, the first frequency of each flexible link
+        self.W = arm.tip_matrix()
+        self.L = np.array([lk.length for lk in arm.links])
+        self.omega1 = np.array([arm.link_frequencies(i)[0] if n else 1.0 for i, n in enumerate(arm.modes)])
+        self.reach_radius = float(self.L.sum())
+        self.weights = dict(DEFAULT_WEIGHTS[task])
+        for k, v in (reward_weights or {}).items():
+            if k not in self.weights:
+                raise ScenarioError(f"reward_weights.{k}: unknown term (the {task} task has "
+                                    f"{', '.join(self.weights)})")
+            self.weights[k] = float(v)
+
+        # bounds of the state (leaving them ends the episode: the model's range)
+        r = self.r
+        link_of = np.concatenate([np.full(n, i) for i, n in enumerate(arm.modes)]).astype(int) \
+            if sum(arm.modes) else np.zeros(0, int)
+        phiL = np.abs(self.W[link_of, r + np.arange(self.nq - r)]) if link_of.size else np.zeros(0)
+        lam_max = self.deflection_limit * self.L[link_of] / np.maximum(phiL, 1e-3)
+        self.state_high = np.concatenate([np.full(r, self.angle_limit), lam_max, np.full(r, self.rate_limit),
+                                          lam_max * self.fastest])
+        # tips: |w_i| = |sum_j phi_ij(L) lam_ij| <= sum_j |phi_ij(L)| lam_max_ij, so the tip bounds hold
+        # whenever the state is inside its range
+        self.w_max = np.zeros(r)
+        if link_of.size:
+            np.add.at(self.w_max, link_of, phiL * lam_max)
+
+        self._setup_target(sc, target)
+        if observation == "modes":
+            state_hi = self.state_high
+        else:
+            state_hi = np.concatenate([np.full(r, self.angle_limit), np.full(r, self.rate_limit), self.w_max,
+                                       self.w_max * self.fastest])
+        self.obs_high = np.concatenate([state_hi, self.target_high])
+        self.stored_dim = 0 if task == "track" else self.target_dim  # track's target is the path at t
+        self.obs_dim = self.obs_high.size
+
+    # ------------------------------------------------------------------ set-up
+    def _torque_limit(self, sc, value) -> np.ndarray:
+        r = self.r
+        if value is not None:
+            return _vector("torque_limit", value, r, positive=True)
+        if isinstance(sc.raw.get("optimize"), dict) and "torque_limit" in sc.raw["optimize"]:
+            return _vector("optimize.torque_limit", sc.raw["optimize"]["torque_limit"], r, positive=True)
+        if sc.input.get("type") == "controller" and "saturation" in sc.input:
+            return _vector("input.saturation", sc.input["saturation"], r, positive=True)
+        raise ScenarioError("torque_limit: the scenario has none ([optimize] torque_limit or [input] saturation); "
+                            "pass torque_limit= (N m per joint, > 0)")
+
+    def _scenario_path(self, sc):
+        """The scenario's rest-to-rest joint path: ``[input.trajectory]`` or the rigid inverse dynamics'."""
+        from ..model.paths import RestToRest
+        inp = sc.input
+        if inp.get("type") == "rigid_inverse_dynamics":
+            return RestToRest(inp["initial"], inp["final"], inp["duration"], int(inp["path"][4:]))
+        if inp.get("type") == "controller" and inp.get("controller") in ("imc", "rlc"):
+            return validate_input(sc).path
+        return None
+
+    def _setup_target(self, sc, target):
+        r = self.r
+        self.path = None
+        self.fixed_target = None
+        if self.task == "reach":
+            self.target_dim = 2
+            self.target_high = np.full(2, self.reach_radius)
+            if not (isinstance(target, str) and target in ("scenario", "random")):
+                t = _vector("target", target, 2)
+                if np.linalg.norm(t) > self.reach_radius:
+                    raise ScenarioError(f"target: {t.tolist()} is beyond the arm's reach ({self.reach_radius:g} m)")
+                self.fixed_target = t
+        elif self.task == "rest_to_rest":
+            self.target_dim = r
+            self.target_high = np.full(r, self.angle_limit)
+            if isinstance(target, str) and target == "scenario":
+                path = self._scenario_path(sc)
+                if path is not None:
+                    self.fixed_target = np.asarray(path.x1, float).copy()
+                elif isinstance(sc.raw.get("optimize"), dict) and "final" in sc.raw["optimize"]:
+                    self.fixed_target = _vector("optimize.final", sc.raw["optimize"]["final"], r)
+            elif not (isinstance(target, str) and target == "random"):
+                self.fixed_target = _vector("target", target, r)
+            if self.fixed_target is not None and np.any(np.abs(self.fixed_target) > self.angle_limit):
+                raise ScenarioError(f"target: {self.fixed_target.tolist()} beyond angle_limit {self.angle_limit:g} rad")
+        else:
+            self.path = self._scenario_path(sc)
+            if self.path is None:
+                raise ScenarioError("input: the track task follows the scenario's path: [input] "
+                                    "rigid_inverse_dynamics, or a controller (imc, rlc) with [input.trajectory]")
+            self.target_dim = 2 * r
+            self.target_high = np.concatenate([np.full(r, self.angle_limit), np.full(r, self.rate_limit)])
+
+    # ------------------------------------------------------------------ episodes
+    def draw(self, rng: np.random.Generator):
+        """``(x0 (nx,), target (target_dim,) or None for track)`` of a new episode from ``rng``."""
+        x0 = self.x_initial.copy()
+        if self.initial_noise:
+            x0[:self.r] += rng.uniform(-self.initial_noise, self.initial_noise, self.r)
+        if self.task == "track":
+            return x0, np.zeros(0)
+        if self.fixed_target is not None:
+            return x0, self.fixed_target.copy()
+        angles = rng.uniform(-self.target_range, self.target_range, self.r)
+        if self.task == "rest_to_rest":
+            return x0, angles
+        q = np.zeros(self.nq)
+        q[:self.r] = angles
+        return x0, self.cm.shadow(q)[0]  # the rigid arm's end effector at those joint angles
+
+    def reference(self, t: np.ndarray):
+        """Track: ``(theta_d, dtheta_d)`` (N, r) each at times ``t`` (N,)."""
+        return self.path(t), self.path(t, 1)
+
+    def observe(self, X: np.ndarray, target: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Observations (N, obs_dim) of states ``X`` (N, nx), targets (N, target_dim), times (N,)."""
+        r, nq = self.r, self.nq
+        if self.observation == "modes":
+            parts = [X]
+        else:
+            q, qd = X[:, :nq], X[:, nq:]
+            parts = [q[:, :r], qd[:, :r], self._deflection(q), self._deflection(qd)]
+        if self.task == "track":
+            parts.extend(self.reference(t))
+        else:
+            parts.append(target)
+        return np.clip(np.concatenate(parts, axis=1), -self.obs_high, self.obs_high)
+
+    def _deflection(self, q: np.ndarray) -> np.ndarray:
+        """``W q`` (N, r), as explicit sums (the same order for any number of rows)."""
+        out = np.zeros((q.shape[0], self.r))
+        for j in range(self.r, self.nq):
+            out += q[:, j:j + 1] * self.W[:, j]
+        return out
+
+    def out_of_range(self, X: np.ndarray) -> np.ndarray:
+        """Rows (N,) whose state is outside its documented bounds."""
+        return np.any(np.abs(X) > self.state_high, axis=1)
+
+    def reward(self, X, ee, a, target, t):
+        """``(reward (N,), terms)``: ``terms`` the unweighted terms (N,) each, reward = -sum weight * term."""
+        r, nq = self.r, self.nq
+        q, qd = X[:, :nq], X[:, nq:]
+        w, wd = self._deflection(q), self._deflection(qd)
+        terms = {}
+        if self.task == "reach":
+            d = ee[:, :2] - target
+            terms["distance"] = (d[:, 0] ** 2 + d[:, 1] ** 2) / self.reach_radius ** 2
+        else:
+            if self.task == "rest_to_rest":
+                th_d, thd_d = target, 0.0
+            else:
+                th_d, thd_d = self.reference(t)
+            terms["angle"] = np.sum((q[:, :r] - th_d) ** 2, axis=1)
+            terms["rate"] = np.sum((qd[:, :r] - thd_d) ** 2, axis=1)
+        terms["vibration"] = np.sum((w ** 2 + (wd / self.omega1) ** 2) / self.L ** 2, axis=1)
+        terms["effort"] = np.mean(a ** 2, axis=1)
+        reward = np.zeros(X.shape[0])
+        for k, v in terms.items():
+            reward -= self.weights[k] * v
+        return reward, terms
+
+
+def _float_array(a, shape):
+    a = np.asarray(a, dtype=float)
+    if a.shape != shape:
+        raise ValueError(f"action: expected shape {shape}, got {a.shape}")
+    return a
+
+
+class _Stepper:
+    """The C call of one control period for ``n`` rows, its buffers and pointers made once."""
+
+    def __init__(self, task: FlexArmTask, n: int):
+        cm = task.cm
+        self.n, self.task = n, task
+        self.X = np.zeros((n, task.nx))
+        self.U = np.zeros((n, task.r))
+        self.EE = np.zeros((n, 4))
+        self.status = np.zeros(n, dtype=np.intc)
+        lib, ffi = cm.lib, cm.lib.ffi
+        self.fn = lib.fn("rk4_hold_batch")
+        self._p = cm.p
+        self.args = (n, lib.ptr(self.X), lib.ptr(self.U), lib.ptr(self._p), 0, task.h, task.substeps,
+                     lib.ptr(self.EE), ffi.cast("int *", ffi.from_buffer(self.status)))
+
+    def step(self, a: np.ndarray):
+        """Torques ``limit * clip(a, -1, 1)`` held over one control period for every row."""
+        np.multiply(np.clip(a, -1.0, 1.0), self.task.limit, out=self.U)
+        self.fn(*self.args)
+
+
+# ---------------------------------------------------------------------- Gymnasium classes
+import gymnasium as gym  # noqa: E402  (the optional dependency, after the task's plain numpy part)
+from gymnasium import spaces  # noqa: E402
+from gymnasium.utils import seeding  # noqa: E402
+from gymnasium.vector import AutoresetMode, VectorEnv  # noqa: E402
+from gymnasium.vector.utils import batch_space  # noqa: E402
+
+
+def _spaces(task: FlexArmTask):
+    obs = spaces.Box(-task.obs_high, task.obs_high, dtype=np.float64)
+    act = spaces.Box(-1.0, 1.0, shape=(task.r,), dtype=np.float64)
+    return obs, act
+
+
+class FlexArmEnv(gym.Env):
+    """One flexible arm (``flexlink/FlexArm-v0``).
+
+    ``scenario``: a scenario file (validated as on the command line) or a ``Scenario``;
+    ``task``: ``"reach"``, ``"rest_to_rest"`` or ``"track"``; ``control_period`` s; ``episode_time``
+    s (default the scenario's ``simulation.t_final``; truncation after ``ceil(episode_time /
+    control_period)`` steps); ``torque_limit`` N m per joint (default the scenario's ``[optimize]
+    torque_limit`` or ``[input] saturation``); ``observation``: ``"modes"`` or ``"tips"``;
+    ``substeps`` (default the fewest with ``|s| h <= 2.5``); ``target``: ``"scenario"``, ``"random"`` or
+    values; ``target_range`` rad; ``initial_noise`` rad; ``angle_limit`` rad, ``rate_limit`` rad/s,
+    ``deflection_limit`` (fraction of the link length): the range; ``reward_weights``. See docs/gym.md.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, scenario, task: str = "reach", control_period: float = 1e-3, render_mode=None,
+                 **options):
+        self.task = FlexArmTask(scenario, task, control_period, **options)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ScenarioError(f"render_mode: must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.observation_space, self.action_space = _spaces(self.task)
+        self._stepper = _Stepper(self.task, 1)
+        self._target = np.zeros((1, self.task.stored_dim))
+        self._steps = 0
+        self._a = np.zeros((1, self.task.r))
+
+    def _obs(self) -> np.ndarray:
+        t = np.array([self._steps * self.task.control_period])
+        return self.task.observe(self._stepper.X, self._target, t)[0]
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        super().reset(seed=seed)
+        x0, target = self.task.draw(self.np_random)
+        self._stepper.X[0] = x0
+        self._target[0] = target
+        self._steps = 0
+        return self._obs(), {"t": 0.0}
+
+    def step(self, action):
+        tk = self.task
+        self._a[0] = _float_array(action, (tk.r,))
+        self._stepper.step(self._a)
+        self._steps += 1
+        status = int(self._stepper.status[0])
+        t = np.array([self._steps * tk.control_period])
+        reward, terms = tk.reward(self._stepper.X, self._stepper.EE, np.clip(self._a, -1, 1), self._target, t)
+        terminated = bool(status != 0 or tk.out_of_range(self._stepper.X)[0])
+        truncated = bool(self._steps >= tk.max_steps and not terminated)
+        info = {"t": float(t[0]), "status": status, **{k: float(v[0]) for k, v in terms.items()}}
+        return self._obs(), float(reward[0]), terminated, truncated, info
+
+    @property
+    def state(self) -> np.ndarray:
+        """The arm's state ``[q; qd]`` (a copy)."""
+        return self._stepper.X[0].copy()
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from .render import draw_arm
+        return draw_arm(self.task, self._stepper.X[0], self._target[0], self._steps * self.task.control_period)
+
+
+class FlexArmVectorEnv(VectorEnv):
+    """``num_envs`` arms stepped together: ONE C call advances them all by a control period.
+
+    The arguments are ``FlexArmEnv``'s.  Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the
+    step after an episode ended resets that environment (its action is ignored; reward 0,
+    terminated and truncated False).  ``reset(seed=s)`` seeds environment ``i`` with ``s + i``.
+    Infos are arrays (with Gymnasium's ``_name`` masks).
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, scenario, num_envs: int = 1, task: str = "reach", control_period: float = 1e-3, **options):
+        if int(num_envs) != num_envs or int(num_envs) < 1:
+            raise ScenarioError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        self.task = FlexArmTask(scenario, task, control_period, **options)
+        self.single_observation_space, self.single_action_space = _spaces(self.task)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+        n = self.num_envs
+        self._stepper = _Stepper(self.task, n)
+        self._target = np.zeros((n, self.task.stored_dim))
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._rngs = [None] * n
+        self._autoreset = np.zeros(n, dtype=bool)
+
+    def _reset_rows(self, rows: Sequence[int]):
+        for i in rows:
+            if self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(None)
+            x0, target = self.task.draw(self._rngs[i])
+            self._stepper.X[i] = x0
+            self._target[i] = target
+            self._steps[i] = 0
+
+    def reset(self, *, seed=None, options: Optional[dict] = None):
+        n = self.num_envs
+        if seed is not None:
+            seeds = list(seed) if isinstance(seed, (list, tuple)) else [int(seed) + i for i in range(n)]
+            if len(seeds) != n:
+                raise ValueError(f"seed: expected {n} seeds, got {len(seeds)}")
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
+        self._reset_rows(range(n))
+        self._autoreset[:] = False
+        t = self._steps * self.task.control_period
+        info = {"t": t.astype(float), "_t": np.ones(n, bool)}
+        return self.task.observe(self._stepper.X, self._target, t), info
+
+    def step(self, actions):
+        tk, n = self.task, self.num_envs
+        a = _float_array(actions, (n, tk.r))
+        resetting = self._autoreset.copy()
+        self._stepper.step(a)  # every row in the one call; the rows being reset are overwritten below
+        self._steps += 1
+        t = self._steps * tk.control_period
+        reward, terms = tk.reward(self._stepper.X, self._stepper.EE, np.clip(a, -1, 1), self._target, t)
+        status = self._stepper.status.astype(np.int64)
+        terminated = (status != 0) | tk.out_of_range(self._stepper.X)
+        truncated = (self._steps >= tk.max_steps) & ~terminated
+        if resetting.any():
+            rows = np.flatnonzero(resetting)
+            self._reset_rows(rows)
+            reward[rows] = 0.0
+            terminated[rows] = truncated[rows] = False
+            status[rows] = 0
+            for v in terms.values():
+                v[rows] = 0.0
+            t = self._steps * tk.control_period
+        self._autoreset = terminated | truncated
+        obs = tk.observe(self._stepper.X, self._target, t)
+        ones = np.ones(n, bool)
+        info = {"t": t.astype(float), "_t": ones, "status": status, "_status": ones}
+        for k, v in terms.items():
+            info[k], info["_" + k] = v, ones
+        return obs, reward, terminated, truncated, info
