@@ -13,6 +13,7 @@ nav:
   - Parameter vector: parameters.md
   - Command line: cli.md
   - Python API: api.md
+  - Gymnasium environments: gym.md
   - Limits: limits.md
 plugins:
   - search

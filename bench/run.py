@@ -375,6 +375,9 @@ def main():
     text = head + ev + "\n" + sim + "\n" + loop + "\n" + fe + "\n### Scaling over topologies (cold, private cache)\n\n" + scaling
     text += ("\n### Emission: M and F CSE'd once (bench/emission.py)\n\n" + emission
              + "\n### Compile units built in parallel (bench/compile_units.py)\n\n" + units)
+    print("  Gymnasium environments (env-steps/s) ...", file=sys.stderr, flush=True)
+    text += "\n" + subprocess.run([sys.executable, str(ROOT / "bench" / "gym.py")], capture_output=True, text=True,
+                                   check=True).stdout
     (ROOT / "bench" / "RESULTS.md").write_text(text)
     print(text)
 

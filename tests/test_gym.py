@@ -22,6 +22,7 @@ CH2 = str(ROOT / "scenarios" / "ch2_ex3.toml")
 LIMIT = [20.0, 10.0]  # N m: ch2 Ex3 has no torque limit of its own
 
 
+@pytest.mark.slow  # the first test of the module loads the compiled library (several seconds)
 @pytest.mark.parametrize("task, observation", [("reach", "modes"), ("rest_to_rest", "tips"), ("track", "modes")])
 def test_check_env_passes(task, observation):
     from gymnasium.utils.env_checker import check_env
@@ -111,12 +112,12 @@ def test_rest_to_rest_takes_the_scenarios_final_angles():
 def test_leaving_the_range_terminates_and_keeps_the_observation_in_its_space():
     env = FlexArmEnv(CH2, task="reach", torque_limit=[200.0, 100.0], rate_limit=2.0)
     env.reset(seed=0)
-    for k in range(200):
-        obs, _, term, trunc, info = env.step(np.ones(2))
+    for _ in range(200):
+        obs, _, term, trunc, _ = env.step(np.ones(2))
         assert env.observation_space.contains(obs)
         if term:
             break
-    assert term and not trunc and k < 199
+    assert term and not trunc
     assert np.abs(env.state[6:8]).max() > 2.0  # the joint rate left its bound
 
 
@@ -190,3 +191,19 @@ def test_make_vec_and_render():
     env.reset(seed=0)
     img = env.render()
     assert img.shape == (320, 320, 3) and img.dtype == np.uint8 and img.min() < 100 < img.max()
+
+
+def test_example_cem_improves_on_zero_torque():
+    """examples/gym_cem.py, a few iterations: the mean gains' return beats the zero-torque policy (the
+    search starts at K = 0, whose return is the first entry of the history)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("gym_cem", ROOT / "examples" / "gym_cem.py")
+    ex = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ex)
+    ex.KW = dict(ex.KW, episode_time=0.3)  # a short episode keeps the test small
+    K, history = ex.search(iterations=4, population=16, verbose=False)
+    venv = FlexArmVectorEnv(CH2, num_envs=1, **ex.KW)
+    zero, _, _ = ex.rollout(venv, np.zeros((1, 2, 12)))
+    assert history[0] == zero[0]
+    final, _, _ = ex.rollout(venv, K[None])
+    assert final[0] > zero[0]

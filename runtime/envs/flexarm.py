@@ -62,7 +62,7 @@ class FlexArmTask:
     def __init__(self, scenario, task: str = "reach", control_period: float = 1e-3,
                  episode_time: Optional[float] = None, torque_limit=None, observation: str = "modes",
                  substeps: Optional[int] = None, target: Any = "scenario", target_range: float = 1.0,
-                 initial_noise: float = 0.0, angle_limit: float = 2 * math.pi, rate_limit: float = 100.0,
+                 initial_noise: float = 0.0, angle_limit: float = 2 * math.pi, rate_limit: float = 1000.0,
                  deflection_limit: float = 0.1, reward_weights: Optional[Dict[str, float]] = None):
         sc = scenario if isinstance(scenario, Scenario) else load_checked(scenario)
         if task not in TASKS:
