@@ -46,6 +46,7 @@ mutation: $(STAMP)
 	$(BIN)/python tests/mutation/run_tool.py --recheck
 
 bench: $(STAMP)
+	$(BIN)/pip install --quiet -e ".[bench]"  # mujoco, for bench/mujoco_arm.py
 	$(BIN)/python bench/run.py
 
 docs: $(STAMP)

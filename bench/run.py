@@ -378,6 +378,14 @@ def main():
     print("  Gymnasium environments (env-steps/s) ...", file=sys.stderr, flush=True)
     text += "\n" + subprocess.run([sys.executable, str(ROOT / "bench" / "gym.py")], capture_output=True, text=True,
                                    check=True).stdout
+    import importlib.util
+    if importlib.util.find_spec("mujoco") and importlib.util.find_spec("exudyn"):
+        print("  MuJoCo against flexlink and the FE model ...", file=sys.stderr, flush=True)
+        text += "\n" + subprocess.run([sys.executable, str(ROOT / "bench" / "mujoco_arm.py")], capture_output=True,
+                                       text=True, check=True).stdout
+    else:
+        text += ("\n### MuJoCo against flexlink, both against the FE model (bench/mujoco_arm.py)\n\n"
+                 "Not run: needs the bench and fe extras (pip install '.[bench,fe]').\n")
     (ROOT / "bench" / "RESULTS.md").write_text(text)
     print(text)
 
