@@ -42,7 +42,8 @@ def mjcf(arm, pieces: int, dt: float) -> str:
     """The arm as rigid pieces and rotational springs (planar: hinges about z, no gravity, no contacts)."""
     def inertial(mass, com, izz):
         i = max(izz, 1e-12)
-        return f'<inertial pos="{com:.17g} 0 0" mass="{max(mass, 1e-12):.17g}" diaginertia="{i:.17g} {i:.17g} {i:.17g}"/>'
+        return (f'<inertial pos="{com:.17g} 0 0" mass="{max(mass, 1e-12):.17g}" '
+                f'diaginertia="{i:.17g} {i:.17g} {i:.17g}"/>')
 
     out = [f'<mujoco model="flexlink_arm"><option timestep="{dt:.17g}" integrator="RK4" gravity="0 0 0">'
            '<flag contact="disable"/></option><worldbody>']
