@@ -207,3 +207,27 @@ def test_example_cem_improves_on_zero_torque():
     assert history[0] == zero[0]
     final, _, _ = ex.rollout(venv, K[None])
     assert final[0] > zero[0]
+
+
+def test_tips_observation_and_the_track_target():
+    """observation = "tips": [theta, dtheta, w(L), dw(L)] with w = W q (here lambda_i1 + lambda_i2: the
+    shapes are 1 at the tip); the track target is the scenario's quintic (0 -> [0.785, -0.785] in 0.5 s)
+    and its rate at the time after the step.  Tolerances: W q is a sum of two products, a few ulps of
+    |lambda| (< 1e-2 m here): 1e-16 m absolute is generous and still 1e-14 of the values."""
+    from runtime.model.paths import RestToRest
+    env = FlexArmEnv(CH2, task="track", observation="tips", torque_limit=LIMIT)
+    env.reset(seed=0)
+    path = RestToRest([0.0, 0.0], [0.785, -0.785], 0.5, 5)
+    rng = np.random.default_rng(1)
+    steps = 40
+    for _ in range(steps):
+        obs, *_ = env.step(rng.uniform(-0.3, 0.3, 2))
+    x = env.state
+    q, qd = x[:6], x[6:]
+    assert np.array_equal(obs[:2], q[:2]) and np.array_equal(obs[2:4], qd[:2])
+    np.testing.assert_allclose(obs[4:6], [q[2] + q[3], q[4] + q[5]], rtol=0, atol=1e-16)
+    np.testing.assert_allclose(obs[6:8], [qd[2] + qd[3], qd[4] + qd[5]], rtol=0, atol=1e-14)
+    t = steps * 1e-3
+    np.testing.assert_allclose(obs[8:10], path(t), rtol=1e-15)
+    np.testing.assert_allclose(obs[10:12], path(t, 1), rtol=1e-15)
+    assert np.abs(q[2:]).max() > 1e-6  # the links did bend
