@@ -231,3 +231,19 @@ def test_tips_observation_and_the_track_target():
     np.testing.assert_allclose(obs[8:10], path(t), rtol=1e-15)
     np.testing.assert_allclose(obs[10:12], path(t, 1), rtol=1e-15)
     assert np.abs(q[2:]).max() > 1e-6  # the links did bend
+
+
+def test_gymnasiums_vector_wrappers_see_the_episodes():
+    """RecordEpisodeStatistics (a Gymnasium vector wrapper) reads our dones and autoreset: 5-step
+    episodes are reported after the 5th step with their length and their returns (the sums of the rewards)."""
+    venv = FlexArmVectorEnv(CH2, num_envs=3, torque_limit=LIMIT, episode_time=0.005)
+    wrapped = gym.wrappers.vector.RecordEpisodeStatistics(venv)
+    wrapped.reset(seed=0)
+    total = np.zeros(3)
+    for k in range(5):
+        _, rew, _, trunc, info = wrapped.step(np.full((3, 2), 0.1))
+        total += rew
+        assert ("episode" in info) == (k == 4) and trunc.all() == (k == 4)
+    assert info["episode"]["l"].tolist() == [5, 5, 5]
+    # the wrapper sums the same float64 rewards in the same order: equal but for a rounding or two
+    np.testing.assert_allclose(info["episode"]["r"], total, rtol=1e-14)

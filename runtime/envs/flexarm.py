@@ -12,7 +12,7 @@ amplitudes (m: each mode shape is 1 at its link's tip) and their rates.  See doc
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Optional, Sequence
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -201,7 +201,7 @@ class FlexArmTask:
             self.target_high = np.concatenate([np.full(r, self.angle_limit), np.full(r, self.rate_limit)])
 
     # ------------------------------------------------------------------ episodes
-    def draw(self, rng: np.random.Generator):
+    def draw(self, rng: np.random.Generator) -> Tuple[np.ndarray, np.ndarray]:
         """``(x0 (nx,), target (target_dim,) or None for track)`` of a new episode from ``rng``."""
         x0 = self.x_initial.copy()
         if self.initial_noise:
@@ -217,7 +217,7 @@ class FlexArmTask:
         q[:self.r] = angles
         return x0, self.cm.shadow(q)[0]  # the rigid arm's end effector at those joint angles
 
-    def reference(self, t: np.ndarray):
+    def reference(self, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Track: ``(theta_d, dtheta_d)`` (N, r) each at times ``t`` (N,)."""
         return self.path(t), self.path(t, 1)
 
@@ -246,7 +246,8 @@ class FlexArmTask:
         """Rows (N,) whose state is outside its documented bounds."""
         return np.any(np.abs(X) > self.state_high, axis=1)
 
-    def reward(self, X, ee, a, target, t):
+    def reward(self, X: np.ndarray, ee: np.ndarray, a: np.ndarray, target: np.ndarray,
+               t: np.ndarray) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
         """``(reward (N,), terms)``: ``terms`` the unweighted terms (N,) each, reward = -sum weight * term."""
         r, nq = self.r, self.nq
         q, qd = X[:, :nq], X[:, nq:]
@@ -293,7 +294,7 @@ class _Stepper:
         self.args = (n, lib.ptr(self.X), lib.ptr(self.U), lib.ptr(self._p), 0, task.h, task.substeps,
                      lib.ptr(self.EE), ffi.cast("int *", ffi.from_buffer(self.status)))
 
-    def step(self, a: np.ndarray):
+    def step(self, a: np.ndarray) -> None:
         """Torques ``limit * clip(a, -1, 1)`` held over one control period for every row."""
         np.multiply(np.clip(a, -1.0, 1.0), self.task.limit, out=self.U)
         self.fn(*self.args)
@@ -344,7 +345,7 @@ class FlexArmEnv(gym.Env):
         t = np.array([self._steps * self.task.control_period])
         return self.task.observe(self._stepper.X, self._target, t)[0]
 
-    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None) -> Tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         x0, target = self.task.draw(self.np_random)
         self._stepper.X[0] = x0
@@ -352,7 +353,7 @@ class FlexArmEnv(gym.Env):
         self._steps = 0
         return self._obs(), {"t": 0.0}
 
-    def step(self, action):
+    def step(self, action) -> Tuple[np.ndarray, float, bool, bool, dict]:
         tk = self.task
         self._a[0] = _float_array(action, (tk.r,))
         self._stepper.step(self._a)
@@ -370,7 +371,7 @@ class FlexArmEnv(gym.Env):
         """The arm's state ``[q; qd]`` (a copy)."""
         return self._stepper.X[0].copy()
 
-    def render(self):
+    def render(self) -> Optional[np.ndarray]:
         if self.render_mode != "rgb_array":
             return None
         from .render import draw_arm
@@ -413,7 +414,7 @@ class FlexArmVectorEnv(VectorEnv):
             self._target[i] = target
             self._steps[i] = 0
 
-    def reset(self, *, seed=None, options: Optional[dict] = None):
+    def reset(self, *, seed=None, options: Optional[dict] = None) -> Tuple[np.ndarray, dict]:
         n = self.num_envs
         if seed is not None:
             seeds = list(seed) if isinstance(seed, (list, tuple)) else [int(seed) + i for i in range(n)]
@@ -427,7 +428,7 @@ class FlexArmVectorEnv(VectorEnv):
         info = {"t": t.astype(float), "_t": np.ones(n, bool)}
         return self.task.observe(self._stepper.X, self._target, t), info
 
-    def step(self, actions):
+    def step(self, actions) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         tk, n = self.task, self.num_envs
         a = _float_array(actions, (n, tk.r))
         resetting = self._autoreset.copy()
