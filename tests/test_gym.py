@@ -100,6 +100,16 @@ def test_reset_is_reproducible_and_rewards_are_the_documented_sum():
     assert np.linalg.norm(runs[0][0, -2:]) <= 1.0
 
 
+def test_initial_noise_and_seed_lists():
+    env = FlexArmEnv(CH2, task="rest_to_rest", torque_limit=LIMIT, initial_noise=0.1)
+    a, b = env.reset(seed=4)[0], env.reset(seed=5)[0]
+    assert np.all(np.abs(a[:2]) <= 0.1) and np.abs(a[:2]).max() > 0 and not np.array_equal(a[:2], b[:2])
+    assert np.all(a[2:12] == 0)  # modes and rates start at rest (the scenario's initial state)
+    venv = FlexArmVectorEnv(CH2, num_envs=2, task="rest_to_rest", torque_limit=LIMIT, initial_noise=0.1)
+    obs, _ = venv.reset(seed=np.array([5, 4]))
+    assert np.array_equal(obs[0], b) and np.array_equal(obs[1], a)
+
+
 def test_rest_to_rest_takes_the_scenarios_final_angles():
     env = FlexArmEnv(CH2, task="rest_to_rest", torque_limit=LIMIT)
     obs, _ = env.reset(seed=1)

@@ -111,6 +111,10 @@ class FlexArmTask:
 
         # geometry: tip deflections w = W q, link lengths, the first frequency of each flexible link
         self.W = arm.tip_matrix()
+        modes = np.array(arm.modes)
+        self._flex = np.flatnonzero(modes > 0)  # links with modes, and where their modes start
+        self._starts = (np.cumsum(modes) - modes)[self._flex]
+        self._phiL = self.W[:, self.r:].sum(axis=0)  # each modal column has one non-zero entry: its link's
         self.L = np.array([lk.length for lk in arm.links])
         self.omega1 = np.array([arm.link_frequencies(i)[0] if n else 1.0 for i, n in enumerate(arm.modes)])
         self.reach_radius = float(self.L.sum())
@@ -236,10 +240,11 @@ class FlexArmTask:
         return np.clip(np.concatenate(parts, axis=1), -self.obs_high, self.obs_high)
 
     def _deflection(self, q: np.ndarray) -> np.ndarray:
-        """``W q`` (N, r), as explicit sums (the same order for any number of rows)."""
+        """``W q`` (N, r): per link, the sum of its modes' ``phi_ij(L) lambda_ij`` in order (the same
+        arithmetic for any number of rows, unlike a BLAS product)."""
         out = np.zeros((q.shape[0], self.r))
-        for j in range(self.r, self.nq):
-            out += q[:, j:j + 1] * self.W[:, j]
+        if self._flex.size:
+            out[:, self._flex] = np.add.reduceat(q[:, self.r:] * self._phiL, self._starts, axis=1)
         return out
 
     def out_of_range(self, X: np.ndarray) -> np.ndarray:
@@ -264,7 +269,7 @@ class FlexArmTask:
             terms["angle"] = np.sum((q[:, :r] - th_d) ** 2, axis=1)
             terms["rate"] = np.sum((qd[:, :r] - thd_d) ** 2, axis=1)
         terms["vibration"] = np.sum((w ** 2 + (wd / self.omega1) ** 2) / self.L ** 2, axis=1)
-        terms["effort"] = np.mean(a ** 2, axis=1)
+        terms["effort"] = np.sum(a * a, axis=1) / r
         reward = np.zeros(X.shape[0])
         for k, v in terms.items():
             reward -= self.weights[k] * v
@@ -417,7 +422,8 @@ class FlexArmVectorEnv(VectorEnv):
     def reset(self, *, seed=None, options: Optional[dict] = None) -> Tuple[np.ndarray, dict]:
         n = self.num_envs
         if seed is not None:
-            seeds = list(seed) if isinstance(seed, (list, tuple)) else [int(seed) + i for i in range(n)]
+            seeds = [int(v) for v in seed] if isinstance(seed, (list, tuple, np.ndarray)) \
+                else [int(seed) + i for i in range(n)]
             if len(seeds) != n:
                 raise ValueError(f"seed: expected {n} seeds, got {len(seeds)}")
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
