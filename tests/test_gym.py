@@ -78,6 +78,12 @@ def test_torque_limit_is_needed_and_checked():
         FlexArmEnv(CH2, torque_limit=[1.0, -1.0])
     with pytest.raises(ScenarioError, match="task: must be one of"):
         FlexArmEnv(CH2, task="fly", torque_limit=LIMIT)
+    with pytest.raises(ScenarioError, match="reward_weights.speed: unknown term"):
+        FlexArmEnv(CH2, torque_limit=LIMIT, reward_weights={"speed": 1.0})
+    with pytest.raises(ScenarioError, match="reward_weights.effort: expected a positive number"):
+        FlexArmEnv(CH2, torque_limit=LIMIT, reward_weights={"effort": -1.0})
+    with pytest.raises(ScenarioError, match="initial_noise: expected a positive number"):
+        FlexArmEnv(CH2, torque_limit=LIMIT, initial_noise="a lot")
 
 
 def test_reset_is_reproducible_and_rewards_are_the_documented_sum():

@@ -82,9 +82,7 @@ class FlexArmTask:
         self.rate_limit = _positive("rate_limit", rate_limit)
         self.deflection_limit = _positive("deflection_limit", deflection_limit)
         self.target_range = _positive("target_range", target_range)
-        if not (math.isfinite(float(initial_noise)) and float(initial_noise) >= 0):
-            raise ScenarioError(f"initial_noise: expected a number >= 0, got {initial_noise!r}")
-        self.initial_noise = float(initial_noise)
+        self.initial_noise = 0.0 if initial_noise == 0 else _positive("initial_noise", initial_noise)
 
         # the step: RK4 substeps sized by the fastest mode, the same bound `simulate` checks up front
         q0 = np.zeros(self.nq) if sc.simulation.initial_q is None else np.asarray(sc.simulation.initial_q, float)
@@ -123,7 +121,7 @@ class FlexArmTask:
             if k not in self.weights:
                 raise ScenarioError(f"reward_weights.{k}: unknown term (the {task} task has "
                                     f"{', '.join(self.weights)})")
-            self.weights[k] = float(v)
+            self.weights[k] = 0.0 if v == 0 else _positive(f"reward_weights.{k}", v)
 
         # bounds of the state (leaving them ends the episode: the model's range)
         r = self.r
