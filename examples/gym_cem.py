@@ -1,6 +1,9 @@
 """A linear policy for rest_to_rest on the ch2 Ex3 arm, improved by the cross-entropy method in numpy.
 
-    python examples/gym_cem.py [--iterations 30] [--population 32]
+    python examples/gym_cem.py [--iterations 30] [--population 32] [--episode-time 1.0]
+
+Prints the progress, then one JSON line: the returns, residual vibrations and final joint-angle errors
+of the three policies, and the gains.
 
 The policy is linear state feedback on the error to the target, ``a = clip(K f)``, with the features
 ``f = [theta - theta*, dtheta / 100, lambda / 0.01, dlambda / 100]`` (rad, rad/s, m, m/s; the scales
@@ -17,6 +20,7 @@ arm's inverse-dynamics quintic (open loop, the scenario's own input), with the r
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
@@ -96,23 +100,31 @@ def search(iterations: int = 30, population: int = 32, sigma: float = 0.05, seed
 
 
 def main():
+    global KW
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--iterations", type=int, default=30)
     ap.add_argument("--population", type=int, default=32)
+    ap.add_argument("--episode-time", type=float, default=KW["episode_time"])
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
+    KW = dict(KW, episode_time=args.episode_time)
     one = FlexArmVectorEnv(SCENARIO, num_envs=1, **KW)
     tk = one.task
     zero, zero_vib, zero_err = rollout(one, np.zeros((1, tk.r, 2 * tk.nq)))
     quint, quint_vib, quint_err = rollout(one, None, open_loop=quintic_actions(one))
-    K, _ = search(args.iterations, args.population, seed=args.seed)
+    K, history = search(args.iterations, args.population, seed=args.seed)
     ret, vib, err = rollout(one, K[None])
     print(f"\nover {KW['episode_time']} s: return (higher is better), residual vibration (last 20 %), "
           "final joint-angle error (rad)")
     print(f"  zero torque                      {zero[0]:10.2f}   {zero_vib[0]:.3e}   {zero_err[0]:.3e}")
     print(f"  rigid inverse-dynamics quintic   {quint[0]:10.2f}   {quint_vib[0]:.3e}   {quint_err[0]:.3e}")
     print(f"  linear policy, cross-entropy     {ret[0]:10.2f}   {vib[0]:.3e}   {err[0]:.3e}")
-    print("K =\n" + np.array2string(K, precision=3))
+    print(json.dumps({
+        "episode_time": KW["episode_time"], "iterations": args.iterations, "population": args.population,
+        "return": {"zero": float(zero[0]), "quintic": float(quint[0]), "policy": float(ret[0])},
+        "residual_vibration": {"zero": float(zero_vib[0]), "quintic": float(quint_vib[0]), "policy": float(vib[0])},
+        "final_angle_error": {"zero": float(zero_err[0]), "quintic": float(quint_err[0]), "policy": float(err[0])},
+        "history": history, "gains": K.tolist()}))
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ def run_example(name, tmp_path, *args):
 
 
 def test_every_example_has_a_test():
-    tested = {"own_arm.py", "lqr_solve_ivp.py", "casadi_opti.py"}
+    tested = {"own_arm.py", "lqr_solve_ivp.py", "casadi_opti.py", "gym_cem.py"}
     assert {p.name for p in EXAMPLES.glob("*.py")} == tested
 
 
@@ -52,3 +52,14 @@ def test_casadi_opti(tmp_path):
     assert out["replay_final_angle_error"] < 1e-4
     assert out["replay_final_deflection"] < 1e-4
     assert out["replay_final_rates"] < 0.02
+
+
+@pytest.mark.slow  # a fresh process: imports, the compiled model, the arm's fastest mode (~10-25 s here)
+def test_gym_cem(tmp_path):
+    """A few iterations of the cross-entropy method on short episodes: the search starts at K = 0 (the
+    zero-torque policy, the history's first return) and the gains it ends with do better than that."""
+    pytest.importorskip("gymnasium")
+    out = run_example("gym_cem.py", tmp_path, "--iterations", 4, "--population", 16, "--episode-time", 0.3)
+    assert out["history"][0] == out["return"]["zero"]
+    assert out["return"]["policy"] > out["return"]["zero"]
+    assert out["final_angle_error"]["zero"] == pytest.approx(0.785, rel=1e-12)  # zero torque: never moves

@@ -209,22 +209,6 @@ def test_make_vec_and_render():
     assert img.shape == (320, 320, 3) and img.dtype == np.uint8 and img.min() < 100 < img.max()
 
 
-def test_example_cem_improves_on_zero_torque():
-    """examples/gym_cem.py, a few iterations: the mean gains' return beats the zero-torque policy (the
-    search starts at K = 0, whose return is the first entry of the history)."""
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("gym_cem", ROOT / "examples" / "gym_cem.py")
-    ex = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ex)
-    ex.KW = dict(ex.KW, episode_time=0.3)  # a short episode keeps the test small
-    K, history = ex.search(iterations=4, population=16, verbose=False)
-    venv = FlexArmVectorEnv(CH2, num_envs=1, **ex.KW)
-    zero, _, _ = ex.rollout(venv, np.zeros((1, 2, 12)))
-    assert history[0] == zero[0]
-    final, _, _ = ex.rollout(venv, K[None])
-    assert final[0] > zero[0]
-
-
 def test_tips_observation_and_the_track_target():
     """observation = "tips": [theta, dtheta, w(L), dw(L)] with w = W q (here lambda_i1 + lambda_i2: the
     shapes are 1 at the tip); the track target is the scenario's quintic (0 -> [0.785, -0.785] in 0.5 s)
