@@ -137,6 +137,16 @@ def test_leaving_the_range_terminates_and_keeps_the_observation_in_its_space():
     assert np.abs(env.state[6:8]).max() > 2.0  # the joint rate left its bound
 
 
+def test_a_tip_deflection_beyond_the_link_terminates_whatever_the_bounds():
+    env = FlexArmEnv(CH2, task="reach", torque_limit=LIMIT, deflection_limit=10.0)  # bounds of 5 m a mode
+    env.reset(seed=0)
+    assert not env.step(np.zeros(2))[2]
+    env._stepper.X[0, 2:4] = [0.3, 0.25]  # link 1's tip at 0.55 m from its base tangent (L = 0.5 m)
+    obs, _, term, trunc, info = env.step(np.zeros(2))
+    assert info["status"] == 0  # the integration itself went through: the tip rule ended it
+    assert term and not trunc and env.observation_space.contains(obs)
+
+
 def test_a_failed_row_keeps_its_state():
     """rk4_hold_batch: a row whose mass matrix fails (absurd torques) keeps its starting state and says so."""
     env = FlexArmEnv(CH2, task="reach", torque_limit=LIMIT)

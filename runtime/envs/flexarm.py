@@ -246,8 +246,11 @@ class FlexArmTask:
         return out
 
     def out_of_range(self, X: np.ndarray) -> np.ndarray:
-        """Rows (N,) whose state is outside its documented bounds."""
-        return np.any(np.abs(X) > self.state_high, axis=1)
+        """Rows (N,) outside the model's range: a link whose tip deflection exceeds its length (the rule
+        `simulate` stops on; a non-finite state is the C call's status), or a state outside the
+        observation's bounds."""
+        tip = np.any(np.abs(self._deflection(X[:, :self.nq])) > self.L, axis=1)
+        return tip | np.any(np.abs(X) > self.state_high, axis=1)
 
     def reward(self, X: np.ndarray, ee: np.ndarray, a: np.ndarray, target: np.ndarray,
                t: np.ndarray) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
