@@ -82,6 +82,9 @@ def mjcf(arm, pieces: int, dt: float) -> str:
 def run_mujoco(arm, tau_fn, pieces: int, dt: float, t_final: float):
     """``(ee (n_out, 2) every PERIOD, cpu seconds per step)``, or ``(None, cost)`` when it blew up."""
     import mujoco
+    # an unstable run is detected below from the warning counters: keep MuJoCo from printing each warning
+    # and from writing MUJOCO_LOG.TXT into the working directory
+    mujoco.set_mju_user_warning(lambda msg: None)
     model = mujoco.MjModel.from_xml_string(mjcf(arm, pieces, dt))
     data = mujoco.MjData(model)
     per = int(round(PERIOD / dt))
