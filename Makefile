@@ -11,7 +11,7 @@ all: test
 $(STAMP): pyproject.toml setup.py
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e ".[test,fe,sweep,control,docs]"
+	$(BIN)/pip install --quiet -e ".[test,fe,sweep,control,docs,gym]"
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -48,6 +48,7 @@ mutation: $(STAMP)
 	$(BIN)/python tests/mutation/run_tool.py --recheck
 
 bench: $(STAMP)
+	$(BIN)/pip install --quiet -e ".[bench]"  # mujoco, for bench/mujoco_arm.py
 	$(BIN)/python bench/run.py
 
 docs: $(STAMP)

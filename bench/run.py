@@ -375,6 +375,17 @@ def main():
     text = head + ev + "\n" + sim + "\n" + loop + "\n" + fe + "\n### Scaling over topologies (cold, private cache)\n\n" + scaling
     text += ("\n### Emission: M and F CSE'd once (bench/emission.py)\n\n" + emission
              + "\n### Compile units built in parallel (bench/compile_units.py)\n\n" + units)
+    print("  Gymnasium environments (env-steps/s) ...", file=sys.stderr, flush=True)
+    text += "\n" + subprocess.run([sys.executable, str(ROOT / "bench" / "gym.py")], capture_output=True, text=True,
+                                   check=True).stdout
+    import importlib.util
+    if importlib.util.find_spec("mujoco") and importlib.util.find_spec("exudyn"):
+        print("  MuJoCo against flexlink and the FE model ...", file=sys.stderr, flush=True)
+        text += "\n" + subprocess.run([sys.executable, str(ROOT / "bench" / "mujoco_arm.py")], capture_output=True,
+                                       text=True, check=True).stdout
+    else:
+        text += ("\n### MuJoCo against flexlink, both against the FE model (bench/mujoco_arm.py)\n\n"
+                 "Not run: needs the bench and fe extras (pip install '.[bench,fe]').\n")
     (ROOT / "bench" / "RESULTS.md").write_text(text)
     print(text)
 
