@@ -172,10 +172,15 @@ def main():
                         + ": it cannot be the thesis's arm.")
     rel8 = max(abs(cols[8][k] / fe_ref[k] - 1) for k in range(5))
     rels = max(abs(cols["s"][k] / fe_ref[k] - 1) for k in range(2))
+    # The reference is a 400-element FE eigenproblem: its stiffness matrix's condition number grows as
+    # n^4 (~1e10 here), so its eigenvalues carry ~1e10 eps ~ 1e-6 of rounding, which differs between
+    # CPUs (4.5e-06 on one, 3.4e-07 on another). Below that floor the agreement is shown as the floor.
+    floor = 1e-5
+    rels_text = f"within {rels:.1e}" if rels >= floor else f"to the reference's own accuracy (within {floor:g})"
     gaps.append(f"- **Appendix 2.VI**: with 8 {lk.mode_family} modes the free-hub frequencies match the converged FE "
                 f"to {rel8:.2%} over the first five; two modes give the first within "
                 f"{abs(cols[2][0] / fe_ref[0] - 1):.2%} and the second {cols[2][1] / fe_ref[1] - 1:+.0%} "
-                f"(Ritz values are upper bounds). Two slewing modes give the first two within {rels:.1e}: they are "
+                f"(Ritz values are upper bounds). Two slewing modes give the first two {rels_text}: they are "
                 "this link's exact eigenfunctions.")
     out += gaps
     text = "\n".join(out) + "\n"
