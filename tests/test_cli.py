@@ -10,6 +10,8 @@ from conftest import ROOT
 from runtime.app.cli import main
 from runtime.app.output import timeseries_header
 
+# a gentle move (tip deflections ~10% of the links: these 1-EI links would swing past their length,
+# outside the model's range, under ten times the angles in 0.2 s)
 BASE = """
 [arm]
 hub_inertia = 1.2e-4
@@ -27,7 +29,7 @@ modes = 1
 tip_mass = 0.1
 [input]
 type = "rigid_inverse_dynamics"
-final = [0.5, 0.3]
+final = [0.05, 0.03]
 duration = 0.2
 [simulation]
 t_final = 0.2
@@ -88,7 +90,7 @@ BAD = [
     ("mass_per_length = 0.2\nEI = 1.0\nmodes = 1\ntip_mass = 1.0",
      "mass_per_length = -0.2\nEI = 1.0\nmodes = 1\ntip_mass = 1.0", "arm.link[1].mass_per_length"),
     ("modes = 1\ntip_mass = 1.0", "modes = -1\ntip_mass = 1.0", "arm.link[1].modes"),
-    ("final = [0.5, 0.3]", "final = [0.5]", "input.final"),
+    ("final = [0.05, 0.03]", "final = [0.05]", "input.final"),
     ("[simulation]", "[simulation]\nwobble = 3", "simulation.wobble"),
     ("hub_inertia = 1.2e-4", "hub_inertia = 1.2e-4\ncolour = 'red'", "arm.colour"),
     ("output_dt = 1e-2", "output_dt = 1e-2\ninitial_q = [0.0, 0.0]", "simulation.initial_q"),
