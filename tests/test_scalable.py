@@ -5,9 +5,11 @@ and energy integrals) and the numpy numeric path (r up to 10).
 
 Tolerances: the scalable path computes the same sums in a different order, so its results differ from
 the references by rounding only: ~1e-16 per operation, grown by the depth of the sums and, for the
-accelerations, by the condition number of M (1e2..1e4 for these arms).  1e-12 relative (of the largest
-entry) leaves that margin; a wrong term (a sign, a missing link's contribution, a swapped index) moves
-entries by O(1) relative to their size and fails by ten orders of magnitude.
+accelerations, by the condition number of M (1e2..1e6 for these arms).  1e-12 relative (of the largest
+entry) leaves that margin for the matrices and sums; the accelerations get ``_solve_bound`` (cond(M)
+times the solves' backward error, computed per state); a wrong term (a sign, a missing link's
+contribution, a swapped index) moves entries by O(1) relative to their size and fails by ten orders of
+magnitude.
 """
 import os
 
@@ -17,6 +19,18 @@ import pytest
 from conftest import brute, chain, random_arm
 
 TOL = 1e-12
+EPS = np.finfo(float).eps
+
+
+def _solve_bound(M):
+    """Relative difference allowed between two solves of M x = b whose M and b agree to rounding.
+
+    Each backward-stable solve (LDL / Cholesky / LU) has a backward error of at most ~3 nq eps, the two
+    inputs differ by ~nq eps more, so the forward difference is at most 8 nq eps cond_2(M), times
+    sqrt(nq) for comparing in the max-norm: 8 nq^1.5 eps cond_2(M), per state (M: (nq, nq) or (N, nq, nq)).
+    """
+    nq = M.shape[-1]
+    return 8 * nq * np.sqrt(nq) * EPS * np.linalg.cond(M)
 
 # every function of the model API with a batch wrapper: (name, output size), from the API's own table
 def _sizes(nq, r):
@@ -85,7 +99,10 @@ def test_scalable_path_equals_the_symbolic_expansion(name, rng):
     arm = _arm_for(noc.topology, rng)
     pa = np.ascontiguousarray(parameter_vector(arm))
     qs = np.ascontiguousarray(np.concatenate([0.5 * q[:, :r], 1e-4 * q[:, r:]], axis=1))  # modes in m (the truncated stiffened M is definite only near 0)
-    assert _rel(_fd(noc, qs, qd, u, pa), _fd(sym, qs, qd, u, pa)) < TOL
+    # a solve: per state, against cond(M) there (1e2..1e6; a flat 1e-12 had a 6x margin at other draws)
+    a, b = _fd(noc, qs, qd, u, pa), _fd(sym, qs, qd, u, pa)
+    M = _batch(sym, "mass_matrix", qs, qd, pa, nq * nq).reshape(-1, nq, nq)
+    assert np.all(np.abs(a - b).max(axis=1) / np.abs(b).max(axis=1) < _solve_bound(M))
     pr = np.ascontiguousarray(parameter_vector(arm.rigid_counterpart()))
     for k in range(3):
         taus = []
@@ -158,9 +175,9 @@ def test_scalable_path_equals_the_numeric_path_many_links(modes, rng):
         q[arm.r:] *= 0.01  # modal amplitudes in m
         assert _rel(cm.mass_matrix(q)[0], nm.mass_matrix(q)) < TOL
         assert _rel(cm.bias(q, qd)[0], nm.terms(q, qd)[1][0]) < TOL
-        # a backward-stable solve's forward error is ~ nq eps cond(M): with a third mode on a light
-        # link cond(M) reaches 1e5 here, so the accelerations get that bound (and the M, F above 1e-12)
-        bound = max(TOL, arm.nq * 2.2e-16 * np.linalg.cond(nm.mass_matrix(q)[0]))
+        # a solve: with a third mode on a light link cond(M) reaches 1e5 here, so the accelerations
+        # get the solve's bound (and the M, F above 1e-12)
+        bound = _solve_bound(nm.mass_matrix(q)[0])
         assert _rel(cm.forward_dynamics(q, qd, tau).ravel(), nm.forward_dynamics(q, qd, tau)) < bound
         assert _rel(cm.energy(q, qd).ravel(), np.atleast_1d(nm.energy(q, qd))) < TOL
         assert _rel(cm.tips(q)[0].ravel(), np.asarray(nm.tips(q)).ravel()) < TOL
@@ -236,9 +253,9 @@ def test_scalable_casadi_graphs_equal_the_symbolic_ones(name, rng):
     pa = parameter_vector(arm)
     qs = np.concatenate([q[:r], 1e-4 * q[r:]])
     # the same solve of inputs that differ by rounding: the difference grows by cond(M) (1e4..1e6 here)
-    cond = np.linalg.cond(np.array(sym["mass_matrix"](qs, qd, pa)))
+    M = np.array(sym["mass_matrix"](qs, qd, pa))
     assert _rel(np.array(noc["forward_dynamics"](qs, qd, u, pa)),
-                np.array(sym["forward_dynamics"](qs, qd, u, pa))) < max(TOL, nq * 2.2e-16 * cond)
+                np.array(sym["forward_dynamics"](qs, qd, u, pa))) < _solve_bound(M)
     pr = parameter_vector(arm.rigid_counterpart())
     a = np.array(noc["rigid_inverse_dynamics"](q[:r], qd[:r], u, pr))
     assert _rel(a, np.array(sym["rigid_inverse_dynamics"](q[:r], qd[:r], u, pr))) < TOL
