@@ -20,8 +20,18 @@ MODELS = sorted((ROOT / "models").glob("*.toml"))
 N_STATES = 100
 
 
+EPS = np.finfo(float).eps
+
+
 def _rel(a, b):
     return float(np.abs(np.asarray(a) - b).max() / max(np.abs(b).max(), 1e-300))
+
+
+def _solve_factor(nq):
+    """Forward difference of two backward-stable solves of M x = b whose M, b agree to rounding, per unit
+    of cond_2(M): each solve's backward error is at most ~3 nq eps (Cholesky / LU), the inputs differ by
+    ~nq eps more (checked to 1e-12 above it), and sqrt(nq) converts cond_2 to the max-norm."""
+    return 8 * nq * np.sqrt(nq) * EPS
 
 
 def _states(rng, arm, n):
@@ -104,10 +114,10 @@ def test_generated_c_equals_numeric_path(model_file, cases):
     res = np.einsum("nij,nj->ni", ref["M"], qdd) - ref["rhs"]
     scale = np.abs(ref["M"]).max(axis=(1, 2)) * np.abs(qdd).max(axis=1) + np.abs(ref["rhs"]).max(axis=1)
     assert (np.abs(res).max(axis=1) / scale).max() < 1e-13
-    # and the forward error is what the conditioning allows
+    # and the forward error is what the conditioning allows (per state: cond(M) there)
     qdd_n = np.array([nm.forward_dynamics(q[k], qd[k], tau[k])[0] for k, nm in enumerate(nms)])
     cond = np.linalg.cond(ref["M"])
-    assert (np.abs(qdd - qdd_n).max(axis=1) / np.abs(qdd_n).max(axis=1) / cond).max() < 1e-14
+    assert (np.abs(qdd - qdd_n).max(axis=1) / np.abs(qdd_n).max(axis=1) / cond).max() < _solve_factor(nq)
 
 
 @pytest.mark.parametrize("model_file", MODELS, ids=[m.stem for m in MODELS])
@@ -219,9 +229,23 @@ def test_c_loop_conserves_energy():
     x0[arm.r:arm.nq] = 0.01
     x0[arm.nq:arm.nq + 2] = [1.0, -2.0]
     t = np.linspace(0, 1.0, 201)
-    X, _, _ = cm.simulate({"type": "zero"}, 1.0, t, x0, "adaptive", rtol=1e-12, atol=1e-14)
+    rtol = 1e-12
+    X, _, steps = cm.simulate({"type": "zero"}, 1.0, t, x0, "adaptive", rtol=rtol, atol=1e-2 * rtol)
     E = cm.energy(X[:, :arm.nq], X[:, arm.nq:])
-    assert np.abs(E - E[0]).max() / E[0] < 1e-9
+    # each accepted Dormand-Prince step leaves a local error of at most rtol |y_i| + atol in each
+    # component, which moves T + V by at most G = sum_i |dE/dy_i| (rtol |y_i| + atol) (to first order;
+    # the gradient by central differences at the output samples), and the steps add up at worst
+    # linearly: steps * max G.  (A flat 1e-9 had a 1.6x margin: the drift here is 6e-10, 0.003 steps
+    # rtol at every rtol tried, the integrator's truncation; a non-conservative term moves E by O(1e-2).)
+    h = 1e-7 * np.maximum(np.abs(X).max(axis=0), 1.0)
+    grad = np.empty_like(X)
+    for i in range(X.shape[1]):
+        dx = np.zeros(X.shape[1])
+        dx[i] = h[i]
+        Ep, Em = (cm.energy(*np.hsplit(X + sign * dx, 2)).ravel() for sign in (1.0, -1.0))
+        grad[:, i] = (Ep - Em) / (2 * h[i])
+    G = (np.abs(grad) * (rtol * np.abs(X) + 1e-2 * rtol)).sum(axis=1)
+    assert np.abs(E - E[0]).max() < steps * G.max()
     assert np.abs(X[:, arm.r:arm.nq]).max() > 1e-3  # it did vibrate
 
 
