@@ -266,7 +266,8 @@ def test_prescribed_reduced_equations_are_the_full_model(rng):
     """Joint 1 driven, joint 2 under its own bang-bang input, stiffening on both links, gravity: at the
     run's samples the full forward dynamics with tau = [tau_1 (the output column), tau_2 (the input)]
     gives back the profile's acceleration and the reduced equations' accelerations (an algebraic
-    identity: 1e-9 relative, the conditioning of M times round-off)."""
+    identity, up to two solves' rounding: 8 nq^1.5 eps cond(M) of the accelerations, cond(M) at each
+    sample, 1e4..1e5 here)."""
     from runtime.app.scenario import parse_prescribed_input
     from runtime.sim.prescribed import SpinUp, _reduced_rhs, run_prescribed
     arm = gs_arm(rng, (1, 2), (True, True))
@@ -286,8 +287,10 @@ def test_prescribed_reduced_equations_are_the_full_model(rng):
         assert np.isclose(tau1, res.tau[k, 0], rtol=1e-12, atol=0)
         tau = np.array([tau1, others(float(t))[0, 1]])
         full = nm.forward_dynamics(res.q[k], res.qd[k], tau)[0]
-        assert np.abs(full - qdd).max() <= 1e-9 * max(1.0, np.abs(qdd).max())
-        assert np.isclose(full[0], SpinUp(3.0, 1.0)(t, 2), rtol=1e-9, atol=1e-9)
+        # backward errors ~3 nq eps per solve plus the inputs' rounding, through cond_2(M), in the max-norm
+        bound = 8 * arm.nq**1.5 * np.finfo(float).eps * np.linalg.cond(nm.mass_matrix(res.q[k])[0]) * np.abs(qdd).max()
+        assert np.abs(full - qdd).max() <= bound
+        assert abs(full[0] - SpinUp(3.0, 1.0)(t, 2)) <= bound
 
 
 def test_cli_prescribed_run_and_bad_input(tmp_path):
