@@ -71,8 +71,13 @@ def test_rhs_with_solve_ivp_conserves_energy_and_matches_the_project_integrator(
     np.testing.assert_array_equal(fn(0.0, x0, [0.3, -0.1])[6:], nm.forward_dynamics(x0[:6], x0[6:], [0.3, -0.1])[0])
     f = flexlink.rhs(arm, backend="c")
     assert f.backend == "c"
-    # the generated C and the numpy path: the same closed forms, to rounding
-    np.testing.assert_allclose(f(0.0, x0, [0.3, -0.1]), fn(0.0, x0, [0.3, -0.1]), rtol=1e-10, atol=1e-9)
+    # the generated C and the numpy path: the same closed forms, to rounding, then a solve with this
+    # stiff arm's M (cond 8e5): two backward-stable solves of inputs equal to rounding differ by at most
+    # 8 nq^1.5 eps cond_2(M) of the accelerations (~3 nq eps backward error each, sqrt(nq) for the max-norm)
+    want = fn(0.0, x0, [0.3, -0.1])
+    bound = 8 * 6**1.5 * np.finfo(float).eps * np.linalg.cond(nm.mass_matrix(x0[:6])[0]) * np.abs(want[6:]).max()
+    np.testing.assert_array_equal(f(0.0, x0, [0.3, -0.1])[:6], want[:6])
+    np.testing.assert_allclose(f(0.0, x0, [0.3, -0.1])[6:], want[6:], rtol=0, atol=bound)
     sol = solve_ivp(f, (0.0, 0.1), x0, method="DOP853", rtol=1e-10, atol=1e-12, args=(None,))
     assert sol.success
     xe = sol.y[:, -1]
