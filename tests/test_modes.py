@@ -6,6 +6,8 @@ from runtime.model.arm import Arm, Link
 from runtime.model.modes import (beam_fe_frequencies, characteristic_determinant, clamped_free_modes,
                            clamped_mass_modes, modal_integrals, user_modes)
 
+EPS = np.finfo(float).eps
+
 
 def test_clamped_free_roots():
     s = clamped_free_modes(1.0, 1.0, 1.0, 5)
@@ -22,7 +24,11 @@ def test_clamped_mass_boundary_conditions_and_fe(mt, jt):
     b = s.betas
     x = np.array([0.0, L])
     phi, d1, d2, d3 = (s(x, k) for k in range(4))
-    assert np.allclose(phi[:, 0], 0, atol=1e-12) and np.allclose(d1[:, 0], 0, atol=1e-9 * b.max())
+    # phi(0) = phi'(0) = 0 exactly; evaluated, ~30 roundings (sigma, 1 - sigma, the scaled exponentials,
+    # the four-term sum) of terms of size <= 2, times the normalisation 1 / raw(L), which the shape's
+    # amplitude max|phi| bounds (2267 for the 100 kg tip): 64 eps max|phi| beta^k (measured: 5.5 and 2.9)
+    amp = np.abs(s(np.linspace(0.0, L, 401), 0)).max(axis=1)
+    assert np.all(np.abs(phi[:, 0]) <= 64 * EPS * amp) and np.all(np.abs(d1[:, 0]) <= 64 * EPS * amp * b)
     assert np.allclose(phi[:, 1], 1.0)
     scale = np.abs(d3).max()
     assert np.allclose(EI * d2[:, 1], jt * EI * b**4 / rho * d1[:, 1], atol=1e-8 * EI * scale)
