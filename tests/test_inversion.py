@@ -56,14 +56,30 @@ def test_purely_imaginary_zeros_count_as_unstable():
     assert dyn.nu == 3 and red.segments[0].m.size == 2 * (2 + 1) + 3
 
 
+def _jump_bounds(red):
+    """What rounding allows of |tau(t_k+) - tau(t_k-)| at each interior boundary.  The conditions make
+    y~'' continuous there (segment k ends, segment k+1 starts on the path's acceleration) and x is
+    carried over, so a jump is the two solves' residuals plus the evaluations' rounding: a backward-
+    stable solve of R equations leaves a residual of ~R eps |Z| |c| in each row, evaluating sum c_j e^(m_j t)
+    adds as much, so 4 R eps (|e^(m dt)| |c_k| + |c_k+1| + 2 |x| |CA2|) / |CAB|: it grows with the
+    coefficients' cancellation, not with cond(Z) (the residual of a stable solve does not)."""
+    eps, d, out = np.finfo(float).eps, red.dyn, []
+    for k in range(1, len(red.segments)):
+        a, b = red.segments[k - 1], red.segments[k]
+        x = red.evaluate([b.t0], segment=k - 1)["x"][0]
+        size = np.abs(np.exp(a.m * (a.t1 - a.t0))) @ np.abs(a.c) + np.abs(b.c).sum() + 2 * np.abs(x) @ np.abs(d.CA2)
+        out.append(4 * a.m.size * eps * size / abs(d.CAB))
+    return np.array(out)
+
+
 @pytest.mark.parametrize("example", [1, 2, 3])
 def test_torque_continuous_and_bounded(example):
     sc, spec, dyn, red = _ex(example)
     t = np.linspace(0, red.t_final, 20001)
     tau = red.evaluate(t)["tau"]
-    peak = np.abs(tau).max()
     assert np.all(np.isfinite(tau))
-    assert red.torque_jumps().max() < 1e-9 * peak
+    # continuous to rounding: 1e-12..1e-9 absolute here, against torque peaks of 0.7..7.5 N m
+    assert np.all(red.torque_jumps() <= _jump_bounds(red))
     # bounded: the internal state stays of the order of the motion, while the plain causal inverse
     # (no redefinition) integrates an unstable or undamped internal dynamics and runs away
     XI = red.evaluate(t)["x"][:, 1:dyn.n + 1]
@@ -166,7 +182,7 @@ def test_closed_loop_final_error_on_the_linear_plant(example, thesis, tmp_path):
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["final_abs_error"] < 1e-4
     assert all(re < 0 for re, _ in s["closed_loop_eigenvalues"])
-    assert s["torque_jump_max"] < 1e-9 * s["torque_peak_feedforward"]
+    assert s["torque_jump_max"] <= _jump_bounds(_ex(example)[3]).max()  # the same redefinition's rounding
     assert (tmp_path / "tracking.csv").is_file() and (tmp_path / "tracking.png").is_file()
     for key in ("zeros", "closed_loop_eigenvalues", "final_abs_error", "torque_jump_max",
                 "redefinition_error_index", "max_abs_error", "nmse", "max_abs_torque"):
