@@ -78,7 +78,7 @@ def test_torque_continuous_and_bounded(example):
     t = np.linspace(0, red.t_final, 20001)
     tau = red.evaluate(t)["tau"]
     assert np.all(np.isfinite(tau))
-    # continuous to rounding: 1e-12..1e-9 absolute here, against torque peaks of 0.7..7.5 N m
+    # continuous to rounding (these bounds are 1e-12..1e-9 N m, against torque peaks of 0.7..7.5 N m)
     assert np.all(red.torque_jumps() <= _jump_bounds(red))
     # bounded: the internal state stays of the order of the motion, while the plain causal inverse
     # (no redefinition) integrates an unstable or undamped internal dynamics and runs away
