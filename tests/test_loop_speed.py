@@ -92,8 +92,11 @@ def test_spd_solve_and_inverse():
     S = ca.SX.sym("A", 5, 5)
     f = ca.Function("f", [S], [spd_solve(ca, S, ca.SX(B)), spd_inverse(ca, S)])
     x, inv = (np.array(v) for v in f(A))
-    assert np.allclose(x, np.linalg.solve(A, B), rtol=1e-13, atol=1e-14)
-    assert np.allclose(inv, np.linalg.inv(A), rtol=1e-13, atol=1e-14)
+    # LDL on SX against LAPACK's LU: two backward-stable solves, 8 n^1.5 eps cond_2(A) of the largest
+    # entry (cond(A) = 3.3 here: 6.5e-14)
+    bound = 8 * 5**1.5 * np.finfo(float).eps * np.linalg.cond(A)
+    assert np.abs(x - np.linalg.solve(A, B)).max() <= bound * np.abs(x).max()
+    assert np.abs(inv - np.linalg.inv(A)).max() <= bound * np.abs(inv).max()
 
 
 def test_memo_torque_returns_the_torque_at_the_time_asked():
