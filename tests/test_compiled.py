@@ -43,6 +43,10 @@ def _states(rng, arm, n):
 
 @pytest.fixture(scope="module")
 def cases():
+    return _cases()
+
+
+def _cases():
     """Per model: 100 random arms (one parameter vector each) and one random state per arm."""
     rng = np.random.default_rng(7)
     out = {}
@@ -52,18 +56,21 @@ def cases():
                            geometric_stiffening=any(topo.stiffening))
                 for _ in range(N_STATES)]
         q, qd, tau = _states(rng, arms[0], N_STATES)
-        if any(topo.stiffening):
-            # the foreshortening model is second order in the slopes (its M_th,th loses
-            # lam' (Eg + mt L PsiL) lam) and positive definite only while they are small; with phi(L) = 1 a
-            # high clamped-mass mode under a heavy tip body has slopes of many times 1/L, so scale each
-            # mode to a slope of a few percent instead of a tip deflection of a few percent
-            for k, a in enumerate(arms):
-                off = a.r
-                for i, lk in enumerate(a.links):
-                    x = np.linspace(0.0, lk.length, 401)
-                    slope = np.abs(a.shapes(i)(x, 1)).max(axis=1)
-                    q[k, off:off + lk.modes] /= slope * lk.length
-                    off += lk.modes
+        # with phi(L) = 1 a high clamped-mass mode under a heavy tip body has slopes of many times 1/L
+        # (up to 1.6e5 / m at these random arms), so a tip deflection of a few percent would turn the
+        # links' absolute angles by thousands of radians at thousands of rad/s: the outputs' rounding
+        # then grows by |angle| |angle rate| (tip velocities 2e-13 apart under OpenBLAS's generic
+        # kernels, 4x under 1e-12).  Scale each mode, and its rate, to a slope of a few percent instead,
+        # the range the model is for; the foreshortening model (second order in the slopes, its
+        # M_th,th loses lam' (Eg + mt L PsiL) lam) is positive definite only there anyway.
+        for k, a in enumerate(arms):
+            off = a.r
+            for i, lk in enumerate(a.links):
+                x = np.linspace(0.0, lk.length, 401)
+                slope = np.abs(a.shapes(i)(x, 1)).max(axis=1)
+                q[k, off:off + lk.modes] /= slope * lk.length
+                qd[k, off:off + lk.modes] /= slope * lk.length
+                off += lk.modes
         out[f.stem] = (arms, [NumericModel(a) for a in arms], q, qd, tau)
     return out
 
