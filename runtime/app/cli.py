@@ -192,7 +192,9 @@ def cmd_optimize(args):
     spec = parse_optimize(sc.raw.get("optimize"), sc.arm)  # bad input: one line, exit 2, before any work
     if spec.compile == "c":
         select(sc.arm, "c", closed_loop=True)  # the compiled path needs a compiler: one line if there is none
-    summary = run_optimize(sc, args.out, say=_say, progress=not args.quiet)
+    from .outdir import atomic_output
+    with atomic_output(args.out) as tmp:  # the plan, replay and summary appear in --out together, or not at all
+        summary = run_optimize(sc, tmp, say=_say, progress=not args.quiet)
     print(json.dumps({k: v for k, v in summary.items() if k != "definitions"}, indent=2))
     if not summary["success"]:  # a failed solve: ipopt's status in one line, the best iterate kept
         _say(f"optimize: ipopt: {summary['status']} (best iterate written to {args.out})")
@@ -256,8 +258,10 @@ def cmd_design(args):
 
 
 def cmd_sweep(args):
+    from ..model.limits import set_allow_large
     from .sweep import cli_sweep
     _check_out(args)  # before the cluster starts
+    set_allow_large(getattr(args, "allow_large", False))
     return cli_sweep(args)
 
 

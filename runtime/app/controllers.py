@@ -218,6 +218,9 @@ def parse_redefinition_input(raw: Dict, arm) -> Dict:
     for name, v in (("segments", segments), ("h", h)):
         if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name == "segments" else 0):
             raise ScenarioError(f"input.redefinition.{name}: must be a whole number >= {1 if name == 'segments' else 0}, got {v!r}")
+    from ..model.limits import check_size
+    check_size("input.redefinition.segments", "redefinition_segments", segments)
+    check_size("input.redefinition.h", "redefinition_order", h)
     c_fast = _num("input.redefinition.c_fast", red.get("c_fast", 1e-4), positive=True)
     c_slow = _num("input.redefinition.c_slow", red.get("c_slow", 1.0), positive=True)
     if not c_fast < c_slow <= 1.0:
@@ -231,6 +234,7 @@ def parse_redefinition_input(raw: Dict, arm) -> Dict:
     inv_modes = red.get("inversion_modes", arm.links[0].modes)
     if isinstance(inv_modes, bool) or not isinstance(inv_modes, int) or inv_modes < 1:
         raise ScenarioError(f"input.redefinition.inversion_modes: must be a whole number >= 1, got {inv_modes!r}")
+    check_size("input.redefinition.inversion_modes", "modes_per_link", inv_modes)
     friction = None
     if "friction" in raw:
         from ..control.friction import FrictionSpec

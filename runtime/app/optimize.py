@@ -229,6 +229,7 @@ def parse_optimize(raw, arm) -> OptimizeSpec:
         s.elements = _int("optimize.elements", raw["elements"], 1)
     if "ipopt" in raw:
         s.ipopt = _ipopt_options(raw["ipopt"])
+    _check_counts(s)
     if s.objective == "time":
         s.min_duration = s.min_duration or 0.1 * s.duration
         s.max_duration = s.max_duration or 1.5 * s.duration
@@ -434,6 +435,7 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
             f"sub-steps per interval, h |lambda| = {h_omega:.3f} at the longest duration")
 
     n_vars = nx * (N + 1) + r * (N + 1) + (nx * N * K * d if method == "radau" else 0)
+    _check_plan_size(N, m, K, d, method, n_vars)  # the automatic sub-steps / elements too, before building
     from ..backends.build import CompilerNotFound, compiler, require_compiler
     compile_c = allow_c and (spec.compile == "c" or (spec.compile == "auto" and method == "radau"
                                                      and n_vars > AUTO_COMPILE_MIN_VARIABLES))
@@ -792,6 +794,28 @@ def _plot(path, runs: Dict, duration, r, title):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _check_plan_size(N: int, m: int, K: int, d: int, method: str, n_vars: int) -> None:
+    from ..model.limits import check_size
+    field = "optimize.intervals"
+    if method == "radau":
+        check_size(field, "optimize_steps", N * K * d, "the collocation points (intervals x elements x degree)")
+    else:
+        check_size(field, "optimize_steps", N * m, "the RK4 sub-steps (intervals x substeps)")
+    check_size(field, "optimize_variables", n_vars)
+
+
+def _check_counts(s) -> None:
+    """The counts given in ``[optimize]`` against the documented limits, before any work."""
+    from ..model.limits import check_size
+    check_size("optimize.intervals", "optimize_steps", s.intervals, "the shooting intervals")
+    if s.substeps is not None:
+        check_size("optimize.substeps", "optimize_steps", s.intervals * s.substeps,
+                   "the RK4 sub-steps (intervals x substeps)")
+    if s.elements is not None:
+        check_size("optimize.elements", "optimize_steps", s.intervals * s.elements * s.collocation_degree,
+                   "the collocation points (intervals x elements x collocation_degree)")
 
 
 def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:

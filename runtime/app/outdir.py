@@ -21,7 +21,8 @@ __all__ = ["OutputError", "check_out", "atomic_output", "MARKER"]
 
 MARKER = ".flexlink-output"  # written into every output directory; marks it as safe to replace
 KNOWN = {"timeseries.csv", "summary.json", "plot.png", "tracking.csv", "tracking.png", "comparison.csv",
-         "comparison.png", MARKER}
+         "comparison.png", "torques.csv", "replay.toml", "results.csv", "results.parquet", "histograms.png",
+         "imc_vs_rlc.png", MARKER}
 
 
 class OutputError(ValueError):
@@ -37,9 +38,19 @@ def _replaceable(d: Path) -> bool:
 
 
 def check_out(path, flag: str = "--out") -> Path:
+    """``path`` as a ``Path`` if a run can write its output directory there; ``OutputError`` naming
+    ``flag`` otherwise (nothing is left behind: the probe directory is removed at once)."""
     if path is None or not str(path).strip():
         raise OutputError(f"{flag}: empty path (give the directory to write, e.g. {flag} out/run1)")
-    p = Path(path)
+    try:
+        return _check_out(Path(path), flag)
+    except (OSError, ValueError) as exc:  # a name too long, a loop of links, a NUL byte, /proc ...
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(f"{flag}: {str(path)!r} cannot be used ({getattr(exc, 'strerror', None) or exc})") from None
+
+
+def _check_out(p: Path, flag: str) -> Path:
     if p.exists() or p.is_symlink():
         if not p.is_dir():
             raise OutputError(f"{flag}: {str(p)!r} exists and is not a directory")
@@ -54,6 +65,13 @@ def check_out(path, flag: str = "--out") -> Path:
         raise OutputError(f"{flag}: {str(probe)!r} is not a directory")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise OutputError(f"{flag}: cannot write in {str(probe)!r} (permission denied)")
+    # access() trusts the mode bits: /proc, /sys and read-only mounts can still refuse (root included),
+    # so create (and remove) the kind of directory the run will create there
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".flexlink-probe-", dir=probe))
+    except OSError as exc:
+        raise OutputError(f"{flag}: cannot create a directory in {str(probe)!r} "
+                          f"({exc.strerror or exc})") from None
     return p
 
 
@@ -61,8 +79,11 @@ def check_out(path, flag: str = "--out") -> Path:
 def atomic_output(path, flag: str = "--out"):
     """Yield a temporary directory that becomes ``path`` once the block completes without error."""
     final = check_out(path, flag).absolute()
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+    except OSError as exc:  # the directory changed since check_out, or a file system that lies to access()
+        raise OutputError(f"{flag}: cannot create {str(final)!r} ({exc.strerror or exc})") from None
     try:
         with _interrupt_seen() as seen:
             yield tmp

@@ -26,6 +26,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..model.limits import check_size
 from .scenario import ScenarioError, parse_scenario, tomllib  # noqa: F401 (tomllib: 3.10's tomli)
 
 __all__ = ["sweep", "parse_vary", "parse_perturb", "apply_override", "get_path", "cases", "write_sweep",
@@ -153,6 +154,7 @@ def parse_vary(spec) -> Tuple[str, list]:
             raise ScenarioError(f"--vary {path}={text}: START and STOP must be numbers")
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ScenarioError(f"--vary {path}={text}: COUNT must be a whole number >= 1")
+        check_size(f"--vary {path}", "sweep_cases", n, "the cases of this --vary (its COUNT)")  # before linspace
         vals = np.linspace(a, b, n) if n > 1 else np.array([a], dtype=float)
         if isinstance(a, int) and isinstance(b, int) and np.all(vals == np.round(vals)):
             return path, [int(v) for v in np.round(vals)]
@@ -201,14 +203,9 @@ def _check_case(raw: dict, name: str):
 def _load(scenario) -> Tuple[dict, str]:
     if isinstance(scenario, dict):
         return deepcopy(scenario), str(scenario.get("name", "scenario"))
-    p = Path(scenario)
-    if not p.is_file():
-        raise ScenarioError(f"scenario: no such file {str(p)!r}")
-    try:
-        raw = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario: {p.name} is not valid TOML ({exc})") from None
-    return raw, str(raw.get("name", p.stem))
+    from .guards import load_checked
+    sc = load_checked(scenario)  # the loader every command reads its file with (size limit, UTF-8, TOML)
+    return deepcopy(sc.raw), sc.name
 
 
 def cases(raw: dict, name: str, vary: Sequence = (), perturb: Sequence = (), samples: Optional[int] = None,
@@ -217,16 +214,25 @@ def cases(raw: dict, name: str, vary: Sequence = (), perturb: Sequence = (), sam
     crossed with ``samples`` Monte-Carlo draws of ``perturb`` (the same draws for every grid point, so
     grid points are compared on common samples).  Each override is checked on its own against the
     scenario parser first, so a bad PATH or value is reported by name before anything runs."""
+    if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int) or samples < 1):
+        raise ScenarioError(f"--samples: must be a whole number >= 1, got {samples!r}")
+    if samples is not None:
+        check_size("--samples", "sweep_cases", samples, "the Monte-Carlo cases (--samples)")
     vary = [parse_vary(v) for v in vary]
     perturb = [parse_perturb(p) for p in perturb]
+    # the grid's size before any case is built: the product of the --vary counts times --samples
+    n_cases = math.prod(len(vals) for _, vals in vary) * (samples or 1)
+    check_size("--vary" if vary else "--samples", "sweep_cases", n_cases,
+               "the cases of the sweep (the product of the --vary counts" + (", times --samples)" if samples else ")"))
+    # each case is a copy of the scenario's table: bound the copies' memory as the outputs' is
+    check_size("--vary" if vary else "--samples", "memory_bytes", n_cases * (len(json.dumps(raw, default=str)) + 1000),
+               "the estimated memory of the sweep's case tables (bytes)")
     paths = [v[0] for v in vary] + [p[0] for p in perturb]
     dup = sorted({p for p in paths if paths.count(p) > 1})
     if dup:
         raise ScenarioError(f"{dup[0]}: given more than once")
     if perturb and not samples:
         raise ScenarioError("--perturb: needs --samples N (N >= 1)")
-    if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int) or samples < 1):
-        raise ScenarioError(f"--samples: must be a whole number >= 1, got {samples!r}")
     if samples and not perturb:
         raise ScenarioError("--samples: needs at least one --perturb PATH=normal:REL_SD")
     if not vary and not perturb:
@@ -610,6 +616,10 @@ def cli_sweep(args) -> int:
     """``flexlink sweep`` (see ``runtime.cli``)."""
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
+    if args.workers is not None:
+        check_size("--workers", "sweep_workers", args.workers)
+    if args.seed < 0:
+        raise ScenarioError(f"--seed: must be a whole number >= 0, got {args.seed}")
     if args.workers is not None and args.scheduler:
         raise ScenarioError("--workers: the size of an existing cluster (--scheduler) is the cluster's own")
     try:

@@ -50,6 +50,19 @@ LIMITS = {
     "fe_elements": Limit(256, "finite elements per link (verify-fe --elements)",
                          "the FE run's cost grows with elements and its shrinking step"),
     "schedule_points": Limit(200, "gain-schedule points of a controller", "one design per point"),
+    "redefinition_segments": Limit(1_000, "segments of an output redefinition (input.redefinition.segments)",
+                                   "one dense solve per segment, each held for the run"),
+    "redefinition_order": Limit(20, "continuity order h of an output redefinition (input.redefinition.h)",
+                                "each segment solves a dense system of 2 (h + 1) + (unstable zeros) unknowns"),
+    "sweep_cases": Limit(100_000, "cases of a sweep (the product of the --vary counts, times --samples)",
+                         "every case is validated and held in memory before the first one runs"),
+    "sweep_workers": Limit(256, "local worker processes of a sweep (--workers)",
+                           "each is a Python process that loads its own compiled models"),
+    "optimize_steps": Limit(1_000_000, "integration sub-steps of an optimize plan (intervals x substeps, or "
+                            "intervals x elements x collocation points)", "all of them are evaluated at every "
+                            "ipopt iteration"),
+    "optimize_variables": Limit(500_000, "decision variables of an optimize plan",
+                                "ipopt factorises a sparse system of that order at every iteration"),
 }
 
 # value ranges: always enforced (magnitudes where the model's arithmetic is meaningful)
