@@ -18,7 +18,7 @@ from ..model.stability import RK4_MARGIN, blowup_message, fastest_rate  # noqa: 
 from .controllers import controller_entry
 from .scenario import ScenarioError, load_scenario
 
-__all__ = ["load_checked", "validate_input", "check_step_size", "blowup_message", "fastest_rate"]
+__all__ = ["load_checked", "validate_input", "check_step_size", "check_redefinition_step", "blowup_message", "fastest_rate"]
 
 
 def validate_input(sc):
@@ -59,6 +59,28 @@ def check_step_size(sc) -> Optional[float]:
             f"simulation.dt: the arm's fastest mode has |s| = {rate:.4g} rad/s ({rate / (2 * np.pi):.4g} Hz), so "
             f"RK4 needs dt < {RK4_MARGIN / rate:.3g} s to stay stable (got {s.dt:g}); use a smaller dt or "
             'integrator = "adaptive"')
+    return rate
+
+
+def check_redefinition_step(sc, kp: float, kd: float) -> Optional[float]:
+    """The output redefinition's closed loop (the joint PD on the arm): RK4's step against the fastest
+    of the arm's own modes and the PD loop's poles on the arm's linear model, up front."""
+    s = sc.simulation
+    if s.integrator != "rk4":
+        return None
+    from ..control.inversion import closed_loop_matrix
+    from ..model.analysis import linear_state_space
+    from ..model.arm import Arm
+    A, B, _ = linear_state_space(Arm(sc.arm.links, 0.0, sc.arm.hub_inertia, "linear"))
+    with np.errstate(all="ignore"):
+        poles = np.linalg.eigvals(closed_loop_matrix(A, B, kp, kd))
+    poles = poles[np.isfinite(poles)]
+    rate = max(fastest_rate(sc.arm, s.initial_q), float(np.abs(poles).max()) if poles.size else 0.0)
+    if rate * s.dt > RK4_MARGIN:
+        raise ScenarioError(
+            f"simulation.dt: the closed loop (the arm's modes and the joint PD, kp = {kp:g}, kd = {kd:g}) reaches "
+            f"|s| = {rate:.4g} rad/s, so RK4 needs dt < {RK4_MARGIN / rate:.3g} s to stay stable (got {s.dt:g}); "
+            'use a smaller dt or integrator = "adaptive"')
     return rate
 
 

@@ -178,6 +178,8 @@ def _redefinition_controller(sc: Scenario, entry, backend, progress, say, spec_o
         if key not in spec:
             raise ScenarioError(f"input: the {entry.name} controller has no setting {key!r}")
         spec[key] = value
+    from .guards import check_redefinition_step
+    check_redefinition_step(sc, spec["kp"], spec["kd"])  # RK4's step against the closed loop, before any work
     compiled = None
     if sc.arm.model == "nonlinear":
         sel = select(sc.arm, backend, progress=say)

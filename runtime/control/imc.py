@@ -426,9 +426,11 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     des = design(arm, spec)
     fastest = max(max(np.abs(c).max() for c in des.controller_poles),
                   max(np.abs(o).max() for o in des.observer_poles)) * np.sqrt(des.mu)
-    if fastest * sim.dt > 2.5:  # RK4's stability boundary on the negative real axis is 2.785
+    # the open loop's bound (RK4's real-axis boundary is 2.785)
+    from ..model.stability import RK4_MARGIN
+    if fastest * sim.dt > RK4_MARGIN:
         raise DesignError(f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 "
-                            f"needs dt < {2.5 / fastest:.3g} s (got {sim.dt:g})")
+                            f"needs dt < {RK4_MARGIN / fastest:.3g} s (got {sim.dt:g})")
     # mu and the gains enter as inputs: arms that differ only in their numbers share one compiled loop
     rhs, outputs, nx, law, path = build_closed_loop(arm, spec, des, model_name, design_input=True, with_law=True,
                                               **diagnostics)
