@@ -2,13 +2,13 @@
 writes for the same modified scenario (bit for bit), bad paths exit 2 before anything runs, a failing
 case is recorded while the others finish, and the output directory follows INTERFACE.md."""
 import json
-import tomllib
 
 import numpy as np
 import pandas as pd
 import pytest
-
+import tomllib
 from conftest import ROOT
+
 from runtime.app.cli import main
 from runtime.app.sweep import apply_override, get_path, local_cluster, parse_vary, sweep
 
@@ -178,3 +178,130 @@ def test_plant_factors_model_error(tmp_path, capsys):
     f.write_text(dump_toml(apply_override(raw, "input.plant_factors", {"length": [1.1]})) + "\n")
     assert main(["simulate", str(f), "--out", str(tmp_path / "o")]) == 2
     assert "input.plant_factors.length" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------- the doors every command shares
+@pytest.mark.parametrize("args, field, limit", [
+    (["--vary", "arm.link.1.EI=1:2:99999999999"], "--vary arm.link.1.EI", "sweep_cases"),  # one huge COUNT
+    (["--vary", "arm.link.1.EI=1:2:1000", "--vary", "arm.link.2.EI=1:2:101"], "--vary", "sweep_cases"),  # product
+    (["--samples", "99999999999", "--perturb", "arm.link.1.EI=normal:0.1"], "--samples", "sweep_cases"),
+    (["--vary", "arm.link.1.EI=1:2:400", "--samples", "251", "--perturb", "arm.link.2.EI=normal:0.1"], "--vary",
+     "sweep_cases"),
+    (["--vary", "arm.link.1.EI=1:2:2", "--workers", "100000"], "--workers", "sweep_workers"),
+])
+def test_sweep_size_refused_up_front_naming_the_flag_and_the_limit(tmp_path, capsys, args, field, limit):
+    """Refused before any case is built or a cluster started: exit 2, one line naming the flag and
+    the limit."""
+    from runtime.model.limits import LIMITS
+
+    out = tmp_path / "o"
+    assert main(["sweep", str(ROOT / "scenarios" / "ch2_ex3.toml"), *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"flexlink: {field}"), err
+    assert f"beyond the limit {int(LIMITS[limit].value):,}" in err[0] and "--allow-large" in err[0]
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("args, n", [
+    (["--vary", "arm.link.1.EI=1:2:3", "--vary", "arm.link.2.EI=1:2:4"], 12),
+    (["--vary", "arm.link.1.EI=1:2:12"], 12),
+    (["--vary", "arm.link.1.EI=1:2:3", "--samples", "4", "--perturb", "arm.link.2.EI=normal:0.1"], 12),
+    (["--vary", "arm.link.1.EI=1:2:13"], 13),
+    (["--vary", "arm.link.1.EI=1:2:2", "--vary", "arm.link.2.EI=1:2:7"], 14),
+    (["--vary", "arm.link.1.EI=1:2:3", "--samples", "5", "--perturb", "arm.link.2.EI=normal:0.1"], 15),
+    (["--samples", "13", "--perturb", "arm.link.2.EI=normal:0.1"], 13),
+])
+def test_sweep_case_limit_counts_the_product_and_allow_large_lifts_it(tmp_path, capsys, monkeypatch, args, n):
+    """With the case limit set to 12 for the test: exactly 12 cases (a product, a COUNT, a grid times
+    --samples) pass, 13 and more are refused; ``--allow-large`` lets them through to the cluster
+    (stubbed: what is tested is the count check, not the run)."""
+    import runtime.app.sweep as sw
+    from runtime.app.errors import RunError
+    from runtime.model import limits
+
+    monkeypatch.setitem(limits.LIMITS, "sweep_cases", limits.Limit(12, "cases of a sweep", "test"))
+    monkeypatch.setitem(limits._ALLOW, "large", False)
+
+    def no_cluster(*a, **k):
+        raise RunError("cluster stub reached with the cases built")
+    monkeypatch.setattr(sw, "local_cluster", no_cluster)
+    argv = ["sweep", str(ROOT / "scenarios" / "ch2_ex3.toml"), *args, "--out", str(tmp_path / "o")]
+    code = main(argv)
+    err = capsys.readouterr().err
+    if n <= 12:
+        assert code == 1 and "cluster stub reached" in err, err
+    else:
+        assert code == 2 and f"would be {n}, beyond the limit 12" in err, err
+        assert main([*argv, "--allow-large"]) == 1 and "cluster stub reached" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("data, says", [(b"\xff\xfe[arm]\n", "is not UTF-8 text"),
+                                        (b"# padding\n" * 110_000, "beyond the limit")])
+def test_sweep_reads_its_file_through_the_common_loader(tmp_path, capsys, data, says):
+    f = tmp_path / "s.toml"
+    f.write_bytes(data)
+    assert main(["sweep", str(f), "--vary", "arm.link.1.EI=1:2:2", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("flexlink: scenario: ") and says in err[0], err
+    assert "internal error" not in err[0]
+
+
+def _fake_sweep_result():
+    meta = {"scenario": "x", "kind": "grid", "cases": 2, "failed": 0, "wall_time_s": 0.0, "scheduler": "none",
+            "workers": 1, "vary": {"arm.link.1.EI": [1.0, 2.0]}, "perturb": {}}
+    frame = pd.DataFrame({"case": [1, 2], "arm.link.1.EI": [1.0, 2.0], "m": [0.1, 0.3], "status": ["ok", "ok"],
+                          "message": ["", ""]})
+    from runtime.app.sweep import SweepResult
+    return SweepResult(frame, meta)
+
+
+@pytest.mark.parametrize("command", ["sweep", "optimize"])
+def test_second_run_on_the_same_out_behaves_as_simulate(tmp_path, capsys, monkeypatch, command):
+    """``optimize`` and ``sweep`` write through ``outdir.atomic_output``: the marker, a second run
+    replacing the first whole, a failing run leaving the previous output, a foreign directory refused.
+    (The plan / the cases are stubbed: what is tested is the door, not the solve.)"""
+    import runtime.app.optimize as opt
+    import runtime.app.sweep as sw
+    from runtime.app.outdir import MARKER
+
+    calls = []
+
+    def fake_optimize(sc, out_dir, say=None, progress=True, baseline=True):
+        calls.append(out_dir)
+        if len(calls) == 3:
+            raise RuntimeError("the replay failed")
+        (out_dir / "torques.csv").write_text(f"run {len(calls)}\n")
+        return {"success": True, "status": "Solve_Succeeded", "n": len(calls)}
+
+    def fake_sweep(*a, **k):
+        calls.append(1)
+        if len(calls) == 3:
+            raise RuntimeError("the cluster failed")
+        return _fake_sweep_result()
+    monkeypatch.setattr(opt, "run_optimize", fake_optimize)
+    monkeypatch.setattr(sw, "run_sweep", fake_sweep)
+    scen = "optimize_flexible.toml" if command == "optimize" else "ch2_ex3.toml"
+    out = tmp_path / "o"
+    argv = [command, str(ROOT / "scenarios" / scen), "--out", str(out)]
+    argv += ["--vary", "arm.link.1.EI=1,2"] if command == "sweep" else ["--quiet"]
+    main_file = "torques.csv" if command == "optimize" else "results.csv"
+    assert main(argv) == 0
+    if command == "optimize":
+        assert calls[0] != out and calls[0].parent == out.parent  # written into a temporary sibling
+    assert (out / MARKER).is_file() and (out / main_file).is_file()
+    first = (out / main_file).read_text()
+    (out / "stale.txt").write_text("from the first run")
+    assert main(argv) == 0
+    assert not (out / "stale.txt").exists()  # replaced as a whole
+    second = (out / main_file).read_text()
+    assert main(argv) == 1  # a run that fails: the previous output stays, whole
+    assert (out / main_file).read_text() == second and (out / MARKER).is_file()
+    if command == "optimize":
+        assert first != second
+    assert [p.name for p in tmp_path.iterdir() if "tmp-" in p.name or "old-" in p.name] == []
+    capsys.readouterr()
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "thesis.tex").write_text("precious")
+    assert main([*argv[:2], "--out", str(foreign), *argv[4:]]) == 2
+    assert "--out" in capsys.readouterr().err and (foreign / "thesis.tex").read_text() == "precious"
