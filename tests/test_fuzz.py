@@ -26,17 +26,19 @@ import re
 import signal
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import pytest
-
+import tomllib
 from conftest import ROOT
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 CASES = int(os.environ.get("FLEXLINK_FUZZ_CASES", "0") or 0)
 N_PARSER = CASES or 200
 N_CLI = CASES or 40
 N_SUBPROCESS = (CASES // 10) if CASES else 8
+N_HYPOTHESIS = CASES or 25  # examples of the argument fuzz (hypothesis, derandomized)
 CASE_TIMEOUT = 60  # seconds; a valid mutated run is small (t_final <= 0.05 s of a 1-2 link arm)
 
 OPEN_SINGLE = """
@@ -111,10 +113,32 @@ rtol = 1e-6
 atol = 1e-9
 """
 
+OPTIMIZE = """
+name = "fuzz_optimize"
+[arm]
+hub_inertia = 1e-3
+[[arm.link]]
+length = 0.5
+mass_per_length = 0.5
+EI = 5.0
+modes = 1
+tip_mass = 0.2
+[optimize]
+objective = "effort"
+final = [0.3]
+duration = 0.3
+intervals = 2
+substeps = 4
+torque_limit = [5.0]
+max_iter = 3
+compile = "none"
+coast_time = 0.05
+"""
+
 IMC = (ROOT / "scenarios" / "ch5.toml").read_text()
 REDEFINITION = (ROOT / "scenarios" / "ch3_ex2.toml").read_text()
 BASES = {"open_single": OPEN_SINGLE, "open_double": OPEN_DOUBLE, "user_shapes": USER_SHAPES,
-         "imc": IMC, "redefinition": REDEFINITION}
+         "imc": IMC, "redefinition": REDEFINITION, "optimize": OPTIMIZE}
 # open-loop bases are cheap enough to simulate; the controller bases are validated by every command
 SIMULATE_BASES = ("open_single", "open_double", "user_shapes")
 
@@ -323,12 +347,93 @@ def _deadline(seconds):
         signal.signal(signal.SIGALRM, old)
 
 
-def _commands(base, rng, path, out):
-    cmds = [["frequencies", str(path)], ["frequencies", str(path), "--json"], ["zeros", str(path), "--json"]]
+COMMANDS = ("simulate", "frequencies", "zeros", "design", "verify-fe", "optimize", "sweep")
+
+
+def _numeric_paths(raw, prefix=""):
+    """Dotted sweep paths (1-based list indices) of the numbers in a scenario dict."""
+    out = []
+    items = raw.items() if isinstance(raw, dict) else enumerate(raw, 1) if isinstance(raw, list) else ()
+    for k, v in items:
+        path = f"{prefix}{k}"
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            out.append((path, v))
+        elif isinstance(v, (dict, list)):
+            out += _numeric_paths(v, path + ".")
+    return out
+
+
+def _vary_args(rng, base):
+    """``--vary`` / ``--perturb`` arguments of a sweep of ``base``: mostly plausible, some broken."""
+    raw = tomllib.loads(BASES[base])
+    paths = [(p, v) for p, v in _numeric_paths(raw) if p.split(".")[0] in ("arm", "input")] or [("arm.link.1.EI", 1.0)]
+    path, v = rng.choice(paths)
+    k = rng.random()
+    if k < 0.5:
+        return ["--vary", f"{path}={v * 0.9!r},{v * 1.1!r}" if v else f"{path}=0,1"]
+    if k < 0.7:
+        return ["--samples", str(rng.choice([1, 2])), "--perturb", f"{path}=normal:0.05"]
+    return ["--vary", rng.choice([f"{path}=1:2:99999999999", f"{path}", "=1,2", f"{path}=1:2:0", f"{path}=a:b:3",
+                                  f"{path}=1,,2", "arm.link.9.EI=1,2", f"{path}=[1,2", f"{path}=1:2:2:2"])]
+
+
+def _commands(base, rng, path, out, scheduler=None):
+    """One command line for a case: every command of the CLI, with the arguments a user would give.
+
+    The expensive runs are reserved for the bases they are cheap on: ``simulate``, ``sweep`` and a
+    real ``verify-fe`` for the open-loop bases (t_final 0.05 s), ``optimize`` for the tiny plan
+    (2 intervals, 3 iterations); on the other bases these commands still run and must refuse cleanly
+    (no [optimize] table, a closed-loop scenario...)."""
+    p = str(path)
+    cmds = [["frequencies", p], ["frequencies", p, "--json"], ["zeros", p, "--json"], ["design", p],
+            ["design", p, "--json"], ["optimize", p, "--out", str(out), "--quiet"],
+            ["verify-fe", p, "--out", "", "--elements", "2"]]  # refused up front (empty --out)
     if base in SIMULATE_BASES:
-        cmds += [["simulate", str(path), "--out", str(out), "--backend", rng.choice(["c", "auto", "numeric"])]] * 3
-    cmds += [["verify-fe", str(path), "--out", "", "--elements", "2"]]  # refused up front (empty --out)
+        cmds += [["simulate", p, "--out", str(out), "--backend", rng.choice(["c", "auto", "numeric"])]] * 3
+        cmds += [["verify-fe", p, "--out", str(out), "--elements", "2"]]
+        if scheduler:
+            cmds += [["sweep", p, *_vary_args(rng, base), "--scheduler", scheduler, "--out", str(out)]] * 2
+    elif base == "optimize":
+        cmds += [["optimize", p, "--out", str(out), "--quiet"]] * 3
     return rng.choice(cmds)
+
+
+# (command or None for every command, extra arguments, invalid by construction)
+ARG_MUTATIONS = [
+    (None, ["--no-such-flag"], True), (None, ["--allow-large"], False), (None, ["extra_positional"], True),
+    ("simulate", ["--backend", "fortran"], True), ("simulate", ["--backend", "numeric"], False),
+    ("verify-fe", ["--elements", "0"], True), ("verify-fe", ["--elements", "-3"], True),
+    ("verify-fe", ["--elements", "1000000"], True), ("verify-fe", ["--elements", "two"], True),
+    ("sweep", ["--samples", "0"], True), ("sweep", ["--samples", "-1"], True), ("sweep", ["--samples", "x"], True),
+    ("sweep", ["--samples", "99999999999999"], True), ("sweep", ["--seed", "-1"], True),
+    ("sweep", ["--chunk-size", "0"], True), ("sweep", ["--workers", "0"], True),
+    ("sweep", ["--workers", "1000000"], True), ("sweep", ["--perturb", "arm.link.1.EI=cauchy:1"], True),
+    ("sweep", ["--perturb", "arm.link.1.EI=normal:-1"], True), ("sweep", ["--vary", "arm.link.1.EI=1:2:99999999999"], True),
+    ("sweep", ["--seed", "12345678901234567890"], False), ("optimize", ["--quiet"], False),
+    ("frequencies", ["--json"], False), ("design", ["--json"], False), ("zeros", ["--json"], False),
+]
+OUT_MUTATIONS = ["", "/proc/flexlink-fuzz-out", "{file}/sub", "{file}", "{long}"]
+
+
+def mutate_args(rng, argv, tmp_path):
+    """Append or change command-line arguments; returns (argv, description, invalid-by-construction)."""
+    argv = list(argv)
+    k = rng.random()
+    if k < 0.55:
+        fitting = [m for m in ARG_MUTATIONS if m[0] in (None, argv[0])]
+        _, extra, bad = rng.choice(fitting)
+        return argv + extra, " ".join(extra), bad
+    if k < 0.8 and "--out" in argv:
+        i = argv.index("--out") + 1
+        f = tmp_path / "a_file"
+        f.write_text("x")
+        argv[i] = rng.choice(OUT_MUTATIONS).format(file=f, long=tmp_path / ("n" * 300))
+        return argv, f"--out {argv[i][:40]!r}", True
+    if k < 0.9:
+        argv[1] = str(tmp_path / "no_such_file.toml")
+        return argv, "missing scenario", True
+    argv[1] = str(tmp_path)
+    return argv, "scenario is a directory", True
 
 
 class Stats:
@@ -404,29 +509,116 @@ def test_parser_fuzz(tmp_path):
     stats.check("parser")
 
 
-def test_cli_fuzz_in_process(tmp_path):
-    """Every command through ``runtime.app.cli.main``, in this process (per-case alarm as the hang check)."""
-    from runtime.app.cli import main
+class _Scheduler:
+    """One local Dask cluster (one worker process) for every sweep case of the fuzz, started on first use."""
 
+    def __init__(self):
+        self.cluster = None
+
+    def address(self):
+        if self.cluster is None:
+            from runtime.app.sweep import local_cluster
+            self.cluster = local_cluster(1)
+        return self.cluster.scheduler_address
+
+    def close(self):
+        if self.cluster is not None:
+            self.cluster.close()
+            self.cluster = None
+
+
+@pytest.fixture(scope="module")
+def scheduler():
+    pytest.importorskip("distributed")
+    s = _Scheduler()
+    yield s
+    s.close()
+
+
+def _run_in_process(argv):
+    from runtime.app.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    with _deadline(CASE_TIMEOUT), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # argparse
+            code = exc.code
+    return code, err.getvalue()
+
+
+def _fuzz_case(tmp_path, seed, scheduler, stats, marker, arg_rate=0.3):
+    """Case ``seed``: a mutated file, a command of the CLI, sometimes mutated arguments; recorded."""
+    base, data, desc, invalid = make_case(seed, str(marker))
+    f = tmp_path / "case.toml"
+    f.write_bytes(data)
+    rng = random.Random(seed)
+    argv = _commands(base, rng, f, tmp_path / f"out{seed % 3}", scheduler.address() if rng.random() < 0.5 else None)
+    if rng.random() < arg_rate:
+        argv, adesc, abad = mutate_args(rng, argv, tmp_path)
+        desc, invalid = f"{desc}; args {adesc}", invalid or abad
+    label = f"[{seed} {base}] {' '.join(a if len(a) < 60 else a[:20] + '...' for a in argv[:1] + argv[2:])} {desc}"
+    try:
+        code, err = _run_in_process(argv)
+    except _Timeout:
+        stats.record(label, None, "", invalid, marker, hung=True)
+        return argv[0]
+    stats.record(label, code, err, invalid, marker)
+    return argv[0]
+
+
+def test_cli_fuzz_in_process(tmp_path, scheduler):
+    """Every command through ``runtime.app.cli.main``, in this process (per-case alarm as the hang
+    check); the CI sample reaches every command (asserted)."""
     marker = tmp_path / "PROBE_RAN"
     stats = Stats()
+    seen = set()
     for seed in range(10_000, 10_000 + N_CLI):
-        base, data, desc, invalid = make_case(seed, str(marker))
-        f = tmp_path / "case.toml"
-        f.write_bytes(data)
-        argv = _commands(base, random.Random(seed), f, tmp_path / f"out{seed % 3}")
-        out, err = io.StringIO(), io.StringIO()
-        try:
-            with _deadline(CASE_TIMEOUT), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-                try:
-                    code = main(argv)
-                except SystemExit as exc:  # argparse
-                    code = exc.code
-        except _Timeout:
-            stats.record(f"[{seed} {base}] {argv[0]} {desc}", None, "", invalid, marker, hung=True)
-            continue
-        stats.record(f"[{seed} {base}] {argv[0]} {desc}", code, err.getvalue(), invalid, marker)
+        seen.add(_fuzz_case(tmp_path, seed, scheduler, stats, marker))
     stats.check("cli-in-process")
+    assert seen == set(COMMANDS), f"the sample missed {sorted(set(COMMANDS) - seen)}"
+
+
+@settings(max_examples=N_HYPOTHESIS, derandomize=True, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(min_value=0, max_value=10**9), mutation=st.sampled_from(ARG_MUTATIONS),
+       command=st.sampled_from(COMMANDS), base=st.sampled_from(sorted(BASES)))
+def test_cli_argument_fuzz(tmp_path_factory, scheduler, seed, mutation, command, base):
+    """Arguments of every command (hypothesis, derandomized: the same examples in every run): a valid
+    or mutated base file, an argument change; exit 0/1/2 with one ``flexlink:`` line, 0 never on an
+    argument that is invalid by construction."""
+    tmp_path = tmp_path_factory.mktemp("args")
+    marker = tmp_path / "PROBE_RAN"
+    stats = Stats()
+    rng = random.Random(seed)
+    f = tmp_path / "case.toml"
+    if rng.random() < 0.5:
+        f.write_text(BASES[base])
+        invalid = False
+        desc = "base file"
+    else:
+        base, data, desc, invalid = make_case(seed, str(marker))
+        f.write_bytes(data)
+    cmd, extra, bad = mutation
+    argv = [c for c in [_commands(base, random.Random(seed + k), f, tmp_path / "o",
+                                  scheduler.address() if command == "sweep" else None) for k in range(40)]
+            if c[0] == command][:1]
+    if not argv:  # the command is reserved for other bases (simulate on a controller...): its plain form
+        argv = [[command, str(f)] + (["--out", str(tmp_path / "o")] if command in ("simulate", "optimize", "sweep",
+                                                                                  "verify-fe") else [])
+                + (["--vary", "arm.link.1.EI=1,2", "--scheduler", scheduler.address()] if command == "sweep" else [])]
+    argv = argv[0]
+    if cmd in (None, command):
+        argv, invalid, desc = argv + extra, invalid or bad, f"{desc}; args {' '.join(extra)}"
+    else:
+        argv, adesc, abad = mutate_args(rng, argv, tmp_path)
+        desc, invalid = f"{desc}; args {adesc}", invalid or abad
+    try:
+        code, err = _run_in_process(argv)
+    except _Timeout:
+        stats.record(f"{argv} {desc}", None, "", invalid, marker, hung=True)
+    else:
+        stats.record(f"[{seed} {base}] {argv[0]} {' '.join(argv[2:])[:200]} {desc}", code, err, invalid, marker)
+    stats.check("cli-arguments")
 
 
 def test_cli_fuzz_subprocess(tmp_path):
@@ -437,7 +629,11 @@ def test_cli_fuzz_subprocess(tmp_path):
         base, data, desc, invalid = make_case(seed, str(marker))
         f = tmp_path / "case.toml"
         f.write_bytes(data)
-        argv = _commands(base, random.Random(seed), f, tmp_path / "out")
+        rng = random.Random(seed)
+        argv = _commands(base, rng, f, tmp_path / "out")
+        if rng.random() < 0.3:
+            argv, adesc, abad = mutate_args(rng, argv, tmp_path)
+            desc, invalid = f"{desc}; args {adesc}", invalid or abad
         try:
             p = subprocess.run([sys.executable, "-m", "runtime", *argv], capture_output=True, text=True,
                                cwd=ROOT, timeout=CASE_TIMEOUT + 30)

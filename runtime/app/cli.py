@@ -265,9 +265,20 @@ def cmd_sweep(args):
     return cli_sweep(args)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's one-line errors: ``flexlink: COMMAND: what is wrong``, exit 2
+    (instead of the usage block and a ``prog: error:`` line)."""
+
+    def error(self, message):
+        prog = self.prog.split(" ", 1)[1] if " " in self.prog else "command line"
+        hint = f"{self.prog} --help shows the usage"
+        sys.stderr.write(f"flexlink: {prog}: {' '.join(message.split())} ({hint})\n")
+        sys.exit(2)
+
+
 def build_parser():
     from .version import version
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="flexlink", description="flexible-link manipulator toolchain: derive, simulate, control, plan",
         formatter_class=argparse.RawDescriptionHelpFormatter, epilog="""examples:
   flexlink init my_arm.toml                                   a commented template scenario
