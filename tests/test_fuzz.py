@@ -543,6 +543,8 @@ def _run_in_process(argv):
             code = main(argv)
         except SystemExit as exc:  # argparse
             code = exc.code
+    if "internal error: _Timeout" in err.getvalue():  # the alarm, caught and mapped by run_guarded: a hang
+        raise _Timeout()
     return code, err.getvalue()
 
 
@@ -591,12 +593,21 @@ def test_cli_argument_fuzz(tmp_path_factory, scheduler, seed, mutation, command,
     stats = Stats()
     rng = random.Random(seed)
     f = tmp_path / "case.toml"
+    # the costly runs only on the bases they are cheap on (as in _commands): simulate, sweep and a real
+    # verify-fe on the open-loop bases, optimize's plan on the tiny one
+    if command in ("simulate", "sweep", "verify-fe") and base not in SIMULATE_BASES:
+        base = SIMULATE_BASES[seed % len(SIMULATE_BASES)]
     if rng.random() < 0.5:
         f.write_text(BASES[base])
         invalid = False
         desc = "base file"
-    else:
-        base, data, desc, invalid = make_case(seed, str(marker))
+    else:  # a mutated file of a base that suits the command (the first of the seeds after this one)
+        costly = command in ("simulate", "sweep", "verify-fe")
+        for k in range(100):
+            b, data, desc, invalid = make_case(seed + 1_000_003 * k, str(marker))
+            if not costly or b in SIMULATE_BASES:
+                break
+        base = b
         f.write_bytes(data)
     cmd, extra, bad = mutation
     argv = [c for c in [_commands(base, random.Random(seed + k), f, tmp_path / "o",

@@ -33,10 +33,17 @@ def _poles(where, v):
         raise ScenarioError(f"{where}: must be a list of [re, im] pairs")
     out = []
     for i, z in enumerate(v):
-        if not (isinstance(z, list) and len(z) == 2 and all(isinstance(x, (int, float)) for x in z)):
-            raise ScenarioError(f"{where}[{i + 1}]: must be [re, im], got {z!r}")
+        if not (isinstance(z, list) and len(z) == 2
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in z)):
+            raise ScenarioError(f"{where}[{i + 1}]: must be [re, im] (two finite numbers), got {z!r}")
         out.append(complex(z[0], z[1]))
-    return np.array(out)
+    out = np.array(out)
+    # a real gain places a set closed under conjugation (each complex pole with its conjugate, as often)
+    if not np.array_equal(np.sort_complex(out), np.sort_complex(out.conj())):
+        bad = next(i for i, z in enumerate(out) if np.count_nonzero(out == z.conjugate()) != np.count_nonzero(out == z))
+        raise ScenarioError(f"{where}[{bad + 1}]: {v[bad]!r} has no conjugate [{out[bad].real:g}, "
+                            f"{-out[bad].imag:g}] in the list (complex poles come in conjugate pairs)")
+    return out
 
 
 def parse_controller_input(raw: Dict, arm) -> ControllerSpec:

@@ -37,9 +37,13 @@ def validate_input(sc):
 
 
 def load_checked(path):
-    """``load_scenario`` plus the whole ``[input]`` table: what every command runs first."""
+    """``load_scenario`` plus the whole ``[input]`` table and an ``[optimize]`` table if there is
+    one: what every command runs first (so a broken section is refused by every command alike)."""
     sc = load_scenario(path)
     validate_input(sc)
+    if "optimize" in sc.raw:
+        from .optimize import parse_optimize
+        parse_optimize(sc.raw["optimize"], sc.arm)
     return sc
 
 

@@ -185,7 +185,9 @@ def run(names=None, timeout=1800):
 # what earlier passes found (kept so the table's history is not lost when the tests improve)
 HISTORY = ("The first pass of this run (2026-12-15) left two survivors, both now killed by new tests: "
            "`modal-observer-order` (the observer test checked the eigenvalues, not which mode gets which pair) "
-           "and `polyN-even` (no test of the polyN parity rule).")
+           "and `polyN-even` (no test of the polyN parity rule). The guard mutants (from `rk4-margin-25` on) "
+           "were added for issue 23: before tests/test_guards.py, `rk4-margin-25` passed every fast test "
+           "(no test asserted that a too-large dt is refused near the bound).")
 
 
 def _previous_rows():
@@ -218,7 +220,13 @@ def write(rows, only=None):
            "answer would look plausible.", "",
            f"**{killed} of {len(rows)} killed.** {HISTORY}", "",
            "| mutant | module | the bug | file | verdict | tests |", "|---|---|---|---|---|---|"]
-    out += [f"| {n} | {m} | {w} | `{f}` | {v} | {last} |" for n, m, w, f, v, last, _ in rows]
+    tests = {m[0]: m[6] for m in MUTANTS}
+
+    def ran(name, last):  # the pytest summary and the tests it ran (-x: the first failure ends the run)
+        last = last.split(" -- of ")[0]
+        names = [t.split("::")[-1] if "::" in t else t for t in tests.get(name, [])]
+        return f"{last} -- of {', '.join(f'`{t}`' for t in names)}" if names else last
+    out += [f"| {n} | {m} | {w} | `{f}` | {v} | {ran(n, last)} |" for n, m, w, f, v, last, _ in rows]
     survivors = [r for r in rows if r[4] != "killed"]
     if survivors:
         out += ["", "Survivors:", ""] + [f"- {r[0]}: not caught by the tests named in the script" for r in survivors]
