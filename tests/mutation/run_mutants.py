@@ -223,9 +223,9 @@ def write(rows, only=None):
     tests = {m[0]: m[6] for m in MUTANTS}
 
     def ran(name, last):  # the pytest summary and the tests it ran (-x: the first failure ends the run)
-        last = last.split(" -- of ")[0]
+        last = last.split(" -- pytest -x over ")[0].split(" -- of ")[0]
         names = [t.split("::")[-1] if "::" in t else t for t in tests.get(name, [])]
-        return f"{last} -- of {', '.join(f'`{t}`' for t in names)}" if names else last
+        return f"{last} -- pytest -x over {', '.join(f'`{t}`' for t in names)}" if names else last
     out += [f"| {n} | {m} | {w} | `{f}` | {v} | {ran(n, last)} |" for n, m, w, f, v, last, _ in rows]
     survivors = [r for r in rows if r[4] != "killed"]
     if survivors:
