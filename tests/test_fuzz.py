@@ -26,13 +26,14 @@ import re
 import signal
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
-import tomllib
-from conftest import ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+from conftest import ROOT
 
 CASES = int(os.environ.get("FLEXLINK_FUZZ_CASES", "0") or 0)
 N_PARSER = CASES or 200

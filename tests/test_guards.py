@@ -13,10 +13,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import tomllib
 
 import numpy as np
 import pytest
-import tomllib
+
 from conftest import ROOT
 
 SMALL = """

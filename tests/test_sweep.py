@@ -2,13 +2,13 @@
 writes for the same modified scenario (bit for bit), bad paths exit 2 before anything runs, a failing
 case is recorded while the others finish, and the output directory follows INTERFACE.md."""
 import json
+import tomllib
 
 import numpy as np
 import pandas as pd
 import pytest
-import tomllib
-from conftest import ROOT
 
+from conftest import ROOT
 from runtime.app.cli import main
 from runtime.app.sweep import apply_override, get_path, local_cluster, parse_vary, sweep
 
