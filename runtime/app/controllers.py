@@ -33,10 +33,17 @@ def _poles(where, v):
         raise ScenarioError(f"{where}: must be a list of [re, im] pairs")
     out = []
     for i, z in enumerate(v):
-        if not (isinstance(z, list) and len(z) == 2 and all(isinstance(x, (int, float)) for x in z)):
-            raise ScenarioError(f"{where}[{i + 1}]: must be [re, im], got {z!r}")
+        if not (isinstance(z, list) and len(z) == 2
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in z)):
+            raise ScenarioError(f"{where}[{i + 1}]: must be [re, im] (two finite numbers), got {z!r}")
         out.append(complex(z[0], z[1]))
-    return np.array(out)
+    out = np.array(out)
+    # a real gain places a set closed under conjugation (each complex pole with its conjugate, as often)
+    if not np.array_equal(np.sort_complex(out), np.sort_complex(out.conj())):
+        bad = next(i for i, z in enumerate(out) if np.count_nonzero(out == z.conjugate()) != np.count_nonzero(out == z))
+        raise ScenarioError(f"{where}[{bad + 1}]: {v[bad]!r} has no conjugate [{out[bad].real:g}, "
+                            f"{-out[bad].imag:g}] in the list (complex poles come in conjugate pairs)")
+    return out
 
 
 def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
@@ -218,6 +225,9 @@ def parse_redefinition_input(raw: Dict, arm) -> Dict:
     for name, v in (("segments", segments), ("h", h)):
         if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name == "segments" else 0):
             raise ScenarioError(f"input.redefinition.{name}: must be a whole number >= {1 if name == 'segments' else 0}, got {v!r}")
+    from ..model.limits import check_size
+    check_size("input.redefinition.segments", "redefinition_segments", segments)
+    check_size("input.redefinition.h", "redefinition_order", h)
     c_fast = _num("input.redefinition.c_fast", red.get("c_fast", 1e-4), positive=True)
     c_slow = _num("input.redefinition.c_slow", red.get("c_slow", 1.0), positive=True)
     if not c_fast < c_slow <= 1.0:
@@ -231,6 +241,7 @@ def parse_redefinition_input(raw: Dict, arm) -> Dict:
     inv_modes = red.get("inversion_modes", arm.links[0].modes)
     if isinstance(inv_modes, bool) or not isinstance(inv_modes, int) or inv_modes < 1:
         raise ScenarioError(f"input.redefinition.inversion_modes: must be a whole number >= 1, got {inv_modes!r}")
+    check_size("input.redefinition.inversion_modes", "modes_per_link", inv_modes)
     friction = None
     if "friction" in raw:
         from ..control.friction import FrictionSpec

@@ -103,6 +103,55 @@ MUTANTS = [
      "    invF = invariant if relative_angles else (lambda e: e)",
      ["tests/test_scalable.py::test_scalable_path_equals_the_symbolic_expansion[r2_n1-2_g_gs]"]),
 ]
+# the guards that protect users (issue 23): RK4's step, the limits, the whole-file check, the
+# formula whitelist, the output directory
+G = "tests/test_guards.py::"
+MUTANTS += [
+    ("rk4-margin-25", "stability (RK4 step)", "RK4_MARGIN raised from 2.5 to 25: the up-front step check never refuses",
+     "runtime/model/stability.py", "RK4_MARGIN = 2.5\n", "RK4_MARGIN = 25\n",
+     [G + "test_open_loop_rk4_step_refused_just_beyond_the_margin_accepted_just_inside",
+      G + "test_closed_loop_imc_rk4_step_refused_just_beyond_the_margin",
+      G + "test_too_large_dt_exits_2_open_and_closed_loop"]),
+    ("step-check-inverted", "guards (RK4 step)", "the open-loop step comparison inverted",
+     "runtime/app/guards.py", "    if rate * s.dt > RK4_MARGIN:\n        raise ScenarioError(\n            f\"simulation.dt: the arm's",
+     "    if rate * s.dt < RK4_MARGIN:\n        raise ScenarioError(\n            f\"simulation.dt: the arm's",
+     [G + "test_open_loop_rk4_step_refused_just_beyond_the_margin_accepted_just_inside"]),
+    ("redefinition-step-dropped", "run (closed-loop step)", "the output redefinition's up-front step check not called",
+     "runtime/app/run.py", "    check_redefinition_step(sc, spec[\"kp\"], spec[\"kd\"])", "    pass",
+     [G + "test_closed_loop_redefinition_rk4_step_refused_up_front"]),
+    ("load-checked-no-controller", "guards (whole file)", "load_checked returns without validating [input]'s controller",
+     "runtime/app/guards.py", "    validate_input(sc)\n    return sc", "    return sc",
+     [G + "test_load_checked_validates_the_controller_table"]),
+    ("schedule-points-unchecked", "guards (whole file)", "the gain-schedule points' limit dropped",
+     "runtime/app/guards.py", "        check_size(\"input.fast.schedule_points\", \"schedule_points\", spec.schedule_points)\n", "",
+     [G + "test_load_checked_validates_the_controller_table"]),
+    ("limit-off-by-one", "limits (sizes)", "a size exactly at its limit refused (>= for >)",
+     "runtime/model/limits.py", "    if value > lim.value and not allow_large():", "    if value >= lim.value and not allow_large():",
+     [G + "test_check_size_boundary_and_allow_large", G + "test_limits_in_the_scenario_are_checked_at_their_value"]),
+    ("allow-large-ignored", "limits (sizes)", "--allow-large no longer lifts the size limits",
+     "runtime/model/limits.py", "    if value > lim.value and not allow_large():", "    if value > lim.value:",
+     [G + "test_check_size_boundary_and_allow_large"]),
+    ("range-exclusive", "limits (ranges)", "a value exactly at the lower end of its range refused",
+     "runtime/model/limits.py", "    if value < lo or value > hi:", "    if value <= lo or value > hi:",
+     [G + "test_check_range_is_inclusive_at_both_ends"]),
+    ("exponent-off-by-one", "safe_expr (whitelist)", "an exponent of exactly MAX_EXPONENT refused",
+     "runtime/model/safe_expr.py", "            if abs(ex) > MAX_EXPONENT:", "            if abs(ex) >= MAX_EXPONENT:",
+     [G + "test_formula_whitelist_boundaries"]),
+    ("formula-depth-unchecked", "safe_expr (whitelist)", "the nesting-depth limit of a formula dropped",
+     "runtime/model/safe_expr.py", "    if depth > MAX_FORMULA_DEPTH:\n        raise ExpressionError(f\"nested more",
+     "    if False:\n        raise ExpressionError(f\"nested more",
+     [G + "test_formula_size_limits_at_their_value"]),
+    ("out-probe-dropped", "outdir (--out)", "--out checked by access() alone (no probe directory): /proc passes the check",
+     "runtime/app/outdir.py", "        os.rmdir(tempfile.mkdtemp(prefix=\".flexlink-probe-\", dir=probe))", "        pass",
+     [G + "test_check_out_accepts_its_own_and_refuses_everything_else"]),
+    ("out-replaces-foreign", "outdir (--out)", "any directory counted as replaceable (a user's own files would be replaced)",
+     "runtime/app/outdir.py", "    return not names or MARKER in names or names <= KNOWN", "    return True",
+     [G + "test_check_out_accepts_its_own_and_refuses_everything_else"]),
+    ("sweep-cases-max-not-product", "sweep (case limit)", "the case count taken as the largest --vary instead of the product",
+     "runtime/app/sweep.py", "    n_cases = math.prod(len(vals) for _, vals in vary) * (samples or 1)",
+     "    n_cases = max([len(vals) for _, vals in vary] or [1]) * (samples or 1)",
+     ["tests/test_sweep.py::test_sweep_case_limit_counts_the_product_and_allow_large_lifts_it"]),
+]
 # a real code mutant for the numeric path's Coriolis terms (the docstring line above is not code)
 MUTANTS = [m for m in MUTANTS if m[0] != "numeric-coriolis"]
 
@@ -136,7 +185,9 @@ def run(names=None, timeout=1800):
 # what earlier passes found (kept so the table's history is not lost when the tests improve)
 HISTORY = ("The first pass of this run (2026-12-15) left two survivors, both now killed by new tests: "
            "`modal-observer-order` (the observer test checked the eigenvalues, not which mode gets which pair) "
-           "and `polyN-even` (no test of the polyN parity rule).")
+           "and `polyN-even` (no test of the polyN parity rule). The guard mutants (from `rk4-margin-25` on) "
+           "were added for issue 23: before tests/test_guards.py, `rk4-margin-25` passed every fast test "
+           "(no test asserted that a too-large dt is refused near the bound).")
 
 
 def _previous_rows():
@@ -169,7 +220,13 @@ def write(rows, only=None):
            "answer would look plausible.", "",
            f"**{killed} of {len(rows)} killed.** {HISTORY}", "",
            "| mutant | module | the bug | file | verdict | tests |", "|---|---|---|---|---|---|"]
-    out += [f"| {n} | {m} | {w} | `{f}` | {v} | {last} |" for n, m, w, f, v, last, _ in rows]
+    tests = {m[0]: m[6] for m in MUTANTS}
+
+    def ran(name, last):  # the pytest summary and the tests it ran (-x: the first failure ends the run)
+        last = last.split(" -- pytest -x over ")[0].split(" -- of ")[0]
+        names = [t.split("::")[-1] if "::" in t else t for t in tests.get(name, [])]
+        return f"{last} -- pytest -x over {', '.join(f'`{t}`' for t in names)}" if names else last
+    out += [f"| {n} | {m} | {w} | `{f}` | {v} | {ran(n, last)} |" for n, m, w, f, v, last, _ in rows]
     survivors = [r for r in rows if r[4] != "killed"]
     if survivors:
         out += ["", "Survivors:", ""] + [f"- {r[0]}: not caught by the tests named in the script" for r in survivors]
