@@ -261,6 +261,28 @@ def cmd_sweep(args):
     return cli_sweep(args)
 
 
+# ---- export-controller (issue 25): the IMC/RLC as standalone C ----------------------------------
+def cmd_export_controller(args):
+    from .export_controller import export_controller
+
+    _check_out(args)
+    sc = _load(args)
+    summary = export_controller(sc, args.out, args.sample_time, say=_say)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _add_export_controller(sub):
+    e = sub.add_parser("export-controller", help="the scenario's IMC/RLC as standalone C (no heap, libm only)")
+    e.add_argument("scenario")
+    e.add_argument("--out", required=True)
+    e.add_argument("--sample-time", type=float, default=None, metavar="TS",
+                   help="sample time in seconds (default: the scenario's input.sample_time)")
+    e.set_defaults(func=cmd_export_controller)
+    return e
+# ---- end export-controller ----------------------------------------------------------------------
+
+
 def build_parser():
     from .version import version
     p = argparse.ArgumentParser(
@@ -328,7 +350,8 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
     w.add_argument("--backend", default="auto", choices=BACKENDS, help="as for simulate")
     w.add_argument("--out", required=True)
     w.set_defaults(func=cmd_sweep)
-    add_limit_flag(s, f, z, v, w, o, d)
+    ex = _add_export_controller(sub)
+    add_limit_flag(s, f, z, v, w, o, d, ex)
     return p
 
 

@@ -43,7 +43,8 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
     """``[input] type = "controller"`` with ``controller = "imc" | "rlc"``."""
     kind = raw.get("controller")
     r = arm.r
-    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation", "noise", "plant_factors"}
+    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation", "noise", "plant_factors",
+               "sample_time", "delay_samples"}
     bad = sorted(set(raw) - allowed)
     if bad:
         raise ScenarioError(f"input.{bad[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
@@ -122,8 +123,10 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
         spec.saturation = _values("input.saturation", raw["saturation"], r, positive=True)
     if "noise" in raw:
         nz = raw["noise"]
-        if not isinstance(nz, dict) or set(nz) - {"theta", "dtheta", "lambda", "seed"}:
-            raise ScenarioError("input.noise: a table with theta, dtheta, lambda (standard deviations) and seed")
+        if not isinstance(nz, dict) or set(nz) - {"theta", "dtheta", "lambda", "seed", "theta_resolution",
+                                                 "lambda_resolution"}:
+            raise ScenarioError("input.noise: a table with theta, dtheta, lambda (standard deviations), seed, "
+                                "theta_resolution and lambda_resolution")
         parts = [_values(f"input.noise.{k}", nz.get(k, 0.0), n) for k, n in (("theta", r), ("dtheta", r),
                                                                           ("lambda", arm.nq - r))]
         spec.noise = np.concatenate(parts)
@@ -133,6 +136,14 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ScenarioError(f"input.noise.seed: must be a whole number, got {seed!r}")
         spec.noise_seed = seed
+        if "theta_resolution" in nz or "lambda_resolution" in nz:
+            spec.resolution = np.concatenate([
+                _values("input.noise.theta_resolution", nz.get("theta_resolution", 0.0), r),
+                np.zeros(r),
+                _values("input.noise.lambda_resolution", nz.get("lambda_resolution", 0.0), arm.nq - r)])
+            if np.any(spec.resolution < 0):
+                raise ScenarioError("input.noise.theta_resolution: resolutions must be >= 0 (0: not quantised)")
+    _parse_sampling(raw, spec)
     if "plant_factors" in raw:
         pf = raw["plant_factors"]
         if not isinstance(pf, dict):
@@ -142,6 +153,22 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
             raise ScenarioError(f"input.plant_factors.{bad[0]}: unknown key (allowed: {', '.join(PLANT_FACTOR_KEYS)})")
         spec.plant_factors = {k: _values(f"input.plant_factors.{k}", v, r, positive=True) for k, v in pf.items()}
     return spec
+
+
+def _parse_sampling(raw: Dict, spec: ControllerSpec) -> None:
+    """``sample_time`` (s, > 0) and ``delay_samples`` (0 or 1): the sampled-data controller; the
+    quantisation resolutions need it (the continuous loop has no sample to quantise)."""
+    if "sample_time" in raw:
+        spec.sample_time = _num("input.sample_time", raw["sample_time"], positive=True)
+    if "delay_samples" in raw:
+        d = raw["delay_samples"]
+        if isinstance(d, bool) or d not in (0, 1):
+            raise ScenarioError(f"input.delay_samples: must be 0 or 1, got {d!r}")
+        if spec.sample_time is None:
+            raise ScenarioError("input.delay_samples: needs input.sample_time (a delay of whole samples)")
+        spec.delay_samples = int(d)
+    if spec.resolution is not None and spec.sample_time is None:
+        raise ScenarioError("input.noise.theta_resolution: quantisation needs input.sample_time (the sampled-data loop)")
 
 
 TRAJ_KEYS = {"kind", "final", "initial", "duration", "breaks", "coefficients"}

@@ -100,6 +100,19 @@ def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "") ->
     return out
 
 
+def write_samples(path, log, r: int) -> None:
+    """``samples.csv`` of a sampled-data run: ``t_k``, the measurements ``y`` given to the controller
+    (``theta_i``, ``dtheta_i``, ``lambda_j``), its torques ``u_i`` and return code, every double with 17
+    significant digits (exactly: the exported replay program reads the same numbers back)."""
+    ny = log.y.shape[1]
+    head = (["t"] + [f"theta_{i + 1}" for i in range(r)] + [f"dtheta_{i + 1}" for i in range(r)]
+            + [f"lambda_{j + 1}" for j in range(ny - 2 * r)] + [f"u_{i + 1}" for i in range(r)] + ["status"])
+    with open(path, "w") as fh:
+        fh.write(",".join(head) + "\n")
+        for k in range(log.t.size):
+            fh.write(",".join(repr(float(v)) for v in (log.t[k], *log.y[k], *log.u[k])) + f",{int(log.status[k])}\n")
+
+
 def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict, title: str = "") -> Path:
     """``write_run`` plus ``tracking.csv`` (outputs r, desired r_d, errors, manifold output, torques)
     and ``tracking.png``."""
@@ -112,6 +125,8 @@ def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict
             + [f"tau_{i + 1}" for i in range(r)])
     np.savetxt(out / "tracking.csv", np.column_stack(cols), delimiter=",", comments="", fmt="%.10g",
                header=",".join(head))
+    if getattr(run, "samples", None) is not None:  # sampled data: what the controller read and returned
+        write_samples(out / "samples.csv", run.samples, r)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

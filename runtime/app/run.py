@@ -163,6 +163,12 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
                     "backend": "c (CasADi-generated closed loop)" if sel.name == "c" else "casadi (interpreted)",
                     "scenario": sc.name, "integrator": "rk4", "trajectory_end": float(spec.path.duration),
                     "schedule_range_left": left})
+    if spec.sample_time is not None:
+        codes = run.samples.status
+        summary.update({"sample_time": float(spec.sample_time), "delay_samples": spec.delay_samples,
+                        "controller": entry.name, "backend": "exported C controller (sampled data), plant "
+                        + ("CasADi-generated C" if sel.name == "c" else "CasADi (interpreted)"),
+                        "controller_status": {str(c): int(np.sum(codes == c)) for c in np.unique(codes)}})
     notes = []
     if left:
         notes.append(f"warning: joint {sj + 1} left the gain schedule's range {list(spec.schedule_range)}; "

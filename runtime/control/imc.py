@@ -53,6 +53,9 @@ class ControllerSpec:
     noise: Optional[np.ndarray] = None   # std of theta (r), theta' (r), Lambda (nL) measurements
     noise_seed: int = 0
     plant_factors: Dict[str, np.ndarray] = field(default_factory=dict)   # model error, see plant_arm
+    sample_time: Optional[float] = None    # sampled-data controller (runtime/control/sampled.py); None: continuous
+    delay_samples: int = 0                 # 0 | 1 samples of computation delay (sampled-data only)
+    resolution: Optional[np.ndarray] = None   # quantisation step of each measurement (0: none; sampled-data only)
 
 
 def plant_arm(arm, spec: ControllerSpec):
@@ -414,6 +417,7 @@ class ControllerRun:
     steps: int
     design: Design
     cpu_time_s: float = 0.0   # the loop's CPU time (this thread), beside its wall time
+    samples: object = None    # sampled-data runs: the controller's inputs and outputs (sampled.SampledLog)
 
 
 def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str = "c", progress=None,
@@ -424,6 +428,11 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     if sim.integrator != "rk4":
         raise DesignError("simulation.integrator: the closed-loop controllers integrate with 'rk4' (fixed step)")
     des = design(arm, spec)
+    if spec.sample_time is not None:  # the exported discrete-time controller on the continuous plant
+        from .sampled import run_sampled
+        run, log = run_sampled(arm, spec, sim, model_name, des, progress, say, backend)
+        run.samples = log
+        return run
     fastest = max(max(np.abs(c).max() for c in des.controller_poles),
                   max(np.abs(o).max() for o in des.observer_poles)) * np.sqrt(des.mu)
     if fastest * sim.dt > 2.5:  # RK4's stability boundary on the negative real axis is 2.785
