@@ -12,6 +12,7 @@ nav:
   - Outputs: outputs.md
   - Parameter vector: parameters.md
   - Command line: cli.md
+  - Exported controller: export.md
   - Python API: api.md
   - Limits: limits.md
 plugins:
