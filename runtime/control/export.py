@@ -201,7 +201,8 @@ class CompiledStep:
     def __init__(self, pl: ExportPlan):
         from ..backends.build import build_extension
         files = export_sources(pl)
-        sources = {k.split("/")[-1]: v for k, v in files.items() if k.startswith(("src/", "include/"))}
+        self.sources = {k: v for k, v in files.items() if k.startswith(("src/", "include/"))}
+        sources = {k.split("/")[-1]: v for k, v in self.sources.items()}
         cdef = CDEF % {"nz": pl.nz}
         self.module = build_extension("flx_ctrl", sources, cdef, "flexlink_controller.h", flags=EXPORT_CFLAGS)
         self.ffi, self.lib = self.module.ffi, self.module.lib

@@ -24,11 +24,13 @@ __all__ = ["run_sampled", "SampledLog", "check_sample_time"]
 @dataclass
 class SampledLog:
     """What the controller saw and did at each sample: ``t`` (k Ts), ``y`` the measurements it was
-    given (noise and quantisation included), ``u`` its torques, ``status`` its return codes."""
+    given (noise and quantisation included), ``u`` its torques, ``status`` its return codes;
+    ``sources`` the exported files that were compiled and called (``{relative path: text}``)."""
     t: np.ndarray
     y: np.ndarray
     u: np.ndarray
     status: np.ndarray
+    sources: dict
 
 
 def check_sample_time(Ts: float, dt: float) -> int:
@@ -159,4 +161,4 @@ def run_sampled(arm, spec, sim, model_name: str, des, progress=None, say=None, b
     outs = _outputs(arm, spec, des, model_name, p_plant).map(t.size)(X[:, :nq].T, X[:, nq:].T, t[None, :])
     rr, rdd, rman = (np.array(o).T for o in outs)
     run = ControllerRun(t, X[:, :nq], X[:, nq:], zhat, tau, rr, rdd, rman, wall, total, des, cpu)
-    return run, SampledLog(np.arange(n_samples) * Ts, Y, U, S)
+    return run, SampledLog(np.arange(n_samples) * Ts, Y, U, S, ctrl.sources)
