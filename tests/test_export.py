@@ -57,6 +57,7 @@ def sampled():
     return run_scenario(_scenario(1.0, sample_time=TS), "c", say=_quiet)
 
 
+@pytest.mark.slow  # with the export fixture: ~8 s
 def test_exported_sources_compile_strict_without_allocator(exported, tmp_path):
     out, summary = exported
     assert summary["ny"] == 6 and summary["nu"] == 2 and summary["state_size"] == 4
@@ -160,6 +161,7 @@ def _cli(*args):
     return subprocess.run([sys.executable, "-m", "runtime", *args], capture_output=True, text=True, cwd=ROOT)
 
 
+@pytest.mark.slow  # one CLI subprocess: ~10 s on a loaded machine
 def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path):
     from runtime.app.guards import load_checked
     from runtime.app.scenario import ScenarioError

@@ -149,7 +149,12 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
     if sel.note:
         say(sel.note)
     name = _topology_and_assembly(sc.arm)[0].name
-    run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say, **(diagnostics or {}))
+    if spec.sample_time is not None:  # the exported discrete-time controller on the continuous plant
+        from ..control.sampled import run_sampled
+        run = run_sampled(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say)
+    else:
+        run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say,
+                             **(diagnostics or {}))
     nm = NumericModel(plant_arm(sc.arm, spec))  # the simulated arm ([input.plant_factors])
     ee, ee_v = nm.end_effector(run.q, run.qd)
     res = SimulationResult(run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd),

@@ -428,11 +428,6 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     if sim.integrator != "rk4":
         raise DesignError("simulation.integrator: the closed-loop controllers integrate with 'rk4' (fixed step)")
     des = design(arm, spec)
-    if spec.sample_time is not None:  # the exported discrete-time controller on the continuous plant
-        from .sampled import run_sampled
-        run, log = run_sampled(arm, spec, sim, model_name, des, progress, say, backend)
-        run.samples = log
-        return run
     fastest = max(max(np.abs(c).max() for c in des.controller_poles),
                   max(np.abs(o).max() for o in des.observer_poles)) * np.sqrt(des.mu)
     if fastest * sim.dt > 2.5:  # RK4's stability boundary on the negative real axis is 2.785

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import DesignError
 from ..model.parameters import parameter_vector
+from .errors import DesignError
 
 __all__ = ["run_sampled", "SampledLog", "check_sample_time"]
 
@@ -84,12 +84,13 @@ def _outputs(arm, spec, des, model_name: str, p_plant):
     return ca.Function("outs", [q, qd, t], [fns["chord"](q, qd, ca.DM(p_plant)), rd[:, 0], T["r_manifold"]])
 
 
-def run_sampled(arm, spec, sim, model_name: str, des, progress=None, say=None, backend: str = "c"):
-    """The sampled-data run: ``(ControllerRun, SampledLog)``.  ``backend``: ``"c"`` the plant's
-    sample function generated to C by CasADi and compiled (cached), else CasADi's interpreter; the
-    controller is always the exported C."""
+def run_sampled(arm, spec, sim, model_name: str, backend: str = "c", progress=None, say=None):
+    """The sampled-data run: a ``ControllerRun`` whose ``samples`` is the ``SampledLog``.
+    ``backend``: ``"c"`` the plant's sample function generated to C by CasADi and compiled (cached),
+    else CasADi's interpreter; the controller is always the exported C."""
     from .export import CompiledStep, plan
-    from .imc import ControllerRun, plant_arm
+    from .imc import ControllerRun, design, plant_arm
+    des = design(arm, spec)
     Ts = float(spec.sample_time)
     ks = check_sample_time(Ts, sim.dt)
     out_dt = sim.output_dt or sim.dt
@@ -160,5 +161,5 @@ def run_sampled(arm, spec, sim, model_name: str, des, progress=None, say=None, b
     zhat = zh[j // ks]
     outs = _outputs(arm, spec, des, model_name, p_plant).map(t.size)(X[:, :nq].T, X[:, nq:].T, t[None, :])
     rr, rdd, rman = (np.array(o).T for o in outs)
-    run = ControllerRun(t, X[:, :nq], X[:, nq:], zhat, tau, rr, rdd, rman, wall, total, des, cpu)
-    return run, SampledLog(np.arange(n_samples) * Ts, Y, U, S, ctrl.sources)
+    log = SampledLog(np.arange(n_samples) * Ts, Y, U, S, ctrl.sources)
+    return ControllerRun(t, X[:, :nq], X[:, nq:], zhat, tau, rr, rdd, rman, wall, total, des, cpu, log)
