@@ -125,6 +125,24 @@ def test_zero_order_hold_and_one_sample_delay(sampled):
     assert not np.array_equal(late.samples.u, log.u[:late.samples.u.shape[0]])
 
 
+def test_noise_and_quantisation_reach_the_controller():
+    from runtime.app.run import run_scenario
+    res_th, res_lam = 2 * np.pi / 2**16, 1e-5   # a 16-bit encoder; a strain-gauge channel's step
+    noise = {"theta": 1e-4, "dtheta": 1e-3, "lambda": 1e-5, "seed": 3, "theta_resolution": res_th,
+             "lambda_resolution": res_lam}
+    log = run_scenario(_scenario(0.3, sample_time=TS, noise=noise), "c", say=_quiet).detail.samples
+    for cols, res in ((slice(0, 2), res_th), (slice(4, 6), res_lam)):
+        k = log.y[:, cols] / res
+        # a multiple of res: y = fl(res n) and y / res = n (1 + d), |d| <= 2 eps (two roundings), so
+        # |k - n| <= 2 |n| 2^-52 with |n| < 2^15 here (angles < 3 rad, amplitudes < 0.3 m): bound 2^20 2^-52
+        assert np.all(np.abs(k - np.round(k)) <= 2**20 * 2**-52)
+        assert np.unique(np.round(k)).size > 3   # the noise moves the readings over several steps
+    # the rates are noisy but not quantised
+    k = log.y[1:, 2:4] / res_th
+    assert np.any(np.abs(k - np.round(k)) > 1e-3)
+    assert np.std(log.y[:, 2]) > 5e-4
+
+
 def test_return_codes():
     from runtime.app.controllers import controller_entry
     from runtime.app.run import _topology_and_assembly
@@ -169,7 +187,8 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path):
     cases = {"sample_time = 1.5e-4": "input.sample_time: must be a whole multiple of simulation.dt",
              "sample_time = 1e-3\ndelay_samples = 2": "input.delay_samples: must be 0 or 1",
              "delay_samples = 1": "input.delay_samples: needs input.sample_time",
-             "sample_time = -1e-3": "input.sample_time"}
+             "sample_time = -1e-3": "input.sample_time",
+             "[input.noise]\ntheta_resolution = 1e-3": "input.noise.theta_resolution: quantisation needs"}
     for i, (extra, msg) in enumerate(cases.items()):
         path = tmp_path / f"bad{i}.toml"
         path.write_text(text.replace('controller = "imc"\n', f'controller = "imc"\n{extra}\n'))
