@@ -29,7 +29,8 @@ import numpy as np
 from .imc import ControllerSpec, Design, _poly_path_sx
 from ..model.parameters import parameter_vector
 
-__all__ = ["step_function", "substeps", "export_sources", "CompiledStep", "EXPORT_CFLAGS", "STATUS_CODES",
+__all__ = ["step_function", "substeps", "fastest_pole", "plan", "ExportPlan", "export_sources", "CompiledStep",
+           "EXPORT_CFLAGS", "STATUS_CODES",
            "SUBSTEP_BOUND"]
 
 SUBSTEP_BOUND = 0.5   # |s|_max h for the observer's RK4 sub-steps
@@ -52,7 +53,7 @@ def substeps(des: Design, Ts: float) -> int:
     return max(1, int(math.ceil(fastest_pole(des) * Ts / SUBSTEP_BOUND)))
 
 
-def step_function(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: float):
+def step_function(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: float) -> "casadi.Function":  # noqa: F821
     """``casadi.Function`` ``flx_law(y, zh, t, g) -> (u, zh_next)``: one sample of the controller.
 
     ``y`` (2 r + nL) the measurements at ``t``, ``zh`` (2 nL) the observer state, ``g`` the scheduled
@@ -166,7 +167,7 @@ def plan(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: float, sce
                       law.sz_iw(), law.sz_w(), spec.kind, scenario, float(spec.path.duration))
 
 
-def _env():
+def _env() -> "jinja2.Environment":  # noqa: F821
     import jinja2
     from codegen.data import data_path
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(data_path("templates") / "c" / "controller")),
