@@ -4,7 +4,8 @@
   allocator and nothing but libm;
 - the sampled-data simulation compiles exactly the exported files, and the host replay program fed
   the simulation's measurements returns the simulation's torques bit for bit (both -ffp-contract=off);
-- the zero-order hold and the one-sample delay apply the step's torques as documented;
+- the zero-order hold and the one-sample delay apply the step's torques as documented, and the
+  noise and the quantisation reach the controller's measurements;
 - the return codes for a non-finite measurement and a schedule left;
 - ch6 t_f = 4 IMC at 1 kHz tracks within 1.5x of the continuous loop's largest error;
 - bad input: one line, exit 2, nothing written.
@@ -12,7 +13,6 @@
 import copy
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -114,33 +114,28 @@ def test_replay_equals_the_sampled_simulation_bit_for_bit(exported, sampled, tmp
     assert np.abs(log.u).max() > 1e-3  # the path is under way: the torques are not trivially zero
 
 
-def test_zero_order_hold_and_one_sample_delay(sampled):
+def test_zero_order_hold_delay_noise_and_quantisation(sampled):
     from runtime.app.run import run_scenario
     run, log = sampled.detail, sampled.detail.samples
     # output rows every 1 ms = every sample: the torque applied over [t_k, t_k+1) is the step's u_k
     assert np.array_equal(run.tau, log.u)
-    late = run_scenario(_scenario(0.3, sample_time=TS, delay_samples=1), "c", say=_quiet).detail
-    assert np.array_equal(late.tau[0], np.zeros(2))
-    assert np.array_equal(late.tau[1:], late.samples.u[:-1])
-    assert not np.array_equal(late.samples.u, log.u[:late.samples.u.shape[0]])
-
-
-def test_noise_and_quantisation_reach_the_controller():
-    from runtime.app.run import run_scenario
+    # one sample of delay, with noise and quantisation of the measurements
     res_th, res_lam = 2 * np.pi / 2**16, 1e-5   # a 16-bit encoder; a strain-gauge channel's step
     noise = {"theta": 1e-4, "dtheta": 1e-3, "lambda": 1e-5, "seed": 3, "theta_resolution": res_th,
              "lambda_resolution": res_lam}
-    log = run_scenario(_scenario(0.3, sample_time=TS, noise=noise), "c", say=_quiet).detail.samples
+    late = run_scenario(_scenario(0.3, sample_time=TS, delay_samples=1, noise=noise), "c", say=_quiet).detail
+    assert np.array_equal(late.tau[0], np.zeros(2))
+    assert np.array_equal(late.tau[1:], late.samples.u[:-1])
+    y = late.samples.y
     for cols, res in ((slice(0, 2), res_th), (slice(4, 6), res_lam)):
-        k = log.y[:, cols] / res
+        k = y[:, cols] / res
         # a multiple of res: y = fl(res n) and y / res = n (1 + d), |d| <= 2 eps (two roundings), so
         # |k - n| <= 2 |n| 2^-52 with |n| < 2^15 here (angles < 3 rad, amplitudes < 0.3 m): bound 2^20 2^-52
         assert np.all(np.abs(k - np.round(k)) <= 2**20 * 2**-52)
         assert np.unique(np.round(k)).size > 3   # the noise moves the readings over several steps
-    # the rates are noisy but not quantised
-    k = log.y[1:, 2:4] / res_th
+    k = y[1:, 2:4] / res_th   # the rates are noisy but not quantised
     assert np.any(np.abs(k - np.round(k)) > 1e-3)
-    assert np.std(log.y[:, 2]) > 5e-4
+    assert np.std(y[:, 2]) > 5e-4
 
 
 def test_return_codes():
@@ -175,12 +170,8 @@ def test_ch6_imc_at_1khz_tracks_within_1_5x_of_the_continuous_loop():
     assert samp["max_dadp"] <= 1.5 * cont["max_dadp"]
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "runtime", *args], capture_output=True, text=True, cwd=ROOT)
-
-
-@pytest.mark.slow  # one CLI subprocess: ~10 s on a loaded machine
-def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path):
+@pytest.mark.slow  # six scenario loads: ~7 s on the loaded machine
+def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys):
     from runtime.app.guards import load_checked
     from runtime.app.scenario import ScenarioError
     text = SCEN.read_text()
@@ -194,8 +185,10 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path):
         path.write_text(text.replace('controller = "imc"\n', f'controller = "imc"\n{extra}\n'))
         with pytest.raises(ScenarioError, match=msg.replace(".", r"\.")):
             load_checked(path)
-    p = _cli("simulate", str(tmp_path / "bad0.toml"), "--out", str(tmp_path / "o0"))
-    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "input.sample_time" in p.stderr
+    from runtime.app.cli import main
+    assert main(["simulate", str(tmp_path / "bad0.toml"), "--out", str(tmp_path / "o0")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("flexlink: input.sample_time: must be a whole multiple")
     assert not (tmp_path / "o0").exists()
     from runtime.app.errors import EXIT_INPUT, exit_code
     from runtime.app.export_controller import export_controller
