@@ -4,6 +4,7 @@
   allocator and nothing but libm;
 - the sampled-data simulation compiles exactly the exported files, and the host replay program fed
   the simulation's measurements returns the simulation's torques bit for bit (both -ffp-contract=off);
+- the exported software-in-the-loop program on the arm's generated plant C follows the simulation;
 - the zero-order hold and the one-sample delay apply the step's torques as documented, and the
   noise and the quantisation reach the controller's measurements;
 - the return codes for a non-finite measurement and a schedule left;
@@ -114,6 +115,32 @@ def test_replay_equals_the_sampled_simulation_bit_for_bit(exported, sampled, tmp
     assert np.abs(log.u).max() > 1e-3  # the path is under way: the torques are not trivially zero
 
 
+@pytest.mark.slow  # compiles the arm's generated plant C
+def test_software_in_the_loop_on_the_generated_plant(exported, sampled, tmp_path):
+    """host/sil closes the loop on the arm's generated plant C: the same equations as the simulator's
+    CasADi plant, evaluated in another order (a Cholesky solve against an LDL^T one), so the two
+    trajectories differ by rounding only: per RK4 step about cond(M) eps relative (cond(M) < 100 on
+    this arm), carried through a stable loop over N = 1000 samples x 10 steps: N cond(M) eps |q|
+    <= 1e4 x 100 x 1.1e-16 x 1 rad ~ 1e-10 rad."""
+    out, _ = exported
+    host = tmp_path / "ctrl"
+    shutil.copytree(out, host)
+    # the plant at -O1 (a third of -O2's compile time; the same IEEE arithmetic without fast-math)
+    p = subprocess.run(["make", "-s", "sil", "PLANT_CFLAGS=-std=c99 -O1 -ffp-contract=off -Iplant"], cwd=host / "host",
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stdout + p.stderr
+    p = subprocess.run([str(host / "host" / "sil")], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    assert len(lines) == 1 + 10001   # t = 0, 1 ms, ..., the scenario's t_final = 10 s
+    a = np.array([[float(v) for v in line.split(",")] for line in lines[1:1002]])
+    run, log = sampled.detail, sampled.detail.samples
+    assert np.array_equal(a[:, 0], log.t)
+    assert np.abs(a[:, 1:5] - run.q).max() <= 1e-10
+    assert np.abs(a[:, 9:11] - log.u).max() <= 1e-10
+    assert np.all(a[:, 11] == 0)
+
+
 def test_zero_order_hold_delay_noise_and_quantisation(sampled):
     from runtime.app.run import run_scenario
     run, log = sampled.detail, sampled.detail.samples
@@ -138,14 +165,9 @@ def test_zero_order_hold_delay_noise_and_quantisation(sampled):
     assert np.std(y[:, 2]) > 5e-4
 
 
-def test_return_codes():
-    from runtime.app.controllers import controller_entry
-    from runtime.app.run import _topology_and_assembly
+def test_return_codes(sampled):
     from runtime.control import export as ex
-    from runtime.control.imc import design
-    sc = _scenario(1.0)
-    spec = controller_entry(sc.input).parse(sc.input, sc.arm)
-    step = ex.CompiledStep(ex.plan(sc.arm, spec, design(sc.arm, spec), _topology_and_assembly(sc.arm)[0].name, TS))
+    step = ex.CompiledStep(sampled.detail.samples.plan)   # the simulation's compiled step, a fresh state
     step.init()
     code, u = step.step(np.zeros(6))
     assert code == 0 and np.all(np.isfinite(u)) and step.state.k == 1

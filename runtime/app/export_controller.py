@@ -19,7 +19,7 @@ EXPORTABLE = ("imc", "rlc")
 def export_controller(sc, out, sample_time=None, say=None) -> dict:
     """Write the exported controller of scenario ``sc`` into ``out`` (atomically); its summary."""
     from ..control.errors import DesignError
-    from ..control.export import STATUS_CODES, export_sources, plan
+    from ..control.export import STATUS_CODES, export_sources, plan, sil_context
     from ..control.imc import design
     from .outdir import atomic_output
     from .run import _topology_and_assembly
@@ -43,7 +43,7 @@ def export_controller(sc, out, sample_time=None, say=None) -> dict:
     if say:
         say(f"exporting the {entry.name} controller of {sc.name} at Ts = {Ts:g} s")
     pl = plan(sc.arm, spec, des, _topology_and_assembly(sc.arm)[0].name, Ts, sc.name)
-    files = export_sources(pl)
+    files = export_sources(pl, sil_context(sc.arm, spec, sc.simulation, Ts))
     summary = {"controller": entry.name, "scenario": sc.name, "sample_time": Ts, "ny": pl.ny, "nu": pl.nu,
                "state_size": pl.nz, "observer_substeps": pl.substeps, "schedule_points": int(pl.grid.size),
                "status_codes": {str(k): v for k, v in STATUS_CODES.items()}, "files": sorted(files)}

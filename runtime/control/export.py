@@ -30,7 +30,7 @@ from .imc import ControllerSpec, Design, _poly_path_sx
 from ..model.parameters import parameter_vector
 
 __all__ = ["step_function", "substeps", "fastest_pole", "plan", "ExportPlan", "export_sources", "CompiledStep",
-           "EXPORT_CFLAGS", "STATUS_CODES",
+           "sil_context", "EXPORT_CFLAGS", "STATUS_CODES",
            "SUBSTEP_BOUND"]
 
 SUBSTEP_BOUND = 0.5   # |s|_max h for the observer's RK4 sub-steps
@@ -176,15 +176,45 @@ def _env() -> "jinja2.Environment":  # noqa: F821
     return env
 
 
-def export_sources(pl: ExportPlan) -> Dict[str, str]:
-    """``{relative path: text}`` of the exported directory (``include/``, ``src/``, ``host/``)."""
+def sil_context(arm, spec: ControllerSpec, sim, Ts: float) -> dict:
+    """What ``host/sil.c`` needs: the simulated arm's generated model C with the flexlink C runtime
+    (``host/plant/``), its parameter vector, the initial state, the plant step (the scenario's ``dt``,
+    or the largest ``Ts / n`` below it) and the number of samples to ``t_final``."""
+    from codegen.chain import Topology
+    from ..backends.compiled import choose_assembly, model_directory, runtime_sources
+    from .imc import plant_arm
+    topo = Topology(arm.modes, bool(arm.gravity), arm.stiffening)
+    d = model_directory(topo, None, choose_assembly(topo))
+    cname = topo.name.replace("-", "_")
+    header = (d / f"{cname}.h").read_text()
+    # the generated header's comments point at the derivation's private notes: not for the exported copy
+    header = re.sub(r"\(MODEL\.md section \d+, ", "(", re.sub(r" \(MODEL\.md section \d+\)", "", header))
+    sources, _, _ = runtime_sources(cname, header, (d / f"{cname}.c").read_text(),
+                                    (d / f"{cname}.cdef").read_text(), units=1)
+    steps = max(1, int(math.ceil(Ts / sim.dt - 1e-9)))
+    x0 = np.zeros(2 * arm.nq)
+    if sim.initial_q is not None:
+        x0[:arm.nq] = sim.initial_q
+    if sim.initial_qd is not None:
+        x0[arm.nq:] = sim.initial_qd
+    return dict(cname=cname, nq=arm.nq, dt=Ts / steps, steps=steps, samples=int(round(sim.t_final / Ts)) + 1,
+                plant_p=parameter_vector(plant_arm(arm, spec)), x0=x0, factors=bool(spec.plant_factors),
+                files={f"host/plant/{k}": v for k, v in sources.items()})
+
+
+def export_sources(pl: ExportPlan, sil: dict = None) -> Dict[str, str]:
+    """``{relative path: text}`` of the exported directory (``include/``, ``src/``, ``host/``);
+    ``sil`` (``sil_context``): also the software-in-the-loop program and its plant."""
     env = _env()
-    ctx = dict(p=pl, codes=STATUS_CODES, cflags=" ".join(EXPORT_CFLAGS[:-1]))
+    ctx = dict(p=pl, codes=STATUS_CODES, cflags=" ".join(EXPORT_CFLAGS[:-1]), sil=sil)
     files = {"include/flexlink_controller.h": env.get_template("flexlink_controller.h.j2").render(**ctx),
              "src/flexlink_controller.c": env.get_template("flexlink_controller.c.j2").render(**ctx),
              "src/flx_ctrl_law.c": pl.law_c}
     for name in ("Makefile", "replay.c", "bench.c"):
         files[f"host/{name}"] = env.get_template(f"host/{name}.j2").render(**ctx)
+    if sil is not None:
+        files["host/sil.c"] = env.get_template("host/sil.c.j2").render(**ctx)
+        files.update(sil["files"])
     return files
 
 

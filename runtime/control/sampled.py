@@ -25,12 +25,14 @@ __all__ = ["run_sampled", "SampledLog", "check_sample_time"]
 class SampledLog:
     """What the controller saw and did at each sample: ``t`` (k Ts), ``y`` the measurements it was
     given (noise and quantisation included), ``u`` its torques, ``status`` its return codes;
-    ``sources`` the exported files that were compiled and called (``{relative path: text}``)."""
+    ``sources`` the exported files that were compiled and called (``{relative path: text}``),
+    ``plan`` their ``export.ExportPlan``."""
     t: np.ndarray
     y: np.ndarray
     u: np.ndarray
     status: np.ndarray
     sources: dict
+    plan: object = None
 
 
 def check_sample_time(Ts: float, dt: float) -> int:
@@ -161,5 +163,5 @@ def run_sampled(arm, spec, sim, model_name: str, backend: str = "c", progress=No
     zhat = zh[j // ks]
     outs = _outputs(arm, spec, des, model_name, p_plant).map(t.size)(X[:, :nq].T, X[:, nq:].T, t[None, :])
     rr, rdd, rman = (np.array(o).T for o in outs)
-    log = SampledLog(np.arange(n_samples) * Ts, Y, U, S, ctrl.sources)
+    log = SampledLog(np.arange(n_samples) * Ts, Y, U, S, ctrl.sources, ctrl.plan)
     return ControllerRun(t, X[:, :nq], X[:, nq:], zhat, tau, rr, rdd, rman, wall, total, des, cpu, log)
