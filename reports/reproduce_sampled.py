@@ -76,19 +76,23 @@ def main():
                   "RLC DADP | RLC max tau | RLC / IMC err |",
                   "|---|---|---|---|---|---|---|---|---|---|---|"]
         rows = [(None, 0)] + [(ms, d) for ms in RATES_MS for d in DELAYS]
-        best = {d: None for d in DELAYS}
+        best = {d: None for d in DELAYS}     # the largest Ts with every rate up to it beating the RLC by FACTOR
+        broken = {d: False for d in DELAYS}
         for ms, d in rows:
             mi, mr = results[name, "imc", ms, d], results[name, "rlc", ms, d]
             ratio = f"{mr['e'] / mi['e']:.3g}" if ok(mi) and ok(mr) else "-"
-            if ms is not None and ok(mi) and ok(mr) and mr["e"] >= FACTOR * mi["e"]:
-                best[d] = ms if best[d] is None else max(best[d], ms)
+            if ms is not None and not broken[d]:   # rows run through the rates in increasing order
+                if ok(mi) and ok(mr) and mr["e"] >= FACTOR * mi["e"]:
+                    best[d] = ms
+                else:   # the margin is lost, or a loop diverged: the range ends here
+                    broken[d] = True
             lines.append(f"| {'cont.' if ms is None else f'{ms:g}'} | {'-' if ms is None else d} | "
                          + " | ".join(fmt(mi, k) for k in ("e", "nmse", "dadp", "tau")) + " | "
                          + " | ".join(fmt(mr, k) for k in ("e", "nmse", "dadp", "tau")) + f" | {ratio} |")
         lines.append("")
         for d in DELAYS:
             b = best[d]
-            text = (f"the IMC's largest error is at least {FACTOR:g}x smaller than the RLC's up to Ts = {b:g} ms"
+            text = (f"the IMC's largest error is at least {FACTOR:g}x smaller than the RLC's at every Ts up to {b:g} ms"
                     if b is not None else f"the IMC does not beat the RLC by {FACTOR:g}x at any of these rates")
             lines.append(f"- {'no delay' if d == 0 else 'one sample of delay'}: {text}.")
             summary.append((name, d, b))
@@ -97,8 +101,8 @@ def main():
             lines.append(f"- IMC at 1 kHz against the continuous loop: largest error {c1['e'] / ci['e']:.3g}x, "
                          f"largest DADP {c1['dadp'] / ci['dadp']:.3g}x.")
         lines.append("")
-    lines += ["## Summary", "", f"Largest sample time at which the IMC still beats the RLC by {FACTOR:g}x "
-              "(largest tracking error):", "", "| scenario | no delay | one sample of delay |", "|---|---|---|"]
+    lines += ["## Summary", "", f"Largest sample time up to which the IMC beats the RLC by {FACTOR:g}x at every "
+              "rate of the table (largest tracking error):", "", "| scenario | no delay | one sample of delay |", "|---|---|---|"]
     by = {(n, d): b for n, d, b in summary}
     for name in SCENARIOS:
         lines.append(f"| {name} | " + " | ".join("none" if by[name, d] is None else f"{by[name, d]:g} ms"
