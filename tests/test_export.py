@@ -219,3 +219,19 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys):
     assert exit_code(exc.value) == (EXIT_INPUT, "input.controller: export-controller exports 'imc' and 'rlc', "
                                                 "got 'output_redefinition'")
     assert not (tmp_path / "o1").exists()
+
+
+@pytest.mark.slow  # the inversion's design and a 3 s run: ~6 s
+def test_output_redefinition_sampled_data_holds_its_torque():
+    """The output-redefinition law (Python, not exported) sampled at 1 kHz on ch3 Ex1: the torque is
+    constant over each sample and changes at the samples."""
+    from runtime.app.guards import load_checked
+    from runtime.app.run import run_scenario
+    sc = load_checked(ROOT / "scenarios" / "ch3_ex1.toml")
+    sc.simulation.t_final, sc.simulation.output_dt = 3.0, sc.simulation.dt   # dt = 0.5 ms: two rows per sample
+    sc.input = dict(sc.input, sample_time=1e-3)
+    samp = run_scenario(sc, "auto", say=_quiet)
+    tau = samp.result.tau[:, 0]
+    assert np.array_equal(tau[0:-1:2], tau[1::2])          # held over [t_k, t_k + 1 ms)
+    assert not np.array_equal(tau[1:-1:2], tau[2::2])      # and changed at the samples
+    assert samp.summary["sample_time"] == 1e-3 and samp.summary["delay_samples"] == 0

@@ -230,7 +230,8 @@ def parse_redefinition_input(raw: Dict, arm) -> Dict:
         raise ScenarioError(f"input.controller: output_redefinition is for a single link; this arm has {arm.r} links")
     if arm.links[0].modes < 1:
         raise ScenarioError("arm.link[1].modes: the output redefinition needs at least one flexible mode")
-    _check_keys("input", raw, {"type", "controller", "trajectory", "gains", "redefinition", "friction"})
+    _check_keys("input", raw, {"type", "controller", "trajectory", "gains", "redefinition", "friction",
+                               "sample_time", "delay_samples"})
     if "trajectory" not in raw:
         raise ScenarioError("input.trajectory: missing [input.trajectory]")
     path = parse_trajectory(raw["trajectory"])
@@ -275,8 +276,15 @@ def parse_redefinition_input(raw: Dict, arm) -> Dict:
         if friction.pwc_torque is not None and friction.pwc_torque <= friction.dry_friction:
             raise ScenarioError(f"input.friction.pwc_torque: must exceed dry_friction ({friction.dry_friction:g}), "
                        f"got {friction.pwc_torque:g}")
+    sampling = {}
+    if "sample_time" in raw or "delay_samples" in raw:   # the sampled-data law (the same keys as IMC/RLC)
+        probe = ControllerSpec("output_redefinition", path, np.zeros(1), np.zeros(1))
+        _parse_sampling(raw, probe)
+        if friction is not None:
+            raise ScenarioError("input.sample_time: the sampled-data law is not combined with input.friction")
+        sampling = {"sample_time": probe.sample_time, "delay_samples": probe.delay_samples}
     return dict(path=path, kp=kp, kd=kd, segments=segments, h=h, c_fast=c_fast, c_slow=c_slow,
-                inversion_modes=inv_modes, friction=friction, **flags)
+                inversion_modes=inv_modes, friction=friction, **flags, **sampling)
 
 
 @dataclass(frozen=True)

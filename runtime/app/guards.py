@@ -33,16 +33,17 @@ def validate_input(sc):
         check_size("input.fast.schedule_points", "schedule_points", spec.schedule_points)
         check_range("input.fast.q_weight", "q_weight", spec.q_weight)
         check_range("input.fast.r_weight", "r_weight", spec.r_weight)
-        if spec.sample_time is not None:  # the sampled-data loop: Ts a whole number of plant steps
-            from ..control.errors import DesignError
-            from ..control.sampled import check_sample_time
-            if sc.simulation.integrator != "rk4":
-                raise ScenarioError("input.sample_time: the sampled-data loop integrates the plant with "
-                                    "simulation.integrator = 'rk4'")
-            try:
-                check_sample_time(spec.sample_time, sc.simulation.dt)
-            except DesignError as exc:
-                raise ScenarioError(str(exc)) from None
+    Ts = spec.sample_time if entry.family == "manifold" else spec.get("sample_time")
+    if Ts is not None:  # the sampled-data loop: Ts a whole number of plant steps
+        from ..control.errors import DesignError
+        from ..control.sampled import check_sample_time
+        if sc.simulation.integrator != "rk4":
+            raise ScenarioError("input.sample_time: the sampled-data loop integrates the plant with "
+                                "simulation.integrator = 'rk4'")
+        try:
+            check_sample_time(Ts, sc.simulation.dt)
+        except DesignError as exc:
+            raise ScenarioError(str(exc)) from None
     return spec
 
 

@@ -201,6 +201,8 @@ def _redefinition_controller(sc: Scenario, entry, backend, progress, say, spec_o
     summary = run.summary
     summary.update({"model_hash": model_hash(sc.arm), "backend": summary["plant"], "scenario": sc.name,
                     "integrator": sc.simulation.integrator})
+    if spec.get("sample_time") is not None:
+        summary.update({"sample_time": float(spec["sample_time"]), "delay_samples": spec["delay_samples"]})
     return Run(sc, run.result, summary, entry.name, run)
 
 

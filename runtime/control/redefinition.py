@@ -51,6 +51,45 @@ def _plant(arm, compiled=None):
     return (lambda q, qd, u: nm.forward_dynamics(q, qd, [u])[0]), "numeric"
 
 
+def _sampled(control, plant_fd, spec: Dict, sim, q0, qd0, t_out):
+    """Sampled data: the law (feedforward + joint PD) evaluated at ``t_k = k Ts`` on the state there,
+    its torque held (one sample late with ``delay_samples = 1``, zero before the first), the plant by
+    RK4 at ``sim.dt`` (``Ts`` a whole multiple of it); ``(q, qd, tau, tau_ff, steps)`` at ``t_out``."""
+    from .sampled import check_sample_time
+    Ts = float(spec["sample_time"])
+    ks = check_sample_time(Ts, sim.dt)
+    dt, nq = sim.dt, q0.size
+    idx = np.rint(t_out / dt).astype(np.int64)     # plant step of each output row
+    total = int(idx[-1])
+    n_samples = total // ks + 1
+    x = np.concatenate([q0, qd0]).astype(float)
+    X = np.empty((total + 1, 2 * nq))
+    X[0] = x
+    held, applied = (0.0, 0.0), np.empty((n_samples, 2))
+
+    def f(y, u):
+        return np.concatenate([y[nq:], plant_fd(y[:nq], y[nq:], u)])
+
+    for k in range(n_samples):
+        now = control(k * Ts, x[:nq], x[nq:])
+        if spec.get("delay_samples", 0) == 0:
+            held = now
+        applied[k] = held
+        u = held[0]
+        for j in range(k * ks, min((k + 1) * ks, total)):
+            k1 = f(x, u)
+            k2 = f(x + dt / 2 * k1, u)
+            k3 = f(x + dt / 2 * k2, u)
+            k4 = f(x + dt * k3, u)
+            x = x + dt / 6 * (((k1 + 2 * k2) + 2 * k3) + k4)
+            X[j + 1] = x
+        if not np.all(np.isfinite(x)):
+            raise FloatingPointError(f"the sampled-data loop diverged at t = {(k + 1) * Ts:.4g} s")
+        held = now
+    tau, tau_ff = applied[idx // ks, 0], applied[idx // ks, 1]
+    return X[idx, :nq], X[idx, nq:], tau, tau_ff, total
+
+
 def run_output_redefinition(arm, spec: Dict, sim, progress=None, compiled=None, say=None) -> RedefinitionRun:
     """Invert on the linear model of ``arm`` (``inversion_modes`` modes), close the loop on ``arm``'s
     own model: the linear state space for ``model = "linear"``, else the nonlinear plant."""
@@ -115,6 +154,8 @@ def run_output_redefinition(arm, spec: Dict, sim, progress=None, compiled=None, 
         steps = int(np.ceil(sim.t_final / sim.dt - 1e-9))
         tau_ff = np.array([control(t, q[k], qd[k])[1] for k, t in enumerate(t_out)])
         tau = tau_s
+    elif spec.get("sample_time") is not None:
+        q, qd, tau, tau_ff, steps = _sampled(control, plant_fd, spec, sim, q0, qd0, t_out)
     else:
         Y, steps = integrate(rhs, np.concatenate([q0, qd0]), sim.t_final, t_out, sim.integrator, sim.dt,
                              sim.rtol, sim.atol, breaks, progress)
