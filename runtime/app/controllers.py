@@ -50,7 +50,8 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
     """``[input] type = "controller"`` with ``controller = "imc" | "rlc"``."""
     kind = raw.get("controller")
     r = arm.r
-    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation", "noise", "plant_factors"}
+    allowed = {"type", "controller", "trajectory", "gains", "fast", "saturation", "noise", "plant_factors",
+               "sample_time", "delay_samples"}
     bad = sorted(set(raw) - allowed)
     if bad:
         raise ScenarioError(f"input.{bad[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
@@ -129,8 +130,10 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
         spec.saturation = _values("input.saturation", raw["saturation"], r, positive=True)
     if "noise" in raw:
         nz = raw["noise"]
-        if not isinstance(nz, dict) or set(nz) - {"theta", "dtheta", "lambda", "seed"}:
-            raise ScenarioError("input.noise: a table with theta, dtheta, lambda (standard deviations) and seed")
+        if not isinstance(nz, dict) or set(nz) - {"theta", "dtheta", "lambda", "seed", "theta_resolution",
+                                                 "lambda_resolution"}:
+            raise ScenarioError("input.noise: a table with theta, dtheta, lambda (standard deviations), seed, "
+                                "theta_resolution and lambda_resolution")
         parts = [_values(f"input.noise.{k}", nz.get(k, 0.0), n) for k, n in (("theta", r), ("dtheta", r),
                                                                           ("lambda", arm.nq - r))]
         spec.noise = np.concatenate(parts)
@@ -140,6 +143,14 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ScenarioError(f"input.noise.seed: must be a whole number, got {seed!r}")
         spec.noise_seed = seed
+        if "theta_resolution" in nz or "lambda_resolution" in nz:
+            spec.resolution = np.concatenate([
+                _values("input.noise.theta_resolution", nz.get("theta_resolution", 0.0), r),
+                np.zeros(r),
+                _values("input.noise.lambda_resolution", nz.get("lambda_resolution", 0.0), arm.nq - r)])
+            if np.any(spec.resolution < 0):
+                raise ScenarioError("input.noise.theta_resolution: resolutions must be >= 0 (0: not quantised)")
+    _parse_sampling(raw, spec)
     if "plant_factors" in raw:
         pf = raw["plant_factors"]
         if not isinstance(pf, dict):
@@ -149,6 +160,22 @@ def parse_controller_input(raw: Dict, arm) -> ControllerSpec:
             raise ScenarioError(f"input.plant_factors.{bad[0]}: unknown key (allowed: {', '.join(PLANT_FACTOR_KEYS)})")
         spec.plant_factors = {k: _values(f"input.plant_factors.{k}", v, r, positive=True) for k, v in pf.items()}
     return spec
+
+
+def _parse_sampling(raw: Dict, spec: ControllerSpec) -> None:
+    """``sample_time`` (s, > 0) and ``delay_samples`` (0 or 1): the sampled-data controller; the
+    quantisation resolutions need it (the continuous loop has no sample to quantise)."""
+    if "sample_time" in raw:
+        spec.sample_time = _num("input.sample_time", raw["sample_time"], positive=True)
+    if "delay_samples" in raw:
+        d = raw["delay_samples"]
+        if isinstance(d, bool) or d not in (0, 1):
+            raise ScenarioError(f"input.delay_samples: must be 0 or 1, got {d!r}")
+        if spec.sample_time is None:
+            raise ScenarioError("input.delay_samples: needs input.sample_time (a delay of whole samples)")
+        spec.delay_samples = int(d)
+    if spec.resolution is not None and spec.sample_time is None:
+        raise ScenarioError("input.noise.theta_resolution: quantisation needs input.sample_time (the sampled-data loop)")
 
 
 TRAJ_KEYS = {"kind", "final", "initial", "duration", "breaks", "coefficients"}
@@ -210,7 +237,8 @@ def parse_redefinition_input(raw: Dict, arm) -> Dict:
         raise ScenarioError(f"input.controller: output_redefinition is for a single link; this arm has {arm.r} links")
     if arm.links[0].modes < 1:
         raise ScenarioError("arm.link[1].modes: the output redefinition needs at least one flexible mode")
-    _check_keys("input", raw, {"type", "controller", "trajectory", "gains", "redefinition", "friction"})
+    _check_keys("input", raw, {"type", "controller", "trajectory", "gains", "redefinition", "friction",
+                               "sample_time", "delay_samples"})
     if "trajectory" not in raw:
         raise ScenarioError("input.trajectory: missing [input.trajectory]")
     path = parse_trajectory(raw["trajectory"])
@@ -259,8 +287,15 @@ def parse_redefinition_input(raw: Dict, arm) -> Dict:
         if friction.pwc_torque is not None and friction.pwc_torque <= friction.dry_friction:
             raise ScenarioError(f"input.friction.pwc_torque: must exceed dry_friction ({friction.dry_friction:g}), "
                        f"got {friction.pwc_torque:g}")
+    sampling = {}
+    if "sample_time" in raw or "delay_samples" in raw:   # the sampled-data law (the same keys as IMC/RLC)
+        probe = ControllerSpec("output_redefinition", path, np.zeros(1), np.zeros(1))
+        _parse_sampling(raw, probe)
+        if friction is not None:
+            raise ScenarioError("input.sample_time: the sampled-data law is not combined with input.friction")
+        sampling = {"sample_time": probe.sample_time, "delay_samples": probe.delay_samples}
     return dict(path=path, kp=kp, kd=kd, segments=segments, h=h, c_fast=c_fast, c_slow=c_slow,
-                inversion_modes=inv_modes, friction=friction, **flags)
+                inversion_modes=inv_modes, friction=friction, **flags, **sampling)
 
 
 @dataclass(frozen=True)

@@ -150,7 +150,12 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
     if sel.note:
         say(sel.note)
     name = _topology_and_assembly(sc.arm)[0].name
-    run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say, **(diagnostics or {}))
+    if spec.sample_time is not None:  # the exported discrete-time controller on the continuous plant
+        from ..control.sampled import run_sampled
+        run = run_sampled(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say)
+    else:
+        run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say,
+                             **(diagnostics or {}))
     nm = NumericModel(plant_arm(sc.arm, spec))  # the simulated arm ([input.plant_factors])
     ee, ee_v = nm.end_effector(run.q, run.qd)
     res = SimulationResult(run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd),
@@ -164,6 +169,12 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
                     "backend": "c (CasADi-generated closed loop)" if sel.name == "c" else "casadi (interpreted)",
                     "scenario": sc.name, "integrator": "rk4", "trajectory_end": float(spec.path.duration),
                     "schedule_range_left": left})
+    if spec.sample_time is not None:
+        codes = run.samples.status
+        summary.update({"sample_time": float(spec.sample_time), "delay_samples": spec.delay_samples,
+                        "controller": entry.name, "backend": "exported C controller (sampled data), plant "
+                        + ("CasADi-generated C" if sel.name == "c" else "CasADi (interpreted)"),
+                        "controller_status": {str(c): int(np.sum(codes == c)) for c in np.unique(codes)}})
     notes = []
     if left:
         notes.append(f"warning: joint {sj + 1} left the gain schedule's range {list(spec.schedule_range)}; "
@@ -193,6 +204,8 @@ def _redefinition_controller(sc: Scenario, entry, backend, progress, say, spec_o
     summary = run.summary
     summary.update({"model_hash": model_hash(sc.arm), "backend": summary["plant"], "scenario": sc.name,
                     "integrator": sc.simulation.integrator})
+    if spec.get("sample_time") is not None:
+        summary.update({"sample_time": float(spec["sample_time"]), "delay_samples": spec["delay_samples"]})
     return Run(sc, run.result, summary, entry.name, run)
 
 
