@@ -199,7 +199,9 @@ def cantilever_static_tip(link, elements: int, P: float, section: FESection = FE
 def simulate_fe(arm, torque: Callable, t_final: float, dt: float, elements: int, t_out: np.ndarray, q0=None,
                 section: FESection = FESection(), spectral_radius: float = 0.9) -> Dict[str, np.ndarray]:
     """Generalized-alpha run; returns relative joint angles, tip positions, end-effector position and
-    velocity and the tip deflections (distance of each tip from its link's base tangent), at ``t_out``."""
+    velocity and the tip deflections (distance of each tip from its link's base tangent), at ``t_out``;
+    ``base_angle`` and ``tip_angle`` (N, r) are the absolute angles of each link's cross-section at its
+    base and at its tip (rad), from which other joint-angle conventions can be built."""
     exu = require_exudyn()
     model = build_arm(arm, elements, q0, torque, section)
     s = _settings(exu)
@@ -237,4 +239,5 @@ def simulate_fe(arm, torque: Callable, t_final: float, dt: float, elements: int,
         deflection[:, i] = -np.sin(psi) * dvec[:, 0] + np.cos(psi) * dvec[:, 1]
     return dict(t=t_out, theta=theta, ee=tip_abs[-1][:, :2], ee_v=sample(tip_v[-1])[:, :2],
                 tips=np.stack([ta[:, :2] for ta in tip_abs], axis=1), deflection=deflection, wall_time_s=wall,
-                steps=steps)
+                steps=steps, base_angle=np.stack([b[:, 2] for b in base_abs], axis=1),
+                tip_angle=np.stack([ta[:, 2] for ta in tip_abs], axis=1))
