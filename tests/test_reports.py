@@ -18,7 +18,8 @@ from conftest import ROOT
 # the report, its script, and whether it is slow (not in `make test-fast`)
 REPORTS = [("ch3.md", "reproduce_ch3.py", False), ("ch2_ch3.md", "reproduce_ch2_ch3.py", True),
            ("ch4_ch6.md", "reproduce_ch4_ch6.py", True), ("fe.md", "reproduce_fe.py", True),
-           ("spin_up.md", "reproduce_spin_up.py", True), ("robustness.md", "reproduce_robustness.py", True)]
+           ("spin_up.md", "reproduce_spin_up.py", True), ("robustness.md", "reproduce_robustness.py", True),
+           ("gaps.md", "reproduce_gaps.py", True)]
 # The robustness study is 120 closed-loop runs on a Dask cluster (about 4 minutes on two cores): it
 # is checked with FLEXLINK_ALL_REPORTS=1 (`make reports-check`), not in every CI run, which stays
 # within its time budget.
