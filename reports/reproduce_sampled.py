@@ -7,14 +7,19 @@ and the largest Ts at which the IMC still beats the RLC by 5x. Every number and 
 result-dependent sentence is computed here. Timings are not in this file (they depend on the
 machine): the exported step's ns per step is in bench/RESULTS.md (bench/export.py).
 """
-import os
 import sys
 import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = Path(os.environ.get("FLEXLINK_REPORT_DIR") or ROOT / "reports")
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "reports"))
+
+from _report import out_dir, write_report  # noqa: E402
+
+OUT = out_dir()
+# every number is compared to one unit in its last printed digit (reports/_report.py)
+TOLERANCES: list = []
 
 from runtime.app.run import run_scenario  # noqa: E402
 from runtime.app.scenario import ScenarioError, load_scenario  # noqa: E402
@@ -109,7 +114,7 @@ def main():
                                                   for d in DELAYS) + " |")
     lines.append("")
     OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / "sampled.md").write_text("\n".join(lines))
+    write_report("sampled.md", "\n".join(lines), TOLERANCES)
     print(f"wrote {OUT / 'sampled.md'}", file=sys.stderr)
 
 
