@@ -286,8 +286,8 @@ def test_rerun_replaces_the_previous_output_whole(tmp_path):
     f.write_text(SMALL.format(t_final=0.03, output_dt=0.01))
     assert main(["simulate", str(f), "--out", str(out), "--backend", "numeric"]) == 0
     assert (out / "summary.json").read_text() != first
-    assert sorted(p.name for p in out.iterdir()) == [".flexlink-output", "plot.png", "summary.json",
-                                                      "timeseries.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [".flexlink-output", "geometry.json", "plot.png",
+                                                      "summary.json", "timeseries.csv"]
     assert [p.name for p in tmp_path.iterdir() if "tmp-" in p.name or "old-" in p.name] == []
 
 

@@ -57,8 +57,33 @@ def cmd_simulate(args):
     run = run_scenario(sc, args.backend, _progress(sc.name), say=_say)
     for note in run.notes:
         _say(note)
-    _write_atomic(args.out, run.write)
+    _write_atomic(args.out, _with_view(run.write) if getattr(args, "view", False) else run.write)
     print(json.dumps(run.summary, indent=2))
+    return 0
+
+
+def _with_view(write):
+    """``write(dir)`` followed by the run's ``view.html`` in the same directory (``simulate --view``)."""
+    def both(out_dir):
+        from pathlib import Path
+
+        from .view import write_view
+        write(out_dir)
+        write_view(out_dir, Path(out_dir) / "view.html")
+    return both
+
+
+def cmd_view(args):
+    """``flexlink view RUN_DIR [--out FILE.html] [--gif FILE]``: the run drawn in one HTML page."""
+    from .view import check_file_out, write_gif, write_view
+    if args.gif is not None:
+        check_file_out(args.gif, "--gif")  # both targets checked before anything is written
+    if not 1 <= args.magnify <= 100:
+        raise UsageError(f"--magnify: must be between 1 and 100, got {args.magnify:g}")
+    out = write_view(args.run_dir, args.out)
+    print(f"wrote {out}")
+    if args.gif is not None:
+        print(f"wrote {write_gif(args.run_dir, args.gif, magnification=args.magnify)}")
     return 0
 
 
@@ -270,6 +295,7 @@ def build_parser():
   flexlink simulate my_arm.toml --out out/my_arm              timeseries.csv, summary.json, plot.png
   flexlink frequencies my_arm.toml --json                     natural frequencies (Hz)
   flexlink design scenarios/ch4_ex1.toml                      a controller's eps and poles
+  flexlink view out/my_arm                                    out/my_arm/view.html: the arm as it moved
   flexlink verify-fe scenarios/ch2_ex3.toml --out out/fe      against a nonlinear FE model
   flexlink optimize scenarios/optimize_flexible.toml --out out/plan
   flexlink sweep scenarios/ch2_ex3.toml --vary arm.link.2.tip_mass=0.5:2.5:5 --out out/grid
@@ -287,7 +313,15 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
     s.add_argument("--out", required=True)
     s.add_argument("--backend", default="auto", choices=BACKENDS,
                    help="c (compiled), numeric, or auto (default: c when a C compiler is present and the model is nonlinear)")
+    s.add_argument("--view", action="store_true", help="also write view.html (flexlink view) into --out")
     s.set_defaults(func=cmd_simulate)
+    vw = sub.add_parser("view", help="draw a simulate run in one self-contained HTML page (and a GIF)")
+    vw.add_argument("run_dir", metavar="RUN_DIR", help="a `flexlink simulate` output directory")
+    vw.add_argument("--out", default=None, help="the HTML file to write (default: RUN_DIR/view.html)")
+    vw.add_argument("--gif", default=None, metavar="FILE", help="also write the drawing as an animated GIF")
+    vw.add_argument("--magnify", type=float, default=1.0,
+                    help="the GIF's deflection magnification, 1 to 100 (the page has a slider)")
+    vw.set_defaults(func=cmd_view)
     f = sub.add_parser("frequencies", help="natural frequencies of the scenario's arm")
     f.add_argument("scenario")
     f.add_argument("--json", action="store_true")

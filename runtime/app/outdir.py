@@ -21,7 +21,7 @@ __all__ = ["OutputError", "check_out", "atomic_output", "MARKER"]
 
 MARKER = ".flexlink-output"  # written into every output directory; marks it as safe to replace
 KNOWN = {"timeseries.csv", "summary.json", "plot.png", "tracking.csv", "tracking.png", "comparison.csv",
-         "comparison.png", MARKER}
+         "comparison.png", "geometry.json", "view.html", MARKER}
 
 
 class OutputError(ValueError):

@@ -33,9 +33,18 @@ class Run:
     kind: str                       # "open_loop" or the controller's registry name
     detail: object = None           # ControllerRun / RedefinitionRun for closed loops
     notes: List[str] = field(default_factory=list)
+    plant: object = None            # the simulated Arm when it differs from the scenario's ([input.plant_factors])
 
     def write(self, out_dir):
-        """``timeseries.csv``, ``summary.json``, ``plot.png`` (+ ``tracking.*`` for controllers)."""
+        """``timeseries.csv``, ``summary.json``, ``plot.png`` (+ ``tracking.*`` for controllers) and
+        ``geometry.json`` (the drawn arm, ``runtime.app.view``)."""
+        from .view import desired_end_effector, write_geometry
+        out = self._write_tables(out_dir)
+        res = self.result
+        write_geometry(out, self.plant or self.scenario.arm, res.t, res.q, res.ee, desired_end_effector(self))
+        return out
+
+    def _write_tables(self, out_dir):
         from .output import write_controller_run, write_prescribed_run, write_redefinition_run, write_run
         arm, name = self.scenario.arm, self.scenario.name
         if self.kind == "open_loop":
@@ -150,7 +159,8 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
         say(sel.note)
     name = _topology_and_assembly(sc.arm)[0].name
     run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say, **(diagnostics or {}))
-    nm = NumericModel(plant_arm(sc.arm, spec))  # the simulated arm ([input.plant_factors])
+    plant = plant_arm(sc.arm, spec)
+    nm = NumericModel(plant)  # the simulated arm ([input.plant_factors])
     ee, ee_v = nm.end_effector(run.q, run.qd)
     res = SimulationResult(run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd),
                            run.steps, run.wall_time_s)
@@ -167,7 +177,7 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
     if left:
         notes.append(f"warning: joint {sj + 1} left the gain schedule's range {list(spec.schedule_range)}; "
                      "the gains were held at the table's ends")
-    return Run(sc, res, summary, entry.name, run, notes)
+    return Run(sc, res, summary, entry.name, run, notes, plant=plant)
 
 
 def _redefinition_controller(sc: Scenario, entry, backend, progress, say, spec_overrides=None,
