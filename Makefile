@@ -11,7 +11,7 @@ all: test
 $(STAMP): pyproject.toml setup.py
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e ".[test,fe,sweep,control,docs]"
+	$(BIN)/pip install --quiet -e ".[test,fe,sweep,control,docs,view]"
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -10,6 +10,7 @@ nav:
   - Scenario reference: scenario.md
   - Coordinates: coordinates.md
   - Outputs: outputs.md
+  - Viewer: view.md
   - Parameter vector: parameters.md
   - Command line: cli.md
   - Python API: api.md

@@ -114,6 +114,7 @@ def test_centreline_deflection_is_the_mode_shape_sum():
         stations(arm, 1)
 
 
+@pytest.mark.slow  # the module's compiled run (the fixture, ~5-15 s) is paid here
 def test_simulate_writes_geometry_json(run_dir):
     geo = json.loads((run_dir / "geometry.json").read_text())
     ts = csv_columns(run_dir / "timeseries.csv")
