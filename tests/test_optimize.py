@@ -191,3 +191,28 @@ def test_failed_solve_exits_1_with_the_status_and_the_best_iterate(tmp_path, cap
     summary = json.loads((out / "summary.json").read_text())
     assert summary["success"] is False
     assert (out / "torques.csv").is_file()
+
+
+@pytest.mark.slow  # about 5 s: reads the replay's geometry and writes the page
+def test_plan_geometry_for_the_viewer(effort_run, tmp_path):
+    """optimize writes geometry.json: the replayed plan's arm (its last point the generated C end
+    effector of the replay), the rigid quintic's arm beside it, and the plots; `flexlink view` draws it."""
+    import json
+
+    from runtime.app.view import load_run, write_view
+    out, _ = effort_run
+    geo = json.loads((out / "geometry.json").read_text())
+    C = np.asarray(geo["centreline"])
+    assert C.shape[1:] == (2, 24, 2)
+    # both sums over 2 links of 0.5 m; the CSE'd C expression and numpy round differently: 64 eps x 1 m
+    assert geo["ee_mismatch_max"] <= 64 * np.finfo(float).eps
+    (cmp,) = geo["compare"]
+    Q = np.asarray(cmp["centreline"])
+    assert cmp["label"] == "rigid quintic" and Q.shape == C.shape
+    # both moves start from rest at the same angles: the same arm at t = 0 (to the file's 1e-10 m rounding)
+    assert np.abs(Q[0] - C[0]).max() <= 1e-10
+    assert np.abs(Q[len(Q) // 4] - C[len(C) // 4]).max() > 1e-3  # and differ during the move
+    titles = [s["title"] for s in load_run(out)["series"]]
+    assert titles == ["joint torques (plan)", "tip deflections"]
+    page = write_view(out, tmp_path / "plan.html").read_text()
+    assert '"label":"rigid quintic"' in page

@@ -316,7 +316,7 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
     s.add_argument("--view", action="store_true", help="also write view.html (flexlink view) into --out")
     s.set_defaults(func=cmd_simulate)
     vw = sub.add_parser("view", help="draw a simulate run in one self-contained HTML page (and a GIF)")
-    vw.add_argument("run_dir", metavar="RUN_DIR", help="a `flexlink simulate` output directory")
+    vw.add_argument("run_dir", metavar="RUN_DIR", help="a `flexlink simulate` or `optimize` output directory")
     vw.add_argument("--out", default=None, help="the HTML file to write (default: RUN_DIR/view.html)")
     vw.add_argument("--gif", default=None, metavar="FILE", help="also write the drawing as an animated GIF")
     vw.add_argument("--magnify", type=float, default=1.0,

@@ -794,6 +794,27 @@ def _plot(path, runs: Dict, duration, r, title):
     plt.close(fig)
 
 
+def _write_plan_geometry(out, arm, run, base, W):
+    """``geometry.json`` of the replayed plan (``flexlink view DIR``) at up to 1000 of the RK4 replay's
+    samples, with the rigid quintic's arm beside it (its state linearly interpolated to those times) and
+    the torque / tip-deflection plots."""
+    from .view import frame_indices, write_geometry
+    r = arm.r
+    k = frame_indices(run.t.size, 1000)  # the replay's fine samples, evenly strided: a file of a few MB
+    t, q, tau, ee = run.t[k], run.q[k], run.tau[k], run.ee[k]
+    series = [{"title": "joint torques (plan)", "unit": "N m", "names": [f"tau_{i + 1}" for i in range(r)],
+               "values": list(tau[:, :r].T)}]
+    w, names, compare = [q @ W.T], [f"plan w_{i + 1}" for i in range(r)], None
+    if base is not None:
+        qb = np.column_stack([np.interp(t, base.t, base.q[:, j]) for j in range(base.q.shape[1])])
+        compare = {"rigid quintic": (arm, qb)}
+        w.append(qb @ W.T)
+        names += [f"quintic w_{i + 1}" for i in range(r)]
+    series.append({"title": "tip deflections", "unit": "m", "names": names,
+                   "values": list(np.concatenate(w, axis=1).T)})
+    write_geometry(out, arm, t, q, ee, compare=compare, series=series)
+
+
 def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
     """Plan, write ``torques.csv``, ``replay.toml``, replay it (RK4 and adaptive, in C), compare with
     the rigid quintic of the same duration, write ``summary.json`` and ``plot.png``; returns the summary."""
@@ -882,5 +903,6 @@ def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
         runs["rigid quintic"] = (base, W)
     _plot(out / "plot.png", runs, plan.duration, arm.r,
           f"{sc.name}: {spec.objective}-optimal rest-to-rest plan vs rigid inverse-dynamics quintic")
+    _write_plan_geometry(out, arm, run_rk4, runs.get("rigid quintic", (None,))[0], W)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

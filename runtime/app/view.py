@@ -24,6 +24,7 @@ __all__ = [
     "GEOMETRY_FORMAT",
     "MAX_FRAMES",
     "desired_end_effector",
+    "frame_indices",
     "load_run",
     "render_html",
     "write_geometry",
@@ -64,11 +65,14 @@ def _r(a) -> list:
     return np.round(np.asarray(a, float), DECIMALS).tolist()
 
 
-def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFAULT_POINTS) -> dict:
+def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFAULT_POINTS,
+                   compare=None, series=None) -> dict:
     """Write ``geometry.json`` into ``out_dir`` and return it (as a dict).
 
     ``ee`` (N, 2), the run's own end effector, is compared with the centrelines' last point
-    (``ee_mismatch_max`` in the file: the geometry against the model's end-effector function)."""
+    (``ee_mismatch_max`` in the file: the geometry against the model's end-effector function).
+    ``compare``: ``{label: (arm, q)}``, other arms drawn beside this one at the same times (``q``
+    (N, nq) at ``t``); ``series``: extra plots, ``[{"title", "unit", "names", "values"}]``."""
     t = np.asarray(t, float)
     q = np.atleast_2d(np.asarray(q, float))
     C = centrelines(arm, q, points)
@@ -87,6 +91,12 @@ def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFA
         "desired_ee": None if desired is None else _r(desired),
         "ee_mismatch_max": None if ee is None else float(np.abs(C[:, -1, -1] - np.asarray(ee)).max()),
     }
+    if compare:
+        geo["compare"] = [{"label": label, "centreline": _r(centrelines(a, qc, points)),
+                           "rigid": _r(rigid_joints(a, qc))} for label, (a, qc) in compare.items()]
+    if series:
+        geo["series"] = [{"title": x["title"], "unit": x["unit"], "names": list(x["names"]),
+                          "values": [_r(v) for v in x["values"]]} for x in series]
     Path(out_dir, GEOMETRY).write_text(json.dumps(geo, separators=(",", ":")) + "\n")
     return geo
 
@@ -107,11 +117,12 @@ def load_run(run_dir) -> dict:
     deflections and (closed loops) tracking errors.  A bad directory: ``UsageError`` (one line)."""
     d = Path(run_dir)
     if not d.is_dir():
-        raise UsageError(f"RUN_DIR: {str(d)!r} is not a directory (give a `flexlink simulate` output directory)")
+        raise UsageError(f"RUN_DIR: {str(d)!r} is not a directory (give a `flexlink simulate` or `optimize` "
+                         "output directory)")
     g = d / GEOMETRY
     if not g.is_file():
-        raise UsageError(f"RUN_DIR: {str(d)!r} has no {GEOMETRY} (a `flexlink simulate` output directory "
-                         "written by this version; re-run simulate)")
+        raise UsageError(f"RUN_DIR: {str(d)!r} has no {GEOMETRY} (a `flexlink simulate` or `optimize` "
+                         "output directory written by this version; run it again)")
     try:
         geo = json.loads(g.read_text(encoding="utf-8"))
         if not isinstance(geo, dict) or geo.get("format") != GEOMETRY_FORMAT:
@@ -139,13 +150,16 @@ def load_run(run_dir) -> dict:
     group("tracking error", "rad", tr, "error_")
     if "error" in tr and tr["t"].size == t.size:
         series.append({"title": "tracking error", "unit": "m", "names": ["error"], "values": [tr["error"]]})
+    for x in geo.get("series") or []:  # plots the run put in the file itself (optimize)
+        series.append({"title": str(x["title"]), "unit": str(x["unit"]), "names": [str(n) for n in x["names"]],
+                       "values": [np.asarray(v, float) for v in x["values"]]})
     return {"geometry": geo, "series": series, "summary": summary, "name": summary.get("scenario", d.name),
             "ee": np.column_stack([ts["ee_x"], ts["ee_y"]]) if "ee_x" in ts else None}
 
 
 # ---------------------------------------------------------------------------------------- the page
 
-def _frames(n: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
+def frame_indices(n: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
     """Indices of the samples the page embeds: all, or ``max_frames`` evenly strided ones."""
     if n <= max_frames:
         return np.arange(n)
@@ -154,7 +168,7 @@ def _frames(n: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
 
 def page_data(run: dict, max_frames: int = MAX_FRAMES) -> dict:
     geo = run["geometry"]
-    idx = _frames(len(geo["t"]), max_frames)
+    idx = frame_indices(len(geo["t"]), max_frames)
     pick = lambda a: None if a is None else np.asarray(a, float)[idx].tolist()
     return {
         "name": run["name"],
@@ -164,6 +178,8 @@ def page_data(run: dict, max_frames: int = MAX_FRAMES) -> dict:
         "centreline": pick(geo["centreline"]),
         "rigid": pick(geo["rigid"]),
         "desired": pick(geo.get("desired_ee")),
+        "compare": [{"label": str(c["label"]), "centreline": pick(c["centreline"])}
+                    for c in geo.get("compare") or []],
         "series": [{"title": s["title"], "unit": s["unit"], "names": s["names"],
                     "values": [np.round(np.asarray(v)[idx], 12).tolist() for v in s["values"]]}
                    for s in run["series"]],
@@ -226,7 +242,7 @@ def write_gif(run_dir, out, magnification: float = 1.0, frames: int = 60, fps: i
     run = load_run(run_dir)
     out = check_file_out(out, flag)
     geo = run["geometry"]
-    idx = _frames(len(geo["t"]), frames)
+    idx = frame_indices(len(geo["t"]), frames)
     t = np.asarray(geo["t"])[idx]
     C = np.asarray(geo["centreline"])[idx]
     J = np.asarray(geo["rigid"])[idx]
@@ -235,8 +251,9 @@ def write_gif(run_dir, out, magnification: float = 1.0, frames: int = 60, fps: i
                    for i, f in enumerate(fr)], axis=1)
     D = Rg + magnification * (C - Rg)   # the page's magnification: rigid + m (deformed - rigid)
     des = None if geo.get("desired_ee") is None else np.asarray(geo["desired_ee"])
+    others = [np.asarray(c["centreline"])[idx] for c in geo.get("compare") or []]
     allp = np.concatenate([D.reshape(-1, 2), J.reshape(-1, 2), np.zeros((1, 2))]
-                          + ([des] if des is not None else []))
+                          + ([des] if des is not None else []) + [o.reshape(-1, 2) for o in others])
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     W, H = size
     top = 22  # room for the caption
@@ -269,6 +286,9 @@ def write_gif(run_dir, out, magnification: float = 1.0, frames: int = 60, fps: i
         if des is not None:
             dr.line(px(des), fill=(42, 157, 80), width=1)
         dashed(dr, px(J[k]), (136, 136, 136), 2)
+        for o in others:
+            for i in range(o.shape[1]):
+                dr.line(px(o[k, i]), fill=(214, 137, 16), width=3, joint="curve")
         for i in range(D.shape[1]):
             dr.line(px(D[k, i]), fill=(31, 95, 191), width=4, joint="curve")
         for i in range(D.shape[1]):
@@ -351,6 +371,7 @@ _SCRIPT = r"""
       points(k, mag).forEach(function (l) { l.forEach(add); });
       D.rigid[k].forEach(add);
       if (D.desired) add(D.desired[k]);
+      D.compare.forEach(function (c) { c.centreline[k].forEach(function (l) { l.forEach(add); }); });
     }
     var pad = 0.06 * Math.max(hi[0] - lo[0], hi[1] - lo[1]) + 1e-3;
     var w = hi[0] - lo[0] + 2 * pad, h = hi[1] - lo[1] + 2 * pad;
@@ -383,6 +404,9 @@ _SCRIPT = r"""
     for (var k = 0; k <= frame; k++) tail.push(D.centreline[k][R - 1][D.centreline[k][R - 1].length - 1]);
     if (mag === 1) line(tail, "rgba(192,57,43,0.45)", 1);
     line(D.rigid[frame], "#888", 2, [7, 5]);
+    D.compare.forEach(function (c) {  // other arms at the same time (drawn as stored, magnification 1)
+      c.centreline[frame].forEach(function (l) { line(l, "rgba(214,137,16,0.9)", 3); dot(l[l.length - 1], 4, "#d68910"); });
+    });
     var P = points(frame, mag);
     P.forEach(function (l) { line(l, "#1f5fbf", 4); });
     P.forEach(function (l, i) {
@@ -395,6 +419,7 @@ _SCRIPT = r"""
     ctx.fillStyle = "#1f5fbf"; ctx.fillText("flexible arm", 10, 40);
     ctx.fillStyle = "#888"; ctx.fillText("rigid arm (dashed)", 110, 40);
     if (D.desired) { ctx.fillStyle = "#2a9d50"; ctx.fillText("desired path", 250, 40); }
+    D.compare.forEach(function (c, n) { ctx.fillStyle = "#d68910"; ctx.fillText(c.label + " (orange, x1)", 360 + 200 * n, 40); });
   }
   // plots, synchronised with the time cursor
   var plots = [], colours = ["#1f5fbf", "#c0392b", "#2a9d50", "#8e44ad", "#d68910", "#17a589"];
