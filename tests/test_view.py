@@ -245,3 +245,31 @@ def test_view_cli_help_lists_it():
     p = subprocess.run([sys.executable, "-m", "runtime", "view", "--help"], capture_output=True, text=True, check=False,
                        cwd=ROOT)
     assert p.returncode == 0 and "RUN_DIR" in p.stdout
+
+
+@pytest.mark.slow  # two short FE runs (Exudyn)
+def test_verify_fe_writes_the_fe_beam_beside_the_model(tmp_path):
+    """verify-fe's geometry.json: the model's arm and, in ``compare``, the FE beam's nodes; the FE
+    beam's last node is comparison.csv's FE end effector, and `flexlink view` draws both."""
+    pytest.importorskip("exudyn")
+    text = (ROOT / "scenarios" / "ch2_ex3.toml").read_text()
+    text = text.replace("t_final = 0.5", "t_final = 0.05").replace("output_dt = 8e-4", "output_dt = 5e-3")
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    out = tmp_path / "fe"
+    assert main(["verify-fe", str(f), "--out", str(out), "--elements", "2"]) == 0
+    geo = json.loads((out / "geometry.json").read_text())
+    cmp_ = csv_columns(out / "comparison.csv")
+    (fe,) = geo["compare"]
+    nodes = np.asarray(fe["centreline"])
+    ne = json.loads((out / "summary.json").read_text())["fe_elements"]
+    assert fe["label"] == f"FE beam ({ne} elements per link)" and nodes.shape == (cmp_["t"].size, 2, ne + 1, 2)
+    for k, col in enumerate(("ee_x_fe", "ee_y_fe")):  # the same sensor data, both files rounded
+        assert np.all(np.abs(nodes[:, -1, -1, k] - cmp_[col]) <= csv_rounding(cmp_[col]) + 0.5e-10 + 4 * EPS)
+    C = np.asarray(geo["centreline"])
+    for k, col in enumerate(("ee_x_model", "ee_y_model")):
+        assert np.all(np.abs(C[:, -1, -1, k] - cmp_[col]) <= csv_rounding(cmp_[col]) + 0.5e-10 + 4 * EPS)
+    assert np.abs(nodes[:, 0, 0]).max() <= 1e-9  # the FE beam starts at the base
+    page = tmp_path / "fe.html"
+    assert main(["view", str(out), "--out", str(page)]) == 0
+    assert "FE beam" in page.read_text()

@@ -187,11 +187,21 @@ def cmd_verify_fe(args):
                 except ValueError as exc:
                     raise UsageError(str(exc)) from None
             else:
-                summary = verify(sc, tmp, fe_model_runner(sc, args.backend, _say), args.elements, say=_say)
+                summary = verify(sc, tmp, fe_model_runner(sc, args.backend, _say), args.elements, say=_say,
+                                 on_result=_fe_geometry(sc))
     except FEUnavailable as exc:
         raise UsageError(f"verify-fe: {exc}")
     print(json.dumps({k: v for k, v in summary.items() if k != "convergence"}, indent=2))
     return 0
+
+
+def _fe_geometry(sc):
+    """``on_result`` of verify-fe: ``geometry.json`` of the model's run with the FE beam's nodes beside it."""
+    def write(out, model, fe):
+        from .view import planned_end_effector, write_geometry
+        write_geometry(out, sc.arm, model.t, model.q, model.ee, planned_end_effector(sc, model.t),
+                       compare={f"FE beam ({fe['elements']} elements per link)": fe["nodes"]})
+    return write
 
 
 def cmd_init(args):

@@ -26,6 +26,7 @@ __all__ = [
     "desired_end_effector",
     "frame_indices",
     "load_run",
+    "planned_end_effector",
     "render_html",
     "write_geometry",
     "write_gif",
@@ -45,13 +46,10 @@ def desired_end_effector(run) -> np.ndarray | None:
     None when the run has no desired path: the rigid kinematics of ``r_d`` (IMC / RLC), of the planned
     joint path (``rigid_inverse_dynamics``), or the desired tip arc (output redefinition)."""
     from ..model.numeric import rigid_end_effector
-    from ..model.paths import RestToRest
     sc, t = run.scenario, run.result.t
     lengths = [lk.length for lk in sc.arm.links]
-    if run.kind == "open_loop" and sc.input.get("type") == "rigid_inverse_dynamics":
-        order = 5 if sc.input["path"] == "quintic" else int(sc.input["path"][4:])
-        path = RestToRest(sc.input["initial"], sc.input["final"], sc.input["duration"], order)
-        return rigid_end_effector(lengths, path(t))
+    if run.kind == "open_loop":
+        return planned_end_effector(sc, t)
     if run.kind == "output_redefinition":
         L = lengths[0]
         yd = np.asarray(run.detail.y_desired, float)
@@ -59,6 +57,18 @@ def desired_end_effector(run) -> np.ndarray | None:
     if run.kind not in ("open_loop", "prescribed_motion") and hasattr(run.detail, "r_d"):
         return rigid_end_effector(lengths, run.detail.r_d)
     return None
+
+
+def planned_end_effector(sc, t) -> np.ndarray | None:
+    """The rigid kinematics of an open-loop scenario's planned joint path (``rigid_inverse_dynamics``)
+    at the times ``t``, or None for the other open-loop inputs."""
+    from ..model.numeric import rigid_end_effector
+    from ..model.paths import RestToRest
+    if sc.input.get("type") != "rigid_inverse_dynamics":
+        return None
+    order = 5 if sc.input["path"] == "quintic" else int(sc.input["path"][4:])
+    path = RestToRest(sc.input["initial"], sc.input["final"], sc.input["duration"], order)
+    return rigid_end_effector([lk.length for lk in sc.arm.links], path(np.asarray(t, float)))
 
 
 def _r(a) -> list:
@@ -71,8 +81,9 @@ def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFA
 
     ``ee`` (N, 2), the run's own end effector, is compared with the centrelines' last point
     (``ee_mismatch_max`` in the file: the geometry against the model's end-effector function).
-    ``compare``: ``{label: (arm, q)}``, other arms drawn beside this one at the same times (``q``
-    (N, nq) at ``t``); ``series``: extra plots, ``[{"title", "unit", "names", "values"}]``."""
+    ``compare``: ``{label: (arm, q)}`` or ``{label: points}``, other arms drawn beside this one at the
+    same times (``q`` (N, nq) at ``t``, or their centreline points ``(N, r, any, 2)``, e.g. an FE
+    beam's nodes); ``series``: extra plots, ``[{"title", "unit", "names", "values"}]``."""
     t = np.asarray(t, float)
     q = np.atleast_2d(np.asarray(q, float))
     C = centrelines(arm, q, points)
@@ -92,8 +103,14 @@ def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFA
         "ee_mismatch_max": None if ee is None else float(np.abs(C[:, -1, -1] - np.asarray(ee)).max()),
     }
     if compare:
-        geo["compare"] = [{"label": label, "centreline": _r(centrelines(a, qc, points)),
-                           "rigid": _r(rigid_joints(a, qc))} for label, (a, qc) in compare.items()]
+        geo["compare"] = []
+        for label, c in compare.items():
+            if isinstance(c, tuple):
+                a, qc = c
+                geo["compare"].append({"label": label, "centreline": _r(centrelines(a, qc, points)),
+                                       "rigid": _r(rigid_joints(a, qc))})
+            else:
+                geo["compare"].append({"label": label, "centreline": _r(c)})
     if series:
         geo["series"] = [{"title": x["title"], "unit": x["unit"], "names": list(x["names"]),
                           "values": [_r(v) for v in x["values"]]} for x in series]

@@ -14,7 +14,7 @@ The FE model needs the optional extra ``pip install 'flexlink[fe]'`` (Exudyn).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable, Dict, List, Optional
 
 import numpy as np
@@ -63,6 +63,7 @@ class FEModel:
     tip_nodes: List[int]
     sensors: Dict[str, List[int]]
     references: Dict[int, np.ndarray]
+    link_nodes: List[List[int]] = field(default_factory=list)  # every node of each link, joint to tip
 
 
 def _mass(mbs, node, m: float, J: float):
@@ -73,7 +74,7 @@ def _mass(mbs, node, m: float, J: float):
 
 
 def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, section: FESection = FESection(),
-              clamp_base: bool = False) -> FEModel:
+              clamp_base: bool = False, record_nodes: bool = False) -> FEModel:
     """The arm in the configuration ``q0`` (relative joint angles; modal amplitudes ignored: the FE arm
     starts straight). ``torque(t) -> (r,)`` drives the joints."""
     exu = require_exudyn()
@@ -88,7 +89,7 @@ def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, se
     ground = mbs.AddNode(NodePointGround(referenceCoordinates=[0, 0, 0]))
     mg = [mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=ground, coordinate=k)) for k in range(3)]
     base_pt, psi = np.zeros(2), 0.0
-    base_nodes, tip_nodes, refs = [], [], {}
+    base_nodes, tip_nodes, refs, link_nodes = [], [], {}, []
     g = float(arm.gravity)
     betas = rayleigh_factors(arm)
     for i, lk in enumerate(arm.links):
@@ -110,6 +111,7 @@ def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, se
             if g:
                 mbs.AddLoad(LoadMassProportional(markerNumber=mbs.AddMarker(MarkerBodyMass(bodyNumber=beam)),
                                                  loadVector=[0, -g, 0]))
+        link_nodes.append(nodes)
         base, tip = nodes[0], nodes[-1]
         _mass(mbs, base, 0.0, arm.hub(i))                  # rotor / hub turning with the link's base
         _mass(mbs, tip, lk.tip_mass, lk.tip_inertia)        # tip body turning with the tip slope
@@ -149,8 +151,12 @@ def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, se
                                                        outputVariableType=exu.OutputVariableType.Coordinates)))
         sensors["tip_v"].append(mbs.AddSensor(SensorNode(nodeNumber=t, storeInternal=True,
                                                          outputVariableType=exu.OutputVariableType.Coordinates_t)))
+    if record_nodes:  # every node's position, for drawing the beam (verify-fe's geometry.json)
+        sensors["nodes"] = [[mbs.AddSensor(SensorNode(nodeNumber=n, storeInternal=True,
+                                                      outputVariableType=exu.OutputVariableType.Coordinates))
+                             for n in nodes] for nodes in link_nodes]
     mbs.Assemble()
-    return FEModel(SC, mbs, base_nodes, tip_nodes, sensors, refs)
+    return FEModel(SC, mbs, base_nodes, tip_nodes, sensors, refs, link_nodes)
 
 
 def _settings(exu):
@@ -197,11 +203,13 @@ def cantilever_static_tip(link, elements: int, P: float, section: FESection = FE
 
 
 def simulate_fe(arm, torque: Callable, t_final: float, dt: float, elements: int, t_out: np.ndarray, q0=None,
-                section: FESection = FESection(), spectral_radius: float = 0.9) -> Dict[str, np.ndarray]:
+                section: FESection = FESection(), spectral_radius: float = 0.9,
+                record_nodes: bool = False) -> Dict[str, np.ndarray]:
     """Generalized-alpha run; returns relative joint angles, tip positions, end-effector position and
-    velocity and the tip deflections (distance of each tip from its link's base tangent), at ``t_out``."""
+    velocity and the tip deflections (distance of each tip from its link's base tangent), at ``t_out``;
+    with ``record_nodes`` also ``nodes``, every node's position ``(N, r, elements + 1, 2)``."""
     exu = require_exudyn()
-    model = build_arm(arm, elements, q0, torque, section)
+    model = build_arm(arm, elements, q0, torque, section, record_nodes=record_nodes)
     s = _settings(exu)
     steps = int(np.ceil(t_final / dt - 1e-9))
     s.timeIntegration.numberOfSteps = steps
@@ -235,6 +243,11 @@ def simulate_fe(arm, torque: Callable, t_final: float, dt: float, elements: int,
         psi = base_abs[i][:, 2]
         dvec = tip_abs[i][:, :2] - base_abs[i][:, :2]
         deflection[:, i] = -np.sin(psi) * dvec[:, 0] + np.cos(psi) * dvec[:, 1]
-    return dict(t=t_out, theta=theta, ee=tip_abs[-1][:, :2], ee_v=sample(tip_v[-1])[:, :2],
-                tips=np.stack([ta[:, :2] for ta in tip_abs], axis=1), deflection=deflection, wall_time_s=wall,
-                steps=steps)
+    out = dict(t=t_out, theta=theta, ee=tip_abs[-1][:, :2], ee_v=sample(tip_v[-1])[:, :2],
+               tips=np.stack([ta[:, :2] for ta in tip_abs], axis=1), deflection=deflection, wall_time_s=wall,
+               steps=steps)
+    if record_nodes:
+        out["nodes"] = np.stack([np.stack([sample(get(k))[:, :2] + model.references[n][:2]
+                                           for k, n in zip(ks, ns)], axis=1)
+                                 for ks, ns in zip(model.sensors["nodes"], model.link_nodes)], axis=1)
+    return out

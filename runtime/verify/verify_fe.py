@@ -49,10 +49,11 @@ def memo_torque(tau: Callable, dt: Optional[float] = None, t_end: Optional[float
 
 
 def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_dt: Optional[float] = None,
-           tol: float = 1e-3, max_elements: int = 32, say=print) -> Dict:
+           tol: float = 1e-3, max_elements: int = 32, say=print, on_result: Optional[Callable] = None) -> Dict:
     """The open-loop scenario ``sc`` (``arm``, ``simulation``, ``name``) on the FE model beside the
     assumed-mode model; ``model_run(t_out) -> (SimulationResult, tau(t))`` runs the latter (the
-    application layer picks its backend)."""
+    application layer picks its backend).  ``on_result(out_dir, model, fe)``, when given, is called
+    with the model's result and the converged FE run (with every node's position, ``fe["nodes"]``)."""
     from .fe import require_exudyn
     require_exudyn()  # before any work: a clear message when the extra is missing
     out = Path(out_dir)
@@ -71,7 +72,8 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
     dt = dt0
     while True:
         say(f"FE run: {ne} elements per link, dt = {dt:.3g} s")
-        r = simulate_fe(arm, memo_torque(tau, dt, s.t_final), s.t_final, dt, ne, t_out, q0)
+        r = simulate_fe(arm, memo_torque(tau, dt, s.t_final), s.t_final, dt, ne, t_out, q0,
+                        record_nodes=on_result is not None)
         r["elements"], r["dt"] = ne, dt
         if runs:
             prev = runs[-1]
@@ -121,6 +123,8 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
                fmt="%.10g")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     _plot(out / "comparison.png", t_out, theta_m, fe, model, D_m, D_f, sc.name)
+    if on_result is not None:
+        on_result(out, model, fe)
     return summary
 
 
