@@ -199,8 +199,14 @@ def _fe_geometry(sc):
     """``on_result`` of verify-fe: ``geometry.json`` of the model's run with the FE beam's nodes beside it."""
     def write(out, model, fe):
         from .view import planned_end_effector, write_geometry
+        r = sc.arm.r
+        w = model.q @ sc.arm.tip_matrix().T
+        series = [{"title": "tip deflections", "unit": "m", "names": [f"model w_{i + 1}" for i in range(r)]
+                   + [f"FE w_{i + 1}" for i in range(r)], "values": list(w.T) + list(fe["deflection"].T)},
+                  {"title": "joint angles, model - FE", "unit": "rad", "names": [f"dtheta_{i + 1}" for i in range(r)],
+                   "values": list((model.q[:, :r] - fe["theta"]).T)}]
         write_geometry(out, sc.arm, model.t, model.q, model.ee, planned_end_effector(sc, model.t),
-                       compare={f"FE beam ({fe['elements']} elements per link)": fe["nodes"]})
+                       compare={f"FE beam ({fe['elements']} elements per link)": fe["nodes"]}, series=series)
     return write
 
 

@@ -794,7 +794,7 @@ def _plot(path, runs: Dict, duration, r, title):
     plt.close(fig)
 
 
-def _write_plan_geometry(out, arm, run, base, W):
+def _write_plan_geometry(out, arm, run, base, W, name):
     """``geometry.json`` of the replayed plan (``flexlink view DIR``) at up to 1000 of the RK4 replay's
     samples, with the rigid quintic's arm beside it (its state linearly interpolated to those times) and
     the torque / tip-deflection plots."""
@@ -812,7 +812,7 @@ def _write_plan_geometry(out, arm, run, base, W):
         names += [f"quintic w_{i + 1}" for i in range(r)]
     series.append({"title": "tip deflections", "unit": "m", "names": names,
                    "values": list(np.concatenate(w, axis=1).T)})
-    write_geometry(out, arm, t, q, ee, compare=compare, series=series)
+    write_geometry(out, arm, t, q, ee, compare=compare, series=series, name=name)
 
 
 def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
@@ -903,6 +903,6 @@ def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
         runs["rigid quintic"] = (base, W)
     _plot(out / "plot.png", runs, plan.duration, arm.r,
           f"{sc.name}: {spec.objective}-optimal rest-to-rest plan vs rigid inverse-dynamics quintic")
-    _write_plan_geometry(out, arm, run_rk4, runs.get("rigid quintic", (None,))[0], W)
+    _write_plan_geometry(out, arm, run_rk4, runs.get("rigid quintic", (None,))[0], W, f"{sc.name}: plan")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

@@ -76,7 +76,7 @@ def _r(a) -> list:
 
 
 def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFAULT_POINTS,
-                   compare=None, series=None) -> dict:
+                   compare=None, series=None, name: str | None = None) -> dict:
     """Write ``geometry.json`` into ``out_dir`` and return it (as a dict).
 
     ``ee`` (N, 2), the run's own end effector, is compared with the centrelines' last point
@@ -102,6 +102,8 @@ def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFA
         "desired_ee": None if desired is None else _r(desired),
         "ee_mismatch_max": None if ee is None else float(np.abs(C[:, -1, -1] - np.asarray(ee)).max()),
     }
+    if name:
+        geo["name"] = str(name)
     if compare:
         geo["compare"] = []
         for label, c in compare.items():
@@ -170,7 +172,7 @@ def load_run(run_dir) -> dict:
     for x in geo.get("series") or []:  # plots the run put in the file itself (optimize)
         series.append({"title": str(x["title"]), "unit": str(x["unit"]), "names": [str(n) for n in x["names"]],
                        "values": [np.asarray(v, float) for v in x["values"]]})
-    return {"geometry": geo, "series": series, "summary": summary, "name": summary.get("scenario", d.name),
+    return {"geometry": geo, "series": series, "summary": summary, "name": summary.get("scenario") or geo.get("name") or d.name,
             "ee": np.column_stack([ts["ee_x"], ts["ee_y"]]) if "ee_x" in ts else None}
 
 
@@ -421,11 +423,11 @@ _SCRIPT = r"""
     for (var k = 0; k <= frame; k++) tail.push(D.centreline[k][R - 1][D.centreline[k][R - 1].length - 1]);
     if (mag === 1) line(tail, "rgba(192,57,43,0.45)", 1);
     line(D.rigid[frame], "#888", 2, [7, 5]);
-    D.compare.forEach(function (c) {  // other arms at the same time (drawn as stored, magnification 1)
-      c.centreline[frame].forEach(function (l) { line(l, "rgba(214,137,16,0.9)", 3); dot(l[l.length - 1], 4, "#d68910"); });
-    });
     var P = points(frame, mag);
     P.forEach(function (l) { line(l, "#1f5fbf", 4); });
+    D.compare.forEach(function (c) {  // other arms at the same time (drawn as stored, magnification 1), on top
+      c.centreline[frame].forEach(function (l) { line(l, "rgba(214,137,16,0.95)", 2); dot(l[l.length - 1], 3, "#d68910"); });
+    });
     P.forEach(function (l, i) {
       dot(l[0], 6, "#333");                                         // the hub (joint) of link i
       dot(l[l.length - 1], D.tip_mass[i] > 0 ? 6 : 3, "#c0392b");  // its tip body
