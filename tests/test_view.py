@@ -141,6 +141,20 @@ def test_simulate_writes_geometry_json(run_dir):
     end = [0.5 * np.cos(0.785) + 0.5, 0.5 * np.sin(0.785)]
     assert np.abs(des[ts["t"] >= 0.25] - end).max() <= 1e-10
     assert len(geo["links"]) == 2 and len(geo["links"][0]["stations"]) == 24
+    assert geo["rows"] == list(range(ts["t"].size))  # every output sample
+
+
+def test_long_runs_are_strided_in_the_file(tmp_path):
+    """More samples than ``max_samples``: evenly strided, first and last kept, ``rows`` naming them."""
+    from runtime.app.view import write_geometry
+    arm = random_arm(np.random.default_rng(5), (1, 1))
+    t = np.linspace(0.0, 1.0, 101)
+    q = 0.01 * np.sin(np.outer(t, np.arange(1, arm.nq + 1)))
+    geo = write_geometry(tmp_path, arm, t, q, max_samples=11)
+    assert geo["rows"] == list(range(0, 101, 10))
+    assert np.array_equal(geo["t"], np.round(t[::10], 10))
+    assert np.abs(np.asarray(geo["centreline"]) - centrelines(arm, q[::10])).max() <= 0.5e-10
+    assert json.loads((tmp_path / "geometry.json").read_text())["rows"] == geo["rows"]
 
 
 def test_view_page_is_self_contained(run_dir, tmp_path):

@@ -23,6 +23,7 @@ __all__ = [
     "GEOMETRY",
     "GEOMETRY_FORMAT",
     "MAX_FRAMES",
+    "MAX_GEOMETRY_SAMPLES",
     "desired_end_effector",
     "frame_indices",
     "load_run",
@@ -37,6 +38,7 @@ GEOMETRY = "geometry.json"
 GEOMETRY_FORMAT = "flexlink-geometry/1"
 DECIMALS = 10       # coordinates are written rounded to 1e-10 m (far below the 1e-6 m a drawing needs)
 MAX_FRAMES = 2000   # the page embeds at most this many samples (evenly strided; the first and last kept)
+MAX_GEOMETRY_SAMPLES = 20_000  # geometry.json holds at most this many (~1.3 MB per 1000 samples per link)
 
 
 # ---------------------------------------------------------------------------------------- the file
@@ -76,16 +78,25 @@ def _r(a) -> list:
 
 
 def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFAULT_POINTS,
-                   compare=None, series=None, name: str | None = None) -> dict:
+                   compare=None, series=None, name: str | None = None,
+                   max_samples: int = MAX_GEOMETRY_SAMPLES) -> dict:
     """Write ``geometry.json`` into ``out_dir`` and return it (as a dict).
 
     ``ee`` (N, 2), the run's own end effector, is compared with the centrelines' last point
     (``ee_mismatch_max`` in the file: the geometry against the model's end-effector function).
     ``compare``: ``{label: (arm, q)}`` or ``{label: points}``, other arms drawn beside this one at the
     same times (``q`` (N, nq) at ``t``, or their centreline points ``(N, r, any, 2)``, e.g. an FE
-    beam's nodes); ``series``: extra plots, ``[{"title", "unit", "names", "values"}]``."""
+    beam's nodes); ``series``: extra plots, ``[{"title", "unit", "names", "values"}]``.
+    Runs of more than ``max_samples`` output samples are written at that many, evenly strided
+    (``rows`` names them), so the file stays within a few tens of MB."""
     t = np.asarray(t, float)
-    q = np.atleast_2d(np.asarray(q, float))
+    rows = frame_indices(t.size, max_samples)
+    pick = lambda a: None if a is None else np.asarray(a)[rows]  # noqa: E731
+    t, q, ee, desired = t[rows], pick(np.atleast_2d(np.asarray(q, float))), pick(ee), pick(desired)
+    if compare:
+        compare = {k: (c[0], pick(c[1])) if isinstance(c, tuple) else pick(c) for k, c in compare.items()}
+    if series:
+        series = [dict(x, values=[pick(v) for v in x["values"]]) for x in series]
     C = centrelines(arm, q, points)
     J = rigid_joints(arm, q)
     geo = {
@@ -95,6 +106,7 @@ def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFA
                    "tip_inertia": lk.tip_inertia, "hub_inertia": arm.hub(i),
                    "stations": _r(x)} for i, (lk, x) in enumerate(zip(arm.links, stations(arm, points)))],
         "t": _r(t),
+        "rows": rows.tolist(),
         "centreline": _r(C),
         "hubs": _r(C[:, :, 0]),
         "tips": _r(C[:, :, -1]),
@@ -188,7 +200,7 @@ def frame_indices(n: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
 def page_data(run: dict, max_frames: int = MAX_FRAMES) -> dict:
     geo = run["geometry"]
     idx = frame_indices(len(geo["t"]), max_frames)
-    pick = lambda a: None if a is None else np.asarray(a, float)[idx].tolist()
+    pick = lambda a: None if a is None else np.asarray(a, float)[idx].tolist()  # noqa: E731
     return {
         "name": run["name"],
         "t": pick(geo["t"]),
