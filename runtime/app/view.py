@@ -317,11 +317,11 @@ def write_gif(run_dir, out, magnification: float = 1.0, frames: int = 60, fps: i
         if des is not None:
             dr.line(px(des), fill=(42, 157, 80), width=1)
         dashed(dr, px(J[k]), (136, 136, 136), 2)
-        for o in others:
-            for i in range(o.shape[1]):
-                dr.line(px(o[k, i]), fill=(214, 137, 16), width=3, joint="curve")
         for i in range(D.shape[1]):
             dr.line(px(D[k, i]), fill=(31, 95, 191), width=4, joint="curve")
+        for o in others:  # compared arms (optimize's rigid quintic, verify-fe's FE beam) on top, as stored
+            for i in range(o.shape[1]):
+                dr.line(px(o[k, i]), fill=(214, 137, 16), width=2, joint="curve")
         for i in range(D.shape[1]):
             dot(dr, D[k, i, 0], 4, (51, 51, 51))
             dot(dr, D[k, i, -1], 4 if geo["links"][i]["tip_mass"] > 0 else 2, (192, 57, 43))
