@@ -29,6 +29,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from _sections import write_section  # noqa: E402
 
 from runtime.app.scenario import load_scenario  # noqa: E402
 from runtime.backends.compiled import CompiledModel  # noqa: E402
@@ -204,23 +207,10 @@ def main() -> str:
     return "\n".join(out) + "\n"
 
 
-def write(section: str) -> None:
-    path = ROOT / "bench" / "RESULTS.md"
-    text = path.read_text()
-    if HEADER in text:
-        start = text.index(HEADER)
-        nxt = text.find("\n### ", start + 1)
-        end = len(text) if nxt < 0 else nxt + 1
-        text = text[:start] + section + text[end:]
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
-
-
 if __name__ == "__main__":
     if sys.argv[1:] not in ([], ["--write"]):
         sys.exit("usage: bench/mujoco_arm.py [--write]")
     s = main()
     print(s)
     if sys.argv[1:] == ["--write"]:
-        write(s)
+        write_section(HEADER, s)
