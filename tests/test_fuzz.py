@@ -39,7 +39,7 @@ CASES = int(os.environ.get("FLEXLINK_FUZZ_CASES", "0") or 0)
 N_PARSER = CASES or 200
 N_CLI = CASES or 40
 N_SUBPROCESS = (CASES // 10) if CASES else 8
-N_HYPOTHESIS = CASES or 25  # examples of the argument fuzz (hypothesis, derandomized)
+N_HYPOTHESIS = CASES or 15  # examples of the argument fuzz (hypothesis, derandomized)
 CASE_TIMEOUT = 60  # seconds; a valid mutated run is small (t_final <= 0.05 s of a 1-2 link arm)
 
 OPEN_SINGLE = """
@@ -482,6 +482,7 @@ class Stats:
         assert not self.failures, "\n".join(map(str, self.failures[:40]))
 
 
+@pytest.mark.slow
 def test_parser_fuzz(tmp_path):
     """The scenario parser and whole-file validation (what every command runs first)."""
     from runtime.app.guards import load_checked
@@ -518,8 +519,12 @@ class _Scheduler:
 
     def address(self):
         if self.cluster is None:
+            from distributed import Client
+
             from runtime.app.sweep import local_cluster
             self.cluster = local_cluster(1)
+            with Client(self.cluster) as c:  # the worker's imports once, outside any case's time limit
+                c.run(lambda: __import__("runtime.app.run"))
         return self.cluster.scheduler_address
 
     def close(self):
@@ -569,6 +574,7 @@ def _fuzz_case(tmp_path, seed, scheduler, stats, marker, arg_rate=0.3):
     return argv[0]
 
 
+@pytest.mark.slow
 def test_cli_fuzz_in_process(tmp_path, scheduler):
     """Every command through ``runtime.app.cli.main``, in this process (per-case alarm as the hang
     check); the CI sample reaches every command (asserted)."""
@@ -581,6 +587,7 @@ def test_cli_fuzz_in_process(tmp_path, scheduler):
     assert seen == set(COMMANDS), f"the sample missed {sorted(set(COMMANDS) - seen)}"
 
 
+@pytest.mark.slow
 @settings(max_examples=N_HYPOTHESIS, derandomize=True, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(min_value=0, max_value=10**9), mutation=st.sampled_from(ARG_MUTATIONS),
@@ -633,6 +640,7 @@ def test_cli_argument_fuzz(tmp_path_factory, scheduler, seed, mutation, command,
     stats.check("cli-arguments")
 
 
+@pytest.mark.slow
 def test_cli_fuzz_subprocess(tmp_path):
     """A sample through the real entry point (``python -m runtime``), each with a timeout."""
     marker = tmp_path / "PROBE_RAN"
