@@ -38,7 +38,7 @@ from conftest import ROOT
 CASES = int(os.environ.get("FLEXLINK_FUZZ_CASES", "0") or 0)
 N_PARSER = CASES or 200
 N_CLI = CASES or 40
-N_SUBPROCESS = (CASES // 10) if CASES else 8
+N_SUBPROCESS = (CASES // 10) if CASES else 4  # each ~6 s (a fresh interpreter); the in-process run covers more
 N_HYPOTHESIS = CASES or 15  # examples of the argument fuzz (hypothesis, derandomized)
 CASE_TIMEOUT = 60  # seconds; a valid mutated run is small (t_final <= 0.05 s of a 1-2 link arm)
 
