@@ -117,3 +117,14 @@ def test_radau_collocation_plan_is_followed_and_keeps_its_bounds(tmp_path_factor
     assert s["elements_per_interval"] == 6  # the element size the 4 % assumes
     assert np.all(np.array(s["max_tip_deflection"]) <= lim * 1.04), s["max_tip_deflection"]
     assert np.all(np.array(s["max_tip_deflection_adaptive"]) <= lim * 1.04)
+
+
+def test_explicit_substeps_beyond_rk4_stability_are_refused():
+    """``substeps`` set by hand is held to the step bound every other RK4 run is held to
+    (``stability.RK4_MARGIN`` of the fastest linearised mode), before any NLP is built."""
+    from runtime.app.optimize import parse_optimize, plan_motion
+    from runtime.app.scenario import ScenarioError
+    sc = parse_scenario(tomllib.loads(LINK.format(g=0.0, initial=0.0, extra="substeps = 1")), "t")
+    spec = parse_optimize(sc.raw["optimize"], sc.arm)
+    with pytest.raises(ScenarioError, match=r"optimize\.substeps: 1 sub-steps per interval give h \|s\|"):
+        plan_motion(sc.arm, spec, progress=False)

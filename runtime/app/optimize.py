@@ -417,6 +417,13 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
     method = spec.transcription
     if method == "auto":
         method = "rk4" if N * m <= RK4_MAX_SUBSTEPS or spec.substeps is not None else "radau"
+    from ..model.stability import RK4_MARGIN
+    if method == "rk4" and spec.substeps is not None and h_omega > RK4_MARGIN:
+        # the same bound as simulate's step check: RK4's stability region ends at |h s| = 2.8
+        raise ScenarioError(f"optimize.substeps: {m} sub-steps per interval give h |s| = {h_omega:.3g} for the "
+                            f"fastest mode ({omega:.4g} rad/s) at the longest duration, beyond RK4's stable "
+                            f"{RK4_MARGIN:g}; use at least {math.ceil(omega * T_max / N / RK4_MARGIN)} or leave "
+                            "substeps out (rk4_h_omega sizes them)")
     d = spec.collocation_degree
     if method == "radau":
         from .optimize_collocation import DAMPING_BUDGET, element_h_omega, numerical_damping
