@@ -129,7 +129,7 @@ objective = "effort"
 final = [0.3]
 duration = 0.3
 intervals = 2
-substeps = 4
+substeps = 8  # h |s| = 2.4 for its 128 rad/s mode (within RK4_MARGIN)
 torque_limit = [5.0]
 max_iter = 3
 compile = "none"
