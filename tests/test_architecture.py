@@ -1,6 +1,6 @@
 """The layers of runtime/ import one way, and nothing imports in a circle.
 
-Layers, bottom to top: model < backends < sim < {control, verify} < app. `codegen/` (the symbolic
+Layers, bottom to top: model < backends < sim < {control, verify, identify} < app. `codegen/` (the symbolic
 derivation) never imports `runtime/`. `control` and `verify` stand side by side and do not import each
 other: the verification layer holds independent oracles (the FE model, the numpy twin of the closed
 loop), which must not reuse the code they check. The package facade `runtime/__init__.py` and
@@ -10,7 +10,10 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "app": 4}
+# identify (system identification) sits beside control and verify: it needs the model, the CasADi
+# backend and the build cache, and nothing of the controllers or the FE oracles; the CLI, the CSV
+# reader and the scenario paths that name its parameters are app's
+LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "identify": 3, "app": 4}
 
 
 def _module_name(path: Path) -> str:

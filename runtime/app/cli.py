@@ -261,6 +261,35 @@ def cmd_sweep(args):
     return cli_sweep(args)
 
 
+# ---- identify (issue 26): a self-contained block
+def cmd_identify(args):
+    from ..model.limits import set_allow_large
+    from .identify import cli_identify
+    set_allow_large(getattr(args, "allow_large", False))
+    return cli_identify(args)
+
+
+def add_identify_parser(sub):
+    y = sub.add_parser("identify", help="fit the arm's parameters to measured records (output-error least squares)")
+    y.add_argument("scenario")
+    y.add_argument("--data", action="append", required=True, metavar="FILE.csv",
+                   help="a record: t, tau_1..tau_r and any of theta_i, dtheta_i, tip_w_i, ee_x, ee_y (repeatable)")
+    y.add_argument("--fit", action="append", required=True, metavar="PATH[=LO:HI][,PATH...]",
+                   help="scenario paths to fit (arm.link.N.EI, arm.link.N.tip_mass, arm.hub_inertia, ...)")
+    y.add_argument("--validate", action="append", default=None, metavar="FILE.csv",
+                   help="a record only predicted (residual_rms_validation)")
+    y.add_argument("--noise", action="append", default=None, metavar="COLUMN=SD",
+                   help="a column's noise standard deviation (default: estimated from the residuals)")
+    y.add_argument("--engine", default="auto", choices=("auto", "c", "casadi"),
+                   help="sensitivities in generated C (auto: when a compiler is present) or CasADi's VM")
+    y.add_argument("--max-iter", type=int, default=100, help="residual evaluations per stage (default 100)")
+    y.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    y.add_argument("--out", required=True)
+    y.set_defaults(func=cmd_identify)
+    return y
+# ---- end identify
+
+
 def build_parser():
     from .version import version
     p = argparse.ArgumentParser(
@@ -273,6 +302,7 @@ def build_parser():
   flexlink verify-fe scenarios/ch2_ex3.toml --out out/fe      against a nonlinear FE model
   flexlink optimize scenarios/optimize_flexible.toml --out out/plan
   flexlink sweep scenarios/ch2_ex3.toml --vary arm.link.2.tip_mass=0.5:2.5:5 --out out/grid
+  flexlink identify my_arm.toml --data run1.csv --fit arm.link.1.EI,arm.link.2.tip_mass --out out/fit
 
 exit status: 0 success, 2 invalid input (one line naming the field), 1 a run that failed, 130 Ctrl-C""")
     p.add_argument("--version", action="version", version=f"flexlink {version()}")
@@ -328,7 +358,8 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
     w.add_argument("--backend", default="auto", choices=BACKENDS, help="as for simulate")
     w.add_argument("--out", required=True)
     w.set_defaults(func=cmd_sweep)
-    add_limit_flag(s, f, z, v, w, o, d)
+    y = add_identify_parser(sub)
+    add_limit_flag(s, f, z, v, w, o, d, y)
     return p
 
 

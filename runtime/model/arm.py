@@ -5,15 +5,32 @@ Mode shapes and modal integrals are computed here, once per arm.
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 from dataclasses import dataclass, field, replace
-from typing import List, Optional, Sequence
+from typing import Iterator, List, Optional, Sequence
 
 import numpy as np
 
 from .modes import (ModalIntegrals, ModeShapes, clamped_free_modes, clamped_mass_modes,
                     modal_integrals, slewing_modes, stiffening_integrals, user_modes)
 
-__all__ = ["Link", "Arm"]
+__all__ = ["Link", "Arm", "mode_checks_skipped"]
+
+# the finite-element cross-check of the root finding (clamped-mass and slewing families) costs far more
+# than the roots themselves; an optimiser that rebuilds one arm at nearby values (identify's central
+# differences of the parameter map) checks the first arm and skips the check for its neighbours
+_MODE_CHECK: contextvars.ContextVar = contextvars.ContextVar("flexlink_mode_check", default=True)
+
+
+@contextlib.contextmanager
+def mode_checks_skipped() -> Iterator[None]:
+    """Arms built inside the block skip the FE cross-check of their mode-shape roots."""
+    token = _MODE_CHECK.set(False)
+    try:
+        yield
+    finally:
+        _MODE_CHECK.reset(token)
 
 FAMILIES = ("clamped-mass", "clamped-free", "slewing", "user")
 TIP_LOADS = ("own", "distal")
@@ -177,8 +194,9 @@ class Arm:
             return clamped_free_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes)
         mt, jt = self.boundary_tip_load(i)
         if lk.mode_family == "slewing":
-            return slewing_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes, self.hub(i), mt, jt)
-        return clamped_mass_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes, mt, jt)
+            return slewing_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes, self.hub(i), mt, jt,
+                                 check=_MODE_CHECK.get())
+        return clamped_mass_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes, mt, jt, check=_MODE_CHECK.get())
 
     def link_frequencies(self, i: int) -> np.ndarray:
         """Natural frequencies (rad/s) of the eigenproblem link ``i``'s modes solve.
