@@ -13,6 +13,7 @@ the models, ``runtime`` simulates and controls them)::
     f = flexlink.rhs(arm)                           # f(t, x, u) for scipy.integrate.solve_ivp
     A, B, C, D = flexlink.linearize(arm, q0)        # numeric, any arm; .to_control() -> control.ss
     df = flexlink.sweep(sc, vary={"arm.link.2.tip_mass": [0.5, 1.0]})   # pandas DataFrame, on Dask
+    fit = flexlink.identify(sc, "run1.csv", fit=["arm.link.1.EI"])      # estimates, ci95, correlation
 
 Names are imported on first use, so ``import flexlink`` stays cheap.
 """
@@ -51,6 +52,7 @@ _API = {
     "LinearModel": ("runtime.model.linearize", "LinearModel"),
     "state_names": ("runtime.model.linearize", "state_names"),
     "sweep": ("runtime.app.sweep", "sweep"),
+    "identify": ("runtime.app.identify", "identify"),
 }
 
 __all__ = ["__version__", *_API]

@@ -346,10 +346,13 @@ def _statistics(prob: _Problem, phi, r, J, res) -> FitResult:
     vals = prob.values(phi)
     est, se, ci = {}, {}, {}
     for j, nm in enumerate(names):
-        if prob.log[j]:
+        if prob.log[j] and not np.isfinite(se_phi[j]):
+            est[nm], se[nm], ci[nm] = float(vals[j]), float("inf"), [0.0, float("inf")]
+        elif prob.log[j]:
             est[nm] = float(vals[j])
             se[nm] = float(vals[j] * se_phi[j])
-            ci[nm] = [float(np.exp(phi[j] - q * se_phi[j])), float(np.exp(phi[j] + q * se_phi[j]))]
+            with np.errstate(over="ignore"):  # a huge interval of a poorly determined quantity: inf is its end
+                ci[nm] = [float(np.exp(phi[j] - q * se_phi[j])), float(np.exp(phi[j] + q * se_phi[j]))]
         else:
             est[nm] = float(vals[j])
             se[nm] = float(se_phi[j])
