@@ -7,6 +7,7 @@ theme:
 nav:
   - Home: index.md
   - Describe your own arm: own-arm.md
+  - Fit your arm: identify.md
   - Scenario reference: scenario.md
   - Coordinates: coordinates.md
   - Outputs: outputs.md
