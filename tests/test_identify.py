@@ -236,3 +236,15 @@ def test_cli_refuses_text_in_a_cell_and_bad_paths(tmp_path, clean, capsys):
         err = capsys.readouterr().err.strip()
         assert code == 2 and len(err.splitlines()) == 1 and needle in err, (extra, err)
         assert not out.exists()
+
+
+def test_fine_grid_splits_long_intervals_and_interpolates_the_torque_linearly():
+    t = np.array([0.0, 0.01, 0.025, 0.026, 0.05])
+    tau = np.stack([np.array([0.0, 1.0, -2.0, 0.5, 3.0]), np.arange(5.0)], axis=1)
+    h, u, idx = fine_grid(t, tau, 0.004)
+    assert list(idx) == [0, 3, 7, 8, 14]  # ceil(10/4), ceil(15/4), 1, ceil(24/4) steps
+    nodes = np.concatenate([[0.0], np.cumsum(h)])
+    assert np.allclose(nodes[idx], t, rtol=0, atol=1e-15)
+    assert np.all(h <= 0.004 + 1e-15)
+    for j in range(2):
+        assert np.allclose(u[:, j], np.interp(nodes, t, tau[:, j]), rtol=0, atol=1e-14)
