@@ -398,6 +398,8 @@ def cli_identify(args) -> int:
 
     from .outdir import check_out
     check_out(args.out)
+    if args.max_iter < 1:
+        raise ScenarioError(f"--max-iter: must be a whole number >= 1, got {args.max_iter}")
     say = (lambda m: None) if args.quiet else (lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
     res = identify(args.scenario, args.data, args.fit, noise=args.noise, validate=args.validate,
                    engine=args.engine, max_iter=args.max_iter, say=say)
@@ -407,4 +409,8 @@ def cli_identify(args) -> int:
     show = {"status": res.status, "iterations": res.iterations,
             "estimates": res.estimates, "ci95": res.ci95, "residual_rms": res.residual_rms}
     print(json.dumps(_jsonable(show), indent=2))
-    return 0 if res.status == "converged" else 1
+    if res.status != "converged":
+        print(f"flexlink: identify did not converge (status {res.status}: {res.message}); the files in "
+              f"{args.out} hold the last estimate", file=sys.stderr)
+        return 1
+    return 0
