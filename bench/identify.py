@@ -30,7 +30,9 @@ from runtime.app.identify import identify  # noqa: E402
 from runtime.app.scenario import load_scenario, parse_arm  # noqa: E402
 from runtime.app.sweep import apply_override  # noqa: E402
 
-PATHS = ["arm.link.1.EI", "arm.link.2.EI", "arm.link.2.tip_mass", "arm.link.2.damping_ratio", "arm.hub_inertia"]
+# arm.hub_inertia (1.2e-4 kg m^2, 0.02% of the shoulder's inertia) was the fifth parameter of the first
+# run: the data cannot see it and it ran to 0; link 2's tip inertia (0.01 kg m^2) is seen by the elbow
+PATHS = ["arm.link.1.EI", "arm.link.2.EI", "arm.link.2.tip_mass", "arm.link.2.damping_ratio", "arm.link.2.tip_inertia"]
 FACTORS = [1.3, 0.7, 1.3, 1.3, 0.7]
 NOISE2 = {"theta_1": 1e-3, "theta_2": 1e-3, "tip_w_1": 1e-4, "tip_w_2": 2e-4}
 
@@ -125,7 +127,7 @@ def main():
     _compiled_driver(model_name(parse_arm(raw["arm"])), len(PATHS))
     build = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = identify(guess, data, PATHS, noise=NOISE2, engine="c")
+    res = identify(guess, data, PATHS, noise=NOISE2, engine="c", say=lambda m: print(m, file=sys.stderr, flush=True))
     ours = time.perf_counter() - t0
     lines += ["## Speed: two links, 3 s at 1 kHz, five parameters from 30% off", "",
               "Arm: scenarios/ch2_ex3.toml (two modes per link), link 2 damping ratio 0.01, RK4 at 0.5 ms; "

@@ -149,6 +149,17 @@ def test_identifiability_warning_names_the_pair(clean):
     assert abs(H * a + h * b) < 1e-6 * max(abs(H * a), abs(h * b))
 
 
+def test_a_quantity_the_data_cannot_see_is_reported(clean):
+    """A joint damping of 1e-6 N m s/rad (the record has none) changes the record by far less than its
+    noise: its relative standard error is huge and the warning names it."""
+    raw = copy.deepcopy(RAW)
+    raw["arm"]["link"][0]["joint_damping"] = 1e-6
+    res = identify(raw, _noisy(clean, 7), ["arm.link.1.joint_damping"], engine="casadi", continuation=False,
+                   max_iter=10)
+    assert res.identifiability.get("poorly_determined") == ["arm.link.1.joint_damping"], res.std_errors
+    assert any("hardly determine arm.link.1.joint_damping" in w for w in res.warnings)
+
+
 def test_a_well_posed_fit_has_no_warning(clean):
     res = identify(RAW, _noisy(clean, 4), ["arm.link.1.EI"], engine="casadi", continuation=False)
     assert res.warnings == [] and res.status == "converged"

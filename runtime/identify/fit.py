@@ -46,6 +46,7 @@ FD_STEP = np.finfo(float).eps ** (1 / 3)  # central differences of phi -> p (see
 # a normalised information eigenvalue below this: some combination of the parameters is determined
 # >= 30x worse (1 / sqrt(1e-3)) than the parameters one at a time, e.g. a pair correlated beyond 0.999
 IDENTIFIABILITY_THRESHOLD = 1e-3
+POORLY_DETERMINED = 1.0  # relative standard error (log scale) beyond which a quantity is undetermined
 
 
 @dataclass
@@ -342,6 +343,15 @@ def _statistics(prob: _Problem, phi, r, J, res) -> FitResult:
     else:
         zero = [names[j] for j in range(k) if d[j] == 0]
         warnings.append(f"the data do not depend on {', '.join(zero)} at all (zero sensitivity)")
+    # a log-scaled quantity with a relative standard error beyond POORLY_DETERMINED is not determined by
+    # the data at all (its interval spans more than a factor e^(2 x 1.96) ~ 50): say so; it may also
+    # drift far from the truth (towards 0 or infinity) and bias the others
+    poor = [j for j in range(k) if prob.log[j] and not se_phi[j] <= POORLY_DETERMINED]
+    if poor:
+        ident["poorly_determined"] = [names[j] for j in poor]
+        warnings.append("the data hardly determine " + ", ".join(
+            f"{names[j]} (relative standard error {se_phi[j]:.3g})" for j in poor)
+            + ": fix it at a known value, or add data that excite it; the other estimates may be biased by it")
     q = float(student.ppf(0.975, dof))
     vals = prob.values(phi)
     est, se, ci = {}, {}, {}
