@@ -1,6 +1,6 @@
 """The layers of runtime/ import one way, and nothing imports in a circle.
 
-Layers, bottom to top: model < backends < sim < {control, verify} < app < envs. `codegen/` (the symbolic
+Layers, bottom to top: model < backends < sim < {control, verify, identify} < app < envs. `codegen/` (the symbolic
 derivation) never imports `runtime/`. `control` and `verify` stand side by side and do not import each
 other: the verification layer holds independent oracles (the FE model, the numpy twin of the closed
 loop), which must not reuse the code they check. The package facade `runtime/__init__.py` and
@@ -11,8 +11,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 # envs (the Gymnasium environments) sits above app: an environment is built from a scenario file
-# validated as every command validates it (app.guards), and nothing below needs it
-LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "app": 4, "envs": 5}
+# validated as every command validates it (app.guards), and nothing below needs it.
+# identify (system identification) sits beside control and verify: it needs the model, the CasADi
+# backend and the build cache, and nothing of the controllers or the FE oracles; the CLI, the CSV
+# reader and the scenario paths that name its parameters are app's
+LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "identify": 3, "app": 4, "envs": 5}
 
 
 def _module_name(path: Path) -> str:
