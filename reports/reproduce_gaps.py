@@ -5,9 +5,11 @@ scenario files' `reference` tables or are quoted, with their place in the thesis
 carries them."""
 import sys
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import brentq
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -22,6 +24,7 @@ TOLERANCES: list = []
 from runtime.app.run import run_scenario  # noqa: E402
 from runtime.app.scenario import load_scenario  # noqa: E402
 from runtime.model.analysis import transmission_zeros  # noqa: E402
+from runtime.model.arm import Arm  # noqa: E402
 from runtime.model.numeric import NumericModel, rigid_end_effector  # noqa: E402
 from runtime.sim.simulate import (deviation_index, open_loop_input, rigid_inverse_dynamics_torque,  # noqa: E402
                                   run_open_loop)
@@ -208,6 +211,140 @@ def ch2_ex1():
             "has none), so the agreement is a check of the same order, not of the digits.", ""]
 
 
+# ====================================================================================== item 3
+# the lab arm's data as read from the thesis's section 3.7.3 (E and density are not in the thesis: the
+# handbook values for stainless steel that give the scenario's EI and rho)
+LAB = {"thickness": 8.89e-4, "width": 0.0381, "E": 193e9, "density": 7900.0, "length": 0.23,
+       "tip_mass": 0.269, "hub_inertia": 0.0198}
+LAB_UNIT = {"thickness": ("mm", 1e3), "width": ("mm", 1e3), "E": ("GPa", 1e-9), "density": ("kg/m^3", 1.0),
+            "length": ("m", 1.0), "tip_mass": ("kg", 1.0), "hub_inertia": ("kg m^2", 1.0)}
+# factor range searched for each datum (the stiffness, density and length data: +-25 %; the width, which
+# scales EI and rho together, and the bodies, which the zero hardly sees: wider)
+LAB_RANGE = {"width": (0.5, 2.0), "tip_mass": (0.0, 4.0), "hub_inertia": (0.0, 4.0)}
+# what the thesis's text says of each datum (section 3.7.3, and section 5.6, whose experimental arm's
+# elbow link is the same link: 0.2300 m, 8.890e-4 m x 0.0381 m, stainless, its actuator 0.0198 kg m^2)
+LAB_TEXT = {"thickness": "8.890e-4 m in section 3.7.3 and again in section 5.6 (same link)",
+            "width": "0.0381 m in section 3.7.3; section 5.6's 'height' 0.0381 m (same link)",
+            "E": "not stated anywhere (only 'stainless steel'); handbook stainless 190-200 GPa",
+            "density": "not stated anywhere; handbook stainless 7750-8000 kg/m^3",
+            "length": "0.2300 m in section 3.7.3 and in section 5.6",
+            "tip_mass": "0.2690 kg in section 3.7.3; section 5.6's end effector on the same link is 0.1649 kg",
+            "hub_inertia": "0.0198 kg m^2 in section 3.7.3 and in section 5.6 (elbow actuator, hub and bracket)"}
+
+
+def lab_arm(sc, d, modes):
+    """The ch3 Ex3 link built from the section's data ``d`` (EI = E w t^3 / 12, rho = density w t)."""
+    EI = d["E"] * d["width"] * d["thickness"] ** 3 / 12.0
+    rho = d["density"] * d["width"] * d["thickness"]
+    lk = replace(sc.arm.links[0], EI=EI, mass_per_length=rho, length=d["length"], tip_mass=d["tip_mass"],
+                 modes=modes)
+    return Arm([lk], 0.0, d["hub_inertia"], "linear")
+
+
+def lab_zero(sc, d):
+    """The largest real transmission zero (tip arc / torque) with the inversion's one mode, or nan."""
+    z = [x.real for x in transmission_zeros(lab_arm(sc, d, 1)) if abs(x.imag) < 1e-9 and x.real > 0]
+    return max(z) if z else float("nan")
+
+
+def lab_f2(sc, d):
+    """The second natural frequency (Hz) of the two-mode link's eigenproblem."""
+    return float(lab_arm(sc, d, 2).link_frequencies(0)[1] / (2 * np.pi))
+
+
+def ch3_ex3():
+    sc = scenario("ch3_ex3")
+    ref = sc.raw["reference"]
+    z_th, f_th = ref["zeros"][0][0], ref["second_mode_hz"]
+    lk = sc.arm.links[0]
+    d0 = LAB
+    a0 = lab_arm(sc, d0, 2).links[0]
+    assert abs(a0.EI / lk.EI - 1) < 1e-4 and abs(a0.mass_per_length / lk.mass_per_length - 1) < 1e-4, \
+        "the data above no longer give the scenario's link"
+    say("ch3_ex3 zero and second frequency, datum by datum")
+    z0, f0 = lab_zero(sc, d0), lab_f2(sc, d0)
+    targets = {"zero": (lambda d: lab_zero(sc, d), z_th, z0), "f2": (lambda d: lab_f2(sc, d), f_th, f0)}
+
+    def solve(key, fn, target):
+        lo, hi = LAB_RANGE.get(key, (0.8, 1.25))
+
+        seen = {}
+
+        def g(s):      # memoised: brentq re-evaluates the bracket's ends
+            if s not in seen:
+                seen[s] = fn(dict(d0, **{key: d0[key] * s})) - target
+            return seen[s]
+        glo, ghi = g(lo), g(hi)
+        if not (np.isfinite(glo) and np.isfinite(ghi)) or glo * ghi > 0:
+            return None, (lo, hi, glo + target, ghi + target)
+        # the root to 1e-5 of the datum: finer than the 4 digits printed
+        return brentq(g, lo, hi, xtol=1e-5), None
+
+    def fmt_v(key, v):
+        u, k = LAB_UNIT[key]
+        return f"{v * k:.4g} {u}"
+
+    out = ["## 3. ch3 Example 3: which datum of the lab arm gives the thesis's zero", "",
+           f"`scenarios/ch3_ex3.toml` as read (section 3.7.3: stainless steel, the link {d0['length']} m, "
+           f"{d0['thickness']:.3g} m x {d0['width']} m, E = {d0['E'] * 1e-9:g} GPa, {d0['density']:g} kg/m^3, "
+           f"hub {d0['hub_inertia']} kg m^2, payload {d0['tip_mass']} kg): zero {z0:.1f} (the inversion's one slewing "
+           f"mode; thesis {z_th:g}, {z0 / z_th - 1:+.1%}) and second natural frequency {f0:.2f} Hz (thesis "
+           f"{f_th} Hz, {f0 / f_th - 1:+.1%}). Each row changes one datum alone and solves (brentq) for the value "
+           "that gives the thesis's zero, then, separately, its second frequency; the other number is shown at "
+           "each solution. The two numbers are off in opposite senses (the zero too high, the frequency too low), "
+           "so a datum explains both only if its two solutions coincide.", "",
+           f"| datum | as read | for the zero {z_th:g}: value (change) | f2 there (Hz) | for f2 = {f_th} Hz: value "
+           "(change) | zero there | the thesis's text |", "|---|---|---|---|---|---|---|"]
+    sol, at = {}, {}      # the solved factor; the other number there
+    for key in d0:
+        cells = []
+        for name, (fn, target, _) in targets.items():
+            s, miss = solve(key, fn, target)
+            sol[key, name] = s
+            other = "f2" if name == "zero" else "zero"
+            if s is None:
+                lo, hi, vlo, vhi = miss
+                unit = " Hz" if name == "f2" else ""
+                cells += [f"none from {fmt_v(key, lo * d0[key])} to {fmt_v(key, hi * d0[key])} ({name} "
+                          f"{vlo:.4g} to {vhi:.4g}{unit})", "-"]
+                continue
+            v = targets[other][0](dict(d0, **{key: d0[key] * s}))
+            at[key, name] = v
+            cells += [f"{fmt_v(key, s * d0[key])} ({s - 1:+.2%})", f"{v:.2f}" if other == "f2" else f"{v:.1f}"]
+        out.append(f"| {key} | {fmt_v(key, d0[key])} | " + " | ".join(cells) + f" | {LAB_TEXT[key]} |")
+    # the one other value the thesis prints for this link: section 5.6's end effector
+    d56 = dict(d0, tip_mass=0.1649)
+    z56, f56 = lab_zero(sc, d56), lab_f2(sc, d56)
+    out += ["", f"Section 5.6's end-effector mass on the same link (0.1649 kg, the only datum of this link the thesis "
+            f"prints twice with different values): zero {z56:.1f}, second frequency {f56:.2f} Hz.", ""]
+    both = [k for k in d0 if sol[k, "zero"] is not None and sol[k, "f2"] is not None
+            and abs(sol[k, "zero"] / sol[k, "f2"] - 1) < 0.01]
+    ch = {k: sol[k, "zero"] - 1 for k in d0 if sol[k, "zero"] is not None}
+    f2_at = {k: at[k, "zero"] for k in ch}
+    same_sense = all(v < f0 for v in f2_at.values())
+    unreach = [k for k in d0 if sol[k, "zero"] is None]
+    e_gpa = sol["E", "zero"] * d0["E"] * 1e-9 if sol["E", "zero"] else float("nan")
+    dens = sol["density", "zero"] * d0["density"] if sol["density", "zero"] else float("nan")
+    out += ["Verdict: "
+            + ("**explained** by " + ", ".join(both) + "." if both else
+               "**open (no single datum explains it).**")
+            + " Alone, " + ", ".join(f"{k} {v:+.1%}" for k, v in ch.items())
+            + f" would give the zero {z_th:g}; "
+            + (f"none of them gives {f_th} Hz at the same time: each lowers the second frequency too (to "
+               + ", ".join(f"{v:.2f}" for v in f2_at.values()) + f" Hz), which is already {f0 / f_th - 1:+.1%} off. "
+               if same_sense else "their second frequencies are " + ", ".join(f"{v:.2f}" for v in f2_at.values())
+               + " Hz. ")
+            + (", ".join(unreach) + f" cannot reach {z_th:g} in the ranges searched. " if unreach else "")
+            + "The thesis's text supports none of the changes: the geometry, the length and the hub are printed "
+            f"twice alike (sections 3.7.3 and 5.6); the modulus ({e_gpa:.0f} GPa) or the density ({dens:.0f} "
+            "kg/m^3) the zero needs are outside stainless steel's handbook range, and the thesis gives neither; "
+            "the one datum printed differently, section 5.6's 0.1649 kg payload, gives "
+            f"{z56:.1f}" + (f", farther from {z_th:g}" if abs(z56 - z_th) > abs(z0 - z_th) else "")
+            + f". Best hypothesis: the thesis's {z_th:g} and {f_th} Hz come from a model or an identification other than "
+            "these data (section 3.7.3 does not say how either was obtained), not from one misread digit.", ""]
+    return out
+
+
 # ====================================================================================== item 4
 def four_zeros(arm):
     """(largest real zero, smallest real zero, real and imaginary part of the upper complex zero)."""
@@ -272,6 +409,93 @@ def ch3_ex2():
             "bodies do not scale), and another mode count changes the set of zeros. Table 3-2 prints 47.00 in the "
             "OCR, so the text does not settle whether the thesis computed with 48 or the OCR misread the digit; the "
             "scenario keeps the printed 47.00.", ""]
+    return out
+
+
+# ====================================================================================== item 5
+def ch5_run(arm, kind):
+    """ch5 on ``arm`` under controller ``kind`` (CasADi-generated C, RK4, the scenario's fast design)."""
+    sc = scenario("ch5")
+    sc.arm = arm
+    sc.input = dict(sc.input, controller=kind)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            s = run_scenario(sc, "c", say=lambda m: None).summary
+        except (FloatingPointError, ValueError) as exc:
+            return None, str(exc).split(";")[0]
+    return np.array([*s["max_abs_error"], s["nmse"], s["max_dadp"]]), None
+
+
+def ch5_rotor():
+    sc = scenario("ch5")
+    ref = sc.raw["reference"]
+    l1, l2 = sc.arm.links
+    m_act, j_act = l1.tip_mass, l2.hub_inertia      # the elbow actuator: Table 5-1's m_h2 and I_h2
+    # the thesis's set-up: the elbow actuator's mass AND inertia a body at link 1's (rigid) tip, turning
+    # with link 1; nothing of it turns with link 2
+    thesis_arm = sc.arm.with_link(0, tip_inertia=j_act).with_link(1, hub_inertia=0.0)
+    arms = [("the scenario: mass on link 1's tip, inertia (rotor) on link 2's base", "slewing", sc.arm),
+            ("one body at link 1's tip: mass and inertia", "slewing", thesis_arm),
+            ("the scenario's placement", "clamped-mass", sc.arm.with_links(mode_family="clamped-mass")),
+            ("one body at link 1's tip", "clamped-mass", thesis_arm.with_links(mode_family="clamped-mass"))]
+    th = {k: np.array(ref[k] + ([ref["rlc_nmse"]] if k == "rlc" else [float("nan")])
+                      + [ref[f"{k}_dadp"]]) for k in ("imc", "rlc")}
+    out = ["## 5. ch5 with the elbow actuator's inertia on link 1's tip", "",
+           f"Table 5-1 lists the elbow actuator as a mass m_h2 = {m_act:g} kg and a mass moment of inertia "
+           f"I_h2 = {j_act:g} kg m^2. `scenarios/ch5.toml` puts the mass on link 1's tip (`tip_mass`) and the "
+           "inertia on link 2's base (`hub_inertia` of link 2: a rotor turning with the elbow link); the rows "
+           "'one body at link 1's tip' (the issue's reading of the thesis's set-up) put both on link 1's tip "
+           "(`tip_inertia` of link 1: the inertia turns with the rigid shoulder link) and nothing on link 2's base. "
+           "Slewing modes of link 2 are pinned at link 2's hub inertia, so moving the inertia also changes "
+           "link 2's mode shapes (its frequencies are in the "
+           "column); clamped-mass modes do not depend on it, so those rows show the change in the dynamics alone. "
+           "Each run is the scenario's closed loop (CasADi-generated C, RK4, the thesis's poles, per-mode "
+           "observer); cells: ours (ours / Table 5-1).", "",
+           "| elbow actuator | link 2's modes (Hz) | controller | max abs e1 | max abs e2 | NMSE | max DADP (m) |",
+           "|---|---|---|---|---|---|---|"]
+    res = {}
+    for lab, fam, arm in arms:
+        fr = ", ".join(f"{f:.3f}" for f in arm.link_frequencies(1) / (2 * np.pi))
+        for kind in ("imc", "rlc"):
+            say(f"ch5 {kind} {lab[:24]} {fam}")
+            v, err = ch5_run(arm, kind)
+            res[lab, fam, kind] = v
+            if v is None:
+                out.append(f"| {lab} | {fam}: {fr} | {kind.upper()} | failed: {err} | | | |")
+                continue
+            cells = [f"{x:.3g}" + (f" ({x / t:.2f})" if np.isfinite(t) else "") for x, t in zip(v, th[kind])]
+            out.append(f"| {lab} | {fam}: {fr} | {kind.upper()} | " + " | ".join(cells) + " |")
+
+    def worst(lab, fam, kind):
+        v = res[lab, fam, kind]
+        return float(np.abs(v[:2] / th[kind][:2] - 1).max()) if v is not None else float("inf")
+
+    (b, _, _), (t, _, _) = arms[0], arms[1]
+    ok = all(res[a[0], a[1], k] is not None for a in arms for k in ("imc", "rlc"))
+    if not ok:
+        return out + ["", "Verdict: **open**: a run failed (see the table).", ""]
+    chg = {(fam, k): res[arms[i + 1][0], fam, k][:2] / res[arms[i][0], fam, k][:2]
+           for i, fam in ((0, "slewing"), (2, "clamped-mass")) for k in ("imc", "rlc")}
+    better_both = all(worst(t, "slewing", k) < worst(b, "slewing", k) for k in ("imc", "rlc"))
+    mode_effect = (all(np.all(chg["clamped-mass", k] > 1) for k in ("imc", "rlc"))
+                   and all(np.all(chg["slewing", k] < 1) for k in ("imc", "rlc")))
+    out += ["", "Verdict: **closed (run).** The project models one body at link 1's tip with its existing "
+            "fields (a rigid link's `tip_inertia` turns with that link; link 2's `hub_inertia` set to 0), "
+            "no new feature needed. "
+            "Moving the actuator's inertia from link 2's base to link 1's tip multiplies the max errors e1, e2 by "
+            + "; ".join(f"{k.upper()} {fam} {c[0]:.2f}, {c[1]:.2f}" for (fam, k), c in chg.items())
+            + f". On slewing modes the IMC errors go from within {worst(b, 'slewing', 'imc'):.0%} to within "
+            f"{worst(t, 'slewing', 'imc'):.0%} of Table 5-1, the RLC errors from {worst(b, 'slewing', 'rlc'):.0%} "
+            f"to {worst(t, 'slewing', 'rlc'):.0%}. "
+            + ("One body at link 1's tip fits Table 5-1 better on both controllers. " if better_both
+               else "Neither placement fits both controllers better: it trades the IMC against the RLC errors. ")
+            + ("On clamped-mass modes, whose shapes do not depend on the hub, the same move makes every error larger, "
+               "so the smaller slewing errors come with link 2's new mode shapes (pinned at no hub inertia), not "
+               "from where the inertia turns. " if mode_effect else "")
+            + "Section 5.5 does not say whether I_h2 turns with the shoulder or the elbow link, nor which hub its "
+            "mode shapes (taken from its reference [14]) are pinned to, so Table 5-1 decides between the two only as "
+            "far as these rows do; the scenario keeps its placement.", ""]
     return out
 
 
@@ -365,7 +589,9 @@ def main():
            "same runs, and says whether the gap is closed, explained or still open (with the best hypothesis).", ""]
     out += ch2_ex3()
     out += ch2_ex1()
+    out += ch3_ex3()
     out += ch3_ex2()
+    out += ch5_rotor()
     out += ch6()
     write_report("gaps.md", "\n".join(out), TOLERANCES)
     print("\n".join(out))
