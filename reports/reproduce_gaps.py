@@ -335,6 +335,9 @@ def ch3_ex3():
                if same_sense else "their second frequencies are " + ", ".join(f"{v:.2f}" for v in f2_at.values())
                + " Hz. ")
             + (", ".join(unreach) + f" cannot reach {z_th:g} in the ranges searched. " if unreach else "")
+            + f"The ratio zero / f2 is {z0 / f0:.3f} rad/s per Hz here and {z_th / f_th:.3f} in the thesis; E alone "
+            "scales both numbers by sqrt(E) and leaves it, so no modulus fits both, and only data that change the "
+            "link's mass ratios or its length move it. "
             + "The thesis's text supports none of the changes: the geometry, the length and the hub are printed "
             f"twice alike (sections 3.7.3 and 5.6); the modulus ({e_gpa:.0f} GPa) or the density ({dens:.0f} "
             "kg/m^3) the zero needs are outside stainless steel's handbook range, and the thesis gives neither; "
