@@ -1,4 +1,4 @@
-"""Command line: outputs of INTERFACE.md and one-line errors (exit 2) for bad input."""
+"""Command line: the output contract (docs/outputs.md) and one-line errors (exit 2) for bad input."""
 import json
 import subprocess
 import sys

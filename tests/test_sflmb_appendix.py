@@ -4,7 +4,7 @@ The appendices are OCR'd; below is our clean reading of every printed matrix, in
 decomposition: ``M_l = sum (M_l)_1..5``, ``C_l = sum (C_l)_1..5`` for the link, the tip mass's
 translational terms by the substitution ``rho -> mt delta(x - L)`` (2-14 ... 2-16), the tip's
 rotational terms (Appendix 2.II), ``G_l`` and ``(K_l)_s`` (Appendix 2.III).  Integral names follow
-MODEL.md: ``m, S (= int rho x), I (= int rho x^2), a_j (= Phi_j0), b_j, Phi_jk, K_jk``.
+codegen/symbols.py: ``m, S (= int rho x), I (= int rho x^2), a_j (= Phi_j0), b_j, Phi_jk, K_jk``.
 The hub inertia ``Ih`` is not part of the SFLMB appendices (Remark 2.3 adds it to the theta entry).
 """
 import pytest

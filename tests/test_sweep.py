@@ -1,6 +1,6 @@
 """flexlink sweep on a real LocalCluster of 2 worker processes: each row is what `flexlink simulate`
 writes for the same modified scenario (bit for bit), bad paths exit 2 before anything runs, a failing
-case is recorded while the others finish, and the output directory follows INTERFACE.md."""
+case is recorded while the others finish, and the output directory follows docs/outputs.md."""
 import json
 import tomllib
 
