@@ -13,7 +13,7 @@ from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
 from runtime.app.scenario import ScenarioError, parse_scenario
 
 sys.path.insert(0, str(ROOT / "tests"))
-from test_optimize import EFFORT, TIME  # noqa: E402
+from test_optimize import TIME  # noqa: E402
 from test_optimize_constraints import LINK  # noqa: E402
 
 

@@ -1,7 +1,6 @@
 """One rule for "the model left its range" (runtime.model.stability.RANGE_RULE): a non-finite state or
 a tip deflection larger than its link, at any output sample, on every integrator and backend, fails the
 run with one line (exit 1) and writes nothing; the numeric path fails like the C path."""
-import json
 import subprocess
 import sys
 

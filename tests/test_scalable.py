@@ -11,7 +11,6 @@ times the solves' backward error, computed per state); a wrong term (a sign, a m
 contribution, a swapped index) moves entries by O(1) relative to their size and fails by ten orders of
 magnitude.
 """
-import os
 
 import numpy as np
 import pytest

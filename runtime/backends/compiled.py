@@ -23,7 +23,7 @@ import numpy as np
 from codegen.data import data_path
 
 from ..model.parameters import parameter_vector
-from .build import build_cache_dir, build_extension
+from .build import build_extension
 
 __all__ = ["load_library", "model_directory", "CompiledModel", "SimulationError", "STATUS"]
 
