@@ -1,27 +1,36 @@
 """Build configuration that pyproject.toml cannot state statically (all metadata is there).
 
-The wheel carries the code packages (``flexlink``, ``codegen``, ``runtime`` and their subpackages,
-found, so new ones are never left out) and the pipeline's top-level data folders as package data of
-``codegen``: ``models/`` -> ``codegen/_models``, ``templates/`` -> ``codegen/_templates``,
-``generated/`` -> ``codegen/_generated``, plus the C runtime ``runtime/backends/c/*.{h,c,cdef}`` and
-the commented scenario ``flexlink init`` writes (``runtime/app/template.toml``).
-Every data directory whose name could be imported is declared a package of its own (setuptools
-warns about data in undeclared importable directories); the others (``generated/r2_n2-2``) are
-covered by their parent's patterns.
+The wheel has one top-level package, ``flexlink``.  The repository's top-level pipeline folders
+become its sub-packages: ``runtime/`` -> ``flexlink.runtime``, ``codegen/`` -> ``flexlink.codegen``
+(their subpackages are found, so new ones are never left out), and the data folders become package
+data of ``flexlink.codegen``: ``models/`` -> ``flexlink/codegen/_models``, ``templates/`` ->
+``_templates``, ``generated/`` -> ``_generated``; plus the C runtime
+``runtime/backends/c/*.{h,c,cdef}`` and the commented scenario ``flexlink init`` writes
+(``runtime/app/template.toml``).  Every data directory whose name could be imported is declared a
+package of its own (setuptools warns about data in undeclared importable directories); the others
+(``generated/r2_n2-2``) are covered by their parent's patterns.
 """
+
 from pathlib import Path
 
 from setuptools import find_packages, setup
 
 HERE = Path(__file__).resolve().parent
-DATA = {"models": "codegen._models", "templates": "codegen._templates", "generated": "codegen._generated"}
+CODE = {"runtime": "flexlink.runtime", "codegen": "flexlink.codegen"}
+DATA = {
+    "models": "flexlink.codegen._models",
+    "templates": "flexlink.codegen._templates",
+    "generated": "flexlink.codegen._generated",
+}
 FILES = ["*.toml", "*.j2", "MODEL_HASH", "*.h", "*.c", "*.cdef", "*.py"]
 
-packages = find_packages(where=str(HERE), include=["flexlink", "flexlink.*", "codegen", "codegen.*",
-                                                  "runtime", "runtime.*"])
-package_dir = {}
-package_data = {"runtime.backends.c": ["*.h", "*.c", "*.cdef"], "runtime.app": ["template.toml"]}
-packages.append("runtime.backends.c")
+packages = ["flexlink"]
+package_dir = {"flexlink": "flexlink"}
+for folder, root in CODE.items():
+    package_dir[root] = folder
+    packages += [root] + [f"{root}.{p}" for p in find_packages(where=str(HERE / folder))]
+package_data = {"flexlink.runtime.backends.c": ["*.h", "*.c", "*.cdef"], "flexlink.runtime.app": ["template.toml"]}
+packages.append("flexlink.runtime.backends.c")
 for folder, root in DATA.items():
     base = HERE / folder
     dirs = [base] + sorted(p for p in base.rglob("*") if p.is_dir() and p.name != "__pycache__")

@@ -19,10 +19,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.environ["FLEXLINK_CACHE"] = tempfile.mkdtemp(prefix="flexlink-units-")
 
-from codegen.chain import Topology  # noqa: E402
-from codegen.generate import derive, model_hash, render_model  # noqa: E402
-from runtime.backends.build import build_extension  # noqa: E402
-from runtime.backends.compiled import runtime_sources  # noqa: E402
+from flexlink.codegen.chain import Topology  # noqa: E402
+from flexlink.codegen.generate import derive, model_hash, render_model  # noqa: E402
+from flexlink.runtime.backends.build import build_extension  # noqa: E402
+from flexlink.runtime.backends.compiled import runtime_sources  # noqa: E402
 
 
 def children_cpu():

@@ -20,8 +20,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from codegen.chain import Topology  # noqa: E402
-from codegen.generate import derive, model_functions, model_hash, render_model  # noqa: E402
+from flexlink.codegen.chain import Topology  # noqa: E402
+from flexlink.codegen.generate import derive, model_functions, model_hash, render_model  # noqa: E402
 
 
 def main():

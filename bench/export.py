@@ -1,4 +1,4 @@
-"""The exported controller's execution time per step (issue 25): export ch6 t_f = 4 (IMC and RLC)
+"""The exported controller's execution time per step: export ch6 t_f = 4 (IMC and RLC)
 at 1 kHz, build the host bench with the exported Makefile (the flags of the simulator's build) and
 run it; the stack use per function from -fstack-usage.  Prints a markdown table (bench/RESULTS.md
 keeps the last one).
@@ -18,8 +18,8 @@ sys.path.insert(0, str(ROOT))
 
 
 def bench_kind(kind: str, batches: int) -> dict:
-    from runtime.app.export_controller import export_controller
-    from runtime.app.guards import load_checked
+    from flexlink.runtime.app.export_controller import export_controller
+    from flexlink.runtime.app.guards import load_checked
     sc = load_checked(ROOT / "scenarios" / "ch6_tf4.toml")
     sc.input = dict(sc.input, controller=kind)
     with tempfile.TemporaryDirectory() as tmp:

@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from _sections import write_section  # noqa: E402
 
-from runtime.envs import FlexArmEnv, FlexArmVectorEnv  # noqa: E402
+from flexlink.runtime.envs import FlexArmEnv, FlexArmVectorEnv  # noqa: E402
 
 SCENARIO = str(ROOT / "scenarios" / "ch2_ex3.toml")
 HEADER = "### Gymnasium environments (bench/gym.py)"

@@ -26,9 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import flexlink  # noqa: E402
-from runtime.app.identify import identify  # noqa: E402
-from runtime.app.scenario import load_scenario, parse_arm  # noqa: E402
-from runtime.app.sweep import apply_override  # noqa: E402
+from flexlink.runtime.app.identify import identify  # noqa: E402
+from flexlink.runtime.app.scenario import load_scenario, parse_arm  # noqa: E402
+from flexlink.runtime.app.sweep import apply_override  # noqa: E402
 
 # arm.hub_inertia (1.2e-4 kg m^2, 0.02% of the shoulder's inertia) was the fifth parameter of the first
 # run: the data cannot see it and it ran to 0; link 2's tip inertia (0.01 kg m^2) is seen by the elbow
@@ -64,7 +64,7 @@ def two_link_record(seed=1):
 
 
 def _get(raw, path):
-    from runtime.app.sweep import get_path
+    from flexlink.runtime.app.sweep import get_path
     return get_path(raw, path)
 
 
@@ -122,7 +122,7 @@ def main():
              "same run).", ""]
     raw, guess, data, truth = two_link_record()
     # the sensitivity code for this topology and five directions, built into the cache first
-    from runtime.identify.sensitivity import _compiled_driver, model_name
+    from flexlink.runtime.identify.sensitivity import _compiled_driver, model_name
     t0 = time.perf_counter()
     _compiled_driver(model_name(parse_arm(raw["arm"])), len(PATHS))
     build = time.perf_counter() - t0

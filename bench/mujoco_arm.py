@@ -33,9 +33,9 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from _sections import write_section  # noqa: E402
 
-from runtime.app.scenario import load_scenario  # noqa: E402
-from runtime.backends.compiled import CompiledModel  # noqa: E402
-from runtime.sim.simulate import rigid_inverse_dynamics_torque, run_open_loop_compiled  # noqa: E402
+from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.backends.compiled import CompiledModel  # noqa: E402
+from flexlink.runtime.sim.simulate import rigid_inverse_dynamics_torque, run_open_loop_compiled  # noqa: E402
 
 HEADER = "### MuJoCo against flexlink, both against the FE model (bench/mujoco_arm.py)"
 PERIOD = 1e-3
@@ -116,7 +116,7 @@ def run_mujoco(arm, tau_fn, pieces: int, dt: float, t_final: float):
 
 def flexlink_env_run(sc, cm, tau_fn, t_final: float):
     """The environment's integration: 1 ms periods, the torque held at its midpoint value, RK4 substeps."""
-    from runtime.envs import FlexArmTask
+    from flexlink.runtime.envs import FlexArmTask
     task = FlexArmTask(sc, "reach", PERIOD, torque_limit=1.0)
     n = int(round(t_final / PERIOD))
     tau = tau_fn((np.arange(n) + 0.5) * PERIOD)
@@ -138,8 +138,8 @@ def flexlink_env_run(sc, cm, tau_fn, t_final: float):
 
 
 def main() -> str:
-    from runtime.verify.fe import simulate_fe
-    from runtime.verify.verify_fe import memo_torque
+    from flexlink.runtime.verify.fe import simulate_fe
+    from flexlink.runtime.verify.verify_fe import memo_torque
 
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     arm, inp = sc.arm, sc.input

@@ -22,8 +22,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.app.optimize import JIT_FLAGS, parse_optimize, plan_motion, run_optimize  # noqa: E402
-from runtime.app.scenario import parse_scenario  # noqa: E402
+from flexlink.runtime.app.optimize import JIT_FLAGS, parse_optimize, plan_motion, run_optimize  # noqa: E402
+from flexlink.runtime.app.scenario import parse_scenario  # noqa: E402
 
 ARM = """
 [arm]

@@ -19,10 +19,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.backends.compiled import CompiledModel  # noqa: E402
-from runtime.model.numeric import NumericModel  # noqa: E402
-from runtime.app.scenario import load_scenario  # noqa: E402
-from runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled  # noqa: E402
+from flexlink.runtime.backends.compiled import CompiledModel  # noqa: E402
+from flexlink.runtime.model.numeric import NumericModel  # noqa: E402
+from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled  # noqa: E402
 
 
 def per_call(fn, min_time=0.3):
@@ -47,10 +47,10 @@ def per_call(fn, min_time=0.3):
 
 
 def evaluation_table(sc):
-    from codegen.chain import Topology
-    from codegen.evaluate import lambdify_model
-    from codegen.generate import derive
-    from runtime.backends.casadi_backend import CasadiCompiled, casadi_functions
+    from flexlink.codegen.chain import Topology
+    from flexlink.codegen.evaluate import lambdify_model
+    from flexlink.codegen.generate import derive
+    from flexlink.runtime.backends.casadi_backend import CasadiCompiled, casadi_functions
 
     arm = sc.arm
     nm, cm = NumericModel(arm), CompiledModel(arm)
@@ -207,9 +207,9 @@ def _closed_loop_before(sc, spec, say):
     the SX right-hand side with general solves, the first joint angle kept, every schedule point in
     the gain interpolation and r_d inline, folded over one output sample and called from Python once
     per sample. Returns (wall time of the loop, steps, trajectory)."""
-    from runtime.backends.casadi_backend import CasadiCompiled
-    from runtime.control.imc import build_closed_loop, design, design_vector, plant_arm, rk4_chunk
-    from runtime.model.parameters import parameter_vector
+    from flexlink.runtime.backends.casadi_backend import CasadiCompiled
+    from flexlink.runtime.control.imc import build_closed_loop, design, design_vector, plant_arm, rk4_chunk
+    from flexlink.runtime.model.parameters import parameter_vector
     arm, sim = sc.arm, sc.simulation
     des = design(arm, spec)
     rhs, _, nx = build_closed_loop(arm, spec, des, "r2_n1-1", design_input=True, lean=False)
@@ -231,7 +231,7 @@ def _closed_loop_before(sc, spec, say):
 def _plant_cpu_time(cm, s, x0):
     """CPU time of the plant alone over the scenario's run: the C simulation call that
     ``run_open_loop_compiled`` times (free vibration, the same output times)."""
-    from runtime.sim.simulate import output_times
+    from flexlink.runtime.sim.simulate import output_times
     t_out = output_times(s.t_final, s.dt, s.output_dt)
     t0 = time.thread_time()
     cm.simulate({"type": "zero"}, s.t_final, t_out, x0, "rk4", s.dt, 1e-8, 1e-10, [], None)
@@ -245,9 +245,9 @@ def closed_loop_table():
     step against the plant alone (the same arm in the C simulation loop, RK4 at the same dt, free
     vibration, output every 10 steps), before and after issue 17 item 3, all in this run."""
     import warnings
-    from runtime.app.controllers import parse_controller_input
-    from runtime.control.imc import design, run_controller
-    from runtime.verify.imc_numpy import numeric_closed_loop
+    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.control.imc import design, run_controller
+    from flexlink.runtime.verify.imc_numpy import numeric_closed_loop
     sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -28,18 +28,18 @@ os.environ["FLEXLINK_CACHE"] = tempfile.mkdtemp(prefix="flexlink-bench-")
 
 import numpy as np  # noqa: E402
 
-from codegen.chain import Topology  # noqa: E402
-from codegen.generate import derive, model_hash, render_model, render_noc_model  # noqa: E402
-from runtime.backends.build import build_extension  # noqa: E402
-from runtime.backends.compiled import AUTO_SYMBOLIC_LINKS, runtime_sources  # noqa: E402
-from runtime.model.parameters import parameter_vector  # noqa: E402
+from flexlink.codegen.chain import Topology  # noqa: E402
+from flexlink.codegen.generate import derive, model_hash, render_model, render_noc_model  # noqa: E402
+from flexlink.runtime.backends.build import build_extension  # noqa: E402
+from flexlink.runtime.backends.compiled import AUTO_SYMBOLIC_LINKS, runtime_sources  # noqa: E402
+from flexlink.runtime.model.parameters import parameter_vector  # noqa: E402
 
 SYMBOLIC = [(1,), (2,), (1, 1), (2, 2), (2, 2, 2), (2, 2, 2, 2)]
 SCALABLE = [(1,), (2,), (1, 1), (2, 2)] + [(2,) * r for r in range(3, 11)]
 
 
 def _arm(modes):
-    from runtime.model.arm import Arm, Link
+    from flexlink.runtime.model.arm import Arm, Link
     return Arm([Link(0.5, 0.78, 166.7, n, tip_mass=0.5, tip_inertia=1e-3) for n in modes], hub_inertia=1e-3)
 
 
@@ -104,10 +104,10 @@ def brute_force_fd(modes, arm, q, qd, u):
     """Forward dynamics of the brute-force whole-chain Lagrangian (codegen/brute_force.py), lambdified."""
     import sympy as sp
 
-    from codegen.brute_force import brute_force_chain
-    from runtime.model.numeric import NumericModel
+    from flexlink.codegen.brute_force import brute_force_chain
+    from flexlink.runtime.model.numeric import NumericModel
     b = brute_force_chain(Topology(modes, False))
-    from codegen.symbols import link_symbols, parameter_layout
+    from flexlink.codegen.symbols import link_symbols, parameter_layout
     params = parameter_layout([link_symbols(i + 1, n) for i, n in enumerate(modes)])
     args = [*b.ZD, *b.ZDd, *params]
     fM, fF = (sp.lambdify(args, e, "numpy", cse=True) for e in (b.M_D, b.F_D))

@@ -26,9 +26,9 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from runtime.app.run import run_scenario  # noqa: E402
-from runtime.app.scenario import parse_scenario  # noqa: E402
-from runtime.app.sweep import apply_override, cases, run_sweep  # noqa: E402
+from flexlink.runtime.app.run import run_scenario  # noqa: E402
+from flexlink.runtime.app.scenario import parse_scenario  # noqa: E402
+from flexlink.runtime.app.sweep import apply_override, cases, run_sweep  # noqa: E402
 
 
 def main():

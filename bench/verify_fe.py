@@ -20,10 +20,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.app.run import fe_model_runner  # noqa: E402
-from runtime.app.scenario import load_scenario  # noqa: E402
-from runtime.verify.fe import simulate_fe  # noqa: E402
-from runtime.verify.verify_fe import memo_torque  # noqa: E402
+from flexlink.runtime.app.run import fe_model_runner  # noqa: E402
+from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.verify.fe import simulate_fe  # noqa: E402
+from flexlink.runtime.verify.verify_fe import memo_torque  # noqa: E402
 
 
 def main():
@@ -34,7 +34,7 @@ def main():
     _, tau = fe_model_runner(sc, say=lambda m: None)(t_out)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "runtime", "verify-fe", str(scenario), "--out", f"{tmp}/fe"],
+        subprocess.run([sys.executable, "-m", "flexlink", "verify-fe", str(scenario), "--out", f"{tmp}/fe"],
                        cwd=ROOT, check=True, capture_output=True, text=True)
         total = time.perf_counter() - t0
         summary = json.loads(Path(f"{tmp}/fe/summary.json").read_text())

@@ -11,6 +11,7 @@ angles), the integration of the energy over a link and the velocity terms (Chris
 the brute-force ``M``, not the derivative of ``T`` the SFLMB derivation uses) are this module's own.
 Only the stiffened link's foreshortening integrals (``psi_jk``) reuse the SFLMB helpers.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -76,8 +77,10 @@ def _christoffel_terms(M: sp.Matrix, q, qd) -> sp.Matrix:
     dM = [M.diff(c) for c in q]
     h = sp.zeros(n, 1)
     for i in range(n):
-        h[i] = sum(((dM[k][i, j] + dM[j][i, k] - dM[i][j, k]) / 2 * qd[j] * qd[k]
-                    for j in range(n) for k in range(n)), sp.Integer(0))
+        h[i] = sum(
+            ((dM[k][i, j] + dM[j][i, k] - dM[i][j, k]) / 2 * qd[j] * qd[k] for j in range(n) for k in range(n)),
+            sp.Integer(0),
+        )
     return h
 
 
@@ -88,7 +91,7 @@ class BruteForceChain:
     T: sp.Expr
     V: sp.Expr
     M_D: sp.Matrix
-    F_D: sp.Matrix   # velocity terms + gravity (no damping)
+    F_D: sp.Matrix  # velocity terms + gravity (no damping)
     K_D: sp.Matrix
     B_D: sp.Matrix
 
@@ -102,17 +105,24 @@ def _brute_force_gs_link(ls, ph, w, base, ZD, zd, gravity, acc):
     p = base + _rot(ls.th) * sp.Matrix([_X + foreshortening(ls.lam, psi), w])
     v = p.jacobian(ZD) * zd
     own = [*ls.lam, *ls.dlam]
-    tip = {_X: ls.L, **{ph[j]: ls.phiL[j] for j in range(ls.n)},
-           **{psi[j, k]: ls.PsiL[j, k] for j in range(ls.n) for k in range(ls.n)}}
+    tip = {
+        _X: ls.L,
+        **{ph[j]: ls.phiL[j] for j in range(ls.n)},
+        **{psi[j, k]: ls.PsiL[j, k] for j in range(ls.n) for k in range(ls.n)},
+    }
     vt = v.subs(tip)
     slope_rate = ls.dth + sum((ls.dphiL[j] * ls.dlam[j] for j in range(ls.n)), sp.Integer(0))
-    acc["T"] = (integrate_gs(truncate_order((v.T * v)[0, 0] / 2, own), ls, ph, psi)
-                + ls.mt * truncate_order((vt.T * vt)[0, 0] / 2, own)
-                + ls.Jt * slope_rate**2 / 2 + ls.Ih * ls.dth**2 / 2)
+    acc["T"] = (
+        integrate_gs(truncate_order((v.T * v)[0, 0] / 2, own), ls, ph, psi)
+        + ls.mt * truncate_order((vt.T * vt)[0, 0] / 2, own)
+        + ls.Jt * slope_rate**2 / 2
+        + ls.Ih * ls.dth**2 / 2
+    )
     acc["Vg"] = sp.Integer(0)
     if gravity:
-        acc["Vg"] = GRAVITY * (integrate_gs(truncate_order(p[1], own), ls, ph, psi)
-                               + ls.mt * truncate_order(p[1].subs(tip), own))
+        acc["Vg"] = GRAVITY * (
+            integrate_gs(truncate_order(p[1], own), ls, ph, psi) + ls.mt * truncate_order(p[1].subs(tip), own)
+        )
 
 
 def brute_force_chain(topology: Topology) -> BruteForceChain:
@@ -158,8 +168,11 @@ def brute_force_chain(topology: Topology) -> BruteForceChain:
     K = sp.hessian(Vs, ZD) if Vs != 0 else sp.zeros(len(ZD), len(ZD))
     # virtual work of the joint torques on the relative angles
     # joint i turns link i against the TANGENT at link i-1's tip: th_i - th_{i-1} - w'_{i-1}(L)
-    rel = [links[0].th] + [links[i].th - links[i - 1].th
-                           - sum((links[i - 1].dphiL[j] * links[i - 1].lam[j] for j in range(links[i - 1].n)),
-                                 sp.Integer(0)) for i in range(1, len(links))]
+    rel = [links[0].th] + [
+        links[i].th
+        - links[i - 1].th
+        - sum((links[i - 1].dphiL[j] * links[i - 1].lam[j] for j in range(links[i - 1].n)), sp.Integer(0))
+        for i in range(1, len(links))
+    ]
     B = sp.Matrix(rel).jacobian(ZD).T
     return BruteForceChain(ZD, ZDd, T, Vs + Vg, M, F, K, B)

@@ -1,4 +1,4 @@
-"""The chain: SFLMB blocks + holonomic constraints + natural orthogonal complement (MODEL.md 4-5).
+"""The chain: SFLMB blocks + holonomic constraints + natural orthogonal complement (docs/derivation.md, sections 4 and 5).
 
 ``Z = [q_1; ...; q_r]`` stacks the links' SFLMB coordinates ``q_i = [X0_i, Y0_i, th_i, lam_i]``
 (link 1's base is fixed at the origin); the constraints (2-42) put the base of link ``i+1`` at the
@@ -14,10 +14,11 @@ and in relative joint angles ``q = [theta; Lambda]`` (``Z_D = P q``, ``P`` const
 Damping (joint viscous ``cj_i`` on the relative rates, Rayleigh ``beta_i K_i`` on the modal rates)
 is a generalized force written in ``q`` and carried into ``Z_D`` by the same virtual work.
 """
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import List, Sequence
 
 import sympy as sp
 
@@ -25,7 +26,7 @@ from .sflmb import SFLMB, rotation, sflmb
 from .symbols import LinkSymbols, link_symbols, parameter_layout
 from .trig import reduce_trig
 
-__all__ = ["Topology", "ChainModel", "chain_model", "tip_offsets", "relative_angle_map"]
+__all__ = ["ChainModel", "Topology", "chain_model", "relative_angle_map", "tip_offsets"]
 
 
 @dataclass(frozen=True)
@@ -58,32 +59,35 @@ class Topology:
         name = "r{}_n{}{}".format(self.r, "-".join(map(str, self.modes)), "_g" if self.gravity else "")
         if any(self.stiffening):
             # a new key, so models without stiffening keep their names, files and hashes
-            name += "_gs" if all(g for g, n in zip(self.stiffening, self.modes) if n) else \
-                "_gs" + "".join("1" if g else "0" for g in self.stiffening)
+            name += (
+                "_gs"
+                if all(g for g, n in zip(self.stiffening, self.modes) if n)
+                else "_gs" + "".join("1" if g else "0" for g in self.stiffening)
+            )
         return name
 
 
 @dataclass
 class ChainModel:
     topology: Topology
-    links: List[LinkSymbols]
-    blocks: List[SFLMB]
-    ZD: List[sp.Symbol]          # independent coordinates, absolute angles
-    ZDd: List[sp.Symbol]
-    T: sp.Matrix                 # natural orthogonal complement dZ/dZ_D
-    M_D: sp.Matrix               # (2-54) in Z_D
-    F_D: sp.Matrix               # Coriolis + centrifugal + gravity + damping, in Z_D
+    links: list[LinkSymbols]
+    blocks: list[SFLMB]
+    ZD: list[sp.Symbol]  # independent coordinates, absolute angles
+    ZDd: list[sp.Symbol]
+    T: sp.Matrix  # natural orthogonal complement dZ/dZ_D
+    M_D: sp.Matrix  # (2-54) in Z_D
+    F_D: sp.Matrix  # Coriolis + centrifugal + gravity + damping, in Z_D
     K_D: sp.Matrix
     B_D: sp.Matrix
-    P: sp.Matrix                 # Z_D = P q
-    q: List[sp.Symbol]           # relative coordinates [theta_rel; Lambda]
-    qd: List[sp.Symbol]
-    M: sp.Matrix                 # relative-coordinate form (6-1), functions of Z_D (see abs_angles)
+    P: sp.Matrix  # Z_D = P q
+    q: list[sp.Symbol]  # relative coordinates [theta_rel; Lambda]
+    qd: list[sp.Symbol]
+    M: sp.Matrix  # relative-coordinate form (6-1), functions of Z_D (see abs_angles)
     F: sp.Matrix
     K: sp.Matrix
     B: sp.Matrix
-    abs_angles: List[sp.Expr]    # theta_abs_i as functions of q
-    params: List[sp.Symbol] = field(default_factory=list)
+    abs_angles: list[sp.Expr]  # theta_abs_i as functions of q
+    params: list[sp.Symbol] = field(default_factory=list)
 
     @property
     def nq(self) -> int:
@@ -97,9 +101,9 @@ class ChainModel:
         vz = self.T * sp.Matrix(self.ZDd)
         for blk in self.blocks:
             nb = len(blk.q)
-            Ti = self.T[off:off + nb, :]
-            Tdi = Td[off:off + nb, :]
-            sub = dict(zip(blk.qd, vz[off:off + nb, 0]))
+            Ti = self.T[off : off + nb, :]
+            Tdi = Td[off : off + nb, :]
+            sub = dict(zip(blk.qd, vz[off : off + nb, 0]))
             Ci = blk.C.subs(sub)
             C += Ti.T * (blk.M * Tdi + Ci * Ti)
             off += nb
@@ -123,7 +127,7 @@ def tip_offsets(ls: LinkSymbols, th, lam) -> sp.Matrix:
 
 
 def relative_angle_map(links: Sequence[LinkSymbols]):
-    """Relative joint angles as linear functions of the absolute ones (MODEL.md section 5)."""
+    """Relative joint angles as linear functions of the absolute ones (docs/derivation.md, section 5)."""
     rel = []
     for i, ls in enumerate(links):
         if i == 0:
@@ -136,7 +140,7 @@ def relative_angle_map(links: Sequence[LinkSymbols]):
 
 
 def chain_model(topology: Topology, progress=None) -> ChainModel:
-    """Assemble the chain by constraints and the natural orthogonal complement (MODEL.md 4-5)."""
+    """Assemble the chain by constraints and the natural orthogonal complement (docs/derivation.md, sections 4 and 5)."""
     say = progress or (lambda msg: None)
     links = [link_symbols(i + 1, n, gs) for i, (n, gs) in enumerate(zip(topology.modes, topology.stiffening))]
     blocks = []
@@ -171,10 +175,10 @@ def chain_model(topology: Topology, progress=None) -> ChainModel:
     for blk in blocks:
         say(f"projecting link {blk.link.i}")
         nb = len(blk.q)
-        Ti = T[off:off + nb, :]
-        sub = dict(zip(blk.qd, vz[off:off + nb, 0]))
-        h = blk.C.subs(sub) * vz[off:off + nb, 0]          # C_SM q' with the constrained rates
-        f = blk.M * Tdot_zd[off:off + nb, 0] + h + blk.G
+        Ti = T[off : off + nb, :]
+        sub = dict(zip(blk.qd, vz[off : off + nb, 0]))
+        h = blk.C.subs(sub) * vz[off : off + nb, 0]  # C_SM q' with the constrained rates
+        f = blk.M * Tdot_zd[off : off + nb, 0] + h + blk.G
         M_D += Ti.T * blk.M * Ti
         F_D += Ti.T * f
         K_D += Ti.T * blk.K * Ti
@@ -230,8 +234,27 @@ def chain_model(topology: Topology, progress=None) -> ChainModel:
     F = (P.T * F_D).applyfunc(sp.expand)
     K = (P.T * K_D * P).applyfunc(sp.expand)
     B = (P.T * B_D).applyfunc(sp.expand)
-    model = ChainModel(topology, links, blocks, ZD, ZDd, T, M_D, F_D, K_D, B_D, P, q, qd, M, F, K, B,
-                       abs_angles, parameter_layout(links))
+    model = ChainModel(
+        topology,
+        links,
+        blocks,
+        ZD,
+        ZDd,
+        T,
+        M_D,
+        F_D,
+        K_D,
+        B_D,
+        P,
+        q,
+        qd,
+        M,
+        F,
+        K,
+        B,
+        abs_angles,
+        parameter_layout(links),
+    )
     return model
 
 

@@ -6,24 +6,25 @@ pipeline).  An installed wheel carries the same files as package data of ``codeg
 through ``importlib.resources``.  Installed copies are read-only: models derived at run time go to the
 cache (``$FLEXLINK_CACHE``), never into the installation.
 """
+
 from __future__ import annotations
 
 import importlib.resources
 from pathlib import Path
 
-__all__ = ["SOURCE_ROOT", "FOLDERS", "data_path", "installed", "logical_name"]
+__all__ = ["FOLDERS", "SOURCE_ROOT", "data_path", "installed", "logical_name"]
 
 SOURCE_ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = ("models", "templates", "generated")
 
 
 def _installed_path(folder: str):
-    p = importlib.resources.files("codegen") / f"_{folder}"
+    p = importlib.resources.files("flexlink.codegen") / f"_{folder}"
     return Path(str(p)) if p.is_dir() else None
 
 
 def installed() -> bool:
-    """True when running from an installed wheel (the data is package data of ``codegen``)."""
+    """True when running from an installed wheel (the data is package data of ``flexlink.codegen``)."""
     return _installed_path("templates") is not None
 
 

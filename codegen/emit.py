@@ -1,12 +1,11 @@
 """Emission helpers shared by the symbolic and the scalable paths: a function as CSE'd outputs with the
 prelude it needs, kept symbolic until a backend's printer writes it (C or Python for CasADi)."""
-from __future__ import annotations
 
-from typing import Dict
+from __future__ import annotations
 
 import sympy as sp
 
-__all__ = ["_c", "_py", "_cse", "_function", "_composed", "_prelude", "_symmetric", "_dense"]
+__all__ = ["_c", "_composed", "_cse", "_dense", "_function", "_prelude", "_py", "_symmetric"]
 
 
 def _c(expr) -> str:
@@ -35,8 +34,9 @@ def _kept_prelude(prelude, exprs):
     return keep
 
 
-def _function(name: str, doc: str, args: str, outputs, prelude, static: bool = False,
-              batch_size: int = 0, cse=None) -> Dict:
+def _function(
+    name: str, doc: str, args: str, outputs, prelude, static: bool = False, batch_size: int = 0, cse=None
+) -> dict:
     """One emitted function: ``outputs`` is ``[(array, index, expr)]``, CSE'd jointly.
 
     ``prelude`` is ``[(symbol, rhs, depends_on)]`` in order (``rhs`` an expression or an array
@@ -48,15 +48,21 @@ def _function(name: str, doc: str, args: str, outputs, prelude, static: bool = F
     temps, reduced = cse or _cse(outputs)
     ops = sum(sp.count_ops(e) for _, e in temps) + sum(sp.count_ops(e) for e in reduced)
     return {
-        "name": name, "doc": doc, "args": args, "static": static, "ops": int(ops), "batch": batch_size,
+        "name": name,
+        "doc": doc,
+        "args": args,
+        "static": static,
+        "ops": int(ops),
+        "batch": batch_size,
         "unpack": _kept_prelude(prelude, exprs),
         "temps": [(str(t), e) for t, e in temps],
         "outputs": [(arr, i, e) for (arr, i, _), e in zip(outputs, reduced)],
     }
 
 
-def _composed(name: str, doc: str, args: str, pieces, free_exprs, prelude, static: bool = False,
-              batch_size: int = 0) -> Dict:
+def _composed(
+    name: str, doc: str, args: str, pieces, free_exprs, prelude, static: bool = False, batch_size: int = 0
+) -> dict:
     """One emitted function made of pieces that were CSE'd once for other functions (``terms`` from
     the CSE of ``mass_matrix`` and of ``bias``), so no expression is CSE'd twice.
 
@@ -91,7 +97,12 @@ def _composed(name: str, doc: str, args: str, pieces, free_exprs, prelude, stati
     outs = [(arr, i, e.xreplace(names)) for arr, i, e in outs]
     ops = sum(sp.count_ops(e) for _, e in kept) + sum(sp.count_ops(e) for _, _, e in outs)
     return {
-        "name": name, "doc": doc, "args": args, "static": static, "ops": int(ops), "batch": batch_size,
+        "name": name,
+        "doc": doc,
+        "args": args,
+        "static": static,
+        "ops": int(ops),
+        "batch": batch_size,
         "unpack": _kept_prelude(prelude, free_exprs),
         "temps": [(str(t), e) for t, e in kept],
         "outputs": outs,
@@ -118,8 +129,9 @@ def _recse(temps, outs):
                 order.append((sym, defs[sym]))
                 continue
             stack.append((sym, True))
-            stack += [(d, False) for d in sorted(defs[sym].free_symbols & defs.keys(), key=str, reverse=True)
-                      if d not in done]
+            stack += [
+                (d, False) for d in sorted(defs[sym].free_symbols & defs.keys(), key=str, reverse=True) if d not in done
+            ]
     n = len(temps)
     return order, [(arr, i, e) for (arr, i, _), e in zip(outs, reduced[n:])]
 

@@ -1,4 +1,5 @@
 """Evaluate a symbolic chain model numerically (sympy ``lambdify``): for checks and benchmarks."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -6,6 +6,7 @@ model hash over the topology, ``codegen/`` and ``templates/``; files whose text 
 not rewritten (derivations come from the cache, so an unchanged model costs only its CSE).  ``--check`` writes nothing, re-renders every model and
 fails when any file would change (CI's staleness check).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -13,14 +14,14 @@ import os
 import pickle
 import sys
 import time
-from pathlib import Path
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Dict, List
+from pathlib import Path
 
 import sympy as sp
 
 from .chain import ChainModel, Topology, chain_model, relative_substitution
-from .data import SOURCE_ROOT as ROOT, data_path, installed, logical_name
+from .data import data_path, installed, logical_name
 from .emit import _c, _composed, _cse, _dense, _function, _prelude, _py, _symmetric
 
 try:
@@ -34,7 +35,7 @@ GENERATED = data_path("generated")
 TEMPLATES = data_path("templates")
 CODEGEN = Path(__file__).resolve().parent
 
-__all__ = ["derive", "render_model", "generate_main", "source_hash", "load_topology"]
+__all__ = ["derive", "generate_main", "load_topology", "render_model", "source_hash"]
 
 
 def _hash_files(paths) -> str:
@@ -60,13 +61,17 @@ def source_hash(include_templates: bool = True) -> str:
     return _hash_files(files)
 
 
-def model_hash(topology: Topology, shash: str = None, assembly: str = "symbolic") -> str:
+def model_hash(topology: Topology, shash: str | None = None, assembly: str = "symbolic") -> str:
     """Hash of a generated model: its topology and the codegen/ + templates/ sources
     (``assembly = "noc"``: the scalable path's own sources, ``kernels.KERNEL_SOURCES``)."""
     if assembly == "noc":
         from .kernels import KERNEL_SOURCES
-        files = [CODEGEN / n for n in KERNEL_SOURCES] + [TEMPLATES / t for t in NOC_TEMPLATES.values()] + \
-            [TEMPLATES / "c/noc_chain.c", TEMPLATES / "casadi/noc_chain.py"]
+
+        files = (
+            [CODEGEN / n for n in KERNEL_SOURCES]
+            + [TEMPLATES / t for t in NOC_TEMPLATES.values()]
+            + [TEMPLATES / "c/noc_chain.c", TEMPLATES / "casadi/noc_chain.py"]
+        )
         return hashlib.sha256(f"{topology.name}|noc|{_hash_files(files)}".encode()).hexdigest()[:16]
     shash = shash or source_hash()
     return hashlib.sha256(f"{topology.name}|{shash}".encode()).hexdigest()[:16]
@@ -74,7 +79,8 @@ def model_hash(topology: Topology, shash: str = None, assembly: str = "symbolic"
 
 def cache_dir() -> Path:
     base = os.environ.get("FLEXLINK_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "flexlink")
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "flexlink"
+    )
     return Path(base) / "derivations"
 
 
@@ -101,7 +107,7 @@ def load_topology(path: Path) -> Topology:
     raw = tomllib.loads(Path(path).read_text())
     unknown = set(raw) - {"modes", "gravity", "geometric_stiffening"}
     if unknown:
-        raise ValueError(f"{path.name}: unknown key {sorted(unknown)[0]!r}")
+        raise ValueError(f"{path.name}: unknown key {min(unknown)!r}")
     gs = raw.get("geometric_stiffening", ())
     if isinstance(gs, bool):
         gs = (gs,) * len(raw["modes"])
@@ -110,19 +116,20 @@ def load_topology(path: Path) -> Topology:
 
 # ----------------------------------------------------------------------------------- emission
 
+
 @dataclass(frozen=True)
 class Backend:
     """An emission target: a printer (sympy expression -> source text; array references such as
     ``p[3]`` pass through) and its templates (``{output file: template}``, ``{name}`` the model's C name)."""
+
     name: str
     printer: Callable[[object], str]
-    templates: Dict[str, str]
+    templates: dict[str, str]
 
 
 # The one table of emission backends: a new target is a printer, its templates and a row here.
-BACKENDS: Dict[str, Backend] = {
-    "c": Backend("c", _c, {"{name}.h": "c/model.h.j2", "{name}.c": "c/model.c.j2",
-                           "{name}.cdef": "c/model.cdef.j2"}),
+BACKENDS: dict[str, Backend] = {
+    "c": Backend("c", _c, {"{name}.h": "c/model.h.j2", "{name}.c": "c/model.c.j2", "{name}.cdef": "c/model.cdef.j2"}),
     "casadi": Backend("casadi", _py, {"{name}_casadi.py": "casadi/model.py.j2"}),
 }
 
@@ -153,8 +160,13 @@ def _API(nq: int, r: int):
         ("abs_stiffness", "K^ (2-54), absolute coordinates, row-major nq x nq", ZZP, False, nq * nq),
         ("abs_input_matrix", "B^(Z_D) (2-37 ... 2-41), absolute coordinates, row-major nq x r", ZZP, False, nq * r),
         ("abs_terms", "M^ (lower triangle) and b = B^ u - F^ - K^ z: M^ z'' = b", ZT, True, 0),
-        ("rigid_terms", "the rigid counterpart (modes 0, parameters p_rigid): M (full) and F",
-         "const double *q, const double *qd, const double *p, double *M, double *F", False, 0),
+        (
+            "rigid_terms",
+            "the rigid counterpart (modes 0, parameters p_rigid): M (full) and F",
+            "const double *q, const double *qd, const double *p, double *M, double *F",
+            False,
+            0,
+        ),
     ]
 
 
@@ -166,8 +178,9 @@ def _API(nq: int, r: int):
 COMPOSED = {"terms": ("mass_matrix", "bias"), "abs_terms": ("abs_mass_matrix", "abs_bias")}
 
 
-def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel,
-                    relative_angles: bool = True, shared_cse: bool = True) -> List[Dict]:
+def model_functions(
+    topology: Topology, model: ChainModel, rigid: ChainModel, relative_angles: bool = True, shared_cse: bool = True
+) -> list[dict]:
     """Every emitted function of one model (the C and CasADi templates render the same list).
 
     ``relative_angles=False`` emits every function in the absolute angles (the form before the
@@ -219,8 +232,10 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel,
         "bias": lambda: (_dense("out", Finv), rel),
         "stiffness": lambda: (_dense("out", model.K), rel),
         "input_matrix": lambda: (_dense("out", model.B), rel),
-        "terms": lambda: (_symmetric("M", Minv, lower_only=True)
-                          + _dense("b", invF(model.B * U - model.F - model.K * q)), rel_u),
+        "terms": lambda: (
+            _symmetric("M", Minv, lower_only=True) + _dense("b", invF(model.B * U - model.F - model.K * q)),
+            rel_u,
+        ),
         "energy": lambda: (_dense("out", invF(outs["energy"])), rel),
         "tips": lambda: (_dense("out", outs["tips"]), rel),
         "tip_velocities": lambda: (_dense("out", outs["tip_velocities"]), rel),
@@ -231,13 +246,17 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel,
         "abs_bias": lambda: (_dense("out", FDinv), absolute),
         "abs_stiffness": lambda: (_dense("out", model.K_D), absolute),
         "abs_input_matrix": lambda: (_dense("out", model.B_D), absolute),
-        "abs_terms": lambda: (_symmetric("M", MDinv, lower_only=True)
-                              + _dense("b", invF(model.B_D * U - model.F_D - model.K_D * z)), absolute_u),
+        "abs_terms": lambda: (
+            _symmetric("M", MDinv, lower_only=True) + _dense("b", invF(model.B_D * U - model.F_D - model.K_D * z)),
+            absolute_u,
+        ),
         "rigid_terms": lambda: (_symmetric("M", inv(rigid.M)) + _dense("F", invF(rigid.F)), rigid_u),
     }
     # b = lin - F with lin = B u - K q (the same invariant rewrite as F: it is linear)
-    linear = {"terms": (lambda: invF(model.B * U - model.K * q), Minv, rel_u),
-              "abs_terms": (lambda: invF(model.B_D * U - model.K_D * z), MDinv, absolute_u)}
+    linear = {
+        "terms": (lambda: invF(model.B * U - model.K * q), Minv, rel_u),
+        "abs_terms": (lambda: invF(model.B_D * U - model.K_D * z), MDinv, absolute_u),
+    }
     cses, fns = {}, []
     for name, doc, args, static, batch in _API(nq, r):
         if shared_cse and name in COMPOSED:
@@ -245,8 +264,10 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel,
             lin, Mx, prelude = linear[name]
             lin = lin()
             lower = _symmetric("M", Mx, lower_only=True)  # the first entries of mass_matrix's outputs
-            pieces = [(tM, [(arr, i, e) for (arr, i, _), e in zip(lower, rM)]),
-                      (tF, [("b", k, lin[k] - e) for k, e in enumerate(rF)])]
+            pieces = [
+                (tM, [(arr, i, e) for (arr, i, _), e in zip(lower, rM)]),
+                (tF, [("b", k, lin[k] - e) for k, e in enumerate(rF)]),
+            ]
             free = [e for _, _, e in lower] + list(lin) + [e for _, _, e in body[COMPOSED[name][1]]()[0]]
             fns.append(_composed(name, doc, args, pieces, free, prelude, static=static, batch_size=batch))
             continue
@@ -262,7 +283,7 @@ def model_functions(topology: Topology, model: ChainModel, rigid: ChainModel,
 COMPILE_UNITS = 2
 
 
-def assign_units(functions: List[Dict], units: int = COMPILE_UNITS) -> None:
+def assign_units(functions: list[dict], units: int = COMPILE_UNITS) -> None:
     """Set ``f["unit"]`` of every function: static ones in unit 0, then the others largest first,
     each into the unit with the fewest ops so far (deterministic: ties by the list's order)."""
     load = [0] * units
@@ -273,8 +294,15 @@ def assign_units(functions: List[Dict], units: int = COMPILE_UNITS) -> None:
         load[f["unit"]] += f["ops"]
 
 
-def render_model(topology: Topology, model: ChainModel, model_hash: str, source: str,
-                 rigid: ChainModel = None, relative_angles: bool = True, shared_cse: bool = True) -> Dict[str, str]:
+def render_model(
+    topology: Topology,
+    model: ChainModel,
+    model_hash: str,
+    source: str,
+    rigid: ChainModel = None,
+    relative_angles: bool = True,
+    shared_cse: bool = True,
+) -> dict[str, str]:
     """The generated files of one model, as ``{filename: text}``."""
     import jinja2
 
@@ -284,15 +312,26 @@ def render_model(topology: Topology, model: ChainModel, model_hash: str, source:
     nq = len(model.q)
     functions = model_functions(topology, model, rigid, relative_angles, shared_cse)
     assign_units(functions)
-    ctx = dict(name=name, source=source, r=topology.r, modes=list(topology.modes),
-               gravity=topology.gravity, model_hash=model_hash, nq=nq,
-               coords=[str(c) for c in model.q], abs_coords=[str(c) for c in model.ZD],
-               params=[str(s) for s in model.params], rigid_params=[str(s) for s in rigid.params],
-               functions=functions, units=COMPILE_UNITS)
+    ctx = {
+        "name": name,
+        "source": source,
+        "r": topology.r,
+        "modes": list(topology.modes),
+        "gravity": topology.gravity,
+        "model_hash": model_hash,
+        "nq": nq,
+        "coords": [str(c) for c in model.q],
+        "abs_coords": [str(c) for c in model.ZD],
+        "params": [str(s) for s in model.params],
+        "rigid_params": [str(s) for s in rigid.params],
+        "functions": functions,
+        "units": COMPILE_UNITS,
+    }
     texts = {}
     for backend in BACKENDS.values():
-        env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True,
-                                 undefined=jinja2.StrictUndefined)
+        env = jinja2.Environment(
+            loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True, undefined=jinja2.StrictUndefined
+        )
         env.filters["code"] = backend.printer
         for pattern, template in backend.templates.items():
             texts[pattern.format(name=name)] = env.get_template(template).render(**ctx)
@@ -300,10 +339,15 @@ def render_model(topology: Topology, model: ChainModel, model_hash: str, source:
 
 
 # the scalable path's files: the same header and cdef as the symbolic models, its own C
-NOC_TEMPLATES = {"{name}.h": "c/model.h.j2", "{name}.c": "c/noc_model.c.j2", "{name}.cdef": "c/model.cdef.j2",
-                 "{name}_casadi.py": "casadi/noc_model.py.j2"}
+NOC_TEMPLATES = {
+    "{name}.h": "c/model.h.j2",
+    "{name}.c": "c/noc_model.c.j2",
+    "{name}.cdef": "c/model.cdef.j2",
+    "{name}_casadi.py": "casadi/noc_model.py.j2",
+}
 
-def render_noc_model(topology: Topology, model_hash: str, source: str) -> Dict[str, str]:
+
+def render_noc_model(topology: Topology, model_hash: str, source: str) -> dict[str, str]:
     """The scalable path's files of ``topology``: one-link kernels, the chain assembled in C."""
     import jinja2
 
@@ -313,22 +357,44 @@ def render_noc_model(topology: Topology, model_hash: str, source: str) -> Dict[s
     links, rigid_links = link_layouts(topology), link_layouts(topology, rigid=True)
     kernels = kernel_functions([l.key for l in links + rigid_links])
     nq = sum(1 + n for n in topology.modes)
-    coords = [f"q{i + 1}" for i in range(topology.r)] + \
-        [f"lam{i + 1}_{j + 1}" for i, n in enumerate(topology.modes) for j in range(n)]
-    abs_coords = [c for i, n in enumerate(topology.modes) for c in [f"th{i + 1}"] + [f"lam{i + 1}_{j + 1}" for j in range(n)]]
+    coords = [f"q{i + 1}" for i in range(topology.r)] + [
+        f"lam{i + 1}_{j + 1}" for i, n in enumerate(topology.modes) for j in range(n)
+    ]
+    abs_coords = [
+        c for i, n in enumerate(topology.modes) for c in [f"th{i + 1}"] + [f"lam{i + 1}_{j + 1}" for j in range(n)]
+    ]
     from .symbols import link_symbols, parameter_layout
-    params = parameter_layout([link_symbols(i + 1, n, gs) for i, (n, gs) in
-                               enumerate(zip(topology.modes, topology.stiffening))])
+
+    params = parameter_layout(
+        [link_symbols(i + 1, n, gs) for i, (n, gs) in enumerate(zip(topology.modes, topology.stiffening))]
+    )
     rigid_params = parameter_layout([link_symbols(i + 1, 0) for i in range(topology.r)])
-    functions = [dict(name=n, doc=d, args=a, static=st, batch=b, ops="assembled in C from the kernels")
-                 for n, d, a, st, b in _API(nq, topology.r)]
-    ctx = dict(name=name, source=source, r=topology.r, modes=list(topology.modes), gravity=topology.gravity,
-               model_hash=model_hash, nq=nq, coords=coords, abs_coords=abs_coords,
-               params=[str(s) for s in params], rigid_params=[str(s) for s in rigid_params],
-               functions=functions, kernels=kernels, links=links, rigid_links=rigid_links,
-               nmax=max(topology.modes), units=1)
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True,
-                             undefined=jinja2.StrictUndefined)
+    functions = [
+        {"name": n, "doc": d, "args": a, "static": st, "batch": b, "ops": "assembled in C from the kernels"}
+        for n, d, a, st, b in _API(nq, topology.r)
+    ]
+    ctx = {
+        "name": name,
+        "source": source,
+        "r": topology.r,
+        "modes": list(topology.modes),
+        "gravity": topology.gravity,
+        "model_hash": model_hash,
+        "nq": nq,
+        "coords": coords,
+        "abs_coords": abs_coords,
+        "params": [str(s) for s in params],
+        "rigid_params": [str(s) for s in rigid_params],
+        "functions": functions,
+        "kernels": kernels,
+        "links": links,
+        "rigid_links": rigid_links,
+        "nmax": max(topology.modes),
+        "units": 1,
+    }
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True, undefined=jinja2.StrictUndefined
+    )
     out = {}
     for pattern, t in NOC_TEMPLATES.items():
         env.filters["code"] = _py if t.startswith("casadi/") else _c
@@ -338,9 +404,11 @@ def render_noc_model(topology: Topology, model_hash: str, source: str) -> Dict[s
 
 def generate_main(model_files=None, check: bool = False, force: bool = False) -> int:
     if installed() and not check:
-        print("flexlink generate: this is an installed copy, whose generated/ is read-only; run it in a "
-              "source checkout (models not in generated/ are derived into the cache on first use)",
-              file=sys.stderr)
+        print(
+            "flexlink generate: this is an installed copy, whose generated/ is read-only; run it in a "
+            "source checkout (models not in generated/ are derived into the cache on first use)",
+            file=sys.stderr,
+        )
         return 2
     files = [Path(f) for f in model_files] if model_files else sorted(MODELS.glob("*.toml"))
     if not files:
@@ -356,8 +424,12 @@ def generate_main(model_files=None, check: bool = False, force: bool = False) ->
             return 2
         mhash = model_hash(topo, shash)
         out = GENERATED / f.stem
-        if not check and not force and (out / "MODEL_HASH").is_file() and \
-                (out / "MODEL_HASH").read_text().strip() == mhash:
+        if (
+            not check
+            and not force
+            and (out / "MODEL_HASH").is_file()
+            and (out / "MODEL_HASH").read_text().strip() == mhash
+        ):
             print(f"[{i}/{len(files)}] {f.stem}: unchanged (model hash {mhash}; --force re-emits)", flush=True)
             continue
         t0 = time.perf_counter()
@@ -368,8 +440,11 @@ def generate_main(model_files=None, check: bool = False, force: bool = False) ->
         if check:
             # compare every file byte for byte: a hand edit is as stale as an old hash
             differ = [n for n, t in texts.items() if not (out / n).is_file() or (out / n).read_text() != t]
-            extra = [p.name for p in out.glob("*") if p.name not in texts and p.name != "__pycache__"] \
-                if out.is_dir() else []  # bytecode of the CasADi module is not an emitted file
+            extra = (
+                [p.name for p in out.glob("*") if p.name not in texts and p.name != "__pycache__"]
+                if out.is_dir()
+                else []
+            )  # bytecode of the CasADi module is not an emitted file
             if differ or extra:
                 stale.append(f.stem)
                 print(f"[{i}/{len(files)}] {f.stem}: STALE ({', '.join(differ + extra)})")
@@ -383,8 +458,11 @@ def generate_main(model_files=None, check: bool = False, force: bool = False) ->
                 (out / name).write_text(text)
                 written.append(name)
         what = f"wrote {', '.join(written)}" if written else "unchanged"
-        print(f"[{i}/{len(files)}] {f.stem}: {what} (model {mhash}; derivation {t1 - t0:.1f} s, "
-              f"emission {time.perf_counter() - t1:.1f} s)", flush=True)
+        print(
+            f"[{i}/{len(files)}] {f.stem}: {what} (model {mhash}; derivation {t1 - t0:.1f} s, "
+            f"emission {time.perf_counter() - t1:.1f} s)",
+            flush=True,
+        )
     if stale:
         print(f"generated/ is stale for: {', '.join(stale)} (run 'make generate')", file=sys.stderr)
         return 1

@@ -20,10 +20,10 @@ complement ``T = dZ/dZ_D`` is built from the tip Jacobians, ``M^ = sum T_i' M_i 
 Kernels depend only on ``(modes, stiffening, gravity)``, so a ten-link arm of identical links
 compiles one kernel.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Dict, List
 
 import sympy as sp
 
@@ -32,7 +32,7 @@ from .emit import _dense, _function, _prelude
 from .sflmb import sflmb
 from .symbols import link_symbols
 
-__all__ = ["KernelKey", "LinkLayout", "kernel_functions", "link_layouts", "KERNEL_SOURCES"]
+__all__ = ["KERNEL_SOURCES", "KernelKey", "LinkLayout", "kernel_functions", "link_layouts"]
 
 # what the scalable path's emitted code depends on (its model hash); see generate.model_hash
 KERNEL_SOURCES = ("symbols.py", "trig.py", "sflmb.py", "chain.py", "kernels.py", "emit.py", "generate.py")
@@ -52,20 +52,21 @@ class KernelKey:
 @dataclass(frozen=True)
 class LinkLayout:
     """Where link ``i``'s numbers are: its parameter slice in ``p`` and its coordinates in ``z``/``q``."""
+
     key: KernelKey
-    po: int       # offset of the link's slice in p
-    zo: int       # Z_D index of th_i (its lam follow)
-    lo: int       # q index of lam_i1 (q = [theta_1..theta_r, Lambda])
-    iL: int       # positions inside the slice
+    po: int  # offset of the link's slice in p
+    zo: int  # Z_D index of th_i (its lam follow)
+    lo: int  # q index of lam_i1 (q = [theta_1..theta_r, Lambda])
+    iL: int  # positions inside the slice
     iphiL: int
     idphiL: int
     iK: int
     icj: int
     ibeta: int
-    np: int       # the slice's length
+    np: int  # the slice's length
 
 
-def link_layouts(topology: Topology, rigid: bool = False) -> List[LinkLayout]:
+def link_layouts(topology: Topology, rigid: bool = False) -> list[LinkLayout]:
     """The link table of ``topology`` (``rigid``: the rigid counterpart, every link with 0 modes)."""
     out = []
     po = zo = 0
@@ -76,9 +77,21 @@ def link_layouts(topology: Topology, rigid: bool = False) -> List[LinkLayout]:
         ls = link_symbols(1, n, gs)
         names = [str(s) for s in ls.parameters()]
         idx = names.index
-        out.append(LinkLayout(KernelKey(n, gs, topology.gravity), po, zo, lo, idx("L1"),
-                              idx("phiL1_1") if n else 0, idx("dphiL1_1") if n else 0,
-                              idx("K1_11") if n else 0, idx("cj1"), idx("beta1"), len(names)))
+        out.append(
+            LinkLayout(
+                KernelKey(n, gs, topology.gravity),
+                po,
+                zo,
+                lo,
+                idx("L1"),
+                idx("phiL1_1") if n else 0,
+                idx("dphiL1_1") if n else 0,
+                idx("K1_11") if n else 0,
+                idx("cj1"),
+                idx("beta1"),
+                len(names),
+            )
+        )
         po += len(names)
         zo += 1 + n
         lo += n
@@ -100,25 +113,34 @@ def _kernel_exprs(key: KernelKey):
 
 def _args(inputs, outputs) -> str:
     """The C argument list: the inputs ``[(C type, name)]``, then each output as ``double *name``."""
-    return ", ".join([f"{t}{n}" if t.endswith("*") else f"{t} {n}" for t, n in inputs] +
-                     [f"double *{n}" for n in outputs])
+    return ", ".join(
+        [f"{t}{n}" if t.endswith("*") else f"{t} {n}" for t, n in inputs] + [f"double *{n}" for n in outputs]
+    )
 
 
 # The kernels of one link, by name suffix: (doc, inputs [(C type, name)], output arrays).  The C function
 # takes the inputs then the outputs; the CasADi form takes the inputs (``pyargs``) and returns the
 # outputs (``arrays``, with their sizes).  The docs with {n} and {size} are filled per key.
 KERNEL_TABLE = {
-    "body": ("SFLMB M (full, {size}x{size}) and h = C q' + G of one link with {n} modes",
-             [("const double *", "pl"), ("double", "g"), ("const double *", "x"), ("const double *", "v")],
-             ("M", "h")),
-    "tip": ("tip offset o, its Jacobian J in [th, lam] (2 x (1+n)) and J' [th', lam']",
-            [("const double *", "pl"), ("const double *", "x"), ("const double *", "xd")], ("o", "J", "a")),
-    "pot": ("strain and gravity potential of the link on its base b = [X0, Y0]",
-            [("const double *", "pl"), ("double", "g"), ("const double *", "b"), ("const double *", "x")], ("V",)),
+    "body": (
+        "SFLMB M (full, {size}x{size}) and h = C q' + G of one link with {n} modes",
+        [("const double *", "pl"), ("double", "g"), ("const double *", "x"), ("const double *", "v")],
+        ("M", "h"),
+    ),
+    "tip": (
+        "tip offset o, its Jacobian J in [th, lam] (2 x (1+n)) and J' [th', lam']",
+        [("const double *", "pl"), ("const double *", "x"), ("const double *", "xd")],
+        ("o", "J", "a"),
+    ),
+    "pot": (
+        "strain and gravity potential of the link on its base b = [X0, Y0]",
+        [("const double *", "pl"), ("double", "g"), ("const double *", "b"), ("const double *", "x")],
+        ("V",),
+    ),
 }
 
 
-def kernel_functions(keys) -> List[Dict]:
+def kernel_functions(keys) -> list[dict]:
     """The emitted kernel functions (``generate._function`` dicts, CSE'd) of every key, in order."""
     fns = []
     for key in sorted(set(keys), key=lambda k: (k.n, k.gs, k.gravity)):
@@ -127,13 +149,21 @@ def kernel_functions(keys) -> List[Dict]:
         x = [ls.th, *ls.lam]
         v = [ls.dX0, ls.dY0, ls.dth, *ls.dlam]
         xd = [ls.dth, *ls.dlam]
-        parts = {"body": (_dense("M", M) + _dense("h", h), {"pl": pl, "x": x, "v": v}),
-                 "tip": (_dense("o", o) + _dense("J", J) + _dense("a", a), {"pl": pl, "x": x, "xd": xd}),
-                 "pot": (_dense("V", sp.Matrix([V])), {"pl": pl, "b": [ls.X0, ls.Y0], "x": x})}
+        parts = {
+            "body": (_dense("M", M) + _dense("h", h), {"pl": pl, "x": x, "v": v}),
+            "tip": (_dense("o", o) + _dense("J", J) + _dense("a", a), {"pl": pl, "x": x, "xd": xd}),
+            "pot": (_dense("V", sp.Matrix([V])), {"pl": pl, "b": [ls.X0, ls.Y0], "x": x}),
+        }
         for kind, (doc, inputs, outputs) in KERNEL_TABLE.items():
             exprs, arrays = parts[kind]
-            f = _function(f"{key.cname}_{kind}", doc.format(n=key.n, size=M.shape[0]), _args(inputs, outputs),
-                          exprs, _prelude(arrays), static=True)
+            f = _function(
+                f"{key.cname}_{kind}",
+                doc.format(n=key.n, size=M.shape[0]),
+                _args(inputs, outputs),
+                exprs,
+                _prelude(arrays),
+                static=True,
+            )
             sizes = {}
             for arr, i, _ in f["outputs"]:
                 sizes[arr] = max(sizes.get(arr, 0), i + 1)

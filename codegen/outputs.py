@@ -1,12 +1,11 @@
 """Output expressions of a chain model: energy, link tips, end-effector position and velocity, the
-rigid shadow and the chord angles ``r = theta + W Lambda`` (MODEL.md 5, 6; thesis 5-14 ... 6-16).
+rigid shadow and the chord angles ``r = theta + W Lambda`` (docs/derivation.md, sections 5 and 6; thesis 5-14 ... 6-16).
 
 Every expression is written in the absolute angles ``th_i``, their rates ``dth_i`` and the modal
 coordinates, exactly like the chain matrices, so the emitters unpack them from ``q, qd`` the same way.
 """
-from __future__ import annotations
 
-from typing import Dict
+from __future__ import annotations
 
 import sympy as sp
 
@@ -15,7 +14,7 @@ from .chain import ChainModel, tip_offsets
 __all__ = ["chain_outputs"]
 
 
-def chain_outputs(model: ChainModel) -> Dict[str, sp.Matrix]:
+def chain_outputs(model: ChainModel) -> dict[str, sp.Matrix]:
     """``{energy (1), potential (1), tips (2r), tip_velocities (2r), end_effector (4: x, y, vx, vy),
     shadow (2), chord (r)}``."""
     links = model.links

@@ -1,4 +1,4 @@
-"""One flexible link on a moving base (SFLMB, MODEL.md section 3, thesis section 2.2).
+"""One flexible link on a moving base (SFLMB, docs/derivation.md section 3, thesis section 2.2).
 
 The energies are written for a material point ``p(x) = P0 + R(theta) [x, w(x)]`` and integrated
 over the link symbolically: the integrand is a polynomial in ``x`` and the shape values
@@ -7,18 +7,18 @@ over the link symbolically: the integrand is a polynomial in ``x`` and the shape
 follow from Lagrange's equations: ``M`` as the Hessian of ``T`` in the rates, ``C`` from the
 Christoffel symbols of ``M`` (Remark 2.1), ``G`` and ``K`` from ``V``.
 """
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Dict, List, Sequence
 
 import sympy as sp
 
 from .symbols import GRAVITY, LinkSymbols
 from .trig import reduce_trig
 
-__all__ = ["SFLMB", "rotation", "integrate_over_link", "sflmb_energies", "sflmb",
-           "christoffel_matrix", "lagrange_bias"]
+__all__ = ["SFLMB", "christoffel_matrix", "integrate_over_link", "lagrange_bias", "rotation", "sflmb", "sflmb_energies"]
 
 _X = sp.Symbol("x_", real=True)  # position along the link
 
@@ -27,7 +27,7 @@ def rotation(theta) -> sp.Matrix:
     return sp.Matrix([[sp.cos(theta), -sp.sin(theta)], [sp.sin(theta), sp.cos(theta)]])
 
 
-def _shape_symbols(n: int) -> List[sp.Symbol]:
+def _shape_symbols(n: int) -> list[sp.Symbol]:
     return [sp.Symbol(f"phi_{j + 1}_", real=True) for j in range(n)]
 
 
@@ -41,7 +41,7 @@ def _psi_symbols(n: int) -> sp.Matrix:
 
 
 def foreshortening(lam, psi) -> sp.Expr:
-    """``u_c = -1/2 int_0^x (w')^2 dxi = -1/2 lam' psi(x) lam`` (MODEL.md section 8)."""
+    """``u_c = -1/2 int_0^x (w')^2 dxi = -1/2 lam' psi(x) lam`` (docs/derivation.md, section 8)."""
     lv = sp.Matrix(lam)
     return -(lv.T * psi * lv)[0, 0] / 2
 
@@ -49,8 +49,10 @@ def foreshortening(lam, psi) -> sp.Expr:
 def truncate_order(expr: sp.Expr, coords, order: int = 2) -> sp.Expr:
     """Drop the monomials of total degree > ``order`` in ``coords`` (the consistent second-order model)."""
     poly = sp.Poly(sp.expand(expr), *coords)
-    return sum((c * sp.prod([g**e for g, e in zip(coords, mon)]) for mon, c in poly.terms()
-                if sum(mon) <= order), sp.Integer(0))
+    return sum(
+        (c * sp.prod([g**e for g, e in zip(coords, mon)]) for mon, c in poly.terms() if sum(mon) <= order),
+        sp.Integer(0),
+    )
 
 
 def integrate_gs(integrand: sp.Expr, ls: LinkSymbols, shape_syms, psi: sp.Matrix) -> sp.Expr:
@@ -78,7 +80,7 @@ def integrate_gs(integrand: sp.Expr, ls: LinkSymbols, shape_syms, psi: sp.Matrix
 
 def integrate_over_link(integrand: sp.Expr, ls: LinkSymbols, shape_syms: Sequence[sp.Symbol]) -> sp.Expr:
     """``int_0^L rho * integrand dx`` for a polynomial of degree <= 2 in ``x`` and the shapes."""
-    table: Dict[tuple, sp.Expr] = {}
+    table: dict[tuple, sp.Expr] = {}
     n = len(shape_syms)
     gens = [_X, *shape_syms]
 
@@ -90,11 +92,13 @@ def integrate_over_link(integrand: sp.Expr, ls: LinkSymbols, shape_syms: Sequenc
     table[key(1, *zero)] = ls.S
     table[key(2, *zero)] = ls.I
     for j in range(n):
-        e = zero.copy(); e[j] = 1
+        e = zero.copy()
+        e[j] = 1
         table[key(0, *e)] = ls.a[j]
         table[key(1, *e)] = ls.b[j]
         for k in range(n):
-            f = e.copy(); f[k] += 1
+            f = e.copy()
+            f[k] += 1
             table[key(0, *f)] = ls.Phi[j, k]
     poly = sp.Poly(sp.expand(integrand), *gens)
     out = sp.Integer(0)
@@ -174,18 +178,21 @@ def _sflmb_energies_gs(ls: LinkSymbols, gravity: bool, ph, w):
     v = p.jacobian(q) * sp.Matrix(qd)
     own = [*ls.lam, *ls.dlam]
     T_link = integrate_gs(truncate_order((v.T * v)[0, 0] / 2, own), ls, ph, psi)
-    tip_subs = {_X: ls.L, **{ph[j]: ls.phiL[j] for j in range(n)},
-                **{psi[j, k]: ls.PsiL[j, k] for j in range(n) for k in range(n)}}
+    tip_subs = {
+        _X: ls.L,
+        **{ph[j]: ls.phiL[j] for j in range(n)},
+        **{psi[j, k]: ls.PsiL[j, k] for j in range(n) for k in range(n)},
+    }
     vt = v.subs(tip_subs)
     slope_rate = ls.dth + sum((ls.dphiL[j] * ls.dlam[j] for j in range(n)), sp.Integer(0))
-    T = (T_link + ls.mt * truncate_order((vt.T * vt)[0, 0] / 2, own) + ls.Jt * slope_rate**2 / 2
-         + ls.Ih * ls.dth**2 / 2)
+    T = T_link + ls.mt * truncate_order((vt.T * vt)[0, 0] / 2, own) + ls.Jt * slope_rate**2 / 2 + ls.Ih * ls.dth**2 / 2
     lam = sp.Matrix(ls.lam)
     V_strain = (lam.T * ls.K * lam)[0, 0] / 2
     if gravity:
         Y = p[1]
-        V_gravity = GRAVITY * (integrate_gs(truncate_order(Y, own), ls, ph, psi)
-                               + ls.mt * truncate_order(Y.subs(tip_subs), own))
+        V_gravity = GRAVITY * (
+            integrate_gs(truncate_order(Y, own), ls, ph, psi) + ls.mt * truncate_order(Y.subs(tip_subs), own)
+        )
     else:
         V_gravity = sp.Integer(0)
     return sp.expand(T), V_strain, sp.expand(V_gravity)

@@ -4,10 +4,10 @@ A generated model depends only on the topology (links, modes per link, gravity);
 value below is a runtime parameter.  ``parameter_layout`` fixes the order of the parameter vector
 that generated code and the numeric path share.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import List
 
 import sympy as sp
 
@@ -18,7 +18,7 @@ __all__ = ["LinkSymbols", "link_symbols", "parameter_layout"]
 class LinkSymbols:
     """Parameters of link ``i`` with ``n`` modes.
 
-    ``m, S, I, a_j, b_j, Phi_jk`` are the integrals of the link's own ``rho`` (MODEL.md section 2);
+    ``m, S, I, a_j, b_j, Phi_jk`` are the integrals of the link's own ``rho`` (docs/derivation.md, section 2);
     ``mt, Jt`` its tip body; ``Ih`` the hub/rotor at its base; ``K_jk`` its modal stiffness;
     ``phiL_j, dphiL_j`` the shapes' tip values and slopes; ``cj`` the joint viscous damping and
     ``beta`` the Rayleigh factor ``2 zeta / omega_1`` of its modal damping ``beta K lam'``.
@@ -30,12 +30,12 @@ class LinkSymbols:
     m: sp.Symbol
     S: sp.Symbol
     I: sp.Symbol
-    a: List[sp.Symbol]
-    b: List[sp.Symbol]
+    a: list[sp.Symbol]
+    b: list[sp.Symbol]
     Phi: sp.Matrix
     K: sp.Matrix
-    phiL: List[sp.Symbol]
-    dphiL: List[sp.Symbol]
+    phiL: list[sp.Symbol]
+    dphiL: list[sp.Symbol]
     mt: sp.Symbol
     Jt: sp.Symbol
     Ih: sp.Symbol
@@ -45,12 +45,12 @@ class LinkSymbols:
     X0: sp.Symbol = None
     Y0: sp.Symbol = None
     th: sp.Symbol = None
-    lam: List[sp.Symbol] = field(default_factory=list)
+    lam: list[sp.Symbol] = field(default_factory=list)
     dX0: sp.Symbol = None
     dY0: sp.Symbol = None
     dth: sp.Symbol = None
-    dlam: List[sp.Symbol] = field(default_factory=list)
-    # geometric stiffening (MODEL.md section 8): the foreshortening u_c(x) = -1/2 lam' psi(x) lam,
+    dlam: list[sp.Symbol] = field(default_factory=list)
+    # geometric stiffening (docs/derivation.md, section 8): the foreshortening u_c(x) = -1/2 lam' psi(x) lam,
     # psi_jk(x) = int_0^x phi_j' phi_k' dxi, enters through Dg = int rho psi dx, Eg = int rho x psi dx
     # and PsiL = psi(L) (tip body and the next link's base); None when the link has no stiffening
     gs: bool = False
@@ -59,14 +59,14 @@ class LinkSymbols:
     PsiL: sp.Matrix = None
 
     @property
-    def q(self) -> List[sp.Symbol]:
+    def q(self) -> list[sp.Symbol]:
         return [self.X0, self.Y0, self.th, *self.lam]
 
     @property
-    def qd(self) -> List[sp.Symbol]:
+    def qd(self) -> list[sp.Symbol]:
         return [self.dX0, self.dY0, self.dth, *self.dlam]
 
-    def parameters(self) -> List[sp.Symbol]:
+    def parameters(self) -> list[sp.Symbol]:
         """This link's slice of the parameter vector, in layout order."""
         out = [self.L, self.m, self.S, self.I, *self.a, *self.b]
         n = self.n
@@ -94,10 +94,11 @@ def link_symbols(i: int, n: int, gs: bool = False) -> LinkSymbols:
     ``gs``: the link carries geometric stiffening (only meaningful with ``n > 0``)."""
     if n < 0:
         raise ValueError("modes must be >= 0")
-    R = dict(real=True)
+    R = {"real": True}
     p = f"{i}"
     s = LinkSymbols(
-        i=i, n=n,
+        i=i,
+        n=n,
         L=sp.Symbol(f"L{p}", positive=True),
         m=sp.Symbol(f"m{p}", positive=True),
         S=sp.Symbol(f"S{p}", positive=True),
@@ -127,9 +128,9 @@ def link_symbols(i: int, n: int, gs: bool = False) -> LinkSymbols:
 GRAVITY = sp.Symbol("g", real=True)
 
 
-def parameter_layout(links: List[LinkSymbols]) -> List[sp.Symbol]:
+def parameter_layout(links: list[LinkSymbols]) -> list[sp.Symbol]:
     """The full parameter vector: every link's slice in order, then gravity ``g``."""
-    out: List[sp.Symbol] = []
+    out: list[sp.Symbol] = []
     for ls in links:
         out += ls.parameters()
     return out + [GRAVITY]

@@ -4,11 +4,12 @@ After the rewrite every sine appears to at most the first power, and that repres
 trigonometric polynomial is unique, so two expressions are equal iff their reduced difference
 expands to zero.  Used to shorten derived matrices and to prove symbolic identities.
 """
+
 from __future__ import annotations
 
 import sympy as sp
 
-__all__ = ["reduce_trig", "is_zero"]
+__all__ = ["is_zero", "reduce_trig"]
 
 
 def reduce_trig(expr):

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.envs import FlexArmVectorEnv
+from flexlink.runtime.envs import FlexArmVectorEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = str(ROOT / "scenarios" / "ch2_ex3.toml")
@@ -66,7 +66,7 @@ def rollout(venv: FlexArmVectorEnv, gains: np.ndarray, seed: int = 0, open_loop=
 def quintic_actions(venv: FlexArmVectorEnv) -> np.ndarray:
     """The scenario's rigid inverse-dynamics quintic as actions held over each control period (the
     torque at its midpoint), divided by the torque limit."""
-    from runtime.model.paths import RestToRest
+    from flexlink.runtime.model.paths import RestToRest
     tk = venv.task
     inp = tk.scenario.input
     path = RestToRest(inp["initial"], inp["final"], inp["duration"], int(inp["path"][4:]))

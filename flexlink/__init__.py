@@ -1,7 +1,7 @@
 """flexlink: planar flexible-link manipulators, from symbolic derivation to compiled simulation.
 
-The public Python API, a thin layer over the pipeline's packages (``codegen`` derives and emits
-the models, ``runtime`` simulates and controls them)::
+The public Python API, a thin layer over the pipeline's sub-packages (``flexlink.codegen`` derives
+and emits the models, ``flexlink.runtime`` simulates and controls them)::
 
     import flexlink
     sc = flexlink.load_scenario("arm.toml")         # validated, as on the command line
@@ -17,42 +17,53 @@ the models, ``runtime`` simulates and controls them)::
 
 Names are imported on first use, so ``import flexlink`` stays cheap.
 """
+
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 
-from runtime.app.version import version as _version
+# In a source checkout the pipeline's folders (codegen/, runtime/) are top-level, beside this package,
+# and flexlink/codegen, flexlink/runtime are symbolic links to them; in a wheel they are real
+# sub-packages.  Where a checkout has no symbolic links (git on a file system without them writes
+# each link as a small text file), the parent folder joins the package's search path instead, so
+# ``flexlink.runtime`` is the same module either way.
+_HERE = Path(__file__).resolve().parent
+if not (_HERE / "runtime").is_dir() and (_HERE.parent / "runtime" / "__init__.py").is_file():
+    __path__.append(str(_HERE.parent))
+
+from flexlink.runtime.app.version import version as _version
 
 __version__ = _version()
 
 # public name -> (module, attribute)
 _API = {
-    "Arm": ("runtime.model.arm", "Arm"),
-    "Link": ("runtime.model.arm", "Link"),
-    "Scenario": ("runtime.app.scenario", "Scenario"),
-    "ScenarioError": ("runtime.app.scenario", "ScenarioError"),
-    "load_scenario": ("runtime.app.scenario", "load_scenario"),
-    "parse_scenario": ("runtime.app.scenario", "parse_scenario"),
-    "Run": ("runtime.app.run", "Run"),
-    "run_scenario": ("runtime.app.run", "run_scenario"),
-    "SimulationResult": ("runtime.sim.simulate", "SimulationResult"),
-    "NumericModel": ("runtime.model.numeric", "NumericModel"),
-    "parameter_vector": ("runtime.model.parameters", "parameter_vector"),
-    "parameter_names": ("runtime.model.parameters", "parameter_names"),
-    "frequencies": ("runtime.model.analysis", "frequencies"),
-    "transmission_zeros": ("runtime.model.analysis", "transmission_zeros"),
-    "compiled_model": ("runtime", "compiled_model"),
-    "load_model": ("runtime", "load_model"),
-    "casadi_functions": ("runtime", "casadi_functions"),
-    "BackendUnavailable": ("runtime.backends.select", "BackendUnavailable"),
-    "simulate": ("runtime.app.api", "simulate"),
-    "rhs": ("runtime.sim.dynamics", "rhs"),
-    "simulate_policy": ("runtime.sim.dynamics", "simulate_policy"),
-    "linearize": ("runtime.model.linearize", "linearize"),
-    "LinearModel": ("runtime.model.linearize", "LinearModel"),
-    "state_names": ("runtime.model.linearize", "state_names"),
-    "sweep": ("runtime.app.sweep", "sweep"),
-    "identify": ("runtime.app.identify", "identify"),
+    "Arm": ("flexlink.runtime.model.arm", "Arm"),
+    "Link": ("flexlink.runtime.model.arm", "Link"),
+    "Scenario": ("flexlink.runtime.app.scenario", "Scenario"),
+    "ScenarioError": ("flexlink.runtime.app.scenario", "ScenarioError"),
+    "load_scenario": ("flexlink.runtime.app.scenario", "load_scenario"),
+    "parse_scenario": ("flexlink.runtime.app.scenario", "parse_scenario"),
+    "Run": ("flexlink.runtime.app.run", "Run"),
+    "run_scenario": ("flexlink.runtime.app.run", "run_scenario"),
+    "SimulationResult": ("flexlink.runtime.sim.simulate", "SimulationResult"),
+    "NumericModel": ("flexlink.runtime.model.numeric", "NumericModel"),
+    "parameter_vector": ("flexlink.runtime.model.parameters", "parameter_vector"),
+    "parameter_names": ("flexlink.runtime.model.parameters", "parameter_names"),
+    "frequencies": ("flexlink.runtime.model.analysis", "frequencies"),
+    "transmission_zeros": ("flexlink.runtime.model.analysis", "transmission_zeros"),
+    "compiled_model": ("flexlink.runtime", "compiled_model"),
+    "load_model": ("flexlink.runtime", "load_model"),
+    "casadi_functions": ("flexlink.runtime", "casadi_functions"),
+    "BackendUnavailable": ("flexlink.runtime.backends.select", "BackendUnavailable"),
+    "simulate": ("flexlink.runtime.app.api", "simulate"),
+    "rhs": ("flexlink.runtime.sim.dynamics", "rhs"),
+    "simulate_policy": ("flexlink.runtime.sim.dynamics", "simulate_policy"),
+    "linearize": ("flexlink.runtime.model.linearize", "linearize"),
+    "LinearModel": ("flexlink.runtime.model.linearize", "LinearModel"),
+    "state_names": ("flexlink.runtime.model.linearize", "state_names"),
+    "sweep": ("flexlink.runtime.app.sweep", "sweep"),
+    "identify": ("flexlink.runtime.app.identify", "identify"),
 }
 
 __all__ = ["__version__", *_API]

@@ -7,7 +7,8 @@
 
 ``gymnasium.make("flexlink.gym:flexlink/FlexArm-v0", ...)`` imports it on the way.  See docs/gym.md.
 """
-from runtime.envs import ENV_ID, FlexArmEnv, FlexArmTask, FlexArmVectorEnv, register
+
+from flexlink.runtime.envs import ENV_ID, FlexArmEnv, FlexArmTask, FlexArmVectorEnv, register
 
 __all__ = ["ENV_ID", "FlexArmEnv", "FlexArmTask", "FlexArmVectorEnv"]
 

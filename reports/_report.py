@@ -11,7 +11,7 @@ rounding error straddles a printing boundary. So two versions of a report are th
   lists them in its last section, so a reader sees how each number is checked).
 
 Integers (no decimal point, no exponent) are counts and must be equal. Roots and conjugate pairs are
-printed in a canonical order by the scripts (``runtime.model.analysis.canonical_roots``), so order is
+printed in a canonical order by the scripts (``flexlink.runtime.model.analysis.canonical_roots``), so order is
 text. ``write_report`` leaves an existing report untouched when the new one is the same in this
 sense, so ``make reports`` on an unchanged tree leaves ``git status`` clean on any machine.
 """

@@ -16,16 +16,16 @@ sys.path.insert(0, str(ROOT / "reports"))
 
 from _report import write_report  # noqa: E402
 
-from runtime.model.analysis import (frequencies, linear_second_order, linear_state_space, rosenbrock_zeros,  # noqa: E402
+from flexlink.runtime.model.analysis import (frequencies, linear_second_order, linear_state_space, rosenbrock_zeros,  # noqa: E402
                               transmission_zeros)
-from runtime.model.arm import Arm  # noqa: E402
-from runtime.control.inversion import closed_loop_matrix  # noqa: E402
-from runtime.app.controllers import parse_redefinition_input  # noqa: E402
-from runtime.model.modes import beam_fe_frequencies  # noqa: E402
-from runtime.app.errors import RunError  # noqa: E402
-from runtime.app.run import run_scenario  # noqa: E402
-from runtime.app.scenario import ScenarioError, load_scenario  # noqa: E402
-from runtime.sim.simulate import deviation_index  # noqa: E402
+from flexlink.runtime.model.arm import Arm  # noqa: E402
+from flexlink.runtime.control.inversion import closed_loop_matrix  # noqa: E402
+from flexlink.runtime.app.controllers import parse_redefinition_input  # noqa: E402
+from flexlink.runtime.model.modes import beam_fe_frequencies  # noqa: E402
+from flexlink.runtime.app.errors import RunError  # noqa: E402
+from flexlink.runtime.app.run import run_scenario  # noqa: E402
+from flexlink.runtime.app.scenario import ScenarioError, load_scenario  # noqa: E402
+from flexlink.runtime.sim.simulate import deviation_index  # noqa: E402
 
 # every number is compared to one unit in its last printed digit (reports/_report.py)
 TOLERANCES = []

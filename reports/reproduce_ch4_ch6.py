@@ -20,14 +20,14 @@ OUT = out_dir()
 # every number is compared to one unit in its last printed digit (reports/_report.py)
 TOLERANCES: list = []
 
-from codegen.chain import Topology  # noqa: E402
-from runtime.model.analysis import frequencies  # noqa: E402
-from runtime.app.controllers import parse_controller_input  # noqa: E402
-from runtime.control.imc import build_closed_loop, design  # noqa: E402
-from runtime.app.run import run_scenario  # noqa: E402
-from runtime.app.scenario import ScenarioError, load_scenario  # noqa: E402
-from runtime.control.errors import DesignError  # noqa: E402
-from runtime.model.parameters import parameter_vector  # noqa: E402
+from flexlink.codegen.chain import Topology  # noqa: E402
+from flexlink.runtime.model.analysis import frequencies  # noqa: E402
+from flexlink.runtime.app.controllers import parse_controller_input  # noqa: E402
+from flexlink.runtime.control.imc import build_closed_loop, design  # noqa: E402
+from flexlink.runtime.app.run import run_scenario  # noqa: E402
+from flexlink.runtime.app.scenario import ScenarioError, load_scenario  # noqa: E402
+from flexlink.runtime.control.errors import DesignError  # noqa: E402
+from flexlink.runtime.model.parameters import parameter_vector  # noqa: E402
 
 FIG = OUT / "figures"
 KINDS = ("rlc", "imc")

@@ -17,13 +17,13 @@ OUT = out_dir()
 # every number is compared to one unit in its last printed digit (reports/_report.py)
 TOLERANCES: list = []
 
-from runtime.model.analysis import frequencies  # noqa: E402
-from runtime.verify.fe import cantilever_frequencies, free_frequencies, simulate_fe  # noqa: E402
-from runtime.model.numeric import NumericModel  # noqa: E402
-from runtime.app.scenario import load_scenario  # noqa: E402
-from runtime.sim.simulate import open_loop_input, run_open_loop  # noqa: E402
-from runtime.app.run import fe_model_runner  # noqa: E402
-from runtime.verify.verify_fe import memo_torque, verify  # noqa: E402
+from flexlink.runtime.model.analysis import frequencies  # noqa: E402
+from flexlink.runtime.verify.fe import cantilever_frequencies, free_frequencies, simulate_fe  # noqa: E402
+from flexlink.runtime.model.numeric import NumericModel  # noqa: E402
+from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.sim.simulate import open_loop_input, run_open_loop  # noqa: E402
+from flexlink.runtime.app.run import fe_model_runner  # noqa: E402
+from flexlink.runtime.verify.verify_fe import memo_torque, verify  # noqa: E402
 
 
 def main():

@@ -21,15 +21,15 @@ OUT = out_dir()
 # every number is compared to one unit in its last printed digit (reports/_report.py)
 TOLERANCES: list = []
 
-from runtime.app.run import run_scenario  # noqa: E402
-from runtime.app.scenario import load_scenario  # noqa: E402
-from runtime.model.analysis import transmission_zeros  # noqa: E402
-from runtime.model.arm import Arm  # noqa: E402
-from runtime.model.numeric import NumericModel, rigid_end_effector  # noqa: E402
-from runtime.sim.simulate import (deviation_index, open_loop_input, rigid_inverse_dynamics_torque,  # noqa: E402
+from flexlink.runtime.app.run import run_scenario  # noqa: E402
+from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.model.analysis import transmission_zeros  # noqa: E402
+from flexlink.runtime.model.arm import Arm  # noqa: E402
+from flexlink.runtime.model.numeric import NumericModel, rigid_end_effector  # noqa: E402
+from flexlink.runtime.sim.simulate import (deviation_index, open_loop_input, rigid_inverse_dynamics_torque,  # noqa: E402
                                   run_open_loop)
-from runtime.verify.fe import simulate_fe  # noqa: E402
-from runtime.verify.verify_fe import memo_torque  # noqa: E402
+from flexlink.runtime.verify.fe import simulate_fe  # noqa: E402
+from flexlink.runtime.verify.verify_fe import memo_torque  # noqa: E402
 
 # ch2 Ex3's FE: 16 two-node elements per link at 0.2 ms, the resolution reports/fe.md converges to
 # (its joint angles move 1.2e-3 rad from 8 to 16 elements, well below the 0.03 rad gap studied here)

@@ -18,11 +18,11 @@ OUT = out_dir()
 # every number is compared to one unit in its last printed digit (reports/_report.py)
 TOLERANCES: list = []
 
-from runtime.model.arm import Arm, Link  # noqa: E402
-from runtime.verify.fe_prescribed import cantilever_frequencies_gravity, simulate_fe_prescribed  # noqa: E402
-from runtime.model.numeric import NumericModel  # noqa: E402
-from runtime.sim.prescribed import SpinUp, held_joint_frequencies, run_prescribed, tip_deflections  # noqa: E402
-from runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.model.arm import Arm, Link  # noqa: E402
+from flexlink.runtime.verify.fe_prescribed import cantilever_frequencies_gravity, simulate_fe_prescribed  # noqa: E402
+from flexlink.runtime.model.numeric import NumericModel  # noqa: E402
+from flexlink.runtime.sim.prescribed import SpinUp, held_joint_frequencies, run_prescribed, tip_deflections  # noqa: E402
+from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
 
 OMEGAS = (4.0, 6.0, 10.0)
 T_FINAL = 20.0
@@ -162,7 +162,7 @@ def main():
     out += ["## Gravity pre-stress: first frequency of the clamped link", "",
             f"The same link clamped at its hub, g = {g:g} m/s^2 (rho A g L^3 / EI = "
             f"{base.mass_per_length * g * base.length**3 / base.EI:.3f}), linearized about its static equilibrium "
-            "(model: `runtime.sim.prescribed.held_joint_frequencies`; FE: static solution, then the eigenvalues of "
+            "(model: `flexlink.runtime.sim.prescribed.held_joint_frequencies`; FE: static solution, then the eigenvalues of "
             f"the linearization there). Clamped without gravity: {w1:.4f} rad/s.", "",
             "| configuration | model, no stiffening (rad/s) | model, stiffening, 2 / 3 / 4 modes (rad/s) | FE 16 / 32 elements (rad/s) | model (4 modes) vs FE 32 |",
             "|---|---|---|---|---|"]

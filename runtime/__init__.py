@@ -1,17 +1,18 @@
 """flexlink runtime: arms and scenarios, the numeric path, the compiled models, simulation.
 
-    import runtime
-    lib = runtime.load_model("r2_n2-2")        # the compiled library of a generated model (cffi)
-    cm = runtime.compiled_model(arm)           # bound to an Arm's parameters; picks/builds the model
-    cm.forward_dynamics(q, qd, tau)            # (N, nq) in one C call
+from flexlink import runtime
+lib = runtime.load_model("r2_n2-2")        # the compiled library of a generated model (cffi)
+cm = runtime.compiled_model(arm)           # bound to an Arm's parameters; picks/builds the model
+cm.forward_dynamics(q, qd, tau)            # (N, nq) in one C call
 """
 
-__all__ = ["load_model", "compiled_model", "casadi_functions"]
+__all__ = ["casadi_functions", "compiled_model", "load_model"]
 
 
 def load_model(name, progress=None):
     """The compiled library of model ``name`` (``"r2_n2-2"``, as in ``generated/``), built on first use."""
     from .backends.compiled import load_library
+
     return load_library(name, progress)
 
 
@@ -19,6 +20,7 @@ def compiled_model(arm, progress=None, assembly=None):
     """``CompiledModel`` for an ``Arm``: the generated model of its topology with its parameter vector.
     ``assembly``: ``"auto"`` (default), ``"symbolic"`` or ``"noc"`` (see ``CompiledModel``)."""
     from .backends.compiled import CompiledModel
+
     return CompiledModel(arm, progress, assembly)
 
 
@@ -27,7 +29,9 @@ def casadi_functions(model, assembly=None):
     ``Arm`` (its topology's model).  The functions take ``(q, qd, p)``, ``(q, qd, u, p)`` for the
     forward dynamics, ``(x, u, p)`` for ``state_derivative``; ``p`` is ``parameter_vector(arm)``."""
     from .backends.casadi_backend import casadi_functions as f
+
     if not isinstance(model, str):
-        from codegen.chain import Topology
+        from flexlink.codegen.chain import Topology
+
         model = Topology(tuple(model.modes), bool(model.gravity), model.stiffening).name
     return f(model, assembly)

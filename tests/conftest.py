@@ -11,20 +11,20 @@ sys.path.insert(0, str(ROOT))
 
 @functools.lru_cache(maxsize=None)
 def chain(modes, gravity=True):
-    from codegen.chain import Topology, chain_model
+    from flexlink.codegen.chain import Topology, chain_model
     return chain_model(Topology(tuple(modes), gravity))
 
 
 @functools.lru_cache(maxsize=None)
 def brute(modes, gravity=True):
-    from codegen.brute_force import brute_force_chain
-    from codegen.chain import Topology
+    from flexlink.codegen.brute_force import brute_force_chain
+    from flexlink.codegen.chain import Topology
     return brute_force_chain(Topology(tuple(modes), gravity))
 
 
 def random_arm(rng, modes, gravity=9.81, damping=False, **kw):
     """A physically sensible random arm (positive lengths, masses, stiffness; tip bodies; hubs)."""
-    from runtime.model.arm import Arm, Link
+    from flexlink.runtime.model.arm import Arm, Link
     links = []
     for n in modes:
         links.append(Link(length=0.3 + 0.7 * rng.random(), mass_per_length=0.2 + rng.random(),

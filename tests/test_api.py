@@ -5,7 +5,7 @@ import pytest
 from conftest import ROOT
 
 import flexlink
-from runtime.model.arm import Arm, Link
+from flexlink.runtime.model.arm import Arm, Link
 
 
 def two_link(**kw):
@@ -27,8 +27,8 @@ def test_simulate_validates_like_the_scenario_file():
 
 def test_simulate_is_the_scenario_run():
     """The same arm and input from Python (numpy values) and from the TOML file give the same run."""
-    from runtime.app.run import run_scenario
-    from runtime.app.scenario import load_scenario
+    from flexlink.runtime.app.run import run_scenario
+    from flexlink.runtime.app.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     ref = run_scenario(sc, "c", say=lambda m: None).result
     s = sc.simulation
@@ -41,7 +41,7 @@ def test_simulate_is_the_scenario_run():
 
 
 def test_result_object():
-    from runtime.app.output import timeseries_header
+    from flexlink.runtime.app.output import timeseries_header
     arm = two_link()
     res = flexlink.simulate(arm, {"type": "bang_bang", "amplitude": [0.5, 0.1], "switch": [0.05, 0.05],
                                   "stop": [0.1, 0.1]}, t_final=0.2, dt=5e-4, output_dt=1e-2, backend="numeric")
@@ -62,7 +62,7 @@ def test_result_object():
 
 def test_rhs_with_solve_ivp_conserves_energy_and_matches_the_project_integrator():
     from scipy.integrate import solve_ivp
-    from runtime.model.numeric import NumericModel
+    from flexlink.runtime.model.numeric import NumericModel
     arm = two_link()
     nm = NumericModel(arm)
     x0 = np.zeros(12)
@@ -117,7 +117,7 @@ def test_linearize_matches_casadi_automatic_differentiation():
     """Central differences on the numpy path against CasADi's exact Jacobian of the generated model,
     at a state away from equilibrium (bent, moving, torqued)."""
     import casadi as ca
-    from runtime.model.parameters import parameter_vector
+    from flexlink.runtime.model.parameters import parameter_vector
     arm = two_link(gravity=0.0)
     rng = np.random.default_rng(3)
     q0 = np.concatenate([[0.4, -0.7], 0.01 * rng.standard_normal(4)])
@@ -139,7 +139,7 @@ def test_linearize_matches_casadi_automatic_differentiation():
 
 
 def test_linearize_linear_single_link_is_its_state_space():
-    from runtime.model.analysis import linear_state_space
+    from flexlink.runtime.model.analysis import linear_state_space
     arm = Arm([Link(1.0, 0.5, 20.0, 3, tip_mass=0.2, damping_ratio=0.02, joint_damping=0.01)], model="linear")
     A, B, C, D = flexlink.linearize(arm, 0.0)
     A0, B0, _ = linear_state_space(arm)

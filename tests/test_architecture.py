@@ -19,7 +19,8 @@ LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "identi
 
 
 def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    """The installed name: runtime/model/arm.py -> flexlink.runtime.model.arm."""
+    parts = ["flexlink", *path.relative_to(ROOT).with_suffix("").parts]
     if parts[-1] == "__init__":
         parts = parts[:-1]
     return ".".join(parts)
@@ -44,7 +45,7 @@ def _imports(path: Path):
         else:
             continue
         for n in names:
-            if n and n.split(".")[0] in ("runtime", "codegen"):
+            if n and n.split(".")[:2] in (["flexlink", "runtime"], ["flexlink", "codegen"]):
                 yield n
 
 
@@ -55,7 +56,7 @@ def _graph():
     for name, p in modules.items():
         deps = set()
         for n in _imports(p):
-            while n and n not in modules:  # ``from runtime.model.arm import Arm`` -> runtime.model.arm
+            while n and n not in modules:  # ``from flexlink.runtime.model.arm import Arm`` -> the module
                 n = n.rpartition(".")[0]
             if n and n != name and not (modules[n].name == "__init__.py" and name.startswith(n + ".")):
                 deps.add(n)
@@ -64,7 +65,7 @@ def _graph():
 
 
 def _layer(mod: str):
-    parts = mod.split(".")
+    parts = mod.split(".")[1:]  # without the leading "flexlink"
     if parts[0] == "codegen":
         return "codegen"
     return parts[1] if len(parts) > 1 and parts[1] in LAYER else None
@@ -119,6 +120,6 @@ def test_checker_sees_a_planted_upward_import(tmp_path, monkeypatch):
     try:
         test_no_upward_or_sideways_imports()
     except AssertionError as exc:
-        assert "runtime.model.arm (model) -> runtime.app.scenario (app)" in str(exc)
+        assert "flexlink.runtime.model.arm (model) -> flexlink.runtime.app.scenario (app)" in str(exc)
     else:
         raise AssertionError("the planted upward import was not reported")

@@ -15,8 +15,8 @@ pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc").split()
 
 @pytest.fixture(scope="module")
 def ch2_ex3():
-    from runtime.app.scenario import load_scenario
-    from runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.backends.compiled import CompiledModel
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     return sc, CompiledModel(sc.arm)
 
@@ -31,7 +31,7 @@ def ch2_ex3():
     (0.1, "adaptive", 1e-3, float("nan"), 1e-10),
 ])
 def test_c_refuses_an_invalid_argument(ch2_ex3, t_final, method, dt, rtol, atol):
-    from runtime.backends.compiled import SimulationError
+    from flexlink.runtime.backends.compiled import SimulationError
     sc, cm = ch2_ex3
     with pytest.raises(SimulationError, match="invalid argument"):
         cm.simulate(sc.input, t_final, np.linspace(0.0, 0.1, 5), None, method, dt=dt, rtol=rtol, atol=atol)

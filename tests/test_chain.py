@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from codegen.trig import is_zero
+from flexlink.codegen.trig import is_zero
 from conftest import brute, chain
 
 
@@ -22,8 +22,8 @@ def test_symbolic_equality_r2_n11():
 def test_brute_force_catches_a_tip_kinematics_bug(monkeypatch):
     """The oracle has its own kinematics: a plausible bug in the chain's tip offsets (the tip
     deflection entering with the wrong sign) is caught against the brute-force model."""
-    import codegen.chain as chain_mod
-    from codegen.chain import Topology, chain_model
+    import flexlink.codegen.chain as chain_mod
+    from flexlink.codegen.chain import Topology, chain_model
     right = chain_mod.tip_offsets
 
     def wrong(ls, th, lam):
@@ -40,7 +40,7 @@ def test_complement_annihilated_by_constraint_jacobian():
     ls1, ls2 = m.links
     # constraint: [X0_2, Y0_2] - R(th_1) [L_1, phiL . lam_1] = 0 in the dependent coordinates Z
     Z = [c for blk in m.blocks for c in blk.q]
-    from codegen.chain import tip_offsets
+    from flexlink.codegen.chain import tip_offsets
     g = sp.Matrix([ls2.X0, ls2.Y0]) - tip_offsets(ls1, ls1.th, ls1.lam)
     g = g.col_join(sp.Matrix([ls1.X0, ls1.Y0]))  # the fixed base
     AJ = g.jacobian(Z)

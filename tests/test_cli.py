@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from runtime.app.cli import main
-from runtime.app.output import timeseries_header
+from flexlink.runtime.app.cli import main
+from flexlink.runtime.app.output import timeseries_header
 
 # a gentle move (tip deflections ~10% of the links: these 1-EI links would swing past their length,
 # outside the model's range, under ten times the angles in 0.2 s)
@@ -41,7 +41,7 @@ output_dt = 1e-2
 def run_cli(tmp_path, text, *extra, command="simulate"):
     f = tmp_path / "s.toml"
     f.write_text(text)
-    args = [sys.executable, "-m", "runtime", command, str(f)]
+    args = [sys.executable, "-m", "flexlink", command, str(f)]
     if command == "simulate":
         args += ["--out", str(tmp_path / "out")]
     return subprocess.run(args + list(extra), capture_output=True, text=True, cwd=ROOT)
@@ -129,8 +129,8 @@ def test_frequencies_and_zeros_json(tmp_path, capsys):
 def test_large_tip_deflection_is_flagged(amplitude, warned):
     """Past 10% of a link's length the assumed-mode (small-deflection) model is flagged, with the
     largest ratio per link in the summary."""
-    from runtime.app.run import run_scenario
-    from runtime.app.scenario import parse_scenario
+    from flexlink.runtime.app.run import run_scenario
+    from flexlink.runtime.app.scenario import parse_scenario
     raw = {"arm": {"hub_inertia": 0.01, "link": [{"length": 1.0, "mass_per_length": 1.0, "EI": 2.0, "modes": 1,
                                                   "tip_mass": 0.1}]},
            "input": {"type": "bang_bang", "amplitude": [amplitude], "switch": [0.3], "stop": [0.6]},
@@ -145,7 +145,7 @@ def test_design_prints_the_design_without_simulating(capsys):
     """`flexlink design`: the IMC's fast poles are the scenario's own pole set (design = "poles"), the
     observer's too; the redefinition's closed loop has the thesis's fast root (ch3 Ex1: -573.2)."""
     import tomllib
-    from runtime.app.cli import main
+    from flexlink.runtime.app.cli import main
     assert main(["design", str(ROOT / "scenarios" / "ch4_ex1.toml"), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     fast = tomllib.loads((ROOT / "scenarios" / "ch4_ex1.toml").read_text())["input"]["fast"]
@@ -163,7 +163,7 @@ def test_design_prints_the_design_without_simulating(capsys):
                                       ("poly1", None), ("poly23", None), ("poly", None), ("cubic", None), (7, None)])
 def test_one_polynomial_rule(kind, ok):
     """Rest-to-rest paths are 'quintic' or polyN with N odd in 3..21, for every input that takes one."""
-    from runtime.app.scenario import ScenarioError, polynomial_order
+    from flexlink.runtime.app.scenario import ScenarioError, polynomial_order
     if ok:
         assert polynomial_order("input.path", kind) == ok
     else:

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, random_arm
-from codegen.generate import load_topology
-from runtime.model.numeric import NumericModel
-from runtime.model.parameters import parameter_vector
+from flexlink.codegen.generate import load_topology
+from flexlink.runtime.model.numeric import NumericModel
+from flexlink.runtime.model.parameters import parameter_vector
 
 pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc").split()[0]) is None,
                                 reason="no C compiler")
@@ -95,7 +95,7 @@ def _numeric_reference(nms, q, qd, tau):
 
 @pytest.mark.parametrize("model_file", MODELS, ids=[m.stem for m in MODELS])
 def test_generated_c_equals_numeric_path(model_file, cases):
-    from runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.backends.compiled import CompiledModel
     arms, nms, q, qd, tau = cases[model_file.stem]
     cm = CompiledModel(arms[0])
     P = np.array([parameter_vector(a) for a in arms])  # one parameter vector per row, one C call
@@ -129,7 +129,7 @@ def test_generated_c_equals_numeric_path(model_file, cases):
 
 @pytest.mark.parametrize("model_file", MODELS, ids=[m.stem for m in MODELS])
 def test_casadi_equals_numeric_path(model_file, cases):
-    from runtime.backends.casadi_backend import CasadiCompiled, casadi_functions
+    from flexlink.runtime.backends.casadi_backend import CasadiCompiled, casadi_functions
     arms, nms, q, qd, tau = cases[model_file.stem]
     ref = _numeric_reference(nms, q, qd, tau)
     fns = casadi_functions(model_file.stem)
@@ -151,7 +151,7 @@ def test_casadi_equals_numeric_path(model_file, cases):
 
 
 def test_rigid_inverse_dynamics_in_c_equals_numeric(rng):
-    from runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.backends.compiled import CompiledModel
     arm = random_arm(rng, (2, 2), gravity=0.0, damping=True)
     cm = CompiledModel(arm)
     rigid = NumericModel(arm.rigid_counterpart())
@@ -162,9 +162,9 @@ def test_rigid_inverse_dynamics_in_c_equals_numeric(rng):
 # ------------------------------------------------------------------------------ simulation loops
 
 def _scenario_runs(path, method="rk4", **override):
-    from runtime.backends.compiled import CompiledModel
-    from runtime.app.scenario import load_scenario
-    from runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
+    from flexlink.runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
     sc = load_scenario(path)
     s = sc.simulation
     kw = dict(t_final=s.t_final, q0=s.initial_q, qd0=s.initial_qd, method=method, dt=s.dt, rtol=s.rtol,
@@ -206,9 +206,9 @@ def test_c_loop_table_input_and_adaptive(tmp_path):
     # to rtol |y| + atol, and the global error here stays below it).  Bounding it by rtol leaves a
     # 16x margin; an error estimate 1000x too lenient would put it 40x over.  The error must also
     # shrink in proportion to rtol (measured: 750x over three decades; required: 300x).
-    from runtime.backends.compiled import CompiledModel
-    from runtime.app.scenario import load_scenario
-    from runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
+    from flexlink.runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
     sc = load_scenario(f)
     tau, breaks = open_loop_input(sc.input, sc.arm)
     ref = run_open_loop(NumericModel(sc.arm), tau, 0.5, method="adaptive", rtol=1e-13, atol=1e-15,
@@ -228,7 +228,7 @@ def test_c_loop_table_input_and_adaptive(tmp_path):
 
 def test_c_loop_conserves_energy():
     """Free vibration of an undamped arm from a deflected state: T + V constant (adaptive, C)."""
-    from runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.backends.compiled import CompiledModel
     rng = np.random.default_rng(3)
     arm = random_arm(rng, (2, 2), gravity=0.0)
     cm = CompiledModel(arm)
@@ -257,8 +257,8 @@ def test_c_loop_conserves_energy():
 
 
 def test_c_loop_reports_divergence():
-    from runtime.backends.compiled import CompiledModel, SimulationError
-    from runtime.app.scenario import load_scenario
+    from flexlink.runtime.backends.compiled import CompiledModel, SimulationError
+    from flexlink.runtime.app.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     cm = CompiledModel(sc.arm)
     with pytest.raises(SimulationError, match="blew up at t = .*(non-finite|indefinite)"):
@@ -268,7 +268,7 @@ def test_c_loop_reports_divergence():
 # ------------------------------------------------------------------------------ models and builds
 
 def test_physical_values_need_no_regeneration(rng):
-    from runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.backends.compiled import CompiledModel
     a = random_arm(rng, (1, 1), gravity=0.0)
     b = a.with_links(length=0.9, mass_per_length=2.0, EI=50.0)
     ca, cb = CompiledModel(a), CompiledModel(b)
@@ -284,9 +284,9 @@ def test_new_mode_count_is_derived_and_built(tmp_path, rng):
 import sys, numpy as np
 sys.path.insert(0, {str(ROOT / 'tests')!r}); sys.path.insert(0, {str(ROOT)!r})
 from conftest import random_arm
-from runtime.backends.compiled import CompiledModel
-from runtime.model.numeric import NumericModel
-from runtime.model.parameters import parameter_vector
+from flexlink.runtime.backends.compiled import CompiledModel
+from flexlink.runtime.model.numeric import NumericModel
+from flexlink.runtime.model.parameters import parameter_vector
 arm = random_arm(np.random.default_rng(5), (1,), gravity=9.81, damping=True)
 cm = CompiledModel(arm)
 q, qd = np.array([0.4, 0.02]), np.array([1.0, -0.5])
@@ -306,7 +306,7 @@ print('ok', cm.lib.dir)
 def test_concurrent_builds_share_one_library(tmp_path):
     code = f"""
 import sys; sys.path.insert(0, {str(ROOT)!r})
-from runtime.backends.compiled import load_library
+from flexlink.runtime.backends.compiled import load_library
 lib = load_library('r1_n2')
 print(lib.module.__file__)
 """
@@ -324,8 +324,8 @@ print(lib.module.__file__)
 def test_missing_compiler_is_a_clear_error(tmp_path):
     code = f"""
 import sys; sys.path.insert(0, {str(ROOT)!r})
-from runtime.backends.build import CompilerNotFound
-from runtime.backends.compiled import load_library
+from flexlink.runtime.backends.build import CompilerNotFound
+from flexlink.runtime.backends.compiled import load_library
 try:
     load_library('r1_n2')
 except CompilerNotFound as e:
@@ -340,8 +340,8 @@ def test_c_cholesky_refuses_an_indefinite_mass_matrix():
     """The in-C Cholesky checks its pivots: a parameter vector whose M is indefinite (a negative link
     mass, confirmed by numpy's eigenvalues) makes the batch call name the failing row, and a
     positive-definite row beside it still solves."""
-    from runtime.backends.compiled import CompiledModel, SimulationError
-    from runtime.model.parameters import parameter_names
+    from flexlink.runtime.backends.compiled import CompiledModel, SimulationError
+    from flexlink.runtime.model.parameters import parameter_names
     rng = np.random.default_rng(11)
     arm = random_arm(rng, (2, 2), gravity=0.0)
     cm = CompiledModel(arm)

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from conftest import random_arm
-from runtime.model.parameters import parameter_names
+from flexlink.runtime.model.parameters import parameter_names
 
 
 @pytest.fixture(scope="module")
 def model():
-    from runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.backends.compiled import CompiledModel
     rng = np.random.default_rng(5)
     arm = random_arm(rng, (2, 2), gravity=0.0)
     return CompiledModel(arm), rng
@@ -68,7 +68,7 @@ def test_single_converts_and_broadcasts_like_before(model):
 def test_single_follows_a_replaced_parameter_vector_and_refuses_an_indefinite_mass_matrix(model):
     """Replacing ``cm.p`` re-points the cached pointer (the answer equals the batched call with that
     ``p``), and an indefinite M (negative link-2 inertia) raises SimulationError on both single calls."""
-    from runtime.backends.compiled import SimulationError
+    from flexlink.runtime.backends.compiled import SimulationError
     cm, rng = model
     q, qd, tau = _state(rng, cm)
     old = cm.p

@@ -55,12 +55,12 @@ def _controller_keys():
 
 
 def missing_keys(text):
-    from runtime.app.scenario import ARM_KEYS, INPUT_KEYS, LINK_KEYS, SIM_KEYS, TOP_KEYS
+    from flexlink.runtime.app.scenario import ARM_KEYS, INPUT_KEYS, LINK_KEYS, SIM_KEYS, TOP_KEYS
     sections, order = _sections(text)
     expect = {"Top level": TOP_KEYS, "`[arm]`": ARM_KEYS, "`[[arm.link]]`": LINK_KEYS,
               "`[simulation]`": SIM_KEYS}
     expect.update({f'`type = "{kind}"`': keys for kind, keys in INPUT_KEYS.items() if keys is not None})
-    from runtime.app.optimize import OPT_KEYS
+    from flexlink.runtime.app.optimize import OPT_KEYS
     expect["`[optimize]`: motion planning (`flexlink optimize`)"] = OPT_KEYS
     missing = [f"{heading}: {key}" for heading, keys in expect.items()
                for key in sorted(keys - sections.get(heading, set()))]
@@ -88,15 +88,15 @@ def test_key_check_sees_a_missing_key():
 def test_docs_and_api_docstrings_stand_alone():
     bad = [f"{p.relative_to(ROOT)}:{i}" for p in sorted(DOCS.rglob("*.md")) + [ROOT / "README.md"]
            for i, line in enumerate(p.read_text().splitlines(), 1) if INTERNAL.search(line)]
-    bad += [f"{p.relative_to(ROOT)}:{i}" for d in ("runtime", "flexlink") for p in sorted((ROOT / d).rglob("*.py"))
+    bad += [f"{p.relative_to(ROOT)}:{i}" for d in ("flexlink.runtime", "flexlink") for p in sorted((ROOT / d).rglob("*.py"))
             for i, line in enumerate(p.read_text().splitlines(), 1) if INTERNAL.search(line)]
     assert not bad, "user-facing text points at internal notes:\n" + "\n".join(bad)
 
 
 def test_init_template_parses_and_runs(tmp_path):
-    from runtime.app.scenario import load_scenario
+    from flexlink.runtime.app.scenario import load_scenario
     path = tmp_path / "mine.toml"
-    cmd = [sys.executable, "-m", "runtime", "init", str(path)]
+    cmd = [sys.executable, "-m", "flexlink", "init", str(path)]
     p = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     sc = load_scenario(path)
@@ -108,7 +108,7 @@ def test_init_template_parses_and_runs(tmp_path):
     again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert again.returncode == 2 and "not overwriting" in again.stderr
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(path), "--out", str(out)],
+    p = subprocess.run([sys.executable, "-m", "flexlink", "simulate", str(path), "--out", str(out)],
                        cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     summary = json.loads((out / "summary.json").read_text())

@@ -9,9 +9,9 @@ from conftest import ROOT
 
 exudyn = pytest.importorskip("exudyn")
 
-from runtime.model.arm import Arm, Link  # noqa: E402
-from runtime.verify.fe import cantilever_frequencies, cantilever_static_tip, simulate_fe  # noqa: E402
-from runtime.model.numeric import NumericModel  # noqa: E402
+from flexlink.runtime.model.arm import Arm, Link  # noqa: E402
+from flexlink.runtime.verify.fe import cantilever_frequencies, cantilever_static_tip, simulate_fe  # noqa: E402
+from flexlink.runtime.model.numeric import NumericModel  # noqa: E402
 
 
 def test_fe_cantilever_frequency_matches_clamped_mass_analytic():
@@ -32,10 +32,10 @@ def test_fe_static_tip_deflection_matches_beam_theory():
 def test_stiff_fe_arm_follows_the_rigid_path():
     """EI x 1e4: the FE arm under the rigid inverse-dynamics torques tracks the rigid joint path, so the
     mass distribution, torque signs and angle conventions agree with the plant's."""
-    from runtime.verify.fe import FESection
-    from runtime.model.paths import RestToRest
-    from runtime.app.scenario import load_scenario
-    from runtime.sim.simulate import open_loop_input
+    from flexlink.runtime.verify.fe import FESection
+    from flexlink.runtime.model.paths import RestToRest
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.sim.simulate import open_loop_input
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     arm = sc.arm.with_links(EI=166.7e4)
     tau, _ = open_loop_input(sc.input, arm)
@@ -49,8 +49,8 @@ def test_stiff_fe_arm_follows_the_rigid_path():
 
 def test_ch2_ex3_model_and_fe_agree_to_the_thesis_order():
     """Thesis section 2.5: max differences 0.0054 / 0.0308 rad, 6.3e-4 m (10-element ANSYS)."""
-    from runtime.app.scenario import load_scenario
-    from runtime.app.run import fe_model_runner
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.app.run import fe_model_runner
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     t = np.arange(0, 0.5 + 1e-9, 4e-3)
     model, tau = fe_model_runner(sc, say=lambda m: None)(t)
@@ -63,7 +63,7 @@ def test_ch2_ex3_model_and_fe_agree_to_the_thesis_order():
 
 def test_missing_extra_is_a_one_line_message(tmp_path):
     code = ("import sys; sys.modules['exudyn'] = None; sys.path.insert(0, %r)\n"
-            "from runtime.app.cli import main\n"
+            "from flexlink.runtime.app.cli import main\n"
             "sys.exit(main(['verify-fe', %r, '--out', %r]))" % (str(ROOT), str(ROOT / "scenarios" / "ch2_ex3.toml"),
                                                                str(tmp_path)))
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -75,8 +75,8 @@ def test_missing_extra_is_a_one_line_message(tmp_path):
 def test_gravity_swing_agrees_with_the_plant():
     """Unactuated ch2 arm released in gravity (-Y): the FE and the assumed-mode plant fall together,
     which checks the gravity sign and the mass distribution of both."""
-    from runtime.sim.simulate import run_open_loop
-    from runtime.app.scenario import load_scenario
+    from flexlink.runtime.sim.simulate import run_open_loop
+    from flexlink.runtime.app.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     arm = type(sc.arm)(sc.arm.links, 9.81, sc.arm.hub_inertia)
     t = np.linspace(0, 0.3, 31)
@@ -92,9 +92,9 @@ def test_verify_refines_until_both_checks_pass(tmp_path):
     summary's ``converged`` is that same test, read off its own convergence table."""
     pytest.importorskip("exudyn")
     import dataclasses
-    from runtime.app.run import fe_model_runner
-    from runtime.app.scenario import load_scenario
-    from runtime.verify.verify_fe import verify
+    from flexlink.runtime.app.run import fe_model_runner
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.verify.verify_fe import verify
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     sc.simulation = dataclasses.replace(sc.simulation, t_final=0.05, output_dt=5e-3)
     runner = fe_model_runner(sc, say=lambda m: None)
@@ -104,7 +104,7 @@ def test_verify_refines_until_both_checks_pass(tmp_path):
     table = tight["convergence"]
     assert not tight["converged"] and [r["elements"] for r in table] == [2, 4]   # stopped at the cap
     # the rule itself: angles within tolerance but the end effector not is NOT converged
-    from runtime.verify.verify_fe import _converged
+    from flexlink.runtime.verify.verify_fe import _converged
     assert not _converged([{}, {"change_theta": 1e-4, "change_ee": 1e-2}], 1e-3, 1.0)
     assert not _converged([{}, {"change_theta": 1e-2, "change_ee": 1e-4}], 1e-3, 1.0)
     assert _converged([{}, {"change_theta": 1e-4, "change_ee": 1e-4}], 1e-3, 1.0)

@@ -485,8 +485,8 @@ class Stats:
 @pytest.mark.slow
 def test_parser_fuzz(tmp_path):
     """The scenario parser and whole-file validation (what every command runs first)."""
-    from runtime.app.guards import load_checked
-    from runtime.app.scenario import ScenarioError
+    from flexlink.runtime.app.guards import load_checked
+    from flexlink.runtime.app.scenario import ScenarioError
 
     marker = tmp_path / "PROBE_RAN"
     stats = Stats()
@@ -521,10 +521,10 @@ class _Scheduler:
         if self.cluster is None:
             from distributed import Client
 
-            from runtime.app.sweep import local_cluster
+            from flexlink.runtime.app.sweep import local_cluster
             self.cluster = local_cluster(1)
             with Client(self.cluster) as c:  # the worker's imports once, outside any case's time limit
-                c.run(lambda: __import__("runtime.app.run"))
+                c.run(lambda: __import__("flexlink.runtime.app.run"))
         return self.cluster.scheduler_address
 
     def close(self):
@@ -542,7 +542,7 @@ def scheduler():
 
 
 def _run_in_process(argv):
-    from runtime.app.cli import main
+    from flexlink.runtime.app.cli import main
     out, err = io.StringIO(), io.StringIO()
     with _deadline(CASE_TIMEOUT), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
@@ -576,7 +576,7 @@ def _fuzz_case(tmp_path, seed, scheduler, stats, marker, arg_rate=0.3):
 
 @pytest.mark.slow
 def test_cli_fuzz_in_process(tmp_path, scheduler):
-    """Every command through ``runtime.app.cli.main``, in this process (per-case alarm as the hang
+    """Every command through ``flexlink.runtime.app.cli.main``, in this process (per-case alarm as the hang
     check); the CI sample reaches every command (asserted)."""
     marker = tmp_path / "PROBE_RAN"
     stats = Stats()
@@ -642,7 +642,7 @@ def test_cli_argument_fuzz(tmp_path_factory, scheduler, seed, mutation, command,
 
 @pytest.mark.slow
 def test_cli_fuzz_subprocess(tmp_path):
-    """A sample through the real entry point (``python -m runtime``), each with a timeout."""
+    """A sample through the real entry point (``python -m flexlink``), each with a timeout."""
     marker = tmp_path / "PROBE_RAN"
     stats = Stats()
     for seed in range(20_000, 20_000 + N_SUBPROCESS):
@@ -655,7 +655,7 @@ def test_cli_fuzz_subprocess(tmp_path):
             argv, adesc, abad = mutate_args(rng, argv, tmp_path)
             desc, invalid = f"{desc}; args {adesc}", invalid or abad
         try:
-            p = subprocess.run([sys.executable, "-m", "runtime", *argv], capture_output=True, text=True,
+            p = subprocess.run([sys.executable, "-m", "flexlink", *argv], capture_output=True, text=True,
                                cwd=ROOT, timeout=CASE_TIMEOUT + 30)
         except subprocess.TimeoutExpired:
             stats.record(desc, None, "", invalid, marker, hung=True)
@@ -671,7 +671,7 @@ def test_generate_refuses_bad_model_files(tmp_path, text):
     """``generate`` on broken model files: one line, exit 2, nothing written (``--check`` writes nothing)."""
     f = tmp_path / "bad_model.toml"
     f.write_bytes(text.encode("utf-8", "surrogateescape") if text != "\xff\xfe" else b"\xff\xfe")
-    p = subprocess.run([sys.executable, "-m", "runtime", "generate", str(f), "--check"], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "flexlink", "generate", str(f), "--check"], capture_output=True,
                        text=True, cwd=ROOT, timeout=120)
     assert p.returncode == 2, p.stderr
     assert "Traceback" not in p.stderr and p.stderr.startswith("flexlink"), p.stderr

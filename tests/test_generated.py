@@ -6,11 +6,11 @@ import sys
 import pytest
 
 from conftest import ROOT
-from codegen.generate import load_topology
+from flexlink.codegen.generate import load_topology
 
 
 def test_generated_is_current():
-    p = subprocess.run([sys.executable, "-m", "runtime", "generate", "--check"], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "flexlink", "generate", "--check"], capture_output=True,
                        text=True, cwd=ROOT)
     assert p.returncode == 0, p.stdout + p.stderr
 
@@ -24,7 +24,7 @@ def test_generated_c_compiles_cleanly(model_file, tmp_path):
     """The model's math and the hand-written C runtime, as the build compiles them (through the glue
     header, every compile unit), compile warning-free under -Wall -pedantic and link into one object
     (a function in no unit, or in two, fails here)."""
-    from runtime.backends.compiled import runtime_sources
+    from flexlink.runtime.backends.compiled import runtime_sources
     name = load_topology(model_file).name.replace("-", "_")
     d = ROOT / "generated" / model_file.stem
     sources, _, _ = runtime_sources(name, (d / f"{name}.h").read_text(), (d / f"{name}.c").read_text(),

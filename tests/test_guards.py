@@ -1,9 +1,9 @@
 """The guards that protect users, each tested at its boundary so a plausible bug in it fails a test.
 
 The guards: RK4's step against the fastest rate (open loop, the IMC/RLC closed loop, the output
-redefinition's closed loop), the size limits and value ranges (``runtime.model.limits``), the
-whole-file validation every command runs first (``runtime.app.guards.load_checked``), the formula
-whitelist (``runtime.model.safe_expr``) and the output directory (``runtime.app.outdir``).  Each test
+redefinition's closed loop), the size limits and value ranges (``flexlink.runtime.model.limits``), the
+whole-file validation every command runs first (``flexlink.runtime.app.guards.load_checked``), the formula
+whitelist (``flexlink.runtime.model.safe_expr``) and the output directory (``flexlink.runtime.app.outdir``).  Each test
 checks both sides of a boundary (accepted just inside, refused just outside), so an off-by-one, an
 inverted comparison or a dropped check changes one of the two answers.  tests/MUTATION.md lists the
 hand mutants of these modules and the tests here that kill them.
@@ -46,7 +46,7 @@ BEYOND_RK4 = 2.9
 
 
 def _open(dt=1e-3, integrator="rk4", **sim):
-    from runtime.app.scenario import parse_scenario
+    from flexlink.runtime.app.scenario import parse_scenario
     raw = tomllib.loads(SMALL)
     raw["simulation"].update(dt=dt, integrator=integrator, **sim)
     return parse_scenario(raw, "guards")
@@ -54,9 +54,9 @@ def _open(dt=1e-3, integrator="rk4", **sim):
 
 # ----------------------------------------------------------------------------- RK4 step, open loop
 def test_open_loop_rk4_step_refused_just_beyond_the_margin_accepted_just_inside():
-    from runtime.app.guards import check_step_size
-    from runtime.app.scenario import ScenarioError
-    from runtime.model.stability import RK4_MARGIN, fastest_rate
+    from flexlink.runtime.app.guards import check_step_size
+    from flexlink.runtime.app.scenario import ScenarioError
+    from flexlink.runtime.model.stability import RK4_MARGIN, fastest_rate
 
     assert 2.0 <= RK4_MARGIN < RK4_REAL_AXIS  # a margin inside RK4's region, not beyond it
     rate = fastest_rate(_open().arm)
@@ -73,8 +73,8 @@ def test_open_loop_rk4_step_refused_just_beyond_the_margin_accepted_just_inside(
 def test_open_loop_rk4_bound_is_what_keeps_the_run_finite():
     """Why the guard exists: the same arm integrated by RK4 a little beyond the bound (the check
     bypassed) grows without limit, and a little inside it stays bounded."""
-    from runtime.model.numeric import NumericModel
-    from runtime.model.stability import fastest_rate
+    from flexlink.runtime.model.numeric import NumericModel
+    from flexlink.runtime.model.stability import fastest_rate
 
     arm = _open().arm
     rate = fastest_rate(arm)
@@ -105,19 +105,19 @@ def _imc_rate(sc, spec):
     """The closed loop's |s| as the refusal states it (the message of a step far too large)."""
     import re
 
-    from runtime.control.errors import DesignError
-    from runtime.control.imc import run_controller
+    from flexlink.runtime.control.errors import DesignError
+    from flexlink.runtime.control.imc import run_controller
     with pytest.raises(DesignError) as e:
         run_controller(sc.arm, spec, dataclasses.replace(sc.simulation, dt=1.0), "unused", "numeric")
     return float(re.search(r"reach \|s\| = ([0-9.eE+-]+) rad/s", str(e.value)).group(1))
 
 
 def test_closed_loop_imc_rk4_step_refused_just_beyond_the_margin(monkeypatch):
-    from runtime.app.controllers import controller_entry
-    from runtime.app.guards import load_checked
-    from runtime.control import imc
-    from runtime.control.errors import DesignError
-    from runtime.model.stability import RK4_MARGIN
+    from flexlink.runtime.app.controllers import controller_entry
+    from flexlink.runtime.app.guards import load_checked
+    from flexlink.runtime.control import imc
+    from flexlink.runtime.control.errors import DesignError
+    from flexlink.runtime.model.stability import RK4_MARGIN
 
     sc = load_checked(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml")
     spec = controller_entry(sc.input).parse(sc.input, sc.arm)
@@ -137,7 +137,7 @@ def test_closed_loop_imc_rk4_step_refused_just_beyond_the_margin(monkeypatch):
 
 
 def _redefinition(dt):
-    from runtime.app.scenario import parse_scenario
+    from flexlink.runtime.app.scenario import parse_scenario
     raw = tomllib.loads((ROOT / "scenarios" / "ch3_ex1.toml").read_text())
     raw["simulation"]["dt"] = dt
     raw["simulation"].pop("output_dt", None)
@@ -145,12 +145,12 @@ def _redefinition(dt):
 
 
 def test_closed_loop_redefinition_rk4_step_refused_up_front(monkeypatch):
-    from runtime.app.controllers import controller_entry
-    from runtime.app.guards import check_redefinition_step
-    from runtime.app.run import run_scenario
-    from runtime.app.scenario import ScenarioError
-    from runtime.control import redefinition
-    from runtime.model.stability import RK4_MARGIN, fastest_rate
+    from flexlink.runtime.app.controllers import controller_entry
+    from flexlink.runtime.app.guards import check_redefinition_step
+    from flexlink.runtime.app.run import run_scenario
+    from flexlink.runtime.app.scenario import ScenarioError
+    from flexlink.runtime.control import redefinition
+    from flexlink.runtime.model.stability import RK4_MARGIN, fastest_rate
 
     sc = _redefinition(5e-4)
     spec = controller_entry(sc.input).parse(sc.input, sc.arm)
@@ -172,16 +172,16 @@ def test_closed_loop_redefinition_rk4_step_refused_up_front(monkeypatch):
 def test_too_large_dt_exits_2_open_and_closed_loop(tmp_path, capsys):
     """Through the command line: a dt just beyond RK4's own boundary (not only a wild one) is exit 2
     naming simulation.dt, and nothing is written, open loop and both closed-loop families."""
-    from runtime.app.cli import main
-    from runtime.model.stability import fastest_rate
+    from flexlink.runtime.app.cli import main
+    from flexlink.runtime.model.stability import fastest_rate
 
     rate = fastest_rate(_open().arm)
     f = tmp_path / "open.toml"
     f.write_text(SMALL.replace("dt = 1e-3", f"dt = {BEYOND_RK4 / rate!r}"))
     g = tmp_path / "red.toml"
     sc = _redefinition(5e-4)
-    from runtime.app.controllers import controller_entry
-    from runtime.app.guards import check_redefinition_step
+    from flexlink.runtime.app.controllers import controller_entry
+    from flexlink.runtime.app.guards import check_redefinition_step
     spec = controller_entry(sc.input).parse(sc.input, sc.arm)
     r2 = check_redefinition_step(sc, spec["kp"], spec["kd"])
     g.write_text((ROOT / "scenarios" / "ch3_ex1.toml").read_text().replace("dt = 5e-4", f"dt = {BEYOND_RK4 / r2!r}")
@@ -196,7 +196,7 @@ def test_too_large_dt_exits_2_open_and_closed_loop(tmp_path, capsys):
 
 # ----------------------------------------------------------------------------------- size limits
 def test_check_size_boundary_and_allow_large(monkeypatch):
-    from runtime.model import limits
+    from flexlink.runtime.model import limits
 
     monkeypatch.setitem(limits._ALLOW, "large", False)
     for name, lim in limits.LIMITS.items():
@@ -221,7 +221,7 @@ def test_check_size_boundary_and_allow_large(monkeypatch):
 
 
 def test_check_range_is_inclusive_at_both_ends():
-    from runtime.model import limits
+    from flexlink.runtime.model import limits
     for name, (lo, hi, _) in limits.RANGES.items():
         limits.check_range("f", name, lo)
         limits.check_range("f", name, hi)
@@ -234,8 +234,8 @@ def test_check_range_is_inclusive_at_both_ends():
 
 def test_limits_in_the_scenario_are_checked_at_their_value(tmp_path):
     """The scenario's own counts at the limit (accepted) and one past it (refused, naming the field)."""
-    from runtime.app.scenario import LimitError, parse_scenario
-    from runtime.model.limits import LIMITS
+    from flexlink.runtime.app.scenario import LimitError, parse_scenario
+    from flexlink.runtime.model.limits import LIMITS
 
     raw = tomllib.loads(SMALL)
     steps = int(LIMITS["steps"].value)
@@ -253,9 +253,9 @@ def test_limits_in_the_scenario_are_checked_at_their_value(tmp_path):
 
 
 def test_redefinition_counts_are_limited_up_front():
-    from runtime.app.guards import validate_input
-    from runtime.app.scenario import LimitError, parse_scenario
-    from runtime.model.limits import LIMITS
+    from flexlink.runtime.app.guards import validate_input
+    from flexlink.runtime.app.scenario import LimitError, parse_scenario
+    from flexlink.runtime.model.limits import LIMITS
 
     base = tomllib.loads((ROOT / "scenarios" / "ch3_ex1.toml").read_text())
     for key, name in (("segments", "redefinition_segments"), ("h", "redefinition_order"),
@@ -268,9 +268,9 @@ def test_redefinition_counts_are_limited_up_front():
 
 
 def test_optimize_counts_are_limited_before_the_plan():
-    from runtime.app.optimize import parse_optimize
-    from runtime.app.scenario import LimitError, parse_scenario
-    from runtime.model.limits import LIMITS
+    from flexlink.runtime.app.optimize import parse_optimize
+    from flexlink.runtime.app.scenario import LimitError, parse_scenario
+    from flexlink.runtime.model.limits import LIMITS
 
     raw = tomllib.loads((ROOT / "scenarios" / "optimize_flexible.toml").read_text())
     arm = parse_scenario(raw, "x").arm
@@ -286,9 +286,9 @@ def test_optimize_counts_are_limited_before_the_plan():
 def test_load_checked_validates_the_controller_table(tmp_path):
     """Every command's first step: a bad controller setting in an otherwise valid file is refused by
     ``load_checked`` (``load_scenario`` alone leaves the controller to the run)."""
-    from runtime.app.guards import load_checked
-    from runtime.app.scenario import LimitError, ScenarioError, load_scenario
-    from runtime.model.limits import LIMITS
+    from flexlink.runtime.app.guards import load_checked
+    from flexlink.runtime.app.scenario import LimitError, ScenarioError, load_scenario
+    from flexlink.runtime.model.limits import LIMITS
 
     text = (ROOT / "scenarios" / "ch5.toml").read_text()
     import re
@@ -314,14 +314,14 @@ def test_fastest_rate_is_the_largest_eigenvalue_of_the_linear_model():
     """``fastest_rate`` against the linear state space of the same arm at rest (no gravity: the two
     linearizations are the same matrix; the tolerance is the central difference's eps-relative error,
     ~1e-6 relative on D only, far inside 1e-6 on |s|)."""
-    from runtime.model.analysis import linear_state_space
-    from runtime.model.arm import Arm
-    from runtime.model.stability import fastest_rate
+    from flexlink.runtime.model.analysis import linear_state_space
+    from flexlink.runtime.model.arm import Arm
+    from flexlink.runtime.model.stability import fastest_rate
 
     sc = _open()
     raw = tomllib.loads(SMALL)
     raw["arm"]["link"][0]["damping_ratio"] = 0.05
-    from runtime.app.scenario import parse_scenario
+    from flexlink.runtime.app.scenario import parse_scenario
     for arm in (sc.arm, parse_scenario(raw, "d").arm):
         A, _, _ = linear_state_space(Arm(arm.links, 0.0, arm.hub_inertia, "linear"))
         ref = float(np.abs(np.linalg.eigvals(A)).max())
@@ -337,7 +337,7 @@ def test_fastest_rate_is_the_largest_eigenvalue_of_the_linear_model():
     ("pi*x**2", True), ("-(+x)**2", True),
 ])
 def test_formula_whitelist_boundaries(text, ok):
-    from runtime.model.safe_expr import ExpressionError, parse_formula
+    from flexlink.runtime.model.safe_expr import ExpressionError, parse_formula
     if ok:
         parse_formula(text)
     else:
@@ -346,7 +346,7 @@ def test_formula_whitelist_boundaries(text, ok):
 
 
 def test_formula_size_limits_at_their_value():
-    from runtime.model.safe_expr import (
+    from flexlink.runtime.model.safe_expr import (
         MAX_FORMULA_CHARS,
         MAX_FORMULA_DEPTH,
         MAX_FORMULA_NODES,
@@ -373,7 +373,7 @@ def test_formula_size_limits_at_their_value():
 
 
 def test_shape_checks_refuse_unclamped_singular_and_zero_shapes():
-    from runtime.model.safe_expr import ExpressionError, shape_expression
+    from flexlink.runtime.model.safe_expr import ExpressionError, shape_expression
     shape_expression("(x/L)**2", 0.5)
     for text, says in (("x", "phi'(0)"), ("1 + x**2", "phi(0)"), ("0*x", "identically zero"),
                        ("x**(3/2)", "phi'' is not finite"), ("log(1 + x)**2 - log(1+x)**2 + x**2 / (x - 0.25)", "finite")):
@@ -388,7 +388,7 @@ def re_escape(s):
 
 # -------------------------------------------------------------------------------- output directory
 def test_check_out_accepts_its_own_and_refuses_everything_else(tmp_path):
-    from runtime.app.outdir import KNOWN, MARKER, OutputError, check_out
+    from flexlink.runtime.app.outdir import KNOWN, MARKER, OutputError, check_out
 
     assert check_out(tmp_path / "new" / "deeper") == tmp_path / "new" / "deeper"
     assert not (tmp_path / "new").exists()  # checking creates nothing (the probe is removed)
@@ -420,7 +420,7 @@ def test_check_out_accepts_its_own_and_refuses_everything_else(tmp_path):
 
 
 def test_atomic_output_commits_only_a_complete_block(tmp_path):
-    from runtime.app.outdir import MARKER, OutputError, atomic_output
+    from flexlink.runtime.app.outdir import MARKER, OutputError, atomic_output
 
     out = tmp_path / "o"
     with atomic_output(out) as tmp:
@@ -446,7 +446,7 @@ def test_atomic_output_commits_only_a_complete_block(tmp_path):
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
 @pytest.mark.parametrize("command", ["simulate", "verify-fe", "optimize", "sweep"])
 def test_every_out_that_cannot_be_made_exits_2_naming_out(tmp_path, capsys, command):
-    from runtime.app.cli import main
+    from flexlink.runtime.app.cli import main
     scen = {"simulate": "ch2_ex3.toml", "verify-fe": "ch2_ex3.toml", "optimize": "optimize_flexible.toml",
             "sweep": "ch2_ex3.toml"}[command]
     extra = ["--vary", "arm.link.1.EI=1:2:2"] if command == "sweep" else []

@@ -7,15 +7,15 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 pytest.importorskip("cffi")
 
-from runtime.backends.build import compiler  # noqa: E402
+from flexlink.runtime.backends.build import compiler  # noqa: E402
 
 if compiler() is None:
     pytest.skip("no C compiler: the environments run the compiled model", allow_module_level=True)
 
 import flexlink.gym  # noqa: E402,F401  (registers flexlink/FlexArm-v0)
 from flexlink.gym import FlexArmEnv, FlexArmVectorEnv  # noqa: E402
-from runtime.app.scenario import ScenarioError  # noqa: E402
-from runtime.model.stability import RK4_MARGIN  # noqa: E402
+from flexlink.runtime.app.scenario import ScenarioError  # noqa: E402
+from flexlink.runtime.model.stability import RK4_MARGIN  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CH2 = str(ROOT / "scenarios" / "ch2_ex3.toml")
@@ -224,7 +224,7 @@ def test_tips_observation_and_the_track_target():
     shapes are 1 at the tip); the track target is the scenario's quintic (0 -> [0.785, -0.785] in 0.5 s)
     and its rate at the time after the step.  Tolerances: W q is a sum of two products, a few ulps of
     |lambda| (< 1e-2 m here): 1e-16 m absolute is generous and still 1e-14 of the values."""
-    from runtime.model.paths import RestToRest
+    from flexlink.runtime.model.paths import RestToRest
     env = FlexArmEnv(CH2, task="track", observation="tips", torque_limit=LIMIT)
     env.reset(seed=0)
     path = RestToRest([0.0, 0.0], [0.785, -0.785], 0.5, 5)

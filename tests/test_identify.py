@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 import flexlink
-from runtime.app.cli import main
-from runtime.app.identify import identify
-from runtime.app.scenario import parse_scenario
-from runtime.identify.fit import IDENTIFIABILITY_THRESHOLD
-from runtime.identify.sensitivity import SensitivityModel, fine_grid
-from runtime.model.parameters import parameter_vector
+from flexlink.runtime.app.cli import main
+from flexlink.runtime.app.identify import identify
+from flexlink.runtime.app.scenario import parse_scenario
+from flexlink.runtime.identify.fit import IDENTIFIABILITY_THRESHOLD
+from flexlink.runtime.identify.sensitivity import SensitivityModel, fine_grid
+from flexlink.runtime.model.parameters import parameter_vector
 
 RAW = {"name": "one_link",
        "arm": {"hub_inertia": 0.002,
@@ -173,8 +173,8 @@ def _write_csv(path, data, columns=None):
 
 
 def _scenario(tmp_path, raw=RAW):
-    from runtime.app.identify import identified_toml
-    from runtime.identify.fit import FitResult
+    from flexlink.runtime.app.identify import identified_toml
+    from flexlink.runtime.identify.fit import FitResult
     res = FitResult({}, {}, {}, {}, {}, {}, {}, 0, "", "", 1.0, 0, identified=raw)
     p = tmp_path / "arm.toml"
     p.write_text(identified_toml(res))

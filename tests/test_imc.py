@@ -10,17 +10,17 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, random_arm
-from codegen.generate import load_topology
-from runtime.model.arm import Arm
-from runtime.model.numeric import NumericModel
-from runtime.model.parameters import parameter_vector
+from flexlink.codegen.generate import load_topology
+from flexlink.runtime.model.arm import Arm
+from flexlink.runtime.model.numeric import NumericModel
+from flexlink.runtime.model.parameters import parameter_vector
 
 MODELS = sorted((ROOT / "models").glob("*.toml"))
 
 
 def _terms(model_name, arm, linear, KP, KD, mu):
-    from runtime.control.manifold import controller_terms
-    from runtime.backends.casadi_backend import casadi_functions
+    from flexlink.runtime.control.manifold import controller_terms
+    from flexlink.runtime.backends.casadi_backend import casadi_functions
     f = controller_terms(casadi_functions(model_name), arm.r, arm.nq, linear=linear)
     p = parameter_vector(arm)
 
@@ -35,9 +35,9 @@ CASES = [(m.stem, False) for m in MODELS] + [("r1_n2", True)]
 
 @pytest.mark.parametrize("model_name,linear", CASES, ids=[f"{m}{'-linear' if l else ''}" for m, l in CASES])
 def test_generated_terms_equal_the_numeric_formulas(model_name, linear, rng):
-    """AD on the generated SX graph against numpy + finite differences of the CONTROL.md formulas
+    """AD on the generated SX graph against numpy + finite differences of the manifold formulas (docs/derivation.md, section 10)
     (the literal d and h12, which the generated code simplifies with the identities 6-4)."""
-    from runtime.verify.imc_numpy import NumericIMC
+    from flexlink.runtime.verify.imc_numpy import NumericIMC
     topo = load_topology(ROOT / "models" / f"{model_name}.toml")
     if sum(topo.modes) == 0:
         pytest.skip("rigid")
@@ -59,7 +59,7 @@ def test_generated_terms_equal_the_numeric_formulas(model_name, linear, rng):
 
 
 def _ch4_arm():
-    from runtime.app.scenario import load_scenario
+    from flexlink.runtime.app.scenario import load_scenario
     return load_scenario(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml").arm
 
 
@@ -142,8 +142,8 @@ def test_mass_matrix_identities_6_4(rng, modes):
 
 
 def _ch4_setup(kind="imc", t_final=0.05):
-    from runtime.app.controllers import parse_controller_input
-    from runtime.app.scenario import load_scenario
+    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.app.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -156,8 +156,8 @@ def _ch4_setup(kind="imc", t_final=0.05):
 @pytest.mark.parametrize("kind", ["imc", "rlc"])
 def test_generated_c_loop_equals_the_numeric_path_loop(kind):
     """The CasADi-generated C closed loop against a numpy RK4 loop over NumericModel + NumericIMC."""
-    from runtime.control.imc import design, run_controller
-    from runtime.verify.imc_numpy import numeric_closed_loop
+    from flexlink.runtime.control.imc import design, run_controller
+    from flexlink.runtime.verify.imc_numpy import numeric_closed_loop
     sc, spec = _ch4_setup(kind, t_final=0.02)
     run = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "c", say=lambda m: None)
     des = design(sc.arm, spec)
@@ -185,10 +185,10 @@ def test_scheduled_two_link_loop_equals_the_numpy_twin():
     """ch6's two-link arm with the fast gains scheduled over the elbow (14 points), the elbow
     started between two schedule points: the generated C loop and the numpy twin (its own
     interpolation, plant and law) agree, so the C loop looks its gains up at the right angle."""
-    from runtime.app.controllers import parse_controller_input
-    from runtime.app.scenario import load_scenario
-    from runtime.control.imc import design, run_controller
-    from runtime.verify.imc_numpy import numeric_closed_loop
+    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.control.imc import design, run_controller
+    from flexlink.runtime.verify.imc_numpy import numeric_closed_loop
     sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -214,9 +214,9 @@ def test_gain_schedule_interpolates_the_design_at_each_angle():
     the linear blend of the two neighbours.  A reversed or shifted table fails both."""
     import casadi as ca
     from scipy.linalg import solve_continuous_are
-    from runtime.app.controllers import parse_controller_input
-    from runtime.app.scenario import load_scenario
-    from runtime.control.imc import _interp, design
+    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.control.imc import _interp, design
     sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -245,7 +245,7 @@ def test_gain_schedule_interpolates_the_design_at_each_angle():
 
 
 def test_compiled_loop_equals_casadi_interpreter():
-    from runtime.control.imc import run_controller
+    from flexlink.runtime.control.imc import run_controller
     sc, spec = _ch4_setup("imc", t_final=0.05)
     a = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "c", say=lambda m: None)
     b = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "numeric", say=lambda m: None)
@@ -254,7 +254,7 @@ def test_compiled_loop_equals_casadi_interpreter():
 
 
 def _cli(path, out):
-    return subprocess.run([sys.executable, "-m", "runtime", "simulate", str(path), "--out", str(out)],
+    return subprocess.run([sys.executable, "-m", "flexlink", "simulate", str(path), "--out", str(out)],
                           capture_output=True, text=True, cwd=ROOT)
 
 
@@ -299,7 +299,7 @@ def test_bad_controller_input_names_the_field(tmp_path, old, new, needle):
 def test_measurement_noise_and_saturation_options():
     """Noise on theta, theta', Lambda (held per step, seeded) perturbs the loop reproducibly; a
     saturation bounds the torque."""
-    from runtime.control.imc import run_controller
+    from flexlink.runtime.control.imc import run_controller
     sc, spec = _ch4_setup("imc", t_final=0.5)
     clean = run_controller(sc.arm, spec, sc.simulation, "r1_n2", "c", say=lambda m: None)
     spec.noise, spec.noise_seed = np.array([1e-4, 1e-3, 1e-5, 1e-5]), 3
@@ -314,7 +314,7 @@ def test_measurement_noise_and_saturation_options():
     # so check physics instead): for one link in the horizontal plane theta is cyclic, so the hub
     # momentum p = (M q')_theta changes by exactly the integral of the hub torque; with |tau| <= S
     # every sampled interval has |dp| <= S dt.  The unsaturated run must violate it (the check can fail).
-    from runtime.model.numeric import NumericModel
+    from flexlink.runtime.model.numeric import NumericModel
     nm = NumericModel(sc.arm)
 
     def momentum_excess(run):

@@ -56,20 +56,24 @@ def test_wheel_builds_without_warnings_and_carries_the_data(installed):
              and not re.match(r"\s*(WARNING: (Location|Retrying|The directory)|\[notice\])", ln)]
     assert not lines, out
     names = set(zipfile.ZipFile(installed["wheel"]).namelist())
-    expected = [f"codegen/_{p.relative_to(ROOT).as_posix()}" for d in ("models", "templates", "generated")
+    expected = [f"flexlink/codegen/_{p.relative_to(ROOT).as_posix()}" for d in ("models", "templates", "generated")
                 for p in (ROOT / d).rglob("*") if p.is_file() and "__pycache__" not in p.parts]
-    expected += [p.relative_to(ROOT).as_posix() for p in (ROOT / "runtime" / "backends" / "c").iterdir()]
-    expected += [p.relative_to(ROOT).as_posix() for d in ("flexlink", "codegen", "runtime")
+    expected += [f"flexlink/{p.relative_to(ROOT).as_posix()}" for p in (ROOT / "runtime" / "backends" / "c").iterdir()]
+    expected += ["flexlink/" * (d != "flexlink") + p.relative_to(ROOT).as_posix() for d in ("flexlink", "codegen", "runtime")
                  for p in (ROOT / d).rglob("*.py") if "__pycache__" not in p.parts]
     missing = sorted(set(expected) - names)
     assert not missing, f"not in the wheel: {missing}"
+    # one name in site-packages: the package and its distribution's metadata, nothing else at top level
+    top = {n.split("/")[0] for n in names}
+    assert {t for t in top if not t.endswith(".dist-info")} == {"flexlink"}, sorted(top)
     meta = zipfile.ZipFile(installed["wheel"]).read(
         next(n for n in names if n.endswith(".dist-info/METADATA"))).decode()
     assert "License-Expression: MIT" in meta
 
 
 def test_installed_copy_is_what_runs(installed):
-    p = _run([installed["py"], "-c", "import runtime, codegen, flexlink; from codegen.data import installed; "
+    p = _run([installed["py"], "-c", "import flexlink; from flexlink import runtime, codegen; from flexlink.codegen.data import installed; "
+              "import importlib.util as u; assert u.find_spec('runtime') is None and u.find_spec('codegen') is None; "
               "print(runtime.__file__, codegen.__file__, flexlink.__file__, installed())"],
              installed["work"], installed["env"])
     *files, flag = p.stdout.split()
@@ -134,7 +138,7 @@ def test_generate_is_read_only_installed(installed):
     p = _run([installed["flexlink"], "generate"], work, env, check=False)
     assert p.returncode == 2 and "read-only" in p.stderr
     # the shipped model is current against the shipped templates and codegen sources
-    model = installed["site"] / "codegen" / "_models" / "r1_n2.toml"
+    model = installed["site"] / "flexlink" / "codegen" / "_models" / "r1_n2.toml"
     _run([installed["flexlink"], "generate", "--check", model], work, env)
 
 

@@ -9,11 +9,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from conftest import ROOT, random_arm
-from runtime.model.analysis import linear_state_space, rosenbrock_zeros
-from runtime.model.arm import Arm
-from runtime.control.inversion import IllConditionedWarning, internal_dynamics, redefine
-from runtime.app.scenario import load_scenario
-from runtime.model.trajectories import PiecewiseAcceleration, PolynomialPath
+from flexlink.runtime.model.analysis import linear_state_space, rosenbrock_zeros
+from flexlink.runtime.model.arm import Arm
+from flexlink.runtime.control.inversion import IllConditionedWarning, internal_dynamics, redefine
+from flexlink.runtime.app.scenario import load_scenario
+from flexlink.runtime.model.trajectories import PiecewiseAcceleration, PolynomialPath
 
 
 def _linear(arm):
@@ -22,7 +22,7 @@ def _linear(arm):
 
 def _ex(n):
     sc = load_scenario(ROOT / "scenarios" / f"ch3_ex{n}.toml")
-    from runtime.app.controllers import parse_redefinition_input
+    from flexlink.runtime.app.controllers import parse_redefinition_input
     spec = parse_redefinition_input(sc.input, sc.arm)
     inv = Arm(sc.arm.with_links(modes=spec["inversion_modes"]).links, 0.0, sc.arm.hub_inertia, "linear")
     dyn = internal_dynamics(*linear_state_space(inv))
@@ -174,7 +174,7 @@ def test_remark_3_4_brings_the_internal_dynamics_to_rest():
 def _end_rounding_bound(dyn, red):
     """Componentwise rounding bound of ``X_I(t_f)`` (the internal state ``lam, lam'``) and of
     ``y'(t_f)`` for a redefinition whose last segment brings ``X_I`` to rest (Remark 3.4)."""
-    from runtime.control.inversion import _conv, _phi1
+    from flexlink.runtime.control.inversion import _conv, _phi1
     s = red.segments[-1]
     dt, R, eps = s.t1 - s.t0, s.m.size, np.finfo(float).eps
     mag = np.empty(dyn.eig.size)
@@ -209,7 +209,7 @@ def test_piecewise_acceleration_is_exact_and_rest_to_rest():
 
 @pytest.mark.parametrize("example,thesis", [(1, None), (3, None)])
 def test_closed_loop_final_error_on_the_linear_plant(example, thesis, tmp_path):
-    p = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(ROOT / "scenarios" / f"ch3_ex{example}.toml"),
+    p = subprocess.run([sys.executable, "-m", "flexlink", "simulate", str(ROOT / "scenarios" / f"ch3_ex{example}.toml"),
                         "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
     assert p.returncode == 0, p.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
@@ -233,13 +233,13 @@ def test_bad_redefinition_input_names_the_field(tmp_path, field, value, needle):
     text = re.sub(rf"^{field} = .*$", f"{field} = {value}", text, count=1, flags=re.M)
     f = tmp_path / "bad.toml"
     f.write_text(text)
-    p = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(f), "--out", str(tmp_path / "o")],
+    p = subprocess.run([sys.executable, "-m", "flexlink", "simulate", str(f), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True, cwd=ROOT)
     assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr, p.stderr
 
 
 def test_stick_slip_hub_holds_below_and_slides_above_the_dry_friction():
-    from runtime.control.friction import StickSlipPlant
+    from flexlink.runtime.control.friction import StickSlipPlant
     M = np.array([[2.0, 0.3], [0.3, 0.5]])
     D = np.zeros((2, 2))
     K = np.diag([0.0, 50.0])
@@ -271,7 +271,7 @@ def test_pulse_width_control_removes_the_error_the_pd_leaves_against_friction(tm
     hub error below the tolerance."""
     out = {}
     for name in ("ch3_ex4", "ch3_ex4_pd"):
-        p = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(ROOT / "scenarios" / f"{name}.toml"),
+        p = subprocess.run([sys.executable, "-m", "flexlink", "simulate", str(ROOT / "scenarios" / f"{name}.toml"),
                             "--out", str(tmp_path / name)], capture_output=True, text=True, cwd=ROOT)
         assert p.returncode == 0, p.stderr
         out[name] = json.loads((tmp_path / name / "summary.json").read_text())

@@ -1,4 +1,4 @@
-"""The closed loop's leaner graph, piece by piece (issue 17, item 3): divisions by parameters as
+"""The closed loop's leaner graph, piece by piece: divisions by parameters as
 products with reciprocals, the desired path once per duration, the fused directional derivatives
 of the controller terms. Each against the form it replaces, on random inputs."""
 import warnings
@@ -14,7 +14,7 @@ def _count(ca, f, op):
 
 def test_parametric_reciprocals_rewrites_only_divisions_by_fixed_values():
     import casadi as ca
-    from runtime.control.graphpass import parametric_reciprocals
+    from flexlink.runtime.control.graphpass import parametric_reciprocals
     x, p = ca.SX.sym("x", 3), ca.SX.sym("p", 2)
     k = p[0] * p[1] + 1
     ex = ca.vertcat(x[0] / p[0] + x[1] / p[0],      # one divisor, used twice: one reciprocal
@@ -41,7 +41,7 @@ def test_parametric_reciprocals_rewrites_only_divisions_by_fixed_values():
 def test_parametric_reciprocals_rebuilds_every_elementary_operation():
     """A graph without divisions comes back operation for operation: bitwise the same values."""
     import casadi as ca
-    from runtime.control.graphpass import parametric_reciprocals
+    from flexlink.runtime.control.graphpass import parametric_reciprocals
     x, p = ca.SX.sym("x", 2), ca.SX.sym("p")
     ex = ca.vertcat(ca.fmin(x[0], p) + ca.fmax(x[1], 0.5), ca.if_else(x[0] > p, ca.sqrt(ca.fabs(x[1])), x[0] ** 3),
                     ca.atan2(x[0], x[1]) * ca.exp(-x[0] ** 2) - ca.log(1 + x[1] ** 2), -ca.tanh(p * x[0]),
@@ -57,7 +57,7 @@ def test_parametric_reciprocals_rebuilds_every_elementary_operation():
 
 def test_hoist_with_reciprocals_is_the_same_function():
     import casadi as ca
-    from runtime.control.loopgraph import hoist
+    from flexlink.runtime.control.loopgraph import hoist
     x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 3)
     out = ca.vertcat((x[0] * p[0] + x[1]) / (p[1] * p[2]), x[1] / p[2] - ca.cos(x[0]) / p[2])
     f = ca.Function("f", [x, p], [out])
@@ -74,8 +74,8 @@ def test_lean_path_is_the_path_as_first_written():
     """r_d and its four derivatives: the lean graph (u and the polynomial once per duration, scale
     as a product) against the graph as first written and the numpy path, before, at and after T."""
     import casadi as ca
-    from runtime.control.imc import _poly_path_sx
-    from runtime.model.trajectories import PolynomialPath
+    from flexlink.runtime.control.imc import _poly_path_sx
+    from flexlink.runtime.model.trajectories import PolynomialPath
     path = PolynomialPath([1.0471975511965976, 0.7853981633974483], 3.0, initial=[0.1, -0.2])
     t = ca.SX.sym("t")
     lean = ca.Function("lean", [t], [_poly_path_sx(ca, t, path)])
@@ -95,11 +95,11 @@ def test_fused_controller_terms_are_the_summed_ones():
     eps expansion against the sum of one per argument (ch6's arm, random states): the same
     derivatives, summed in another order, so 1e-12 of each output's size."""
     import casadi as ca  # noqa: F401
-    from runtime.app.controllers import parse_controller_input
-    from runtime.app.scenario import load_scenario
-    from runtime.backends.casadi_backend import casadi_functions
-    from runtime.control.manifold import controller_terms
-    from runtime.model.parameters import parameter_vector
+    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.backends.casadi_backend import casadi_functions
+    from flexlink.runtime.control.manifold import controller_terms
+    from flexlink.runtime.model.parameters import parameter_vector
     sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -11,8 +11,8 @@ from conftest import ROOT
 
 
 def _ch6(t_final, q0, qd0):
-    from runtime.app.controllers import parse_controller_input
-    from runtime.app.scenario import load_scenario
+    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.app.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -25,8 +25,8 @@ def _ch6(t_final, q0, qd0):
 def _first_graph_loop(arm, spec, sim):
     """The loop as first written: one SX right-hand side (general solves, the first joint angle kept,
     the hat sum over every schedule point, r_d inline), folded per output sample, CasADi's interpreter."""
-    from runtime.control.imc import build_closed_loop, design, design_vector, plant_arm, rk4_chunk
-    from runtime.model.parameters import parameter_vector
+    from flexlink.runtime.control.imc import build_closed_loop, design, design_vector, plant_arm, rk4_chunk
+    from flexlink.runtime.model.parameters import parameter_vector
     des = design(arm, spec)
     rhs, _, nx = build_closed_loop(arm, spec, des, "r2_n1-1", design_input=True, lean=False)
     k = int(round(sim.output_dt / sim.dt))
@@ -52,7 +52,7 @@ def test_c_driver_is_the_first_graph_reordered(case):
     order of the floating-point operations differs (LDL instead of QR / cofactors, theta_1 = 0
     substituted, two-point instead of 14-point interpolation), ~1e-16 per operation amplified by the
     mass matrix's condition number (~1e3) over 500 steps; measured: ~1e-13."""
-    from runtime.control.imc import run_controller
+    from flexlink.runtime.control.imc import run_controller
     if case == "sweep":
         arm, spec, sim = _ch6(0.05, [0.0, 0.1, 0.0, 0.0], [1.0, 5.0, 0.0, 0.0])
     else:
@@ -74,7 +74,7 @@ def test_c_driver_is_the_first_graph_reordered(case):
 
 def test_interpreted_backend_is_the_same_loop():
     """backend 'numeric' runs the same loop (MX fold, CasADi interpolant) through CasADi's interpreter."""
-    from runtime.control.imc import run_controller
+    from flexlink.runtime.control.imc import run_controller
     arm, spec, sim = _ch6(0.01, [0.0, 0.1, 0.0, 0.0], [1.0, 5.0, 0.0, 0.0])
     a = run_controller(arm, spec, sim, "r2_n1-1", "c", say=lambda m: None)
     b = run_controller(arm, spec, sim, "r2_n1-1", "numeric", say=lambda m: None)
@@ -84,7 +84,7 @@ def test_interpreted_backend_is_the_same_loop():
 
 def test_spd_solve_and_inverse():
     import casadi as ca
-    from runtime.control.loopgraph import spd_inverse, spd_solve
+    from flexlink.runtime.control.loopgraph import spd_inverse, spd_solve
     rng = np.random.default_rng(1)
     G = rng.normal(size=(5, 5))
     A = G @ G.T + 5 * np.eye(5)
@@ -102,7 +102,7 @@ def test_spd_solve_and_inverse():
 def test_memo_torque_returns_the_torque_at_the_time_asked():
     """Exactly tau(t) at every time asked, on or off the t += dt sequence, one batch per block of
     times, and a switch at t = 0.3 falls on the side of the time asked."""
-    from runtime.verify.verify_fe import memo_torque
+    from flexlink.runtime.verify.verify_fe import memo_torque
     calls = []
 
     def tau(t):

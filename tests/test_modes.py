@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from runtime.model.arm import Arm, Link
-from runtime.model.modes import (beam_fe_frequencies, characteristic_determinant, clamped_free_modes,
+from flexlink.runtime.model.arm import Arm, Link
+from flexlink.runtime.model.modes import (beam_fe_frequencies, characteristic_determinant, clamped_free_modes,
                            clamped_mass_modes, modal_integrals, user_modes)
 
 EPS = np.finfo(float).eps
@@ -86,7 +86,7 @@ def test_distal_tip_load():
 
 def test_appendix_2_vi_free_hub_frequencies():
     """Link 2 of the ch2 arm on a free hub: assumed modes vs a converged FE reference (5 modes)."""
-    from runtime.model.analysis import frequencies
+    from flexlink.runtime.model.analysis import frequencies
     ref = beam_fe_frequencies(0.5, 0.78, 166.7, 2.0, 0.01, n_elements=200, count=5, hub_inertia=1.2e-4)
     arm = Arm([Link(0.5, 0.78, 166.7, 8, tip_mass=2.0, tip_inertia=0.01)], hub_inertia=1.2e-4)
     got = 2 * np.pi * np.array(frequencies(arm)["free_hz"][:5])

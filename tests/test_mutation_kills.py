@@ -14,7 +14,7 @@ from conftest import ROOT
 def test_lagrange_bias_of_a_variable_length_pendulum():
     """T = m/2 (r'^2 + r^2 th'^2): d/dt(dT/dq') - dT/dq at zero acceleration is, by hand,
     [-m r th'^2, 2 m r r' th'] (centrifugal and Coriolis)."""
-    from codegen.sflmb import lagrange_bias
+    from flexlink.codegen.sflmb import lagrange_bias
     m, r, th, dr, dth = sp.symbols("m r th dr dth")
     T = m / 2 * (dr**2 + r**2 * dth**2)
     h = lagrange_bias(T, [r, th], [dr, dth])
@@ -28,7 +28,7 @@ def test_slewing_defaults_are_the_bare_pinned_link():
     whose roots solve tan(bL) = tanh(bL) (3.9266, 7.0686, 10.2102).  Both root finders are Brent's
     to ~1e-14, so 1e-10 relative is loose only for rounding in the determinant."""
     from scipy.optimize import brentq
-    from runtime.model.modes import slewing_modes
+    from flexlink.runtime.model.modes import slewing_modes
     L = 0.7
     sh = slewing_modes(L, 1.3, 2.1, 3, hub_inertia=0.0)
     exact = [brentq(lambda x: np.tan(x) - np.tanh(x), (k + 1) * np.pi - 0.5, (k + 1) * np.pi + 1.2, xtol=1e-14)
@@ -39,7 +39,7 @@ def test_slewing_defaults_are_the_bare_pinned_link():
 def test_root_finder_failure_names_the_last_scan_top():
     """A frequency equation without roots: the scan doubles its top MAX_ROOT_DOUBLINGS times and the
     message names the last top it scanned (start x 2^MAX_ROOT_DOUBLINGS)."""
-    from runtime.model import modes
+    from flexlink.runtime.model import modes
     top = 3.0 * 2.0 ** modes.MAX_ROOT_DOUBLINGS
     with pytest.raises(ValueError, match=rf"only 0 of 1 clamped-mass eigenvalues found below bL = {top:.4g} "):
         modes._find_roots(lambda Y: np.ones_like(Y), 1, start_top=3.0)
@@ -48,7 +48,7 @@ def test_root_finder_failure_names_the_last_scan_top():
 def test_finite_element_cross_check_failure_names_both_first_frequencies(monkeypatch):
     """When the analytic roots and the finite-element check disagree, the message quotes the FIRST
     frequency of each (the FE model is replaced by one 10% off, with distinct later entries)."""
-    from runtime.model import modes
+    from flexlink.runtime.model import modes
     L, rho, EI = 0.5, 0.78, 166.7
     good = modes.clamped_mass_modes(L, rho, EI, 3, 2.0, 0.01)
     analytic = good.betas**2 * np.sqrt(EI / rho)
@@ -62,7 +62,7 @@ def test_rigid_link_integrals_are_the_moments_of_the_mass():
     """m, S, I of a uniform link are int rho x^k dx, k = 0, 1, 2, over [0, L]; a and b are
     int rho phi and int rho x phi.  Against scipy's quad at L = 0.7 (not 1, where L^2 = L^3 would
     hide a wrong power); 1e-12 relative: both integrate smooth functions to ~1e-15."""
-    from runtime.model.modes import clamped_mass_modes, modal_integrals
+    from flexlink.runtime.model.modes import clamped_mass_modes, modal_integrals
     L, rho, EI = 0.7, 1.9, 3.0
     sh = clamped_mass_modes(L, rho, EI, 2, 0.3, 0.002)
     mi = modal_integrals(sh, rho, EI)
@@ -81,7 +81,7 @@ def test_numeric_rk4_reports_progress_and_is_fourth_order():
     """integrate('rk4') on y' = -y: progress is reported 20 times, increasing, ending at 1 (the CLI's
     progress line and Ctrl-C rely on it), and the error at t = 1 is RK4's: it drops 16x when the step
     halves (between 14x and 18x: the next term of the error is O(h^5))."""
-    from runtime.sim.simulate import integrate
+    from flexlink.runtime.sim.simulate import integrate
     errs = []
     for dt in (0.01, 0.005):  # 100 and 200 steps: a report every 5 and 10 steps
         seen = []
@@ -94,7 +94,7 @@ def test_numeric_rk4_reports_progress_and_is_fourth_order():
 
 
 def test_output_times_are_the_sampling_grid_and_the_final_time():
-    from runtime.sim.simulate import output_times
+    from flexlink.runtime.sim.simulate import output_times
     assert np.allclose(output_times(1.0, 1e-3, 0.01), np.linspace(0.0, 1.0, 101), rtol=0, atol=1e-15)
     assert np.allclose(output_times(0.25, 1e-3, 0.1), [0.0, 0.1, 0.2, 0.25], rtol=0, atol=1e-15)
     assert np.allclose(output_times(0.5, 0.25, None), [0.0, 0.25, 0.5], rtol=0, atol=1e-15)  # dt when no output_dt
@@ -103,9 +103,9 @@ def test_output_times_are_the_sampling_grid_and_the_final_time():
 @pytest.fixture(scope="module")
 def ch2_ex3_run():
     """A 50 ms numeric-path run of the Chapter 2 Example 3 arm (two links, two modes each)."""
-    from runtime.app.scenario import load_scenario
-    from runtime.model.numeric import NumericModel
-    from runtime.sim.simulate import open_loop_input, run_open_loop
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.model.numeric import NumericModel
+    from flexlink.runtime.sim.simulate import open_loop_input, run_open_loop
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     assert sc.arm.modes == (2, 2)
     tau, breaks = open_loop_input(sc.input, sc.arm)
@@ -141,7 +141,7 @@ def test_run_columns_follow_the_documented_coordinate_order(ch2_ex3_run):
 def test_numeric_adaptive_with_its_default_tolerances():
     """integrate('adaptive') with the default rtol 1e-8 / atol 1e-10 on y' = -y: DOP853's global
     error here stays below 10 rtol (measured ~1e-10); an unknown method name is refused."""
-    from runtime.sim.simulate import integrate
+    from flexlink.runtime.sim.simulate import integrate
     Y, nfev = integrate(lambda t, y: -y, np.array([1.0]), 1.0, np.array([0.0, 1.0]), "adaptive")
     assert abs(Y[-1, 0] - np.exp(-1.0)) < 1e-7 and nfev > 0
     with pytest.raises(ValueError, match="integrator must be"):
@@ -154,9 +154,9 @@ def test_stiffened_link_stiffness_is_its_modal_stiffness(rng):
     """With geometric stiffening on, the strain energy is still lam' K lam / 2, so the model's
     stiffness matrix is [0, 0; 0, K] with K the modal stiffness int EI phi'' phi'' of the numeric
     twin (the twin test compares M and F only).  1e-12 relative: the same numbers, rounded once."""
-    from codegen.evaluate import lambdify_model
-    from runtime.model.numeric import NumericModel
-    from runtime.model.parameters import parameter_vector
+    from flexlink.codegen.evaluate import lambdify_model
+    from flexlink.runtime.model.numeric import NumericModel
+    from flexlink.runtime.model.parameters import parameter_vector
     from test_stiffening import gs_arm, gs_chain
     m = gs_chain((2,), (True,))
     arm = gs_arm(rng, (2,), (True,))
@@ -178,7 +178,7 @@ def test_redefinition_integrals_by_quadrature(m, tau):
     ~2 eps / x relative, 5e-14 at the smallest x = m tau used here, 0.01) and the series branches'
     truncation ((m tau)^2 / 12 < 1e-14 here).  The convolution's near-resonant branch
     (|a - m| tau < 1e-8) is exact to |a - m| tau / 2 = 5e-11: its bound is 1e-9."""
-    from runtime.control.inversion import _conv, _phi1, _phi2
+    from flexlink.runtime.control.inversion import _conv, _phi1, _phi2
     p1 = quad(lambda s: np.exp(m * s), 0, tau, epsabs=0, epsrel=1e-13)[0]
     p2 = quad(lambda s: quad(lambda u: np.exp(m * u), 0, s, epsabs=0, epsrel=1e-13)[0], 0, tau,
               epsabs=0, epsrel=1e-13)[0]
@@ -192,11 +192,11 @@ def test_redefinition_integrals_by_quadrature(m, tau):
 
 
 def _ch3_ex1_redefinition():
-    from runtime.app.controllers import parse_redefinition_input
-    from runtime.app.scenario import load_scenario
-    from runtime.control.inversion import internal_dynamics, redefine
-    from runtime.model.analysis import linear_state_space
-    from runtime.model.arm import Arm
+    from flexlink.runtime.app.controllers import parse_redefinition_input
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.control.inversion import internal_dynamics, redefine
+    from flexlink.runtime.model.analysis import linear_state_space
+    from flexlink.runtime.model.arm import Arm
     sc = load_scenario(ROOT / "scenarios" / "ch3_ex1.toml")
     spec = parse_redefinition_input(sc.input, sc.arm)
     inv = Arm(sc.arm.with_links(modes=spec["inversion_modes"]).links, 0.0, sc.arm.hub_inertia, "linear")
@@ -210,7 +210,7 @@ def test_a_well_conditioned_redefinition_does_not_warn():
     one warns): the thesis's Example 1, its condition number (4.3e9) below the threshold (1e12),
     stays quiet."""
     import warnings
-    from runtime.control.inversion import IllConditionedWarning
+    from flexlink.runtime.control.inversion import IllConditionedWarning
     with warnings.catch_warnings():
         warnings.simplefilter("error", IllConditionedWarning)
         _, red = _ch3_ex1_redefinition()
@@ -237,7 +237,7 @@ def test_feedforward_torque_satisfies_the_plant_equation():
 def test_integral_manifold_refuses_a_rigid_arm():
     """The integral manifold is an expansion in the flexible modes: without one there is none, and
     the controller says so instead of failing inside CasADi."""
-    from runtime.control.manifold import controller_terms
+    from flexlink.runtime.control.manifold import controller_terms
     with pytest.raises(ValueError, match="at least one flexible mode"):
         controller_terms({}, 2, 2)
 
@@ -247,7 +247,7 @@ def test_integral_manifold_refuses_a_rigid_arm():
 def test_repeated_poles_are_nudged_apart_for_place_poles():
     """place_poles needs each pole's multiplicity <= rank(B): exact repeats are moved apart by a
     relative 1e-6 each, distinct poles are left alone."""
-    from runtime.control.imc import _distinct
+    from flexlink.runtime.control.imc import _distinct
     out = _distinct([-1.0, -1.0, -2.0, -1.0])
     assert out[0] == -1.0 and out[2] == -2.0
     assert len({complex(v) for v in out}) == 4
@@ -259,9 +259,9 @@ def test_first_order_plant_diagnostic_runs_the_loop():
     loop on the Chapter 4 one-link arm: measured identical to the full plant there to the last bit
     (bound 1e-9 of the motion); a wrong first-order plant would not be."""
     import warnings
-    from runtime.app.controllers import parse_controller_input
-    from runtime.app.scenario import load_scenario
-    from runtime.control.imc import run_controller
+    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.control.imc import run_controller
     sc = load_scenario(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -283,7 +283,7 @@ def test_compiler_identity_in_the_cache_key_names_the_version():
     version number on it; their last line, a licence notice, is the same for every version)."""
     import re
     import shutil
-    from runtime.backends.build import _compiler_identity
+    from flexlink.runtime.backends.build import _compiler_identity
     cc = "gcc" if shutil.which("gcc") else ("cc" if shutil.which("cc") else None)
     if cc is None:
         pytest.skip("no C compiler")
@@ -295,7 +295,7 @@ def test_c_that_does_not_compile_is_a_build_error_naming_the_module(tmp_path, mo
     """A compile failure is the project's BuildError (one line, the module named), not a setuptools
     traceback; and nothing is left in the cache to be loaded later."""
     import shutil
-    from runtime.backends.build import BuildError, build_extension
+    from flexlink.runtime.backends.build import BuildError, build_extension
     if shutil.which("gcc") is None and shutil.which("cc") is None:
         pytest.skip("no C compiler")
     monkeypatch.setenv("FLEXLINK_CACHE", str(tmp_path / "cache"))
@@ -309,7 +309,7 @@ def test_environment_cflags_are_part_of_the_cache_key(tmp_path, monkeypatch):
     """distutils adds $CFLAGS to the compile line: a library built with CFLAGS=-DVAL=2 must not be
     loaded later by a process without it (found in review: the cached 2 came back)."""
     import shutil
-    from runtime.backends.build import build_extension
+    from flexlink.runtime.backends.build import build_extension
     if shutil.which("gcc") is None and shutil.which("cc") is None:
         pytest.skip("no C compiler")
     monkeypatch.setenv("FLEXLINK_CACHE", str(tmp_path / "cache"))

@@ -8,8 +8,8 @@ from conftest import ROOT
 
 
 def _setup():
-    from runtime.app.controllers import parse_controller_input
-    from runtime.app.scenario import load_scenario
+    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.app.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -20,7 +20,7 @@ def _setup():
 
 
 def test_each_measured_channel_takes_its_own_noise():
-    from runtime.control.imc import run_controller
+    from flexlink.runtime.control.imc import run_controller
     sc, spec = _setup()
     arm = sc.arm
     n = 2 * arm.r + (arm.nq - arm.r)  # theta, theta', Lambda

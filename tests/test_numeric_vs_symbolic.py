@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from codegen.evaluate import lambdify_model
+from flexlink.codegen.evaluate import lambdify_model
 from conftest import chain, random_arm
-from runtime.model.parameters import parameter_names, parameter_vector
-from runtime.model.numeric import NumericModel
+from flexlink.runtime.model.parameters import parameter_names, parameter_vector
+from flexlink.runtime.model.numeric import NumericModel
 
 
 @pytest.mark.parametrize("modes", [(2, 2), (2, 1, 0), (0, 3), (1,), (3,)])

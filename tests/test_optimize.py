@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
-from runtime.app.cli import main
-from runtime.app.scenario import parse_scenario
+from flexlink.runtime.app.cli import main
+from flexlink.runtime.app.scenario import parse_scenario
 
 ARM = """
 [arm]
@@ -71,14 +71,14 @@ def _scenario(text, name="t"):
 
 @pytest.fixture(scope="module")
 def effort_run(tmp_path_factory):
-    from runtime.app.optimize import run_optimize
+    from flexlink.runtime.app.optimize import run_optimize
     out = tmp_path_factory.mktemp("effort")
     return out, run_optimize(_scenario(EFFORT, "effort"), out, progress=False)
 
 
 @pytest.fixture(scope="module")
 def time_run(tmp_path_factory):
-    from runtime.app.optimize import run_optimize
+    from flexlink.runtime.app.optimize import run_optimize
     out = tmp_path_factory.mktemp("time")
     return out, run_optimize(_scenario(TIME, "time"), out, progress=False)
 
@@ -129,7 +129,7 @@ def test_minimum_time_beats_the_shortest_admissible_quintic(time_run):
     out, s = time_run
     assert s["success"], s["status"]
     # the comparison: the shortest rigid quintic whose torques stay within the same limit
-    from runtime.app.optimize import quintic_min_duration
+    from flexlink.runtime.app.optimize import quintic_min_duration
     arm = _scenario(TIME).arm
     lim = np.array([5.0, 2.0])
     tq = quintic_min_duration(arm, np.zeros(2), np.array([0.785, -0.785]), lim)
@@ -142,7 +142,7 @@ def test_minimum_time_beats_the_shortest_admissible_quintic(time_run):
 
 
 def test_quintic_min_duration_scales_as_sqrt_of_the_torque():
-    from runtime.app.optimize import quintic_min_duration
+    from flexlink.runtime.app.optimize import quintic_min_duration
     arm = _scenario(TIME).arm
     t1 = quintic_min_duration(arm, np.zeros(2), np.array([0.785, -0.785]), np.array([5.0, 2.0]))
     t4 = quintic_min_duration(arm, np.zeros(2), np.array([0.785, -0.785]), np.array([20.0, 8.0]))
@@ -199,7 +199,7 @@ def test_plan_geometry_for_the_viewer(effort_run, tmp_path):
     effector of the replay), the rigid quintic's arm beside it, and the plots; `flexlink view` draws it."""
     import json
 
-    from runtime.app.view import load_run, write_view
+    from flexlink.runtime.app.view import load_run, write_view
     out, _ = effort_run
     geo = json.loads((out / "geometry.json").read_text())
     C = np.asarray(geo["centreline"])

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
-from runtime.app.scenario import ScenarioError, parse_scenario
+from flexlink.runtime.app.scenario import ScenarioError, parse_scenario
 
 sys.path.insert(0, str(ROOT / "tests"))
 from test_optimize import TIME  # noqa: E402
@@ -18,7 +18,7 @@ from test_optimize_constraints import LINK  # noqa: E402
 
 
 def _spec(text, name="t"):
-    from runtime.app.optimize import parse_optimize
+    from flexlink.runtime.app.optimize import parse_optimize
     sc = parse_scenario(tomllib.loads(text), name)
     return sc, parse_optimize(sc.raw["optimize"], sc.arm)
 
@@ -33,13 +33,13 @@ def _spec(text, name="t"):
     (3, lambda z: (1 + 2 * z / 5 + z ** 2 / 20) / (1 - 3 * z / 5 + 3 * z ** 2 / 20 - z ** 3 / 60)),
 ])
 def test_stability_modulus_is_the_pade_approximant(d, pade):
-    from runtime.app.optimize_collocation import stability_modulus
+    from flexlink.runtime.app.optimize_collocation import stability_modulus
     for y in (0.1, 0.7, 2.0, 5.0):
         assert stability_modulus(y, d) == pytest.approx(abs(pade(1j * y)), rel=1e-13)
 
 
 def test_element_size_rule_meets_the_damping_budget():
-    from runtime.app.optimize_collocation import (DAMPING_BUDGET, MAX_H_OMEGA, element_h_omega,
+    from flexlink.runtime.app.optimize_collocation import (DAMPING_BUDGET, MAX_H_OMEGA, element_h_omega,
                                                   numerical_damping)
     # the two-modes-per-link ch2 Example 3 arm: omega T = 1464 rad over the 0.5 s move
     y = element_h_omega(1464.0, 5)
@@ -55,8 +55,8 @@ def test_element_size_rule_meets_the_damping_budget():
 def test_default_elements_follow_the_rule():
     """No ``collocation_h_omega`` in the scenario: the elements per interval come from the budget."""
     import math
-    from runtime.app.optimize import fastest_rate, plan_motion, static_equilibrium
-    from runtime.app.optimize_collocation import element_h_omega
+    from flexlink.runtime.app.optimize import fastest_rate, plan_motion, static_equilibrium
+    from flexlink.runtime.app.optimize_collocation import element_h_omega
     text = LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\nmax_iter = 1\ncompile = "none"')
     sc, spec = _spec(text)
     q0, t0 = static_equilibrium(sc.arm, spec.initial)
@@ -73,7 +73,7 @@ def test_compiled_oracle_gives_the_interpreted_plan(transcription):
     """The same NLP with the state derivative compiled to C: the same iterates up to rounding, so the
     same iteration count and the same optimum (both converge to ipopt's tol = 1e-8 from the same
     start; the objective agrees to far better than the tolerance because the paths coincide)."""
-    from runtime.app.optimize import plan_motion
+    from flexlink.runtime.app.optimize import plan_motion
     plans = {}
     for comp in ("none", "c"):
         text = LINK.format(g=0.0, initial=0.0, extra=f'transcription = "{transcription}"\ncompile = "{comp}"')
@@ -88,7 +88,7 @@ def test_compiled_oracle_gives_the_interpreted_plan(transcription):
 
 
 def test_auto_compiles_only_large_radau_problems(monkeypatch):
-    import runtime.app.optimize as opt
+    import flexlink.runtime.app.optimize as opt
     text = LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\nmax_iter = 1')
     sc, spec = _spec(text)
     assert spec.compile == "auto"
@@ -103,8 +103,8 @@ def test_a_failed_oracle_compile_falls_back_under_auto_and_is_one_error_under_c(
     "c" is CompilerNotFound (one line); no JIT directory is left behind."""
     import glob
     import tempfile
-    import runtime.app.optimize as opt
-    from runtime.backends.build import CompilerNotFound
+    import flexlink.runtime.app.optimize as opt
+    from flexlink.runtime.backends.build import CompilerNotFound
     real = opt.point_function
 
     def failing(ca, fsd, p, nx, r, opts=None):
@@ -137,7 +137,7 @@ def test_minimum_time_with_radau(tmp_path):
     transcriptions resolve the same dynamics: RK4 at h |lambda| <= 0.25, Radau within its damping
     budget, each to well under 1e-3 of the motion), shorter than the shortest admissible rigid
     quintic, within the torque limits, and the replay lands."""
-    from runtime.app.optimize import quintic_min_duration, run_optimize
+    from flexlink.runtime.app.optimize import quintic_min_duration, run_optimize
     text = TIME.replace('compile = "none"', 'compile = "none"\ntranscription = "radau"')
     sc = parse_scenario(tomllib.loads(text), "time_radau")
     s = run_optimize(sc, tmp_path, progress=False)
@@ -159,7 +159,7 @@ def test_minimum_time_with_radau(tmp_path):
 # ------------------------------------------------------------------ [optimize.ipopt]
 
 def test_ipopt_options_reach_ipopt():
-    from runtime.app.optimize import plan_motion
+    from flexlink.runtime.app.optimize import plan_motion
     text = LINK.format(g=0.0, initial=0.0, extra="[optimize.ipopt]\nmax_cpu_time = 1e-9")
     sc, spec = _spec(text)
     assert spec.ipopt == {"max_cpu_time": 1e-9}
@@ -192,7 +192,7 @@ def test_every_allowed_ipopt_option_at_its_range_ends_is_accepted_by_ipopt():
     """The allowlist's ranges are ipopt's: each option at the closed ends of its range (or a value
     inside an open end) is taken by ipopt itself, on a one-variable problem."""
     import casadi as ca
-    from runtime.app.optimize import IPOPT_OPTIONS, _ipopt_options
+    from flexlink.runtime.app.optimize import IPOPT_OPTIONS, _ipopt_options
     x = ca.SX.sym("x")
     for key, kind in IPOPT_OPTIONS.items():
         if isinstance(kind[0], str):

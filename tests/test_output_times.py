@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
-from runtime.sim.simulate import integrate, output_times
+from flexlink.runtime.sim.simulate import integrate, output_times
 
 
 @pytest.mark.parametrize("t_final, output_dt", [(1.2, 0.1), (0.3, 0.1), (0.7, 0.1), (2.9, 0.1), (1.0, 0.25)])

@@ -4,10 +4,10 @@ import pytest
 import sympy as sp
 
 from conftest import chain, random_arm
-from runtime.model.analysis import linear_state_space
-from runtime.model.arm import Arm, Link
-from runtime.model.numeric import NumericModel
-from runtime.sim.simulate import rigid_inverse_dynamics_torque, run_open_loop
+from flexlink.runtime.model.analysis import linear_state_space
+from flexlink.runtime.model.arm import Arm, Link
+from flexlink.runtime.model.numeric import NumericModel
+from flexlink.runtime.sim.simulate import rigid_inverse_dynamics_torque, run_open_loop
 
 
 @pytest.mark.parametrize("modes", [(2, 2), (2, 1, 0), (0, 3), (1, 1, 1, 1)])
@@ -123,7 +123,7 @@ def test_outputs_consistent(rng):
 def test_tip_velocities_are_the_time_derivative_of_the_tips(rng):
     """Numeric tip velocities against a central difference of the tip positions along (q, qd)."""
     from conftest import random_arm
-    from runtime.model.numeric import NumericModel
+    from flexlink.runtime.model.numeric import NumericModel
     arm = random_arm(rng, (2, 1, 0), gravity=0.0)
     nm = NumericModel(arm)
     q, qd = rng.normal(size=arm.nq) * 0.3, rng.normal(size=arm.nq)

@@ -6,7 +6,7 @@ ending on the integration grid."""
 import numpy as np
 import pytest
 
-from runtime.control.friction import FrictionSpec, StickSlipPlant, run_two_stage
+from flexlink.runtime.control.friction import FrictionSpec, StickSlipPlant, run_two_stage
 
 
 @pytest.mark.parametrize("target", [0.01, -0.004])

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from runtime.app.errors import RunError
-from runtime.app.run import run_scenario
-from runtime.app.scenario import load_scenario
-from runtime.model.numeric import INDEFINITE, ModelRangeError, NumericModel
-from runtime.model.stability import range_violation
+from flexlink.runtime.app.errors import RunError
+from flexlink.runtime.app.run import run_scenario
+from flexlink.runtime.app.scenario import load_scenario
+from flexlink.runtime.model.numeric import INDEFINITE, ModelRangeError, NumericModel
+from flexlink.runtime.model.stability import range_violation
 
 
 def _ocr(tmp_path, integrator):
@@ -29,7 +29,7 @@ def _ocr(tmp_path, integrator):
 @pytest.mark.parametrize("backend", ["c", "numeric"])
 def test_adaptive_run_past_the_range_fails_in_one_line_and_writes_nothing(tmp_path, backend):
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(_ocr(tmp_path, "adaptive")), "--out",
+    p = subprocess.run([sys.executable, "-m", "flexlink", "simulate", str(_ocr(tmp_path, "adaptive")), "--out",
                         str(out), "--backend", backend], capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert p.returncode == 1, p.stderr
     lines = p.stderr.strip().splitlines()

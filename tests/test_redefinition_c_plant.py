@@ -14,11 +14,11 @@ pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc").split()
 
 
 def test_redefinition_on_the_nonlinear_c_plant_equals_the_numeric_plant():
-    from runtime.app.controllers import parse_redefinition_input
-    from runtime.app.scenario import load_scenario
-    from runtime.backends.compiled import CompiledModel
-    from runtime.control.redefinition import run_output_redefinition
-    from runtime.model.arm import Arm
+    from flexlink.runtime.app.controllers import parse_redefinition_input
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.control.redefinition import run_output_redefinition
+    from flexlink.runtime.model.arm import Arm
     sc = load_scenario(ROOT / "scenarios" / "ch3_ex1.toml")
     sim = replace(sc.simulation, t_final=1.0)  # the first second of the 3 s move: enough to compare
     arm = Arm(sc.arm.links, 0.0, sc.arm.hub_inertia, "nonlinear")

@@ -40,7 +40,7 @@ output_dt = {output_dt}
 
 def cli(*args, env=None, timeout=300, cwd=ROOT):
     e = dict(os.environ, **(env or {}))
-    return subprocess.run([PY, "-m", "runtime", *map(str, args)], capture_output=True, text=True, cwd=cwd,
+    return subprocess.run([PY, "-m", "flexlink", *map(str, args)], capture_output=True, text=True, cwd=cwd,
                           env=e, timeout=timeout)
 
 
@@ -72,7 +72,7 @@ PROBE_SHAPES = [
 
 @pytest.mark.parametrize("probe", PROBE_SHAPES)
 def test_user_shape_injection_never_runs(tmp_path, probe):
-    from runtime.app.cli import main
+    from flexlink.runtime.app.cli import main
     marker = tmp_path / "RAN"
     text = SMALL.format(t_final=0.02, output_dt=0.01).replace(
         "modes = 1", f'modes = 1\nmode_family = "user"\nshapes = [{json.dumps(probe.format(m=marker))}]')
@@ -89,7 +89,7 @@ def test_user_shape_injection_never_runs(tmp_path, probe):
 def test_bad_shapes_name_the_field(tmp_path, shape, says):
     text = SMALL.format(t_final=0.02, output_dt=0.01).replace(
         "modes = 1", f'modes = 1\nmode_family = "user"\nshapes = [{json.dumps(shape)}]')
-    from runtime.app.scenario import ScenarioError, load_scenario
+    from flexlink.runtime.app.scenario import ScenarioError, load_scenario
     with pytest.raises(ScenarioError, match=r"^arm\.link\[1\]\.shapes\[1\]: ") as exc:
         load_scenario(scenario(tmp_path, text))
     assert says in str(exc.value)
@@ -100,7 +100,7 @@ def test_whitelisted_shapes_match_the_usual_ones():
     import numpy as np
     import sympy as sp
 
-    from runtime.model.modes import user_modes
+    from flexlink.runtime.model.modes import user_modes
     texts = ["(x/L)**2", "x**2*(3*L - x)", "1 - cos(pi*x/(2*L))", "sinh(x)**2 * exp(-x)"]
     m = user_modes(0.7, texts)
     xv = np.linspace(0, 0.7, 9)
@@ -119,7 +119,7 @@ def test_whitelisted_shapes_match_the_usual_ones():
     (("modes = 1", "modes = 50"), "arm.link[1].modes", "50"),
 ])
 def test_limits_refused_up_front_with_the_number(tmp_path, capsys, change, field, number):
-    from runtime.app.cli import main
+    from flexlink.runtime.app.cli import main
     text = SMALL.format(t_final=0.02, output_dt=0.01).replace(*change)
     code = main(["simulate", str(scenario(tmp_path, text)), "--out", str(tmp_path / "o"), "--backend", "numeric"])
     line = capsys.readouterr().err.strip()
@@ -129,8 +129,8 @@ def test_limits_refused_up_front_with_the_number(tmp_path, capsys, change, field
 
 
 def test_allow_large_lifts_a_size_limit(tmp_path):
-    from runtime.model.limits import LIMITS, set_allow_large
-    from runtime.app.scenario import LimitError, load_scenario
+    from flexlink.runtime.model.limits import LIMITS, set_allow_large
+    from flexlink.runtime.app.scenario import LimitError, load_scenario
     f = scenario(tmp_path, SMALL.format(t_final=0.02, output_dt=0.01).replace("modes = 1", "modes = 9"))
     assert LIMITS["modes_per_link"].value == 8
     with pytest.raises(LimitError):
@@ -169,10 +169,10 @@ def test_blowup_message_names_time_coordinates_and_step():
     """A run that blows up (the up-front check bypassed): the C path says what happened."""
     import numpy as np
 
-    from runtime.backends.compiled import SimulationError
-    from runtime.backends.select import select
-    from runtime.app.guards import load_checked
-    from runtime.sim.simulate import run_open_loop_compiled
+    from flexlink.runtime.backends.compiled import SimulationError
+    from flexlink.runtime.backends.select import select
+    from flexlink.runtime.app.guards import load_checked
+    from flexlink.runtime.sim.simulate import run_open_loop_compiled
     import tempfile
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "s.toml"
@@ -203,7 +203,7 @@ def test_blowup_message_names_time_coordinates_and_step():
      "simulation.rtol"),
 ])
 def test_bad_files_one_line_exit_2(tmp_path, data, says):
-    from runtime.app.cli import main
+    from flexlink.runtime.app.cli import main
     f = tmp_path / "s.toml"
     f.write_bytes(data)
     import contextlib
@@ -231,7 +231,7 @@ def test_frequencies_and_zeros_validate_input(tmp_path):
 
 
 def test_internal_error_is_named_and_debug_shows_traceback(monkeypatch, capsys):
-    from runtime.app import errors
+    from flexlink.runtime.app import errors
     def boom(args):
         raise KeyError("oops")
     assert errors.run_guarded(boom, None) == 1
@@ -277,7 +277,7 @@ def test_out_checked_before_any_work(tmp_path):
 
 
 def test_rerun_replaces_the_previous_output_whole(tmp_path):
-    from runtime.app.cli import main
+    from flexlink.runtime.app.cli import main
     f = scenario(tmp_path, SMALL.format(t_final=0.02, output_dt=0.01))
     out = tmp_path / "o"
     assert main(["simulate", str(f), "--out", str(out), "--backend", "numeric"]) == 0
@@ -294,7 +294,7 @@ def test_rerun_replaces_the_previous_output_whole(tmp_path):
 def _sigint_during_write(tmp_path, out):
     """Start a run, wait until its temporary output directory appears, then Ctrl-C."""
     f = scenario(tmp_path, SMALL.format(t_final=0.5, output_dt=1e-3), "long.toml")
-    p = subprocess.Popen([PY, "-m", "runtime", "simulate", str(f), "--out", str(out), "--backend", "numeric"],
+    p = subprocess.Popen([PY, "-m", "flexlink", "simulate", str(f), "--out", str(out), "--backend", "numeric"],
                          cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 240
@@ -316,7 +316,7 @@ def test_sigint_while_writing_leaves_no_output(tmp_path):
 
 
 def test_sigint_while_writing_keeps_the_previous_output(tmp_path):
-    from runtime.app.cli import main
+    from flexlink.runtime.app.cli import main
     out = tmp_path / "o"
     f = scenario(tmp_path, SMALL.format(t_final=0.02, output_dt=0.01))
     assert main(["simulate", str(f), "--out", str(out), "--backend", "numeric"]) == 0
@@ -332,7 +332,7 @@ def test_concurrent_runs_on_one_out_do_not_interleave(tmp_path):
     procs = []
     for k, tf in enumerate((0.02, 0.04)):
         f = scenario(tmp_path, SMALL.format(t_final=tf, output_dt=0.01), f"s{k}.toml")
-        procs.append(subprocess.Popen([PY, "-m", "runtime", "simulate", str(f), "--out", str(out), "--backend",
+        procs.append(subprocess.Popen([PY, "-m", "flexlink", "simulate", str(f), "--out", str(out), "--backend",
                                        "numeric"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
     for p in procs:
         assert p.wait(timeout=300) == 0, p.stderr.read()
@@ -417,7 +417,7 @@ def test_no_compiler(tmp_path):
 def test_eight_concurrent_builders_derive_once(tmp_path):
     """Eight processes ask for the same new topology at once: one derivation, one compile, all load it."""
     cache = tmp_path / "cache"
-    code = ("from runtime.backends.compiled import load_library\n"
+    code = ("from flexlink.runtime.backends.compiled import load_library\n"
             "lib = load_library('r1_n1')\nprint(lib.nq, lib.model_hash)\n")
     env = dict(os.environ, FLEXLINK_CACHE=str(cache))
     procs = [subprocess.Popen([PY, "-c", code], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -438,7 +438,7 @@ def test_eight_concurrent_builders_derive_once(tmp_path):
 
 
 def test_docs_limits_table_is_the_code_s():
-    from runtime.model.limits import limits_table
+    from flexlink.runtime.model.limits import limits_table
     doc = (ROOT / "docs" / "limits.md").read_text()
     assert limits_table() in doc
 
@@ -446,7 +446,7 @@ def test_docs_limits_table_is_the_code_s():
 def test_numpy_warnings_become_one_clear_line(capsys):
     import numpy as np
 
-    from runtime.app import errors
+    from flexlink.runtime.app import errors
 
     def noisy(args):
         for _ in range(3):
@@ -459,7 +459,7 @@ def test_numpy_warnings_become_one_clear_line(capsys):
 
 
 def test_verify_fe_elements_limit(tmp_path, capsys):
-    from runtime.app.cli import main
+    from flexlink.runtime.app.cli import main
     f = scenario(tmp_path, SMALL.format(t_final=0.02, output_dt=0.01))
     assert main(["verify-fe", str(f), "--out", str(tmp_path / "o"), "--elements", "100000"]) == 2
     err = capsys.readouterr().err
@@ -472,7 +472,7 @@ def test_a_swallowed_ctrl_c_while_writing_still_aborts_the_output(tmp_path):
     import lock's callback; here a bare except stands in for it) must still leave no output."""
     import signal
 
-    from runtime.app.outdir import atomic_output
+    from flexlink.runtime.app.outdir import atomic_output
     out = tmp_path / "o"
     # Python's own handler, as in a `flexlink` process started from a terminal.  A process started
     # as a background job of a non-interactive shell (`make test &`, some CI runners) inherits SIGINT

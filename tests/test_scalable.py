@@ -33,7 +33,7 @@ def _solve_bound(M):
 
 # every function of the model API with a batch wrapper: (name, output size), from the API's own table
 def _sizes(nq, r):
-    # written out from the functions' meaning, deliberately NOT read from codegen.generate._API (the
+    # written out from the functions' meaning, deliberately NOT read from flexlink.codegen.generate._API (the
     # table the batch wrappers are generated from): a wrong size there must fail here, not agree
     return [("mass_matrix", nq * nq), ("bias", nq), ("stiffness", nq * nq), ("input_matrix", nq * r),
             ("energy", 1), ("tips", 2 * r), ("tip_velocities", 2 * r), ("end_effector", 4), ("shadow", 2),
@@ -42,7 +42,7 @@ def _sizes(nq, r):
 
 
 def test_the_size_table_covers_every_batched_function():
-    from codegen.generate import _API
+    from flexlink.codegen.generate import _API
     assert {name for name, _, _, _, batch in _API(6, 2) if batch} == {name for name, _ in _sizes(6, 2)}
 
 
@@ -69,7 +69,7 @@ def _arm_for(topo, rng, damping=True):
     if any(topo.stiffening):
         from dataclasses import replace
 
-        from runtime.model.arm import Arm
+        from flexlink.runtime.model.arm import Arm
         arm = Arm([replace(lk, geometric_stiffening=g) for lk, g in
                    zip(arm.links, topo.stiffening)], gravity=arm.gravity, hub_inertia=arm.hub_inertia)
     return arm
@@ -80,8 +80,8 @@ def test_scalable_path_equals_the_symbolic_expansion(name, rng):
     """Every function of the model API, the forward dynamics and the rigid counterpart's inverse
     dynamics: scalable path = symbolic path to 1e-12 (with gravity, stiffening and damping where the
     topology has them; r2_n1-2_g_gs is derived on first use, seconds)."""
-    from runtime.backends.compiled import load_library
-    from runtime.model.parameters import parameter_vector
+    from flexlink.runtime.backends.compiled import load_library
+    from flexlink.runtime.model.parameters import parameter_vector
     noc, sym = load_library(name, assembly="noc"), load_library(name, assembly="symbolic")
     assert (noc.assembly, sym.assembly) == ("noc", "symbolic")
     assert noc.np == sym.np and noc.np_rigid == sym.np_rigid and noc.nq == sym.nq
@@ -117,9 +117,9 @@ def test_scalable_path_equals_the_symbolic_expansion(name, rng):
 def test_scalable_path_equals_the_symbolic_expansion_three_links(modes, rng):
     """r = 3 (with gravity): against the symbolic chain model evaluated by lambdify (deriving it takes
     seconds; emitting and compiling its C would take minutes, which bench/scaling.py measures)."""
-    from codegen.chain import Topology
-    from codegen.evaluate import lambdify_model
-    from runtime.backends.compiled import load_library
+    from flexlink.codegen.chain import Topology
+    from flexlink.codegen.evaluate import lambdify_model
+    from flexlink.runtime.backends.compiled import load_library
     topo = Topology(modes, True)
     noc = load_library(topo, assembly="noc")
     f = lambdify_model(chain(modes), which=("M", "F"))
@@ -138,8 +138,8 @@ def test_scalable_path_equals_the_brute_force_lagrangian(rng):
     whole-chain Lagrangian, which shares no kinematics or energy code with the kernels."""
     import sympy as sp
 
-    from codegen.chain import Topology
-    from runtime.backends.compiled import load_library
+    from flexlink.codegen.chain import Topology
+    from flexlink.runtime.backends.compiled import load_library
     modes = (2, 1, 0)
     b = brute(modes)
     noc = load_library(Topology(modes, True), assembly="noc")
@@ -164,8 +164,8 @@ def test_scalable_path_equals_the_brute_force_lagrangian(rng):
 def test_scalable_path_equals_the_numeric_path_many_links(modes, rng):
     """Four, six and ten links: M, F, the forward dynamics, the energy and the tips against the numpy
     numeric path (its own link terms and complement, written by hand)."""
-    from runtime.backends.compiled import CompiledModel
-    from runtime.model.numeric import NumericModel
+    from flexlink.runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.model.numeric import NumericModel
     arm = random_arm(rng, modes, gravity=9.81, damping=True)
     cm, nm = CompiledModel(arm, assembly="noc"), NumericModel(arm)
     assert cm.assembly == "noc"
@@ -185,7 +185,7 @@ def test_scalable_path_equals_the_numeric_path_many_links(modes, rng):
 def test_six_link_energy_is_conserved_through_the_c_loop(rng):
     """Six links, no damping, no input, no gravity: the adaptive C loop at rtol 1e-10 keeps T + V to
     1e-7 relative over 0.3 s (a wrong Coriolis term in the assembly breaks the balance at O(1))."""
-    from runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.backends.compiled import CompiledModel
     arm = random_arm(rng, (2,) * 6, gravity=0.0, damping=False)
     cm = CompiledModel(arm, assembly="noc")
     x0 = np.concatenate([0.2 * rng.normal(size=arm.nq), 0.5 * rng.normal(size=arm.nq)])
@@ -196,8 +196,8 @@ def test_six_link_energy_is_conserved_through_the_c_loop(rng):
 
 
 def test_the_choice_of_assembly_is_automatic_and_can_be_forced(monkeypatch):
-    from codegen.chain import Topology
-    from runtime.backends.compiled import AUTO_SYMBOLIC_LINKS, choose_assembly
+    from flexlink.codegen.chain import Topology
+    from flexlink.runtime.backends.compiled import AUTO_SYMBOLIC_LINKS, choose_assembly
     monkeypatch.delenv("FLEXLINK_ASSEMBLY", raising=False)
     assert choose_assembly(Topology((2,) * AUTO_SYMBOLIC_LINKS)) == "symbolic"
     assert choose_assembly(Topology((2,) * (AUTO_SYMBOLIC_LINKS + 1))) == "noc"
@@ -214,7 +214,7 @@ def test_a_six_link_scenario_runs_on_the_scalable_path_and_says_so(tmp_path, mon
     the same trajectory as the numeric path (RK4 at the same step: the two differ by rounding only)."""
     import json
 
-    from runtime.app.cli import main
+    from flexlink.runtime.app.cli import main
     monkeypatch.delenv("FLEXLINK_ASSEMBLY", raising=False)
     links = "".join("\n[[arm.link]]\nlength = 0.3\nmass_per_length = 0.5\nEI = 20.0\nmodes = 2\n"
                     "tip_mass = 0.05\n" for _ in range(6))
@@ -237,9 +237,9 @@ def test_a_six_link_scenario_runs_on_the_scalable_path_and_says_so(tmp_path, mon
 def test_scalable_casadi_graphs_equal_the_symbolic_ones(name, rng):
     """The scalable path's CasADi module (the same assembly on SX) against the symbolic module:
     every function, the forward dynamics and the rigid inverse dynamics, to 1e-12."""
-    from runtime.backends.casadi_backend import casadi_functions
-    from runtime.backends.compiled import load_library
-    from runtime.model.parameters import parameter_vector
+    from flexlink.runtime.backends.casadi_backend import casadi_functions
+    from flexlink.runtime.backends.compiled import load_library
+    from flexlink.runtime.model.parameters import parameter_vector
     noc, sym = casadi_functions(name, "noc"), casadi_functions(name, "symbolic")
     lib = load_library(name, assembly="noc")
     nq, r = lib.nq, lib.r
@@ -262,9 +262,9 @@ def test_scalable_casadi_graphs_equal_the_symbolic_ones(name, rng):
 
 def test_scalable_casadi_graph_of_six_links_equals_its_c(rng):
     """Six links: the CasADi state derivative (SX) and the C state derivative of the scalable path."""
-    from runtime.backends.casadi_backend import casadi_functions
-    from runtime.backends.compiled import CompiledModel
-    from runtime.model.parameters import parameter_vector
+    from flexlink.runtime.backends.casadi_backend import casadi_functions
+    from flexlink.runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.model.parameters import parameter_vector
     arm = random_arm(rng, (2,) * 6, gravity=9.81, damping=True)
     cm = CompiledModel(arm)
     assert cm.assembly == "noc"

@@ -10,9 +10,9 @@ The hub inertia ``Ih`` is not part of the SFLMB appendices (Remark 2.3 adds it t
 import pytest
 import sympy as sp
 
-from codegen.sflmb import sflmb
-from codegen.symbols import link_symbols
-from codegen.trig import is_zero
+from flexlink.codegen.sflmb import sflmb
+from flexlink.codegen.symbols import link_symbols
+from flexlink.codegen.trig import is_zero
 
 
 def appendix_link(m, S, I, a, b, Phi, lam, dlam, th, dth):
@@ -83,7 +83,7 @@ def _appendix_matrices(ls):
     Mr[3, 3] = Jt * d[0] ** 2; Mr[3, 4] = Mr[4, 3] = Jt * d[0] * d[1]; Mr[4, 4] = Jt * d[1] ** 2
     Mh = sp.zeros(5, 5)
     Mh[2, 2] = ls.Ih
-    from codegen.symbols import GRAVITY as g
+    from flexlink.codegen.symbols import GRAVITY as g
     G_app = appendix_gravity(g, ls.m, ls.S, ls.a, lam, th) + appendix_gravity(
         g, mt, mt * L, [mt * pL[0], mt * pL[1]], lam, th)
     K_app = sp.zeros(5, 5)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from codegen.chain import Topology
-from codegen.generate import COMPOSED, derive, model_functions
+from flexlink.codegen.chain import Topology
+from flexlink.codegen.generate import COMPOSED, derive, model_functions
 
 
 def _run(f, arrays):

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from runtime.model.analysis import frequencies, linear_state_space, transmission_zeros
-from runtime.model.arm import Arm, Link
-from runtime.control.inversion import closed_loop_matrix
-from runtime.model.modes import beam_fe_frequencies, clamped_mass_modes, modal_integrals, slewing_modes
-from runtime.app.scenario import ScenarioError, load_scenario, parse_scenario
+from flexlink.runtime.model.analysis import frequencies, linear_state_space, transmission_zeros
+from flexlink.runtime.model.arm import Arm, Link
+from flexlink.runtime.control.inversion import closed_loop_matrix
+from flexlink.runtime.model.modes import beam_fe_frequencies, clamped_mass_modes, modal_integrals, slewing_modes
+from flexlink.runtime.app.scenario import ScenarioError, load_scenario, parse_scenario
 
 CASES = [  # (L, rho, EI, I_h, m_t, J_t)
     (0.7, 0.9, 12.0, 0.01, 2.0, 0.01),
@@ -82,7 +82,7 @@ def test_slewing_with_a_very_heavy_hub_is_clamped_mass():
 def test_slewing_many_modes_bounded_search_and_modal_integrals():
     """12 modes: found inside the fixed bracket (slewing_modes checks them against FE, in order), the
     high roots approach the asymptotic spacing pi / L, modal integrals converged."""
-    from runtime.model.modes import slewing_root_bracket
+    from flexlink.runtime.model.modes import slewing_root_bracket
     s = slewing_modes(1.0, 1.5, 47.0, 12, 1.8e-3, 7.0, 4.8e-2)
     assert np.all(np.diff(s.betas) > 0) and s.betas[-1] * 1.0 < slewing_root_bracket(12)
     assert abs(np.diff(s.betas)[-1] / np.pi - 1) < 0.01
@@ -146,10 +146,10 @@ def test_ch3_ex2_fast_root_and_zeros_on_the_slewing_family():
 
 
 def _controller(name, kind, **spec_changes):
-    from codegen.chain import Topology
-    from runtime.app.controllers import parse_controller_input
-    from runtime.control.imc import controller_metrics, run_controller
-    from runtime.model.numeric import NumericModel
+    from flexlink.codegen.chain import Topology
+    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.control.imc import controller_metrics, run_controller
+    from flexlink.runtime.model.numeric import NumericModel
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -176,7 +176,7 @@ def test_ch4_table_4_1_with_the_thesis_pole_sets(name):
 
 
 def test_modal_observer_places_each_pole_pair_on_its_mode(rng):
-    from runtime.control.imc import modal_observer_gain
+    from flexlink.runtime.control.imc import modal_observer_gain
     for nL in (1, 2, 3):
         X = rng.normal(size=(nL, nL))
         Msym, Ksym = X @ X.T + nL * np.eye(nL), np.diag(rng.uniform(1, 10, nL))
@@ -208,7 +208,7 @@ def test_bad_observer_placement_names_the_field():
     raw = load_scenario(ROOT / "scenarios" / "ch4_ex1.toml").raw
     raw["input"]["fast"]["observer_placement"] = "magic"
     sc = parse_scenario(raw)
-    from runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.app.controllers import parse_controller_input
     with pytest.raises(ScenarioError, match="input.fast.observer_placement"):
         parse_controller_input(sc.input, sc.arm)
 

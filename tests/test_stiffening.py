@@ -5,23 +5,23 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from codegen.evaluate import lambdify_model
+from flexlink.codegen.evaluate import lambdify_model
 from conftest import random_arm
-from runtime.model.arm import Arm, Link
-from runtime.model.parameters import parameter_names, parameter_vector
-from runtime.model.numeric import NumericModel
+from flexlink.runtime.model.arm import Arm, Link
+from flexlink.runtime.model.parameters import parameter_names, parameter_vector
+from flexlink.runtime.model.numeric import NumericModel
 
 
 @functools.lru_cache(maxsize=None)
 def gs_chain(modes, stiff, gravity=True):
-    from codegen.chain import Topology, chain_model
+    from flexlink.codegen.chain import Topology, chain_model
     return chain_model(Topology(tuple(modes), gravity, tuple(stiff)))
 
 
 @functools.lru_cache(maxsize=None)
 def gs_brute(modes, stiff, gravity=True):
-    from codegen.brute_force import brute_force_chain
-    from codegen.chain import Topology
+    from flexlink.codegen.brute_force import brute_force_chain
+    from flexlink.codegen.chain import Topology
     return brute_force_chain(Topology(tuple(modes), gravity, tuple(stiff)))
 
 
@@ -99,8 +99,8 @@ def test_stiffening_off_leaves_the_model_unchanged(rng):
     """With the flag off the topology key, the parameter vector and the matrices are the old ones: the
     numeric path against the committed generated C of r2_n2-2 (emitted before stiffening existed),
     1e-12 relative (both double-precision evaluations of the same formulas; observed ~1e-15)."""
-    from codegen.chain import Topology
-    from runtime.backends.compiled import CompiledModel
+    from flexlink.codegen.chain import Topology
+    from flexlink.runtime.backends.compiled import CompiledModel
     assert Topology((2, 2)).name == Topology((2, 2), False, (False, False)).name == "r2_n2-2"
     assert Topology((2, 0), False, (True, True)).name == "r2_n2-0_gs"
     assert Topology((2, 2), False, (False, True)).name == "r2_n2-2_gs01"
@@ -120,7 +120,7 @@ def test_stiffening_off_leaves_the_model_unchanged(rng):
 
 def test_stiffening_integrals_by_double_quadrature():
     """Dg, Eg (single integrals after exchanging the order) against the nested double integral."""
-    from runtime.model.modes import clamped_free_modes, stiffening_integrals
+    from flexlink.runtime.model.modes import clamped_free_modes, stiffening_integrals
     L, rho = 2.0, 1.7
     sh = clamped_free_modes(L, rho, 3.0, 3)
     Dg, Eg, PsiL = stiffening_integrals(sh, rho)
@@ -150,8 +150,8 @@ def test_spin_up_against_fe_bounded():
     Tolerances are the issue's: peak within 3 %, the whole v(t) within 5 % of the peak.  The FE mesh
     (16 elements, dt = 5 ms) is within 0.1 % of 32 elements at the peak (reports/spin_up.md)."""
     pytest.importorskip("exudyn")
-    from runtime.verify.fe_prescribed import simulate_fe_prescribed
-    from runtime.sim.prescribed import SpinUp, run_prescribed, tip_deflections
+    from flexlink.runtime.verify.fe_prescribed import simulate_fe_prescribed
+    from flexlink.runtime.sim.prescribed import SpinUp, run_prescribed, tip_deflections
     arm = _spin_arm(True)
     spec = {"joint": 1, "profile": "spin_up", "omega": 6.0, "ramp_time": 15.0}
     pr = run_prescribed(NumericModel(arm), arm, spec, 10.0, method="adaptive", output_dt=0.05)
@@ -169,8 +169,8 @@ def test_spin_up_against_fe_bounded():
 
 def test_spin_up_without_stiffening_diverges_cleanly(tmp_path):
     """Omega = 10 rad/s without stiffening: the run stops, says so, and writes no NaN."""
-    from runtime.app.output import write_prescribed_run
-    from runtime.sim.prescribed import prescribed_summary, run_prescribed
+    from flexlink.runtime.app.output import write_prescribed_run
+    from flexlink.runtime.sim.prescribed import prescribed_summary, run_prescribed
     arm = _spin_arm(False)
     spec = {"joint": 1, "profile": "spin_up", "omega": 10.0, "ramp_time": 15.0}
     pr = run_prescribed(NumericModel(arm), arm, spec, 20.0, method="adaptive", output_dt=0.05)
@@ -186,7 +186,7 @@ def test_spin_up_without_stiffening_diverges_cleanly(tmp_path):
 def test_prescribed_motion_follows_profile_and_integrators_agree():
     """The driven joint follows theta(t) exactly; RK4 and DOP853 agree; a table profile sampled from
     the spin-up reproduces it (C2 spline, 0.1 s samples: interpolation error ~1e-5 rad)."""
-    from runtime.sim.prescribed import SpinUp, run_prescribed
+    from flexlink.runtime.sim.prescribed import SpinUp, run_prescribed
     arm = _spin_arm(True)
     nm = NumericModel(arm)
     spec = {"joint": 1, "profile": "spin_up", "omega": 6.0, "ramp_time": 15.0}
@@ -204,7 +204,7 @@ def test_prescribed_motion_follows_profile_and_integrators_agree():
 
 
 def test_prescribed_input_errors_name_the_field():
-    from runtime.app.scenario import ScenarioError, parse_scenario
+    from flexlink.runtime.app.scenario import ScenarioError, parse_scenario
     base = {"arm": {"link": [{"length": 1.0, "mass_per_length": 1.0, "EI": 1.0}]}}
     for inp, field in [({"type": "prescribed_motion", "profile": "spin"}, "input.profile"),
                        ({"type": "prescribed_motion", "profile": "spin_up", "omega": 1.0}, "input.ramp_time"),
@@ -223,8 +223,8 @@ def test_gravity_prestress_frequencies_against_fe():
     """A hanging link's first frequency rises and an upright one's falls (stiffening on; off, both stay
     at the clamped value); against the FE model (exact beams, linearized at the static state) within 1 %."""
     pytest.importorskip("exudyn")
-    from runtime.verify.fe_prescribed import cantilever_frequencies_gravity
-    from runtime.sim.prescribed import held_joint_frequencies
+    from flexlink.runtime.verify.fe_prescribed import cantilever_frequencies_gravity
+    from flexlink.runtime.sim.prescribed import held_joint_frequencies
     w = {}
     for gs in (False, True):
         arm = Arm([Link(**SPIN, geometric_stiffening=gs)], gravity=9.81)
@@ -246,8 +246,8 @@ def test_generated_c_and_casadi_with_stiffening(rng):
     """The ``_gs`` topology is derived, emitted and compiled like every model; C and CasADi SX agree with
     the numeric twin (1e-12 relative: double-precision evaluations of one formula), tips included (the
     foreshortening of the tip is in the output functions too)."""
-    from runtime.backends.casadi_backend import casadi_functions
-    from runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.backends.casadi_backend import casadi_functions
+    from flexlink.runtime.backends.compiled import CompiledModel
     arm = Arm([Link(**SPIN, tip_mass=0.4, geometric_stiffening=True)])
     cm = CompiledModel(arm, progress=lambda m: None)  # models/r1_n3_gs.toml, committed in generated/
     assert cm.lib.topology.name == "r1_n3_gs"
@@ -268,8 +268,8 @@ def test_prescribed_reduced_equations_are_the_full_model(rng):
     gives back the profile's acceleration and the reduced equations' accelerations (an algebraic
     identity, up to two solves' rounding: 8 nq^1.5 eps cond(M) of the accelerations, cond(M) at each
     sample, 1e4..1e5 here)."""
-    from runtime.app.scenario import parse_prescribed_input
-    from runtime.sim.prescribed import SpinUp, _reduced_rhs, run_prescribed
+    from flexlink.runtime.app.scenario import parse_prescribed_input
+    from flexlink.runtime.sim.prescribed import SpinUp, _reduced_rhs, run_prescribed
     arm = gs_arm(rng, (1, 2), (True, True))
     nm = NumericModel(arm)
     spec = parse_prescribed_input({"type": "prescribed_motion", "joint": 1, "profile": "spin_up", "omega": 3.0,
@@ -277,7 +277,7 @@ def test_prescribed_reduced_equations_are_the_full_model(rng):
                                                                 "switch": [0.4, 0.4], "stop": [0.8, 0.8]}}, arm)
     pr = run_prescribed(nm, arm, spec, 1.2, method="adaptive", output_dt=0.1)
     assert not pr.diverged
-    from runtime.sim.simulate import open_loop_input
+    from flexlink.runtime.sim.simulate import open_loop_input
     others, _ = open_loop_input(spec["others"], arm)
     free, _, accel = _reduced_rhs(nm, 1, SpinUp(3.0, 1.0), nm.Kq, others)
     res = pr.result
@@ -305,7 +305,7 @@ def test_cli_prescribed_run_and_bad_input(tmp_path):
     sc = tmp_path / "short.toml"
     sc.write_text(text)
     env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
-    r = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(sc), "--out", str(tmp_path / "o")],
+    r = subprocess.run([sys.executable, "-m", "flexlink", "simulate", str(sc), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True, env=env, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     head = (tmp_path / "o" / "timeseries.csv").read_text().splitlines()[0].split(",")
@@ -313,6 +313,6 @@ def test_cli_prescribed_run_and_bad_input(tmp_path):
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["status"] == "ok"
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace('profile = "spin_up"', 'profile = "spin"'))
-    r = subprocess.run([sys.executable, "-m", "runtime", "simulate", str(bad), "--out", str(tmp_path / "b")],
+    r = subprocess.run([sys.executable, "-m", "flexlink", "simulate", str(bad), "--out", str(tmp_path / "b")],
                        capture_output=True, text=True, env=env, cwd=ROOT)
     assert r.returncode == 2 and "input.profile" in r.stderr and "Traceback" not in r.stderr

@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 
 from conftest import ROOT
-from runtime.app.cli import main
-from runtime.app.sweep import apply_override, get_path, local_cluster, parse_vary, sweep
+from flexlink.runtime.app.cli import main
+from flexlink.runtime.app.sweep import apply_override, get_path, local_cluster, parse_vary, sweep
 
 pytest.importorskip("distributed")
 
@@ -160,8 +160,8 @@ def test_bad_path_exits_2_naming_it_before_anything_runs(tmp_path, capsys, spec,
 
 def test_plant_factors_model_error(tmp_path, capsys):
     """[input.plant_factors]: the simulated arm differs, the controller keeps the scenario's arm."""
-    from runtime.app.run import run_scenario
-    from runtime.app.scenario import parse_scenario
+    from flexlink.runtime.app.run import run_scenario
+    from flexlink.runtime.app.scenario import parse_scenario
     raw = apply_override(load("ch4_ex1.toml"), "simulation.t_final", 0.3)
 
     def run(r):
@@ -192,7 +192,7 @@ def test_plant_factors_model_error(tmp_path, capsys):
 def test_sweep_size_refused_up_front_naming_the_flag_and_the_limit(tmp_path, capsys, args, field, limit):
     """Refused before any case is built or a cluster started: exit 2, one line naming the flag and
     the limit."""
-    from runtime.model.limits import LIMITS
+    from flexlink.runtime.model.limits import LIMITS
 
     out = tmp_path / "o"
     assert main(["sweep", str(ROOT / "scenarios" / "ch2_ex3.toml"), *args, "--out", str(out)]) == 2
@@ -215,9 +215,9 @@ def test_sweep_case_limit_counts_the_product_and_allow_large_lifts_it(tmp_path, 
     """With the case limit set to 12 for the test: exactly 12 cases (a product, a COUNT, a grid times
     --samples) pass, 13 and more are refused; ``--allow-large`` lets them through to the cluster
     (stubbed: what is tested is the count check, not the run)."""
-    import runtime.app.sweep as sw
-    from runtime.app.errors import RunError
-    from runtime.model import limits
+    import flexlink.runtime.app.sweep as sw
+    from flexlink.runtime.app.errors import RunError
+    from flexlink.runtime.model import limits
 
     monkeypatch.setitem(limits.LIMITS, "sweep_cases", limits.Limit(12, "cases of a sweep", "test"))
     monkeypatch.setitem(limits._ALLOW, "large", False)
@@ -251,7 +251,7 @@ def _fake_sweep_result():
             "workers": 1, "vary": {"arm.link.1.EI": [1.0, 2.0]}, "perturb": {}}
     frame = pd.DataFrame({"case": [1, 2], "arm.link.1.EI": [1.0, 2.0], "m": [0.1, 0.3], "status": ["ok", "ok"],
                           "message": ["", ""]})
-    from runtime.app.sweep import SweepResult
+    from flexlink.runtime.app.sweep import SweepResult
     return SweepResult(frame, meta)
 
 
@@ -260,9 +260,9 @@ def test_second_run_on_the_same_out_behaves_as_simulate(tmp_path, capsys, monkey
     """``optimize`` and ``sweep`` write through ``outdir.atomic_output``: the marker, a second run
     replacing the first whole, a failing run leaving the previous output, a foreign directory refused.
     (The plan / the cases are stubbed: what is tested is the door, not the solve.)"""
-    import runtime.app.optimize as opt
-    import runtime.app.sweep as sw
-    from runtime.app.outdir import MARKER
+    import flexlink.runtime.app.optimize as opt
+    import flexlink.runtime.app.sweep as sw
+    from flexlink.runtime.app.outdir import MARKER
 
     calls = []
 

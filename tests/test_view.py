@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from conftest import ROOT, random_arm
 
-from runtime.app.cli import main
-from runtime.model.geometry import (
+from flexlink.runtime.app.cli import main
+from flexlink.runtime.model.geometry import (
     centrelines,
     rigid_centrelines,
     rigid_joints,
     stations,
 )
-from runtime.model.numeric import NumericModel
+from flexlink.runtime.model.numeric import NumericModel
 
 EPS = np.finfo(float).eps
 
@@ -146,7 +146,7 @@ def test_simulate_writes_geometry_json(run_dir):
 
 def test_long_runs_are_strided_in_the_file(tmp_path):
     """More samples than ``max_samples``: evenly strided, first and last kept, ``rows`` naming them."""
-    from runtime.app.view import write_geometry
+    from flexlink.runtime.app.view import write_geometry
     arm = random_arm(np.random.default_rng(5), (1, 1))
     t = np.linspace(0.0, 1.0, 101)
     q = 0.01 * np.sin(np.outer(t, np.arange(1, arm.nq + 1)))
@@ -256,7 +256,7 @@ def test_view_in_a_real_browser(run_dir):
 
 
 def test_view_cli_help_lists_it():
-    p = subprocess.run([sys.executable, "-m", "runtime", "view", "--help"], capture_output=True, text=True, check=False,
+    p = subprocess.run([sys.executable, "-m", "flexlink", "view", "--help"], capture_output=True, text=True, check=False,
                        cwd=ROOT)
     assert p.returncode == 0 and "RUN_DIR" in p.stdout
 

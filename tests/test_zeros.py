@@ -1,8 +1,8 @@
 """Transmission zeros of the linear single link (thesis Chapter 3 cases)."""
 import numpy as np
 
-from runtime.model.analysis import linear_state_space, rosenbrock_zeros, transmission_zeros
-from runtime.app.scenario import load_scenario
+from flexlink.runtime.model.analysis import linear_state_space, rosenbrock_zeros, transmission_zeros
+from flexlink.runtime.app.scenario import load_scenario
 from conftest import ROOT
 
 

@@ -5,9 +5,10 @@ as Python values (numbers, lists, numpy arrays, dicts), checked by the same pars
 raises the same one-line ``ScenarioError`` (``input.path: must be 'quintic' or 'polyN' ...``).
 A callable ``input`` is a state-feedback policy ``tau = input(t, x)``.
 """
+
 from __future__ import annotations
 
-from typing import Callable, Dict, Optional, Union
+from collections.abc import Callable
 
 import numpy as np
 
@@ -32,8 +33,15 @@ def _plain(v):
     return v
 
 
-def simulate(arm, input: Union[Dict, Callable, None] = None, t_final: float = 1.0, *, backend: str = "auto",
-             name: str = "python", **simulation) -> SimulationResult:
+def simulate(
+    arm,
+    input: dict | Callable | None = None,
+    t_final: float = 1.0,
+    *,
+    backend: str = "auto",
+    name: str = "python",
+    **simulation,
+) -> SimulationResult:
     """Run ``arm`` under ``input`` for ``t_final`` seconds; returns the ``SimulationResult``.
 
     ``input``: an ``[input]`` table as a dict (``{"type": "bang_bang", "amplitude": [1.0],
@@ -45,10 +53,23 @@ def simulate(arm, input: Union[Dict, Callable, None] = None, t_final: float = 1.
     """
     sim = parse_simulation(_plain({"t_final": t_final, **simulation}), arm)
     if callable(input):
-        return simulate_policy(arm, input, sim.t_final, sim.initial_q, sim.initial_qd, sim.integrator, sim.dt,
-                               sim.rtol, sim.atol, sim.output_dt, backend)
+        return simulate_policy(
+            arm,
+            input,
+            sim.t_final,
+            sim.initial_q,
+            sim.initial_qd,
+            sim.integrator,
+            sim.dt,
+            sim.rtol,
+            sim.atol,
+            sim.output_dt,
+            backend,
+        )
     if input is not None and not isinstance(input, dict):
-        raise ScenarioError(f"input: must be a table (dict), a policy tau = f(t, x) or None, got {type(input).__name__}")
+        raise ScenarioError(
+            f"input: must be a table (dict), a policy tau = f(t, x) or None, got {type(input).__name__}"
+        )
     raw = _plain(input if input is not None else {"type": "zero"})
     sc = Scenario(arm, parse_input(raw, arm), sim, name, {"input": raw})
     notes = []

@@ -1,5 +1,6 @@
 """``flexlink`` command line.  Exit 0 on success, 2 on invalid input, 1 for a run that fails, 130 on
-Ctrl-C (one line each; ``runtime.app.errors`` maps the exceptions)."""
+Ctrl-C (one line each; ``flexlink.runtime.app.errors`` maps the exceptions)."""
+
 from __future__ import annotations
 
 import argparse
@@ -11,18 +12,20 @@ from ..backends.select import BACKENDS
 __all__ = ["main"]
 
 
-from .errors import RunError, UsageError  # noqa: E402,F401  (UsageError: re-exported for the commands)
+from .errors import RunError, UsageError  # noqa: F401  (UsageError: re-exported for the commands)
 
 
 def _write_atomic(out, writer, *a, **kw):
     """Write a run's files into a temporary sibling of ``out`` and rename it into place when complete."""
     from .outdir import atomic_output
+
     with atomic_output(out) as tmp:
         writer(tmp, *a, **kw)
 
 
 def _check_out(args):
     from .outdir import check_out
+
     check_out(getattr(args, "out", None))
 
 
@@ -30,6 +33,7 @@ def _load(args):
     """The scenario, validated as a whole (every command), within the documented limits."""
     from ..model.limits import set_allow_large
     from .guards import load_checked
+
     set_allow_large(getattr(args, "allow_large", False))
     return load_checked(args.scenario)
 
@@ -37,11 +41,13 @@ def _load(args):
 def _progress(label):
     if not sys.stderr.isatty():
         return None
+
     def show(frac):
         sys.stderr.write(f"\r{label}: {100 * frac:5.1f}%")
         if frac >= 1.0:
             sys.stderr.write("\n")
         sys.stderr.flush()
+
     return show
 
 
@@ -64,18 +70,22 @@ def cmd_simulate(args):
 
 def _with_view(write):
     """``write(dir)`` followed by the run's ``view.html`` in the same directory (``simulate --view``)."""
+
     def both(out_dir):
         from pathlib import Path
 
         from .view import write_view
+
         write(out_dir)
         write_view(out_dir, Path(out_dir) / "view.html")
+
     return both
 
 
 def cmd_view(args):
     """``flexlink view RUN_DIR [--out FILE.html] [--gif FILE]``: the run drawn in one HTML page."""
     from .view import check_file_out, write_gif, write_view
+
     if args.gif is not None:
         check_file_out(args.gif, "--gif")  # both targets checked before anything is written
     if not 1 <= args.magnify <= 100:
@@ -100,8 +110,10 @@ def cmd_frequencies(args):
     for i, row in enumerate(f["links_hz"]):
         lk = sc.arm.links[i]
         held = "pinned at its hub" if lk.mode_family == "slewing" else "clamped"
-        print(f"  link {i + 1} alone, {held} ({lk.mode_family}, tip load {lk.mode_tip_load}): "
-              + (", ".join(f"{x:.4f}" for x in row) or "rigid"))
+        print(
+            f"  link {i + 1} alone, {held} ({lk.mode_family}, tip load {lk.mode_tip_load}): "
+            + (", ".join(f"{x:.4f}" for x in row) or "rigid")
+        )
     print("  arm, joints locked: " + (", ".join(f"{x:.4f}" for x in f["locked_hz"]) or "-"))
     print("  arm, joints free:   " + (", ".join(f"{x:.4f}" for x in f["free_hz"]) or "-"))
     return 0
@@ -127,7 +139,8 @@ def cmd_zeros(args):
 def cmd_generate(args):
     from pathlib import Path
 
-    from codegen.generate import generate_main
+    from flexlink.codegen.generate import generate_main
+
     for m in args.models:
         p = Path(m)
         if not p.is_file():
@@ -140,6 +153,7 @@ def _check_model_file(p):
     """A models/*.toml file: ``modes = [n1, ...]`` (whole numbers within the limits), ``gravity`` a bool."""
     from ..model.limits import check_size
     from .scenario import ScenarioError, tomllib
+
     try:
         raw = tomllib.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as exc:
@@ -152,8 +166,11 @@ def _check_model_file(p):
     if unknown:
         raise UsageError(f"{p.name}: {unknown[0]}: unknown key (allowed: geometric_stiffening, gravity, modes)")
     modes = raw.get("modes")
-    if not isinstance(modes, list) or not modes or any(isinstance(n, bool) or not isinstance(n, int) or n < 0
-                                                       for n in modes):
+    if (
+        not isinstance(modes, list)
+        or not modes
+        or any(isinstance(n, bool) or not isinstance(n, int) or n < 0 for n in modes)
+    ):
         raise UsageError(f"{p.name}: modes: must be a list of whole numbers >= 0, one per link, got {modes!r}")
     if not isinstance(raw.get("gravity", False), bool):
         raise UsageError(f"{p.name}: gravity: must be true or false, got {raw['gravity']!r}")
@@ -182,13 +199,20 @@ def cmd_verify_fe(args):
         with atomic_output(args.out) as tmp:
             if sc.input["type"] == "prescribed_motion":
                 from ..verify.verify_prescribed import verify_prescribed
+
                 try:
                     summary = verify_prescribed(sc, tmp, args.elements, say=_say)
                 except ValueError as exc:
                     raise UsageError(str(exc)) from None
             else:
-                summary = verify(sc, tmp, fe_model_runner(sc, args.backend, _say), args.elements, say=_say,
-                                 on_result=_fe_geometry(sc))
+                summary = verify(
+                    sc,
+                    tmp,
+                    fe_model_runner(sc, args.backend, _say),
+                    args.elements,
+                    say=_say,
+                    on_result=_fe_geometry(sc),
+                )
     except FEUnavailable as exc:
         raise UsageError(f"verify-fe: {exc}")
     print(json.dumps({k: v for k, v in summary.items() if k != "convergence"}, indent=2))
@@ -197,26 +221,48 @@ def cmd_verify_fe(args):
 
 def _fe_geometry(sc):
     """``on_result`` of verify-fe: ``geometry.json`` of the model's run with the FE beam's nodes beside it."""
+
     def write(out, model, fe):
         from .view import planned_end_effector, write_geometry
+
         r = sc.arm.r
         w = model.q @ sc.arm.tip_matrix().T
-        series = [{"title": "tip deflections", "unit": "m", "names": [f"model w_{i + 1}" for i in range(r)]
-                   + [f"FE w_{i + 1}" for i in range(r)], "values": list(w.T) + list(fe["deflection"].T)},
-                  {"title": "joint angles, model - FE", "unit": "rad", "names": [f"dtheta_{i + 1}" for i in range(r)],
-                   "values": list((model.q[:, :r] - fe["theta"]).T)}]
-        write_geometry(out, sc.arm, model.t, model.q, model.ee, planned_end_effector(sc, model.t),
-                       compare={f"FE beam ({fe['elements']} elements per link)": fe["nodes"]}, series=series)
+        series = [
+            {
+                "title": "tip deflections",
+                "unit": "m",
+                "names": [f"model w_{i + 1}" for i in range(r)] + [f"FE w_{i + 1}" for i in range(r)],
+                "values": list(w.T) + list(fe["deflection"].T),
+            },
+            {
+                "title": "joint angles, model - FE",
+                "unit": "rad",
+                "names": [f"dtheta_{i + 1}" for i in range(r)],
+                "values": list((model.q[:, :r] - fe["theta"]).T),
+            },
+        ]
+        write_geometry(
+            out,
+            sc.arm,
+            model.t,
+            model.q,
+            model.ee,
+            planned_end_effector(sc, model.t),
+            compare={f"FE beam ({fe['elements']} elements per link)": fe["nodes"]},
+            series=series,
+        )
+
     return write
 
 
 def cmd_init(args):
     import importlib.resources
     from pathlib import Path
+
     path = Path(args.path)
     if path.exists():
         raise UsageError(f"init: {str(path)!r} exists; not overwriting it (choose another path)")
-    text = (importlib.resources.files("runtime.app") / "template.toml").read_text()
+    text = (importlib.resources.files("flexlink.runtime.app") / "template.toml").read_text()
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "x") as fh:  # "x": never overwrite, even if the file appeared meanwhile
         fh.write(text)
@@ -234,6 +280,7 @@ def cmd_optimize(args):
     if spec.compile == "c":
         select(sc.arm, "c", closed_loop=True)  # the compiled path needs a compiler: one line if there is none
     from .outdir import atomic_output
+
     with atomic_output(args.out) as tmp:  # the plan, replay and summary appear in --out together, or not at all
         summary = run_optimize(sc, tmp, say=_say, progress=not args.quiet)
     print(json.dumps({k: v for k, v in summary.items() if k != "definitions"}, indent=2))
@@ -255,52 +302,71 @@ def cmd_design(args):
 
     sc = _load(args)
     if sc.input.get("type") != "controller":
-        raise ScenarioError("input.type: `design` needs a closed-loop scenario (type = \"controller\")")
+        raise ScenarioError('input.type: `design` needs a closed-loop scenario (type = "controller")')
     entry = controller_entry(sc.input)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         spec = entry.parse(sc.input, sc.arm)
-    pairs = lambda z: [[float(np.real(w)), float(np.imag(w))] for w in np.sort_complex(np.asarray(z))]  # noqa: E731
+    pairs = lambda z: [[float(np.real(w)), float(np.imag(w))] for w in np.sort_complex(np.asarray(z))]
     if entry.family == "manifold":
         from ..control.errors import DesignError
         from ..control.imc import design
+
         try:
             des = design(sc.arm, spec)
         except DesignError as exc:
             raise ScenarioError(str(exc)) from None
-        out = {"controller": entry.name, "epsilon": float(des.eps), "mu": float(des.mu),
-               "fast_design": spec.fast_design, "observer_placement": spec.observer_placement,
-               "schedule_joint": spec.schedule_joint + 1, "schedule": [
-                   {"angle": float(v), "controller_poles": pairs(c), "observer_poles": pairs(o)}
-                   for v, c, o in zip(des.grid, des.controller_poles, des.observer_poles)]}
+        out = {
+            "controller": entry.name,
+            "epsilon": float(des.eps),
+            "mu": float(des.mu),
+            "fast_design": spec.fast_design,
+            "observer_placement": spec.observer_placement,
+            "schedule_joint": spec.schedule_joint + 1,
+            "schedule": [
+                {"angle": float(v), "controller_poles": pairs(c), "observer_poles": pairs(o)}
+                for v, c, o in zip(des.grid, des.controller_poles, des.observer_poles)
+            ],
+        }
     else:
         from ..control.inversion import closed_loop_matrix, internal_dynamics
         from ..model.analysis import linear_state_space
         from ..model.arm import Arm
+
         inv = sc.arm.with_links(modes=spec["inversion_modes"])
         A, B, C = linear_state_space(Arm(inv.links, 0.0, inv.hub_inertia, "linear"))
-        out = {"controller": entry.name, "zeros": pairs(internal_dynamics(A, B, C).eig),
-               "closed_loop_eigenvalues": pairs(np.linalg.eigvals(closed_loop_matrix(A, B, spec["kp"], spec["kd"])))}
+        out = {
+            "controller": entry.name,
+            "zeros": pairs(internal_dynamics(A, B, C).eig),
+            "closed_loop_eigenvalues": pairs(np.linalg.eigvals(closed_loop_matrix(A, B, spec["kp"], spec["kd"]))),
+        }
     if args.json:
         print(json.dumps(out))
         return 0
     print(f"design of {sc.name} ({entry.name}: {entry.summary})")
     if entry.family == "manifold":
-        print(f"  epsilon = {out['epsilon']:.6g}, mu = {out['mu']:.6g}; fast design {out['fast_design']}, "
-              f"observer placement {out['observer_placement']} (poles on the fast time scale)")
+        print(
+            f"  epsilon = {out['epsilon']:.6g}, mu = {out['mu']:.6g}; fast design {out['fast_design']}, "
+            f"observer placement {out['observer_placement']} (poles on the fast time scale)"
+        )
         for row in out["schedule"]:
-            fmt = lambda ps: ", ".join(f"{a:+.4g}{b:+.4g}i" for a, b in ps)  # noqa: E731
-            print(f"  joint {out['schedule_joint']} = {row['angle']:+.4f} rad: controller {fmt(row['controller_poles'])}")
+            fmt = lambda ps: ", ".join(f"{a:+.4g}{b:+.4g}i" for a, b in ps)
+            print(
+                f"  joint {out['schedule_joint']} = {row['angle']:+.4f} rad: controller {fmt(row['controller_poles'])}"
+            )
             print(f"  {'':>{len(str(out['schedule_joint'])) + 17}}  observer   {fmt(row['observer_poles'])}")
     else:
         print("  zeros: " + ", ".join(f"{a:+.5g}{b:+.5g}i" for a, b in out["zeros"]))
-        print("  closed-loop eigenvalues: " + ", ".join(f"{a:+.5g}{b:+.5g}i" for a, b in out["closed_loop_eigenvalues"]))
+        print(
+            "  closed-loop eigenvalues: " + ", ".join(f"{a:+.5g}{b:+.5g}i" for a, b in out["closed_loop_eigenvalues"])
+        )
     return 0
 
 
 def cmd_sweep(args):
     from ..model.limits import set_allow_large
     from .sweep import cli_sweep
+
     _check_out(args)  # before the cluster starts
     set_allow_large(getattr(args, "allow_large", False))
     return cli_sweep(args)
@@ -332,10 +398,17 @@ def _add_export_controller(sub):
     e = sub.add_parser("export-controller", help="the scenario's IMC/RLC as standalone C (no heap, libm only)")
     e.add_argument("scenario")
     e.add_argument("--out", required=True)
-    e.add_argument("--sample-time", type=float, default=None, metavar="TS",
-                   help="sample time in seconds (default: the scenario's input.sample_time)")
+    e.add_argument(
+        "--sample-time",
+        type=float,
+        default=None,
+        metavar="TS",
+        help="sample time in seconds (default: the scenario's input.sample_time)",
+    )
     e.set_defaults(func=cmd_export_controller)
     return e
+
+
 # ---- end export-controller ----------------------------------------------------------------------
 
 
@@ -343,6 +416,7 @@ def _add_export_controller(sub):
 def cmd_identify(args):
     from ..model.limits import set_allow_large
     from .identify import cli_identify
+
     set_allow_large(getattr(args, "allow_large", False))
     return cli_identify(args)
 
@@ -350,29 +424,58 @@ def cmd_identify(args):
 def add_identify_parser(sub):
     y = sub.add_parser("identify", help="fit the arm's parameters to measured records (output-error least squares)")
     y.add_argument("scenario")
-    y.add_argument("--data", action="append", required=True, metavar="FILE.csv",
-                   help="a record: t, tau_1..tau_r and any of theta_i, dtheta_i, tip_w_i, ee_x, ee_y (repeatable)")
-    y.add_argument("--fit", action="append", required=True, metavar="PATH[=LO:HI][,PATH...]",
-                   help="scenario paths to fit (arm.link.N.EI, arm.link.N.tip_mass, arm.hub_inertia, ...)")
-    y.add_argument("--validate", action="append", default=None, metavar="FILE.csv",
-                   help="a record only predicted (residual_rms_validation)")
-    y.add_argument("--noise", action="append", default=None, metavar="COLUMN=SD",
-                   help="a column's noise standard deviation (default: estimated from the residuals)")
-    y.add_argument("--engine", default="auto", choices=("auto", "c", "casadi"),
-                   help="sensitivities in generated C (auto: when a compiler is present) or CasADi's VM")
+    y.add_argument(
+        "--data",
+        action="append",
+        required=True,
+        metavar="FILE.csv",
+        help="a record: t, tau_1..tau_r and any of theta_i, dtheta_i, tip_w_i, ee_x, ee_y (repeatable)",
+    )
+    y.add_argument(
+        "--fit",
+        action="append",
+        required=True,
+        metavar="PATH[=LO:HI][,PATH...]",
+        help="scenario paths to fit (arm.link.N.EI, arm.link.N.tip_mass, arm.hub_inertia, ...)",
+    )
+    y.add_argument(
+        "--validate",
+        action="append",
+        default=None,
+        metavar="FILE.csv",
+        help="a record only predicted (residual_rms_validation)",
+    )
+    y.add_argument(
+        "--noise",
+        action="append",
+        default=None,
+        metavar="COLUMN=SD",
+        help="a column's noise standard deviation (default: estimated from the residuals)",
+    )
+    y.add_argument(
+        "--engine",
+        default="auto",
+        choices=("auto", "c", "casadi"),
+        help="sensitivities in generated C (auto: when a compiler is present) or CasADi's VM",
+    )
     y.add_argument("--max-iter", type=int, default=100, help="residual evaluations per stage (default 100)")
     y.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     y.add_argument("--out", required=True)
     y.set_defaults(func=cmd_identify)
     return y
+
+
 # ---- end identify
 
 
 def build_parser():
     from .version import version
+
     p = _Parser(
-        prog="flexlink", description="flexible-link manipulator toolchain: derive, simulate, control, plan",
-        formatter_class=argparse.RawDescriptionHelpFormatter, epilog="""examples:
+        prog="flexlink",
+        description="flexible-link manipulator toolchain: derive, simulate, control, plan",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="""examples:
   flexlink init my_arm.toml                                   a commented template scenario
   flexlink simulate my_arm.toml --out out/my_arm              timeseries.csv, summary.json, plot.png
   flexlink frequencies my_arm.toml --json                     natural frequencies (Hz)
@@ -383,7 +486,8 @@ def build_parser():
   flexlink sweep scenarios/ch2_ex3.toml --vary arm.link.2.tip_mass=0.5:2.5:5 --out out/grid
   flexlink identify my_arm.toml --data run1.csv --fit arm.link.1.EI,arm.link.2.tip_mass --out out/fit
 
-exit status: 0 success, 2 invalid input (one line naming the field), 1 a run that failed, 130 Ctrl-C""")
+exit status: 0 success, 2 invalid input (one line naming the field), 1 a run that failed, 130 Ctrl-C""",
+    )
     p.add_argument("--version", action="version", version=f"flexlink {version()}")
     sub = p.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="regenerate generated/ from models/*.toml")
@@ -394,16 +498,24 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
     s = sub.add_parser("simulate", help="run one scenario")
     s.add_argument("scenario")
     s.add_argument("--out", required=True)
-    s.add_argument("--backend", default="auto", choices=BACKENDS,
-                   help="c (compiled), numeric, or auto (default: c when a C compiler is present and the model is nonlinear)")
+    s.add_argument(
+        "--backend",
+        default="auto",
+        choices=BACKENDS,
+        help="c (compiled), numeric, or auto (default: c when a C compiler is present and the model is nonlinear)",
+    )
     s.add_argument("--view", action="store_true", help="also write view.html (flexlink view) into --out")
     s.set_defaults(func=cmd_simulate)
     vw = sub.add_parser("view", help="draw a simulate run in one self-contained HTML page (and a GIF)")
     vw.add_argument("run_dir", metavar="RUN_DIR", help="a `flexlink simulate` or `optimize` output directory")
     vw.add_argument("--out", default=None, help="the HTML file to write (default: RUN_DIR/view.html)")
     vw.add_argument("--gif", default=None, metavar="FILE", help="also write the drawing as an animated GIF")
-    vw.add_argument("--magnify", type=float, default=1.0,
-                    help="the GIF's deflection magnification, 1 to 100 (the page has a slider)")
+    vw.add_argument(
+        "--magnify",
+        type=float,
+        default=1.0,
+        help="the GIF's deflection magnification, 1 to 100 (the page has a slider)",
+    )
     vw.set_defaults(func=cmd_view)
     f = sub.add_parser("frequencies", help="natural frequencies of the scenario's arm")
     f.add_argument("scenario")
@@ -433,15 +545,21 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
     o.set_defaults(func=cmd_optimize)
     w = sub.add_parser("sweep", help="parameter grids and Monte Carlo of one scenario on Dask")
     w.add_argument("scenario")
-    w.add_argument("--vary", action="append", metavar="PATH=START:STOP:COUNT|PATH=v1,v2,...",
-                   help="a dotted scenario path (1-based link index, e.g. arm.link.2.tip_mass) and its values; "
-                        "several --vary make a full grid")
+    w.add_argument(
+        "--vary",
+        action="append",
+        metavar="PATH=START:STOP:COUNT|PATH=v1,v2,...",
+        help="a dotted scenario path (1-based link index, e.g. arm.link.2.tip_mass) and its values; "
+        "several --vary make a full grid",
+    )
     w.add_argument("--samples", type=int, default=None, help="Monte-Carlo draws of the --perturb values")
     w.add_argument("--perturb", action="append", metavar="PATH=normal:REL_SD|PATH=uniform:REL_HALFWIDTH")
     w.add_argument("--seed", type=int, default=0)
     w.add_argument("--workers", type=int, default=None, help="size of the local Dask cluster (default: CPU count)")
     w.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:8786)")
-    w.add_argument("--chunk-size", type=int, default=None, help="cases per Dask task (default: about 4 tasks per worker)")
+    w.add_argument(
+        "--chunk-size", type=int, default=None, help="cases per Dask task (default: about 4 tasks per worker)"
+    )
     w.add_argument("--backend", default="auto", choices=BACKENDS, help="as for simulate")
     w.add_argument("--out", required=True)
     w.set_defaults(func=cmd_sweep)
@@ -454,9 +572,12 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
 def add_limit_flag(*parsers):
     """``--allow-large``: lift the documented size limits (for any subcommand parser)."""
     for parser in parsers:
-        parser.add_argument("--allow-large", action="store_true", default=argparse.SUPPRESS,
-                            help="run even beyond the documented size limits (steps, output rows, "
-                                 "memory, modes, FE elements)")
+        parser.add_argument(
+            "--allow-large",
+            action="store_true",
+            default=argparse.SUPPRESS,
+            help="run even beyond the documented size limits (steps, output rows, memory, modes, FE elements)",
+        )
 
 
 def main(argv=None) -> int:

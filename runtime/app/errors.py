@@ -10,6 +10,7 @@
 Every line reads ``flexlink: FIELD: what is wrong (what is allowed)``.  ``FLEXLINK_DEBUG=1`` adds the
 Python traceback of an internal error.
 """
+
 from __future__ import annotations
 
 import os
@@ -17,12 +18,24 @@ import sys
 import traceback
 import warnings
 
-__all__ = ["UsageError", "RunError", "EXIT_OK", "EXIT_FAILED", "EXIT_INPUT", "EXIT_INTERRUPTED",
-           "EXIT_PIPE", "exit_code", "run_guarded", "one_line"]
+__all__ = [
+    "EXIT_FAILED",
+    "EXIT_INPUT",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_PIPE",
+    "RunError",
+    "UsageError",
+    "exit_code",
+    "one_line",
+    "run_guarded",
+]
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_PIPE = 0, 1, 2, 130, 141
-REPORT_HINT = ("this is a bug in flexlink; please report it with the scenario file and the command "
-               "(FLEXLINK_DEBUG=1 shows the traceback)")
+REPORT_HINT = (
+    "this is a bug in flexlink; please report it with the scenario file and the command "
+    "(FLEXLINK_DEBUG=1 shows the traceback)"
+)
 
 
 class UsageError(Exception):
@@ -42,6 +55,7 @@ def _input_types():
     from ..backends.select import BackendUnavailable
     from .outdir import OutputError
     from .scenario import ScenarioError
+
     return (ScenarioError, UsageError, OutputError, BackendUnavailable)
 
 
@@ -50,6 +64,7 @@ def exit_code(exc: BaseException):
     import numpy as np
 
     from ..backends.build import BuildError, CompilerNotFound
+
     if isinstance(exc, KeyboardInterrupt):
         return EXIT_INTERRUPTED, "interrupted"
     if isinstance(exc, BrokenPipeError):
@@ -59,13 +74,17 @@ def exit_code(exc: BaseException):
     if isinstance(exc, (RunError, FloatingPointError)):  # SimulationError is a FloatingPointError
         return EXIT_FAILED, "run failed: " + one_line(exc)
     if isinstance(exc, np.linalg.LinAlgError):
-        return EXIT_FAILED, ("run failed: linear algebra failed (" + one_line(exc) + "); the arm's values or "
-                             "the state are outside what the model resolves")
+        return EXIT_FAILED, (
+            "run failed: linear algebra failed (" + one_line(exc) + "); the arm's values or "
+            "the state are outside what the model resolves"
+        )
     if isinstance(exc, (CompilerNotFound, BuildError)):
         return EXIT_FAILED, "build failed: " + one_line(exc)
     if isinstance(exc, MemoryError):
-        return EXIT_FAILED, ("out of memory (the run needs more memory than the machine has; reduce "
-                             "t_final, output_dt or the number of modes)")
+        return EXIT_FAILED, (
+            "out of memory (the run needs more memory than the machine has; reduce "
+            "t_final, output_dt or the number of modes)"
+        )
     if isinstance(exc, OSError) and not isinstance(exc, BrokenPipeError):
         where = exc.filename or "I/O"
         return EXIT_FAILED, f"{where}: {exc.strerror or one_line(exc)}"

@@ -1,5 +1,6 @@
 """``flexlink export-controller SCENARIO --out DIR [--sample-time TS]``: the scenario's IMC or RLC as
 standalone C (``runtime/control/export.py``; the templates under ``templates/c/controller/``)."""
+
 from __future__ import annotations
 
 import json
@@ -11,7 +12,7 @@ from .controllers import controller_entry
 from .errors import UsageError
 from .scenario import ScenarioError
 
-__all__ = ["export_controller", "EXPORTABLE"]
+__all__ = ["EXPORTABLE", "export_controller"]
 
 EXPORTABLE = ("imc", "rlc")
 
@@ -23,8 +24,9 @@ def export_controller(sc, out, sample_time=None, say=None) -> dict:
     from ..control.imc import design
     from .outdir import atomic_output
     from .run import _topology_and_assembly
+
     if sc.input.get("type") != "controller":
-        raise ScenarioError("input.type: export-controller needs a closed-loop scenario (type = \"controller\")")
+        raise ScenarioError('input.type: export-controller needs a closed-loop scenario (type = "controller")')
     entry = controller_entry(sc.input)
     if entry.name not in EXPORTABLE:
         raise ScenarioError(f"input.controller: export-controller exports 'imc' and 'rlc', got {entry.name!r}")
@@ -44,9 +46,18 @@ def export_controller(sc, out, sample_time=None, say=None) -> dict:
         say(f"exporting the {entry.name} controller of {sc.name} at Ts = {Ts:g} s")
     pl = plan(sc.arm, spec, des, _topology_and_assembly(sc.arm)[0].name, Ts, sc.name)
     files = export_sources(pl, sil_context(sc.arm, spec, sc.simulation, Ts))
-    summary = {"controller": entry.name, "scenario": sc.name, "sample_time": Ts, "ny": pl.ny, "nu": pl.nu,
-               "state_size": pl.nz, "observer_substeps": pl.substeps, "schedule_points": int(pl.grid.size),
-               "status_codes": {str(k): v for k, v in STATUS_CODES.items()}, "files": sorted(files)}
+    summary = {
+        "controller": entry.name,
+        "scenario": sc.name,
+        "sample_time": Ts,
+        "ny": pl.ny,
+        "nu": pl.nu,
+        "state_size": pl.nz,
+        "observer_substeps": pl.substeps,
+        "schedule_points": int(pl.grid.size),
+        "status_codes": {str(k): v for k, v in STATUS_CODES.items()},
+        "files": sorted(files),
+    }
     with atomic_output(out) as tmp:
         for rel, text in files.items():
             path = Path(tmp) / rel

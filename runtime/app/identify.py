@@ -4,19 +4,20 @@ The fitted quantities are named by the dotted scenario paths ``sweep`` accepts (
 ``arm.link.2.tip_mass``, ``arm.hub_inertia``, ...); the scenario's values are the first guess.  Each
 record is a CSV file with ``t``, the applied torques ``tau_1..tau_r`` and any measured columns of
 ``theta_i``, ``dtheta_i``, ``tip_w_i``, ``ee_x``, ``ee_y`` (parsed as numbers with the ``csv`` module,
-never evaluated).  The algorithm is ``runtime.identify.fit``.
+never evaluated).  The algorithm is ``flexlink.runtime.identify.fit``.
 
     res = identify("arm.toml", "run1.csv", fit=["arm.link.1.EI", "arm.link.2.tip_mass"])
     res.estimates, res.ci95, res.correlation, res.warnings
 """
+
 from __future__ import annotations
 
 import csv
 import json
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
-from typing import Callable, Dict, List, Sequence, Union
 
 import numpy as np
 
@@ -26,23 +27,41 @@ from ..identify.sensitivity import output_columns
 from .scenario import Scenario, ScenarioError, parse_arm
 from .sweep import apply_override, get_path
 
-__all__ = ["identify", "read_data", "parse_fit", "parse_noise", "write_identify", "cli_identify",
-           "FITTABLE", "identified_toml"]
+__all__ = [
+    "FITTABLE",
+    "cli_identify",
+    "identified_toml",
+    "identify",
+    "parse_fit",
+    "parse_noise",
+    "read_data",
+    "write_identify",
+]
 
 # the numeric keys a fit may name; all are positive or non-negative, so all are fitted in log scale
-LINK_FITTABLE = ("length", "mass_per_length", "EI", "tip_mass", "tip_inertia", "hub_inertia", "joint_damping",
-                 "damping_ratio")
+LINK_FITTABLE = (
+    "length",
+    "mass_per_length",
+    "EI",
+    "tip_mass",
+    "tip_inertia",
+    "hub_inertia",
+    "joint_damping",
+    "damping_ratio",
+)
 FITTABLE = ("arm.hub_inertia", *(f"arm.link.N.{k}" for k in LINK_FITTABLE))
 MAX_DATA_BYTES = 200_000_000
 
 
 # ------------------------------------------------------------------------------------- inputs
 
+
 def _raw_of(arm_or_scenario) -> tuple:
     """``(raw scenario dict, name, Scenario)`` of a file path, a ``Scenario``, a raw dict or an ``Arm``."""
     from ..model.arm import Arm
     from .guards import load_checked
     from .scenario import parse_scenario
+
     if isinstance(arm_or_scenario, Scenario):
         return arm_or_scenario.raw, arm_or_scenario.name, arm_or_scenario
     if isinstance(arm_or_scenario, Arm):
@@ -65,9 +84,9 @@ def _arm_raw(arm) -> dict:
     return {"gravity": arm.gravity, "hub_inertia": arm.hub_inertia, "model": arm.model, "link": links}
 
 
-def parse_fit(specs: Sequence[str], raw: dict) -> List[Parameter]:
+def parse_fit(specs: Sequence[str], raw: dict) -> list[Parameter]:
     """``PATH`` or ``PATH=LO:HI`` (comma-separated lists allowed) -> ``Parameter``s, first guesses from ``raw``."""
-    items: List[str] = []
+    items: list[str] = []
     for s in specs:
         items += [x.strip() for x in str(s).split(",") if x.strip()]
     if not items:
@@ -77,11 +96,14 @@ def parse_fit(specs: Sequence[str], raw: dict) -> List[Parameter]:
         path, _, rng = item.partition("=")
         path = path.strip()
         segs = path.split(".")
-        ok = (path == "arm.hub_inertia"
-              or (len(segs) == 4 and segs[:2] == ["arm", "link"] and segs[2].isdigit() and segs[3] in LINK_FITTABLE))
+        ok = path == "arm.hub_inertia" or (
+            len(segs) == 4 and segs[:2] == ["arm", "link"] and segs[2].isdigit() and segs[3] in LINK_FITTABLE
+        )
         if not ok:
-            raise ScenarioError(f"--fit {path}: not a fittable path (allowed: arm.hub_inertia, "
-                                f"arm.link.N.{{{','.join(LINK_FITTABLE)}}})")
+            raise ScenarioError(
+                f"--fit {path}: not a fittable path (allowed: arm.hub_inertia, "
+                f"arm.link.N.{{{','.join(LINK_FITTABLE)}}})"
+            )
         if path in seen:
             raise ScenarioError(f"--fit {path}: given more than once")
         seen.add(path)
@@ -105,15 +127,17 @@ def parse_fit(specs: Sequence[str], raw: dict) -> List[Parameter]:
                 raise ScenarioError(f"--fit {item}: bounds must satisfy 0 < LO < HI (log-scale quantities)")
         if guess <= 0:
             if lo is None:
-                raise ScenarioError(f"--fit {path}: the first guess (the scenario's value) is {guess:g}; fitting "
-                                    "in log scale needs a positive start: set one in the scenario or give bounds "
-                                    "PATH=LO:HI (the start is then their geometric mean)")
+                raise ScenarioError(
+                    f"--fit {path}: the first guess (the scenario's value) is {guess:g}; fitting "
+                    "in log scale needs a positive start: set one in the scenario or give bounds "
+                    "PATH=LO:HI (the start is then their geometric mean)"
+                )
             guess = math.sqrt(lo * hi)
         out.append(Parameter(path, float(guess), True, lo, hi))
     return out
 
 
-def parse_noise(specs: Union[Sequence[str], Dict[str, float], None]) -> Dict[str, float]:
+def parse_noise(specs: Sequence[str] | dict[str, float] | None) -> dict[str, float]:
     """``COLUMN=SD`` strings (or a dict) -> ``{column: sd}``, every sd finite and > 0."""
     if not specs:
         return {}
@@ -126,13 +150,15 @@ def parse_noise(specs: Union[Sequence[str], Dict[str, float], None]) -> Dict[str
         except (TypeError, ValueError):
             raise ScenarioError(f"--noise {col}: expected COLUMN=SD with SD a number, got {sd!r}") from None
         if not col or not math.isfinite(v) or v <= 0:
-            raise ScenarioError(f"--noise {col}={sd}: SD must be a finite number > 0 (the column's noise "
-                                "standard deviation, in its units)")
+            raise ScenarioError(
+                f"--noise {col}={sd}: SD must be a finite number > 0 (the column's noise "
+                "standard deviation, in its units)"
+            )
         out[col] = v
     return out
 
 
-def read_data(path, arm) -> Dict[str, np.ndarray]:
+def read_data(path, arm) -> dict[str, np.ndarray]:
     """A CSV record -> ``{column: values}``; the header names the columns (``t``, ``tau_1..tau_r``,
     measured ones); every cell a finite number.  Errors name the file, the line and the column."""
     p = Path(path)
@@ -155,8 +181,9 @@ def read_data(path, arm) -> Dict[str, np.ndarray]:
     header = [c.strip() for c in rows[0]]
     for c in header:
         if c not in allowed:
-            raise ScenarioError(f"--data {name}: unknown column {c!r} (allowed for this {arm.r}-link arm: "
-                                f"{', '.join(allowed)})")
+            raise ScenarioError(
+                f"--data {name}: unknown column {c!r} (allowed for this {arm.r}-link arm: {', '.join(allowed)})"
+            )
     if len(set(header)) != len(header):
         dup = next(c for c in header if header.count(c) > 1)
         raise ScenarioError(f"--data {name}: column {dup!r} appears twice")
@@ -173,7 +200,9 @@ def read_data(path, arm) -> Dict[str, np.ndarray]:
             try:
                 v = float(cell)
             except ValueError:
-                raise ScenarioError(f"--data {name}: line {i}, column {header[j]}: not a number: {cell.strip()[:30]!r}") from None
+                raise ScenarioError(
+                    f"--data {name}: line {i}, column {header[j]}: not a number: {cell.strip()[:30]!r}"
+                ) from None
             if not math.isfinite(v):
                 raise ScenarioError(f"--data {name}: line {i}, column {header[j]}: not finite ({cell.strip()})")
             vals[i - 2, j] = v
@@ -207,7 +236,7 @@ def _experiment(data, arm, x0, name) -> Experiment:
     return Experiment(cols["t"], tau, measured, np.asarray(x0, float), name)
 
 
-def _load_records(data, arm, x0, flag="--data") -> List[Experiment]:
+def _load_records(data, arm, x0, flag="--data") -> list[Experiment]:
     if data is None:
         return []
     items = data if isinstance(data, (list, tuple)) else [data]
@@ -238,10 +267,12 @@ def _engine(engine: str, say) -> str:
     if engine != "auto":
         if engine == "c":
             from ..backends.build import require_compiler
+
             require_compiler()
         return engine
     try:
         from ..backends.build import require_compiler
+
         require_compiler()
         return "c"
     except Exception:  # noqa: BLE001 -- no compiler: CasADi's virtual machine, same arithmetic
@@ -249,9 +280,18 @@ def _engine(engine: str, say) -> str:
         return "casadi"
 
 
-def identify(arm_or_scenario, data, fit: Sequence[str] = (), *, noise=None, validate=None,
-             engine: str = "auto", max_iter: int = 100, continuation: bool = True,
-             say: Callable[[str], None] = lambda m: None) -> FitResult:
+def identify(
+    arm_or_scenario,
+    data,
+    fit: Sequence[str] = (),
+    *,
+    noise=None,
+    validate=None,
+    engine: str = "auto",
+    max_iter: int = 100,
+    continuation: bool = True,
+    say: Callable[[str], None] = lambda m: None,
+) -> FitResult:
     """Fit the parameters named by ``fit`` (scenario paths, ``"PATH=LO:HI"`` for bounds) of
     ``arm_or_scenario`` (a scenario file, a ``Scenario``, a raw scenario dict or an ``Arm``) to
     ``data`` (CSV paths or dicts of columns, one per experiment; ``t``, ``tau_1..tau_r`` and measured
@@ -263,12 +303,17 @@ def identify(arm_or_scenario, data, fit: Sequence[str] = (), *, noise=None, vali
     holds the raw scenario with the estimates written in.
     """
     from ..model.stability import RK4_MARGIN, fastest_rate
+
     raw, name, sc = _raw_of(arm_or_scenario)
     params = parse_fit(list(fit) if not isinstance(fit, str) else [fit], raw)
     arm = sc.arm
     s = sc.simulation
-    x0 = np.concatenate([np.zeros(arm.nq) if s.initial_q is None else s.initial_q,
-                         np.zeros(arm.nq) if s.initial_qd is None else s.initial_qd])
+    x0 = np.concatenate(
+        [
+            np.zeros(arm.nq) if s.initial_q is None else s.initial_q,
+            np.zeros(arm.nq) if s.initial_qd is None else s.initial_qd,
+        ]
+    )
     exps = _load_records(data, arm, x0)
     if not exps:
         raise ScenarioError("--data: at least one record is needed")
@@ -277,20 +322,26 @@ def identify(arm_or_scenario, data, fit: Sequence[str] = (), *, noise=None, vali
     measured = {c for e in exps for c in e.columns}
     for c in noise:
         if c not in measured:
-            raise ScenarioError(f"--noise {c}: no --data record has this column (measured: {', '.join(sorted(measured))})")
+            raise ScenarioError(
+                f"--noise {c}: no --data record has this column (measured: {', '.join(sorted(measured))})"
+            )
     build = _builder(raw, params)
     arm0 = build([p.guess for p in params])
     rate = fastest_rate(arm0, s.initial_q)
     max_step = s.dt
     if rate * max_step > RK4_MARGIN:  # the first guess's fastest mode against the scenario's step
         max_step = 0.8 * RK4_MARGIN / rate
-        say(f"the first guess's fastest mode ({rate:.4g} rad/s) needs RK4 steps below {RK4_MARGIN / rate:.3g} s: "
-            f"using {max_step:.3g} s")
+        say(
+            f"the first guess's fastest mode ({rate:.4g} rad/s) needs RK4 steps below {RK4_MARGIN / rate:.3g} s: "
+            f"using {max_step:.3g} s"
+        )
     eng = _engine(engine, say)
-    res = fit_records(build, params, exps, noise, max_step=max_step, engine=eng, max_iter=max_iter,
-              continuation=continuation, say=say)
+    res = fit_records(
+        build, params, exps, noise, max_step=max_step, engine=eng, max_iter=max_iter, continuation=continuation, say=say
+    )
     if vals:
         from ..identify.fit import _Problem
+
         phi = np.array([math.log(res.estimates[p.path]) for p in params])
         vp = _Problem(build, params, vals, max_step, "casadi" if eng == "casadi" else eng)
         vp.sd = {c: 1.0 for e in vals for c in e.columns}
@@ -312,9 +363,11 @@ def identify(arm_or_scenario, data, fit: Sequence[str] = (), *, noise=None, vali
 
 # ------------------------------------------------------------------------------------ outputs
 
+
 def identified_toml(res: FitResult, sources: Sequence[str] = ()) -> str:
     """The scenario with the estimates written in (the writer ``optimize`` uses for replay.toml)."""
     from .optimize import _toml_table, _toml_value
+
     raw = res.identified
     lines = [f"# identified by flexlink identify from {', '.join(sources) or 'data'}"]
     for p, v in res.estimates.items():
@@ -332,11 +385,17 @@ def identified_toml(res: FitResult, sources: Sequence[str] = ()) -> str:
 
 def _plot(path, res: FitResult):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     sets = [("fit", e, pr) for e, pr in zip(res.experiments, res.predictions)][:3]
-    sets += [("validation", e, pr) for e, pr in zip(getattr(res, "validation_experiments", []) or [],
-                                                    getattr(res, "validation_predictions", []) or [])][:2]
+    sets += [
+        ("validation", e, pr)
+        for e, pr in zip(
+            getattr(res, "validation_experiments", []) or [], getattr(res, "validation_predictions", []) or []
+        )
+    ][:2]
     cols = sorted({c for _, e, _ in sets for c in e.columns})
     fig, ax = plt.subplots(2 * len(sets), 1, figsize=(10, 3.2 * 2 * len(sets)), squeeze=False)
     for n, (kind, e, pr) in enumerate(sets):
@@ -373,18 +432,25 @@ def _jsonable(v):
     return v
 
 
-def summary(res: FitResult, sources: Sequence[str] = (), validation: Sequence[str] = ()) -> Dict:
+def summary(res: FitResult, sources: Sequence[str] = (), validation: Sequence[str] = ()) -> dict:
     out = res.summary()
     out["residual_rms_validation"] = getattr(res, "residual_rms_validation", None)
-    out.update({"scenario": getattr(res, "scenario_name", None), "data": list(sources),
-                "validate": list(validation), "engine": getattr(res, "engine", None),
-                "rk4_max_step": getattr(res, "max_step", None)})
+    out.update(
+        {
+            "scenario": getattr(res, "scenario_name", None),
+            "data": list(sources),
+            "validate": list(validation),
+            "engine": getattr(res, "engine", None),
+            "rk4_max_step": getattr(res, "max_step", None),
+        }
+    )
     return _jsonable(out)
 
 
 def write_identify(out, res: FitResult, sources: Sequence[str] = (), validation: Sequence[str] = ()) -> Path:
     """``out/`` with summary.json, identified.toml and fit.png, written atomically."""
     from .outdir import atomic_output
+
     with atomic_output(out) as tmp:
         (tmp / "summary.json").write_text(json.dumps(summary(res, sources, validation), indent=2) + "\n")
         (tmp / "identified.toml").write_text(identified_toml(res, sources))
@@ -393,24 +459,41 @@ def write_identify(out, res: FitResult, sources: Sequence[str] = (), validation:
 
 
 def cli_identify(args) -> int:
-    """``flexlink identify`` (see ``runtime.app.cli``)."""
+    """``flexlink identify`` (see ``flexlink.runtime.app.cli``)."""
     import sys
 
     from .outdir import check_out
+
     check_out(args.out)
     if args.max_iter < 1:
         raise ScenarioError(f"--max-iter: must be a whole number >= 1, got {args.max_iter}")
     say = (lambda m: None) if args.quiet else (lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
-    res = identify(args.scenario, args.data, args.fit, noise=args.noise, validate=args.validate,
-                   engine=args.engine, max_iter=args.max_iter, say=say)
+    res = identify(
+        args.scenario,
+        args.data,
+        args.fit,
+        noise=args.noise,
+        validate=args.validate,
+        engine=args.engine,
+        max_iter=args.max_iter,
+        say=say,
+    )
     write_identify(args.out, res, [str(d) for d in args.data], [str(v) for v in (args.validate or [])])
     for w in res.warnings:
         print(f"flexlink: warning: {w}", file=sys.stderr)
-    show = {"status": res.status, "iterations": res.iterations,
-            "estimates": res.estimates, "ci95": res.ci95, "residual_rms": res.residual_rms}
+    show = {
+        "status": res.status,
+        "iterations": res.iterations,
+        "estimates": res.estimates,
+        "ci95": res.ci95,
+        "residual_rms": res.residual_rms,
+    }
     print(json.dumps(_jsonable(show), indent=2))
     if res.status != "converged":
-        print(f"flexlink: identify did not converge (status {res.status}: {res.message}); the files in "
-              f"{args.out} hold the last estimate", file=sys.stderr)
+        print(
+            f"flexlink: identify did not converge (status {res.status}: {res.message}); the files in "
+            f"{args.out} hold the last estimate",
+            file=sys.stderr,
+        )
         return 1
     return 0

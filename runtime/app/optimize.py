@@ -44,6 +44,7 @@ faster (bench/OPTIMIZE.md).  Compiling whole sub-steps or elements instead took 
 is exact for small problems and limited-memory (L-BFGS) above ``EXACT_HESSIAN_MAX_SUBSTEPS`` sub-steps
 in total, and for minimum time on Radau (``bench/optimize.py`` measures both).
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -54,33 +55,67 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, List, Optional
 
 import numpy as np
 
 from ..model.parameters import parameter_vector
 from .scenario import ScenarioError, _check_keys, _num, _vec
 
-__all__ = ["OptimizeSpec", "parse_optimize", "Plan", "plan_motion", "run_optimize", "quintic_min_duration",
-           "residual_metrics", "EXACT_HESSIAN_MAX_SUBSTEPS"]
+__all__ = [
+    "EXACT_HESSIAN_MAX_SUBSTEPS",
+    "OptimizeSpec",
+    "Plan",
+    "parse_optimize",
+    "plan_motion",
+    "quintic_min_duration",
+    "residual_metrics",
+    "run_optimize",
+]
 
-OPT_KEYS = {"objective", "final", "initial", "duration", "intervals", "torque_limit", "torque_rate_limit",
-            "deflection_limit", "end_effector_path_tolerance", "substeps", "rk4_h_omega", "hessian",
-            "compile", "coast_time", "max_iter", "tolerance", "min_duration", "max_duration", "time_effort_weight",
-            "transcription", "collocation_degree", "collocation_h_omega", "elements", "ipopt"}
+OPT_KEYS = {
+    "objective",
+    "final",
+    "initial",
+    "duration",
+    "intervals",
+    "torque_limit",
+    "torque_rate_limit",
+    "deflection_limit",
+    "end_effector_path_tolerance",
+    "substeps",
+    "rk4_h_omega",
+    "hessian",
+    "compile",
+    "coast_time",
+    "max_iter",
+    "tolerance",
+    "min_duration",
+    "max_duration",
+    "time_effort_weight",
+    "transcription",
+    "collocation_degree",
+    "collocation_h_omega",
+    "elements",
+    "ipopt",
+}
 # [optimize.ipopt]: ipopt options a scenario may set, with their types and ipopt's own ranges (an
 # allowlist: nothing that names a file or a library, and only plain values; anything else, or a value
 # ipopt would reject, is one line and exit 2).  Numbers: (kind, low, high, low_open, high_open).
-_INT_MAX = 2 ** 31 - 1
-IPOPT_OPTIONS = {"mu_strategy": ("adaptive", "monotone"), "nlp_scaling_method": ("gradient-based", "none"),
-                 "mu_init": (float, 0.0, math.inf, True, True), "mumps_pivtol": (float, 0.0, 1.0, False, False),
-                 "acceptable_tol": (float, 0.0, math.inf, True, True),
-                 "acceptable_iter": (int, 0, _INT_MAX, False, False),
-                 "max_cpu_time": (float, 0.0, math.inf, True, True),
-                 "bound_push": (float, 0.0, math.inf, True, True), "bound_frac": (float, 0.0, 0.5, True, False),
-                 "constr_viol_tol": (float, 0.0, math.inf, True, True),
-                 "dual_inf_tol": (float, 0.0, math.inf, True, True),
-                 "limited_memory_max_history": (int, 0, _INT_MAX, False, False)}
+_INT_MAX = 2**31 - 1
+IPOPT_OPTIONS = {
+    "mu_strategy": ("adaptive", "monotone"),
+    "nlp_scaling_method": ("gradient-based", "none"),
+    "mu_init": (float, 0.0, math.inf, True, True),
+    "mumps_pivtol": (float, 0.0, 1.0, False, False),
+    "acceptable_tol": (float, 0.0, math.inf, True, True),
+    "acceptable_iter": (int, 0, _INT_MAX, False, False),
+    "max_cpu_time": (float, 0.0, math.inf, True, True),
+    "bound_push": (float, 0.0, math.inf, True, True),
+    "bound_frac": (float, 0.0, 0.5, True, False),
+    "constr_viol_tol": (float, 0.0, math.inf, True, True),
+    "dual_inf_tol": (float, 0.0, math.inf, True, True),
+    "limited_memory_max_history": (int, 0, _INT_MAX, False, False),
+}
 EXACT_HESSIAN_MAX_SUBSTEPS = 4000  # exact measured to 2040 sub-steps (22 iterations); above, L-BFGS (memory)
 # transcription = "auto": RK4 multiple shooting up to this many sub-steps in all (the 1-mode arms:
 # 2040 on ch2 Ex3), Radau collocation above (the 2-mode ch2 Ex3 arm needs 5860 RK4 sub-steps)
@@ -105,27 +140,27 @@ class OptimizeSpec:
     duration: float
     intervals: int
     torque_limit: np.ndarray
-    torque_rate_limit: Optional[np.ndarray] = None
-    deflection_limit: Optional[np.ndarray] = None
-    end_effector_path_tolerance: Optional[float] = None
-    substeps: Optional[int] = None
+    torque_rate_limit: np.ndarray | None = None
+    deflection_limit: np.ndarray | None = None
+    end_effector_path_tolerance: float | None = None
+    substeps: int | None = None
     rk4_h_omega: float = 0.25
     hessian: str = "auto"
     compile: str = "auto"
-    coast_time: Optional[float] = None
+    coast_time: float | None = None
     max_iter: int = 500
     tolerance: float = 1e-8
-    min_duration: Optional[float] = None
-    max_duration: Optional[float] = None
+    min_duration: float | None = None
+    max_duration: float | None = None
     time_effort_weight: float = 1e-3
     transcription: str = "auto"
     collocation_degree: int = 5
-    collocation_h_omega: Optional[float] = None   # None: from the damping budget (element_h_omega)
-    elements: Optional[int] = None
-    ipopt: Dict[str, object] = field(default_factory=dict)
+    collocation_h_omega: float | None = None  # None: from the damping budget (element_h_omega)
+    elements: int | None = None
+    ipopt: dict[str, object] = field(default_factory=dict)
 
 
-def _ipopt_options(raw) -> Dict[str, object]:
+def _ipopt_options(raw) -> dict[str, object]:
     if not isinstance(raw, dict):
         raise ScenarioError(f"optimize.ipopt: must be a table of ipopt options, got {type(raw).__name__}")
     out = {}
@@ -133,7 +168,9 @@ def _ipopt_options(raw) -> Dict[str, object]:
         where = f"optimize.ipopt.{key}"
         kind = IPOPT_OPTIONS.get(key)
         if kind is None:
-            raise ScenarioError(f"{where}: not an option a scenario may set (allowed: {', '.join(sorted(IPOPT_OPTIONS))})")
+            raise ScenarioError(
+                f"{where}: not an option a scenario may set (allowed: {', '.join(sorted(IPOPT_OPTIONS))})"
+            )
         if isinstance(kind[0], str):
             out[key] = _choice(where, v, kind)
             continue
@@ -144,8 +181,9 @@ def _ipopt_options(raw) -> Dict[str, object]:
         else:
             v = _num(where, v)
         if v < lo or v > hi or (lo_open and v == lo) or (hi_open and v == hi):
-            raise ScenarioError(f"{where}: must be in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}, "
-                                f"got {v:g}")
+            raise ScenarioError(
+                f"{where}: must be in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}, got {v:g}"
+            )
         out[key] = v
     return out
 
@@ -187,14 +225,16 @@ def parse_optimize(raw, arm) -> OptimizeSpec:
         initial=_vec("optimize.initial", raw.get("initial", [0.0] * r), r),
         duration=_num("optimize.duration", raw["duration"], positive=True),
         intervals=_int("optimize.intervals", raw["intervals"], 2),
-        torque_limit=_positive_vec("optimize.torque_limit", raw["torque_limit"], r))
+        torque_limit=_positive_vec("optimize.torque_limit", raw["torque_limit"], r),
+    )
     if "torque_rate_limit" in raw:
         s.torque_rate_limit = _positive_vec("optimize.torque_rate_limit", raw["torque_rate_limit"], r)
     if "deflection_limit" in raw:
         s.deflection_limit = _positive_vec("optimize.deflection_limit", raw["deflection_limit"], r)
     if "end_effector_path_tolerance" in raw:
-        s.end_effector_path_tolerance = _num("optimize.end_effector_path_tolerance",
-                                             raw["end_effector_path_tolerance"], positive=True)
+        s.end_effector_path_tolerance = _num(
+            "optimize.end_effector_path_tolerance", raw["end_effector_path_tolerance"], positive=True
+        )
     if "substeps" in raw:
         s.substeps = _int("optimize.substeps", raw["substeps"], 1)
     if "rk4_h_omega" in raw:
@@ -234,15 +274,19 @@ def parse_optimize(raw, arm) -> OptimizeSpec:
         s.min_duration = s.min_duration or 0.1 * s.duration
         s.max_duration = s.max_duration or 1.5 * s.duration
         if not s.min_duration <= s.duration <= s.max_duration:
-            raise ScenarioError(f"optimize.duration: the initial guess {s.duration:g} s must lie in "
-                                f"[min_duration, max_duration] = [{s.min_duration:g}, {s.max_duration:g}]")
+            raise ScenarioError(
+                f"optimize.duration: the initial guess {s.duration:g} s must lie in "
+                f"[min_duration, max_duration] = [{s.min_duration:g}, {s.max_duration:g}]"
+            )
     return s
 
 
 # ----------------------------------------------------------------------------------- the model
 
+
 def _model_name(arm) -> str:
-    from codegen.chain import Topology
+    from flexlink.codegen.chain import Topology
+
     return Topology(arm.modes, bool(arm.gravity), arm.stiffening).name
 
 
@@ -251,16 +295,18 @@ def static_equilibrium(arm, angles) -> tuple:
 
     Newton on ``qdd(q, 0, tau) = 0`` in the unknowns ``lam, tau``; with gravity off it is ``(0, 0)``."""
     import casadi as ca
+
     nq, r = arm.nq, arm.r
     q = np.concatenate([np.asarray(angles, float), np.zeros(nq - r)])
     tau = np.zeros(r)
     if not arm.gravity:
         return q, tau
     from ..backends.casadi_backend import casadi_functions
+
     fd = casadi_functions(_model_name(arm))["forward_dynamics"]
     z = ca.SX.sym("z", nq)
-    qq = ca.vertcat(ca.DM(q[:r]), z[:nq - r])
-    res = fd(qq, ca.DM.zeros(nq), z[nq - r:], parameter_vector(arm))
+    qq = ca.vertcat(ca.DM(q[:r]), z[: nq - r])
+    res = fd(qq, ca.DM.zeros(nq), z[nq - r :], parameter_vector(arm))
     newton = ca.Function("eq", [z], [res, ca.jacobian(res, z)])
     zk = np.zeros(nq)
     for _ in range(50):
@@ -269,14 +315,16 @@ def static_equilibrium(arm, angles) -> tuple:
         zk = zk - step
         if np.max(np.abs(step)) < 1e-13 * (1 + np.max(np.abs(zk))):
             break
-    q[r:] = zk[:nq - r]
-    return q, zk[nq - r:]
+    q[r:] = zk[: nq - r]
+    return q, zk[nq - r :]
 
 
 def _state_matrix(arm, q, tau) -> np.ndarray:
     """The state derivative's Jacobian at rest at ``(q, tau)``."""
     import casadi as ca
+
     from ..backends.casadi_backend import casadi_functions
+
     f = casadi_functions(_model_name(arm))["state_derivative"]
     x, u = ca.SX.sym("x", 2 * arm.nq), ca.SX.sym("u", arm.r)
     A = ca.Function("A", [x, u], [ca.jacobian(f(x, u, parameter_vector(arm)), x)])
@@ -286,7 +334,9 @@ def _state_matrix(arm, q, tau) -> np.ndarray:
 def fastest_rate(arm, configurations) -> float:
     """``max |eig|`` (rad/s) of the state derivative linearised at rest at each configuration."""
     import casadi as ca
+
     from ..backends.casadi_backend import casadi_functions
+
     f = casadi_functions(_model_name(arm))["state_derivative"]
     nx = 2 * arm.nq
     x, u = ca.SX.sym("x", nx), ca.SX.sym("u", arm.r)
@@ -300,11 +350,12 @@ def fastest_rate(arm, configurations) -> float:
 
 # ------------------------------------------------------------------------------------ the plan
 
+
 @dataclass
 class Plan:
-    t: np.ndarray              # knot times (N + 1,)
-    tau: np.ndarray            # torques at the knots (N + 1, r), linear in between
-    x: np.ndarray              # states at the knots (N + 1, 2 nq)
+    t: np.ndarray  # knot times (N + 1,)
+    tau: np.ndarray  # torques at the knots (N + 1, r), linear in between
+    x: np.ndarray  # states at the knots (N + 1, 2 nq)
     duration: float
     objective: float
     status: str
@@ -319,7 +370,7 @@ class Plan:
     q_initial: np.ndarray
     q_final: np.ndarray
     tau_final: np.ndarray
-    stats: Dict = field(default_factory=dict)
+    stats: dict = field(default_factory=dict)
 
 
 class _StdoutToStderr:
@@ -370,7 +421,9 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
     fails on it; ``compile = "c"``: a failure is an error (``CompilerNotFound``, one line)."""
     import shutil
     import tempfile
+
     from ..backends.build import CompilerNotFound
+
     say_ = say or (lambda m: None)
     jit_dir = [None]
 
@@ -383,8 +436,9 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
             return _plan_motion(arm, spec, progress, say, make_dir, allow_c=True)
         except _OracleBuildFailed as exc:
             if spec.compile == "c":
-                raise CompilerNotFound(f"optimize: the C compiler could not build the oracle ({exc}); "
-                                       "use compile = \"none\"") from None
+                raise CompilerNotFound(
+                    f'optimize: the C compiler could not build the oracle ({exc}); use compile = "none"'
+                ) from None
             say_(f"the C compiler could not build the oracle ({exc}): the oracle stays interpreted")
             return _plan_motion(arm, spec, progress, say, make_dir, allow_c=False)
     finally:
@@ -394,6 +448,7 @@ def plan_motion(arm, spec: OptimizeSpec, progress=True, say=None) -> Plan:
 
 def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool) -> Plan:
     import casadi as ca
+
     from ..backends.casadi_backend import casadi_functions
     from ..backends.compiled import CompiledModel
 
@@ -418,34 +473,48 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
     if method == "auto":
         method = "rk4" if N * m <= RK4_MAX_SUBSTEPS or spec.substeps is not None else "radau"
     from ..model.stability import RK4_MARGIN
+
     if method == "rk4" and spec.substeps is not None and h_omega > RK4_MARGIN:
         # the same bound as simulate's step check: RK4's stability region ends at |h s| = 2.8
-        raise ScenarioError(f"optimize.substeps: {m} sub-steps per interval give h |s| = {h_omega:.3g} for the "
-                            f"fastest mode ({omega:.4g} rad/s) at the longest duration, beyond RK4's stable "
-                            f"{RK4_MARGIN:g}; use at least {math.ceil(omega * T_max / N / RK4_MARGIN)} or leave "
-                            "substeps out (rk4_h_omega sizes them)")
+        raise ScenarioError(
+            f"optimize.substeps: {m} sub-steps per interval give h |s| = {h_omega:.3g} for the "
+            f"fastest mode ({omega:.4g} rad/s) at the longest duration, beyond RK4's stable "
+            f"{RK4_MARGIN:g}; use at least {math.ceil(omega * T_max / N / RK4_MARGIN)} or leave "
+            "substeps out (rk4_h_omega sizes them)"
+        )
     d = spec.collocation_degree
     if method == "radau":
         from .optimize_collocation import DAMPING_BUDGET, element_h_omega, numerical_damping
+
         hw = spec.collocation_h_omega or element_h_omega(omega * T_max, d)
         K = spec.elements or (max(1, math.ceil(omega * T_max / N / hw)) if omega > 0 else 1)
         h_omega = omega * T_max / (N * K)
         damping = numerical_damping(omega * T_max, h_omega, d) if omega > 0 else 0.0
-        say(f"fastest linearised rate {omega:.1f} rad/s ({omega / 2 / np.pi:.1f} Hz): RK4 would need {N * m} "
+        say(
+            f"fastest linearised rate {omega:.1f} rad/s ({omega / 2 / np.pi:.1f} Hz): RK4 would need {N * m} "
             f"sub-steps (auto: RK4 up to {RK4_MAX_SUBSTEPS}); Radau IIA collocation, degree {d}, {K} elements per interval, "
             f"h |lambda| = {h_omega:.3f} per element at the longest duration (numerical damping of that mode "
-            f"over the move {100 * damping:.2g} %" + (f", budget {100 * DAMPING_BUDGET:g} %)" if
-                                                       spec.collocation_h_omega is None and not spec.elements else ")"))
+            f"over the move {100 * damping:.2g} %"
+            + (
+                f", budget {100 * DAMPING_BUDGET:g} %)"
+                if spec.collocation_h_omega is None and not spec.elements
+                else ")"
+            )
+        )
     else:
         K = 0
-        say(f"fastest linearised rate {omega:.1f} rad/s ({omega / 2 / np.pi:.1f} Hz): RK4 multiple shooting, {m} "
-            f"sub-steps per interval, h |lambda| = {h_omega:.3f} at the longest duration")
+        say(
+            f"fastest linearised rate {omega:.1f} rad/s ({omega / 2 / np.pi:.1f} Hz): RK4 multiple shooting, {m} "
+            f"sub-steps per interval, h |lambda| = {h_omega:.3f} at the longest duration"
+        )
 
     n_vars = nx * (N + 1) + r * (N + 1) + (nx * N * K * d if method == "radau" else 0)
     _check_plan_size(N, m, K, d, method, n_vars)  # the automatic sub-steps / elements too, before building
     from ..backends.build import CompilerNotFound, compiler, require_compiler
-    compile_c = allow_c and (spec.compile == "c" or (spec.compile == "auto" and method == "radau"
-                                                     and n_vars > AUTO_COMPILE_MIN_VARIABLES))
+
+    compile_c = allow_c and (
+        spec.compile == "c" or (spec.compile == "auto" and method == "radau" and n_vars > AUTO_COMPILE_MIN_VARIABLES)
+    )
     if compile_c:
         try:
             require_compiler()
@@ -454,12 +523,22 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
                 raise
             say("no C compiler: the oracle stays interpreted")
             compile_c = False
-    fx = lambda xx, uu: fsd(xx, uu, p)  # noqa: E731  (parameters folded in as constants)
+    fx = lambda xx, uu: fsd(xx, uu, p)
     point_opts = {}
     if compile_c:
-        jit = {"jit": True, "compiler": "shell", "jit_name": "jit", "jit_cleanup": True,
-               "jit_options": {"compiler": compiler(), "flags": list(JIT_FLAGS), "verbose": False,
-                               "directory": make_dir(), "cleanup": True}}
+        jit = {
+            "jit": True,
+            "compiler": "shell",
+            "jit_name": "jit",
+            "jit_cleanup": True,
+            "jit_options": {
+                "compiler": compiler(),
+                "flags": list(JIT_FLAGS),
+                "verbose": False,
+                "directory": make_dir(),
+                "cleanup": True,
+            },
+        }
         # the state derivative at ONE point and every derivative CasADi takes of it (to second
         # order) compiled to C; the sub-steps / elements are MX graphs of calls to it
         point_opts = dict(jit, der_options=dict(jit, der_options=dict(jit, der_options=jit)))
@@ -494,11 +573,11 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
     g, lbg, ubg = [], [], []
     if method == "rk4":
         XS = shoot(X[:, :N], U[:, :N], U[:, 1:], ca.repmat(Hk, 1, N))  # nx x (N m)
-        ends = XS[:, m - 1::m]
+        ends = XS[:, m - 1 :: m]
         Z = None
     else:
-        from .optimize_collocation import build_radau
-        from .optimize_collocation import state_scale
+        from .optimize_collocation import build_radau, state_scale
+
         Sx = state_scale(_state_matrix(arm, q0, tau0), nq, r)
         point = point_function(ca, fsd, p, nx, r, point_opts) if compile_c else None
         Z, XS, continuity, defects = build_radau(fx, X, U, Hk, N, K, d, nx, r, point, Sx)  # XS: nx x (N K d)
@@ -511,10 +590,10 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
         ubg.append(np.broadcast_to(hi, (n,)) if np.ndim(hi) == 0 else np.asarray(hi, float))
 
     if Z is None:
-        add(ends - X[:, 1:], 0.0, 0.0)                                  # continuity
+        add(ends - X[:, 1:], 0.0, 0.0)  # continuity
     else:
         add(continuity, 0.0, 0.0)
-        add(defects, 0.0, 0.0)                                          # collocation equations
+        add(defects, 0.0, 0.0)  # collocation equations
     npath = XS.shape[1]
     if spec.torque_rate_limit is not None:
         rl = np.repeat(spec.torque_rate_limit[:, None], N, axis=1).ravel(order="F")
@@ -526,17 +605,17 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
     if spec.end_effector_path_tolerance is not None:
         ee = fns["end_effector"].map(npath)(XS[:nq, :], XS[nq:, :], ca.repmat(p, 1, npath))[:2, :]
         sh = fns["shadow"].map(npath)(XS[:nq, :], XS[nq:, :], ca.repmat(p, 1, npath))
-        add(ca.sum1((ee - sh) ** 2), -np.inf, spec.end_effector_path_tolerance ** 2)
+        add(ca.sum1((ee - sh) ** 2), -np.inf, spec.end_effector_path_tolerance**2)
 
     # objective
     Ua, Ub = U[:, :-1], U[:, 1:]
-    effort = ca.sum2(ca.sum1(Ua ** 2 + Ua * Ub + Ub ** 2)) * Hk / 3  # exact for linear pieces
+    effort = ca.sum2(ca.sum1(Ua**2 + Ua * Ub + Ub**2)) * Hk / 3  # exact for linear pieces
     if Tvar is not None:
         # minimum time, regularised by the normalised effort int sum (tau_j / limit_j)^2 dt <= r T:
         # time-optimal controls are bang-bang with singular arcs, which leaves ipopt a flat valley;
         # the weight moves the optimum's duration by at most time_effort_weight * r (relative)
         Ua_n, Ub_n = Ua / spec.torque_limit, Ub / spec.torque_limit
-        J = Tvar + spec.time_effort_weight * ca.sum2(ca.sum1(Ua_n ** 2 + Ua_n * Ub_n + Ub_n ** 2)) * Hk / 3
+        J = Tvar + spec.time_effort_weight * ca.sum2(ca.sum1(Ua_n**2 + Ua_n * Ub_n + Ub_n**2)) * Hk / 3
     else:
         J = effort
 
@@ -569,6 +648,7 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
     # shorter of the guess and the shortest quintic within the torque limits (the minimum-time valley
     # is flat: started from a long guess, ipopt can stop in a local minimum slower than that quintic)
     from ..model.paths import RestToRest
+
     T0 = spec.duration
     if Tvar is not None:
         try:
@@ -583,6 +663,7 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
     warm = None
     if method == "radau" and Tvar is not None and spec.substeps is None and N * m <= RK4_MAX_SUBSTEPS:
         from dataclasses import replace
+
         say("minimum time on Radau: first RK4 shooting of the same problem, as the start")
         warm = _plan_motion(arm, replace(spec, transcription="rk4", hessian="auto"), False, say, make_dir, allow_c)
         if warm.success:
@@ -606,6 +687,7 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
         # collocation: the plant's response to those torques, from the C loop (RK4 at a stable step),
         # sampled at the knots and the collocation points
         from .optimize_collocation import collocation_times
+
         tc = collocation_times(N, K, d, T0)
         m_fine = max(1, math.ceil(omega * T0 / N / 0.25)) if omega > 0 else 1
         table = {"type": "table", "t": tk.tolist(), "tau": Ug.T.tolist()}
@@ -619,11 +701,11 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
         if not np.all(np.isfinite(Zg)):
             Zg = np.zeros((nx, tc.size))
             Zg[:r] = path(tc).T
-            Zg[nq:nq + r] = path(tc, 1).T
+            Zg[nq : nq + r] = path(tc, 1).T
     if not np.all(np.isfinite(Xg)):  # the guess diverged: fall back to the rigid path, modes at rest
         Xg[:] = 0.0
         Xg[:r] = path(tk).T
-        Xg[nq:nq + r] = path(tk, 1).T
+        Xg[nq : nq + r] = path(tk, 1).T
     w0 = [Xg.ravel(order="F"), Ug.ravel(order="F")]
     if Tvar is not None:
         w0.append([T0])
@@ -644,9 +726,16 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
             hessian = "limited-memory"
         else:
             hessian = "exact" if N * K * d <= EXACT_HESSIAN_MAX_POINTS else "limited-memory"
-    opts = {"ipopt.max_iter": spec.max_iter, "ipopt.tol": spec.tolerance, "ipopt.print_level": 5 if progress else 0,
-            "ipopt.hessian_approximation": hessian, "ipopt.sb": "yes", "print_time": False,
-            "ipopt.acceptable_tol": 1e-6, "ipopt.mu_strategy": "adaptive"}
+    opts = {
+        "ipopt.max_iter": spec.max_iter,
+        "ipopt.tol": spec.tolerance,
+        "ipopt.print_level": 5 if progress else 0,
+        "ipopt.hessian_approximation": hessian,
+        "ipopt.sb": "yes",
+        "print_time": False,
+        "ipopt.acceptable_tol": 1e-6,
+        "ipopt.mu_strategy": "adaptive",
+    }
     if hessian == "limited-memory":
         opts["ipopt.limited_memory_max_history"] = 20
     if method == "radau":
@@ -656,9 +745,12 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
         opts["ipopt.mumps_pivtol"] = 1e-4
     opts.update({f"ipopt.{k}": v for k, v in spec.ipopt.items()})  # the scenario's own (allowlisted)
     nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g)}
-    say(f"{N} intervals x " + (f"{m} RK4 sub-steps" if method == "rk4" else f"{K} Radau elements x {d} points")
+    say(
+        f"{N} intervals x "
+        + (f"{m} RK4 sub-steps" if method == "rk4" else f"{K} Radau elements x {d} points")
         + f", {nlp['x'].shape[0]} variables, {nlp['g'].shape[0]} constraints, "
-        f"{hessian} Hessian, oracle {'compiled to C (CasADi JIT)' if compile_c else 'interpreted (SX/MX VM)'}")
+        f"{hessian} Hessian, oracle {'compiled to C (CasADi JIT)' if compile_c else 'interpreted (SX/MX VM)'}"
+    )
     try:
         solver = ca.nlpsol("flexlink_optimize", "ipopt", nlp, opts)  # compiles the oracle's derivatives
     except RuntimeError as exc:
@@ -669,29 +761,56 @@ def _plan_motion(arm, spec: OptimizeSpec, progress, say, make_dir, allow_c: bool
     say(f"problem built in {build_time:.1f} s; solving")
     t0, c0 = time.perf_counter(), time.process_time()
     with _StdoutToStderr(progress):
-        sol = solver(x0=np.concatenate([np.ravel(a) for a in w0]), lbx=np.concatenate([np.ravel(a) for a in lbw]),
-                     ubx=np.concatenate([np.ravel(a) for a in ubw]), lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+        sol = solver(
+            x0=np.concatenate([np.ravel(a) for a in w0]),
+            lbx=np.concatenate([np.ravel(a) for a in lbw]),
+            ubx=np.concatenate([np.ravel(a) for a in ubw]),
+            lbg=np.concatenate(lbg),
+            ubg=np.concatenate(ubg),
+        )
     solve_time, solve_cpu = time.perf_counter() - t0, time.process_time() - c0
     st = solver.stats()
     wopt = np.array(sol["x"]).ravel()
-    Xo = wopt[:nx * (N + 1)].reshape((nx, N + 1), order="F")
-    Uo = wopt[nx * (N + 1):nx * (N + 1) + r * (N + 1)].reshape((r, N + 1), order="F")
+    Xo = wopt[: nx * (N + 1)].reshape((nx, N + 1), order="F")
+    Uo = wopt[nx * (N + 1) : nx * (N + 1) + r * (N + 1)].reshape((r, N + 1), order="F")
     Topt = float(wopt[nx * (N + 1) + r * (N + 1)]) if Tvar is not None else spec.duration
     eff = float(np.sum(Uo[:, :-1] ** 2 + Uo[:, :-1] * Uo[:, 1:] + Uo[:, 1:] ** 2) * Topt / N / 3)
-    return Plan(t=np.linspace(0, Topt, N + 1), tau=Uo.T.copy(), x=Xo.T.copy(), duration=Topt,
-                objective=Topt if Tvar is not None else eff, status=str(st.get("return_status")),
-                success=bool(st.get("success")), iterations=int(st.get("iter_count", -1)), solve_time_s=solve_time,
-                build_time_s=build_time, substeps=m, hessian=hessian, compile="c" if compile_c else "none", omega_max=omega,
-                q_initial=q0, q_final=q1, tau_final=tau1,
-                stats={"timers_cpu_s": {k[7:]: float(v) for k, v in st.items() if k.startswith("t_proc_")},
-                       "transcription": method, "warm_start": "rk4 shooting" if warm is not None else "rigid quintic",
-                       "warm_start_duration": float(warm.duration) if warm is not None else None,
-                       "elements": K, "collocation_degree": d if method == "radau" else None,
-                       "solve_cpu_s": solve_cpu, "effort": eff, "h_omega": h_omega, "n_variables": int(nlp["x"].shape[0]),
-                       "n_constraints": int(nlp["g"].shape[0])})
+    return Plan(
+        t=np.linspace(0, Topt, N + 1),
+        tau=Uo.T.copy(),
+        x=Xo.T.copy(),
+        duration=Topt,
+        objective=Topt if Tvar is not None else eff,
+        status=str(st.get("return_status")),
+        success=bool(st.get("success")),
+        iterations=int(st.get("iter_count", -1)),
+        solve_time_s=solve_time,
+        build_time_s=build_time,
+        substeps=m,
+        hessian=hessian,
+        compile="c" if compile_c else "none",
+        omega_max=omega,
+        q_initial=q0,
+        q_final=q1,
+        tau_final=tau1,
+        stats={
+            "timers_cpu_s": {k[7:]: float(v) for k, v in st.items() if k.startswith("t_proc_")},
+            "transcription": method,
+            "warm_start": "rk4 shooting" if warm is not None else "rigid quintic",
+            "warm_start_duration": float(warm.duration) if warm is not None else None,
+            "elements": K,
+            "collocation_degree": d if method == "radau" else None,
+            "solve_cpu_s": solve_cpu,
+            "effort": eff,
+            "h_omega": h_omega,
+            "n_variables": int(nlp["x"].shape[0]),
+            "n_constraints": int(nlp["g"].shape[0]),
+        },
+    )
 
 
 # ------------------------------------------------------------------------------------ baseline
+
 
 def quintic_min_duration(arm, initial, final, torque_limit, samples=2001) -> float:
     """The shortest duration whose rigid inverse-dynamics quintic keeps ``|tau_j| <= torque_limit_j``.
@@ -702,6 +821,7 @@ def quintic_min_duration(arm, initial, final, torque_limit, samples=2001) -> flo
     so the bisection runs on a fine scan's first feasible bracket)."""
     from ..backends.compiled import CompiledModel
     from ..model.paths import RestToRest
+
     cm = CompiledModel(arm)
     s = np.linspace(0.0, 1.0, samples)
 
@@ -728,7 +848,8 @@ def quintic_min_duration(arm, initial, final, torque_limit, samples=2001) -> flo
 
 # ------------------------------------------------------------------------------------ the replay
 
-def residual_metrics(arm, t, q, duration, final, q_final_eq) -> Dict:
+
+def residual_metrics(arm, t, q, duration, final, q_final_eq) -> dict:
     """Residual motion of a run over its coasting window ``t >= duration``.
 
     ``residual_vibration``: ``max_i max_t |w_i(t) - w_i*|`` (m), ``w_i`` link ``i``'s tip deflection in
@@ -738,10 +859,12 @@ def residual_metrics(arm, t, q, duration, final, q_final_eq) -> Dict:
     win = t >= duration - 1e-12
     w = q @ W.T
     w_eq = W @ q_final_eq
-    return {"residual_vibration": float(np.max(np.abs(w[win] - w_eq))),
-            "final_abs_error": float(np.max(np.abs(q[win, :arm.r] - final))),
-            "end_abs_error": float(np.max(np.abs(q[-1, :arm.r] - final))),
-            "max_tip_deflection": float(np.max(np.abs(w)))}
+    return {
+        "residual_vibration": float(np.max(np.abs(w[win] - w_eq))),
+        "final_abs_error": float(np.max(np.abs(q[win, : arm.r] - final))),
+        "end_abs_error": float(np.max(np.abs(q[-1, : arm.r] - final))),
+        "max_tip_deflection": float(np.max(np.abs(w))),
+    }
 
 
 def _toml_value(v) -> str:
@@ -758,7 +881,7 @@ def _toml_value(v) -> str:
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
-def _toml_table(name, table) -> List[str]:
+def _toml_table(name, table) -> list[str]:
     lines = [f"[{name}]"]
     subs = []
     for k, v in table.items():
@@ -781,12 +904,19 @@ def _toml_table(name, table) -> List[str]:
 
 def replay_scenario(raw_arm: dict, plan: Plan, t_final: float, dt: float, name: str) -> str:
     """The replay scenario: the arm, the optimised torques as a ``table`` input, and the coast."""
-    lines = [f"name = {json.dumps(name)}",
-             f"description = {json.dumps('Replay of the torques planned by flexlink optimize (table input, linear between knots).')}",
-             ""]
+    lines = [
+        f"name = {json.dumps(name)}",
+        f"description = {json.dumps('Replay of the torques planned by flexlink optimize (table input, linear between knots).')}",
+        "",
+    ]
     lines += _toml_table("arm", raw_arm)
-    lines += ["[input]", 'type = "table"', f"t = {_toml_value(plan.t)}",
-              "tau = [" + ", ".join(_toml_value(row) for row in plan.tau) + "]", ""]
+    lines += [
+        "[input]",
+        'type = "table"',
+        f"t = {_toml_value(plan.t)}",
+        "tau = [" + ", ".join(_toml_value(row) for row in plan.tau) + "]",
+        "",
+    ]
     sim = {"t_final": t_final, "integrator": "rk4", "dt": dt, "output_dt": dt}
     if np.any(plan.q_initial != 0):
         sim["initial_q"] = plan.q_initial
@@ -794,10 +924,12 @@ def replay_scenario(raw_arm: dict, plan: Plan, t_final: float, dt: float, name: 
     return "\n".join(lines)
 
 
-def _plot(path, runs: Dict, duration, r, title):
+def _plot(path, runs: dict, duration, r, title):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(3, 1, figsize=(10, 10), sharex=True)
     styles = {"optimised": "-", "rigid quintic": "--"}
     for label, (res, W) in runs.items():
@@ -821,6 +953,7 @@ def _plot(path, runs: Dict, duration, r, title):
 
 def _check_plan_size(N: int, m: int, K: int, d: int, method: str, n_vars: int) -> None:
     from ..model.limits import check_size
+
     field = "optimize.intervals"
     if method == "radau":
         check_size(field, "optimize_steps", N * K * d, "the collocation points (intervals x elements x degree)")
@@ -832,13 +965,19 @@ def _check_plan_size(N: int, m: int, K: int, d: int, method: str, n_vars: int) -
 def _check_counts(s) -> None:
     """The counts given in ``[optimize]`` against the documented limits, before any work."""
     from ..model.limits import check_size
+
     check_size("optimize.intervals", "optimize_steps", s.intervals, "the shooting intervals")
     if s.substeps is not None:
-        check_size("optimize.substeps", "optimize_steps", s.intervals * s.substeps,
-                   "the RK4 sub-steps (intervals x substeps)")
+        check_size(
+            "optimize.substeps", "optimize_steps", s.intervals * s.substeps, "the RK4 sub-steps (intervals x substeps)"
+        )
     if s.elements is not None:
-        check_size("optimize.elements", "optimize_steps", s.intervals * s.elements * s.collocation_degree,
-                   "the collocation points (intervals x elements x collocation_degree)")
+        check_size(
+            "optimize.elements",
+            "optimize_steps",
+            s.intervals * s.elements * s.collocation_degree,
+            "the collocation points (intervals x elements x collocation_degree)",
+        )
 
 
 def _write_plan_geometry(out, arm, run, base, W, name):
@@ -846,29 +985,37 @@ def _write_plan_geometry(out, arm, run, base, W, name):
     samples, with the rigid quintic's arm beside it (its state linearly interpolated to those times) and
     the torque / tip-deflection plots."""
     from .view import frame_indices, write_geometry
+
     r = arm.r
     k = frame_indices(run.t.size, 1000)  # the replay's fine samples, evenly strided: a file of a few MB
     t, q, tau, ee = run.t[k], run.q[k], run.tau[k], run.ee[k]
-    series = [{"title": "joint torques (plan)", "unit": "N m", "names": [f"tau_{i + 1}" for i in range(r)],
-               "values": list(tau[:, :r].T)}]
+    series = [
+        {
+            "title": "joint torques (plan)",
+            "unit": "N m",
+            "names": [f"tau_{i + 1}" for i in range(r)],
+            "values": list(tau[:, :r].T),
+        }
+    ]
     w, names, compare = [q @ W.T], [f"plan w_{i + 1}" for i in range(r)], None
     if base is not None:
         qb = np.column_stack([np.interp(t, base.t, base.q[:, j]) for j in range(base.q.shape[1])])
         compare = {"rigid quintic": (arm, qb)}
         w.append(qb @ W.T)
         names += [f"quintic w_{i + 1}" for i in range(r)]
-    series.append({"title": "tip deflections", "unit": "m", "names": names,
-                   "values": list(np.concatenate(w, axis=1).T)})
+    series.append(
+        {"title": "tip deflections", "unit": "m", "names": names, "values": list(np.concatenate(w, axis=1).T)}
+    )
     write_geometry(out, arm, t, q, ee, compare=compare, series=series, name=name)
 
 
-def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
+def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> dict:
     """Plan, write ``torques.csv``, ``replay.toml``, replay it (RK4 and adaptive, in C), compare with
     the rigid quintic of the same duration, write ``summary.json`` and ``plot.png``; returns the summary."""
     from ..backends.compiled import CompiledModel
-    from .scenario import load_scenario
-    from ..sim.simulate import run_open_loop_compiled
     from ..model.analysis import frequencies
+    from ..sim.simulate import run_open_loop_compiled
+    from .scenario import load_scenario
 
     say = say or (lambda m: None)
     arm = sc.arm
@@ -877,8 +1024,9 @@ def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     header = "t," + ",".join(f"tau_{i + 1}" for i in range(arm.r))
-    np.savetxt(out / "torques.csv", np.column_stack([plan.t, plan.tau]), delimiter=",", header=header,
-               comments="", fmt="%.17g")
+    np.savetxt(
+        out / "torques.csv", np.column_stack([plan.t, plan.tau]), delimiter=",", header=header, comments="", fmt="%.17g"
+    )
     locked = frequencies(arm, plan.q_final)["locked_hz"]
     coast = spec.coast_time or (max(plan.duration, 3.0 / min(locked)) if locked else plan.duration)
     t_final = plan.duration + coast
@@ -894,64 +1042,120 @@ def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> Dict:
     say(f"replaying {replay_path.name} through the C loop (RK4 dt = {dt:.3g} s, and adaptive) to t = {t_final:.3g} s")
     breaks = list(rep.input["t"])
     try:
-        run_rk4 = run_open_loop_compiled(cm, rep.input, s.t_final, s.initial_q, None, "rk4", s.dt,
-                                         output_dt=s.output_dt)
-        run_ad = run_open_loop_compiled(cm, rep.input, s.t_final, s.initial_q, None, "adaptive", s.dt, rtol=1e-9,
-                                        atol=1e-12, output_dt=s.output_dt, breakpoints=breaks)
+        run_rk4 = run_open_loop_compiled(
+            cm, rep.input, s.t_final, s.initial_q, None, "rk4", s.dt, output_dt=s.output_dt
+        )
+        run_ad = run_open_loop_compiled(
+            cm,
+            rep.input,
+            s.t_final,
+            s.initial_q,
+            None,
+            "adaptive",
+            s.dt,
+            rtol=1e-9,
+            atol=1e-12,
+            output_dt=s.output_dt,
+            breakpoints=breaks,
+        )
     except FloatingPointError as exc:  # a failed plan's best iterate may not replay: still write what we have
-        summary = {"objective": plan.objective, "objective_kind": spec.objective, "duration": plan.duration,
-                   "solve_time_s": plan.solve_time_s, "iterations": plan.iterations, "status": plan.status,
-                   "success": False, "replay_error": str(exc), "transcription": plan.stats["transcription"]}
+        summary = {
+            "objective": plan.objective,
+            "objective_kind": spec.objective,
+            "duration": plan.duration,
+            "solve_time_s": plan.solve_time_s,
+            "iterations": plan.iterations,
+            "status": plan.status,
+            "success": False,
+            "replay_error": str(exc),
+            "transcription": plan.stats["transcription"],
+        }
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         return summary
     W = arm.tip_matrix()
     m_rk4 = residual_metrics(arm, run_rk4.t, run_rk4.q, plan.duration, spec.final, plan.q_final)
     m_ad = residual_metrics(arm, run_ad.t, run_ad.q, plan.duration, spec.final, plan.q_final)
     summary = {
-        "objective": plan.objective, "objective_kind": spec.objective, "duration": plan.duration,
-        "effort": plan.stats["effort"], "solve_time_s": plan.solve_time_s, "solve_cpu_s": plan.stats["solve_cpu_s"], "build_time_s": plan.build_time_s,
-        "iterations": plan.iterations, "status": plan.status, "success": plan.success,
+        "objective": plan.objective,
+        "objective_kind": spec.objective,
+        "duration": plan.duration,
+        "effort": plan.stats["effort"],
+        "solve_time_s": plan.solve_time_s,
+        "solve_cpu_s": plan.stats["solve_cpu_s"],
+        "build_time_s": plan.build_time_s,
+        "iterations": plan.iterations,
+        "status": plan.status,
+        "success": plan.success,
         "final_abs_error": max(m_rk4["final_abs_error"], m_ad["final_abs_error"]),
         "residual_vibration": max(m_rk4["residual_vibration"], m_ad["residual_vibration"]),
         "max_abs_torque": np.abs(run_rk4.tau).max(axis=0).tolist(),
         "max_tip_deflection": np.abs(run_rk4.q @ W.T).max(axis=0).tolist(),
         "max_tip_deflection_adaptive": np.abs(run_ad.q @ W.T).max(axis=0).tolist(),
-        "max_abs_torque_rate": (np.abs(np.diff(plan.tau, axis=0)).max(axis=0) / (plan.duration / spec.intervals)).tolist(),
+        "max_abs_torque_rate": (
+            np.abs(np.diff(plan.tau, axis=0)).max(axis=0) / (plan.duration / spec.intervals)
+        ).tolist(),
         "max_ee_deviation": float(run_rk4.deviation.max()),
-        "replay": {"rk4": {**m_rk4, "dt": dt, "steps": run_rk4.steps},
-                   "adaptive": {**m_ad, "rtol": 1e-9, "steps": run_ad.steps}},
-        "coast_time": coast, "intervals": spec.intervals, "substeps": plan.substeps, "hessian": plan.hessian,
-        "compile": plan.compile, "omega_max": plan.omega_max, "h_omega": plan.stats["h_omega"],
-        "transcription": plan.stats["transcription"], "warm_start": plan.stats["warm_start"],
+        "replay": {
+            "rk4": {**m_rk4, "dt": dt, "steps": run_rk4.steps},
+            "adaptive": {**m_ad, "rtol": 1e-9, "steps": run_ad.steps},
+        },
+        "coast_time": coast,
+        "intervals": spec.intervals,
+        "substeps": plan.substeps,
+        "hessian": plan.hessian,
+        "compile": plan.compile,
+        "omega_max": plan.omega_max,
+        "h_omega": plan.stats["h_omega"],
+        "transcription": plan.stats["transcription"],
+        "warm_start": plan.stats["warm_start"],
         "warm_start_duration": plan.stats["warm_start_duration"],
         "elements_per_interval": plan.stats["elements"],
         "collocation_degree": plan.stats["collocation_degree"],
-        "n_variables": plan.stats["n_variables"], "n_constraints": plan.stats["n_constraints"],
+        "n_variables": plan.stats["n_variables"],
+        "n_constraints": plan.stats["n_constraints"],
         "holding_torque": plan.tau_final.tolist(),
         "definitions": {
             "residual_vibration": "max over links and over the coasting window t >= duration of |w_i(t) - w_i*| (m), "
-                                  "w_i the tip deflection of link i in its base frame, w_i* its static value at rest "
-                                  "at final; the larger of the RK4 and adaptive replays",
+            "w_i the tip deflection of link i in its base frame, w_i* its static value at rest "
+            "at final; the larger of the RK4 and adaptive replays",
             "final_abs_error": "max over joints and over the coasting window of |theta_j(t) - final_j| (rad); the larger "
-                               "of the two replays",
-            "objective": "int |tau|^2 dt (N^2 m^2 s) for effort, the duration (s) for time"},
+            "of the two replays",
+            "objective": "int |tau|^2 dt (N^2 m^2 s) for effort, the duration (s) for time",
+        },
     }
     runs = {"optimised": (run_rk4, W)}
     if baseline:
-        qspec = {"type": "rigid_inverse_dynamics", "path": "poly5", "initial": spec.initial, "final": spec.final,
-                 "duration": plan.duration}
-        base = run_open_loop_compiled(cm, qspec, t_final, s.initial_q, None, "rk4", dt, output_dt=dt,
-                                      breakpoints=[plan.duration])
+        qspec = {
+            "type": "rigid_inverse_dynamics",
+            "path": "poly5",
+            "initial": spec.initial,
+            "final": spec.final,
+            "duration": plan.duration,
+        }
+        base = run_open_loop_compiled(
+            cm, qspec, t_final, s.initial_q, None, "rk4", dt, output_dt=dt, breakpoints=[plan.duration]
+        )
         mb = residual_metrics(arm, base.t, base.q, plan.duration, spec.final, plan.q_final)
-        summary["rigid_quintic"] = {**mb, "max_abs_torque": np.abs(base.tau).max(axis=0).tolist(),
-                                    "duration": plan.duration}
-        summary["vibration_ratio"] = (mb["residual_vibration"] / summary["residual_vibration"]
-                                      if summary["residual_vibration"] > 0 else float("inf"))
+        summary["rigid_quintic"] = {
+            **mb,
+            "max_abs_torque": np.abs(base.tau).max(axis=0).tolist(),
+            "duration": plan.duration,
+        }
+        summary["vibration_ratio"] = (
+            mb["residual_vibration"] / summary["residual_vibration"]
+            if summary["residual_vibration"] > 0
+            else float("inf")
+        )
         tq = quintic_min_duration(arm, spec.initial, spec.final, spec.torque_limit)
         summary["quintic_min_duration"] = tq
         runs["rigid quintic"] = (base, W)
-    _plot(out / "plot.png", runs, plan.duration, arm.r,
-          f"{sc.name}: {spec.objective}-optimal rest-to-rest plan vs rigid inverse-dynamics quintic")
+    _plot(
+        out / "plot.png",
+        runs,
+        plan.duration,
+        arm.r,
+        f"{sc.name}: {spec.objective}-optimal rest-to-rest plan vs rigid inverse-dynamics quintic",
+    )
     _write_plan_geometry(out, arm, run_rk4, runs.get("rigid quintic", (None,))[0], W, f"{sc.name}: plan")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

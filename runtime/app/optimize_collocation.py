@@ -19,12 +19,22 @@ enforced at the ``d`` points.  Every collocation state is a decision variable, s
 Jacobian and the Lagrangian's Hessian are block-sparse (one ``nx d`` block per element) instead of
 the dense interval blocks of multiple shooting.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["radau_matrices", "build_radau", "collocation_times", "butcher_matrix", "stability_modulus",
-           "numerical_damping", "element_h_omega", "DAMPING_BUDGET", "MAX_H_OMEGA"]
+__all__ = [
+    "DAMPING_BUDGET",
+    "MAX_H_OMEGA",
+    "build_radau",
+    "butcher_matrix",
+    "collocation_times",
+    "element_h_omega",
+    "numerical_damping",
+    "radau_matrices",
+    "stability_modulus",
+]
 
 # The default element size (no ``collocation_h_omega`` in the scenario): the largest ``h omega`` (at most
 # MAX_H_OMEGA, for phase accuracy) at which Radau's numerical damping of the fastest mode, summed
@@ -41,6 +51,7 @@ def radau_matrices(d):
     ``C[k, j]`` the derivative at ``tau_j`` of the Lagrange basis polynomial of node ``k`` of
     ``(0, tau_1 .. tau_d)``, so ``x'(tau_j) = sum_k C[k, j] x_k`` on the unit element."""
     import casadi as ca
+
     tau = np.array(ca.collocation_points(d, "radau"), float)
     nodes = np.concatenate([[0.0], tau])
     C = np.zeros((d + 1, d))
@@ -127,6 +138,7 @@ def build_radau(fx, X, U, Hk, N, K, d, nx, r, point=None, S=None):
     end states minus ``X[:, 1:]`` (scaled) and ``defects`` the scaled collocation equations
     (``nx d x N K``); both zero at a solution."""
     import casadi as ca
+
     tau, C = radau_matrices(d)
     S = np.ones(nx) if S is None else np.asarray(S, float)
     Sd = ca.DM(S)
@@ -145,7 +157,7 @@ def build_radau(fx, X, U, Hk, N, K, d, nx, r, point=None, S=None):
     he = H / K
     res = []
     for j in range(d):
-        xp = C[0, j] * Sd * x0                # x0 physical (a knot or an element end / S)
+        xp = C[0, j] * Sd * x0  # x0 physical (a knot or an element end / S)
         for k in range(d):
             xp = xp + C[k + 1, j] * Zs[:, k]
         uj = u0 + (s0 + tau[j] / K) * (u1 - u0)
@@ -153,18 +165,18 @@ def build_radau(fx, X, U, Hk, N, K, d, nx, r, point=None, S=None):
     element = ca.Function("radau_element", [x0, Zs, u0, u1, s0, H], [ca.vertcat(*res)])
     E = N * K
     Z = ca.MX.sym("Z", nx, E * d)
-    elem_end = Z[:, d - 1::d]                     # nx x E, scaled
+    elem_end = Z[:, d - 1 :: d]  # nx x E, scaled
     Sm = ca.DM(S)
     starts = []
     for k in range(N):
         starts.append(X[:, k])
         if K > 1:
-            starts.append(elem_end[:, k * K:(k + 1) * K - 1] / ca.repmat(Sm, 1, K - 1))
-    starts = ca.horzcat(*starts)                  # nx x E
+            starts.append(elem_end[:, k * K : (k + 1) * K - 1] / ca.repmat(Sm, 1, K - 1))
+    starts = ca.horzcat(*starts)  # nx x E
     U0 = ca.horzcat(*[ca.repmat(U[:, k], 1, K) for k in range(N)])
     U1 = ca.horzcat(*[ca.repmat(U[:, k + 1], 1, K) for k in range(N)])
     S0 = ca.DM(np.tile(np.arange(K) / K, N)).T
     defects = element.map(E)(starts, Z, U0, U1, S0, ca.repmat(Hk, 1, E))
-    continuity = elem_end[:, K - 1::K] - X[:, 1:] * ca.repmat(Sm, 1, N)
+    continuity = elem_end[:, K - 1 :: K] - X[:, 1:] * ca.repmat(Sm, 1, N)
     XS = Z / ca.repmat(Sm, 1, E * d)
     return Z, XS, continuity, defects

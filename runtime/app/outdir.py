@@ -7,6 +7,7 @@ replacing a previous output directory.  Ctrl-C or a crash leaves the previous di
 removes the temporary one; concurrent runs on the same ``--out`` each write their own temporary
 directory and swap under a lock, so the result is one run's complete set of files, never a mix.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -17,12 +18,28 @@ from pathlib import Path
 
 from ..backends.build import file_lock
 
-__all__ = ["OutputError", "check_out", "atomic_output", "MARKER"]
+__all__ = ["MARKER", "OutputError", "atomic_output", "check_out"]
 
 MARKER = ".flexlink-output"  # written into every output directory; marks it as safe to replace
-KNOWN = {"timeseries.csv", "summary.json", "plot.png", "tracking.csv", "tracking.png", "comparison.csv",
-         "comparison.png", "torques.csv", "replay.toml", "results.csv", "results.parquet", "histograms.png",
-         "imc_vs_rlc.png", "samples.csv", "geometry.json", "view.html", MARKER}
+KNOWN = {
+    "timeseries.csv",
+    "summary.json",
+    "plot.png",
+    "tracking.csv",
+    "tracking.png",
+    "comparison.csv",
+    "comparison.png",
+    "torques.csv",
+    "replay.toml",
+    "results.csv",
+    "results.parquet",
+    "histograms.png",
+    "imc_vs_rlc.png",
+    "samples.csv",
+    "geometry.json",
+    "view.html",
+    MARKER,
+}
 
 
 class OutputError(ValueError):
@@ -55,8 +72,10 @@ def _check_out(p: Path, flag: str) -> Path:
         if not p.is_dir():
             raise OutputError(f"{flag}: {str(p)!r} exists and is not a directory")
         if not _replaceable(p):
-            raise OutputError(f"{flag}: {str(p)!r} is a directory with other files in it; flexlink only "
-                              "replaces its own output directories (choose a new or empty directory)")
+            raise OutputError(
+                f"{flag}: {str(p)!r} is a directory with other files in it; flexlink only "
+                "replaces its own output directories (choose a new or empty directory)"
+            )
     parent = p.absolute().parent
     probe = parent
     while not probe.exists():  # the directories that will be created
@@ -70,8 +89,7 @@ def _check_out(p: Path, flag: str) -> Path:
     try:
         os.rmdir(tempfile.mkdtemp(prefix=".flexlink-probe-", dir=probe))
     except OSError as exc:
-        raise OutputError(f"{flag}: cannot create a directory in {str(probe)!r} "
-                          f"({exc.strerror or exc})") from None
+        raise OutputError(f"{flag}: cannot create a directory in {str(probe)!r} ({exc.strerror or exc})") from None
     return p
 
 
@@ -94,8 +112,10 @@ def atomic_output(path, flag: str = "--out"):
             old = None
             if final.exists() or final.is_symlink():
                 if not final.is_dir() or not _replaceable(final):
-                    raise OutputError(f"{flag}: {str(final)!r} changed during the run and is no longer "
-                                      "replaceable; nothing was written")
+                    raise OutputError(
+                        f"{flag}: {str(final)!r} changed during the run and is no longer "
+                        "replaceable; nothing was written"
+                    )
                 old = Path(tempfile.mkdtemp(prefix=f".{final.name}.old-", dir=final.parent))
                 os.replace(final, old / "d")
             os.replace(tmp, final)
@@ -112,6 +132,7 @@ def _interrupt_seen():
     some callbacks (an import lock's), so a Ctrl-C while writing could be lost and the run committed."""
     import signal
     import threading
+
     seen = []
     prev = signal.getsignal(signal.SIGINT) if threading.current_thread() is threading.main_thread() else None
     if not callable(prev):  # not the main thread, or SIGINT ignored / default: leave it alone
@@ -133,6 +154,7 @@ def _interrupt_seen():
 def _no_interrupt():
     """Hold SIGINT/SIGTERM for the two renames of the swap (delivered right after it)."""
     import signal
+
     sigs = {signal.SIGINT, signal.SIGTERM}
     try:
         old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)

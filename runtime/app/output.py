@@ -1,9 +1,9 @@
 """The output directory of a run: timeseries.csv, summary.json, plot.png."""
+
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Dict
 
 import numpy as np
 
@@ -12,7 +12,7 @@ from ..model.stability import tip_deflections
 from ..sim.prescribed import PrescribedResult
 from ..sim.simulate import SimulationResult
 
-__all__ = ["timeseries_header", "write_run", "write_redefinition_run", "write_controller_run"]
+__all__ = ["timeseries_header", "write_controller_run", "write_redefinition_run", "write_run"]
 
 
 def timeseries_header(modes) -> list:
@@ -27,8 +27,19 @@ def write_run(out_dir, res: SimulationResult, arm, summary: dict, title: str = "
     out.mkdir(parents=True, exist_ok=True)
     modes = arm.modes
     r = len(modes)
-    data = np.column_stack([res.t, res.q, res.qd, res.ee, res.ee_v, res.shadow, res.energy,
-                            np.asarray(res.tau).reshape(len(res.t), -1)[:, :r], tip_deflections(arm, res.q)])
+    data = np.column_stack(
+        [
+            res.t,
+            res.q,
+            res.qd,
+            res.ee,
+            res.ee_v,
+            res.shadow,
+            res.energy,
+            np.asarray(res.tau).reshape(len(res.t), -1)[:, :r],
+            tip_deflections(arm, res.q),
+        ]
+    )
     head = timeseries_header(modes) + [f"tau_{i + 1}" for i in range(r)] + [f"tip_w_{i + 1}" for i in range(r)]
     np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(head), comments="", fmt="%.10g")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -38,6 +49,7 @@ def write_run(out_dir, res: SimulationResult, arm, summary: dict, title: str = "
 
 def plot_run(path, res: SimulationResult, r: int, title: str = ""):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -71,13 +83,22 @@ def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "") ->
     and ``tracking.png``."""
     out = write_run(out_dir, run.result, arm, summary, title)
     t = run.result.t
-    data = np.column_stack([t, run.y_desired, run.y_redefined, run.y, run.y - run.y_desired,
-                            run.result.tau[:, 0], run.tau_ff])
-    np.savetxt(out / "tracking.csv", data, delimiter=",", comments="", fmt="%.10g",
-               header="t,y_desired,y_redefined,y,error,tau,tau_feedforward")
+    data = np.column_stack(
+        [t, run.y_desired, run.y_redefined, run.y, run.y - run.y_desired, run.result.tau[:, 0], run.tau_ff]
+    )
+    np.savetxt(
+        out / "tracking.csv",
+        data,
+        delimiter=",",
+        comments="",
+        fmt="%.10g",
+        header="t,y_desired,y_redefined,y,error,tau,tau_feedforward",
+    )
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
     ax[0].plot(t, run.y_desired, label="desired y_d")
     ax[0].plot(t, run.y_redefined, "--", label="redefined y~_d")
@@ -106,12 +127,20 @@ def write_samples(path, log, r: int) -> None:
     (``theta_i``, ``dtheta_i``, ``lambda_j``), its torques ``u_i`` and return code, every double with 17
     significant digits (exactly: the exported replay program reads the same numbers back)."""
     ny = log.y.shape[1]
-    head = (["t"] + [f"theta_{i + 1}" for i in range(r)] + [f"dtheta_{i + 1}" for i in range(r)]
-            + [f"lambda_{j + 1}" for j in range(ny - 2 * r)] + [f"u_{i + 1}" for i in range(r)] + ["status"])
+    head = (
+        ["t"]
+        + [f"theta_{i + 1}" for i in range(r)]
+        + [f"dtheta_{i + 1}" for i in range(r)]
+        + [f"lambda_{j + 1}" for j in range(ny - 2 * r)]
+        + [f"u_{i + 1}" for i in range(r)]
+        + ["status"]
+    )
     with open(path, "w") as fh:
         fh.write(",".join(head) + "\n")
-        for k in range(log.t.size):
-            fh.write(",".join(repr(float(v)) for v in (log.t[k], *log.y[k], *log.u[k])) + f",{int(log.status[k])}\n")
+        fh.writelines(
+            ",".join(repr(float(v)) for v in (log.t[k], *log.y[k], *log.u[k])) + f",{int(log.status[k])}\n"
+            for k in range(log.t.size)
+        )
 
 
 def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict, title: str = "") -> Path:
@@ -121,16 +150,24 @@ def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict
     r = run.r.shape[1]
     e = run.r - run.r_d
     cols = [run.t, run.r, run.r_d, e, run.r_manifold, run.tau]
-    head = (["t"] + [f"r_{i + 1}" for i in range(r)] + [f"r_d_{i + 1}" for i in range(r)]
-            + [f"error_{i + 1}" for i in range(r)] + [f"r_manifold_{i + 1}" for i in range(r)]
-            + [f"tau_{i + 1}" for i in range(r)])
-    np.savetxt(out / "tracking.csv", np.column_stack(cols), delimiter=",", comments="", fmt="%.10g",
-               header=",".join(head))
+    head = (
+        ["t"]
+        + [f"r_{i + 1}" for i in range(r)]
+        + [f"r_d_{i + 1}" for i in range(r)]
+        + [f"error_{i + 1}" for i in range(r)]
+        + [f"r_manifold_{i + 1}" for i in range(r)]
+        + [f"tau_{i + 1}" for i in range(r)]
+    )
+    np.savetxt(
+        out / "tracking.csv", np.column_stack(cols), delimiter=",", comments="", fmt="%.10g", header=",".join(head)
+    )
     if getattr(run, "samples", None) is not None:  # sampled data: what the controller read and returned
         write_samples(out / "samples.csv", run.samples, r)
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
     for i in range(r):
         ax[0, 0].plot(run.t, run.r_d[:, i], label=f"r_d_{i + 1}")
@@ -154,7 +191,7 @@ def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict
     return out
 
 
-def write_prescribed_run(out_dir, pr: PrescribedResult, arm, summary: Dict, title: str = ""):
+def write_prescribed_run(out_dir, pr: PrescribedResult, arm, summary: dict, title: str = ""):
     """The run directory: ``timeseries.csv`` (the usual columns plus ``tau_i`` of the driven joint and
     every link's tip deflection ``w_i(L)``), ``summary.json`` and ``plot.png``."""
     import json

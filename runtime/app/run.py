@@ -1,14 +1,15 @@
 """Running a scenario: the one path the CLI, the reports, the benchmarks and the sweeps share.
 
-``run_scenario(scenario, backend)`` picks the backend (``runtime.backends.select``), runs the open
+``run_scenario(scenario, backend)`` picks the backend (``flexlink.runtime.backends.select``), runs the open
 loop or the registered controller, and returns a ``Run``: the ``SimulationResult``, the summary that
 ``summary.json`` holds, the controller's own run object (``detail``) and the notes to show the user.
 ``Run.write(out_dir)`` writes the output directory.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
@@ -19,7 +20,7 @@ from ..sim.simulate import SimulationResult, open_loop_input, run_open_loop, run
 from .controllers import controller_entry
 from .scenario import Scenario, ScenarioError
 
-__all__ = ["Run", "run_scenario", "model_hash", "open_loop_runner", "fe_model_runner"]
+__all__ = ["Run", "fe_model_runner", "model_hash", "open_loop_runner", "run_scenario"]
 
 
 @dataclass
@@ -27,18 +28,20 @@ class Run:
     """One scenario run: ``result`` (the ``SimulationResult``), ``summary`` (what ``summary.json``
     holds), ``kind`` (``"open_loop"`` or the controller's name), ``detail`` (the controller's own run
     object: tracking signals, design), ``notes`` (messages for the user); ``write(out_dir)``."""
+
     scenario: Scenario
     result: SimulationResult
-    summary: Dict
-    kind: str                       # "open_loop" or the controller's registry name
-    detail: object = None           # ControllerRun / RedefinitionRun for closed loops
-    notes: List[str] = field(default_factory=list)
-    plant: object = None            # the simulated Arm when it differs from the scenario's ([input.plant_factors])
+    summary: dict
+    kind: str  # "open_loop" or the controller's registry name
+    detail: object = None  # ControllerRun / RedefinitionRun for closed loops
+    notes: list[str] = field(default_factory=list)
+    plant: object = None  # the simulated Arm when it differs from the scenario's ([input.plant_factors])
 
     def write(self, out_dir):
         """``timeseries.csv``, ``summary.json``, ``plot.png`` (+ ``tracking.*`` for controllers) and
-        ``geometry.json`` (the drawn arm, ``runtime.app.view``)."""
+        ``geometry.json`` (the drawn arm, ``flexlink.runtime.app.view``)."""
         from .view import desired_end_effector, write_geometry
+
         out = self._write_tables(out_dir)
         res = self.result
         write_geometry(out, self.plant or self.scenario.arm, res.t, res.q, res.ee, desired_end_effector(self))
@@ -46,6 +49,7 @@ class Run:
 
     def _write_tables(self, out_dir):
         from .output import write_controller_run, write_prescribed_run, write_redefinition_run, write_run
+
         arm, name = self.scenario.arm, self.scenario.name
         if self.kind == "open_loop":
             return write_run(out_dir, self.result, arm, self.summary, title=name)
@@ -53,23 +57,24 @@ class Run:
             return write_prescribed_run(out_dir, self.detail, self.scenario.arm, self.summary, title=name)
         if self.kind == "output_redefinition":
             return write_redefinition_run(out_dir, self.detail, arm, self.summary, title=name)
-        return write_controller_run(out_dir, self.result, self.detail, arm, self.summary,
-                                    title=f"{name} ({self.kind})")
+        return write_controller_run(out_dir, self.result, self.detail, arm, self.summary, title=f"{name} ({self.kind})")
 
 
 def _topology_and_assembly(arm):
     """``(Topology, "symbolic" | "noc")``: the arm's generated-model topology and the assembly the
     compiled runtime chooses for it."""
-    from codegen.chain import Topology
+    from flexlink.codegen.chain import Topology
 
     from ..backends.compiled import choose_assembly
+
     topo = Topology(arm.modes, bool(arm.gravity), arm.stiffening)
     return topo, choose_assembly(topo)
 
 
 def model_hash(arm) -> str:
     """The hash of the generated model this topology uses (as in generated/<model>/MODEL_HASH)."""
-    from codegen.generate import model_hash as generated_hash
+    from flexlink.codegen.generate import model_hash as generated_hash
+
     topo, assembly = _topology_and_assembly(arm)
     return generated_hash(topo, assembly=assembly)
 
@@ -81,6 +86,7 @@ def _assembly(arm, backend: str) -> dict:
 
 def _say_default(message: str):
     import sys
+
     print(f"flexlink: {message}", file=sys.stderr, flush=True)
 
 
@@ -98,10 +104,34 @@ def open_loop_runner(sc: Scenario, backend: str = "auto", say: Callable[[str], N
     def run(output_dt=None, progress=None) -> SimulationResult:
         out_dt = output_dt if output_dt is not None else s.output_dt
         if sel.compiled is not None:
-            return run_open_loop_compiled(sel.compiled, sc.input, s.t_final, s.initial_q, s.initial_qd,
-                                          s.integrator, s.dt, s.rtol, s.atol, out_dt, breaks, progress)
-        return run_open_loop(NumericModel(sc.arm), tau, s.t_final, s.initial_q, s.initial_qd, s.integrator,
-                             s.dt, s.rtol, s.atol, out_dt, breaks, progress)
+            return run_open_loop_compiled(
+                sel.compiled,
+                sc.input,
+                s.t_final,
+                s.initial_q,
+                s.initial_qd,
+                s.integrator,
+                s.dt,
+                s.rtol,
+                s.atol,
+                out_dt,
+                breaks,
+                progress,
+            )
+        return run_open_loop(
+            NumericModel(sc.arm),
+            tau,
+            s.t_final,
+            s.initial_q,
+            s.initial_qd,
+            s.integrator,
+            s.dt,
+            s.rtol,
+            s.atol,
+            out_dt,
+            breaks,
+            progress,
+        )
 
     return run, tau, sel.name
 
@@ -110,18 +140,39 @@ def _prescribed(sc: Scenario, backend, progress, say) -> Run:
     """A joint driven along a prescribed angle; the model in C (``--backend c``, the loop in
     Python) or numpy (default and ``auto``: the loop dominates, so C buys little here)."""
     from ..sim.prescribed import prescribed_summary, run_prescribed
+
     sel = select(sc.arm, backend, progress=say) if backend == "c" else select(sc.arm, "numeric")
     model = sel.compiled if sel.compiled is not None else NumericModel(sc.arm)
     s = sc.simulation
-    pr = run_prescribed(model, sc.arm, sc.input, s.t_final, s.initial_q, s.initial_qd, s.integrator, s.dt,
-                        s.rtol, s.atol, s.output_dt, progress)
+    pr = run_prescribed(
+        model,
+        sc.arm,
+        sc.input,
+        s.t_final,
+        s.initial_q,
+        s.initial_qd,
+        s.integrator,
+        s.dt,
+        s.rtol,
+        s.atol,
+        s.output_dt,
+        progress,
+    )
     summary = prescribed_summary(pr, sc.arm)
-    summary.update({"model_hash": model_hash(sc.arm), "scenario": sc.name, "integrator": s.integrator,
-                    "backend": "c (model functions in C, loop in Python)" if sel.compiled is not None else "numeric"})
+    summary.update(
+        {
+            "model_hash": model_hash(sc.arm),
+            "scenario": sc.name,
+            "integrator": s.integrator,
+            "backend": "c (model functions in C, loop in Python)" if sel.compiled is not None else "numeric",
+        }
+    )
     if pr.diverged:  # the one rule (runtime.model.stability.RANGE_RULE): a failed run, nothing written
         from .errors import RunError
-        raise RunError(f"{pr.message}; nothing written (runtime.sim.prescribed.run_prescribed returns the "
-                       "run up to there)")
+
+        raise RunError(
+            f"{pr.message}; nothing written (runtime.sim.prescribed.run_prescribed returns the run up to there)"
+        )
     return Run(sc, pr.result, summary, "prescribed_motion", pr, [])
 
 
@@ -129,6 +180,7 @@ def _open_loop(sc: Scenario, backend, progress, say) -> Run:
     from ..model.stability import blowup_message
     from .errors import RunError
     from .guards import check_step_size
+
     check_step_size(sc)  # RK4's step against the arm's fastest mode, before any work
     run, _, name = open_loop_runner(sc, backend, say)
     s = sc.simulation
@@ -138,18 +190,27 @@ def _open_loop(sc: Scenario, backend, progress, say) -> Run:
         t_fail = getattr(exc, "t_fail", None)  # the numeric path's blow-ups (the C path says it itself)
         if t_fail is None:
             raise
-        raise RunError(blowup_message(sc.arm, getattr(exc, "what", "the state became non-finite"), t_fail,
-                                      s.dt, s.integrator)) from None
+        raise RunError(
+            blowup_message(sc.arm, getattr(exc, "what", "the state became non-finite"), t_fail, s.dt, s.integrator)
+        ) from None
     summary = res.summary()
-    summary.update({"model_hash": model_hash(sc.arm), "backend": name, "scenario": sc.name,
-                    "integrator": sc.simulation.integrator, **_assembly(sc.arm, name),
-                    "max_abs_torque": np.abs(res.tau).max(axis=0).tolist(),
-                    "energy_final": float(res.energy[-1])})
+    summary.update(
+        {
+            "model_hash": model_hash(sc.arm),
+            "backend": name,
+            "scenario": sc.name,
+            "integrator": sc.simulation.integrator,
+            **_assembly(sc.arm, name),
+            "max_abs_torque": np.abs(res.tau).max(axis=0).tolist(),
+            "energy_final": float(res.energy[-1]),
+        }
+    )
     return Run(sc, res, summary, "open_loop")
 
 
 def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overrides=None, diagnostics=None) -> Run:
     from ..control.imc import controller_metrics, plant_arm, run_controller
+
     spec = entry.parse(sc.input, sc.arm)
     for key, value in (spec_overrides or {}).items():  # a study's variations of the parsed design
         if not hasattr(spec, key):
@@ -161,46 +222,64 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
     name = _topology_and_assembly(sc.arm)[0].name
     if spec.sample_time is not None:  # the exported discrete-time controller on the continuous plant
         from ..control.sampled import run_sampled
+
         run = run_sampled(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say)
     else:
-        run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say,
-                             **(diagnostics or {}))
+        run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say, **(diagnostics or {}))
     plant = plant_arm(sc.arm, spec)
     nm = NumericModel(plant)  # the simulated arm ([input.plant_factors])
     ee, ee_v = nm.end_effector(run.q, run.qd)
-    res = SimulationResult(run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd),
-                           run.steps, run.wall_time_s)
+    res = SimulationResult(
+        run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd), run.steps, run.wall_time_s
+    )
     summary = res.summary()
     summary.update(controller_metrics(run, sc.arm, ee))
     sj = spec.schedule_joint
-    left = spec.schedule_points > 1 and bool(np.any(run.q[:, sj] < spec.schedule_range[0] - 1e-9)
-                                             or np.any(run.q[:, sj] > spec.schedule_range[1] + 1e-9))
-    summary.update({"controller": entry.name, "model_hash": model_hash(sc.arm),
-                    "backend": "c (CasADi-generated closed loop)" if sel.name == "c" else "casadi (interpreted)",
-                    "scenario": sc.name, "integrator": "rk4", "trajectory_end": float(spec.path.duration),
-                    "schedule_range_left": left})
+    left = spec.schedule_points > 1 and bool(
+        np.any(run.q[:, sj] < spec.schedule_range[0] - 1e-9) or np.any(run.q[:, sj] > spec.schedule_range[1] + 1e-9)
+    )
+    summary.update(
+        {
+            "controller": entry.name,
+            "model_hash": model_hash(sc.arm),
+            "backend": "c (CasADi-generated closed loop)" if sel.name == "c" else "casadi (interpreted)",
+            "scenario": sc.name,
+            "integrator": "rk4",
+            "trajectory_end": float(spec.path.duration),
+            "schedule_range_left": left,
+        }
+    )
     if spec.sample_time is not None:
         codes = run.samples.status
-        summary.update({"sample_time": float(spec.sample_time), "delay_samples": spec.delay_samples,
-                        "controller": entry.name, "backend": "exported C controller (sampled data), plant "
-                        + ("CasADi-generated C" if sel.name == "c" else "CasADi (interpreted)"),
-                        "controller_status": {str(c): int(np.sum(codes == c)) for c in np.unique(codes)}})
+        summary.update(
+            {
+                "sample_time": float(spec.sample_time),
+                "delay_samples": spec.delay_samples,
+                "controller": entry.name,
+                "backend": "exported C controller (sampled data), plant "
+                + ("CasADi-generated C" if sel.name == "c" else "CasADi (interpreted)"),
+                "controller_status": {str(c): int(np.sum(codes == c)) for c in np.unique(codes)},
+            }
+        )
     notes = []
     if left:
-        notes.append(f"warning: joint {sj + 1} left the gain schedule's range {list(spec.schedule_range)}; "
-                     "the gains were held at the table's ends")
+        notes.append(
+            f"warning: joint {sj + 1} left the gain schedule's range {list(spec.schedule_range)}; "
+            "the gains were held at the table's ends"
+        )
     return Run(sc, res, summary, entry.name, run, notes, plant=plant)
 
 
-def _redefinition_controller(sc: Scenario, entry, backend, progress, say, spec_overrides=None,
-                             diagnostics=None) -> Run:
+def _redefinition_controller(sc: Scenario, entry, backend, progress, say, spec_overrides=None, diagnostics=None) -> Run:
     from ..control.redefinition import run_output_redefinition
+
     spec = entry.parse(sc.input, sc.arm)
     for key, value in (spec_overrides or {}).items():
         if key not in spec:
             raise ScenarioError(f"input: the {entry.name} controller has no setting {key!r}")
         spec[key] = value
     from .guards import check_redefinition_step
+
     check_redefinition_step(sc, spec["kp"], spec["kd"])  # RK4's step against the closed loop, before any work
     compiled = None
     if sc.arm.model == "nonlinear":
@@ -212,8 +291,14 @@ def _redefinition_controller(sc: Scenario, entry, backend, progress, say, spec_o
         select(sc.arm, backend)  # --backend c on the linear model: the one-line refusal
     run = run_output_redefinition(sc.arm, spec, sc.simulation, progress, compiled, say=say)
     summary = run.summary
-    summary.update({"model_hash": model_hash(sc.arm), "backend": summary["plant"], "scenario": sc.name,
-                    "integrator": sc.simulation.integrator})
+    summary.update(
+        {
+            "model_hash": model_hash(sc.arm),
+            "backend": summary["plant"],
+            "scenario": sc.name,
+            "integrator": sc.simulation.integrator,
+        }
+    )
     if spec.get("sample_time") is not None:
         summary.update({"sample_time": float(spec["sample_time"]), "delay_samples": spec["delay_samples"]})
     return Run(sc, run.result, summary, entry.name, run)
@@ -227,9 +312,10 @@ DEFLECTION_WARNING = 0.10  # tip deflection / link length beyond which the assum
 def _deflection_check(run: Run) -> Run:
     """``max_tip_deflection_ratio`` in the summary (largest tip deflection over link length, per link)
     and a note when it passes 10%: the assumed-mode model is a small-deflection model. A run that
-    left the model's range (``runtime.model.stability.RANGE_RULE``, at any output sample) fails."""
+    left the model's range (``flexlink.runtime.model.stability.RANGE_RULE``, at any output sample) fails."""
     from ..model.stability import RANGE_RULE, range_violation, tip_deflections
     from .errors import RunError
+
     arm = run.scenario.arm
     bad = range_violation(arm, run.result.q, run.result.t)
     if bad is not None:
@@ -239,15 +325,22 @@ def _deflection_check(run: Run) -> Run:
     run.summary["max_tip_deflection_ratio"] = ratio.tolist()
     worst = int(np.argmax(ratio))
     if ratio[worst] > DEFLECTION_WARNING:
-        run.notes.append(f"warning: link {worst + 1}'s tip deflection reaches {100 * ratio[worst]:.0f}% of its "
-                         "length, beyond the small-deflection range of the assumed modes; consider "
-                         "`flexlink verify-fe` to compare with a geometrically exact model")
+        run.notes.append(
+            f"warning: link {worst + 1}'s tip deflection reaches {100 * ratio[worst]:.0f}% of its "
+            "length, beyond the small-deflection range of the assumed modes; consider "
+            "`flexlink verify-fe` to compare with a geometrically exact model"
+        )
     return run
 
 
-def run_scenario(sc: Scenario, backend: str = "auto", progress: Optional[Callable[[float], None]] = None,
-                 say: Callable[[str], None] = _say_default, spec_overrides: Optional[Dict] = None,
-                 diagnostics: Optional[Dict] = None) -> Run:
+def run_scenario(
+    sc: Scenario,
+    backend: str = "auto",
+    progress: Callable[[float], None] | None = None,
+    say: Callable[[str], None] = _say_default,
+    spec_overrides: dict | None = None,
+    diagnostics: dict | None = None,
+) -> Run:
     """Run the validated scenario ``sc`` on ``backend`` (``"auto"``, ``"c"``, ``"numeric"``).
 
     ``spec_overrides`` replace settings of a controller's parsed specification (studies that vary a
@@ -263,8 +356,9 @@ def run_scenario(sc: Scenario, backend: str = "auto", progress: Optional[Callabl
         if sc.input["type"] != "controller":
             return _deflection_check(_open_loop(sc, backend, progress, say))
         entry = controller_entry(sc.input)
-        return _deflection_check(_FAMILIES[entry.family](sc, entry, backend, progress, say, spec_overrides,
-                                                          diagnostics))
+        return _deflection_check(
+            _FAMILIES[entry.family](sc, entry, backend, progress, say, spec_overrides, diagnostics)
+        )
     except DesignError as exc:
         raise ScenarioError(str(exc)) from None
 

@@ -1,10 +1,12 @@
 """Scenario files: parsing and validation with errors that name the field."""
+
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Optional
+from typing import Any
 
 import numpy as np
 
@@ -12,18 +14,28 @@ from ..model import limits
 from ..model.arm import Arm, Link
 from ..model.limits import InputError, LimitError
 
-import tomllib
-
-__all__ = ["ScenarioError", "LimitError", "Scenario", "load_scenario", "parse_scenario", "polynomial_order"]
+__all__ = ["LimitError", "Scenario", "ScenarioError", "load_scenario", "parse_scenario", "polynomial_order"]
 
 
 ScenarioError = InputError  # a user mistake in a scenario; the message names the field
 
 
 ARM_KEYS = {"gravity", "hub_inertia", "model", "link", "name"}
-LINK_KEYS = {"length", "mass_per_length", "EI", "modes", "mode_family", "mode_tip_load", "tip_mass",
-             "tip_inertia", "hub_inertia", "joint_damping", "damping_ratio", "shapes",
-             "geometric_stiffening"}
+LINK_KEYS = {
+    "length",
+    "mass_per_length",
+    "EI",
+    "modes",
+    "mode_family",
+    "mode_tip_load",
+    "tip_mass",
+    "tip_inertia",
+    "hub_inertia",
+    "joint_damping",
+    "damping_ratio",
+    "shapes",
+    "geometric_stiffening",
+}
 SIM_KEYS = {"t_final", "integrator", "dt", "rtol", "atol", "output_dt", "initial_q", "initial_qd"}
 INPUT_KEYS = {
     "rigid_inverse_dynamics": {"type", "path", "final", "initial", "duration"},
@@ -43,18 +55,18 @@ class Simulation:
     dt: float = 1e-3
     rtol: float = 1e-8
     atol: float = 1e-10
-    output_dt: Optional[float] = None
-    initial_q: Optional[np.ndarray] = None
-    initial_qd: Optional[np.ndarray] = None
+    output_dt: float | None = None
+    initial_q: np.ndarray | None = None
+    initial_qd: np.ndarray | None = None
 
 
 @dataclass
 class Scenario:
     arm: Arm
-    input: Dict[str, Any]
+    input: dict[str, Any]
     simulation: Simulation
     name: str = "scenario"
-    raw: Dict[str, Any] = field(default_factory=dict)
+    raw: dict[str, Any] = field(default_factory=dict)
 
 
 def _num(where: str, v, positive=False, nonneg=False) -> float:
@@ -73,7 +85,7 @@ def _num(where: str, v, positive=False, nonneg=False) -> float:
     return v
 
 
-def _vec(where: str, v, length: Optional[int] = None) -> np.ndarray:
+def _vec(where: str, v, length: int | None = None) -> np.ndarray:
     if not isinstance(v, (list, tuple)):
         v = [v] if length == 1 else v
     if not isinstance(v, (list, tuple)):
@@ -96,8 +108,10 @@ def polynomial_order(where: str, kind) -> int:
     if isinstance(kind, str) and kind.startswith("poly") and kind[4:].isdigit() and len(kind) <= 8:
         order = int(kind[4:])
     if order < 3 or order % 2 == 0 or order > MAX_POLY_ORDER:
-        raise ScenarioError(f"{where}: must be 'quintic' or 'polyN' with N odd, 3..{MAX_POLY_ORDER} "
-                            f"(e.g. 'poly5', 'poly9'), got {kind!r}")
+        raise ScenarioError(
+            f"{where}: must be 'quintic' or 'polyN' with N odd, 3..{MAX_POLY_ORDER} "
+            f"(e.g. 'poly5', 'poly9'), got {kind!r}"
+        )
     return order
 
 
@@ -115,7 +129,7 @@ def parse_arm(raw: dict) -> Arm:
     if not isinstance(links_raw, list) or not links_raw:
         raise ScenarioError("arm.link: at least one [[arm.link]] table is needed")
     limits.check_size("arm.link", "links", len(links_raw))
-    links: List[Link] = []
+    links: list[Link] = []
     for i, lr in enumerate(links_raw):
         where = f"arm.link[{i + 1}]"
         _check_keys(where, lr, LINK_KEYS)
@@ -144,20 +158,24 @@ def parse_arm(raw: dict) -> Arm:
                 raise ScenarioError(f"{where}.shapes: must be a list of formulas in x and L, got {lr['shapes']!r}")
             for j, text in enumerate(lr["shapes"]):
                 if not isinstance(text, str):
-                    raise ScenarioError(f"{where}.shapes[{j + 1}]: must be a string formula in x and L, "
-                                        f"got {text!r}")
+                    raise ScenarioError(f"{where}.shapes[{j + 1}]: must be a string formula in x and L, got {text!r}")
             kw["shapes"] = list(lr["shapes"])
         if "geometric_stiffening" in lr:
             if not isinstance(lr["geometric_stiffening"], bool):
-                raise ScenarioError(f"{where}.geometric_stiffening: must be true or false, "
-                                    f"got {lr['geometric_stiffening']!r}")
+                raise ScenarioError(
+                    f"{where}.geometric_stiffening: must be true or false, got {lr['geometric_stiffening']!r}"
+                )
             kw["geometric_stiffening"] = lr["geometric_stiffening"]
         try:
             links.append(Link(**kw))
         except ValueError as exc:
             raise ScenarioError(f"{where}.{exc}") from None
-    limits.check_size("arm.link", "coordinates", len(links) + sum(lk.modes for lk in links),
-                      "the number of coordinates (links + modes)")
+    limits.check_size(
+        "arm.link",
+        "coordinates",
+        len(links) + sum(lk.modes for lk in links),
+        "the number of coordinates (links + modes)",
+    )
     gravity = _num("arm.gravity", raw.get("gravity", 0.0))
     limits.check_range("arm.gravity", "gravity", gravity)
     hub = _num("arm.hub_inertia", raw.get("hub_inertia", 0.0), nonneg=True)
@@ -172,7 +190,7 @@ def parse_arm(raw: dict) -> Arm:
         raise ScenarioError(msg if msg.startswith("arm.") else f"arm.{msg}") from None
 
 
-def parse_input(raw: dict, arm: Arm) -> Dict[str, Any]:
+def parse_input(raw: dict, arm: Arm) -> dict[str, Any]:
     if not isinstance(raw, dict):
         raise ScenarioError("input: must be a table")
     kind = raw.get("type", "zero")
@@ -182,7 +200,7 @@ def parse_input(raw: dict, arm: Arm) -> Dict[str, Any]:
     if allowed is not None:
         _check_keys("input", raw, allowed)
     r = arm.r
-    out: Dict[str, Any] = {"type": kind}
+    out: dict[str, Any] = {"type": kind}
     if kind == "rigid_inverse_dynamics":
         out["path"] = f"poly{polynomial_order('input.path', raw.get('path', 'quintic'))}"
         if "final" not in raw:
@@ -207,8 +225,10 @@ def parse_input(raw: dict, arm: Arm) -> Dict[str, Any]:
             raise ScenarioError("input.t: must be strictly increasing")
         tau_raw = raw["tau"]
         if not isinstance(tau_raw, list) or len(tau_raw) != t.size:
-            raise ScenarioError(f"input.tau: needs one row per time ({t.size}), got "
-                                f"{len(tau_raw) if isinstance(tau_raw, list) else tau_raw!r}")
+            raise ScenarioError(
+                f"input.tau: needs one row per time ({t.size}), got "
+                f"{len(tau_raw) if isinstance(tau_raw, list) else tau_raw!r}"
+            )
         out["t"] = t
         out["tau"] = np.array([_vec(f"input.tau[{k + 1}]", row, r) for k, row in enumerate(tau_raw)])
     elif kind == "controller":
@@ -218,13 +238,14 @@ def parse_input(raw: dict, arm: Arm) -> Dict[str, Any]:
     return out
 
 
-def parse_prescribed_input(raw: dict, arm) -> Dict:
+def parse_prescribed_input(raw: dict, arm) -> dict:
     """Validate an ``[input] type = "prescribed_motion"`` table (errors name the field)."""
     allowed = {"type", "joint", "profile", "omega", "ramp_time", "t", "angle", "others"}
     for key in raw:
         if key not in allowed:
-            raise ScenarioError(f"input.{key}: unknown key for a prescribed_motion input "
-                                f"(allowed: {', '.join(sorted(allowed))})")
+            raise ScenarioError(
+                f"input.{key}: unknown key for a prescribed_motion input (allowed: {', '.join(sorted(allowed))})"
+            )
     joint = raw.get("joint", 1)
     if isinstance(joint, bool) or not isinstance(joint, int) or not 1 <= joint <= arm.r:
         raise ScenarioError(f"input.joint: must be a joint number 1..{arm.r}, got {joint!r}")
@@ -282,21 +303,33 @@ def parse_simulation(raw: dict, arm: Arm) -> Simulation:
 
 
 def check_simulation_size(s: Simulation, arm: Arm):
-    """Ranges of t_final and the tolerances, and the step / output / memory limits (runtime/limits.py)."""
+    """Ranges of t_final and the tolerances, and the step / output / memory limits (runtime/model/limits.py)."""
     limits.check_range("simulation.t_final", "t_final", s.t_final)
     limits.check_range("simulation.rtol", "rtol", s.rtol)
     limits.check_range("simulation.atol", "atol", s.atol)
     if s.integrator == "rk4":
-        limits.check_size("simulation.dt", "steps", s.t_final / s.dt,
-                          f"t_final / dt = {s.t_final:g} / {s.dt:g}, the number of RK4 steps,")
+        limits.check_size(
+            "simulation.dt",
+            "steps",
+            s.t_final / s.dt,
+            f"t_final / dt = {s.t_final:g} / {s.dt:g}, the number of RK4 steps,",
+        )
     rows = s.t_final / (s.output_dt or s.dt) + 1
-    limits.check_size("simulation.output_dt" if s.output_dt else "simulation.dt", "output_rows", rows,
-                      "the number of output samples (t_final / output_dt, or / dt without output_dt)")
+    limits.check_size(
+        "simulation.output_dt" if s.output_dt else "simulation.dt",
+        "output_rows",
+        rows,
+        "the number of output samples (t_final / output_dt, or / dt without output_dt)",
+    )
     # t, q, qd, tau, end effector and its velocity, shadow, energy, deviation; held about 3 times over
     # (states, derived outputs, the CSV formatting) before the files are written
     columns = 1 + 2 * arm.nq + arm.r + 4 + 2 + 2
-    limits.check_size("simulation.output_dt" if s.output_dt else "simulation.dt", "memory_bytes",
-                      3 * 8 * columns * rows, "the memory of the sampled outputs (bytes)")
+    limits.check_size(
+        "simulation.output_dt" if s.output_dt else "simulation.dt",
+        "memory_bytes",
+        3 * 8 * columns * rows,
+        "the memory of the sampled outputs (bytes)",
+    )
 
 
 def parse_scenario(raw: dict, name: str = "scenario") -> Scenario:
@@ -328,8 +361,7 @@ def load_scenario(path) -> Scenario:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ScenarioError(f"scenario: {p.name} is not UTF-8 text (byte {exc.start}); "
-                            "save it as UTF-8") from None
+        raise ScenarioError(f"scenario: {p.name} is not UTF-8 text (byte {exc.start}); save it as UTF-8") from None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

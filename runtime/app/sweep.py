@@ -2,7 +2,7 @@
 
 Every case is the scenario's TOML table with a few values replaced (``arm.link.2.tip_mass``: dotted
 path, 1-based index into arrays of tables and lists), parsed and validated exactly as ``simulate``
-parses a file, and run by the same function (``runtime.app.run.run_scenario``).  Cases travel to the
+parses a file, and run by the same function (``flexlink.runtime.app.run.run_scenario``).  Cases travel to the
 workers as plain dicts in chunks (one Dask task per chunk, so task overhead stays small); each worker
 process builds or loads the compiled models itself from the shared, content-keyed build cache, so no
 compiled (cffi) object is ever pickled.  A case that fails is recorded with its message; the others
@@ -11,6 +11,7 @@ finish.
     df = sweep("scenarios/ch2_ex3.toml", vary={"arm.link.2.tip_mass": "0.5:2.5:5"})
     df = sweep(raw_dict, perturb={"arm.link.1.EI": "normal:0.1"}, samples=200, seed=1, client=client)
 """
+
 from __future__ import annotations
 
 import itertools
@@ -20,17 +21,27 @@ import os
 import sys
 import time
 import warnings
+from collections.abc import Sequence
 from copy import deepcopy
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any
 
 import numpy as np
 
 from ..model.limits import check_size
-from .scenario import ScenarioError, parse_scenario, tomllib  # noqa: F401 (tomllib: 3.10's tomli)
+from .scenario import ScenarioError, parse_scenario, tomllib
 
-__all__ = ["sweep", "parse_vary", "parse_perturb", "apply_override", "get_path", "cases", "write_sweep",
-           "cli_sweep", "SweepResult"]
+__all__ = [
+    "SweepResult",
+    "apply_override",
+    "cases",
+    "cli_sweep",
+    "get_path",
+    "parse_perturb",
+    "parse_vary",
+    "sweep",
+    "write_sweep",
+]
 
 # bookkeeping fields of a run's summary that are not results (left out of the plots, kept in the table)
 BOOKKEEPING = {"wall_time_s", "steps", "final_time", "trajectory_end", "case"}
@@ -38,7 +49,8 @@ BOOKKEEPING = {"wall_time_s", "steps", "final_time", "trajectory_end", "case"}
 
 # ------------------------------------------------------------------------------------------ paths
 
-def _split(path: str) -> List[str]:
+
+def _split(path: str) -> list[str]:
     parts = path.split(".")
     if not path or any(p == "" for p in parts):
         raise ScenarioError(f"{path!r}: not a dotted scenario path (e.g. arm.link.2.tip_mass)")
@@ -104,7 +116,8 @@ def apply_override(raw: dict, path: str, value) -> dict:
 
 # ----------------------------------------------------------------------------------- specifications
 
-def _split_top(text: str) -> List[str]:
+
+def _split_top(text: str) -> list[str]:
     """Split on commas outside brackets and quotes."""
     out, depth, quote, cur = [], 0, None, ""
     for ch in text:
@@ -133,7 +146,7 @@ def _value(token: str):
         return token
 
 
-def parse_vary(spec) -> Tuple[str, list]:
+def parse_vary(spec) -> tuple[str, list]:
     """``"PATH=START:STOP:COUNT"`` (COUNT evenly spaced values, ends included) or ``"PATH=v1,v2,..."``;
     or ``(path, values)`` from Python, values a list or one of those strings."""
     if isinstance(spec, str):
@@ -165,7 +178,7 @@ def parse_vary(spec) -> Tuple[str, list]:
     return path, values
 
 
-def parse_perturb(spec) -> Tuple[str, str, float]:
+def parse_perturb(spec) -> tuple[str, str, float]:
     """``"PATH=normal:REL_SD"`` (value x (1 + REL_SD z), z standard normal) or
     ``"PATH=uniform:REL_HALFWIDTH"`` (value x (1 + h u), u uniform on [-1, 1])."""
     if isinstance(spec, str):
@@ -192,24 +205,28 @@ def parse_perturb(spec) -> Tuple[str, str, float]:
 
 # --------------------------------------------------------------------------------------- the cases
 
+
 def _check_case(raw: dict, name: str):
     """The validation ``simulate`` applies before it runs (the whole file, controllers included)."""
     from .guards import validate_input
+
     sc = parse_scenario(raw, name)
     validate_input(sc)
     return sc
 
 
-def _load(scenario) -> Tuple[dict, str]:
+def _load(scenario) -> tuple[dict, str]:
     if isinstance(scenario, dict):
         return deepcopy(scenario), str(scenario.get("name", "scenario"))
     from .guards import load_checked
+
     sc = load_checked(scenario)  # the loader every command reads its file with (size limit, UTF-8, TOML)
     return deepcopy(sc.raw), sc.name
 
 
-def cases(raw: dict, name: str, vary: Sequence = (), perturb: Sequence = (), samples: Optional[int] = None,
-          seed: int = 0) -> Tuple[List[dict], List[Dict[str, Any]]]:
+def cases(
+    raw: dict, name: str, vary: Sequence = (), perturb: Sequence = (), samples: int | None = None, seed: int = 0
+) -> tuple[list[dict], list[dict[str, Any]]]:
     """The case dicts and, for each, its varied values ``{PATH: value}``: the full grid of ``vary``,
     crossed with ``samples`` Monte-Carlo draws of ``perturb`` (the same draws for every grid point, so
     grid points are compared on common samples).  Each override is checked on its own against the
@@ -222,11 +239,19 @@ def cases(raw: dict, name: str, vary: Sequence = (), perturb: Sequence = (), sam
     perturb = [parse_perturb(p) for p in perturb]
     # the grid's size before any case is built: the product of the --vary counts times --samples
     n_cases = math.prod(len(vals) for _, vals in vary) * (samples or 1)
-    check_size("--vary" if vary else "--samples", "sweep_cases", n_cases,
-               "the cases of the sweep (the product of the --vary counts" + (", times --samples)" if samples else ")"))
+    check_size(
+        "--vary" if vary else "--samples",
+        "sweep_cases",
+        n_cases,
+        "the cases of the sweep (the product of the --vary counts" + (", times --samples)" if samples else ")"),
+    )
     # each case is a copy of the scenario's table: bound the copies' memory as the outputs' is
-    check_size("--vary" if vary else "--samples", "memory_bytes", n_cases * (len(json.dumps(raw, default=str)) + 1000),
-               "the estimated memory of the sweep's case tables (bytes)")
+    check_size(
+        "--vary" if vary else "--samples",
+        "memory_bytes",
+        n_cases * (len(json.dumps(raw, default=str)) + 1000),
+        "the estimated memory of the sweep's case tables (bytes)",
+    )
     paths = [v[0] for v in vary] + [p[0] for p in perturb]
     dup = sorted({p for p in paths if paths.count(p) > 1})
     if dup:
@@ -278,9 +303,10 @@ def cases(raw: dict, name: str, vary: Sequence = (), perturb: Sequence = (), sam
 
 # ------------------------------------------------------------------------------------------ running
 
-def flatten_summary(summary: dict) -> Dict[str, Any]:
+
+def flatten_summary(summary: dict) -> dict[str, Any]:
     """Scalars of a run's summary; lists expand as ``name_1, name_2`` (nested: ``name_1_2``)."""
-    out: Dict[str, Any] = {}
+    out: dict[str, Any] = {}
 
     def put(key, v):
         if isinstance(v, (list, tuple)):
@@ -293,12 +319,13 @@ def flatten_summary(summary: dict) -> Dict[str, Any]:
             out[key] = v.item()
         else:
             out[key] = v
+
     for k, v in summary.items():
         put(k, v)
     return out
 
 
-def run_chunk(chunk: List[Tuple[int, dict, str]], backend: str = "auto") -> List[Dict[str, Any]]:
+def run_chunk(chunk: list[tuple[int, dict, str]], backend: str = "auto") -> list[dict[str, Any]]:
     """Worker side: run each ``(case number, raw scenario dict, name)``; one row per case."""
     from ..backends.select import BackendUnavailable
     from .errors import RunError, UsageError
@@ -306,7 +333,7 @@ def run_chunk(chunk: List[Tuple[int, dict, str]], backend: str = "auto") -> List
 
     rows = []
     for index, raw, name in chunk:
-        row: Dict[str, Any] = {"case": index}
+        row: dict[str, Any] = {"case": index}
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -326,15 +353,26 @@ def _repo_root() -> str:
     return str(Path(__file__).resolve().parents[2])
 
 
-def local_cluster(workers: Optional[int] = None):
+def local_cluster(workers: int | None = None):
     """A ``LocalCluster`` of single-threaded worker processes with this package importable."""
     from distributed import LocalCluster
+
     n = workers or os.cpu_count() or 1
-    env = {"PYTHONPATH": os.pathsep.join(p for p in (_repo_root(), os.environ.get("PYTHONPATH", "")) if p),
-           "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                        scheduler_kwargs={"dashboard": False},
-                        env=env, silence_logs=40)
+    env = {
+        "PYTHONPATH": os.pathsep.join(p for p in (_repo_root(), os.environ.get("PYTHONPATH", "")) if p),
+        "OMP_NUM_THREADS": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+    }
+    return LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0",
+        scheduler_kwargs={"dashboard": False},
+        env=env,
+        silence_logs=40,
+    )
 
 
 class _Bar:
@@ -368,9 +406,19 @@ class SweepResult:
         self.frame, self.meta = frame, meta
 
 
-def run_sweep(scenario, vary: Sequence = (), perturb: Sequence = (), samples: Optional[int] = None, seed: int = 0,
-              client=None, scheduler: Optional[str] = None, workers: Optional[int] = None, backend: str = "auto",
-              chunk_size: Optional[int] = None, progress: bool = False) -> SweepResult:
+def run_sweep(
+    scenario,
+    vary: Sequence = (),
+    perturb: Sequence = (),
+    samples: int | None = None,
+    seed: int = 0,
+    client=None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    backend: str = "auto",
+    chunk_size: int | None = None,
+    progress: bool = False,
+) -> SweepResult:
     """Validate all cases, run them on Dask, return the table and the run's metadata."""
     import pandas as pd
     from distributed import Client, as_completed
@@ -400,7 +448,7 @@ def run_sweep(scenario, vary: Sequence = (), perturb: Sequence = (), samples: Op
         t_run = time.perf_counter()
         futures = [client.submit(run_chunk, ch, backend, pure=False) for ch in chunks]
         bar = _Bar(n) if progress else None
-        rows: List[Dict[str, Any]] = []
+        rows: list[dict[str, Any]] = []
         failed = 0
         for fut in as_completed(futures):
             part = fut.result()
@@ -428,26 +476,49 @@ def run_sweep(scenario, vary: Sequence = (), perturb: Sequence = (), samples: Op
         rec["status"], rec["message"] = row["status"], row["message"]
         table.append(rec)
     frame = pd.DataFrame(table)
-    meta = {"scenario": name, "kind": "monte_carlo" if perturb else "grid", "cases": n, "failed": failed,
-            "wall_time_s": wall, "total_time_s": time.perf_counter() - t_start, "scheduler": address,
-            "workers": n_workers, "chunks": len(chunks), "chunk_size": cs,
-            "vary": {p: v for p, v in (parse_vary(x) for x in vary)},
-            "perturb": {p: f"{d}:{r:g}" for p, d, r in (parse_perturb(x) for x in perturb)},
-            "samples": samples, "seed": seed if perturb else None, "backend": backend}
+    meta = {
+        "scenario": name,
+        "kind": "monte_carlo" if perturb else "grid",
+        "cases": n,
+        "failed": failed,
+        "wall_time_s": wall,
+        "total_time_s": time.perf_counter() - t_start,
+        "scheduler": address,
+        "workers": n_workers,
+        "chunks": len(chunks),
+        "chunk_size": cs,
+        "vary": {p: v for p, v in (parse_vary(x) for x in vary)},
+        "perturb": {p: f"{d}:{r:g}" for p, d, r in (parse_perturb(x) for x in perturb)},
+        "samples": samples,
+        "seed": seed if perturb else None,
+        "backend": backend,
+    }
     frame.attrs["summary"] = meta
     return SweepResult(frame, meta)
 
 
-def sweep(scenario, vary=None, perturb=None, samples: Optional[int] = None, seed: int = 0, client=None,
-          scheduler: Optional[str] = None, workers: Optional[int] = None, backend: str = "auto",
-          chunk_size: Optional[int] = None, progress: bool = False, out=None):
+def sweep(
+    scenario,
+    vary=None,
+    perturb=None,
+    samples: int | None = None,
+    seed: int = 0,
+    client=None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    backend: str = "auto",
+    chunk_size: int | None = None,
+    progress: bool = False,
+    out=None,
+):
     """Run a grid (``vary={PATH: values | "START:STOP:COUNT" | "v1,v2"}``) and/or a Monte-Carlo set
     (``perturb={PATH: "normal:0.1" | "uniform:0.2"}``, ``samples``, ``seed``) of ``scenario`` (a file or
     a raw scenario dict) on ``client`` (default: a LocalCluster of ``workers`` processes, or the
     cluster at ``scheduler``).  Returns a pandas DataFrame, one row per case (``.attrs["summary"]``
     holds the sweep's summary); with ``out`` it also writes the output directory."""
-    res = run_sweep(scenario, vary or (), perturb or (), samples, seed, client, scheduler, workers, backend,
-                    chunk_size, progress)
+    res = run_sweep(
+        scenario, vary or (), perturb or (), samples, seed, client, scheduler, workers, backend, chunk_size, progress
+    )
     if out is not None:
         write_sweep(out, res)
     return res.frame
@@ -455,7 +526,8 @@ def sweep(scenario, vary=None, perturb=None, samples: Optional[int] = None, seed
 
 # ------------------------------------------------------------------------------------------ outputs
 
-def _metrics(frame, varied: Sequence[str]) -> List[str]:
+
+def _metrics(frame, varied: Sequence[str]) -> list[str]:
     ok = frame[frame["status"] == "ok"]
     out = []
     for c in frame.columns:
@@ -475,8 +547,9 @@ def _numeric(frame, c) -> bool:
     return frame[c].dtype.kind in "fi" and frame[c].dtype != bool
 
 
-def plot_grid(directory: Path, frame, varied: Sequence[str]) -> List[str]:
+def plot_grid(directory: Path, frame, varied: Sequence[str]) -> list[str]:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -494,12 +567,14 @@ def plot_grid(directory: Path, frame, varied: Sequence[str]) -> List[str]:
         for ax, m in zip(axes.flat, metrics):
             for key, g in groups[:12]:
                 g = g.sort_values(p)
-                lab = ", ".join(f"{q}={v:.4g}" if isinstance(v, float) else f"{q}={v}"
-                                for q, v in zip(others, key if isinstance(key, tuple) else (key,)))
+                lab = ", ".join(
+                    f"{q}={v:.4g}" if isinstance(v, float) else f"{q}={v}"
+                    for q, v in zip(others, key if isinstance(key, tuple) else (key,))
+                )
                 ax.plot(g[p].astype(str) if not _numeric(ok, p) else g[p], g[m], "o-", ms=3, label=lab or None)
             ax.set(xlabel=p, ylabel=m)
             ax.grid(alpha=0.3)
-        for ax in list(axes.flat)[len(metrics):]:
+        for ax in list(axes.flat)[len(metrics) :]:
             ax.axis("off")
         if others and len(groups) <= 12:
             axes.flat[0].legend(fontsize=6)
@@ -512,8 +587,9 @@ def plot_grid(directory: Path, frame, varied: Sequence[str]) -> List[str]:
     return files
 
 
-def plot_monte_carlo(directory: Path, frame, varied: Sequence[str], perturbed: Sequence[str]) -> List[str]:
+def plot_monte_carlo(directory: Path, frame, varied: Sequence[str], perturbed: Sequence[str]) -> list[str]:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -521,7 +597,7 @@ def plot_monte_carlo(directory: Path, frame, varied: Sequence[str], perturbed: S
     ok = frame[frame["status"] == "ok"]
     files = []
     groups = list(ok.groupby(list(varied))) if varied else [((), ok)]
-    label = lambda key: ", ".join(f"{q}={v}" for q, v in zip(varied, key if isinstance(key, tuple) else (key,)))  # noqa: E731
+    label = lambda key: ", ".join(f"{q}={v}" for q, v in zip(varied, key if isinstance(key, tuple) else (key,)))
     if metrics:
         ncol = min(3, len(metrics))
         nrow = math.ceil(len(metrics) / ncol)
@@ -533,7 +609,7 @@ def plot_monte_carlo(directory: Path, frame, varied: Sequence[str], perturbed: S
                 ax.hist(g[m], bins=bins, alpha=0.55, label=label(key) or None)
             ax.set(xlabel=m, ylabel="cases")
             ax.grid(alpha=0.3)
-        for ax in list(axes.flat)[len(metrics):]:
+        for ax in list(axes.flat)[len(metrics) :]:
             ax.axis("off")
         if varied:
             axes.flat[0].legend(fontsize=7)
@@ -560,7 +636,7 @@ def plot_monte_carlo(directory: Path, frame, varied: Sequence[str], perturbed: S
             ax.plot(lim, lim, "k--", lw=0.8, label="equal")
             ax.set(xlabel=f"RLC {m}", ylabel=f"IMC {m}")
             ax.grid(alpha=0.3)
-        for ax in list(axes.flat)[len(cm):]:
+        for ax in list(axes.flat)[len(cm) :]:
             ax.axis("off")
         fig.suptitle("IMC against RLC on the same sampled arms (below the dashed line: IMC smaller)")
         fig.tight_layout()
@@ -578,7 +654,7 @@ def plot_monte_carlo(directory: Path, frame, varied: Sequence[str], perturbed: S
                 ax.scatter(g[p], g[m], s=5, alpha=0.6, label=label(key) or None)
             ax.set(xlabel=p, ylabel=m)
             ax.grid(alpha=0.3)
-        for ax in list(axes.flat)[len(metrics):]:
+        for ax in list(axes.flat)[len(metrics) :]:
             ax.axis("off")
         if varied:
             axes.flat[0].legend(fontsize=7)
@@ -595,6 +671,7 @@ def write_sweep(out, res: SweepResult) -> Path:
     """``out/`` with results.csv, results.parquet, summary.json and the plots, written the way every
     command writes its ``--out`` (``outdir.atomic_output``: a temporary sibling renamed into place)."""
     from .outdir import atomic_output
+
     with atomic_output(out) as tmp:
         frame, meta = res.frame, dict(res.meta)
         frame.to_csv(tmp / "results.csv", index=False)
@@ -612,8 +689,9 @@ def write_sweep(out, res: SweepResult) -> Path:
 
 # -------------------------------------------------------------------------------------------- CLI
 
+
 def cli_sweep(args) -> int:
-    """``flexlink sweep`` (see ``runtime.cli``)."""
+    """``flexlink sweep`` (see ``flexlink.runtime.cli``)."""
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
     if args.workers is not None:
@@ -623,14 +701,21 @@ def cli_sweep(args) -> int:
     if args.workers is not None and args.scheduler:
         raise ScenarioError("--workers: the size of an existing cluster (--scheduler) is the cluster's own")
     try:
-        res = run_sweep(args.scenario, args.vary or (), args.perturb or (), args.samples, args.seed,
-                        scheduler=args.scheduler, workers=args.workers, backend=args.backend,
-                        chunk_size=args.chunk_size, progress=True)
+        res = run_sweep(
+            args.scenario,
+            args.vary or (),
+            args.perturb or (),
+            args.samples,
+            args.seed,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            backend=args.backend,
+            chunk_size=args.chunk_size,
+            progress=True,
+        )
     except KeyboardInterrupt:
-        print("flexlink: sweep interrupted; the pending cases were cancelled and the cluster closed",
-              file=sys.stderr)
+        print("flexlink: sweep interrupted; the pending cases were cancelled and the cluster closed", file=sys.stderr)
         return 130
     write_sweep(args.out, res)
-    print(json.dumps({k: res.meta[k] for k in ("cases", "failed", "wall_time_s", "scheduler", "workers")},
-                     indent=2))
+    print(json.dumps({k: res.meta[k] for k in ("cases", "failed", "wall_time_s", "scheduler", "workers")}, indent=2))
     return 0

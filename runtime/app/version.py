@@ -3,6 +3,7 @@
 Installed (wheel or editable), it is read from the distribution's metadata; in a bare source
 checkout on ``PYTHONPATH`` (no install), from ``pyproject.toml`` itself.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,7 +12,9 @@ __all__ = ["version"]
 
 
 def version() -> str:
-    from importlib.metadata import PackageNotFoundError, version as dist_version
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
     try:
         return dist_version("flexlink")
     except PackageNotFoundError:
@@ -19,6 +22,7 @@ def version() -> str:
     pyproject = Path(__file__).resolve().parents[2] / "pyproject.toml"
     try:
         import tomllib
+
         return str(tomllib.loads(pyproject.read_text())["project"]["version"])
     except (OSError, KeyError, ValueError, ImportError):
         return "0+unknown"

@@ -2,9 +2,10 @@
 self-contained HTML page that draws the arm as it moved, and ``--gif``, the same drawing as an animation.
 
 The geometry itself (the links' deformed centrelines from their mode shapes and the modal amplitudes,
-the rigid arm at the same joint angles) is ``runtime.model.geometry``; this module only samples it,
+the rigid arm at the same joint angles) is ``flexlink.runtime.model.geometry``; this module only samples it,
 writes it (docs/outputs.md has the schema) and draws it.
 """
+
 from __future__ import annotations
 
 import csv
@@ -36,18 +37,20 @@ __all__ = [
 
 GEOMETRY = "geometry.json"
 GEOMETRY_FORMAT = "flexlink-geometry/1"
-DECIMALS = 10       # coordinates are written rounded to 1e-10 m (far below the 1e-6 m a drawing needs)
-MAX_FRAMES = 2000   # the page embeds at most this many samples (evenly strided; the first and last kept)
+DECIMALS = 10  # coordinates are written rounded to 1e-10 m (far below the 1e-6 m a drawing needs)
+MAX_FRAMES = 2000  # the page embeds at most this many samples (evenly strided; the first and last kept)
 MAX_GEOMETRY_SAMPLES = 20_000  # geometry.json holds at most this many (~1.3 MB per 1000 samples per link)
 
 
 # ---------------------------------------------------------------------------------------- the file
 
+
 def desired_end_effector(run) -> np.ndarray | None:
-    """``(N, 2)`` desired end-effector positions of a ``runtime.app.run.Run`` at its output times, or
+    """``(N, 2)`` desired end-effector positions of a ``flexlink.runtime.app.run.Run`` at its output times, or
     None when the run has no desired path: the rigid kinematics of ``r_d`` (IMC / RLC), of the planned
     joint path (``rigid_inverse_dynamics``), or the desired tip arc (output redefinition)."""
     from ..model.numeric import rigid_end_effector
+
     sc, t = run.scenario, run.result.t
     lengths = [lk.length for lk in sc.arm.links]
     if run.kind == "open_loop":
@@ -66,6 +69,7 @@ def planned_end_effector(sc, t) -> np.ndarray | None:
     at the times ``t``, or None for the other open-loop inputs."""
     from ..model.numeric import rigid_end_effector
     from ..model.paths import RestToRest
+
     if sc.input.get("type") != "rigid_inverse_dynamics":
         return None
     order = 5 if sc.input["path"] == "quintic" else int(sc.input["path"][4:])
@@ -77,9 +81,19 @@ def _r(a) -> list:
     return np.round(np.asarray(a, float), DECIMALS).tolist()
 
 
-def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFAULT_POINTS,
-                   compare=None, series=None, name: str | None = None,
-                   max_samples: int = MAX_GEOMETRY_SAMPLES) -> dict:
+def write_geometry(
+    out_dir,
+    arm,
+    t,
+    q,
+    ee=None,
+    desired=None,
+    points: int = DEFAULT_POINTS,
+    compare=None,
+    series=None,
+    name: str | None = None,
+    max_samples: int = MAX_GEOMETRY_SAMPLES,
+) -> dict:
     """Write ``geometry.json`` into ``out_dir`` and return it (as a dict).
 
     ``ee`` (N, 2), the run's own end effector, is compared with the centrelines' last point
@@ -91,7 +105,7 @@ def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFA
     (``rows`` names them), so the file stays within a few tens of MB."""
     t = np.asarray(t, float)
     rows = frame_indices(t.size, max_samples)
-    pick = lambda a: None if a is None else np.asarray(a)[rows]  # noqa: E731
+    pick = lambda a: None if a is None else np.asarray(a)[rows]
     t, q, ee, desired = t[rows], pick(np.atleast_2d(np.asarray(q, float))), pick(ee), pick(desired)
     if compare:
         compare = {k: (c[0], pick(c[1])) if isinstance(c, tuple) else pick(c) for k, c in compare.items()}
@@ -102,9 +116,17 @@ def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFA
     geo = {
         "format": GEOMETRY_FORMAT,
         "units": "m, s; positions in the base frame (x, y)",
-        "links": [{"length": lk.length, "modes": int(lk.modes), "tip_mass": lk.tip_mass,
-                   "tip_inertia": lk.tip_inertia, "hub_inertia": arm.hub(i),
-                   "stations": _r(x)} for i, (lk, x) in enumerate(zip(arm.links, stations(arm, points)))],
+        "links": [
+            {
+                "length": lk.length,
+                "modes": int(lk.modes),
+                "tip_mass": lk.tip_mass,
+                "tip_inertia": lk.tip_inertia,
+                "hub_inertia": arm.hub(i),
+                "stations": _r(x),
+            }
+            for i, (lk, x) in enumerate(zip(arm.links, stations(arm, points)))
+        ],
         "t": _r(t),
         "rows": rows.tolist(),
         "centreline": _r(C),
@@ -121,18 +143,22 @@ def write_geometry(out_dir, arm, t, q, ee=None, desired=None, points: int = DEFA
         for label, c in compare.items():
             if isinstance(c, tuple):
                 a, qc = c
-                geo["compare"].append({"label": label, "centreline": _r(centrelines(a, qc, points)),
-                                       "rigid": _r(rigid_joints(a, qc))})
+                geo["compare"].append(
+                    {"label": label, "centreline": _r(centrelines(a, qc, points)), "rigid": _r(rigid_joints(a, qc))}
+                )
             else:
                 geo["compare"].append({"label": label, "centreline": _r(c)})
     if series:
-        geo["series"] = [{"title": x["title"], "unit": x["unit"], "names": list(x["names"]),
-                          "values": [_r(v) for v in x["values"]]} for x in series]
+        geo["series"] = [
+            {"title": x["title"], "unit": x["unit"], "names": list(x["names"]), "values": [_r(v) for v in x["values"]]}
+            for x in series
+        ]
     Path(out_dir, GEOMETRY).write_text(json.dumps(geo, separators=(",", ":")) + "\n")
     return geo
 
 
 # ---------------------------------------------------------------------------------------- reading
+
 
 def _columns(path: Path) -> dict[str, np.ndarray]:
     with open(path, newline="", encoding="utf-8") as fh:
@@ -148,12 +174,15 @@ def load_run(run_dir) -> dict:
     deflections and (closed loops) tracking errors.  A bad directory: ``UsageError`` (one line)."""
     d = Path(run_dir)
     if not d.is_dir():
-        raise UsageError(f"RUN_DIR: {str(d)!r} is not a directory (give a `flexlink simulate` or `optimize` "
-                         "output directory)")
+        raise UsageError(
+            f"RUN_DIR: {str(d)!r} is not a directory (give a `flexlink simulate` or `optimize` output directory)"
+        )
     g = d / GEOMETRY
     if not g.is_file():
-        raise UsageError(f"RUN_DIR: {str(d)!r} has no {GEOMETRY} (a `flexlink simulate` or `optimize` "
-                         "output directory written by this version; run it again)")
+        raise UsageError(
+            f"RUN_DIR: {str(d)!r} has no {GEOMETRY} (a `flexlink simulate` or `optimize` "
+            "output directory written by this version; run it again)"
+        )
     try:
         geo = json.loads(g.read_text(encoding="utf-8"))
         if not isinstance(geo, dict) or geo.get("format") != GEOMETRY_FORMAT:
@@ -170,11 +199,12 @@ def load_run(run_dir) -> dict:
     series: list[dict] = []
 
     def group(title, unit, src, prefix):
-        names = sorted((k for k in src if k.startswith(prefix) and k[len(prefix):].isdigit()),
-                       key=lambda k: int(k[len(prefix):]))
+        names = sorted(
+            (k for k in src if k.startswith(prefix) and k[len(prefix) :].isdigit()), key=lambda k: int(k[len(prefix) :])
+        )
         if names and src["t"].size == t.size:
-            series.append({"title": title, "unit": unit, "names": names,
-                           "values": [src[k] for k in names]})
+            series.append({"title": title, "unit": unit, "names": names, "values": [src[k] for k in names]})
+
     group("joint torques", "N m", ts, "tau_")
     group("tip deflections", "m", ts, "tip_w_")
     group("tip deflections", "m", ts, "tip_deflection_")
@@ -182,13 +212,25 @@ def load_run(run_dir) -> dict:
     if "error" in tr and tr["t"].size == t.size:
         series.append({"title": "tracking error", "unit": "m", "names": ["error"], "values": [tr["error"]]})
     for x in geo.get("series") or []:  # plots the run put in the file itself (optimize)
-        series.append({"title": str(x["title"]), "unit": str(x["unit"]), "names": [str(n) for n in x["names"]],
-                       "values": [np.asarray(v, float) for v in x["values"]]})
-    return {"geometry": geo, "series": series, "summary": summary, "name": summary.get("scenario") or geo.get("name") or d.name,
-            "ee": np.column_stack([ts["ee_x"], ts["ee_y"]]) if "ee_x" in ts else None}
+        series.append(
+            {
+                "title": str(x["title"]),
+                "unit": str(x["unit"]),
+                "names": [str(n) for n in x["names"]],
+                "values": [np.asarray(v, float) for v in x["values"]],
+            }
+        )
+    return {
+        "geometry": geo,
+        "series": series,
+        "summary": summary,
+        "name": summary.get("scenario") or geo.get("name") or d.name,
+        "ee": np.column_stack([ts["ee_x"], ts["ee_y"]]) if "ee_x" in ts else None,
+    }
 
 
 # ---------------------------------------------------------------------------------------- the page
+
 
 def frame_indices(n: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
     """Indices of the samples the page embeds: all, or ``max_frames`` evenly strided ones."""
@@ -200,7 +242,7 @@ def frame_indices(n: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
 def page_data(run: dict, max_frames: int = MAX_FRAMES) -> dict:
     geo = run["geometry"]
     idx = frame_indices(len(geo["t"]), max_frames)
-    pick = lambda a: None if a is None else np.asarray(a, float)[idx].tolist()  # noqa: E731
+    pick = lambda a: None if a is None else np.asarray(a, float)[idx].tolist()
     return {
         "name": run["name"],
         "t": pick(geo["t"]),
@@ -209,11 +251,16 @@ def page_data(run: dict, max_frames: int = MAX_FRAMES) -> dict:
         "centreline": pick(geo["centreline"]),
         "rigid": pick(geo["rigid"]),
         "desired": pick(geo.get("desired_ee")),
-        "compare": [{"label": str(c["label"]), "centreline": pick(c["centreline"])}
-                    for c in geo.get("compare") or []],
-        "series": [{"title": s["title"], "unit": s["unit"], "names": s["names"],
-                    "values": [np.round(np.asarray(v)[idx], 12).tolist() for v in s["values"]]}
-                   for s in run["series"]],
+        "compare": [{"label": str(c["label"]), "centreline": pick(c["centreline"])} for c in geo.get("compare") or []],
+        "series": [
+            {
+                "title": s["title"],
+                "unit": s["unit"],
+                "names": s["names"],
+                "values": [np.round(np.asarray(v)[idx], 12).tolist() for v in s["values"]],
+            }
+            for s in run["series"]
+        ],
     }
 
 
@@ -264,8 +311,10 @@ def write_view(run_dir, out=None, flag: str = "--out") -> Path:
 
 # ---------------------------------------------------------------------------------------- the GIF
 
-def write_gif(run_dir, out, magnification: float = 1.0, frames: int = 60, fps: int = 15,
-              size=(480, 320), flag: str = "--gif") -> Path:
+
+def write_gif(
+    run_dir, out, magnification: float = 1.0, frames: int = 60, fps: int = 15, size=(480, 320), flag: str = "--gif"
+) -> Path:
     """The same drawing as an animated GIF (pillow): deformed links, the rigid arm dashed, the desired
     path, hubs and tip bodies, ``frames`` evenly spaced samples, the time and magnification written."""
     from PIL import Image, ImageDraw
@@ -278,13 +327,17 @@ def write_gif(run_dir, out, magnification: float = 1.0, frames: int = 60, fps: i
     C = np.asarray(geo["centreline"])[idx]
     J = np.asarray(geo["rigid"])[idx]
     fr = [np.asarray(lk["stations"]) / lk["length"] for lk in geo["links"]]
-    Rg = np.stack([J[:, i, None] + f[None, :, None] * (J[:, i + 1, None] - J[:, i, None])
-                   for i, f in enumerate(fr)], axis=1)
-    D = Rg + magnification * (C - Rg)   # the page's magnification: rigid + m (deformed - rigid)
+    Rg = np.stack(
+        [J[:, i, None] + f[None, :, None] * (J[:, i + 1, None] - J[:, i, None]) for i, f in enumerate(fr)], axis=1
+    )
+    D = Rg + magnification * (C - Rg)  # the page's magnification: rigid + m (deformed - rigid)
     des = None if geo.get("desired_ee") is None else np.asarray(geo["desired_ee"])
     others = [np.asarray(c["centreline"])[idx] for c in geo.get("compare") or []]
-    allp = np.concatenate([D.reshape(-1, 2), J.reshape(-1, 2), np.zeros((1, 2))]
-                          + ([des] if des is not None else []) + [o.reshape(-1, 2) for o in others])
+    allp = np.concatenate(
+        [D.reshape(-1, 2), J.reshape(-1, 2), np.zeros((1, 2))]
+        + ([des] if des is not None else [])
+        + [o.reshape(-1, 2) for o in others]
+    )
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     W, H = size
     top = 22  # room for the caption
@@ -302,12 +355,18 @@ def write_gif(run_dir, out, magnification: float = 1.0, frames: int = 60, fps: i
             d = 0.0
             while d < n:
                 e = min(d + on, n)
-                dr.line([(x0 + (x1 - x0) * d / n, y0 + (y1 - y0) * d / n),
-                         (x0 + (x1 - x0) * e / n, y0 + (y1 - y0) * e / n)], fill=fill, width=width)
+                dr.line(
+                    [
+                        (x0 + (x1 - x0) * d / n, y0 + (y1 - y0) * d / n),
+                        (x0 + (x1 - x0) * e / n, y0 + (y1 - y0) * e / n),
+                    ],
+                    fill=fill,
+                    width=width,
+                )
                 d = e + off
 
     def dot(dr, p, r, fill):
-        (x, y), = px(p)
+        ((x, y),) = px(p)
         dr.ellipse([x - r, y - r, x + r, y + r], fill=fill)
 
     images = []
@@ -325,14 +384,21 @@ def write_gif(run_dir, out, magnification: float = 1.0, frames: int = 60, fps: i
         for i in range(D.shape[1]):
             dot(dr, D[k, i, 0], 4, (51, 51, 51))
             dot(dr, D[k, i, -1], 4 if geo["links"][i]["tip_mass"] > 0 else 2, (192, 57, 43))
-        (bx, by), = px([0.0, 0.0])
+        ((bx, by),) = px([0.0, 0.0])
         dr.rectangle([bx - 7, by, bx + 7, by + 5], fill=(51, 51, 51))
-        dr.text((6, 5), f"{run['name']}   t = {t[k]:.3f} s   deflection x{magnification:g}   "
-                        "(rigid arm dashed)", fill=(20, 20, 20))
+        dr.text(
+            (6, 5),
+            f"{run['name']}   t = {t[k]:.3f} s   deflection x{magnification:g}   (rigid arm dashed)",
+            fill=(20, 20, 20),
+        )
         images.append(im.convert("P", palette=Image.ADAPTIVE, colors=32))
     duration = round(1000 / fps)
-    _atomic_file(out, lambda p: images[0].save(p, format="GIF", save_all=True, append_images=images[1:],
-                                               duration=duration, loop=0, optimize=True))
+    _atomic_file(
+        out,
+        lambda p: images[0].save(
+            p, format="GIF", save_all=True, append_images=images[1:], duration=duration, loop=0, optimize=True
+        ),
+    )
     return out
 
 

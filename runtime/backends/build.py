@@ -11,6 +11,7 @@ SHA-256 of the finished extension; an entry whose record is missing or does not 
 truncated, corrupted, foreign) is rebuilt under the lock and never loaded.  An unusable cache
 directory (read-only, not a directory) raises ``CacheUnavailable`` with one line.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -23,12 +24,22 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
-from functools import lru_cache
+from collections.abc import Sequence
+from functools import cache
 from pathlib import Path
-from typing import Dict, Sequence
 
-__all__ = ["CompilerNotFound", "BuildError", "CacheUnavailable", "build_cache_dir", "compiler",
-           "require_compiler", "require_cache", "build_extension", "file_digest", "FLAGS"]
+__all__ = [
+    "FLAGS",
+    "BuildError",
+    "CacheUnavailable",
+    "CompilerNotFound",
+    "build_cache_dir",
+    "build_extension",
+    "compiler",
+    "file_digest",
+    "require_cache",
+    "require_compiler",
+]
 
 # -g0: no debug information in generated code (Python's own CFLAGS carry -g; it only adds compile time)
 FLAGS = ("-O2", "-std=c99", "-fno-math-errno", "-g0")
@@ -69,7 +80,8 @@ def require_cache() -> Path:
     except OSError as exc:
         raise CacheUnavailable(
             f"the compile cache {str(root)!r} is not usable ({exc.strerror or exc}); set FLEXLINK_CACHE "
-            "to a writable directory") from None
+            "to a writable directory"
+        ) from None
     return root
 
 
@@ -84,17 +96,19 @@ def _entry_ok(target: Path, record: Path, key: str) -> bool:
 
 def build_cache_dir() -> Path:
     base = os.environ.get("FLEXLINK_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "flexlink")
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "flexlink"
+    )
     return Path(base) / "build"
 
 
-@lru_cache(maxsize=None)
+@cache
 def _compiler_identity(cc: str) -> str:
     exe = shlex.split(cc)[0]
     if shutil.which(exe) is None:
         raise CompilerNotFound(
             f"no C compiler found (looked for {exe!r}; set CC to choose another). Install one "
-            "(Debian/Ubuntu: apt install gcc) or run with --backend numeric.")
+            "(Debian/Ubuntu: apt install gcc) or run with --backend numeric."
+        )
     try:
         out = subprocess.run([*shlex.split(cc), "--version"], capture_output=True, text=True, timeout=30)
     except OSError as exc:
@@ -112,8 +126,9 @@ def require_compiler() -> str:
     return _compiler_identity(compiler())
 
 
-def build_extension(label: str, sources: Dict[str, str], cdef: str, header: str,
-                    flags: Sequence[str] = FLAGS, progress=None):
+def build_extension(
+    label: str, sources: dict[str, str], cdef: str, header: str, flags: Sequence[str] = FLAGS, progress=None
+):
     """Build (or load from the cache) a cffi extension; returns the imported module (``.ffi``, ``.lib``).
 
     ``sources`` maps file names to text (``.c`` files are compiled, the others are headers beside
@@ -122,9 +137,18 @@ def build_extension(label: str, sources: Dict[str, str], cdef: str, header: str,
     cc = compiler()
     ident = _compiler_identity(cc)
     h = hashlib.sha256()
-    for part in (label, cdef, header, cc, ident, " ".join(flags), sys.implementation.cache_tag,
-                 sysconfig.get_config_var("EXT_SUFFIX") or "", sysconfig.get_config_var("CFLAGS") or "",
-                 *(f"{v}={os.environ.get(v, '')}" for v in BUILD_ENV)):
+    for part in (
+        label,
+        cdef,
+        header,
+        cc,
+        ident,
+        " ".join(flags),
+        sys.implementation.cache_tag,
+        sysconfig.get_config_var("EXT_SUFFIX") or "",
+        sysconfig.get_config_var("CFLAGS") or "",
+        *(f"{v}={os.environ.get(v, '')}" for v in BUILD_ENV),
+    ):
         h.update(part.encode())
         h.update(b"\0")
     for name in sorted(sources):
@@ -162,15 +186,20 @@ def _compile_objects(paths, include_dir: Path, flags, out_dir: Path):
     """Compile C files to objects in parallel (one compiler process per file, as many at once as
     there are CPUs), with the compiler and options distutils gives cffi's own compile; object paths."""
     from concurrent.futures import ThreadPoolExecutor
-    import setuptools  # noqa: F401  (first: distutils is then setuptools' copy, which cffi's build uses)
     from distutils.ccompiler import new_compiler
     from distutils.sysconfig import customize_compiler
+
+    import setuptools  # noqa: F401  (first: distutils is then setuptools' copy, which cffi's build uses)
 
     def one(path):
         cc = new_compiler()  # one per thread: a compiler object keeps state between calls
         customize_compiler(cc)
-        return cc.compile([str(path)], output_dir=str(out_dir / path.stem), include_dirs=[str(include_dir)],
-                          extra_postargs=list(flags))[0]
+        return cc.compile(
+            [str(path)],
+            output_dir=str(out_dir / path.stem),
+            include_dirs=[str(include_dir)],
+            extra_postargs=list(flags),
+        )[0]
 
     with ThreadPoolExecutor(max_workers=max(1, min(len(paths), os.cpu_count() or 1))) as pool:
         return list(pool.map(one, paths))
@@ -188,10 +217,17 @@ def _build(modname, sources, cdef, header, flags, root: Path, target: Path):
         try:
             # the sources' translation units in parallel (a big model is split into several), then
             # cffi's own stub, linked with their objects
-            objects = _compile_objects([tmp / n for n in sorted(sources) if n.endswith(".c")], tmp, flags,
-                                       tmp / "objects")
-            ffi.set_source(modname, f'#include "{header}"', extra_objects=objects,
-                           include_dirs=[str(tmp)], extra_compile_args=list(flags), libraries=["m"])
+            objects = _compile_objects(
+                [tmp / n for n in sorted(sources) if n.endswith(".c")], tmp, flags, tmp / "objects"
+            )
+            ffi.set_source(
+                modname,
+                f'#include "{header}"',
+                extra_objects=objects,
+                include_dirs=[str(tmp)],
+                extra_compile_args=list(flags),
+                libraries=["m"],
+            )
             built = ffi.compile(tmpdir=str(tmp), verbose=False)
         except Exception as exc:  # distutils' CompileError and friends
             raise BuildError(f"building {modname} failed: {exc}") from exc
@@ -209,6 +245,7 @@ class file_lock:
         self.fh = open(self.path, "a+")
         try:
             import fcntl
+
             fcntl.flock(self.fh, fcntl.LOCK_EX)
         except ImportError:  # no advisory locks here: the atomic rename still keeps readers safe
             pass
@@ -227,4 +264,3 @@ def _import(modname: str, path: Path):
     spec.loader.exec_module(mod)
     sys.modules[modname] = mod
     return mod
-

@@ -1,22 +1,22 @@
 """CasADi views of a generated model: the SX ``Function``s emitted beside the C
 (``generated/<model>/<name>_casadi.py``), and CasADi's own C code generation of them, compiled
 through the same cffi build cache."""
+
 from __future__ import annotations
 
 import importlib.util
-from functools import lru_cache
-from typing import Dict
+from functools import cache
 
 import numpy as np
 
 from .build import build_extension
 from .compiled import _topology, model_directory
 
-__all__ = ["casadi_functions", "CasadiCompiled"]
+__all__ = ["CasadiCompiled", "casadi_functions"]
 
 
-@lru_cache(maxsize=None)
-def _module(name: str, assembly: str = None):
+@cache
+def _module(name: str, assembly: str | None = None):
     topo = _topology(name)
     cname = topo.name.replace("-", "_")
     path = model_directory(topo, assembly=assembly) / f"{cname}_casadi.py"
@@ -77,10 +77,11 @@ _SQUARE = ("mass_matrix", "stiffness", "abs_mass_matrix", "abs_stiffness")
 _INPUT = ("input_matrix", "abs_input_matrix")
 
 
-def assemble_functions(mod) -> Dict:
+def assemble_functions(mod) -> dict:
     """``{name: casadi.Function}`` of a generated CasADi module (its math: ``BATCH``, ``TERMS``,
     ``RIGID_TERMS`` and the sizes): dense SX matrices, forward dynamics by ``casadi.solve``."""
     import casadi as ca
+
     NQ, NU = mod.NQ, mod.NU
     q, qd, u = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ), ca.SX.sym("u", NU)
     p, p_rigid, qdd_r = ca.SX.sym("p", mod.NP), ca.SX.sym("p_rigid", mod.NP_RIGID), ca.SX.sym("qdd", NU)
@@ -89,25 +90,26 @@ def assemble_functions(mod) -> Dict:
     for key, (fn, size) in mod.BATCH.items():
         n, m = (NQ, NQ) if key in _SQUARE else (NQ, NU) if key in _INPUT else (size, 1)
         a, b = ("z", "zd") if key.startswith("abs_") else ("q", "qd")
-        fns[key] = ca.Function(f"{mod.NAME}_{key}", [q, qd, p], [_matrix(ca, fn(q, qd, p), n, m)], [a, b, "p"],
-                               ["out"])
+        fns[key] = ca.Function(f"{mod.NAME}_{key}", [q, qd, p], [_matrix(ca, fn(q, qd, p), n, m)], [a, b, "p"], ["out"])
     for key, terms in mod.TERMS.items():
         a, b = ("z", "zd") if key.startswith("abs_") else ("q", "qd")
         Ml, rhs = terms(q, qd, u, p)
         qdd = _spd_solve(ca, Ml, rhs, NQ)
         fns[key] = ca.Function(f"{mod.NAME}_{key}", [q, qd, u, p], [qdd], [a, b, "u", "p"], ["qdd"])
         sd = key.replace("forward_dynamics", "state_derivative")
-        fns[sd] = ca.Function(f"{mod.NAME}_{sd}", [ca.vertcat(q, qd), u, p], [ca.vertcat(qd, qdd)],
-                              ["x", "u", "p"], ["xdot"])
+        fns[sd] = ca.Function(
+            f"{mod.NAME}_{sd}", [ca.vertcat(q, qd), u, p], [ca.vertcat(qd, qdd)], ["x", "u", "p"], ["xdot"]
+        )
     Mr, Fr = mod.RIGID_TERMS(qr, qdr, p_rigid)
     tau = _matrix(ca, Mr, NU, NU) @ qdd_r + ca.vertcat(*Fr)
-    fns["rigid_inverse_dynamics"] = ca.Function(f"{mod.NAME}_rigid_inverse_dynamics", [qr, qdr, qdd_r, p_rigid],
-                                                [tau], ["q", "qd", "qdd", "p_rigid"], ["tau"])
+    fns["rigid_inverse_dynamics"] = ca.Function(
+        f"{mod.NAME}_rigid_inverse_dynamics", [qr, qdr, qdd_r, p_rigid], [tau], ["q", "qd", "qdd", "p_rigid"], ["tau"]
+    )
     return fns
 
 
-@lru_cache(maxsize=None)
-def casadi_functions(name: str, assembly: str = None) -> Dict:
+@cache
+def casadi_functions(name: str, assembly: str | None = None) -> dict:
     """``{function name: casadi.Function}`` for model ``name`` (built once per process); ``assembly`` as
     for ``compiled.load_library`` (the scalable path's graphs are assembled on SX from the kernels)."""
     return assemble_functions(_module(name, assembly))
@@ -118,16 +120,18 @@ class CasadiCompiled:
 
     Inputs and outputs are dense column vectors/matrices (CasADi's column-major layout)."""
 
-    def __init__(self, name, function: str = None):
+    def __init__(self, name, function: str | None = None):
         """``CasadiCompiled("r2_n2-2", "mass_matrix")``, or ``CasadiCompiled(casadi_function)``."""
         import casadi as ca
+
         f = casadi_functions(name)[function] if function is not None else name
         cname = f.name()
-        cg = ca.CodeGenerator(f"{cname}.c", {"with_header": False, "casadi_real": "double",
-                                              "casadi_int": "long long int"})
+        cg = ca.CodeGenerator(
+            f"{cname}.c", {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
+        )
         cg.add(f)
         src = cg.dump()
-        cdef = (f"int {cname}(const double** arg, double** res, long long int* iw, double* w, int mem);\n")
+        cdef = f"int {cname}(const double** arg, double** res, long long int* iw, double* w, int mem);\n"
         header = f"{cname}_decl.h"
         sources = {f"{cname}.c": src, header: cdef}
         self.module = build_extension(f"casadi_{cname}", sources, cdef, header)

@@ -8,6 +8,7 @@ emitted into the cache on first use (sympy, seconds), then compiled.
 
 Every evaluation takes single states ``(nq,)`` or batches ``(N, nq)`` and runs one C call per batch.
 """
+
 from __future__ import annotations
 
 import os
@@ -16,23 +17,27 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Dict
 
 import numpy as np
 
-from codegen.data import data_path
+from flexlink.codegen.data import data_path
 
 from ..model.parameters import parameter_vector
 from .build import build_extension
 
-__all__ = ["load_library", "model_directory", "CompiledModel", "SimulationError", "STATUS"]
+__all__ = ["STATUS", "CompiledModel", "SimulationError", "load_library", "model_directory"]
 
 # generated/ of a source checkout, or the installed package data (codegen/data.py); read-only here:
 # topologies that are not in it are emitted into the cache
 GENERATED = data_path("generated")
 
-STATUS = {1: "the state became non-finite", 2: "the mass matrix is not positive definite",
-          3: "the step size fell below 1e-14 t", 4: "interrupted", 5: "invalid argument"}
+STATUS = {
+    1: "the state became non-finite",
+    2: "the mass matrix is not positive definite",
+    3: "the step size fell below 1e-14 t",
+    4: "interrupted",
+    5: "invalid argument",
+}
 KINDS = {"zero": 0, "bang_bang": 1, "table": 2, "rigid_inverse_dynamics": 3}
 
 
@@ -41,11 +46,13 @@ class SimulationError(FloatingPointError):
 
 
 def _topology(spec):
-    from codegen.chain import Topology
+    from flexlink.codegen.chain import Topology
+
     if isinstance(spec, Topology):
         return spec
     if isinstance(spec, str):
         import re
+
         m = re.fullmatch(r"r(\d+)_n([\d-]+?)(_g)?(_gs[01]*)?", spec)
         if not m:
             raise ValueError(f"model name {spec!r} is not of the form r<links>_n<modes-per-link>[_g][_gs]")
@@ -71,7 +78,7 @@ ASSEMBLIES = ("auto", "symbolic", "noc")
 AUTO_SYMBOLIC_LINKS = 2
 
 
-def choose_assembly(topology, assembly: str = None) -> str:
+def choose_assembly(topology, assembly: str | None = None) -> str:
     """``"symbolic"`` or ``"noc"`` for ``topology``; ``assembly`` (or ``$FLEXLINK_ASSEMBLY``) may force one."""
     topo = _topology(topology)
     want = assembly or os.environ.get("FLEXLINK_ASSEMBLY") or "auto"
@@ -82,16 +89,17 @@ def choose_assembly(topology, assembly: str = None) -> str:
     return "symbolic" if topo.r <= AUTO_SYMBOLIC_LINKS else "noc"
 
 
-def model_directory(topology, progress=None, assembly: str = None) -> Path:
+def model_directory(topology, progress=None, assembly: str | None = None) -> Path:
     """``generated/<model>`` when committed (symbolic), else the model emitted into the cache (built once)."""
     topo = _topology(topology)
     path = choose_assembly(topo, assembly)
     d = GENERATED / topo.name
     if path == "symbolic" and (d / "MODEL_HASH").is_file():
         return d
-    from codegen.generate import derive, model_hash, render_model, render_noc_model
+    from flexlink.codegen.generate import derive, model_hash, render_model, render_noc_model
 
     from .build import BuildError, file_lock, require_cache
+
     mhash = model_hash(topo, assembly=path)
     d = require_cache().parent / "generated" / f"{topo.name}-{mhash}"
     if _model_dir_ok(d, mhash):
@@ -102,19 +110,25 @@ def model_directory(topology, progress=None, assembly: str = None) -> Path:
             return d
         say = progress or (lambda msg: print(f"flexlink: {msg}", file=sys.stderr, flush=True))
         if d.exists():
-            why = "has no manifest (an older flexlink or an interrupted write)" if not (d / MANIFEST).exists() \
+            why = (
+                "has no manifest (an older flexlink or an interrupted write)"
+                if not (d / MANIFEST).exists()
                 else "does not match its manifest (incomplete or corrupted)"
+            )
             say(f"model {topo.name}: the cached derivation in {d} {why}; deriving it again")
             shutil.rmtree(d, ignore_errors=True)
         t0 = time.perf_counter()
         if path == "noc":
-            say(f"model {topo.name}: emitting one-link kernels, the chain assembled in C (scalable path; "
-                f"once, cached in {d.parent})")
+            say(
+                f"model {topo.name}: emitting one-link kernels, the chain assembled in C (scalable path; "
+                f"once, cached in {d.parent})"
+            )
             texts = render_noc_model(topo, mhash, f"topology {topo.name} (runtime, scalable path)")
         else:
             say(f"model {topo.name} is not in generated/: deriving it (once; cached in {d.parent})")
-            texts = render_model(topo, derive(topo, progress=lambda m: say(f"  {m}")), mhash,
-                                 f"topology {topo.name} (runtime)")
+            texts = render_model(
+                topo, derive(topo, progress=lambda m: say(f"  {m}")), mhash, f"topology {topo.name} (runtime)"
+            )
         texts["MODEL_HASH"] = mhash + "\n"
         tmp = d.with_name(d.name + f".{os.getpid()}.tmp")
         shutil.rmtree(tmp, ignore_errors=True)
@@ -139,6 +153,7 @@ MANIFEST = "MANIFEST"
 
 def _digest(path: Path) -> str:
     from .build import file_digest
+
     return file_digest(path)
 
 
@@ -159,11 +174,11 @@ def _model_dir_ok(d: Path, mhash: str) -> bool:
         return False
 
 
-_LIBS: Dict[str, object] = {}
+_LIBS: dict[str, object] = {}
 RUNTIME_C = Path(__file__).resolve().parent / "c"
 
 
-def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str, units: int = None):
+def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str, units: int | None = None):
     """``(sources, cdef, stub header)`` that compile one generated model with the C runtime.
 
     The generated files hold the model's mathematics only; the solver, inputs, batch wrappers and
@@ -179,22 +194,28 @@ def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str, unit
             units = Library._define(header, f"{up}_COMPILE_UNITS")
         except KeyError:  # a model generated before split units: one unit
             units = 1
-    glue_h = (f"/* glue: the flexlink C runtime for model {cname} */\n"
-              f"#ifndef FLEXLINK_GLUE_{up}_H\n#define FLEXLINK_GLUE_{up}_H\n"
-              f'#include "{cname}.h"\n'
-              f"#define FLEXLINK_MODEL {cname}\n#define FLEXLINK_NQ {up}_NQ\n#define FLEXLINK_NU {up}_NU\n"
-              f"#define FLEXLINK_BATCH_FUNCTIONS {up}_BATCH_FUNCTIONS\n"
-              f'#include "flexlink_runtime.h"\n#endif\n')
+    glue_h = (
+        f"/* glue: the flexlink C runtime for model {cname} */\n"
+        f"#ifndef FLEXLINK_GLUE_{up}_H\n#define FLEXLINK_GLUE_{up}_H\n"
+        f'#include "{cname}.h"\n'
+        f"#define FLEXLINK_MODEL {cname}\n#define FLEXLINK_NQ {up}_NQ\n#define FLEXLINK_NU {up}_NU\n"
+        f"#define FLEXLINK_BATCH_FUNCTIONS {up}_BATCH_FUNCTIONS\n"
+        f'#include "flexlink_runtime.h"\n#endif\n'
+    )
 
     def unit(k):
         select = f"#define FLEXLINK_UNIT(k) ((k) == {k})\n" if units > 1 else ""
         runtime = '#include "flexlink_runtime.c.inc"\n' if k == 0 else ""
         return f'{select}#include "{cname}_runtime.h"\n#include "{cname}.c.inc"\n{runtime}'
 
-    sources = {f"{cname}.h": header, f"{cname}.c.inc": model_c, f"{cname}_runtime.h": glue_h,
-               f"{cname}_runtime.c": unit(0),
-               "flexlink_runtime.h": (RUNTIME_C / "flexlink_runtime.h").read_text(),
-               "flexlink_runtime.c.inc": (RUNTIME_C / "flexlink_runtime.c").read_text()}
+    sources = {
+        f"{cname}.h": header,
+        f"{cname}.c.inc": model_c,
+        f"{cname}_runtime.h": glue_h,
+        f"{cname}_runtime.c": unit(0),
+        "flexlink_runtime.h": (RUNTIME_C / "flexlink_runtime.h").read_text(),
+        "flexlink_runtime.c.inc": (RUNTIME_C / "flexlink_runtime.c").read_text(),
+    }
     sources.update({f"{cname}_unit{k}.c": unit(k) for k in range(1, units)})
     cdef = (RUNTIME_C / "flexlink_runtime.cdef").read_text().replace("@MODEL@", cname) + model_cdef
     return sources, cdef, f"{cname}_runtime.h"
@@ -203,14 +224,18 @@ def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str, unit
 class Library:
     """One compiled model: the cffi ``ffi``/``lib`` pair and the model's sizes."""
 
-    def __init__(self, topology, progress=None, assembly: str = None):
+    def __init__(self, topology, progress=None, assembly: str | None = None):
         self.topology = _topology(topology)
         self.assembly = choose_assembly(self.topology, assembly)
         self.dir = model_directory(self.topology, progress, self.assembly)
         self.cname = self.topology.name.replace("-", "_")
         header = (self.dir / f"{self.cname}.h").read_text()
-        sources, cdef, stub = runtime_sources(self.cname, header, (self.dir / f"{self.cname}.c").read_text(),
-                                              (self.dir / f"{self.cname}.cdef").read_text())
+        sources, cdef, stub = runtime_sources(
+            self.cname,
+            header,
+            (self.dir / f"{self.cname}.c").read_text(),
+            (self.dir / f"{self.cname}.cdef").read_text(),
+        )
         self.module = build_extension(self.cname, sources, cdef, stub, progress=progress)
         self.ffi, self.lib = self.module.ffi, self.module.lib
         up = self.cname.upper()
@@ -235,7 +260,7 @@ class Library:
         return self.ffi.cast("double *", self.ffi.from_buffer(a))
 
 
-def load_library(topology, progress=None, assembly: str = None) -> Library:
+def load_library(topology, progress=None, assembly: str | None = None) -> Library:
     """The compiled library of a model name (``"r2_n2-2"``) or ``Topology`` (process-wide cache);
     ``assembly``: "auto" (default), "symbolic" or "noc" (see ``choose_assembly``)."""
     topo = _topology(topology)
@@ -258,14 +283,32 @@ _NDARRAY = np.ndarray
 class _OneState:
     """Buffers of one-state calls: ``xu = [q; qd; u]`` with views ``q, qd, x = [q; qd], u``, the outputs
     ``fd_out`` (1, nq) and ``sd_out`` (2 nq,), their C pointers cast once, and the packed C wrappers."""
-    __slots__ = ("p", "pp", "xu", "q", "qd", "x", "u", "pxu", "fd_out", "pfd", "sd_out", "psd", "fd", "sd", "shape",
-                 "xshape", "ushape")
+
+    __slots__ = (
+        "fd",
+        "fd_out",
+        "p",
+        "pfd",
+        "pp",
+        "psd",
+        "pxu",
+        "q",
+        "qd",
+        "sd",
+        "sd_out",
+        "shape",
+        "u",
+        "ushape",
+        "x",
+        "xshape",
+        "xu",
+    )
 
     def __init__(self, lib, p, nq, r):
         ptr = lib.ptr
         self.p, self.pp = p, ptr(p)  # p is kept: the pointer points into it
         self.xu = np.zeros(2 * nq + r)
-        self.q, self.qd, self.x, self.u = self.xu[:nq], self.xu[nq:2 * nq], self.xu[:2 * nq], self.xu[2 * nq:]
+        self.q, self.qd, self.x, self.u = self.xu[:nq], self.xu[nq : 2 * nq], self.xu[: 2 * nq], self.xu[2 * nq :]
         self.fd_out, self.sd_out = np.zeros((1, nq)), np.zeros(2 * nq)
         self.pxu, self.pfd, self.psd = ptr(self.xu), ptr(self.fd_out), ptr(self.sd_out)
         self.fd, self.sd = lib.fn("forward_dynamics_xu"), lib.fn("state_derivative_xu")
@@ -299,11 +342,14 @@ class CompiledModel:
     links); ``self.assembly`` says which one was built.
     """
 
-    def __init__(self, arm, progress=None, assembly: str = None):
-        from codegen.chain import Topology
+    def __init__(self, arm, progress=None, assembly: str | None = None):
+        from flexlink.codegen.chain import Topology
+
         if arm.model != "nonlinear":
-            raise ValueError(f"arm.model: the compiled backend generates the nonlinear model; "
-                             f"{arm.model!r} runs on the numeric path (--backend numeric)")
+            raise ValueError(
+                f"arm.model: the compiled backend generates the nonlinear model; "
+                f"{arm.model!r} runs on the numeric path (--backend numeric)"
+            )
         self.arm = arm
         self.lib = load_library(Topology(arm.modes, bool(arm.gravity), arm.stiffening), progress, assembly)
         self.assembly = self.lib.assembly
@@ -311,8 +357,10 @@ class CompiledModel:
         self.p = np.ascontiguousarray(parameter_vector(arm))
         self.p_rigid = np.ascontiguousarray(parameter_vector(arm.rigid_counterpart()))
         if self.p.size != self.lib.np or self.p_rigid.size != self.lib.np_rigid:
-            raise RuntimeError(f"parameter vector of {self.lib.topology.name} has {self.lib.np} entries, "
-                               f"the arm gives {self.p.size}: generated code and runtime disagree")
+            raise RuntimeError(
+                f"parameter vector of {self.lib.topology.name} has {self.lib.np} entries, "
+                f"the arm gives {self.p.size}: generated code and runtime disagree"
+            )
         self.model_hash = self.lib.model_hash
         self._tls = threading.local()  # the one-state buffers, one set per thread (cffi drops the GIL)
 
@@ -337,8 +385,7 @@ class CompiledModel:
         pp, stride = self._params(p, n)
         size = int(np.prod(shape))
         out = np.empty((n, size))
-        self.lib.fn(f"{name}_batch")(n, self.lib.ptr(q), self.lib.ptr(qd), self.lib.ptr(pp), stride,
-                                     self.lib.ptr(out))
+        self.lib.fn(f"{name}_batch")(n, self.lib.ptr(q), self.lib.ptr(qd), self.lib.ptr(pp), stride, self.lib.ptr(out))
         return out.reshape((n, *shape))
 
     def mass_matrix(self, q, p=None):
@@ -361,8 +408,12 @@ class CompiledModel:
     def abs_terms(self, z, zd, p=None):
         """``M^, F^, K^, B^`` in absolute coordinates ``Z_D`` (2-54)."""
         n = self.nq
-        return (self.evaluate("abs_mass_matrix", z, zd, p, (n, n)), self.evaluate("abs_bias", z, zd, p, (n,)),
-                self.evaluate("abs_stiffness", z, zd, p, (n, n)), self.evaluate("abs_input_matrix", z, zd, p, (n, self.r)))
+        return (
+            self.evaluate("abs_mass_matrix", z, zd, p, (n, n)),
+            self.evaluate("abs_bias", z, zd, p, (n,)),
+            self.evaluate("abs_stiffness", z, zd, p, (n, n)),
+            self.evaluate("abs_input_matrix", z, zd, p, (n, self.r)),
+        )
 
     # ------------------------------------------------------------------ one state, cheaply
     # One call per state (solve_ivp's way) costs Python overhead on top of the C; each step below was
@@ -370,7 +421,7 @@ class CompiledModel:
     # buffer xu = [q; qd; u] through prebuilt views (numpy converts the dtype and checks the length), a C
     # wrapper takes that one pointer, the result is a fresh copy of a preallocated output of the final
     # shape; the pointers are cast once.
-    def _single(self) -> "_OneState":
+    def _single(self) -> _OneState:
         """The calling thread's one-state buffers, views and C pointers (made once per thread; again
         when ``self.p`` was replaced).  Per thread because the C call runs without the GIL: buffers
         shared between threads would be overwritten mid-call."""
@@ -419,8 +470,9 @@ class CompiledModel:
             tau = np.ascontiguousarray(np.broadcast_to(tau, (n, self.r)))
         pp, stride = self._params(p, n)
         out = np.empty((n, self.nq))
-        bad = self.lib.fn("forward_dynamics_batch")(n, self.lib.ptr(q), self.lib.ptr(qd), self.lib.ptr(tau),
-                                                    self.lib.ptr(pp), stride, self.lib.ptr(out))
+        bad = self.lib.fn("forward_dynamics_batch")(
+            n, self.lib.ptr(q), self.lib.ptr(qd), self.lib.ptr(tau), self.lib.ptr(pp), stride, self.lib.ptr(out)
+        )
         if bad:
             raise SimulationError(f"forward dynamics: the mass matrix of row {bad - 1} is not positive definite")
         return out
@@ -441,9 +493,17 @@ class CompiledModel:
         status = np.zeros(n, dtype=np.intc)
         ee = np.empty((n, 4)) if end_effector else None
         ffi = self.lib.ffi
-        self.lib.fn("rk4_hold_batch")(n, self.lib.ptr(x), self.lib.ptr(u), self.lib.ptr(pp), stride, float(h),
-                                      int(substeps), self.lib.ptr(ee) if ee is not None else ffi.NULL,
-                                      ffi.cast("int *", ffi.from_buffer(status)))
+        self.lib.fn("rk4_hold_batch")(
+            n,
+            self.lib.ptr(x),
+            self.lib.ptr(u),
+            self.lib.ptr(pp),
+            stride,
+            float(h),
+            int(substeps),
+            self.lib.ptr(ee) if ee is not None else ffi.NULL,
+            ffi.cast("int *", ffi.from_buffer(status)),
+        )
         return x, status, ee
 
     def energy(self, q, qd, p=None):
@@ -476,7 +536,7 @@ class CompiledModel:
         return out
 
     # ------------------------------------------------------------------ simulation
-    def input_struct(self, spec: Dict):
+    def input_struct(self, spec: dict):
         """A ``flexlink_input`` for an ``[input]`` table (validated), with the arrays it points to."""
         ffi, r = self.lib.ffi, self.r
         kind = spec["type"]
@@ -498,16 +558,29 @@ class CompiledModel:
             s.n, s.t, s.u = t.size, arr(t), arr(np.asarray(spec["tau"], float).reshape(t.size, r))
         elif kind == "rigid_inverse_dynamics":
             from ..model.paths import rest_to_rest_coefficients
+
             order = 5 if spec["path"] == "quintic" else int(spec["path"][4:])  # validated: "polyN"
             c = rest_to_rest_coefficients(order)
             init = np.broadcast_to(np.asarray(spec.get("initial", np.zeros(r)), float), (r,))
-            s.u = arr(np.concatenate([init, np.broadcast_to(spec["final"], (r,)),
-                                      np.broadcast_to(spec["duration"], (r,))]))
+            s.u = arr(
+                np.concatenate([init, np.broadcast_to(spec["final"], (r,)), np.broadcast_to(spec["duration"], (r,))])
+            )
             s.n, s.c, s.p_rigid = c.size, arr(c), self.lib.ptr(self.p_rigid)
         return s, keep
 
-    def simulate(self, spec: Dict, t_final: float, t_out, x0=None, method="rk4", dt=1e-3, rtol=1e-8,
-                 atol=1e-10, breakpoints=(), progress=None):
+    def simulate(
+        self,
+        spec: dict,
+        t_final: float,
+        t_out,
+        x0=None,
+        method="rk4",
+        dt=1e-3,
+        rtol=1e-8,
+        atol=1e-10,
+        breakpoints=(),
+        progress=None,
+    ):
         """Run the whole simulation in C; returns ``(X (n_out, 2 nq), U (n_out, r), steps)``.
 
         ``spec`` is an ``[input]`` table as the scenario parser leaves it; ``flexlink.simulate`` takes
@@ -525,6 +598,7 @@ class CompiledModel:
         X = np.empty((t_out.size, nx))
         U = np.empty((t_out.size, self.r))
         steps, t_fail = ffi.new("long *"), ffi.new("double *")
+
         # always a callback (every 5% of the run): Python runs a pending Ctrl-C handler there, and the
         # KeyboardInterrupt it raises makes the callback return 1, which stops the C loop (status 4)
         def report(frac):
@@ -534,17 +608,35 @@ class CompiledModel:
 
         cb = ffi.callback("int(double)", report, onerror=lambda *exc: 1)
         status = self.lib.fn("simulate")(
-            s, self.lib.ptr(self.p), self.lib.ptr(x0), float(t_final), 0 if method == "rk4" else 1, float(dt),
-            float(rtol), float(atol), self.lib.ptr(breaks) if breaks.size else ffi.NULL, breaks.size,
-            self.lib.ptr(t_out), t_out.size, self.lib.ptr(X), self.lib.ptr(U), steps, t_fail, cb)
+            s,
+            self.lib.ptr(self.p),
+            self.lib.ptr(x0),
+            float(t_final),
+            0 if method == "rk4" else 1,
+            float(dt),
+            float(rtol),
+            float(atol),
+            self.lib.ptr(breaks) if breaks.size else ffi.NULL,
+            breaks.size,
+            self.lib.ptr(t_out),
+            t_out.size,
+            self.lib.ptr(X),
+            self.lib.ptr(U),
+            steps,
+            t_fail,
+            cb,
+        )
         del keep
         if status == 4:
             raise KeyboardInterrupt
         if status in (1, 2, 3):
             from ..model.stability import blowup_message
-            what = {1: "the state became non-finite",
-                    2: "the mass matrix became indefinite: the state left the range the model resolves",
-                    3: "the adaptive step size fell below 1e-14 t"}[status]
+
+            what = {
+                1: "the state became non-finite",
+                2: "the mass matrix became indefinite: the state left the range the model resolves",
+                3: "the adaptive step size fell below 1e-14 t",
+            }[status]
             raise SimulationError(blowup_message(self.arm, what, t_fail[0], dt, method, t_out, X))
         if status:
             raise SimulationError(f"{STATUS.get(status, f'status {status}')} at t = {t_fail[0]:.6g} s")

@@ -8,10 +8,11 @@
 - ``"numeric"``: the numpy path (open loop) or CasADi's SX interpreter (closed loop);
 - ``"auto"`` (default): ``"c"`` where it can be had, else ``"numeric"`` with a note saying why.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Optional
 
 from .build import BuildError, CompilerNotFound, require_cache, require_compiler
 
@@ -26,13 +27,14 @@ class BackendUnavailable(RuntimeError):
 
 @dataclass
 class Selection:
-    name: str                       # "c" or "numeric"
-    compiled: object = None         # CompiledModel of the arm (open loop, "c"), else None
-    note: Optional[str] = None      # why "auto" fell back to "numeric"
+    name: str  # "c" or "numeric"
+    compiled: object = None  # CompiledModel of the arm (open loop, "c"), else None
+    note: str | None = None  # why "auto" fell back to "numeric"
 
 
-def select(arm, requested: str = "auto", *, closed_loop: bool = False,
-           progress: Optional[Callable[[str], None]] = None) -> Selection:
+def select(
+    arm, requested: str = "auto", *, closed_loop: bool = False, progress: Callable[[str], None] | None = None
+) -> Selection:
     """The backend for ``arm``; ``closed_loop`` runs need a C compiler but no compiled plant model."""
     if requested not in BACKENDS:
         raise BackendUnavailable(f"--backend: must be one of {', '.join(BACKENDS)}, got {requested!r}")
@@ -40,8 +42,10 @@ def select(arm, requested: str = "auto", *, closed_loop: bool = False,
         return Selection("numeric")
     if not closed_loop and arm.model != "nonlinear":
         if requested == "c":
-            raise BackendUnavailable("--backend c: the compiled backend has the nonlinear model only; "
-                                     f"arm.model = {arm.model!r} runs with --backend numeric")
+            raise BackendUnavailable(
+                "--backend c: the compiled backend has the nonlinear model only; "
+                f"arm.model = {arm.model!r} runs with --backend numeric"
+            )
         return Selection("numeric")
     fallback = "The closed loop runs through CasADi's interpreter." if closed_loop else "Using the numeric path."
     try:
@@ -50,6 +54,7 @@ def select(arm, requested: str = "auto", *, closed_loop: bool = False,
         if closed_loop:
             return Selection("c")
         from .compiled import CompiledModel
+
         return Selection("c", CompiledModel(arm, progress=progress))
     except (CompilerNotFound, BuildError) as exc:  # CacheUnavailable is a BuildError
         if requested == "c":

@@ -1,4 +1,4 @@
-"""The IMC/RLC controller as ONE discrete-time step, in standalone C (issue 25).
+"""The IMC/RLC controller as ONE discrete-time step, in standalone C.
 
 The continuous loop (``imc.build_closed_loop``) evaluates the law at every RK4 stage.  A real-time
 computer reads the measurements ``y_k = [theta, theta', Lambda](t_k)`` at ``t_k = k Ts`` and holds its
@@ -17,50 +17,67 @@ law (parameters, ``mu``, ``K_P``, ``K_D`` and the path folded in as constants), 
 step wrapper (schedule lookup, input and output checks).  ``CompiledStep`` compiles THE SAME sources
 through cffi for the sampled-data simulation (``runtime/control/sampled.py``).
 """
+
 from __future__ import annotations
 
 import math
 import re
 from dataclasses import dataclass
-from typing import Dict
 
 import numpy as np
 
-from .imc import ControllerSpec, Design, _poly_path_sx
 from ..model.parameters import parameter_vector
+from .imc import ControllerSpec, Design, _poly_path_sx
 
-__all__ = ["step_function", "substeps", "fastest_pole", "plan", "ExportPlan", "export_sources", "CompiledStep",
-           "sil_context", "EXPORT_CFLAGS", "STATUS_CODES",
-           "SUBSTEP_BOUND"]
+__all__ = [
+    "EXPORT_CFLAGS",
+    "STATUS_CODES",
+    "SUBSTEP_BOUND",
+    "CompiledStep",
+    "ExportPlan",
+    "export_sources",
+    "fastest_pole",
+    "plan",
+    "sil_context",
+    "step_function",
+    "substeps",
+]
 
-SUBSTEP_BOUND = 0.5   # |s|_max h for the observer's RK4 sub-steps
+SUBSTEP_BOUND = 0.5  # |s|_max h for the observer's RK4 sub-steps
 # the flags the exported controller is compiled with in the simulator and by its host Makefile:
 # -ffp-contract=off keeps a * b + c two roundings on every target, so the two agree bit for bit
 EXPORT_CFLAGS = ("-O2", "-std=c99", "-fno-math-errno", "-ffp-contract=off", "-g0")
-STATUS_CODES = {0: "ok", 1: "schedule range left (u uses the gains held at the table's nearest end)",
-                2: "non-finite measurement (u = 0, state not advanced)",
-                3: "non-finite torque or observer state (u = 0, state not advanced)"}
+STATUS_CODES = {
+    0: "ok",
+    1: "schedule range left (u uses the gains held at the table's nearest end)",
+    2: "non-finite measurement (u = 0, state not advanced)",
+    3: "non-finite torque or observer state (u = 0, state not advanced)",
+}
 
 
 def fastest_pole(des: Design) -> float:
     """``|s|`` (rad/s, real time) of the fastest controller or observer pole over the schedule."""
-    return float(max(max(np.abs(c).max() for c in des.controller_poles),
-                     max(np.abs(o).max() for o in des.observer_poles)) * np.sqrt(des.mu))
+    return float(
+        max(max(np.abs(c).max() for c in des.controller_poles), max(np.abs(o).max() for o in des.observer_poles))
+        * np.sqrt(des.mu)
+    )
 
 
 def substeps(des: Design, Ts: float) -> int:
     """RK4 sub-steps of the observer per sample: ``ceil(|s|_max Ts / SUBSTEP_BOUND)``, at least 1."""
-    return max(1, int(math.ceil(fastest_pole(des) * Ts / SUBSTEP_BOUND)))
+    return max(1, math.ceil(fastest_pole(des) * Ts / SUBSTEP_BOUND))
 
 
-def step_function(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: float) -> "casadi.Function":  # noqa: F821
+def step_function(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: float) -> casadi.Function:  # noqa: F821
     """``casadi.Function`` ``flx_law(y, zh, t, g) -> (u, zh_next)``: one sample of the controller.
 
     ``y`` (2 r + nL) the measurements at ``t``, ``zh`` (2 nL) the observer state, ``g`` the scheduled
     gains ``[vec(K_c); vec(K_o)]`` (column-major) looked up at ``y[schedule_joint]``."""
     import casadi as ca
-    from .manifold import controller_terms
+
     from ..backends.casadi_backend import casadi_functions
+    from .manifold import controller_terms
+
     fns = casadi_functions(model_name)
     r, nq = arm.r, arm.nq
     nL = nq - r
@@ -68,7 +85,7 @@ def step_function(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: f
     terms = controller_terms(fns, r, nq, linear=linear, invariant_first_angle=not arm.gravity)
     y, zh, t = ca.SX.sym("y", 2 * r + nL), ca.SX.sym("zh", 2 * nL), ca.SX.sym("t")
     g = ca.SX.sym("g", r * 2 * nL + 2 * nL * nL)
-    th, dth, lam = y[:r], y[r:2 * r], y[2 * r:]
+    th, dth, lam = y[:r], y[r : 2 * r], y[2 * r :]
     rd = _poly_path_sx(ca, t, spec.path)
     p = ca.DM(parameter_vector(arm))
     mu = float(des.mu)
@@ -79,8 +96,8 @@ def step_function(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: f
     else:
         tau_s, h1 = T["tau0"], T["h10"]
     yf = lam / eps2 - h1
-    Kc = ca.reshape(g[:r * 2 * nL], r, 2 * nL)
-    Ko = ca.reshape(g[r * 2 * nL:], 2 * nL, nL)
+    Kc = ca.reshape(g[: r * 2 * nL], r, 2 * nL)
+    Ko = ca.reshape(g[r * 2 * nL :], 2 * nL, nL)
     tau = tau_s - Kc @ zh
     if spec.saturation is not None:
         sat = ca.DM(spec.saturation)
@@ -105,8 +122,10 @@ def step_function(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: f
     return ca.Function("flx_law", [y, zh, t, g], [ca.cse(tau), ca.cse(z)], ["y", "zh", "t", "g"], ["u", "zh_next"])
 
 
-_DEF = re.compile(r"^(?:CASADI_SYMBOL_EXPORT |static )?(?:int|void|casadi_real|casadi_int|const casadi_int\*) "
-                  r"(\w+)\(([^)]*)\) \{$")
+_DEF = re.compile(
+    r"^(?:CASADI_SYMBOL_EXPORT |static )?(?:int|void|casadi_real|casadi_int|const casadi_int\*) "
+    r"(\w+)\(([^)]*)\) \{$"
+)
 
 
 def _clean_casadi(src: str) -> str:
@@ -134,6 +153,7 @@ def _c(x: float) -> str:
 @dataclass
 class ExportPlan:
     """What the templates need: sizes, the schedule tables, the law's C and its work sizes."""
+
     ny: int
     nu: int
     nz: int
@@ -142,7 +162,7 @@ class ExportPlan:
     substeps: int
     sched: int
     grid: np.ndarray
-    table: np.ndarray   # (points, ng): [vec(Kc_k); vec(Ko_k)]
+    table: np.ndarray  # (points, ng): [vec(Kc_k); vec(Ko_k)]
     law_c: str
     sz_arg: int
     sz_res: int
@@ -155,23 +175,45 @@ class ExportPlan:
 
 def plan(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: float, scenario: str = "") -> ExportPlan:
     import casadi as ca
+
     law = step_function(arm, spec, des, model_name, Ts)
-    cg = ca.CodeGenerator("flx_ctrl_law.c", {"with_header": False, "casadi_real": "double",
-                                              "casadi_int": "long long int"})
+    cg = ca.CodeGenerator(
+        "flx_ctrl_law.c", {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
+    )
     cg.add(law)
     r, nL = arm.r, arm.nq - arm.r
-    table = np.hstack([np.array([K.ravel(order="F") for K in des.Kc]),
-                       np.array([K.ravel(order="F") for K in des.Ko])])
-    return ExportPlan(2 * r + nL, r, 2 * nL, table.shape[1], float(Ts), substeps(des, Ts), spec.schedule_joint,
-                      np.asarray(des.grid, float), table, _clean_casadi(cg.dump()), law.sz_arg(), law.sz_res(),
-                      law.sz_iw(), law.sz_w(), spec.kind, scenario, float(spec.path.duration))
+    table = np.hstack([np.array([K.ravel(order="F") for K in des.Kc]), np.array([K.ravel(order="F") for K in des.Ko])])
+    return ExportPlan(
+        2 * r + nL,
+        r,
+        2 * nL,
+        table.shape[1],
+        float(Ts),
+        substeps(des, Ts),
+        spec.schedule_joint,
+        np.asarray(des.grid, float),
+        table,
+        _clean_casadi(cg.dump()),
+        law.sz_arg(),
+        law.sz_res(),
+        law.sz_iw(),
+        law.sz_w(),
+        spec.kind,
+        scenario,
+        float(spec.path.duration),
+    )
 
 
-def _env() -> "jinja2.Environment":  # noqa: F821
+def _env() -> jinja2.Environment:  # noqa: F821
     import jinja2
-    from codegen.data import data_path
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(data_path("templates") / "c" / "controller")),
-                             keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
+
+    from flexlink.codegen.data import data_path
+
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(data_path("templates") / "c" / "controller")),
+        keep_trailing_newline=True,
+        undefined=jinja2.StrictUndefined,
+    )
     env.filters["c"] = _c
     return env
 
@@ -180,36 +222,49 @@ def sil_context(arm, spec: ControllerSpec, sim, Ts: float) -> dict:
     """What ``host/sil.c`` needs: the simulated arm's generated model C with the flexlink C runtime
     (``host/plant/``), its parameter vector, the initial state, the plant step (the scenario's ``dt``,
     or the largest ``Ts / n`` below it) and the number of samples to ``t_final``."""
-    from codegen.chain import Topology
+    from flexlink.codegen.chain import Topology
+
     from ..backends.compiled import choose_assembly, model_directory, runtime_sources
     from .imc import plant_arm
+
     topo = Topology(arm.modes, bool(arm.gravity), arm.stiffening)
     d = model_directory(topo, None, choose_assembly(topo))
     cname = topo.name.replace("-", "_")
     header = (d / f"{cname}.h").read_text()
     # the generated header's comments point at the derivation's private notes: not for the exported copy
     header = re.sub(r"\(MODEL\.md section \d+, ", "(", re.sub(r" \(MODEL\.md section \d+\)", "", header))
-    sources, _, _ = runtime_sources(cname, header, (d / f"{cname}.c").read_text(),
-                                    (d / f"{cname}.cdef").read_text(), units=1)
-    steps = max(1, int(math.ceil(Ts / sim.dt - 1e-9)))
+    sources, _, _ = runtime_sources(
+        cname, header, (d / f"{cname}.c").read_text(), (d / f"{cname}.cdef").read_text(), units=1
+    )
+    steps = max(1, math.ceil(Ts / sim.dt - 1e-9))
     x0 = np.zeros(2 * arm.nq)
     if sim.initial_q is not None:
-        x0[:arm.nq] = sim.initial_q
+        x0[: arm.nq] = sim.initial_q
     if sim.initial_qd is not None:
-        x0[arm.nq:] = sim.initial_qd
-    return dict(cname=cname, nq=arm.nq, dt=Ts / steps, steps=steps, samples=int(round(sim.t_final / Ts)) + 1,
-                plant_p=parameter_vector(plant_arm(arm, spec)), x0=x0, factors=bool(spec.plant_factors),
-                files={f"host/plant/{k}": v for k, v in sources.items()})
+        x0[arm.nq :] = sim.initial_qd
+    return {
+        "cname": cname,
+        "nq": arm.nq,
+        "dt": Ts / steps,
+        "steps": steps,
+        "samples": round(sim.t_final / Ts) + 1,
+        "plant_p": parameter_vector(plant_arm(arm, spec)),
+        "x0": x0,
+        "factors": bool(spec.plant_factors),
+        "files": {f"host/plant/{k}": v for k, v in sources.items()},
+    }
 
 
-def export_sources(pl: ExportPlan, sil: dict = None) -> Dict[str, str]:
+def export_sources(pl: ExportPlan, sil: dict | None = None) -> dict[str, str]:
     """``{relative path: text}`` of the exported directory (``include/``, ``src/``, ``host/``);
     ``sil`` (``sil_context``): also the software-in-the-loop program and its plant."""
     env = _env()
-    ctx = dict(p=pl, codes=STATUS_CODES, cflags=" ".join(EXPORT_CFLAGS[:-1]), sil=sil)
-    files = {"include/flexlink_controller.h": env.get_template("flexlink_controller.h.j2").render(**ctx),
-             "src/flexlink_controller.c": env.get_template("flexlink_controller.c.j2").render(**ctx),
-             "src/flx_ctrl_law.c": pl.law_c}
+    ctx = {"p": pl, "codes": STATUS_CODES, "cflags": " ".join(EXPORT_CFLAGS[:-1]), "sil": sil}
+    files = {
+        "include/flexlink_controller.h": env.get_template("flexlink_controller.h.j2").render(**ctx),
+        "src/flexlink_controller.c": env.get_template("flexlink_controller.c.j2").render(**ctx),
+        "src/flx_ctrl_law.c": pl.law_c,
+    }
     for name in ("Makefile", "replay.c", "bench.c"):
         files[f"host/{name}"] = env.get_template(f"host/{name}.j2").render(**ctx)
     if sil is not None:
@@ -231,6 +286,7 @@ class CompiledStep:
 
     def __init__(self, pl: ExportPlan):
         from ..backends.build import build_extension
+
         files = export_sources(pl)
         self.sources = {k: v for k, v in files.items() if k.startswith(("src/", "include/"))}
         sources = {k.split("/")[-1]: v for k, v in self.sources.items()}

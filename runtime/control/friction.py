@@ -13,10 +13,11 @@ torque ``tau_m sign(e)`` lasting ``k sqrt(|e|)``, ``k = sqrt(2 T_a I / (tau_m (t
 ``I`` the arm's total inertia about the hub; then the controller waits until the hub has come to rest,
 and repeats while the error exceeds the tolerance.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, List, Optional
 
 import numpy as np
 
@@ -25,12 +26,12 @@ __all__ = ["FrictionSpec", "StickSlipPlant", "pwc_gain"]
 
 @dataclass
 class FrictionSpec:
-    dry_friction: float = 0.0          # T_a, N m
-    compensation: float = 0.0          # constant torque added before t_f (the thesis adds T_a)
-    pwc_torque: Optional[float] = None  # tau_m > T_a enables the pulse-width stage after t_f
-    pwc_tolerance: float = 1e-4        # rad, hub error at which PWC stops
+    dry_friction: float = 0.0  # T_a, N m
+    compensation: float = 0.0  # constant torque added before t_f (the thesis adds T_a)
+    pwc_torque: float | None = None  # tau_m > T_a enables the pulse-width stage after t_f
+    pwc_tolerance: float = 1e-4  # rad, hub error at which PWC stops
     pwc_max_pulses: int = 20
-    rest_time: float = 0.05            # s the hub must stay stuck to count as at rest
+    rest_time: float = 0.05  # s the hub must stay stuck to count as at rest
 
 
 def pwc_gain(T_a: float, tau_m: float, inertia: float) -> float:
@@ -66,11 +67,15 @@ class StickSlipPlant:
 
     def _rk4(self, f, q, qd, dt):
         def F(x):
-            return np.concatenate([x[self.n:], f(x[:self.n], x[self.n:])])
+            return np.concatenate([x[self.n :], f(x[: self.n], x[self.n :])])
+
         x = np.concatenate([q, qd])
-        k1 = F(x); k2 = F(x + dt / 2 * k1); k3 = F(x + dt / 2 * k2); k4 = F(x + dt * k3)
+        k1 = F(x)
+        k2 = F(x + dt / 2 * k1)
+        k3 = F(x + dt / 2 * k2)
+        k4 = F(x + dt * k3)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return x[:self.n], x[self.n:]
+        return x[: self.n], x[self.n :]
 
     def step(self, q, qd, tau: float, dt: float):
         if self.stuck:
@@ -80,7 +85,7 @@ class StickSlipPlant:
                 qd1[0] = 0.0
                 return q1, qd1, tf
             self.stuck = False
-            s = -np.sign(tf)            # the hub breaks away against the friction it could not supply
+            s = -np.sign(tf)  # the hub breaks away against the friction it could not supply
             q1, qd1 = self._rk4(lambda a, b: self._acc(a, b, tau, -self.Ta * s), q, qd, dt)
             return q1, qd1, -self.Ta * s
         s = np.sign(qd[0])
@@ -88,22 +93,33 @@ class StickSlipPlant:
             self.stuck = True
             return self.step(q, qd, tau, dt)
         q1, qd1 = self._rk4(lambda a, b: self._acc(a, b, tau, -self.Ta * s), q, qd, dt)
-        if np.sign(qd1[0]) != s:        # the hub's rate crossed zero within the step: it sticks
+        if np.sign(qd1[0]) != s:  # the hub's rate crossed zero within the step: it sticks
             qd1 = qd1.copy()
             qd1[0] = 0.0
             self.stuck = True
         return q1, qd1, -self.Ta * s
 
 
-def run_two_stage(plant: StickSlipPlant, control: Callable, t_f: float, t_final: float, dt: float,
-                  theta_d: float, spec: FrictionSpec, inertia: float, q0, qd0, t_out):
+def run_two_stage(
+    plant: StickSlipPlant,
+    control: Callable,
+    t_f: float,
+    t_final: float,
+    dt: float,
+    theta_d: float,
+    spec: FrictionSpec,
+    inertia: float,
+    q0,
+    qd0,
+    t_out,
+):
     """Stage 1 (``t <= t_f``): ``control(t, q, qd)`` + the constant compensation. Stage 2: PWC when
     ``spec.pwc_torque`` is set (settle -> pulse -> settle ... -> done), else ``control`` continues.
     Returns ``q, qd, tau`` sampled at ``t_out`` and the pulse log."""
     q, qd = np.array(q0, float), np.array(qd0, float)
     k = pwc_gain(spec.dry_friction, spec.pwc_torque, inertia) if spec.pwc_torque else None
     state, pulse_end, pulse_sign, rest_since = "settle", 0.0, 0.0, None
-    pulses: List[dict] = []
+    pulses: list[dict] = []
     Q, QD, TAU = [], [], []
     k_out, tau = 0, 0.0
     n_steps = int(np.ceil(t_final / dt - 1e-9))
@@ -129,7 +145,9 @@ def run_two_stage(plant: StickSlipPlant, control: Callable, t_f: float, t_final:
                         pulses.append({"t": float(t), "error": float(e), "width": 0.0})
             tau = spec.pwc_torque * pulse_sign if state == "pulse" else 0.0
         while k_out < len(t_out) and t_out[k_out] <= t + 1e-12:
-            Q.append(q.copy()); QD.append(qd.copy()); TAU.append(tau)
+            Q.append(q.copy())
+            QD.append(qd.copy())
+            TAU.append(tau)
             k_out += 1
         if i == n_steps:
             break

@@ -1,4 +1,4 @@
-"""Passes over a CasADi SX graph, instruction by instruction (issue 17, item 3).
+"""Passes over a CasADi SX graph, instruction by instruction.
 
 ``parametric_reciprocals``: every division ``x / d`` whose divisor ``d`` does not depend on the
 varying inputs (it is a parameter, a hoisted parameter-only value or a constant; in the closed loop's
@@ -9,6 +9,7 @@ cannot say ``x * (1 / d)`` itself: CasADi folds it back into ``x / d`` on constr
 reciprocal has to enter as a symbol. Rounding: ``x * fl(1 / d)`` differs from ``fl(x / d)`` by at
 most about one unit in the last place.
 """
+
 from __future__ import annotations
 
 __all__ = ["parametric_reciprocals"]

@@ -3,28 +3,36 @@
 
 Design time (numpy/scipy): ``mu``/``eps`` over the operating range, the boundary-layer matrices
 ``A_z, B_z`` at the schedule's operating points, ``K_c`` by LQR or pole placement and ``K_o`` by pole
-placement at each, with Hurwitz checks. Run time: the plant, the slow law (``codegen.manifold``),
+placement at each, with Hurwitz checks. Run time: the plant, the slow law (``flexlink.codegen.manifold``),
 the observer and the fast feedback form one CasADi SX right-hand side; RK4 steps are folded into one
 function, generated to C by CasADi and compiled through the cffi build cache, so the loop runs in C
 (Python only asks for the next output sample). Measurements are ``theta, theta', Lambda``.
 """
+
 from __future__ import annotations
 
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional
 
 import numpy as np
 from scipy.linalg import solve_continuous_are
 from scipy.signal import place_poles
 
-from .errors import DesignError
 from ..model.parameters import parameter_vector
 from ..model.trajectories import PolynomialPath
+from .errors import DesignError
 
-__all__ = ["ControllerSpec", "design", "Design", "build_closed_loop", "run_controller", "plant_arm",
-           "design_vector", "PLANT_FACTOR_KEYS"]
+__all__ = [
+    "PLANT_FACTOR_KEYS",
+    "ControllerSpec",
+    "Design",
+    "build_closed_loop",
+    "design",
+    "design_vector",
+    "plant_arm",
+    "run_controller",
+]
 
 # [input.plant_factors]: the simulated arm's value = factor x the scenario's (the controller is designed
 # and runs on the scenario's arm), per link
@@ -33,28 +41,28 @@ PLANT_FACTOR_KEYS = ("EI", "mass_per_length", "tip_mass", "tip_inertia", "hub_in
 
 @dataclass
 class ControllerSpec:
-    kind: str                      # "imc" | "rlc"
+    kind: str  # "imc" | "rlc"
     path: PolynomialPath
     KP: np.ndarray
     KD: np.ndarray
     fast_design: str = "lqr"
     q_weight: float = 1.0
     r_weight: float = 1.0
-    poles: Optional[np.ndarray] = None
-    observer_poles: Optional[np.ndarray] = None
+    poles: np.ndarray | None = None
+    observer_poles: np.ndarray | None = None
     observer_factor: float = 2.0
     observer_placement: str = "yt"  # "yt": scipy place_poles (Yang-Tits); "modal": one pole pair per mode
-    schedule_joint: int = 1        # 0-based
+    schedule_joint: int = 1  # 0-based
     schedule_range: tuple = (0.0, 0.0)
     schedule_points: int = 1
-    actuators: List[int] = field(default_factory=list)   # 0-based
-    saturation: Optional[np.ndarray] = None
-    noise: Optional[np.ndarray] = None   # std of theta (r), theta' (r), Lambda (nL) measurements
+    actuators: list[int] = field(default_factory=list)  # 0-based
+    saturation: np.ndarray | None = None
+    noise: np.ndarray | None = None  # std of theta (r), theta' (r), Lambda (nL) measurements
     noise_seed: int = 0
-    plant_factors: Dict[str, np.ndarray] = field(default_factory=dict)   # model error, see plant_arm
-    sample_time: Optional[float] = None    # sampled-data controller (runtime/control/sampled.py); None: continuous
-    delay_samples: int = 0                 # 0 | 1 samples of computation delay (sampled-data only)
-    resolution: Optional[np.ndarray] = None   # quantisation step of each measurement (0: none; sampled-data only)
+    plant_factors: dict[str, np.ndarray] = field(default_factory=dict)  # model error, see plant_arm
+    sample_time: float | None = None  # sampled-data controller (runtime/control/sampled.py); None: continuous
+    delay_samples: int = 0  # 0 | 1 samples of computation delay (sampled-data only)
+    resolution: np.ndarray | None = None  # quantisation step of each measurement (0: none; sampled-data only)
 
 
 def plant_arm(arm, spec: ControllerSpec):
@@ -63,23 +71,28 @@ def plant_arm(arm, spec: ControllerSpec):
     if not spec.plant_factors:
         return arm
     from dataclasses import replace
+
     from ..model.arm import Arm
-    links = [replace(lk, **{k: getattr(lk, k) * float(f[i]) for k, f in spec.plant_factors.items()})
-             for i, lk in enumerate(arm.links)]
+
+    links = [
+        replace(lk, **{k: getattr(lk, k) * float(f[i]) for k, f in spec.plant_factors.items()})
+        for i, lk in enumerate(arm.links)
+    ]
     return Arm(links, gravity=arm.gravity, hub_inertia=arm.hub_inertia, model=arm.model)
 
 
 # ------------------------------------------------------------------------------------------ design
 
+
 @dataclass
 class Design:
     mu: float
     eps: float
-    grid: np.ndarray              # schedule points of the scheduled joint (relative angle)
-    Kc: np.ndarray                # (points, r, 2 nL)
-    Ko: np.ndarray                # (points, 2 nL, nL)
-    controller_poles: List[np.ndarray]
-    observer_poles: List[np.ndarray]
+    grid: np.ndarray  # schedule points of the scheduled joint (relative angle)
+    Kc: np.ndarray  # (points, r, 2 nL)
+    Ko: np.ndarray  # (points, 2 nL, nL)
+    controller_poles: list[np.ndarray]
+    observer_poles: list[np.ndarray]
 
 
 def _operating_q(arm, spec, value):
@@ -91,6 +104,7 @@ def _operating_q(arm, spec, value):
 def design(arm, spec: ControllerSpec) -> Design:
     """``mu`` and the scheduled fast gains; raises if any operating point is not stabilized."""
     from ..model.numeric import NumericModel
+
     nm = NumericModel(arm)
     r, nq = arm.r, arm.nq
     nL = nq - r
@@ -120,8 +134,10 @@ def design(arm, spec: ControllerSpec) -> Design:
             K = place_poles(Az, Bz, spec.poles, method="YT").gain_matrix
         cl = np.linalg.eigvals(Az - Bz @ K)
         if np.max(cl.real) >= 0:
-            raise DesignError(f"input.fast: the fast loop is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad "
-                       f"(eigenvalues {np.round(cl, 4).tolist()})")
+            raise DesignError(
+                f"input.fast: the fast loop is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad "
+                f"(eigenvalues {np.round(cl, 4).tolist()})"
+            )
         obs = spec.observer_poles if spec.observer_poles is not None else spec.observer_factor * cl
         if spec.observer_placement == "modal":
             Ko = modal_observer_gain(J[r:, r:] @ KLL / mu, obs)
@@ -129,7 +145,9 @@ def design(arm, spec: ControllerSpec) -> Design:
             Ko = place_poles(Az.T, Cz.T, _distinct(obs), method="YT").gain_matrix.T
         ol = np.linalg.eigvals(Az - Ko @ Cz)
         if np.max(ol.real) >= 0:
-            raise DesignError(f"input.fast: the observer is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad")
+            raise DesignError(
+                f"input.fast: the observer is not Hurwitz at joint {spec.schedule_joint + 1} = {v:.4g} rad"
+            )
         Kfull = np.zeros((r, 2 * nL))
         Kfull[spec.actuators] = K
         Kc_t.append(Kfull)
@@ -195,6 +213,7 @@ def _distinct(poles):
 
 # ------------------------------------------------------------------------------------- closed loop
 
+
 def _poly_path_sx(ca, t, path: PolynomialPath, lean: bool = True):
     """``r x 5`` SX matrix of r_d and its derivatives 1..4 at time ``t`` (held after the duration).
     ``lean=False``: the graph as first written (everything per entry, a division by ``T^k``)."""
@@ -244,7 +263,7 @@ def _poly_path_sx(ca, t, path: PolynomialPath, lean: bool = True):
 
 def _interp(ca, x, grid, table):
     """Piecewise-linear interpolation of ``table[k]`` (numbers, or SX inputs) at ``x``, held at the ends."""
-    const = lambda T: T if isinstance(T, ca.SX) else ca.DM(T)  # noqa: E731
+    const = lambda T: T if isinstance(T, ca.SX) else ca.DM(T)
     if len(grid) == 1:
         return const(table[0])
     h = float(grid[1] - grid[0])
@@ -266,27 +285,36 @@ def _design_symbols(ca, d, points, r, nL):
     """``mu``, the ``Kc`` and ``Ko`` tables as SX slices of ``d`` (the layout of ``design_vector``)."""
     k, Kc, Ko = 1, [], []
     for _ in range(points):
-        Kc.append(ca.reshape(d[k:k + r * 2 * nL], r, 2 * nL))
+        Kc.append(ca.reshape(d[k : k + r * 2 * nL], r, 2 * nL))
         k += r * 2 * nL
     for _ in range(points):
-        Ko.append(ca.reshape(d[k:k + 2 * nL * nL], 2 * nL, nL))
+        Ko.append(ca.reshape(d[k : k + 2 * nL * nL], 2 * nL, nL))
         k += 2 * nL * nL
     return d[0], Kc, Ko
 
 
-def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, full_state: bool = False,
-                      plant_first_order: bool = False, design_input: bool = False, with_law: bool = False,
-                      lean: bool = True):
+def build_closed_loop(
+    arm,
+    spec: ControllerSpec,
+    des: Design,
+    model_name: str,
+    full_state: bool = False,
+    plant_first_order: bool = False,
+    design_input: bool = False,
+    with_law: bool = False,
+    lean: bool = True,
+):
     """SX functions ``rhs(X, t, p, noise) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
     of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer.
     ``design_input``: ``p`` is the controller's arm parameter vector, ``design_vector(des)`` (``mu`` and the
     gain tables are inputs, not constants, so one compiled loop serves every arm of a topology), then
     the simulated plant's parameter vector (``plant_arm``; the same as the first without model error)."""
     import casadi as ca
+
+    from ..backends.casadi_backend import casadi_functions
     from .loopgraph import spd_solve
     from .manifold import controller_terms, linearized_model
 
-    from ..backends.casadi_backend import casadi_functions
     fns = casadi_functions(model_name)
     r, nq = arm.r, arm.nq
     nL = nq - r
@@ -303,17 +331,17 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
     if design_input:
         n_d = design_vector(des).size
         p = ca.SX.sym("p", 2 * n_par + n_d)
-        mu, Kc_tab, Ko_tab = _design_symbols(ca, p[n_par:n_par + n_d], len(des.grid), r, nL)
+        mu, Kc_tab, Ko_tab = _design_symbols(ca, p[n_par : n_par + n_d], len(des.grid), r, nL)
         sqrt_mu = ca.sqrt(mu)
-        p_arm, p_plant = p[:n_par], p[n_par + n_d:]
+        p_arm, p_plant = p[:n_par], p[n_par + n_d :]
     else:
         p = ca.SX.sym("p", n_par)
         mu, Kc_tab, Ko_tab, sqrt_mu, p_arm, p_plant = des.mu, des.Kc, des.Ko, np.sqrt(des.mu), p, p
-    noise = ca.SX.sym("noise", 2 * r + nL)   # measurement noise, added to theta, theta', Lambda
-    q, qd, zh = X[:nq], X[nq:2 * nq], X[2 * nq:]
-    th, dth, lam = q[:r] + noise[:r], qd[:r] + noise[r:2 * r], q[r:] + noise[2 * r:]
+    noise = ca.SX.sym("noise", 2 * r + nL)  # measurement noise, added to theta, theta', Lambda
+    q, qd, zh = X[:nq], X[nq : 2 * nq], X[2 * nq :]
+    th, dth, lam = q[:r] + noise[:r], qd[:r] + noise[r : 2 * r], q[r:] + noise[2 * r :]
     rd_at = _poly_path_sx(ca, t, spec.path, lean=lean)
-    rdv = ca.SX.sym("rd", r * 5)   # r_d and its derivatives at t: substituted below, or a law input
+    rdv = ca.SX.sym("rd", r * 5)  # r_d and its derivatives at t: substituted below, or a law input
     rd = ca.reshape(rdv, r, 5)
     T = terms(theta=th, dtheta=dth, Lambda=lam, rd=rd, p=p_arm, KP=spec.KP, KD=spec.KD, mu=mu)
     eps2 = 1.0 / mu
@@ -325,10 +353,11 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         h1 = T["h10"]
     y = lam / eps2 - h1
     sched = th[spec.schedule_joint]
-    Kc, Ko = ca.SX.sym("Kc", r, 2 * nL), ca.SX.sym("Ko", 2 * nL, nL)   # the scheduled gains (below)
+    Kc, Ko = ca.SX.sym("Kc", r, 2 * nL), ca.SX.sym("Ko", 2 * nL, nL)  # the scheduled gains (below)
     gains = ca.vertcat(ca.vec(Kc), ca.vec(Ko))
-    gains_at = ca.vertcat(ca.vec(ca.SX(_interp(ca, sched, des.grid, Kc_tab))),
-                          ca.vec(ca.SX(_interp(ca, sched, des.grid, Ko_tab))))
+    gains_at = ca.vertcat(
+        ca.vec(ca.SX(_interp(ca, sched, des.grid, Kc_tab))), ca.vec(ca.SX(_interp(ca, sched, des.grid, Ko_tab)))
+    )
     Az, Bz = T["Az"], T["Bz"]
     Bz_used = ca.horzcat(*[Bz[:, j] if j in spec.actuators else ca.SX.zeros(2 * nL, 1) for j in range(r)])
     Cz = ca.horzcat(ca.SX.eye(nL), ca.SX.zeros(nL, nL))
@@ -357,6 +386,7 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         def first_order(ex):
             lin = ca.jtimes(ex, lam_s, q[r:]) + ca.jtimes(ex, dlam_s, qd[r:])
             return ca.substitute(ca.substitute(ex + lin, lam_s, z0), dlam_s, z0)
+
         Mp = ca.reshape(first_order(ca.vec(Mf(qs, qds, p_plant))), nq, nq)
         Fp = first_order(Ff(qs, qds, p_plant))
         qdd = ca.solve(Mp, Bq @ tau - Fp - K @ q)
@@ -365,18 +395,30 @@ def build_closed_loop(arm, spec: ControllerSpec, des: Design, model_name: str, f
         solve = (lambda A, b: spd_solve(ca, A, b)) if lean else ca.solve
         qdd = solve(Mf(qm, qd, p_plant), Bq @ tau - Ff(qm, qd, p_plant) - K @ q)
     xdot = ca.vertcat(qd, qdd, zh_dot)
-    at = lambda v: ca.substitute([v], [gains, rdv], [gains_at, ca.vec(rd_at)])[0]  # noqa: E731
+    at = lambda v: ca.substitute([v], [gains, rdv], [gains_at, ca.vec(rd_at)])[0]
     rhs = ca.Function("rhs", [X, t, p, noise], [at(xdot)])
     chord = fns["chord"](q, qd, p_plant)  # the measured output of the simulated arm
-    outputs = ca.Function("outputs", [X, t, p], [ca.substitute(at(v), noise, ca.SX.zeros(2 * r + nL)) for v in
-                                                 (tau, chord, rd[:, 0], T["r_manifold"], T["tau0"], T["tau2"])],
-                          ["X", "t", "p"], ["tau", "r", "r_d", "r_manifold", "tau0", "tau2"])
+    outputs = ca.Function(
+        "outputs",
+        [X, t, p],
+        [
+            ca.substitute(at(v), noise, ca.SX.zeros(2 * r + nL))
+            for v in (tau, chord, rd[:, 0], T["r_manifold"], T["tau0"], T["tau2"])
+        ],
+        ["X", "t", "p"],
+        ["tau", "r", "r_d", "r_manifold", "tau0", "tau2"],
+    )
     if with_law:
         # the right-hand side with the scheduled gains [vec(Kc); vec(Ko)] and r_d(t) (column-major r x 5)
         # as inputs, and the path alone: the gains are looked up by interval and r_d is evaluated once
         # per stage time outside the law (see loopgraph.scheduled_rk4_chunk)
-        return rhs, outputs, nx, ca.Function("law", [X, t, p, noise, gains, rdv], [xdot]), \
-            ca.Function("path", [t], [ca.vec(rd_at)])
+        return (
+            rhs,
+            outputs,
+            nx,
+            ca.Function("law", [X, t, p, noise, gains, rdv], [xdot]),
+            ca.Function("path", [t], [ca.vec(rd_at)]),
+        )
     return rhs, outputs, nx
 
 
@@ -384,6 +426,7 @@ def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str):
     """``chunk(Xt, p, N) -> Xt`` advancing ``[X; t]`` by ``steps`` RK4 steps of ``dt`` (CasADi fold);
     column ``k`` of ``N`` is the measurement noise held over step ``k``."""
     import casadi as ca
+
     nn = rhs.size1_in(3)
     Xt, p, w = ca.SX.sym("Xt", nx + 1), ca.SX.sym("p", rhs.size1_in(2)), ca.SX.sym("w", nn)
     X, t = Xt[:nx], Xt[nx]
@@ -399,7 +442,7 @@ def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str):
     return ca.Function(name, [Xm, pm, Wm], [fold(Xm, ca.repmat(pm, 1, steps), Wm)])
 
 
-SAMPLES_PER_CALL = 100   # output samples advanced per call into the compiled loop
+SAMPLES_PER_CALL = 100  # output samples advanced per call into the compiled loop
 
 
 @dataclass
@@ -415,34 +458,41 @@ class ControllerRun:
     wall_time_s: float
     steps: int
     design: Design
-    cpu_time_s: float = 0.0   # the loop's CPU time (this thread), beside its wall time
-    samples: object = None    # sampled-data runs: the controller's inputs and outputs (sampled.SampledLog)
+    cpu_time_s: float = 0.0  # the loop's CPU time (this thread), beside its wall time
+    samples: object = None  # sampled-data runs: the controller's inputs and outputs (sampled.SampledLog)
 
 
-def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str = "c", progress=None,
-                   say=None, **diagnostics) -> ControllerRun:
+def run_controller(
+    arm, spec: ControllerSpec, sim, model_name: str, backend: str = "c", progress=None, say=None, **diagnostics
+) -> ControllerRun:
     """Closed loop over ``[0, t_final]`` (RK4, ``sim.dt``), sampled every ``output_dt``.
     ``diagnostics`` (``full_state``, ``plant_first_order``) go to ``build_closed_loop``."""
     say = say or (lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
     if sim.integrator != "rk4":
         raise DesignError("simulation.integrator: the closed-loop controllers integrate with 'rk4' (fixed step)")
     des = design(arm, spec)
-    fastest = max(max(np.abs(c).max() for c in des.controller_poles),
-                  max(np.abs(o).max() for o in des.observer_poles)) * np.sqrt(des.mu)
+    fastest = max(
+        max(np.abs(c).max() for c in des.controller_poles), max(np.abs(o).max() for o in des.observer_poles)
+    ) * np.sqrt(des.mu)
     # the open loop's bound (RK4's real-axis boundary is 2.785)
     from ..model.stability import RK4_MARGIN
+
     if fastest * sim.dt > RK4_MARGIN:
-        raise DesignError(f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 "
-                            f"needs dt < {RK4_MARGIN / fastest:.3g} s (got {sim.dt:g})")
+        raise DesignError(
+            f"simulation.dt: the fast closed-loop poles reach |s| = {fastest:.4g} rad/s, so RK4 "
+            f"needs dt < {RK4_MARGIN / fastest:.3g} s (got {sim.dt:g})"
+        )
     # mu and the gains enter as inputs: arms that differ only in their numbers share one compiled loop
-    rhs, outputs, nx, law, path = build_closed_loop(arm, spec, des, model_name, design_input=True, with_law=True,
-                                              **diagnostics)
+    _rhs, outputs, nx, law, path = build_closed_loop(
+        arm, spec, des, model_name, design_input=True, with_law=True, **diagnostics
+    )
     out_dt = sim.output_dt or sim.dt
-    k = max(1, int(round(out_dt / sim.dt)))
+    k = max(1, round(out_dt / sim.dt))
     if abs(k * sim.dt - out_dt) > 1e-9 * out_dt:
         raise DesignError(f"simulation.output_dt: must be a whole multiple of dt ({sim.dt:g}), got {out_dt:g}")
-    n_out = int(round(sim.t_final / (k * sim.dt)))
+    n_out = round(sim.t_final / (k * sim.dt))
     from .loopgraph import scheduled_rk4_chunk
+
     n_par, pts, nL = parameter_vector(arm).size, len(des.grid), arm.nq - arm.r
     kc0 = n_par + 1
     ko0 = kc0 + pts * arm.r * 2 * nL
@@ -460,32 +510,56 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
 
     if backend == "c":
         from .loopgraph import CompiledScheduledLoop
+
         say(f"closed loop ({spec.kind}) -> CasADi C code -> compile (cached)")
-        loop = CompiledScheduledLoop(law, path, nx, k, sim.dt, "imc_loop", des.grid, slice(kc0, ko0),
-                                     slice(ko0, ko0 + pts * 2 * nL * nL), spec.schedule_joint)
-        advance = lambda xt: loop.advance(xt, p, noise(), S)  # noqa: E731
+        loop = CompiledScheduledLoop(
+            law,
+            path,
+            nx,
+            k,
+            sim.dt,
+            "imc_loop",
+            des.grid,
+            slice(kc0, ko0),
+            slice(ko0, ko0 + pts * 2 * nL * nL),
+            spec.schedule_joint,
+        )
+        advance = lambda xt: loop.advance(xt, p, noise(), S)
     else:  # the same loop through CasADi's interpreter
-        chunk = scheduled_rk4_chunk(law, path, nx, k, sim.dt, "imc_chunk", des.grid, slice(kc0, ko0),
-                                    slice(ko0, ko0 + pts * 2 * nL * nL), spec.schedule_joint, samples=S)
-        advance = lambda xt: np.array(chunk(xt, p, noise())).T  # noqa: E731
+        chunk = scheduled_rk4_chunk(
+            law,
+            path,
+            nx,
+            k,
+            sim.dt,
+            "imc_chunk",
+            des.grid,
+            slice(kc0, ko0),
+            slice(ko0, ko0 + pts * 2 * nL * nL),
+            spec.schedule_joint,
+            samples=S,
+        )
+        advance = lambda xt: np.array(chunk(xt, p, noise())).T
     xt = np.zeros(nx + 1)
     if sim.initial_q is not None:
-        xt[:arm.nq] = sim.initial_q
+        xt[: arm.nq] = sim.initial_q
     if sim.initial_qd is not None:
-        xt[arm.nq:2 * arm.nq] = sim.initial_qd
+        xt[arm.nq : 2 * arm.nq] = sim.initial_qd
     traj = np.empty((n_out + 1, nx + 1))
     traj[0] = xt
     start, cpu = time.perf_counter(), time.thread_time()
     report = max(1, n_out // 20)
     i = 1
     while i <= n_out:
-        block = advance(xt)[:n_out + 1 - i]
-        traj[i:i + len(block)] = block
+        block = advance(xt)[: n_out + 1 - i]
+        traj[i : i + len(block)] = block
         bad = ~np.all(np.isfinite(block), axis=1)
         if bad.any():
             t_bad = (i + int(np.argmax(bad))) * k * sim.dt
-            raise FloatingPointError(f"the closed loop diverged at t = {t_bad:.4g} s (dt = {sim.dt:g} s; "
-                                     f"fast poles at |s| up to {max(np.abs(c).max() for c in des.controller_poles) * np.sqrt(des.mu):.3g} rad/s)")
+            raise FloatingPointError(
+                f"the closed loop diverged at t = {t_bad:.4g} s (dt = {sim.dt:g} s; "
+                f"fast poles at |s| up to {max(np.abs(c).max() for c in des.controller_poles) * np.sqrt(des.mu):.3g} rad/s)"
+            )
         if progress and (i + len(block) - 1) // report > (i - 1) // report:
             progress((i + len(block) - 1) / n_out)
         i += len(block)
@@ -496,14 +570,15 @@ def run_controller(arm, spec: ControllerSpec, sim, model_name: str, backend: str
     outs = outputs.map(t.size)(X.T, t[None, :], p)
     tau, rr, rdd, rman = (np.array(o).T for o in outs[:4])
     nq = arm.nq
-    return ControllerRun(t, X[:, :nq], X[:, nq:2 * nq], X[:, 2 * nq:], tau, rr, rdd, rman, wall, n_out * k, des, cpu)
+    return ControllerRun(t, X[:, :nq], X[:, nq : 2 * nq], X[:, 2 * nq :], tau, rr, rdd, rman, wall, n_out * k, des, cpu)
 
 
-def controller_metrics(run: ControllerRun, arm, ee: np.ndarray) -> Dict:
+def controller_metrics(run: ControllerRun, arm, ee: np.ndarray) -> dict:
     """Tracking metrics: max |e_i|, NMSE, max DADP, torque peaks (e = r - r_d, chord angles); ``ee`` the
     actual end-effector positions."""
     e = run.r - run.r_d
     from ..model.numeric import rigid_end_effector
+
     t = run.t
     # the desired end-effector path is the rigid forward kinematics of r_d
     dadp = np.linalg.norm(ee - rigid_end_effector([lk.length for lk in arm.links], run.r_d), axis=1)

@@ -15,18 +15,24 @@ Everything then follows in closed form: the stable modes by exact convolution (c
 by exact integration, ``x = T^-1 w`` and the torque (3-14).  Options: match the velocity and the
 displacement at segment ends (Remark 3.3), bring ``X_I`` to rest at ``t_f`` (Remark 3.4).
 """
+
 from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
-from typing import List, Optional
 
 import numpy as np
 
 from ..model.analysis import canonical_order
 
-__all__ = ["InternalDynamics", "internal_dynamics", "Redefinition", "redefine", "IllConditionedWarning",
-           "closed_loop_matrix"]
+__all__ = [
+    "IllConditionedWarning",
+    "InternalDynamics",
+    "Redefinition",
+    "closed_loop_matrix",
+    "internal_dynamics",
+    "redefine",
+]
 
 
 class IllConditionedWarning(UserWarning):
@@ -40,14 +46,14 @@ class InternalDynamics:
     C: np.ndarray
     CAB: float
     CA2: np.ndarray
-    T: np.ndarray          # w = T x
+    T: np.ndarray  # w = T x
     Tinv: np.ndarray
     AI: np.ndarray
     BI: np.ndarray
-    eig: np.ndarray        # eigenvalues of A_I (the transmission zeros)
-    G: np.ndarray          # eigenvectors (columns)
-    b: np.ndarray          # G^-1 B_I
-    unstable: np.ndarray   # mask: Re >= 0 (purely imaginary counted unstable)
+    eig: np.ndarray  # eigenvalues of A_I (the transmission zeros)
+    G: np.ndarray  # eigenvectors (columns)
+    b: np.ndarray  # G^-1 B_I
+    unstable: np.ndarray  # mask: Re >= 0 (purely imaginary counted unstable)
 
     @property
     def n(self) -> int:
@@ -74,8 +80,8 @@ def internal_dynamics(A, B, C, imaginary_tol: float = 1e-9) -> InternalDynamics:
     T = np.zeros((nx, nx))
     T[0, :nq] = Cq
     T[1, nq:] = Cq
-    T[2:2 + n, 1:nq] = np.eye(n)
-    T[2 + n:, nq + 1:] = np.eye(n)
+    T[2 : 2 + n, 1:nq] = np.eye(n)
+    T[2 + n :, nq + 1 :] = np.eye(n)
     Tinv = np.linalg.inv(T)
     CA2 = C @ A @ A
     Aw = T @ A @ Tinv
@@ -103,6 +109,7 @@ def closed_loop_matrix(A, B, kp: float, kd: float) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------- redefinition
+
 
 def _phi1(m, tau):
     """int_0^tau exp(m s) ds (m = 0 allowed)."""
@@ -137,10 +144,10 @@ def _conv(m, a, tau):
 class Segment:
     t0: float
     t1: float
-    m: np.ndarray           # exponents
-    c: np.ndarray           # coefficients
-    xi0: np.ndarray         # modal internal state at t0 (complex)
-    y0: float               # y~(t0), y~'(t0)
+    m: np.ndarray  # exponents
+    c: np.ndarray  # coefficients
+    xi0: np.ndarray  # modal internal state at t0 (complex)
+    y0: float  # y~(t0), y~'(t0)
     v0: float
     cond: float
 
@@ -150,7 +157,7 @@ class Redefinition:
     """The redefined output on every segment, evaluable at any time in ``[0, t_f]``."""
 
     dyn: InternalDynamics
-    segments: List[Segment]
+    segments: list[Segment]
     h: int
     t_final: float
     options: dict = field(default_factory=dict)
@@ -159,14 +166,19 @@ class Redefinition:
         starts = np.array([s.t0 for s in self.segments])
         return np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.segments) - 1)
 
-    def evaluate(self, t, segment: Optional[int] = None):
+    def evaluate(self, t, segment: int | None = None):
         """``dict`` of ``y, yd, ydd, x (N, nx), tau`` at times ``t`` (clipped to ``[0, t_f]``)."""
         t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.t_final)
         idx = np.full(t.shape, segment) if segment is not None else self._locate(t)
         d = self.dyn
         nx = d.A.shape[0]
-        out = {"y": np.empty(t.size), "yd": np.empty(t.size), "ydd": np.empty(t.size),
-               "x": np.empty((t.size, nx)), "xi": np.empty((t.size, d.eig.size), complex)}
+        out = {
+            "y": np.empty(t.size),
+            "yd": np.empty(t.size),
+            "ydd": np.empty(t.size),
+            "x": np.empty((t.size, nx)),
+            "xi": np.empty((t.size, d.eig.size), complex),
+        }
         for k in np.unique(idx):
             s = self.segments[k]
             sel = idx == k
@@ -199,12 +211,21 @@ class Redefinition:
         return np.array(jumps)
 
 
-def redefine(dyn: InternalDynamics, path, t_final: float, segments: int = 8, h: int = 2,
-             c_fast: float = 1e-4, c_slow: float = 1.0, match_velocity: bool = False,
-             rest_at_end: bool = False, cond_warn: float = 1e12) -> Redefinition:
+def redefine(
+    dyn: InternalDynamics,
+    path,
+    t_final: float,
+    segments: int = 8,
+    h: int = 2,
+    c_fast: float = 1e-4,
+    c_slow: float = 1.0,
+    match_velocity: bool = False,
+    rest_at_end: bool = False,
+    cond_warn: float = 1e12,
+) -> Redefinition:
     """Piece-wise redefinition of ``path``'s acceleration on ``segments`` equal segments of ``[0, t_f]``.
 
-    ``path(t, k, piece)`` gives the ``k``-th derivative of the desired output (``runtime.trajectories``).
+    ``path(t, k, piece)`` gives the ``k``-th derivative of the desired output (``flexlink.runtime.trajectories``).
     """
     if segments < 1 or h < 0:
         raise ValueError("segments must be >= 1 and h >= 0")
@@ -214,8 +235,11 @@ def redefine(dyn: InternalDynamics, path, t_final: float, segments: int = 8, h: 
     breaks = getattr(path, "breaks", [0.0, t_final])
     for b in breaks[1:-1]:
         if b < t_final and np.min(np.abs(bounds - b)) > 1e-9 * t_final:
-            warnings.warn(f"the desired acceleration has a break at t = {b:g} s inside a segment; the "
-                          "redefinition matches only the segment ends", stacklevel=2)
+            warnings.warn(
+                f"the desired acceleration has a break at t = {b:g} s inside a segment; the "
+                "redefinition matches only the segment ends",
+                stacklevel=2,
+            )
     unstable_idx = np.flatnonzero(dyn.unstable)
     # one real equation per real unstable eigenvalue, two (Re, Im) per conjugate pair
     rows_u = [i for i in unstable_idx if abs(dyn.eig[i].imag) <= 1e-12 * abs(dyn.eig[i]) or dyn.eig[i].imag > 0]
@@ -243,12 +267,16 @@ def redefine(dyn: InternalDynamics, path, t_final: float, segments: int = 8, h: 
         for i in rows_u:
             row = dyn.b[i] / (m - dyn.eig[i])
             target = xi[i]
-            Z.append(row.real); rhs.append(target.real)
+            Z.append(row.real)
+            rhs.append(target.real)
             if abs(dyn.eig[i].imag) > 1e-12 * abs(dyn.eig[i]):
-                Z.append(row.imag); rhs.append(target.imag)
+                Z.append(row.imag)
+                rhs.append(target.imag)
         if match_velocity:
-            Z.append(_phi1(m, dt)); rhs.append(float(np.ravel(path(t1, 1, piece=piece))[0]) - v0)
-            Z.append(_phi2(m, dt)); rhs.append(float(np.ravel(path(t1, 0, piece=piece))[0]) - y0 - v0 * dt)
+            Z.append(_phi1(m, dt))
+            rhs.append(float(np.ravel(path(t1, 1, piece=piece))[0]) - v0)
+            Z.append(_phi2(m, dt))
+            rhs.append(float(np.ravel(path(t1, 0, piece=piece))[0]) - y0 - v0 * dt)
         if rest_at_end and last:
             for i in range(dyn.eig.size):
                 a = dyn.eig[i]
@@ -257,10 +285,13 @@ def redefine(dyn: InternalDynamics, path, t_final: float, segments: int = 8, h: 
                 else:
                     row, target = dyn.b[i] * _conv(m, a, dt), -np.exp(a * dt) * xi[i]
                 if abs(a.imag) <= 1e-12 * abs(a):
-                    Z.append(row.real); rhs.append(np.real(target))
+                    Z.append(row.real)
+                    rhs.append(np.real(target))
                 elif a.imag > 0:
-                    Z.append(row.real); rhs.append(np.real(target))
-                    Z.append(row.imag); rhs.append(np.imag(target))
+                    Z.append(row.real)
+                    rhs.append(np.real(target))
+                    Z.append(row.imag)
+                    rhs.append(np.imag(target))
         Z = np.array(Z, float)
         rhs = np.array(rhs, float)
         if Z.shape[0] != Z.shape[1]:
@@ -278,14 +309,27 @@ def redefine(dyn: InternalDynamics, path, t_final: float, segments: int = 8, h: 
         xi = end["xi"][0]
         y0, v0 = float(end["y"][0]), float(end["yd"][0])
     if worst > cond_warn:
-        warnings.warn(f"output redefinition: the coefficient system is ill-conditioned (condition number "
-                      f"{worst:.3g} > {cond_warn:g}); use more segments or change c_fast/c_slow",
-                      IllConditionedWarning, stacklevel=2)
-    return Redefinition(dyn, segs, h, t_final, dict(segments=segments, c_fast=c_fast, c_slow=c_slow,
-                                                      match_velocity=match_velocity, rest_at_end=rest_at_end,
-                                                      condition_max=worst))
+        warnings.warn(
+            f"output redefinition: the coefficient system is ill-conditioned (condition number "
+            f"{worst:.3g} > {cond_warn:g}); use more segments or change c_fast/c_slow",
+            IllConditionedWarning,
+            stacklevel=2,
+        )
+    return Redefinition(
+        dyn,
+        segs,
+        h,
+        t_final,
+        {
+            "segments": segments,
+            "c_fast": c_fast,
+            "c_slow": c_slow,
+            "match_velocity": match_velocity,
+            "rest_at_end": rest_at_end,
+            "condition_max": worst,
+        },
+    )
 
 
 def _piece_of(breaks, t):
     return int(np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, max(len(breaks) - 2, 0)))
-

@@ -14,20 +14,20 @@ the same CSE'd expressions as the C), by algorithmic differentiation, which is e
 Why CasADi rather than sympy here: ``h10''`` of a two-link arm differentiates the model twice more;
 on the SX graph that costs a few thousand nodes and no simplification, and the same graph gives the
 ``casadi.Function`` (for optimization) and, through ``casadi.CodeGenerator``, the C of the closed
-loop. The numeric twin in ``runtime/imc_numeric.py`` evaluates the same formulas with numpy and
+loop. The numeric twin in ``runtime/verify/imc_numpy.py`` evaluates the same formulas with numpy and
 finite differences, and the tests compare the two.
 """
-from __future__ import annotations
 
-from typing import Dict
+from __future__ import annotations
 
 __all__ = ["controller_terms", "linearized_model"]
 
 
-def linearized_model(fns: Dict, nq: int):
+def linearized_model(fns: dict, nq: int):
     """``M(q), F(q, qd)`` of the linear model: ``M`` at ``q = 0``, ``F`` its
     Jacobian in ``qd`` at rest times ``qd`` (the damping); same call signatures as the nonlinear."""
     import casadi as ca
+
     q, qd, p = ca.SX.sym("q", nq), ca.SX.sym("qd", nq), ca.SX.sym("p", fns["mass_matrix"].size1_in(2))
     z = ca.SX.zeros(nq)
     M0 = fns["mass_matrix"](z, z, p)
@@ -36,8 +36,15 @@ def linearized_model(fns: Dict, nq: int):
     return (ca.Function("M_lin", [q, qd, p], [M0]), ca.Function("F_lin", [q, qd, p], [D @ qd]))
 
 
-def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant_first_angle: bool = False,
-                     spd: bool = True, fused: bool = True):
+def controller_terms(
+    fns: dict,
+    r: int,
+    nq: int,
+    linear: bool = False,
+    invariant_first_angle: bool = False,
+    spd: bool = True,
+    fused: bool = True,
+):
     """``casadi.Function`` ``imc_terms(theta, dtheta, Lambda, rd[r x 5], p, KP[r], KD[r], mu)``.
 
     Outputs (one per name in ``OUTPUTS``): ``tau0, tau2, h10, h10d, h10dd, h12, V, d, Ft2, r_manifold,
@@ -52,7 +59,9 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant
     of one sweep per argument; the same derivative, with one tangent per node instead of several.
     """
     import casadi as ca
+
     from .loopgraph import spd_inverse
+
     SX = ca.SX
     nL = nq - r
     if nL < 1:
@@ -76,7 +85,7 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant
     M = Mf(qm, qd, p)
     F = Ff(qm, qd, p)
     zero = SX.zeros(nL)
-    at0 = lambda ex: ca.substitute(ca.substitute(ex, lam, zero), dlam, zero)  # noqa: E731
+    at0 = lambda ex: ca.substitute(ca.substitute(ex, lam, zero), dlam, zero)
     M0, F0 = at0(M), at0(F)
     K = fns["stiffness"](SX.zeros(nq), SX.zeros(nq), p)
     KLL = K[r:, r:]
@@ -116,7 +125,7 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant
     #   d   = -Mtt0^-1 (M2)_tt a / 2
     #   h12 = -mu KLL^-1 (MLL0 h10'' + MtL0' V + (F_L)_2 / 2 + (M2)_Lt a / 2)
     # exactly; the literal forms lose digits to cancellation when M is ill-conditioned. The tests
-    # compare these with the literal formulas evaluated numerically (runtime/imc_numeric.py).
+    # compare these with the literal formulas evaluated numerically (runtime/verify/imc_numpy.py).
     M2tt, M2Lt = M2[:r, :r], M2[r:, :r]
     d = -ca.solve(Mtt0, M2tt @ a) / 2
     tau2 = Mtt0 @ V + M2tt @ a / 2 + MtL0 @ h10dd + Ft2h
@@ -125,10 +134,32 @@ def controller_terms(fns: Dict, r: int, nq: int, linear: bool = False, invariant
     r_man = th + eps2 * (W @ h10)
     Az = ca.vertcat(ca.horzcat(SX.zeros(nL, nL), SX.eye(nL)), ca.horzcat(-JLL0 @ KLL / mu, SX.zeros(nL, nL)))
     Bz = ca.vertcat(SX.zeros(nL, r), JtL0.T)
-    outs = dict(tau0=tau0, tau2=tau2, h10=h10, h10d=h10d, h10dd=h10dd, h12=h12, V=V, d=d, Ft2=2 * Ft2h,
-                r_manifold=r_man, Az=Az, Bz=Bz, W=W, Mtt0=Mtt0, MtL0=MtL0, M2=M2, J0=J0)
+    outs = {
+        "tau0": tau0,
+        "tau2": tau2,
+        "h10": h10,
+        "h10d": h10d,
+        "h10dd": h10dd,
+        "h12": h12,
+        "V": V,
+        "d": d,
+        "Ft2": 2 * Ft2h,
+        "r_manifold": r_man,
+        "Az": Az,
+        "Bz": Bz,
+        "W": W,
+        "Mtt0": Mtt0,
+        "MtL0": MtL0,
+        "M2": M2,
+        "J0": J0,
+    }
     outs = {k: at0(v) for k, v in outs.items()}  # no dependence on the internal lam/dlam symbols left
     names = list(outs)
-    f = ca.Function("imc_terms", [th, dth, lam_meas, rd, p, KP, KD, mu], [outs[k] for k in names],
-                    ["theta", "dtheta", "Lambda", "rd", "p", "KP", "KD", "mu"], names)
+    f = ca.Function(
+        "imc_terms",
+        [th, dth, lam_meas, rd, p, KP, KD, mu],
+        [outs[k] for k in names],
+        ["theta", "dtheta", "Lambda", "rd", "p", "KP", "KD", "mu"],
+        names,
+    )
     return f

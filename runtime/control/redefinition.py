@@ -2,21 +2,22 @@
 feedforward ``tau_d`` from the causal inversion of the LINEAR single link plus a joint PD on the
 redefined joint trajectory until ``t_f``, the joint PD alone afterwards (3-47), applied to the
 scenario's plant (linear or nonlinear numeric model)."""
+
 from __future__ import annotations
 
 import time
 import warnings
 from dataclasses import dataclass
-from typing import Dict
 
 import numpy as np
 
 from ..model.analysis import canonical_order, linear_second_order, linear_state_space
-from .inversion import IllConditionedWarning, closed_loop_matrix, internal_dynamics, redefine
 from ..model.numeric import NumericModel
 from ..sim.simulate import SimulationResult, integrate, output_times
+from .inversion import IllConditionedWarning, closed_loop_matrix, internal_dynamics, redefine
 
-__all__ = ["run_output_redefinition", "RedefinitionRun"]
+__all__ = ["RedefinitionRun", "run_output_redefinition"]
+
 
 @dataclass
 class RedefinitionRun:
@@ -25,7 +26,7 @@ class RedefinitionRun:
     y_desired: np.ndarray
     y_redefined: np.ndarray
     tau_ff: np.ndarray
-    summary: Dict
+    summary: dict
 
 
 def _plant(arm, compiled=None):
@@ -46,20 +47,22 @@ def _plant(arm, compiled=None):
             if fd(lib.ptr(qc), lib.ptr(qdc), lib.ptr(uu), lib.ptr(p), lib.ptr(out)):
                 raise FloatingPointError("the mass matrix is not positive definite")
             return out.copy()
+
         return f, "c"
     nm = NumericModel(arm)
     return (lambda q, qd, u: nm.forward_dynamics(q, qd, [u])[0]), "numeric"
 
 
-def _sampled(control, plant_fd, spec: Dict, sim, q0, qd0, t_out):
+def _sampled(control, plant_fd, spec: dict, sim, q0, qd0, t_out):
     """Sampled data: the law (feedforward + joint PD) evaluated at ``t_k = k Ts`` on the state there,
     its torque held (one sample late with ``delay_samples = 1``, zero before the first), the plant by
     RK4 at ``sim.dt`` (``Ts`` a whole multiple of it); ``(q, qd, tau, tau_ff, steps)`` at ``t_out``."""
     from .sampled import check_sample_time
+
     Ts = float(spec["sample_time"])
     ks = check_sample_time(Ts, sim.dt)
     dt, nq = sim.dt, q0.size
-    idx = np.rint(t_out / dt).astype(np.int64)     # plant step of each output row
+    idx = np.rint(t_out / dt).astype(np.int64)  # plant step of each output row
     total = int(idx[-1])
     n_samples = total // ks + 1
     x = np.concatenate([q0, qd0]).astype(float)
@@ -90,7 +93,7 @@ def _sampled(control, plant_fd, spec: Dict, sim, q0, qd0, t_out):
     return X[idx, :nq], X[idx, nq:], tau, tau_ff, total
 
 
-def run_output_redefinition(arm, spec: Dict, sim, progress=None, compiled=None, say=None) -> RedefinitionRun:
+def run_output_redefinition(arm, spec: dict, sim, progress=None, compiled=None, say=None) -> RedefinitionRun:
     """Invert on the linear model of ``arm`` (``inversion_modes`` modes), close the loop on ``arm``'s
     own model: the linear state space for ``model = "linear"``, else the nonlinear plant."""
     inv_arm = type(arm)(arm.with_links(modes=spec["inversion_modes"]).links, 0.0, arm.hub_inertia, "linear")
@@ -100,8 +103,17 @@ def run_output_redefinition(arm, spec: Dict, sim, progress=None, compiled=None, 
     t_f = path.duration
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        red = redefine(dyn, path, t_f, spec["segments"], spec["h"], spec["c_fast"], spec["c_slow"],
-                       spec["match_velocity"], spec["rest_at_end"])
+        red = redefine(
+            dyn,
+            path,
+            t_f,
+            spec["segments"],
+            spec["h"],
+            spec["c_fast"],
+            spec["c_slow"],
+            spec["match_velocity"],
+            spec["rest_at_end"],
+        )
     notes = [str(w.message) for w in caught]
     for w in caught:
         if issubclass(w.category, IllConditionedWarning) and say is not None:
@@ -120,7 +132,7 @@ def run_output_redefinition(arm, spec: Dict, sim, progress=None, compiled=None, 
     pre_tau, pre_th, pre_dth = pre["tau"], pre["x"][:, 0], pre["x"][:, nqi]
 
     def feedforward(t):
-        k = int(round(t / half))
+        k = round(t / half)
         if sim.integrator == "rk4" and k < grid.size and abs(grid[k] - t) <= 1e-9 * half:
             return pre_tau[k], pre_th[k], pre_dth[k]
         ev = red.evaluate([t])
@@ -146,19 +158,41 @@ def run_output_redefinition(arm, spec: Dict, sim, progress=None, compiled=None, 
     pulses = []
     if fr is not None and (fr.dry_friction > 0 or fr.pwc_torque):
         from .friction import StickSlipPlant, run_two_stage
+
         Mq, Dq, Kq, _ = linear_second_order(arm)
         plant_sf = StickSlipPlant(Mq, Dq, Kq, fr.dry_friction)
         inertia = float(Mq[0, 0])  # the arm's inertia about the hub, undeformed (I_h + link + tip bodies)
-        q, qd, tau_s, pulses = run_two_stage(plant_sf, lambda t, q_, qd_: control(t, q_, qd_)[0], t_f,
-                                             sim.t_final, sim.dt, theta_f, fr, inertia, q0, qd0, t_out)
+        q, qd, tau_s, pulses = run_two_stage(
+            plant_sf,
+            lambda t, q_, qd_: control(t, q_, qd_)[0],
+            t_f,
+            sim.t_final,
+            sim.dt,
+            theta_f,
+            fr,
+            inertia,
+            q0,
+            qd0,
+            t_out,
+        )
         steps = int(np.ceil(sim.t_final / sim.dt - 1e-9))
         tau_ff = np.array([control(t, q[k], qd[k])[1] for k, t in enumerate(t_out)])
         tau = tau_s
     elif spec.get("sample_time") is not None:
         q, qd, tau, tau_ff, steps = _sampled(control, plant_fd, spec, sim, q0, qd0, t_out)
     else:
-        Y, steps = integrate(rhs, np.concatenate([q0, qd0]), sim.t_final, t_out, sim.integrator, sim.dt,
-                             sim.rtol, sim.atol, breaks, progress)
+        Y, steps = integrate(
+            rhs,
+            np.concatenate([q0, qd0]),
+            sim.t_final,
+            t_out,
+            sim.integrator,
+            sim.dt,
+            sim.rtol,
+            sim.atol,
+            breaks,
+            progress,
+        )
         q, qd = Y[:, :nq], Y[:, nq:]
         u_tau = np.array([control(t, q[k], qd[k]) for k, t in enumerate(t_out)])
         tau, tau_ff = u_tau[:, 0], u_tau[:, 1]
@@ -175,35 +209,39 @@ def run_output_redefinition(arm, spec: Dict, sim, progress=None, compiled=None, 
     yd_grid = path(grid)[:, 0]
     ev_grid = red.evaluate(grid)
     desired_pt = L * np.column_stack([np.cos(y_des / L), np.sin(y_des / L)])
+
     def eigs(A_, B_):
         w = np.linalg.eigvals(closed_loop_matrix(A_, B_, kp, kd))
         w = w[canonical_order(w, descending=False)]
         return [[float(z.real), float(z.imag)] for z in w]
+
     closed = eigs(A, B)  # Appendix 3.III, on the model the inversion used
     summary = res.summary()
     ff_end = red.evaluate([t_f])["tau"][0]
-    summary.update({
-        "controller": "output_redefinition",
-        "plant": plant_path,
-        "inversion_modes": int(spec["inversion_modes"]),
-        "zeros": [[float(z.real), float(z.imag)] for z in dyn.eig],
-        "unstable_zeros": int(dyn.nu),
-        "exponentials_per_segment": int(red.segments[0].m.size),
-        "closed_loop_eigenvalues": closed,
-        "closed_loop_eigenvalues_plant": eigs(*linear_state_space(arm)[:2]),
-        "final_abs_error": float(abs(err[-1])),
-        "final_hub_error": float(theta_f - q[-1, 0]),
-        "torque_jump_max": float(red.torque_jumps().max()) if len(red.segments) > 1 else 0.0,
-        "torque_peak_feedforward": float(np.abs(ev_grid["tau"]).max()),
-        "torque_jump_at_t_f": float(abs(ff_end)),
-        "redefinition_error_index": float(np.abs(ev_grid["y"] - yd_grid).max() / np.abs(yd_grid).max()),
-        "redefinition_condition_max": float(red.options["condition_max"]),
-        "max_abs_error": [float(np.abs(err).max())],
-        "nmse": float(np.sqrt(np.trapezoid(err**2, t_out) / (t_out[-1] - t_out[0]))),
-        "max_dadp": float(np.linalg.norm(ee - desired_pt, axis=1).max()),
-        "max_abs_torque": [float(np.abs(tau).max())],
-        "trajectory_end": float(t_f),
-        "warnings": notes,
-        "pwc_pulses": pulses,
-    })
+    summary.update(
+        {
+            "controller": "output_redefinition",
+            "plant": plant_path,
+            "inversion_modes": int(spec["inversion_modes"]),
+            "zeros": [[float(z.real), float(z.imag)] for z in dyn.eig],
+            "unstable_zeros": int(dyn.nu),
+            "exponentials_per_segment": int(red.segments[0].m.size),
+            "closed_loop_eigenvalues": closed,
+            "closed_loop_eigenvalues_plant": eigs(*linear_state_space(arm)[:2]),
+            "final_abs_error": float(abs(err[-1])),
+            "final_hub_error": float(theta_f - q[-1, 0]),
+            "torque_jump_max": float(red.torque_jumps().max()) if len(red.segments) > 1 else 0.0,
+            "torque_peak_feedforward": float(np.abs(ev_grid["tau"]).max()),
+            "torque_jump_at_t_f": float(abs(ff_end)),
+            "redefinition_error_index": float(np.abs(ev_grid["y"] - yd_grid).max() / np.abs(yd_grid).max()),
+            "redefinition_condition_max": float(red.options["condition_max"]),
+            "max_abs_error": [float(np.abs(err).max())],
+            "nmse": float(np.sqrt(np.trapezoid(err**2, t_out) / (t_out[-1] - t_out[0]))),
+            "max_dadp": float(np.linalg.norm(ee - desired_pt, axis=1).max()),
+            "max_abs_torque": [float(np.abs(tau).max())],
+            "trajectory_end": float(t_f),
+            "warnings": notes,
+            "pwc_pulses": pulses,
+        }
+    )
     return RedefinitionRun(res, y, y_des, y_red, tau_ff, summary)

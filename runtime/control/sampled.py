@@ -1,4 +1,4 @@
-"""Sampled-data closed loop (issue 25): the plant continuous, the controller the exported C step.
+"""Sampled-data closed loop: the plant continuous, the controller the exported C step.
 
 ``[input] sample_time = Ts`` (a whole multiple of ``simulation.dt``): the plant runs by RK4 at
 ``simulation.dt`` with the torque held (zero-order hold); at every ``t_k = k Ts`` the measurements
@@ -8,6 +8,7 @@ exported sources (``export.CompiledStep``: the same files ``flexlink export-cont
 compiled in), whose torque is applied from ``t_k`` (``delay_samples = 0``) or from ``t_{k+1}``
 (``delay_samples = 1``, one sample of computation delay; zero torque before the first result).
 """
+
 from __future__ import annotations
 
 import time
@@ -18,7 +19,7 @@ import numpy as np
 from ..model.parameters import parameter_vector
 from .errors import DesignError
 
-__all__ = ["run_sampled", "SampledLog", "check_sample_time"]
+__all__ = ["SampledLog", "check_sample_time", "run_sampled"]
 
 
 @dataclass
@@ -27,6 +28,7 @@ class SampledLog:
     given (noise and quantisation included), ``u`` its torques, ``status`` its return codes;
     ``sources`` the exported files that were compiled and called (``{relative path: text}``),
     ``plan`` their ``export.ExportPlan``."""
+
     t: np.ndarray
     y: np.ndarray
     u: np.ndarray
@@ -37,7 +39,7 @@ class SampledLog:
 
 def check_sample_time(Ts: float, dt: float) -> int:
     """Steps of ``dt`` per sample; ``DesignError`` (one line) unless ``Ts`` is a whole multiple of ``dt``."""
-    ks = int(round(Ts / dt))
+    ks = round(Ts / dt)
     if ks < 1 or abs(ks * dt - Ts) > 1e-9 * Ts:
         raise DesignError(f"input.sample_time: must be a whole multiple of simulation.dt ({dt:g} s), got {Ts:g}")
     return ks
@@ -47,9 +49,11 @@ def _plant_sample(arm, model_name: str, p_plant, dt: float, ks: int):
     """``f(x, tau) -> X (2 nq, ks)``: ``ks`` RK4 steps of ``dt`` of the plant with ``tau`` held, every
     step's state (CasADi, the same model functions and solve as the continuous loop's plant)."""
     import casadi as ca
+
+    from ..backends.casadi_backend import casadi_functions
     from .loopgraph import spd_solve
     from .manifold import linearized_model
-    from ..backends.casadi_backend import casadi_functions
+
     fns = casadi_functions(model_name)
     nq, r = arm.nq, arm.r
     Mf, Ff = linearized_model(fns, nq) if arm.model == "linear" else (fns["mass_matrix"], fns["bias"])
@@ -73,45 +77,59 @@ def _plant_sample(arm, model_name: str, p_plant, dt: float, ks: int):
 def _outputs(arm, spec, des, model_name: str, p_plant):
     """``g(q, qd, t) -> (r chord, r_d, r_manifold)`` for the output rows (no noise)."""
     import casadi as ca
+
+    from ..backends.casadi_backend import casadi_functions
     from .imc import _poly_path_sx
     from .manifold import controller_terms
-    from ..backends.casadi_backend import casadi_functions
+
     fns = casadi_functions(model_name)
     nq, r = arm.nq, arm.r
     q, qd, t = ca.SX.sym("q", nq), ca.SX.sym("qd", nq), ca.SX.sym("t")
     rd = _poly_path_sx(ca, t, spec.path)
     terms = controller_terms(fns, r, nq, linear=arm.model == "linear", invariant_first_angle=not arm.gravity)
-    T = terms(theta=q[:r], dtheta=qd[:r], Lambda=q[r:], rd=rd, p=ca.DM(parameter_vector(arm)), KP=spec.KP,
-              KD=spec.KD, mu=float(des.mu))
+    T = terms(
+        theta=q[:r],
+        dtheta=qd[:r],
+        Lambda=q[r:],
+        rd=rd,
+        p=ca.DM(parameter_vector(arm)),
+        KP=spec.KP,
+        KD=spec.KD,
+        mu=float(des.mu),
+    )
     return ca.Function("outs", [q, qd, t], [fns["chord"](q, qd, ca.DM(p_plant)), rd[:, 0], T["r_manifold"]])
 
 
-def run_sampled(arm, spec, sim, model_name: str, backend: str = "c", progress=None, say=None) -> "ControllerRun":  # noqa: F821
+def run_sampled(arm, spec, sim, model_name: str, backend: str = "c", progress=None, say=None) -> ControllerRun:  # noqa: F821
     """The sampled-data run: a ``ControllerRun`` whose ``samples`` is the ``SampledLog``.
     ``backend``: ``"c"`` the plant's sample function generated to C by CasADi and compiled (cached),
     else CasADi's interpreter; the controller is always the exported C."""
     from .export import CompiledStep, plan
     from .imc import ControllerRun, design, plant_arm
+
     des = design(arm, spec)
     Ts = float(spec.sample_time)
     ks = check_sample_time(Ts, sim.dt)
     out_dt = sim.output_dt or sim.dt
-    ko = max(1, int(round(out_dt / sim.dt)))
+    ko = max(1, round(out_dt / sim.dt))
     if abs(ko * sim.dt - out_dt) > 1e-9 * out_dt:
         raise DesignError(f"simulation.output_dt: must be a whole multiple of dt ({sim.dt:g}), got {out_dt:g}")
-    n_out = int(round(sim.t_final / (ko * sim.dt)))
-    total = n_out * ko                       # plant steps
-    n_samples = total // ks + 1              # the last sample's torque is the one held at t_final
+    n_out = round(sim.t_final / (ko * sim.dt))
+    total = n_out * ko  # plant steps
+    n_samples = total // ks + 1  # the last sample's torque is the one held at t_final
     if say:
-        say(f"sampled-data loop ({spec.kind}, Ts = {Ts:g} s, delay {spec.delay_samples} sample(s)) -> "
-            "exported C controller -> compile (cached)")
+        say(
+            f"sampled-data loop ({spec.kind}, Ts = {Ts:g} s, delay {spec.delay_samples} sample(s)) -> "
+            "exported C controller -> compile (cached)"
+        )
     ctrl = CompiledStep(plan(arm, spec, des, model_name, Ts))
     p_plant = parameter_vector(plant_arm(arm, spec))
     plant = _plant_sample(arm, model_name, p_plant, sim.dt, ks)
     if backend == "c":
         from ..backends.casadi_backend import CasadiCompiled
+
         compiled = CasadiCompiled(plant)
-        plant = lambda x, u: compiled(x, u)[0]  # noqa: E731
+        plant = lambda x, u: compiled(x, u)[0]
     nq, r = arm.nq, arm.r
     ny = 2 * r + (nq - r)
     x = np.zeros(2 * nq)
@@ -133,7 +151,7 @@ def run_sampled(arm, spec, sim, model_name: str, backend: str = "c", progress=No
     start, cpu = time.perf_counter(), time.thread_time()
     report = max(1, n_samples // 20)
     for k in range(n_samples):
-        y = np.concatenate([x[:r], x[nq:nq + r], x[r:nq]])
+        y = np.concatenate([x[:r], x[nq : nq + r], x[r:nq]])
         if spec.noise is not None:
             y = y + spec.noise * rng.standard_normal(ny)
         q = res > 0
@@ -145,18 +163,19 @@ def run_sampled(arm, spec, sim, model_name: str, backend: str = "c", progress=No
         if spec.delay_samples == 0:
             held = u
         applied[k] = held
-        X = np.array(plant(x, held))        # (2 nq, ks)
-        states[k * ks + 1:(k + 1) * ks + 1] = X.T
+        X = np.array(plant(x, held))  # (2 nq, ks)
+        states[k * ks + 1 : (k + 1) * ks + 1] = X.T
         x = X[:, -1]
         if not np.all(np.isfinite(x)):
-            raise FloatingPointError(f"the sampled-data loop diverged at t = {(k + 1) * Ts:.4g} s "
-                                     f"(Ts = {Ts:g} s, dt = {sim.dt:g} s)")
+            raise FloatingPointError(
+                f"the sampled-data loop diverged at t = {(k + 1) * Ts:.4g} s (Ts = {Ts:g} s, dt = {sim.dt:g} s)"
+            )
         if spec.delay_samples == 1:
             held = u
         if progress and (k + 1) % report == 0:
             progress((k + 1) / n_samples)
     wall, cpu = time.perf_counter() - start, time.thread_time() - cpu
-    j = np.arange(n_out + 1) * ko             # plant step index of each output row
+    j = np.arange(n_out + 1) * ko  # plant step index of each output row
     t = j * sim.dt
     X = states[j]
     tau = applied[j // ks]

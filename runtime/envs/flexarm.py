@@ -9,10 +9,12 @@ held), the same numpy expressions.
 State ``x = [theta (r), lambda (sum modes), dtheta (r), dlambda]``: relative joint angles (rad), modal
 amplitudes (m: each mode shape is 1 at its link's tip) and their rates.  See docs/gym.md.
 """
+
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Optional, Sequence, Tuple
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -21,7 +23,7 @@ from ..app.scenario import Scenario, ScenarioError
 from ..backends.compiled import CompiledModel
 from ..model.stability import RK4_MARGIN, fastest_rate
 
-__all__ = ["TASKS", "OBSERVATIONS", "DEFAULT_WEIGHTS", "FlexArmTask", "FlexArmEnv", "FlexArmVectorEnv"]
+__all__ = ["DEFAULT_WEIGHTS", "OBSERVATIONS", "TASKS", "FlexArmEnv", "FlexArmTask", "FlexArmVectorEnv"]
 
 TASKS = ("reach", "rest_to_rest", "track")
 OBSERVATIONS = ("modes", "tips")
@@ -59,11 +61,23 @@ class FlexArmTask:
     Every method takes rows (one per environment); see ``FlexArmEnv`` for the arguments.
     """
 
-    def __init__(self, scenario, task: str = "reach", control_period: float = 1e-3,
-                 episode_time: Optional[float] = None, torque_limit=None, observation: str = "modes",
-                 substeps: Optional[int] = None, target: Any = "scenario", target_range: float = 1.0,
-                 initial_noise: float = 0.0, angle_limit: float = 2 * math.pi, rate_limit: float = 1000.0,
-                 deflection_limit: float = 0.1, reward_weights: Optional[Dict[str, float]] = None):
+    def __init__(
+        self,
+        scenario,
+        task: str = "reach",
+        control_period: float = 1e-3,
+        episode_time: float | None = None,
+        torque_limit=None,
+        observation: str = "modes",
+        substeps: int | None = None,
+        target: Any = "scenario",
+        target_range: float = 1.0,
+        initial_noise: float = 0.0,
+        angle_limit: float = 2 * math.pi,
+        rate_limit: float = 1000.0,
+        deflection_limit: float = 0.1,
+        reward_weights: dict[str, float] | None = None,
+    ):
         sc = scenario if isinstance(scenario, Scenario) else load_checked(scenario)
         if task not in TASKS:
             raise ScenarioError(f"task: must be one of {', '.join(TASKS)}, got {task!r}")
@@ -77,7 +91,7 @@ class FlexArmTask:
         self.nx = 2 * self.nq
         self.control_period = _positive("control_period", control_period)
         self.episode_time = _positive("episode_time", sc.simulation.t_final if episode_time is None else episode_time)
-        self.max_steps = max(1, int(math.ceil(self.episode_time / self.control_period - 1e-9)))
+        self.max_steps = max(1, math.ceil(self.episode_time / self.control_period - 1e-9))
         self.angle_limit = _positive("angle_limit", angle_limit)
         self.rate_limit = _positive("rate_limit", rate_limit)
         self.deflection_limit = _positive("deflection_limit", deflection_limit)
@@ -87,7 +101,7 @@ class FlexArmTask:
         # the step: RK4 substeps sized by the fastest mode, the same bound `simulate` checks up front
         q0 = np.zeros(self.nq) if sc.simulation.initial_q is None else np.asarray(sc.simulation.initial_q, float)
         self.fastest = fastest_rate(arm, q0)
-        need = max(1, int(math.ceil(self.control_period * self.fastest / RK4_MARGIN - 1e-12)))
+        need = max(1, math.ceil(self.control_period * self.fastest / RK4_MARGIN - 1e-12))
         if substeps is None:
             self.substeps = need
         else:
@@ -98,39 +112,44 @@ class FlexArmTask:
                 raise ScenarioError(
                     f"substeps: the arm's fastest mode has |s| = {self.fastest:.4g} rad/s, so RK4 needs a step "
                     f"below {RK4_MARGIN / self.fastest:.3g} s: at least {need} substeps of the control period "
-                    f"{self.control_period:g} s (got {self.substeps})")
+                    f"{self.control_period:g} s (got {self.substeps})"
+                )
         self.h = self.control_period / self.substeps
 
         self.limit = self._torque_limit(sc, torque_limit)
         self.cm = CompiledModel(arm)
         self.p = self.cm.p
-        self.x_initial = np.concatenate([q0, np.zeros(self.nq) if sc.simulation.initial_qd is None
-                                         else np.asarray(sc.simulation.initial_qd, float)])
+        self.x_initial = np.concatenate(
+            [q0, np.zeros(self.nq) if sc.simulation.initial_qd is None else np.asarray(sc.simulation.initial_qd, float)]
+        )
 
         # geometry: tip deflections w = W q, link lengths, the first frequency of each flexible link
         self.W = arm.tip_matrix()
         modes = np.array(arm.modes)
         self._flex = np.flatnonzero(modes > 0)  # links with modes, and where their modes start
         self._starts = (np.cumsum(modes) - modes)[self._flex]
-        self._phiL = self.W[:, self.r:].sum(axis=0)  # each modal column has one non-zero entry: its link's
+        self._phiL = self.W[:, self.r :].sum(axis=0)  # each modal column has one non-zero entry: its link's
         self.L = np.array([lk.length for lk in arm.links])
         self.omega1 = np.array([arm.link_frequencies(i)[0] if n else 1.0 for i, n in enumerate(arm.modes)])
         self.reach_radius = float(self.L.sum())
         self.weights = dict(DEFAULT_WEIGHTS[task])
         for k, v in (reward_weights or {}).items():
             if k not in self.weights:
-                raise ScenarioError(f"reward_weights.{k}: unknown term (the {task} task has "
-                                    f"{', '.join(self.weights)})")
+                raise ScenarioError(f"reward_weights.{k}: unknown term (the {task} task has {', '.join(self.weights)})")
             self.weights[k] = 0.0 if v == 0 else _positive(f"reward_weights.{k}", v)
 
         # bounds of the state (leaving them ends the episode: the model's range)
         r = self.r
-        link_of = np.concatenate([np.full(n, i) for i, n in enumerate(arm.modes)]).astype(int) \
-            if sum(arm.modes) else np.zeros(0, int)
+        link_of = (
+            np.concatenate([np.full(n, i) for i, n in enumerate(arm.modes)]).astype(int)
+            if sum(arm.modes)
+            else np.zeros(0, int)
+        )
         phiL = np.abs(self.W[link_of, r + np.arange(self.nq - r)]) if link_of.size else np.zeros(0)
         lam_max = self.deflection_limit * self.L[link_of] / np.maximum(phiL, 1e-3)
-        self.state_high = np.concatenate([np.full(r, self.angle_limit), lam_max, np.full(r, self.rate_limit),
-                                          lam_max * self.fastest])
+        self.state_high = np.concatenate(
+            [np.full(r, self.angle_limit), lam_max, np.full(r, self.rate_limit), lam_max * self.fastest]
+        )
         # tips: |w_i| = |sum_j phi_ij(L) lam_ij| <= sum_j |phi_ij(L)| lam_max_ij, so the tip bounds hold
         # whenever the state is inside its range
         self.w_max = np.zeros(r)
@@ -141,8 +160,9 @@ class FlexArmTask:
         if observation == "modes":
             state_hi = self.state_high
         else:
-            state_hi = np.concatenate([np.full(r, self.angle_limit), np.full(r, self.rate_limit), self.w_max,
-                                       self.w_max * self.fastest])
+            state_hi = np.concatenate(
+                [np.full(r, self.angle_limit), np.full(r, self.rate_limit), self.w_max, self.w_max * self.fastest]
+            )
         self.obs_high = np.concatenate([state_hi, self.target_high])
         self.stored_dim = 0 if task == "track" else self.target_dim  # track's target is the path at t
         self.obs_dim = self.obs_high.size
@@ -156,12 +176,15 @@ class FlexArmTask:
             return _vector("optimize.torque_limit", sc.raw["optimize"]["torque_limit"], r, positive=True)
         if sc.input.get("type") == "controller" and "saturation" in sc.input:
             return _vector("input.saturation", sc.input["saturation"], r, positive=True)
-        raise ScenarioError("torque_limit: the scenario has none ([optimize] torque_limit or [input] saturation); "
-                            "pass torque_limit= (N m per joint, > 0)")
+        raise ScenarioError(
+            "torque_limit: the scenario has none ([optimize] torque_limit or [input] saturation); "
+            "pass torque_limit= (N m per joint, > 0)"
+        )
 
     def _scenario_path(self, sc):
         """The scenario's rest-to-rest joint path: ``[input.trajectory]`` or the rigid inverse dynamics'."""
         from ..model.paths import RestToRest
+
         inp = sc.input
         if inp.get("type") == "rigid_inverse_dynamics":
             return RestToRest(inp["initial"], inp["final"], inp["duration"], int(inp["path"][4:]))
@@ -197,17 +220,19 @@ class FlexArmTask:
         else:
             self.path = self._scenario_path(sc)
             if self.path is None:
-                raise ScenarioError("input: the track task follows the scenario's path: [input] "
-                                    "rigid_inverse_dynamics, or a controller (imc, rlc) with [input.trajectory]")
+                raise ScenarioError(
+                    "input: the track task follows the scenario's path: [input] "
+                    "rigid_inverse_dynamics, or a controller (imc, rlc) with [input.trajectory]"
+                )
             self.target_dim = 2 * r
             self.target_high = np.concatenate([np.full(r, self.angle_limit), np.full(r, self.rate_limit)])
 
     # ------------------------------------------------------------------ episodes
-    def draw(self, rng: np.random.Generator) -> Tuple[np.ndarray, np.ndarray]:
+    def draw(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """``(x0 (nx,), target (target_dim,) or None for track)`` of a new episode from ``rng``."""
         x0 = self.x_initial.copy()
         if self.initial_noise:
-            x0[:self.r] += rng.uniform(-self.initial_noise, self.initial_noise, self.r)
+            x0[: self.r] += rng.uniform(-self.initial_noise, self.initial_noise, self.r)
         if self.task == "track":
             return x0, np.zeros(0)
         if self.fixed_target is not None:
@@ -216,10 +241,10 @@ class FlexArmTask:
         if self.task == "rest_to_rest":
             return x0, angles
         q = np.zeros(self.nq)
-        q[:self.r] = angles
+        q[: self.r] = angles
         return x0, self.cm.shadow(q)[0]  # the rigid arm's end effector at those joint angles
 
-    def reference(self, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    def reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Track: ``(theta_d, dtheta_d)`` (N, r) each at times ``t`` (N,)."""
         return self.path(t), self.path(t, 1)
 
@@ -242,18 +267,19 @@ class FlexArmTask:
         arithmetic for any number of rows, unlike a BLAS product)."""
         out = np.zeros((q.shape[0], self.r))
         if self._flex.size:
-            out[:, self._flex] = np.add.reduceat(q[:, self.r:] * self._phiL, self._starts, axis=1)
+            out[:, self._flex] = np.add.reduceat(q[:, self.r :] * self._phiL, self._starts, axis=1)
         return out
 
     def out_of_range(self, X: np.ndarray) -> np.ndarray:
         """Rows (N,) outside the model's range: a link whose tip deflection exceeds its length (the rule
         `simulate` stops on; a non-finite state is the C call's status), or a state outside the
         observation's bounds."""
-        tip = np.any(np.abs(self._deflection(X[:, :self.nq])) > self.L, axis=1)
+        tip = np.any(np.abs(self._deflection(X[:, : self.nq])) > self.L, axis=1)
         return tip | np.any(np.abs(X) > self.state_high, axis=1)
 
-    def reward(self, X: np.ndarray, ee: np.ndarray, a: np.ndarray, target: np.ndarray,
-               t: np.ndarray) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
+    def reward(
+        self, X: np.ndarray, ee: np.ndarray, a: np.ndarray, target: np.ndarray, t: np.ndarray
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """``(reward (N,), terms)``: ``terms`` the unweighted terms (N,) each, reward = -sum weight * term."""
         r, nq = self.r, self.nq
         q, qd = X[:, :nq], X[:, nq:]
@@ -261,7 +287,7 @@ class FlexArmTask:
         terms = {}
         if self.task == "reach":
             d = ee[:, :2] - target
-            terms["distance"] = (d[:, 0] ** 2 + d[:, 1] ** 2) / self.reach_radius ** 2
+            terms["distance"] = (d[:, 0] ** 2 + d[:, 1] ** 2) / self.reach_radius**2
         else:
             if self.task == "rest_to_rest":
                 th_d, thd_d = target, 0.0
@@ -269,7 +295,7 @@ class FlexArmTask:
                 th_d, thd_d = self.reference(t)
             terms["angle"] = np.sum((q[:, :r] - th_d) ** 2, axis=1)
             terms["rate"] = np.sum((qd[:, :r] - thd_d) ** 2, axis=1)
-        terms["vibration"] = np.sum((w ** 2 + (wd / self.omega1) ** 2) / self.L ** 2, axis=1)
+        terms["vibration"] = np.sum((w**2 + (wd / self.omega1) ** 2) / self.L**2, axis=1)
         terms["effort"] = np.sum(a * a, axis=1) / r
         reward = np.zeros(X.shape[0])
         for k, v in terms.items():
@@ -297,8 +323,17 @@ class _Stepper:
         lib, ffi = cm.lib, cm.lib.ffi
         self.fn = lib.fn("rk4_hold_batch")
         self._p = cm.p
-        self.args = (n, lib.ptr(self.X), lib.ptr(self.U), lib.ptr(self._p), 0, task.h, task.substeps,
-                     lib.ptr(self.EE), ffi.cast("int *", ffi.from_buffer(self.status)))
+        self.args = (
+            n,
+            lib.ptr(self.X),
+            lib.ptr(self.U),
+            lib.ptr(self._p),
+            0,
+            task.h,
+            task.substeps,
+            lib.ptr(self.EE),
+            ffi.cast("int *", ffi.from_buffer(self.status)),
+        )
 
     def step(self, a: np.ndarray) -> None:
         """Torques ``limit * clip(a, -1, 1)`` held over one control period for every row."""
@@ -307,11 +342,11 @@ class _Stepper:
 
 
 # ---------------------------------------------------------------------- Gymnasium classes
-import gymnasium as gym  # noqa: E402  (the optional dependency, after the task's plain numpy part)
-from gymnasium import spaces  # noqa: E402
-from gymnasium.utils import seeding  # noqa: E402
-from gymnasium.vector import AutoresetMode, VectorEnv  # noqa: E402
-from gymnasium.vector.utils import batch_space  # noqa: E402
+import gymnasium as gym
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 
 
 def _spaces(task: FlexArmTask):
@@ -335,8 +370,7 @@ class FlexArmEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, scenario, task: str = "reach", control_period: float = 1e-3, render_mode=None,
-                 **options):
+    def __init__(self, scenario, task: str = "reach", control_period: float = 1e-3, render_mode=None, **options):
         self.task = FlexArmTask(scenario, task, control_period, **options)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ScenarioError(f"render_mode: must be None or 'rgb_array', got {render_mode!r}")
@@ -351,7 +385,7 @@ class FlexArmEnv(gym.Env):
         t = np.array([self._steps * self.task.control_period])
         return self.task.observe(self._stepper.X, self._target, t)[0]
 
-    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None) -> Tuple[np.ndarray, dict]:
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         x0, target = self.task.draw(self.np_random)
         self._stepper.X[0] = x0
@@ -359,7 +393,7 @@ class FlexArmEnv(gym.Env):
         self._steps = 0
         return self._obs(), {"t": 0.0}
 
-    def step(self, action) -> Tuple[np.ndarray, float, bool, bool, dict]:
+    def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
         tk = self.task
         self._a[0] = _float_array(action, (tk.r,))
         self._stepper.step(self._a)
@@ -377,10 +411,11 @@ class FlexArmEnv(gym.Env):
         """The arm's state ``[q; qd]`` (a copy)."""
         return self._stepper.X[0].copy()
 
-    def render(self) -> Optional[np.ndarray]:
+    def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
         from .render import draw_arm
+
         return draw_arm(self.task, self._stepper.X[0], self._target[0], self._steps * self.task.control_period)
 
 
@@ -420,11 +455,14 @@ class FlexArmVectorEnv(VectorEnv):
             self._target[i] = target
             self._steps[i] = 0
 
-    def reset(self, *, seed=None, options: Optional[dict] = None) -> Tuple[np.ndarray, dict]:
+    def reset(self, *, seed=None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         n = self.num_envs
         if seed is not None:
-            seeds = [int(v) for v in seed] if isinstance(seed, (list, tuple, np.ndarray)) \
+            seeds = (
+                [int(v) for v in seed]
+                if isinstance(seed, (list, tuple, np.ndarray))
                 else [int(seed) + i for i in range(n)]
+            )
             if len(seeds) != n:
                 raise ValueError(f"seed: expected {n} seeds, got {len(seeds)}")
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
@@ -435,7 +473,7 @@ class FlexArmVectorEnv(VectorEnv):
         info = {"t": t.astype(float), "_t": np.ones(n, bool)}
         return self.task.observe(self._stepper.X, self._target, t), info
 
-    def step(self, actions) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         tk, n = self.task, self.num_envs
         a = _float_array(actions, (n, tk.r))
         resetting = self._autoreset.copy()

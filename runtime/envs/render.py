@@ -1,4 +1,5 @@
 """``render_mode="rgb_array"``: the deformed arm drawn with matplotlib (Agg), as an RGB array."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -17,7 +18,7 @@ def arm_polyline(arm, q: np.ndarray, points: int = 20) -> np.ndarray:
         n = arm.modes[i]
         x = np.linspace(0.0, lk.length, points + 1)[1:]
         if n:
-            lam = q[k:k + n]
+            lam = q[k : k + n]
             w = lam @ arm.shapes(i)(x)
             slope = float(lam @ arm.shapes(i)(np.array([lk.length]), 1)[:, 0])
         else:
@@ -37,7 +38,7 @@ def draw_arm(task, x: np.ndarray, target: np.ndarray, t: float, size=(320, 320))
     from matplotlib.figure import Figure
 
     arm, r = task.arm, task.r
-    q = x[:task.nq]
+    q = x[: task.nq]
     fig = Figure(figsize=(size[0] / 80, size[1] / 80), dpi=80)
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes([0.02, 0.02, 0.96, 0.96])

@@ -27,12 +27,13 @@ right); 95% intervals ``phi +- t_{0.975, N-k} se`` (exponentiated for the log-sc
 Identifiability: the eigenvalues of the information matrix normalised to a unit diagonal; below
 ``IDENTIFIABILITY_THRESHOLD`` the eigenvector names the combination the data cannot separate.
 """
+
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -40,7 +41,7 @@ from ..model.arm import Arm, mode_checks_skipped
 from ..model.parameters import parameter_vector
 from .sensitivity import SensitivityModel, fine_grid
 
-__all__ = ["Experiment", "Parameter", "FitResult", "fit", "IDENTIFIABILITY_THRESHOLD", "FD_STEP"]
+__all__ = ["FD_STEP", "IDENTIFIABILITY_THRESHOLD", "Experiment", "FitResult", "Parameter", "fit"]
 
 FD_STEP = np.finfo(float).eps ** (1 / 3)  # central differences of phi -> p (see the module's note)
 # a normalised information eigenvalue below this: some combination of the parameters is determined
@@ -53,9 +54,10 @@ POORLY_DETERMINED = 1.0  # relative standard error (log scale) beyond which a qu
 class Experiment:
     """One record: sample times ``t`` (N,), applied torques ``tau`` (N, r), the measured ``columns``
     (name -> (N,) values), the initial state ``x0`` (2 nq,) at ``t[0]``, a ``name`` for messages."""
+
     t: np.ndarray
     tau: np.ndarray
-    columns: Dict[str, np.ndarray]
+    columns: dict[str, np.ndarray]
     x0: np.ndarray
     name: str = "data"
 
@@ -63,55 +65,78 @@ class Experiment:
 @dataclass
 class Parameter:
     """A fitted quantity: ``path`` (its name), first ``guess``, ``log`` scale, optional bounds."""
+
     path: str
     guess: float
     log: bool = True
-    lower: Optional[float] = None
-    upper: Optional[float] = None
+    lower: float | None = None
+    upper: float | None = None
 
 
 @dataclass
 class FitResult:
     """What ``fit`` found.  Dicts are keyed by parameter path (estimates) or column name (residuals)."""
-    estimates: Dict[str, float]
-    std_errors: Dict[str, float]
-    ci95: Dict[str, List[float]]
-    correlation: Dict[str, Dict[str, float]]
-    residual_rms: Dict[str, float]
-    noise_sd: Dict[str, float]
-    noise_estimated: Dict[str, bool]
+
+    estimates: dict[str, float]
+    std_errors: dict[str, float]
+    ci95: dict[str, list[float]]
+    correlation: dict[str, dict[str, float]]
+    residual_rms: dict[str, float]
+    noise_sd: dict[str, float]
+    noise_estimated: dict[str, bool]
     iterations: int
     status: str
     message: str
     s2: float
     samples: int
-    warnings: List[str] = field(default_factory=list)
-    identifiability: Dict = field(default_factory=dict)
-    stages: List[Dict] = field(default_factory=list)
-    predictions: List[Dict[str, np.ndarray]] = field(default_factory=list, repr=False)
+    warnings: list[str] = field(default_factory=list)
+    identifiability: dict = field(default_factory=dict)
+    stages: list[dict] = field(default_factory=list)
+    predictions: list[dict[str, np.ndarray]] = field(default_factory=list, repr=False)
     fit_time_s: float = 0.0
-    residual_rms_validation: Optional[Dict[str, float]] = None
-    identified: Optional[dict] = field(default=None, repr=False)       # the raw scenario with the estimates
-    experiments: List[Experiment] = field(default_factory=list, repr=False)
-    validation_experiments: List[Experiment] = field(default_factory=list, repr=False)
-    validation_predictions: List[Dict[str, np.ndarray]] = field(default_factory=list, repr=False)
-    scenario_name: Optional[str] = None
-    engine: Optional[str] = None
-    max_step: Optional[float] = None
+    residual_rms_validation: dict[str, float] | None = None
+    identified: dict | None = field(default=None, repr=False)  # the raw scenario with the estimates
+    experiments: list[Experiment] = field(default_factory=list, repr=False)
+    validation_experiments: list[Experiment] = field(default_factory=list, repr=False)
+    validation_predictions: list[dict[str, np.ndarray]] = field(default_factory=list, repr=False)
+    scenario_name: str | None = None
+    engine: str | None = None
+    max_step: float | None = None
 
-    def summary(self) -> Dict:
+    def summary(self) -> dict:
         """The JSON-ready part (no arrays)."""
-        keys = ("estimates", "std_errors", "ci95", "correlation", "residual_rms", "noise_sd", "noise_estimated",
-                "iterations", "status", "message", "s2", "samples", "warnings", "identifiability", "stages",
-                "fit_time_s")
+        keys = (
+            "estimates",
+            "std_errors",
+            "ci95",
+            "correlation",
+            "residual_rms",
+            "noise_sd",
+            "noise_estimated",
+            "iterations",
+            "status",
+            "message",
+            "s2",
+            "samples",
+            "warnings",
+            "identifiability",
+            "stages",
+            "fit_time_s",
+        )
         return {k: getattr(self, k) for k in keys}
 
 
 class _Problem:
     """Residuals and Jacobian of the weighted output error over a set of experiments."""
 
-    def __init__(self, build_arm: Callable[[Sequence[float]], Arm], params: Sequence[Parameter],
-                 experiments: Sequence[Experiment], max_step: float, engine: str):
+    def __init__(
+        self,
+        build_arm: Callable[[Sequence[float]], Arm],
+        params: Sequence[Parameter],
+        experiments: Sequence[Experiment],
+        max_step: float,
+        engine: str,
+    ):
         self.build_arm, self.params, self.exps = build_arm, list(params), list(experiments)
         self.k = len(self.params)
         self.log = np.array([p.log for p in self.params])
@@ -120,10 +145,10 @@ class _Problem:
         self.sm = SensitivityModel(arm0, self.k, engine)
         self.grids = [fine_grid(e.t - e.t[0], e.tau, max_step) for e in self.exps]
         self.n_use = [e.t.size for e in self.exps]
-        self.sd: Dict[str, float] = {}
+        self.sd: dict[str, float] = {}
         self._cache = None
-        self._size: Optional[int] = None
-        self.failures: List[str] = []
+        self._size: int | None = None
+        self.failures: list[str] = []
 
     def phi0(self) -> np.ndarray:
         return np.array([math.log(p.guess) if p.log else p.guess for p in self.params])
@@ -174,10 +199,12 @@ class _Problem:
         for e, (h, u, idx), n in zip(self.exps, self.grids, self.n_use):
             m_end = idx[n - 1]
             S0 = np.zeros((self.sm.nx, self.k))
-            X, S = self.sm.simulate(e.x0, S0, h[:m_end], u[:m_end + 1], p, P)
+            X, S = self.sm.simulate(e.x0, S0, h[:m_end], u[: m_end + 1], p, P)
             if not np.all(np.isfinite(X)):
-                raise FloatingPointError(f"{e.name}: the simulation became non-finite at the parameters "
-                                         f"{dict(zip([q.path for q in self.params], self.values(phi)))}")
+                raise FloatingPointError(
+                    f"{e.name}: the simulation became non-finite at the parameters "
+                    f"{dict(zip([q.path for q in self.params], self.values(phi)))}"
+                )
             cols = list(e.columns)
             Y, dY = self.sm.outputs(X[idx[:n]], S[idx[:n]], p, P, cols)
             preds.append({c: Y[:, i] for i, c in enumerate(cols)})
@@ -190,9 +217,9 @@ class _Problem:
         self._cache = (phi.copy(), r, J)
         return (r, J, preds) if full else (r, J)
 
-    def column_residuals(self, phi) -> Dict[str, np.ndarray]:
+    def column_residuals(self, phi) -> dict[str, np.ndarray]:
         _, _, preds = self.evaluate(phi, full=True)
-        out: Dict[str, List[np.ndarray]] = {}
+        out: dict[str, list[np.ndarray]] = {}
         for e, pr, n in zip(self.exps, preds, self.n_use):
             for c in e.columns:
                 out.setdefault(c, []).append(pr[c] - e.columns[c][:n])
@@ -214,16 +241,26 @@ def _solve(prob: _Problem, phi, bounds, max_iter: int):
     scipy's first trust radius 1 (one log unit, a factor e, for the log-scaled quantities) instead of
     ``|phi_start|``, and ``x_scale = 1`` keeps the region measured in those units."""
     from scipy.optimize import least_squares
+
     lo, hi = bounds
     phi = np.minimum(np.maximum(np.asarray(phi, float), lo), hi)  # a first guess outside its bounds starts on them
-    res = least_squares(lambda z: prob.evaluate(phi + z)[0], np.zeros_like(phi),
-                        jac=lambda z: prob.evaluate(phi + z)[1], bounds=(lo - phi, hi - phi),
-                        method="trf", x_scale=1.0, max_nfev=max_iter, xtol=1e-10, ftol=1e-12, gtol=1e-10)
+    res = least_squares(
+        lambda z: prob.evaluate(phi + z)[0],
+        np.zeros_like(phi),
+        jac=lambda z: prob.evaluate(phi + z)[1],
+        bounds=(lo - phi, hi - phi),
+        method="trf",
+        x_scale=1.0,
+        max_nfev=max_iter,
+        xtol=1e-10,
+        ftol=1e-12,
+        gtol=1e-10,
+    )
     res.x = phi + res.x
     return res
 
 
-def _estimate_sd(resid: Dict[str, np.ndarray], k: int) -> Dict[str, float]:
+def _estimate_sd(resid: dict[str, np.ndarray], k: int) -> dict[str, float]:
     n_total = sum(v.size for v in resid.values())
     out = {}
     for c, v in resid.items():
@@ -232,10 +269,18 @@ def _estimate_sd(resid: Dict[str, np.ndarray], k: int) -> Dict[str, float]:
     return out
 
 
-def fit(build_arm: Callable[[Sequence[float]], Arm], params: Sequence[Parameter], experiments: Sequence[Experiment],
-        noise: Optional[Dict[str, float]] = None, max_step: float = 1e-3, engine: str = "casadi",
-        max_iter: int = 100, continuation: bool = True, min_window: int = 40,
-        say: Callable[[str], None] = lambda m: None) -> FitResult:
+def fit(
+    build_arm: Callable[[Sequence[float]], Arm],
+    params: Sequence[Parameter],
+    experiments: Sequence[Experiment],
+    noise: dict[str, float] | None = None,
+    max_step: float = 1e-3,
+    engine: str = "casadi",
+    max_iter: int = 100,
+    continuation: bool = True,
+    min_window: int = 40,
+    say: Callable[[str], None] = lambda m: None,
+) -> FitResult:
     """Fit ``params`` (the values ``build_arm`` turns into an ``Arm``) to ``experiments``.
 
     ``noise``: column -> standard deviation (columns not given are estimated from the residuals);
@@ -263,15 +308,24 @@ def fit(build_arm: Callable[[Sequence[float]], Arm], params: Sequence[Parameter]
             fractions.insert(0, fractions[0] / 2)
     stages, iterations, res = [], 0, None
     for frac in fractions:
-        prob.n_use = [max(min(n, min_window), int(math.ceil(frac * n))) for n in n_full]
+        prob.n_use = [max(min(n, min_window), math.ceil(frac * n)) for n in n_full]
         prob._cache, prob._size = None, None
         res = _solve(prob, phi, bounds, max_iter)
         phi = res.x
         iterations += int(res.nfev)
-        stages.append({"fraction": frac, "samples": int(sum(prob.n_use)), "evaluations": int(res.nfev),
-                       "status": int(res.status), "cost": float(res.cost)})
-        say(f"identify: stage {len(stages)}/{len(fractions)} ({100 * frac:.1f}% of the data): "
-            f"{res.nfev} evaluations, cost {res.cost:.6g}")
+        stages.append(
+            {
+                "fraction": frac,
+                "samples": int(sum(prob.n_use)),
+                "evaluations": int(res.nfev),
+                "status": int(res.status),
+                "cost": float(res.cost),
+            }
+        )
+        say(
+            f"identify: stage {len(stages)}/{len(fractions)} ({100 * frac:.1f}% of the data): "
+            f"{res.nfev} evaluations, cost {res.cost:.6g}"
+        )
     estimated = [c for c in columns if c not in noise]
     for _ in range(5 if estimated else 0):  # reweight by the residuals' own noise level until it settles
         new = _estimate_sd(prob.column_residuals(phi), k)
@@ -284,8 +338,16 @@ def fit(build_arm: Callable[[Sequence[float]], Arm], params: Sequence[Parameter]
         res = _solve(prob, phi, bounds, max_iter)
         phi = res.x
         iterations += int(res.nfev)
-        stages.append({"fraction": 1.0, "samples": int(sum(prob.n_use)), "evaluations": int(res.nfev),
-                       "status": int(res.status), "cost": float(res.cost), "reweighted": True})
+        stages.append(
+            {
+                "fraction": 1.0,
+                "samples": int(sum(prob.n_use)),
+                "evaluations": int(res.nfev),
+                "status": int(res.status),
+                "cost": float(res.cost),
+                "reweighted": True,
+            }
+        )
     prob._cache = None
     r, J, preds = prob.evaluate(phi, full=True)
     out = _statistics(prob, phi, r, J, res)
@@ -302,11 +364,12 @@ def fit(build_arm: Callable[[Sequence[float]], Arm], params: Sequence[Parameter]
 
 def _statistics(prob: _Problem, phi, r, J, res) -> FitResult:
     from scipy.stats import t as student
+
     names = [p.path for p in prob.params]
     k, N = prob.k, r.size
     dof = max(N - k, 1)
     s2 = float(r @ r / dof)
-    warnings: List[str] = []
+    warnings: list[str] = []
     # SVD of the weighted Jacobian: cov = s2 V diag(1/sigma^2) V'; a singular value below
     # sigma_max * N * eps is numerically zero (the information matrix is singular to rounding)
     _, sig, Vt = np.linalg.svd(J, full_matrices=False)
@@ -320,7 +383,7 @@ def _statistics(prob: _Problem, phi, r, J, res) -> FitResult:
     # identifiability: information normalised to a unit diagonal
     info = J.T @ J
     d = np.sqrt(np.diag(info))
-    ident: Dict = {}
+    ident: dict = {}
     if np.all(d > 0):
         Nrm = info / np.outer(d, d)
         ev, V = np.linalg.eigh(Nrm)
@@ -336,10 +399,12 @@ def _statistics(prob: _Problem, phi, r, J, res) -> FitResult:
                 parts.append(f"{names[j]} by {amount}")
             combo = ", ".join(parts)
             ident["unidentifiable_direction"] = {names[j]: float(direc[j]) for j in range(k)}
-            warnings.append(f"the data cannot separate {', '.join(names[j] for j in range(k) if abs(direc[j]) >= 0.05)}: "
-                            f"changing {combo} a common small amount changes the fit by almost nothing "
-                            f"(normalised information eigenvalue {ev[0]:.2e} < {IDENTIFIABILITY_THRESHOLD:g}); "
-                            "fix one of them or add data that excites them differently")
+            warnings.append(
+                f"the data cannot separate {', '.join(names[j] for j in range(k) if abs(direc[j]) >= 0.05)}: "
+                f"changing {combo} a common small amount changes the fit by almost nothing "
+                f"(normalised information eigenvalue {ev[0]:.2e} < {IDENTIFIABILITY_THRESHOLD:g}); "
+                "fix one of them or add data that excites them differently"
+            )
     else:
         zero = [names[j] for j in range(k) if d[j] == 0]
         warnings.append(f"the data do not depend on {', '.join(zero)} at all (zero sensitivity)")
@@ -349,9 +414,11 @@ def _statistics(prob: _Problem, phi, r, J, res) -> FitResult:
     poor = [j for j in range(k) if prob.log[j] and not se_phi[j] <= POORLY_DETERMINED]
     if poor:
         ident["poorly_determined"] = [names[j] for j in poor]
-        warnings.append("the data hardly determine " + ", ".join(
-            f"{names[j]} (relative standard error {se_phi[j]:.3g})" for j in poor)
-            + ": fix it at a known value, or add data that excite it; the other estimates may be biased by it")
+        warnings.append(
+            "the data hardly determine "
+            + ", ".join(f"{names[j]} (relative standard error {se_phi[j]:.3g})" for j in poor)
+            + ": fix it at a known value, or add data that excite it; the other estimates may be biased by it"
+        )
     q = float(student.ppf(0.975, dof))
     vals = prob.values(phi)
     est, se, ci = {}, {}, {}
@@ -369,12 +436,13 @@ def _statistics(prob: _Problem, phi, r, J, res) -> FitResult:
             ci[nm] = [float(phi[j] - q * se_phi[j]), float(phi[j] + q * se_phi[j])]
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(np.sqrt(np.diag(cov)), np.sqrt(np.diag(cov)))
-    correlation = {a: {b: float(corr[i, j]) if np.isfinite(corr[i, j]) else None for j, b in enumerate(names)}
-                   for i, a in enumerate(names)}
+    correlation = {
+        a: {b: float(corr[i, j]) if np.isfinite(corr[i, j]) else None for j, b in enumerate(names)}
+        for i, a in enumerate(names)
+    }
     lo, hi = _bounds(prob.params)
     at_bound = [names[j] for j in range(k) if np.isclose(phi[j], lo[j]) or np.isclose(phi[j], hi[j])]
     if at_bound:
         warnings.append(f"estimates at their bounds: {', '.join(at_bound)} (the intervals assume an interior optimum)")
     status = "converged" if res.status > 0 else ("max_iterations" if res.status == 0 else "failed")
-    return FitResult(est, se, ci, correlation, {}, {}, {}, 0, status, str(res.message), s2, int(N), warnings,
-                     ident)
+    return FitResult(est, se, ci, correlation, {}, {}, {}, 0, status, str(res.message), s2, int(N), warnings, ident)

@@ -16,10 +16,11 @@ Two engines evaluate the same arithmetic: ``"casadi"`` (CasADi's virtual machine
 the RK4 step, no compiler needed) and ``"c"`` (the augmented right-hand side generated to C by
 CasADi and driven by a small RK4 loop in C, built once through the project's cffi build cache).
 """
+
 from __future__ import annotations
 
-from functools import lru_cache
-from typing import Dict, Sequence, Tuple
+from collections.abc import Sequence
+from functools import cache, lru_cache
 
 import numpy as np
 
@@ -27,17 +28,18 @@ from ..backends.casadi_backend import casadi_functions
 from ..model.arm import Arm
 from ..model.parameters import parameter_names
 
-__all__ = ["OUTPUT_KINDS", "output_columns", "SensitivityModel", "fine_grid"]
+__all__ = ["OUTPUT_KINDS", "SensitivityModel", "fine_grid", "output_columns"]
 
 OUTPUT_KINDS = ("theta", "dtheta", "tip_w", "ee_x", "ee_y")
 
 
 def model_name(arm: Arm) -> str:
-    from codegen.chain import Topology
+    from flexlink.codegen.chain import Topology
+
     return Topology(arm.modes, bool(arm.gravity), arm.stiffening).name
 
 
-def output_columns(arm: Arm) -> Tuple[str, ...]:
+def output_columns(arm: Arm) -> tuple[str, ...]:
     """Every measurable column name of ``arm`` (``theta_i``, ``dtheta_i``, ``tip_w_i``, ``ee_x``, ``ee_y``)."""
     r = arm.r
     cols = [f"theta_{i + 1}" for i in range(r)] + [f"dtheta_{i + 1}" for i in range(r)]
@@ -72,6 +74,7 @@ class SensitivityModel:
 
     def __init__(self, arm: Arm, k: int, engine: str = "casadi"):
         import casadi as ca
+
         if engine not in ("casadi", "c"):
             raise ValueError(f"engine: must be 'casadi' or 'c', got {engine!r}")
         self.name = model_name(arm)
@@ -129,10 +132,11 @@ class SensitivityModel:
         return Y[:, sel], dY[:, sel, :]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _augmented(name: str, k: int):
     """``faug(x, S, u, p, P) -> (f, f_x S + f_p P)`` of model ``name`` (CasADi SX)."""
     import casadi as ca
+
     fsd = casadi_functions(name)["state_derivative"]
     nx, r, npar = fsd.size1_in(0), fsd.size1_in(1), fsd.size1_in(2)
     x, S, u = ca.SX.sym("x", nx), ca.SX.sym("S", nx, k), ca.SX.sym("u", r)
@@ -142,10 +146,11 @@ def _augmented(name: str, k: int):
     return ca.Function(f"flexid_{name.replace('-', '_')}_k{k}", [x, S, u, p, P], [xd, Sd])
 
 
-@lru_cache(maxsize=None)
+@cache
 def _step(name: str, k: int):
     """One RK4 step of the augmented system, torque linear over the step (mid-point: the mean)."""
     import casadi as ca
+
     faug = _augmented(name, k)
     nx, r, npar = faug.size1_in(0), faug.size1_in(2), faug.size1_in(3)
     x, S = ca.SX.sym("x", nx), ca.SX.sym("S", nx, k)
@@ -219,37 +224,60 @@ long flexid_run(const double *x0, const double *S0, const double *h, const doubl
 C_FLAGS = ("-O1", "-std=c99", "-fno-math-errno", "-g0")
 
 
-@lru_cache(maxsize=None)
+@cache
 def _compiled_driver(name: str, k: int):
     import casadi as ca
 
     from ..backends.build import build_extension
+
     faug = _augmented(name, k)
     cname = faug.name()
-    cg = ca.CodeGenerator(f"{cname}.c", {"with_header": False, "casadi_real": "double",
-                                          "casadi_int": "long long int"})
+    cg = ca.CodeGenerator(f"{cname}.c", {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"})
     cg.add(faug)
     nx, nu = faug.size1_in(0), faug.size1_in(2)
-    decl = (f"#define NX {nx}\n#define K {k}\n#define NU {nu}\n#define SZ_W {max(faug.sz_w(), 1)}\n"
-            f"#define SZ_IW {max(faug.sz_iw(), 1)}\n#define SZ_ARG {faug.sz_arg()}\n#define SZ_RES {faug.sz_res()}\n"
-            f"#define FAUG {cname}\n"
-            f"int {cname}(const double** arg, double** res, long long int* iw, double* w, int mem);\n")
-    cdef = ("long flexid_run(const double *x0, const double *S0, const double *h, const double *u, long M, "
-            "const double *p, const double *P, double *X, double *S);\n")
-    mod = build_extension(f"flexid_{cname}", {f"{cname}.c": cg.dump(), "flexid_driver.c": _DRIVER,
-                                              "flexid_decl.h": decl + cdef}, cdef, "flexid_decl.h", C_FLAGS)
+    decl = (
+        f"#define NX {nx}\n#define K {k}\n#define NU {nu}\n#define SZ_W {max(faug.sz_w(), 1)}\n"
+        f"#define SZ_IW {max(faug.sz_iw(), 1)}\n#define SZ_ARG {faug.sz_arg()}\n#define SZ_RES {faug.sz_res()}\n"
+        f"#define FAUG {cname}\n"
+        f"int {cname}(const double** arg, double** res, long long int* iw, double* w, int mem);\n"
+    )
+    cdef = (
+        "long flexid_run(const double *x0, const double *S0, const double *h, const double *u, long M, "
+        "const double *p, const double *P, double *X, double *S);\n"
+    )
+    mod = build_extension(
+        f"flexid_{cname}",
+        {f"{cname}.c": cg.dump(), "flexid_driver.c": _DRIVER, "flexid_decl.h": decl + cdef},
+        cdef,
+        "flexid_decl.h",
+        C_FLAGS,
+    )
     ffi, lib = mod.ffi, mod.lib
 
     def run(x0, S0, h, u, p, P):
         M = h.size
         X = np.empty((M + 1, nx))
         S = np.empty((M + 1, nx * k))
-        args = [np.ascontiguousarray(x0, float), np.ascontiguousarray(S0.ravel(order="F"), float),
-                np.ascontiguousarray(h, float), np.ascontiguousarray(u, float), np.ascontiguousarray(p, float),
-                np.ascontiguousarray(np.asarray(P).ravel(order="F"), float)]
+        args = [
+            np.ascontiguousarray(x0, float),
+            np.ascontiguousarray(S0.ravel(order="F"), float),
+            np.ascontiguousarray(h, float),
+            np.ascontiguousarray(u, float),
+            np.ascontiguousarray(p, float),
+            np.ascontiguousarray(np.asarray(P).ravel(order="F"), float),
+        ]
         ptr = [ffi.cast("double *", ffi.from_buffer(a)) for a in args]
-        bad = lib.flexid_run(ptr[0], ptr[1], ptr[2], ptr[3], M, ptr[4], ptr[5],
-                             ffi.cast("double *", ffi.from_buffer(X)), ffi.cast("double *", ffi.from_buffer(S)))
+        bad = lib.flexid_run(
+            ptr[0],
+            ptr[1],
+            ptr[2],
+            ptr[3],
+            M,
+            ptr[4],
+            ptr[5],
+            ffi.cast("double *", ffi.from_buffer(X)),
+            ffi.cast("double *", ffi.from_buffer(S)),
+        )
         if bad:
             X[bad:] = np.nan
         return X, S.reshape(M + 1, k, nx).transpose(0, 2, 1)
@@ -257,5 +285,5 @@ def _compiled_driver(name: str, k: int):
     return run
 
 
-def engine_info() -> Dict[str, str]:
+def engine_info() -> dict[str, str]:
     return {"casadi": "CasADi virtual machine", "c": "CasADi-generated C, RK4 loop in C (" + " ".join(C_FLAGS) + ")"}

@@ -1,4 +1,5 @@
 """Linear analysis: natural frequencies of the arm, the linear single-link state space, zeros."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -7,7 +8,7 @@ from scipy.linalg import eig, eigh
 from .arm import Arm
 from .numeric import NumericModel
 
-__all__ = ["frequencies", "linear_second_order", "linear_state_space", "transmission_zeros", "rosenbrock_zeros"]
+__all__ = ["frequencies", "linear_second_order", "linear_state_space", "rosenbrock_zeros", "transmission_zeros"]
 
 
 def _lambda_index(model: NumericModel):
@@ -25,7 +26,7 @@ def frequencies(arm: Arm, q0=None) -> dict:
     """
     model = NumericModel(arm)
     q = np.zeros(model.nq) if q0 is None else np.array(q0, dtype=float)
-    q[model.r:] = 0.0
+    q[model.r :] = 0.0
     M = model.mass_matrix(q)[0]
     L = _lambda_index(model)
     out = {"links_hz": [(arm.link_frequencies(i) / (2 * np.pi)).tolist() for i in range(arm.r)]}

@@ -3,19 +3,28 @@
 ``Arm`` is what the numeric path and (through ``parameters.parameter_vector``) the generated code evaluate.
 Mode shapes and modal integrals are computed here, once per arm.
 """
+
 from __future__ import annotations
 
 import contextlib
 import contextvars
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Iterator, List, Optional, Sequence
 
 import numpy as np
 
-from .modes import (ModalIntegrals, ModeShapes, clamped_free_modes, clamped_mass_modes,
-                    modal_integrals, slewing_modes, stiffening_integrals, user_modes)
+from .modes import (
+    ModalIntegrals,
+    ModeShapes,
+    clamped_free_modes,
+    clamped_mass_modes,
+    modal_integrals,
+    slewing_modes,
+    stiffening_integrals,
+    user_modes,
+)
 
-__all__ = ["Link", "Arm", "mode_checks_skipped"]
+__all__ = ["Arm", "Link", "mode_checks_skipped"]
 
 # the finite-element cross-check of the root finding (clamped-mass and slewing families) costs far more
 # than the roots themselves; an optimiser that rebuilds one arm at nearby values (identify's central
@@ -32,6 +41,7 @@ def mode_checks_skipped() -> Iterator[None]:
     finally:
         _MODE_CHECK.reset(token)
 
+
 FAMILIES = ("clamped-mass", "clamped-free", "slewing", "user")
 TIP_LOADS = ("own", "distal")
 
@@ -47,6 +57,7 @@ class Link:
     body), ``hub_inertia`` kg m^2 (at the joint), ``joint_damping`` N m s/rad, ``damping_ratio``
     (modal, Rayleigh).  Invalid values raise ``ValueError`` naming the field.
     """
+
     length: float
     mass_per_length: float
     EI: float
@@ -58,8 +69,8 @@ class Link:
     hub_inertia: float = 0.0
     joint_damping: float = 0.0
     damping_ratio: float = 0.0
-    shapes: Optional[Sequence[str]] = None  # user family: expressions in x and L
-    geometric_stiffening: bool = False      # foreshortening terms (centrifugal / axial / gravity pre-stress)
+    shapes: Sequence[str] | None = None  # user family: expressions in x and L
+    geometric_stiffening: bool = False  # foreshortening terms (centrifugal / axial / gravity pre-stress)
 
     def __post_init__(self):
         for name in ("length", "mass_per_length", "EI"):
@@ -78,10 +89,11 @@ class Link:
             raise ValueError(f"mode_tip_load: must be 'own' or 'distal', got {self.mode_tip_load!r}")
         if not isinstance(self.geometric_stiffening, bool):
             raise ValueError(f"geometric_stiffening: must be true or false, got {self.geometric_stiffening!r}")
-        if self.mode_family == "user":
-            if not self.shapes or len(self.shapes) != self.modes:
-                raise ValueError(f"shapes: the user family needs {self.modes} expressions, "
-                                 f"got {0 if not self.shapes else len(self.shapes)}")
+        if self.mode_family == "user" and (not self.shapes or len(self.shapes) != self.modes):
+            raise ValueError(
+                f"shapes: the user family needs {self.modes} expressions, "
+                f"got {0 if not self.shapes else len(self.shapes)}"
+            )
 
 
 @dataclass
@@ -92,10 +104,11 @@ class Arm:
     coordinates ``q = [theta_1..theta_r, lambda_11, ...]``; the mode shapes and modal integrals are
     computed on construction.
     """
-    links: List[Link]
+
+    links: list[Link]
     gravity: float = 0.0
-    hub_inertia: float = 0.0          # shoulder hub, adds to link 1's hub_inertia
-    model: str = "nonlinear"          # or "linear" (the linearized horizontal single link)
+    hub_inertia: float = 0.0  # shoulder hub, adds to link 1's hub_inertia
+    model: str = "nonlinear"  # or "linear" (the linearized horizontal single link)
     _shapes: list = field(default_factory=list, repr=False)
     _integrals: list = field(default_factory=list, repr=False)
 
@@ -118,13 +131,17 @@ class Arm:
                 msg = str(exc)
                 if msg.startswith(("shapes[", "modes:")):
                     raise ValueError(f"link[{i + 1}].{msg}") from None
-                raise ValueError(f"link[{i + 1}]: the mode shapes cannot be computed for these values "
-                                 f"({type(exc).__name__}: {msg}); check length, mass_per_length, EI and "
-                                 "the tip load") from None
+                raise ValueError(
+                    f"link[{i + 1}]: the mode shapes cannot be computed for these values "
+                    f"({type(exc).__name__}: {msg}); check length, mass_per_length, EI and "
+                    "the tip load"
+                ) from None
         if any(self.stiffening) and self.model == "linear":
             raise ValueError("geometric_stiffening: needs the nonlinear model (model = 'nonlinear')")
-        self._gs_integrals = [stiffening_integrals(s, lk.mass_per_length) if g else None
-                              for s, lk, g in zip(self._shapes, self.links, self.stiffening)]
+        self._gs_integrals = [
+            stiffening_integrals(s, lk.mass_per_length) if g else None
+            for s, lk, g in zip(self._shapes, self.links, self.stiffening)
+        ]
 
     # ---------------------------------------------------------------- topology
     @property
@@ -141,7 +158,7 @@ class Arm:
         return tuple(bool(lk.geometric_stiffening) and int(lk.modes) > 0 for lk in self.links)
 
     def gs_integrals(self, i: int):
-        """``(Dg, Eg, PsiL)`` of link ``i`` (``runtime.modes.stiffening_integrals``), or None."""
+        """``(Dg, Eg, PsiL)`` of link ``i`` (``flexlink.runtime.modes.stiffening_integrals``), or None."""
         return self._gs_integrals[i]
 
     @property
@@ -161,7 +178,7 @@ class Arm:
         k = self.r
         for i, n in enumerate(self.modes):
             if n:
-                W[i, k:k + n] = self.integrals(i).phiL
+                W[i, k : k + n] = self.integrals(i).phiL
             k += n
         return W
 
@@ -194,8 +211,9 @@ class Arm:
             return clamped_free_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes)
         mt, jt = self.boundary_tip_load(i)
         if lk.mode_family == "slewing":
-            return slewing_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes, self.hub(i), mt, jt,
-                                 check=_MODE_CHECK.get())
+            return slewing_modes(
+                lk.length, lk.mass_per_length, lk.EI, lk.modes, self.hub(i), mt, jt, check=_MODE_CHECK.get()
+            )
         return clamped_mass_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes, mt, jt, check=_MODE_CHECK.get())
 
     def link_frequencies(self, i: int) -> np.ndarray:
@@ -216,6 +234,7 @@ class Arm:
     def own_tip_ritz_frequencies(self, i: int) -> np.ndarray:
         """Ritz frequencies (rad/s) of link ``i`` alone, clamped, carrying its own tip body."""
         from scipy.linalg import eigh
+
         mi, lk = self._integrals[i], self.links[i]
         if mi.n == 0:
             return np.zeros(0)
@@ -223,15 +242,19 @@ class Arm:
         return np.sqrt(np.abs(eigh(mi.K, Mll, eigvals_only=True)))
 
     # ---------------------------------------------------------------- variants
-    def rigid_counterpart(self) -> "Arm":
+    def rigid_counterpart(self) -> Arm:
         """The same arm with every link rigid (same masses, tip bodies and hubs)."""
-        return Arm([replace(lk, modes=0, shapes=None, mode_family="clamped-mass") for lk in self.links],
-                   self.gravity, self.hub_inertia, "nonlinear")
+        return Arm(
+            [replace(lk, modes=0, shapes=None, mode_family="clamped-mass") for lk in self.links],
+            self.gravity,
+            self.hub_inertia,
+            "nonlinear",
+        )
 
-    def with_links(self, **changes) -> "Arm":
+    def with_links(self, **changes) -> Arm:
         return Arm([replace(lk, **changes) for lk in self.links], self.gravity, self.hub_inertia, self.model)
 
-    def with_link(self, i: int, **changes) -> "Arm":
+    def with_link(self, i: int, **changes) -> Arm:
         """A copy of the arm with link ``i`` (0-based, as in ``arm.links``) changed, for example
         ``arm.with_link(1, tip_mass=0.5)``; the keys are ``Link``'s fields, validated the same way."""
         if not -self.r <= i < self.r:

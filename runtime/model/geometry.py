@@ -1,18 +1,19 @@
 """The arm's drawn geometry: each link's deformed centreline from its own mode shapes and amplitudes.
 
 A point at distance ``x`` from link ``i``'s joint sits, in the link's base frame (rotated by the
-absolute angle ``th_i`` of ``Z_D = P q``, ``runtime.model.numeric``), at
+absolute angle ``th_i`` of ``Z_D = P q``, ``flexlink.runtime.model.numeric``), at
 
     (x + u_c(x),  w(x)),   w(x) = sum_j lam_ij phi_ij(x),   u_c(x) = -lam' psi(x) lam / 2
 
 (``u_c`` only with geometric stiffening, ``psi_jk(x) = int_0^x phi_j' phi_k'``, the foreshortening of
-``runtime.model.modes.stiffening_integrals``; without it the axial coordinate is ``x``).  The next
+``flexlink.runtime.model.modes.stiffening_integrals``; without it the axial coordinate is ``x``).  The next
 link's joint is this link's point at ``x = L``, so the last point of the last link is the end effector
 of ``NumericModel.end_effector`` (and of the generated ``ee`` function) up to round-off.
 
 The rigid arm at the same relative joint angles (``theta`` only, the modes at zero) is the chain of
 straight links of ``rigid_joints``; its last point is the rigid shadow.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -74,7 +75,7 @@ def rigid_joints(arm: Arm, q) -> np.ndarray:
     """Joints of the rigid arm at the same relative joint angles, ``(N, r + 1, 2)``: the base (0, 0),
     then each link's rigid tip (the last is the rigid shadow of the end effector)."""
     q = np.atleast_2d(np.asarray(q, float))
-    psi = np.cumsum(q[:, :arm.r], axis=1)
+    psi = np.cumsum(q[:, : arm.r], axis=1)
     L = np.array([lk.length for lk in arm.links])
     steps = np.stack([np.cos(psi) * L, np.sin(psi) * L], axis=2)
     return np.concatenate([np.zeros((q.shape[0], 1, 2)), np.cumsum(steps, axis=1)], axis=1)

@@ -5,16 +5,17 @@ are taken by central differences on the numeric path (numpy, batched: one evalua
 perturbations), so any arm works — any number of links and modes, gravity, damping, the linear
 single-link model.
 """
+
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from .arm import Arm
 from .numeric import NumericModel
 
-__all__ = ["LinearModel", "linearize", "state_names", "input_names"]
+__all__ = ["LinearModel", "input_names", "linearize", "state_names"]
 
 OUTPUTS = ("state", "chord", "ee")
 
@@ -54,8 +55,9 @@ class LinearModel(tuple):
         try:
             import control
         except ImportError:
-            raise ImportError("to_control() needs python-control: pip install control "
-                              "(or the 'control' extra)") from None
+            raise ImportError(
+                "to_control() needs python-control: pip install control (or the 'control' extra)"
+            ) from None
         return control.ss(*self, states=self.states, inputs=self.inputs, outputs=self.outputs)
 
 
@@ -103,22 +105,22 @@ def linearize(arm: Arm, q0=0.0, qd0=0.0, u0=0.0, output: str = "state") -> Linea
     qdd = model.forward_dynamics(X[:, :nq], X[:, nq:], U)
     F = np.hstack([X[:, nq:], qdd])
     n = nx + r
-    P1, M1, P2, M2 = (F[1 + k * n:1 + (k + 1) * n] for k in range(4))
-    J = ((8 * (P1 - M1) - (P2 - M2)) / (12 * h[:, None])).T   # (nx, nx + r)
+    P1, M1, P2, M2 = (F[1 + k * n : 1 + (k + 1) * n] for k in range(4))
+    J = ((8 * (P1 - M1) - (P2 - M2)) / (12 * h[:, None])).T  # (nx, nx + r)
     A, B = J[:, :nx], J[:, nx:]
     if output == "state":
         C, outs = np.eye(nx), state_names(arm.modes)
     elif output == "chord":
         Cq = np.zeros((r, nq))
         Cq[:, :r] = np.eye(r)
-        Cq += model.W()                           # r = theta + W Lambda is linear in q
+        Cq += model.W()  # r = theta + W Lambda is linear in q
         C, outs = np.hstack([Cq, np.zeros((r, nq))]), [f"r_{i + 1}" for i in range(r)]
     else:
         hq = h[:nq]
         Dq = np.diag(hq)
         Q = x0[:nq] + np.vstack([Dq, -Dq, 2 * Dq, -2 * Dq])
         ee, _ = model.end_effector(Q, np.zeros_like(Q))
-        P1, M1, P2, M2 = (ee[k * nq:(k + 1) * nq] for k in range(4))
+        P1, M1, P2, M2 = (ee[k * nq : (k + 1) * nq] for k in range(4))
         Jq = ((8 * (P1 - M1) - (P2 - M2)) / (12 * hq[:, None])).T
         C, outs = np.hstack([Jq, np.zeros((2, nq))]), ["ee_x", "ee_y"]
     D = np.zeros((C.shape[0], r))

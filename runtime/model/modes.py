@@ -16,25 +16,26 @@ Families
 
 Every shape is normalized to ``phi(L) = 1`` (when ``phi(L) != 0``).
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 
 __all__ = [
-    "ModeShapes",
     "ModalIntegrals",
-    "clamped_mass_modes",
-    "clamped_free_modes",
-    "slewing_modes",
-    "slewing_determinant",
-    "user_modes",
-    "modal_integrals",
+    "ModeShapes",
     "beam_fe_frequencies",
-    "stiffening_integrals",
     "characteristic_determinant",
+    "clamped_free_modes",
+    "clamped_mass_modes",
+    "modal_integrals",
+    "slewing_determinant",
+    "slewing_modes",
+    "stiffening_integrals",
+    "user_modes",
 ]
 
 
@@ -83,6 +84,7 @@ class ModalIntegrals:
 # clamped-mass eigenfunctions
 # ----------------------------------------------------------------------------------------------
 
+
 def _scaled_hyperbolic(Y):
     """cosh(Y) e^-Y, sinh(Y) e^-Y computed without overflow for Y >= 0."""
     e2 = np.exp(-2.0 * Y)
@@ -110,7 +112,7 @@ def characteristic_determinant(bL, rho: float, L: float, tip_mass: float, tip_in
     return 2.0 * det / ((1.0 + c) * (1.0 + d))
 
 
-MAX_ROOT_DOUBLINGS = 4  # the root scan range grows to at most 16 times its start (see runtime/limits.py)
+MAX_ROOT_DOUBLINGS = 4  # the root scan range grows to at most 16 times its start (see runtime/model/limits.py)
 
 
 def _find_roots(fun, n: int, start_top: float) -> np.ndarray:
@@ -128,16 +130,20 @@ def _find_roots(fun, n: int, start_top: float) -> np.ndarray:
         with np.errstate(all="ignore"):
             vals = fun(grid)
         if not np.all(np.isfinite(vals)):
-            raise ValueError("modes: the clamped-mass frequency equation overflows for this link "
-                             "(its tip load, length, mass_per_length or EI are too extreme for the family; "
-                             "try mode_family = \"user\" or values of ordinary magnitude)")
+            raise ValueError(
+                "modes: the clamped-mass frequency equation overflows for this link "
+                "(its tip load, length, mass_per_length or EI are too extreme for the family; "
+                'try mode_family = "user" or values of ordinary magnitude)'
+            )
         idx = np.nonzero(np.signbit(vals[:-1]) != np.signbit(vals[1:]))[0]
         if idx.size >= n:
             break
         top *= 2.0
     else:
-        raise ValueError(f"modes: only {idx.size} of {n} clamped-mass eigenvalues found below bL = {top / 2:.4g} "
-                         "(the tip load, length, mass_per_length or EI are too extreme for the family)")
+        raise ValueError(
+            f"modes: only {idx.size} of {n} clamped-mass eigenvalues found below bL = {top / 2:.4g} "
+            "(the tip load, length, mass_per_length or EI are too extreme for the family)"
+        )
     roots = [brentq(fun, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15, maxiter=200) for i in idx[:n]]
     return np.asarray(roots)
 
@@ -184,8 +190,9 @@ def _clamped_mass_evaluator(betas, L, rho, tip_mass, tip_inertia):
     return evaluate
 
 
-def clamped_mass_modes(L: float, rho: float, EI: float, n: int, tip_mass: float = 0.0,
-                       tip_inertia: float = 0.0, check: bool = True) -> ModeShapes:
+def clamped_mass_modes(
+    L: float, rho: float, EI: float, n: int, tip_mass: float = 0.0, tip_inertia: float = 0.0, check: bool = True
+) -> ModeShapes:
     """The first ``n`` clamped-mass eigenfunctions, ``phi(L) = 1``."""
     if n == 0:
         return ModeShapes(L, 0, lambda x, k: np.zeros((0, np.size(x))), "clamped-mass", np.zeros(0))
@@ -199,12 +206,13 @@ def clamped_mass_modes(L: float, rho: float, EI: float, n: int, tip_mass: float 
         fe = beam_fe_frequencies(L, rho, EI, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n)
         analytic = (bL / L) ** 2 * np.sqrt(EI / rho)
         if not np.allclose(analytic, fe, rtol=1e-3):
-            raise ValueError(f"modes: the clamped-mass eigenvalues disagree with a finite-element check "
-                             f"({analytic[0]:.6g} vs {fe[0]:.6g} rad/s first); the tip load, length, "
-                             "mass_per_length or EI are too extreme for the family")
+            raise ValueError(
+                f"modes: the clamped-mass eigenvalues disagree with a finite-element check "
+                f"({analytic[0]:.6g} vs {fe[0]:.6g} rad/s first); the tip load, length, "
+                "mass_per_length or EI are too extreme for the family"
+            )
     betas = bL / L
-    return ModeShapes(L, n, _clamped_mass_evaluator(betas, L, rho, tip_mass, tip_inertia),
-                      "clamped-mass", betas)
+    return ModeShapes(L, n, _clamped_mass_evaluator(betas, L, rho, tip_mass, tip_inertia), "clamped-mass", betas)
 
 
 def clamped_free_modes(L: float, rho: float, EI: float, n: int) -> ModeShapes:
@@ -217,7 +225,7 @@ def clamped_free_modes(L: float, rho: float, EI: float, n: int) -> ModeShapes:
 def user_modes(L: float, expressions: Sequence[str], normalize: bool = True) -> ModeShapes:
     """User-supplied shapes: formulas in ``x`` and ``L``; must satisfy ``phi(0) = phi'(0) = 0``.
 
-    The formulas go through the whitelist of ``runtime.safe_expr`` (never ``sympify``/``eval``).
+    The formulas go through the whitelist of ``flexlink.runtime.safe_expr`` (never ``sympify``/``eval``).
     """
     import sympy as sp
 
@@ -249,6 +257,7 @@ def user_modes(L: float, expressions: Sequence[str], normalize: bool = True) -> 
 # modal integrals
 # ----------------------------------------------------------------------------------------------
 
+
 def _gauss_nodes(L: float, panels: int, order: int):
     xg, wg = np.polynomial.legendre.leggauss(order)
     edges = np.linspace(0.0, L, panels + 1)
@@ -258,8 +267,7 @@ def _gauss_nodes(L: float, panels: int, order: int):
     return x, w
 
 
-def modal_integrals(shapes: ModeShapes, rho: float, EI: float, panels: int = 16,
-                    order: int = 24) -> ModalIntegrals:
+def modal_integrals(shapes: ModeShapes, rho: float, EI: float, panels: int = 16, order: int = 24) -> ModalIntegrals:
     """Modal integrals of one uniform link by composite Gauss-Legendre.
 
     For the analytic families 16 panels x 24 points integrate to machine precision (the integrands
@@ -308,9 +316,16 @@ def stiffening_integrals(shapes: ModeShapes, rho: float, panels: int = 16, order
     return Dg, Eg, PsiL
 
 
-def beam_fe_frequencies(L: float, rho: float, EI: float, tip_mass: float = 0.0,
-                        tip_inertia: float = 0.0, n_elements: int = 40, count: int = 5,
-                        hub_inertia: float | None = None) -> np.ndarray:
+def beam_fe_frequencies(
+    L: float,
+    rho: float,
+    EI: float,
+    tip_mass: float = 0.0,
+    tip_inertia: float = 0.0,
+    n_elements: int = 40,
+    count: int = 5,
+    hub_inertia: float | None = None,
+) -> np.ndarray:
     """Natural frequencies (rad/s) of a uniform beam by cubic Hermite finite elements.
 
     Clamped at ``x = 0`` by default; with ``hub_inertia`` given, the root is pinned (``w(0) = 0``) and
@@ -321,10 +336,31 @@ def beam_fe_frequencies(L: float, rho: float, EI: float, tip_mass: float = 0.0,
 
     ne = n_elements
     h = L / ne
-    ke = EI / h**3 * np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
-                               [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
-    me = rho * h / 420.0 * np.array([[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
-                                     [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
+    ke = (
+        EI
+        / h**3
+        * np.array(
+            [
+                [12, 6 * h, -12, 6 * h],
+                [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                [-12, -6 * h, 12, -6 * h],
+                [6 * h, 2 * h * h, -6 * h, 4 * h * h],
+            ]
+        )
+    )
+    me = (
+        rho
+        * h
+        / 420.0
+        * np.array(
+            [
+                [156, 22 * h, 54, -13 * h],
+                [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+                [54, 13 * h, 156, -22 * h],
+                [-13 * h, -3 * h * h, -22 * h, 4 * h * h],
+            ]
+        )
+    )
     ndof = 2 * (ne + 1)
     K = np.zeros((ndof, ndof))
     M = np.zeros((ndof, ndof))
@@ -350,6 +386,7 @@ def beam_fe_frequencies(L: float, rho: float, EI: float, tip_mass: float = 0.0,
 # slewing-link eigenfunctions (pinned hub with rotary inertia, tip body), in the clamped frame
 # ----------------------------------------------------------------------------------------------
 
+
 def _slewing_basis(beta: float, L: float, x: np.ndarray, k: int) -> np.ndarray:
     """k-th derivative / beta^k of the overflow-free basis e^{b(x-L)}, e^{-bx}, cos bx, sin bx: (4, N)."""
     y = beta * np.asarray(x, dtype=float)
@@ -359,8 +396,9 @@ def _slewing_basis(beta: float, L: float, x: np.ndarray, k: int) -> np.ndarray:
     return np.vstack([ep, (-1.0) ** k * em, trig[0], trig[1]])
 
 
-def _slewing_matrix(beta: float, L: float, rho: float, hub_inertia: float, tip_mass: float,
-                    tip_inertia: float) -> np.ndarray:
+def _slewing_matrix(
+    beta: float, L: float, rho: float, hub_inertia: float, tip_mass: float, tip_inertia: float
+) -> np.ndarray:
     """Boundary conditions of the pinned slewing link on the basis of ``_slewing_basis`` (4x4).
 
     Rows (each divided by a positive factor so every entry stays O(1)):
@@ -374,16 +412,19 @@ def _slewing_matrix(beta: float, L: float, rho: float, hub_inertia: float, tip_m
     x0, xL = np.array([0.0]), np.array([L])
     B = {(k, 0): _slewing_basis(beta, L, x0, k)[:, 0] for k in range(3)}
     B.update({(k, 1): _slewing_basis(beta, L, xL, k)[:, 0] for k in range(4)})
-    return np.vstack([
-        B[0, 0],
-        (B[2, 0] + h * B[1, 0]) / (1.0 + h),
-        (B[2, 1] - c * B[1, 1]) / (1.0 + c),
-        (B[3, 1] + d * B[0, 1]) / (1.0 + d),
-    ])
+    return np.vstack(
+        [
+            B[0, 0],
+            (B[2, 0] + h * B[1, 0]) / (1.0 + h),
+            (B[2, 1] - c * B[1, 1]) / (1.0 + c),
+            (B[3, 1] + d * B[0, 1]) / (1.0 + d),
+        ]
+    )
 
 
-def slewing_determinant(bL, rho: float, L: float, hub_inertia: float, tip_mass: float = 0.0,
-                        tip_inertia: float = 0.0) -> np.ndarray:
+def slewing_determinant(
+    bL, rho: float, L: float, hub_inertia: float, tip_mass: float = 0.0, tip_inertia: float = 0.0
+) -> np.ndarray:
     """Characteristic function of the slewing link (its roots in ``bL`` are the elastic modes).
 
     The determinant of the 4x4 boundary-condition matrix on the bounded exponential/trigonometric
@@ -391,8 +432,7 @@ def slewing_determinant(bL, rho: float, L: float, hub_inertia: float, tip_mass: 
     sign changes are the eigenvalues, and no term overflows for high modes.
     """
     Y = np.atleast_1d(np.asarray(bL, dtype=float))
-    return np.array([np.linalg.det(_slewing_matrix(y / L, L, rho, hub_inertia, tip_mass, tip_inertia))
-                     for y in Y])
+    return np.array([np.linalg.det(_slewing_matrix(y / L, L, rho, hub_inertia, tip_mass, tip_inertia)) for y in Y])
 
 
 def slewing_root_bracket(n: int) -> float:
@@ -413,18 +453,41 @@ def _bounded_roots(fun, n: int, top: float, points_per_unit: int = 64) -> np.nda
     Brent's method.  Never loops: too few sign changes is an error, not a reason to widen the grid."""
     from scipy.optimize import brentq
 
-    grid = np.concatenate([np.geomspace(1e-4, 0.5, 200, endpoint=False),
-                           np.linspace(0.5, top, int(np.ceil((top - 0.5) * points_per_unit)) + 1)])
+    grid = np.concatenate(
+        [
+            np.geomspace(1e-4, 0.5, 200, endpoint=False),
+            np.linspace(0.5, top, int(np.ceil((top - 0.5) * points_per_unit)) + 1),
+        ]
+    )
     vals = fun(grid)
     idx = np.nonzero(np.signbit(vals[:-1]) != np.signbit(vals[1:]))[0]
     if idx.size < n:
         raise RuntimeError(f"slewing modes: found {idx.size} roots below bL = {top:.3g}, {n} needed")
-    return np.array([brentq(lambda y: float(fun(np.array([y]))[0]), grid[i], grid[i + 1],
-                            xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=200) for i in idx[:n]])
+    return np.array(
+        [
+            brentq(
+                lambda y: float(fun(np.array([y]))[0]),
+                grid[i],
+                grid[i + 1],
+                xtol=1e-14,
+                rtol=4 * np.finfo(float).eps,
+                maxiter=200,
+            )
+            for i in idx[:n]
+        ]
+    )
 
 
-def slewing_modes(L: float, rho: float, EI: float, n: int, hub_inertia: float, tip_mass: float = 0.0,
-                  tip_inertia: float = 0.0, check: bool = True) -> ModeShapes:
+def slewing_modes(
+    L: float,
+    rho: float,
+    EI: float,
+    n: int,
+    hub_inertia: float,
+    tip_mass: float = 0.0,
+    tip_inertia: float = 0.0,
+    check: bool = True,
+) -> ModeShapes:
     """The first ``n`` elastic eigenfunctions of a SLEWING link, written in the clamped frame.
 
     The link is pinned at a hub of rotary inertia ``hub_inertia`` (``y(0) = 0``, rotation free) and
@@ -443,8 +506,9 @@ def slewing_modes(L: float, rho: float, EI: float, n: int, hub_inertia: float, t
     bL = _bounded_roots(f, n, slewing_root_bracket(n))
     betas = bL / L
     if check:
-        fe = beam_fe_frequencies(L, rho, EI, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n,
-                                 hub_inertia=hub_inertia)
+        fe = beam_fe_frequencies(
+            L, rho, EI, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n, hub_inertia=hub_inertia
+        )
         analytic = betas**2 * np.sqrt(EI / rho)
         if not np.allclose(analytic, fe, rtol=1e-3):
             raise RuntimeError(f"slewing root finding disagrees with FE: {analytic} vs {fe}")

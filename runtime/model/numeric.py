@@ -23,16 +23,16 @@ With geometric stiffening (the foreshortening terms; ``A = Dg + mt PsiL``, ``B =
 
 and the next link's base moves with the tip's foreshortening ``u_c(L) = -lam' PsiL lam / 2``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List
 
 import numpy as np
 
 from .arm import Arm
 
-__all__ = ["NumericModel", "rigid_end_effector", "rayleigh_factors", "ModelRangeError", "INDEFINITE"]
+__all__ = ["INDEFINITE", "ModelRangeError", "NumericModel", "rayleigh_factors", "rigid_end_effector"]
 
 # what the C runtime says of the same failure (runtime/backends/compiled.py, status 2)
 INDEFINITE = "the mass matrix became indefinite: the state left the range the model resolves"
@@ -65,8 +65,8 @@ class _LinkData:
     cj: float
     beta: float
     gs: bool = False
-    A: np.ndarray = None      # Dg + mt PsiL (axial: moving base, gravity)
-    Bc: np.ndarray = None     # Eg + mt L PsiL (centrifugal)
+    A: np.ndarray = None  # Dg + mt PsiL (axial: moving base, gravity)
+    Bc: np.ndarray = None  # Eg + mt L PsiL (centrifugal)
     PsiL: np.ndarray = None
 
 
@@ -87,15 +87,29 @@ class NumericModel:
         self.nq = arm.nq
         self.g = float(arm.gravity)
         self.linear = arm.model == "linear"
-        self.links: List[_LinkData] = []
+        self.links: list[_LinkData] = []
         for i, lk in enumerate(arm.links):
             mi = arm.integrals(i)
             mt, L = lk.tip_mass, lk.length
-            self.links.append(_LinkData(
-                n=mi.n, L=L, m=mi.m + mt, S=mi.S + mt * L, I=mi.I + mt * L * L,
-                a=mi.a + mt * mi.phiL, b=mi.b + mt * L * mi.phiL,
-                Phi=mi.Phi + mt * np.outer(mi.phiL, mi.phiL), K=mi.K, phiL=mi.phiL, dphiL=mi.dphiL,
-                Jt=lk.tip_inertia, Ih=arm.hub(i), cj=lk.joint_damping, beta=0.0))
+            self.links.append(
+                _LinkData(
+                    n=mi.n,
+                    L=L,
+                    m=mi.m + mt,
+                    S=mi.S + mt * L,
+                    I=mi.I + mt * L * L,
+                    a=mi.a + mt * mi.phiL,
+                    b=mi.b + mt * L * mi.phiL,
+                    Phi=mi.Phi + mt * np.outer(mi.phiL, mi.phiL),
+                    K=mi.K,
+                    phiL=mi.phiL,
+                    dphiL=mi.dphiL,
+                    Jt=lk.tip_inertia,
+                    Ih=arm.hub(i),
+                    cj=lk.joint_damping,
+                    beta=0.0,
+                )
+            )
             gsi = arm.gs_integrals(i) if hasattr(arm, "gs_integrals") else None
             if gsi is not None:
                 Dg, Eg, PsiL = gsi
@@ -119,12 +133,12 @@ class NumericModel:
         self.Pinv = np.linalg.inv(self.P)
         self.Kq = self.P.T @ self._K_D() @ self.P
         self.B = np.vstack([np.eye(self.r), np.zeros((self.nq - self.r, self.r))])
-        self.damped = any(ld.cj for ld in self.links)   # the mass matrix below needs no damping
+        self.damped = any(ld.cj for ld in self.links)  # the mass matrix below needs no damping
         for ld, beta in zip(self.links, self._rayleigh_factors()):
             ld.beta = beta
         self.damped = any(ld.cj or (ld.n and ld.beta) for ld in self.links)
 
-    def _rayleigh_factors(self) -> List[float]:
+    def _rayleigh_factors(self) -> list[float]:
         """``beta_i = 2 zeta_i / omega_1`` (3-9), the Rayleigh factor of each link's modal damping.
 
         ``omega_1`` is the arm's first flexible frequency with the joints free, ``eig((J_LL)_0 K_LL)``
@@ -148,7 +162,7 @@ class NumericModel:
         P = np.zeros((self.nq, self.nq))
         for i, ld in enumerate(self.links):
             zi = self.zd_th[i]
-            P[zi, :i + 1] = 1.0
+            P[zi, : i + 1] = 1.0
             for k in range(i):
                 P[zi, self.q_lam[k]] = self.links[k].dphiL
             P[self.zd_lam[i], self.q_lam[i]] = 1.0
@@ -217,7 +231,7 @@ class NumericModel:
         M[:, 1, 3:] += -s[:, None] * Al
         M[:, 3:, 1] += -s[:, None] * Al
         M[:, 2, 2] += 2.0 * Ub
-        ax = -dth**2 * Ua - np.einsum("nj,jk,nk->n", dlam, ld.A, dlam)
+        ax = -(dth**2) * Ua - np.einsum("nj,jk,nk->n", dlam, ld.A, dlam)
         tr = 2.0 * dth * Uad
         h[:, 0] += c * ax - s * tr
         h[:, 1] += s * ax + c * tr
@@ -413,12 +427,12 @@ class NumericModel:
 
     def shadow(self, q):
         """End-effector of the rigid arm with the same lengths and relative joint angles."""
-        return rigid_end_effector([ld.L for ld in self.links], np.atleast_2d(q)[:, :self.r])
+        return rigid_end_effector([ld.L for ld in self.links], np.atleast_2d(q)[:, : self.r])
 
     def chord_angles(self, q):
         """``r = theta + W Lambda`` (5-14 ... 5-17, 6-16): (N, r)."""
         q = np.atleast_2d(q)
-        return q[:, :self.r] + q @ self.W().T
+        return q[:, : self.r] + q @ self.W().T
 
     def W(self) -> np.ndarray:
         """The constant matrix of ``r = theta + W Lambda`` as an (r, nq) map of the full ``q``."""
@@ -431,6 +445,6 @@ class NumericModel:
         return W
 
 
-def rayleigh_factors(arm: Arm) -> List[float]:
+def rayleigh_factors(arm: Arm) -> list[float]:
     """The Rayleigh factor ``beta_i`` of each link of ``arm`` (0 for undamped or rigid links)."""
     return [ld.beta for ld in NumericModel(arm).links]

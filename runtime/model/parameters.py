@@ -1,21 +1,22 @@
 """The runtime parameter vector of a generated model: an arm's values in the layout of
-``codegen.symbols.parameter_layout`` (documented in every generated header)."""
+``flexlink.codegen.symbols.parameter_layout`` (documented in every generated header)."""
+
 from __future__ import annotations
 
-from typing import List, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from .arm import Arm
 from .numeric import rayleigh_factors
 
-__all__ = ["parameter_vector", "parameter_names"]
+__all__ = ["parameter_names", "parameter_vector"]
 
 
 def parameter_vector(arm: Arm) -> np.ndarray:
     """Numeric parameter vector of ``arm`` (the order of ``parameter_names(arm.modes)``)."""
     betas = rayleigh_factors(arm)
-    out: List[float] = []
+    out: list[float] = []
     for i, lk in enumerate(arm.links):
         mi = arm.integrals(i)
         n = mi.n
@@ -31,9 +32,9 @@ def parameter_vector(arm: Arm) -> np.ndarray:
     return np.asarray(out, dtype=float)
 
 
-def parameter_names(modes: Sequence[int], stiffening: Sequence[bool] = ()) -> List[str]:
+def parameter_names(modes: Sequence[int], stiffening: Sequence[bool] = ()) -> list[str]:
     """Names of the parameter vector entries (same order as ``parameter_vector``)."""
-    names: List[str] = []
+    names: list[str] = []
     gs = list(stiffening) or [False] * len(modes)
     for i, n in enumerate(modes, start=1):
         names += [f"L{i}", f"m{i}", f"S{i}", f"I{i}"]

@@ -1,15 +1,16 @@
 """Rest-to-rest polynomial paths (poly5 = quintic, poly7, poly9) and their time derivatives."""
+
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from math import comb
 
 import numpy as np
 
-__all__ = ["rest_to_rest_coefficients", "RestToRest"]
+__all__ = ["RestToRest", "rest_to_rest_coefficients"]
 
 
-@lru_cache(maxsize=None)
+@cache
 def rest_to_rest_coefficients(order: int) -> np.ndarray:
     """Coefficients ``c_k`` of ``s(u) = sum c_k u^k`` on ``[0, 1]``: ``s(0) = 0``, ``s(1) = 1`` and
     derivatives ``1 .. (order - 1)/2`` zero at both ends (order 5, 7, 9: up to 2, 3, 4)."""

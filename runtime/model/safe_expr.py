@@ -8,6 +8,7 @@ Allowed: the names ``x`` and ``L`` (and the constant ``pi``), numeric literals, 
 unary minus/plus, parentheses, and one-argument calls of ``sin cos tan sinh cosh tanh exp sqrt log``.
 An exponent must be a constant (numbers with ``+ - * /``) of magnitude at most ``MAX_EXPONENT``.
 """
+
 from __future__ import annotations
 
 import ast
@@ -15,8 +16,15 @@ from fractions import Fraction
 
 import numpy as np
 
-__all__ = ["ExpressionError", "parse_formula", "shape_expression", "FUNCTIONS", "MAX_FORMULA_CHARS",
-           "MAX_FORMULA_NODES", "MAX_EXPONENT"]
+__all__ = [
+    "FUNCTIONS",
+    "MAX_EXPONENT",
+    "MAX_FORMULA_CHARS",
+    "MAX_FORMULA_NODES",
+    "ExpressionError",
+    "parse_formula",
+    "shape_expression",
+]
 
 FUNCTIONS = ("sin", "cos", "tan", "sinh", "cosh", "tanh", "exp", "sqrt", "log")
 NAMES = ("x", "L")
@@ -25,7 +33,7 @@ MAX_FORMULA_CHARS = 500
 MAX_FORMULA_NODES = 200
 MAX_FORMULA_DEPTH = 40
 MAX_EXPONENT = 64
-ALLOWED = (f"the names x and L, numbers, + - * / **, parentheses and {', '.join(FUNCTIONS)}, pi")
+ALLOWED = f"the names x and L, numbers, + - * / **, parentheses and {', '.join(FUNCTIONS)}, pi"
 
 
 class ExpressionError(ValueError):
@@ -54,12 +62,12 @@ def _const(node, depth=0) -> Fraction:
         if b == 0:
             raise ExpressionError("division by zero in an exponent")
         return a / b
-    raise ExpressionError("an exponent must be a constant number (numbers with + - * /), "
-                          "e.g. (x/L)**2 or x**(3/2)")
+    raise ExpressionError("an exponent must be a constant number (numbers with + - * /), e.g. (x/L)**2 or x**(3/2)")
 
 
 def _number(value):
     import sympy as sp
+
     if type(value) is bool or type(value) not in (int, float):
         raise ExpressionError(f"{value!r} is not allowed (allowed: {ALLOWED})")
     if isinstance(value, float):
@@ -71,6 +79,7 @@ def _number(value):
 
 def _build(node, syms, depth=0):
     import sympy as sp
+
     if depth > MAX_FORMULA_DEPTH:
         raise ExpressionError(f"nested more than {MAX_FORMULA_DEPTH} levels deep")
     if isinstance(node, ast.Constant):
@@ -91,8 +100,12 @@ def _build(node, syms, depth=0):
             if abs(ex) > MAX_EXPONENT:
                 raise ExpressionError(f"the exponent {float(ex):g} is beyond +-{MAX_EXPONENT}")
             return base ** sp.Rational(ex.numerator, ex.denominator)
-        ops = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
-               ast.Div: lambda a, b: a / b}
+        ops = {
+            ast.Add: lambda a, b: a + b,
+            ast.Sub: lambda a, b: a - b,
+            ast.Mult: lambda a, b: a * b,
+            ast.Div: lambda a, b: a / b,
+        }
         op = ops.get(type(node.op))
         if op is None:
             raise ExpressionError(f"the operator {type(node.op).__name__} is not allowed (allowed: {ALLOWED})")
@@ -113,6 +126,7 @@ def parse_formula(text, names=NAMES):
     Returns ``(expr, symbols)`` with ``symbols`` a dict name -> sympy Symbol.
     """
     import sympy as sp
+
     if not isinstance(text, str):
         raise ExpressionError(f"must be a string formula, got {text!r}")
     if len(text) > MAX_FORMULA_CHARS:
@@ -138,6 +152,7 @@ def shape_expression(text, length: float, samples: int = 401):
     ``phi(0) = phi'(0) = 0``; phi is not identically zero.
     """
     import sympy as sp
+
     expr, syms = parse_formula(text)
     x, Ls = syms["x"], syms["L"]
     e = expr.subs(Ls, float(length))
@@ -165,6 +180,5 @@ def shape_expression(text, length: float, samples: int = 401):
                 raise ExpressionError("the shape is identically zero")
         if k < 2 and abs(v.real[0]) > 1e-9 * max(1.0, scale * (1.0 if k == 0 else 1.0 / length)):
             what = "phi(0)" if k == 0 else "phi'(0)"
-            raise ExpressionError(f"{what} = {v.real[0]:.3g}: the shape is not clamped "
-                                  "(phi(0) = phi'(0) = 0 required)")
+            raise ExpressionError(f"{what} = {v.real[0]:.3g}: the shape is not clamped (phi(0) = phi'(0) = 0 required)")
     return ders, x

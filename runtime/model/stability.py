@@ -1,5 +1,6 @@
 """Stability facts of an arm that runs are checked against: the fastest mode, RK4's bound, and the
 one line a failed integration prints (where, which coordinates, the step against the fastest mode)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -7,8 +8,15 @@ import numpy as np
 from .linearize import state_names
 from .numeric import NumericModel
 
-__all__ = ["RK4_MARGIN", "fastest_rate", "blowup_message", "state_names", "tip_deflections", "range_violation",
-           "RANGE_RULE"]
+__all__ = [
+    "RANGE_RULE",
+    "RK4_MARGIN",
+    "blowup_message",
+    "fastest_rate",
+    "range_violation",
+    "state_names",
+    "tip_deflections",
+]
 
 # The one rule for "the model left its range", for every integrator, backend and command: a state
 # that is not finite, or a link whose tip deflection exceeds its length. The assumed-mode model is a
@@ -35,8 +43,9 @@ def fastest_rate(arm, q0=None) -> float:
     M = model.mass_matrix(q)[0]
     K = model.Kq
     eps = 1e-6
-    D = np.stack([(model.terms(q, eps * e)[1][0] - model.terms(q, -eps * e)[1][0]) / (2 * eps)
-                  for e in np.eye(n)], axis=1)
+    D = np.stack(
+        [(model.terms(q, eps * e)[1][0] - model.terms(q, -eps * e)[1][0]) / (2 * eps) for e in np.eye(n)], axis=1
+    )
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(M, K), -np.linalg.solve(M, D)]])
     with np.errstate(all="ignore"):
         s = eigvals(A)
@@ -64,8 +73,10 @@ def range_violation(arm, q, t=None):
     if not np.all(np.isfinite(q[k])):
         return k, f"the state became non-finite{at}"
     i = int(np.argmax(defl[k] / L))
-    return k, (f"link {i + 1}'s tip deflection {defl[k, i]:.3g} m exceeds its length {L[i]:g} m{at} (outside "
-               "the small-deflection model)")
+    return k, (
+        f"link {i + 1}'s tip deflection {defl[k, i]:.3g} m exceeds its length {L[i]:g} m{at} (outside "
+        "the small-deflection model)"
+    )
 
 
 def blowup_message(arm, what: str, t_fail: float, dt: float, method: str, t_out=None, X=None) -> str:
@@ -81,8 +92,7 @@ def blowup_message(arm, what: str, t_fail: float, dt: float, method: str, t_out=
                 coords = f"; non-finite: {', '.join(n for n, b in zip(names, bad) if b)}"
             else:
                 order = np.argsort(-np.abs(last))[:3]
-                coords = "; largest before the failure: " + ", ".join(
-                    f"{names[i]} = {last[i]:.3g}" for i in order)
+                coords = "; largest before the failure: " + ", ".join(f"{names[i]} = {last[i]:.3g}" for i in order)
     msg = f"the integration blew up at t = {t_fail:.6g} s ({what}{coords})"
     if method == "rk4":
         try:
@@ -90,14 +100,18 @@ def blowup_message(arm, what: str, t_fail: float, dt: float, method: str, t_out=
         except Exception:  # the message must not fail: the rate is a hint only
             rate = None
         if rate is not None and rate * dt < 1.0:
-            msg += (f"; dt = {dt:g} s is well within RK4's stability for the fastest mode at rest "
-                    f"(|s| = {rate:.4g} rad/s, |s| dt = {rate * dt:.3g}, the bound is 2.8), so most likely the "
-                    "motion itself leaves the range of the model (large deflections or speeds: check the input "
-                    'torques and the initial state); integrator = "adaptive" shows whether the step matters')
+            msg += (
+                f"; dt = {dt:g} s is well within RK4's stability for the fastest mode at rest "
+                f"(|s| = {rate:.4g} rad/s, |s| dt = {rate * dt:.3g}, the bound is 2.8), so most likely the "
+                "motion itself leaves the range of the model (large deflections or speeds: check the input "
+                'torques and the initial state); integrator = "adaptive" shows whether the step matters'
+            )
         else:
             if rate is not None:
-                msg += (f"; dt = {dt:g} s against the fastest mode's |s| = {rate:.4g} rad/s "
-                        f"(|s| dt = {rate * dt:.3g}; RK4 needs well below 2.8)")
+                msg += (
+                    f"; dt = {dt:g} s against the fastest mode's |s| = {rate:.4g} rad/s "
+                    f"(|s| dt = {rate * dt:.3g}; RK4 needs well below 2.8)"
+                )
             msg += '; try a smaller simulation.dt or integrator = "adaptive"'
     else:
         msg += "; the motion leaves the model's range (check the input torques and initial state)"

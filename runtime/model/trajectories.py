@@ -6,20 +6,21 @@ acceleration given as polynomials on consecutive intervals (the thesis's ch3 Ex2
 integrated exactly for velocity and position.  Both evaluate any derivative order, vectorized; a
 ``piece`` hint selects one-sided values at interval ends.
 """
+
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.polynomial import polynomial as P
 
 from .paths import RestToRest
 
-__all__ = ["PolynomialPath", "PiecewiseAcceleration"]
+__all__ = ["PiecewiseAcceleration", "PolynomialPath"]
 
 
 class PolynomialPath(RestToRest):
-    """``y(t) = y0 + (y1 - y0) s(t / T)`` (``runtime.paths.RestToRest``) with the piecewise-path
+    """``y(t) = y0 + (y1 - y0) s(t / T)`` (``flexlink.runtime.paths.RestToRest``) with the piecewise-path
     interface of this module: ``breaks``, ``duration`` and a ``piece`` argument (the path is smooth
     inside ``[0, T]``, so it is ignored)."""
 
@@ -32,15 +33,16 @@ class PolynomialPath(RestToRest):
     def duration(self) -> float:
         return float(self.T.max())
 
-    def __call__(self, t, derivative: int = 0, piece: Optional[int] = None) -> np.ndarray:
+    def __call__(self, t, derivative: int = 0, piece: int | None = None) -> np.ndarray:
         return super().__call__(t, derivative)
 
 
 class PiecewiseAcceleration:
     """``y''(t) = sum_l c_il (t - b_i)^l`` on ``[b_i, b_{i+1})``; zero acceleration after the last break."""
 
-    def __init__(self, breaks: Sequence[float], coefficients: Sequence[Sequence[float]], initial=0.0,
-                 initial_velocity=0.0):
+    def __init__(
+        self, breaks: Sequence[float], coefficients: Sequence[Sequence[float]], initial=0.0, initial_velocity=0.0
+    ):
         b = np.asarray(breaks, float)
         if b.ndim != 1 or b.size < 2 or np.any(np.diff(b) <= 0):
             raise ValueError("breaks: must be at least two strictly increasing times")
@@ -68,7 +70,7 @@ class PiecewiseAcceleration:
     def _piece(self, t):
         return np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, len(self.pos) - 1)
 
-    def __call__(self, t, derivative: int = 0, piece: Optional[int] = None) -> np.ndarray:
+    def __call__(self, t, derivative: int = 0, piece: int | None = None) -> np.ndarray:
         t = np.asarray(t, float)
         idx = np.full(t.shape, piece) if piece is not None else self._piece(t)
         out = np.zeros(t.shape)
@@ -78,4 +80,3 @@ class PiecewiseAcceleration:
                 c = P.polyder(p, derivative) if derivative else p
                 out[sel] = P.polyval(t[sel] - self.breaks[min(i, len(self.breaks) - 1)], c) if c.size else 0.0
         return out[..., None]
-

@@ -5,10 +5,11 @@
 (``solve_ivp(f, (0, T), x0, args=(policy,))``).  ``simulate_policy(arm, policy, ...)`` runs such a
 closed loop with the project's own integrators and returns a ``SimulationResult``.
 """
+
 from __future__ import annotations
 
 import time
-from typing import Callable, Optional
+from collections.abc import Callable
 
 import numpy as np
 
@@ -49,9 +50,20 @@ def rhs(arm, backend: str = "auto") -> Callable:
     return f
 
 
-def simulate_policy(arm, policy: Callable, t_final: float, q0=None, qd0=None, method: str = "rk4",
-                    dt: float = 1e-3, rtol: float = 1e-8, atol: float = 1e-10, output_dt: Optional[float] = None,
-                    backend: str = "auto", progress=None) -> SimulationResult:
+def simulate_policy(
+    arm,
+    policy: Callable,
+    t_final: float,
+    q0=None,
+    qd0=None,
+    method: str = "rk4",
+    dt: float = 1e-3,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    output_dt: float | None = None,
+    backend: str = "auto",
+    progress=None,
+) -> SimulationResult:
     """Simulate ``arm`` under the state feedback ``tau = policy(t, x)`` (``x = [q; qd]``).
 
     The policy is evaluated at every integrator stage; ``tau`` in the result is the policy at the
@@ -60,7 +72,17 @@ def simulate_policy(arm, policy: Callable, t_final: float, q0=None, qd0=None, me
     f = rhs(arm, backend)
     t_out = output_times(t_final, dt, output_dt)
     start = time.perf_counter()
-    X, steps = integrate(lambda t, y: f(t, y, policy), _initial_state(arm.nq, q0, qd0), t_final, t_out,
-                         method, dt, rtol, atol, (), progress)
+    X, steps = integrate(
+        lambda t, y: f(t, y, policy),
+        _initial_state(arm.nq, q0, qd0),
+        t_final,
+        t_out,
+        method,
+        dt,
+        rtol,
+        atol,
+        (),
+        progress,
+    )
     tau = np.array([f.policy_torque(t, x, policy) for t, x in zip(t_out, X)])
     return _result(NumericModel(arm), t_out, X, tau, steps, time.perf_counter() - start)

@@ -23,20 +23,19 @@ A run stops, and says so, when the model leaves its range: a state that is not f
 tip deflection larger than the link (the assumed-mode model's small-deflection premise is gone).
 Nothing non-finite is written: the result ends at the last good output sample.
 """
+
 from __future__ import annotations
 
 import math
 import time
 from dataclasses import dataclass
-from typing import Dict, Optional
 
 import numpy as np
 
 from ..model.stability import range_violation, tip_deflections
 from .simulate import SimulationResult, integrate, output_times
 
-__all__ = ["SpinUp", "TableProfile", "profile_of", "run_prescribed",
-           "Diverged", "PrescribedResult", "tip_deflections"]
+__all__ = ["Diverged", "PrescribedResult", "SpinUp", "TableProfile", "profile_of", "run_prescribed", "tip_deflections"]
 
 
 class Diverged(FloatingPointError):
@@ -81,6 +80,7 @@ class TableProfile:
 
     def __init__(self, t, angle):
         from scipy.interpolate import CubicSpline
+
         self.t = np.asarray(t, float)
         self.angle = np.asarray(angle, float)
         self.spline = CubicSpline(self.t, self.angle, bc_type="clamped")
@@ -98,7 +98,7 @@ class TableProfile:
         return [float(self.t[-1])]
 
 
-def profile_of(spec: Dict):
+def profile_of(spec: dict):
     if spec["profile"] == "spin_up":
         return SpinUp(spec["omega"], spec["ramp_time"])
     return TableProfile(spec["t"], spec["angle"])
@@ -106,10 +106,10 @@ def profile_of(spec: Dict):
 
 @dataclass
 class PrescribedResult:
-    result: SimulationResult       # full q, qd (driven joint included); tau: the driven joint's torque column
+    result: SimulationResult  # full q, qd (driven joint included); tau: the driven joint's torque column
     joint: int
     diverged: bool = False
-    t_diverged: Optional[float] = None
+    t_diverged: float | None = None
     message: str = ""
 
 
@@ -151,8 +151,20 @@ def _tip_check(model, arm, q, t):
         raise Diverged(t, bad[1])
 
 
-def run_prescribed(model, arm, spec: Dict, t_final: float, q0=None, qd0=None, method="rk4", dt=1e-3,
-                   rtol=1e-8, atol=1e-10, output_dt=None, progress=None) -> PrescribedResult:
+def run_prescribed(
+    model,
+    arm,
+    spec: dict,
+    t_final: float,
+    q0=None,
+    qd0=None,
+    method="rk4",
+    dt=1e-3,
+    rtol=1e-8,
+    atol=1e-10,
+    output_dt=None,
+    progress=None,
+) -> PrescribedResult:
     """Simulate with joint ``spec['joint']`` following its profile exactly (module docstring).
 
     ``model``: a ``NumericModel`` or a ``CompiledModel`` (then ``M`` and ``F`` are evaluated in the
@@ -165,8 +177,9 @@ def run_prescribed(model, arm, spec: Dict, t_final: float, q0=None, qd0=None, me
     others, other_breaks = None, []
     if spec.get("others") is not None and spec["others"]["type"] != "zero":
         from .simulate import open_loop_input
+
         others, other_breaks = open_loop_input(spec["others"], arm)
-    free, full, accel = _reduced_rhs(model, joint, profile, Kq, others)
+    free, _full, accel = _reduced_rhs(model, joint, profile, Kq, others)
     nq, nf = model.nq, free.size
     q0 = np.zeros(nq) if q0 is None else np.asarray(q0, float)
     qd0 = np.zeros(nq) if qd0 is None else np.asarray(qd0, float)
@@ -196,8 +209,18 @@ def run_prescribed(model, arm, spec: Dict, t_final: float, q0=None, qd0=None, me
             if keep.size < 2:
                 break
             try:
-                Y, steps = integrate(rhs, y0, float(keep[-1]), keep, method, dt, rtol, atol,
-                                     [b for b in breaks if b < keep[-1]], progress)
+                Y, steps = integrate(
+                    rhs,
+                    y0,
+                    float(keep[-1]),
+                    keep,
+                    method,
+                    dt,
+                    rtol,
+                    atol,
+                    [b for b in breaks if b < keep[-1]],
+                    progress,
+                )
                 t_out = keep
                 break
             except FloatingPointError as again:
@@ -210,36 +233,45 @@ def run_prescribed(model, arm, spec: Dict, t_final: float, q0=None, qd0=None, me
         q, qd, _, tau_d = accel(float(t), Y[k])
         Q[k], QD[k], tau[k, 0] = q, qd, tau_d
     ee, ee_v = model.end_effector(Q, QD)
-    res = SimulationResult(t_out, Q, QD, tau, ee, ee_v, model.shadow(Q), model.energy(Q, QD), steps,
-                           time.perf_counter() - start)
+    res = SimulationResult(
+        t_out, Q, QD, tau, ee, ee_v, model.shadow(Q), model.energy(Q, QD), steps, time.perf_counter() - start
+    )
     return PrescribedResult(res, joint, diverged, t_div, msg)
 
 
 def _failure_time(msg: str, t_final: float) -> float:
     import re
+
     m = re.search(r"t = ([-+0-9.eE]+) s", msg)
     return float(m.group(1)) if m else t_final
 
 
-def prescribed_summary(pr: PrescribedResult, arm) -> Dict:
+def prescribed_summary(pr: PrescribedResult, arm) -> dict:
     res = pr.result
     defl = tip_deflections(arm, res.q)
     s = res.summary()
-    s.update({
-        "status": "diverged" if pr.diverged else "ok",
-        "driven_joint": pr.joint,
-        "max_abs_tip_deflection": np.abs(defl).max(axis=0).tolist(),
-        "max_abs_torque": [float(np.abs(res.tau).max())],
-        "geometric_stiffening": list(arm.stiffening),
-    })
+    s.update(
+        {
+            "status": "diverged" if pr.diverged else "ok",
+            "driven_joint": pr.joint,
+            "max_abs_tip_deflection": np.abs(defl).max(axis=0).tolist(),
+            "max_abs_torque": [float(np.abs(res.tau).max())],
+            "geometric_stiffening": list(arm.stiffening),
+        }
+    )
     if pr.diverged:
-        s.update({"t_diverged": pr.t_diverged, "message": pr.message,
-                  "note": "the run stopped where the model left its range; the files end at the last "
-                          "good sample"})
+        s.update(
+            {
+                "t_diverged": pr.t_diverged,
+                "message": pr.message,
+                "note": "the run stopped where the model left its range; the files end at the last good sample",
+            }
+        )
     return s
 
 
 # ------------------------------------------------------------------------------ held-joint frequencies
+
 
 def held_joint_frequencies(model, angles, tol: float = 1e-12, max_iter: int = 50):
     """Frequencies (rad/s) of the arm with every joint held at ``angles`` (relative, rad), linearized
@@ -252,6 +284,7 @@ def held_joint_frequencies(model, angles, tol: float = 1e-12, max_iter: int = 50
     Returns ``(frequencies, lambda_equilibrium)``.
     """
     from scipy.linalg import eigh
+
     r, nq = model.r, model.nq
     Kq = np.asarray(model.Kq)
     lam_idx = np.arange(r, nq)

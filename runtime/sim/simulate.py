@@ -1,20 +1,29 @@
 """Open-loop inputs, integrators and outputs of a simulation run."""
+
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Dict, Optional
 
 import numpy as np
 
 from ..model.numeric import NumericModel
 from ..model.paths import RestToRest
+import itertools
 
-__all__ = ["open_loop_input", "rigid_inverse_dynamics_torque", "integrate", "deviation_index",
-           "SimulationResult", "run_open_loop"]
+__all__ = [
+    "SimulationResult",
+    "deviation_index",
+    "integrate",
+    "open_loop_input",
+    "rigid_inverse_dynamics_torque",
+    "run_open_loop",
+]
 
 
 # ------------------------------------------------------------------------------------- inputs
+
 
 def rigid_inverse_dynamics_torque(arm, initial, final, duration, order=5):
     """Torques of the rigid counterpart following a rest-to-rest path; rigid holding torque after."""
@@ -28,7 +37,7 @@ def rigid_inverse_dynamics_torque(arm, initial, final, duration, order=5):
     return tau, path
 
 
-def open_loop_input(spec: Dict, arm):
+def open_loop_input(spec: dict, arm):
     """``(tau(t) -> (N, r), breakpoints)`` for an ``[input]`` table already validated."""
     r = arm.r
     kind = spec["type"]
@@ -59,6 +68,7 @@ def open_loop_input(spec: Dict, arm):
 
 # ---------------------------------------------------------------------------------- integrators
 
+
 def _hermite(t0, t1, y0, y1, f0, f1, ts):
     h = t1 - t0
     s = (ts - t0) / h
@@ -66,7 +76,7 @@ def _hermite(t0, t1, y0, y1, f0, f1, ts):
     h10 = s**3 - 2 * s**2 + s
     h01 = -2 * s**3 + 3 * s**2
     h11 = s**3 - s**2
-    return (h00[:, None] * y0 + h10[:, None] * h * f0 + h01[:, None] * y1 + h11[:, None] * h * f1)
+    return h00[:, None] * y0 + h10[:, None] * h * f0 + h01[:, None] * y1 + h11[:, None] * h * f1
 
 
 def _stamp(exc: FloatingPointError, t: float):
@@ -78,8 +88,18 @@ def _stamp(exc: FloatingPointError, t: float):
         exc.what = str(exc)
 
 
-def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, method="rk4",
-              dt=1e-3, rtol=1e-8, atol=1e-10, breakpoints=(), progress=None):
+def integrate(
+    rhs: Callable,
+    y0: np.ndarray,
+    t_final: float,
+    t_out: np.ndarray,
+    method="rk4",
+    dt=1e-3,
+    rtol=1e-8,
+    atol=1e-10,
+    breakpoints=(),
+    progress=None,
+):
     """Integrate ``y' = rhs(t, y)`` and return states at ``t_out`` and the number of steps.
 
     ``rk4``: fixed step ``dt`` (the last step shortened to land on ``t_final``); outputs between
@@ -109,8 +129,10 @@ def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, 
                 k4 = rhs(t + h, y + h * k3)
                 y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
                 if not np.all(np.isfinite(y1)):
-                    exc = FloatingPointError(f"the state became non-finite at t = {t1:.6g} s "
-                                             f"(step dt = {dt:g} s too large for the stiffest mode?)")
+                    exc = FloatingPointError(
+                        f"the state became non-finite at t = {t1:.6g} s "
+                        f"(step dt = {dt:g} s too large for the stiffest mode?)"
+                    )
                     exc.t_fail, exc.what = t1, "the state became non-finite"
                     raise exc
                 f1 = rhs(t1, y1)
@@ -134,14 +156,16 @@ def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, 
         from scipy.integrate import solve_ivp
 
         from ..model.limits import LIMITS, allow_large
+
         budget = [12 * LIMITS["steps"].value]  # DOP853: 12 evaluations a step; bounded like RK4's steps
         inner = rhs
 
         def rhs(t, y):
             budget[0] -= 1
             if budget[0] < 0 and not allow_large():
-                exc = FloatingPointError(f"adaptive integration needed more than {LIMITS['steps'].value:,.0f} "
-                                         "steps (the step-count limit)")
+                exc = FloatingPointError(
+                    f"adaptive integration needed more than {LIMITS['steps'].value:,.0f} steps (the step-count limit)"
+                )
                 exc.t_fail, exc.what = float(t), "the adaptive integrator reached the step-count limit"
                 raise exc
             try:
@@ -154,7 +178,7 @@ def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, 
         filled = np.zeros(n_out, bool)
         y = y0.astype(float).copy()
         steps = 0
-        for a, b in zip(edges[:-1], edges[1:]):
+        for a, b in itertools.pairwise(edges):
             last = b == t_final
             sel = (t_out >= a) & ((t_out <= b) if last else (t_out < b))
             t_eval = np.unique(np.concatenate([t_out[sel], [b]]))
@@ -177,6 +201,7 @@ def integrate(rhs: Callable, y0: np.ndarray, t_final: float, t_out: np.ndarray, 
 
 # -------------------------------------------------------------------------------------- outputs
 
+
 def deviation_index(t: np.ndarray, D: np.ndarray) -> float:
     """``||D|| = int |D| dt / (t_f max |D|)`` (2-55) over the sampled run."""
     peak = float(np.max(D))
@@ -196,6 +221,7 @@ class SimulationResult:
     run (a failed one raises ``FloatingPointError`` instead) and ``message`` carries the run's notes
     (a backend fallback, warnings); ``modes`` (modes per link) names the columns.
     """
+
     t: np.ndarray
     q: np.ndarray
     qd: np.ndarray
@@ -208,7 +234,7 @@ class SimulationResult:
     wall_time_s: float
     status: str = "ok"
     message: str = ""
-    modes: Optional[tuple] = None
+    modes: tuple | None = None
 
     @property
     def deviation(self) -> np.ndarray:
@@ -230,10 +256,18 @@ class SimulationResult:
             states = [f"q_{k + 1}" for k in range(nq)] + [f"qd_{k + 1}" for k in range(nq)]
         else:
             lam = [f"lam_{i + 1}_{j + 1}" for i, n in enumerate(modes) for j in range(n)]
-            states = ([f"theta_{i + 1}" for i in range(r)] + lam + [f"dtheta_{i + 1}" for i in range(r)]
-                      + ["d" + x for x in lam])
-        return (["t"] + states + ["ee_x", "ee_y", "ee_vx", "ee_vy", "shadow_x", "shadow_y", "energy"]
-                + [f"tau_{i + 1}" for i in range(r)])
+            states = (
+                [f"theta_{i + 1}" for i in range(r)]
+                + lam
+                + [f"dtheta_{i + 1}" for i in range(r)]
+                + ["d" + x for x in lam]
+            )
+        return (
+            ["t"]
+            + states
+            + ["ee_x", "ee_y", "ee_vx", "ee_vy", "shadow_x", "shadow_y", "energy"]
+            + [f"tau_{i + 1}" for i in range(r)]
+        )
 
     def to_dataframe(self):
         """The run as a ``pandas.DataFrame``, one row per output time (needs pandas)."""
@@ -248,6 +282,7 @@ class SimulationResult:
         """Joint angles, modal coordinates, end-effector path against the rigid shadow, torques;
         returns the matplotlib ``Figure`` (saved to ``path`` when given)."""
         import matplotlib.pyplot as plt
+
         r = self.tau.shape[1]
         names = self.columns()
         fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
@@ -275,7 +310,7 @@ class SimulationResult:
             fig.savefig(path, dpi=110)
         return fig
 
-    def summary(self) -> Dict:
+    def summary(self) -> dict:
         D = self.deviation
         return {
             "deviation_index": deviation_index(self.t, D),
@@ -286,7 +321,7 @@ class SimulationResult:
         }
 
 
-def output_times(t_final: float, dt: float, output_dt: Optional[float]) -> np.ndarray:
+def output_times(t_final: float, dt: float, output_dt: float | None) -> np.ndarray:
     step = output_dt if output_dt else dt
     n = int(np.floor(t_final / step + 1e-9))
     t = np.arange(n + 1) * step
@@ -306,14 +341,27 @@ def _initial_state(nq, q0, qd0) -> np.ndarray:
 
 def _result(model, t_out, X, tau, steps, wall) -> SimulationResult:
     """A run's outputs from its sampled states, through ``model``'s batched output functions."""
-    q, qd = X[:, :model.nq], X[:, model.nq:]
+    q, qd = X[:, : model.nq], X[:, model.nq :]
     ee, ee_v = model.end_effector(q, qd)
-    return SimulationResult(t_out, q, qd, tau, ee, ee_v, model.shadow(q), model.energy(q, qd), steps, wall,
-                            modes=tuple(model.arm.modes))
+    return SimulationResult(
+        t_out, q, qd, tau, ee, ee_v, model.shadow(q), model.energy(q, qd), steps, wall, modes=tuple(model.arm.modes)
+    )
 
 
-def run_open_loop(model: NumericModel, tau_fn, t_final, q0=None, qd0=None, method="rk4", dt=1e-3,
-                  rtol=1e-8, atol=1e-10, output_dt=None, breakpoints=(), progress=None) -> SimulationResult:
+def run_open_loop(
+    model: NumericModel,
+    tau_fn,
+    t_final,
+    q0=None,
+    qd0=None,
+    method="rk4",
+    dt=1e-3,
+    rtol=1e-8,
+    atol=1e-10,
+    output_dt=None,
+    breakpoints=(),
+    progress=None,
+) -> SimulationResult:
     """Simulate ``M q'' + F + K q = [tau(t); 0]`` on the numeric path."""
     nq = model.nq
 
@@ -324,21 +372,35 @@ def run_open_loop(model: NumericModel, tau_fn, t_final, q0=None, qd0=None, metho
 
     t_out = output_times(t_final, dt, output_dt)
     start = time.perf_counter()
-    Y, steps = integrate(rhs, _initial_state(nq, q0, qd0), t_final, t_out, method, dt, rtol, atol,
-                         breakpoints, progress)
+    Y, steps = integrate(
+        rhs, _initial_state(nq, q0, qd0), t_final, t_out, method, dt, rtol, atol, breakpoints, progress
+    )
     return _result(model, t_out, Y, tau_fn(t_out), steps, time.perf_counter() - start)
 
 
-def run_open_loop_compiled(model, spec: Dict, t_final, q0=None, qd0=None, method="rk4", dt=1e-3, rtol=1e-8,
-                           atol=1e-10, output_dt=None, breakpoints=(), progress=None) -> SimulationResult:
+def run_open_loop_compiled(
+    model,
+    spec: dict,
+    t_final,
+    q0=None,
+    qd0=None,
+    method="rk4",
+    dt=1e-3,
+    rtol=1e-8,
+    atol=1e-10,
+    output_dt=None,
+    breakpoints=(),
+    progress=None,
+) -> SimulationResult:
     """The same run as ``run_open_loop`` with the loop, the input and the outputs in C.
 
-    ``model`` is a ``runtime.compiled.CompiledModel``; ``spec`` the validated ``[input]`` table.
+    ``model`` is a ``flexlink.runtime.compiled.CompiledModel``; ``spec`` the validated ``[input]`` table.
     RK4 is the numeric path's algorithm step for step (same step sequence, same Hermite sampling);
     ``adaptive`` is Dormand-Prince 5(4) in C, not scipy's DOP853, so the two agree to the tolerance.
     """
     t_out = output_times(t_final, dt, output_dt)
     start = time.perf_counter()
-    X, U, steps = model.simulate(spec, t_final, t_out, _initial_state(model.nq, q0, qd0), method, dt, rtol, atol,
-                                 breakpoints, progress)
+    X, U, steps = model.simulate(
+        spec, t_final, t_out, _initial_state(model.nq, q0, qd0), method, dt, rtol, atol, breakpoints, progress
+    )
     return _result(model, t_out, X, U, steps, time.perf_counter() - start)

@@ -11,18 +11,27 @@ base node minus that of link ``i-1``'s tip node (the tangent there), as ``theta_
 
 The FE model needs the optional extra ``pip install 'flexlink[fe]'`` (Exudyn).
 """
+
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
 from ..model.numeric import rayleigh_factors
 
-__all__ = ["FEUnavailable", "require_exudyn", "FESection", "build_arm", "cantilever_frequencies", "free_frequencies",
-           "cantilever_static_tip", "simulate_fe"]
+__all__ = [
+    "FESection",
+    "FEUnavailable",
+    "build_arm",
+    "cantilever_frequencies",
+    "cantilever_static_tip",
+    "free_frequencies",
+    "require_exudyn",
+    "simulate_fe",
+]
 
 
 class FEUnavailable(RuntimeError):
@@ -33,8 +42,9 @@ def require_exudyn():
     try:
         import exudyn
     except ImportError:
-        raise FEUnavailable("the finite-element comparison needs the optional extra: pip install 'flexlink[fe]' "
-                            "(it installs exudyn)") from None
+        raise FEUnavailable(
+            "the finite-element comparison needs the optional extra: pip install 'flexlink[fe]' (it installs exudyn)"
+        ) from None
     return exudyn
 
 
@@ -43,45 +53,76 @@ class FESection:
     """Section data the scenario does not give: a thin section of height ``slenderness * L`` makes the beam
     Euler-Bernoulli-like (rotary inertia and shear negligible, axially stiff), which the assumed-mode
     model assumes."""
+
     slenderness: float = 0.03
     poisson: float = 0.3
 
-    def parameters(self, L: float, rho: float, EI: float) -> Dict[str, float]:
+    def parameters(self, L: float, rho: float, EI: float) -> dict[str, float]:
         h = self.slenderness * L
         EA = 12.0 * EI / h**2
         G_over_E = 1.0 / (2.0 * (1.0 + self.poisson))
         ks = 10 * (1 + self.poisson) / (12 + 11 * self.poisson)
-        return dict(massPerLength=rho, crossSectionInertia=rho * h**2 / 12, bendingStiffness=EI,
-                    axialStiffness=EA, shearStiffness=ks * G_over_E * EA)
+        return {
+            "massPerLength": rho,
+            "crossSectionInertia": rho * h**2 / 12,
+            "bendingStiffness": EI,
+            "axialStiffness": EA,
+            "shearStiffness": ks * G_over_E * EA,
+        }
 
 
 @dataclass
 class FEModel:
     SC: object
     mbs: object
-    base_nodes: List[int]
-    tip_nodes: List[int]
-    sensors: Dict[str, List[int]]
-    references: Dict[int, np.ndarray]
-    link_nodes: List[List[int]] = field(default_factory=list)  # every node of each link, joint to tip
+    base_nodes: list[int]
+    tip_nodes: list[int]
+    sensors: dict[str, list[int]]
+    references: dict[int, np.ndarray]
+    link_nodes: list[list[int]] = field(default_factory=list)  # every node of each link, joint to tip
 
 
 def _mass(mbs, node, m: float, J: float):
     from exudyn.itemInterface import ObjectGenericODE2
+
     if m > 0 or J > 0:
-        mbs.AddObject(ObjectGenericODE2(nodeNumbers=[node], massMatrix=np.diag([m, m, J]),
-                                        stiffnessMatrix=np.zeros((3, 3)), dampingMatrix=np.zeros((3, 3))))
+        mbs.AddObject(
+            ObjectGenericODE2(
+                nodeNumbers=[node],
+                massMatrix=np.diag([m, m, J]),
+                stiffnessMatrix=np.zeros((3, 3)),
+                dampingMatrix=np.zeros((3, 3)),
+            )
+        )
 
 
-def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, section: FESection = FESection(),
-              clamp_base: bool = False, record_nodes: bool = False) -> FEModel:
+def build_arm(
+    arm,
+    elements: int,
+    q0=None,
+    torque: Callable | None = None,
+    section: FESection = FESection(),
+    clamp_base: bool = False,
+    record_nodes: bool = False,
+) -> FEModel:
     """The arm in the configuration ``q0`` (relative joint angles; modal amplitudes ignored: the FE arm
     starts straight). ``torque(t) -> (r,)`` drives the joints."""
     exu = require_exudyn()
-    from exudyn.itemInterface import (CoordinateConstraint, CoordinateSpringDamper, Force, LoadCoordinate,
-                                      LoadMassProportional, MarkerBodyMass, MarkerNodeCoordinate,
-                                      MarkerNodePosition, NodePointGround, NodeRigidBody2D,
-                                      ObjectBeamGeometricallyExact2D, SensorNode)
+    from exudyn.itemInterface import (
+        CoordinateConstraint,
+        CoordinateSpringDamper,
+        Force,
+        LoadCoordinate,
+        LoadMassProportional,
+        MarkerBodyMass,
+        MarkerNodeCoordinate,
+        MarkerNodePosition,
+        NodePointGround,
+        NodeRigidBody2D,
+        ObjectBeamGeometricallyExact2D,
+        SensorNode,
+    )
+
     SC = exu.SystemContainer()
     mbs = SC.AddSystem()
     r = arm.r
@@ -100,24 +141,38 @@ def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, se
         for k in range(n + 1):
             p = base_pt + d * (L * k / n)
             ref = np.array([p[0], p[1], psi])
-            nodes.append(mbs.AddNode(NodeRigidBody2D(referenceCoordinates=list(ref), initialCoordinates=[0, 0, 0],
-                                                     initialVelocities=[0, 0, 0])))
+            nodes.append(
+                mbs.AddNode(
+                    NodeRigidBody2D(
+                        referenceCoordinates=list(ref), initialCoordinates=[0, 0, 0], initialVelocities=[0, 0, 0]
+                    )
+                )
+            )
             refs[nodes[-1]] = ref
         par = section.parameters(L, lk.mass_per_length, lk.EI)
         beta = betas[i] if lk.modes else 0.0
         for k in range(n):
-            beam = mbs.AddObject(ObjectBeamGeometricallyExact2D(
-                nodeNumbers=[nodes[k], nodes[k + 1]], length=L / n, bendingDamping=beta * lk.EI, **par))
+            beam = mbs.AddObject(
+                ObjectBeamGeometricallyExact2D(
+                    nodeNumbers=[nodes[k], nodes[k + 1]], length=L / n, bendingDamping=beta * lk.EI, **par
+                )
+            )
             if g:
-                mbs.AddLoad(LoadMassProportional(markerNumber=mbs.AddMarker(MarkerBodyMass(bodyNumber=beam)),
-                                                 loadVector=[0, -g, 0]))
+                mbs.AddLoad(
+                    LoadMassProportional(
+                        markerNumber=mbs.AddMarker(MarkerBodyMass(bodyNumber=beam)), loadVector=[0, -g, 0]
+                    )
+                )
         link_nodes.append(nodes)
         base, tip = nodes[0], nodes[-1]
-        _mass(mbs, base, 0.0, arm.hub(i))                  # rotor / hub turning with the link's base
-        _mass(mbs, tip, lk.tip_mass, lk.tip_inertia)        # tip body turning with the tip slope
+        _mass(mbs, base, 0.0, arm.hub(i))  # rotor / hub turning with the link's base
+        _mass(mbs, tip, lk.tip_mass, lk.tip_inertia)  # tip body turning with the tip slope
         if g and lk.tip_mass:
-            mbs.AddLoad(Force(markerNumber=mbs.AddMarker(MarkerNodePosition(nodeNumber=tip)),
-                              loadVector=[0, -g * lk.tip_mass, 0]))
+            mbs.AddLoad(
+                Force(
+                    markerNumber=mbs.AddMarker(MarkerNodePosition(nodeNumber=tip)), loadVector=[0, -g * lk.tip_mass, 0]
+                )
+            )
         mb = [mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=base, coordinate=k)) for k in range(3)]
         if i == 0:
             for k in range(3 if clamp_base else 2):
@@ -129,14 +184,17 @@ def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, se
                 mbs.AddObject(CoordinateConstraint(markerNumbers=[mt[k], mb[k]]))
             prev_rot = mt[2]
         if lk.joint_damping:
-            mbs.AddObject(CoordinateSpringDamper(markerNumbers=[prev_rot, mb[2]], stiffness=0.0,
-                                                 damping=lk.joint_damping))
+            mbs.AddObject(
+                CoordinateSpringDamper(markerNumbers=[prev_rot, mb[2]], stiffness=0.0, damping=lk.joint_damping)
+            )
         if torque is not None and not clamp_base:
+
             def on_link(mbs_, t, load, i=i):
                 return float(torque(t)[i])
 
             def on_previous(mbs_, t, load, i=i):
                 return -float(torque(t)[i])
+
             mbs.AddLoad(LoadCoordinate(markerNumber=mb[2], load=0.0, loadUserFunction=on_link))
             if i > 0:
                 mbs.AddLoad(LoadCoordinate(markerNumber=prev_rot, load=0.0, loadUserFunction=on_previous))
@@ -145,16 +203,31 @@ def build_arm(arm, elements: int, q0=None, torque: Optional[Callable] = None, se
         base_pt = base_pt + d * L
     sensors = {"base": [], "tip": [], "tip_v": []}
     for b, t in zip(base_nodes, tip_nodes):
-        sensors["base"].append(mbs.AddSensor(SensorNode(nodeNumber=b, storeInternal=True,
-                                                        outputVariableType=exu.OutputVariableType.Coordinates)))
-        sensors["tip"].append(mbs.AddSensor(SensorNode(nodeNumber=t, storeInternal=True,
-                                                       outputVariableType=exu.OutputVariableType.Coordinates)))
-        sensors["tip_v"].append(mbs.AddSensor(SensorNode(nodeNumber=t, storeInternal=True,
-                                                         outputVariableType=exu.OutputVariableType.Coordinates_t)))
+        sensors["base"].append(
+            mbs.AddSensor(
+                SensorNode(nodeNumber=b, storeInternal=True, outputVariableType=exu.OutputVariableType.Coordinates)
+            )
+        )
+        sensors["tip"].append(
+            mbs.AddSensor(
+                SensorNode(nodeNumber=t, storeInternal=True, outputVariableType=exu.OutputVariableType.Coordinates)
+            )
+        )
+        sensors["tip_v"].append(
+            mbs.AddSensor(
+                SensorNode(nodeNumber=t, storeInternal=True, outputVariableType=exu.OutputVariableType.Coordinates_t)
+            )
+        )
     if record_nodes:  # every node's position, for drawing the beam (verify-fe's geometry.json)
-        sensors["nodes"] = [[mbs.AddSensor(SensorNode(nodeNumber=n, storeInternal=True,
-                                                      outputVariableType=exu.OutputVariableType.Coordinates))
-                             for n in nodes] for nodes in link_nodes]
+        sensors["nodes"] = [
+            [
+                mbs.AddSensor(
+                    SensorNode(nodeNumber=n, storeInternal=True, outputVariableType=exu.OutputVariableType.Coordinates)
+                )
+                for n in nodes
+            ]
+            for nodes in link_nodes
+        ]
     mbs.Assemble()
     return FEModel(SC, mbs, base_nodes, tip_nodes, sensors, refs, link_nodes)
 
@@ -168,6 +241,7 @@ def _settings(exu):
 def cantilever_frequencies(link, elements: int, n: int = 3, section: FESection = FESection()) -> np.ndarray:
     """First ``n`` bending frequencies (rad/s) of the link clamped at its base with its tip body (FE)."""
     from ..model.arm import Arm
+
     model = build_arm(Arm([link], 0.0, 0.0), elements, clamp_base=True, section=section)
     w2 = np.array(model.mbs.ComputeODE2Eigenvalues(ignoreAlgebraicEquations=False)[0], float)
     w = np.sqrt(np.sort(np.abs(w2)))
@@ -187,12 +261,16 @@ def cantilever_static_tip(link, elements: int, P: float, section: FESection = FE
     """Static transverse tip deflection of the clamped link under a tip force ``P`` (FE, geometrically exact)."""
     exu = require_exudyn()
     from exudyn.itemInterface import Force, MarkerNodePosition
+
     from ..model.arm import Arm
-    model = build_arm(Arm([replace(link, tip_mass=0.0, tip_inertia=0.0)], 0.0, 0.0),
-                      elements, clamp_base=True, section=section)
+
+    model = build_arm(
+        Arm([replace(link, tip_mass=0.0, tip_inertia=0.0)], 0.0, 0.0), elements, clamp_base=True, section=section
+    )
     mbs = model.mbs
-    mbs.AddLoad(Force(markerNumber=mbs.AddMarker(MarkerNodePosition(nodeNumber=model.tip_nodes[0])),
-                      loadVector=[0, P, 0]))
+    mbs.AddLoad(
+        Force(markerNumber=mbs.AddMarker(MarkerNodePosition(nodeNumber=model.tip_nodes[0])), loadVector=[0, P, 0])
+    )
     mbs.Assemble()
     s = _settings(exu)
     s.staticSolver.numberOfLoadSteps = 1  # a small load: the linear regime
@@ -202,9 +280,18 @@ def cantilever_static_tip(link, elements: int, P: float, section: FESection = FE
     return float(mbs.GetNodeOutput(model.tip_nodes[0], exu.OutputVariableType.Coordinates)[1])
 
 
-def simulate_fe(arm, torque: Callable, t_final: float, dt: float, elements: int, t_out: np.ndarray, q0=None,
-                section: FESection = FESection(), spectral_radius: float = 0.9,
-                record_nodes: bool = False) -> Dict[str, np.ndarray]:
+def simulate_fe(
+    arm,
+    torque: Callable,
+    t_final: float,
+    dt: float,
+    elements: int,
+    t_out: np.ndarray,
+    q0=None,
+    section: FESection = FESection(),
+    spectral_radius: float = 0.9,
+    record_nodes: bool = False,
+) -> dict[str, np.ndarray]:
     """Generalized-alpha run; returns relative joint angles, tip positions, end-effector position and
     velocity and the tip deflections (distance of each tip from its link's base tangent), at ``t_out``;
     ``base_angle`` and ``tip_angle`` (N, r) are the absolute angles of each link's cross-section at its
@@ -245,12 +332,24 @@ def simulate_fe(arm, torque: Callable, t_final: float, dt: float, elements: int,
         psi = base_abs[i][:, 2]
         dvec = tip_abs[i][:, :2] - base_abs[i][:, :2]
         deflection[:, i] = -np.sin(psi) * dvec[:, 0] + np.cos(psi) * dvec[:, 1]
-    out = dict(t=t_out, theta=theta, ee=tip_abs[-1][:, :2], ee_v=sample(tip_v[-1])[:, :2],
-               tips=np.stack([ta[:, :2] for ta in tip_abs], axis=1), deflection=deflection, wall_time_s=wall,
-               steps=steps, base_angle=np.stack([b[:, 2] for b in base_abs], axis=1),
-               tip_angle=np.stack([ta[:, 2] for ta in tip_abs], axis=1))
+    out = {
+        "t": t_out,
+        "theta": theta,
+        "ee": tip_abs[-1][:, :2],
+        "ee_v": sample(tip_v[-1])[:, :2],
+        "tips": np.stack([ta[:, :2] for ta in tip_abs], axis=1),
+        "deflection": deflection,
+        "wall_time_s": wall,
+        "steps": steps,
+        "base_angle": np.stack([b[:, 2] for b in base_abs], axis=1),
+        "tip_angle": np.stack([ta[:, 2] for ta in tip_abs], axis=1),
+    }
     if record_nodes:
-        out["nodes"] = np.stack([np.stack([sample(get(k))[:, :2] + model.references[n][:2]
-                                           for k, n in zip(ks, ns)], axis=1)
-                                 for ks, ns in zip(model.sensors["nodes"], model.link_nodes)], axis=1)
+        out["nodes"] = np.stack(
+            [
+                np.stack([sample(get(k))[:, :2] + model.references[n][:2] for k, n in zip(ks, ns)], axis=1)
+                for ks, ns in zip(model.sensors["nodes"], model.link_nodes)
+            ],
+            axis=1,
+        )
     return out

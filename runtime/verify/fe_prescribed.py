@@ -1,4 +1,4 @@
-"""The FE model (``runtime.fe``) with a prescribed joint angle: the spin-up beam in Exudyn.
+"""The FE model (``flexlink.runtime.fe``) with a prescribed joint angle: the spin-up beam in Exudyn.
 
 Joint 1's rotation is tied to the prescribed angle by a coordinate constraint between the ground and
 the hub node, ``phi_hub(t) - theta(t) = 0`` (an offset user function); the beam elements are
@@ -7,24 +7,33 @@ the FE model by construction, not by an assumed-mode approximation.  The output 
 in the hub frame: the tip's distance from the hub's tangent line, the quantity the assumed-mode
 model calls ``w(L) = sum_j phi_j(L) lam_j``.
 """
+
 from __future__ import annotations
 
 import time
-from typing import Dict
 
 import numpy as np
 
 from .fe import FESection, _settings, build_arm, require_exudyn
 
-__all__ = ["simulate_fe_prescribed", "cantilever_frequencies_gravity"]
+__all__ = ["cantilever_frequencies_gravity", "simulate_fe_prescribed"]
 
 
-def simulate_fe_prescribed(arm, profile, t_final: float, dt: float, elements: int, t_out: np.ndarray,
-                           section: FESection = FESection(), spectral_radius: float = 0.9) -> Dict[str, np.ndarray]:
+def simulate_fe_prescribed(
+    arm,
+    profile,
+    t_final: float,
+    dt: float,
+    elements: int,
+    t_out: np.ndarray,
+    section: FESection = FESection(),
+    spectral_radius: float = 0.9,
+) -> dict[str, np.ndarray]:
     """Joint 1 follows ``profile(t)`` (rad) exactly; the other joints are free.  Returns the hub angle,
     every link's tip deflection in its base frame and the tips, at ``t_out``."""
     exu = require_exudyn()
     from exudyn.itemInterface import CoordinateConstraint, MarkerNodeCoordinate, NodePointGround
+
     model = build_arm(arm, elements)
     mbs = model.mbs
     ground = mbs.AddNode(NodePointGround(referenceCoordinates=[0, 0, 0]))
@@ -66,12 +75,19 @@ def simulate_fe_prescribed(arm, profile, t_final: float, dt: float, elements: in
         psi = base_abs[i][:, 2]
         dvec = tip_abs[i][:, :2] - base_abs[i][:, :2]
         deflection[:, i] = -np.sin(psi) * dvec[:, 0] + np.cos(psi) * dvec[:, 1]
-    return dict(t=t_out, hub=base_abs[0][:, 2], deflection=deflection,
-                tips=np.stack([ta[:, :2] for ta in tip_abs], axis=1), wall_time_s=wall, steps=steps)
+    return {
+        "t": t_out,
+        "hub": base_abs[0][:, 2],
+        "deflection": deflection,
+        "tips": np.stack([ta[:, :2] for ta in tip_abs], axis=1),
+        "wall_time_s": wall,
+        "steps": steps,
+    }
 
 
-def cantilever_frequencies_gravity(link, gravity: float, angle: float, elements: int, n: int = 2,
-                                   section: FESection = FESection()) -> np.ndarray:
+def cantilever_frequencies_gravity(
+    link, gravity: float, angle: float, elements: int, n: int = 2, section: FESection = FESection()
+) -> np.ndarray:
     """First ``n`` bending frequencies (rad/s) of the link clamped at ``angle`` (rad from horizontal;
     -pi/2 hanging, +pi/2 upright) under gravity, linearized about its static equilibrium (FE).
 
@@ -79,6 +95,7 @@ def cantilever_frequencies_gravity(link, gravity: float, angle: float, elements:
     geometric stiffness of the exact beam elements in it."""
     exu = require_exudyn()
     from ..model.arm import Arm
+
     arm = Arm([link], gravity, 0.0)
     model = build_arm(arm, elements, q0=[angle], clamp_base=True, section=section)
     mbs = model.mbs

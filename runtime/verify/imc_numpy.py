@@ -1,11 +1,10 @@
 """The integral-manifold controller terms evaluated numerically — the twin of
-``codegen.manifold``: the numeric path's ``M, F`` (numpy), ``eps``-derivatives by differences in the
+``flexlink.codegen.manifold``: the numeric path's ``M, F`` (numpy), ``eps``-derivatives by differences in the
 manifold coordinate and total time derivatives of ``h10`` by differences along the exact rigid-manifold
 error flow, both Richardson-extrapolated. Used by the tests and as the controller of the numeric-path
 closed loop (the benchmark baseline)."""
-from __future__ import annotations
 
-from typing import Dict
+from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import expm
@@ -23,8 +22,8 @@ class NumericIMC:
         self.KP = np.broadcast_to(np.asarray(KP, float), (self.r,)).copy()
         self.KD = np.broadcast_to(np.asarray(KD, float), (self.r,)).copy()
         self.mu = float(mu)
-        self.KLL = self.nm.Kq[self.r:, self.r:]
-        self.W = self.nm.W()[:, self.r:]
+        self.KLL = self.nm.Kq[self.r :, self.r :]
+        self.W = self.nm.W()[:, self.r :]
 
     # ------------------------------------------------------------------ model pieces
     def MF(self, th, dth, lam, dlam):
@@ -52,6 +51,7 @@ class NumericIMC:
 
     def h10_derivatives(self, th, dth, rd, step=1e-2):
         """``h10, h10', h10''``: 5-point central differences along the flow, Richardson over step, step/2."""
+
         def at(s):
             t_, dt_, rds = self._flow(th, dth, rd, s)
             return self.H(t_, dt_, rds[2], rds[1], rds[0])[0]
@@ -84,7 +84,7 @@ class NumericIMC:
         return out
 
     # ------------------------------------------------------------------ the law
-    def terms(self, th, dth, rd) -> Dict[str, np.ndarray]:
+    def terms(self, th, dth, rd) -> dict[str, np.ndarray]:
         r, mu = self.r, self.mu
         th, dth, rd = np.asarray(th, float), np.asarray(dth, float), np.asarray(rd, float)
         h10, h10d, h10dd = self.h10_derivatives(th, dth, rd)
@@ -104,18 +104,38 @@ class NumericIMC:
         d = (Jtt2 - G @ JtL2.T) @ (tau0 - Ft0) / 2 - (JtL2 - G @ JLL2) @ (FL0 + KLL @ h10 / mu) / 2
         Ft2h, FL2h = F2h[:r], F2h[r:]
         tau2 = Mtt0 @ (V - d) + MtL0 @ h10dd + Ft2h
-        rhs = (JtL0.T @ tau2 + JtL2.T @ tau0 / 2 - JtL2.T @ Ft0 / 2 - JtL0.T @ Ft2h - JLL2 @ FL0 / 2
-               - JLL0 @ FL2h - JLL2 @ KLL @ h10 / (2 * mu) - h10dd)
+        rhs = (
+            JtL0.T @ tau2
+            + JtL2.T @ tau0 / 2
+            - JtL2.T @ Ft0 / 2
+            - JtL0.T @ Ft2h
+            - JLL2 @ FL0 / 2
+            - JLL0 @ FL2h
+            - JLL2 @ KLL @ h10 / (2 * mu)
+            - h10dd
+        )
         h12 = mu * np.linalg.solve(KLL, np.linalg.solve(JLL0, rhs))
         nL = self.nL
         Az = np.block([[np.zeros((nL, nL)), np.eye(nL)], [-JLL0 @ KLL / mu, np.zeros((nL, nL))]])
         Bz = np.vstack([np.zeros((nL, r)), JtL0.T])
-        return dict(tau0=tau0, tau2=tau2, h10=h10, h10d=h10d, h10dd=h10dd, h12=h12, V=V, d=d,
-                    Ft2=2 * Ft2h, r_manifold=th + (W @ h10) / mu, Az=Az, Bz=Bz)
+        return {
+            "tau0": tau0,
+            "tau2": tau2,
+            "h10": h10,
+            "h10d": h10d,
+            "h10dd": h10dd,
+            "h12": h12,
+            "V": V,
+            "d": d,
+            "Ft2": 2 * Ft2h,
+            "r_manifold": th + (W @ h10) / mu,
+            "Az": Az,
+            "Bz": Bz,
+        }
 
 
 def numeric_closed_loop(arm, spec, des):
-    """``rhs(X, t)`` of the same closed loop as ``runtime.imc.build_closed_loop``, on the numeric path:
+    """``rhs(X, t)`` of the same closed loop as ``flexlink.runtime.imc.build_closed_loop``, on the numeric path:
     the plant by ``NumericModel``, the law by ``NumericIMC`` (finite differences), numpy for the rest.
     The benchmark baseline, and an independent check of the generated loop."""
     nm = NumericModel(arm)
@@ -138,7 +158,7 @@ def numeric_closed_loop(arm, spec, des):
         return np.stack([spec.path(t, k) for k in range(5)], axis=-1).reshape(r, 5)
 
     def rhs(t, X):
-        q, qd, zh = X[:nq], X[nq:2 * nq], X[2 * nq:]
+        q, qd, zh = X[:nq], X[nq : 2 * nq], X[2 * nq :]
         T = imc.terms(q[:r], qd[:r], rd_at(t))
         if spec.kind == "imc":
             tau_s, h1 = T["tau0"] + eps2 * T["tau2"], T["h10"] + eps2 * T["h12"]

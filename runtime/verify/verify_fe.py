@@ -1,28 +1,28 @@
 """``flexlink verify-fe``: one scenario on the assumed-mode model and on the nonlinear FE model (Exudyn),
 with mesh (and step) refinement until the FE answer stops changing, side by side."""
+
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
-from .fe import cantilever_frequencies, simulate_fe  # noqa: F401 (exudyn is imported lazily)
 from ..model.numeric import rigid_end_effector
 from ..sim.simulate import deviation_index
+from .fe import cantilever_frequencies, simulate_fe
 
 __all__ = ["verify"]
 
 
-def _converged(runs: List[Dict], tol: float, length: float) -> bool:
+def _converged(runs: list[dict], tol: float, length: float) -> bool:
     """The refinement has converged when the last doubling changed the joint angles by less than
     ``tol`` (rad) AND the end effector by less than ``tol`` times the first link's length (m)."""
     return len(runs) > 1 and runs[-1]["change_theta"] < tol and runs[-1]["change_ee"] < tol * length
 
 
-def memo_torque(tau: Callable, dt: Optional[float] = None, t_end: Optional[float] = None,
-                block: int = 256) -> Callable:
+def memo_torque(tau: Callable, dt: float | None = None, t_end: float | None = None, block: int = 256) -> Callable:
     """``tau(t) -> (1, r)`` as the FE loads ask for it: every joint load (a joint's torque on its link
     and, equal and opposite, on the previous link) is called at every Newton iteration of a step, all at
     the same time ``t``. Each value is remembered per exact ``t``, so it is the scenario's torque at the
@@ -30,7 +30,7 @@ def memo_torque(tau: Callable, dt: Optional[float] = None, t_end: Optional[float
     With ``dt``, a time not seen yet also evaluates, in one batch, the next ``block`` times the solver
     will reach by adding ``dt`` (the FE solver advances ``t += dt``, so these keys are the same floats;
     any other time, e.g. after a step reduction, is a miss and is evaluated as asked), up to ``t_end``."""
-    seen: Dict[float, np.ndarray] = {}
+    seen: dict[float, np.ndarray] = {}
 
     def torque(t):
         v = seen.get(t)
@@ -48,13 +48,23 @@ def memo_torque(tau: Callable, dt: Optional[float] = None, t_end: Optional[float
     return torque
 
 
-def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_dt: Optional[float] = None,
-           tol: float = 1e-3, max_elements: int = 32, say=print, on_result: Optional[Callable] = None) -> Dict:
+def verify(
+    sc,
+    out_dir,
+    model_run: Callable,
+    elements: int | None = None,
+    fe_dt: float | None = None,
+    tol: float = 1e-3,
+    max_elements: int = 32,
+    say=print,
+    on_result: Callable | None = None,
+) -> dict:
     """The open-loop scenario ``sc`` (``arm``, ``simulation``, ``name``) on the FE model beside the
     assumed-mode model; ``model_run(t_out) -> (SimulationResult, tau(t))`` runs the latter (the
     application layer picks its backend).  ``on_result(out_dir, model, fe)``, when given, is called
     with the model's result and the converged FE run (with every node's position, ``fe["nodes"]``)."""
     from .fe import require_exudyn
+
     require_exudyn()  # before any work: a clear message when the extra is missing
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -63,17 +73,18 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
     step = s.output_dt or s.dt
     t_out = np.arange(int(np.floor(s.t_final / step + 1e-9)) + 1) * step
     model, tau = model_run(t_out)
-    theta_m = model.q[:, :arm.r]
+    theta_m = model.q[:, : arm.r]
     q0 = s.initial_q
     dt0 = fe_dt or min(s.dt, 1e-3)
     # refinement: elements doubling (and the step halving with them) until two runs agree to tol
-    runs: List[Dict] = []
+    runs: list[dict] = []
     ne = elements or 2
     dt = dt0
     while True:
         say(f"FE run: {ne} elements per link, dt = {dt:.3g} s")
-        r = simulate_fe(arm, memo_torque(tau, dt, s.t_final), s.t_final, dt, ne, t_out, q0,
-                        record_nodes=on_result is not None)
+        r = simulate_fe(
+            arm, memo_torque(tau, dt, s.t_final), s.t_final, dt, ne, t_out, q0, record_nodes=on_result is not None
+        )
         r["elements"], r["dt"] = ne, dt
         if runs:
             prev = runs[-1]
@@ -93,8 +104,9 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
         if lk.modes:
             an = arm.own_tip_ritz_frequencies(i)
             w = cantilever_frequencies(lk, max(fe["elements"], 16), len(an))
-            freq.append({"link": i + 1, "analytic_hz": (an / (2 * np.pi)).tolist(),
-                         "fe_hz": (w / (2 * np.pi)).tolist()})
+            freq.append(
+                {"link": i + 1, "analytic_hz": (an / (2 * np.pi)).tolist(), "fe_hz": (w / (2 * np.pi)).tolist()}
+            )
     summary = {
         "scenario": sc.name,
         "max_abs_dtheta": np.abs(theta_m - fe["theta"]).max(axis=0).tolist(),
@@ -107,8 +119,16 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
         "fe_dt": float(fe["dt"]),
         "peak_deflection_ratio": float((np.abs(fe["deflection"]) / L).max()),
         "peak_deflection_ratio_per_link": (np.abs(fe["deflection"]) / L).max(axis=0).tolist(),
-        "convergence": [{"elements": r["elements"], "dt": r["dt"], "max_change_theta": r.get("change_theta"),
-                         "max_change_ee": r.get("change_ee"), "wall_time_s": r["wall_time_s"]} for r in runs],
+        "convergence": [
+            {
+                "elements": r["elements"],
+                "dt": r["dt"],
+                "max_change_theta": r.get("change_theta"),
+                "max_change_ee": r.get("change_ee"),
+                "wall_time_s": r["wall_time_s"],
+            }
+            for r in runs
+        ],
         "converged": bool(converged),
         "tolerance": {"theta_rad": tol, "ee_m": tol * arm.links[0].length},
         "cantilever_frequencies": freq,
@@ -116,11 +136,27 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
     }
     cols = [t_out, theta_m, fe["theta"], model.ee, fe["ee"], model.ee_v, fe["ee_v"], D_m, D_f, fe["deflection"]]
     r = arm.r
-    head = (["t"] + [f"theta_{i + 1}_model" for i in range(r)] + [f"theta_{i + 1}_fe" for i in range(r)]
-            + ["ee_x_model", "ee_y_model", "ee_x_fe", "ee_y_fe", "ee_vx_model", "ee_vy_model", "ee_vx_fe", "ee_vy_fe",
-               "deviation_model", "deviation_fe"] + [f"tip_deflection_{i + 1}_fe" for i in range(r)])
-    np.savetxt(out / "comparison.csv", np.column_stack(cols), delimiter=",", header=",".join(head), comments="",
-               fmt="%.10g")
+    head = (
+        ["t"]
+        + [f"theta_{i + 1}_model" for i in range(r)]
+        + [f"theta_{i + 1}_fe" for i in range(r)]
+        + [
+            "ee_x_model",
+            "ee_y_model",
+            "ee_x_fe",
+            "ee_y_fe",
+            "ee_vx_model",
+            "ee_vy_model",
+            "ee_vx_fe",
+            "ee_vy_fe",
+            "deviation_model",
+            "deviation_fe",
+        ]
+        + [f"tip_deflection_{i + 1}_fe" for i in range(r)]
+    )
+    np.savetxt(
+        out / "comparison.csv", np.column_stack(cols), delimiter=",", header=",".join(head), comments="", fmt="%.10g"
+    )
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     _plot(out / "comparison.png", t_out, theta_m, fe, model, D_m, D_f, sc.name)
     if on_result is not None:
@@ -130,8 +166,10 @@ def verify(sc, out_dir, model_run: Callable, elements: Optional[int] = None, fe_
 
 def _plot(path, t, theta_m, fe, model, D_m, D_f, title):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
     for i in range(theta_m.shape[1]):
         ax[0, 0].plot(t, theta_m[:, i], label=f"theta_{i + 1} model")

@@ -103,7 +103,7 @@ MUTANTS = [
      "    invF = invariant if relative_angles else (lambda e: e)",
      ["tests/test_scalable.py::test_scalable_path_equals_the_symbolic_expansion[r2_n1-2_g_gs]"]),
 ]
-# the guards that protect users (issue 23): RK4's step, the limits, the whole-file check, the
+# the guards that protect users: RK4's step, the limits, the whole-file check, the
 # formula whitelist, the output directory
 G = "tests/test_guards.py::"
 MUTANTS += [
@@ -186,7 +186,7 @@ def run(names=None, timeout=1800):
 HISTORY = ("The first pass of this run (2026-12-15) left two survivors, both now killed by new tests: "
            "`modal-observer-order` (the observer test checked the eigenvalues, not which mode gets which pair) "
            "and `polyN-even` (no test of the polyN parity rule). The guard mutants (from `rk4-margin-25` on) "
-           "were added for issue 23: before tests/test_guards.py, `rk4-margin-25` passed every fast test "
+           "were added: before tests/test_guards.py, `rk4-margin-25` passed every fast test "
            "(no test asserted that a too-large dt is refused near the bound).")
 
 

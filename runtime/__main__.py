@@ -1,9 +1,0 @@
-import sys
-
-try:
-    from .app.cli import main
-except KeyboardInterrupt:  # Ctrl-C while the libraries load: the same line and code as during a run
-    print("flexlink: interrupted", file=sys.stderr)
-    sys.exit(130)
-
-sys.exit(main())
