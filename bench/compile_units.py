@@ -1,5 +1,5 @@
 """Compile time of a symbolic model as one translation unit against its split compile units built in
-parallel (issue 17 item 2), in one run, each build cold in a private cache.
+parallel, in one run, each build cold in a private cache.
 
     python bench/compile_units.py                    # r3_n2-2-2 (emission from the derivation cache: minutes)
     python bench/compile_units.py --modes 2,2 --repeat 3

@@ -1,4 +1,4 @@
-"""Emission with M and F CSE'd once (issue 17 item 2) against the per-function CSE before it, in one run.
+"""Emission with M and F CSE'd once against the per-function CSE before it, in one run.
 
 For each topology: the derivation (from the on-disk cache after a first run; its time is printed
 apart), then ``render_model`` (CSE + templates, C and CasADi) with ``shared_cse=False`` (every function

@@ -165,7 +165,7 @@ def main():
               "|---|---|---|---|"]
     for p, k in covered.items():
         lines.append(f"| {p} | {k} of {n} | {k / n:.3f} | {binom.cdf(k, n, 0.95):.3f} |")
-    lines += ["", "The issue's bar is 90%: " + ("met" if all(k >= math.ceil(0.9 * n) for k in covered.values())
+    lines += ["", "The target coverage (at least 90% of the trials inside the 95% interval): " + ("met" if all(k >= math.ceil(0.9 * n) for k in covered.values())
                                               else "NOT met") + " for every parameter.", ""]
     (ROOT / "bench" / "IDENTIFY.md").write_text("\n".join(lines))
     print("\n".join(lines))

@@ -4,7 +4,7 @@ Tables: (1) per-evaluation cost of M and of forward dynamics on the ch2 arm (r =
 evaluation path; (2) whole simulations through the C loop against the numeric path; (3) scaling over
 topologies (bench/scaling.py, run in a subprocess with a private cache); the closed loop against the plant
 alone; verify-fe against one standalone FE run (bench/verify_fe.py, in a subprocess); one state per call
-before and after issue 17 item 5; the emission with M and F CSE'd once and the split compile units
+through the old per-call conversions against the preallocated buffers; the emission with M and F CSE'd once and the split compile units
 (bench/emission.py, bench/compile_units.py, in subprocesses).
 """
 import os
@@ -101,8 +101,8 @@ def evaluation_table(sc):
 
 
 def _single_calls_before(cm):
-    """``CompiledModel.forward_dynamics`` / ``state_derivative`` on one state as they were before issue 17
-    item 5 (the same code, kept here for the before rows): a dict of buffers, slice assignments, five C
+    """``CompiledModel.forward_dynamics`` / ``state_derivative`` on one state as they were before the
+    preallocated buffers and pre-cast pointers (the same code, kept here for the before rows): a dict of buffers, slice assignments, five C
     arguments, the output sliced, copied and reshaped."""
     ffi, nq = cm.lib.ffi, cm.nq
     bufs = {k: np.zeros(n) for k, n in (("x", 2 * nq), ("u", cm.r), ("out", 2 * nq))}
@@ -136,7 +136,7 @@ def _single_calls_before(cm):
 
 def single_call_table(sc):
     """One state per call (solve_ivp's way): the raw C call, and CompiledModel's forward_dynamics and
-    state_derivative before and after issue 17 item 5, interleaved, best of 3 each."""
+    state_derivative with per-call conversions and with preallocated buffers, interleaved, best of 3 each."""
     arm = sc.arm
     cm = CompiledModel(arm)
     nq, r = arm.nq, arm.r
@@ -160,7 +160,8 @@ def single_call_table(sc):
         for k, f in rows.items():
             best[k] = min(best[k], per_call(f, 0.2))
     raw = best["raw C forward_dynamics via cffi (pre-cast pointers)"]
-    lines = [f"### One state per call, ch2 arm (`{cm.lib.topology.name}`): Python overhead (issue 17 item 5)\n",
+    lines = [f"### One state per call, ch2 arm (`{cm.lib.topology.name}`): Python overhead, "
+             "before and after the preallocated buffers\n",
              "| call | ns | / raw C call |", "|---|---|---|"]
     for k, t in best.items():
         lines.append(f"| {k} | {t * 1e9:,.0f} | {t / raw:.2f} |")
@@ -203,7 +204,8 @@ def simulation_table(sc, res):
 
 
 def _closed_loop_before(sc, spec, say):
-    """The closed loop as it ran before issue 17 item 3, rebuilt from the same code (``lean=False``):
+    """The closed loop as it ran before its lean graph (LDL solves, parameter-only terms hoisted,
+    gains by interval lookup, the loop in C), rebuilt from the same code (``lean=False``):
     the SX right-hand side with general solves, the first joint angle kept, every schedule point in
     the gain interpolation and r_d inline, folded over one output sample and called from Python once
     per sample. Returns (wall time of the loop, steps, trajectory)."""
@@ -243,7 +245,7 @@ def closed_loop_table():
     the numeric path (numpy plant + finite-difference law, RK4 in Python) and through CasADi's
     interpreter, both timed over a short window and compared per RK4 step; and the closed loop per
     step against the plant alone (the same arm in the C simulation loop, RK4 at the same dt, free
-    vibration, output every 10 steps), before and after issue 17 item 3, all in this run."""
+    vibration, output every 10 steps), before and after the lean graph, all in this run."""
     import warnings
     from flexlink.runtime.app.controllers import parse_controller_input
     from flexlink.runtime.control.imc import design, run_controller

@@ -6,7 +6,7 @@ into bench/RESULTS.md).
   the refinement, the cantilever frequencies, the plot), and its convergence table;
 - one standalone FE run: the same arm, 10 elements per link, the scenario's step, 0.5 s;
 - the FE run of the study's first level (2 elements, dt = 0.8 ms) with the torque called per joint
-  load and Newton iteration (as before issue 17 item 4) and remembered per time (now).
+  load and Newton iteration (as before the torque was cached) and remembered per time (now).
 """
 import json
 import subprocess
