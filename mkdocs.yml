@@ -10,6 +10,7 @@ nav:
   - Fit your arm: identify.md
   - Scenario reference: scenario.md
   - Coordinates: coordinates.md
+  - The derivation: derivation.md
   - Outputs: outputs.md
   - Viewer: view.md
   - Parameter vector: parameters.md
@@ -18,6 +19,14 @@ nav:
   - Python API: api.md
   - Gymnasium environments: gym.md
   - Limits: limits.md
+# formulas in $...$ / $$...$$ (docs/derivation.md): pymdown-extensions comes with mkdocstrings (the docs
+# extra); MathJax typesets them in the browser (without it the page shows the TeX source)
+markdown_extensions:
+  - pymdownx.arithmatex:
+      generic: true
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
 plugins:
   - search
   - mkdocstrings:
