@@ -3,9 +3,11 @@ accepts, it stands on its own, and the template scenario of ``flexlink init`` ru
 import ast
 import importlib.util
 import json
+import os
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -116,3 +118,129 @@ def test_init_template_parses_and_runs(tmp_path):
     # it bent, and stayed well inside the assumed-mode range (1.2 cm measured; 10% of the arm's reach is the
     # documented limit of that range)
     assert 1e-4 < summary["max_deviation"] < 0.1 * (0.6 + 0.5)
+
+
+# --- every document a source file cites is in the repository -------------------------------------------------
+
+# where the project's source lives (the folders a reader follows a citation from), and which files in them are text
+SOURCE_DIRS = ("codegen", "runtime", "templates", "flexlink", "tests", "bench", "examples")
+SOURCE_SUFFIXES = {".py", ".j2", ".c", ".h", ".cdef", ".toml", ".txt", ".sh", ".cfg", ""}
+# a cited document: a path-like token ending in .md (``docs/derivation.md``, ``bench/RESULTS.md``,
+# ``MUTATION.md``) or any path under docs/ (``docs/figures/ch2_ex3.gif``).  A name character must
+# come right before ``.md``, so globs (``*.md``), f-string holes (``{name}.md``) and escaped regexes
+# do not count.
+DOC_REF = re.compile(r"(?<![A-Za-z0-9_./-])(?:[A-Za-z0-9_./-]*[A-Za-z0-9_]\.md|docs/[A-Za-z0-9_][A-Za-z0-9_./-]*)")
+# notes outside the repository that nothing in it may name (spelled in pieces so that this file does not
+# name them itself)
+PRIVATE = re.compile("|".join([r"\b(?:MODEL|INTERFACE|CONTROL|CASES|DESIGN)\.md\b", r"\.\./" + "shared"]))
+
+
+def source_files(root=ROOT):
+    """The text files of SOURCE_DIRS and reports/*.py, each once (flexlink/runtime and flexlink/codegen
+    are symbolic links to runtime/ and codegen/: not followed)."""
+    files = [p for p in sorted((root / "reports").glob("*.py"))]
+    for d in SOURCE_DIRS:
+        for top, dirs, names in os.walk(root / d):
+            dirs[:] = sorted(x for x in dirs if x not in ("__pycache__", ".pytest_cache"))
+            files += [Path(top) / n for n in sorted(names) if Path(n).suffix in SOURCE_SUFFIXES]
+    return [p for p in files if not p.is_symlink()]
+
+
+def cited_documents(text):
+    """The document paths ``text`` cites, trailing sentence punctuation removed."""
+    return sorted({m.group(0).rstrip("./") for m in DOC_REF.finditer(text)} - {"docs"})
+
+
+SKIP_DIRS = {".git", ".venv", "site", "out", "build", "__pycache__", ".pytest_cache"}
+
+
+def repository_names(root=ROOT):
+    """The file names anywhere in the repository (its build and output folders aside)."""
+    names = set()
+    for top, dirs, files in os.walk(root):
+        dirs[:] = [d for d in dirs if d not in SKIP_DIRS and not d.endswith(".egg-info")]
+        names.update(files)
+    return names
+
+
+def resolves(ref, path, root=ROOT, names=None):
+    """Whether ``ref``, cited in the file ``path``, names a file of the repository: a path is taken from
+    the repository's root or from the citing file's folder; a bare name (``MUTATION.md``, ``ch3.md``)
+    must be the name of some file in the repository (``names``: ``repository_names(root)``)."""
+    if "/" not in ref:
+        return ref in (repository_names(root) if names is None else names)
+    for base in (path.parent, root):
+        target = (base / ref).resolve()
+        if target.is_file() and target.is_relative_to(root.resolve()):
+            return True
+    return False
+
+
+def bad_citations(root=ROOT):
+    """``file:line: reference`` for each cited document that is not in the repository, and for each
+    naming of the private notes."""
+    bad, names = [], repository_names(root)
+    for p in source_files(root):
+        try:
+            text = p.read_text()
+        except UnicodeDecodeError:
+            continue
+        for i, line in enumerate(text.splitlines(), 1):
+            where = f"{p.relative_to(root)}:{i}"
+            bad += [f"{where}: {ref} (no such file)" for ref in cited_documents(line) if not resolves(ref, p, root, names)]
+            bad += [f"{where}: {m.group(0)} (outside the repository)" for m in PRIVATE.finditer(line)]
+    return bad
+
+
+def test_every_cited_document_is_in_the_repository():
+    files = source_files()
+    # the walk saw the source (the layers and the codegen modules, the templates, the tests, the reports) and
+    # found citations to check: a checker that finds nothing would pass trivially
+    assert {"codegen/sflmb.py", "runtime/app/cli.py", "templates/c/model.c.j2", "reports/_report.py",
+            "tests/test_docs.py"} <= {str(p.relative_to(ROOT)) for p in files}
+    cited = {ref for p in files for ref in cited_documents(p.read_text(errors="replace"))}
+    assert {"docs/derivation.md", "bench/RESULTS.md", "docs/limits.md"} <= cited
+    assert bad_citations() == []
+
+
+def _planted(text):
+    """The planted references, written with ``DOCS/`` and ``@md`` so that this file does not cite them."""
+    return text.replace("DOCS/", "docs/").replace("@md", ".md").replace("PARENT/", "../")
+
+
+def test_citation_check_sees_a_planted_bad_reference(tmp_path):
+    """The checker on a small tree with planted references: a missing document, a docs/ path to nothing, a
+    bare name no file has, the private notes and the folder beside the checkout are reported; the good
+    citations (a path from the root, a bare name some file has) and the non-citations are not."""
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "derivation.md").write_text("# Derivation\n")
+    (tmp_path / "bench").mkdir()
+    (tmp_path / "bench" / "RESULTS.md").write_text("results\n")
+    (tmp_path / "codegen").mkdir()
+    planted = tmp_path / "codegen" / "planted.py"
+    planted.write_text(_planted(
+        '"""The SFLMB terms (DOCS/derivation@md, section 3); timings in bench/RESULTS@md (RESULTS@md)."""\n'
+        "# the chain (DOCS/derivaton@md, section 4)\n"
+        "# figures in DOCS/figures/none.png.\n"
+        "# the plant model (MODEL@md section 2); see NOWHERE@md\n"
+        "# read PARENT/shared/spec/notes.txt\n"
+        "# glob('*@md'), f'{name}@md' and re.compile(r'NOTES\\@md') cite nothing\n"
+    ))
+    assert bad_citations(tmp_path) == [_planted(line) for line in (
+        "codegen/planted.py:2: DOCS/derivaton@md (no such file)",
+        "codegen/planted.py:3: DOCS/figures/none.png (no such file)",
+        "codegen/planted.py:4: MODEL@md (no such file)",
+        "codegen/planted.py:4: NOWHERE@md (no such file)",
+        "codegen/planted.py:4: MODEL@md (outside the repository)",
+        "codegen/planted.py:5: PARENT/shared (outside the repository)",
+    )]
+    # once the documents exist, the same file passes
+    (tmp_path / "docs" / _planted("derivaton@md")).write_text("x\n")
+    (tmp_path / "docs" / "figures").mkdir()
+    (tmp_path / "docs" / "figures" / "none.png").write_bytes(b"")
+    (tmp_path / _planted("NOWHERE@md")).write_text("x\n")
+    assert bad_citations(tmp_path) == [_planted(line) for line in (
+        "codegen/planted.py:4: MODEL@md (no such file)",
+        "codegen/planted.py:4: MODEL@md (outside the repository)",
+        "codegen/planted.py:5: PARENT/shared (outside the repository)",
+    )]
