@@ -19,6 +19,9 @@ nav:
   - Python API: api.md
   - Gymnasium environments: gym.md
   - Limits: limits.md
+  - Sweeps: sweep.md
+  - Layout: layout.md
+  - Results: results.md
 # formulas in $...$ / $$...$$ (docs/derivation.md): pymdown-extensions comes with mkdocstrings (the docs
 # extra); MathJax typesets them in the browser (without it the page shows the TeX source)
 markdown_extensions:

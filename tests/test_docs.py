@@ -244,3 +244,52 @@ def test_citation_check_sees_a_planted_bad_reference(tmp_path):
         "codegen/planted.py:4: MODEL@md (outside the repository)",
         "codegen/planted.py:5: PARENT/shared (outside the repository)",
     )]
+
+
+# --- the README's examples are the real ones ------------------------------------------------------------------
+
+
+def _readme_blocks(lang):
+    return re.findall(rf"^```{lang}\n(.*?)^```", (ROOT / "README.md").read_text(), re.MULTILINE | re.DOTALL)
+
+
+def test_readme_commands_and_scenario():
+    """The two commands CI and users read are there verbatim, and the README's scenario is the shipped
+    ch2 Example 3 (shortened: every key it shows has the file's value)."""
+    import tomllib
+
+    text = (ROOT / "README.md").read_text()
+    assert "\n    make demo     #" in text and "\n    make test     #" in text
+    (block,) = _readme_blocks("toml")
+    shown = tomllib.loads(block)
+    shipped = tomllib.loads((ROOT / "scenarios" / "ch2_ex3.toml").read_text())
+
+    def subset(a, b, where):
+        if isinstance(a, dict):
+            assert isinstance(b, dict), where
+            for k, v in a.items():
+                assert k in b, f"{where}.{k}"
+                subset(v, b[k], f"{where}.{k}")
+        elif isinstance(a, list) and a and isinstance(a[0], dict):
+            assert len(a) == len(b), where
+            for i, (x, y) in enumerate(zip(a, b)):
+                subset(x, y, f"{where}[{i}]")
+        else:
+            assert a == b, where
+
+    subset(shown, shipped, "scenario")
+    assert set(shown) == {"arm", "input", "simulation"}
+
+
+@pytest.mark.slow
+def test_readme_python_snippet_runs(tmp_path):
+    """The README's Python snippet runs from the checkout's root and prints what its comment says (the
+    comment gives the maximum deviation to 3 decimals, so that is the comparison's precision)."""
+    (block,) = _readme_blocks("python")
+    script = tmp_path / "snippet.py"
+    script.write_text(block)
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    p = subprocess.run([sys.executable, str(script)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stdout + p.stderr
+    comment = re.search(r"# ([0-9.]+) \(m\)", block).group(1)
+    assert float(p.stdout.split()[-1]) == float(comment)
