@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import ROOT
 
 DOCS = ROOT / "docs"
@@ -289,7 +288,9 @@ def test_readme_python_snippet_runs(tmp_path):
     script = tmp_path / "snippet.py"
     script.write_text(block)
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
-    p = subprocess.run([sys.executable, str(script)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        [sys.executable, str(script)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600, check=False
+    )
     assert p.returncode == 0, p.stdout + p.stderr
     comment = re.search(r"# ([0-9.]+) \(m\)", block).group(1)
     assert float(p.stdout.split()[-1]) == float(comment)
