@@ -14,6 +14,7 @@ import os
 import pickle
 import sys
 import time
+import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,11 +24,6 @@ import sympy as sp
 from .chain import ChainModel, Topology, chain_model, relative_substitution
 from .data import data_path, installed, logical_name
 from .emit import _c, _composed, _cse, _dense, _function, _prelude, _py, _symmetric
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
 
 # a source checkout's top-level folders, or the installed package data (codegen/data.py)
 MODELS = data_path("models")
@@ -84,16 +80,37 @@ def cache_dir() -> Path:
     return Path(base) / "derivations"
 
 
+def _load_cached(path: Path) -> ChainModel | None:
+    """The chain model pickled at ``path``, or None where there is none or it does not load."""
+    if not path.is_file():
+        return None
+    try:
+        with open(path, "rb") as fh:
+            return pickle.load(fh)
+    # a corrupt or truncated entry (UnpicklingError, EOFError, the errors of a garbled opcode stream:
+    # ValueError, TypeError, IndexError, KeyError), or one pickled by other sources (a class or module
+    # that no longer exists): derive again
+    except (
+        OSError,
+        EOFError,
+        pickle.UnpicklingError,
+        ValueError,
+        TypeError,
+        IndexError,
+        KeyError,
+        AttributeError,
+        ImportError,
+    ):
+        return None
+
+
 def derive(topology: Topology, progress=None) -> ChainModel:
     """The chain model of ``topology``, from the on-disk cache when the codegen sources match."""
     key = hashlib.sha256(f"{topology.name}|{source_hash(False)}".encode()).hexdigest()[:24]
     path = cache_dir() / f"{topology.name}-{key}.pkl"
-    if path.is_file():
-        try:
-            with open(path, "rb") as fh:
-                return pickle.load(fh)
-        except Exception:  # a corrupt or foreign cache entry: derive again
-            pass
+    cached = _load_cached(path)
+    if cached is not None:
+        return cached
     model = chain_model(topology, progress)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".{os.getpid()}.tmp")

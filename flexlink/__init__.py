@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import importlib
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 # In a source checkout the pipeline's folders (codegen/, runtime/) are top-level, beside this package,
 # and flexlink/codegen, flexlink/runtime are symbolic links to them; in a wheel they are real
@@ -66,10 +67,56 @@ _API = {
     "identify": ("flexlink.runtime.app.identify", "identify"),
 }
 
-__all__ = ["__version__", *_API]
+# the same names, written out (sorted): a type checker and ``from flexlink import *`` read the literal list
+# (tests/test_api.py checks it against _API and the imports below)
+__all__ = [
+    "Arm",
+    "BackendUnavailable",
+    "LinearModel",
+    "Link",
+    "NumericModel",
+    "Run",
+    "Scenario",
+    "ScenarioError",
+    "SimulationResult",
+    "__version__",
+    "casadi_functions",
+    "compiled_model",
+    "frequencies",
+    "identify",
+    "linearize",
+    "load_model",
+    "load_scenario",
+    "parameter_names",
+    "parameter_vector",
+    "parse_scenario",
+    "rhs",
+    "run_scenario",
+    "simulate",
+    "simulate_policy",
+    "state_names",
+    "sweep",
+    "transmission_zeros",
+]
+
+if TYPE_CHECKING:  # what a type checker sees for each lazily imported name (never run)
+    from flexlink.runtime import casadi_functions, compiled_model, load_model
+    from flexlink.runtime.app.api import simulate
+    from flexlink.runtime.app.identify import identify
+    from flexlink.runtime.app.run import Run, run_scenario
+    from flexlink.runtime.app.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
+    from flexlink.runtime.app.sweep import sweep
+    from flexlink.runtime.backends.select import BackendUnavailable
+    from flexlink.runtime.model.analysis import frequencies, transmission_zeros
+    from flexlink.runtime.model.arm import Arm, Link
+    from flexlink.runtime.model.linearize import LinearModel, linearize, state_names
+    from flexlink.runtime.model.numeric import NumericModel
+    from flexlink.runtime.model.parameters import parameter_names, parameter_vector
+    from flexlink.runtime.sim.dynamics import rhs, simulate_policy
+    from flexlink.runtime.sim.simulate import SimulationResult
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> Any:
     try:
         module, attr = _API[name]
     except KeyError:
@@ -79,5 +126,5 @@ def __getattr__(name):
     return value
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_API))

@@ -187,3 +187,22 @@ def test_with_link():
         arm.with_link(0, tip_mas=1.0)
     with pytest.raises(IndexError):
         arm.with_link(2, tip_mass=1.0)
+
+
+def test_public_names_are_listed_once_and_typed():
+    """``__all__`` is the literal list of _API's names (sorted by ruff) (a type checker reads the literal), each name
+    resolves to its module's object, and the TYPE_CHECKING block imports each from the module _API
+    names (so mypy sees the same object the lazy import returns)."""
+    import ast
+    import importlib
+
+    assert sorted(flexlink.__all__) == sorted(["__version__", *flexlink._API])  # each once, none missing
+    tree = ast.parse((ROOT / "flexlink" / "__init__.py").read_text())
+    block = next(n for n in tree.body if isinstance(n, ast.If) and getattr(n.test, "id", "") == "TYPE_CHECKING")
+    typed = {a.name: imp.module for imp in block.body if isinstance(imp, ast.ImportFrom) for a in imp.names}
+    assert typed == {name: module for name, (module, _attr) in flexlink._API.items()}
+    for name, (module, attr) in flexlink._API.items():
+        assert getattr(flexlink, name) is getattr(importlib.import_module(module), attr)
+    namespace: dict = {}
+    exec("from flexlink import *", namespace)  # the star import resolves every listed name
+    assert set(flexlink.__all__) <= set(namespace)

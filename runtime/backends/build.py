@@ -110,7 +110,7 @@ def _compiler_identity(cc: str) -> str:
             "(Debian/Ubuntu: apt install gcc) or run with --backend numeric."
         )
     try:
-        out = subprocess.run([*shlex.split(cc), "--version"], capture_output=True, text=True, timeout=30)
+        out = subprocess.run([*shlex.split(cc), "--version"], capture_output=True, text=True, timeout=30, check=False)
     except OSError as exc:
         raise CompilerNotFound(f"the C compiler {exe!r} does not run: {exc}") from exc
     return (out.stdout or out.stderr).splitlines()[0] if (out.stdout or out.stderr) else exe

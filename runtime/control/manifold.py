@@ -114,7 +114,8 @@ def controller_terms(
         return at0(ca.jtimes(ex, lam, h10) + ca.jtimes(ex, dlam, h10d))
 
     M2 = 2 * ca.reshape(half2(ca.vec(M)), nq, nq)
-    Ft2h, FL2h = (lambda f: (f[:r], f[r:]))(half2(F))
+    F2h = half2(F)
+    Ft2h, FL2h = F2h[:r], F2h[r:]
     J0 = spd_inverse(ca, M0) if spd else ca.inv(M0)  # M0 is symmetric positive definite
     JtL0, JLL0 = J0[:r, r:], J0[r:, r:]
     tau0 = Mtt0 @ a + Ft0

@@ -368,7 +368,9 @@ class FlexArmEnv(gym.Env):
     ``deflection_limit`` (fraction of the link length): the range; ``reward_weights``. See docs/gym.md.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+    # Gymnasium declares metadata an instance attribute of this type (a ClassVar would contradict it)
+    # and gymnasium.make reads it from the class: a class-level dict, never mutated
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
 
     def __init__(self, scenario, task: str = "reach", control_period: float = 1e-3, render_mode=None, **options):
         self.task = FlexArmTask(scenario, task, control_period, **options)
@@ -428,7 +430,9 @@ class FlexArmVectorEnv(VectorEnv):
     Infos are arrays (with Gymnasium's ``_name`` masks).
     """
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    # Gymnasium declares metadata an instance attribute of this type (a ClassVar would contradict it)
+    # and gymnasium.make reads it from the class: a class-level dict, never mutated
+    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
 
     def __init__(self, scenario, num_envs: int = 1, task: str = "reach", control_period: float = 1e-3, **options):
         if int(num_envs) != num_envs or int(num_envs) < 1:

@@ -88,7 +88,11 @@ class Link:
         if self.mode_tip_load not in TIP_LOADS:
             raise ValueError(f"mode_tip_load: must be 'own' or 'distal', got {self.mode_tip_load!r}")
         if not isinstance(self.geometric_stiffening, bool):
-            raise ValueError(f"geometric_stiffening: must be true or false, got {self.geometric_stiffening!r}")
+            # Link's contract: every bad field raises ValueError naming it (what the scenario loader and
+            # API callers catch), a wrong type included
+            raise ValueError(  # noqa: TRY004
+                f"geometric_stiffening: must be true or false, got {self.geometric_stiffening!r}"
+            )
         if self.mode_family == "user" and (not self.shapes or len(self.shapes) != self.modes):
             raise ValueError(
                 f"shapes: the user family needs {self.modes} expressions, "

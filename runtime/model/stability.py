@@ -97,7 +97,9 @@ def blowup_message(arm, what: str, t_fail: float, dt: float, method: str, t_out=
     if method == "rk4":
         try:
             rate = fastest_rate(arm)
-        except Exception:  # the message must not fail: the rate is a hint only
+        # the message must not fail: the rate is a hint only (a singular mass matrix or a non-finite
+        # linearization: LinAlgError is a ValueError; FloatingPointError, ZeroDivisionError, OverflowError)
+        except (ValueError, ArithmeticError):
             rate = None
         if rate is not None and rate * dt < 1.0:
             msg += (

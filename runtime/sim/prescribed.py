@@ -180,7 +180,7 @@ def run_prescribed(
 
         others, other_breaks = open_loop_input(spec["others"], arm)
     free, _full, accel = _reduced_rhs(model, joint, profile, Kq, others)
-    nq, nf = model.nq, free.size
+    nq = model.nq
     q0 = np.zeros(nq) if q0 is None else np.asarray(q0, float)
     qd0 = np.zeros(nq) if qd0 is None else np.asarray(qd0, float)
     y0 = np.concatenate([q0[free], qd0[free]])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -10,7 +11,6 @@ import numpy as np
 
 from ..model.numeric import NumericModel
 from ..model.paths import RestToRest
-import itertools
 
 __all__ = [
     "SimulationResult",

@@ -23,6 +23,7 @@ import numpy as np
 from ..model.numeric import rayleigh_factors
 
 __all__ = [
+    "DEFAULT_SECTION",
     "FESection",
     "FEUnavailable",
     "build_arm",
@@ -48,7 +49,7 @@ def require_exudyn():
     return exudyn
 
 
-@dataclass
+@dataclass(frozen=True)
 class FESection:
     """Section data the scenario does not give: a thin section of height ``slenderness * L`` makes the beam
     Euler-Bernoulli-like (rotary inertia and shear negligible, axially stiff), which the assumed-mode
@@ -69,6 +70,10 @@ class FESection:
             "axialStiffness": EA,
             "shearStiffness": ks * G_over_E * EA,
         }
+
+
+# the default section of every FE entry point: one shared instance, safe as a default since it is frozen
+DEFAULT_SECTION = FESection()
 
 
 @dataclass
@@ -101,7 +106,7 @@ def build_arm(
     elements: int,
     q0=None,
     torque: Callable | None = None,
-    section: FESection = FESection(),
+    section: FESection = DEFAULT_SECTION,
     clamp_base: bool = False,
     record_nodes: bool = False,
 ) -> FEModel:
@@ -238,7 +243,7 @@ def _settings(exu):
     return s
 
 
-def cantilever_frequencies(link, elements: int, n: int = 3, section: FESection = FESection()) -> np.ndarray:
+def cantilever_frequencies(link, elements: int, n: int = 3, section: FESection = DEFAULT_SECTION) -> np.ndarray:
     """First ``n`` bending frequencies (rad/s) of the link clamped at its base with its tip body (FE)."""
     from ..model.arm import Arm
 
@@ -248,7 +253,7 @@ def cantilever_frequencies(link, elements: int, n: int = 3, section: FESection =
     return w[w > 1e-6][:n]
 
 
-def free_frequencies(arm, elements: int, n: int = 5, q0=None, section: FESection = FESection()) -> np.ndarray:
+def free_frequencies(arm, elements: int, n: int = 5, q0=None, section: FESection = DEFAULT_SECTION) -> np.ndarray:
     """First ``n`` nonzero frequencies (rad/s) of the whole arm with its joints free (pinned root, hubs
     and rotors as inertia), from the FE model's linearization at ``q0``."""
     model = build_arm(arm, elements, q0, section=section)
@@ -257,7 +262,7 @@ def free_frequencies(arm, elements: int, n: int = 5, q0=None, section: FESection
     return w[w > 1e-3 * max(w.max(), 1.0) * 1e-3][:n]
 
 
-def cantilever_static_tip(link, elements: int, P: float, section: FESection = FESection()) -> float:
+def cantilever_static_tip(link, elements: int, P: float, section: FESection = DEFAULT_SECTION) -> float:
     """Static transverse tip deflection of the clamped link under a tip force ``P`` (FE, geometrically exact)."""
     exu = require_exudyn()
     from exudyn.itemInterface import Force, MarkerNodePosition
@@ -288,7 +293,7 @@ def simulate_fe(
     elements: int,
     t_out: np.ndarray,
     q0=None,
-    section: FESection = FESection(),
+    section: FESection = DEFAULT_SECTION,
     spectral_radius: float = 0.9,
     record_nodes: bool = False,
 ) -> dict[str, np.ndarray]:

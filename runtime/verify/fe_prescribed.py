@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from .fe import FESection, _settings, build_arm, require_exudyn
+from .fe import DEFAULT_SECTION, FESection, _settings, build_arm, require_exudyn
 
 __all__ = ["cantilever_frequencies_gravity", "simulate_fe_prescribed"]
 
@@ -26,7 +26,7 @@ def simulate_fe_prescribed(
     dt: float,
     elements: int,
     t_out: np.ndarray,
-    section: FESection = FESection(),
+    section: FESection = DEFAULT_SECTION,
     spectral_radius: float = 0.9,
 ) -> dict[str, np.ndarray]:
     """Joint 1 follows ``profile(t)`` (rad) exactly; the other joints are free.  Returns the hub angle,
@@ -86,7 +86,7 @@ def simulate_fe_prescribed(
 
 
 def cantilever_frequencies_gravity(
-    link, gravity: float, angle: float, elements: int, n: int = 2, section: FESection = FESection()
+    link, gravity: float, angle: float, elements: int, n: int = 2, section: FESection = DEFAULT_SECTION
 ) -> np.ndarray:
     """First ``n`` bending frequencies (rad/s) of the link clamped at ``angle`` (rad from horizontal;
     -pi/2 hanging, +pi/2 upright) under gravity, linearized about its static equilibrium (FE).
