@@ -4,7 +4,7 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: all venv generate test test-fast demo bench docs reports reports-check mutation clean
+.PHONY: all venv generate lint test test-fast demo bench docs reports reports-check mutation clean
 
 all: test
 
@@ -19,7 +19,14 @@ venv: $(STAMP)
 generate: $(STAMP)
 	$(BIN)/flexlink generate
 
-test: $(STAMP)
+# ruff's rules and formatting, and mypy over every module once under its installed name (flexlink.*;
+# flexlink/runtime and flexlink/codegen are links to the top-level folders); config in pyproject.toml
+lint: $(STAMP)
+	$(BIN)/ruff check codegen runtime flexlink
+	$(BIN)/ruff format --check codegen runtime flexlink
+	$(BIN)/mypy -p flexlink
+
+test: $(STAMP) lint
 	$(BIN)/python -m pytest -q
 
 # the quick tests (everything not marked slow); the whole suite stays in `make test` and CI
@@ -55,4 +62,4 @@ docs: $(STAMP)
 	$(BIN)/mkdocs build --strict --site-dir site
 
 clean:
-	rm -rf out .cache build site *.egg-info
+	rm -rf out .cache build site *.egg-info .mypy_cache .ruff_cache

@@ -6,7 +6,8 @@ become its sub-packages: ``runtime/`` -> ``flexlink.runtime``, ``codegen/`` -> `
 data of ``flexlink.codegen``: ``models/`` -> ``flexlink/codegen/_models``, ``templates/`` ->
 ``_templates``, ``generated/`` -> ``_generated``; plus the C runtime
 ``runtime/backends/c/*.{h,c,cdef}`` and the commented scenario ``flexlink init`` writes
-(``runtime/app/template.toml``).  Every data directory whose name could be imported is declared a
+(``runtime/app/template.toml``), and ``flexlink/py.typed`` (PEP 561: type checkers read the package's
+annotations).  Every data directory whose name could be imported is declared a
 package of its own (setuptools warns about data in undeclared importable directories); the others
 (``generated/r2_n2-2``) are covered by their parent's patterns.
 """
@@ -29,7 +30,11 @@ package_dir = {"flexlink": "flexlink"}
 for folder, root in CODE.items():
     package_dir[root] = folder
     packages += [root] + [f"{root}.{p}" for p in find_packages(where=str(HERE / folder))]
-package_data = {"flexlink.runtime.backends.c": ["*.h", "*.c", "*.cdef"], "flexlink.runtime.app": ["template.toml"]}
+package_data = {
+    "flexlink": ["py.typed"],  # PEP 561: the package's annotations are its public types
+    "flexlink.runtime.backends.c": ["*.h", "*.c", "*.cdef"],
+    "flexlink.runtime.app": ["template.toml"],
+}
 packages.append("flexlink.runtime.backends.c")
 for folder, root in DATA.items():
     base = HERE / folder

@@ -15,6 +15,7 @@ Only the stiffened link's foreshortening integrals (``psi_jk``) reuse the SFLMB 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import sympy as sp
 
@@ -140,7 +141,8 @@ def brute_force_chain(topology: Topology) -> BruteForceChain:
         ph = _shapes(ls.n)
         w = sum((ls.lam[j] * ph[j] for j in range(ls.n)), sp.Integer(0))
         if ls.gs:
-            _brute_force_gs_link(ls, ph, w, base, ZD, zd, topology.gravity, acc := {})
+            acc: dict[str, Any] = {}
+            _brute_force_gs_link(ls, ph, w, base, ZD, zd, topology.gravity, acc)
             T += acc["T"]
             Vg += acc["Vg"]
             lam = sp.Matrix(ls.lam)

@@ -3,6 +3,8 @@ prelude it needs, kept symbolic until a backend's printer writes it (C or Python
 
 from __future__ import annotations
 
+from typing import Any
+
 import sympy as sp
 
 __all__ = ["_c", "_composed", "_cse", "_dense", "_function", "_prelude", "_py", "_symmetric"]
@@ -73,9 +75,11 @@ def _composed(
     unreduced outputs' expressions (or any with the same free symbols), for the prelude.
     """
     fresh = sp.numbered_symbols("_cse_")
-    temps, seen, outs = [], {}, []
+    temps: list[Any] = []
+    seen: dict[Any, Any] = {}
+    outs: list[Any] = []
     for ptemps, pouts in pieces:
-        ren = {}
+        ren: dict[Any, Any] = {}
         for t, e in ptemps:
             e = e.xreplace(ren)
             if e in seen:
@@ -138,7 +142,7 @@ def _recse(temps, outs):
 
 def _prelude(syms_by_array, extra=()):
     """Unpack ``{array: [symbols]}`` entries, then ``extra`` ``(symbol, expr)`` definitions."""
-    out = []
+    out: list[tuple[Any, str, set[Any]]] = []
     for arr, syms in syms_by_array.items():
         out += [(s, f"{arr}[{k}]", set()) for k, s in enumerate(syms)]
     out += [(s, e, e.free_symbols) for s, e in extra]

@@ -18,6 +18,7 @@ import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import sympy as sp
 
@@ -274,7 +275,8 @@ def model_functions(
         "terms": (lambda: invF(model.B * U - model.K * q), Minv, rel_u),
         "abs_terms": (lambda: invF(model.B_D * U - model.K_D * z), MDinv, absolute_u),
     }
-    cses, fns = {}, []
+    cses: dict[str, Any] = {}
+    fns: list[Any] = []
     for name, doc, args, static, batch in _API(nq, r):
         if shared_cse and name in COMPOSED:
             (tM, rM), (tF, rF) = (cses[n] for n in COMPOSED[name])
@@ -316,7 +318,7 @@ def render_model(
     model: ChainModel,
     model_hash: str,
     source: str,
-    rigid: ChainModel = None,
+    rigid: ChainModel | None = None,
     relative_angles: bool = True,
     shared_cse: bool = True,
 ) -> dict[str, str]:

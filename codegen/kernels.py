@@ -164,7 +164,7 @@ def kernel_functions(keys) -> list[dict]:
                 _prelude(arrays),
                 static=True,
             )
-            sizes = {}
+            sizes: dict[str, int] = {}
             for arr, i, _ in f["outputs"]:
                 sizes[arr] = max(sizes.get(arr, 0), i + 1)
             f["arrays"] = [(name, sizes.get(name, 0)) for name in outputs]  # the CasADi form returns these

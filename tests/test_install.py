@@ -61,6 +61,7 @@ def test_wheel_builds_without_warnings_and_carries_the_data(installed):
     expected += [f"flexlink/{p.relative_to(ROOT).as_posix()}" for p in (ROOT / "runtime" / "backends" / "c").iterdir()]
     expected += ["flexlink/" * (d != "flexlink") + p.relative_to(ROOT).as_posix() for d in ("flexlink", "codegen", "runtime")
                  for p in (ROOT / d).rglob("*.py") if "__pycache__" not in p.parts]
+    expected.append("flexlink/py.typed")  # PEP 561: type checkers use the installed package's annotations
     missing = sorted(set(expected) - names)
     assert not missing, f"not in the wheel: {missing}"
     # one name in site-packages: the package and its distribution's metadata, nothing else at top level

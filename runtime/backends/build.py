@@ -208,8 +208,8 @@ def _compile_objects(paths, include_dir: Path, flags, out_dir: Path):
 def _build(modname, sources, cdef, header, flags, root: Path, target: Path):
     import cffi
 
-    with tempfile.TemporaryDirectory(dir=root, prefix=f".{modname}-") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(dir=root, prefix=f".{modname}-") as tmpname:
+        tmp = Path(tmpname)
         for name, text in sources.items():
             (tmp / name).write_text(text)
         ffi = cffi.FFI()
@@ -260,6 +260,8 @@ def _import(modname: str, path: Path):
     if modname in sys.modules:
         return sys.modules[modname]
     spec = importlib.util.spec_from_file_location(modname, path)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"{path} is not a loadable extension module")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     sys.modules[modname] = mod

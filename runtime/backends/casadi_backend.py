@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib.util
 from functools import cache
+from typing import Any
 
 import numpy as np
 
@@ -21,6 +22,8 @@ def _module(name: str, assembly: str | None = None):
     cname = topo.name.replace("-", "_")
     path = model_directory(topo, assembly=assembly) / f"{cname}_casadi.py"
     spec = importlib.util.spec_from_file_location(f"_flexlink_casadi_{cname}_{path.parent.name}", path)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"{path} is not a loadable Python module")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -58,7 +61,7 @@ def _spd_solve(ca, Ml, rhs, n):
             for k in range(j):
                 s = s - L[i][k] * L[j][k]
             L[i][j] = s / d
-    y = []
+    y: list[Any] = []
     for i in range(n):
         s = rhs[i]
         for k in range(i):

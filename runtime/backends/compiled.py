@@ -59,7 +59,7 @@ def _topology(spec):
         modes = tuple(int(x) for x in m.group(2).split("-"))
         if len(modes) != int(m.group(1)):
             raise ValueError(f"model name {spec!r}: {m.group(1)} links but modes {modes}")
-        gs = ()
+        gs: tuple[bool, ...] = ()
         if m.group(4):
             flags = m.group(4)[3:]
             gs = tuple(c == "1" for c in flags) if flags else tuple(n > 0 for n in modes)
@@ -174,7 +174,7 @@ def _model_dir_ok(d: Path, mhash: str) -> bool:
         return False
 
 
-_LIBS: dict[str, object] = {}
+_LIBS: dict[tuple[str, str], Library] = {}  # (model name, assembly) -> its library
 RUNTIME_C = Path(__file__).resolve().parent / "c"
 
 

@@ -13,8 +13,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from .build import BuildError, CompilerNotFound, require_cache, require_compiler
+
+if TYPE_CHECKING:  # imported where it is built: a numeric run never loads the compiled backend
+    from .compiled import CompiledModel
 
 __all__ = ["BACKENDS", "BackendUnavailable", "Selection", "select"]
 
@@ -28,7 +32,7 @@ class BackendUnavailable(RuntimeError):
 @dataclass
 class Selection:
     name: str  # "c" or "numeric"
-    compiled: object = None  # CompiledModel of the arm (open loop, "c"), else None
+    compiled: CompiledModel | None = None  # CompiledModel of the arm (open loop, "c"), else None
     note: str | None = None  # why "auto" fell back to "numeric"
 
 

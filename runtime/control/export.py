@@ -23,11 +23,16 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..model.parameters import parameter_vector
 from .imc import ControllerSpec, Design, _poly_path_sx
+
+if TYPE_CHECKING:  # imported where they are used: exporting needs them, importing this module does not
+    import casadi
+    import jinja2
 
 __all__ = [
     "EXPORT_CFLAGS",
@@ -68,7 +73,7 @@ def substeps(des: Design, Ts: float) -> int:
     return max(1, math.ceil(fastest_pole(des) * Ts / SUBSTEP_BOUND))
 
 
-def step_function(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: float) -> casadi.Function:  # noqa: F821
+def step_function(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: float) -> casadi.Function:
     """``casadi.Function`` ``flx_law(y, zh, t, g) -> (u, zh_next)``: one sample of the controller.
 
     ``y`` (2 r + nL) the measurements at ``t``, ``zh`` (2 nL) the observer state, ``g`` the scheduled
@@ -204,7 +209,7 @@ def plan(arm, spec: ControllerSpec, des: Design, model_name: str, Ts: float, sce
     )
 
 
-def _env() -> jinja2.Environment:  # noqa: F821
+def _env() -> jinja2.Environment:
     import jinja2
 
     from flexlink.codegen.data import data_path

@@ -143,7 +143,8 @@ def run_two_stage(
                     else:
                         state = "done"
                         pulses.append({"t": float(t), "error": float(e), "width": 0.0})
-            tau = spec.pwc_torque * pulse_sign if state == "pulse" else 0.0
+            # the pulse state is reached only with pwc_torque set (k above)
+            tau = (spec.pwc_torque or 0.0) * pulse_sign if state == "pulse" else 0.0
         while k_out < len(t_out) and t_out[k_out] <= t + 1e-12:
             Q.append(q.copy())
             QD.append(qd.copy())

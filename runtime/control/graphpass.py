@@ -12,6 +12,8 @@ most about one unit in the last place.
 
 from __future__ import annotations
 
+from typing import Any
+
 __all__ = ["parametric_reciprocals"]
 
 
@@ -25,8 +27,12 @@ def parametric_reciprocals(ca, f, fixed):
     if any(f.instruction_id(k) == ca.OP_CALL for k in range(f.n_instructions())):
         # an embedded function call (not an elementary operation): left as it is
         return ca.Function(f.name(), list(ins) + [ca.SX.sym("r", 0)], f.call(ins)), ca.SX(0, 1)
-    val, owner, varies = {}, {}, {}
-    recip, divisors, syms = {}, [], []
+    val: dict[int, Any] = {}  # work-vector slot -> its SX value
+    owner: dict[int, int] = {}
+    varies: dict[int, bool] = {}
+    recip: dict[Any, Any] = {}
+    divisors: list[Any] = []
+    syms: list[Any] = []
     outs = [ca.SX.zeros(f.sparsity_out(i)) for i in range(f.n_out())]
     for k in range(f.n_instructions()):
         op, a, o = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.linalg import solve_continuous_are
@@ -131,6 +132,8 @@ def design(arm, spec: ControllerSpec) -> Design:
             P = solve_continuous_are(Az, Bz, Q, R)
             K = np.linalg.solve(R, Bz.T @ P)
         else:
+            if spec.poles is None:
+                raise DesignError("input.fast.design = 'poles' needs the fast subsystem's poles")
             K = place_poles(Az, Bz, spec.poles, method="YT").gain_matrix
         cl = np.linalg.eigvals(Az - Bz @ K)
         if np.max(cl.real) >= 0:
@@ -236,7 +239,7 @@ def _poly_path_sx(ca, t, path: PolynomialPath, lean: bool = True):
         return ca.horzcat(*cols)
     # u, t > T and the normalised polynomial (the same for every joint) once per distinct duration; the
     # scale (x1 - x0) / T^k folded into one constant (a product per entry, not a division)
-    us = {}
+    us: dict[Any, Any] = {}  # T -> (u, after) and (T, k) -> the k-th derivative's SX
     for k in range(5):
         ck = np.polynomial.polynomial.polyder(c, k) if k else c
         col = []

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -257,43 +258,44 @@ def redefine(
         R = 2 * (h + 1) + nu + (2 if match_velocity else 0) + (dyn.eig.size if (rest_at_end and last) else 0)
         mf, ms = np.log(c_fast) / dt, np.log(c_slow) / dt
         m = mf + (ms - mf) * np.arange(R) / max(R - 1, 1)
-        Z, rhs = [], []
+        Z_rows: list[Any] = []  # the conditions' rows and right-hand sides
+        b_rows: list[Any] = []
         E1 = np.exp(m * dt)
         for d in range(h + 1):
-            Z.append(m**d)
-            rhs.append(float(np.ravel(path(t0, d + 2, piece=piece))[0]))
-            Z.append(m**d * E1)
-            rhs.append(float(np.ravel(path(t1, d + 2, piece=piece))[0]))
+            Z_rows.append(m**d)
+            b_rows.append(float(np.ravel(path(t0, d + 2, piece=piece))[0]))
+            Z_rows.append(m**d * E1)
+            b_rows.append(float(np.ravel(path(t1, d + 2, piece=piece))[0]))
         for i in rows_u:
             row = dyn.b[i] / (m - dyn.eig[i])
             target = xi[i]
-            Z.append(row.real)
-            rhs.append(target.real)
+            Z_rows.append(row.real)
+            b_rows.append(target.real)
             if abs(dyn.eig[i].imag) > 1e-12 * abs(dyn.eig[i]):
-                Z.append(row.imag)
-                rhs.append(target.imag)
+                Z_rows.append(row.imag)
+                b_rows.append(target.imag)
         if match_velocity:
-            Z.append(_phi1(m, dt))
-            rhs.append(float(np.ravel(path(t1, 1, piece=piece))[0]) - v0)
-            Z.append(_phi2(m, dt))
-            rhs.append(float(np.ravel(path(t1, 0, piece=piece))[0]) - y0 - v0 * dt)
+            Z_rows.append(_phi1(m, dt))
+            b_rows.append(float(np.ravel(path(t1, 1, piece=piece))[0]) - v0)
+            Z_rows.append(_phi2(m, dt))
+            b_rows.append(float(np.ravel(path(t1, 0, piece=piece))[0]) - y0 - v0 * dt)
         if rest_at_end and last:
-            for i in range(dyn.eig.size):
-                a = dyn.eig[i]
-                if dyn.unstable[i]:
-                    row, target = dyn.b[i] * E1 / (m - a), 0.0
+            for e in range(dyn.eig.size):
+                a = dyn.eig[e]
+                if dyn.unstable[e]:
+                    row, target = dyn.b[e] * E1 / (m - a), 0.0
                 else:
-                    row, target = dyn.b[i] * _conv(m, a, dt), -np.exp(a * dt) * xi[i]
+                    row, target = dyn.b[e] * _conv(m, a, dt), -np.exp(a * dt) * xi[e]
                 if abs(a.imag) <= 1e-12 * abs(a):
-                    Z.append(row.real)
-                    rhs.append(np.real(target))
+                    Z_rows.append(row.real)
+                    b_rows.append(np.real(target))
                 elif a.imag > 0:
-                    Z.append(row.real)
-                    rhs.append(np.real(target))
-                    Z.append(row.imag)
-                    rhs.append(np.imag(target))
-        Z = np.array(Z, float)
-        rhs = np.array(rhs, float)
+                    Z_rows.append(row.real)
+                    b_rows.append(np.real(target))
+                    Z_rows.append(row.imag)
+                    b_rows.append(np.imag(target))
+        Z = np.array(Z_rows, float)
+        rhs = np.array(b_rows, float)
         if Z.shape[0] != Z.shape[1]:
             raise ValueError(f"segment {k + 1}: {Z.shape[0]} conditions for {Z.shape[1]} exponentials")
         scale = np.abs(Z).max(axis=1, keepdims=True)

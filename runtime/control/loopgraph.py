@@ -16,6 +16,11 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # numpy is imported where it is used
+    import numpy as np
+
 __all__ = ["hoist", "spd_inverse", "spd_solve"]
 
 
@@ -26,8 +31,10 @@ def _ldl(ca, A):
     ``x * (-1 / d)``, so the factor carries the negated reciprocal and ``-L``; the signs cancel in the
     products of the solve (one negation per right-hand side is left)."""
     n = A.size1()
-    N = [[None] * n for _ in range(n)]
-    d, nr = [None] * n, [None] * n
+    # SX entries, filled below in the order each is needed
+    N: list[list[Any]] = [[None] * n for _ in range(n)]
+    d: list[Any] = [None] * n
+    nr: list[Any] = [None] * n
     for j in range(n):
         s = A[j, j]
         for k in range(j):
@@ -226,7 +233,7 @@ class CompiledScheduledLoop:
         self.nn, self.nrd = w.numel(), rd.numel()
         self.grid = np.ascontiguousarray(np.asarray(grid, float))
         self.kc, self.ko = kc_slice, ko_slice
-        self._p = None
+        self._p: np.ndarray | None = None
 
     def _bind(self, p):
         """``c = pre(p)`` and the gain tables point by point, once per parameter vector."""

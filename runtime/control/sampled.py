@@ -13,11 +13,15 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..model.parameters import parameter_vector
 from .errors import DesignError
+
+if TYPE_CHECKING:
+    from .imc import ControllerRun
 
 __all__ = ["SampledLog", "check_sample_time", "run_sampled"]
 
@@ -100,7 +104,7 @@ def _outputs(arm, spec, des, model_name: str, p_plant):
     return ca.Function("outs", [q, qd, t], [fns["chord"](q, qd, ca.DM(p_plant)), rd[:, 0], T["r_manifold"]])
 
 
-def run_sampled(arm, spec, sim, model_name: str, backend: str = "c", progress=None, say=None) -> ControllerRun:  # noqa: F821
+def run_sampled(arm, spec, sim, model_name: str, backend: str = "c", progress=None, say=None) -> ControllerRun:
     """The sampled-data run: a ``ControllerRun`` whose ``samples`` is the ``SampledLog``.
     ``backend``: ``"c"`` the plant's sample function generated to C by CasADi and compiled (cached),
     else CasADi's interpreter; the controller is always the exported C."""

@@ -13,7 +13,7 @@ amplitudes (m: each mode shape is 1 at its link's tip) and their rates.  See doc
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -194,7 +194,7 @@ class FlexArmTask:
 
     def _setup_target(self, sc, target):
         r = self.r
-        self.path = None
+        self.path: Callable[..., np.ndarray] | None = None  # the track task's joint path
         self.fixed_target = None
         if self.task == "reach":
             self.target_dim = 2
@@ -246,6 +246,8 @@ class FlexArmTask:
 
     def reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Track: ``(theta_d, dtheta_d)`` (N, r) each at times ``t`` (N,)."""
+        if self.path is None:
+            raise RuntimeError(f"the {self.task!r} task has no reference path (only 'track' has one)")
         return self.path(t), self.path(t, 1)
 
     def observe(self, X: np.ndarray, target: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -289,6 +291,7 @@ class FlexArmTask:
             d = ee[:, :2] - target
             terms["distance"] = (d[:, 0] ** 2 + d[:, 1] ** 2) / self.reach_radius**2
         else:
+            thd_d: np.ndarray | float
             if self.task == "rest_to_rest":
                 th_d, thd_d = target, 0.0
             else:
@@ -447,14 +450,15 @@ class FlexArmVectorEnv(VectorEnv):
         self._stepper = _Stepper(self.task, n)
         self._target = np.zeros((n, self.task.stored_dim))
         self._steps = np.zeros(n, dtype=np.int64)
-        self._rngs = [None] * n
+        self._rngs: list[np.random.Generator | None] = [None] * n  # per row, made on first use
         self._autoreset = np.zeros(n, dtype=bool)
 
-    def _reset_rows(self, rows: Sequence[int]):
+    def _reset_rows(self, rows: Iterable[int] | np.ndarray) -> None:
         for i in rows:
-            if self._rngs[i] is None:
-                self._rngs[i], _ = seeding.np_random(None)
-            x0, target = self.task.draw(self._rngs[i])
+            rng = self._rngs[i]
+            if rng is None:
+                rng = self._rngs[i] = seeding.np_random(None)[0]
+            x0, target = self.task.draw(rng)
             self._stepper.X[i] = x0
             self._target[i] = target
             self._steps[i] = 0

@@ -41,7 +41,7 @@ def draw_arm(task, x: np.ndarray, target: np.ndarray, t: float, size=(320, 320))
     q = x[: task.nq]
     fig = Figure(figsize=(size[0] / 80, size[1] / 80), dpi=80)
     canvas = FigureCanvasAgg(fig)
-    ax = fig.add_axes([0.02, 0.02, 0.96, 0.96])
+    ax = fig.add_axes((0.02, 0.02, 0.96, 0.96))
     rigid = q.copy()
     rigid[r:] = 0.0
     R = task.reach_radius * 1.1

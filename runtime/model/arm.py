@@ -210,7 +210,7 @@ class Arm:
     def _mode_shapes(self, i: int) -> ModeShapes:
         lk = self.links[i]
         if lk.mode_family == "user":
-            return user_modes(lk.length, list(lk.shapes))
+            return user_modes(lk.length, list(lk.shapes or ()))  # validated: one per mode
         if lk.mode_family == "clamped-free":
             return clamped_free_modes(lk.length, lk.mass_per_length, lk.EI, lk.modes)
         mt, jt = self.boundary_tip_load(i)

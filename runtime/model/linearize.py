@@ -9,8 +9,10 @@ single-link model.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any, Self
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .arm import Arm
 from .numeric import NumericModel
@@ -20,18 +22,18 @@ __all__ = ["LinearModel", "input_names", "linearize", "state_names"]
 OUTPUTS = ("state", "chord", "ee")
 
 
-def state_names(modes: Sequence[int]) -> list:
+def state_names(modes: Sequence[int]) -> list[str]:
     """``[theta_1.., lam_1_1.., dtheta_1.., dlam_1_1..]``: the state ``[q; qd]`` as in ``timeseries.csv``."""
     r = len(modes)
     lam = [f"lam_{i + 1}_{j + 1}" for i, n in enumerate(modes) for j in range(n)]
     return [f"theta_{i + 1}" for i in range(r)] + lam + [f"dtheta_{i + 1}" for i in range(r)] + ["d" + x for x in lam]
 
 
-def input_names(r: int) -> list:
+def input_names(r: int) -> list[str]:
     return [f"tau_{i + 1}" for i in range(r)]
 
 
-class LinearModel(tuple):
+class LinearModel(tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
     """``(A, B, C, D)`` — unpacks as a 4-tuple — with the names of states, inputs and outputs.
 
     ``x' = A x + B u``, ``y = C x + D u`` for deviations from the linearization point (``x0``,
@@ -39,18 +41,52 @@ class LinearModel(tuple):
     python-control ``StateSpace`` with the names attached.
     """
 
-    def __new__(cls, A, B, C, D, states, inputs, outputs, x0, u0, xdot0):
+    states: list[str]
+    inputs: list[str]
+    outputs: list[str]
+    x0: np.ndarray
+    u0: np.ndarray
+    xdot0: np.ndarray
+
+    def __new__(
+        cls,
+        A: np.ndarray,
+        B: np.ndarray,
+        C: np.ndarray,
+        D: np.ndarray,
+        states: Sequence[str],
+        inputs: Sequence[str],
+        outputs: Sequence[str],
+        x0: np.ndarray,
+        u0: np.ndarray,
+        xdot0: np.ndarray,
+    ) -> Self:
         self = super().__new__(cls, (A, B, C, D))
         self.states, self.inputs, self.outputs = list(states), list(inputs), list(outputs)
         self.x0, self.u0, self.xdot0 = x0, u0, xdot0
         return self
 
-    A = property(lambda self: self[0], doc="(2 nq, 2 nq) state matrix")
-    B = property(lambda self: self[1], doc="(2 nq, r) input matrix (per N m of joint torque)")
-    C = property(lambda self: self[2], doc="(outputs, 2 nq) output matrix")
-    D = property(lambda self: self[3], doc="(outputs, r) feedthrough (zero)")
+    @property
+    def A(self) -> np.ndarray:
+        """(2 nq, 2 nq) state matrix"""
+        return self[0]
 
-    def to_control(self):
+    @property
+    def B(self) -> np.ndarray:
+        """(2 nq, r) input matrix (per N m of joint torque)"""
+        return self[1]
+
+    @property
+    def C(self) -> np.ndarray:
+        """(outputs, 2 nq) output matrix"""
+        return self[2]
+
+    @property
+    def D(self) -> np.ndarray:
+        """(outputs, r) feedthrough (zero)"""
+        return self[3]
+
+    def to_control(self) -> Any:
         """``control.ss(A, B, C, D)`` with state, input and output names (needs python-control)."""
         try:
             import control
@@ -61,7 +97,7 @@ class LinearModel(tuple):
         return control.ss(*self, states=self.states, inputs=self.inputs, outputs=self.outputs)
 
 
-def _vector(v, n, what):
+def _vector(v: ArrayLike, n: int, what: str) -> np.ndarray:
     a = np.asarray(v, dtype=float).ravel()
     if a.size == 1:
         a = np.full(n, float(a[0]))
@@ -70,7 +106,9 @@ def _vector(v, n, what):
     return a
 
 
-def linearize(arm: Arm, q0=0.0, qd0=0.0, u0=0.0, output: str = "state") -> LinearModel:
+def linearize(
+    arm: Arm, q0: ArrayLike = 0.0, qd0: ArrayLike = 0.0, u0: ArrayLike = 0.0, output: str = "state"
+) -> LinearModel:
     """The linearization of ``arm`` about ``q0, qd0`` (``nq`` values each, or one number for all) and
     the joint torques ``u0`` (``r`` values, N m).
 

@@ -512,11 +512,11 @@ def slewing_modes(
         analytic = betas**2 * np.sqrt(EI / rho)
         if not np.allclose(analytic, fe, rtol=1e-3):
             raise RuntimeError(f"slewing root finding disagrees with FE: {analytic} vs {fe}")
-    coef = []
+    rows = []
     for b in betas:
         _, _, vt = np.linalg.svd(_slewing_matrix(b, L, rho, hub_inertia, tip_mass, tip_inertia))
-        coef.append(vt[-1])
-    coef = np.array(coef)  # (n, 4)
+        rows.append(vt[-1])
+    coef = np.array(rows)  # (n, 4)
 
     def raw_y(x, k):
         return np.array([(coef[j] @ _slewing_basis(betas[j], L, x, k)) * betas[j] ** k for j in range(n)])

@@ -26,7 +26,7 @@ and the next link's base moves with the tip's foreshortening ``u_c(L) = -lam' Ps
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -65,9 +65,10 @@ class _LinkData:
     cj: float
     beta: float
     gs: bool = False
-    A: np.ndarray = None  # Dg + mt PsiL (axial: moving base, gravity)
-    Bc: np.ndarray = None  # Eg + mt L PsiL (centrifugal)
-    PsiL: np.ndarray = None
+    # (n, n), set where gs (the geometric-stiffening terms); empty and never read otherwise
+    A: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # Dg + mt PsiL (axial: moving base, gravity)
+    Bc: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # Eg + mt L PsiL (centrifugal)
+    PsiL: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 def rigid_end_effector(lengths, angles) -> np.ndarray:

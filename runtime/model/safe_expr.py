@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ast
 from fractions import Fraction
+from typing import cast
 
 import numpy as np
 
@@ -45,9 +46,10 @@ def _const(node, depth=0) -> Fraction:
     if depth > MAX_FORMULA_DEPTH:
         raise ExpressionError("the exponent is nested too deeply")
     if isinstance(node, ast.Constant) and type(node.value) in (int, float):
-        if not np.isfinite(node.value):
-            raise ExpressionError(f"the number {node.value!r} is not finite")
-        return Fraction(node.value)
+        value = cast("int | float", node.value)
+        if not np.isfinite(value):
+            raise ExpressionError(f"the number {value!r} is not finite")
+        return Fraction(value)
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
         v = _const(node.operand, depth + 1)
         return -v if isinstance(node.op, ast.USub) else v

@@ -10,17 +10,52 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..backends.select import select
 from ..model.numeric import NumericModel
 from .simulate import SimulationResult, _initial_state, _result, integrate, output_times
 
-__all__ = ["rhs", "simulate_policy"]
+if TYPE_CHECKING:
+    from ..model.arm import Arm
+
+__all__ = ["Rhs", "rhs", "simulate_policy"]
 
 
-def rhs(arm, backend: str = "auto") -> Callable:
+# a joint torque: None (none), r values, or a state-feedback policy u(t, x) returning them
+Torque = Callable[[float, np.ndarray], ArrayLike] | ArrayLike | None
+
+
+class Rhs:
+    """``f(t, x, u=None) -> x'`` of one arm on one backend (what ``rhs`` returns); ``nq``, ``r``,
+    ``backend`` and ``policy_torque(t, x, u)`` (the torque ``u`` stands for at ``(t, x)``)."""
+
+    def __init__(self, forward_dynamics: Callable[..., Any], nq: int, r: int, backend: str):
+        self._fd = forward_dynamics
+        self.nq, self.r, self.backend = nq, r, backend
+
+    def policy_torque(self, t: float, x: np.ndarray, u: Torque) -> np.ndarray:
+        if u is None:
+            return np.zeros(self.r)
+        v = u(t, x) if callable(u) else u
+        v = np.asarray(v, dtype=float).ravel()
+        if v.size != self.r:
+            raise ValueError(f"u: expected {self.r} joint torques, got {v.size}")
+        return v
+
+    def __call__(self, t: float, x: ArrayLike, u: Torque = None) -> np.ndarray:
+        nq = self.nq
+        x = np.asarray(x, dtype=float)
+        if x.shape != (2 * nq,):
+            raise ValueError(f"x: expected the state [q; qd] of {2 * nq} values, got shape {x.shape}")
+        qdd = self._fd(x[:nq], x[nq:], self.policy_torque(t, x, u))[0]
+        return np.concatenate([x[nq:], qdd])
+
+
+def rhs(arm: Arm, backend: str = "auto") -> Rhs:
     """``f(t, x, u=None) -> x'`` (2 nq,) of ``arm`` on ``backend`` (``"auto"``, ``"c"``, ``"numeric"``).
 
     ``u``: ``None`` (no torque), an array of ``r`` torques (N m), or a callable ``u(t, x)`` returning
@@ -28,41 +63,22 @@ def rhs(arm, backend: str = "auto") -> Callable:
     """
     sel = select(arm, backend)
     fd = sel.compiled.forward_dynamics if sel.compiled is not None else NumericModel(arm).forward_dynamics
-    nq, r = arm.nq, arm.r
-
-    def torque(t, x, u):
-        if u is None:
-            return np.zeros(r)
-        v = u(t, x) if callable(u) else u
-        v = np.asarray(v, dtype=float).ravel()
-        if v.size != r:
-            raise ValueError(f"u: expected {r} joint torques, got {v.size}")
-        return v
-
-    def f(t, x, u=None):
-        x = np.asarray(x, dtype=float)
-        if x.shape != (2 * nq,):
-            raise ValueError(f"x: expected the state [q; qd] of {2 * nq} values, got shape {x.shape}")
-        qdd = fd(x[:nq], x[nq:], torque(t, x, u))[0]
-        return np.concatenate([x[nq:], qdd])
-
-    f.nq, f.r, f.backend, f.policy_torque = nq, r, sel.name, torque
-    return f
+    return Rhs(fd, arm.nq, arm.r, sel.name)
 
 
 def simulate_policy(
-    arm,
-    policy: Callable,
+    arm: Arm,
+    policy: Callable[[float, np.ndarray], ArrayLike],
     t_final: float,
-    q0=None,
-    qd0=None,
+    q0: ArrayLike | None = None,
+    qd0: ArrayLike | None = None,
     method: str = "rk4",
     dt: float = 1e-3,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     output_dt: float | None = None,
     backend: str = "auto",
-    progress=None,
+    progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
     """Simulate ``arm`` under the state feedback ``tau = policy(t, x)`` (``x = [q; qd]``).
 

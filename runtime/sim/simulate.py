@@ -79,13 +79,23 @@ def _hermite(t0, t1, y0, y1, f0, f1, ts):
     return h00[:, None] * y0 + h10[:, None] * h * f0 + h01[:, None] * y1 + h11[:, None] * h * f1
 
 
-def _stamp(exc: FloatingPointError, t: float):
+def _stamp(exc: FloatingPointError, t: float) -> None:
     """Give a failure met inside the right-hand side (the model's own, e.g. an indefinite mass matrix)
-    the time and the description the run's one-line message reports."""
+    the time and the description the run's one-line message reports (attributes attached to any
+    FloatingPointError, numpy's own included)."""
     if getattr(exc, "t_fail", None) is None:
-        exc.t_fail = t
+        # setattr: attributes FloatingPointError does not declare (a plain assignment is a type error)
+        setattr(exc, "t_fail", t)  # noqa: B010
     if getattr(exc, "what", None) is None:
-        exc.what = str(exc)
+        setattr(exc, "what", str(exc))  # noqa: B010
+
+
+def _failure(message: str, t_fail: float, what: str) -> FloatingPointError:
+    """The integrator's own failure: ``message``, with the time and description ``_stamp`` would give."""
+    exc = FloatingPointError(message)
+    _stamp(exc, t_fail)
+    setattr(exc, "what", what)  # noqa: B010
+    return exc
 
 
 def integrate(
@@ -129,12 +139,12 @@ def integrate(
                 k4 = rhs(t + h, y + h * k3)
                 y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
                 if not np.all(np.isfinite(y1)):
-                    exc = FloatingPointError(
+                    raise _failure(
                         f"the state became non-finite at t = {t1:.6g} s "
-                        f"(step dt = {dt:g} s too large for the stiffest mode?)"
+                        f"(step dt = {dt:g} s too large for the stiffest mode?)",
+                        t1,
+                        "the state became non-finite",
                     )
-                    exc.t_fail, exc.what = t1, "the state became non-finite"
-                    raise exc
                 f1 = rhs(t1, y1)
             except FloatingPointError as exc:
                 _stamp(exc, t1)
@@ -163,11 +173,11 @@ def integrate(
         def rhs(t, y):
             budget[0] -= 1
             if budget[0] < 0 and not allow_large():
-                exc = FloatingPointError(
-                    f"adaptive integration needed more than {LIMITS['steps'].value:,.0f} steps (the step-count limit)"
+                raise _failure(
+                    f"adaptive integration needed more than {LIMITS['steps'].value:,.0f} steps (the step-count limit)",
+                    float(t),
+                    "the adaptive integrator reached the step-count limit",
                 )
-                exc.t_fail, exc.what = float(t), "the adaptive integrator reached the step-count limit"
-                raise exc
             try:
                 return inner(t, y)
             except FloatingPointError as exc:
@@ -184,9 +194,11 @@ def integrate(
             t_eval = np.unique(np.concatenate([t_out[sel], [b]]))
             sol = solve_ivp(rhs, (a, b), y, method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval)
             if sol.status != 0:
-                exc = FloatingPointError(f"adaptive integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
-                exc.t_fail, exc.what = float(sol.t[-1]), f"adaptive integration failed: {sol.message}"
-                raise exc
+                raise _failure(
+                    f"adaptive integration failed at t = {sol.t[-1]:.6g} s: {sol.message}",
+                    float(sol.t[-1]),
+                    f"adaptive integration failed: {sol.message}",
+                )
             Y[sel] = sol.y.T[np.searchsorted(t_eval, t_out[sel])]
             filled |= sel
             y = sol.y[:, -1]

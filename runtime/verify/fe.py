@@ -17,6 +17,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -78,11 +79,11 @@ DEFAULT_SECTION = FESection()
 
 @dataclass
 class FEModel:
-    SC: object
-    mbs: object
+    SC: Any  # exudyn's SystemContainer and MainSystem
+    mbs: Any
     base_nodes: list[int]
     tip_nodes: list[int]
-    sensors: dict[str, list[int]]
+    sensors: dict[str, Any]  # sensor numbers: per link, or per link and node ("nodes")
     references: dict[int, np.ndarray]
     link_nodes: list[list[int]] = field(default_factory=list)  # every node of each link, joint to tip
 
@@ -135,7 +136,10 @@ def build_arm(
     ground = mbs.AddNode(NodePointGround(referenceCoordinates=[0, 0, 0]))
     mg = [mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=ground, coordinate=k)) for k in range(3)]
     base_pt, psi = np.zeros(2), 0.0
-    base_nodes, tip_nodes, refs, link_nodes = [], [], {}, []
+    base_nodes: list[int] = []
+    tip_nodes: list[int] = []
+    refs: dict[int, np.ndarray] = {}
+    link_nodes: list[list[int]] = []
     g = float(arm.gravity)
     betas = rayleigh_factors(arm)
     for i, lk in enumerate(arm.links):
@@ -206,7 +210,7 @@ def build_arm(
         base_nodes.append(base)
         tip_nodes.append(tip)
         base_pt = base_pt + d * L
-    sensors = {"base": [], "tip": [], "tip_v": []}
+    sensors: dict[str, Any] = {"base": [], "tip": [], "tip_v": []}
     for b, t in zip(base_nodes, tip_nodes):
         sensors["base"].append(
             mbs.AddSensor(

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -82,15 +83,15 @@ def verify(
     dt = dt0
     while True:
         say(f"FE run: {ne} elements per link, dt = {dt:.3g} s")
-        r = simulate_fe(
+        run: dict[str, Any] = simulate_fe(  # its arrays, and the run's scalars added below
             arm, memo_torque(tau, dt, s.t_final), s.t_final, dt, ne, t_out, q0, record_nodes=on_result is not None
         )
-        r["elements"], r["dt"] = ne, dt
+        run["elements"], run["dt"] = ne, dt
         if runs:
             prev = runs[-1]
-            r["change_theta"] = float(np.abs(r["theta"] - prev["theta"]).max())
-            r["change_ee"] = float(np.abs(r["ee"] - prev["ee"]).max())
-        runs.append(r)
+            run["change_theta"] = float(np.abs(run["theta"] - prev["theta"]).max())
+            run["change_ee"] = float(np.abs(run["ee"] - prev["ee"]).max())
+        runs.append(run)
         converged = _converged(runs, tol, arm.links[0].length)
         if converged or ne >= max_elements or (elements and len(runs) == 2):
             break

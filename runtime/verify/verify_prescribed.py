@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -47,11 +48,11 @@ def verify_prescribed(
     ne, dt = elements or 8, fe_dt or s.dt
     while True:
         say(f"FE run: {ne} elements per link, dt = {dt:.3g} s")
-        r = simulate_fe_prescribed(arm, profile, s.t_final, dt, ne, t_out)
-        r["elements"], r["dt"] = ne, dt
+        run: dict[str, Any] = simulate_fe_prescribed(arm, profile, s.t_final, dt, ne, t_out)  # + the run's scalars
+        run["elements"], run["dt"] = ne, dt
         if runs:
-            r["change_deflection"] = float(np.abs(r["deflection"] - runs[-1]["deflection"]).max())
-        runs.append(r)
+            run["change_deflection"] = float(np.abs(run["deflection"] - runs[-1]["deflection"]).max())
+        runs.append(run)
         converged = len(runs) > 1 and runs[-1]["change_deflection"] < tol * L
         if converged or ne >= max_elements or (elements and len(runs) == 2):
             break
