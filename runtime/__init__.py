@@ -6,17 +6,28 @@ cm = runtime.compiled_model(arm)           # bound to an Arm's parameters; picks
 cm.forward_dynamics(q, qd, tau)            # (N, nq) in one C call
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the backends are imported on first use
+    import casadi
+
+    from .backends.build import Say
+    from .backends.compiled import CompiledModel, Library
+    from .model.arm import Arm
+
 __all__ = ["casadi_functions", "compiled_model", "load_model"]
 
 
-def load_model(name, progress=None):
+def load_model(name: str, progress: Say | None = None) -> Library:
     """The compiled library of model ``name`` (``"r2_n2-2"``, as in ``generated/``), built on first use."""
     from .backends.compiled import load_library
 
     return load_library(name, progress)
 
 
-def compiled_model(arm, progress=None, assembly=None):
+def compiled_model(arm: Arm, progress: Say | None = None, assembly: str | None = None) -> CompiledModel:
     """``CompiledModel`` for an ``Arm``: the generated model of its topology with its parameter vector.
     ``assembly``: ``"auto"`` (default), ``"symbolic"`` or ``"noc"`` (see ``CompiledModel``)."""
     from .backends.compiled import CompiledModel
@@ -24,7 +35,7 @@ def compiled_model(arm, progress=None, assembly=None):
     return CompiledModel(arm, progress, assembly)
 
 
-def casadi_functions(model, assembly=None):
+def casadi_functions(model: str | Arm, assembly: str | None = None) -> dict[str, casadi.Function]:
     """``{function name: casadi.Function}`` (SX) of ``model``: a model name (``"r2_n2-2"``) or an
     ``Arm`` (its topology's model).  The functions take ``(q, qd, p)``, ``(q, qd, u, p)`` for the
     forward dynamics, ``(x, u, p)`` for ``state_derivative``; ``p`` is ``parameter_vector(arm)``."""

@@ -24,15 +24,17 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import cache
 from pathlib import Path
+from types import ModuleType
 
 __all__ = [
     "FLAGS",
     "BuildError",
     "CacheUnavailable",
     "CompilerNotFound",
+    "Say",
     "build_cache_dir",
     "build_extension",
     "compiler",
@@ -43,6 +45,9 @@ __all__ = [
 
 # -g0: no debug information in generated code (Python's own CFLAGS carry -g; it only adds compile time)
 FLAGS = ("-O2", "-std=c99", "-fno-math-errno", "-g0")
+
+# a sink for one-line progress messages ("compiling ...")
+Say = Callable[[str], None]
 
 
 # environment variables distutils adds to the compile and link lines (customize_compiler): part of
@@ -127,8 +132,13 @@ def require_compiler() -> str:
 
 
 def build_extension(
-    label: str, sources: dict[str, str], cdef: str, header: str, flags: Sequence[str] = FLAGS, progress=None
-):
+    label: str,
+    sources: dict[str, str],
+    cdef: str,
+    header: str,
+    flags: Sequence[str] = FLAGS,
+    progress: Say | None = None,
+) -> ModuleType:
     """Build (or load from the cache) a cffi extension; returns the imported module (``.ffi``, ``.lib``).
 
     ``sources`` maps file names to text (``.c`` files are compiled, the others are headers beside
@@ -256,7 +266,7 @@ class file_lock:
         return False
 
 
-def _import(modname: str, path: Path):
+def _import(modname: str, path: Path) -> ModuleType:
     if modname in sys.modules:
         return sys.modules[modname]
     spec = importlib.util.spec_from_file_location(modname, path)

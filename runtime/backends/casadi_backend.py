@@ -112,7 +112,7 @@ def assemble_functions(mod) -> dict:
 
 
 @cache
-def casadi_functions(name: str, assembly: str | None = None) -> dict:
+def casadi_functions(name: str, assembly: str | None = None) -> dict[str, Any]:
     """``{function name: casadi.Function}`` for model ``name`` (built once per process); ``assembly`` as
     for ``compiled.load_library`` (the scalable path's graphs are assembled on SX from the kernels)."""
     return assemble_functions(_module(name, assembly))

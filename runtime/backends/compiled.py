@@ -16,14 +16,22 @@ import shutil
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from flexlink.codegen.data import data_path
 
 from ..model.parameters import parameter_vector
-from .build import build_extension
+from .build import Say, build_extension
+
+if TYPE_CHECKING:  # imported where used: a compiled model does not load the code generator
+    from flexlink.codegen.chain import Topology
+
+    from ..model.arm import Arm
 
 __all__ = ["STATUS", "CompiledModel", "SimulationError", "load_library", "model_directory"]
 
@@ -45,7 +53,7 @@ class SimulationError(FloatingPointError):
     pass
 
 
-def _topology(spec):
+def _topology(spec: str | Topology) -> Topology:
     from flexlink.codegen.chain import Topology
 
     if isinstance(spec, Topology):
@@ -78,7 +86,7 @@ ASSEMBLIES = ("auto", "symbolic", "noc")
 AUTO_SYMBOLIC_LINKS = 2
 
 
-def choose_assembly(topology, assembly: str | None = None) -> str:
+def choose_assembly(topology: str | Topology, assembly: str | None = None) -> str:
     """``"symbolic"`` or ``"noc"`` for ``topology``; ``assembly`` (or ``$FLEXLINK_ASSEMBLY``) may force one."""
     topo = _topology(topology)
     want = assembly or os.environ.get("FLEXLINK_ASSEMBLY") or "auto"
@@ -89,7 +97,7 @@ def choose_assembly(topology, assembly: str | None = None) -> str:
     return "symbolic" if topo.r <= AUTO_SYMBOLIC_LINKS else "noc"
 
 
-def model_directory(topology, progress=None, assembly: str | None = None) -> Path:
+def model_directory(topology: str | Topology, progress: Say | None = None, assembly: str | None = None) -> Path:
     """``generated/<model>`` when committed (symbolic), else the model emitted into the cache (built once)."""
     topo = _topology(topology)
     path = choose_assembly(topo, assembly)
@@ -178,7 +186,9 @@ _LIBS: dict[tuple[str, str], Library] = {}  # (model name, assembly) -> its libr
 RUNTIME_C = Path(__file__).resolve().parent / "c"
 
 
-def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str, units: int | None = None):
+def runtime_sources(
+    cname: str, header: str, model_c: str, model_cdef: str, units: int | None = None
+) -> tuple[dict[str, str], str, str]:
     """``(sources, cdef, stub header)`` that compile one generated model with the C runtime.
 
     The generated files hold the model's mathematics only; the solver, inputs, batch wrappers and
@@ -224,7 +234,7 @@ def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str, unit
 class Library:
     """One compiled model: the cffi ``ffi``/``lib`` pair and the model's sizes."""
 
-    def __init__(self, topology, progress=None, assembly: str | None = None):
+    def __init__(self, topology: str | Topology, progress: Say | None = None, assembly: str | None = None):
         self.topology = _topology(topology)
         self.assembly = choose_assembly(self.topology, assembly)
         self.dir = model_directory(self.topology, progress, self.assembly)
@@ -253,14 +263,14 @@ class Library:
                 return int(parts[2])
         raise KeyError(name)
 
-    def fn(self, name: str):
+    def fn(self, name: str) -> Any:
         return getattr(self.lib, f"{self.cname}_{name}")
 
-    def ptr(self, a: np.ndarray):
+    def ptr(self, a: np.ndarray) -> Any:
         return self.ffi.cast("double *", self.ffi.from_buffer(a))
 
 
-def load_library(topology, progress=None, assembly: str | None = None) -> Library:
+def load_library(topology: str | Topology, progress: Say | None = None, assembly: str | None = None) -> Library:
     """The compiled library of a model name (``"r2_n2-2"``) or ``Topology`` (process-wide cache);
     ``assembly``: "auto" (default), "symbolic" or "noc" (see ``choose_assembly``)."""
     topo = _topology(topology)
@@ -342,7 +352,7 @@ class CompiledModel:
     links); ``self.assembly`` says which one was built.
     """
 
-    def __init__(self, arm, progress=None, assembly: str | None = None):
+    def __init__(self, arm: Arm, progress: Say | None = None, assembly: str | None = None):
         from flexlink.codegen.chain import Topology
 
         if arm.model != "nonlinear":
@@ -375,8 +385,16 @@ class CompiledModel:
             return p, self.lib.np
         raise ValueError(f"p: expected ({self.lib.np},) or ({n}, {self.lib.np}), got {p.shape}")
 
-    def evaluate(self, name: str, q, qd=None, p=None, shape=None) -> np.ndarray:
-        """Batched ``name`` (mass_matrix, bias, energy, ...) over rows of ``q, qd``: (N, *shape)."""
+    def evaluate(
+        self,
+        name: str,
+        q: ArrayLike,
+        qd: ArrayLike | None = None,
+        p: ArrayLike | None = None,
+        shape: tuple[int, ...] = (),
+    ) -> np.ndarray:
+        """Batched ``name`` (mass_matrix, bias, energy, ...) over rows of ``q, qd``: (N, *shape), one
+        value per row for ``shape = ()``."""
         q = _rows(q, self.nq, "q")
         qd = np.zeros_like(q) if qd is None else _rows(qd, self.nq, "qd")
         if qd.shape != q.shape:
@@ -388,24 +406,26 @@ class CompiledModel:
         self.lib.fn(f"{name}_batch")(n, self.lib.ptr(q), self.lib.ptr(qd), self.lib.ptr(pp), stride, self.lib.ptr(out))
         return out.reshape((n, *shape))
 
-    def mass_matrix(self, q, p=None):
+    def mass_matrix(self, q: ArrayLike, p: ArrayLike | None = None) -> np.ndarray:
         return self.evaluate("mass_matrix", q, None, p, (self.nq, self.nq))
 
-    def bias(self, q, qd, p=None):
+    def bias(self, q: ArrayLike, qd: ArrayLike, p: ArrayLike | None = None) -> np.ndarray:
         return self.evaluate("bias", q, qd, p, (self.nq,))
 
-    def terms(self, q, qd, p=None):
+    def terms(self, q: ArrayLike, qd: ArrayLike, p: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
         return self.mass_matrix(q, p), self.bias(q, qd, p)
 
     @property
-    def Kq(self):
+    def Kq(self) -> np.ndarray:
         return self.evaluate("stiffness", np.zeros(self.nq), None, None, (self.nq, self.nq))[0]
 
     @property
-    def B(self):
+    def B(self) -> np.ndarray:
         return self.evaluate("input_matrix", np.zeros(self.nq), None, None, (self.nq, self.r))[0]
 
-    def abs_terms(self, z, zd, p=None):
+    def abs_terms(
+        self, z: ArrayLike, zd: ArrayLike, p: ArrayLike | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``M^, F^, K^, B^`` in absolute coordinates ``Z_D`` (2-54)."""
         n = self.nq
         return (
@@ -433,7 +453,7 @@ class CompiledModel:
             one = self._tls.one = _OneState(self.lib, self.p, self.nq, self.r)
         return one
 
-    def state_derivative(self, x, u) -> np.ndarray:
+    def state_derivative(self, x: ArrayLike, u: ArrayLike) -> np.ndarray:
         """``x' = f(x, u)`` for ONE state ``x = [q; qd]`` (2 nq,) and torques ``u`` (r,), with the
         arm's parameters: the cheap single call (preallocated buffers, no per-call conversion)."""
         one = self._single()
@@ -447,12 +467,12 @@ class CompiledModel:
             raise SimulationError(f"state_derivative: the mass matrix is not positive definite at x = {one.x}")
         return one.sd_out.copy()
 
-    def rhs(self, t, x, u=None) -> np.ndarray:
+    def rhs(self, t: float, x: ArrayLike, u: ArrayLike | None = None) -> np.ndarray:
         """``rhs(t, x, u)`` for ``scipy.integrate.solve_ivp`` (``u`` defaults to zero torque):
         ``solve_ivp(lambda t, x: cm.rhs(t, x, policy(t, x)), ...)``."""
         return self.state_derivative(x, 0.0 if u is None else u)
 
-    def forward_dynamics(self, q, qd, tau, p=None) -> np.ndarray:
+    def forward_dynamics(self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike, p: ArrayLike | None = None) -> np.ndarray:
         """``q''`` (N, nq) for rows of ``q, qd, tau`` (one state: shape (1, nq)); ``p`` a parameter
         vector, or one per row."""
         one = self._single()
@@ -477,7 +497,15 @@ class CompiledModel:
             raise SimulationError(f"forward dynamics: the mass matrix of row {bad - 1} is not positive definite")
         return out
 
-    def rk4_hold(self, x, u, h: float, substeps: int, p=None, end_effector: bool = False):
+    def rk4_hold(
+        self,
+        x: ArrayLike,
+        u: ArrayLike,
+        h: float,
+        substeps: int,
+        p: ArrayLike | None = None,
+        end_effector: bool = False,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Advance rows of ``x = [q; qd]`` (N, 2 nq) by ``substeps`` RK4 steps of ``h`` with the
         torques ``u`` (N, r) held, in ONE C call; returns ``(x_new, status, ee)``: ``status`` (N,) 0, or
         1 (non-finite) / 2 (mass matrix not positive definite) for a row that failed and kept its
@@ -506,26 +534,26 @@ class CompiledModel:
         )
         return x, status, ee
 
-    def energy(self, q, qd, p=None):
+    def energy(self, q: ArrayLike, qd: ArrayLike, p: ArrayLike | None = None) -> np.ndarray:
         return self.evaluate("energy", q, qd, p, (1,))[:, 0]
 
-    def tips(self, q, p=None):
+    def tips(self, q: ArrayLike, p: ArrayLike | None = None) -> np.ndarray:
         return self.evaluate("tips", q, None, p, (self.r, 2))
 
-    def tip_velocities(self, q, qd, p=None):
+    def tip_velocities(self, q: ArrayLike, qd: ArrayLike, p: ArrayLike | None = None) -> np.ndarray:
         return self.evaluate("tip_velocities", q, qd, p, (self.r, 2))
 
-    def end_effector(self, q, qd, p=None):
+    def end_effector(self, q: ArrayLike, qd: ArrayLike, p: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
         out = self.evaluate("end_effector", q, qd, p, (4,))
         return out[:, :2], out[:, 2:]
 
-    def shadow(self, q, p=None):
+    def shadow(self, q: ArrayLike, p: ArrayLike | None = None) -> np.ndarray:
         return self.evaluate("shadow", q, None, p, (2,))
 
-    def chord_angles(self, q, p=None):
+    def chord_angles(self, q: ArrayLike, p: ArrayLike | None = None) -> np.ndarray:
         return self.evaluate("chord", q, None, p, (self.r,))
 
-    def rigid_inverse_dynamics(self, q, qd, qdd):
+    def rigid_inverse_dynamics(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> np.ndarray:
         """Torques of the rigid counterpart (its own parameter vector) for joint paths, (N, r)."""
         q, qd, qdd = (_rows(a, self.r, n) for a, n in ((q, "q"), (qd, "qd"), (qdd, "qdd")))
         out = np.empty_like(q)
@@ -536,7 +564,7 @@ class CompiledModel:
         return out
 
     # ------------------------------------------------------------------ simulation
-    def input_struct(self, spec: dict):
+    def input_struct(self, spec: dict[str, Any]) -> tuple[Any, list[np.ndarray]]:
         """A ``flexlink_input`` for an ``[input]`` table (validated), with the arrays it points to."""
         ffi, r = self.lib.ffi, self.r
         kind = spec["type"]
@@ -570,17 +598,17 @@ class CompiledModel:
 
     def simulate(
         self,
-        spec: dict,
+        spec: dict[str, Any],
         t_final: float,
-        t_out,
-        x0=None,
-        method="rk4",
-        dt=1e-3,
-        rtol=1e-8,
-        atol=1e-10,
-        breakpoints=(),
-        progress=None,
-    ):
+        t_out: ArrayLike,
+        x0: ArrayLike | None = None,
+        method: str = "rk4",
+        dt: float = 1e-3,
+        rtol: float = 1e-8,
+        atol: float = 1e-10,
+        breakpoints: Iterable[float] = (),
+        progress: Callable[[float], None] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, int]:
         """Run the whole simulation in C; returns ``(X (n_out, 2 nq), U (n_out, r), steps)``.
 
         ``spec`` is an ``[input]`` table as the scenario parser leaves it; ``flexlink.simulate`` takes

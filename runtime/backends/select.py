@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 from .build import BuildError, CompilerNotFound, require_cache, require_compiler
 
 if TYPE_CHECKING:  # imported where it is built: a numeric run never loads the compiled backend
+    from ..model.arm import Arm
     from .compiled import CompiledModel
 
 __all__ = ["BACKENDS", "BackendUnavailable", "Selection", "select"]
@@ -37,7 +38,7 @@ class Selection:
 
 
 def select(
-    arm, requested: str = "auto", *, closed_loop: bool = False, progress: Callable[[str], None] | None = None
+    arm: Arm, requested: str = "auto", *, closed_loop: bool = False, progress: Callable[[str], None] | None = None
 ) -> Selection:
     """The backend for ``arm``; ``closed_loop`` runs need a C compiler but no compiled plant model."""
     if requested not in BACKENDS:

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg import eig, eigh
 
 from .arm import Arm
@@ -15,7 +18,7 @@ def _lambda_index(model: NumericModel):
     return np.arange(model.r, model.nq)
 
 
-def frequencies(arm: Arm, q0=None) -> dict:
+def frequencies(arm: Arm, q0: ArrayLike | None = None) -> dict[str, list[Any]]:
     """Natural frequencies in Hz: each link alone, the arm with joints locked, joints free.
 
     ``links``: the eigenproblem each link's modes solve (``Arm.link_frequencies``: clamped with the
@@ -41,7 +44,7 @@ def frequencies(arm: Arm, q0=None) -> dict:
     return out
 
 
-def linear_second_order(arm: Arm):
+def linear_second_order(arm: Arm) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``M q'' + D q' + K q = b tau`` of the linear single link: ``M, D, K, b``."""
     if arm.r != 1:
         raise ValueError("the linear model is the single-link model (one link)")
@@ -52,7 +55,7 @@ def linear_second_order(arm: Arm):
     return M, D, model.Kq, model.B[:, 0]
 
 
-def linear_state_space(arm: Arm, output: str = "arc"):
+def linear_state_space(arm: Arm, output: str = "arc") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``x' = A x + B tau``, ``y = C x`` of the linear single link (thesis 3-8 ... 3-10).
 
     ``x = [theta, lam, theta', lam']``; ``output = "arc"``: ``y = L theta + sum phi_j(L) lam_j``,
@@ -71,7 +74,7 @@ def linear_state_space(arm: Arm, output: str = "arc"):
     return A, B, C
 
 
-def rosenbrock_zeros(A, B, C) -> np.ndarray:
+def rosenbrock_zeros(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
     """Finite invariant zeros: generalized eigenvalues of the system matrix pencil."""
     n = A.shape[0]
     S = np.block([[A, B], [C, np.zeros((1, 1))]])
@@ -83,7 +86,7 @@ def rosenbrock_zeros(A, B, C) -> np.ndarray:
     return w[canonical_order(w)]
 
 
-def canonical_order(w, descending: bool = True, real_tol: float = 1e-9) -> np.ndarray:
+def canonical_order(w: ArrayLike, descending: bool = True, real_tol: float = 1e-9) -> np.ndarray:
     """Indices that put roots in an order that does not depend on rounding: by real part (descending,
     or ascending with ``descending=False``), a conjugate pair as one entry at its members' mean real
     part, the member with positive imaginary part first; roots with ``|Im| <= real_tol |w|`` are real.

@@ -10,6 +10,7 @@ import contextlib
 import contextvars
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -72,7 +73,7 @@ class Link:
     shapes: Sequence[str] | None = None  # user family: expressions in x and L
     geometric_stiffening: bool = False  # foreshortening terms (centrifugal / axial / gravity pre-stress)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("length", "mass_per_length", "EI"):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
@@ -113,10 +114,10 @@ class Arm:
     gravity: float = 0.0
     hub_inertia: float = 0.0  # shoulder hub, adds to link 1's hub_inertia
     model: str = "nonlinear"  # or "linear" (the linearized horizontal single link)
-    _shapes: list = field(default_factory=list, repr=False)
-    _integrals: list = field(default_factory=list, repr=False)
+    _shapes: list[ModeShapes] = field(default_factory=list, repr=False)
+    _integrals: list[ModalIntegrals] = field(default_factory=list, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not self.links:
             raise ValueError("arm.link: at least one link is needed")
         if self.model not in ("nonlinear", "linear"):
@@ -153,15 +154,15 @@ class Arm:
         return len(self.links)
 
     @property
-    def modes(self) -> tuple:
+    def modes(self) -> tuple[int, ...]:
         return tuple(int(lk.modes) for lk in self.links)
 
     @property
-    def stiffening(self) -> tuple:
+    def stiffening(self) -> tuple[bool, ...]:
         """Per link: geometric stiffening on (only for links with modes)."""
         return tuple(bool(lk.geometric_stiffening) and int(lk.modes) > 0 for lk in self.links)
 
-    def gs_integrals(self, i: int):
+    def gs_integrals(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """``(Dg, Eg, PsiL)`` of link ``i`` (``flexlink.runtime.modes.stiffening_integrals``), or None."""
         return self._gs_integrals[i]
 
@@ -190,7 +191,7 @@ class Arm:
         return self.links[i].hub_inertia + (self.hub_inertia if i == 0 else 0.0)
 
     # ---------------------------------------------------------------- modes
-    def boundary_tip_load(self, i: int):
+    def boundary_tip_load(self, i: int) -> tuple[float, float]:
         """(mass, rotary inertia) used in link ``i``'s clamped-mass boundary conditions."""
         lk = self.links[i]
         if lk.mode_tip_load == "own":
@@ -255,10 +256,10 @@ class Arm:
             "nonlinear",
         )
 
-    def with_links(self, **changes) -> Arm:
+    def with_links(self, **changes: Any) -> Arm:
         return Arm([replace(lk, **changes) for lk in self.links], self.gravity, self.hub_inertia, self.model)
 
-    def with_link(self, i: int, **changes) -> Arm:
+    def with_link(self, i: int, **changes: Any) -> Arm:
         """A copy of the arm with link ``i`` (0-based, as in ``arm.links``) changed, for example
         ``arm.with_link(1, tip_mass=0.5)``; the keys are ``Link``'s fields, validated the same way."""
         if not -self.r <= i < self.r:

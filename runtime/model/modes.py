@@ -294,7 +294,9 @@ def modal_integrals(shapes: ModeShapes, rho: float, EI: float, panels: int = 16,
     )
 
 
-def stiffening_integrals(shapes: ModeShapes, rho: float, panels: int = 16, order: int = 24):
+def stiffening_integrals(
+    shapes: ModeShapes, rho: float, panels: int = 16, order: int = 24
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Geometric-stiffening integrals ``(Dg, Eg, PsiL)`` of one uniform link (the foreshortening terms).
 
     With ``psi_jk(x) = int_0^x phi_j' phi_k' dxi`` (the foreshortening is ``u_c = -lam' psi lam / 2``):

@@ -26,9 +26,11 @@ and the next link's base moves with the tip's foreshortening ``u_c(L) = -lam' Ps
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .arm import Arm
 
@@ -42,7 +44,7 @@ class ModelRangeError(FloatingPointError):
     """The state left the range the model resolves (``what``); the integrator that met it sets
     ``t_fail``, and the run reports it like the C path's blow-ups (``stability.blowup_message``)."""
 
-    def __init__(self, what: str, t_fail=None):
+    def __init__(self, what: str, t_fail: float | None = None):
         super().__init__(what)
         self.what, self.t_fail = what, t_fail
 
@@ -71,7 +73,7 @@ class _LinkData:
     PsiL: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
-def rigid_end_effector(lengths, angles) -> np.ndarray:
+def rigid_end_effector(lengths: Sequence[float] | np.ndarray, angles: ArrayLike) -> np.ndarray:
     """End effector (N, 2) of a rigid planar chain with link ``lengths`` at relative joint ``angles`` (N, r)."""
     psi = np.cumsum(np.atleast_2d(angles), axis=1)
     L = np.asarray(lengths, float)
@@ -175,7 +177,7 @@ class NumericModel:
             K[np.ix_(self.zd_lam[i], self.zd_lam[i])] = ld.K
         return K
 
-    def to_ZD(self, q):
+    def to_ZD(self, q: np.ndarray) -> np.ndarray:
         return q @ self.P.T
 
     # ------------------------------------------------------------------ one link
@@ -299,7 +301,7 @@ class NumericModel:
             return 0.0
         return -np.einsum("nj,jk,nk->n", lam, ld.PsiL, dlam)
 
-    def terms_ZD(self, ZD, ZDd):
+    def terms_ZD(self, ZD: ArrayLike, ZDd: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``M^ (N,nq,nq)``, ``F^ (N,nq)`` (velocity terms, gravity, damping) of (2-54) in Z_D."""
         ZD, ZDd = np.atleast_2d(ZD), np.atleast_2d(ZDd)
         N = ZD.shape[0]
@@ -329,7 +331,7 @@ class NumericModel:
         return fq @ self.Pinv  # P^-T f_q, row-vector form
 
     # ------------------------------------------------------------------ relative coordinates
-    def terms(self, q, qd):
+    def terms(self, q: ArrayLike, qd: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``M (N,nq,nq)``, ``F (N,nq)`` in relative coordinates: ``M q'' + F + K q = [tau; 0]``."""
         q, qd = np.atleast_2d(q), np.atleast_2d(qd)
         Mh, Fh = self.terms_ZD(self.to_ZD(q), self.to_ZD(qd))
@@ -337,10 +339,10 @@ class NumericModel:
         F = Fh @ self.P
         return M, F
 
-    def mass_matrix(self, q):
+    def mass_matrix(self, q: ArrayLike) -> np.ndarray:
         return self.terms(q, np.zeros_like(np.atleast_2d(q)))[0]
 
-    def forward_dynamics(self, q, qd, tau):
+    def forward_dynamics(self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike) -> np.ndarray:
         """``q''`` for a batch of states and torques (N, r)."""
         q, qd, tau = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(tau)
         M, F = self.terms(q, qd)
@@ -351,7 +353,7 @@ class NumericModel:
             raise ModelRangeError(INDEFINITE) from None
         return np.linalg.solve(M, rhs[..., None])[..., 0]
 
-    def inverse_dynamics(self, q, qd, qdd):
+    def inverse_dynamics(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> np.ndarray:
         """Joint torques for a rigid arm (n_i = 0): ``tau = M q'' + F``."""
         if sum(self.modes):
             raise ValueError("inverse_dynamics is the rigid counterpart's; this arm has modes")
@@ -359,7 +361,7 @@ class NumericModel:
         return np.einsum("nij,nj->ni", M, np.atleast_2d(qdd)) + F
 
     # ------------------------------------------------------------------ outputs
-    def energy(self, q, qd):
+    def energy(self, q: ArrayLike, qd: ArrayLike) -> np.ndarray:
         """``T + V`` (kinetic, strain and gravity) per state."""
         q, qd = np.atleast_2d(q), np.atleast_2d(qd)
         M = self.mass_matrix(q)
@@ -378,7 +380,7 @@ class NumericModel:
                 y0 = y0 + s * self._axial(ld, lam[i]) + c * (lam[i] @ ld.phiL)
         return T + V
 
-    def tips(self, q):
+    def tips(self, q: ArrayLike) -> np.ndarray:
         """Tip positions of every link, (N, r, 2)."""
         ZD = self.to_ZD(np.atleast_2d(q))
         th, lam = self._split(ZD)
@@ -392,7 +394,7 @@ class NumericModel:
             out[:, i] = base
         return out
 
-    def tip_velocities(self, q, qd):
+    def tip_velocities(self, q: ArrayLike, qd: ArrayLike) -> np.ndarray:
         """Tip velocities of every link, (N, r, 2)."""
         q, qd = np.atleast_2d(q), np.atleast_2d(qd)
         ZD, ZDd = self.to_ZD(q), self.to_ZD(qd)
@@ -409,7 +411,7 @@ class NumericModel:
             out[:, i] = vel
         return out
 
-    def end_effector(self, q, qd):
+    def end_effector(self, q: ArrayLike, qd: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """End-effector position and velocity, (N, 2) each."""
         q, qd = np.atleast_2d(q), np.atleast_2d(qd)
         ZD, ZDd = self.to_ZD(q), self.to_ZD(qd)
@@ -426,11 +428,11 @@ class NumericModel:
             vel += np.stack([-uy * dth[i] - s * dd + c * axd, ux * dth[i] + c * dd + s * axd], axis=1)
         return pos, vel
 
-    def shadow(self, q):
+    def shadow(self, q: ArrayLike) -> np.ndarray:
         """End-effector of the rigid arm with the same lengths and relative joint angles."""
         return rigid_end_effector([ld.L for ld in self.links], np.atleast_2d(q)[:, : self.r])
 
-    def chord_angles(self, q):
+    def chord_angles(self, q: ArrayLike) -> np.ndarray:
         """``r = theta + W Lambda`` (5-14 ... 5-17, 6-16): (N, r)."""
         q = np.atleast_2d(q)
         return q[:, : self.r] + q @ self.W().T

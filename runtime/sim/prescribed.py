@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.stability import range_violation, tip_deflections
-from .simulate import SimulationResult, integrate, output_times
+from .simulate import SimulationResult, TorqueFunction, integrate, output_times
 
 __all__ = ["Diverged", "PrescribedResult", "SpinUp", "TableProfile", "profile_of", "run_prescribed", "tip_deflections"]
 
@@ -174,7 +174,8 @@ def run_prescribed(
     joint = int(spec["joint"])
     profile = profile_of(spec)
     Kq = np.asarray(model.Kq)
-    others, other_breaks = None, []
+    others: TorqueFunction | None = None
+    other_breaks: list[float] = []
     if spec.get("others") is not None and spec["others"]["type"] != "zero":
         from .simulate import open_loop_input
 

@@ -4,13 +4,24 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..model.numeric import NumericModel
 from ..model.paths import RestToRest
+
+if TYPE_CHECKING:  # pandas and matplotlib are imported where they are used
+    import os
+
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from ..backends.compiled import CompiledModel
+    from ..model.arm import Arm
 
 __all__ = [
     "SimulationResult",
@@ -24,8 +35,13 @@ __all__ = [
 
 # ------------------------------------------------------------------------------------- inputs
 
+# an open-loop torque: times (N,) -> torques (N, r)
+TorqueFunction = Callable[[Any], np.ndarray]
 
-def rigid_inverse_dynamics_torque(arm, initial, final, duration, order=5):
+
+def rigid_inverse_dynamics_torque(
+    arm: Arm, initial: ArrayLike, final: ArrayLike, duration: ArrayLike, order: int = 5
+) -> tuple[TorqueFunction, RestToRest]:
     """Torques of the rigid counterpart following a rest-to-rest path; rigid holding torque after."""
     rigid = NumericModel(arm.rigid_counterpart())
     path = RestToRest(initial, final, duration, order)
@@ -37,7 +53,7 @@ def rigid_inverse_dynamics_torque(arm, initial, final, duration, order=5):
     return tau, path
 
 
-def open_loop_input(spec: dict, arm):
+def open_loop_input(spec: dict[str, Any], arm: Arm) -> tuple[TorqueFunction, list[float]]:
     """``(tau(t) -> (N, r), breakpoints)`` for an ``[input]`` table already validated."""
     r = arm.r
     kind = spec["type"]
@@ -103,13 +119,13 @@ def integrate(
     y0: np.ndarray,
     t_final: float,
     t_out: np.ndarray,
-    method="rk4",
-    dt=1e-3,
-    rtol=1e-8,
-    atol=1e-10,
-    breakpoints=(),
-    progress=None,
-):
+    method: str = "rk4",
+    dt: float = 1e-3,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    breakpoints: Iterable[float] = (),
+    progress: Callable[[float], None] | None = None,
+) -> tuple[np.ndarray, int]:
     """Integrate ``y' = rhs(t, y)`` and return states at ``t_out`` and the number of steps.
 
     ``rk4``: fixed step ``dt`` (the last step shortened to land on ``t_final``); outputs between
@@ -246,7 +262,7 @@ class SimulationResult:
     wall_time_s: float
     status: str = "ok"
     message: str = ""
-    modes: tuple | None = None
+    modes: tuple[int, ...] | None = None
 
     @property
     def deviation(self) -> np.ndarray:
@@ -258,7 +274,7 @@ class SimulationResult:
         """The state ``[q, qd]`` (N, 2 nq)."""
         return np.hstack([self.q, self.qd])
 
-    def columns(self) -> list:
+    def columns(self) -> list[str]:
         """Column names of ``to_dataframe()``: ``timeseries.csv``'s, then ``tau_i``."""
         nq, r = self.q.shape[1], self.tau.shape[1]
         modes = self.modes if self.modes is not None else None
@@ -281,7 +297,7 @@ class SimulationResult:
             + [f"tau_{i + 1}" for i in range(r)]
         )
 
-    def to_dataframe(self):
+    def to_dataframe(self) -> pd.DataFrame:
         """The run as a ``pandas.DataFrame``, one row per output time (needs pandas)."""
         try:
             import pandas as pd
@@ -290,7 +306,7 @@ class SimulationResult:
         data = np.column_stack([self.t, self.q, self.qd, self.ee, self.ee_v, self.shadow, self.energy, self.tau])
         return pd.DataFrame(data, columns=self.columns())
 
-    def plot(self, path=None, title: str = ""):
+    def plot(self, path: str | os.PathLike[str] | None = None, title: str = "") -> Figure:
         """Joint angles, modal coordinates, end-effector path against the rigid shadow, torques;
         returns the matplotlib ``Figure`` (saved to ``path`` when given)."""
         import matplotlib.pyplot as plt
@@ -362,17 +378,17 @@ def _result(model, t_out, X, tau, steps, wall) -> SimulationResult:
 
 def run_open_loop(
     model: NumericModel,
-    tau_fn,
-    t_final,
-    q0=None,
-    qd0=None,
-    method="rk4",
-    dt=1e-3,
-    rtol=1e-8,
-    atol=1e-10,
-    output_dt=None,
-    breakpoints=(),
-    progress=None,
+    tau_fn: TorqueFunction,
+    t_final: float,
+    q0: ArrayLike | None = None,
+    qd0: ArrayLike | None = None,
+    method: str = "rk4",
+    dt: float = 1e-3,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    output_dt: float | None = None,
+    breakpoints: Iterable[float] = (),
+    progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
     """Simulate ``M q'' + F + K q = [tau(t); 0]`` on the numeric path."""
     nq = model.nq
@@ -391,18 +407,18 @@ def run_open_loop(
 
 
 def run_open_loop_compiled(
-    model,
-    spec: dict,
-    t_final,
-    q0=None,
-    qd0=None,
-    method="rk4",
-    dt=1e-3,
-    rtol=1e-8,
-    atol=1e-10,
-    output_dt=None,
-    breakpoints=(),
-    progress=None,
+    model: CompiledModel,
+    spec: dict[str, Any],
+    t_final: float,
+    q0: ArrayLike | None = None,
+    qd0: ArrayLike | None = None,
+    method: str = "rk4",
+    dt: float = 1e-3,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    output_dt: float | None = None,
+    breakpoints: Iterable[float] = (),
+    progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
     """The same run as ``run_open_loop`` with the loop, the input and the outputs in C.
 
