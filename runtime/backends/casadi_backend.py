@@ -6,12 +6,17 @@ from __future__ import annotations
 
 import importlib.util
 from functools import cache
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .build import build_extension
 from .compiled import _topology, model_directory
+
+if TYPE_CHECKING:  # casadi is imported where it is used
+    import casadi
 
 __all__ = ["CasadiCompiled", "casadi_functions"]
 
@@ -80,7 +85,7 @@ _SQUARE = ("mass_matrix", "stiffness", "abs_mass_matrix", "abs_stiffness")
 _INPUT = ("input_matrix", "abs_input_matrix")
 
 
-def assemble_functions(mod) -> dict:
+def assemble_functions(mod: ModuleType) -> dict[str, Any]:
     """``{name: casadi.Function}`` of a generated CasADi module (its math: ``BATCH``, ``TERMS``,
     ``RIGID_TERMS`` and the sizes): dense SX matrices, forward dynamics by ``casadi.solve``."""
     import casadi as ca
@@ -123,11 +128,16 @@ class CasadiCompiled:
 
     Inputs and outputs are dense column vectors/matrices (CasADi's column-major layout)."""
 
-    def __init__(self, name, function: str | None = None):
+    def __init__(self, name: str | casadi.Function, function: str | None = None):
         """``CasadiCompiled("r2_n2-2", "mass_matrix")``, or ``CasadiCompiled(casadi_function)``."""
         import casadi as ca
 
-        f = casadi_functions(name)[function] if function is not None else name
+        if isinstance(name, str):
+            if function is None:
+                raise TypeError("CasadiCompiled(model name, function name), or CasadiCompiled(casadi.Function)")
+            f = casadi_functions(name)[function]
+        else:
+            f = name
         cname = f.name()
         cg = ca.CodeGenerator(
             f"{cname}.c", {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
@@ -153,7 +163,7 @@ class CasadiCompiled:
         self._iw = self.ffi.cast("long long int *", self.ffi.from_buffer(self.iw))
         self._w = self.ffi.cast("double *", self.ffi.from_buffer(self.w))
 
-    def __call__(self, *inputs):
+    def __call__(self, *inputs: ArrayLike) -> list[np.ndarray]:
         keep = []
         for i, a in enumerate(inputs):
             a = np.ascontiguousarray(np.asarray(a, dtype=float).ravel(order="F"))

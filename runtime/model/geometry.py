@@ -17,6 +17,7 @@ straight links of ``rigid_joints``; its last point is the rigid shadow.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .arm import Arm
 from .modes import _gauss_nodes
@@ -47,7 +48,7 @@ def _psi(shapes, x: np.ndarray, order: int = 24) -> np.ndarray:
     return 0.5 * (out + np.transpose(out, (0, 2, 1)))
 
 
-def centrelines(arm: Arm, q, points: int = DEFAULT_POINTS) -> np.ndarray:
+def centrelines(arm: Arm, q: ArrayLike, points: int = DEFAULT_POINTS) -> np.ndarray:
     """Deformed centrelines ``(N, r, points, 2)`` (m, base frame) of the states ``q`` (N, nq) or (nq,):
     point ``k`` of link ``i`` is the material point at ``stations(arm)[i][k]`` from its joint."""
     nm = NumericModel(arm)
@@ -71,7 +72,7 @@ def centrelines(arm: Arm, q, points: int = DEFAULT_POINTS) -> np.ndarray:
     return out
 
 
-def rigid_joints(arm: Arm, q) -> np.ndarray:
+def rigid_joints(arm: Arm, q: ArrayLike) -> np.ndarray:
     """Joints of the rigid arm at the same relative joint angles, ``(N, r + 1, 2)``: the base (0, 0),
     then each link's rigid tip (the last is the rigid shadow of the end effector)."""
     q = np.atleast_2d(np.asarray(q, float))
@@ -81,7 +82,7 @@ def rigid_joints(arm: Arm, q) -> np.ndarray:
     return np.concatenate([np.zeros((q.shape[0], 1, 2)), np.cumsum(steps, axis=1)], axis=1)
 
 
-def rigid_centrelines(arm: Arm, q, points: int = DEFAULT_POINTS) -> np.ndarray:
+def rigid_centrelines(arm: Arm, q: ArrayLike, points: int = DEFAULT_POINTS) -> np.ndarray:
     """The rigid arm's links sampled at the same stations as ``centrelines``, ``(N, r, points, 2)``."""
     J = rigid_joints(arm, q)
     out = np.zeros((J.shape[0], arm.r, points, 2))

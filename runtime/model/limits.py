@@ -136,7 +136,7 @@ def allow_large() -> bool:
     return _ALLOW["large"]
 
 
-def set_allow_large(flag: bool):
+def set_allow_large(flag: bool) -> None:
     _ALLOW["large"] = bool(flag) or os.environ.get("FLEXLINK_ALLOW_LARGE", "") not in ("", "0")
 
 
@@ -147,7 +147,7 @@ def _fmt(v) -> str:
     return f"{int(v):,}" if v.is_integer() and abs(v) < 1e15 else f"{v:.3g}"
 
 
-def check_size(field: str, name: str, value, detail: str = ""):
+def check_size(field: str, name: str, value: float, detail: str = "") -> None:
     """Raise ``LimitError`` when ``value`` exceeds ``LIMITS[name]`` (unless ``--allow-large``)."""
     lim = LIMITS[name]
     if value > lim.value and not allow_large():
@@ -157,7 +157,7 @@ def check_size(field: str, name: str, value, detail: str = ""):
         )
 
 
-def check_range(field: str, name: str, value):
+def check_range(field: str, name: str, value: float) -> None:
     """Raise ``InputError`` when ``value`` is outside ``RANGES[name]``."""
     lo, hi, unit = RANGES[name]
     if value < lo or value > hi:

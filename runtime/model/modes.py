@@ -23,6 +23,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = [
     "ModalIntegrals",
@@ -49,7 +50,7 @@ class ModeShapes:
     family: str
     betas: np.ndarray = field(default_factory=lambda: np.zeros(0))  # eigenvalue parameters b_j (1/m)
 
-    def __call__(self, x, derivative: int = 0) -> np.ndarray:
+    def __call__(self, x: ArrayLike, derivative: int = 0) -> np.ndarray:
         x = np.atleast_1d(np.asarray(x, dtype=float))
         if self.n == 0:
             return np.zeros((0, x.size))
@@ -91,7 +92,7 @@ def _scaled_hyperbolic(Y):
     return 0.5 * (1.0 + e2), 0.5 * (1.0 - e2)
 
 
-def characteristic_determinant(bL, rho: float, L: float, tip_mass: float, tip_inertia: float):
+def characteristic_determinant(bL: ArrayLike, rho: float, L: float, tip_mass: float, tip_inertia: float) -> np.ndarray:
     """Determinant of the clamped-mass boundary conditions, scaled by ``exp(-2 bL)``.
 
     With ``phi = A (cosh bx - cos bx) + B (sinh bx - sin bx)`` the tip conditions
@@ -425,7 +426,7 @@ def _slewing_matrix(
 
 
 def slewing_determinant(
-    bL, rho: float, L: float, hub_inertia: float, tip_mass: float = 0.0, tip_inertia: float = 0.0
+    bL: ArrayLike, rho: float, L: float, hub_inertia: float, tip_mass: float = 0.0, tip_inertia: float = 0.0
 ) -> np.ndarray:
     """Characteristic function of the slewing link (its roots in ``bL`` are the elastic modes).
 

@@ -6,6 +6,7 @@ from functools import cache
 from math import comb
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["RestToRest", "rest_to_rest_coefficients"]
 
@@ -27,14 +28,14 @@ def rest_to_rest_coefficients(order: int) -> np.ndarray:
 class RestToRest:
     """``x(t) = x0 + (x1 - x0) s(t / T)`` for ``0 <= t <= T``, held at ``x1`` afterwards (vectorized)."""
 
-    def __init__(self, initial, final, duration, order: int = 5):
+    def __init__(self, initial: ArrayLike, final: ArrayLike, duration: ArrayLike, order: int = 5):
         self.x0 = np.atleast_1d(np.asarray(initial, dtype=float))
         self.x1 = np.atleast_1d(np.asarray(final, dtype=float))
         self.T = np.broadcast_to(np.asarray(duration, dtype=float), self.x0.shape).copy()
         self.order = order
         self.c = rest_to_rest_coefficients(order)
 
-    def __call__(self, t, derivative: int = 0) -> np.ndarray:
+    def __call__(self, t: ArrayLike, derivative: int = 0) -> np.ndarray:
         """Value (or ``derivative``-th time derivative) at scalar or array ``t``: shape (..., n)."""
         t = np.asarray(t, dtype=float)[..., None]
         u = np.clip(t / self.T, 0.0, 1.0)

@@ -12,8 +12,9 @@ An exponent must be a constant (numbers with ``+ - * /``) of magnitude at most `
 from __future__ import annotations
 
 import ast
+from collections.abc import Sequence
 from fractions import Fraction
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 
@@ -122,7 +123,7 @@ def _build(node, syms, depth=0):
     raise ExpressionError(f"{type(node).__name__} syntax is not allowed (allowed: {ALLOWED})")
 
 
-def parse_formula(text, names=NAMES):
+def parse_formula(text: str, names: Sequence[str] = NAMES) -> tuple[Any, dict[str, Any]]:
     """The sympy expression of ``text``; ``ExpressionError`` for anything outside the whitelist.
 
     Returns ``(expr, symbols)`` with ``symbols`` a dict name -> sympy Symbol.
@@ -146,7 +147,7 @@ def parse_formula(text, names=NAMES):
     return _build(tree.body, syms), syms
 
 
-def shape_expression(text, length: float, samples: int = 401):
+def shape_expression(text: str, length: float, samples: int = 401) -> tuple[list[Any], Any]:
     """A mode shape ``phi(x)`` of a link of length ``length``, checked; returns ``(phi, x)``.
 
     Checks: the whitelist (``parse_formula``); only ``x`` remains once ``L`` is substituted; phi, phi',

@@ -4,7 +4,9 @@ one line a failed integration prints (where, which coordinates, the step against
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from .arm import Arm
 from .linearize import state_names
 from .numeric import NumericModel
 
@@ -29,7 +31,7 @@ RANGE_RULE = "a non-finite state, or a tip deflection larger than its link"
 RK4_MARGIN = 2.5
 
 
-def fastest_rate(arm, q0=None) -> float:
+def fastest_rate(arm: Arm, q0: ArrayLike | None = None) -> float:
     """The largest |s| (rad/s) of the arm linearized at ``q0`` at rest: ``M s^2 + D s + K``.
 
     ``D`` is the derivative of the bias at rest (joint damping and the Rayleigh modal damping; the
@@ -53,12 +55,12 @@ def fastest_rate(arm, q0=None) -> float:
     return float(np.abs(s).max()) if s.size else 0.0
 
 
-def tip_deflections(arm, q) -> np.ndarray:
+def tip_deflections(arm: Arm, q: ArrayLike) -> np.ndarray:
     """``w_i(L_i) = sum_j phi_ij(L_i) lam_ij`` per link (N, r): the tip deflection in the link frame."""
     return np.atleast_2d(q) @ arm.tip_matrix().T
 
 
-def range_violation(arm, q, t=None):
+def range_violation(arm: Arm, q: ArrayLike, t: ArrayLike | None = None) -> tuple[int, str] | None:
     """The first sample of ``q`` (N, nq) outside the model's range (``RANGE_RULE``), as
     ``(index, why)``, or ``None``. ``t`` (N,) puts the time into ``why``."""
     q = np.atleast_2d(np.asarray(q, float))
@@ -79,7 +81,15 @@ def range_violation(arm, q, t=None):
     )
 
 
-def blowup_message(arm, what: str, t_fail: float, dt: float, method: str, t_out=None, X=None) -> str:
+def blowup_message(
+    arm: Arm,
+    what: str,
+    t_fail: float,
+    dt: float,
+    method: str,
+    t_out: ArrayLike | None = None,
+    X: np.ndarray | None = None,
+) -> str:
     """The one line for an integration that blew up."""
     names = state_names(arm.modes)
     coords = ""

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.polynomial import polynomial as P
+from numpy.typing import ArrayLike
 
 from .paths import RestToRest
 
@@ -24,7 +25,7 @@ class PolynomialPath(RestToRest):
     interface of this module: ``breaks``, ``duration`` and a ``piece`` argument (the path is smooth
     inside ``[0, T]``, so it is ignored)."""
 
-    def __init__(self, final, duration, order: int = 9, initial=0.0):
+    def __init__(self, final: ArrayLike, duration: ArrayLike, order: int = 9, initial: ArrayLike = 0.0):
         final = np.atleast_1d(np.asarray(final, float))
         super().__init__(np.broadcast_to(np.asarray(initial, float), final.shape), final, duration, order)
         self.breaks = [0.0, self.duration]
@@ -33,7 +34,7 @@ class PolynomialPath(RestToRest):
     def duration(self) -> float:
         return float(self.T.max())
 
-    def __call__(self, t, derivative: int = 0, piece: int | None = None) -> np.ndarray:
+    def __call__(self, t: ArrayLike, derivative: int = 0, piece: int | None = None) -> np.ndarray:
         return super().__call__(t, derivative)
 
 
@@ -41,7 +42,11 @@ class PiecewiseAcceleration:
     """``y''(t) = sum_l c_il (t - b_i)^l`` on ``[b_i, b_{i+1})``; zero acceleration after the last break."""
 
     def __init__(
-        self, breaks: Sequence[float], coefficients: Sequence[Sequence[float]], initial=0.0, initial_velocity=0.0
+        self,
+        breaks: Sequence[float],
+        coefficients: Sequence[Sequence[float]],
+        initial: float = 0.0,
+        initial_velocity: float = 0.0,
     ):
         b = np.asarray(breaks, float)
         if b.ndim != 1 or b.size < 2 or np.any(np.diff(b) <= 0):
@@ -70,7 +75,7 @@ class PiecewiseAcceleration:
     def _piece(self, t):
         return np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, len(self.pos) - 1)
 
-    def __call__(self, t, derivative: int = 0, piece: int | None = None) -> np.ndarray:
+    def __call__(self, t: ArrayLike, derivative: int = 0, piece: int | None = None) -> np.ndarray:
         t = np.asarray(t, float)
         idx = np.full(t.shape, piece) if piece is not None else self._piece(t)
         out = np.zeros(t.shape)

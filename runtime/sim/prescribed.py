@@ -28,12 +28,20 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..model.stability import range_violation, tip_deflections
 from .simulate import SimulationResult, TorqueFunction, integrate, output_times
+
+if TYPE_CHECKING:
+    from ..backends.compiled import CompiledModel
+    from ..model.arm import Arm
+    from ..model.numeric import NumericModel
 
 __all__ = ["Diverged", "PrescribedResult", "SpinUp", "TableProfile", "profile_of", "run_prescribed", "tip_deflections"]
 
@@ -52,7 +60,7 @@ class SpinUp:
     omega: float
     ramp_time: float
 
-    def __call__(self, t, derivative: int = 0) -> np.ndarray:
+    def __call__(self, t: ArrayLike, derivative: int = 0) -> np.ndarray:
         t = np.asarray(t, dtype=float)
         W, T = self.omega, self.ramp_time
         k = 2.0 * math.pi / T
@@ -71,21 +79,21 @@ class SpinUp:
         return np.where(ramp, a, b)
 
     @property
-    def breakpoints(self):
+    def breakpoints(self) -> list[float]:
         return [self.ramp_time]
 
 
 class TableProfile:
     """C2 cubic spline through ``(t, angle)``, zero rate at the ends, held after the last sample."""
 
-    def __init__(self, t, angle):
+    def __init__(self, t: ArrayLike, angle: ArrayLike):
         from scipy.interpolate import CubicSpline
 
         self.t = np.asarray(t, float)
         self.angle = np.asarray(angle, float)
         self.spline = CubicSpline(self.t, self.angle, bc_type="clamped")
 
-    def __call__(self, t, derivative: int = 0) -> np.ndarray:
+    def __call__(self, t: ArrayLike, derivative: int = 0) -> np.ndarray:
         t = np.asarray(t, dtype=float)
         tc = np.clip(t, self.t[0], self.t[-1])
         v = self.spline(tc, derivative)
@@ -94,11 +102,11 @@ class TableProfile:
         return v
 
     @property
-    def breakpoints(self):
+    def breakpoints(self) -> list[float]:
         return [float(self.t[-1])]
 
 
-def profile_of(spec: dict):
+def profile_of(spec: dict[str, Any]) -> SpinUp | TableProfile:
     if spec["profile"] == "spin_up":
         return SpinUp(spec["omega"], spec["ramp_time"])
     return TableProfile(spec["t"], spec["angle"])
@@ -152,18 +160,18 @@ def _tip_check(model, arm, q, t):
 
 
 def run_prescribed(
-    model,
-    arm,
-    spec: dict,
+    model: NumericModel | CompiledModel,
+    arm: Arm,
+    spec: dict[str, Any],
     t_final: float,
-    q0=None,
-    qd0=None,
-    method="rk4",
-    dt=1e-3,
-    rtol=1e-8,
-    atol=1e-10,
-    output_dt=None,
-    progress=None,
+    q0: ArrayLike | None = None,
+    qd0: ArrayLike | None = None,
+    method: str = "rk4",
+    dt: float = 1e-3,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    output_dt: float | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> PrescribedResult:
     """Simulate with joint ``spec['joint']`` following its profile exactly (module docstring).
 
@@ -247,7 +255,7 @@ def _failure_time(msg: str, t_final: float) -> float:
     return float(m.group(1)) if m else t_final
 
 
-def prescribed_summary(pr: PrescribedResult, arm) -> dict:
+def prescribed_summary(pr: PrescribedResult, arm: Arm) -> dict[str, Any]:
     res = pr.result
     defl = tip_deflections(arm, res.q)
     s = res.summary()
@@ -274,7 +282,9 @@ def prescribed_summary(pr: PrescribedResult, arm) -> dict:
 # ------------------------------------------------------------------------------ held-joint frequencies
 
 
-def held_joint_frequencies(model, angles, tol: float = 1e-12, max_iter: int = 50):
+def held_joint_frequencies(
+    model: NumericModel | CompiledModel, angles: ArrayLike, tol: float = 1e-12, max_iter: int = 50
+) -> tuple[np.ndarray, np.ndarray]:
     """Frequencies (rad/s) of the arm with every joint held at ``angles`` (relative, rad), linearized
     about the static equilibrium of the modal coordinates (the deflection under gravity).
 
