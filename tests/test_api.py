@@ -189,6 +189,7 @@ def test_with_link():
         arm.with_link(2, tip_mass=1.0)
 
 
+@pytest.mark.slow  # ~6 s: imports every module of the API (dask, scipy.signal, ...)
 def test_public_names_are_listed_once_and_typed():
     """``__all__`` is the literal list of _API's names (sorted by ruff) (a type checker reads the literal), each name
     resolves to its module's object, and the TYPE_CHECKING block imports each from the module _API
