@@ -6,11 +6,17 @@ from __future__ import annotations
 
 import importlib.util
 from functools import cache
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .build import build_extension
 from .compiled import _topology, model_directory
+
+if TYPE_CHECKING:  # casadi is imported where it is used
+    import casadi
 
 __all__ = ["CasadiCompiled", "casadi_functions"]
 
@@ -21,6 +27,8 @@ def _module(name: str, assembly: str | None = None):
     cname = topo.name.replace("-", "_")
     path = model_directory(topo, assembly=assembly) / f"{cname}_casadi.py"
     spec = importlib.util.spec_from_file_location(f"_flexlink_casadi_{cname}_{path.parent.name}", path)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"{path} is not a loadable Python module")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -58,7 +66,7 @@ def _spd_solve(ca, Ml, rhs, n):
             for k in range(j):
                 s = s - L[i][k] * L[j][k]
             L[i][j] = s / d
-    y = []
+    y: list[Any] = []
     for i in range(n):
         s = rhs[i]
         for k in range(i):
@@ -77,7 +85,7 @@ _SQUARE = ("mass_matrix", "stiffness", "abs_mass_matrix", "abs_stiffness")
 _INPUT = ("input_matrix", "abs_input_matrix")
 
 
-def assemble_functions(mod) -> dict:
+def assemble_functions(mod: ModuleType) -> dict[str, Any]:
     """``{name: casadi.Function}`` of a generated CasADi module (its math: ``BATCH``, ``TERMS``,
     ``RIGID_TERMS`` and the sizes): dense SX matrices, forward dynamics by ``casadi.solve``."""
     import casadi as ca
@@ -109,7 +117,7 @@ def assemble_functions(mod) -> dict:
 
 
 @cache
-def casadi_functions(name: str, assembly: str | None = None) -> dict:
+def casadi_functions(name: str, assembly: str | None = None) -> dict[str, Any]:
     """``{function name: casadi.Function}`` for model ``name`` (built once per process); ``assembly`` as
     for ``compiled.load_library`` (the scalable path's graphs are assembled on SX from the kernels)."""
     return assemble_functions(_module(name, assembly))
@@ -120,11 +128,16 @@ class CasadiCompiled:
 
     Inputs and outputs are dense column vectors/matrices (CasADi's column-major layout)."""
 
-    def __init__(self, name, function: str | None = None):
+    def __init__(self, name: str | casadi.Function, function: str | None = None):
         """``CasadiCompiled("r2_n2-2", "mass_matrix")``, or ``CasadiCompiled(casadi_function)``."""
         import casadi as ca
 
-        f = casadi_functions(name)[function] if function is not None else name
+        if isinstance(name, str):
+            if function is None:
+                raise TypeError("CasadiCompiled(model name, function name), or CasadiCompiled(casadi.Function)")
+            f = casadi_functions(name)[function]
+        else:
+            f = name
         cname = f.name()
         cg = ca.CodeGenerator(
             f"{cname}.c", {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
@@ -150,7 +163,7 @@ class CasadiCompiled:
         self._iw = self.ffi.cast("long long int *", self.ffi.from_buffer(self.iw))
         self._w = self.ffi.cast("double *", self.ffi.from_buffer(self.w))
 
-    def __call__(self, *inputs):
+    def __call__(self, *inputs: ArrayLike) -> list[np.ndarray]:
         keep = []
         for i, a in enumerate(inputs):
             a = np.ascontiguousarray(np.asarray(a, dtype=float).ravel(order="F"))

@@ -13,8 +13,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from .build import BuildError, CompilerNotFound, require_cache, require_compiler
+
+if TYPE_CHECKING:  # imported where it is built: a numeric run never loads the compiled backend
+    from ..model.arm import Arm
+    from .compiled import CompiledModel
 
 __all__ = ["BACKENDS", "BackendUnavailable", "Selection", "select"]
 
@@ -28,12 +33,12 @@ class BackendUnavailable(RuntimeError):
 @dataclass
 class Selection:
     name: str  # "c" or "numeric"
-    compiled: object = None  # CompiledModel of the arm (open loop, "c"), else None
+    compiled: CompiledModel | None = None  # CompiledModel of the arm (open loop, "c"), else None
     note: str | None = None  # why "auto" fell back to "numeric"
 
 
 def select(
-    arm, requested: str = "auto", *, closed_loop: bool = False, progress: Callable[[str], None] | None = None
+    arm: Arm, requested: str = "auto", *, closed_loop: bool = False, progress: Callable[[str], None] | None = None
 ) -> Selection:
     """The backend for ``arm``; ``closed_loop`` runs need a C compiler but no compiled plant model."""
     if requested not in BACKENDS:

@@ -2,15 +2,26 @@
 
 from __future__ import annotations
 
+import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..model.numeric import NumericModel
 from ..model.paths import RestToRest
-import itertools
+
+if TYPE_CHECKING:  # pandas and matplotlib are imported where they are used
+    import os
+
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from ..backends.compiled import CompiledModel
+    from ..model.arm import Arm
 
 __all__ = [
     "SimulationResult",
@@ -24,8 +35,13 @@ __all__ = [
 
 # ------------------------------------------------------------------------------------- inputs
 
+# an open-loop torque: times (N,) -> torques (N, r)
+TorqueFunction = Callable[[Any], np.ndarray]
 
-def rigid_inverse_dynamics_torque(arm, initial, final, duration, order=5):
+
+def rigid_inverse_dynamics_torque(
+    arm: Arm, initial: ArrayLike, final: ArrayLike, duration: ArrayLike, order: int = 5
+) -> tuple[TorqueFunction, RestToRest]:
     """Torques of the rigid counterpart following a rest-to-rest path; rigid holding torque after."""
     rigid = NumericModel(arm.rigid_counterpart())
     path = RestToRest(initial, final, duration, order)
@@ -37,7 +53,7 @@ def rigid_inverse_dynamics_torque(arm, initial, final, duration, order=5):
     return tau, path
 
 
-def open_loop_input(spec: dict, arm):
+def open_loop_input(spec: dict[str, Any], arm: Arm) -> tuple[TorqueFunction, list[float]]:
     """``(tau(t) -> (N, r), breakpoints)`` for an ``[input]`` table already validated."""
     r = arm.r
     kind = spec["type"]
@@ -79,13 +95,23 @@ def _hermite(t0, t1, y0, y1, f0, f1, ts):
     return h00[:, None] * y0 + h10[:, None] * h * f0 + h01[:, None] * y1 + h11[:, None] * h * f1
 
 
-def _stamp(exc: FloatingPointError, t: float):
+def _stamp(exc: FloatingPointError, t: float) -> None:
     """Give a failure met inside the right-hand side (the model's own, e.g. an indefinite mass matrix)
-    the time and the description the run's one-line message reports."""
+    the time and the description the run's one-line message reports (attributes attached to any
+    FloatingPointError, numpy's own included)."""
     if getattr(exc, "t_fail", None) is None:
-        exc.t_fail = t
+        # setattr: attributes FloatingPointError does not declare (a plain assignment is a type error)
+        setattr(exc, "t_fail", t)  # noqa: B010
     if getattr(exc, "what", None) is None:
-        exc.what = str(exc)
+        setattr(exc, "what", str(exc))  # noqa: B010
+
+
+def _failure(message: str, t_fail: float, what: str) -> FloatingPointError:
+    """The integrator's own failure: ``message``, with the time and description ``_stamp`` would give."""
+    exc = FloatingPointError(message)
+    _stamp(exc, t_fail)
+    setattr(exc, "what", what)  # noqa: B010
+    return exc
 
 
 def integrate(
@@ -93,13 +119,13 @@ def integrate(
     y0: np.ndarray,
     t_final: float,
     t_out: np.ndarray,
-    method="rk4",
-    dt=1e-3,
-    rtol=1e-8,
-    atol=1e-10,
-    breakpoints=(),
-    progress=None,
-):
+    method: str = "rk4",
+    dt: float = 1e-3,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    breakpoints: Iterable[float] = (),
+    progress: Callable[[float], None] | None = None,
+) -> tuple[np.ndarray, int]:
     """Integrate ``y' = rhs(t, y)`` and return states at ``t_out`` and the number of steps.
 
     ``rk4``: fixed step ``dt`` (the last step shortened to land on ``t_final``); outputs between
@@ -129,12 +155,12 @@ def integrate(
                 k4 = rhs(t + h, y + h * k3)
                 y1 = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
                 if not np.all(np.isfinite(y1)):
-                    exc = FloatingPointError(
+                    raise _failure(
                         f"the state became non-finite at t = {t1:.6g} s "
-                        f"(step dt = {dt:g} s too large for the stiffest mode?)"
+                        f"(step dt = {dt:g} s too large for the stiffest mode?)",
+                        t1,
+                        "the state became non-finite",
                     )
-                    exc.t_fail, exc.what = t1, "the state became non-finite"
-                    raise exc
                 f1 = rhs(t1, y1)
             except FloatingPointError as exc:
                 _stamp(exc, t1)
@@ -163,11 +189,11 @@ def integrate(
         def rhs(t, y):
             budget[0] -= 1
             if budget[0] < 0 and not allow_large():
-                exc = FloatingPointError(
-                    f"adaptive integration needed more than {LIMITS['steps'].value:,.0f} steps (the step-count limit)"
+                raise _failure(
+                    f"adaptive integration needed more than {LIMITS['steps'].value:,.0f} steps (the step-count limit)",
+                    float(t),
+                    "the adaptive integrator reached the step-count limit",
                 )
-                exc.t_fail, exc.what = float(t), "the adaptive integrator reached the step-count limit"
-                raise exc
             try:
                 return inner(t, y)
             except FloatingPointError as exc:
@@ -184,9 +210,11 @@ def integrate(
             t_eval = np.unique(np.concatenate([t_out[sel], [b]]))
             sol = solve_ivp(rhs, (a, b), y, method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval)
             if sol.status != 0:
-                exc = FloatingPointError(f"adaptive integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
-                exc.t_fail, exc.what = float(sol.t[-1]), f"adaptive integration failed: {sol.message}"
-                raise exc
+                raise _failure(
+                    f"adaptive integration failed at t = {sol.t[-1]:.6g} s: {sol.message}",
+                    float(sol.t[-1]),
+                    f"adaptive integration failed: {sol.message}",
+                )
             Y[sel] = sol.y.T[np.searchsorted(t_eval, t_out[sel])]
             filled |= sel
             y = sol.y[:, -1]
@@ -234,7 +262,7 @@ class SimulationResult:
     wall_time_s: float
     status: str = "ok"
     message: str = ""
-    modes: tuple | None = None
+    modes: tuple[int, ...] | None = None
 
     @property
     def deviation(self) -> np.ndarray:
@@ -246,7 +274,7 @@ class SimulationResult:
         """The state ``[q, qd]`` (N, 2 nq)."""
         return np.hstack([self.q, self.qd])
 
-    def columns(self) -> list:
+    def columns(self) -> list[str]:
         """Column names of ``to_dataframe()``: ``timeseries.csv``'s, then ``tau_i``."""
         nq, r = self.q.shape[1], self.tau.shape[1]
         modes = self.modes if self.modes is not None else None
@@ -269,7 +297,7 @@ class SimulationResult:
             + [f"tau_{i + 1}" for i in range(r)]
         )
 
-    def to_dataframe(self):
+    def to_dataframe(self) -> pd.DataFrame:
         """The run as a ``pandas.DataFrame``, one row per output time (needs pandas)."""
         try:
             import pandas as pd
@@ -278,7 +306,7 @@ class SimulationResult:
         data = np.column_stack([self.t, self.q, self.qd, self.ee, self.ee_v, self.shadow, self.energy, self.tau])
         return pd.DataFrame(data, columns=self.columns())
 
-    def plot(self, path=None, title: str = ""):
+    def plot(self, path: str | os.PathLike[str] | None = None, title: str = "") -> Figure:
         """Joint angles, modal coordinates, end-effector path against the rigid shadow, torques;
         returns the matplotlib ``Figure`` (saved to ``path`` when given)."""
         import matplotlib.pyplot as plt
@@ -350,17 +378,17 @@ def _result(model, t_out, X, tau, steps, wall) -> SimulationResult:
 
 def run_open_loop(
     model: NumericModel,
-    tau_fn,
-    t_final,
-    q0=None,
-    qd0=None,
-    method="rk4",
-    dt=1e-3,
-    rtol=1e-8,
-    atol=1e-10,
-    output_dt=None,
-    breakpoints=(),
-    progress=None,
+    tau_fn: TorqueFunction,
+    t_final: float,
+    q0: ArrayLike | None = None,
+    qd0: ArrayLike | None = None,
+    method: str = "rk4",
+    dt: float = 1e-3,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    output_dt: float | None = None,
+    breakpoints: Iterable[float] = (),
+    progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
     """Simulate ``M q'' + F + K q = [tau(t); 0]`` on the numeric path."""
     nq = model.nq
@@ -379,18 +407,18 @@ def run_open_loop(
 
 
 def run_open_loop_compiled(
-    model,
-    spec: dict,
-    t_final,
-    q0=None,
-    qd0=None,
-    method="rk4",
-    dt=1e-3,
-    rtol=1e-8,
-    atol=1e-10,
-    output_dt=None,
-    breakpoints=(),
-    progress=None,
+    model: CompiledModel,
+    spec: dict[str, Any],
+    t_final: float,
+    q0: ArrayLike | None = None,
+    qd0: ArrayLike | None = None,
+    method: str = "rk4",
+    dt: float = 1e-3,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    output_dt: float | None = None,
+    breakpoints: Iterable[float] = (),
+    progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
     """The same run as ``run_open_loop`` with the loop, the input and the outputs in C.
 

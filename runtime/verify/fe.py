@@ -17,12 +17,14 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
 from ..model.numeric import rayleigh_factors
 
 __all__ = [
+    "DEFAULT_SECTION",
     "FESection",
     "FEUnavailable",
     "build_arm",
@@ -48,7 +50,7 @@ def require_exudyn():
     return exudyn
 
 
-@dataclass
+@dataclass(frozen=True)
 class FESection:
     """Section data the scenario does not give: a thin section of height ``slenderness * L`` makes the beam
     Euler-Bernoulli-like (rotary inertia and shear negligible, axially stiff), which the assumed-mode
@@ -71,13 +73,17 @@ class FESection:
         }
 
 
+# the default section of every FE entry point: one shared instance, safe as a default since it is frozen
+DEFAULT_SECTION = FESection()
+
+
 @dataclass
 class FEModel:
-    SC: object
-    mbs: object
+    SC: Any  # exudyn's SystemContainer and MainSystem
+    mbs: Any
     base_nodes: list[int]
     tip_nodes: list[int]
-    sensors: dict[str, list[int]]
+    sensors: dict[str, Any]  # sensor numbers: per link, or per link and node ("nodes")
     references: dict[int, np.ndarray]
     link_nodes: list[list[int]] = field(default_factory=list)  # every node of each link, joint to tip
 
@@ -101,7 +107,7 @@ def build_arm(
     elements: int,
     q0=None,
     torque: Callable | None = None,
-    section: FESection = FESection(),
+    section: FESection = DEFAULT_SECTION,
     clamp_base: bool = False,
     record_nodes: bool = False,
 ) -> FEModel:
@@ -130,7 +136,10 @@ def build_arm(
     ground = mbs.AddNode(NodePointGround(referenceCoordinates=[0, 0, 0]))
     mg = [mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=ground, coordinate=k)) for k in range(3)]
     base_pt, psi = np.zeros(2), 0.0
-    base_nodes, tip_nodes, refs, link_nodes = [], [], {}, []
+    base_nodes: list[int] = []
+    tip_nodes: list[int] = []
+    refs: dict[int, np.ndarray] = {}
+    link_nodes: list[list[int]] = []
     g = float(arm.gravity)
     betas = rayleigh_factors(arm)
     for i, lk in enumerate(arm.links):
@@ -201,7 +210,7 @@ def build_arm(
         base_nodes.append(base)
         tip_nodes.append(tip)
         base_pt = base_pt + d * L
-    sensors = {"base": [], "tip": [], "tip_v": []}
+    sensors: dict[str, Any] = {"base": [], "tip": [], "tip_v": []}
     for b, t in zip(base_nodes, tip_nodes):
         sensors["base"].append(
             mbs.AddSensor(
@@ -238,7 +247,7 @@ def _settings(exu):
     return s
 
 
-def cantilever_frequencies(link, elements: int, n: int = 3, section: FESection = FESection()) -> np.ndarray:
+def cantilever_frequencies(link, elements: int, n: int = 3, section: FESection = DEFAULT_SECTION) -> np.ndarray:
     """First ``n`` bending frequencies (rad/s) of the link clamped at its base with its tip body (FE)."""
     from ..model.arm import Arm
 
@@ -248,7 +257,7 @@ def cantilever_frequencies(link, elements: int, n: int = 3, section: FESection =
     return w[w > 1e-6][:n]
 
 
-def free_frequencies(arm, elements: int, n: int = 5, q0=None, section: FESection = FESection()) -> np.ndarray:
+def free_frequencies(arm, elements: int, n: int = 5, q0=None, section: FESection = DEFAULT_SECTION) -> np.ndarray:
     """First ``n`` nonzero frequencies (rad/s) of the whole arm with its joints free (pinned root, hubs
     and rotors as inertia), from the FE model's linearization at ``q0``."""
     model = build_arm(arm, elements, q0, section=section)
@@ -257,7 +266,7 @@ def free_frequencies(arm, elements: int, n: int = 5, q0=None, section: FESection
     return w[w > 1e-3 * max(w.max(), 1.0) * 1e-3][:n]
 
 
-def cantilever_static_tip(link, elements: int, P: float, section: FESection = FESection()) -> float:
+def cantilever_static_tip(link, elements: int, P: float, section: FESection = DEFAULT_SECTION) -> float:
     """Static transverse tip deflection of the clamped link under a tip force ``P`` (FE, geometrically exact)."""
     exu = require_exudyn()
     from exudyn.itemInterface import Force, MarkerNodePosition
@@ -288,7 +297,7 @@ def simulate_fe(
     elements: int,
     t_out: np.ndarray,
     q0=None,
-    section: FESection = FESection(),
+    section: FESection = DEFAULT_SECTION,
     spectral_radius: float = 0.9,
     record_nodes: bool = False,
 ) -> dict[str, np.ndarray]:
