@@ -17,6 +17,12 @@ ROOT = Path(__file__).resolve().parents[1]
 # reader and the scenario paths that name its parameters are app's
 LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "identify": 3, "app": 4, "envs": 5}
 
+# studies (grids and Monte Carlo of one scenario: dotted paths on plain dicts, the cases, their execution
+# on Dask, the result table) sits beside control, verify and identify, below app: it imports only the
+# model layer's limits, nothing that parses or runs a scenario (app passes it the functions that check
+# and run one case). Its own statement, so that another layer's key is added without touching this one.
+LAYER["studies"] = 3
+
 
 def _module_name(path: Path) -> str:
     """The installed name: runtime/model/arm.py -> flexlink.runtime.model.arm."""

@@ -10,7 +10,8 @@ import pytest
 
 from conftest import ROOT
 from flexlink.runtime.app.cli import main
-from flexlink.runtime.app.sweep import apply_override, get_path, local_cluster, parse_vary, sweep
+from flexlink.runtime.app.sweep import apply_override, get_path, parse_vary, sweep
+from flexlink.runtime.studies import local_cluster
 
 pytest.importorskip("distributed")
 
@@ -215,7 +216,7 @@ def test_sweep_case_limit_counts_the_product_and_allow_large_lifts_it(tmp_path, 
     """With the case limit set to 12 for the test: exactly 12 cases (a product, a COUNT, a grid times
     --samples) pass, 13 and more are refused; ``--allow-large`` lets them through to the cluster
     (stubbed: what is tested is the count check, not the run)."""
-    import flexlink.runtime.app.sweep as sw
+    import flexlink.runtime.studies.execute as ex
     from flexlink.runtime.app.errors import RunError
     from flexlink.runtime.model import limits
 
@@ -224,7 +225,7 @@ def test_sweep_case_limit_counts_the_product_and_allow_large_lifts_it(tmp_path, 
 
     def no_cluster(*a, **k):
         raise RunError("cluster stub reached with the cases built")
-    monkeypatch.setattr(sw, "local_cluster", no_cluster)
+    monkeypatch.setattr(ex, "local_cluster", no_cluster)
     argv = ["sweep", str(ROOT / "scenarios" / "ch2_ex3.toml"), *args, "--out", str(tmp_path / "o")]
     code = main(argv)
     err = capsys.readouterr().err
