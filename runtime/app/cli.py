@@ -38,7 +38,8 @@ def _load(args):
     return load_checked(args.scenario)
 
 
-def _progress(label):
+def _on_progress(label):
+    """The ``on_progress(fraction)`` callback of a run: a percentage redrawn on a terminal (None otherwise)."""
     if not sys.stderr.isatty():
         return None
 
@@ -60,7 +61,7 @@ def cmd_simulate(args):
 
     _check_out(args)
     sc = _load(args)
-    run = run_scenario(sc, args.backend, _progress(sc.name), say=_say)
+    run = run_scenario(sc, args.backend, _on_progress(sc.name), say=_say)
     for note in run.notes:
         _say(note)
     _write_atomic(args.out, _with_view(run.write) if getattr(args, "view", False) else run.write)
@@ -137,49 +138,9 @@ def cmd_zeros(args):
 
 
 def cmd_generate(args):
-    from pathlib import Path
+    from .generate import cli_generate
 
-    from flexlink.codegen.generate import generate_main
-
-    for m in args.models:
-        p = Path(m)
-        if not p.is_file():
-            raise UsageError(f"generate: no such model file {m!r} (model files are models/*.toml)")
-        _check_model_file(p)
-    return generate_main(args.models, check=args.check, force=args.force)
-
-
-def _check_model_file(p):
-    """A models/*.toml file: ``modes = [n1, ...]`` (whole numbers within the limits), ``gravity`` a bool."""
-    from ..model.limits import check_size
-    from .scenario import ScenarioError, tomllib
-
-    try:
-        raw = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"generate: cannot read {str(p)!r} as UTF-8 text ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UsageError(f"generate: {p.name} is not valid TOML ({exc})") from None
-    except RecursionError:
-        raise UsageError(f"generate: {p.name} nests too deeply to be a model file") from None
-    unknown = sorted(set(raw) - {"modes", "gravity", "geometric_stiffening"})
-    if unknown:
-        raise UsageError(f"{p.name}: {unknown[0]}: unknown key (allowed: geometric_stiffening, gravity, modes)")
-    modes = raw.get("modes")
-    if (
-        not isinstance(modes, list)
-        or not modes
-        or any(isinstance(n, bool) or not isinstance(n, int) or n < 0 for n in modes)
-    ):
-        raise UsageError(f"{p.name}: modes: must be a list of whole numbers >= 0, one per link, got {modes!r}")
-    if not isinstance(raw.get("gravity", False), bool):
-        raise UsageError(f"{p.name}: gravity: must be true or false, got {raw['gravity']!r}")
-    try:
-        check_size(f"{p.name}: modes", "links", len(modes))
-        for n in modes:
-            check_size(f"{p.name}: modes", "modes_per_link", n)
-    except ScenarioError as exc:
-        raise UsageError(str(exc)) from None
+    return cli_generate(args)
 
 
 def cmd_verify_fe(args):
@@ -188,6 +149,7 @@ def cmd_verify_fe(args):
     from ..verify.verify_fe import verify
     from .outdir import atomic_output
     from .run import fe_model_runner
+    from .view import fe_geometry
 
     _check_out(args)
     if args.elements is not None and args.elements < 1:
@@ -211,48 +173,12 @@ def cmd_verify_fe(args):
                     fe_model_runner(sc, args.backend, _say),
                     args.elements,
                     say=_say,
-                    on_result=_fe_geometry(sc),
+                    on_result=fe_geometry(sc),
                 )
     except FEUnavailable as exc:
         raise UsageError(f"verify-fe: {exc}")
     print(json.dumps({k: v for k, v in summary.items() if k != "convergence"}, indent=2))
     return 0
-
-
-def _fe_geometry(sc):
-    """``on_result`` of verify-fe: ``geometry.json`` of the model's run with the FE beam's nodes beside it."""
-
-    def write(out, model, fe):
-        from .view import planned_end_effector, write_geometry
-
-        r = sc.arm.r
-        w = model.q @ sc.arm.tip_matrix().T
-        series = [
-            {
-                "title": "tip deflections",
-                "unit": "m",
-                "names": [f"model w_{i + 1}" for i in range(r)] + [f"FE w_{i + 1}" for i in range(r)],
-                "values": list(w.T) + list(fe["deflection"].T),
-            },
-            {
-                "title": "joint angles, model - FE",
-                "unit": "rad",
-                "names": [f"dtheta_{i + 1}" for i in range(r)],
-                "values": list((model.q[:, :r] - fe["theta"]).T),
-            },
-        ]
-        write_geometry(
-            out,
-            sc.arm,
-            model.t,
-            model.q,
-            model.ee,
-            planned_end_effector(sc, model.t),
-            compare={f"FE beam ({fe['elements']} elements per link)": fe["nodes"]},
-            series=series,
-        )
-
-    return write
 
 
 def cmd_init(args):
@@ -292,11 +218,12 @@ def cmd_optimize(args):
 
 def cmd_design(args):
     """A controller's design without simulating: eps and mu, the fast-loop and observer poles at each
-    schedule point (IMC/RLC), or the zeros and closed-loop eigenvalues (output redefinition)."""
+    schedule point (IMC/RLC), or the zeros and closed-loop eigenvalues (output redefinition); the
+    design is the control layer's (``flexlink.runtime.control.summary``)."""
     import warnings
 
-    import numpy as np
-
+    from ..control.errors import DesignError
+    from ..control.summary import design_lines, inversion_summary, manifold_summary
     from .controllers import controller_entry
     from .scenario import ScenarioError
 
@@ -307,59 +234,18 @@ def cmd_design(args):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         spec = entry.parse(sc.input, sc.arm)
-    pairs = lambda z: [[float(np.real(w)), float(np.imag(w))] for w in np.sort_complex(np.asarray(z))]
     if entry.family == "manifold":
-        from ..control.errors import DesignError
-        from ..control.imc import design
-
         try:
-            des = design(sc.arm, spec)
+            out = manifold_summary(sc.arm, spec, entry.name)
         except DesignError as exc:
             raise ScenarioError(str(exc)) from None
-        out = {
-            "controller": entry.name,
-            "epsilon": float(des.eps),
-            "mu": float(des.mu),
-            "fast_design": spec.fast_design,
-            "observer_placement": spec.observer_placement,
-            "schedule_joint": spec.schedule_joint + 1,
-            "schedule": [
-                {"angle": float(v), "controller_poles": pairs(c), "observer_poles": pairs(o)}
-                for v, c, o in zip(des.grid, des.controller_poles, des.observer_poles)
-            ],
-        }
     else:
-        from ..control.inversion import closed_loop_matrix, internal_dynamics
-        from ..model.analysis import linear_state_space
-        from ..model.arm import Arm
-
-        inv = sc.arm.with_links(modes=spec["inversion_modes"])
-        A, B, C = linear_state_space(Arm(inv.links, 0.0, inv.hub_inertia, "linear"))
-        out = {
-            "controller": entry.name,
-            "zeros": pairs(internal_dynamics(A, B, C).eig),
-            "closed_loop_eigenvalues": pairs(np.linalg.eigvals(closed_loop_matrix(A, B, spec["kp"], spec["kd"]))),
-        }
+        out = inversion_summary(sc.arm, spec, entry.name)
     if args.json:
         print(json.dumps(out))
         return 0
     print(f"design of {sc.name} ({entry.name}: {entry.summary})")
-    if entry.family == "manifold":
-        print(
-            f"  epsilon = {out['epsilon']:.6g}, mu = {out['mu']:.6g}; fast design {out['fast_design']}, "
-            f"observer placement {out['observer_placement']} (poles on the fast time scale)"
-        )
-        for row in out["schedule"]:
-            fmt = lambda ps: ", ".join(f"{a:+.4g}{b:+.4g}i" for a, b in ps)
-            print(
-                f"  joint {out['schedule_joint']} = {row['angle']:+.4f} rad: controller {fmt(row['controller_poles'])}"
-            )
-            print(f"  {'':>{len(str(out['schedule_joint'])) + 17}}  observer   {fmt(row['observer_poles'])}")
-    else:
-        print("  zeros: " + ", ".join(f"{a:+.5g}{b:+.5g}i" for a, b in out["zeros"]))
-        print(
-            "  closed-loop eigenvalues: " + ", ".join(f"{a:+.5g}{b:+.5g}i" for a, b in out["closed_loop_eigenvalues"])
-        )
+    print("\n".join(design_lines(out)))
     return 0
 
 
