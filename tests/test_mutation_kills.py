@@ -247,7 +247,7 @@ def test_integral_manifold_refuses_a_rigid_arm():
 def test_repeated_poles_are_nudged_apart_for_place_poles():
     """place_poles needs each pole's multiplicity <= rank(B): exact repeats are moved apart by a
     relative 1e-6 each, distinct poles are left alone."""
-    from flexlink.runtime.control.imc import _distinct
+    from flexlink.runtime.control.imc_design import _distinct
     out = _distinct([-1.0, -1.0, -2.0, -1.0])
     assert out[0] == -1.0 and out[2] == -2.0
     assert len({complex(v) for v in out}) == 4
