@@ -10,7 +10,7 @@ from functools import cache
 import numpy as np
 
 from .build import build_extension
-from .compiled import _topology, model_directory
+from .library import _topology, model_directory
 
 __all__ = ["CasadiCompiled", "casadi_functions"]
 
