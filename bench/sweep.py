@@ -28,7 +28,8 @@ import numpy as np  # noqa: E402
 
 from flexlink.runtime.app.run import run_scenario  # noqa: E402
 from flexlink.runtime.app.scenario import parse_scenario  # noqa: E402
-from flexlink.runtime.app.sweep import apply_override, cases, run_sweep  # noqa: E402
+from flexlink.runtime.app.sweep import apply_override, check_case, run_sweep  # noqa: E402
+from flexlink.runtime.studies import cases  # noqa: E402
 
 
 def main():
@@ -40,7 +41,7 @@ def main():
     raw = tomllib.loads((ROOT / "scenarios" / "ch2_ex3.toml").read_text())
     vary = [("arm.link.2.tip_mass", f"0.5:2.5:{n}"), ("arm.link.1.EI", f"120.0:200.0:{n}"),
             ("input.duration", f"0.4:0.6:{n}")]
-    raws, labels = cases(raw, "ch2_ex3", vary)
+    raws, labels = cases(raw, "ch2_ex3", check_case, vary)
     total = len(raws)
 
     # plain serial loop, warm (the first call loads the compiled model)
