@@ -29,7 +29,7 @@ import numpy as np
 from ..model.limits import check_size
 from ..studies import StudyResult, check_chunk_size, flatten_summary, run_study
 from ..studies.paths import apply_override, get_path, parse_perturb, parse_vary
-from .scenario import ScenarioError, parse_scenario
+from .scenario import Scenario, ScenarioError, parse_scenario
 
 __all__ = [
     "SweepResult",
@@ -54,7 +54,7 @@ BOOKKEEPING = {"wall_time_s", "steps", "final_time", "trajectory_end", "case"}
 # --------------------------------------------------------------------------- what a case is, and runs
 
 
-def check_case(raw: dict, name: str):
+def check_case(raw: dict, name: str) -> Scenario:
     """The validation ``simulate`` applies before it runs (the whole file, controllers included)."""
     from .guards import validate_input
 
@@ -125,12 +125,12 @@ def _count(vary: Sequence, samples: int | None) -> int:
 
 
 def run_sweep(
-    scenario,
-    vary: Sequence = (),
-    perturb: Sequence = (),
+    scenario: str | Path | dict,
+    vary: dict | Sequence = (),
+    perturb: dict | Sequence = (),
     samples: int | None = None,
     seed: int = 0,
-    client=None,
+    client: Any = None,
     scheduler: str | None = None,
     workers: int | None = None,
     backend: str = "auto",
@@ -175,9 +175,9 @@ def run_sweep(
 
 
 def sweep(
-    scenario,
-    vary=None,
-    perturb=None,
+    scenario: str | Path | dict,
+    vary: dict | Sequence | None = None,
+    perturb: dict | Sequence | None = None,
     samples: int | None = None,
     seed: int = 0,
     client=None,
@@ -186,8 +186,8 @@ def sweep(
     backend: str = "auto",
     chunk_size: int | None = None,
     show_progress: bool = False,
-    out=None,
-):
+    out: str | Path | None = None,
+) -> Any:
     """Run a grid (``vary={PATH: values | "START:STOP:COUNT" | "v1,v2"}``) and/or a Monte-Carlo set
     (``perturb={PATH: "normal:0.1" | "uniform:0.2"}``, ``samples``, ``seed``) of ``scenario`` (a file or
     a raw scenario dict) on ``client`` (default: a LocalCluster of ``workers`` processes, or the
@@ -269,7 +269,7 @@ def _file(prefix: str, path: str) -> str:
     return f"{prefix}_{path.replace('.', '_')}.png"
 
 
-def plot_grid(directory: Path, frame, varied: Sequence[str]) -> list[str]:
+def plot_grid(directory: Path, frame: Any, varied: Sequence[str]) -> list[str]:
     """One figure per varied path: every metric against it, one line per point of the other paths."""
     plt = _pyplot()
     metrics = _metrics(frame, varied)
@@ -321,7 +321,7 @@ def _comparison(plt, directory: Path, ok, metrics: list[str], varied: Sequence[s
     return files
 
 
-def plot_monte_carlo(directory: Path, frame, varied: Sequence[str], perturbed: Sequence[str]) -> list[str]:
+def plot_monte_carlo(directory: Path, frame: Any, varied: Sequence[str], perturbed: Sequence[str]) -> list[str]:
     """The distribution of each metric (one histogram per grid point, up to six), each varied path's
     values compared on common samples (a path of 2 to 6 values), each metric against each sampled
     value."""
@@ -363,7 +363,7 @@ def plot_monte_carlo(directory: Path, frame, varied: Sequence[str], perturbed: S
     return files
 
 
-def write_sweep(out, res: SweepResult) -> Path:
+def write_sweep(out: str | Path, res: SweepResult) -> Path:
     """``out/`` with results.csv, results.parquet, summary.json and the plots, written the way every
     command writes its ``--out`` (``outdir.atomic_output``: a temporary sibling renamed into place)."""
     from .outdir import atomic_output
@@ -386,7 +386,7 @@ def write_sweep(out, res: SweepResult) -> Path:
 # -------------------------------------------------------------------------------------------- CLI
 
 
-def cli_sweep(args) -> int:
+def cli_sweep(args: Any) -> int:
     """``flexlink sweep`` (see ``flexlink.runtime.cli``)."""
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")

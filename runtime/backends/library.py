@@ -165,11 +165,13 @@ def _model_dir_ok(d: Path, mhash: str) -> bool:
         return False
 
 
-_LIBS: dict[str, object] = {}
+_LIBS: dict[tuple[str, str], Library] = {}
 RUNTIME_C = Path(__file__).resolve().parent / "c"
 
 
-def runtime_sources(cname: str, header: str, model_c: str, model_cdef: str, units: int | None = None):
+def runtime_sources(
+    cname: str, header: str, model_c: str, model_cdef: str, units: int | None = None
+) -> tuple[dict[str, str], str, str]:
     """``(sources, cdef, stub header)`` that compile one generated model with the C runtime.
 
     The generated files hold the model's mathematics only; the solver, inputs, batch wrappers and

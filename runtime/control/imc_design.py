@@ -8,6 +8,7 @@ these gains is ``flexlink.runtime.control.imc``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import solve_continuous_are
@@ -15,6 +16,9 @@ from scipy.signal import place_poles
 
 from ..model.trajectories import PolynomialPath
 from .errors import DesignError
+
+if TYPE_CHECKING:
+    from ..model.arm import Arm
 
 __all__ = ["PLANT_FACTOR_KEYS", "ControllerSpec", "Design", "design", "modal_observer_gain", "plant_arm"]
 
@@ -49,7 +53,7 @@ class ControllerSpec:
     resolution: np.ndarray | None = None  # quantisation step of each measurement (0: none; sampled-data only)
 
 
-def plant_arm(arm, spec: ControllerSpec):
+def plant_arm(arm: Arm, spec: ControllerSpec) -> Arm:
     """The arm that is simulated: ``arm`` with ``[input.plant_factors]`` applied (``arm`` itself when there
     are none).  The controller (design, manifold terms) always uses ``arm``: a model error."""
     if not spec.plant_factors:
@@ -160,7 +164,7 @@ def _pole_pairs(poles):
     return sorted(pairs, key=lambda ab: abs(ab[0]) + abs(ab[1]))
 
 
-def modal_observer_gain(Abar, poles):
+def modal_observer_gain(Abar: np.ndarray, poles) -> np.ndarray:
     """Observer gain for ``A_z = [[0, I], [-Abar, 0]]``, ``C_z = [I, 0]`` placing one pole pair per mode.
 
     ``Abar = (J_LL)_0 K_LL / mu`` is a product of two symmetric positive-definite matrices, so
