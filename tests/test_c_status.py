@@ -57,9 +57,9 @@ def test_a_raising_progress_callback_stops_the_c_loop_there(ch2_ex3, method):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        cm.simulate(sc.input, 0.4, np.linspace(0.0, 0.4, 41), None, method, dt=1e-3, progress=progress)
+        cm.simulate(sc.input, 0.4, np.linspace(0.0, 0.4, 41), None, method, dt=1e-3, on_progress=progress)
     assert seen and seen[-1] >= 0.25 and all(f < 0.25 for f in seen[:-1])
     assert seen[-1] < 0.5  # it stopped at that report, not at the end of the run
     done = []
-    cm.simulate(sc.input, 0.4, np.linspace(0.0, 0.4, 41), None, method, dt=1e-3, progress=done.append)
+    cm.simulate(sc.input, 0.4, np.linspace(0.0, 0.4, 41), None, method, dt=1e-3, on_progress=done.append)
     assert done[-1] == 1.0 and len(done) > len(seen)  # the control: a quiet callback runs to the end

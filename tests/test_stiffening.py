@@ -249,7 +249,7 @@ def test_generated_c_and_casadi_with_stiffening(rng):
     from flexlink.runtime.backends.casadi_backend import casadi_functions
     from flexlink.runtime.backends.compiled import CompiledModel
     arm = Arm([Link(**SPIN, tip_mass=0.4, geometric_stiffening=True)])
-    cm = CompiledModel(arm, progress=lambda m: None)  # models/r1_n3_gs.toml, committed in generated/
+    cm = CompiledModel(arm, say=lambda m: None)  # models/r1_n3_gs.toml, committed in generated/
     assert cm.lib.topology.name == "r1_n3_gs"
     nm = NumericModel(arm)
     q, qd = rng.normal(size=(4, arm.nq)), rng.normal(size=(4, arm.nq))

@@ -11,6 +11,7 @@ Every evaluation takes single states ``(nq,)`` or batches ``(N, nq)`` and runs o
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
 import numpy as np
 
@@ -124,7 +125,7 @@ class CompiledModel:
     links); ``self.assembly`` says which one was built.
     """
 
-    def __init__(self, arm, progress=None, assembly: str | None = None):
+    def __init__(self, arm, say: Callable[[str], None] | None = None, assembly: str | None = None):
         from flexlink.codegen.chain import Topology
 
         if arm.model != "nonlinear":
@@ -133,7 +134,7 @@ class CompiledModel:
                 f"{arm.model!r} runs on the numeric path (--backend numeric)"
             )
         self.arm = arm
-        self.lib = load_library(Topology(arm.modes, bool(arm.gravity), arm.stiffening), progress, assembly)
+        self.lib = load_library(Topology(arm.modes, bool(arm.gravity), arm.stiffening), say, assembly)
         self.assembly = self.lib.assembly
         self.nq, self.r = self.lib.nq, self.lib.r
         self.p = np.ascontiguousarray(parameter_vector(arm))
@@ -361,7 +362,7 @@ class CompiledModel:
         rtol=1e-8,
         atol=1e-10,
         breakpoints=(),
-        progress=None,
+        on_progress: Callable[[float], None] | None = None,
     ):
         """Run the whole simulation in C; returns ``(X (n_out, 2 nq), U (n_out, r), steps)``.
 
@@ -384,8 +385,8 @@ class CompiledModel:
         # always a callback (every 5% of the run): Python runs a pending Ctrl-C handler there, and the
         # KeyboardInterrupt it raises makes the callback return 1, which stops the C loop (status 4)
         def report(frac):
-            if progress:
-                progress(min(frac, 1.0))
+            if on_progress:
+                on_progress(min(frac, 1.0))
             return 0
 
         cb = ffi.callback("int(double)", report, onerror=lambda *exc: 1)
@@ -422,6 +423,6 @@ class CompiledModel:
             raise SimulationError(blowup_message(self.arm, what, t_fail[0], dt, method, t_out, X))
         if status:
             raise SimulationError(f"{STATUS.get(status, f'status {status}')} at t = {t_fail[0]:.6g} s")
-        if progress:
-            progress(1.0)
+        if on_progress:
+            on_progress(1.0)
         return X, U, int(steps[0])

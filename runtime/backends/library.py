@@ -13,6 +13,7 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -80,8 +81,9 @@ def choose_assembly(topology, assembly: str | None = None) -> str:
     return "symbolic" if topo.r <= AUTO_SYMBOLIC_LINKS else "noc"
 
 
-def model_directory(topology, progress=None, assembly: str | None = None) -> Path:
-    """``generated/<model>`` when committed (symbolic), else the model emitted into the cache (built once)."""
+def model_directory(topology, say: Callable[[str], None] | None = None, assembly: str | None = None) -> Path:
+    """``generated/<model>`` when committed (symbolic), else the model emitted into the cache (built once);
+    ``say(message)`` reports a derivation (default: a line on stderr)."""
     topo = _topology(topology)
     path = choose_assembly(topo, assembly)
     d = GENERATED / topo.name
@@ -99,7 +101,7 @@ def model_directory(topology, progress=None, assembly: str | None = None) -> Pat
     with file_lock(d.with_name(d.name + ".lock")):  # one derivation, however many processes ask at once
         if _model_dir_ok(d, mhash):  # another process derived it while we waited
             return d
-        say = progress or (lambda msg: print(f"flexlink: {msg}", file=sys.stderr, flush=True))
+        say = say or (lambda msg: print(f"flexlink: {msg}", file=sys.stderr, flush=True))
         if d.exists():
             why = (
                 "has no manifest (an older flexlink or an interrupted write)"
@@ -217,10 +219,10 @@ def runtime_sources(
 class Library:
     """One compiled model: the cffi ``ffi``/``lib`` pair and the model's sizes."""
 
-    def __init__(self, topology, progress=None, assembly: str | None = None):
+    def __init__(self, topology, say: Callable[[str], None] | None = None, assembly: str | None = None):
         self.topology = _topology(topology)
         self.assembly = choose_assembly(self.topology, assembly)
-        self.dir = model_directory(self.topology, progress, self.assembly)
+        self.dir = model_directory(self.topology, say, self.assembly)
         self.cname = self.topology.name.replace("-", "_")
         header = (self.dir / f"{self.cname}.h").read_text()
         sources, cdef, stub = runtime_sources(
@@ -229,7 +231,7 @@ class Library:
             (self.dir / f"{self.cname}.c").read_text(),
             (self.dir / f"{self.cname}.cdef").read_text(),
         )
-        self.module = build_extension(self.cname, sources, cdef, stub, progress=progress)
+        self.module = build_extension(self.cname, sources, cdef, stub, progress=say)
         self.ffi, self.lib = self.module.ffi, self.module.lib
         up = self.cname.upper()
         self.nq = self._define(header, f"{up}_NQ")
@@ -253,11 +255,11 @@ class Library:
         return self.ffi.cast("double *", self.ffi.from_buffer(a))
 
 
-def load_library(topology, progress=None, assembly: str | None = None) -> Library:
+def load_library(topology, say: Callable[[str], None] | None = None, assembly: str | None = None) -> Library:
     """The compiled library of a model name (``"r2_n2-2"``) or ``Topology`` (process-wide cache);
-    ``assembly``: "auto" (default), "symbolic" or "noc" (see ``choose_assembly``)."""
+    ``say(message)`` reports a derivation or a compilation; ``assembly``: "auto" (default), "symbolic" or "noc" (see ``choose_assembly``)."""
     topo = _topology(topology)
     key = (topo.name, choose_assembly(topo, assembly))
     if key not in _LIBS:
-        _LIBS[key] = Library(topo, progress, key[1])
+        _LIBS[key] = Library(topo, say, key[1])
     return _LIBS[key]

@@ -55,7 +55,7 @@ def select(
             return Selection("c")
         from .compiled import CompiledModel
 
-        return Selection("c", CompiledModel(arm, progress=progress))
+        return Selection("c", CompiledModel(arm, say=progress))
     except (CompilerNotFound, BuildError) as exc:  # CacheUnavailable is a BuildError
         if requested == "c":
             raise BackendUnavailable(f"--backend c: {exc}") from None
