@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .build import build_extension
-from .compiled import _topology, model_directory
+from .library import _topology, model_directory
 
 if TYPE_CHECKING:  # casadi is imported where it is used
     import casadi
