@@ -24,47 +24,10 @@ import sympy as sp
 
 from .sflmb import SFLMB, rotation, sflmb
 from .symbols import LinkSymbols, link_symbols, parameter_layout
+from .topology import Topology  # re-exported: the sympy-free name of a model
 from .trig import reduce_trig
 
 __all__ = ["ChainModel", "Topology", "chain_model", "relative_angle_map", "tip_offsets"]
-
-
-@dataclass(frozen=True)
-class Topology:
-    """What a generated model depends on: modes per link, whether gravity is present and which links
-    carry geometric stiffening (``stiffening``: one flag per link, default none; a rigid link's flag
-    is ignored)."""
-
-    modes: tuple
-    gravity: bool = False
-    stiffening: tuple = ()
-
-    def __post_init__(self):
-        if len(self.modes) < 1:
-            raise ValueError("a chain needs at least one link")
-        if any(int(n) != n or n < 0 for n in self.modes):
-            raise ValueError(f"modes must be whole numbers >= 0, got {self.modes}")
-        object.__setattr__(self, "modes", tuple(int(n) for n in self.modes))
-        gs = tuple(bool(x) for x in self.stiffening) or (False,) * len(self.modes)
-        if len(gs) != len(self.modes):
-            raise ValueError(f"stiffening needs one flag per link, got {self.stiffening}")
-        object.__setattr__(self, "stiffening", tuple(g and n > 0 for g, n in zip(gs, self.modes)))
-
-    @property
-    def r(self) -> int:
-        return len(self.modes)
-
-    @property
-    def name(self) -> str:
-        name = "r{}_n{}{}".format(self.r, "-".join(map(str, self.modes)), "_g" if self.gravity else "")
-        if any(self.stiffening):
-            # a new key, so models without stiffening keep their names, files and hashes
-            name += (
-                "_gs"
-                if all(g for g, n in zip(self.stiffening, self.modes) if n)
-                else "_gs" + "".join("1" if g else "0" for g in self.stiffening)
-            )
-        return name
 
 
 @dataclass

@@ -9,7 +9,6 @@ fails when any file would change (CI's staleness check).
 
 from __future__ import annotations
 
-import hashlib
 import os
 import pickle
 import sys
@@ -21,8 +20,20 @@ from pathlib import Path
 import sympy as sp
 
 from .chain import ChainModel, Topology, chain_model, relative_substitution
-from .data import data_path, installed, logical_name
+from .data import data_path, installed
 from .emit import _c, _composed, _cse, _dense, _function, _prelude, _py, _symmetric
+
+# the hashes and their tables live in a module without sympy (the runtime computes them); re-exported
+from .hashes import (  # noqa: F401
+    BACKEND_TEMPLATES,
+    DERIVATION_SOURCES,
+    EMISSION_SOURCES,
+    NOC_TEMPLATES,
+    cache_dir,
+    derivation_key,
+    model_hash,
+    source_hash,
+)
 
 try:
     import tomllib
@@ -38,55 +49,9 @@ CODEGEN = Path(__file__).resolve().parent
 __all__ = ["derive", "generate_main", "load_topology", "render_model", "source_hash"]
 
 
-def _hash_files(paths) -> str:
-    h = hashlib.sha256()
-    for name, p in sorted((logical_name(p), p) for p in paths):  # the same order installed or not
-        h.update(name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()
-
-
-# What a derived model depends on (the derivation cache key), and what an emitted model depends on
-# (its MODEL_HASH): only these, so that editing a check (brute_force.py), an evaluator or anything in
-# runtime/ (the controllers, the C runtime) leaves generated/ valid.
-DERIVATION_SOURCES = ("symbols.py", "trig.py", "sflmb.py", "chain.py")
-EMISSION_SOURCES = DERIVATION_SOURCES + ("outputs.py", "emit.py", "generate.py")
-
-
-def source_hash(include_templates: bool = True) -> str:
-    names = EMISSION_SOURCES if include_templates else DERIVATION_SOURCES
-    files = [CODEGEN / n for n in names]
-    if include_templates:
-        files += [p for b in BACKENDS.values() for t in b.templates.values() for p in [TEMPLATES / t]]
-    return _hash_files(files)
-
-
-def model_hash(topology: Topology, shash: str | None = None, assembly: str = "symbolic") -> str:
-    """Hash of a generated model: its topology and the codegen/ + templates/ sources
-    (``assembly = "noc"``: the scalable path's own sources, ``kernels.KERNEL_SOURCES``)."""
-    if assembly == "noc":
-        from .kernels import KERNEL_SOURCES
-
-        files = (
-            [CODEGEN / n for n in KERNEL_SOURCES]
-            + [TEMPLATES / t for t in NOC_TEMPLATES.values()]
-            + [TEMPLATES / "c/noc_chain.c", TEMPLATES / "casadi/noc_chain.py"]
-        )
-        return hashlib.sha256(f"{topology.name}|noc|{_hash_files(files)}".encode()).hexdigest()[:16]
-    shash = shash or source_hash()
-    return hashlib.sha256(f"{topology.name}|{shash}".encode()).hexdigest()[:16]
-
-
-def cache_dir() -> Path:
-    base = os.environ.get("FLEXLINK_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "flexlink"
-    )
-    return Path(base) / "derivations"
-
-
 def derive(topology: Topology, progress=None) -> ChainModel:
     """The chain model of ``topology``, from the on-disk cache when the codegen sources match."""
-    key = hashlib.sha256(f"{topology.name}|{source_hash(False)}".encode()).hexdigest()[:24]
+    key = derivation_key(topology)
     path = cache_dir() / f"{topology.name}-{key}.pkl"
     if path.is_file():
         try:
@@ -128,9 +93,9 @@ class Backend:
 
 
 # The one table of emission backends: a new target is a printer, its templates and a row here.
+# (its templates are in hashes.BACKEND_TEMPLATES, which the model hash reads)
 BACKENDS: dict[str, Backend] = {
-    "c": Backend("c", _c, {"{name}.h": "c/model.h.j2", "{name}.c": "c/model.c.j2", "{name}.cdef": "c/model.cdef.j2"}),
-    "casadi": Backend("casadi", _py, {"{name}_casadi.py": "casadi/model.py.j2"}),
+    name: Backend(name, {"c": _c, "casadi": _py}[name], t) for name, t in BACKEND_TEMPLATES.items()
 }
 
 
@@ -336,15 +301,6 @@ def render_model(
         for pattern, template in backend.templates.items():
             texts[pattern.format(name=name)] = env.get_template(template).render(**ctx)
     return texts
-
-
-# the scalable path's files: the same header and cdef as the symbolic models, its own C
-NOC_TEMPLATES = {
-    "{name}.h": "c/model.h.j2",
-    "{name}.c": "c/noc_model.c.j2",
-    "{name}.cdef": "c/model.cdef.j2",
-    "{name}_casadi.py": "casadi/noc_model.py.j2",
-}
 
 
 def render_noc_model(topology: Topology, model_hash: str, source: str) -> dict[str, str]:

@@ -29,13 +29,11 @@ import sympy as sp
 
 from .chain import Topology, tip_offsets
 from .emit import _dense, _function, _prelude
+from .hashes import KERNEL_SOURCES  # re-exported: what the scalable path's model hash reads
 from .sflmb import sflmb
 from .symbols import link_symbols
 
 __all__ = ["KERNEL_SOURCES", "KernelKey", "LinkLayout", "kernel_functions", "link_layouts"]
-
-# what the scalable path's emitted code depends on (its model hash); see generate.model_hash
-KERNEL_SOURCES = ("symbols.py", "trig.py", "sflmb.py", "chain.py", "kernels.py", "emit.py", "generate.py")
 
 
 @dataclass(frozen=True)

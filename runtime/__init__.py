@@ -31,7 +31,7 @@ def casadi_functions(model, assembly=None):
     from .backends.casadi_backend import casadi_functions as f
 
     if not isinstance(model, str):
-        from flexlink.codegen.chain import Topology
+        from flexlink.codegen.topology import Topology
 
         model = Topology(tuple(model.modes), bool(model.gravity), model.stiffening).name
     return f(model, assembly)

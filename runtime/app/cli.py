@@ -63,7 +63,11 @@ def cmd_simulate(args):
     run = run_scenario(sc, args.backend, _progress(sc.name), say=_say)
     for note in run.notes:
         _say(note)
-    _write_atomic(args.out, _with_view(run.write) if getattr(args, "view", False) else run.write)
+
+    def write(out_dir):  # --no-plot: every file but the figures, and matplotlib never imported
+        return run.write(out_dir, plot=getattr(args, "plot", True))
+
+    _write_atomic(args.out, _with_view(write) if getattr(args, "view", False) else write)
     print(json.dumps(run.summary, indent=2))
     return 0
 
@@ -505,6 +509,12 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
         help="c (compiled), numeric, or auto (default: c when a C compiler is present and the model is nonlinear)",
     )
     s.add_argument("--view", action="store_true", help="also write view.html (flexlink view) into --out")
+    s.add_argument(
+        "--no-plot",
+        dest="plot",
+        action="store_false",
+        help="write every output but the figures (plot.png, tracking.png)",
+    )
     s.set_defaults(func=cmd_simulate)
     vw = sub.add_parser("view", help="draw a simulate run in one self-contained HTML page (and a GIF)")
     vw.add_argument("run_dir", metavar="RUN_DIR", help="a `flexlink simulate` or `optimize` output directory")

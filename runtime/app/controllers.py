@@ -10,12 +10,15 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..control.imc import PLANT_FACTOR_KEYS, ControllerSpec
 from ..model.trajectories import PiecewiseAcceleration, PolynomialPath
 from .scenario import ScenarioError, _check_keys, _num, polynomial_order
+
+if TYPE_CHECKING:  # the control layer is imported only by a scenario whose input is a controller
+    from ..control.imc import ControllerSpec
 
 __all__ = [
     "CONTROLLERS",
@@ -60,6 +63,8 @@ def _poles(where, v):
 
 def parse_controller_input(raw: dict, arm) -> ControllerSpec:
     """``[input] type = "controller"`` with ``controller = "imc" | "rlc"``."""
+    from ..control.imc import PLANT_FACTOR_KEYS, ControllerSpec
+
     kind = raw.get("controller")
     r = arm.r
     allowed = {
@@ -304,6 +309,8 @@ def parse_trajectory(raw: dict):
 
 
 def parse_redefinition_input(raw: dict, arm) -> dict:
+    from ..control.imc import ControllerSpec
+
     if arm.r != 1:
         raise ScenarioError(f"input.controller: output_redefinition is for a single link; this arm has {arm.r} links")
     if arm.links[0].modes < 1:

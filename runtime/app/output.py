@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..model.linearize import state_names
 from ..model.stability import tip_deflections
-from ..sim.prescribed import PrescribedResult
-from ..sim.simulate import SimulationResult
+
+if TYPE_CHECKING:  # annotations only: writing a run imports no simulation code
+    from ..sim.prescribed import PrescribedResult
+    from ..sim.simulate import SimulationResult
 
 __all__ = ["timeseries_header", "write_controller_run", "write_redefinition_run", "write_run"]
 
@@ -20,9 +23,10 @@ def timeseries_header(modes) -> list:
     return ["t"] + state_names(modes) + ["ee_x", "ee_y", "ee_vx", "ee_vy", "shadow_x", "shadow_y", "energy"]
 
 
-def write_run(out_dir, res: SimulationResult, arm, summary: dict, title: str = "") -> Path:
+def write_run(out_dir, res: SimulationResult, arm, summary: dict, title: str = "", plot: bool = True) -> Path:
     """``timeseries.csv`` (the state, end effector, shadow, energy, then the joint torques ``tau_i``
-    (N m) and the tip deflections ``tip_w_i`` (m)), ``summary.json`` and ``plot.png``."""
+    (N m) and the tip deflections ``tip_w_i`` (m)), ``summary.json`` and ``plot.png`` (unless not
+    ``plot``: matplotlib is then never imported)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     modes = arm.modes
@@ -43,7 +47,8 @@ def write_run(out_dir, res: SimulationResult, arm, summary: dict, title: str = "
     head = timeseries_header(modes) + [f"tau_{i + 1}" for i in range(r)] + [f"tip_w_{i + 1}" for i in range(r)]
     np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(head), comments="", fmt="%.10g")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plot_run(out / "plot.png", res, len(modes), title)
+    if plot:
+        plot_run(out / "plot.png", res, len(modes), title)
     return out
 
 
@@ -78,10 +83,10 @@ def plot_run(path, res: SimulationResult, r: int, title: str = ""):
     plt.close(fig)
 
 
-def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "") -> Path:
+def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "", plot: bool = True) -> Path:
     """``write_run`` plus ``tracking.csv`` (desired, redefined and actual tip displacement, torques)
-    and ``tracking.png``."""
-    out = write_run(out_dir, run.result, arm, summary, title)
+    and ``tracking.png`` (the figures only when ``plot``)."""
+    out = write_run(out_dir, run.result, arm, summary, title, plot)
     t = run.result.t
     data = np.column_stack(
         [t, run.y_desired, run.y_redefined, run.y, run.y - run.y_desired, run.result.tau[:, 0], run.tau_ff]
@@ -94,6 +99,8 @@ def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "") ->
         fmt="%.10g",
         header="t,y_desired,y_redefined,y,error,tau,tau_feedforward",
     )
+    if not plot:
+        return out
     import matplotlib
 
     matplotlib.use("Agg")
@@ -143,10 +150,12 @@ def write_samples(path, log, r: int) -> None:
         )
 
 
-def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict, title: str = "") -> Path:
+def write_controller_run(
+    out_dir, res: SimulationResult, run, arm, summary: dict, title: str = "", plot: bool = True
+) -> Path:
     """``write_run`` plus ``tracking.csv`` (outputs r, desired r_d, errors, manifold output, torques)
-    and ``tracking.png``."""
-    out = write_run(out_dir, res, arm, summary, title)
+    and ``tracking.png`` (the figures only when ``plot``)."""
+    out = write_run(out_dir, res, arm, summary, title, plot)
     r = run.r.shape[1]
     e = run.r - run.r_d
     cols = [run.t, run.r, run.r_d, e, run.r_manifold, run.tau]
@@ -163,6 +172,8 @@ def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict
     )
     if getattr(run, "samples", None) is not None:  # sampled data: what the controller read and returned
         write_samples(out / "samples.csv", run.samples, r)
+    if not plot:
+        return out
     import matplotlib
 
     matplotlib.use("Agg")
@@ -191,9 +202,9 @@ def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict
     return out
 
 
-def write_prescribed_run(out_dir, pr: PrescribedResult, arm, summary: dict, title: str = ""):
+def write_prescribed_run(out_dir, pr: PrescribedResult, arm, summary: dict, title: str = "", plot: bool = True):
     """The run directory: ``timeseries.csv`` (the usual columns plus ``tau_i`` of the driven joint and
-    every link's tip deflection ``w_i(L)``), ``summary.json`` and ``plot.png``."""
+    every link's tip deflection ``w_i(L)``), ``summary.json`` and ``plot.png`` (when ``plot``)."""
     import json
     from pathlib import Path
 
@@ -207,5 +218,6 @@ def write_prescribed_run(out_dir, pr: PrescribedResult, arm, summary: dict, titl
         raise FloatingPointError("non-finite values in a prescribed-motion result")
     np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(head), comments="", fmt="%.10g")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plot_run(out / "plot.png", res, arm.r, title)
+    if plot:
+        plot_run(out / "plot.png", res, arm.r, title)
     return out

@@ -14,10 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..backends.select import select
-from ..control.errors import DesignError
-from ..model.numeric import NumericModel
+from ..model.numeric import numeric_model
 from ..sim.simulate import SimulationResult, open_loop_input, run_open_loop, run_open_loop_compiled
-from .controllers import controller_entry
 from .scenario import Scenario, ScenarioError
 
 __all__ = ["Run", "fe_model_runner", "model_hash", "open_loop_runner", "run_scenario"]
@@ -37,33 +35,35 @@ class Run:
     notes: list[str] = field(default_factory=list)
     plant: object = None  # the simulated Arm when it differs from the scenario's ([input.plant_factors])
 
-    def write(self, out_dir):
+    def write(self, out_dir, plot: bool = True):
         """``timeseries.csv``, ``summary.json``, ``plot.png`` (+ ``tracking.*`` for controllers) and
-        ``geometry.json`` (the drawn arm, ``flexlink.runtime.app.view``)."""
+        ``geometry.json`` (the drawn arm, ``flexlink.runtime.app.view``); ``plot=False`` writes every
+        file but the figures (``plot.png``, ``tracking.png``) and never imports matplotlib."""
         from .view import desired_end_effector, write_geometry
 
-        out = self._write_tables(out_dir)
+        out = self._write_tables(out_dir, plot)
         res = self.result
         write_geometry(out, self.plant or self.scenario.arm, res.t, res.q, res.ee, desired_end_effector(self))
         return out
 
-    def _write_tables(self, out_dir):
+    def _write_tables(self, out_dir, plot: bool = True):
         from .output import write_controller_run, write_prescribed_run, write_redefinition_run, write_run
 
         arm, name = self.scenario.arm, self.scenario.name
         if self.kind == "open_loop":
-            return write_run(out_dir, self.result, arm, self.summary, title=name)
+            return write_run(out_dir, self.result, arm, self.summary, title=name, plot=plot)
         if self.kind == "prescribed_motion":
-            return write_prescribed_run(out_dir, self.detail, self.scenario.arm, self.summary, title=name)
+            return write_prescribed_run(out_dir, self.detail, self.scenario.arm, self.summary, title=name, plot=plot)
         if self.kind == "output_redefinition":
-            return write_redefinition_run(out_dir, self.detail, arm, self.summary, title=name)
-        return write_controller_run(out_dir, self.result, self.detail, arm, self.summary, title=f"{name} ({self.kind})")
+            return write_redefinition_run(out_dir, self.detail, arm, self.summary, title=name, plot=plot)
+        title = f"{name} ({self.kind})"
+        return write_controller_run(out_dir, self.result, self.detail, arm, self.summary, title=title, plot=plot)
 
 
 def _topology_and_assembly(arm):
     """``(Topology, "symbolic" | "noc")``: the arm's generated-model topology and the assembly the
     compiled runtime chooses for it."""
-    from flexlink.codegen.chain import Topology
+    from flexlink.codegen.topology import Topology
 
     from ..backends.compiled import choose_assembly
 
@@ -73,7 +73,7 @@ def _topology_and_assembly(arm):
 
 def model_hash(arm) -> str:
     """The hash of the generated model this topology uses (as in generated/<model>/MODEL_HASH)."""
-    from flexlink.codegen.generate import model_hash as generated_hash
+    from flexlink.codegen.hashes import model_hash as generated_hash
 
     topo, assembly = _topology_and_assembly(arm)
     return generated_hash(topo, assembly=assembly)
@@ -119,7 +119,7 @@ def open_loop_runner(sc: Scenario, backend: str = "auto", say: Callable[[str], N
                 progress,
             )
         return run_open_loop(
-            NumericModel(sc.arm),
+            numeric_model(sc.arm),
             tau,
             s.t_final,
             s.initial_q,
@@ -142,7 +142,7 @@ def _prescribed(sc: Scenario, backend, progress, say) -> Run:
     from ..sim.prescribed import prescribed_summary, run_prescribed
 
     sel = select(sc.arm, backend, progress=say) if backend == "c" else select(sc.arm, "numeric")
-    model = sel.compiled if sel.compiled is not None else NumericModel(sc.arm)
+    model = sel.compiled if sel.compiled is not None else numeric_model(sc.arm)
     s = sc.simulation
     pr = run_prescribed(
         model,
@@ -227,7 +227,7 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
     else:
         run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say, **(diagnostics or {}))
     plant = plant_arm(sc.arm, spec)
-    nm = NumericModel(plant)  # the simulated arm ([input.plant_factors])
+    nm = numeric_model(plant)  # the simulated arm ([input.plant_factors])
     ee, ee_v = nm.end_effector(run.q, run.qd)
     res = SimulationResult(
         run.t, run.q, run.qd, run.tau, ee, ee_v, nm.shadow(run.q), nm.energy(run.q, run.qd), run.steps, run.wall_time_s
@@ -350,11 +350,15 @@ def run_scenario(
     Design errors of a controller become ``ScenarioError`` naming the setting; a run that blows up
     raises ``FloatingPointError``; an unavailable backend ``BackendUnavailable``.
     """
+    if sc.input["type"] == "prescribed_motion":
+        return _prescribed(sc, backend, progress, say)
+    if sc.input["type"] != "controller":
+        return _deflection_check(_open_loop(sc, backend, progress, say))
+    # the control layer is imported only for a controller: an open-loop run never loads it
+    from ..control.errors import DesignError
+    from .controllers import controller_entry
+
     try:
-        if sc.input["type"] == "prescribed_motion":
-            return _prescribed(sc, backend, progress, say)
-        if sc.input["type"] != "controller":
-            return _deflection_check(_open_loop(sc, backend, progress, say))
         entry = controller_entry(sc.input)
         return _deflection_check(
             _FAMILIES[entry.family](sc, entry, backend, progress, say, spec_overrides, diagnostics)

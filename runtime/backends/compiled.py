@@ -46,7 +46,7 @@ class SimulationError(FloatingPointError):
 
 
 def _topology(spec):
-    from flexlink.codegen.chain import Topology
+    from flexlink.codegen.topology import Topology
 
     if isinstance(spec, Topology):
         return spec
@@ -343,7 +343,7 @@ class CompiledModel:
     """
 
     def __init__(self, arm, progress=None, assembly: str | None = None):
-        from flexlink.codegen.chain import Topology
+        from flexlink.codegen.topology import Topology
 
         if arm.model != "nonlinear":
             raise ValueError(

@@ -243,13 +243,18 @@ class Arm:
 
     # ---------------------------------------------------------------- variants
     def rigid_counterpart(self) -> Arm:
-        """The same arm with every link rigid (same masses, tip bodies and hubs)."""
-        return Arm(
-            [replace(lk, modes=0, shapes=None, mode_family="clamped-mass") for lk in self.links],
-            self.gravity,
-            self.hub_inertia,
-            "nonlinear",
-        )
+        """The same arm with every link rigid (same masses, tip bodies and hubs); built once per arm
+        and shared (an ``Arm`` does not change once built)."""
+        rigid = self.__dict__.get("_rigid_counterpart")
+        if rigid is None:
+            rigid = Arm(
+                [replace(lk, modes=0, shapes=None, mode_family="clamped-mass") for lk in self.links],
+                self.gravity,
+                self.hub_inertia,
+                "nonlinear",
+            )
+            self.__dict__["_rigid_counterpart"] = rigid
+        return rigid
 
     def with_links(self, **changes) -> Arm:
         return Arm([replace(lk, **changes) for lk in self.links], self.gravity, self.hub_inertia, self.model)

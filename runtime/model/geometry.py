@@ -20,7 +20,7 @@ import numpy as np
 
 from .arm import Arm
 from .modes import _gauss_nodes
-from .numeric import NumericModel
+from .numeric import numeric_model
 
 __all__ = ["DEFAULT_POINTS", "centrelines", "rigid_centrelines", "rigid_joints", "stations"]
 
@@ -50,7 +50,7 @@ def _psi(shapes, x: np.ndarray, order: int = 24) -> np.ndarray:
 def centrelines(arm: Arm, q, points: int = DEFAULT_POINTS) -> np.ndarray:
     """Deformed centrelines ``(N, r, points, 2)`` (m, base frame) of the states ``q`` (N, nq) or (nq,):
     point ``k`` of link ``i`` is the material point at ``stations(arm)[i][k]`` from its joint."""
-    nm = NumericModel(arm)
+    nm = numeric_model(arm)
     q = np.atleast_2d(np.asarray(q, float))
     ZD = nm.to_ZD(q)
     N = q.shape[0]

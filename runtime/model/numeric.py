@@ -32,7 +32,7 @@ import numpy as np
 
 from .arm import Arm
 
-__all__ = ["INDEFINITE", "ModelRangeError", "NumericModel", "rayleigh_factors", "rigid_end_effector"]
+__all__ = ["INDEFINITE", "ModelRangeError", "NumericModel", "numeric_model", "rayleigh_factors", "rigid_end_effector"]
 
 # what the C runtime says of the same failure (runtime/backends/compiled.py, status 2)
 INDEFINITE = "the mass matrix became indefinite: the state left the range the model resolves"
@@ -445,6 +445,19 @@ class NumericModel:
         return W
 
 
+def numeric_model(arm: Arm) -> NumericModel:
+    """The ``NumericModel`` of ``arm``, built on first use and kept on the arm: every step of one run
+    (step-size guard, parameter vector, input torques, drawing) shares it.  An ``Arm`` does not
+    change once built (its mode shapes and modal integrals are computed on construction; variants are
+    new arms: ``with_link``, ``rigid_counterpart``), so the model cannot go stale; treat it as
+    read-only (``NumericModel(arm)`` builds a private one)."""
+    nm = arm.__dict__.get("_numeric_model")
+    if nm is None:
+        nm = NumericModel(arm)
+        arm.__dict__["_numeric_model"] = nm
+    return nm
+
+
 def rayleigh_factors(arm: Arm) -> list[float]:
     """The Rayleigh factor ``beta_i`` of each link of ``arm`` (0 for undamped or rigid links)."""
-    return [ld.beta for ld in NumericModel(arm).links]
+    return [ld.beta for ld in numeric_model(arm).links]

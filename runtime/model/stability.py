@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .linearize import state_names
-from .numeric import NumericModel
+from .numeric import numeric_model
 
 __all__ = [
     "RANGE_RULE",
@@ -37,7 +37,7 @@ def fastest_rate(arm, q0=None) -> float:
     """
     from scipy.linalg import eigvals
 
-    model = NumericModel(arm)
+    model = numeric_model(arm)
     n = model.nq
     q = np.zeros(n) if q0 is None else np.asarray(q0, float).copy()
     M = model.mass_matrix(q)[0]

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.numeric import NumericModel
+from ..model.numeric import NumericModel, numeric_model
 from ..model.paths import RestToRest
-import itertools
 
 __all__ = [
     "SimulationResult",
@@ -27,7 +27,7 @@ __all__ = [
 
 def rigid_inverse_dynamics_torque(arm, initial, final, duration, order=5):
     """Torques of the rigid counterpart following a rest-to-rest path; rigid holding torque after."""
-    rigid = NumericModel(arm.rigid_counterpart())
+    rigid = numeric_model(arm.rigid_counterpart())
     path = RestToRest(initial, final, duration, order)
 
     def tau(t):
