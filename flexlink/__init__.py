@@ -32,9 +32,6 @@ _HERE = Path(__file__).resolve().parent
 if not (_HERE / "runtime").is_dir() and (_HERE.parent / "runtime" / "__init__.py").is_file():
     __path__.append(str(_HERE.parent))
 
-from flexlink.runtime.app.version import version as _version
-
-__version__ = _version()
 
 # public name -> (module, attribute)
 _API = {
@@ -69,7 +66,12 @@ _API = {
 __all__ = ["__version__", *_API]
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> object:
+    if name == "__version__":  # read from the package metadata on first use, not on every import
+        from flexlink.runtime.app.version import version
+
+        globals()[name] = value = version()
+        return value
     try:
         module, attr = _API[name]
     except KeyError:
@@ -79,5 +81,5 @@ def __getattr__(name):
     return value
 
 
-def __dir__():
-    return sorted(set(globals()) | set(_API))
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_API) | {"__version__"})

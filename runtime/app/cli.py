@@ -472,9 +472,20 @@ def add_identify_parser(sub):
 # ---- end identify
 
 
-def build_parser():
-    from .version import version
+class _Version(argparse.Action):
+    """``--version``, its text read only when asked (the package metadata costs every other command)."""
 
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .version import version
+
+        print(f"flexlink {version()}")  # on stdout, as argparse's own version action
+        parser.exit()
+
+
+def build_parser():
     p = _Parser(
         prog="flexlink",
         description="flexible-link manipulator toolchain: derive, simulate, control, plan",
@@ -492,7 +503,7 @@ def build_parser():
 
 exit status: 0 success, 2 invalid input (one line naming the field), 1 a run that failed, 130 Ctrl-C""",
     )
-    p.add_argument("--version", action="version", version=f"flexlink {version()}")
+    p.add_argument("--version", action=_Version, help="show the version and exit")
     sub = p.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="regenerate generated/ from models/*.toml")
     g.add_argument("models", nargs="*")

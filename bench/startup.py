@@ -1,0 +1,167 @@
+"""Start-up of a warm `flexlink simulate scenarios/ch2_ex3.toml`: before and after, in one run.
+
+BEFORE is a checkout of another revision (default: the merge base of HEAD and main), exported with
+`git archive` into a temporary directory; AFTER is this working tree.  Each runs the same command in
+fresh interpreters (`PYTHONPATH` and the working directory set to its tree), once to warm the
+compiled-model cache, then five times interleaved (before, after, after --no-plot, ...); the table
+gives the best of five wall times and their ratios.  One `python -X importtime` run of each says
+which heavy modules it loaded and their cumulative import time.  The floor rows time an interpreter
+that only imports numpy, and numpy with scipy.optimize and scipy.linalg (the mode shapes' root
+finding and eigenproblems need them on every run).  The section goes into bench/STARTUP.md; nothing
+is asserted.
+
+    python bench/startup.py [--base REV] [--before DIR]
+"""
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+
+from _sections import write_section  # noqa: E402
+
+STARTUP = ROOT / "bench" / "STARTUP.md"
+HEADER = "### Start-up of a warm `flexlink simulate scenarios/ch2_ex3.toml`"
+SCENARIO = "scenarios/ch2_ex3.toml"
+HEAVY = [
+    "numpy",
+    "scipy.linalg",
+    "scipy.optimize",
+    "scipy.signal",
+    "sympy",
+    "matplotlib",
+    "flexlink.runtime.control",
+    "casadi",
+]
+REPEAT = 5
+
+
+def _export(rev: str, into: Path) -> Path:
+    """``rev``'s tree (symbolic links kept) in ``into``."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into
+
+
+def _cmd(tree: Path, out: Path, extra=(), importtime=False):
+    return [sys.executable, *(["-X", "importtime"] if importtime else []), "-m", "flexlink", "simulate",
+            SCENARIO, "--out", str(out), *extra]
+
+
+def _env(tree: Path) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(tree)
+    return env
+
+
+def _wall(cmd, tree: Path) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, cwd=tree, env=_env(tree), check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def _imports(cmd, tree: Path) -> dict:
+    """``{module: cumulative import time (s)}`` of the heavy modules one run loaded, and ``"total"``:
+    the sum over the top-level imports."""
+    err = subprocess.run(cmd, cwd=tree, env=_env(tree), check=True, capture_output=True, text=True).stderr
+    cumulative, total = {}, 0.0
+    for line in err.splitlines():
+        if not line.startswith("import time:") or "|" not in line:
+            continue
+        _, cum, name = line.split("|")
+        try:
+            us = int(cum)
+        except ValueError:  # the header line
+            continue
+        depth = (len(name) - len(name.lstrip()) - 1) // 2  # " numpy" is top-level, "   numpy.core" not
+        name = name.strip()
+        if depth == 0:
+            total += us / 1e6
+        if name in HEAVY and name not in cumulative:
+            cumulative[name] = us / 1e6
+    return {"total": total, **cumulative}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--base", help="the BEFORE revision (default: git merge-base HEAD main)")
+    ap.add_argument("--before", type=Path, help="an existing checkout to use as BEFORE instead")
+    args = ap.parse_args()
+    rev = args.base or subprocess.run(["git", "-C", str(ROOT), "merge-base", "HEAD", "main"], check=True,
+                                      capture_output=True, text=True).stdout.strip()
+    with tempfile.TemporaryDirectory(prefix="flexlink-startup-") as tmp:
+        tmp = Path(tmp)
+        if args.before is not None:
+            before, rev = args.before.resolve(), f"{args.before}"
+        else:
+            (tmp / "before").mkdir()
+            before = _export(rev, tmp / "before")
+        variants = {
+            "before": (before, ()),
+            "after": (ROOT, ()),
+            "after --no-plot": (ROOT, ("--no-plot",)),
+        }
+        outs = {name: tmp / ("out_" + name.replace(" ", "_").replace("--", "")) for name in variants}
+        for name, (tree, extra) in variants.items():  # warm: the compiled model built and cached
+            _wall(_cmd(tree, outs[name], extra), tree)
+        same = {f: (outs["before"] / f).read_bytes() == (outs["after"] / f).read_bytes()
+                for f in ("timeseries.csv", "geometry.json")}
+        summaries = [json.loads((outs[n] / "summary.json").read_text()) for n in ("before", "after")]
+        for s in summaries:
+            s.pop("wall_time_s"), s.pop("model_hash")  # the machine's time; the codegen sources' hash
+        same["summary.json (without wall_time_s, model_hash)"] = summaries[0] == summaries[1]
+        walls = {name: [] for name in variants}
+        floors = {"python -c 'import numpy'": [], "python -c 'import numpy, scipy.optimize, scipy.linalg'": []}
+        for _ in range(REPEAT):
+            for name, (tree, extra) in variants.items():
+                walls[name].append(_wall(_cmd(tree, outs[name], extra), tree))
+            walls_floor = [[sys.executable, "-c", "import numpy"],
+                           [sys.executable, "-c", "import numpy, scipy.optimize, scipy.linalg"]]
+            for key, cmd in zip(floors, walls_floor):
+                floors[key].append(_wall(cmd, ROOT))
+        imports = {name: _imports(_cmd(tree, outs[name], extra, importtime=True), tree)
+                   for name, (tree, extra) in variants.items()}
+    load = os.getloadavg()[0]
+    best = {name: min(v) for name, v in walls.items()}
+    lines = [
+        HEADER + "\n\n",
+        f"Measured by `python bench/startup.py` on {time.strftime('%Y-%m-%d')}: {platform.machine()}, "
+        f"{os.cpu_count()} cores ({platform.processor() or 'cpu'}), {platform.system()} {platform.release()}, "
+        f"Python {platform.python_version()}; load average {load:.1f} at the end (a shared machine: the "
+        "ratios, measured interleaved in the same run, are what carries over). BEFORE is "
+        f"`{rev[:12]}`, AFTER this tree. Wall time of the whole command in a fresh interpreter (imports, "
+        f"loading the scenario, the run, writing the outputs), warm compiled-model cache, best of {REPEAT}:\n\n",
+        "| command | best wall time (s) | median (s) | after / before |\n|---|---:|---:|---:|\n",
+    ]
+    for name, v in walls.items():
+        med = sorted(v)[len(v) // 2]
+        lines.append(f"| {name} | {best[name]:.3f} | {med:.3f} | {best[name] / best['before']:.2f} |\n")
+    for name, v in floors.items():
+        lines.append(f"| floor: {name} | {min(v):.3f} | {sorted(v)[len(v) // 2]:.3f} | "
+                     f"{min(v) / best['before']:.2f} |\n")
+    lines.append("\n`python -X importtime`, one run each: the sum of the top-level imports and the cumulative "
+                 "import time (s) of each heavy module it loaded (- : not loaded):\n\n")
+    lines.append("| command | all imports | " + " | ".join(f"`{m}`" for m in HEAVY) + " |\n")
+    lines.append("|---|---:|" + "---:|" * len(HEAVY) + "\n")
+    for name, imp in imports.items():
+        cells = [f"{imp[m]:.3f}" if m in imp else "-" for m in HEAVY]
+        lines.append(f"| {name} | {imp['total']:.3f} | " + " | ".join(cells) + " |\n")
+    lines.append("\nOutputs, before against after: "
+                 + ", ".join(f"{k} {'byte-equal' if v else 'DIFFERENT'}" for k, v in same.items()) + ".\n")
+    section = "".join(lines)
+    if not STARTUP.exists():
+        STARTUP.write_text("# Start-up time\n\nWritten by the scripts named in each section.\n")
+    write_section(HEADER, section, STARTUP)
+    print(section)
+
+
+if __name__ == "__main__":
+    main()
