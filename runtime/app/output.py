@@ -52,13 +52,17 @@ def write_run(out_dir, res: SimulationResult, arm, summary: dict, title: str = "
     return out
 
 
+def _figure(rows: int, cols: int, **kw):
+    """``(Figure, axes)`` drawn off screen: matplotlib's ``Figure`` without pyplot (no GUI backend,
+    no global figure registry to close), imported only here, when a figure is asked for."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=kw.pop("figsize"))
+    return fig, fig.subplots(rows, cols, **kw)
+
+
 def plot_run(path, res: SimulationResult, r: int, title: str = ""):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
+    fig, ax = _figure(2, 2, figsize=(11, 7.5))
     for i in range(r):
         ax[0, 0].plot(res.t, res.q[:, i], label=f"theta_{i + 1}")
     ax[0, 0].set(xlabel="t (s)", ylabel="relative joint angle (rad)", title="joint angles")
@@ -80,7 +84,6 @@ def plot_run(path, res: SimulationResult, r: int, title: str = ""):
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "", plot: bool = True) -> Path:
@@ -101,12 +104,7 @@ def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "", pl
     )
     if not plot:
         return out
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    fig, ax = _figure(3, 1, figsize=(9, 9), sharex=True)
     ax[0].plot(t, run.y_desired, label="desired y_d")
     ax[0].plot(t, run.y_redefined, "--", label="redefined y~_d")
     ax[0].plot(t, run.y, ":", label="actual y")
@@ -125,7 +123,6 @@ def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "", pl
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out / "tracking.png", dpi=110)
-    plt.close(fig)
     return out
 
 
@@ -174,12 +171,7 @@ def write_controller_run(
         write_samples(out / "samples.csv", run.samples, r)
     if not plot:
         return out
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
+    fig, ax = _figure(2, 2, figsize=(11, 7.5))
     for i in range(r):
         ax[0, 0].plot(run.t, run.r_d[:, i], label=f"r_d_{i + 1}")
         ax[0, 0].plot(run.t, run.r[:, i], "--", label=f"r_{i + 1}")
@@ -198,7 +190,6 @@ def write_controller_run(
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out / "tracking.png", dpi=110)
-    plt.close(fig)
     return out
 
 
