@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -62,10 +63,14 @@ def _env(tree: Path) -> dict:
     return env
 
 
-def _wall(cmd, tree: Path) -> float:
+def _wall(cmd, tree: Path) -> tuple:
+    """``(wall time, CPU time: user + system)`` of one run of ``cmd`` (s)."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, cwd=tree, env=_env(tree), check=True, capture_output=True)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
 
 def _imports(cmd, tree: Path) -> dict:
@@ -85,8 +90,9 @@ def _imports(cmd, tree: Path) -> dict:
         name = name.strip()
         if depth == 0:
             total += us / 1e6
-        if name in HEAVY and name not in cumulative:
-            cumulative[name] = us / 1e6
+        for m in HEAVY:  # a package and its sub-modules: the largest cumulative (the outermost import)
+            if name == m or name.startswith(m + "."):
+                cumulative[m] = max(cumulative.get(m, 0.0), us / 1e6)
     return {"total": total, **cumulative}
 
 
@@ -130,23 +136,26 @@ def main():
         imports = {name: _imports(_cmd(tree, outs[name], extra, importtime=True), tree)
                    for name, (tree, extra) in variants.items()}
     load = os.getloadavg()[0]
-    best = {name: min(v) for name, v in walls.items()}
+    best = {name: min(w for w, _ in v) for name, v in walls.items()}
+    cpu = {name: min(c for _, c in v) for name, v in walls.items()}
     lines = [
         HEADER + "\n\n",
         f"Measured by `python bench/startup.py` on {time.strftime('%Y-%m-%d')}: {platform.machine()}, "
         f"{os.cpu_count()} cores ({platform.processor() or 'cpu'}), {platform.system()} {platform.release()}, "
         f"Python {platform.python_version()}; load average {load:.1f} at the end (a shared machine: the "
-        "ratios, measured interleaved in the same run, are what carries over). BEFORE is "
+        "ratios, measured interleaved in the same run, are what carries over, the CPU time's more than the "
+        "wall time's). BEFORE is "
         f"`{rev[:12]}`, AFTER this tree. Wall time of the whole command in a fresh interpreter (imports, "
         f"loading the scenario, the run, writing the outputs), warm compiled-model cache, best of {REPEAT}:\n\n",
-        "| command | best wall time (s) | median (s) | after / before |\n|---|---:|---:|---:|\n",
+        "| command | best wall time (s) | median wall (s) | wall, after / before | best CPU time (s) | "
+        "CPU, after / before |\n|---|---:|---:|---:|---:|---:|\n",
     ]
-    for name, v in walls.items():
-        med = sorted(v)[len(v) // 2]
-        lines.append(f"| {name} | {best[name]:.3f} | {med:.3f} | {best[name] / best['before']:.2f} |\n")
-    for name, v in floors.items():
-        lines.append(f"| floor: {name} | {min(v):.3f} | {sorted(v)[len(v) // 2]:.3f} | "
-                     f"{min(v) / best['before']:.2f} |\n")
+    for name, v in [*walls.items(), *((f"floor: {k}", f) for k, f in floors.items())]:
+        w = min(x for x, _ in v)
+        c = min(y for _, y in v)
+        med = sorted(x for x, _ in v)[len(v) // 2]
+        lines.append(f"| {name} | {w:.3f} | {med:.3f} | {w / best['before']:.2f} | {c:.3f} | "
+                     f"{c / cpu['before']:.2f} |\n")
     lines.append("\n`python -X importtime`, one run each: the sum of the top-level imports and the cumulative "
                  "import time (s) of each heavy module it loaded (- : not loaded):\n\n")
     lines.append("| command | all imports | " + " | ".join(f"`{m}`" for m in HEAVY) + " |\n")
