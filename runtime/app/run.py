@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -35,7 +36,7 @@ class Run:
     notes: list[str] = field(default_factory=list)
     plant: object = None  # the simulated Arm when it differs from the scenario's ([input.plant_factors])
 
-    def write(self, out_dir, plot: bool = True):
+    def write(self, out_dir, plot: bool = True) -> Path:
         """``timeseries.csv``, ``summary.json``, ``plot.png`` (+ ``tracking.*`` for controllers) and
         ``geometry.json`` (the drawn arm, ``flexlink.runtime.app.view``); ``plot=False`` writes every
         file but the figures (``plot.png``, ``tracking.png``) and never imports matplotlib."""
