@@ -33,9 +33,6 @@ _HERE = Path(__file__).resolve().parent
 if not (_HERE / "runtime").is_dir() and (_HERE.parent / "runtime" / "__init__.py").is_file():
     __path__.append(str(_HERE.parent))
 
-from flexlink.runtime.app.version import version as _version
-
-__version__ = _version()
 
 # public name -> (module, attribute)
 _API = {
@@ -117,6 +114,11 @@ if TYPE_CHECKING:  # what a type checker sees for each lazily imported name (nev
 
 
 def __getattr__(name: str) -> Any:
+    if name == "__version__":  # read from the package metadata on first use, not on every import
+        from flexlink.runtime.app.version import version
+
+        globals()[name] = value = version()
+        return value
     try:
         module, attr = _API[name]
     except KeyError:
@@ -127,4 +129,4 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_API))
+    return sorted(set(globals()) | set(_API) | {"__version__"})

@@ -42,7 +42,7 @@ def casadi_functions(model: str | Arm, assembly: str | None = None) -> dict[str,
     from .backends.casadi_backend import casadi_functions as f
 
     if not isinstance(model, str):
-        from flexlink.codegen.chain import Topology
+        from flexlink.codegen.topology import Topology
 
         model = Topology(tuple(model.modes), bool(model.gravity), model.stiffening).name
     return f(model, assembly)

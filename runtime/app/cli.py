@@ -64,7 +64,11 @@ def cmd_simulate(args):
     run = run_scenario(sc, args.backend, _on_progress(sc.name), say=_say)
     for note in run.notes:
         _say(note)
-    _write_atomic(args.out, _with_view(run.write) if getattr(args, "view", False) else run.write)
+
+    def write(out_dir):  # --no-plot: every file but the figures, and matplotlib never imported
+        return run.write(out_dir, plot=getattr(args, "plot", True))
+
+    _write_atomic(args.out, _with_view(write) if getattr(args, "view", False) else write)
     print(json.dumps(run.summary, indent=2))
     return 0
 
@@ -354,9 +358,20 @@ def add_identify_parser(sub):
 # ---- end identify
 
 
-def build_parser():
-    from .version import version
+class _Version(argparse.Action):
+    """``--version``, its text read only when asked (the package metadata costs every other command)."""
 
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .version import version
+
+        print(f"flexlink {version()}")  # on stdout, as argparse's own version action
+        parser.exit()
+
+
+def build_parser():
     p = _Parser(
         prog="flexlink",
         description="flexible-link manipulator toolchain: derive, simulate, control, plan",
@@ -374,7 +389,7 @@ def build_parser():
 
 exit status: 0 success, 2 invalid input (one line naming the field), 1 a run that failed, 130 Ctrl-C""",
     )
-    p.add_argument("--version", action="version", version=f"flexlink {version()}")
+    p.add_argument("--version", action=_Version, help="show the version and exit")
     sub = p.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="regenerate generated/ from models/*.toml")
     g.add_argument("models", nargs="*")
@@ -391,6 +406,12 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
         help="c (compiled), numeric, or auto (default: c when a C compiler is present and the model is nonlinear)",
     )
     s.add_argument("--view", action="store_true", help="also write view.html (flexlink view) into --out")
+    s.add_argument(
+        "--no-plot",
+        dest="plot",
+        action="store_false",
+        help="write every output but the figures (plot.png, tracking.png)",
+    )
     s.set_defaults(func=cmd_simulate)
     vw = sub.add_parser("view", help="draw a simulate run in one self-contained HTML page (and a GIF)")
     vw.add_argument("run_dir", metavar="RUN_DIR", help="a `flexlink simulate` or `optimize` output directory")

@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..model.linearize import state_names
 from ..model.stability import tip_deflections
-from ..sim.prescribed import PrescribedResult
-from ..sim.simulate import SimulationResult
+
+if TYPE_CHECKING:  # annotations only: writing a run imports no simulation code
+    from ..sim.prescribed import PrescribedResult
+    from ..sim.simulate import SimulationResult
 
 __all__ = ["timeseries_header", "write_controller_run", "write_redefinition_run", "write_run"]
 
@@ -20,9 +23,10 @@ def timeseries_header(modes) -> list:
     return ["t"] + state_names(modes) + ["ee_x", "ee_y", "ee_vx", "ee_vy", "shadow_x", "shadow_y", "energy"]
 
 
-def write_run(out_dir, res: SimulationResult, arm, summary: dict, title: str = "") -> Path:
+def write_run(out_dir, res: SimulationResult, arm, summary: dict, title: str = "", plot: bool = True) -> Path:
     """``timeseries.csv`` (the state, end effector, shadow, energy, then the joint torques ``tau_i``
-    (N m) and the tip deflections ``tip_w_i`` (m)), ``summary.json`` and ``plot.png``."""
+    (N m) and the tip deflections ``tip_w_i`` (m)), ``summary.json`` and ``plot.png`` (unless not
+    ``plot``: matplotlib is then never imported)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     modes = arm.modes
@@ -43,17 +47,22 @@ def write_run(out_dir, res: SimulationResult, arm, summary: dict, title: str = "
     head = timeseries_header(modes) + [f"tau_{i + 1}" for i in range(r)] + [f"tip_w_{i + 1}" for i in range(r)]
     np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(head), comments="", fmt="%.10g")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plot_run(out / "plot.png", res, len(modes), title)
+    if plot:
+        plot_run(out / "plot.png", res, len(modes), title)
     return out
 
 
+def _figure(rows: int, cols: int, **kw):
+    """``(Figure, axes)`` drawn off screen: matplotlib's ``Figure`` without pyplot (no GUI backend,
+    no global figure registry to close), imported only here, when a figure is asked for."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=kw.pop("figsize"))
+    return fig, fig.subplots(rows, cols, **kw)
+
+
 def plot_run(path, res: SimulationResult, r: int, title: str = ""):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
+    fig, ax = _figure(2, 2, figsize=(11, 7.5))
     for i in range(r):
         ax[0, 0].plot(res.t, res.q[:, i], label=f"theta_{i + 1}")
     ax[0, 0].set(xlabel="t (s)", ylabel="relative joint angle (rad)", title="joint angles")
@@ -75,13 +84,12 @@ def plot_run(path, res: SimulationResult, r: int, title: str = ""):
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
-def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "") -> Path:
+def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "", plot: bool = True) -> Path:
     """``write_run`` plus ``tracking.csv`` (desired, redefined and actual tip displacement, torques)
-    and ``tracking.png``."""
-    out = write_run(out_dir, run.result, arm, summary, title)
+    and ``tracking.png`` (the figures only when ``plot``)."""
+    out = write_run(out_dir, run.result, arm, summary, title, plot)
     t = run.result.t
     data = np.column_stack(
         [t, run.y_desired, run.y_redefined, run.y, run.y - run.y_desired, run.result.tau[:, 0], run.tau_ff]
@@ -94,12 +102,9 @@ def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "") ->
         fmt="%.10g",
         header="t,y_desired,y_redefined,y,error,tau,tau_feedforward",
     )
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    if not plot:
+        return out
+    fig, ax = _figure(3, 1, figsize=(9, 9), sharex=True)
     ax[0].plot(t, run.y_desired, label="desired y_d")
     ax[0].plot(t, run.y_redefined, "--", label="redefined y~_d")
     ax[0].plot(t, run.y, ":", label="actual y")
@@ -118,7 +123,6 @@ def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "") ->
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out / "tracking.png", dpi=110)
-    plt.close(fig)
     return out
 
 
@@ -143,10 +147,12 @@ def write_samples(path, log, r: int) -> None:
         )
 
 
-def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict, title: str = "") -> Path:
+def write_controller_run(
+    out_dir, res: SimulationResult, run, arm, summary: dict, title: str = "", plot: bool = True
+) -> Path:
     """``write_run`` plus ``tracking.csv`` (outputs r, desired r_d, errors, manifold output, torques)
-    and ``tracking.png``."""
-    out = write_run(out_dir, res, arm, summary, title)
+    and ``tracking.png`` (the figures only when ``plot``)."""
+    out = write_run(out_dir, res, arm, summary, title, plot)
     r = run.r.shape[1]
     e = run.r - run.r_d
     cols = [run.t, run.r, run.r_d, e, run.r_manifold, run.tau]
@@ -163,12 +169,9 @@ def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict
     )
     if getattr(run, "samples", None) is not None:  # sampled data: what the controller read and returned
         write_samples(out / "samples.csv", run.samples, r)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
+    if not plot:
+        return out
+    fig, ax = _figure(2, 2, figsize=(11, 7.5))
     for i in range(r):
         ax[0, 0].plot(run.t, run.r_d[:, i], label=f"r_d_{i + 1}")
         ax[0, 0].plot(run.t, run.r[:, i], "--", label=f"r_{i + 1}")
@@ -187,13 +190,12 @@ def write_controller_run(out_dir, res: SimulationResult, run, arm, summary: dict
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out / "tracking.png", dpi=110)
-    plt.close(fig)
     return out
 
 
-def write_prescribed_run(out_dir, pr: PrescribedResult, arm, summary: dict, title: str = ""):
+def write_prescribed_run(out_dir, pr: PrescribedResult, arm, summary: dict, title: str = "", plot: bool = True):
     """The run directory: ``timeseries.csv`` (the usual columns plus ``tau_i`` of the driven joint and
-    every link's tip deflection ``w_i(L)``), ``summary.json`` and ``plot.png``."""
+    every link's tip deflection ``w_i(L)``), ``summary.json`` and ``plot.png`` (when ``plot``)."""
     import json
     from pathlib import Path
 
@@ -207,5 +209,6 @@ def write_prescribed_run(out_dir, pr: PrescribedResult, arm, summary: dict, titl
         raise FloatingPointError("non-finite values in a prescribed-motion result")
     np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(head), comments="", fmt="%.10g")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plot_run(out / "plot.png", res, arm.r, title)
+    if plot:
+        plot_run(out / "plot.png", res, arm.r, title)
     return out

@@ -128,7 +128,7 @@ class CompiledModel:
     """
 
     def __init__(self, arm, say: Callable[[str], None] | None = None, assembly: str | None = None):
-        from flexlink.codegen.chain import Topology
+        from flexlink.codegen.topology import Topology
 
         if arm.model != "nonlinear":
             raise ValueError(

@@ -24,7 +24,7 @@ from flexlink.codegen.data import data_path
 from .build import build_extension
 
 if TYPE_CHECKING:  # imported where used: a compiled model does not load the code generator
-    from flexlink.codegen.chain import Topology
+    from flexlink.codegen.topology import Topology
 
 __all__ = [
     "AUTO_SYMBOLIC_LINKS",
@@ -42,7 +42,7 @@ GENERATED = data_path("generated")
 
 
 def _topology(spec: str | Topology) -> Topology:
-    from flexlink.codegen.chain import Topology
+    from flexlink.codegen.topology import Topology
 
     if isinstance(spec, Topology):
         return spec

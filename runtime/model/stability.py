@@ -8,7 +8,7 @@ from numpy.typing import ArrayLike
 
 from .arm import Arm
 from .linearize import state_names
-from .numeric import NumericModel
+from .numeric import numeric_model
 
 __all__ = [
     "RANGE_RULE",
@@ -39,7 +39,7 @@ def fastest_rate(arm: Arm, q0: ArrayLike | None = None) -> float:
     """
     from scipy.linalg import eigvals
 
-    model = NumericModel(arm)
+    model = numeric_model(arm)
     n = model.nq
     q = np.zeros(n) if q0 is None else np.asarray(q0, float).copy()
     M = model.mass_matrix(q)[0]

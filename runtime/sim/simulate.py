@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..model.numeric import NumericModel
+from ..model.numeric import NumericModel, numeric_model
 from ..model.paths import RestToRest
 
 if TYPE_CHECKING:  # pandas and matplotlib are imported where they are used
@@ -43,7 +43,7 @@ def rigid_inverse_dynamics_torque(
     arm: Arm, initial: ArrayLike, final: ArrayLike, duration: ArrayLike, order: int = 5
 ) -> tuple[TorqueFunction, RestToRest]:
     """Torques of the rigid counterpart following a rest-to-rest path; rigid holding torque after."""
-    rigid = NumericModel(arm.rigid_counterpart())
+    rigid = numeric_model(arm.rigid_counterpart())
     path = RestToRest(initial, final, duration, order)
 
     def tau(t):
