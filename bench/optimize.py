@@ -22,7 +22,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from flexlink.runtime.app.optimize import JIT_FLAGS, parse_optimize, plan_motion, run_optimize  # noqa: E402
+from flexlink.runtime.app.optimize import parse_optimize, run_optimize  # noqa: E402
+from flexlink.runtime.plan import plan_motion  # noqa: E402
+from flexlink.runtime.plan.problem import JIT_FLAGS  # noqa: E402
 from flexlink.runtime.app.scenario import parse_scenario  # noqa: E402
 
 ARM = """

@@ -1,6 +1,6 @@
 """The layers of runtime/ import one way, and nothing imports in a circle.
 
-Layers, bottom to top: model < backends < sim < {control, verify, identify} < app < envs. `codegen/` (the symbolic
+Layers, bottom to top: model < backends < sim < {control, verify, identify, plan} < app < envs. `codegen/` (the symbolic
 derivation) never imports `runtime/`. `control` and `verify` stand side by side and do not import each
 other: the verification layer holds independent oracles (the FE model, the numpy twin of the closed
 loop), which must not reuse the code they check. The package facade `runtime/__init__.py` and
@@ -15,7 +15,11 @@ ROOT = Path(__file__).resolve().parents[1]
 # identify (system identification) sits beside control and verify: it needs the model, the CasADi
 # backend and the build cache, and nothing of the controllers or the FE oracles; the CLI, the CSV
 # reader and the scenario paths that name its parameters are app's
-LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "identify": 3, "app": 4, "envs": 5}
+# plan (motion planning: the problem, its RK4 and Radau transcriptions, warm starts, the rigid baseline,
+# the replay) sits beside them too: it needs the model, the CasADi and compiled backends, and sim for
+# the replay through the plant, and nothing of the controllers; parsing [optimize] and writing the
+# outputs are app's
+LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "identify": 3, "plan": 3, "app": 4, "envs": 5}
 
 
 def _module_name(path: Path) -> str:

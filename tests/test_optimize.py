@@ -129,7 +129,7 @@ def test_minimum_time_beats_the_shortest_admissible_quintic(time_run):
     out, s = time_run
     assert s["success"], s["status"]
     # the comparison: the shortest rigid quintic whose torques stay within the same limit
-    from flexlink.runtime.app.optimize import quintic_min_duration
+    from flexlink.runtime.plan import quintic_min_duration
     arm = _scenario(TIME).arm
     lim = np.array([5.0, 2.0])
     tq = quintic_min_duration(arm, np.zeros(2), np.array([0.785, -0.785]), lim)
@@ -142,7 +142,7 @@ def test_minimum_time_beats_the_shortest_admissible_quintic(time_run):
 
 
 def test_quintic_min_duration_scales_as_sqrt_of_the_torque():
-    from flexlink.runtime.app.optimize import quintic_min_duration
+    from flexlink.runtime.plan import quintic_min_duration
     arm = _scenario(TIME).arm
     t1 = quintic_min_duration(arm, np.zeros(2), np.array([0.785, -0.785]), np.array([5.0, 2.0]))
     t4 = quintic_min_duration(arm, np.zeros(2), np.array([0.785, -0.785]), np.array([20.0, 8.0]))

@@ -122,7 +122,8 @@ def test_radau_collocation_plan_is_followed_and_keeps_its_bounds(tmp_path_factor
 def test_explicit_substeps_beyond_rk4_stability_are_refused():
     """``substeps`` set by hand is held to the step bound every other RK4 run is held to
     (``stability.RK4_MARGIN`` of the fastest linearised mode), before any NLP is built."""
-    from flexlink.runtime.app.optimize import parse_optimize, plan_motion
+    from flexlink.runtime.app.optimize import parse_optimize
+    from flexlink.runtime.plan import plan_motion
     from flexlink.runtime.app.scenario import ScenarioError
     sc = parse_scenario(tomllib.loads(LINK.format(g=0.0, initial=0.0, extra="substeps = 1")), "t")
     spec = parse_optimize(sc.raw["optimize"], sc.arm)

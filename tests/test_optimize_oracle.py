@@ -33,13 +33,13 @@ def _spec(text, name="t"):
     (3, lambda z: (1 + 2 * z / 5 + z ** 2 / 20) / (1 - 3 * z / 5 + 3 * z ** 2 / 20 - z ** 3 / 60)),
 ])
 def test_stability_modulus_is_the_pade_approximant(d, pade):
-    from flexlink.runtime.app.optimize_collocation import stability_modulus
+    from flexlink.runtime.plan.radau import stability_modulus
     for y in (0.1, 0.7, 2.0, 5.0):
         assert stability_modulus(y, d) == pytest.approx(abs(pade(1j * y)), rel=1e-13)
 
 
 def test_element_size_rule_meets_the_damping_budget():
-    from flexlink.runtime.app.optimize_collocation import (DAMPING_BUDGET, MAX_H_OMEGA, element_h_omega,
+    from flexlink.runtime.plan.radau import (DAMPING_BUDGET, MAX_H_OMEGA, element_h_omega,
                                                   numerical_damping)
     # the two-modes-per-link ch2 Example 3 arm: omega T = 1464 rad over the 0.5 s move
     y = element_h_omega(1464.0, 5)
@@ -55,13 +55,14 @@ def test_element_size_rule_meets_the_damping_budget():
 def test_default_elements_follow_the_rule():
     """No ``collocation_h_omega`` in the scenario: the elements per interval come from the budget."""
     import math
-    from flexlink.runtime.app.optimize import fastest_rate, plan_motion, static_equilibrium
-    from flexlink.runtime.app.optimize_collocation import element_h_omega
+    from flexlink.runtime.plan import plan_motion
+    from flexlink.runtime.plan.analysis import fastest_rate_at_equilibria, static_equilibrium
+    from flexlink.runtime.plan.radau import element_h_omega
     text = LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\nmax_iter = 1\ncompile = "none"')
     sc, spec = _spec(text)
     q0, t0 = static_equilibrium(sc.arm, spec.initial)
     q1, t1 = static_equilibrium(sc.arm, spec.final)
-    wT = fastest_rate(sc.arm, [(q0, t0), (q1, t1)]) * spec.duration
+    wT = fastest_rate_at_equilibria(sc.arm, [(q0, t0), (q1, t1)]) * spec.duration
     plan = plan_motion(sc.arm, spec, progress=False)
     assert plan.stats["elements"] == math.ceil(wT / spec.intervals / element_h_omega(wT, 5))
 
@@ -73,7 +74,7 @@ def test_compiled_oracle_gives_the_interpreted_plan(transcription):
     """The same NLP with the state derivative compiled to C: the same iterates up to rounding, so the
     same iteration count and the same optimum (both converge to ipopt's tol = 1e-8 from the same
     start; the objective agrees to far better than the tolerance because the paths coincide)."""
-    from flexlink.runtime.app.optimize import plan_motion
+    from flexlink.runtime.plan import plan_motion
     plans = {}
     for comp in ("none", "c"):
         text = LINK.format(g=0.0, initial=0.0, extra=f'transcription = "{transcription}"\ncompile = "{comp}"')
@@ -88,7 +89,7 @@ def test_compiled_oracle_gives_the_interpreted_plan(transcription):
 
 
 def test_auto_compiles_only_large_radau_problems(monkeypatch):
-    import flexlink.runtime.app.optimize as opt
+    import flexlink.runtime.plan.solve as opt
     text = LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\nmax_iter = 1')
     sc, spec = _spec(text)
     assert spec.compile == "auto"
@@ -103,13 +104,13 @@ def test_a_failed_oracle_compile_falls_back_under_auto_and_is_one_error_under_c(
     "c" is CompilerNotFound (one line); no JIT directory is left behind."""
     import glob
     import tempfile
-    import flexlink.runtime.app.optimize as opt
+    import flexlink.runtime.plan.solve as opt
     from flexlink.runtime.backends.build import CompilerNotFound
     real = opt.point_function
 
     def failing(ca, fsd, p, nx, r, opts=None):
         if opts:
-            raise opt._OracleBuildFailed("Compilation failed (simulated)")
+            raise opt.OracleBuildFailed("Compilation failed (simulated)")
         return real(ca, fsd, p, nx, r, opts)
 
     monkeypatch.setattr(opt, "point_function", failing)
@@ -137,7 +138,8 @@ def test_minimum_time_with_radau(tmp_path):
     transcriptions resolve the same dynamics: RK4 at h |lambda| <= 0.25, Radau within its damping
     budget, each to well under 1e-3 of the motion), shorter than the shortest admissible rigid
     quintic, within the torque limits, and the replay lands."""
-    from flexlink.runtime.app.optimize import quintic_min_duration, run_optimize
+    from flexlink.runtime.app.optimize import run_optimize
+    from flexlink.runtime.plan import quintic_min_duration
     text = TIME.replace('compile = "none"', 'compile = "none"\ntranscription = "radau"')
     sc = parse_scenario(tomllib.loads(text), "time_radau")
     s = run_optimize(sc, tmp_path, progress=False)
@@ -159,7 +161,7 @@ def test_minimum_time_with_radau(tmp_path):
 # ------------------------------------------------------------------ [optimize.ipopt]
 
 def test_ipopt_options_reach_ipopt():
-    from flexlink.runtime.app.optimize import plan_motion
+    from flexlink.runtime.plan import plan_motion
     text = LINK.format(g=0.0, initial=0.0, extra="[optimize.ipopt]\nmax_cpu_time = 1e-9")
     sc, spec = _spec(text)
     assert spec.ipopt == {"max_cpu_time": 1e-9}

@@ -1,4 +1,4 @@
-"""Radau IIA orthogonal collocation for ``flexlink optimize`` on stiff arms.
+"""Radau IIA orthogonal collocation: the planner's transcription for stiff arms (``flexlink optimize``).
 
 Why: with two modes per link the fastest joints-free mode of the ch2 Example 3 arm is near 466 Hz.
 Explicit RK4 must keep ``h |lambda|`` small for that mode whether or not the move excites it (its
@@ -22,6 +22,8 @@ the dense interval blocks of multiple shooting.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 __all__ = [
@@ -34,6 +36,7 @@ __all__ = [
     "numerical_damping",
     "radau_matrices",
     "stability_modulus",
+    "state_scale",
 ]
 
 # The default element size (no ``collocation_h_omega`` in the scenario): the largest ``h omega`` (at most
@@ -46,7 +49,7 @@ DAMPING_BUDGET = 0.003
 MAX_H_OMEGA = 3.0
 
 
-def radau_matrices(d):
+def radau_matrices(d: int) -> tuple[np.ndarray, np.ndarray]:
     """``(tau, C)``: the Radau IIA points on (0, 1] (``tau[-1] = 1``) and ``C`` (``(d + 1) x d``),
     ``C[k, j]`` the derivative at ``tau_j`` of the Lagrange basis polynomial of node ``k`` of
     ``(0, tau_1 .. tau_d)``, so ``x'(tau_j) = sum_k C[k, j] x_k`` on the unit element."""
@@ -63,7 +66,7 @@ def radau_matrices(d):
     return tau, C
 
 
-def butcher_matrix(d):
+def butcher_matrix(d: int) -> np.ndarray:
     """``A`` (``d x d``): Radau IIA's Butcher matrix, ``A[j, k] = integral_0^tau_j l_k``, ``l_k`` the
     Lagrange basis polynomials of the points ``tau``; its last row is the weights ``b``."""
     tau, _ = radau_matrices(d)
@@ -75,7 +78,7 @@ def butcher_matrix(d):
     return A
 
 
-def stability_modulus(y, d):
+def stability_modulus(y: float, d: int) -> float:
     """``|R(i y)|``, Radau IIA's stability function on the imaginary axis (an undamped mode of
     frequency ``omega`` stepped with ``h omega = y``): ``R(z) = 1 + z b^T (I - z A)^-1 1``."""
     A = butcher_matrix(d)
@@ -84,13 +87,13 @@ def stability_modulus(y, d):
     return float(abs(R))
 
 
-def numerical_damping(omega_T, y, d):
+def numerical_damping(omega_T: float, y: float, d: int) -> float:
     """The fraction of an undamped mode's amplitude that Radau (``h omega = y``) removes over a move
     of ``omega T`` radians: ``(omega T / y) (1 - |R(i y)|)`` (first order; small values matter)."""
     return omega_T / y * (1.0 - stability_modulus(y, d))
 
 
-def element_h_omega(omega_T, d, budget=DAMPING_BUDGET, cap=MAX_H_OMEGA):
+def element_h_omega(omega_T: float, d: int, budget: float = DAMPING_BUDGET, cap: float = MAX_H_OMEGA) -> float:
     """The largest ``h omega <= cap`` whose total numerical damping over ``omega T`` radians is at
     most ``budget`` (bisection: the damping per radian grows like ``y^(2d - 1)``)."""
     if omega_T <= 0 or numerical_damping(omega_T, cap, d) <= budget:
@@ -105,7 +108,7 @@ def element_h_omega(omega_T, d, budget=DAMPING_BUDGET, cap=MAX_H_OMEGA):
     return lo
 
 
-def collocation_times(N, K, d, duration):
+def collocation_times(N: int, K: int, d: int, duration: float) -> np.ndarray:
     """The collocation times (``N K d``,): element by element, interval by interval."""
     tau, _ = radau_matrices(d)
     H = duration / N
@@ -114,7 +117,7 @@ def collocation_times(N, K, d, duration):
     return (starts[:, None] + tau[None, :] * he).ravel()
 
 
-def state_scale(A, nq, r):
+def state_scale(A: np.ndarray, nq: int, r: int) -> np.ndarray:
     """``S`` (``2 nq``,): 1 for the joint angles and every rate, ``omega_j = sqrt(|A[nq + j, j]|)`` for
     modal coordinate ``j`` (``A`` the state matrix linearised at rest).  The collocation states are
     ``S x``: a mode's amplitude times its frequency is of the size of its rate, so the collocation
@@ -126,11 +129,13 @@ def state_scale(A, nq, r):
     return S
 
 
-def build_radau(fx, X, U, Hk, N, K, d, nx, r, point=None, S=None):
+def build_radau(
+    fx: Any, X: Any, U: Any, Hk: Any, N: int, K: int, d: int, nx: int, r: int, point: Any = None, S: Any = None
+) -> tuple:
     """The collocation part of the NLP.
 
     ``fx(x, u)``: the state derivative (SX), or ``point`` (a compiled CasADi Function of ``(x, u)``,
-    ``optimize.point_function``) to call from an MX element instead; ``X`` (``nx x (N + 1)``), ``U`` (``r x (N + 1)``) the
+    ``plan.solve.point_function``) to call from an MX element instead; ``X`` (``nx x (N + 1)``), ``U`` (``r x (N + 1)``) the
     knot states and torques (MX); ``Hk`` the interval length (MX or float); ``S`` the state scale
     (``state_scale``).  Returns ``(Z, XS, continuity, defects)``: ``Z`` the scaled collocation
     states ``S x`` (MX symbol, ``nx x (N K d)``, the extra decision variables), ``XS`` the physical
