@@ -56,10 +56,10 @@ def _open(dt=1e-3, integrator="rk4", **sim):
 def test_open_loop_rk4_step_refused_just_beyond_the_margin_accepted_just_inside():
     from flexlink.runtime.app.guards import check_step_size
     from flexlink.runtime.app.scenario import ScenarioError
-    from flexlink.runtime.model.stability import RK4_MARGIN, fastest_rate
+    from flexlink.runtime.model.stability import RK4_MARGIN, fastest_linear_rate
 
     assert 2.0 <= RK4_MARGIN < RK4_REAL_AXIS  # a margin inside RK4's region, not beyond it
-    rate = fastest_rate(_open().arm)
+    rate = fastest_linear_rate(_open().arm)
     assert rate > 100.0  # the second mode of this link: the bound is dt ~ 1e-3 s, not a degenerate case
     assert check_step_size(_open(0.98 * RK4_MARGIN / rate)) == pytest.approx(rate, rel=1e-12)
     for factor in (1.02 * RK4_MARGIN, BEYOND_RK4, 10.0):
@@ -74,10 +74,10 @@ def test_open_loop_rk4_bound_is_what_keeps_the_run_finite():
     """Why the guard exists: the same arm integrated by RK4 a little beyond the bound (the check
     bypassed) grows without limit, and a little inside it stays bounded."""
     from flexlink.runtime.model.numeric import NumericModel
-    from flexlink.runtime.model.stability import fastest_rate
+    from flexlink.runtime.model.stability import fastest_linear_rate
 
     arm = _open().arm
-    rate = fastest_rate(arm)
+    rate = fastest_linear_rate(arm)
     nm = NumericModel(arm)
     nq = nm.nq
 
@@ -150,12 +150,12 @@ def test_closed_loop_redefinition_rk4_step_refused_up_front(monkeypatch):
     from flexlink.runtime.app.run import run_scenario
     from flexlink.runtime.app.scenario import ScenarioError
     from flexlink.runtime.control import redefinition
-    from flexlink.runtime.model.stability import RK4_MARGIN, fastest_rate
+    from flexlink.runtime.model.stability import RK4_MARGIN, fastest_linear_rate
 
     sc = _redefinition(5e-4)
     spec = controller_entry(sc.input).parse(sc.input, sc.arm)
     rate = check_redefinition_step(sc, spec["kp"], spec["kd"])
-    assert rate >= fastest_rate(sc.arm)  # the PD loop's poles count too
+    assert rate >= fastest_linear_rate(sc.arm)  # the PD loop's poles count too
     assert check_redefinition_step(_redefinition(0.98 * RK4_MARGIN / rate), spec["kp"], spec["kd"]) == pytest.approx(rate)
     for factor in (1.02 * RK4_MARGIN, BEYOND_RK4):
         with pytest.raises(ScenarioError, match=r"^simulation\.dt: the closed loop"):
@@ -173,9 +173,9 @@ def test_too_large_dt_exits_2_open_and_closed_loop(tmp_path, capsys):
     """Through the command line: a dt just beyond RK4's own boundary (not only a wild one) is exit 2
     naming simulation.dt, and nothing is written, open loop and both closed-loop families."""
     from flexlink.runtime.app.cli import main
-    from flexlink.runtime.model.stability import fastest_rate
+    from flexlink.runtime.model.stability import fastest_linear_rate
 
-    rate = fastest_rate(_open().arm)
+    rate = fastest_linear_rate(_open().arm)
     f = tmp_path / "open.toml"
     f.write_text(SMALL.replace("dt = 1e-3", f"dt = {BEYOND_RK4 / rate!r}"))
     g = tmp_path / "red.toml"
@@ -311,12 +311,12 @@ def test_load_checked_validates_the_controller_table(tmp_path):
 
 
 def test_fastest_rate_is_the_largest_eigenvalue_of_the_linear_model():
-    """``fastest_rate`` against the linear state space of the same arm at rest (no gravity: the two
+    """``fastest_linear_rate`` against the linear state space of the same arm at rest (no gravity: the two
     linearizations are the same matrix; the tolerance is the central difference's eps-relative error,
     ~1e-6 relative on D only, far inside 1e-6 on |s|)."""
     from flexlink.runtime.model.analysis import linear_state_space
     from flexlink.runtime.model.arm import Arm
-    from flexlink.runtime.model.stability import fastest_rate
+    from flexlink.runtime.model.stability import fastest_linear_rate
 
     sc = _open()
     raw = tomllib.loads(SMALL)
@@ -325,7 +325,7 @@ def test_fastest_rate_is_the_largest_eigenvalue_of_the_linear_model():
     for arm in (sc.arm, parse_scenario(raw, "d").arm):
         A, _, _ = linear_state_space(Arm(arm.links, 0.0, arm.hub_inertia, "linear"))
         ref = float(np.abs(np.linalg.eigvals(A)).max())
-        assert fastest_rate(arm) == pytest.approx(ref, rel=1e-6)
+        assert fastest_linear_rate(arm) == pytest.approx(ref, rel=1e-6)
 
 
 # --------------------------------------------------------------------------------- formula whitelist

@@ -14,7 +14,7 @@ import warnings
 import numpy as np
 
 from ..model.limits import check_range, check_size
-from ..model.stability import RK4_MARGIN, blowup_message, fastest_rate
+from ..model.stability import RK4_MARGIN, blowup_message, fastest_linear_rate
 from .controllers import controller_entry
 from .scenario import ScenarioError, load_scenario
 
@@ -22,7 +22,7 @@ __all__ = [
     "blowup_message",
     "check_redefinition_step",
     "check_step_size",
-    "fastest_rate",
+    "fastest_linear_rate",
     "load_checked",
     "validate_input",
 ]
@@ -71,7 +71,7 @@ def load_checked(path):
 def check_step_size(sc) -> float | None:
     """Refuse an RK4 step beyond the stability bound of the arm's fastest mode (open loop)."""
     s = sc.simulation
-    rate = fastest_rate(sc.arm, s.initial_q)
+    rate = fastest_linear_rate(sc.arm, s.initial_q)
     if s.integrator == "adaptive":
         # an explicit Dormand-Prince step is stability-limited to |s| h < ~3.3 on a stiff mode, so the
         # run needs at least t_final |s| / 3.3 steps whatever the tolerances: bound that up front
@@ -106,7 +106,7 @@ def check_redefinition_step(sc, kp: float, kd: float) -> float | None:
     with np.errstate(all="ignore"):
         poles = np.linalg.eigvals(closed_loop_matrix(A, B, kp, kd))
     poles = poles[np.isfinite(poles)]
-    rate = max(fastest_rate(sc.arm, s.initial_q), float(np.abs(poles).max()) if poles.size else 0.0)
+    rate = max(fastest_linear_rate(sc.arm, s.initial_q), float(np.abs(poles).max()) if poles.size else 0.0)
     if rate * s.dt > RK4_MARGIN:
         raise ScenarioError(
             f"simulation.dt: the closed loop (the arm's modes and the joint PD, kp = {kp:g}, kd = {kd:g}) reaches "

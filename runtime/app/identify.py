@@ -302,7 +302,7 @@ def identify(
     (per column), ``residual_rms_validation``, ``iterations``, ``status``, ``warnings``; ``identified``
     holds the raw scenario with the estimates written in.
     """
-    from ..model.stability import RK4_MARGIN, fastest_rate
+    from ..model.stability import RK4_MARGIN, fastest_linear_rate
 
     raw, name, sc = _raw_of(arm_or_scenario)
     params = parse_fit(list(fit) if not isinstance(fit, str) else [fit], raw)
@@ -327,7 +327,7 @@ def identify(
             )
     build = _builder(raw, params)
     arm0 = build([p.guess for p in params])
-    rate = fastest_rate(arm0, s.initial_q)
+    rate = fastest_linear_rate(arm0, s.initial_q)
     max_step = s.dt
     if rate * max_step > RK4_MARGIN:  # the first guess's fastest mode against the scenario's step
         max_step = 0.8 * RK4_MARGIN / rate

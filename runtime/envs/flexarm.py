@@ -21,7 +21,7 @@ import numpy as np
 from ..app.guards import load_checked, validate_input
 from ..app.scenario import Scenario, ScenarioError
 from ..backends.compiled import CompiledModel
-from ..model.stability import RK4_MARGIN, fastest_rate
+from ..model.stability import RK4_MARGIN, fastest_linear_rate
 
 __all__ = ["DEFAULT_WEIGHTS", "OBSERVATIONS", "TASKS", "FlexArmEnv", "FlexArmTask", "FlexArmVectorEnv"]
 
@@ -100,7 +100,7 @@ class FlexArmTask:
 
         # the step: RK4 substeps sized by the fastest mode, the same bound `simulate` checks up front
         q0 = np.zeros(self.nq) if sc.simulation.initial_q is None else np.asarray(sc.simulation.initial_q, float)
-        self.fastest = fastest_rate(arm, q0)
+        self.fastest = fastest_linear_rate(arm, q0)
         need = max(1, math.ceil(self.control_period * self.fastest / RK4_MARGIN - 1e-12))
         if substeps is None:
             self.substeps = need

@@ -12,7 +12,7 @@ __all__ = [
     "RANGE_RULE",
     "RK4_MARGIN",
     "blowup_message",
-    "fastest_rate",
+    "fastest_linear_rate",
     "range_violation",
     "state_names",
     "tip_deflections",
@@ -29,11 +29,14 @@ RANGE_RULE = "a non-finite state, or a tip deflection larger than its link"
 RK4_MARGIN = 2.5
 
 
-def fastest_rate(arm, q0=None) -> float:
+def fastest_linear_rate(arm, q0=None) -> float:
     """The largest |s| (rad/s) of the arm linearized at ``q0`` at rest: ``M s^2 + D s + K``.
 
     ``D`` is the derivative of the bias at rest (joint damping and the Rayleigh modal damping; the
-    centrifugal terms are quadratic and drop out of the central difference).
+    centrifugal terms are quadratic and drop out of the central difference).  ``K`` is the numeric
+    model's structural stiffness ``Kq``.  This is the rate the step checks bound ``dt`` by; the
+    planner's ``plan.analysis.fastest_rate_at_equilibria`` is another quantity (the eigenvalues of
+    the generated state derivative linearised at static equilibria, holding torque included).
     """
     from scipy.linalg import eigvals
 
@@ -96,7 +99,7 @@ def blowup_message(arm, what: str, t_fail: float, dt: float, method: str, t_out=
     msg = f"the integration blew up at t = {t_fail:.6g} s ({what}{coords})"
     if method == "rk4":
         try:
-            rate = fastest_rate(arm)
+            rate = fastest_linear_rate(arm)
         except Exception:  # the message must not fail: the rate is a hint only
             rate = None
         if rate is not None and rate * dt < 1.0:
