@@ -72,7 +72,7 @@ def simulate(
         )
     raw = _plain(input if input is not None else {"type": "zero"})
     sc = Scenario(arm, parse_input(raw, arm), sim, name, {"input": raw})
-    notes = []
+    notes: list[str] = []
     run = run_scenario(sc, backend, say=notes.append)
     res = run.result
     res.message = "; ".join(notes + list(run.notes))

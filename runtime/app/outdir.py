@@ -133,7 +133,7 @@ def _interrupt_seen():
     import signal
     import threading
 
-    seen = []
+    seen: list[int] = []
     prev = signal.getsignal(signal.SIGINT) if threading.current_thread() is threading.main_thread() else None
     if not callable(prev):  # not the main thread, or SIGINT ignored / default: leave it alone
         yield seen

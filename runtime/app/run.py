@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -32,7 +33,7 @@ class Run:
     result: SimulationResult
     summary: dict
     kind: str  # "open_loop" or the controller's registry name
-    detail: object = None  # ControllerRun / RedefinitionRun for closed loops
+    detail: Any = None  # PrescribedResult / ControllerRun / RedefinitionRun for closed loops
     notes: list[str] = field(default_factory=list)
     plant: object = None  # the simulated Arm when it differs from the scenario's ([input.plant_factors])
 

@@ -386,7 +386,7 @@ def write_gif(
             f"{run['name']}   t = {t[k]:.3f} s   deflection x{magnification:g}   (rigid arm dashed)",
             fill=(20, 20, 20),
         )
-        images.append(im.convert("P", palette=Image.ADAPTIVE, colors=32))
+        images.append(im.convert("P", palette=Image.Palette.ADAPTIVE, colors=32))
     duration = round(1000 / fps)
     _atomic_file(
         out,

@@ -290,7 +290,7 @@ class ControllerRun:
     steps: int
     design: Design
     cpu_time_s: float = 0.0  # the loop's CPU time (this thread), beside its wall time
-    samples: object = None  # sampled-data runs: the controller's inputs and outputs (sampled.SampledLog)
+    samples: Any = None  # sampled-data runs: the controller's inputs and outputs (sampled.SampledLog)
 
 
 def run_controller(

@@ -106,6 +106,6 @@ def variable_bounds(
     lbw = [lbX.ravel(order="F"), lbU.ravel(order="F")]
     ubw = [ubX.ravel(order="F"), ubU.ravel(order="F")]
     if minimum_time:
-        lbw.append([spec.min_duration])
-        ubw.append([spec.max_duration])
+        lbw.append(np.array([spec.min_duration], float))
+        ubw.append(np.array([spec.max_duration], float))
     return Bounds(lbw, ubw, x0, lim)

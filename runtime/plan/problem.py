@@ -166,6 +166,7 @@ def choose_discretisation(spec: PlanSpec, omega: float, say: Callable[[str], Non
     an ``InputError`` (the same bound as ``simulate``'s step check)."""
     N = spec.intervals
     T_max = spec.max_duration if spec.objective == "time" else spec.duration
+    assert T_max is not None  # parse_optimize requires max_duration (time) or duration (effort)
     if spec.substeps is not None:
         m = spec.substeps
     else:

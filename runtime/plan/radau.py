@@ -147,10 +147,13 @@ def build_radau(
     tau, C = radau_matrices(d)
     S = np.ones(nx) if S is None else np.asarray(S, float)
     Sd = ca.DM(S)
-    x0 = ca.SX.sym("x0", nx)
-    Zs = ca.SX.sym("Z", nx, d)
-    u0, u1 = ca.SX.sym("u0", r), ca.SX.sym("u1", r)
-    s0, H = ca.SX.sym("s0"), ca.SX.sym("H")
+    # SX symbols for an inline element, MX ones (below) for calls to a compiled point function
+    x0: Any = ca.SX.sym("x0", nx)
+    Zs: Any = ca.SX.sym("Z", nx, d)
+    u0: Any = ca.SX.sym("u0", r)
+    u1: Any = ca.SX.sym("u1", r)
+    s0: Any = ca.SX.sym("s0")
+    H: Any = ca.SX.sym("H")
     if point is not None:
         # compiled oracle: only the state derivative at ONE point (and the derivatives CasADi takes
         # of it) goes to C; the element is an MX graph of calls to it.  Compiling the whole element

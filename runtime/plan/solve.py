@@ -92,7 +92,7 @@ def plan_motion(arm: Any, spec: PlanSpec, progress: bool = True, say: Callable[[
     from ..backends.build import CompilerNotFound
 
     say_ = say or (lambda m: None)
-    jit_dir = [None]
+    jit_dir: list[str | None] = [None]
 
     def make_dir():
         jit_dir[0] = tempfile.mkdtemp(prefix="flexlink_jit_")  # CasADi writes sources and objects here
@@ -210,7 +210,7 @@ def _transcribe(ca, arm, spec, disc, fns, fx, p, shoot, point_opts, compile_c, e
 
 def _solver_options(spec: PlanSpec, disc: Discretisation, hessian: str, progress: bool) -> dict:
     """ipopt's options: the planner's defaults, then the scenario's own (allowlisted when parsed)."""
-    opts = {
+    opts: dict[str, Any] = {
         "ipopt.max_iter": spec.max_iter,
         "ipopt.tol": spec.tolerance,
         "ipopt.print_level": 5 if progress else 0,

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -49,7 +49,7 @@ def start_duration(
     warm = None
     if disc.method == "radau" and minimum_time and spec.substeps is None and disc.N * disc.m <= RK4_MAX_SUBSTEPS:
         say("minimum time on Radau: first RK4 shooting of the same problem, as the start")
-        warm = solve(replace(spec, transcription="rk4", hessian="auto"))
+        warm = solve(replace(cast(Any, spec), transcription="rk4", hessian="auto"))  # a dataclass at run time
         if warm.success:
             T0 = float(warm.duration)
         else:
@@ -116,5 +116,6 @@ def initial_guess(
     if minimum_time:
         w0.append([T0])
     if Zg is not None:
+        assert Sx is not None  # collocation states come with their scale
         w0.append((Zg * Sx[:, None]).ravel(order="F"))
     return w0
