@@ -1,6 +1,6 @@
-"""The documentation: it builds without warnings, its scenario reference lists every key the parser
-accepts, it stands on its own, and the template scenario of ``flexlink init`` runs."""
-import ast
+"""The documentation: it builds without warnings, its scenario reference is the rendering of the
+schema the parser validates against, it stands on its own, and the template scenario of
+``flexlink init`` runs."""
 import importlib.util
 import json
 import re
@@ -26,63 +26,49 @@ def test_mkdocs_build_strict(tmp_path):
     assert "run_scenario" in api and "SimulationResult" in api  # the reference was generated
 
 
-def _sections(text):
-    """``{heading: set of keys in the first column of its tables}``, and the headings in order."""
-    out, order, current = {}, [], None
-    for line in text.splitlines():
-        m = re.match(r"#+\s+(.*)", line)
-        if m:
-            current = m.group(1).strip()
-            order.append(current)
-            out.setdefault(current, set())
-            continue
-        m = re.match(r"\|\s*`([A-Za-z_][A-Za-z0-9_]*)`\s*\|", line)
-        if m and current is not None:
-            out[current].add(m.group(1))
-    return out, order
-
-
-def _controller_keys():
-    """Every key the controller parsers accept: the string-set literals of controllers.py (the
-    ``allowed`` sets and the ``_check_keys`` arguments)."""
-    tree = ast.parse((ROOT / "runtime" / "app" / "controllers.py").read_text())
-    keys = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Set) and node.elts and all(
-                isinstance(e, ast.Constant) and isinstance(e.value, str) for e in node.elts):
-            keys |= {e.value for e in node.elts}
-    return keys
-
-
-def missing_keys(text):
-    from flexlink.runtime.app.scenario import ARM_KEYS, INPUT_KEYS, LINK_KEYS, SIM_KEYS, TOP_KEYS
-    sections, order = _sections(text)
-    expect = {"Top level": TOP_KEYS, "`[arm]`": ARM_KEYS, "`[[arm.link]]`": LINK_KEYS,
-              "`[simulation]`": SIM_KEYS}
-    expect.update({f'`type = "{kind}"`': keys for kind, keys in INPUT_KEYS.items() if keys is not None})
-    from flexlink.runtime.app.optimize import OPT_KEYS
-    expect["`[optimize]`: motion planning (`flexlink optimize`)"] = OPT_KEYS
-    missing = [f"{heading}: {key}" for heading, keys in expect.items()
-               for key in sorted(keys - sections.get(heading, set()))]
-    closed = [h for h in order if h.startswith("`[input]`: closed loop")]
-    if not closed:
-        return missing + ["no closed-loop section"]
-    tail = set().union(*(sections[h] for h in order[order.index(closed[0]):]))
-    missing += [f"closed loop: {k}" for k in sorted(_controller_keys() - tail)]
-    return missing
-
-
-def test_every_scenario_key_is_in_the_reference():
+def test_reference_tables_are_the_schema_rendering():
+    """Every table of docs/scenario.md is the rendering of the schema the parsers validate against
+    (keys, types, ranges, units, defaults and meanings); refresh with
+    ``python -m flexlink.runtime.app.schema --write-docs``."""
+    from flexlink.runtime.app.schema import render_docs
     text = (DOCS / "scenario.md").read_text()
-    assert len(_controller_keys()) > 30  # the AST walk found the controller parsers' key sets
-    assert missing_keys(text) == []
+    assert render_docs(text) == text, "docs/scenario.md is stale: python -m flexlink.runtime.app.schema --write-docs"
 
 
-def test_key_check_sees_a_missing_key():
-    text = (DOCS / "scenario.md").read_text().replace("| `switch` |", "| switch |")
-    assert '`type = "bang_bang"`: switch' in missing_keys(text)
-    text = (DOCS / "scenario.md").read_text().replace("| `c_fast` |", "| c_fast |")
-    assert "closed loop: c_fast" in missing_keys(text)
+def test_every_schema_table_is_in_the_reference():
+    """Each table the parsers use (every ``Table`` of schema/tables.py, and the sub-tables they hold)
+    is marked in the page exactly once, and only those."""
+    from flexlink.runtime.app.schema import DOC_TABLES, Table
+    from flexlink.runtime.app.schema import tables as T
+    from flexlink.runtime.app.schema.docs import markers
+    text = (DOCS / "scenario.md").read_text()
+    assert sorted(markers(text)) == sorted(DOC_TABLES), "a marker is missing, repeated or unknown"
+    declared, todo = [], [v for v in vars(T).values() if isinstance(v, Table)]
+    while todo:
+        t = todo.pop()
+        if not any(t is d for d in declared):
+            declared.append(t)
+            todo += [k.table for k in t.all_keys() if k.table is not None] + ([t.base] if t.base else [])
+    rendered = list(DOC_TABLES.values())
+    assert [t.name for t in declared if not any(t is r for r in rendered)] == []
+    assert len(declared) == len(rendered) > 20
+
+
+def test_a_stale_reference_row_is_caught():
+    """The comparison sees a default, a range and a key changed by hand in the page."""
+    from flexlink.runtime.app.schema import render_docs
+    text = (DOCS / "scenario.md").read_text()
+    for old, new in (("| `dt` | number > 0 | s | `1e-3` |", "| `dt` | number > 0 | s | `1e-4` |"),
+                     ("| `c_fast` | number > 0 |", "| `c_fast` | number ≥ 0 |"),
+                     ("| `switch` |", "| `swtch` |")):
+        assert old in text, old
+        edited = text.replace(old, new, 1)
+        assert render_docs(edited) != edited, new
+
+
+def test_write_docs_command_checks_the_page():
+    from flexlink.runtime.app.schema.__main__ import main
+    assert main(["--check"]) == 0
 
 
 def test_docs_and_api_docstrings_stand_alone():

@@ -192,18 +192,20 @@ def test_every_allowed_ipopt_option_at_its_range_ends_is_accepted_by_ipopt():
     """The allowlist's ranges are ipopt's: each option at the closed ends of its range (or a value
     inside an open end) is taken by ipopt itself, on a one-variable problem."""
     import casadi as ca
-    from flexlink.runtime.app.optimize import IPOPT_OPTIONS, _ipopt_options
+    from flexlink.runtime.app.schema import validate
+    from flexlink.runtime.app.schema.tables import IPOPT
     x = ca.SX.sym("x")
-    for key, kind in IPOPT_OPTIONS.items():
-        if isinstance(kind[0], str):
-            values = list(kind)
+    for option in IPOPT.keys:
+        key = option.name
+        if option.choices:
+            values = list(option.choices)
         else:
-            typ, lo, hi, lo_open, hi_open = kind
-            a = lo if not lo_open else (lo + 1e-3 if typ is float else lo + 1)
-            b = hi if not hi_open and np.isfinite(hi) else a * 10 + 1
+            typ, lo, hi = (float if option.kind == "number" else int), option.low, option.high
+            a = lo if not option.low_open else (lo + 1e-3 if typ is float else lo + 1)
+            b = hi if not option.high_open and np.isfinite(hi) else a * 10 + 1
             values = [typ(a), typ(b)]
         for v in values:
-            opts = {f"ipopt.{k}": w for k, w in _ipopt_options({key: v}).items()}
+            opts = {f"ipopt.{k}": w for k, w in validate(IPOPT, {key: v}, "optimize.ipopt").items()}
             opts.update({"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"})
             solver = ca.nlpsol("s", "ipopt", {"x": x, "f": (x - 1) ** 2}, opts)
             solver(x0=0.0)

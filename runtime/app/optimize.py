@@ -59,7 +59,9 @@ from pathlib import Path
 import numpy as np
 
 from ..model.parameters import parameter_vector
-from .scenario import ScenarioError, _check_keys, _num, _vec
+from .scenario import ScenarioError
+from .schema import check_table, validate
+from .schema import tables as T
 
 __all__ = [
     "EXACT_HESSIAN_MAX_SUBSTEPS",
@@ -72,50 +74,6 @@ __all__ = [
     "run_optimize",
 ]
 
-OPT_KEYS = {
-    "objective",
-    "final",
-    "initial",
-    "duration",
-    "intervals",
-    "torque_limit",
-    "torque_rate_limit",
-    "deflection_limit",
-    "end_effector_path_tolerance",
-    "substeps",
-    "rk4_h_omega",
-    "hessian",
-    "compile",
-    "coast_time",
-    "max_iter",
-    "tolerance",
-    "min_duration",
-    "max_duration",
-    "time_effort_weight",
-    "transcription",
-    "collocation_degree",
-    "collocation_h_omega",
-    "elements",
-    "ipopt",
-}
-# [optimize.ipopt]: ipopt options a scenario may set, with their types and ipopt's own ranges (an
-# allowlist: nothing that names a file or a library, and only plain values; anything else, or a value
-# ipopt would reject, is one line and exit 2).  Numbers: (kind, low, high, low_open, high_open).
-_INT_MAX = 2**31 - 1
-IPOPT_OPTIONS = {
-    "mu_strategy": ("adaptive", "monotone"),
-    "nlp_scaling_method": ("gradient-based", "none"),
-    "mu_init": (float, 0.0, math.inf, True, True),
-    "mumps_pivtol": (float, 0.0, 1.0, False, False),
-    "acceptable_tol": (float, 0.0, math.inf, True, True),
-    "acceptable_iter": (int, 0, _INT_MAX, False, False),
-    "max_cpu_time": (float, 0.0, math.inf, True, True),
-    "bound_push": (float, 0.0, math.inf, True, True),
-    "bound_frac": (float, 0.0, 0.5, True, False),
-    "constr_viol_tol": (float, 0.0, math.inf, True, True),
-    "dual_inf_tol": (float, 0.0, math.inf, True, True),
-    "limited_memory_max_history": (int, 0, _INT_MAX, False, False),
-}
 EXACT_HESSIAN_MAX_SUBSTEPS = 4000  # exact measured to 2040 sub-steps (22 iterations); above, L-BFGS (memory)
 # transcription = "auto": RK4 multiple shooting up to this many sub-steps in all (the 1-mode arms:
 # 2040 on ch2 Ex3), Radau collocation above (the 2-mode ch2 Ex3 arm needs 5860 RK4 sub-steps)
@@ -160,115 +118,20 @@ class OptimizeSpec:
     ipopt: dict[str, object] = field(default_factory=dict)
 
 
-def _ipopt_options(raw) -> dict[str, object]:
-    if not isinstance(raw, dict):
-        raise ScenarioError(f"optimize.ipopt: must be a table of ipopt options, got {type(raw).__name__}")
-    out = {}
-    for key, v in raw.items():
-        where = f"optimize.ipopt.{key}"
-        kind = IPOPT_OPTIONS.get(key)
-        if kind is None:
-            raise ScenarioError(
-                f"{where}: not an option a scenario may set (allowed: {', '.join(sorted(IPOPT_OPTIONS))})"
-            )
-        if isinstance(kind[0], str):
-            out[key] = _choice(where, v, kind)
-            continue
-        typ, lo, hi, lo_open, hi_open = kind
-        if typ is int:
-            if isinstance(v, bool) or not isinstance(v, int):
-                raise ScenarioError(f"{where}: must be a whole number, got {v!r}")
-        else:
-            v = _num(where, v)
-        if v < lo or v > hi or (lo_open and v == lo) or (hi_open and v == hi):
-            raise ScenarioError(
-                f"{where}: must be in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}, got {v:g}"
-            )
-        out[key] = v
-    return out
-
-
-def _int(where, v, lo=1):
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-        raise ScenarioError(f"{where}: must be a whole number >= {lo}, got {v!r}")
-    return v
-
-
-def _choice(where, v, allowed):
-    if v not in allowed:
-        raise ScenarioError(f"{where}: must be one of {', '.join(repr(a) for a in allowed)}, got {v!r}")
-    return v
-
-
-def _positive_vec(where, v, r):
-    out = _vec(where, v, r)
-    bad = np.flatnonzero(out <= 0)
-    if bad.size:
-        raise ScenarioError(f"{where}[{bad[0] + 1}]: must be > 0, got {out[bad[0]]:g}")
-    return out
-
-
 def parse_optimize(raw, arm) -> OptimizeSpec:
-    """The ``[optimize]`` table, validated; errors name the field (``ScenarioError``)."""
+    """The ``[optimize]`` table, validated against ``schema.tables.OPTIMIZE``; errors name the field
+    (``ScenarioError``)."""
     if raw is None:
         raise ScenarioError("optimize: missing [optimize] table")
-    _check_keys("optimize", raw, OPT_KEYS)
-    r = arm.r
+    check_table(T.OPTIMIZE, raw, "optimize")
     if arm.model != "nonlinear":
         raise ScenarioError(f"arm.model: optimize plans on the nonlinear model, got {arm.model!r}")
-    for key in ("objective", "final", "duration", "intervals", "torque_limit"):
-        if key not in raw:
-            raise ScenarioError(f"optimize.{key}: missing")
-    s = OptimizeSpec(
-        objective=_choice("optimize.objective", raw["objective"], ("effort", "time")),
-        final=_vec("optimize.final", raw["final"], r),
-        initial=_vec("optimize.initial", raw.get("initial", [0.0] * r), r),
-        duration=_num("optimize.duration", raw["duration"], positive=True),
-        intervals=_int("optimize.intervals", raw["intervals"], 2),
-        torque_limit=_positive_vec("optimize.torque_limit", raw["torque_limit"], r),
-    )
-    if "torque_rate_limit" in raw:
-        s.torque_rate_limit = _positive_vec("optimize.torque_rate_limit", raw["torque_rate_limit"], r)
-    if "deflection_limit" in raw:
-        s.deflection_limit = _positive_vec("optimize.deflection_limit", raw["deflection_limit"], r)
-    if "end_effector_path_tolerance" in raw:
-        s.end_effector_path_tolerance = _num(
-            "optimize.end_effector_path_tolerance", raw["end_effector_path_tolerance"], positive=True
-        )
-    if "substeps" in raw:
-        s.substeps = _int("optimize.substeps", raw["substeps"], 1)
-    if "rk4_h_omega" in raw:
-        s.rk4_h_omega = _num("optimize.rk4_h_omega", raw["rk4_h_omega"], positive=True)
-        if s.rk4_h_omega >= 2.8:
-            raise ScenarioError(f"optimize.rk4_h_omega: must be < 2.8 (RK4's stability limit), got {s.rk4_h_omega:g}")
-    s.hessian = _choice("optimize.hessian", raw.get("hessian", "auto"), ("auto", "exact", "limited-memory"))
-    s.compile = _choice("optimize.compile", raw.get("compile", "auto"), ("auto", "c", "none"))
-    if "coast_time" in raw:
-        s.coast_time = _num("optimize.coast_time", raw["coast_time"], positive=True)
-    if "max_iter" in raw:
-        s.max_iter = _int("optimize.max_iter", raw["max_iter"], 1)
-    if "tolerance" in raw:
-        s.tolerance = _num("optimize.tolerance", raw["tolerance"], positive=True)
-    for key in ("min_duration", "max_duration"):
-        if key in raw:
-            if s.objective != "time":
+    v = validate(T.OPTIMIZE, raw, "optimize", {"r": arm.r})
+    if v["objective"] != "time":
+        for key in ("min_duration", "max_duration", "time_effort_weight"):
+            if key in raw:
                 raise ScenarioError(f"optimize.{key}: only with objective = 'time'")
-            setattr(s, key, _num(f"optimize.{key}", raw[key], positive=True))
-    if "time_effort_weight" in raw:
-        if s.objective != "time":
-            raise ScenarioError("optimize.time_effort_weight: only with objective = 'time'")
-        s.time_effort_weight = _num("optimize.time_effort_weight", raw["time_effort_weight"], nonneg=True)
-    s.transcription = _choice("optimize.transcription", raw.get("transcription", "auto"), ("auto", "rk4", "radau"))
-    if "collocation_degree" in raw:
-        s.collocation_degree = _int("optimize.collocation_degree", raw["collocation_degree"], 1)
-        if s.collocation_degree > 9:
-            raise ScenarioError(f"optimize.collocation_degree: must be <= 9, got {s.collocation_degree}")
-    if "collocation_h_omega" in raw:
-        s.collocation_h_omega = _num("optimize.collocation_h_omega", raw["collocation_h_omega"], positive=True)
-    if "elements" in raw:
-        s.elements = _int("optimize.elements", raw["elements"], 1)
-    if "ipopt" in raw:
-        s.ipopt = _ipopt_options(raw["ipopt"])
+    s = OptimizeSpec(**v)
     _check_counts(s)
     if s.objective == "time":
         s.min_duration = s.min_duration or 0.1 * s.duration
