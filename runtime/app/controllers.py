@@ -232,7 +232,7 @@ CONTROLLERS: dict[str, Controller] = {
 def controller_entry(raw_input: dict) -> Controller:
     """The registry entry ``input.controller`` names (one-line error listing the available ones)."""
     kind = raw_input.get("controller")
-    if kind in CONTROLLERS:
+    if isinstance(kind, str) and kind in CONTROLLERS:
         return CONTROLLERS[kind]
     names = ", ".join(repr(k) for k in CONTROLLERS)
     if kind == "pd":

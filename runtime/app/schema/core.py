@@ -298,8 +298,8 @@ def validate(table: Table, raw: Any, where: str, ctx: Mapping[str, Any] | None =
             v = check_value(here, key, raw[key.name], ctx)
             if key.limit:
                 limits.check_range(here, key.limit, v)
-            if key.size and key.kind != "tables":
-                limits.check_size(here, key.size, v)
+            if key.size and key.kind != "tables":  # a list is limited by its length
+                limits.check_size(here, key.size, len(v) if isinstance(v, (list, np.ndarray)) else v)
             out[key.name] = v
         elif key.default is REQUIRED:
             raise ScenarioError(f"{here}: {key.missing}")
