@@ -13,7 +13,7 @@ import warnings
 
 import numpy as np
 
-from ..model.limits import check_range, check_size
+from ..model.limits import check_size
 from ..model.stability import RK4_MARGIN, blowup_message, fastest_rate
 from .controllers import controller_entry
 from .scenario import ScenarioError, load_scenario
@@ -36,10 +36,6 @@ def validate_input(sc):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # parse only: simulate repeats the parse and shows the warnings
         spec = entry.parse(sc.input, sc.arm)
-    if entry.family == "manifold":
-        check_size("input.fast.schedule_points", "schedule_points", spec.schedule_points)
-        check_range("input.fast.q_weight", "q_weight", spec.q_weight)
-        check_range("input.fast.r_weight", "r_weight", spec.r_weight)
     Ts = spec.sample_time if entry.family == "manifold" else spec.get("sample_time")
     if Ts is not None:  # the sampled-data loop: Ts a whole number of plant steps
         from ..control.errors import DesignError

@@ -447,6 +447,7 @@ IMC_FAST = Table(
             low=0,
             low_open=True,
             single=True,
+            limit="q_weight",
         ),
         Key(
             "r_weight",
@@ -456,6 +457,7 @@ IMC_FAST = Table(
             low=0,
             low_open=True,
             single=True,
+            limit="r_weight",
         ),
         Key(
             "poles",
@@ -516,6 +518,7 @@ IMC_FAST = Table(
             "number of design points in the range (gains interpolated between)",
             doc_default="`14` for a range, `1` for a point",
             low=1,
+            size="schedule_points",
         ),
         Key(
             "actuators",
