@@ -15,7 +15,7 @@ import numpy as np
 
 from ..control.imc import ControllerSpec
 from ..model.trajectories import PiecewiseAcceleration, PolynomialPath
-from .scenario import ScenarioError
+from .scenario import ScenarioError, arm_sizes
 from .schema import check_table, polynomial_order, validate
 from .schema import tables as T
 
@@ -29,17 +29,13 @@ __all__ = [
 ]
 
 
-def _context(arm) -> dict[str, int]:
-    return {"r": arm.r, "nq": arm.nq, "nL": arm.nq - arm.r, "modes": arm.links[0].modes}
-
-
 def parse_controller_input(raw: dict, arm) -> ControllerSpec:
     """``[input] type = "controller"`` with ``controller = "imc" | "rlc"`` (its keys: ``schema.tables.IMC``)."""
     r, nL = arm.r, arm.nq - arm.r
     check_table(T.IMC, raw, "input")
     if sum(arm.modes) == 0:
         raise ScenarioError("arm.link: the integral-manifold controllers need at least one flexible link")
-    v = validate(T.IMC, raw, "input", _context(arm))
+    v = validate(T.IMC, raw, "input", arm_sizes(arm))
     tr, fast = v["trajectory"], v["fast"]
     if tr["kind"] < 9:
         warnings.warn(
@@ -152,7 +148,7 @@ def parse_redefinition_input(raw: dict, arm) -> dict:
         raise ScenarioError(f"input.controller: output_redefinition is for a single link; this arm has {arm.r} links")
     if arm.links[0].modes < 1:
         raise ScenarioError("arm.link[1].modes: the output redefinition needs at least one flexible mode")
-    v = validate(T.REDEFINITION, raw, "input", _context(arm))
+    v = validate(T.REDEFINITION, raw, "input", arm_sizes(arm))
     path = parse_trajectory(v["trajectory"])
     red = v["redefinition"]
     if not red["c_fast"] < red["c_slow"] <= 1.0:

@@ -59,7 +59,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model.parameters import parameter_vector
-from .scenario import ScenarioError
+from .scenario import ScenarioError, arm_sizes
 from .schema import check_table, validate
 from .schema import tables as T
 
@@ -126,7 +126,7 @@ def parse_optimize(raw, arm) -> OptimizeSpec:
     check_table(T.OPTIMIZE, raw, "optimize")
     if arm.model != "nonlinear":
         raise ScenarioError(f"arm.model: optimize plans on the nonlinear model, got {arm.model!r}")
-    v = validate(T.OPTIMIZE, raw, "optimize", {"r": arm.r})
+    v = validate(T.OPTIMIZE, raw, "optimize", arm_sizes(arm))
     if v["objective"] != "time":
         for key in ("min_duration", "max_duration", "time_effort_weight"):
             if key in raw:

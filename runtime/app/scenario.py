@@ -66,9 +66,10 @@ def parse_arm(raw: dict) -> Arm:
         raise ScenarioError(msg if msg.startswith("arm.") else f"arm.{msg}") from None
 
 
-def _context(arm: Arm) -> dict[str, int]:
-    """The sizes the schema's list lengths name: joints ``r``, coordinates ``nq``, modes ``nL``."""
-    return {"r": arm.r, "nq": arm.nq, "nL": arm.nq - arm.r}
+def arm_sizes(arm: Arm) -> dict[str, int]:
+    """The sizes the schema's lengths and defaults name: joints ``r``, coordinates ``nq``, modal
+    coordinates ``nL``, and ``modes``, the first link's modes."""
+    return {"r": arm.r, "nq": arm.nq, "nL": arm.nq - arm.r, "modes": arm.links[0].modes}
 
 
 def parse_input(raw: dict, arm: Arm) -> dict[str, Any]:
@@ -82,7 +83,7 @@ def parse_input(raw: dict, arm: Arm) -> dict[str, Any]:
         return {"type": kind, **raw}
     if kind == "prescribed_motion":
         return parse_prescribed_input(raw, arm)
-    out: dict[str, Any] = {"type": kind, **validate(T.INPUTS[kind], raw, "input", _context(arm))}
+    out: dict[str, Any] = {"type": kind, **validate(T.INPUTS[kind], raw, "input", arm_sizes(arm))}
     if kind == "bang_bang":
         if np.any(out["switch"] < 0) or np.any(out["stop"] < out["switch"]):
             raise ScenarioError("input.stop: each stop must be >= its switch time >= 0")
@@ -97,7 +98,7 @@ def parse_input(raw: dict, arm: Arm) -> dict[str, Any]:
 
 def parse_prescribed_input(raw: dict, arm) -> dict:
     """Validate an ``[input] type = "prescribed_motion"`` table (errors name the field)."""
-    v = validate(T.PRESCRIBED, raw, "input", _context(arm))
+    v = validate(T.PRESCRIBED, raw, "input", arm_sizes(arm))
     out = {"type": "prescribed_motion", "joint": v["joint"], "profile": v["profile"]}
     if v["profile"] == "spin_up":
         for key in ("omega", "ramp_time"):
@@ -126,7 +127,7 @@ def parse_prescribed_input(raw: dict, arm) -> dict:
 
 def parse_simulation(raw: dict, arm: Arm) -> Simulation:
     """The ``[simulation]`` table (its keys: ``schema.tables.SIMULATION``), with its size limits."""
-    s = Simulation(**validate(T.SIMULATION, raw, "simulation", _context(arm)))
+    s = Simulation(**validate(T.SIMULATION, raw, "simulation", arm_sizes(arm)))
     if s.dt > s.t_final:
         raise ScenarioError(f"simulation.dt: must not exceed t_final ({s.t_final:g}), got {s.dt:g}")
     check_simulation_size(s, arm)

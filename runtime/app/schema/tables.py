@@ -174,6 +174,7 @@ ARM = Table(
             default=REQUIRED,
             table=LINK,
             size="links",
+            missing="at least one [[arm.link]] table is needed",
         ),
         Key(
             "gravity",
