@@ -153,18 +153,9 @@ def number(where: str, v: Any) -> float:
 
 def _bounds(where: str, key: Key, v: float, ctx: Mapping[str, Any]) -> None:
     lo, hi = _size(key.low, ctx), _size(key.high, ctx)
-    if hi is not None and not math.isfinite(hi):
-        hi = None
     note = f" {key.bound_note}" if key.bound_note else ""
-    if lo is not None and hi is not None:
-        if v < lo or v > hi or (key.low_open and v == lo) or (key.high_open and v == hi):
-            raise ScenarioError(
-                f"{where}: must be in {'(' if key.low_open else '['}{lo:g}, {hi:g}"
-                f"{')' if key.high_open else ']'}{note}, got {v:g}"
-            )
-        return
     if lo is not None and (v < lo or (key.low_open and v == lo)):
-        raise ScenarioError(f"{where}: must be {'>' if key.low_open else '>='} {lo:g}{note}, got {v:g}")
+        raise ScenarioError(f"{where}: must be {'>' if key.low_open else '>='} {lo:g}, got {v:g}")
     if hi is not None and (v > hi or (key.high_open and v == hi)):
         raise ScenarioError(f"{where}: must be {'<' if key.high_open else '<='} {hi:g}{note}, got {v:g}")
 
@@ -212,7 +203,7 @@ def check_value(where: str, key: Key, v: Any, ctx: Mapping[str, Any]) -> Any:
     if kind == "number":
         if key.single and isinstance(v, list):
             if len(v) != 1:
-                raise ScenarioError(f"{where}: one value, got {len(v)} values")
+                raise ScenarioError(f"{where}: must be one number (or a list of one), got {len(v)} values")
             v = v[0]
         x = number(where, v)
         _bounds(where, key, x, ctx)
@@ -238,18 +229,18 @@ def check_value(where: str, key: Key, v: Any, ctx: Mapping[str, Any]) -> Any:
             raise ScenarioError(f"{where}: must be a list of lists of numbers, got {v!r}")
         rows = []
         for i, row in enumerate(v):
-            if not row:
+            if not row and key.length is None:
                 raise ScenarioError(f"{where}[{i + 1}]: must not be empty")
             rows.append(_numbers(f"{where}[{i + 1}]", key, row, ctx))
         return np.array(rows) if key.length is not None else [row.tolist() for row in rows]
     if kind == "wholes":
-        if not isinstance(v, list) or not v:
-            raise ScenarioError(f"{where}: must be a list of {KINDS['whole']}s, got {v!r}")
+        lo, hi = _size(key.low, ctx), _size(key.high, ctx)
+        what = f"joint numbers {lo}..{hi}" if isinstance(key.high, str) else f"whole numbers >= {lo}"
         try:
+            if not isinstance(v, list) or not v:
+                raise ScenarioError(where)
             return [_whole(where, key, x, ctx) for x in v]
         except ScenarioError:
-            lo, hi = _size(key.low, ctx), _size(key.high, ctx)
-            what = f"joint numbers {lo}..{hi}" if isinstance(key.high, str) else f"whole numbers >= {lo}"
             raise ScenarioError(f"{where}: a list of {what}, got {v!r}") from None
     if kind == "strings":
         if not isinstance(v, list):
