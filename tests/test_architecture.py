@@ -1,6 +1,7 @@
 """The layers of runtime/ import one way, and nothing imports in a circle.
 
-Layers, bottom to top: model < backends < sim < {control, verify, identify, plan} < app < envs. `codegen/` (the symbolic
+Layers, bottom to top: model < {schema, backends} < sim < {control, verify, identify, plan, studies} < app
+< envs. `codegen/` (the symbolic
 derivation) never imports `runtime/`. `control` and `verify` stand side by side and do not import each
 other: the verification layer holds independent oracles (the FE model, the numpy twin of the closed
 loop), which must not reuse the code they check. The package facade `runtime/__init__.py` and
@@ -10,22 +11,28 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-# envs (the Gymnasium environments) sits above app: an environment is built from a scenario file
-# validated as every command validates it (app.guards), and nothing below needs it.
-# identify (system identification) sits beside control and verify: it needs the model, the CasADi
-# backend and the build cache, and nothing of the controllers or the FE oracles; the CLI, the CSV
-# reader and the scenario paths that name its parameters are app's
-# plan (motion planning: the problem, its RK4 and Radau transcriptions, warm starts, the rigid baseline,
-# the replay) sits beside them too: it needs the model, the CasADi and compiled backends, and sim for
-# the replay through the plant, and nothing of the controllers; parsing [optimize] and writing the
-# outputs are app's
-LAYER = {"model": 0, "backends": 1, "sim": 2, "control": 3, "verify": 3, "identify": 3, "plan": 3, "app": 4, "envs": 5}
-
-# studies (grids and Monte Carlo of one scenario: dotted paths on plain dicts, the cases, their execution
-# on Dask, the result table) sits beside control, verify and identify, below app: it imports only the
-# model layer's limits, nothing that parses or runs a scenario (app passes it the functions that check
-# and run one case). Its own statement, so that another layer's key is added without touching this one.
-LAYER["studies"] = 3
+# Each layer's floor, and why it stands there:
+LAYER = {
+    "model": 0,  # arms, modes, the numeric model, limits: imports nothing of runtime/
+    # the scenario schema (each key's type, unit, default, range, meaning; one validator; the docs'
+    # tables): declarations over the model's dataclasses and limits, nothing that runs
+    "schema": 1,
+    "backends": 1,  # the generated models compiled (cffi) or on CasADi
+    "sim": 2,  # open-loop simulation on either backend
+    "control": 3,  # IMC / RLC, output redefinition, the exported controller
+    "verify": 3,  # independent oracles (FE, numpy twins): they must not reuse what they check
+    # identification: the model, the CasADi backend, the build cache; nothing of the controllers or the
+    # FE oracles (the CLI, the CSV reader and the scenario paths that name its parameters are app's)
+    "identify": 3,
+    # motion planning: the problem, its RK4 and Radau transcriptions, warm starts, the rigid baseline and
+    # the replay through the plant (sim); parsing [optimize] and writing the outputs are app's
+    "plan": 3,
+    # grids and Monte Carlo: dotted paths on plain dicts, the cases, their execution on Dask, the result
+    # table; app passes the functions that check and run one case
+    "studies": 3,
+    "app": 4,  # parsing, the commands, writing outputs and plots
+    "envs": 5,  # Gymnasium environments, built from a scenario file validated as every command does
+}
 
 
 def _module_name(path: Path) -> str:
@@ -93,7 +100,7 @@ def test_no_upward_or_sideways_imports():
             elif lm in LAYER and ld in LAYER:
                 if LAYER[ld] > LAYER[lm] or (LAYER[ld] == LAYER[lm] and ld != lm):
                     bad.append(f"{mod} ({lm}) -> {d} ({ld})")
-            elif lm in LAYER and ld is None and d.startswith("runtime"):
+            elif lm in LAYER and ld is None and d.startswith("flexlink.runtime"):
                 bad.append(f"{mod} ({lm}) -> {d} (the package facade is above every layer)")
     assert not bad, "imports against the layers:\n" + "\n".join(sorted(bad))
 

@@ -30,18 +30,18 @@ def test_mkdocs_build_strict(tmp_path):
 def test_reference_tables_are_the_schema_rendering():
     """Every table of docs/scenario.md is the rendering of the schema the parsers validate against
     (keys, types, ranges, units, defaults and meanings); refresh with
-    ``python -m flexlink.runtime.app.schema --write-docs``."""
-    from flexlink.runtime.app.schema import render_docs
+    ``python -m flexlink.runtime.schema --write-docs``."""
+    from flexlink.runtime.schema import render_docs
     text = (DOCS / "scenario.md").read_text()
-    assert render_docs(text) == text, "docs/scenario.md is stale: python -m flexlink.runtime.app.schema --write-docs"
+    assert render_docs(text) == text, "docs/scenario.md is stale: python -m flexlink.runtime.schema --write-docs"
 
 
 def test_every_schema_table_is_in_the_reference():
     """Each table the parsers use (every ``Table`` of schema/tables.py, and the sub-tables they hold)
     is marked in the page exactly once, and only those."""
-    from flexlink.runtime.app.schema import DOC_TABLES, Table
-    from flexlink.runtime.app.schema import tables as T
-    from flexlink.runtime.app.schema.docs import markers
+    from flexlink.runtime.schema import DOC_TABLES, Table
+    from flexlink.runtime.schema import tables as T
+    from flexlink.runtime.schema.docs import markers
     text = (DOCS / "scenario.md").read_text()
     assert sorted(markers(text)) == sorted(DOC_TABLES), "a marker is missing, repeated or unknown"
     declared, todo = [], [v for v in vars(T).values() if isinstance(v, Table)]
@@ -57,7 +57,7 @@ def test_every_schema_table_is_in_the_reference():
 
 def test_a_stale_reference_row_is_caught():
     """The comparison sees a default, a range and a key changed by hand in the page."""
-    from flexlink.runtime.app.schema import render_docs
+    from flexlink.runtime.schema import render_docs
     text = (DOCS / "scenario.md").read_text()
     for old, new in (("| `dt` | number > 0 | s | `1e-3` |", "| `dt` | number > 0 | s | `1e-4` |"),
                      ("| `c_fast` | number > 0 |", "| `c_fast` | number ≥ 0 |"),
@@ -68,7 +68,7 @@ def test_a_stale_reference_row_is_caught():
 
 
 def test_write_docs_command_checks_the_page():
-    from flexlink.runtime.app.schema.__main__ import main
+    from flexlink.runtime.schema.__main__ import main
     assert main(["--check"]) == 0
 
 

@@ -194,8 +194,8 @@ def test_every_allowed_ipopt_option_at_its_range_ends_is_accepted_by_ipopt():
     """The allowlist's ranges are ipopt's: each option at the closed ends of its range (or a value
     inside an open end) is taken by ipopt itself, on a one-variable problem."""
     import casadi as ca
-    from flexlink.runtime.app.schema import validate
-    from flexlink.runtime.app.schema.tables import IPOPT
+    from flexlink.runtime.schema import validate
+    from flexlink.runtime.schema.tables import IPOPT
     x = ca.SX.sym("x")
     for option in IPOPT.keys:
         key = option.name

@@ -1,4 +1,4 @@
-"""The scenario schema (runtime/app/schema): the validator's one-line messages, defaults and limits,
+"""The scenario schema (runtime/schema): the validator's one-line messages, defaults and limits,
 and that the parsers use the declared tables (an unknown key in any table lists exactly the keys
 the schema declares for it, which are the keys docs/scenario.md renders)."""
 import copy
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from flexlink.runtime.app.schema import ABSENT, REQUIRED, Key, ScenarioError, Table, validate
-from flexlink.runtime.app.schema import tables as T
+from flexlink.runtime.schema import ABSENT, REQUIRED, Key, ScenarioError, Table, validate
+from flexlink.runtime.schema import tables as T
 
 SCENARIOS = ROOT / "scenarios"
 

@@ -15,9 +15,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..model.trajectories import PiecewiseAcceleration, PolynomialPath
+from ..schema import check_table, polynomial_order, validate
+from ..schema import tables as T
 from .scenario import ScenarioError, arm_sizes
-from .schema import check_table, polynomial_order, validate
-from .schema import tables as T
 
 if TYPE_CHECKING:  # the control layer is imported only by a scenario whose input is a controller
     from ..control.imc import ControllerSpec
@@ -33,26 +33,11 @@ __all__ = [
 
 
 def parse_controller_input(raw: dict, arm) -> ControllerSpec:
-    """``[input] type = "controller"`` with ``controller = "imc" | "rlc"``."""
-    from ..control.imc import PLANT_FACTOR_KEYS, ControllerSpec
+    """``[input] type = "controller"`` with ``controller = "imc" | "rlc"`` (its keys: ``schema.tables.IMC``)."""
+    from ..control.imc import ControllerSpec
 
-    kind = raw.get("controller")
-    r = arm.r
-    allowed = {
-        "type",
-        "controller",
-        "trajectory",
-        "gains",
-        "fast",
-        "saturation",
-        "noise",
-        "plant_factors",
-        "sample_time",
-        "delay_samples",
-    }
-    bad = sorted(set(raw) - allowed)
-    if bad:
-        raise ScenarioError(f"input.{bad[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
+    r, nL = arm.r, arm.nq - arm.r
+    check_table(T.IMC, raw, "input")
     if sum(arm.modes) == 0:
         raise ScenarioError("arm.link: the integral-manifold controllers need at least one flexible link")
     v = validate(T.IMC, raw, "input", arm_sizes(arm))
@@ -163,6 +148,7 @@ def parse_trajectory(raw: dict):
 
 
 def parse_redefinition_input(raw: dict, arm) -> dict:
+    """``[input] controller = "output_redefinition"`` (its keys: ``schema.tables.REDEFINITION``)."""
     from ..control.imc import ControllerSpec
 
     if arm.r != 1:

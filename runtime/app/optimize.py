@@ -20,9 +20,9 @@ import numpy as np
 
 from ..plan import Plan, plan_motion, quintic_min_duration, residual_metrics
 from ..plan.replay import REPLAY_RTOL, replay, replay_rigid_quintic, replay_timing, torque_table
+from ..schema import check_table, validate
+from ..schema import tables as T
 from .scenario import ScenarioError, arm_sizes
-from .schema import check_table, validate
-from .schema import tables as T
 
 __all__ = [
     "OptimizeSpec",
@@ -30,7 +30,6 @@ __all__ = [
     "replay_scenario",
     "run_optimize",
 ]
-
 
 
 @dataclass

@@ -12,8 +12,8 @@ import numpy as np
 from ..model import limits
 from ..model.arm import Arm, Link
 from ..model.limits import InputError, LimitError
-from .schema import check_table, check_value, polynomial_order, validate
-from .schema import tables as T
+from ..schema import check_table, check_value, polynomial_order, validate
+from ..schema import tables as T
 
 __all__ = ["LimitError", "Scenario", "ScenarioError", "load_scenario", "parse_scenario", "polynomial_order"]
 

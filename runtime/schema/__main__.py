@@ -1,4 +1,4 @@
-"""``python -m flexlink.runtime.app.schema --write-docs``: re-render the reference tables of
+"""``python -m flexlink.runtime.schema --write-docs``: re-render the reference tables of
 docs/scenario.md from the schema (``--check``: exit 1 if the page is not up to date)."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from .docs import DOC_PAGE, render_docs
 
 def main(argv: list[str] | None = None) -> int:
     """Write (or check) the rendered tables of docs/scenario.md."""
-    p = argparse.ArgumentParser(prog="python -m flexlink.runtime.app.schema", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m flexlink.runtime.schema", description=__doc__)
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--write-docs", action="store_true", help="rewrite the tables of docs/scenario.md")
     g.add_argument("--check", action="store_true", help="exit 1 if docs/scenario.md is not the rendering")

@@ -8,13 +8,13 @@ import math
 import re
 from pathlib import Path
 
-from ...model.limits import RANGES
+from ..model.limits import RANGES
 from . import tables as T
 from .core import ABSENT, KINDS, REQUIRED, Key, Table
 
 __all__ = ["DOC_PAGE", "DOC_TABLES", "render_docs", "render_table"]
 
-DOC_PAGE = Path(__file__).resolve().parents[3] / "docs" / "scenario.md"
+DOC_PAGE = Path(__file__).resolve().parents[2] / "docs" / "scenario.md"  # a source checkout's docs/
 
 # marker name -> the table rendered there (only its own keys: a table's base has its own marker)
 DOC_TABLES: dict[str, Table] = {

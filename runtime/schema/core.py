@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from ...model import limits
-from ...model.limits import InputError as ScenarioError
+from ..model import limits
+from ..model.limits import InputError as ScenarioError
 
 __all__ = ["ABSENT", "REQUIRED", "Key", "ScenarioError", "Table", "check_table", "check_value", "number", "validate"]
 
