@@ -188,8 +188,14 @@ def test_cli_writes_summary_identified_toml_and_plot(tmp_path, clean, capsys):
     _write_csv(data, _noisy(clean, 5))
     _write_csv(val, _noisy(clean, 6))
     out = tmp_path / "fit"
+    arm = parse_scenario(RAW).arm
+    t = np.arange(int(2 * FS) + 1) / FS
+    fr = flexlink.simulate(arm, None, t[-1], dt=RAW["simulation"]["dt"], output_dt=1 / FS, backend="numeric",
+                           initial_q=[0.0, 2e-4, 5e-5])
+    free = tmp_path / "ring.csv"
+    _write_csv(free, {"t": t, "tau_1": 0 * t, "theta_1": fr.q[:, 0], "tip_w_1": (fr.q @ arm.tip_matrix().T)[:, 0]})
     code = main(["identify", str(sc), "--data", str(data), "--fit", "arm.link.1.EI", "--validate", str(val),
-                 "--noise", "theta_1=0.002", "--engine", "casadi", "--quiet", "--out", str(out)])
+                 "--noise", "theta_1=0.002", "--engine", "casadi", "--modal", str(free), "--quiet", "--out", str(out)])
     assert code == 0, capsys.readouterr().err
     s = json.loads((out / "summary.json").read_text())
     for key in ("estimates", "std_errors", "ci95", "correlation", "residual_rms", "residual_rms_validation",
@@ -204,6 +210,14 @@ def test_cli_writes_summary_identified_toml_and_plot(tmp_path, clean, capsys):
     assert ident.arm.links[0].EI == pytest.approx(s["estimates"]["arm.link.1.EI"], rel=1e-15)
     assert ident.arm.links[0].tip_mass == 0.3
     assert (out / "fit.png").stat().st_size > 1000
+    # ERA of the ring-down beside the fitted model: the fit's EI within ~0.4% (frequency ~0.2%), the
+    # record's RK4 at 2.5 ms lowers the 49 Hz mode by 0.3% and the 0.2 mm ring-down's nonlinearity
+    # adds ~1e-5: 1% bounds them all with a factor 2
+    modal = s["modal"]
+    assert modal["records"] == ["ring.csv"] and modal["order"] == 6
+    assert len(modal["era"]["frequencies_hz"]) == len(modal["model"]["frequencies_hz"]) == 2
+    for fe, fm in zip(modal["era"]["frequencies_hz"], modal["model"]["frequencies_hz"]):
+        assert abs(fe / fm - 1) < 0.01, modal
 
 
 @pytest.mark.parametrize("edit, needle", [
@@ -259,3 +273,93 @@ def test_fine_grid_splits_long_intervals_and_interpolates_the_torque_linearly():
     assert np.all(h <= 0.004 + 1e-15)
     for j in range(2):
         assert np.allclose(u[:, j], np.interp(nodes, t, tau[:, j]), rtol=0, atol=1e-14)
+
+
+def _clean_from(q0, qd0):
+    arm = parse_scenario(RAW).arm
+    t = np.arange(int(FS) + 1) / FS
+    tau = _torque(t)
+    res = flexlink.simulate(arm, {"type": "table", "t": t, "tau": tau[:, None]}, t[-1], dt=RAW["simulation"]["dt"],
+                            output_dt=1 / FS, backend="numeric", initial_q=q0, initial_qd=qd0)
+    return {"t": t, "tau_1": tau, "theta_1": res.q[:, 0], "tip_w_1": (res.q @ arm.tip_matrix().T)[:, 0]}
+
+
+@pytest.mark.slow
+def test_fit_initial_recovers_a_nonzero_initial_state():
+    """A record that starts at 0.1 rad with link 1's first mode deflected by 4 mm (and the scenario
+    saying 'at rest, straight'): with fit_initial="q" the joint angle, both modal coordinates and EI
+    are recovered inside their intervals.  (Held at the scenario's zero start, a record that also
+    started at 0.5 rad/s was fitted with EI = 4.6, interval 2.9 .. 7.2: the stiffness absorbs the
+    initial-state error.)"""
+    q0 = [0.1, 0.004, 0.0]
+    data = _noisy(_clean_from(q0, [0.0, 0.0, 0.0]), 11)
+    res = identify(_guess({"EI": 1.3}), data, ["arm.link.1.EI"], noise=NOISE, engine="casadi", fit_initial="q")
+    assert res.status == "converged", res.message
+    truth = {"arm.link.1.EI": 12.0, "initial_q.1": q0[0], "initial_q.2": q0[1], "initial_q.3": q0[2]}
+    assert set(res.estimates) == set(truth)
+    for p, v in truth.items():
+        lo, hi = res.ci95[p]
+        assert lo < v < hi, (p, v, lo, hi)
+    assert res.ci95["arm.link.1.EI"][1] / res.ci95["arm.link.1.EI"][0] < 1.05
+
+
+@pytest.mark.slow
+def test_profile_interval_ends_solve_the_likelihood_ratio_equation(clean):
+    """intervals="profile": at each end c of EI's interval the residual sum of squares (nothing else
+    to minimise over with one quantity), recomputed through a separate fit held at c, exceeds the
+    optimum's by q^2 s^2.  The ends are accepted at |z - q| < PROFILE_Z_TOL (z the root deviation), so
+    |z^2 - q^2| < PROFILE_Z_TOL (2 q + PROFILE_Z_TOL)."""
+    from scipy.stats import t as student
+
+    from flexlink.runtime.identify.fit import PROFILE_Z_TOL
+
+    data = _noisy(clean, 4)
+    res = identify(RAW, data, ["arm.link.1.EI"], noise=NOISE, engine="casadi", continuation=False,
+                   intervals="profile")
+    assert res.interval_method == "profile" and res.ci95_wald is not None
+    n = res.samples
+    rss_hat = res.s2 * (n - 1)
+    q = float(student.ppf(0.975, n - 1))
+    for end in res.ci95["arm.link.1.EI"]:
+        raw = copy.deepcopy(RAW)
+        raw["arm"]["link"][0]["EI"] = end
+        at = identify(raw, data, ["arm.link.1.tip_mass"], noise=NOISE, engine="casadi", continuation=False,
+                      max_iter=1)  # one evaluation: the residuals at the end, tip_mass unchanged
+        rss = at.s2 * (n - 1)
+        assert abs((rss - rss_hat) / res.s2 - q**2) < PROFILE_Z_TOL * (2 * q + PROFILE_Z_TOL)
+    # one well-determined quantity: the likelihood is nearly quadratic, the two intervals nearly equal
+    lo, hi = res.ci95["arm.link.1.EI"]
+    wlo, whi = res.ci95_wald["arm.link.1.EI"]
+    assert abs(lo / wlo - 1) < 0.1 * (whi / wlo - 1) and abs(hi / whi - 1) < 0.1 * (whi / wlo - 1)
+
+
+def test_era_finds_the_modes_of_the_model_that_made_the_record():
+    """ERA of a noise-free free-vibration record of the linear one-link model equals the modes of the
+    model's sampled dynamics: the RK4 map z = R(h s)^m (R RK4's polynomial, m steps of h per sample)
+    of the model's eigenvalues s.  The record is exactly y_n = C A^n x0, so only rounding separates
+    them: eps x ||H0|| / sigma_n ~ 2e-16 x 352 / 35.5 ~ 2e-15 in the realised A, times the
+    eigenvalues' condition (well separated modes, O(1)) over |log z| ~ omega dt ~ 0.6: ~1e-14
+    relative; 1e-9 leaves a factor 1e5.  (The nonlinear model differs from its linearisation at second
+    order in the amplitude: 1.6e-3 relative at 2 mm of tip deflection, 1.6e-5 at 0.2 mm.)"""
+    from flexlink.runtime.identify.modal import era, model_modes
+
+    raw = copy.deepcopy(RAW)
+    raw["arm"]["model"] = "linear"
+    arm = parse_scenario(raw).arm
+    mm = model_modes(arm)
+    assert mm.damping_ratios[0] == pytest.approx(0.02, rel=1e-6)  # the first free mode is link 1's first
+    t = np.arange(int(2 * FS) + 1) / FS
+    res = flexlink.simulate(arm, None, t[-1], dt=raw["simulation"]["dt"], output_dt=1 / FS, backend="numeric",
+                            initial_q=[0.0, 0.002, 0.0005])
+    y = np.stack([res.q[:, 0], (res.q @ arm.tip_matrix().T)[:, 0]], axis=1) / np.array([NOISE["theta_1"],
+                                                                                        NOISE["tip_w_1"]])
+    s = np.array([2 * np.pi * f * (-z + 1j * np.sqrt(1 - z * z)) for f, z in zip(mm.frequencies_hz, mm.damping_ratios)])
+    m = int(round(1 / FS / raw["simulation"]["dt"]))
+    hs = s / FS / m
+    sd = np.log((1 + hs + hs**2 / 2 + hs**3 / 6 + hs**4 / 24) ** m) * FS
+    est = era([y], 1 / FS, 2 * sum(arm.modes) + 2)
+    assert len(est.frequencies_hz) == 2, est
+    assert np.max(np.abs(np.array(est.frequencies_hz) / (np.abs(sd) / (2 * np.pi)) - 1)) < 1e-9
+    assert np.max(np.abs(np.array(est.damping_ratios) / (-sd.real / np.abs(sd)) - 1)) < 1e-9
+    # the RK4 map is not the model: at 2.5 ms steps the 49 Hz mode's frequency is 0.3% low
+    assert abs(np.abs(sd[1]) / (2 * np.pi) / mm.frequencies_hz[1] - 1) > 1e-3

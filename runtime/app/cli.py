@@ -458,6 +458,30 @@ def add_identify_parser(sub):
         choices=("auto", "c", "casadi"),
         help="sensitivities in generated C (auto: when a compiler is present) or CasADi's VM",
     )
+    y.add_argument(
+        "--fit-initial",
+        nargs="?",
+        const="all",
+        default=None,
+        choices=("q", "qd", "all"),
+        help="fit each record's initial state too: q, qd or all (default all)",
+    )
+    y.add_argument(
+        "--modal",
+        action="append",
+        default=None,
+        metavar="FILE.csv",
+        help="a free-vibration record: ERA frequencies and damping ratios beside the fitted model's (repeatable)",
+    )
+    y.add_argument(
+        "--modal-order", type=int, default=None, help="ERA realisation order (default: 2 per mode + 2 per joint)"
+    )
+    y.add_argument(
+        "--intervals",
+        default="wald",
+        choices=("wald", "profile"),
+        help="95%% intervals from the Gauss-Newton covariance (wald) or the likelihood ratio (profile)",
+    )
     y.add_argument("--max-iter", type=int, default=100, help="residual evaluations per stage (default 100)")
     y.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     y.add_argument("--out", required=True)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..identify.fit import Experiment, FitResult, Parameter
+from ..identify.fit import INTERVAL_METHODS, Experiment, FitResult, Parameter
 from ..identify.fit import fit as fit_records
 from ..identify.sensitivity import output_columns
 from .scenario import Scenario, ScenarioError, parse_arm
@@ -261,6 +261,86 @@ def _builder(raw: dict, params: Sequence[Parameter]) -> Callable:
     return build
 
 
+FIT_INITIAL = ("q", "qd", "all")
+
+
+def _initial_unknowns(what: str | None, exps: Sequence[Experiment], nq: int) -> list[Parameter]:
+    """The initial-state components ``what`` (``q``, ``qd``, ``all``) of every record as unknowns,
+    first guessed at the scenario's initial state."""
+    if what is None:
+        return []
+    if what not in FIT_INITIAL:
+        raise ScenarioError(f"--fit-initial: must be one of {', '.join(FIT_INITIAL)}, got {what!r}")
+    idx = {"q": range(nq), "qd": range(nq, 2 * nq), "all": range(2 * nq)}[what]
+    out = []
+    for ei, e in enumerate(exps):
+        prefix = f"{e.name}:" if len(exps) > 1 else ""
+        for i in idx:
+            name = f"initial_q.{i + 1}" if i < nq else f"initial_qd.{i - nq + 1}"
+            out.append(Parameter(prefix + name, float(e.x0[i]), False, state=(ei, i)))
+    return out
+
+
+def _modal_order(order: int | None, arm) -> int:
+    if order is None:
+        return 2 * sum(arm.modes) + 2 * arm.r
+    if int(order) != order or order < 2:
+        raise ScenarioError(f"--modal-order: must be a whole number >= 2, got {order}")
+    return int(order)
+
+
+def _free_part(e: Experiment, order: int) -> tuple[str, np.ndarray, float, list[str]]:
+    """``(name, samples (n, m), dt, columns)`` of a record after its last nonzero torque (the torque is
+    linear between samples: the vibration is free from the sample after it), uniformly sampled."""
+    nz = np.flatnonzero(np.any(e.tau != 0, axis=1))
+    start = int(nz[-1]) + 1 if nz.size else 0
+    t = e.t[start:]
+    cols = sorted(e.columns)
+    need = 3 * order + 3
+    if t.size < need:
+        raise ScenarioError(
+            f"--modal {e.name}: {t.size} samples after the last nonzero torque, need >= {need} "
+            f"(three per state of the order-{order} realisation)"
+        )
+    dt = np.diff(t)
+    if np.max(np.abs(dt / dt.mean() - 1)) > 1e-6:
+        raise ScenarioError(f"--modal {e.name}: the free part must be sampled uniformly (t steps differ)")
+    return e.name, np.stack([e.columns[c][start:] for c in cols], axis=1), float(dt.mean()), cols
+
+
+def _modal(parts, res: FitResult, arm, order: int) -> dict:
+    """ERA of the free-vibration parts (each column over its noise level: the fit's when the column was
+    fitted, else its own spread) beside the fitted model's modes."""
+    from ..identify.modal import era, model_modes
+
+    dts = {round(dt, 12) for _, _, dt, _ in parts}
+    colsets = {tuple(c) for _, _, _, c in parts}
+    if len(dts) > 1 or len(colsets) > 1:
+        raise ScenarioError("--modal: all free-vibration records need the same sample interval and columns")
+    cols = list(colsets.pop())
+    scale = np.array(
+        [
+            res.noise_sd.get(c) or float(np.std(np.concatenate([y[:, i] for _, y, _, _ in parts]))) or 1.0
+            for i, c in enumerate(cols)
+        ]
+    )
+    try:
+        est = era([y / scale for _, y, _, _ in parts], parts[0][2], order)
+    except ValueError as exc:
+        raise ScenarioError(f"--modal: {exc}") from None
+    mod = model_modes(arm)
+    return {
+        "method": "eigensystem realisation algorithm",
+        "records": [n for n, _, _, _ in parts],
+        "columns": cols,
+        "order": est.order,
+        "hankel_rows": est.rows,
+        "singular_values": est.singular_values,
+        "era": {"frequencies_hz": est.frequencies_hz, "damping_ratios": est.damping_ratios},
+        "model": {"frequencies_hz": mod.frequencies_hz, "damping_ratios": mod.damping_ratios},
+    }
+
+
 def _engine(engine: str, say) -> str:
     if engine not in ("auto", "c", "casadi"):
         raise ScenarioError(f"--engine: must be auto, c or casadi, got {engine!r}")
@@ -290,13 +370,24 @@ def identify(
     engine: str = "auto",
     max_iter: int = 100,
     continuation: bool = True,
+    intervals: str = "wald",
+    fit_initial: str | None = None,
+    modal=None,
+    modal_order: int | None = None,
     say: Callable[[str], None] = lambda m: None,
 ) -> FitResult:
     """Fit the parameters named by ``fit`` (scenario paths, ``"PATH=LO:HI"`` for bounds) of
     ``arm_or_scenario`` (a scenario file, a ``Scenario``, a raw scenario dict or an ``Arm``) to
     ``data`` (CSV paths or dicts of columns, one per experiment; ``t``, ``tau_1..tau_r`` and measured
     columns).  ``noise``: ``{column: sd}`` (else estimated); ``validate``: records only predicted;
-    ``engine``: ``"auto"`` (C when a compiler is present), ``"c"``, ``"casadi"``.
+    ``engine``: ``"auto"`` (C when a compiler is present), ``"c"``, ``"casadi"``; ``intervals``:
+    ``"wald"`` (Gauss-Newton covariance) or ``"profile"`` (likelihood ratio); ``fit_initial``:
+    ``"q"``, ``"qd"`` or ``"all"`` fits that part of every record's initial state too (unknowns
+    ``initial_q.N`` / ``initial_qd.N``, prefixed ``RECORD:`` when there are several records; ``N``
+    counts the generalised coordinates: the joint angles, then each link's modal coordinates);
+    ``modal``: free-vibration records (their part after the last nonzero torque) for ERA frequencies and
+    damping ratios beside the fitted model's (``res.modal``), ``modal_order`` the realisation's order
+    (default: two per flexible mode of the model and two per joint).
 
     Returns a ``FitResult``: ``estimates``, ``std_errors``, ``ci95``, ``correlation``, ``residual_rms``
     (per column), ``residual_rms_validation``, ``iterations``, ``status``, ``warnings``; ``identified``
@@ -318,6 +409,9 @@ def identify(
     if not exps:
         raise ScenarioError("--data: at least one record is needed")
     vals = _load_records(validate, arm, x0, "--validate")
+    free = _load_records(modal, arm, x0, "--modal")
+    order = _modal_order(modal_order, arm) if free else None
+    free_parts = [_free_part(e, order) for e in free]
     noise = parse_noise(noise)
     measured = {c for e in exps for c in e.columns}
     for c in noise:
@@ -327,6 +421,7 @@ def identify(
             )
     build = _builder(raw, params)
     arm0 = build([p.guess for p in params])
+    fitted = params + _initial_unknowns(fit_initial, exps, arm.nq)
     rate = fastest_rate(arm0, s.initial_q)
     max_step = s.dt
     if rate * max_step > RK4_MARGIN:  # the first guess's fastest mode against the scenario's step
@@ -335,9 +430,20 @@ def identify(
             f"the first guess's fastest mode ({rate:.4g} rad/s) needs RK4 steps below {RK4_MARGIN / rate:.3g} s: "
             f"using {max_step:.3g} s"
         )
+    if intervals not in INTERVAL_METHODS:
+        raise ScenarioError(f"--intervals: must be one of {', '.join(INTERVAL_METHODS)}, got {intervals!r}")
     eng = _engine(engine, say)
     res = fit_records(
-        build, params, exps, noise, max_step=max_step, engine=eng, max_iter=max_iter, continuation=continuation, say=say
+        build,
+        fitted,
+        exps,
+        noise,
+        max_step=max_step,
+        engine=eng,
+        max_iter=max_iter,
+        continuation=continuation,
+        intervals=intervals,
+        say=say,
     )
     if vals:
         from ..identify.fit import _Problem
@@ -353,6 +459,8 @@ def identify(
     for p in params:
         ident = apply_override(ident, p.path, res.estimates[p.path])
     res.identified = ident
+    if free_parts:
+        res.modal = _modal(free_parts, res, build([res.estimates[p.path] for p in params]), int(order or 0))
     res.experiments = exps
     res.validation_experiments = vals
     res.scenario_name = name
@@ -476,6 +584,10 @@ def cli_identify(args) -> int:
         validate=args.validate,
         engine=args.engine,
         max_iter=args.max_iter,
+        intervals=getattr(args, "intervals", "wald"),
+        fit_initial=getattr(args, "fit_initial", None),
+        modal=getattr(args, "modal", None),
+        modal_order=getattr(args, "modal_order", None),
         say=say,
     )
     write_identify(args.out, res, [str(d) for d in args.data], [str(v) for v in (args.validate or [])])

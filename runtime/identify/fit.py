@@ -41,13 +41,19 @@ from ..model.arm import Arm, mode_checks_skipped
 from ..model.parameters import parameter_vector
 from .sensitivity import SensitivityModel, fine_grid
 
-__all__ = ["FD_STEP", "IDENTIFIABILITY_THRESHOLD", "Experiment", "FitResult", "Parameter", "fit"]
+__all__ = ["FD_STEP", "IDENTIFIABILITY_THRESHOLD", "INTERVAL_METHODS", "Experiment", "FitResult", "Parameter", "fit"]
 
 FD_STEP = np.finfo(float).eps ** (1 / 3)  # central differences of phi -> p (see the module's note)
 # a normalised information eigenvalue below this: some combination of the parameters is determined
 # >= 30x worse (1 / sqrt(1e-3)) than the parameters one at a time, e.g. a pair correlated beyond 0.999
 IDENTIFIABILITY_THRESHOLD = 1e-3
 POORLY_DETERMINED = 1.0  # relative standard error (log scale) beyond which a quantity is undetermined
+# profile intervals: an end is accepted when its signed root deviation is within 0.01 of the quantile
+# (the end then sits within ~1% of a standard error of the exact likelihood-ratio end); a secant on an
+# almost linear function needs 2-4 steps, 12 is the give-up point
+PROFILE_Z_TOL = 0.01
+PROFILE_MAX_STEPS = 12
+INTERVAL_METHODS = ("wald", "profile")
 
 
 @dataclass
@@ -64,13 +70,17 @@ class Experiment:
 
 @dataclass
 class Parameter:
-    """A fitted quantity: ``path`` (its name), first ``guess``, ``log`` scale, optional bounds."""
+    """A fitted quantity: ``path`` (its name), first ``guess``, ``log`` scale, optional bounds.
+
+    ``state = (e, i)``: not a physical quantity but component ``i`` of experiment ``e``'s initial state
+    (fitted in linear scale; ``build_arm`` never sees it)."""
 
     path: str
     guess: float
     log: bool = True
     lower: float | None = None
     upper: float | None = None
+    state: tuple[int, int] | None = None
 
 
 @dataclass
@@ -102,6 +112,9 @@ class FitResult:
     scenario_name: str | None = None
     engine: str | None = None
     max_step: float | None = None
+    interval_method: str = "wald"
+    ci95_wald: dict[str, list[float]] | None = None
+    modal: dict | None = None  # ERA of free-vibration records beside the fitted model's modes
 
     def summary(self) -> dict:
         """The JSON-ready part (no arrays)."""
@@ -122,6 +135,9 @@ class FitResult:
             "identifiability",
             "stages",
             "fit_time_s",
+            "interval_method",
+            "ci95_wald",
+            "modal",
         )
         return {k: getattr(self, k) for k in keys}
 
@@ -140,7 +156,10 @@ class _Problem:
         self.build_arm, self.params, self.exps = build_arm, list(params), list(experiments)
         self.k = len(self.params)
         self.log = np.array([p.log for p in self.params])
-        arm0 = build_arm(self.values(self.phi0()))
+        # the physical quantities (build_arm's arguments, in order) and the initial-state unknowns
+        self.phys = [j for j, p in enumerate(self.params) if p.state is None]
+        self.init = [(j, p.state) for j, p in enumerate(self.params) if p.state is not None]
+        arm0 = build_arm(self.values(self.phi0())[self.phys])
         self.topology = (arm0.modes, bool(arm0.gravity), arm0.stiffening)
         self.sm = SensitivityModel(arm0, self.k, engine)
         self.grids = [fine_grid(e.t - e.t[0], e.tau, max_step) for e in self.exps]
@@ -159,14 +178,19 @@ class _Problem:
 
     def pvec(self, phi) -> np.ndarray:
         with mode_checks_skipped():  # checked once, at the first guess (the __init__ above)
-            arm = self.build_arm(self.values(phi))
+            arm = self.build_arm(self.values(phi)[self.phys])
         if (arm.modes, bool(arm.gravity), arm.stiffening) != self.topology:
             raise ValueError("the fitted parameters changed the model's topology")
         return parameter_vector(arm)
 
     def dp_dphi(self, phi) -> np.ndarray:
         cols = []
+        p0 = None
         for j in range(self.k):
+            if j not in self.phys:  # an initial state: the model's parameters do not depend on it
+                p0 = self.pvec(phi) if p0 is None else p0
+                cols.append(np.zeros_like(p0))
+                continue
             d = FD_STEP * (1.0 if self.log[j] else max(abs(phi[j]), 1.0))
             e = np.zeros(self.k)
             e[j] = d
@@ -196,10 +220,14 @@ class _Problem:
             raise FloatingPointError("a parameter overflowed")
         p, P = self.pvec(phi), self.dp_dphi(phi)
         rs, Js, preds = [], [], []
-        for e, (h, u, idx), n in zip(self.exps, self.grids, self.n_use):
+        for ei, (e, (h, u, idx), n) in enumerate(zip(self.exps, self.grids, self.n_use)):
             m_end = idx[n - 1]
             S0 = np.zeros((self.sm.nx, self.k))
-            X, S = self.sm.simulate(e.x0, S0, h[:m_end], u[: m_end + 1], p, P)
+            x0 = np.array(e.x0, float)
+            for j, (ej, i) in self.init:
+                if ej == ei:
+                    x0[i], S0[i, j] = phi[j], 1.0
+            X, S = self.sm.simulate(x0, S0, h[:m_end], u[: m_end + 1], p, P)
             if not np.all(np.isfinite(X)):
                 raise FloatingPointError(
                     f"{e.name}: the simulation became non-finite at the parameters "
@@ -279,6 +307,7 @@ def fit(
     max_iter: int = 100,
     continuation: bool = True,
     min_window: int = 40,
+    intervals: str = "wald",
     say: Callable[[str], None] = lambda m: None,
 ) -> FitResult:
     """Fit ``params`` (the values ``build_arm`` turns into an ``Arm``) to ``experiments``.
@@ -286,8 +315,11 @@ def fit(
     ``noise``: column -> standard deviation (columns not given are estimated from the residuals);
     ``max_step``: the longest RK4 step (a longer sample interval is split); ``engine``: ``"casadi"`` or
     ``"c"``; ``max_iter``: residual evaluations per stage; ``continuation``: fit growing prefixes of
-    the records (1/8, 1/4, 1/2, all) while the shortest stage keeps ``min_window`` samples.
+    the records (1/8, 1/4, 1/2, all) while the shortest stage keeps ``min_window`` samples;
+    ``intervals``: ``"wald"`` (``phi +- t se``) or ``"profile"`` (likelihood ratio, ``_profile_ci``).
     """
+    if intervals not in INTERVAL_METHODS:
+        raise ValueError(f"intervals: must be one of {', '.join(INTERVAL_METHODS)}, got {intervals!r}")
     t_start = time.perf_counter()
     noise = dict(noise or {})
     prob = _Problem(build_arm, params, experiments, max_step, engine)
@@ -351,6 +383,24 @@ def fit(
     prob._cache = None
     r, J, preds = prob.evaluate(phi, full=True)
     out = _statistics(prob, phi, r, J, res)
+    if intervals == "profile":
+        from scipy.stats import t as student
+
+        q = float(student.ppf(0.975, max(r.size - k, 1)))
+        se_phi = np.array(
+            [out.std_errors[p.path] / out.estimates[p.path] if p.log else out.std_errors[p.path] for p in prob.params]
+        )
+        say("identify: profile-likelihood intervals")
+        ends, spent = _profile_ci(prob, phi, float(r @ r), out.s2, q, se_phi, bounds, max_iter)
+        iterations += spent
+        out.ci95_wald = out.ci95
+        out.ci95 = {}
+        for p, (a, b) in zip(prob.params, ends):
+            with np.errstate(over="ignore"):
+                out.ci95[p.path] = [float(np.exp(a)), float(np.exp(b))] if p.log else [float(a), float(b)]
+        out.interval_method = "profile"
+        prob._cache = None
+        r, J, preds = prob.evaluate(phi, full=True)
     out.predictions = preds
     out.iterations = iterations
     out.stages = stages
@@ -360,6 +410,103 @@ def fit(
     out.residual_rms = {c: float(np.sqrt(np.mean(v**2))) for c, v in resid.items()}
     out.fit_time_s = time.perf_counter() - t_start
     return out
+
+
+def _profile_point(
+    prob: _Problem,
+    phi_hat: np.ndarray,
+    j: int,
+    c: float,
+    rest0: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray],
+    max_iter: int,
+) -> tuple[float, np.ndarray, int]:
+    """``(RSS, the other quantities, evaluations)`` of the fit with ``phi_j = c`` held, the others
+    minimised from ``rest0``."""
+    from scipy.optimize import least_squares
+
+    others = [i for i in range(prob.k) if i != j]
+    ph = phi_hat.copy()
+    ph[j] = c
+    if not others:
+        r = prob.evaluate(ph)[0]
+        return float(r @ r), rest0, 1
+
+    def full(zz: np.ndarray) -> np.ndarray:
+        out = ph.copy()
+        out[others] = zz
+        return out
+
+    sol = least_squares(
+        lambda zz: prob.evaluate(full(zz))[0],
+        rest0,
+        jac=lambda zz: prob.evaluate(full(zz))[1][:, others],
+        bounds=(bounds[0][others], bounds[1][others]),
+        method="trf",
+        x_scale=1.0,
+        max_nfev=max_iter,
+        xtol=1e-10,
+        ftol=1e-12,
+        gtol=1e-10,
+    )
+    return float(sol.fun @ sol.fun), sol.x, int(sol.nfev)
+
+
+def _profile_ci(
+    prob: _Problem,
+    phi_hat: np.ndarray,
+    rss_hat: float,
+    s2: float,
+    q: float,
+    se_phi: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray],
+    max_iter: int,
+) -> tuple[list[list[float]], int]:
+    """Likelihood-ratio (profile) 95% intervals in ``phi``, and the residual evaluations spent.
+
+    For quantity ``j`` the interval is ``{c : (RSS_j(c) - RSS_hat) / s2 <= q^2}``, ``RSS_j(c)`` the
+    weighted residual sum of squares minimised over the other quantities with ``phi_j = c`` held, ``q``
+    the same Student quantile as the Wald interval (so the two agree when the model is linear in
+    ``phi``).  Each end is the root of the root deviation ``z(c) = sqrt((RSS_j(c) - RSS_hat) / s2) = q``
+    on its side, which is linear in ``c`` for a linear model: secant steps from the Wald end (each
+    capped between a quarter and four times the distance so far), stopped when ``|z - q| <
+    PROFILE_Z_TOL``.  An end at a bound inside the region is that bound; an end that cannot be found
+    (an evaluation failure, no convergence in ``PROFILE_MAX_STEPS``) is reported as +-inf.
+    """
+    k = prob.k
+    lo_b, hi_b = bounds
+    spent = 0
+    out: list[list[float]] = []
+    for j in range(k):
+        others = [i for i in range(k) if i != j]
+        ends = []
+        for side in (-1.0, 1.0):
+            rest = phi_hat[others].copy()
+            c_prev, z_prev = float(phi_hat[j]), 0.0
+            step = q * float(se_phi[j]) if np.isfinite(se_phi[j]) and se_phi[j] > 0 else 1.0
+            c = float(phi_hat[j]) + side * step
+            end = side * math.inf
+            for _ in range(PROFILE_MAX_STEPS):
+                c = float(min(max(c, lo_b[j]), hi_b[j]))
+                try:
+                    rss, rest, n = _profile_point(prob, phi_hat, j, c, rest, bounds, max_iter)
+                except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+                    break
+                spent += n
+                zc = math.sqrt(max(rss - rss_hat, 0.0) / s2)
+                if abs(zc - q) < PROFILE_Z_TOL or (zc < q and c in (lo_b[j], hi_b[j])):
+                    end = c
+                    break
+                if zc == z_prev:
+                    break
+                c_new = c + (q - zc) * (c - c_prev) / (zc - z_prev)
+                dist = abs(c - phi_hat[j])
+                c_new = phi_hat[j] + side * min(max(side * (c_new - phi_hat[j]), 0.25 * dist), 4.0 * dist)
+                c_prev, z_prev, c = c, zc, float(c_new)
+            ends.append(end)
+        out.append(ends)
+    prob._cache = None
+    return out, spent
 
 
 def _statistics(prob: _Problem, phi, r, J, res) -> FitResult:
