@@ -600,6 +600,8 @@ def cli_identify(args) -> int:
         "ci95": res.ci95,
         "residual_rms": res.residual_rms,
     }
+    if res.modal:
+        show["modal"] = {"era": res.modal["era"], "model": res.modal["model"]}
     print(json.dumps(_jsonable(show), indent=2))
     if res.status != "converged":
         print(
