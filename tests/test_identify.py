@@ -333,6 +333,7 @@ def test_profile_interval_ends_solve_the_likelihood_ratio_equation(clean):
     assert abs(lo / wlo - 1) < 0.1 * (whi / wlo - 1) and abs(hi / whi - 1) < 0.1 * (whi / wlo - 1)
 
 
+@pytest.mark.slow
 def test_era_finds_the_modes_of_the_model_that_made_the_record():
     """ERA of a noise-free free-vibration record of the linear one-link model equals the modes of the
     model's sampled dynamics: the RK4 map z = R(h s)^m (R RK4's polynomial, m steps of h per sample)
