@@ -364,3 +364,16 @@ def test_era_finds_the_modes_of_the_model_that_made_the_record():
     assert np.max(np.abs(np.array(est.damping_ratios) / (-sd.real / np.abs(sd)) - 1)) < 1e-9
     # the RK4 map is not the model: at 2.5 ms steps the 49 Hz mode's frequency is 0.3% low
     assert abs(np.abs(sd[1]) / (2 * np.pi) / mm.frequencies_hz[1] - 1) > 1e-3
+
+
+def test_nyquist_warning_names_the_record_sampled_below_twice_the_fastest_mode():
+    """RAW's fastest free mode is 49.2 Hz: a 200 Hz record is fine, a 90 Hz one (Nyquist 45 Hz) is not."""
+    from flexlink.runtime.app.identify import nyquist_warning
+    from flexlink.runtime.identify.fit import Experiment
+
+    arm = parse_scenario(RAW).arm
+    ok = Experiment(np.arange(11) / 200.0, np.zeros((11, 1)), {}, np.zeros(6), "fast.csv")
+    slow = Experiment(np.arange(11) / 90.0, np.zeros((11, 1)), {}, np.zeros(6), "slow.csv")
+    assert nyquist_warning(arm, [ok]) is None
+    w = nyquist_warning(arm, [ok, slow])
+    assert w is not None and "slow.csv" in w and "fast.csv" not in w and "49.16 Hz" in w

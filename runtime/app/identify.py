@@ -341,6 +341,25 @@ def _modal(parts, res: FitResult, arm, order: int) -> dict:
     }
 
 
+def nyquist_warning(arm, exps: Sequence[Experiment]) -> str | None:
+    """A warning when a record's sample rate is below twice the (fitted) model's fastest free mode:
+    that mode's frequency is then aliased in the samples and the intervals can be far too narrow
+    (bench/IDENTIFY.md: a two-link record at 1 kHz with a 529 Hz mode against the same at 2 kHz)."""
+    from ..identify.modal import model_modes
+
+    f = model_modes(arm).frequencies_hz
+    if not f:
+        return None
+    slow = [e.name for e in exps if 1.0 / float(np.max(np.diff(e.t))) < 2 * f[-1]]
+    if not slow:
+        return None
+    return (
+        f"the model's fastest mode ({f[-1]:.4g} Hz) is above the Nyquist frequency of {', '.join(slow)} "
+        f"(half its sample rate): the fit sees it aliased and its intervals can be too narrow; sample at "
+        f"{2 * f[-1]:.4g} Hz or more, or use fewer modes if that mode does not matter"
+    )
+
+
 def _engine(engine: str, say) -> str:
     if engine not in ("auto", "c", "casadi"):
         raise ScenarioError(f"--engine: must be auto, c or casadi, got {engine!r}")
@@ -462,6 +481,9 @@ def identify(
     if free_parts:
         res.modal = _modal(free_parts, res, build([res.estimates[p.path] for p in params]), int(order or 0))
     res.experiments = exps
+    alias = nyquist_warning(build([res.estimates[p.path] for p in params]), exps)
+    if alias:
+        res.warnings.append(alias)
     res.validation_experiments = vals
     res.scenario_name = name
     res.engine = eng
