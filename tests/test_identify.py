@@ -254,6 +254,9 @@ def test_cli_refuses_text_in_a_cell_and_bad_paths(tmp_path, clean, capsys):
         (["--data", str(f), "--fit", "arm.link.1.EI", "--noise", "ee_x=0.1"], "--noise ee_x: no --data record"),
         (["--data", str(f), "--fit", "arm.link.1.EI", "--noise", "theta_1=-1"], "SD must be a finite number > 0"),
         (["--data", str(tmp_path / "none.csv"), "--fit", "arm.link.1.EI"], "no such file"),
+        (["--data", str(f), "--fit", "arm.link.1.EI", "--modal", str(f), "--modal-order", "1"],
+         "--modal-order: must be a whole number >= 2"),
+        (["--data", str(f), "--fit", "arm.link.1.EI", "--modal", str(f)], "d.csv: 0 samples after the last nonzero"),
     ]
     for extra, needle in cases:
         out = tmp_path / "o"
