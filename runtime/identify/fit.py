@@ -90,7 +90,7 @@ class FitResult:
     estimates: dict[str, float]
     std_errors: dict[str, float]
     ci95: dict[str, list[float]]
-    correlation: dict[str, dict[str, float]]
+    correlation: dict[str, dict[str, float | None]]
     residual_rms: dict[str, float]
     noise_sd: dict[str, float]
     noise_estimated: dict[str, bool]
@@ -147,7 +147,7 @@ class _Problem:
 
     def __init__(
         self,
-        build_arm: Callable[[Sequence[float]], Arm],
+        build_arm: Callable[[Sequence[float] | np.ndarray], Arm],
         params: Sequence[Parameter],
         experiments: Sequence[Experiment],
         max_step: float,
@@ -165,7 +165,7 @@ class _Problem:
         self.grids = [fine_grid(e.t - e.t[0], e.tau, max_step) for e in self.exps]
         self.n_use = [e.t.size for e in self.exps]
         self.sd: dict[str, float] = {}
-        self._cache = None
+        self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._size: int | None = None
         self.failures: list[str] = []
 
@@ -272,10 +272,17 @@ def _solve(prob: _Problem, phi, bounds, max_iter: int):
 
     lo, hi = bounds
     phi = np.minimum(np.maximum(np.asarray(phi, float), lo), hi)  # a first guess outside its bounds starts on them
+
+    def fun(z: np.ndarray) -> np.ndarray:
+        return prob.evaluate(phi + z)[0]
+
+    def jac(z: np.ndarray) -> np.ndarray:
+        return prob.evaluate(phi + z)[1]
+
     res = least_squares(
-        lambda z: prob.evaluate(phi + z)[0],
+        fun,
         np.zeros_like(phi),
-        jac=lambda z: prob.evaluate(phi + z)[1],
+        jac=jac,
         bounds=(lo - phi, hi - phi),
         method="trf",
         x_scale=1.0,
@@ -298,7 +305,7 @@ def _estimate_sd(resid: dict[str, np.ndarray], k: int) -> dict[str, float]:
 
 
 def fit(
-    build_arm: Callable[[Sequence[float]], Arm],
+    build_arm: Callable[[Sequence[float] | np.ndarray], Arm],
     params: Sequence[Parameter],
     experiments: Sequence[Experiment],
     noise: dict[str, float] | None = None,
@@ -437,10 +444,16 @@ def _profile_point(
         out[others] = zz
         return out
 
+    def fun(zz: np.ndarray) -> np.ndarray:
+        return prob.evaluate(full(zz))[0]
+
+    def jac(zz: np.ndarray) -> np.ndarray:
+        return prob.evaluate(full(zz))[1][:, others]
+
     sol = least_squares(
-        lambda zz: prob.evaluate(full(zz))[0],
+        fun,
         rest0,
-        jac=lambda zz: prob.evaluate(full(zz))[1][:, others],
+        jac=jac,
         bounds=(bounds[0][others], bounds[1][others]),
         method="trf",
         x_scale=1.0,
