@@ -83,7 +83,9 @@ def parse_input(raw: dict, arm: Arm) -> dict[str, Any]:
         return {"type": kind, **raw}
     if kind == "prescribed_motion":
         return parse_prescribed_input(raw, arm)
-    out: dict[str, Any] = {"type": kind, **validate(T.INPUTS[kind], raw, "input", arm_sizes(arm))}
+    table = T.INPUTS[kind]
+    assert table is not None  # only "controller" and "prescribed_motion" (above) have their own parsers
+    out: dict[str, Any] = {"type": kind, **validate(table, raw, "input", arm_sizes(arm))}
     if kind == "bang_bang":
         if np.any(out["switch"] < 0) or np.any(out["stop"] < out["switch"]):
             raise ScenarioError("input.stop: each stop must be >= its switch time >= 0")

@@ -34,7 +34,7 @@ def torque_table(plan: Plan) -> dict:
     return {"type": "table", "t": plan.t, "tau": plan.tau}
 
 
-def replay(cm: Any, inp: dict, t_final: float, initial_q: Any, dt: float, output_dt: float) -> tuple:
+def replay(cm: Any, inp: dict, t_final: float, initial_q: Any, dt: float, output_dt: float | None) -> tuple:
     """``(run_rk4, run_adaptive)``: the ``table`` input ``inp`` through the compiled model ``cm`` to
     ``t_final``, by RK4 at ``dt`` and adaptively (with the table's knots as breakpoints)."""
     from ..sim.simulate import run_open_loop_compiled

@@ -232,7 +232,7 @@ def check_value(where: str, key: Key, v: Any, ctx: Mapping[str, Any]) -> Any:
             if not row and key.length is None:
                 raise ScenarioError(f"{where}[{i + 1}]: must not be empty")
             rows.append(_numbers(f"{where}[{i + 1}]", key, row, ctx))
-        return np.array(rows) if key.length is not None else [row.tolist() for row in rows]
+        return np.array(rows) if key.length is not None else [np.asarray(row).tolist() for row in rows]
     if kind == "wholes":
         lo, hi = _size(key.low, ctx), _size(key.high, ctx)
         what = f"joint numbers {lo}..{hi}" if isinstance(key.high, str) else f"whole numbers >= {lo}"
@@ -262,6 +262,7 @@ def check_value(where: str, key: Key, v: Any, ctx: Mapping[str, Any]) -> Any:
             limits.check_size(where, key.size, len(v))
         return [validate(key.table, t, f"{where}[{i + 1}]", ctx) if key.table else t for i, t in enumerate(v)]
     if kind == "custom":
+        assert key.parse is not None  # a "custom" key declares its parser
         return key.parse(where, v, ctx)
     return v  # "any": not read by the computation
 
