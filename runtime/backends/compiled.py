@@ -73,13 +73,15 @@ def _topology(spec):
 # Which assembly a model is emitted with (see codegen/kernels.py): "symbolic" expands the whole chain
 # into one expression (the golden reference; fastest for one and two links), "noc" emits one-link
 # kernels and assembles the chain in C (builds in seconds for any number of links; faster from three
-# links on: bench/RESULTS.md).  "auto" takes the symbolic path up to AUTO_SYMBOLIC_LINKS links.
-ASSEMBLIES = ("auto", "symbolic", "noc")
+# links on: bench/RESULTS.md).  "recursive" is the scalable path's model with its forward dynamics by
+# the articulated-body recursion (codegen/recursive.py, O(r)).  "auto" takes the symbolic path up to
+# AUTO_SYMBOLIC_LINKS links.
+ASSEMBLIES = ("auto", "symbolic", "noc", "recursive")
 AUTO_SYMBOLIC_LINKS = 2
 
 
 def choose_assembly(topology, assembly: str | None = None) -> str:
-    """``"symbolic"`` or ``"noc"`` for ``topology``; ``assembly`` (or ``$FLEXLINK_ASSEMBLY``) may force one."""
+    """``"symbolic"``, ``"noc"`` or ``"recursive"`` for ``topology``; ``assembly`` (or ``$FLEXLINK_ASSEMBLY``) may force one."""
     topo = _topology(topology)
     want = assembly or os.environ.get("FLEXLINK_ASSEMBLY") or "auto"
     if want not in ASSEMBLIES:
@@ -100,7 +102,12 @@ def model_directory(topology, progress=None, assembly: str | None = None) -> Pat
 
     from .build import BuildError, file_lock, require_cache
 
-    mhash = model_hash(topo, assembly=path)
+    if path == "recursive":
+        from flexlink.codegen.recursive import recursive_model_hash, render_recursive_model
+
+        mhash = recursive_model_hash(topo)
+    else:
+        mhash = model_hash(topo, assembly=path)
     d = require_cache().parent / "generated" / f"{topo.name}-{mhash}"
     if _model_dir_ok(d, mhash):
         return d
@@ -118,7 +125,13 @@ def model_directory(topology, progress=None, assembly: str | None = None) -> Pat
             say(f"model {topo.name}: the cached derivation in {d} {why}; deriving it again")
             shutil.rmtree(d, ignore_errors=True)
         t0 = time.perf_counter()
-        if path == "noc":
+        if path == "recursive":
+            say(
+                f"model {topo.name}: emitting one-link kernels, the forward dynamics by the articulated-body "
+                f"recursion (recursive path; once, cached in {d.parent})"
+            )
+            texts = render_recursive_model(topo, mhash, f"topology {topo.name} (runtime, recursive path)")
+        elif path == "noc":
             say(
                 f"model {topo.name}: emitting one-link kernels, the chain assembled in C (scalable path; "
                 f"once, cached in {d.parent})"
@@ -262,7 +275,7 @@ class Library:
 
 def load_library(topology, progress=None, assembly: str | None = None) -> Library:
     """The compiled library of a model name (``"r2_n2-2"``) or ``Topology`` (process-wide cache);
-    ``assembly``: "auto" (default), "symbolic" or "noc" (see ``choose_assembly``)."""
+    ``assembly``: "auto" (default), "symbolic", "noc" or "recursive" (see ``choose_assembly``)."""
     topo = _topology(topology)
     key = (topo.name, choose_assembly(topo, assembly))
     if key not in _LIBS:
@@ -338,8 +351,9 @@ class CompiledModel:
     open-loop simulation in C.
 
     ``assembly``: ``"auto"`` (default; ``$FLEXLINK_ASSEMBLY`` if set), ``"symbolic"`` (the whole chain
-    expanded into one expression) or ``"noc"`` (one-link kernels assembled in C, for any number of
-    links); ``self.assembly`` says which one was built.
+    expanded into one expression), ``"noc"`` (one-link kernels assembled in C, for any number of
+    links) or ``"recursive"`` (the same, with the forward dynamics by the O(r) articulated-body
+    recursion); ``self.assembly`` says which one was built.
     """
 
     def __init__(self, arm, progress=None, assembly: str | None = None):

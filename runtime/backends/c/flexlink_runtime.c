@@ -46,12 +46,15 @@ static int FL(cholesky_solve)(double *A, double *b)
     return FLEXLINK_OK;
 }
 
+/* a model that defines FLEXLINK_OWN_FORWARD_DYNAMICS has its own (the recursive path's O(r) recursion) */
+#ifndef FLEXLINK_OWN_FORWARD_DYNAMICS
 int FL(forward_dynamics)(const double *q, const double *qd, const double *u, const double *p, double *qdd)
 {
     double M[FLEXLINK_NQ * FLEXLINK_NQ];
     FL(terms)(q, qd, u, p, M, qdd);
     return FL(cholesky_solve)(M, qdd);
 }
+#endif
 
 int FL(abs_forward_dynamics)(const double *z, const double *zd, const double *u, const double *p, double *zdd)
 {

@@ -1,0 +1,48 @@
+"""The recursive path: the scalable path's model with its forward dynamics by the articulated-body recursion.
+
+The emitted model is the scalable path's (``generate.render_noc_model``: one-link SFLMB kernels, every
+function of the model API assembled in C), plus ``templates/c/aba_chain.c``: the forward dynamics as one
+backward sweep of articulated inertias and bias forces over each link's joint-plus-modes block and one
+forward sweep of accelerations, O(r) instead of the dense M and its O(nq^3) factorization
+(docs/recursive.md).  The runtime takes the model's ``forward_dynamics`` in place of its own, so the
+simulation loops and batches run on the recursion.  The CasADi module is the scalable path's.
+
+Its own files, so that the symbolic and scalable models' hashes do not move with it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+from .chain import Topology
+from .generate import CODEGEN, NOC_TEMPLATES, TEMPLATES, _hash_files, render_noc_model
+from .kernels import KERNEL_SOURCES
+
+__all__ = ["RECURSIVE_TEMPLATES", "recursive_model_hash", "render_recursive_model"]
+
+RECURSIVE_TEMPLATES = ("c/aba_model.c.j2", "c/aba_chain.c")
+
+
+def recursive_model_hash(topology: Topology) -> str:
+    """Hash of the recursive path's model: its topology, the scalable path's sources and its own."""
+    files = (
+        [CODEGEN / n for n in (*KERNEL_SOURCES, "recursive.py")]
+        + [TEMPLATES / t for t in NOC_TEMPLATES.values()]
+        + [TEMPLATES / t for t in ("c/noc_chain.c", "casadi/noc_chain.py", *RECURSIVE_TEMPLATES)]
+    )
+    return hashlib.sha256(f"{topology.name}|recursive|{_hash_files(files)}".encode()).hexdigest()[:16]
+
+
+def render_recursive_model(topology: Topology, model_hash: str, source: str) -> dict[str, str]:
+    """The recursive path's files of ``topology``: the scalable path's, its C with the recursion added."""
+    import jinja2
+
+    texts = render_noc_model(topology, model_hash, source)
+    name = topology.name.replace("-", "_")
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True, undefined=jinja2.StrictUndefined
+    )
+    texts[f"{name}.c"] = env.get_template(RECURSIVE_TEMPLATES[0]).render(
+        base=texts[f"{name}.c"], name=name, r=topology.r
+    )
+    return texts

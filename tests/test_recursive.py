@@ -1,0 +1,213 @@
+"""The recursive forward dynamics (the articulated-body recursion, docs/recursive.md) against the dense
+paths: the numpy recursion (runtime/model/recursive.py) and the C one (assembly "recursive",
+templates/c/aba_chain.c) against the numeric path's M q'' = b solve, the symbolic full-chain model and
+the scalable path.
+
+Tolerances, from the arithmetic: the recursion and a dense solve compute the same q'' in a different
+order, so they differ by rounding grown by the conditioning of M.
+
+* Backward error (independent of the conditioning): the recursion's q'' must satisfy the reference's
+  M q'' = b to ``16 nq eps (|M| |q''| + |b|)`` in the max-norm: a block factorization of a symmetric
+  positive definite matrix without pivoting is backward stable with an error of a few nq eps, and the
+  reference's own M and b differ from the kernels' by ~nq eps more (16 leaves a factor of ~4).
+* Forward difference: ``test_scalable._solve_bound`` per state, 8 nq^1.5 eps cond_2(M) (two backward-
+  stable solves of inputs that agree to rounding), and 1e-12 relative where that is smaller: for the
+  well-conditioned arms (cond(M) < 1e3) the flat figure is the brief's agreement requirement.
+
+A wrong term (a sign, a missing link's pin force, the torque on the wrong link) moves q'' by O(1)
+relative and fails both by many orders of magnitude.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from conftest import random_arm
+
+EPS = np.finfo(float).eps
+TOL = 1e-12
+
+
+def _solve_bound(M):
+    nq = M.shape[-1]
+    return 8 * nq * np.sqrt(nq) * EPS * np.linalg.cond(M)
+
+
+def _arm(rng, modes, gravity, stiffening):
+    arm = random_arm(rng, modes, gravity=9.81 if gravity else 0.0, damping=True)
+    if stiffening:
+        from flexlink.runtime.model.arm import Arm
+
+        arm = Arm([replace(lk, geometric_stiffening=lk.modes > 0) for lk in arm.links], gravity=arm.gravity,
+                  hub_inertia=arm.hub_inertia)
+    return arm
+
+
+def _states(rng, arm, n, stiffening):
+    q = rng.normal(size=(n, arm.nq))
+    # modal amplitudes in m; the truncated stiffened M is definite only near 0 (test_scalable's scale)
+    q[:, arm.r:] *= 1e-4 if stiffening else 1e-2
+    return q, rng.normal(size=(n, arm.nq)), rng.normal(size=(n, arm.r))
+
+
+def _check(got, M, b):
+    """Per state: the backward error of ``got`` in ``M got = b`` and the forward difference from the
+    dense solve; returns the largest relative forward difference (for the messages)."""
+    nq = M.shape[-1]
+    want = np.linalg.solve(M, b[..., None])[..., 0]
+    res = np.abs(np.einsum("nij,nj->ni", M, got) - b).max(axis=1)
+    scale = np.abs(M).sum(axis=2).max(axis=1) * np.abs(got).max(axis=1) + np.abs(b).max(axis=1)
+    assert np.all(res <= 16 * nq * EPS * scale), (res / scale).max()
+    rel = np.abs(got - want).max(axis=1) / np.abs(want).max(axis=1)
+    assert np.all(rel <= np.maximum(TOL, _solve_bound(M))), rel.max()
+    return rel.max()
+
+
+TOPOLOGIES = [(0,), (3,), (1, 2), (3, 3), (2, 1, 0), (0, 1, 2, 3), (3, 0, 3, 1)]
+
+
+@pytest.mark.parametrize("stiffening", [False, True], ids=["linear", "gs"])
+@pytest.mark.parametrize("gravity", [False, True], ids=["g0", "g"])
+@pytest.mark.parametrize("modes", TOPOLOGIES, ids=lambda m: "n" + "-".join(map(str, m)))
+def test_numpy_recursion_equals_the_dense_solve(modes, gravity, stiffening, rng):
+    """r = 1..4, 0..3 modes per link, gravity on/off, geometric stiffening, hubs, tip bodies, joint and
+    modal damping: the numpy recursion against the numeric path's M q'' = B u - F - K q."""
+    from flexlink.runtime.model.numeric import NumericModel
+    from flexlink.runtime.model.recursive import recursive_forward_dynamics
+
+    arm = _arm(rng, modes, gravity, stiffening)
+    nm = NumericModel(arm)
+    assert nm.damped
+    q, qd, tau = _states(rng, arm, 40, stiffening)
+    M, F = nm.terms(q, qd)
+    b = tau @ nm.B.T - F - q @ nm.Kq.T
+    _check(recursive_forward_dynamics(nm, q, qd, tau), M, b)
+
+
+def test_numpy_recursion_fails_exactly_where_the_mass_matrix_is_indefinite(rng):
+    """Stiffened links at large modal amplitudes: the truncated M loses definiteness; the recursion's
+    blocks N_xx are Schur complements of M, so it stops at exactly those states."""
+    from flexlink.runtime.model.numeric import ModelRangeError, NumericModel
+    from flexlink.runtime.model.recursive import recursive_forward_dynamics
+
+    arm = _arm(rng, (2, 3), True, True)
+    nm = NumericModel(arm)
+    q, qd, tau = _states(rng, arm, 60, True)
+    q[:, arm.r:] *= 10  # 1 mm: about half the states leave the definite range
+    definite = np.all(np.linalg.eigvalsh(nm.mass_matrix(q)) > 0, axis=1)
+    assert 0 < definite.sum() < len(q)
+    for k in range(len(q)):
+        if definite[k]:
+            recursive_forward_dynamics(nm, q[k], qd[k], tau[k])
+        else:
+            with pytest.raises(ModelRangeError):
+                recursive_forward_dynamics(nm, q[k], qd[k], tau[k])
+
+
+def _dense_rhs(lib, q, qd, u, p):
+    """M and b = B u - F - K q of a compiled library (the symbolic or scalable path's own functions)."""
+    n, nq, r = q.shape[0], lib.nq, lib.r
+
+    def batch(fn, size):
+        out = np.empty((n, size))
+        lib.fn(f"{fn}_batch")(n, lib.ptr(q), lib.ptr(qd), lib.ptr(p), 0, lib.ptr(out))
+        return out
+
+    M = batch("mass_matrix", nq * nq).reshape(n, nq, nq)
+    K = batch("stiffness", nq * nq).reshape(n, nq, nq)
+    B = batch("input_matrix", nq * r).reshape(n, nq, r)
+    b = np.einsum("nij,nj->ni", B, u) - batch("bias", nq) - np.einsum("nij,nj->ni", K, q)
+    return M, b
+
+
+def _fd(lib, q, qd, u, p):
+    out = np.empty_like(q)
+    failed = lib.fn("forward_dynamics_batch")(q.shape[0], lib.ptr(q), lib.ptr(qd), lib.ptr(u), lib.ptr(p), 0,
+                                              lib.ptr(out))
+    assert failed == 0
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["r1_n3_gs", "r2_n0-2", "r2_n1-1", "r2_n2-2", "r2_n1-2_g_gs"])
+def test_c_recursion_equals_the_symbolic_path(name, rng):
+    """The C recursion (assembly "recursive") against the symbolic full-chain model's M and b, and
+    against the scalable path's dense solve; r2_n1-2_g_gs is derived on first use (seconds)."""
+    from flexlink.runtime.backends.compiled import load_library
+    from flexlink.runtime.model.parameters import parameter_vector
+
+    rec, sym, noc = (load_library(name, assembly=a) for a in ("recursive", "symbolic", "noc"))
+    assert (rec.assembly, rec.np, rec.nq) == ("recursive", sym.np, sym.nq)
+    topo = rec.topology
+    arm = _arm(rng, topo.modes, topo.gravity, any(topo.stiffening))
+    p = np.ascontiguousarray(parameter_vector(arm))
+    q, qd, u = (np.ascontiguousarray(a) for a in _states(rng, arm, 40, any(topo.stiffening)))
+    got = _fd(rec, q, qd, u, p)
+    _check(got, *_dense_rhs(sym, q, qd, u, p))
+    dense = _fd(noc, q, qd, u, p)
+    _check(got, *_dense_rhs(noc, q, qd, u, p))
+    # the same library family, a different computation: the recursion really replaces the dense solve
+    # (equal in every bit only if both ran the same arithmetic)
+    assert not np.array_equal(got, dense)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("modes, gravity, stiffening", [((3, 0, 2), True, False), ((0, 1, 2, 3), True, True),
+                                                        ((2,) * 10, False, False)])
+def test_c_recursion_equals_the_numeric_path_many_links(modes, gravity, stiffening, rng):
+    """Three, four and ten links (with rotors, tip bodies, joint and modal damping): the C recursion
+    against the numeric path's dense solve, and its state derivative (the one-state call)."""
+    from flexlink.runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.model.numeric import NumericModel
+
+    arm = _arm(rng, modes, gravity, stiffening)
+    cm, nm = CompiledModel(arm, assembly="recursive"), NumericModel(arm)
+    assert cm.assembly == "recursive"
+    q, qd, tau = _states(rng, arm, 30, stiffening)
+    M, F = nm.terms(q, qd)
+    b = tau @ nm.B.T - F - q @ nm.Kq.T
+    got = cm.forward_dynamics(q, qd, tau)
+    _check(got, M, b)
+    xdot = cm.state_derivative(np.concatenate([q[0], qd[0]]), tau[0])
+    assert np.array_equal(xdot[arm.nq:], got[0]) and np.array_equal(xdot[:arm.nq], qd[0])
+
+
+@pytest.mark.slow
+def test_c_loop_runs_on_the_recursion(rng):
+    """The simulation loop of a recursive-path model (RK4, three links, gravity, damping, a bang-bang
+    input) follows the scalable path's trajectory to rounding."""
+    from flexlink.runtime.backends.compiled import CompiledModel, SimulationError
+
+    arm = random_arm(rng, (2, 2, 2), gravity=9.81, damping=True)
+    rec, noc = CompiledModel(arm, assembly="recursive"), CompiledModel(arm, assembly="noc")
+    spec = {"type": "bang_bang", "amplitude": [0.3, 0.2, 0.1], "switch": [0.05] * 3, "stop": [0.1] * 3}
+    t = np.linspace(0.0, 0.1, 11)
+    xs = [cm.simulate(spec, 0.1, t, method="rk4", dt=1e-4)[0] for cm in (rec, noc)]
+    # RK4 at the same step on right-hand sides that differ by rounding (cond(M) eps ~ 1e-12 here):
+    # the trajectories differ by that, carried over 1000 steps of a stable, damped arm
+    assert np.abs(xs[0] - xs[1]).max() < 1e-9 * max(1.0, np.abs(xs[1]).max())
+    assert not np.array_equal(xs[0], xs[1])
+
+
+@pytest.mark.slow
+def test_c_recursion_fails_exactly_where_the_mass_matrix_is_indefinite(rng):
+    """Stiffened links at large modal amplitudes (as the numpy test): the C recursion reports the
+    states whose M is not positive definite (status 2, the dense Cholesky's), and only those."""
+    from flexlink.runtime.backends.compiled import load_library
+    from flexlink.runtime.model.parameters import parameter_vector
+
+    rec, sym = load_library("r2_n1-2_g_gs", assembly="recursive"), load_library("r2_n1-2_g_gs", assembly="symbolic")
+    arm = _arm(rng, (1, 2), True, True)
+    p = np.ascontiguousarray(parameter_vector(arm))
+    q, qd, u = _states(rng, arm, 60, True)
+    q[:, arm.r:] *= 10
+    q, qd, u = (np.ascontiguousarray(a) for a in (q, qd, u))
+    M, _ = _dense_rhs(sym, q, qd, u, p)
+    definite = np.all(np.linalg.eigvalsh(M) > 0, axis=1)
+    assert 0 < definite.sum() < len(q)
+    out = np.empty(rec.nq)
+    fd = rec.fn("forward_dynamics")
+    for k in range(len(q)):
+        status = fd(rec.ptr(q[k]), rec.ptr(qd[k]), rec.ptr(u[k]), rec.ptr(p), rec.ptr(out))
+        assert status == (0 if definite[k] else 2), k
