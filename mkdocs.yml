@@ -16,6 +16,7 @@ nav:
   - Command line: cli.md
   - Exported controller: export.md
   - Python API: api.md
+  - Recursive forward dynamics: recursive.md
   - Gymnasium environments: gym.md
   - Limits: limits.md
 plugins:
