@@ -63,7 +63,12 @@ def source_hash(include_templates: bool = True) -> str:
 
 def model_hash(topology: Topology, shash: str | None = None, assembly: str = "symbolic") -> str:
     """Hash of a generated model: its topology and the codegen/ + templates/ sources
-    (``assembly = "noc"``: the scalable path's own sources, ``kernels.KERNEL_SOURCES``)."""
+    (``assembly = "noc"``: the scalable path's own sources, ``kernels.KERNEL_SOURCES``; ``"recursive"``:
+    ``recursive.recursive_model_hash``)."""
+    if assembly == "recursive":
+        from .recursive import recursive_model_hash
+
+        return recursive_model_hash(topology)
     if assembly == "noc":
         from .kernels import KERNEL_SOURCES
 

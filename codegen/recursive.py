@@ -5,7 +5,8 @@ function of the model API assembled in C), plus ``templates/c/aba_chain.c``: the
 backward sweep of articulated inertias and bias forces over each link's joint-plus-modes block and one
 forward sweep of accelerations, O(r) instead of the dense M and its O(nq^3) factorization
 (docs/recursive.md).  The runtime takes the model's ``forward_dynamics`` in place of its own, so the
-simulation loops and batches run on the recursion.  The CasADi module is the scalable path's.
+simulation loops and batches run on the recursion.  The CasADi module is the scalable path's with the
+same recursion on SX as its ``forward_dynamics`` (``templates/casadi/aba_chain.py``).
 
 Its own files, so that the symbolic and scalable models' hashes do not move with it.
 """
@@ -20,7 +21,7 @@ from .kernels import KERNEL_SOURCES
 
 __all__ = ["RECURSIVE_TEMPLATES", "recursive_model_hash", "render_recursive_model"]
 
-RECURSIVE_TEMPLATES = ("c/aba_model.c.j2", "c/aba_chain.c")
+RECURSIVE_TEMPLATES = ("c/aba_model.c.j2", "c/aba_chain.c", "casadi/aba_chain.py")
 
 
 def recursive_model_hash(topology: Topology) -> str:
@@ -34,7 +35,7 @@ def recursive_model_hash(topology: Topology) -> str:
 
 
 def render_recursive_model(topology: Topology, model_hash: str, source: str) -> dict[str, str]:
-    """The recursive path's files of ``topology``: the scalable path's, its C with the recursion added."""
+    """The recursive path's files of ``topology``: the scalable path's, its C and CasADi with the recursion."""
     import jinja2
 
     texts = render_noc_model(topology, model_hash, source)
@@ -45,4 +46,6 @@ def render_recursive_model(topology: Topology, model_hash: str, source: str) -> 
     texts[f"{name}.c"] = env.get_template(RECURSIVE_TEMPLATES[0]).render(
         base=texts[f"{name}.c"], name=name, r=topology.r
     )
+    # the CasADi module: the scalable path's, with the same recursion on SX as its forward dynamics
+    texts[f"{name}_casadi.py"] += env.get_template(RECURSIVE_TEMPLATES[2]).render()
     return texts

@@ -211,3 +211,30 @@ def test_c_recursion_fails_exactly_where_the_mass_matrix_is_indefinite(rng):
     for k in range(len(q)):
         status = fd(rec.ptr(q[k]), rec.ptr(qd[k]), rec.ptr(u[k]), rec.ptr(p), rec.ptr(out))
         assert status == (0 if definite[k] else 2), k
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["r2_n1-2_g_gs", "r3_n2-0-3_g"])
+def test_casadi_recursion_equals_the_c_recursion(name, rng):
+    """The recursive path's CasADi module: its forward dynamics and state derivative are the same
+    recursion on SX, against the C recursion (the same operations: rounding only, 1e-12) and against
+    the scalable path's CasADi dense solve (the solve's bound)."""
+    from flexlink.runtime.backends.casadi_backend import casadi_functions
+    from flexlink.runtime.backends.compiled import load_library
+    from flexlink.runtime.model.parameters import parameter_vector
+
+    rec = load_library(name, assembly="recursive")
+    f, dense = casadi_functions(name, "recursive"), casadi_functions(name, "noc")
+    topo = rec.topology
+    arm = _arm(rng, topo.modes, topo.gravity, any(topo.stiffening))
+    p = np.ascontiguousarray(parameter_vector(arm))
+    q, qd, u = (np.ascontiguousarray(a) for a in _states(rng, arm, 8, any(topo.stiffening)))
+    want = _fd(rec, q, qd, u, p)
+    M, b = _dense_rhs(rec, q, qd, u, p)
+    for k in range(len(q)):
+        got = np.array(f["forward_dynamics"](q[k], qd[k], u[k], p)).ravel()
+        assert np.abs(got - want[k]).max() <= TOL * np.abs(want[k]).max()
+        xdot = np.array(f["state_derivative"](np.concatenate([q[k], qd[k]]), u[k], p)).ravel()
+        assert np.array_equal(xdot[rec.nq:], got)
+        other = np.array(dense["forward_dynamics"](q[k], qd[k], u[k], p)).ravel()
+        assert np.abs(got - other).max() <= max(TOL, _solve_bound(M[k])) * np.abs(other).max()

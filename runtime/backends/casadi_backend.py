@@ -79,7 +79,8 @@ _INPUT = ("input_matrix", "abs_input_matrix")
 
 def assemble_functions(mod) -> dict:
     """``{name: casadi.Function}`` of a generated CasADi module (its math: ``BATCH``, ``TERMS``,
-    ``RIGID_TERMS`` and the sizes): dense SX matrices, forward dynamics by ``casadi.solve``."""
+    ``RIGID_TERMS`` and the sizes): dense SX matrices, forward dynamics by a Cholesky solve on SX, or by
+    the module's ``FORWARD`` functions where it has them."""
     import casadi as ca
 
     NQ, NU = mod.NQ, mod.NU
@@ -91,10 +92,14 @@ def assemble_functions(mod) -> dict:
         n, m = (NQ, NQ) if key in _SQUARE else (NQ, NU) if key in _INPUT else (size, 1)
         a, b = ("z", "zd") if key.startswith("abs_") else ("q", "qd")
         fns[key] = ca.Function(f"{mod.NAME}_{key}", [q, qd, p], [_matrix(ca, fn(q, qd, p), n, m)], [a, b, "p"], ["out"])
+    own = getattr(mod, "FORWARD", {})  # a module's own forward dynamics (the recursive path's recursion)
     for key, terms in mod.TERMS.items():
         a, b = ("z", "zd") if key.startswith("abs_") else ("q", "qd")
-        Ml, rhs = terms(q, qd, u, p)
-        qdd = _spd_solve(ca, Ml, rhs, NQ)
+        if key in own:
+            qdd = ca.vertcat(*own[key](q, qd, u, p))
+        else:
+            Ml, rhs = terms(q, qd, u, p)
+            qdd = _spd_solve(ca, Ml, rhs, NQ)
         fns[key] = ca.Function(f"{mod.NAME}_{key}", [q, qd, u, p], [qdd], [a, b, "u", "p"], ["qdd"])
         sd = key.replace("forward_dynamics", "state_derivative")
         fns[sd] = ca.Function(

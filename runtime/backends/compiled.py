@@ -102,12 +102,7 @@ def model_directory(topology, progress=None, assembly: str | None = None) -> Pat
 
     from .build import BuildError, file_lock, require_cache
 
-    if path == "recursive":
-        from flexlink.codegen.recursive import recursive_model_hash, render_recursive_model
-
-        mhash = recursive_model_hash(topo)
-    else:
-        mhash = model_hash(topo, assembly=path)
+    mhash = model_hash(topo, assembly=path)
     d = require_cache().parent / "generated" / f"{topo.name}-{mhash}"
     if _model_dir_ok(d, mhash):
         return d
@@ -126,6 +121,8 @@ def model_directory(topology, progress=None, assembly: str | None = None) -> Pat
             shutil.rmtree(d, ignore_errors=True)
         t0 = time.perf_counter()
         if path == "recursive":
+            from flexlink.codegen.recursive import render_recursive_model
+
             say(
                 f"model {topo.name}: emitting one-link kernels, the forward dynamics by the articulated-body "
                 f"recursion (recursive path; once, cached in {d.parent})"

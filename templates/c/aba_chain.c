@@ -80,7 +80,8 @@ static int flx_aba(const flx_chain *c, const double *q, const double *qd, const 
         const flx_link *L = &c->link[i];
         const int no = 1 + L->n, nb = 3 + L->n;
         const double *M = Ms[i], *h = hs[i];
-        double Nbx[2][FLX_NOMAX], Nxx[FLX_NOMAX][FLX_NOMAX], Nbb[4], cb[2], cx[FLX_NOMAX];
+        /* zero-initialized only to spare gcc a false may-be-uninitialized warning (no >= 1 fills them) */
+        double Nbx[2][FLX_NOMAX] = {0}, Nxx[FLX_NOMAX][FLX_NOMAX] = {0}, Nbb[4], cb[2], cx[FLX_NOMAX] = {0};
         Nbb[0] = M[0];
         Nbb[1] = M[1];
         Nbb[2] = M[nb];

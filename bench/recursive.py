@@ -1,0 +1,192 @@
+"""Forward dynamics per state: the recursive path (articulated-body recursion, O(r)) against the
+symbolic (r <= 2) and scalable ("noc") paths and Pinocchio's rigid articulated-body algorithm on the
+same number of joints, all in one run.
+
+Arms: r = 2, 6, 10, 20 identical links (0.5 m, 0.78 kg/m, EI 166.7 N m^2, a 0.5 kg tip body), 2 modes
+per link, no gravity; Pinocchio: the rigid chain of r revolute joints (the same lengths, masses and
+tip bodies as point-mass-plus-rod inertias), no gravity.
+
+Times are CPU time of the process (best of 5 repetitions), per state:
+* batched: one call over 20 000 states, in C (flexlink's forward_dynamics_batch; Pinocchio's
+  abaInParallel with one thread), divided by the number of states;
+* one call: a single state from Python (CompiledModel.forward_dynamics; pinocchio.aba), call overhead
+  included.
+Agreement: the largest relative difference of q'' per state (max-norm) against the scalable path and
+against the symbolic path where it is built, over 2 000 states.
+
+    python bench/recursive.py            # prints the section and writes it into bench/RESULTS.md
+"""
+
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np  # noqa: E402
+from _sections import write_section  # noqa: E402
+
+from flexlink.runtime.backends.compiled import CompiledModel  # noqa: E402
+from flexlink.runtime.model.arm import Arm, Link  # noqa: E402
+
+HEADER = "### Recursive forward dynamics (bench/recursive.py)"
+LINKS = (2, 6, 10, 20)
+MODES = 2
+N_TIME, N_AGREE, REPS = 20000, 2000, 5
+L, RHO, EI, MT = 0.5, 0.78, 166.7, 0.5
+
+
+def _arm(r, modes=MODES):
+    return Arm([Link(L, RHO, EI, modes, tip_mass=MT, tip_inertia=1e-3) for _ in range(r)], hub_inertia=1e-3)
+
+
+def _states(arm, n, seed=0):
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(n, arm.nq)) * 0.01
+    q[:, : arm.r] = rng.normal(size=(n, arm.r))
+    return (
+        np.ascontiguousarray(q),
+        np.ascontiguousarray(rng.normal(size=(n, arm.nq))),
+        np.ascontiguousarray(rng.normal(size=(n, arm.r))),
+    )
+
+
+def _best(f):
+    best = np.inf
+    for _ in range(REPS):
+        t = time.process_time()
+        f()
+        best = min(best, time.process_time() - t)
+    return best
+
+
+def flexlink_times(cm, arm):
+    q, qd, u = _states(arm, N_TIME)
+    lib = cm.lib
+    out = np.empty_like(q)
+    f = lib.fn("forward_dynamics_batch")
+    args = (q.shape[0], lib.ptr(q), lib.ptr(qd), lib.ptr(u), lib.ptr(cm.p), 0, lib.ptr(out))
+    batched = _best(lambda: f(*args)) / N_TIME * 1e6
+    q1, qd1, u1 = q[0].copy(), qd[0].copy(), u[0].copy()
+    k = 20000
+
+    def single():
+        for _ in range(k):
+            cm.forward_dynamics(q1, qd1, u1)
+
+    return batched, _best(single) / k * 1e6
+
+
+def pinocchio_times(r):
+    import pinocchio as pin
+
+    model = pin.Model()
+    parent = 0
+    m_rod = RHO * L
+    for i in range(r):
+        place = pin.SE3(np.eye(3), np.array([L if i else 0.0, 0.0, 0.0]))
+        parent = model.addJoint(parent, pin.JointModelRZ(), place, f"j{i + 1}")
+        # the rod (mass at L/2, m L^2 / 12 about it) and the tip body (point mass at L, its inertia)
+        model.appendBodyToJoint(
+            parent, pin.Inertia(m_rod, np.array([L / 2, 0, 0]), np.diag([1e-9, m_rod * L * L / 12, m_rod * L * L / 12])),
+            pin.SE3.Identity()
+        )
+        model.appendBodyToJoint(
+            parent, pin.Inertia(MT, np.array([L, 0, 0]), np.diag([1e-9, 1e-3, 1e-3])), pin.SE3.Identity()
+        )
+    model.gravity = pin.Motion.Zero()
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    Q, V, T = (np.asfortranarray(rng.normal(size=(r, N_TIME))) for _ in range(3))
+    A = np.asfortranarray(np.zeros((r, N_TIME)))
+    pool = pin.ModelPool(model, 1)
+    batched = _best(lambda: pin.abaInParallel(1, pool, Q, V, T, A)) / N_TIME * 1e6
+    # the batch is the same algorithm as one call: check a few columns
+    for k in range(3):
+        a = pin.aba(model, data, Q[:, k].copy(), V[:, k].copy(), T[:, k].copy())
+        assert np.allclose(a, A[:, k], rtol=1e-10, atol=1e-12)
+    q1, v1, t1 = Q[:, 0].copy(), V[:, 0].copy(), T[:, 0].copy()
+    k = 20000
+
+    def single():
+        for _ in range(k):
+            pin.aba(model, data, q1, v1, t1)
+
+    return batched, _best(single) / k * 1e6
+
+
+def _rel(a, b):
+    return float((np.abs(a - b).max(axis=1) / np.abs(b).max(axis=1)).max())
+
+
+def main():
+    rows = []
+    quiet = lambda msg: None  # noqa: E731
+    for r in LINKS:
+        arm = _arm(r)
+        paths = ["symbolic", "noc", "recursive"] if r <= 2 else ["noc", "recursive"]
+        qa, qda, ua = _states(arm, N_AGREE, seed=1)
+        fds, row = {}, {"r": r, "nq": arm.nq}
+        for path in paths:
+            print(f"  recursive bench: r = {r}, {path} ...", file=sys.stderr, flush=True)
+            cm = CompiledModel(arm, assembly=path, progress=quiet)
+            assert cm.assembly == path
+            fds[path] = cm.forward_dynamics(qa, qda, ua)
+            row[path] = flexlink_times(cm, arm)
+        row["agree"] = "; ".join(f"{_rel(fds['recursive'], fds[p]):.1e} ({p})" for p in paths if p != "recursive")
+        print(f"  recursive bench: r = {r}, rigid recursive and Pinocchio ...", file=sys.stderr, flush=True)
+        row["rigid"] = flexlink_times(CompiledModel(_arm(r, 0), assembly="recursive", progress=quiet), _arm(r, 0))
+        row["pin"] = pinocchio_times(r)
+        rows.append(row)
+        print(f"    {row}", file=sys.stderr, flush=True)
+    by = {w["r"]: w for w in rows}
+    rec = {r: by[r]["recursive"][0] for r in LINKS}
+    import pinocchio
+
+    lines = [
+        HEADER,
+        "",
+        f"Forward dynamics per state, {MODES} modes per link (nq = 3 r), no gravity; µs of CPU time, best of "
+        f"{REPS}. *Batched*: one C call over {N_TIME} states (Pinocchio {pinocchio.__version__}: `abaInParallel` "
+        "with one thread, its rigid chain of r revolute joints); *one call*: one state from Python "
+        "(`CompiledModel.forward_dynamics`; `pinocchio.aba`), the binding's overhead included. "
+        f"Load average at the end of the run: {os.getloadavg()[0]:.1f} (2 cores, shared).",
+        "",
+        "| r | nq | symbolic | scalable (noc) | recursive | recursive, one call | rigid recursive (0 modes) "
+        "| Pinocchio rigid ABA | Pinocchio, one call | recursive q'' agrees with |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for w in rows:
+        sym = f"{w['symbolic'][0]:.2f}" if "symbolic" in w else "—"
+        lines.append(
+            f"| {w['r']} | {w['nq']} | {sym} | {w['noc'][0]:.2f} | {w['recursive'][0]:.2f} | {w['recursive'][1]:.2f} "
+            f"| {w['rigid'][0]:.2f} | {w['pin'][0]:.2f} | {w['pin'][1]:.2f} | {w['agree']} |"
+        )
+    pin10 = by[10]["pin"]
+    targets = [
+        (f"r = 10 ≤ 3 µs: {rec[10]:.2f} µs", rec[10] <= 3.0),
+        (f"r = 10 ≤ Pinocchio's rigid 10 joints, batched: {rec[10]:.2f} against {pin10[0]:.2f} µs", rec[10] <= pin10[0]),
+        (
+            f"r = 10 ≤ Pinocchio's rigid 10 joints, one call from Python: {by[10]['recursive'][1]:.2f} against "
+            f"{pin10[1]:.2f} µs",
+            by[10]["recursive"][1] <= pin10[1],
+        ),
+        (f"r = 6 ≤ 2 µs: {rec[6]:.2f} µs", rec[6] <= 2.0),
+        (f"r = 20 ≤ 2.2 × r = 10: {rec[20] / rec[10]:.2f} ×", rec[20] <= 2.2 * rec[10]),
+        (
+            f"r = 2 no slower than the symbolic path: {rec[2]:.2f} against {by[2]['symbolic'][0]:.2f} µs",
+            rec[2] <= by[2]["symbolic"][0],
+        ),
+    ]
+    lines += ["", "Targets (issue 28), batched unless said:", ""]
+    lines += [f"- {text}: **{'met' if ok else 'not met'}**" for text, ok in targets]
+    section = "\n".join(lines) + "\n"
+    print(section)
+    write_section(HEADER, section)
+
+
+if __name__ == "__main__":
+    main()
