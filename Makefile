@@ -48,8 +48,9 @@ mutation: $(STAMP)
 	$(BIN)/python tests/mutation/run_tool.py --recheck
 
 bench: $(STAMP)
-	$(BIN)/pip install --quiet -e ".[bench]"  # mujoco, for bench/mujoco_arm.py
+	$(BIN)/pip install --quiet -e ".[bench]"  # mujoco, for bench/mujoco_arm.py; pin, for bench/recursive.py
 	$(BIN)/python bench/run.py
+	$(BIN)/python bench/recursive.py  # its own section of bench/RESULTS.md
 
 docs: $(STAMP)
 	$(BIN)/mkdocs build --strict --site-dir site

@@ -39,8 +39,11 @@ N_TIME, N_AGREE, REPS = 20000, 2000, 5
 L, RHO, EI, MT = 0.5, 0.78, 166.7, 0.5
 
 
-def _arm(r, modes=MODES):
-    return Arm([Link(L, RHO, EI, modes, tip_mass=MT, tip_inertia=1e-3) for _ in range(r)], hub_inertia=1e-3)
+def _arm(r, modes=MODES, stiffening=False):
+    return Arm(
+        [Link(L, RHO, EI, modes, tip_mass=MT, tip_inertia=1e-3, geometric_stiffening=stiffening) for _ in range(r)],
+        hub_inertia=1e-3,
+    )
 
 
 def _states(arm, n, seed=0):
@@ -142,6 +145,14 @@ def main():
         row["pin"] = pinocchio_times(r)
         rows.append(row)
         print(f"    {row}", file=sys.stderr, flush=True)
+    # geometric stiffening on the recursive path: its cost against the linear model's, same run
+    gs_rows = []
+    for r in (2, 10):
+        print(f"  recursive bench: r = {r}, geometric stiffening ...", file=sys.stderr, flush=True)
+        arm = _arm(r, stiffening=True)
+        cm = CompiledModel(arm, assembly="recursive", progress=quiet)
+        t = flexlink_times(cm, arm)[0]
+        gs_rows.append((r, t, next(w for w in rows if w["r"] == r)["recursive"][0]))
     by = {w["r"]: w for w in rows}
     rec = {r: by[r]["recursive"][0] for r in LINKS}
     import pinocchio
@@ -177,10 +188,25 @@ def main():
         (f"r = 6 ≤ 2 µs: {rec[6]:.2f} µs", rec[6] <= 2.0),
         (f"r = 20 ≤ 2.2 × r = 10: {rec[20] / rec[10]:.2f} ×", rec[20] <= 2.2 * rec[10]),
         (
-            f"r = 2 no slower than the symbolic path: {rec[2]:.2f} against {by[2]['symbolic'][0]:.2f} µs",
+            f"r = 2, the recursive path no slower than the symbolic path (`auto` keeps the symbolic one up to two "
+            f"links): {rec[2]:.2f} against {by[2]['symbolic'][0]:.2f} µs",
             rec[2] <= by[2]["symbolic"][0],
         ),
     ]
+    lines += [
+        "",
+        "Geometric stiffening on the recursive path (the stiffened one-link kernels), batched, µs per state:",
+        "",
+        "| r | linear | stiffened | stiffened / linear |",
+        "|---|---|---|---|",
+    ]
+    lines += [f"| {r} | {lin:.2f} | {t:.2f} | {t / lin:.2f} |" for r, t, lin in gs_rows]
+    targets.append(
+        (
+            f"stiffening ≤ 1.5 × the linear model at r = 10: {gs_rows[1][1] / gs_rows[1][2]:.2f} ×",
+            gs_rows[1][1] <= 1.5 * gs_rows[1][2],
+        )
+    )
     lines += ["", "Targets (issue 28), batched unless said:", ""]
     lines += [f"- {text}: **{'met' if ok else 'not met'}**" for text, ok in targets]
     section = "\n".join(lines) + "\n"

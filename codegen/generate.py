@@ -64,12 +64,8 @@ def source_hash(include_templates: bool = True) -> str:
 def model_hash(topology: Topology, shash: str | None = None, assembly: str = "symbolic") -> str:
     """Hash of a generated model: its topology and the codegen/ + templates/ sources
     (``assembly = "noc"``: the scalable path's own sources, ``kernels.KERNEL_SOURCES``; ``"recursive"``:
-    ``recursive.recursive_model_hash``)."""
-    if assembly == "recursive":
-        from .recursive import recursive_model_hash
-
-        return recursive_model_hash(topology)
-    if assembly == "noc":
+    those and ``RECURSIVE_SOURCES``, codegen/recursive.py's)."""
+    if assembly in ("noc", "recursive"):
         from .kernels import KERNEL_SOURCES
 
         files = (
@@ -77,7 +73,9 @@ def model_hash(topology: Topology, shash: str | None = None, assembly: str = "sy
             + [TEMPLATES / t for t in NOC_TEMPLATES.values()]
             + [TEMPLATES / "c/noc_chain.c", TEMPLATES / "casadi/noc_chain.py"]
         )
-        return hashlib.sha256(f"{topology.name}|noc|{_hash_files(files)}".encode()).hexdigest()[:16]
+        if assembly == "recursive":
+            files += [CODEGEN / RECURSIVE_SOURCES[0]] + [TEMPLATES / t for t in RECURSIVE_SOURCES[1:]]
+        return hashlib.sha256(f"{topology.name}|{assembly}|{_hash_files(files)}".encode()).hexdigest()[:16]
     shash = shash or source_hash()
     return hashlib.sha256(f"{topology.name}|{shash}".encode()).hexdigest()[:16]
 
@@ -342,6 +340,9 @@ def render_model(
             texts[pattern.format(name=name)] = env.get_template(template).render(**ctx)
     return texts
 
+
+# what the recursive path adds to the scalable path's sources (codegen/recursive.py; its model hash)
+RECURSIVE_SOURCES = ("recursive.py", "c/aba_model.c.j2", "c/aba_chain.c", "casadi/aba_chain.py")
 
 # the scalable path's files: the same header and cdef as the symbolic models, its own C
 NOC_TEMPLATES = {

@@ -13,25 +13,18 @@ Its own files, so that the symbolic and scalable models' hashes do not move with
 
 from __future__ import annotations
 
-import hashlib
-
 from .chain import Topology
-from .generate import CODEGEN, NOC_TEMPLATES, TEMPLATES, _hash_files, render_noc_model
-from .kernels import KERNEL_SOURCES
+from .generate import RECURSIVE_SOURCES, TEMPLATES, model_hash, render_noc_model
 
 __all__ = ["RECURSIVE_TEMPLATES", "recursive_model_hash", "render_recursive_model"]
 
-RECURSIVE_TEMPLATES = ("c/aba_model.c.j2", "c/aba_chain.c", "casadi/aba_chain.py")
+RECURSIVE_TEMPLATES = RECURSIVE_SOURCES[1:]  # the C model, the C recursion, the CasADi recursion
 
 
 def recursive_model_hash(topology: Topology) -> str:
-    """Hash of the recursive path's model: its topology, the scalable path's sources and its own."""
-    files = (
-        [CODEGEN / n for n in (*KERNEL_SOURCES, "recursive.py")]
-        + [TEMPLATES / t for t in NOC_TEMPLATES.values()]
-        + [TEMPLATES / t for t in ("c/noc_chain.c", "casadi/noc_chain.py", *RECURSIVE_TEMPLATES)]
-    )
-    return hashlib.sha256(f"{topology.name}|recursive|{_hash_files(files)}".encode()).hexdigest()[:16]
+    """Hash of the recursive path's model: its topology, the scalable path's sources and its own
+    (``generate.model_hash(topology, assembly="recursive")``)."""
+    return model_hash(topology, assembly="recursive")
 
 
 def render_recursive_model(topology: Topology, model_hash: str, source: str) -> dict[str, str]:

@@ -18,7 +18,7 @@ def load_model(name, progress=None):
 
 def compiled_model(arm, progress=None, assembly=None):
     """``CompiledModel`` for an ``Arm``: the generated model of its topology with its parameter vector.
-    ``assembly``: ``"auto"`` (default), ``"symbolic"`` or ``"noc"`` (see ``CompiledModel``)."""
+    ``assembly``: ``"auto"`` (default), ``"symbolic"``, ``"noc"`` or ``"recursive"`` (see ``CompiledModel``)."""
     from .backends.compiled import CompiledModel
 
     return CompiledModel(arm, progress, assembly)

@@ -200,7 +200,7 @@ def test_the_choice_of_assembly_is_automatic_and_can_be_forced(monkeypatch):
     from flexlink.runtime.backends.compiled import AUTO_SYMBOLIC_LINKS, choose_assembly
     monkeypatch.delenv("FLEXLINK_ASSEMBLY", raising=False)
     assert choose_assembly(Topology((2,) * AUTO_SYMBOLIC_LINKS)) == "symbolic"
-    assert choose_assembly(Topology((2,) * (AUTO_SYMBOLIC_LINKS + 1))) == "noc"
+    assert choose_assembly(Topology((2,) * (AUTO_SYMBOLIC_LINKS + 1))) == "recursive"
     assert choose_assembly(Topology((2, 2)), "noc") == "noc"
     monkeypatch.setenv("FLEXLINK_ASSEMBLY", "noc")
     assert choose_assembly(Topology((2, 2))) == "noc"
@@ -210,7 +210,8 @@ def test_the_choice_of_assembly_is_automatic_and_can_be_forced(monkeypatch):
 
 
 def test_a_six_link_scenario_runs_on_the_scalable_path_and_says_so(tmp_path, monkeypatch):
-    """`flexlink simulate` on a six-link arm: built on the scalable path, reported in summary.json, and
+    """`flexlink simulate` on a six-link arm: built on the recursive path (the scalable path's model with
+    the recursive forward dynamics), reported in summary.json, and
     the same trajectory as the numeric path (RK4 at the same step: the two differ by rounding only)."""
     import json
 
@@ -229,7 +230,7 @@ def test_a_six_link_scenario_runs_on_the_scalable_path_and_says_so(tmp_path, mon
                      "--backend", backend]) == 0
         out[backend] = np.loadtxt(tmp_path / backend / "timeseries.csv", delimiter=",", skiprows=1)
     summary = json.loads((tmp_path / "c" / "summary.json").read_text())
-    assert summary["backend"] == "c" and summary["assembly"] == "noc"
+    assert summary["backend"] == "c" and summary["assembly"] == "recursive"
     assert np.abs(out["c"] - out["numeric"]).max() < 1e-9 * max(1.0, np.abs(out["numeric"]).max())
 
 
@@ -261,13 +262,14 @@ def test_scalable_casadi_graphs_equal_the_symbolic_ones(name, rng):
 
 
 def test_scalable_casadi_graph_of_six_links_equals_its_c(rng):
-    """Six links: the CasADi state derivative (SX) and the C state derivative of the scalable path."""
+    """Six links: the CasADi state derivative (SX) and the C state derivative of the path "auto" takes
+    (the recursive path: the scalable path's model, its forward dynamics by the recursion in both)."""
     from flexlink.runtime.backends.casadi_backend import casadi_functions
     from flexlink.runtime.backends.compiled import CompiledModel
     from flexlink.runtime.model.parameters import parameter_vector
     arm = random_arm(rng, (2,) * 6, gravity=9.81, damping=True)
     cm = CompiledModel(arm)
-    assert cm.assembly == "noc"
+    assert cm.assembly == "recursive"
     f = casadi_functions("r6_n2-2-2-2-2-2_g")["state_derivative"]
     x = np.concatenate([rng.normal(size=arm.r), 1e-3 * rng.normal(size=arm.nq - arm.r), rng.normal(size=arm.nq)])
     u = rng.normal(size=arm.r)

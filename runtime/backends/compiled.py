@@ -75,7 +75,10 @@ def _topology(spec):
 # kernels and assembles the chain in C (builds in seconds for any number of links; faster from three
 # links on: bench/RESULTS.md).  "recursive" is the scalable path's model with its forward dynamics by
 # the articulated-body recursion (codegen/recursive.py, O(r)).  "auto" takes the symbolic path up to
-# AUTO_SYMBOLIC_LINKS links.
+# AUTO_SYMBOLIC_LINKS links and the recursive path beyond: measured in one run (bench/recursive.py,
+# bench/RESULTS.md), its forward dynamics costs less than the scalable path's dense solve at every
+# number of links (2.5x at r = 6, 5x at r = 10, 7.6x at r = 20 with two modes per link), and every other
+# function of the model is the scalable path's.
 ASSEMBLIES = ("auto", "symbolic", "noc", "recursive")
 AUTO_SYMBOLIC_LINKS = 2
 
@@ -88,7 +91,7 @@ def choose_assembly(topology, assembly: str | None = None) -> str:
         raise ValueError(f"assembly: expected one of {', '.join(ASSEMBLIES)}, got {want!r}")
     if want != "auto":
         return want
-    return "symbolic" if topo.r <= AUTO_SYMBOLIC_LINKS else "noc"
+    return "symbolic" if topo.r <= AUTO_SYMBOLIC_LINKS else "recursive"
 
 
 def model_directory(topology, progress=None, assembly: str | None = None) -> Path:
