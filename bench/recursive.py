@@ -12,7 +12,9 @@ Times are CPU time of the process (best of 5 repetitions), per state:
 * one call: a single state from Python (CompiledModel.forward_dynamics; pinocchio.aba), call overhead
   included.
 Agreement: the largest relative difference of q'' per state (max-norm) against the scalable path and
-against the symbolic path where it is built, over 2 000 states.
+against the symbolic path where it is built, over 2 000 states (a difference of two solves: it grows
+with cond(M)); and the recursion's backward error in the scalable path's M q'' = b,
+max |M q'' - b| / (|M| |q''| + |b|) over 200 states, which does not.
 
     python bench/recursive.py            # prints the section and writes it into bench/RESULTS.md
 """
@@ -48,7 +50,8 @@ def _arm(r, modes=MODES, stiffening=False):
 
 def _states(arm, n, seed=0):
     rng = np.random.default_rng(seed)
-    q = rng.normal(size=(n, arm.nq)) * 0.01
+    # modal amplitudes in m (the truncated stiffened M is definite only near 0: 0.1 mm there)
+    q = rng.normal(size=(n, arm.nq)) * (1e-4 if any(arm.stiffening) else 0.01)
     q[:, : arm.r] = rng.normal(size=(n, arm.r))
     return (
         np.ascontiguousarray(q),
@@ -72,6 +75,7 @@ def flexlink_times(cm, arm):
     out = np.empty_like(q)
     f = lib.fn("forward_dynamics_batch")
     args = (q.shape[0], lib.ptr(q), lib.ptr(qd), lib.ptr(u), lib.ptr(cm.p), 0, lib.ptr(out))
+    assert f(*args) == 0  # every state solved
     batched = _best(lambda: f(*args)) / N_TIME * 1e6
     q1, qd1, u1 = q[0].copy(), qd[0].copy(), u[0].copy()
     k = 20000
@@ -137,9 +141,20 @@ def main():
             print(f"  recursive bench: r = {r}, {path} ...", file=sys.stderr, flush=True)
             cm = CompiledModel(arm, assembly=path, progress=quiet)
             assert cm.assembly == path
+            if path == "noc":
+                cm_noc = cm
             fds[path] = cm.forward_dynamics(qa, qda, ua)
             row[path] = flexlink_times(cm, arm)
         row["agree"] = "; ".join(f"{_rel(fds['recursive'], fds[p]):.1e} ({p})" for p in paths if p != "recursive")
+        # the recursion's backward error in the scalable path's M q'' = b (independent of cond(M)), and cond(M)
+        k = 200
+        M, F = cm_noc.mass_matrix(qa[:k]), cm_noc.bias(qa[:k], qda[:k])
+        b = ua[:k] @ cm_noc.B.T - F - qa[:k] @ cm_noc.Kq.T
+        x = fds["recursive"][:k]
+        res = np.abs(np.einsum("nij,nj->ni", M, x) - b).max(axis=1)
+        scale = np.abs(M).sum(axis=2).max(axis=1) * np.abs(x).max(axis=1) + np.abs(b).max(axis=1)
+        row["backward"] = float((res / scale).max())
+        row["cond"] = float(np.median(np.linalg.cond(M)))
         print(f"  recursive bench: r = {r}, rigid recursive and Pinocchio ...", file=sys.stderr, flush=True)
         row["rigid"] = flexlink_times(CompiledModel(_arm(r, 0), assembly="recursive", progress=quiet), _arm(r, 0))
         row["pin"] = pinocchio_times(r)
@@ -167,14 +182,15 @@ def main():
         f"Load average at the end of the run: {os.getloadavg()[0]:.1f} (2 cores, shared).",
         "",
         "| r | nq | symbolic | scalable (noc) | recursive | recursive, one call | rigid recursive (0 modes) "
-        "| Pinocchio rigid ABA | Pinocchio, one call | recursive q'' agrees with |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| Pinocchio rigid ABA | Pinocchio, one call | recursive q'' agrees with | backward error | median cond(M) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for w in rows:
         sym = f"{w['symbolic'][0]:.2f}" if "symbolic" in w else "—"
         lines.append(
             f"| {w['r']} | {w['nq']} | {sym} | {w['noc'][0]:.2f} | {w['recursive'][0]:.2f} | {w['recursive'][1]:.2f} "
-            f"| {w['rigid'][0]:.2f} | {w['pin'][0]:.2f} | {w['pin'][1]:.2f} | {w['agree']} |"
+            f"| {w['rigid'][0]:.2f} | {w['pin'][0]:.2f} | {w['pin'][1]:.2f} | {w['agree']} | {w['backward']:.1e} "
+            f"| {w['cond']:.1e} |"
         )
     pin10 = by[10]["pin"]
     targets = [
