@@ -31,6 +31,7 @@ from .hashes import (  # noqa: F401
     DERIVATION_SOURCES,
     EMISSION_SOURCES,
     NOC_TEMPLATES,
+    RECURSIVE_SOURCES,
     cache_dir,
     derivation_key,
     model_hash,

@@ -26,6 +26,7 @@ __all__ = [
     "EMISSION_SOURCES",
     "KERNEL_SOURCES",
     "NOC_TEMPLATES",
+    "RECURSIVE_SOURCES",
     "cache_dir",
     "derivation_key",
     "model_hash",
@@ -42,6 +43,8 @@ DERIVATION_SOURCES = ("symbols.py", "trig.py", "sflmb.py", "chain.py")
 EMISSION_SOURCES = DERIVATION_SOURCES + ("outputs.py", "emit.py", "generate.py")
 # what the scalable path's emitted code depends on (its model hash)
 KERNEL_SOURCES = ("symbols.py", "trig.py", "sflmb.py", "chain.py", "kernels.py", "emit.py", "generate.py")
+# what the recursive path adds to the scalable path's sources (codegen/recursive.py; its model hash)
+RECURSIVE_SOURCES = ("recursive.py", "c/aba_model.c.j2", "c/aba_chain.c", "casadi/aba_chain.py")
 
 # {emission backend: {output file: template}} (``{name}``: the model's C name); generate.BACKENDS
 # pairs each with its printer
@@ -78,14 +81,17 @@ def source_hash(include_templates: bool = True) -> str:
 
 def model_hash(topology: Topology, shash: str | None = None, assembly: str = "symbolic") -> str:
     """Hash of a generated model: its topology and the codegen/ + templates/ sources
-    (``assembly = "noc"``: the scalable path's own sources, ``KERNEL_SOURCES``)."""
-    if assembly == "noc":
+    (``assembly = "noc"``: the scalable path's own sources, ``KERNEL_SOURCES``; ``"recursive"``: those
+    and ``RECURSIVE_SOURCES``, codegen/recursive.py's)."""
+    if assembly in ("noc", "recursive"):
         files = (
             [CODEGEN / n for n in KERNEL_SOURCES]
             + [TEMPLATES / t for t in NOC_TEMPLATES.values()]
             + [TEMPLATES / "c/noc_chain.c", TEMPLATES / "casadi/noc_chain.py"]
         )
-        return hashlib.sha256(f"{topology.name}|noc|{_hash_files(files)}".encode()).hexdigest()[:16]
+        if assembly == "recursive":
+            files += [CODEGEN / RECURSIVE_SOURCES[0]] + [TEMPLATES / t for t in RECURSIVE_SOURCES[1:]]
+        return hashlib.sha256(f"{topology.name}|{assembly}|{_hash_files(files)}".encode()).hexdigest()[:16]
     shash = shash or source_hash()
     return hashlib.sha256(f"{topology.name}|{shash}".encode()).hexdigest()[:16]
 

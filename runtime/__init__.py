@@ -29,7 +29,7 @@ def load_model(name: str, progress: Say | None = None) -> Library:
 
 def compiled_model(arm: Arm, progress: Say | None = None, assembly: str | None = None) -> CompiledModel:
     """``CompiledModel`` for an ``Arm``: the generated model of its topology with its parameter vector.
-    ``assembly``: ``"auto"`` (default), ``"symbolic"`` or ``"noc"`` (see ``CompiledModel``)."""
+    ``assembly``: ``"auto"`` (default), ``"symbolic"``, ``"noc"`` or ``"recursive"`` (see ``CompiledModel``)."""
     from .backends.compiled import CompiledModel
 
     return CompiledModel(arm, progress, assembly)

@@ -123,8 +123,9 @@ class CompiledModel:
     open-loop simulation in C.
 
     ``assembly``: ``"auto"`` (default; ``$FLEXLINK_ASSEMBLY`` if set), ``"symbolic"`` (the whole chain
-    expanded into one expression) or ``"noc"`` (one-link kernels assembled in C, for any number of
-    links); ``self.assembly`` says which one was built.
+    expanded into one expression), ``"noc"`` (one-link kernels assembled in C, for any number of
+    links) or ``"recursive"`` (the same, with the forward dynamics by the O(r) articulated-body
+    recursion); ``self.assembly`` says which one was built.
     """
 
     def __init__(self, arm, say: Callable[[str], None] | None = None, assembly: str | None = None):

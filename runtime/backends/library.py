@@ -69,20 +69,25 @@ def _topology(spec: str | Topology) -> Topology:
 # Which assembly a model is emitted with (see codegen/kernels.py): "symbolic" expands the whole chain
 # into one expression (the golden reference; fastest for one and two links), "noc" emits one-link
 # kernels and assembles the chain in C (builds in seconds for any number of links; faster from three
-# links on: bench/RESULTS.md).  "auto" takes the symbolic path up to AUTO_SYMBOLIC_LINKS links.
-ASSEMBLIES = ("auto", "symbolic", "noc")
+# links on: bench/RESULTS.md).  "recursive" is the scalable path's model with its forward dynamics by
+# the articulated-body recursion (codegen/recursive.py, O(r)).  "auto" takes the symbolic path up to
+# AUTO_SYMBOLIC_LINKS links and the recursive path beyond: measured in one run (bench/recursive.py,
+# bench/RESULTS.md), its forward dynamics costs less than the scalable path's dense solve at every
+# number of links (2.5x at r = 6, 5x at r = 10, 7.6x at r = 20 with two modes per link), and every other
+# function of the model is the scalable path's.
+ASSEMBLIES = ("auto", "symbolic", "noc", "recursive")
 AUTO_SYMBOLIC_LINKS = 2
 
 
 def choose_assembly(topology: str | Topology, assembly: str | None = None) -> str:
-    """``"symbolic"`` or ``"noc"`` for ``topology``; ``assembly`` (or ``$FLEXLINK_ASSEMBLY``) may force one."""
+    """``"symbolic"``, ``"noc"`` or ``"recursive"`` for ``topology``; ``assembly`` (or ``$FLEXLINK_ASSEMBLY``) may force one."""
     topo = _topology(topology)
     want = assembly or os.environ.get("FLEXLINK_ASSEMBLY") or "auto"
     if want not in ASSEMBLIES:
         raise ValueError(f"assembly: expected one of {', '.join(ASSEMBLIES)}, got {want!r}")
     if want != "auto":
         return want
-    return "symbolic" if topo.r <= AUTO_SYMBOLIC_LINKS else "noc"
+    return "symbolic" if topo.r <= AUTO_SYMBOLIC_LINKS else "recursive"
 
 
 def model_directory(topology, say: Callable[[str], None] | None = None, assembly: str | None = None) -> Path:
@@ -115,7 +120,15 @@ def model_directory(topology, say: Callable[[str], None] | None = None, assembly
             say(f"model {topo.name}: the cached derivation in {d} {why}; deriving it again")
             shutil.rmtree(d, ignore_errors=True)
         t0 = time.perf_counter()
-        if path == "noc":
+        if path == "recursive":
+            from flexlink.codegen.recursive import render_recursive_model
+
+            say(
+                f"model {topo.name}: emitting one-link kernels, the forward dynamics by the articulated-body "
+                f"recursion (recursive path; once, cached in {d.parent})"
+            )
+            texts = render_recursive_model(topo, mhash, f"topology {topo.name} (runtime, recursive path)")
+        elif path == "noc":
             say(
                 f"model {topo.name}: emitting one-link kernels, the chain assembled in C (scalable path; "
                 f"once, cached in {d.parent})"
@@ -261,7 +274,7 @@ class Library:
 
 def load_library(topology, say: Callable[[str], None] | None = None, assembly: str | None = None) -> Library:
     """The compiled library of a model name (``"r2_n2-2"``) or ``Topology`` (process-wide cache);
-    ``say(message)`` reports a derivation or a compilation; ``assembly``: "auto" (default), "symbolic" or "noc" (see ``choose_assembly``)."""
+    ``say(message)`` reports a derivation or a compilation; ``assembly``: "auto" (default), "symbolic", "noc" or "recursive" (see ``choose_assembly``)."""
     topo = _topology(topology)
     key = (topo.name, choose_assembly(topo, assembly))
     if key not in _LIBS:

@@ -1,0 +1,44 @@
+"""The recursive path: the scalable path's model with its forward dynamics by the articulated-body recursion.
+
+The emitted model is the scalable path's (``generate.render_noc_model``: one-link SFLMB kernels, every
+function of the model API assembled in C), plus ``templates/c/aba_chain.c``: the forward dynamics as one
+backward sweep of articulated inertias and bias forces over each link's joint-plus-modes block and one
+forward sweep of accelerations, O(r) instead of the dense M and its O(nq^3) factorization
+(docs/recursive.md).  The runtime takes the model's ``forward_dynamics`` in place of its own, so the
+simulation loops and batches run on the recursion.  The CasADi module is the scalable path's with the
+same recursion on SX as its ``forward_dynamics`` (``templates/casadi/aba_chain.py``).
+
+Its own files, so that the symbolic and scalable models' hashes do not move with it.
+"""
+
+from __future__ import annotations
+
+from .chain import Topology
+from .generate import RECURSIVE_SOURCES, TEMPLATES, model_hash, render_noc_model
+
+__all__ = ["RECURSIVE_TEMPLATES", "recursive_model_hash", "render_recursive_model"]
+
+RECURSIVE_TEMPLATES = RECURSIVE_SOURCES[1:]  # the C model, the C recursion, the CasADi recursion
+
+
+def recursive_model_hash(topology: Topology) -> str:
+    """Hash of the recursive path's model: its topology, the scalable path's sources and its own
+    (``generate.model_hash(topology, assembly="recursive")``)."""
+    return model_hash(topology, assembly="recursive")
+
+
+def render_recursive_model(topology: Topology, model_hash: str, source: str) -> dict[str, str]:
+    """The recursive path's files of ``topology``: the scalable path's, its C and CasADi with the recursion."""
+    import jinja2
+
+    texts = render_noc_model(topology, model_hash, source)
+    name = topology.name.replace("-", "_")
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True, undefined=jinja2.StrictUndefined
+    )
+    texts[f"{name}.c"] = env.get_template(RECURSIVE_TEMPLATES[0]).render(
+        base=texts[f"{name}.c"], name=name, r=topology.r
+    )
+    # the CasADi module: the scalable path's, with the same recursion on SX as its forward dynamics
+    texts[f"{name}_casadi.py"] += env.get_template(RECURSIVE_TEMPLATES[2]).render()
+    return texts
