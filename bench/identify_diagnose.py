@@ -33,9 +33,11 @@ sys.path.insert(0, str(ROOT / "bench"))
 sys.path.insert(0, str(ROOT / "tests"))
 
 import flexlink  # noqa: E402
-from flexlink.runtime.app.identify import _builder, _experiment, identify, parse_fit  # noqa: E402
+from flexlink.runtime.app.identify import _builder, identify, parse_fit  # noqa: E402
 from flexlink.runtime.app.scenario import parse_arm  # noqa: E402
-from flexlink.runtime.identify.fit import _bounds, _Problem, _profile_point  # noqa: E402
+from flexlink.runtime.identify.experiment import experiment  # noqa: E402
+from flexlink.runtime.identify.intervals import _profile_point  # noqa: E402
+from flexlink.runtime.identify.problem import OutputErrorProblem, phi_bounds  # noqa: E402
 
 
 def coverage(s0, n, T, given, profile):
@@ -87,7 +89,7 @@ def record(fs, seed=1):
 def _problem(raw, data, paths, noise, step):
     params = parse_fit(paths, raw)
     arm = parse_arm(raw["arm"])
-    prob = _Problem(_builder(raw, params), params, [_experiment(data, arm, np.zeros(2 * arm.nq), "d")], step, "c")
+    prob = OutputErrorProblem(_builder(raw, params), params, [experiment(data, arm, np.zeros(2 * arm.nq), "d")], step, "c")
     prob.sd = dict(noise)
     return prob, params
 
@@ -119,7 +121,7 @@ def profile2(hat):
     out = {"rss_hat": rss_hat, "s2": s2}
     for j in (1, 3, 0):
         rest0 = np.log([truth[B.PATHS[i]] for i in range(len(B.PATHS)) if i != j])
-        rss, rest, n = _profile_point(prob, phi_hat, j, math.log(truth[B.PATHS[j]]), rest0, _bounds(params), 100)
+        rss, rest, n = _profile_point(prob, phi_hat, j, math.log(truth[B.PATHS[j]]), rest0, phi_bounds(params), 100)
         out[B.PATHS[j]] = {"deviation": (rss - rss_hat) / s2, "others": np.exp(rest).tolist(), "evaluations": n}
     return out
 

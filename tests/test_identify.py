@@ -314,7 +314,7 @@ def test_profile_interval_ends_solve_the_likelihood_ratio_equation(clean):
     |z^2 - q^2| < PROFILE_Z_TOL (2 q + PROFILE_Z_TOL)."""
     from scipy.stats import t as student
 
-    from flexlink.runtime.identify.fit import PROFILE_Z_TOL
+    from flexlink.runtime.identify.intervals import PROFILE_Z_TOL
 
     data = _noisy(clean, 4)
     res = identify(RAW, data, ["arm.link.1.EI"], noise=NOISE, engine="casadi", continuation=False,
@@ -371,7 +371,7 @@ def test_era_finds_the_modes_of_the_model_that_made_the_record():
 
 def test_nyquist_warning_names_the_record_sampled_below_twice_the_fastest_mode():
     """RAW's fastest free mode is 49.2 Hz: a 200 Hz record is fine, a 90 Hz one (Nyquist 45 Hz) is not."""
-    from flexlink.runtime.app.identify import nyquist_warning
+    from flexlink.runtime.identify.modal import nyquist_warning
     from flexlink.runtime.identify.fit import Experiment
 
     arm = parse_scenario(RAW).arm

@@ -21,11 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..identify.fit import INTERVAL_METHODS, Experiment, FitResult, Parameter
+from ..identify.experiment import choose_engine, experiment, initial_state, initial_unknowns, rk4_step
+from ..identify.fit import INTERVAL_METHODS, Experiment, FitResult, Parameter, predict
 from ..identify.fit import fit as fit_records
+from ..identify.modal import compare_modes, free_part, nyquist_warning, realisation_order
 from ..identify.sensitivity import output_columns
+from ..studies.paths import apply_override, get_path
 from .scenario import Scenario, ScenarioError, parse_arm
-from .sweep import apply_override, get_path
 
 __all__ = [
     "FITTABLE",
@@ -215,27 +217,6 @@ def read_data(path, arm) -> dict[str, np.ndarray]:
     return data
 
 
-def _experiment(data, arm, x0, name) -> Experiment:
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{name}: data must be a CSV file or a dict of columns")
-    cols = {str(k): np.asarray(v, float).ravel() for k, v in data.items()}
-    for c in ["t"] + [f"tau_{i + 1}" for i in range(arm.r)]:
-        if c not in cols:
-            raise ScenarioError(f"{name}: missing column {c!r}")
-    measured = {c: v for c, v in cols.items() if c in output_columns(arm)}
-    unknown = sorted(set(cols) - set(measured) - {"t", *(f"tau_{i + 1}" for i in range(arm.r))})
-    if unknown:
-        raise ScenarioError(f"{name}: unknown column {unknown[0]!r} (allowed: {', '.join(output_columns(arm))})")
-    if not measured:
-        raise ScenarioError(f"{name}: no measured column")
-    n = cols["t"].size
-    for c, v in cols.items():
-        if v.size != n or not np.all(np.isfinite(v)):
-            raise ScenarioError(f"{name}: column {c} must have {n} finite values")
-    tau = np.stack([cols[f"tau_{i + 1}"] for i in range(arm.r)], axis=1)
-    return Experiment(cols["t"], tau, measured, np.asarray(x0, float), name)
-
-
 def _load_records(data, arm, x0, flag="--data") -> list[Experiment]:
     if data is None:
         return []
@@ -243,9 +224,9 @@ def _load_records(data, arm, x0, flag="--data") -> list[Experiment]:
     out = []
     for i, d in enumerate(items):
         if isinstance(d, (str, Path)):
-            out.append(_experiment(read_data(d, arm), arm, x0, Path(d).name))
+            out.append(experiment(read_data(d, arm), arm, x0, Path(d).name))
         else:
-            out.append(_experiment(d, arm, x0, f"{flag}[{i + 1}]"))
+            out.append(experiment(d, arm, x0, f"{flag}[{i + 1}]"))
     return out
 
 
@@ -259,124 +240,6 @@ def _builder(raw: dict, params: Sequence[Parameter]) -> Callable:
         return parse_arm(arm_raw["arm"])
 
     return build
-
-
-FIT_INITIAL = ("q", "qd", "all")
-
-
-def _initial_unknowns(what: str | None, exps: Sequence[Experiment], nq: int) -> list[Parameter]:
-    """The initial-state components ``what`` (``q``, ``qd``, ``all``) of every record as unknowns,
-    first guessed at the scenario's initial state."""
-    if what is None:
-        return []
-    if what not in FIT_INITIAL:
-        raise ScenarioError(f"--fit-initial: must be one of {', '.join(FIT_INITIAL)}, got {what!r}")
-    idx = {"q": range(nq), "qd": range(nq, 2 * nq), "all": range(2 * nq)}[what]
-    out = []
-    for ei, e in enumerate(exps):
-        prefix = f"{e.name}:" if len(exps) > 1 else ""
-        for i in idx:
-            name = f"initial_q.{i + 1}" if i < nq else f"initial_qd.{i - nq + 1}"
-            out.append(Parameter(prefix + name, float(e.x0[i]), False, state=(ei, i)))
-    return out
-
-
-def _modal_order(order: int | None, arm) -> int:
-    if order is None:
-        return 2 * sum(arm.modes) + 2 * arm.r
-    if int(order) != order or order < 2:
-        raise ScenarioError(f"--modal-order: must be a whole number >= 2, got {order}")
-    return int(order)
-
-
-def _free_part(e: Experiment, order: int) -> tuple[str, np.ndarray, float, list[str]]:
-    """``(name, samples (n, m), dt, columns)`` of a record after its last nonzero torque (the torque is
-    linear between samples: the vibration is free from the sample after it), uniformly sampled."""
-    nz = np.flatnonzero(np.any(e.tau != 0, axis=1))
-    start = int(nz[-1]) + 1 if nz.size else 0
-    t = e.t[start:]
-    cols = sorted(e.columns)
-    need = 3 * order + 3
-    if t.size < need:
-        raise ScenarioError(
-            f"--modal {e.name}: {t.size} samples after the last nonzero torque, need >= {need} "
-            f"(three per state of the order-{order} realisation)"
-        )
-    dt = np.diff(t)
-    if np.max(np.abs(dt / dt.mean() - 1)) > 1e-6:
-        raise ScenarioError(f"--modal {e.name}: the free part must be sampled uniformly (t steps differ)")
-    return e.name, np.stack([e.columns[c][start:] for c in cols], axis=1), float(dt.mean()), cols
-
-
-def _modal(parts, res: FitResult, arm, order: int) -> dict:
-    """ERA of the free-vibration parts (each column over its noise level: the fit's when the column was
-    fitted, else its own spread) beside the fitted model's modes."""
-    from ..identify.modal import era, model_modes
-
-    dts = {round(dt, 12) for _, _, dt, _ in parts}
-    colsets = {tuple(c) for _, _, _, c in parts}
-    if len(dts) > 1 or len(colsets) > 1:
-        raise ScenarioError("--modal: all free-vibration records need the same sample interval and columns")
-    cols = list(colsets.pop())
-    scale = np.array(
-        [
-            res.noise_sd.get(c) or float(np.std(np.concatenate([y[:, i] for _, y, _, _ in parts]))) or 1.0
-            for i, c in enumerate(cols)
-        ]
-    )
-    try:
-        est = era([y / scale for _, y, _, _ in parts], parts[0][2], order)
-    except ValueError as exc:
-        raise ScenarioError(f"--modal: {exc}") from None
-    mod = model_modes(arm)
-    return {
-        "method": "eigensystem realisation algorithm",
-        "records": [n for n, _, _, _ in parts],
-        "columns": cols,
-        "order": est.order,
-        "hankel_rows": est.rows,
-        "singular_values": est.singular_values,
-        "era": {"frequencies_hz": est.frequencies_hz, "damping_ratios": est.damping_ratios},
-        "model": {"frequencies_hz": mod.frequencies_hz, "damping_ratios": mod.damping_ratios},
-    }
-
-
-def nyquist_warning(arm, exps: Sequence[Experiment]) -> str | None:
-    """A warning when a record's sample rate is below twice the (fitted) model's fastest free mode:
-    that mode's frequency is then aliased in the samples and the intervals can be far too narrow
-    (bench/IDENTIFY.md: a two-link record at 1 kHz with a 529 Hz mode against the same at 2 kHz)."""
-    from ..identify.modal import model_modes
-
-    f = model_modes(arm).frequencies_hz
-    if not f:
-        return None
-    slow = [e.name for e in exps if 1.0 / float(np.max(np.diff(e.t))) < 2 * f[-1]]
-    if not slow:
-        return None
-    return (
-        f"the model's fastest mode ({f[-1]:.4g} Hz) is above the Nyquist frequency of {', '.join(slow)} "
-        f"(half its sample rate): the fit sees it aliased and its intervals can be too narrow; sample at "
-        f"{2 * f[-1]:.4g} Hz or more, or use fewer modes if that mode does not matter"
-    )
-
-
-def _engine(engine: str, say) -> str:
-    if engine not in ("auto", "c", "casadi"):
-        raise ScenarioError(f"--engine: must be auto, c or casadi, got {engine!r}")
-    if engine != "auto":
-        if engine == "c":
-            from ..backends.build import require_compiler
-
-            require_compiler()
-        return engine
-    try:
-        from ..backends.build import require_compiler
-
-        require_compiler()
-        return "c"
-    except Exception:  # noqa: BLE001 -- no compiler: CasADi's virtual machine, same arithmetic
-        say("no C compiler: the sensitivities run on CasADi's virtual machine (slower, same numbers)")
-        return "casadi"
 
 
 def identify(
@@ -412,25 +275,18 @@ def identify(
     (per column), ``residual_rms_validation``, ``iterations``, ``status``, ``warnings``; ``identified``
     holds the raw scenario with the estimates written in.
     """
-    from ..model.stability import RK4_MARGIN, fastest_linear_rate
-
     raw, name, sc = _raw_of(arm_or_scenario)
     params = parse_fit(list(fit) if not isinstance(fit, str) else [fit], raw)
     arm = sc.arm
     s = sc.simulation
-    x0 = np.concatenate(
-        [
-            np.zeros(arm.nq) if s.initial_q is None else s.initial_q,
-            np.zeros(arm.nq) if s.initial_qd is None else s.initial_qd,
-        ]
-    )
+    x0 = initial_state(arm, s.initial_q, s.initial_qd)
     exps = _load_records(data, arm, x0)
     if not exps:
         raise ScenarioError("--data: at least one record is needed")
     vals = _load_records(validate, arm, x0, "--validate")
     free = _load_records(modal, arm, x0, "--modal")
-    order = _modal_order(modal_order, arm) if free else None
-    free_parts = [_free_part(e, order) for e in free]
+    order = realisation_order(modal_order, arm) if free else 0
+    free_parts = [free_part(e, order) for e in free]
     noise = parse_noise(noise)
     measured = {c for e in exps for c in e.columns}
     for c in noise:
@@ -440,18 +296,11 @@ def identify(
             )
     build = _builder(raw, params)
     arm0 = build([p.guess for p in params])
-    fitted = params + _initial_unknowns(fit_initial, exps, arm.nq)
-    rate = fastest_linear_rate(arm0, s.initial_q)
-    max_step = s.dt
-    if rate * max_step > RK4_MARGIN:  # the first guess's fastest mode against the scenario's step
-        max_step = 0.8 * RK4_MARGIN / rate
-        say(
-            f"the first guess's fastest mode ({rate:.4g} rad/s) needs RK4 steps below {RK4_MARGIN / rate:.3g} s: "
-            f"using {max_step:.3g} s"
-        )
+    fitted = params + initial_unknowns(fit_initial, exps, arm.nq)
+    max_step = rk4_step(arm0, s.initial_q, s.dt, say)
     if intervals not in INTERVAL_METHODS:
         raise ScenarioError(f"--intervals: must be one of {', '.join(INTERVAL_METHODS)}, got {intervals!r}")
-    eng = _engine(engine, say)
+    eng = choose_engine(engine, say)
     res = fit_records(
         build,
         fitted,
@@ -465,23 +314,18 @@ def identify(
         say=say,
     )
     if vals:
-        from ..identify.fit import _Problem
-
-        phi = np.array([math.log(res.estimates[p.path]) for p in params])
-        vp = _Problem(build, params, vals, max_step, "casadi" if eng == "casadi" else eng)
-        vp.sd = {c: 1.0 for e in vals for c in e.columns}
-        resid = vp.column_residuals(phi)
-        res.residual_rms_validation = {c: float(np.sqrt(np.mean(v**2))) for c, v in resid.items()}
-        _, _, vpred = vp.evaluate(phi, full=True)
-        res.validation_predictions = vpred
+        res.residual_rms_validation, res.validation_predictions = predict(
+            build, params, res.estimates, vals, max_step, eng
+        )
     ident = raw
     for p in params:
         ident = apply_override(ident, p.path, res.estimates[p.path])
     res.identified = ident
+    arm_hat = build([res.estimates[p.path] for p in params])
     if free_parts:
-        res.modal = _modal(free_parts, res, build([res.estimates[p.path] for p in params]), int(order or 0))
+        res.modal = compare_modes(free_parts, res.noise_sd, arm_hat, order)
     res.experiments = exps
-    alias = nyquist_warning(build([res.estimates[p.path] for p in params]), exps)
+    alias = nyquist_warning(arm_hat, exps)
     if alias:
         res.warnings.append(alias)
     res.validation_experiments = vals

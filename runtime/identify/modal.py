@@ -10,6 +10,10 @@ the state sequence ``X``.  With the truncated SVD ``H0 ~ U_n S_n V_n'`` (order `
 ``-Re(s) / |s|``.  Several records (or columns) are stacked as extra block rows / columns of the same
 Hankel matrices.  The rigid motion of free joints (a constant rate) is a double eigenvalue at
 ``z = 1``: it takes two of the ``n`` states and is not reported (only the oscillatory pairs are).
+
+``free_part`` cuts a record to its free vibration, ``compare_modes`` sets the ERA of such parts beside
+a (fitted) model's modes, and ``nyquist_warning`` says when a record is sampled too slowly for the
+model's fastest mode.
 """
 
 from __future__ import annotations
@@ -20,8 +24,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model.arm import Arm
+from ..model.limits import InputError
+from .problem import Experiment
 
-__all__ = ["ModalEstimate", "era", "model_modes"]
+__all__ = ["ModalEstimate", "compare_modes", "era", "free_part", "model_modes", "nyquist_warning", "realisation_order"]
 
 
 @dataclass
@@ -97,3 +103,82 @@ def model_modes(arm: Arm, q0=None) -> ModalEstimate:
     osc = s[s.imag > 0]
     osc = osc[np.argsort(np.abs(osc))]
     return ModalEstimate([float(abs(x) / (2 * np.pi)) for x in osc], [float(-x.real / abs(x)) for x in osc])
+
+
+def realisation_order(order: int | None, arm: Arm) -> int:
+    """The realisation's order: ``order`` (a whole number >= 2), by default two per flexible mode of
+    ``arm`` and two per joint."""
+    if order is None:
+        return 2 * sum(arm.modes) + 2 * arm.r
+    if int(order) != order or order < 2:
+        raise InputError(f"--modal-order: must be a whole number >= 2, got {order}")
+    return int(order)
+
+
+def free_part(e: Experiment, order: int) -> tuple[str, np.ndarray, float, list[str]]:
+    """``(name, samples (n, m), dt, columns)`` of a record after its last nonzero torque (the torque is
+    linear between samples: the vibration is free from the sample after it), uniformly sampled."""
+    nz = np.flatnonzero(np.any(e.tau != 0, axis=1))
+    start = int(nz[-1]) + 1 if nz.size else 0
+    t = e.t[start:]
+    cols = sorted(e.columns)
+    need = 3 * order + 3
+    if t.size < need:
+        raise InputError(
+            f"--modal {e.name}: {t.size} samples after the last nonzero torque, need >= {need} "
+            f"(three per state of the order-{order} realisation)"
+        )
+    dt = np.diff(t)
+    if np.max(np.abs(dt / dt.mean() - 1)) > 1e-6:
+        raise InputError(f"--modal {e.name}: the free part must be sampled uniformly (t steps differ)")
+    return e.name, np.stack([e.columns[c][start:] for c in cols], axis=1), float(dt.mean()), cols
+
+
+def compare_modes(
+    parts: Sequence[tuple[str, np.ndarray, float, list[str]]], noise_sd: dict[str, float], arm: Arm, order: int
+) -> dict:
+    """ERA of the free-vibration ``parts`` (each column over its noise level: ``noise_sd``'s when the
+    column was fitted, else its own spread) beside ``arm``'s modes, as a JSON-ready dict."""
+    dts = {round(dt, 12) for _, _, dt, _ in parts}
+    colsets = {tuple(c) for _, _, _, c in parts}
+    if len(dts) > 1 or len(colsets) > 1:
+        raise InputError("--modal: all free-vibration records need the same sample interval and columns")
+    cols = list(colsets.pop())
+    scale = np.array(
+        [
+            noise_sd.get(c) or float(np.std(np.concatenate([y[:, i] for _, y, _, _ in parts]))) or 1.0
+            for i, c in enumerate(cols)
+        ]
+    )
+    try:
+        est = era([y / scale for _, y, _, _ in parts], parts[0][2], order)
+    except ValueError as exc:
+        raise InputError(f"--modal: {exc}") from None
+    mod = model_modes(arm)
+    return {
+        "method": "eigensystem realisation algorithm",
+        "records": [n for n, _, _, _ in parts],
+        "columns": cols,
+        "order": est.order,
+        "hankel_rows": est.rows,
+        "singular_values": est.singular_values,
+        "era": {"frequencies_hz": est.frequencies_hz, "damping_ratios": est.damping_ratios},
+        "model": {"frequencies_hz": mod.frequencies_hz, "damping_ratios": mod.damping_ratios},
+    }
+
+
+def nyquist_warning(arm: Arm, exps: Sequence[Experiment]) -> str | None:
+    """A warning when a record's sample rate is below twice the (fitted) model's fastest free mode:
+    that mode's frequency is then aliased in the samples and the intervals can be far too narrow
+    (bench/IDENTIFY.md: a two-link record at 1 kHz with a 529 Hz mode against the same at 2 kHz)."""
+    f = model_modes(arm).frequencies_hz
+    if not f:
+        return None
+    slow = [e.name for e in exps if 1.0 / float(np.max(np.diff(e.t))) < 2 * f[-1]]
+    if not slow:
+        return None
+    return (
+        f"the model's fastest mode ({f[-1]:.4g} Hz) is above the Nyquist frequency of {', '.join(slow)} "
+        f"(half its sample rate): the fit sees it aliased and its intervals can be too narrow; sample at "
+        f"{2 * f[-1]:.4g} Hz or more, or use fewer modes if that mode does not matter"
+    )
