@@ -128,7 +128,7 @@ def parse_fit(specs: Sequence[str], raw: dict) -> list[Parameter]:
             if not sep or not (0 < lo < hi) or not math.isfinite(hi):
                 raise ScenarioError(f"--fit {item}: bounds must satisfy 0 < LO < HI (log-scale quantities)")
         if guess <= 0:
-            if lo is None:
+            if lo is None or hi is None:  # set together: no bounds given
                 raise ScenarioError(
                     f"--fit {path}: the first guess (the scenario's value) is {guess:g}; fitting "
                     "in log scale needs a positive start: set one in the scenario or give bounds "
@@ -343,6 +343,8 @@ def identified_toml(res: FitResult, sources: Sequence[str] = ()) -> str:
     from .optimize import _toml_table, _toml_value
 
     raw = res.identified
+    if raw is None:
+        raise ValueError("identified_toml: the result holds no identified scenario (FitResult.identified)")
     lines = [f"# identified by flexlink identify from {', '.join(sources) or 'data'}"]
     for p, v in res.estimates.items():
         lo, hi = res.ci95[p]
@@ -401,7 +403,7 @@ def _jsonable(v):
         return None if math.isnan(v) else ("inf" if v > 0 else "-inf")
     if isinstance(v, np.generic):
         return _jsonable(v.item())
-    if is_dataclass(v):
+    if is_dataclass(v) and not isinstance(v, type):  # an instance (a dataclass type stays as it is)
         return _jsonable(asdict(v))
     return v
 

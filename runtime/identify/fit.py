@@ -137,6 +137,32 @@ def _estimate_sd(resid: dict[str, np.ndarray], k: int) -> dict[str, float]:
     return out
 
 
+def _first_weights(experiments: Sequence[Experiment], noise: dict[str, float], columns: list[str]) -> dict[str, float]:
+    """The first noise levels: the given one, else the column's own spread (refined by ``fit``)."""
+    sd = {}
+    for c in columns:
+        if c in noise:
+            sd[c] = float(noise[c])
+        else:
+            v = np.concatenate([e.columns[c] for e in experiments if c in e.columns])
+            sd[c] = float(np.std(v)) or float(np.max(np.abs(v))) or 1.0
+    return sd
+
+
+def _stage(prob: OutputErrorProblem, phi, bounds, max_iter: int, fraction: float, **extra):
+    """One least-squares run from ``phi`` on the records' current prefixes, and its line in ``stages``."""
+    res = _solve(prob, phi, bounds, max_iter)
+    stage = {
+        "fraction": fraction,
+        "samples": int(sum(prob.n_use)),
+        "evaluations": int(res.nfev),
+        "status": int(res.status),
+        "cost": float(res.cost),
+        **extra,
+    }
+    return res, stage
+
+
 def fit(
     build_arm: Callable[[Sequence[float] | np.ndarray], Arm],
     params: Sequence[Parameter],
@@ -157,6 +183,9 @@ def fit(
     ``"c"``; ``max_iter``: residual evaluations per stage; ``continuation``: fit growing prefixes of
     the records (1/8, 1/4, 1/2, all) while the shortest stage keeps ``min_window`` samples;
     ``intervals``: ``"wald"`` (``phi +- t se``) or ``"profile"`` (likelihood ratio, ``intervals.profile_intervals``).
+
+    One piece (~100 lines): the continuation stages, the reweighting and the intervals run in order on
+    one problem whose weights and record prefixes each step leaves for the next.
     """
     if intervals not in INTERVAL_METHODS:
         raise ValueError(f"intervals: must be one of {', '.join(INTERVAL_METHODS)}, got {intervals!r}")
@@ -165,12 +194,7 @@ def fit(
     prob = OutputErrorProblem(build_arm, params, experiments, max_step, engine)
     k = prob.k
     columns = sorted({c for e in experiments for c in e.columns})
-    for c in columns:  # first weights: the given noise, else the column's own spread (refined below)
-        if c in noise:
-            prob.sd[c] = float(noise[c])
-        else:
-            v = np.concatenate([e.columns[c] for e in experiments if c in e.columns])
-            prob.sd[c] = float(np.std(v)) or float(np.max(np.abs(v))) or 1.0
+    prob.sd = _first_weights(experiments, noise, columns)
     bounds = phi_bounds(params)
     phi = prob.phi0()
     n_full = [e.t.size for e in experiments]
@@ -178,26 +202,20 @@ def fit(
     if continuation:
         while min(n_full) * fractions[0] / 2 >= min_window and len(fractions) < 4:
             fractions.insert(0, fractions[0] / 2)
-    stages, iterations, res = [], 0, None
+    stages: list[dict] = []
+    iterations, res = 0, None
     for frac in fractions:
         prob.n_use = [max(min(n, min_window), math.ceil(frac * n)) for n in n_full]
         prob._cache, prob._size = None, None
-        res = _solve(prob, phi, bounds, max_iter)
+        res, stage = _stage(prob, phi, bounds, max_iter, frac)
         phi = res.x
         iterations += int(res.nfev)
-        stages.append(
-            {
-                "fraction": frac,
-                "samples": int(sum(prob.n_use)),
-                "evaluations": int(res.nfev),
-                "status": int(res.status),
-                "cost": float(res.cost),
-            }
-        )
+        stages.append(stage)
         say(
             f"identify: stage {len(stages)}/{len(fractions)} ({100 * frac:.1f}% of the data): "
             f"{res.nfev} evaluations, cost {res.cost:.6g}"
         )
+    assert res is not None  # fractions holds at least the whole record (1.0)
     estimated = [c for c in columns if c not in noise]
     for _ in range(5 if estimated else 0):  # reweight by the residuals' own noise level until it settles
         new = _estimate_sd(prob.column_residuals(phi), k)
@@ -207,19 +225,10 @@ def fit(
         if change < 1e-3:
             break
         prob._cache = None
-        res = _solve(prob, phi, bounds, max_iter)
+        res, stage = _stage(prob, phi, bounds, max_iter, 1.0, reweighted=True)
         phi = res.x
         iterations += int(res.nfev)
-        stages.append(
-            {
-                "fraction": 1.0,
-                "samples": int(sum(prob.n_use)),
-                "evaluations": int(res.nfev),
-                "status": int(res.status),
-                "cost": float(res.cost),
-                "reweighted": True,
-            }
-        )
+        stages.append(stage)
     prob._cache = None
     r, J, preds = prob.evaluate(phi, full=True)
     w = wald(prob, phi, r, J)

@@ -71,7 +71,7 @@ class OutputErrorProblem:
         experiments: Sequence[Experiment],
         max_step: float,
         engine: str,
-    ):
+    ) -> None:
         self.build_arm, self.params, self.exps = build_arm, list(params), list(experiments)
         self.k = len(self.params)
         self.log = np.array([p.log for p in self.params])
@@ -89,20 +89,24 @@ class OutputErrorProblem:
         self.failures: list[str] = []
 
     def phi0(self) -> np.ndarray:
+        """The unknowns at the first guesses (log scale for the log-scaled quantities)."""
         return np.array([math.log(p.guess) if p.log else p.guess for p in self.params])
 
-    def values(self, phi) -> np.ndarray:
+    def values(self, phi: np.ndarray) -> np.ndarray:
+        """The quantities' own values at ``phi`` (``exp`` of the log-scaled ones)."""
         phi = np.asarray(phi, float)
         return np.where(self.log, np.exp(np.where(self.log, phi, 0.0)), phi)
 
-    def pvec(self, phi) -> np.ndarray:
+    def pvec(self, phi: np.ndarray) -> np.ndarray:
+        """The model's parameter vector of the arm built at ``phi`` (its topology must not change)."""
         with mode_checks_skipped():  # checked once, at the first guess (the __init__ above)
             arm = self.build_arm(self.values(phi)[self.phys])
         if (arm.modes, bool(arm.gravity), arm.stiffening) != self.topology:
             raise ValueError("the fitted parameters changed the model's topology")
         return parameter_vector(arm)
 
-    def dp_dphi(self, phi) -> np.ndarray:
+    def dp_dphi(self, phi: np.ndarray) -> np.ndarray:
+        """``P = d p / d phi`` by central differences (step ``FD_STEP``; zero columns for initial states)."""
         cols = []
         p0 = None
         for j in range(self.k):
@@ -116,7 +120,7 @@ class OutputErrorProblem:
             cols.append((self.pvec(phi + e) - self.pvec(phi - e)) / (2 * d))
         return np.stack(cols, axis=1)
 
-    def evaluate(self, phi, full: bool = False):
+    def evaluate(self, phi: np.ndarray, full: bool = False) -> tuple:
         """``(r, J)`` (weighted) and, with ``full``, the model's columns per experiment."""
         phi = np.asarray(phi, float)
         if not full and self._cache is not None and np.array_equal(self._cache[0], phi):
@@ -132,7 +136,7 @@ class OutputErrorProblem:
             self.failures.append(str(exc))
             return np.full(self._size, 1e10), np.zeros((self._size, self.k))
 
-    def _evaluate(self, phi, full: bool):
+    def _evaluate(self, phi: np.ndarray, full: bool) -> tuple:
         with np.errstate(over="raise", invalid="raise"):
             vals = self.values(phi)
         if not np.all(np.isfinite(vals)):
@@ -164,7 +168,8 @@ class OutputErrorProblem:
         self._cache = (phi.copy(), r, J)
         return (r, J, preds) if full else (r, J)
 
-    def column_residuals(self, phi) -> dict[str, np.ndarray]:
+    def column_residuals(self, phi: np.ndarray) -> dict[str, np.ndarray]:
+        """The unweighted residuals (model minus data) per column, all records' samples in turn."""
         _, _, preds = self.evaluate(phi, full=True)
         out: dict[str, list[np.ndarray]] = {}
         for e, pr, n in zip(self.exps, preds, self.n_use):
@@ -173,7 +178,8 @@ class OutputErrorProblem:
         return {c: np.concatenate(v) for c, v in out.items()}
 
 
-def phi_bounds(params: Sequence[Parameter]):
+def phi_bounds(params: Sequence[Parameter]) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds of the unknowns in ``phi`` (log of the bounds of the log-scaled ones; +-inf when none)."""
     lo, hi = [], []
     for p in params:
         a = -np.inf if p.lower is None else (math.log(p.lower) if p.log else p.lower)
