@@ -4,7 +4,8 @@ The fitted quantities are named by the dotted scenario paths ``sweep`` accepts (
 ``arm.link.2.tip_mass``, ``arm.hub_inertia``, ...); the scenario's values are the first guess.  Each
 record is a CSV file with ``t``, the applied torques ``tau_1..tau_r`` and any measured columns of
 ``theta_i``, ``dtheta_i``, ``tip_w_i``, ``ee_x``, ``ee_y`` (parsed as numbers with the ``csv`` module,
-never evaluated).  The algorithm is ``flexlink.runtime.identify.fit``.
+never evaluated).  The algorithm is ``flexlink.runtime.identify`` (``fit``, ``problem``, ``intervals``,
+``experiment``, ``modal``); this module parses, runs it and writes the outputs.
 
     res = identify("arm.toml", "run1.csv", fit=["arm.link.1.EI", "arm.link.2.tip_mass"])
     res.estimates, res.ci95, res.correlation, res.warnings
