@@ -23,6 +23,8 @@ the link's equations reduce to ``N_i w_i'' = c_i + [lam_i; 0]`` with ``N_i = M_i
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .numeric import INDEFINITE, ModelRangeError, NumericModel
@@ -87,14 +89,14 @@ def recursive_forward_dynamics(nm: NumericModel, q, qd, tau) -> np.ndarray:
             Q[i - 1][:, 0] -= t
             Q[i - 1][:, 1:] -= t[:, None] * links[i - 1].dphiL
     # forward: each link's M_i, h_i (+ G_i), tip Jacobian and velocity-part acceleration
-    terms = []
+    terms: list[tuple[Any, Any, Any, Any]] = []  # M_i, h_i + G_i, and (but for the last link) J_i, a_i
     for i, ld in enumerate(links):
         Mi, hi, Gi = nm._link_terms(i, th[i], lam[i], dth[i], dlam[i])
         Ji, ai = _tip(ld, th[i], lam[i], dth[i], dlam[i]) if i + 1 < r else (None, None)
         terms.append((Mi, hi + Gi, Ji, ai))
     # backward: articulated inertia A (N, 2, 2) and bias beta (N, 2) at each base
     A, beta = np.zeros((N, 2, 2)), np.zeros((N, 2))
-    solved = [None] * r
+    solved: list[Any] = [None] * r
     for i in range(r - 1, -1, -1):
         Mi, hi, Ji, ai = terms[i]
         Nbb, Nbx, Nxx = Mi[:, :2, :2].copy(), Mi[:, :2, 2:].copy(), Mi[:, 2:, 2:].copy()
