@@ -114,3 +114,43 @@ def test_verify_refines_until_both_checks_pass(tmp_path):
         assert s["converged"] == (last["max_change_theta"] < s["tolerance"]["theta_rad"]
                                   and last["max_change_ee"] < s["tolerance"]["ee_m"])
         assert (tmp_path / "loose" / "comparison.csv").is_file()
+
+
+def test_quadratic_element_matches_beam_theory_with_few_elements():
+    """The 3-node element (element="quadratic") is exact in the static tip deflection up to the shear
+    flexibility the thin section keeps (k G A / (3 EI / L^2) ~ 1e-3 here: the same 1e-3 bound as the
+    2-node test at 16 elements) already at 2 elements, and its frequencies match the clamped-mass
+    analytic ones at 4 elements to the 2-node element's 16-element bounds."""
+    lk = Link(0.5, 0.78, 166.7, 3, tip_mass=2.0, tip_inertia=0.01)
+    analytic = Arm([lk], 0.0, 0.0).link_frequencies(0)
+    fe = cantilever_frequencies(lk, 4, 3, element="quadratic")
+    assert abs(fe[0] / analytic[0] - 1) < 1e-3
+    assert abs(fe[1] / analytic[1] - 1) < 5e-3
+    P = 0.1
+    d = cantilever_static_tip(Link(0.5, 0.78, 166.7, 2), 2, P, element="quadratic")
+    assert abs(d / (P * 0.5**3 / (3 * 166.7)) - 1) < 1e-3
+    # the 2-node element at 2 elements is 6 % short (its one-point bending): the two kinds differ
+    d_lin = cantilever_static_tip(Link(0.5, 0.78, 166.7, 2), 2, P, element="linear")
+    assert abs(d_lin / (P * 0.5**3 / (3 * 166.7)) - 1) > 0.03
+
+
+def test_quadratic_element_converges_faster_on_the_moving_arm():
+    """ch2 Ex3's first 0.1 s: the quadratic element at 4 elements per link is nearer its own 8-element
+    answer than the linear element at 16 is to the same (the reference), in the joint angles."""
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.sim.simulate import open_loop_input
+    from flexlink.runtime.verify.verify_fe import memo_torque
+    sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
+    tau, _ = open_loop_input(sc.input, sc.arm)
+    t = np.linspace(0, 0.1, 11)
+
+    def run(el, ne):
+        return simulate_fe(sc.arm, memo_torque(tau, 2e-4, 0.1), 0.1, 2e-4, ne, t, element=el)["theta"]
+
+    ref = run("quadratic", 8)
+    assert np.abs(run("quadratic", 4) - ref).max() < np.abs(run("linear", 16) - ref).max()
+
+
+def test_unknown_element_is_refused():
+    with pytest.raises(ValueError, match="element"):
+        cantilever_frequencies(Link(0.5, 0.78, 166.7, 2), 2, element="cubic")

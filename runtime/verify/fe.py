@@ -6,6 +6,12 @@ bodies and payloads as concentrated mass and rotary inertia on those nodes, join
 and opposite to the two nodes of a joint, gravity, Rayleigh (stiffness-proportional) bending damping and
 viscous joint damping; generalized-alpha time integration with Newton iterations.
 
+Two element variants (``element``): ``"linear"``, 2-node elements (linear interpolation, one integration
+point: its bending is locking-free but converges slowly, about as the square of the element size, in the
+joint angles of a moving arm), and ``"quadratic"``, the same element with 3 nodes
+(``nodeNumbers = [start, mid, end]``, quadratic interpolation), whose static tip deflection is exact to
+shear flexibility on one element and whose frequencies and joint angles converge with a few elements.
+
 Conventions match the plant: the relative joint angle of joint ``i`` is the rotation of link ``i``'s
 base node minus that of link ``i-1``'s tip node (the tangent there), as ``theta_i`` is in the model.
 
@@ -22,7 +28,10 @@ import numpy as np
 
 from ..model.numeric import rayleigh_factors
 
+ELEMENTS = ("linear", "quadratic")
+
 __all__ = [
+    "ELEMENTS",
     "FESection",
     "FEUnavailable",
     "build_arm",
@@ -71,6 +80,9 @@ class FESection:
         }
 
 
+DEFAULT_SECTION = FESection()  # the section every FE function uses unless given another
+
+
 @dataclass
 class FEModel:
     SC: object
@@ -101,12 +113,18 @@ def build_arm(
     elements: int,
     q0=None,
     torque: Callable | None = None,
-    section: FESection = FESection(),
+    section: FESection = DEFAULT_SECTION,
     clamp_base: bool = False,
     record_nodes: bool = False,
+    element: str = "linear",
 ) -> FEModel:
     """The arm in the configuration ``q0`` (relative joint angles; modal amplitudes ignored: the FE arm
-    starts straight). ``torque(t) -> (r,)`` drives the joints."""
+    starts straight). ``torque(t) -> (r,)`` drives the joints. ``elements`` per link of the kind
+    ``element`` (``ELEMENTS``): a quadratic element has a node at its middle too, so a link has
+    ``elements + 1`` (linear) or ``2 elements + 1`` (quadratic) nodes."""
+    if element not in ELEMENTS:
+        raise ValueError(f"element: {element!r} is not known (allowed: {', '.join(ELEMENTS)})")
+    per = 1 if element == "linear" else 2  # node intervals per element
     exu = require_exudyn()
     from exudyn.itemInterface import (
         CoordinateConstraint,
@@ -138,8 +156,8 @@ def build_arm(
         L, n = lk.length, elements
         d = np.array([np.cos(psi), np.sin(psi)])
         nodes = []
-        for k in range(n + 1):
-            p = base_pt + d * (L * k / n)
+        for k in range(per * n + 1):
+            p = base_pt + d * (L * k / (per * n))
             ref = np.array([p[0], p[1], psi])
             nodes.append(
                 mbs.AddNode(
@@ -154,7 +172,7 @@ def build_arm(
         for k in range(n):
             beam = mbs.AddObject(
                 ObjectBeamGeometricallyExact2D(
-                    nodeNumbers=[nodes[k], nodes[k + 1]], length=L / n, bendingDamping=beta * lk.EI, **par
+                    nodeNumbers=nodes[per * k : per * k + per + 1], length=L / n, bendingDamping=beta * lk.EI, **par
                 )
             )
             if g:
@@ -238,26 +256,32 @@ def _settings(exu):
     return s
 
 
-def cantilever_frequencies(link, elements: int, n: int = 3, section: FESection = FESection()) -> np.ndarray:
+def cantilever_frequencies(
+    link, elements: int, n: int = 3, section: FESection = DEFAULT_SECTION, element: str = "linear"
+) -> np.ndarray:
     """First ``n`` bending frequencies (rad/s) of the link clamped at its base with its tip body (FE)."""
     from ..model.arm import Arm
 
-    model = build_arm(Arm([link], 0.0, 0.0), elements, clamp_base=True, section=section)
+    model = build_arm(Arm([link], 0.0, 0.0), elements, clamp_base=True, section=section, element=element)
     w2 = np.array(model.mbs.ComputeODE2Eigenvalues(ignoreAlgebraicEquations=False)[0], float)
     w = np.sqrt(np.sort(np.abs(w2)))
     return w[w > 1e-6][:n]
 
 
-def free_frequencies(arm, elements: int, n: int = 5, q0=None, section: FESection = FESection()) -> np.ndarray:
+def free_frequencies(
+    arm, elements: int, n: int = 5, q0=None, section: FESection = DEFAULT_SECTION, element: str = "linear"
+) -> np.ndarray:
     """First ``n`` nonzero frequencies (rad/s) of the whole arm with its joints free (pinned root, hubs
     and rotors as inertia), from the FE model's linearization at ``q0``."""
-    model = build_arm(arm, elements, q0, section=section)
+    model = build_arm(arm, elements, q0, section=section, element=element)
     w2 = np.sort(np.abs(np.array(model.mbs.ComputeODE2Eigenvalues(ignoreAlgebraicEquations=False)[0], float)))
     w = np.sqrt(w2)
     return w[w > 1e-3 * max(w.max(), 1.0) * 1e-3][:n]
 
 
-def cantilever_static_tip(link, elements: int, P: float, section: FESection = FESection()) -> float:
+def cantilever_static_tip(
+    link, elements: int, P: float, section: FESection = DEFAULT_SECTION, element: str = "linear"
+) -> float:
     """Static transverse tip deflection of the clamped link under a tip force ``P`` (FE, geometrically exact)."""
     exu = require_exudyn()
     from exudyn.itemInterface import Force, MarkerNodePosition
@@ -265,7 +289,11 @@ def cantilever_static_tip(link, elements: int, P: float, section: FESection = FE
     from ..model.arm import Arm
 
     model = build_arm(
-        Arm([replace(link, tip_mass=0.0, tip_inertia=0.0)], 0.0, 0.0), elements, clamp_base=True, section=section
+        Arm([replace(link, tip_mass=0.0, tip_inertia=0.0)], 0.0, 0.0),
+        elements,
+        clamp_base=True,
+        section=section,
+        element=element,
     )
     mbs = model.mbs
     mbs.AddLoad(
@@ -288,17 +316,19 @@ def simulate_fe(
     elements: int,
     t_out: np.ndarray,
     q0=None,
-    section: FESection = FESection(),
+    section: FESection = DEFAULT_SECTION,
     spectral_radius: float = 0.9,
     record_nodes: bool = False,
+    element: str = "linear",
 ) -> dict[str, np.ndarray]:
     """Generalized-alpha run; returns relative joint angles, tip positions, end-effector position and
     velocity and the tip deflections (distance of each tip from its link's base tangent), at ``t_out``;
     ``base_angle`` and ``tip_angle`` (N, r) are the absolute angles of each link's cross-section at its
     base and at its tip (rad), from which other joint-angle conventions can be built; with
-    ``record_nodes`` also ``nodes``, every node's position ``(N, r, elements + 1, 2)``."""
+    ``record_nodes`` also ``nodes``, every node's position ``(N, r, nodes per link, 2)``. ``element``: the
+    element kind (``ELEMENTS``, see ``build_arm``)."""
     exu = require_exudyn()
-    model = build_arm(arm, elements, q0, torque, section, record_nodes=record_nodes)
+    model = build_arm(arm, elements, q0, torque, section, record_nodes=record_nodes, element=element)
     s = _settings(exu)
     steps = int(np.ceil(t_final / dt - 1e-9))
     s.timeIntegration.numberOfSteps = steps

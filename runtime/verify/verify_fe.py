@@ -58,11 +58,13 @@ def verify(
     max_elements: int = 32,
     say=print,
     on_result: Callable | None = None,
+    element: str = "linear",
 ) -> dict:
     """The open-loop scenario ``sc`` (``arm``, ``simulation``, ``name``) on the FE model beside the
     assumed-mode model; ``model_run(t_out) -> (SimulationResult, tau(t))`` runs the latter (the
     application layer picks its backend).  ``on_result(out_dir, model, fe)``, when given, is called
-    with the model's result and the converged FE run (with every node's position, ``fe["nodes"]``)."""
+    with the model's result and the converged FE run (with every node's position, ``fe["nodes"]``).
+    ``element``: the FE element kind (``fe.ELEMENTS``; ``"quadratic"`` converges with fewer elements)."""
     from .fe import require_exudyn
 
     require_exudyn()  # before any work: a clear message when the extra is missing
@@ -83,7 +85,15 @@ def verify(
     while True:
         say(f"FE run: {ne} elements per link, dt = {dt:.3g} s")
         r = simulate_fe(
-            arm, memo_torque(tau, dt, s.t_final), s.t_final, dt, ne, t_out, q0, record_nodes=on_result is not None
+            arm,
+            memo_torque(tau, dt, s.t_final),
+            s.t_final,
+            dt,
+            ne,
+            t_out,
+            q0,
+            record_nodes=on_result is not None,
+            element=element,
         )
         r["elements"], r["dt"] = ne, dt
         if runs:
@@ -103,7 +113,7 @@ def verify(
     for i, lk in enumerate(arm.links):
         if lk.modes:
             an = arm.own_tip_ritz_frequencies(i)
-            w = cantilever_frequencies(lk, max(fe["elements"], 16), len(an))
+            w = cantilever_frequencies(lk, max(fe["elements"], 16), len(an), element=element)
             freq.append(
                 {"link": i + 1, "analytic_hz": (an / (2 * np.pi)).tolist(), "fe_hz": (w / (2 * np.pi)).tolist()}
             )
@@ -116,6 +126,7 @@ def verify(
         "deviation_index_model": deviation_index(t_out, D_m),
         "deviation_index_fe": deviation_index(t_out, D_f),
         "fe_elements": int(fe["elements"]),
+        "fe_element": element,
         "fe_dt": float(fe["dt"]),
         "peak_deflection_ratio": float((np.abs(fe["deflection"]) / L).max()),
         "peak_deflection_ratio_per_link": (np.abs(fe["deflection"]) / L).max(axis=0).tolist(),
