@@ -18,8 +18,18 @@ sys.path.insert(0, str(ROOT / "reports"))
 from _report import out_dir, write_report  # noqa: E402
 
 OUT = out_dir()
-# every number is compared to one unit in its last printed digit (reports/_report.py)
-TOLERANCES: list = []
+from _report import Tolerance  # noqa: E402
+
+# every number is compared to one unit in its last printed digit (reports/_report.py), except the FE
+# convergence study's `change` columns (section 7): each is the difference of two FE runs, as small as
+# 1.9e-7 m and 3.5e-5 rad. Exudyn's Newton stops at a relative error of 1e-6 of a step's correction
+# (|v| dt <= 1 m/s x 1e-4 s = 1e-10 m, 3 rad/s x 1e-4 s = 3e-10 rad); where another machine's rounding
+# ends a step's iteration one pass earlier or later, these random perturbations add up over the 5000 steps
+# like a random walk, sqrt(5000) x 1e-10 m = 7e-9 m (2e-8 rad): 0.04 of the smallest change printed, 0.05.
+TOLERANCES: list = [
+    Tolerance(0.05, "A difference of two FE runs: Newton's stopping error, summed over the run's steps.", column=c)
+    for c in ("change theta (rad)", "change ee (m)")
+]
 
 from flexlink.runtime.app.run import run_scenario  # noqa: E402
 from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
@@ -584,6 +594,150 @@ def ch6():
             f"e2 are within {worst_e[base, 'rlc']:.0%} (own tip load) and {worst_e[hyps[4][0], 'rlc']:.0%} (distal).", ""]
     return out
 
+# ====================================================================================== item 7
+# the FE convergence study: elements per link of each kind, one time step for all meshes (its own
+# convergence is the last row of each arm), the times at which the joint angles and the end effector are shown
+CONV_ELEMENTS = {"linear": (4, 8, 16, 32), "quadratic": (4, 8, 16)}
+CONV_DT, CONV_TIMES, CONV_OUT = 1e-4, (0.25, 0.5), 2e-3
+# the model runs against the converged FE: modes per link, RK4 step (the 4-mode clamped-mass family's
+# highest own-link frequency, 5.2e3 rad/s on ch2 Ex3, times 2e-4 s is 1.0: inside RK4's stability limit
+# 2.8, its phase error there (w dt)^4 / 120 ~ 1 % on a mode the manoeuvre hardly excites), the arms studied
+MODEL_MODES, MODEL_DT = (2, 3, 4), 2e-4
+STUDY_ARMS = {"ch2_ex3": ROOT / "scenarios" / "ch2_ex3.toml",
+              "three_link": ROOT / "reports" / "scenarios" / "three_link.toml"}
+MODEL_ARMS = ("ch2_ex3",)   # the three-link arm's model runs (numeric path, minutes each) are not in this report
+
+
+def fe_convergence(name, sc):
+    """Every mesh of both element kinds on the arm ``sc``; returns the table rows and the runs."""
+    tau, _ = open_loop_input(sc.input, sc.arm)
+    T = sc.simulation.t_final
+    t = np.round(np.arange(int(round(T / CONV_OUT)) + 1) * CONV_OUT, 10)
+    at = [int(np.argmin(np.abs(t - tt))) for tt in CONV_TIMES]
+    rows, runs = [], {}
+    plan = [(el, ne, CONV_DT) for el, nes in CONV_ELEMENTS.items() for ne in nes]
+    plan.append(("quadratic", CONV_ELEMENTS["quadratic"][-1], CONV_DT / 2))   # the step's own convergence
+    prev = None
+    for el, ne, dt in plan:
+        say(f"{name} FE {el} {ne} el/link dt {dt:g}")
+        f = simulate_fe(sc.arm, memo_torque(tau, dt, T), T, dt, ne, t, element=el)
+        TIMES[f"{name} {el} {ne} {dt:g}"] = f["wall_time_s"]
+        runs[el, ne, dt] = f
+        same = prev is not None and prev[0] == el
+        dth = float(np.abs(f["theta"] - prev[1]["theta"]).max()) if same else None
+        dee = float(np.linalg.norm(f["ee"] - prev[1]["ee"], axis=1).max()) if same else None
+        cells = [", ".join(f"{x:.5f}" for x in f["theta"][k]) for k in at]
+        cells.append(", ".join(f"{1e3 * x:.3f}" for x in f["ee"][at[-1]]))
+        chg = [f"{dth:.2g}" if same else "", f"{dee:.2g}" if same else ""]
+        rows.append(f"| {name} | {el} | {ne} | {dt * 1e3:.2f} | " + " | ".join(cells + chg) + " |")
+        prev = (el, f)
+    return rows, runs, t
+
+
+def model_errors(name, sc, fe, t):
+    """The model (numeric path, RK4) with 2-4 modes, stiffening off and on, against the FE run ``fe``."""
+    tau, br = open_loop_input(sc.input, sc.arm)
+    T = sc.simulation.t_final
+    rows, err = [], {}
+    for m in MODEL_MODES:
+        for gs in (False, True):
+            arm = sc.arm.with_links(modes=m, geometric_stiffening=gs)
+            say(f"{name} model {m} modes stiffening {gs}")
+            r = run_open_loop(NumericModel(arm), tau, T, method="rk4", dt=MODEL_DT, output_dt=CONV_OUT,
+                              breakpoints=br)
+            th = np.stack([np.interp(t, r.t, r.q[:, i]) for i in range(arm.r)], axis=1)
+            ee = np.stack([np.interp(t, r.t, r.ee[:, j]) for j in range(2)], axis=1)
+            e_ee = float(np.linalg.norm(ee - fe["ee"], axis=1).max())
+            e_th = np.abs(th - fe["theta"]).max(axis=0)
+            err[m, gs] = e_ee, e_th
+            rows.append(f"| {name} | {m} | {'on' if gs else 'off'} | {e_ee:.2e} | "
+                        + " | ".join(f"{x:.2e}" for x in e_th) + " |")
+    return rows, err
+
+
+TIMES: dict = {}
+
+
+def fe_and_model():
+    out = ["## 7. Beyond the thesis: the FE's convergence, and how far the model is from it", "",
+           "The project's FE check (`flexlink.runtime.verify.fe`) meshes each link with Exudyn's geometrically exact "
+           "planar beam `ObjectBeamGeometricallyExact2D`. With 2 nodes (`element = \"linear\"`, the default) it "
+           "interpolates linearly; the same element takes 3 nodes (`element = \"quadratic\"`, `nodeNumbers = "
+           "[start, mid, end]`, quadratic interpolation). Each arm runs its scenario's open-loop torques for "
+           f"{CONV_TIMES[-1]} s at a step of {CONV_DT * 1e3:.2f} ms on every mesh; the last row of each arm halves the "
+           "step on the finest quadratic mesh. `change` columns: the largest difference over the run "
+           f"(sampled every {CONV_OUT * 1e3:.0f} ms) from the row above (same element), of the joint angles (rad) "
+           "and of the end effector (m).", "",
+           "| arm | element | elements per link | dt (ms) | joint angles at "
+           + " s (rad) | joint angles at ".join(f"{x}" for x in CONV_TIMES)
+           + f" s (rad) | end effector at {CONV_TIMES[-1]} s (mm) | change theta (rad) | change ee (m) |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    scs, runs, ts = {}, {}, {}
+    for name, path in STUDY_ARMS.items():
+        scs[name] = load_scenario(path)
+        rows, runs[name], ts[name] = fe_convergence(name, scs[name])
+        out += rows
+
+    def change(name, el, a, b, key):
+        ra, rb = runs[name][el, a, CONV_DT], runs[name][el, b, CONV_DT]
+        d = ra[key] - rb[key]
+        return float(np.abs(d).max() if key == "theta" else np.linalg.norm(d, axis=1).max())
+
+    qe, le = CONV_ELEMENTS["quadratic"], CONV_ELEMENTS["linear"]
+    verdict = []
+    for name in STUDY_ARMS:
+        fin = runs[name]["quadratic", qe[-1], CONV_DT]
+        lin_q = float(np.abs(runs[name]["linear", le[-1], CONV_DT]["theta"] - fin["theta"]).max())
+        dt_q = float(np.abs(runs[name]["quadratic", qe[-1], CONV_DT / 2]["theta"] - fin["theta"]).max())
+        verdict.append(
+            f"{name}: the quadratic element's joint angles move {change(name, 'quadratic', qe[-1], qe[-2], 'theta'):.1e} "
+            f"rad from {qe[-2]} to {qe[-1]} elements per link (its end effector {change(name, 'quadratic', qe[-1], qe[-2], 'ee'):.1e} m), "
+            f"the linear element's {change(name, 'linear', le[-1], le[-2], 'theta'):.1e} rad from {le[-2]} to {le[-1]}; "
+            f"the linear element at {le[-1]} elements is still {lin_q:.1e} rad from the quadratic at {qe[-1]}; halving "
+            f"the step moves the quadratic answer {dt_q:.1e} rad")
+    out += ["", "Verdict on the element: **the quadratic element converges; the linear one does not at these meshes.** "
+            + "; ".join(verdict) + ". The FE reference below is the quadratic element at "
+            f"{qe[-1]} elements per link and {CONV_DT / 2 * 1e3:.2f} ms. The default of `flexlink verify-fe` is still "
+            "the linear element (changing it changes reports/fe.md and section 1 above); "
+            "`simulate_fe(..., element=\"quadratic\")` selects the other.", ""]
+    # the model against the converged FE
+    out += ["The model (numeric path, RK4 at "
+            f"{MODEL_DT * 1e3:.1f} ms, clamped-mass modes) with 2, 3 and 4 modes per link, `geometric_stiffening` "
+            "off and on, against that FE run: the largest end-effector distance (m) and the largest joint-angle "
+            "differences (rad) over the run.", "",
+            "| arm | modes per link | stiffening | end effector (m) | shoulder theta_1 (rad) | elbow theta_2 (rad) |",
+            "|---|---|---|---|---|---|"]
+    errs = {}
+    for name in MODEL_ARMS:
+        rows, errs[name] = model_errors(name, scs[name], runs[name]["quadratic", qe[-1], CONV_DT / 2], ts[name])
+        out += rows
+    e = errs["ch2_ex3"]
+    off = [e[m, False][0] for m in MODEL_MODES]
+    on = [e[m, True][0] for m in MODEL_MODES]
+    elbow_on = [e[m, True][1][1] for m in MODEL_MODES]
+    fin, half = runs["ch2_ex3"]["quadratic", qe[-1], CONV_DT], runs["ch2_ex3"]["quadratic", qe[-1], CONV_DT / 2]
+    floor = max(change("ch2_ex3", "quadratic", qe[-1], qe[-2], "ee"),
+                float(np.linalg.norm(half["ee"] - fin["ee"], axis=1).max()))
+    floor_th = max(change("ch2_ex3", "quadratic", qe[-1], qe[-2], "theta"),
+                   float(np.abs(half["theta"] - fin["theta"]).max()))
+    th_min = min(float(x.min()) for _, x in e.values())
+    out += ["", "Verdict on the model (ch2 Ex3): **"
+            + ("stiffening matters more than modes for the end effector" if max(on) < min(off) else
+               "stiffening does not uniformly beat adding modes")
+            + ".** Without `geometric_stiffening` the end effector is off by "
+            + ", ".join(f"{x:.1e}" for x in off) + f" m with {', '.join(map(str, MODEL_MODES))} modes; with it "
+            + ", ".join(f"{x:.1e}" for x in on) + " m. The elbow angle, stiffened: "
+            + ", ".join(f"{x:.1e}" for x in elbow_on) + " rad. The FE reference is itself uncertain by about "
+            f"{floor:.1e} m in the end effector and {floor_th:.1e} rad in the joint angles (the larger of its last "
+            "mesh doubling and its step halving), "
+            + ("below" if floor < min(min(on), min(off)) / 3 else "not far below")
+            + " every end-effector error here and "
+            + (f"{th_min / floor_th:.0f} times below the smallest joint-angle error" if floor_th < th_min
+               else "not below every joint-angle error")
+            + ". The three-link arm's model errors are not in this report (its six "
+            "variants on the numeric path take several minutes each on a shared two-core machine).", ""]
+    return out
+
 
 def main():
     out = ["# The last thesis gaps: each hypothesis, its numbers, its verdict", "",
@@ -596,6 +750,7 @@ def main():
     out += ch3_ex2()
     out += ch5_rotor()
     out += ch6()
+    out += fe_and_model()
     write_report("gaps.md", "\n".join(out), TOLERANCES)
     print("\n".join(out))
 
