@@ -600,12 +600,12 @@ def ch6():
 CONV_ELEMENTS = {"linear": (4, 8, 16, 32), "quadratic": (4, 8, 16)}
 CONV_DT, CONV_TIMES, CONV_OUT = 1e-4, (0.25, 0.5), 2e-3
 # the model runs against the converged FE: modes per link, RK4 step (the 4-mode clamped-mass family's
-# highest own-link frequency, 5.2e3 rad/s on ch2 Ex3, times 2e-4 s is 1.0: inside RK4's stability limit
+# highest own-link frequency, 5.2e3 rad/s on ch2 Ex3 (4.5e3 on the three-link arm), times 2e-4 s is 1.0: inside RK4's stability limit
 # 2.8, its phase error there (w dt)^4 / 120 ~ 1 % on a mode the manoeuvre hardly excites), the arms studied
 MODEL_MODES, MODEL_DT = (2, 3, 4), 2e-4
 STUDY_ARMS = {"ch2_ex3": ROOT / "scenarios" / "ch2_ex3.toml",
               "three_link": ROOT / "reports" / "scenarios" / "three_link.toml"}
-MODEL_ARMS = ("ch2_ex3",)   # the three-link arm's model runs (numeric path, minutes each) are not in this report
+MODEL_ARMS = ("ch2_ex3", "three_link")
 
 
 def fe_convergence(name, sc):
@@ -650,12 +650,47 @@ def model_errors(name, sc, fe, t):
             e_ee = float(np.linalg.norm(ee - fe["ee"], axis=1).max())
             e_th = np.abs(th - fe["theta"]).max(axis=0)
             err[m, gs] = e_ee, e_th
-            rows.append(f"| {name} | {m} | {'on' if gs else 'off'} | {e_ee:.2e} | "
-                        + " | ".join(f"{x:.2e}" for x in e_th) + " |")
+            cells = [f"{x:.2e}" for x in e_th] + [""] * (3 - arm.r)
+            rows.append(f"| {name} | {m} | {'on' if gs else 'off'} | {e_ee:.2e} | " + " | ".join(cells) + " |")
     return rows, err
 
 
 TIMES: dict = {}
+
+
+def model_verdict(name, e, runs):
+    """The verdict lines on the model errors ``e`` of arm ``name`` against its FE ``runs``."""
+    qe = CONV_ELEMENTS["quadratic"]
+
+    def change(el, a, b, key):
+        d = runs[el, a, CONV_DT][key] - runs[el, b, CONV_DT][key]
+        return float(np.abs(d).max() if key == "theta" else np.linalg.norm(d, axis=1).max())
+
+    out = []
+    off = [e[m, False][0] for m in MODEL_MODES]
+    on = [e[m, True][0] for m in MODEL_MODES]
+    elbow_on = [float(e[m, True][1][1:].max()) for m in MODEL_MODES]
+    fin, half = runs["quadratic", qe[-1], CONV_DT], runs["quadratic", qe[-1], CONV_DT / 2]  # noqa: F841
+    floor = max(change("quadratic", qe[-1], qe[-2], "ee"),
+                float(np.linalg.norm(half["ee"] - fin["ee"], axis=1).max()))
+    floor_th = max(change("quadratic", qe[-1], qe[-2], "theta"),
+                   float(np.abs(half["theta"] - fin["theta"]).max()))
+    th_min = min(float(x.min()) for _, x in e.values())
+    out += ["", f"Verdict on the model ({name}): **"
+            + ("stiffening matters more than modes for the end effector" if max(on) < min(off) else
+               "stiffening does not uniformly beat adding modes")
+            + ".** Without `geometric_stiffening` the end effector is off by "
+            + ", ".join(f"{x:.1e}" for x in off) + f" m with {', '.join(map(str, MODEL_MODES))} modes; with it "
+            + ", ".join(f"{x:.1e}" for x in on) + " m. The elbow (and wrist) angle, stiffened: "
+            + ", ".join(f"{x:.1e}" for x in elbow_on) + " rad. The FE reference is itself uncertain by about "
+            f"{floor:.1e} m in the end effector and {floor_th:.1e} rad in the joint angles (the larger of its last "
+            "mesh doubling and its step halving), "
+            + ("below" if floor < min(min(on), min(off)) / 3 else "not far below")
+            + " every end-effector error here and "
+            + (f"{th_min / floor_th:.0f} times below the smallest joint-angle error" if floor_th < th_min
+               else "not below every joint-angle error")
+            + ".", ""]
+    return out
 
 
 def fe_and_model():
@@ -705,37 +740,15 @@ def fe_and_model():
             f"{MODEL_DT * 1e3:.1f} ms, clamped-mass modes) with 2, 3 and 4 modes per link, `geometric_stiffening` "
             "off and on, against that FE run: the largest end-effector distance (m) and the largest joint-angle "
             "differences (rad) over the run.", "",
-            "| arm | modes per link | stiffening | end effector (m) | shoulder theta_1 (rad) | elbow theta_2 (rad) |",
-            "|---|---|---|---|---|---|"]
+            "| arm | modes per link | stiffening | end effector (m) | shoulder theta_1 (rad) | elbow theta_2 (rad) "
+            "| wrist theta_3 (rad) |",
+            "|---|---|---|---|---|---|---|"]
     errs = {}
     for name in MODEL_ARMS:
         rows, errs[name] = model_errors(name, scs[name], runs[name]["quadratic", qe[-1], CONV_DT / 2], ts[name])
         out += rows
-    e = errs["ch2_ex3"]
-    off = [e[m, False][0] for m in MODEL_MODES]
-    on = [e[m, True][0] for m in MODEL_MODES]
-    elbow_on = [e[m, True][1][1] for m in MODEL_MODES]
-    fin, half = runs["ch2_ex3"]["quadratic", qe[-1], CONV_DT], runs["ch2_ex3"]["quadratic", qe[-1], CONV_DT / 2]
-    floor = max(change("ch2_ex3", "quadratic", qe[-1], qe[-2], "ee"),
-                float(np.linalg.norm(half["ee"] - fin["ee"], axis=1).max()))
-    floor_th = max(change("ch2_ex3", "quadratic", qe[-1], qe[-2], "theta"),
-                   float(np.abs(half["theta"] - fin["theta"]).max()))
-    th_min = min(float(x.min()) for _, x in e.values())
-    out += ["", "Verdict on the model (ch2 Ex3): **"
-            + ("stiffening matters more than modes for the end effector" if max(on) < min(off) else
-               "stiffening does not uniformly beat adding modes")
-            + ".** Without `geometric_stiffening` the end effector is off by "
-            + ", ".join(f"{x:.1e}" for x in off) + f" m with {', '.join(map(str, MODEL_MODES))} modes; with it "
-            + ", ".join(f"{x:.1e}" for x in on) + " m. The elbow angle, stiffened: "
-            + ", ".join(f"{x:.1e}" for x in elbow_on) + " rad. The FE reference is itself uncertain by about "
-            f"{floor:.1e} m in the end effector and {floor_th:.1e} rad in the joint angles (the larger of its last "
-            "mesh doubling and its step halving), "
-            + ("below" if floor < min(min(on), min(off)) / 3 else "not far below")
-            + " every end-effector error here and "
-            + (f"{th_min / floor_th:.0f} times below the smallest joint-angle error" if floor_th < th_min
-               else "not below every joint-angle error")
-            + ". The three-link arm's model errors are not in this report (its six "
-            "variants on the numeric path take several minutes each on a shared two-core machine).", ""]
+    for name in MODEL_ARMS:
+        out += model_verdict(name, errs[name], runs[name])
     return out
 
 
