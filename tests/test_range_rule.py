@@ -1,4 +1,4 @@
-"""One rule for "the model left its range" (runtime.model.stability.RANGE_RULE): a non-finite state or
+"""One rule for "the model left its range" (flexlink.runtime.model.stability.RANGE_RULE): a non-finite state or
 a tip deflection larger than its link, at any output sample, on every integrator and backend, fails the
 run with one line (exit 1) and writes nothing; the numeric path fails like the C path."""
 import subprocess

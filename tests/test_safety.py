@@ -244,7 +244,7 @@ def test_internal_error_is_named_and_debug_shows_traceback(monkeypatch, capsys):
 
 def test_broken_pipe_is_quiet(tmp_path):
     f = scenario(tmp_path, SMALL.format(t_final=0.02, output_dt=0.01))
-    code = ("import sys, runtime.app.cli as c\n"
+    code = ("import sys, flexlink.runtime.app.cli as c\n"
             "class W:\n"
             "    def write(self, s): raise BrokenPipeError(32, 'Broken pipe')\n"
             "    def flush(self): pass\n"
@@ -347,7 +347,7 @@ TINY_C = {"tiny.c": '#include "tiny.h"\ndouble tiny_twice(double x) { return 2.0
 
 
 def _tiny(cache, extra=""):
-    code = ("import json, sys\nfrom runtime.backends.build import build_extension\n"
+    code = ("import json, sys\nfrom flexlink.runtime.backends.build import build_extension\n"
             f"m = build_extension('tiny{extra}', {TINY_C!r}, 'double tiny_twice(double x);', 'tiny.h', "
             "progress=lambda s: print(s, file=sys.stderr))\nprint(m.lib.tiny_twice(21.0))\n")
     return subprocess.run([PY, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300,
