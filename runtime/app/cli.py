@@ -1,5 +1,9 @@
-"""``flexlink`` command line.  Exit 0 on success, 2 on invalid input, 1 for a run that fails, 130 on
-Ctrl-C (one line each; ``flexlink.runtime.app.errors`` maps the exceptions)."""
+"""``flexlink`` command line: the parser and ``main``.  Exit 0 on success, 2 on invalid input, 1 for a
+run that fails, 130 on Ctrl-C (one line each; ``flexlink.runtime.app.errors`` maps the exceptions).
+
+The built-in commands' functions are in ``flexlink.runtime.app.commands``; a command added as one
+block (its ``cmd_`` function beside its subparser) sits here between its ``# ----`` markers.
+"""
 
 from __future__ import annotations
 
@@ -9,257 +13,27 @@ import sys
 
 from ..backends.select import BACKENDS
 
+# the commands' shared helpers are imported under the names the command blocks below use
+from .commands import check_out as _check_out
+from .commands import (
+    cmd_design,
+    cmd_frequencies,
+    cmd_generate,
+    cmd_init,
+    cmd_optimize,
+    cmd_simulate,
+    cmd_sweep,
+    cmd_verify_fe,
+    cmd_view,
+    cmd_zeros,
+)
+from .commands import load as _load
+from .commands import say as _say
+
 __all__ = ["main"]
 
 
 from .errors import RunError, UsageError  # noqa: F401  (UsageError: re-exported for the commands)
-
-
-def _write_atomic(out, writer, *a, **kw):
-    """Write a run's files into a temporary sibling of ``out`` and rename it into place when complete."""
-    from .outdir import atomic_output
-
-    with atomic_output(out) as tmp:
-        writer(tmp, *a, **kw)
-
-
-def _check_out(args):
-    from .outdir import check_out
-
-    check_out(getattr(args, "out", None))
-
-
-def _load(args):
-    """The scenario, validated as a whole (every command), within the documented limits."""
-    from ..model.limits import set_allow_large
-    from .guards import load_checked
-
-    set_allow_large(getattr(args, "allow_large", False))
-    return load_checked(args.scenario)
-
-
-def _on_progress(label):
-    """The ``on_progress(fraction)`` callback of a run: a percentage redrawn on a terminal (None otherwise)."""
-    if not sys.stderr.isatty():
-        return None
-
-    def show(frac):
-        sys.stderr.write(f"\r{label}: {100 * frac:5.1f}%")
-        if frac >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-
-    return show
-
-
-def _say(message: str):
-    print(f"flexlink: {message}", file=sys.stderr, flush=True)
-
-
-def cmd_simulate(args):
-    from .run import run_scenario
-
-    _check_out(args)
-    sc = _load(args)
-    run = run_scenario(sc, args.backend, _on_progress(sc.name), say=_say)
-    for note in run.notes:
-        _say(note)
-
-    def write(out_dir):  # --no-plot: every file but the figures, and matplotlib never imported
-        return run.write(out_dir, plot=getattr(args, "plot", True))
-
-    _write_atomic(args.out, _with_view(write) if getattr(args, "view", False) else write)
-    print(json.dumps(run.summary, indent=2))
-    return 0
-
-
-def _with_view(write):
-    """``write(dir)`` followed by the run's ``view.html`` in the same directory (``simulate --view``)."""
-
-    def both(out_dir):
-        from pathlib import Path
-
-        from .view import write_view
-
-        write(out_dir)
-        write_view(out_dir, Path(out_dir) / "view.html")
-
-    return both
-
-
-def cmd_view(args):
-    """``flexlink view RUN_DIR [--out FILE.html] [--gif FILE]``: the run drawn in one HTML page."""
-    from .view import check_file_out, write_gif, write_view
-
-    if args.gif is not None:
-        check_file_out(args.gif, "--gif")  # both targets checked before anything is written
-    if not 1 <= args.magnify <= 100:
-        raise UsageError(f"--magnify: must be between 1 and 100, got {args.magnify:g}")
-    out = write_view(args.run_dir, args.out)
-    print(f"wrote {out}")
-    if args.gif is not None:
-        print(f"wrote {write_gif(args.run_dir, args.gif, magnification=args.magnify)}")
-    return 0
-
-
-def cmd_frequencies(args):
-    from ..model.analysis import frequencies
-
-    sc = _load(args)
-    q0 = sc.simulation.initial_q
-    f = frequencies(sc.arm, q0)
-    if args.json:
-        print(json.dumps(f))
-        return 0
-    print(f"natural frequencies (Hz) of {sc.name}")
-    for i, row in enumerate(f["links_hz"]):
-        lk = sc.arm.links[i]
-        held = "pinned at its hub" if lk.mode_family == "slewing" else "clamped"
-        print(
-            f"  link {i + 1} alone, {held} ({lk.mode_family}, tip load {lk.mode_tip_load}): "
-            + (", ".join(f"{x:.4f}" for x in row) or "rigid")
-        )
-    print("  arm, joints locked: " + (", ".join(f"{x:.4f}" for x in f["locked_hz"]) or "-"))
-    print("  arm, joints free:   " + (", ".join(f"{x:.4f}" for x in f["free_hz"]) or "-"))
-    return 0
-
-
-def cmd_zeros(args):
-    from ..model.analysis import transmission_zeros
-    from .scenario import ScenarioError
-
-    sc = _load(args)
-    if sc.arm.r != 1:
-        raise ScenarioError(f"arm.link: zeros are for single-link scenarios, this arm has {sc.arm.r} links")
-    z = transmission_zeros(sc.arm)
-    if args.json:
-        print(json.dumps({"zeros": [[float(w.real), float(w.imag)] for w in z]}))
-        return 0
-    print(f"transmission zeros of tip arc displacement / hub torque (linear model), {sc.name}:")
-    for w in z:
-        print(f"  {w.real:+12.5f} {w.imag:+12.5f}i")
-    return 0
-
-
-def cmd_generate(args):
-    from .generate import cli_generate
-
-    return cli_generate(args)
-
-
-def cmd_verify_fe(args):
-    from ..model.limits import check_size
-    from ..verify.fe import FEUnavailable
-    from ..verify.verify_fe import verify
-    from .outdir import atomic_output
-    from .run import fe_model_runner
-    from .view import fe_geometry
-
-    _check_out(args)
-    if args.elements is not None and args.elements < 1:
-        raise UsageError(f"--elements: must be >= 1, got {args.elements}")
-    sc = _load(args)
-    if args.elements is not None:
-        check_size("--elements", "fe_elements", args.elements)
-    try:
-        with atomic_output(args.out) as tmp:
-            if sc.input["type"] == "prescribed_motion":
-                from ..verify.verify_prescribed import verify_prescribed
-
-                try:
-                    summary = verify_prescribed(sc, tmp, args.elements, say=_say)
-                except ValueError as exc:
-                    raise UsageError(str(exc)) from None
-            else:
-                summary = verify(
-                    sc,
-                    tmp,
-                    fe_model_runner(sc, args.backend, _say),
-                    args.elements,
-                    say=_say,
-                    on_result=fe_geometry(sc),
-                )
-    except FEUnavailable as exc:
-        raise UsageError(f"verify-fe: {exc}")
-    print(json.dumps({k: v for k, v in summary.items() if k != "convergence"}, indent=2))
-    return 0
-
-
-def cmd_init(args):
-    import importlib.resources
-    from pathlib import Path
-
-    path = Path(args.path)
-    if path.exists():
-        raise UsageError(f"init: {str(path)!r} exists; not overwriting it (choose another path)")
-    text = (importlib.resources.files("flexlink.runtime.app") / "template.toml").read_text()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "x") as fh:  # "x": never overwrite, even if the file appeared meanwhile
-        fh.write(text)
-    print(f"wrote {path}; run it with: flexlink simulate {path} --out out/{path.stem}")
-    return 0
-
-
-def cmd_optimize(args):
-    from ..backends.select import select
-    from .optimize import parse_optimize, run_optimize
-
-    _check_out(args)
-    sc = _load(args)
-    spec = parse_optimize(sc.raw.get("optimize"), sc.arm)  # bad input: one line, exit 2, before any work
-    if spec.compile == "c":
-        select(sc.arm, "c", closed_loop=True)  # the compiled path needs a compiler: one line if there is none
-    from .outdir import atomic_output
-
-    with atomic_output(args.out) as tmp:  # the plan, replay and summary appear in --out together, or not at all
-        summary = run_optimize(sc, tmp, say=_say, progress=not args.quiet)
-    print(json.dumps({k: v for k, v in summary.items() if k != "definitions"}, indent=2))
-    if not summary["success"]:  # a failed solve: ipopt's status in one line, the best iterate kept
-        _say(f"optimize: ipopt: {summary['status']} (best iterate written to {args.out})")
-        return 1
-    return 0
-
-
-def cmd_design(args):
-    """A controller's design without simulating: eps and mu, the fast-loop and observer poles at each
-    schedule point (IMC/RLC), or the zeros and closed-loop eigenvalues (output redefinition); the
-    design is the control layer's (``flexlink.runtime.control.summary``)."""
-    import warnings
-
-    from ..control.errors import DesignError
-    from ..control.summary import design_lines, inversion_summary, manifold_summary
-    from .controllers import controller_entry
-    from .scenario import ScenarioError
-
-    sc = _load(args)
-    if sc.input.get("type") != "controller":
-        raise ScenarioError('input.type: `design` needs a closed-loop scenario (type = "controller")')
-    entry = controller_entry(sc.input)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        spec = entry.parse(sc.input, sc.arm)
-    if entry.family == "manifold":
-        try:
-            out = manifold_summary(sc.arm, spec, entry.name)
-        except DesignError as exc:
-            raise ScenarioError(str(exc)) from None
-    else:
-        out = inversion_summary(sc.arm, spec, entry.name)
-    if args.json:
-        print(json.dumps(out))
-        return 0
-    print(f"design of {sc.name} ({entry.name}: {entry.summary})")
-    print("\n".join(design_lines(out)))
-    return 0
-
-
-def cmd_sweep(args):
-    from ..model.limits import set_allow_large
-    from .sweep import cli_sweep
-
-    _check_out(args)  # before the cluster starts
-    set_allow_large(getattr(args, "allow_large", False))
-    return cli_sweep(args)
 
 
 class _Parser(argparse.ArgumentParser):
