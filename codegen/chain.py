@@ -17,7 +17,7 @@ is a generalized force written in ``q`` and carried into ``Z_D`` by the same vir
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import sympy as sp
@@ -102,9 +102,11 @@ def relative_angle_map(links: Sequence[LinkSymbols]):
     return rel
 
 
-def chain_model(topology: Topology, progress=None) -> ChainModel:
-    """Assemble the chain by constraints and the natural orthogonal complement (docs/derivation.md, sections 4 and 5)."""
-    say = progress or (lambda msg: None)
+def chain_model(topology: Topology, say: Callable[[str], None] | None = None) -> ChainModel:
+    """Assemble the chain by constraints and the natural orthogonal complement (docs/derivation.md, sections 4 and 5).
+
+    ``say(message)`` gets one line per stage of the derivation (nothing when None)."""
+    say = say or (lambda msg: None)
     links = [link_symbols(i + 1, n, gs) for i, (n, gs) in enumerate(zip(topology.modes, topology.stiffening))]
     blocks = []
     for ls in links:

@@ -70,14 +70,15 @@ def _load_cached(path: Path) -> ChainModel | None:
         return None
 
 
-def derive(topology: Topology, progress=None) -> ChainModel:
-    """The chain model of ``topology``, from the on-disk cache when the codegen sources match."""
+def derive(topology: Topology, say: Callable[[str], None] | None = None) -> ChainModel:
+    """The chain model of ``topology``, from the on-disk cache when the codegen sources match
+    (``say(message)``: the derivation's stage lines when it runs)."""
     key = derivation_key(topology)
     path = cache_dir() / f"{topology.name}-{key}.pkl"
     cached = _load_cached(path)
     if cached is not None:
         return cached
-    model = chain_model(topology, progress)
+    model = chain_model(topology, say)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".{os.getpid()}.tmp")
     with open(tmp, "wb") as fh:
@@ -408,7 +409,7 @@ def generate_main(model_files=None, check: bool = False, force: bool = False) ->
             print(f"[{i}/{len(files)}] {f.stem}: unchanged (model hash {mhash}; --force re-emits)", flush=True)
             continue
         t0 = time.perf_counter()
-        model = derive(topo, progress=None if check else (lambda msg: print(f"    {msg}", flush=True)))
+        model = derive(topo, say=None if check else (lambda msg: print(f"    {msg}", flush=True)))
         t1 = time.perf_counter()
         texts = render_model(topo, model, mhash, f"models/{f.name}")
         texts["MODEL_HASH"] = mhash + "\n"

@@ -53,7 +53,7 @@ def study(path, samples, client, figures):
     vary = {"input.controller": ["imc", "rlc"]}
     nominal = run_sweep(raw, vary=vary, client=client).frame
     t0 = time.perf_counter()
-    res = run_sweep(raw, vary=vary, perturb=perturb, samples=samples, seed=SEED, client=client, progress=True)
+    res = run_sweep(raw, vary=vary, perturb=perturb, samples=samples, seed=SEED, client=client, show_progress=True)
     elapsed = time.perf_counter() - t0
     df = res.frame
     tmp = Path(tempfile.mkdtemp(prefix="robustness-"))

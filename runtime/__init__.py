@@ -20,19 +20,25 @@ if TYPE_CHECKING:  # the backends are imported on first use
 __all__ = ["casadi_functions", "compiled_model", "load_model"]
 
 
-def load_model(name: str, progress: Say | None = None) -> Library:
-    """The compiled library of model ``name`` (``"r2_n2-2"``, as in ``generated/``), built on first use."""
+def load_model(name: str, say: Say | None = None, *, progress: Say | None = None) -> Library:
+    """The compiled library of model ``name`` (``"r2_n2-2"``, as in ``generated/``), built on first use.
+    ``say(message)`` gets the one-line build notes; ``progress=`` is its old name (deprecated)."""
     from .backends.compiled import load_library
+    from .model.deprecated import renamed_keyword
 
-    return load_library(name, progress)
+    return load_library(name, renamed_keyword("load_model", "progress", "say", progress, say))
 
 
-def compiled_model(arm: Arm, progress: Say | None = None, assembly: str | None = None) -> CompiledModel:
+def compiled_model(
+    arm: Arm, say: Say | None = None, assembly: str | None = None, *, progress: Say | None = None
+) -> CompiledModel:
     """``CompiledModel`` for an ``Arm``: the generated model of its topology with its parameter vector.
+    ``say(message)`` gets the one-line build notes (``progress=`` is its old name, deprecated);
     ``assembly``: ``"auto"`` (default), ``"symbolic"`` or ``"noc"`` (see ``CompiledModel``)."""
     from .backends.compiled import CompiledModel
+    from .model.deprecated import renamed_keyword
 
-    return CompiledModel(arm, progress, assembly)
+    return CompiledModel(arm, renamed_keyword("compiled_model", "progress", "say", progress, say), assembly)
 
 
 def casadi_functions(model: str | Arm, assembly: str | None = None) -> dict[str, casadi.Function]:

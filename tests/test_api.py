@@ -207,3 +207,36 @@ def test_public_names_are_listed_once_and_typed():
     namespace: dict = {}
     exec("from flexlink import *", namespace)  # the star import resolves every listed name
     assert set(flexlink.__all__) <= set(namespace)
+
+
+def test_renamed_progress_keywords_still_work_with_a_deprecation_warning():
+    """``progress=`` was a message sink in compiled_model/load_model and a fraction callback in
+    run_scenario/simulate_policy; the new names are ``say=`` and ``on_progress=`` (docs/api.md).  The old
+    keyword reaches the same parameter (the fractions seen are the new keyword's), warns, and the two
+    together are refused."""
+    import warnings
+
+    from flexlink.runtime.app.run import run_scenario
+    from flexlink.runtime.app.scenario import load_scenario
+
+    arm = two_link()
+    new, old = [], []
+    flexlink.simulate_policy(arm, lambda t, x: np.zeros(2), 0.05, dt=1e-3, backend="numeric", on_progress=new.append)
+    with pytest.warns(DeprecationWarning, match=r"simulate_policy\(\.\.\., progress=\.\.\.\) is deprecated.*on_progress="):
+        flexlink.simulate_policy(arm, lambda t, x: np.zeros(2), 0.05, dt=1e-3, backend="numeric", progress=old.append)
+    assert new and old == new and new[-1] == pytest.approx(1.0)
+    with pytest.raises(TypeError, match=r"both progress= and on_progress="):
+        flexlink.simulate_policy(arm, lambda t, x: None, 0.05, progress=print, on_progress=print)
+
+    sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
+    with pytest.warns(DeprecationWarning, match=r"run_scenario\(\.\.\., progress=\.\.\.\)"):
+        run_scenario(sc, "c", say=lambda m: None, progress=old.append)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the new names warn of nothing
+        flexlink.compiled_model(sc.arm, say=lambda m: None)
+        flexlink.load_model("r1_n2", say=lambda m: None)
+    with pytest.warns(DeprecationWarning, match=r"compiled_model\(\.\.\., progress=\.\.\.\).*use say="):
+        cm = flexlink.compiled_model(sc.arm, progress=lambda m: None)
+    assert cm.nq == sc.arm.nq
+    with pytest.warns(DeprecationWarning, match=r"load_model\(\.\.\., progress=\.\.\.\).*use say="):
+        assert flexlink.load_model("r1_n2", progress=lambda m: None).nq == 3

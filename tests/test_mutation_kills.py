@@ -86,7 +86,7 @@ def test_numeric_rk4_reports_progress_and_is_fourth_order():
     for dt in (0.01, 0.005):  # 100 and 200 steps: a report every 5 and 10 steps
         seen = []
         Y, steps = integrate(lambda t, y: -y, np.array([1.0]), 1.0, np.array([0.0, 0.5, 1.0]), "rk4", dt=dt,
-                             progress=seen.append)
+                             on_progress=seen.append)
         assert steps == round(1.0 / dt) and len(seen) == 20 and seen[-1] == pytest.approx(1.0)
         assert all(b > a for a, b in zip(seen, seen[1:]))
         errs.append(abs(Y[-1, 0] - np.exp(-1.0)))

@@ -349,7 +349,7 @@ TINY_C = {"tiny.c": '#include "tiny.h"\ndouble tiny_twice(double x) { return 2.0
 def _tiny(cache, extra=""):
     code = ("import json, sys\nfrom runtime.backends.build import build_extension\n"
             f"m = build_extension('tiny{extra}', {TINY_C!r}, 'double tiny_twice(double x);', 'tiny.h', "
-            "progress=lambda s: print(s, file=sys.stderr))\nprint(m.lib.tiny_twice(21.0))\n")
+            "say=lambda s: print(s, file=sys.stderr))\nprint(m.lib.tiny_twice(21.0))\n")
     return subprocess.run([PY, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300,
                           env=dict(os.environ, FLEXLINK_CACHE=str(cache)))
 

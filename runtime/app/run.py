@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..backends.select import select
+from ..model.deprecated import renamed_keyword
 from ..model.numeric import numeric_model
 from ..sim.simulate import SimulationResult, open_loop_input, run_open_loop, run_open_loop_compiled
 from .scenario import Scenario, ScenarioError
@@ -93,17 +94,17 @@ def _say_default(message: str):
 
 
 def open_loop_runner(sc: Scenario, backend: str = "auto", say: Callable[[str], None] = _say_default):
-    """``(run(t_out=None, progress=None) -> SimulationResult, tau(t), backend name)`` of an open-loop
+    """``(run(t_out=None, on_progress=None) -> SimulationResult, tau(t), backend name)`` of an open-loop
     scenario on the selected backend (also used by ``verify-fe`` with its own output times)."""
     if sc.input["type"] == "controller":
         raise ScenarioError("input.type: this command compares open-loop runs; closed-loop inputs are not supported")
-    sel = select(sc.arm, backend, progress=say)
+    sel = select(sc.arm, backend, say=say)
     if sel.note:
         say(sel.note)
     s = sc.simulation
     tau, breaks = open_loop_input(sc.input, sc.arm)
 
-    def run(output_dt=None, progress=None) -> SimulationResult:
+    def run(output_dt=None, on_progress=None) -> SimulationResult:
         out_dt = output_dt if output_dt is not None else s.output_dt
         if sel.compiled is not None:
             return run_open_loop_compiled(
@@ -118,7 +119,7 @@ def open_loop_runner(sc: Scenario, backend: str = "auto", say: Callable[[str], N
                 s.atol,
                 out_dt,
                 breaks,
-                progress,
+                on_progress,
             )
         return run_open_loop(
             numeric_model(sc.arm),
@@ -132,18 +133,18 @@ def open_loop_runner(sc: Scenario, backend: str = "auto", say: Callable[[str], N
             s.atol,
             out_dt,
             breaks,
-            progress,
+            on_progress,
         )
 
     return run, tau, sel.name
 
 
-def _prescribed(sc: Scenario, backend, progress, say) -> Run:
+def _prescribed(sc: Scenario, backend, on_progress, say) -> Run:
     """A joint driven along a prescribed angle; the model in C (``--backend c``, the loop in
     Python) or numpy (default and ``auto``: the loop dominates, so C buys little here)."""
     from ..sim.prescribed import prescribed_summary, run_prescribed
 
-    sel = select(sc.arm, backend, progress=say) if backend == "c" else select(sc.arm, "numeric")
+    sel = select(sc.arm, backend, say=say) if backend == "c" else select(sc.arm, "numeric")
     model = sel.compiled if sel.compiled is not None else numeric_model(sc.arm)
     s = sc.simulation
     pr = run_prescribed(
@@ -158,7 +159,7 @@ def _prescribed(sc: Scenario, backend, progress, say) -> Run:
         s.rtol,
         s.atol,
         s.output_dt,
-        progress,
+        on_progress,
     )
     summary = prescribed_summary(pr, sc.arm)
     summary.update(
@@ -178,7 +179,7 @@ def _prescribed(sc: Scenario, backend, progress, say) -> Run:
     return Run(sc, pr.result, summary, "prescribed_motion", pr, [])
 
 
-def _open_loop(sc: Scenario, backend, progress, say) -> Run:
+def _open_loop(sc: Scenario, backend, on_progress, say) -> Run:
     from ..model.stability import blowup_message
     from .errors import RunError
     from .guards import check_step_size
@@ -187,7 +188,7 @@ def _open_loop(sc: Scenario, backend, progress, say) -> Run:
     run, _, name = open_loop_runner(sc, backend, say)
     s = sc.simulation
     try:
-        res = run(progress=progress)
+        res = run(on_progress=on_progress)
     except (FloatingPointError, np.linalg.LinAlgError) as exc:
         t_fail = getattr(exc, "t_fail", None)  # the numeric path's blow-ups (the C path says it itself)
         if t_fail is None:
@@ -210,7 +211,7 @@ def _open_loop(sc: Scenario, backend, progress, say) -> Run:
     return Run(sc, res, summary, "open_loop")
 
 
-def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overrides=None, diagnostics=None) -> Run:
+def _manifold_controller(sc: Scenario, entry, backend, on_progress, say, spec_overrides=None, diagnostics=None) -> Run:
     from ..control.imc import controller_metrics, plant_arm, run_controller
 
     spec = entry.parse(sc.input, sc.arm)
@@ -225,9 +226,9 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
     if spec.sample_time is not None:  # the exported discrete-time controller on the continuous plant
         from ..control.sampled import run_sampled
 
-        run = run_sampled(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say)
+        run = run_sampled(sc.arm, spec, sc.simulation, name, sel.name, on_progress, say=say)
     else:
-        run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, progress, say=say, **(diagnostics or {}))
+        run = run_controller(sc.arm, spec, sc.simulation, name, sel.name, on_progress, say=say, **(diagnostics or {}))
     plant = plant_arm(sc.arm, spec)
     nm = numeric_model(plant)  # the simulated arm ([input.plant_factors])
     ee, ee_v = nm.end_effector(run.q, run.qd)
@@ -272,7 +273,9 @@ def _manifold_controller(sc: Scenario, entry, backend, progress, say, spec_overr
     return Run(sc, res, summary, entry.name, run, notes, plant=plant)
 
 
-def _redefinition_controller(sc: Scenario, entry, backend, progress, say, spec_overrides=None, diagnostics=None) -> Run:
+def _redefinition_controller(
+    sc: Scenario, entry, backend, on_progress, say, spec_overrides=None, diagnostics=None
+) -> Run:
     from ..control.redefinition import run_output_redefinition
 
     spec = entry.parse(sc.input, sc.arm)
@@ -285,13 +288,13 @@ def _redefinition_controller(sc: Scenario, entry, backend, progress, say, spec_o
     check_redefinition_step(sc, spec["kp"], spec["kd"])  # RK4's step against the closed loop, before any work
     compiled = None
     if sc.arm.model == "nonlinear":
-        sel = select(sc.arm, backend, progress=say)
+        sel = select(sc.arm, backend, say=say)
         if sel.note:
             say(f"{sel.note} (the plant)")
         compiled = sel.compiled
     else:
         select(sc.arm, backend)  # --backend c on the linear model: the one-line refusal
-    run = run_output_redefinition(sc.arm, spec, sc.simulation, progress, compiled, say=say)
+    run = run_output_redefinition(sc.arm, spec, sc.simulation, on_progress, compiled, say=say)
     summary = run.summary
     summary.update(
         {
@@ -338,12 +341,18 @@ def _deflection_check(run: Run) -> Run:
 def run_scenario(
     sc: Scenario,
     backend: str = "auto",
-    progress: Callable[[float], None] | None = None,
+    on_progress: Callable[[float], None] | None = None,
     say: Callable[[str], None] = _say_default,
     spec_overrides: dict | None = None,
     diagnostics: dict | None = None,
+    *,
+    progress: Callable[[float], None] | None = None,
 ) -> Run:
     """Run the validated scenario ``sc`` on ``backend`` (``"auto"``, ``"c"``, ``"numeric"``).
+
+    ``on_progress(fraction)`` is called as the run advances (0 to 1); ``say(message)`` gets the
+    one-line notes (a build, a fallback).  ``progress=`` is the old name of ``on_progress=``
+    (deprecated: a DeprecationWarning, removed in the next release).
 
     ``spec_overrides`` replace settings of a controller's parsed specification (studies that vary a
     design, e.g. ``{"r_weight": 0.01}``); ``diagnostics`` go to the closed-loop builder
@@ -352,10 +361,11 @@ def run_scenario(
     Design errors of a controller become ``ScenarioError`` naming the setting; a run that blows up
     raises ``FloatingPointError``; an unavailable backend ``BackendUnavailable``.
     """
+    on_progress = renamed_keyword("run_scenario", "progress", "on_progress", progress, on_progress)
     if sc.input["type"] == "prescribed_motion":
-        return _prescribed(sc, backend, progress, say)
+        return _prescribed(sc, backend, on_progress, say)
     if sc.input["type"] != "controller":
-        return _deflection_check(_open_loop(sc, backend, progress, say))
+        return _deflection_check(_open_loop(sc, backend, on_progress, say))
     # the control layer is imported only for a controller: an open-loop run never loads it
     from ..control.errors import DesignError
     from .controllers import controller_entry
@@ -363,7 +373,7 @@ def run_scenario(
     try:
         entry = controller_entry(sc.input)
         return _deflection_check(
-            _FAMILIES[entry.family](sc, entry, backend, progress, say, spec_overrides, diagnostics)
+            _FAMILIES[entry.family](sc, entry, backend, on_progress, say, spec_overrides, diagnostics)
         )
     except DesignError as exc:
         raise ScenarioError(str(exc)) from None

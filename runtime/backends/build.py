@@ -137,7 +137,7 @@ def build_extension(
     cdef: str,
     header: str,
     flags: Sequence[str] = FLAGS,
-    progress: Say | None = None,
+    say: Say | None = None,
 ) -> ModuleType:
     """Build (or load from the cache) a cffi extension; returns the imported module (``.ffi``, ``.lib``).
 
@@ -176,10 +176,10 @@ def build_extension(
         if attempt or not _entry_ok(target, record, key):
             with file_lock(root / f"{modname}.lock"):
                 if attempt or not _entry_ok(target, record, key):  # another process may have built it
-                    if progress:
+                    if say:
                         broken = target.exists() or record.exists()
                         why = " (the cache entry's build record is missing or does not match)" if broken else ""
-                        progress(f"compiling {label} ({cc}, {' '.join(flags)}){why}")
+                        say(f"compiling {label} ({cc}, {' '.join(flags)}){why}")
                     _build(modname, sources, cdef, header, flags, root, target)
                     tmp = record.with_name(f".{record.name}.{os.getpid()}")
                     tmp.write_text(f"{key} {file_digest(target)}\n")

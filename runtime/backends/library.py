@@ -124,7 +124,7 @@ def model_directory(topology, say: Callable[[str], None] | None = None, assembly
         else:
             say(f"model {topo.name} is not in generated/: deriving it (once; cached in {d.parent})")
             texts = render_model(
-                topo, derive(topo, progress=lambda m: say(f"  {m}")), mhash, f"topology {topo.name} (runtime)"
+                topo, derive(topo, say=lambda m: say(f"  {m}")), mhash, f"topology {topo.name} (runtime)"
             )
         texts["MODEL_HASH"] = mhash + "\n"
         tmp = d.with_name(d.name + f".{os.getpid()}.tmp")
@@ -235,7 +235,7 @@ class Library:
             (self.dir / f"{self.cname}.c").read_text(),
             (self.dir / f"{self.cname}.cdef").read_text(),
         )
-        self.module = build_extension(self.cname, sources, cdef, stub, progress=say)
+        self.module = build_extension(self.cname, sources, cdef, stub, say=say)
         self.ffi, self.lib = self.module.ffi, self.module.lib
         up = self.cname.upper()
         self.nq = self._define(header, f"{up}_NQ")

@@ -38,7 +38,7 @@ class Selection:
 
 
 def select(
-    arm: Arm, requested: str = "auto", *, closed_loop: bool = False, progress: Callable[[str], None] | None = None
+    arm: Arm, requested: str = "auto", *, closed_loop: bool = False, say: Callable[[str], None] | None = None
 ) -> Selection:
     """The backend for ``arm``; ``closed_loop`` runs need a C compiler but no compiled plant model."""
     if requested not in BACKENDS:
@@ -60,7 +60,7 @@ def select(
             return Selection("c")
         from .compiled import CompiledModel
 
-        return Selection("c", CompiledModel(arm, say=progress))
+        return Selection("c", CompiledModel(arm, say=say))
     except (CompilerNotFound, BuildError) as exc:  # CacheUnavailable is a BuildError
         if requested == "c":
             raise BackendUnavailable(f"--backend c: {exc}") from None

@@ -294,7 +294,7 @@ class ControllerRun:
 
 
 def run_controller(
-    arm, spec: ControllerSpec, sim, model_name: str, backend: str = "c", progress=None, say=None, **diagnostics
+    arm, spec: ControllerSpec, sim, model_name: str, backend: str = "c", on_progress=None, say=None, **diagnostics
 ) -> ControllerRun:
     """Closed loop over ``[0, t_final]`` (RK4, ``sim.dt``), sampled every ``output_dt``.
     ``diagnostics`` (``full_state``, ``plant_first_order``) go to ``build_closed_loop``."""
@@ -391,8 +391,8 @@ def run_controller(
                 f"the closed loop diverged at t = {t_bad:.4g} s (dt = {sim.dt:g} s; "
                 f"fast poles at |s| up to {max(np.abs(c).max() for c in des.controller_poles) * np.sqrt(des.mu):.3g} rad/s)"
             )
-        if progress and (i + len(block) - 1) // report > (i - 1) // report:
-            progress((i + len(block) - 1) / n_out)
+        if on_progress and (i + len(block) - 1) // report > (i - 1) // report:
+            on_progress((i + len(block) - 1) / n_out)
         i += len(block)
         xt = block[-1]
     wall, cpu = time.perf_counter() - start, time.thread_time() - cpu

@@ -93,7 +93,7 @@ def _sampled(control, plant_fd, spec: dict, sim, q0, qd0, t_out):
     return X[idx, :nq], X[idx, nq:], tau, tau_ff, total
 
 
-def run_output_redefinition(arm, spec: dict, sim, progress=None, compiled=None, say=None) -> RedefinitionRun:
+def run_output_redefinition(arm, spec: dict, sim, on_progress=None, compiled=None, say=None) -> RedefinitionRun:
     """Invert on the linear model of ``arm`` (``inversion_modes`` modes), close the loop on ``arm``'s
     own model: the linear state space for ``model = "linear"``, else the nonlinear plant."""
     inv_arm = type(arm)(arm.with_links(modes=spec["inversion_modes"]).links, 0.0, arm.hub_inertia, "linear")
@@ -191,7 +191,7 @@ def run_output_redefinition(arm, spec: dict, sim, progress=None, compiled=None, 
             sim.rtol,
             sim.atol,
             breaks,
-            progress,
+            on_progress,
         )
         q, qd = Y[:, :nq], Y[:, nq:]
         u_tau = np.array([control(t, q[k], qd[k]) for k, t in enumerate(t_out)])

@@ -104,7 +104,7 @@ def _outputs(arm, spec, des, model_name: str, p_plant):
     return ca.Function("outs", [q, qd, t], [fns["chord"](q, qd, ca.DM(p_plant)), rd[:, 0], T["r_manifold"]])
 
 
-def run_sampled(arm, spec, sim, model_name: str, backend: str = "c", progress=None, say=None) -> ControllerRun:
+def run_sampled(arm, spec, sim, model_name: str, backend: str = "c", on_progress=None, say=None) -> ControllerRun:
     """The sampled-data run: a ``ControllerRun`` whose ``samples`` is the ``SampledLog``.
     ``backend``: ``"c"`` the plant's sample function generated to C by CasADi and compiled (cached),
     else CasADi's interpreter; the controller is always the exported C."""
@@ -176,8 +176,8 @@ def run_sampled(arm, spec, sim, model_name: str, backend: str = "c", progress=No
             )
         if spec.delay_samples == 1:
             held = u
-        if progress and (k + 1) % report == 0:
-            progress((k + 1) / n_samples)
+        if on_progress and (k + 1) % report == 0:
+            on_progress((k + 1) / n_samples)
     wall, cpu = time.perf_counter() - start, time.thread_time() - cpu
     j = np.arange(n_out + 1) * ko  # plant step index of each output row
     t = j * sim.dt

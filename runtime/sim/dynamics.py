@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..backends.select import select
+from ..model.deprecated import renamed_keyword
 from ..model.numeric import NumericModel
 from .simulate import SimulationResult, _initial_state, _result, integrate, output_times
 
@@ -78,13 +79,18 @@ def simulate_policy(
     atol: float = 1e-10,
     output_dt: float | None = None,
     backend: str = "auto",
+    on_progress: Callable[[float], None] | None = None,
+    *,
     progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
     """Simulate ``arm`` under the state feedback ``tau = policy(t, x)`` (``x = [q; qd]``).
 
     The policy is evaluated at every integrator stage; ``tau`` in the result is the policy at the
     sampled states.  ``method``: ``"rk4"`` (step ``dt``) or ``"adaptive"`` (DOP853, ``rtol``/``atol``).
+    ``on_progress(fraction)`` is called as the run advances; ``progress=`` is its old name
+    (deprecated: a DeprecationWarning, removed in the next release).
     """
+    on_progress = renamed_keyword("simulate_policy", "progress", "on_progress", progress, on_progress)
     f = rhs(arm, backend)
     t_out = output_times(t_final, dt, output_dt)
     start = time.perf_counter()
@@ -98,7 +104,7 @@ def simulate_policy(
         rtol,
         atol,
         (),
-        progress,
+        on_progress,
     )
     tau = np.array([f.policy_torque(t, x, policy) for t, x in zip(t_out, X)])
     return _result(NumericModel(arm), t_out, X, tau, steps, time.perf_counter() - start)

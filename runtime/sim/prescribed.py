@@ -171,7 +171,7 @@ def run_prescribed(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     output_dt: float | None = None,
-    progress: Callable[[float], None] | None = None,
+    on_progress: Callable[[float], None] | None = None,
 ) -> PrescribedResult:
     """Simulate with joint ``spec['joint']`` following its profile exactly (module docstring).
 
@@ -204,7 +204,7 @@ def run_prescribed(
     start = time.perf_counter()
     diverged, t_div, msg = False, None, ""
     try:
-        Y, steps = integrate(rhs, y0, t_final, t_out, method, dt, rtol, atol, breaks, progress)
+        Y, steps = integrate(rhs, y0, t_final, t_out, method, dt, rtol, atol, breaks, on_progress)
     except FloatingPointError as exc:
         # stop cleanly: rerun up to the last output sample before the failure (nothing non-finite kept).
         # An adaptive step's trial stages can leave the range a little before the accepted solution does,
@@ -228,7 +228,7 @@ def run_prescribed(
                     rtol,
                     atol,
                     [b for b in breaks if b < keep[-1]],
-                    progress,
+                    on_progress,
                 )
                 t_out = keep
                 break

@@ -124,7 +124,7 @@ def integrate(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     breakpoints: Iterable[float] = (),
-    progress: Callable[[float], None] | None = None,
+    on_progress: Callable[[float], None] | None = None,
 ) -> tuple[np.ndarray, int]:
     """Integrate ``y' = rhs(t, y)`` and return states at ``t_out`` and the number of steps.
 
@@ -172,8 +172,8 @@ def integrate(
                 Y[k:j] = _hermite(t, t1, y, y1, f, f1, t_out[k:j])
                 k = j
             t, y, f = t1, y1, f1
-            if progress and (step + 1) % report == 0:
-                progress(t / t_final)
+            if on_progress and (step + 1) % report == 0:
+                on_progress(t / t_final)
         while k < n_out:
             Y[k] = y
             k += 1
@@ -219,8 +219,8 @@ def integrate(
             filled |= sel
             y = sol.y[:, -1]
             steps += int(sol.nfev)
-            if progress:
-                progress(b / t_final)
+            if on_progress:
+                on_progress(b / t_final)
         if not filled.all():  # never return np.empty's leftovers as states
             raise RuntimeError(f"adaptive integration: output time {t_out[~filled][0]!r} outside [0, {t_final!r}]")
         return Y, steps
@@ -388,7 +388,7 @@ def run_open_loop(
     atol: float = 1e-10,
     output_dt: float | None = None,
     breakpoints: Iterable[float] = (),
-    progress: Callable[[float], None] | None = None,
+    on_progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
     """Simulate ``M q'' + F + K q = [tau(t); 0]`` on the numeric path."""
     nq = model.nq
@@ -401,7 +401,7 @@ def run_open_loop(
     t_out = output_times(t_final, dt, output_dt)
     start = time.perf_counter()
     Y, steps = integrate(
-        rhs, _initial_state(nq, q0, qd0), t_final, t_out, method, dt, rtol, atol, breakpoints, progress
+        rhs, _initial_state(nq, q0, qd0), t_final, t_out, method, dt, rtol, atol, breakpoints, on_progress
     )
     return _result(model, t_out, Y, tau_fn(t_out), steps, time.perf_counter() - start)
 
@@ -418,7 +418,7 @@ def run_open_loop_compiled(
     atol: float = 1e-10,
     output_dt: float | None = None,
     breakpoints: Iterable[float] = (),
-    progress: Callable[[float], None] | None = None,
+    on_progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
     """The same run as ``run_open_loop`` with the loop, the input and the outputs in C.
 
@@ -429,6 +429,6 @@ def run_open_loop_compiled(
     t_out = output_times(t_final, dt, output_dt)
     start = time.perf_counter()
     X, U, steps = model.simulate(
-        spec, t_final, t_out, _initial_state(model.nq, q0, qd0), method, dt, rtol, atol, breakpoints, progress
+        spec, t_final, t_out, _initial_state(model.nq, q0, qd0), method, dt, rtol, atol, breakpoints, on_progress
     )
     return _result(model, t_out, X, U, steps, time.perf_counter() - start)
