@@ -77,7 +77,7 @@ def timing(rows, modes=(1, 2), intervals=(10, 20), compiles=("none", "c"), hw=0.
                         sc = parse_scenario(tomllib.loads(text), f"timing_n{n}_N{N}_{comp}")
                         spec = parse_optimize(sc.raw["optimize"], sc.arm)
                         say(f"timing: {n} mode(s)/link, {N} intervals, {tr}, oracle {comp}, Hessian {hess}")
-                        p = plan_motion(sc.arm, spec, progress=False)
+                        p = plan_motion(sc.arm, spec, show_progress=False)
                         rows.append({"modes": n, "intervals": N, "transcription": p.stats["transcription"],
                                      "oracle": f"C (CasADi JIT {' '.join(JIT_FLAGS)})" if p.compile == "c" else "SX interpreted",
                                      "substeps": p.substeps if p.stats["transcription"] == "rk4" else None,
@@ -108,7 +108,7 @@ def evidence(rows, out_root, say=print, names=("optimize_ch2_ex3", "optimize_ch2
             s["from"] = str(done)
             s.setdefault("transcription", "rk4")  # summaries from before the option were all RK4 shooting
         else:
-            s = run_optimize(sc, out_root / name, say=lambda m: say("   " + m), progress=False)
+            s = run_optimize(sc, out_root / name, say=lambda m: say("   " + m), show_progress=False)
         rows.append({"scenario": name, **{k: s.get(k) for k in (
             "duration", "objective", "solve_time_s", "solve_cpu_s", "build_time_s", "iterations", "status",
             "substeps", "hessian", "compile", "final_abs_error", "residual_vibration", "vibration_ratio",

@@ -39,7 +39,7 @@ def test_slewing_defaults_are_the_bare_pinned_link():
 def test_root_finder_failure_names_the_last_scan_top():
     """A frequency equation without roots: the scan doubles its top MAX_ROOT_DOUBLINGS times and the
     message names the last top it scanned (start x 2^MAX_ROOT_DOUBLINGS)."""
-    from flexlink.runtime.model import modes
+    from flexlink.runtime.model import mode_families as modes
     top = 3.0 * 2.0 ** modes.MAX_ROOT_DOUBLINGS
     with pytest.raises(ValueError, match=rf"only 0 of 1 clamped-mass eigenvalues found below bL = {top:.4g} "):
         modes._find_roots(lambda Y: np.ones_like(Y), 1, start_top=3.0)
@@ -48,7 +48,7 @@ def test_root_finder_failure_names_the_last_scan_top():
 def test_finite_element_cross_check_failure_names_both_first_frequencies(monkeypatch):
     """When the analytic roots and the finite-element check disagree, the message quotes the FIRST
     frequency of each (the FE model is replaced by one 10% off, with distinct later entries)."""
-    from flexlink.runtime.model import modes
+    from flexlink.runtime.model import mode_families as modes  # where the families look the FE check up
     L, rho, EI = 0.5, 0.78, 166.7
     good = modes.clamped_mass_modes(L, rho, EI, 3, 2.0, 0.01)
     analytic = good.betas**2 * np.sqrt(EI / rho)
@@ -86,7 +86,7 @@ def test_numeric_rk4_reports_progress_and_is_fourth_order():
     for dt in (0.01, 0.005):  # 100 and 200 steps: a report every 5 and 10 steps
         seen = []
         Y, steps = integrate(lambda t, y: -y, np.array([1.0]), 1.0, np.array([0.0, 0.5, 1.0]), "rk4", dt=dt,
-                             progress=seen.append)
+                             on_progress=seen.append)
         assert steps == round(1.0 / dt) and len(seen) == 20 and seen[-1] == pytest.approx(1.0)
         assert all(b > a for a, b in zip(seen, seen[1:]))
         errs.append(abs(Y[-1, 0] - np.exp(-1.0)))

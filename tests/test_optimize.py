@@ -73,14 +73,14 @@ def _scenario(text, name="t"):
 def effort_run(tmp_path_factory):
     from flexlink.runtime.app.optimize import run_optimize
     out = tmp_path_factory.mktemp("effort")
-    return out, run_optimize(_scenario(EFFORT, "effort"), out, progress=False)
+    return out, run_optimize(_scenario(EFFORT, "effort"), out, show_progress=False)
 
 
 @pytest.fixture(scope="module")
 def time_run(tmp_path_factory):
     from flexlink.runtime.app.optimize import run_optimize
     out = tmp_path_factory.mktemp("time")
-    return out, run_optimize(_scenario(TIME, "time"), out, progress=False)
+    return out, run_optimize(_scenario(TIME, "time"), out, show_progress=False)
 
 
 def test_effort_plan_is_followed_by_the_plant(effort_run):

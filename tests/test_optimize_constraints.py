@@ -40,7 +40,7 @@ def _run(tmp_path_factory, name, **kw):
     text = LINK.format(**{"g": 0.0, "initial": 0.0, "extra": "", **kw})
     sc = parse_scenario(tomllib.loads(text), name)
     out = tmp_path_factory.mktemp(name)
-    return out, run_optimize(sc, out, progress=False)
+    return out, run_optimize(sc, out, show_progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +100,7 @@ def test_radau_collocation_plan_is_followed_and_keeps_its_bounds(tmp_path_factor
     from flexlink.runtime.app.optimize import run_optimize
     text = EFFORT.replace('compile = "none"', 'compile = "none"\ntranscription = "radau"')
     out = tmp_path_factory.mktemp("radau")
-    s = run_optimize(parse_scenario(tomllib.loads(text), "radau"), out, progress=False)
+    s = run_optimize(parse_scenario(tomllib.loads(text), "radau"), out, show_progress=False)
     assert s["success"], s["status"]
     assert s["transcription"] == "radau" and s["elements_per_interval"] >= 1
     for kind in ("rk4", "adaptive"):
@@ -128,4 +128,4 @@ def test_explicit_substeps_beyond_rk4_stability_are_refused():
     sc = parse_scenario(tomllib.loads(LINK.format(g=0.0, initial=0.0, extra="substeps = 1")), "t")
     spec = parse_optimize(sc.raw["optimize"], sc.arm)
     with pytest.raises(ScenarioError, match=r"optimize\.substeps: 1 sub-steps per interval give h \|s\|"):
-        plan_motion(sc.arm, spec, progress=False)
+        plan_motion(sc.arm, spec, show_progress=False)

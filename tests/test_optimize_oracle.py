@@ -63,7 +63,7 @@ def test_default_elements_follow_the_rule():
     q0, t0 = static_equilibrium(sc.arm, spec.initial)
     q1, t1 = static_equilibrium(sc.arm, spec.final)
     wT = fastest_rate_at_equilibria(sc.arm, [(q0, t0), (q1, t1)]) * spec.duration
-    plan = plan_motion(sc.arm, spec, progress=False)
+    plan = plan_motion(sc.arm, spec, show_progress=False)
     assert plan.stats["elements"] == math.ceil(wT / spec.intervals / element_h_omega(wT, 5))
 
 
@@ -79,7 +79,7 @@ def test_compiled_oracle_gives_the_interpreted_plan(transcription):
     for comp in ("none", "c"):
         text = LINK.format(g=0.0, initial=0.0, extra=f'transcription = "{transcription}"\ncompile = "{comp}"')
         sc, spec = _spec(text)
-        plans[comp] = plan_motion(sc.arm, spec, progress=False)
+        plans[comp] = plan_motion(sc.arm, spec, show_progress=False)
     a, b = plans["none"], plans["c"]
     assert a.success and b.success, (a.status, b.status)
     assert (a.compile, b.compile) == ("none", "c")
@@ -93,10 +93,10 @@ def test_auto_compiles_only_large_radau_problems(monkeypatch):
     text = LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\nmax_iter = 1')
     sc, spec = _spec(text)
     assert spec.compile == "auto"
-    plan = opt.plan_motion(sc.arm, spec, progress=False)
+    plan = opt.plan_motion(sc.arm, spec, show_progress=False)
     assert plan.compile == "none" and plan.stats["n_variables"] < opt.AUTO_COMPILE_MIN_VARIABLES
     monkeypatch.setattr(opt, "AUTO_COMPILE_MIN_VARIABLES", plan.stats["n_variables"] - 1)
-    assert opt.plan_motion(sc.arm, spec, progress=False).compile == "c"  # just above the threshold
+    assert opt.plan_motion(sc.arm, spec, show_progress=False).compile == "c"  # just above the threshold
 
 
 def test_a_failed_oracle_compile_falls_back_under_auto_and_is_one_error_under_c(monkeypatch):
@@ -118,12 +118,12 @@ def test_a_failed_oracle_compile_falls_back_under_auto_and_is_one_error_under_c(
     before = set(glob.glob(f"{tempfile.gettempdir()}/flexlink_jit_*"))
     said = []
     sc, spec = _spec(LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\nmax_iter = 1'))
-    plan = opt.plan_motion(sc.arm, spec, progress=False, say=said.append)
+    plan = opt.plan_motion(sc.arm, spec, show_progress=False, say=said.append)
     assert plan.compile == "none"
     assert any("could not build the oracle" in m and "interpreted" in m for m in said), said
     sc, spec = _spec(LINK.format(g=0.0, initial=0.0, extra='transcription = "radau"\ncompile = "c"'))
     with pytest.raises(CompilerNotFound) as e:
-        opt.plan_motion(sc.arm, spec, progress=False)
+        opt.plan_motion(sc.arm, spec, show_progress=False)
     assert "\n" not in str(e.value) and 'compile = "none"' in str(e.value)
     assert set(glob.glob(f"{tempfile.gettempdir()}/flexlink_jit_*")) <= before
 
@@ -142,7 +142,7 @@ def test_minimum_time_with_radau(tmp_path):
     from flexlink.runtime.plan import quintic_min_duration
     text = TIME.replace('compile = "none"', 'compile = "none"\ntranscription = "radau"')
     sc = parse_scenario(tomllib.loads(text), "time_radau")
-    s = run_optimize(sc, tmp_path, progress=False)
+    s = run_optimize(sc, tmp_path, show_progress=False)
     assert s["success"], s["status"]
     assert s["transcription"] == "radau" and s["hessian"] == "limited-memory"
     assert s["warm_start"] == "rk4 shooting"
@@ -165,7 +165,7 @@ def test_ipopt_options_reach_ipopt():
     text = LINK.format(g=0.0, initial=0.0, extra="[optimize.ipopt]\nmax_cpu_time = 1e-9")
     sc, spec = _spec(text)
     assert spec.ipopt == {"max_cpu_time": 1e-9}
-    plan = plan_motion(sc.arm, spec, progress=False)
+    plan = plan_motion(sc.arm, spec, show_progress=False)
     assert plan.status == "Maximum_CpuTime_Exceeded"
 
 

@@ -267,7 +267,7 @@ def test_second_run_on_the_same_out_behaves_as_simulate(tmp_path, capsys, monkey
 
     calls = []
 
-    def fake_optimize(sc, out_dir, say=None, progress=True, baseline=True):
+    def fake_optimize(sc, out_dir, say=None, show_progress=True, baseline=True):
         calls.append(out_dir)
         if len(calls) == 3:
             raise RuntimeError("the replay failed")

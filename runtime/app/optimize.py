@@ -309,7 +309,7 @@ def _add_baseline(summary: dict, arm, plan: Plan, spec: OptimizeSpec, base) -> N
     summary["quintic_min_duration"] = quintic_min_duration(arm, spec.initial, spec.final, spec.torque_limit)
 
 
-def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> dict:
+def run_optimize(sc, out_dir, say=None, show_progress=True, baseline=True) -> dict:
     """Plan, write ``torques.csv``, ``replay.toml``, replay it (RK4 and adaptive, in C), compare with
     the rigid quintic of the same duration, write ``summary.json`` and ``plot.png``; returns the summary."""
     from ..backends.compiled import CompiledModel
@@ -318,7 +318,7 @@ def run_optimize(sc, out_dir, say=None, progress=True, baseline=True) -> dict:
     say = say or (lambda m: None)
     arm = sc.arm
     spec = parse_optimize(sc.raw.get("optimize"), arm)
-    plan = plan_motion(arm, spec, progress=progress, say=say)
+    plan = plan_motion(arm, spec, show_progress=show_progress, say=say)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     header = "t," + ",".join(f"tau_{i + 1}" for i in range(arm.r))

@@ -80,7 +80,7 @@ def point_function(ca: Any, fsd: Any, p: Any, nx: int, r: int, opts: dict | None
         raise
 
 
-def plan_motion(arm: Any, spec: PlanSpec, progress: bool = True, say: Callable[[str], None] | None = None) -> Plan:
+def plan_motion(arm: Any, spec: PlanSpec, show_progress: bool = True, say: Callable[[str], None] | None = None) -> Plan:
     """Solve the rest-to-rest problem of ``spec`` on ``arm``'s generated CasADi model.
 
     ``compile = "auto"``: the oracle is compiled for Radau problems above AUTO_COMPILE_MIN_VARIABLES
@@ -100,14 +100,14 @@ def plan_motion(arm: Any, spec: PlanSpec, progress: bool = True, say: Callable[[
 
     try:
         try:
-            return _plan_motion(arm, spec, progress, say, make_dir, allow_c=True)
+            return _plan_motion(arm, spec, show_progress, say, make_dir, allow_c=True)
         except OracleBuildFailed as exc:
             if spec.compile == "c":
                 raise CompilerNotFound(
                     f'optimize: the C compiler could not build the oracle ({exc}); use compile = "none"'
                 ) from None
             say_(f"the C compiler could not build the oracle ({exc}): the oracle stays interpreted")
-            return _plan_motion(arm, spec, progress, say, make_dir, allow_c=False)
+            return _plan_motion(arm, spec, show_progress, say, make_dir, allow_c=False)
     finally:
         if jit_dir[0]:
             shutil.rmtree(jit_dir[0], ignore_errors=True)
@@ -208,12 +208,12 @@ def _transcribe(ca, arm, spec, disc, fns, fx, p, shoot, point_opts, compile_c, e
     return _NLP(w, J, con, b.lbw, b.ubw, b.x0, b.lim, Tvar, Sx)
 
 
-def _solver_options(spec: PlanSpec, disc: Discretisation, hessian: str, progress: bool) -> dict:
+def _solver_options(spec: PlanSpec, disc: Discretisation, hessian: str, show_progress: bool) -> dict:
     """ipopt's options: the planner's defaults, then the scenario's own (allowlisted when parsed)."""
     opts: dict[str, Any] = {
         "ipopt.max_iter": spec.max_iter,
         "ipopt.tol": spec.tolerance,
-        "ipopt.print_level": 5 if progress else 0,
+        "ipopt.print_level": 5 if show_progress else 0,
         "ipopt.hessian_approximation": hessian,
         "ipopt.sb": "yes",
         "print_time": False,
@@ -276,7 +276,7 @@ def _read_back(arm, spec, disc, nlp_x, nlp_g, sol, st, timing, hessian, compile_
     )
 
 
-def _plan_motion(arm, spec: PlanSpec, progress, say, make_dir, allow_c: bool) -> Plan:
+def _plan_motion(arm, spec: PlanSpec, show_progress, say, make_dir, allow_c: bool) -> Plan:
     """One attempt at the plan (``plan_motion`` retries interpreted if the compiler fails)."""
     import casadi as ca
 
@@ -311,7 +311,7 @@ def _plan_motion(arm, spec: PlanSpec, progress, say, make_dir, allow_c: bool) ->
     T0, warm = start_duration(arm, spec, disc, minimum_time, solve_rk4, say)
     w0 = initial_guess(arm, spec, disc, T0, warm, interval, nlp_parts.x0, nlp_parts.lim, nlp_parts.Sx, minimum_time)
     hessian = choose_hessian(spec, disc, minimum_time)
-    opts = _solver_options(spec, disc, hessian, progress)
+    opts = _solver_options(spec, disc, hessian, show_progress)
     con = nlp_parts.con
     nlp = {"x": ca.vertcat(*nlp_parts.w), "f": nlp_parts.J, "g": ca.vertcat(*con.g)}
     say(
@@ -329,7 +329,7 @@ def _plan_motion(arm, spec: PlanSpec, progress, say, make_dir, allow_c: bool) ->
     build_time = time.perf_counter() - t_build
     say(f"problem built in {build_time:.1f} s; solving")
     t0, c0 = time.perf_counter(), time.process_time()
-    with _StdoutToStderr(progress):
+    with _StdoutToStderr(show_progress):
         sol = solver(
             x0=np.concatenate([np.ravel(a) for a in w0]),
             lbx=np.concatenate([np.ravel(a) for a in nlp_parts.lbw]),
