@@ -139,6 +139,25 @@ def test_large_tip_deflection_is_flagged(amplitude, warned):
     ratio = run.summary["max_tip_deflection_ratio"][0]
     assert (ratio > 0.1) == warned
     assert any("verify-fe" in n for n in run.notes) == warned
+    # past 1% the foreshortening note (the link is not stiffened); both amplitudes pass it
+    assert ratio > 0.01 and any("foreshortening" in n and "link 1" in n for n in run.notes)
+
+
+def test_foreshortening_note_only_for_a_link_without_stiffening():
+    """The note names geometric_stiffening only where it is off: a stiffened link deflecting as much gets none."""
+    from flexlink.runtime.app.run import run_scenario
+    from flexlink.runtime.app.scenario import parse_scenario
+
+    link = {"length": 1.0, "mass_per_length": 1.0, "EI": 2.0, "modes": 1, "tip_mass": 0.1}
+    notes = {}
+    for stiff in (False, True):
+        raw = {"arm": {"hub_inertia": 0.01, "link": [dict(link, geometric_stiffening=stiff)]},
+               "input": {"type": "bang_bang", "amplitude": [0.05], "switch": [0.3], "stop": [0.6]},
+               "simulation": {"t_final": 0.8, "dt": 1e-3}}
+        run = run_scenario(parse_scenario(raw), "numeric", say=lambda m: None)
+        assert run.summary["max_tip_deflection_ratio"][0] > 0.01
+        notes[stiff] = [n for n in run.notes if "foreshortening" in n]
+    assert notes[False] and not notes[True]
 
 
 def test_design_prints_the_design_without_simulating(capsys):

@@ -312,6 +312,10 @@ def _redefinition_controller(
 _FAMILIES = {"manifold": _manifold_controller, "redefinition": _redefinition_controller}
 
 DEFLECTION_WARNING = 0.10  # tip deflection / link length beyond which the assumed modes lose accuracy
+# tip deflection / link length beyond which a link's foreshortening (of order w^2 / L: 1e-4 L here) is worth
+# keeping: ch2 Ex3 (2.7%) is 2.5e-4 m off a geometrically exact FE without geometric_stiffening and
+# 3e-5 m with it (reports/gaps.md, section 7)
+FORESHORTENING_NOTE = 0.01
 
 
 def _deflection_check(run: Run) -> Run:
@@ -334,6 +338,19 @@ def _deflection_check(run: Run) -> Run:
             f"warning: link {worst + 1}'s tip deflection reaches {100 * ratio[worst]:.0f}% of its "
             "length, beyond the small-deflection range of the assumed modes; consider "
             "`flexlink verify-fe` to compare with a geometrically exact model"
+        )
+    short = [
+        i
+        for i, lk in enumerate(arm.links)
+        if lk.modes and not lk.geometric_stiffening and ratio[i] > FORESHORTENING_NOTE
+    ]
+    if short:
+        i = max(short, key=lambda k: ratio[k])
+        w = ratio[i] * L[i]
+        run.notes.append(
+            f"note: link {i + 1}'s tip deflects {100 * ratio[i]:.1f}% of its length; its foreshortening "
+            f"(of order w^2/L = {w * w / L[i]:.2g} m) is left out unless geometric_stiffening = true "
+            "(docs/limits.md: modes and stiffening)"
         )
     return run
 
