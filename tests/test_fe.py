@@ -154,3 +154,16 @@ def test_quadratic_element_converges_faster_on_the_moving_arm():
 def test_unknown_element_is_refused():
     with pytest.raises(ValueError, match="element"):
         cantilever_frequencies(Link(0.5, 0.78, 166.7, 2), 2, element="cubic")
+
+
+def test_verify_fe_element_flag(tmp_path):
+    """`--element` reaches the FE model (argparse refuses an unknown element), and a prescribed-motion
+    comparison, which meshes with the linear element only, refuses the quadratic one in one line."""
+    from flexlink.runtime.app.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["verify-fe", str(ROOT / "scenarios" / "ch2_ex3.toml"), "--out", str(tmp_path / "a"), "--element", "cubic"])
+    assert e.value.code == 2
+    code = main(["verify-fe", str(ROOT / "scenarios" / "spin_up.toml"), "--out", str(tmp_path / "b"),
+                 "--element", "quadratic"])
+    assert code == 2 and not (tmp_path / "b").exists()

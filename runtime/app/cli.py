@@ -234,6 +234,12 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
     v.add_argument("scenario")
     v.add_argument("--out", required=True)
     v.add_argument("--elements", type=int, default=None)
+    v.add_argument(
+        "--element",
+        default="linear",
+        choices=("linear", "quadratic"),
+        help="the FE beam element: 2-node linear or 3-node quadratic (converges much faster; docs/limits.md)",
+    )
     v.add_argument("--backend", default="auto", choices=BACKENDS, help="the assumed-mode model's backend")
     v.set_defaults(func=cmd_verify_fe)
     i = sub.add_parser("init", help="write a commented template scenario to start from")

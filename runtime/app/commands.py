@@ -190,6 +190,9 @@ def cmd_verify_fe(args: argparse.Namespace) -> int:
             if sc.input["type"] == "prescribed_motion":
                 from ..verify.verify_prescribed import verify_prescribed
 
+                if args.element != "linear":
+                    raise UsageError("--element: a prescribed-motion comparison meshes with the linear element only")
+
                 try:
                     summary = verify_prescribed(sc, tmp, args.elements, say=say)
                 except ValueError as exc:
@@ -202,6 +205,7 @@ def cmd_verify_fe(args: argparse.Namespace) -> int:
                     args.elements,
                     say=say,
                     on_result=fe_geometry(sc),
+                    element=args.element,
                 )
     except FEUnavailable as exc:
         raise UsageError(f"verify-fe: {exc}")
