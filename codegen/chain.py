@@ -17,7 +17,6 @@ is a generalized force written in ``q`` and carried into ``Z_D`` by the same vir
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import sympy as sp
@@ -27,7 +26,7 @@ from .symbols import LinkSymbols, link_symbols, parameter_layout
 from .topology import Topology  # re-exported: the sympy-free name of a model
 from .trig import reduce_trig
 
-__all__ = ["ChainModel", "Topology", "chain_model", "relative_angle_map", "tip_offsets"]
+__all__ = ["ChainModel", "Topology", "chain_model", "tip_offsets"]
 
 
 @dataclass
@@ -87,19 +86,6 @@ def tip_offsets(ls: LinkSymbols, th, lam) -> sp.Matrix:
         lv = sp.Matrix(lam)
         axial = axial - (lv.T * ls.PsiL * lv)[0, 0] / 2
     return rotation(th) * sp.Matrix([axial, delta])
-
-
-def relative_angle_map(links: Sequence[LinkSymbols]):
-    """Relative joint angles as linear functions of the absolute ones (docs/derivation.md, section 5)."""
-    rel = []
-    for i, ls in enumerate(links):
-        if i == 0:
-            rel.append(ls.th)
-        else:
-            prev = links[i - 1]
-            slope = sum((prev.dphiL[j] * prev.lam[j] for j in range(prev.n)), sp.Integer(0))
-            rel.append(ls.th - prev.th - slope)
-    return rel
 
 
 def chain_model(topology: Topology, progress=None) -> ChainModel:
