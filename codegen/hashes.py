@@ -27,6 +27,7 @@ __all__ = [
     "KERNEL_SOURCES",
     "NOC_TEMPLATES",
     "cache_dir",
+    "cache_root",
     "derivation_key",
     "model_hash",
     "source_hash",
@@ -95,9 +96,16 @@ def derivation_key(topology: Topology) -> str:
     return hashlib.sha256(f"{topology.name}|{source_hash(False)}".encode()).hexdigest()[:24]
 
 
-def cache_dir() -> Path:
-    """Where derived chain models are cached (``$FLEXLINK_CACHE/derivations``)."""
+def cache_root() -> Path:
+    """flexlink's cache directory: ``$FLEXLINK_CACHE``, else ``$XDG_CACHE_HOME/flexlink`` (default
+    ``~/.cache/flexlink``).  Derivations and compiled builds live in subdirectories of it; this is the
+    one place the root is chosen."""
     base = os.environ.get("FLEXLINK_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "flexlink"
     )
-    return Path(base) / "derivations"
+    return Path(base)
+
+
+def cache_dir() -> Path:
+    """Where derived chain models are cached (``cache_root()/derivations``)."""
+    return cache_root() / "derivations"

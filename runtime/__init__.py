@@ -42,7 +42,5 @@ def casadi_functions(model: str | Arm, assembly: str | None = None) -> dict[str,
     from .backends.casadi_backend import casadi_functions as f
 
     if not isinstance(model, str):
-        from flexlink.codegen.topology import Topology
-
-        model = Topology(tuple(model.modes), bool(model.gravity), model.stiffening).name
+        model = model.topology().name
     return f(model, assembly)

@@ -146,7 +146,6 @@ def test_ch3_ex2_fast_root_and_zeros_on_the_slewing_family():
 
 
 def _controller(name, kind, **spec_changes):
-    from flexlink.codegen.chain import Topology
     from flexlink.runtime.app.controllers import parse_controller_input
     from flexlink.runtime.control.imc import controller_metrics, run_controller
     from flexlink.runtime.model.numeric import NumericModel
@@ -157,7 +156,7 @@ def _controller(name, kind, **spec_changes):
     spec.kind = kind
     for k, v in spec_changes.items():
         setattr(spec, k, v)
-    r = run_controller(sc.arm, spec, sc.simulation, Topology(sc.arm.modes, bool(sc.arm.gravity)).name, "c",
+    r = run_controller(sc.arm, spec, sc.simulation, sc.arm.topology().name, "c",
                        say=lambda m: None)
     nm = NumericModel(sc.arm)
     ee, _ = nm.end_effector(r.q, r.qd)

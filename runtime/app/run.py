@@ -65,11 +65,9 @@ class Run:
 def _topology_and_assembly(arm):
     """``(Topology, "symbolic" | "noc")``: the arm's generated-model topology and the assembly the
     compiled runtime chooses for it."""
-    from flexlink.codegen.topology import Topology
-
     from ..backends.compiled import choose_assembly
 
-    topo = Topology(arm.modes, bool(arm.gravity), arm.stiffening)
+    topo = arm.topology()
     return topo, choose_assembly(topo)
 
 

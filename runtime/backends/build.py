@@ -100,10 +100,10 @@ def _entry_ok(target: Path, record: Path, key: str) -> bool:
 
 
 def build_cache_dir() -> Path:
-    base = os.environ.get("FLEXLINK_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "flexlink"
-    )
-    return Path(base) / "build"
+    """Where compiled extensions are cached (``codegen.hashes.cache_root()/build``)."""
+    from flexlink.codegen.hashes import cache_root
+
+    return cache_root() / "build"
 
 
 @cache

@@ -128,15 +128,13 @@ class CompiledModel:
     """
 
     def __init__(self, arm, say: Callable[[str], None] | None = None, assembly: str | None = None):
-        from flexlink.codegen.topology import Topology
-
         if arm.model != "nonlinear":
             raise ValueError(
                 f"arm.model: the compiled backend generates the nonlinear model; "
                 f"{arm.model!r} runs on the numeric path (--backend numeric)"
             )
         self.arm = arm
-        self.lib = load_library(Topology(arm.modes, bool(arm.gravity), arm.stiffening), say, assembly)
+        self.lib = load_library(arm.topology(), say, assembly)
         self.assembly = self.lib.assembly
         self.nq, self.r = self.lib.nq, self.lib.r
         self.p = np.ascontiguousarray(parameter_vector(arm))

@@ -227,12 +227,10 @@ def sil_context(arm, spec: ControllerSpec, sim, Ts: float) -> dict:
     """What ``host/sil.c`` needs: the simulated arm's generated model C with the flexlink C runtime
     (``host/plant/``), its parameter vector, the initial state, the plant step (the scenario's ``dt``,
     or the largest ``Ts / n`` below it) and the number of samples to ``t_final``."""
-    from flexlink.codegen.topology import Topology
-
     from ..backends.compiled import choose_assembly, model_directory, runtime_sources
     from .imc import plant_arm
 
-    topo = Topology(arm.modes, bool(arm.gravity), arm.stiffening)
+    topo = arm.topology()
     d = model_directory(topo, None, choose_assembly(topo))
     cname = topo.name.replace("-", "_")
     header = (d / f"{cname}.h").read_text()

@@ -10,9 +10,12 @@ import contextlib
 import contextvars
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from flexlink.codegen.topology import Topology
 
 from .modes import (
     ModalIntegrals,
@@ -161,6 +164,13 @@ class Arm:
     def stiffening(self) -> tuple[bool, ...]:
         """Per link: geometric stiffening on (only for links with modes)."""
         return tuple(bool(lk.geometric_stiffening) and int(lk.modes) > 0 for lk in self.links)
+
+    def topology(self) -> Topology:
+        """The generated model this arm runs on (``.name``: ``r2_n2-2``, ...): modes per link, gravity
+        on or off, the stiffening flags.  The one place an arm becomes a ``Topology``."""
+        from flexlink.codegen.topology import Topology
+
+        return Topology(self.modes, bool(self.gravity), self.stiffening)
 
     def gs_integrals(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """``(Dg, Eg, PsiL)`` of link ``i`` (``flexlink.runtime.modes.stiffening_integrals``), or None."""

@@ -21,9 +21,7 @@ __all__ = ["fastest_rate_at_equilibria", "model_name", "state_matrix", "static_e
 
 def model_name(arm: Any) -> str:
     """The generated model's name for ``arm`` (its topology: modes per link, gravity, stiffening)."""
-    from flexlink.codegen.chain import Topology
-
-    return Topology(arm.modes, bool(arm.gravity), arm.stiffening).name
+    return arm.topology().name
 
 
 def static_equilibrium(arm: Any, angles: Any) -> tuple:
