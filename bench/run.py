@@ -205,16 +205,19 @@ def simulation_table(sc, res):
 
 def _closed_loop_before(sc, spec, say):
     """The closed loop as it ran before its lean graph (LDL solves, parameter-only terms hoisted,
-    gains by interval lookup, the loop in C), rebuilt from the same code (``lean=False``):
+    gains by interval lookup, the loop in C), rebuilt as tests/loop_reference.py writes it:
     the SX right-hand side with general solves, the first joint angle kept, every schedule point in
     the gain interpolation and r_d inline, folded over one output sample and called from Python once
     per sample. Returns (wall time of the loop, steps, trajectory)."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from loop_reference import first_closed_loop, rk4_chunk
+
     from flexlink.runtime.backends.casadi_backend import CasadiCompiled
-    from flexlink.runtime.control.imc import build_closed_loop, design, design_vector, plant_arm, rk4_chunk
+    from flexlink.runtime.control.imc import design, design_vector, plant_arm
     from flexlink.runtime.model.parameters import parameter_vector
     arm, sim = sc.arm, sc.simulation
     des = design(arm, spec)
-    rhs, _, nx = build_closed_loop(arm, spec, des, "r2_n1-1", design_input=True, lean=False)
+    rhs, nx = first_closed_loop(arm, spec, des, "r2_n1-1")
     k = int(round(sim.output_dt / sim.dt))
     fn = CasadiCompiled(rk4_chunk(rhs, nx, k, sim.dt, "imc_chunk"))
     p = np.concatenate([parameter_vector(arm), design_vector(des), parameter_vector(plant_arm(arm, spec))])

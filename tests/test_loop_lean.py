@@ -74,12 +74,14 @@ def test_lean_path_is_the_path_as_first_written():
     """r_d and its four derivatives: the lean graph (u and the polynomial once per duration, scale
     as a product) against the graph as first written and the numpy path, before, at and after T."""
     import casadi as ca
+    from loop_reference import first_path_sx
+
     from flexlink.runtime.control.imc import _poly_path_sx
     from flexlink.runtime.model.trajectories import PolynomialPath
     path = PolynomialPath([1.0471975511965976, 0.7853981633974483], 3.0, initial=[0.1, -0.2])
     t = ca.SX.sym("t")
     lean = ca.Function("lean", [t], [_poly_path_sx(ca, t, path)])
-    first = ca.Function("first", [t], [_poly_path_sx(ca, t, path, lean=False)])
+    first = ca.Function("first", [t], [first_path_sx(ca, t, path)])
     assert lean.n_instructions() < 0.7 * first.n_instructions()
     assert _count(ca, lean, ca.OP_DIV) == 1 < _count(ca, first, ca.OP_DIV)   # t / T, once
     for tv in (0.0, 0.37, 1.5, 2.999, 3.0, 4.2):

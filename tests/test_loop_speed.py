@@ -25,10 +25,12 @@ def _ch6(t_final, q0, qd0):
 def _first_graph_loop(arm, spec, sim):
     """The loop as first written: one SX right-hand side (general solves, the first joint angle kept,
     the hat sum over every schedule point, r_d inline), folded per output sample, CasADi's interpreter."""
-    from flexlink.runtime.control.imc import build_closed_loop, design, design_vector, plant_arm, rk4_chunk
+    from loop_reference import first_closed_loop, rk4_chunk
+
+    from flexlink.runtime.control.imc import design, design_vector, plant_arm
     from flexlink.runtime.model.parameters import parameter_vector
     des = design(arm, spec)
-    rhs, _, nx = build_closed_loop(arm, spec, des, "r2_n1-1", design_input=True, lean=False)
+    rhs, nx = first_closed_loop(arm, spec, des, "r2_n1-1")
     k = int(round(sim.output_dt / sim.dt))
     chunk = rk4_chunk(rhs, nx, k, sim.dt, "first")
     p = np.concatenate([parameter_vector(arm), design_vector(des), parameter_vector(plant_arm(arm, spec))])

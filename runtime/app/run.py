@@ -345,7 +345,7 @@ def run_scenario(
 
     ``spec_overrides`` replace settings of a controller's parsed specification (studies that vary a
     design, e.g. ``{"r_weight": 0.01}``); ``diagnostics`` go to the closed-loop builder
-    (``full_state``, ``plant_first_order``).
+    (``plant_first_order``).
 
     Design errors of a controller become ``ScenarioError`` naming the setting; a run that blows up
     raises ``FloatingPointError``; an unavailable backend ``BackendUnavailable``.

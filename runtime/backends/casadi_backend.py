@@ -41,14 +41,6 @@ def _matrix(ca, entries, n, m):
     return out
 
 
-def _symmetric_from_lower(ca, entries, n):
-    out = ca.SX(n, n)
-    for i in range(n):
-        for j in range(i + 1):
-            out[i, j] = out[j, i] = entries[i * n + j]
-    return out
-
-
 def _spd_solve(ca, Ml, rhs, n):
     """``M^-1 b`` for a symmetric positive definite ``M`` given by its lower triangle (row-major entries
     ``Ml``): Cholesky on SX, the algorithm of the C runtime.  CasADi's default SX ``solve`` is a QR

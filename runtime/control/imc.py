@@ -45,26 +45,10 @@ __all__ = [
 # ------------------------------------------------------------------------------------- closed loop
 
 
-def _poly_path_sx(ca, t, path: PolynomialPath, lean: bool = True):
-    """``r x 5`` SX matrix of r_d and its derivatives 1..4 at time ``t`` (held after the duration).
-    ``lean=False``: the graph as first written (everything per entry, a division by ``T^k``)."""
+def _poly_path_sx(ca, t, path: PolynomialPath):
+    """``r x 5`` SX matrix of r_d and its derivatives 1..4 at time ``t`` (held after the duration)."""
     c = path.c
     cols = []
-    if not lean:
-        for k in range(5):
-            ck = np.polynomial.polynomial.polyder(c, k) if k else c
-            col = []
-            for i in range(path.x1.size):
-                T = float(path.T[i])
-                u = ca.fmin(ca.fmax(t / T, 0.0), 1.0)
-                s = 0
-                for coef in ck[::-1]:
-                    s = s * u + float(coef)
-                val = float(path.x1[i] - path.x0[i]) * s / T**k
-                val = val + float(path.x0[i]) if k == 0 else ca.if_else(t > T, 0.0, val)
-                col.append(val)
-            cols.append(ca.vertcat(*col))
-        return ca.horzcat(*cols)
     # u, t > T and the normalised polynomial (the same for every joint) once per distinct duration; the
     # scale (x1 - x0) / T^k folded into one constant (a product per entry, not a division)
     us: dict[Any, Any] = {}  # T -> (u, after) and (T, k) -> the k-th derivative's SX
@@ -129,21 +113,21 @@ def build_closed_loop(
     spec: ControllerSpec,
     des: Design,
     model_name: str,
-    full_state: bool = False,
     plant_first_order: bool = False,
     design_input: bool = False,
     with_law: bool = False,
-    lean: bool = True,
 ):
     """SX functions ``rhs(X, t, p, noise) -> X'`` and ``outputs(X, t, p) -> [tau, r, r_d, r_manifold, tau0, tau2]``
     of the closed loop: plant (nonlinear, or linear for ``arm.model == 'linear'``) + law + observer.
     ``design_input``: ``p`` is the controller's arm parameter vector, ``design_vector(des)`` (``mu`` and the
     gain tables are inputs, not constants, so one compiled loop serves every arm of a topology), then
-    the simulated plant's parameter vector (``plant_arm``; the same as the first without model error)."""
+    the simulated plant's parameter vector (``plant_arm``; the same as the first without model error).
+    ``plant_first_order``: a diagnosis, the plant's ``M, F`` kept to first order in ``(Lambda, Lambda')``.
+    The graph as first written, its reference, is tests/loop_reference.py."""
     import casadi as ca
 
     from ..backends.casadi_backend import casadi_functions
-    from .loopgraph import spd_solve
+    from ..backends.spd import spd_solve
     from .manifold import controller_terms, linearized_model
 
     fns = casadi_functions(model_name)
@@ -151,10 +135,8 @@ def build_closed_loop(
     nL = nq - r
     linear = arm.model == "linear"
     # without gravity M and F do not depend on the first joint angle: evaluated at 0 (exact, fewer operations)
-    # (lean=False: the graph as first written, general solves and the first angle kept; bench/run.py
-    # times it beside the lean one)
-    invariant = lean and not arm.gravity
-    terms = controller_terms(fns, r, nq, linear=linear, invariant_first_angle=invariant, spd=lean, fused=lean)
+    invariant = not arm.gravity
+    terms = controller_terms(fns, r, nq, linear=linear, invariant_first_angle=invariant)
     Mf, Ff = linearized_model(fns, nq) if linear else (fns["mass_matrix"], fns["bias"])
     nx = 2 * nq + 2 * nL
     X, t = ca.SX.sym("X", nx), ca.SX.sym("t")
@@ -171,7 +153,7 @@ def build_closed_loop(
     noise = ca.SX.sym("noise", 2 * r + nL)  # measurement noise, added to theta, theta', Lambda
     q, qd, zh = X[:nq], X[nq : 2 * nq], X[2 * nq :]
     th, dth, lam = q[:r] + noise[:r], qd[:r] + noise[r : 2 * r], q[r:] + noise[2 * r :]
-    rd_at = _poly_path_sx(ca, t, spec.path, lean=lean)
+    rd_at = _poly_path_sx(ca, t, spec.path)
     rdv = ca.SX.sym("rd", r * 5)  # r_d and its derivatives at t: substituted below, or a law input
     rd = ca.reshape(rdv, r, 5)
     T = terms(theta=th, dtheta=dth, Lambda=lam, rd=rd, p=p_arm, KP=spec.KP, KD=spec.KD, mu=mu)
@@ -192,19 +174,12 @@ def build_closed_loop(
     Az, Bz = T["Az"], T["Bz"]
     Bz_used = ca.horzcat(*[Bz[:, j] if j in spec.actuators else ca.SX.zeros(2 * nL, 1) for j in range(r)])
     Cz = ca.horzcat(ca.SX.eye(nL), ca.SX.zeros(nL, nL))
-    if full_state:  # diagnosis: the fast feedback on the true z~ (needs Lambda', which is not measured)
-        dlam = qd[r:]
-        z2t = dlam * sqrt_mu - (T["h10d"] / sqrt_mu if spec.kind == "imc" else 0)
-        tau_f = -Kc @ ca.vertcat(y, z2t)
-    else:
-        tau_f = -Kc @ zh
+    tau_f = -Kc @ zh
     tau = tau_s + tau_f
     if spec.saturation is not None:
         tau = ca.fmin(ca.fmax(tau, -spec.saturation), spec.saturation)
-    if lean:  # the same observer, its matrix products applied to vectors (Kc zh is tau_f's)
-        zh_dot = (Az @ zh - Bz_used @ (Kc @ zh) + Ko @ (y - Cz @ zh)) * sqrt_mu
-    else:
-        zh_dot = ((Az - Bz_used @ Kc - Ko @ Cz) @ zh + Ko @ y) * sqrt_mu
+    # the observer, its matrix products applied to vectors (Kc zh is tau_f's)
+    zh_dot = (Az @ zh - Bz_used @ (Kc @ zh) + Ko @ (y - Cz @ zh)) * sqrt_mu
     K = fns["stiffness"](ca.SX.zeros(nq), ca.SX.zeros(nq), p_plant)
     Bq = fns["input_matrix"](ca.SX.zeros(nq), ca.SX.zeros(nq), p_plant)
     if plant_first_order:
@@ -223,8 +198,7 @@ def build_closed_loop(
         qdd = ca.solve(Mp, Bq @ tau - Fp - K @ q)
     else:
         qm = ca.vertcat(0, *[q[i] for i in range(1, nq)]) if invariant else q
-        solve = (lambda A, b: spd_solve(ca, A, b)) if lean else ca.solve
-        qdd = solve(Mf(qm, qd, p_plant), Bq @ tau - Ff(qm, qd, p_plant) - K @ q)
+        qdd = spd_solve(ca, Mf(qm, qd, p_plant), Bq @ tau - Ff(qm, qd, p_plant) - K @ q)
     xdot = ca.vertcat(qd, qdd, zh_dot)
     at = lambda v: ca.substitute([v], [gains, rdv], [gains_at, ca.vec(rd_at)])[0]
     rhs = ca.Function("rhs", [X, t, p, noise], [at(xdot)])
@@ -253,26 +227,6 @@ def build_closed_loop(
     return rhs, outputs, nx
 
 
-def rk4_chunk(rhs, nx: int, steps: int, dt: float, name: str):
-    """``chunk(Xt, p, N) -> Xt`` advancing ``[X; t]`` by ``steps`` RK4 steps of ``dt`` (CasADi fold);
-    column ``k`` of ``N`` is the measurement noise held over step ``k``."""
-    import casadi as ca
-
-    nn = rhs.size1_in(3)
-    Xt, p, w = ca.SX.sym("Xt", nx + 1), ca.SX.sym("p", rhs.size1_in(2)), ca.SX.sym("w", nn)
-    X, t = Xt[:nx], Xt[nx]
-    k1 = rhs(X, t, p, w)
-    k2 = rhs(X + dt / 2 * k1, t + dt / 2, p, w)
-    k3 = rhs(X + dt / 2 * k2, t + dt / 2, p, w)
-    k4 = rhs(X + dt * k3, t + dt, p, w)
-    step = ca.Function(f"{name}_step", [Xt, p, w], [ca.vertcat(X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt)])
-    # fold maps its non-accumulated inputs over one column per step: repeat p explicitly (MX), so the
-    # generated C loops over the step function instead of unrolling it
-    fold = step.fold(steps)
-    Xm, pm, Wm = ca.MX.sym("Xt", nx + 1), ca.MX.sym("p", rhs.size1_in(2)), ca.MX.sym("N", nn, steps)
-    return ca.Function(name, [Xm, pm, Wm], [fold(Xm, ca.repmat(pm, 1, steps), Wm)])
-
-
 SAMPLES_PER_CALL = 100  # output samples advanced per call into the compiled loop
 
 
@@ -297,7 +251,7 @@ def run_controller(
     arm, spec: ControllerSpec, sim, model_name: str, backend: str = "c", progress=None, say=None, **diagnostics
 ) -> ControllerRun:
     """Closed loop over ``[0, t_final]`` (RK4, ``sim.dt``), sampled every ``output_dt``.
-    ``diagnostics`` (``full_state``, ``plant_first_order``) go to ``build_closed_loop``."""
+    ``diagnostics`` (``plant_first_order``) go to ``build_closed_loop``."""
     say = say or (lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
     if sim.integrator != "rk4":
         raise DesignError("simulation.integrator: the closed-loop controllers integrate with 'rk4' (fixed step)")
