@@ -66,11 +66,9 @@ class Run:
 def _topology_and_assembly(arm):
     """``(Topology, "symbolic" | "noc")``: the arm's generated-model topology and the assembly the
     compiled runtime chooses for it."""
-    from flexlink.codegen.topology import Topology
-
     from ..backends.compiled import choose_assembly
 
-    topo = Topology(arm.modes, bool(arm.gravity), arm.stiffening)
+    topo = arm.topology()
     return topo, choose_assembly(topo)
 
 
@@ -373,7 +371,7 @@ def run_scenario(
 
     ``spec_overrides`` replace settings of a controller's parsed specification (studies that vary a
     design, e.g. ``{"r_weight": 0.01}``); ``diagnostics`` go to the closed-loop builder
-    (``full_state``, ``plant_first_order``).
+    (``plant_first_order``).
 
     Design errors of a controller become ``ScenarioError`` naming the setting; a run that blows up
     raises ``FloatingPointError``; an unavailable backend ``BackendUnavailable``.

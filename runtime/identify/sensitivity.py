@@ -34,9 +34,7 @@ OUTPUT_KINDS = ("theta", "dtheta", "tip_w", "ee_x", "ee_y")
 
 
 def model_name(arm: Arm) -> str:
-    from flexlink.codegen.chain import Topology
-
-    return Topology(arm.modes, bool(arm.gravity), arm.stiffening).name
+    return arm.topology().name
 
 
 def output_columns(arm: Arm) -> tuple[str, ...]:
