@@ -31,7 +31,8 @@ SEED = 20261215
 
 import numpy as np  # noqa: E402
 
-from flexlink.runtime.app.sweep import apply_override, local_cluster, run_sweep, write_sweep  # noqa: E402
+from flexlink.runtime.app.sweep import apply_override, run_sweep, write_sweep  # noqa: E402
+from flexlink.runtime.studies.execute import local_cluster  # noqa: E402
 
 METRICS = [("max_abs_error_1", "max abs e1 (rad)"), ("max_abs_error_2", "max abs e2 (rad)"),
            ("nmse", "NMSE (rad)"), ("max_dadp", "max DADP (m)")]

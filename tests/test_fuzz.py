@@ -521,7 +521,7 @@ class _Scheduler:
         if self.cluster is None:
             from distributed import Client
 
-            from flexlink.runtime.app.sweep import local_cluster
+            from flexlink.runtime.studies.execute import local_cluster
             self.cluster = local_cluster(1)
             with Client(self.cluster) as c:  # the worker's imports once, outside any case's time limit
                 c.run(lambda: __import__("flexlink.runtime.app.run"))
