@@ -238,3 +238,88 @@ def test_casadi_recursion_equals_the_c_recursion(name, rng):
         assert np.array_equal(xdot[rec.nq:], got)
         other = np.array(dense["forward_dynamics"](q[k], qd[k], u[k], p)).ravel()
         assert np.abs(got - other).max() <= max(TOL, _solve_bound(M[k])) * np.abs(other).max()
+
+
+# ------------------------------------------------------------------ the brute-force Lagrangian, r = 3, 4
+# codegen/brute_force.py: the whole chain's Lagrangian written directly in the absolute coordinates
+# Z_D = [th_1, lam_1, th_2, lam_2, ...] (its own kinematics, energy integration and Christoffel symbols;
+# nothing shared with the one-link kernels the recursion runs on).  Its derivation costs seconds per
+# topology, growing fast with the modes (3 links with 3, 1, 2 modes: 6 s quiet, 17 s at load 11; stiffened
+# links with several modes: minutes), so three small topologies cover the brief: 3 links with 3, 0, 1
+# modes; 4 links with 0, 1, 0, 1; 3 links whose first is stiffened (its foreshortening moves the two
+# outboard links' bases, the recursion's tip Jacobian in the modes); all with gravity, hubs (rotors), tip
+# bodies, joint and modal damping.  The numpy and C recursions against the symbolic, scalable and
+# numeric paths (above) cover the larger topologies.
+BRUTE = [((3, 0, 1), ()), ((0, 1, 0, 1), ()), ((1, 0, 0), (True, False, False))]
+
+
+def _brute_functions(modes, stiff):
+    """``M_D, F_D, K_D, B_D`` of the brute-force chain as numpy functions of ``(z, zd, p)``, ``p`` in
+    the order of ``parameter_names`` (the compiled models' parameter vector)."""
+    import sympy as sp
+
+    from flexlink.codegen.brute_force import brute_force_chain
+    from flexlink.codegen.chain import Topology
+    from flexlink.runtime.model.parameters import parameter_names
+
+    topo = Topology(tuple(modes), True, tuple(stiff))
+    b = brute_force_chain(topo)
+    exprs = (b.M_D, b.F_D, b.K_D, b.B_D)
+    by_name = {s.name: s for e in exprs for s in e.free_symbols}
+    names = parameter_names(topo.modes, topo.stiffening)
+    params = [by_name.get(n, sp.Dummy(n)) for n in names]  # m1, cj_i, beta_i do not enter the energies
+    fs = [sp.lambdify([*b.ZD, *b.ZDd, *params], e, "numpy", cse=True) for e in exprs]
+    return names, lambda z, zd, p: [np.asarray(f(*z, *zd, *p), float) for f in fs]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("modes, stiff", BRUTE, ids=lambda v: "-".join(map(str, v)) if v else "lin")
+def test_c_recursion_equals_the_brute_force_lagrangian(modes, stiff, rng):
+    """The C recursion's accelerations against the brute-force Lagrangian's
+    ``M_D z'' = B_D (u - c_j theta') - F_D - K_D (z + beta zd)`` (the damping added here from its
+    definition: joint damping a torque against the relative rate, modal damping stiffness-proportional,
+    the brute force having none), mapped to the relative coordinates by this test's own map
+    ``th_i = theta_i + th_{i-1} + phi'_{i-1}(L) . lam_{i-1}``.  Tolerances: ``_check`` (backward error
+    16 nq eps, forward difference 8 nq^1.5 eps cond(M_D) or 1e-12): the brute force's M_D and b_D are
+    the same quantities as the kernels' up to rounding of a few eps per entry, inside those factors."""
+    from flexlink.runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.model.arm import Arm
+
+    arm = random_arm(rng, modes, gravity=9.81, damping=True)
+    if stiff:
+        arm = Arm([replace(lk, geometric_stiffening=s) for lk, s in zip(arm.links, stiff)], gravity=arm.gravity,
+                  hub_inertia=arm.hub_inertia)
+    cm = CompiledModel(arm, assembly="recursive")
+    assert cm.assembly == "recursive"
+    names, brute_fn = _brute_functions(modes, stiff)
+    p = cm.p
+    par = dict(zip(names, p))
+    r, nq = arm.r, arm.nq
+    # q = [theta_1..theta_r, lam_1, ..., lam_r] -> z = [th_1, lam_1, th_2, lam_2, ...]: z = T q
+    T = np.zeros((nq, nq))
+    zo, lo, rows_th = 0, r, []
+    for i, n in enumerate(modes):
+        rows_th.append(zo)
+        T[zo, : i + 1] = 1.0  # th_i = theta_1 + ... + theta_i + the slopes at the previous tips
+        for k in range(i):
+            for j in range(modes[k]):
+                T[zo, r + sum(modes[:k]) + j] = par[f"dphiL{k + 1}_{j + 1}"]
+        for j in range(n):
+            T[zo + 1 + j, lo + j] = 1.0
+        zo, lo = zo + 1 + n, lo + n
+    beta = np.zeros(nq)
+    for i, n in enumerate(modes):
+        beta[rows_th[i] + 1 : rows_th[i] + 1 + n] = par[f"beta{i + 1}"]
+    cj = np.array([par[f"cj{i + 1}"] for i in range(r)])
+    assert np.all(cj > 0) and np.all(beta[beta != 0] > 0)  # the damping is really on
+    q, qd, u = _states(rng, arm, 12, bool(stiff))
+    got = cm.forward_dynamics(q, qd, u)
+    Ms, bs, zdd = [], [], []
+    for k in range(len(q)):
+        z, zd = T @ q[k], T @ qd[k]
+        M, F, K, B = brute_fn(z, zd, p)
+        F, B = F.ravel(), B.reshape(nq, r)
+        Ms.append(M)
+        bs.append(B @ (u[k] - cj * qd[k, :r]) - F - K @ (z + beta * zd))
+        zdd.append(T @ got[k])  # q'' -> z'' (T constant)
+    _check(np.array(zdd), np.array(Ms), np.array(bs))
