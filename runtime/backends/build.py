@@ -236,7 +236,8 @@ def _build(modname, sources, cdef, header, flags, root: Path, target: Path):
                 extra_objects=objects,
                 include_dirs=[str(tmp)],
                 extra_compile_args=list(flags),
-                libraries=["m"],
+                # pthread: the batches on several threads (flexlink_runtime.c); in libc on glibc >= 2.34
+                libraries=["m"] if sys.platform == "win32" else ["m", "pthread"],
             )
             built = ffi.compile(tmpdir=str(tmp), verbose=False)
         except Exception as exc:  # distutils' CompileError and friends

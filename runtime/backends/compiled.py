@@ -36,6 +36,7 @@ __all__ = [
     "Library",
     "SimulationError",
     "choose_assembly",
+    "default_threads",
     "load_library",
     "model_directory",
     "runtime_sources",
@@ -53,6 +54,37 @@ KINDS = {"zero": 0, "bang_bang": 1, "table": 2, "rigid_inverse_dynamics": 3}
 
 class SimulationError(FloatingPointError):
     pass
+
+
+# The batched forward dynamics and RK4 split their rows over threads in C (flexlink_runtime.c): as many
+# as the process may run on, or $FLEXLINK_THREADS, or CompiledModel(threads=...).  Every row is the
+# same arithmetic whatever the split, so the results do not depend on the number of threads.  A batch
+# gets one thread per MIN_ROWS_PER_THREAD rows at most: starting a thread costs tens of microseconds,
+# about 100 states' forward dynamics of a small arm.
+MIN_ROWS_PER_THREAD = 256
+
+
+def default_threads() -> int:
+    """``$FLEXLINK_THREADS`` if set (a positive integer), else the number of cores this process may use."""
+    import os
+
+    env = os.environ.get("FLEXLINK_THREADS")
+    if env:
+        try:
+            n = int(env)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise ValueError(f"FLEXLINK_THREADS: expected a positive integer, got {env!r}")
+        return n
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _threads_for(threads: int, n: int) -> int:
+    return max(1, min(threads, n // MIN_ROWS_PER_THREAD))
 
 
 def _rows(a, width: int, what: str) -> np.ndarray:
@@ -128,7 +160,17 @@ class CompiledModel:
     recursion); ``self.assembly`` says which one was built.
     """
 
-    def __init__(self, arm, say: Callable[[str], None] | None = None, assembly: str | None = None):
+    def __init__(
+        self,
+        arm,
+        say: Callable[[str], None] | None = None,
+        assembly: str | None = None,
+        threads: int | None = None,
+    ):
+        if threads is not None and (not isinstance(threads, int) or threads < 1):
+            raise ValueError(f"threads: expected a positive integer, got {threads!r}")
+        #: threads of the batched forward dynamics and RK4 (``default_threads()`` unless given)
+        self.threads = threads if threads is not None else default_threads()
         if arm.model != "nonlinear":
             raise ValueError(
                 f"arm.model: the compiled backend generates the nonlinear model; "
@@ -264,8 +306,15 @@ class CompiledModel:
             tau = np.ascontiguousarray(np.broadcast_to(tau, (n, self.r)))
         pp, stride = self._params(p, n)
         out = np.empty((n, self.nq))
-        bad = self.lib.fn("forward_dynamics_batch")(
-            n, self.lib.ptr(q), self.lib.ptr(qd), self.lib.ptr(tau), self.lib.ptr(pp), stride, self.lib.ptr(out)
+        bad = self.lib.fn("forward_dynamics_batch_threads")(
+            n,
+            self.lib.ptr(q),
+            self.lib.ptr(qd),
+            self.lib.ptr(tau),
+            self.lib.ptr(pp),
+            stride,
+            self.lib.ptr(out),
+            _threads_for(self.threads, n),
         )
         if bad:
             raise SimulationError(f"forward dynamics: the mass matrix of row {bad - 1} is not positive definite")
@@ -295,7 +344,7 @@ class CompiledModel:
         status = np.zeros(n, dtype=np.intc)
         ee = np.empty((n, 4)) if end_effector else None
         ffi = self.lib.ffi
-        self.lib.fn("rk4_hold_batch")(
+        self.lib.fn("rk4_hold_batch_threads")(
             n,
             self.lib.ptr(x),
             self.lib.ptr(u),
@@ -305,6 +354,7 @@ class CompiledModel:
             int(substeps),
             self.lib.ptr(ee) if ee is not None else ffi.NULL,
             ffi.cast("int *", ffi.from_buffer(status)),
+            min(n, _threads_for(self.threads, 4 * int(substeps) * n)),  # 4 evaluations per row and step
         )
         return x, status, ee
 

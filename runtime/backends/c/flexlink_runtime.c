@@ -102,15 +102,22 @@ void FL(rigid_inverse_dynamics)(const double *q, const double *qd, const double 
 
 /* ------------------------------------------------------------------ batched evaluation */
 
-long FL(forward_dynamics_batch)(long n, const double *q, const double *qd, const double *u, const double *p,
-                                    long p_stride, double *qdd)
+/* rows [lo, hi) of the batch; 0 or 1 + the first failing row */
+static long FL(fd_rows)(long lo, long hi, const double *q, const double *qd, const double *u, const double *p,
+                        long p_stride, double *qdd)
 {
     long failed = 0;
-    for (long k = 0; k < n; ++k)
+    for (long k = lo; k < hi; ++k)
         if (FL(forward_dynamics)(q + k * FLEXLINK_NQ, qd + k * FLEXLINK_NQ, u + k * FLEXLINK_NU, p + k * p_stride,
                                      qdd + k * FLEXLINK_NQ) != FLEXLINK_OK && !failed)
             failed = k + 1;
     return failed;
+}
+
+long FL(forward_dynamics_batch)(long n, const double *q, const double *qd, const double *u, const double *p,
+                                    long p_stride, double *qdd)
+{
+    return FL(fd_rows)(0, n, q, qd, u, p, p_stride, qdd);
 }
 #define FLEXLINK_DEFINE_BATCH(fn, size)                                                                  \
 void FL(fn##_batch)(long n, const double *q, const double *qd, const double *p, long p_stride, double *out)  \
@@ -132,11 +139,12 @@ static int FL(finite)(const double *x);
  * the state it started with and gets FLEXLINK_NONFINITE / FLEXLINK_NOT_SPD in status[k]; the others 0.
  * ee (NULL: not wanted) receives the end effector [x, y, vx, vy] at the new state, rows of 4.
  * Returns the number of rows that failed. */
-long FL(rk4_hold_batch)(long n, double *x, const double *u, const double *p, long p_stride, double h,
-                        long substeps, double *ee, int *status)
+/* rows [lo, hi) of the batch; returns the number of failed rows */
+static long FL(rk4_rows)(long lo, long hi, double *x, const double *u, const double *p, long p_stride, double h,
+                         long substeps, double *ee, int *status)
 {
     long failed = 0;
-    for (long k = 0; k < n; ++k) {
+    for (long k = lo; k < hi; ++k) {
         double y[FLEXLINK_NX], tmp[FLEXLINK_NX], k1[FLEXLINK_NX], k2[FLEXLINK_NX], k3[FLEXLINK_NX],
             k4[FLEXLINK_NX];
         double *xk = x + k * FLEXLINK_NX;
@@ -165,6 +173,109 @@ long FL(rk4_hold_batch)(long n, double *x, const double *u, const double *p, lon
     }
     return failed;
 }
+
+long FL(rk4_hold_batch)(long n, double *x, const double *u, const double *p, long p_stride, double h,
+                        long substeps, double *ee, int *status)
+{
+    return FL(rk4_rows)(0, n, x, u, p, p_stride, h, substeps, ee, status);
+}
+
+/* ------------------------------------------------------------------ the batches on several threads
+ * The rows are split into `threads` contiguous chunks, one per thread (the caller's thread runs the
+ * first); every row is computed by the same code as in the one-thread call and no row depends on
+ * another, so the results are bit-identical to it whatever the number of threads.  A thread that
+ * cannot be started has its chunk run on the caller's thread.  Without POSIX threads: one thread. */
+#if !defined(_WIN32)
+#include <pthread.h>
+#define FLEXLINK_HAVE_THREADS 1
+#endif
+#define FLEXLINK_MAX_THREADS 256
+
+typedef struct {
+    long lo, hi, p_stride, substeps, result;
+    const double *q, *qd, *u, *p;
+    double *out, *ee, h;
+    int *status;
+} FL(chunk);
+
+static void *FL(fd_chunk)(void *arg)
+{
+    FL(chunk) *c = (FL(chunk) *)arg;
+    c->result = FL(fd_rows)(c->lo, c->hi, c->q, c->qd, c->u, c->p, c->p_stride, c->out);
+    return NULL;
+}
+
+static void *FL(rk4_chunk)(void *arg)
+{
+    FL(chunk) *c = (FL(chunk) *)arg;
+    c->result = FL(rk4_rows)(c->lo, c->hi, c->out, c->u, c->p, c->p_stride, c->h, c->substeps, c->ee, c->status);
+    return NULL;
+}
+
+/* run work over the chunks of c[0 .. nt) */
+static void FL(run_chunks)(void *(*work)(void *), FL(chunk) *c, int nt)
+{
+#ifdef FLEXLINK_HAVE_THREADS
+    pthread_t tid[FLEXLINK_MAX_THREADS];
+    int started[FLEXLINK_MAX_THREADS];
+    for (int t = 1; t < nt; ++t)
+        started[t] = pthread_create(&tid[t], NULL, work, &c[t]) == 0;
+    work(&c[0]);
+    for (int t = 1; t < nt; ++t) {
+        if (started[t])
+            pthread_join(tid[t], NULL);
+        else
+            work(&c[t]);
+    }
+#else
+    for (int t = 0; t < nt; ++t)
+        work(&c[t]);
+#endif
+}
+
+static int FL(split)(long n, int threads, FL(chunk) *c, const FL(chunk) *proto)
+{
+    int nt = threads < 1 ? 1 : threads;
+    if (nt > FLEXLINK_MAX_THREADS)
+        nt = FLEXLINK_MAX_THREADS;
+    if (nt > n)
+        nt = n < 1 ? 1 : (int)n;
+    for (int t = 0; t < nt; ++t) {
+        c[t] = *proto;
+        c[t].lo = n * t / nt;
+        c[t].hi = n * (t + 1) / nt;
+        c[t].result = 0;
+    }
+    return nt;
+}
+
+long FL(forward_dynamics_batch_threads)(long n, const double *q, const double *qd, const double *u, const double *p,
+                                        long p_stride, double *qdd, int threads)
+{
+    FL(chunk) c[FLEXLINK_MAX_THREADS], proto = {0};
+    proto.q = q, proto.qd = qd, proto.u = u, proto.p = p, proto.p_stride = p_stride, proto.out = qdd;
+    const int nt = FL(split)(n, threads, c, &proto);
+    FL(run_chunks)(FL(fd_chunk), c, nt);
+    for (int t = 0; t < nt; ++t)  /* the chunks in row order: the first failing row overall */
+        if (c[t].result)
+            return c[t].result;
+    return 0;
+}
+
+long FL(rk4_hold_batch_threads)(long n, double *x, const double *u, const double *p, long p_stride, double h,
+                                long substeps, double *ee, int *status, int threads)
+{
+    FL(chunk) c[FLEXLINK_MAX_THREADS], proto = {0};
+    proto.out = x, proto.u = u, proto.p = p, proto.p_stride = p_stride, proto.h = h, proto.substeps = substeps;
+    proto.ee = ee, proto.status = status;
+    const int nt = FL(split)(n, threads, c, &proto);
+    FL(run_chunks)(FL(rk4_chunk), c, nt);
+    long failed = 0;
+    for (int t = 0; t < nt; ++t)
+        failed += c[t].result;
+    return failed;
+}
+
 /* ------------------------------------------------------------------ inputs */
 
 /* s(v) and its first two derivatives by Horner's rule on the coefficients (as numpy evaluates them) */
