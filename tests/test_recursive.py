@@ -323,3 +323,72 @@ def test_c_recursion_equals_the_brute_force_lagrangian(modes, stiff, rng):
         bs.append(B @ (u[k] - cj * qd[k, :r]) - F - K @ (z + beta * zd))
         zdd.append(T @ got[k])  # q'' -> z'' (T constant)
     _check(np.array(zdd), np.array(Ms), np.array(bs))
+
+
+# ------------------------------------------------------------------ inverse dynamics (recursive Newton-Euler)
+def _id_scale(nm, q, qd, qdd):
+    """The rounding scale of ``M q'' + F`` per entry: ``|P|' (|M^| |z''| + |F^|)``, the magnitudes the
+    sums pass through in the absolute coordinates (the relative-coordinate M = P' M^ P cancels: its
+    entries can be far smaller than the products that form them)."""
+    Mh, Fh = nm.terms_ZD(nm.to_ZD(q), nm.to_ZD(qd))
+    return (np.einsum("nij,nj->ni", np.abs(Mh), np.abs(nm.to_ZD(qdd))) + np.abs(Fh)) @ np.abs(nm.P)
+
+
+def _id_check(got, want, scale, nq):
+    """Two evaluations of the same sums of products in a different order: each entry differs by at most
+    a few nq eps of the magnitudes summed (16 nq eps: a factor of ~3 over the worst seen, 5.6 nq eps);
+    and the brief's 1e-12 relative to the largest entry."""
+    assert np.all(np.abs(got - want) <= 16 * nq * EPS * scale), (np.abs(got - want) / scale).max() / (nq * EPS)
+    rel = np.abs(got - want).max(axis=1) / np.abs(want).max(axis=1)
+    assert np.all(rel <= TOL), rel.max()
+
+
+@pytest.mark.parametrize("stiffening", [False, True], ids=["linear", "gs"])
+@pytest.mark.parametrize("modes", TOPOLOGIES, ids=lambda m: "n" + "-".join(map(str, m)))
+def test_numpy_inverse_dynamics_equals_m_qdd_plus_f(modes, stiffening, rng):
+    """r = 1..4, 0..3 modes per link, gravity, stiffening, hubs, tip bodies, joint and modal damping:
+    the recursive Newton-Euler sweeps against the numeric path's assembled M(q) q'' + F(q, q'); and
+    against the recursive forward dynamics: the forces of its accelerations are the applied ones."""
+    from flexlink.runtime.model.numeric import NumericModel
+    from flexlink.runtime.model.recursive import recursive_forward_dynamics, recursive_inverse_dynamics
+
+    arm = _arm(rng, modes, True, stiffening)
+    nm = NumericModel(arm)
+    q, qd, tau = _states(rng, arm, 40, stiffening)
+    qdd = rng.normal(size=q.shape)
+    M, F = nm.terms(q, qd)
+    got = recursive_inverse_dynamics(nm, q, qd, qdd)
+    _id_check(got, np.einsum("nij,nj->ni", M, qdd) + F, _id_scale(nm, q, qd, qdd), arm.nq)
+    # round trip: M q''(tau) + F = B tau - K q, to the forward solve's accuracy (cond(M) enters here)
+    acc = recursive_forward_dynamics(nm, q, qd, tau)
+    back = recursive_inverse_dynamics(nm, q, qd, acc)
+    b = tau @ nm.B.T - q @ nm.Kq.T
+    scale = np.abs(M).sum(axis=2).max(axis=1) * np.abs(acc).max(axis=1) + np.abs(b - F).max(axis=1) + np.abs(F).max(axis=1)
+    assert np.all(np.abs(back - b).max(axis=1) <= 32 * arm.nq * EPS * scale)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["r1_n3_gs", "r2_n0-2", "r2_n1-1", "r2_n2-2", "r3_n2-0-3_g"])
+def test_numpy_inverse_dynamics_equals_the_c_paths(name, rng):
+    """Against the symbolic path's (where it is built: r <= 2) and the scalable path's compiled
+    M(q) q'' + F(q, q') (their own mass_matrix and bias functions)."""
+    from flexlink.runtime.backends.compiled import load_library
+    from flexlink.runtime.model.numeric import NumericModel
+    from flexlink.runtime.model.parameters import parameter_vector
+    from flexlink.runtime.model.recursive import recursive_inverse_dynamics
+
+    topo = load_library(name, assembly="noc").topology
+    arm = _arm(rng, topo.modes, topo.gravity, any(topo.stiffening))
+    nm = NumericModel(arm)
+    p = np.ascontiguousarray(parameter_vector(arm))
+    q, qd, _ = (np.ascontiguousarray(a) for a in _states(rng, arm, 40, any(topo.stiffening)))
+    qdd = rng.normal(size=q.shape)
+    got = recursive_inverse_dynamics(nm, q, qd, qdd)
+    scale = _id_scale(nm, q, qd, qdd)
+    for assembly in ("symbolic", "noc") if topo.r <= 2 else ("noc",):
+        lib = load_library(name, assembly=assembly)
+        n, nq = q.shape
+        M, F = np.empty((n, nq * nq)), np.empty((n, nq))
+        lib.fn("mass_matrix_batch")(n, lib.ptr(q), lib.ptr(qd), lib.ptr(p), 0, lib.ptr(M))
+        lib.fn("bias_batch")(n, lib.ptr(q), lib.ptr(qd), lib.ptr(p), 0, lib.ptr(F))
+        _id_check(got, np.einsum("nij,nj->ni", M.reshape(n, nq, nq), qdd) + F, scale, nq)

@@ -29,7 +29,7 @@ import numpy as np
 
 from .numeric import INDEFINITE, ModelRangeError, NumericModel
 
-__all__ = ["recursive_forward_dynamics"]
+__all__ = ["recursive_forward_dynamics", "recursive_inverse_dynamics"]
 
 
 def _tip(ld, th, lam, dth, dlam):
@@ -137,3 +137,54 @@ def recursive_forward_dynamics(nm: NumericModel, q, qd, tau) -> np.ndarray:
             qdd[:, i] -= zdd[:, nm.zd_th[i - 1]] + zdd[:, nm.zd_lam[i - 1]] @ links[i - 1].dphiL
         qdd[:, nm.q_lam[i]] = zdd[:, nm.zd_lam[i]]
     return qdd
+
+
+def recursive_inverse_dynamics(nm: NumericModel, q, qd, qdd) -> np.ndarray:
+    """``M(q) q'' + F(q, q')`` (N, nq) for rows of ``q, qd, qdd`` (N, nq), by the recursive Newton-Euler
+    sweeps over the links (docs/recursive.md): the generalized forces the motion needs, in the relative
+    coordinates (velocity terms, gravity and damping in ``F``; the stiffness ``K q`` left out, as in
+    ``nm.terms``).  For a motion of the arm, ``B u = M q'' + F + K q``: the first r entries plus the
+    stiffness give the joint torques, the modal entries what the modes' own equations need.
+
+    O(r): a forward pass of the link terms and of the pins' accelerations (all known, no solve), a
+    backward pass of the pin forces ``f_i = (M_i w_i'' + h_i)_b + f_{i+1}`` and the generalized forces on
+    each link's ``[th_i, lam_i]``, ``(M_i w_i'' + h_i)_x + J_i' f_{i+1}``, then the map to the relative
+    coordinates (``P'``, the same map as ``nm.terms``) and the damping, which acts on them."""
+    if nm.linear:
+        raise ValueError("the recursive inverse dynamics is the nonlinear model's")
+    q, qd, qdd = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd)
+    N, r = q.shape[0], nm.r
+    z, zd, zdd = nm.to_ZD(q), nm.to_ZD(qd), nm.to_ZD(qdd)  # z = P q: the rates and accelerations too
+    th, lam = nm._split(z)
+    dth, dlam = nm._split(zd)
+    ddth, ddlam = nm._split(zdd)
+    links = nm.links
+    # forward: the link terms and each link's w_i'' = [b_i''; th_i''; lam_i''] from the base's b_i''
+    g, Js = [], []
+    bdd = np.zeros((N, 2))
+    for i, ld in enumerate(links):
+        Mi, hi, Gi = nm._link_terms(i, th[i], lam[i], dth[i], dlam[i])
+        xdd = np.concatenate([ddth[i][:, None], ddlam[i]], axis=1)
+        w = np.concatenate([bdd, xdd], axis=1)
+        g.append(np.einsum("nij,nj->ni", Mi, w) + hi + Gi)
+        if i + 1 < r:
+            Ji, ai = _tip(ld, th[i], lam[i], dth[i], dlam[i])
+            Js.append(Ji)
+            bdd = bdd + np.einsum("nij,nj->ni", Ji, xdd) + ai
+    # backward: the pin forces and the generalized forces on each link's [th_i, lam_i] (absolute)
+    Qz = np.empty_like(z)
+    f = np.zeros((N, 2))
+    for i in range(r - 1, -1, -1):
+        Qx = g[i][:, 2:].copy()
+        if i + 1 < r:
+            Qx += np.einsum("nki,nk->ni", Js[i], f)
+        f = g[i][:, :2] + f
+        Qz[:, nm.zd_th[i]] = Qx[:, 0]
+        Qz[:, nm.zd_lam[i]] = Qx[:, 1:]
+    # relative coordinates: forces map with P' (F = F^ P); the damping acts on the relative rates
+    out = Qz @ nm.P
+    for i, ld in enumerate(links):
+        out[:, i] += ld.cj * qd[:, i]
+        if ld.n and ld.beta:
+            out[:, nm.q_lam[i]] += ld.beta * qd[:, nm.q_lam[i]] @ ld.K
+    return out
