@@ -17,6 +17,13 @@ with cond(M)); and the recursion's backward error in the scalable path's M q'' =
 max |M q'' - b| / (|M| |q''| + |b|) over 200 states, which does not.
 
     python bench/recursive.py            # prints the section and writes it into bench/RESULTS.md
+    python bench/recursive.py small      # r <= 2: symbolic / scalable / recursive, the automatic choice
+    python bench/recursive.py threads    # a batch of 10^4 states on 1 and 2 threads
+
+`small` (its own section): the ch2 Ex3 arm at r = 1, 2 with 1..3 modes per link, without and with
+geometric stiffening, forward dynamics per state and RK4 step in C on each path, all in one run: the
+measurements behind ``choose_assembly``'s rule.  `threads` (its own section): wall time of one batched
+call on 1 and 2 threads in the same run, and whether the results are bit-identical.
 """
 
 import os
@@ -139,7 +146,7 @@ def main():
         fds, row = {}, {"r": r, "nq": arm.nq}
         for path in paths:
             print(f"  recursive bench: r = {r}, {path} ...", file=sys.stderr, flush=True)
-            cm = CompiledModel(arm, assembly=path, progress=quiet)
+            cm = CompiledModel(arm, assembly=path, say=quiet)
             assert cm.assembly == path
             if path == "noc":
                 cm_noc = cm
@@ -156,7 +163,7 @@ def main():
         row["backward"] = float((res / scale).max())
         row["cond"] = float(np.median(np.linalg.cond(M)))
         print(f"  recursive bench: r = {r}, rigid recursive and Pinocchio ...", file=sys.stderr, flush=True)
-        row["rigid"] = flexlink_times(CompiledModel(_arm(r, 0), assembly="recursive", progress=quiet), _arm(r, 0))
+        row["rigid"] = flexlink_times(CompiledModel(_arm(r, 0), assembly="recursive", say=quiet), _arm(r, 0))
         row["pin"] = pinocchio_times(r)
         rows.append(row)
         print(f"    {row}", file=sys.stderr, flush=True)
@@ -165,7 +172,7 @@ def main():
     for r in (2, 10):
         print(f"  recursive bench: r = {r}, geometric stiffening ...", file=sys.stderr, flush=True)
         arm = _arm(r, stiffening=True)
-        cm = CompiledModel(arm, assembly="recursive", progress=quiet)
+        cm = CompiledModel(arm, assembly="recursive", say=quiet)
         t = flexlink_times(cm, arm)[0]
         gs_rows.append((r, t, next(w for w in rows if w["r"] == r)["recursive"][0]))
     by = {w["r"]: w for w in rows}
@@ -204,8 +211,8 @@ def main():
         (f"r = 6 ≤ 2 µs: {rec[6]:.2f} µs", rec[6] <= 2.0),
         (f"r = 20 ≤ 2.2 × r = 10: {rec[20] / rec[10]:.2f} ×", rec[20] <= 2.2 * rec[10]),
         (
-            f"r = 2, the recursive path no slower than the symbolic path (`auto` keeps the symbolic one up to two "
-            f"links): {rec[2]:.2f} against {by[2]['symbolic'][0]:.2f} µs",
+            f"r = 2, the recursive path no slower than the symbolic path (`auto` keeps the symbolic one for two "
+            f"links of two modes; the section below): {rec[2]:.2f} against {by[2]['symbolic'][0]:.2f} µs",
             rec[2] <= by[2]["symbolic"][0],
         ),
     ]
@@ -230,5 +237,146 @@ def main():
     write_section(HEADER, section)
 
 
+# ---------------------------------------------------------------- small arms: the automatic choice
+SMALL_HEADER = "### Automatic choice at r <= 2: symbolic against recursive (bench/recursive.py small)"
+N_SMALL, K_STEPS, H_STEP = 10000, 4000, 1e-5
+
+
+def _ch2_arm(r, modes, stiffening):
+    """The ch2 Ex3 arm (scenarios/ch2_ex3.toml) with ``modes`` per link; for r = 1 its second link
+    (the 2 kg payload) alone."""
+    links = [
+        Link(0.5, 0.78, 166.7, modes, tip_mass=0.01, tip_inertia=1.2e-4, geometric_stiffening=stiffening),
+        Link(0.5, 0.78, 166.7, modes, tip_mass=2.0, tip_inertia=0.01, geometric_stiffening=stiffening),
+    ]
+    return Arm(links[2 - r :], hub_inertia=1.2e-4)
+
+
+def rk4_step_time(cm, arm):
+    """CPU µs per RK4 step in C: one row advanced ``K_STEPS`` steps of ``H_STEP`` in one
+    ``rk4_hold_batch`` call (four forward dynamics and the state update per step), best of REPS."""
+    x0 = np.zeros(2 * arm.nq)
+    x0[: arm.r] = 0.3  # joint angles
+    x0[arm.r : arm.nq] = 1e-5  # modal amplitudes, m
+    u = np.full(arm.r, 0.1)
+    x, status, _ = cm.rk4_hold(x0, u, H_STEP, K_STEPS)
+    assert status[0] == 0 and np.all(np.isfinite(x))
+    return _best(lambda: cm.rk4_hold(x0, u, H_STEP, K_STEPS)) / K_STEPS * 1e6
+
+
+def small_main():
+    from flexlink.runtime.backends.library import choose_assembly
+
+    quiet = lambda msg: None  # noqa: E731
+    rows = []
+    for stiffening in (False, True):
+        for r in (1, 2):
+            for modes in (1, 2, 3):
+                arm = _ch2_arm(r, modes, stiffening)
+                print(f"  small bench: {arm.topology().name} ...", file=sys.stderr, flush=True)
+                row = {"name": arm.topology().name, "nq": arm.nq, "chosen": choose_assembly(arm.topology())}
+                q, qd, u = _states(arm, N_SMALL)
+                if stiffening:  # 10 µm: the 2 kg payload's third stiffened mode loses definiteness at 0.1 mm
+                    q[:, r:] *= 0.1
+                for path in ("symbolic", "noc", "recursive"):
+                    cm = CompiledModel(arm, assembly=path, say=quiet)
+                    assert cm.assembly == path
+                    lib = cm.lib
+                    out = np.empty_like(q)
+                    f = lib.fn("forward_dynamics_batch")
+                    args = (q.shape[0], lib.ptr(q), lib.ptr(qd), lib.ptr(u), lib.ptr(cm.p), 0, lib.ptr(out))
+                    assert f(*args) == 0
+                    row[path] = (_best(lambda: f(*args)) / N_SMALL * 1e6, rk4_step_time(cm, arm))
+                rows.append(row)
+                print(f"    {row}", file=sys.stderr, flush=True)
+    lines = [
+        SMALL_HEADER,
+        "",
+        "The ch2 Ex3 arm (scenarios/ch2_ex3.toml; r = 1: its second link, the 2 kg payload, alone) with 1, 2 "
+        "or 3 modes per link, without and with geometric stiffening, no gravity; µs of CPU time, best of "
+        f"{REPS}, all in one run. *fd*: forward dynamics per state, one C call over {N_SMALL} states; *RK4 "
+        f"step*: one state advanced {K_STEPS} RK4 steps in one C call (`rk4_hold_batch`), per step. "
+        "*chosen*: the path `auto` takes (`choose_assembly`); the last columns are the chosen path's times "
+        "over the symbolic path's (the path `auto` took for every r <= 2 before). "
+        f"Load average at the end of the run: {os.getloadavg()[0]:.1f} (2 cores, shared).",
+        "",
+        "| model | nq | fd symbolic | fd scalable | fd recursive | RK4 step symbolic | RK4 step scalable "
+        "| RK4 step recursive | symbolic / recursive (fd; RK4) | chosen | chosen / symbolic (fd; RK4) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for w in rows:
+        s, n, c = w["symbolic"], w["noc"], w["recursive"]
+        ch = w[w["chosen"]]
+        lines.append(
+            f"| {w['name']} | {w['nq']} | {s[0]:.3f} | {n[0]:.3f} | {c[0]:.3f} | {s[1]:.3f} | {n[1]:.3f} | {c[1]:.3f} "
+            f"| {s[0] / c[0]:.2f}; {s[1] / c[1]:.2f} | {w['chosen']} | {ch[0] / s[0]:.2f}; {ch[1] / s[1]:.2f} |"
+        )
+    worst = [w for w in rows if w["name"].startswith("r2_") and not w["name"].startswith("r2_n1-")]
+    ok = all(w[w["chosen"]][k] <= w["symbolic"][k] for w in worst for k in (0, 1))
+    lines += [
+        "",
+        "Target (issue 28): at r = 2 the chosen path no slower than the symbolic path for 2 and 3 modes per "
+        f"link, with and without stiffening (fd and RK4 step): **{'met' if ok else 'not met'}**",
+    ]
+    section = "\n".join(lines) + "\n"
+    print(section)
+    write_section(SMALL_HEADER, section)
+
+
+# ---------------------------------------------------------------- many states on several threads
+THREADS_HEADER = "### Batched forward dynamics on several threads (bench/recursive.py threads)"
+N_THREADS_BATCH = 10000
+
+
+def _wall_best(f):
+    best = np.inf
+    for _ in range(REPS):
+        t = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def threads_main():
+    quiet = lambda msg: None  # noqa: E731
+    rows = []
+    cases = [(_ch2_arm(2, 2, False), "symbolic"), (_arm(10), "recursive"), (_arm(10, stiffening=True), "recursive")]
+    for arm, path in cases:
+        name = arm.topology().name
+        print(f"  threads bench: {name} ({path}) ...", file=sys.stderr, flush=True)
+        q, qd, u = _states(arm, N_THREADS_BATCH)
+        x = np.concatenate([q, qd], axis=1)
+        t, res = {}, {}
+        for nt in (1, 2):
+            cm = CompiledModel(arm, assembly=path, say=quiet, threads=nt)
+            res[nt] = cm.forward_dynamics(q, qd, u)
+            fd = _wall_best(lambda: cm.forward_dynamics(q, qd, u)) / N_THREADS_BATCH * 1e6
+            rk = _wall_best(lambda: cm.rk4_hold(x, u, H_STEP, 4)) / N_THREADS_BATCH / 4 * 1e6
+            t[nt] = (fd, rk)
+        rows.append((name, path, t, bool(np.array_equal(res[1], res[2]))))
+    load = os.getloadavg()
+    lines = [
+        THREADS_HEADER,
+        "",
+        f"One call over {N_THREADS_BATCH} states (`CompiledModel.forward_dynamics`; `rk4_hold`, 4 RK4 steps per "
+        f"state), threads = 1 and 2 in the same run; µs of wall time per state (per state and step for RK4), "
+        f"best of {REPS}. Load average over 1, 5, 15 min at the end of the run: {load[0]:.1f}, {load[1]:.1f}, "
+        f"{load[2]:.1f} on {os.cpu_count()} cores shared with other jobs: the second thread competes for a "
+        "core, so the ratio is a lower bound of the quiet machine's.",
+        "",
+        "| model | path | fd, 1 thread | fd, 2 threads | fd 1 / 2 | RK4, 1 thread | RK4, 2 threads | RK4 1 / 2 "
+        "| results bit-identical |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, path, t, same in rows:
+        lines.append(
+            f"| {name} | {path} | {t[1][0]:.3f} | {t[2][0]:.3f} | {t[1][0] / t[2][0]:.2f} | {t[1][1]:.3f} "
+            f"| {t[2][1]:.3f} | {t[1][1] / t[2][1]:.2f} | {'yes' if same else 'NO'} |"
+        )
+    section = "\n".join(lines) + "\n"
+    print(section)
+    write_section(THREADS_HEADER, section)
+
+
 if __name__ == "__main__":
-    main()
+    {"small": small_main, "threads": threads_main}.get(sys.argv[1] if sys.argv[1:] else "", main)()

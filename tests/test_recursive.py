@@ -392,3 +392,39 @@ def test_numpy_inverse_dynamics_equals_the_c_paths(name, rng):
         lib.fn("mass_matrix_batch")(n, lib.ptr(q), lib.ptr(qd), lib.ptr(p), 0, lib.ptr(M))
         lib.fn("bias_batch")(n, lib.ptr(q), lib.ptr(qd), lib.ptr(p), 0, lib.ptr(F))
         _id_check(got, np.einsum("nij,nj->ni", M.reshape(n, nq, nq), qdd) + F, scale, nq)
+
+
+# ------------------------------------------------------------------ the automatic choice
+@pytest.mark.parametrize("name, want", [
+    ("r1_n1", "symbolic"), ("r1_n3", "symbolic"), ("r1_n3_gs", "symbolic"), ("r1_n8", "symbolic"),
+    ("r2_n0-2", "symbolic"), ("r2_n1-1", "symbolic"), ("r2_n2-2", "symbolic"), ("r2_n1-3", "symbolic"),
+    ("r2_n2-2_g", "symbolic"), ("r2_n3-3", "recursive"), ("r2_n2-3_g", "recursive"),
+    ("r2_n1-1_gs", "recursive"), ("r2_n2-2_gs", "recursive"), ("r2_n1-2_g_gs01", "recursive"),
+    ("r2_n3-3_gs", "recursive"), ("r3_n0-0-0", "recursive"), ("r3_n2-2-2", "recursive"),
+])
+def test_auto_assembly_is_a_function_of_the_topology(name, want, monkeypatch):
+    """The rule measured in bench/recursive.py (`small`, bench/RESULTS.md): symbolic for one link and
+    for two links without stiffening up to nq = 6; recursive for more modes, for stiffening, and from
+    three links on.  A fixed function of the topology, so no output depends on the machine."""
+    from flexlink.runtime.backends.library import choose_assembly
+
+    monkeypatch.delenv("FLEXLINK_ASSEMBLY", raising=False)
+    assert choose_assembly(name) == want
+    assert choose_assembly(name, "noc") == "noc"
+
+
+def test_the_shipped_scenarios_keep_their_path():
+    """Every shipped scenario's arm is on the path it had before the rule (all symbolic: one link, or
+    two links without stiffening and nq <= 6), so their outputs and reports do not move."""
+    import glob
+
+    from flexlink.runtime.app.guards import load_checked
+    from flexlink.runtime.backends.library import choose_assembly
+
+    from conftest import ROOT
+
+    paths = sorted(glob.glob(str(ROOT / "scenarios" / "*.toml")))
+    assert len(paths) >= 20
+    for path in paths:
+        topo = load_checked(path).arm.topology()
+        assert choose_assembly(topo, "auto") == "symbolic", (path, topo.name)

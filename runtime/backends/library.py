@@ -28,6 +28,7 @@ if TYPE_CHECKING:  # imported where used: a compiled model does not load the cod
 
 __all__ = [
     "AUTO_SYMBOLIC_LINKS",
+    "AUTO_SYMBOLIC_NQ",
     "RUNTIME_C",
     "Library",
     "choose_assembly",
@@ -67,27 +68,49 @@ def _topology(spec: str | Topology) -> Topology:
 
 
 # Which assembly a model is emitted with (see codegen/kernels.py): "symbolic" expands the whole chain
-# into one expression (the golden reference; fastest for one and two links), "noc" emits one-link
-# kernels and assembles the chain in C (builds in seconds for any number of links; faster from three
-# links on: bench/RESULTS.md).  "recursive" is the scalable path's model with its forward dynamics by
-# the articulated-body recursion (codegen/recursive.py, O(r)).  "auto" takes the symbolic path up to
-# AUTO_SYMBOLIC_LINKS links and the recursive path beyond: measured in one run (bench/recursive.py,
-# bench/RESULTS.md), its forward dynamics costs less than the scalable path's dense solve at every
-# number of links (2.5x at r = 6, 5x at r = 10, 7.6x at r = 20 with two modes per link), and every other
-# function of the model is the scalable path's.
+# into one expression (the golden reference; fastest for small arms), "noc" emits one-link kernels and
+# assembles the chain in C (builds in seconds for any number of links).  "recursive" is the scalable
+# path's model with its forward dynamics by the articulated-body recursion (codegen/recursive.py, O(r)).
+#
+# "auto" is a fixed function of the topology (never a timing taken at run time: a run's outputs must
+# not depend on the machine), set from one measured run of bench/recursive.py (`small`: the ch2 Ex3
+# arm, forward dynamics per state and RK4 step in C, bench/RESULTS.md):
+# * one link: symbolic.  Its expression stays small; the recursion's fixed cost per call dominates
+#   (symbolic / recursive 0.2-0.55 for 1 to 3 modes, with or without stiffening);
+# * two links, no geometric stiffening, nq <= AUTO_SYMBOLIC_NQ (up to 2 + 2 modes): symbolic (1 + 1
+#   modes: 0.63 fd, 0.69 RK4; 2 + 2: 0.99 and 1.03, equal within the run's noise, so the shipped
+#   scenarios keep the path they had);
+# * two links with more modes (3 + 3: recursive 2.1x faster), or with geometric stiffening on any link
+#   (the stiffened expansion grows much faster: 1 + 1 modes 1.06-1.10x, 2 + 2 4.3x, 3 + 3 9.5-10x, and
+#   a cold symbolic derivation of minutes against seconds): recursive;
+# * three links and more: recursive (cheaper than the scalable path's dense solve at every size,
+#   2.5x at r = 6, 5x at r = 10 with two modes per link; every other function is the scalable path's).
 ASSEMBLIES = ("auto", "symbolic", "noc", "recursive")
-AUTO_SYMBOLIC_LINKS = 2
+AUTO_SYMBOLIC_LINKS = 2  # auto never takes the symbolic path beyond this many links
+AUTO_SYMBOLIC_NQ = 6  # ... nor, at two links, beyond this many coordinates or with stiffening
+
+
+def _auto_assembly(topo: Topology) -> str:
+    nq = topo.r + sum(topo.modes)
+    if topo.r == 1:
+        return "symbolic"
+    if topo.r <= AUTO_SYMBOLIC_LINKS and not any(topo.stiffening) and nq <= AUTO_SYMBOLIC_NQ:
+        return "symbolic"
+    return "recursive"
 
 
 def choose_assembly(topology: str | Topology, assembly: str | None = None) -> str:
-    """``"symbolic"``, ``"noc"`` or ``"recursive"`` for ``topology``; ``assembly`` (or ``$FLEXLINK_ASSEMBLY``) may force one."""
+    """``"symbolic"``, ``"noc"`` or ``"recursive"`` for ``topology``; ``assembly`` (or ``$FLEXLINK_ASSEMBLY``) may force one.
+
+    ``"auto"`` (the default) is a fixed function of the topology (the comment above: symbolic for one
+    link, and for two links without stiffening up to ``AUTO_SYMBOLIC_NQ`` coordinates; recursive otherwise)."""
     topo = _topology(topology)
     want = assembly or os.environ.get("FLEXLINK_ASSEMBLY") or "auto"
     if want not in ASSEMBLIES:
         raise ValueError(f"assembly: expected one of {', '.join(ASSEMBLIES)}, got {want!r}")
     if want != "auto":
         return want
-    return "symbolic" if topo.r <= AUTO_SYMBOLIC_LINKS else "recursive"
+    return _auto_assembly(topo)
 
 
 def model_directory(topology, say: Callable[[str], None] | None = None, assembly: str | None = None) -> Path:
