@@ -428,3 +428,32 @@ def test_the_shipped_scenarios_keep_their_path():
     for path in paths:
         topo = load_checked(path).arm.topology()
         assert choose_assembly(topo, "auto") == "symbolic", (path, topo.name)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("modes, gravity, stiffening", [((3,), True, True), ((1, 2), True, False),
+                                                        ((2, 0, 3, 1), True, True)])
+def test_c_inverse_dynamics_equals_the_numpy_one(modes, gravity, stiffening, rng):
+    """The recursive path's C inverse dynamics (templates/c/aba_chain.c, flx_rnea) against the numpy
+    sweeps and the numeric path's M q'' + F (the same bound as above), and against the C recursion's
+    forward dynamics (the forces of its accelerations are the applied B u - K q)."""
+    from flexlink.runtime.backends.compiled import CompiledModel
+    from flexlink.runtime.model.numeric import NumericModel
+    from flexlink.runtime.model.recursive import recursive_inverse_dynamics
+
+    arm = _arm(rng, modes, gravity, stiffening)
+    cm, nm = CompiledModel(arm, assembly="recursive"), NumericModel(arm)
+    q, qd, tau = _states(rng, arm, 30, stiffening)
+    qdd = rng.normal(size=q.shape)
+    got = cm.inverse_dynamics(q, qd, qdd)
+    scale = _id_scale(nm, q, qd, qdd)
+    _id_check(got, recursive_inverse_dynamics(nm, q, qd, qdd), scale, arm.nq)
+    M, F = nm.terms(q, qd)
+    _id_check(got, np.einsum("nij,nj->ni", M, qdd) + F, scale, arm.nq)
+    acc = cm.forward_dynamics(q, qd, tau)
+    back = cm.inverse_dynamics(q, qd, acc)
+    b = tau @ nm.B.T - q @ nm.Kq.T
+    scale = np.abs(M).sum(axis=2).max(axis=1) * np.abs(acc).max(axis=1) + np.abs(b - F).max(axis=1) + np.abs(F).max(axis=1)
+    assert np.all(np.abs(back - b).max(axis=1) <= 32 * arm.nq * EPS * scale)
+    with pytest.raises(ValueError, match="recursive path"):
+        CompiledModel(arm, assembly="noc").inverse_dynamics(q, qd, qdd)

@@ -358,6 +358,22 @@ class CompiledModel:
         )
         return x, status, ee
 
+    def inverse_dynamics(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, p: ArrayLike | None = None) -> np.ndarray:
+        """``M(q) q'' + F(q, q')`` (N, nq) for rows of ``q, qd, qdd``: the generalized forces of a motion
+        (``K q`` left out: ``B u = M q'' + F + K q``), by the recursive Newton-Euler sweeps in C, O(r)
+        (docs/recursive.md).  The recursive path's (``assembly = "recursive"``); one C call per row."""
+        fn = getattr(self.lib.lib, f"{self.lib.cname}_inverse_dynamics", None)
+        if fn is None:
+            raise ValueError(f"inverse_dynamics: the recursive path's; this model is on the {self.assembly!r} path")
+        q, qd, qdd = _rows(q, self.nq, "q"), _rows(qd, self.nq, "qd"), _rows(qdd, self.nq, "qdd")
+        n = q.shape[0]
+        pp, stride = self._params(p, n)
+        out = np.empty((n, self.nq))
+        ptr = self.lib.ptr
+        for k in range(n):  # one row at a time (a batch wrapper is not written yet)
+            fn(ptr(q[k]), ptr(qd[k]), ptr(qdd[k]), ptr(pp[k] if stride else pp), ptr(out[k]))
+        return out
+
     def energy(self, q: ArrayLike, qd: ArrayLike, p: ArrayLike | None = None) -> np.ndarray:
         return self.evaluate("energy", q, qd, p, (1,))[:, 0]
 

@@ -201,3 +201,80 @@ static int flx_aba(const flx_chain *c, const double *q, const double *qd, const 
     }
     return 0;
 }
+
+/* The inverse dynamics by the recursive Newton-Euler sweeps over the same link terms (docs/recursive.md):
+ * out = M q'' + F (velocity terms, gravity, joint and modal damping; K q left out) in the relative
+ * coordinates, for a given motion q, q', q''.  Forward: each link's w_i'' = [b_i''; x_i''] and
+ * g_i = M_i w_i'' + h_i, and b_{i+1}'' = b_i'' + J_i x_i'' + a_i (b_1'' = 0).  Backward: the pin force
+ * f_i = g_{i,b} + f_{i+1} (f_{r+1} = 0) and the generalized force on x_i, g_{i,x} + J_i' f_{i+1}; then
+ * P' of the absolute forces, and the damping, which acts on the relative rates. */
+static void flx_rnea(const flx_chain *c, const double *q, const double *qd, const double *qdd, const double *p,
+                     double *out)
+{
+    const int r = c->r;
+    const double g = p[c->ig];
+    double z[FLX_NQMAX], zd[FLX_NQMAX], zdd[FLX_NQMAX], Qz[FLX_NQMAX];
+    double gs[FLX_RMAX][FLX_NBMAX], Js[FLX_RMAX][2 * FLX_NOMAX];
+    double M[FLX_NBMAX * FLX_NBMAX], h[FLX_NBMAX], v[FLX_NBMAX], w[FLX_NBMAX], o[2], a[2];
+    double vb[2] = {0.0, 0.0}, bdd[2] = {0.0, 0.0}, f[2] = {0.0, 0.0};
+    flx_z_of_q(c, p, q, z);
+    flx_z_of_q(c, p, qd, zd);
+    flx_z_of_q(c, p, qdd, zdd);
+    for (int i = 0; i < r; ++i) {
+        const flx_link *L = &c->link[i];
+        const double *pl = p + L->po;
+        const int no = 1 + L->n, nb = 3 + L->n;
+        const double *x = z + L->zo, *xd = zd + L->zo, *xdd = zdd + L->zo;
+        v[0] = vb[0];
+        v[1] = vb[1];
+        w[0] = bdd[0];
+        w[1] = bdd[1];
+        for (int k = 0; k < no; ++k) {
+            v[2 + k] = xd[k];
+            w[2 + k] = xdd[k];
+        }
+        L->body(pl, g, x, v, M, h);
+        for (int k = 0; k < nb; ++k) {
+            double s = h[k];
+            for (int l = 0; l < nb; ++l)
+                s += M[k * nb + l] * w[l];
+            gs[i][k] = s;
+        }
+        if (i + 1 < r) {
+            const double *J = Js[i];
+            L->tip(pl, x, xd, o, Js[i], a);
+            bdd[0] += a[0];
+            bdd[1] += a[1];
+            for (int k = 0; k < no; ++k) {
+                vb[0] += J[k] * xd[k];
+                vb[1] += J[no + k] * xd[k];
+                bdd[0] += J[k] * xdd[k];
+                bdd[1] += J[no + k] * xdd[k];
+            }
+        }
+    }
+    for (int i = r - 1; i >= 0; --i) {
+        const flx_link *L = &c->link[i];
+        const int no = 1 + L->n;
+        for (int k = 0; k < no; ++k) {
+            double s = gs[i][2 + k];
+            if (i + 1 < r)
+                s += Js[i][k] * f[0] + Js[i][no + k] * f[1];
+            Qz[L->zo + k] = s;
+        }
+        f[0] += gs[i][0];
+        f[1] += gs[i][1];
+    }
+    flx_Pt(c, p, Qz, 1, out, 1);
+    for (int i = 0; i < r; ++i) {
+        const flx_link *L = &c->link[i];
+        const double *pl = p + L->po;
+        out[i] += pl[L->icj] * qd[i];
+        for (int j = 0; j < L->n; ++j) {
+            double s = 0.0;
+            for (int k = 0; k < L->n; ++k)
+                s += flx_K(L, pl, j, k) * qd[L->lo + k];
+            out[L->lo + j] += pl[L->ibeta] * s;
+        }
+    }
+}
