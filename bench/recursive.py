@@ -343,34 +343,36 @@ def threads_main():
     cases = [(_ch2_arm(2, 2, False), "symbolic"), (_arm(10), "recursive"), (_arm(10, stiffening=True), "recursive")]
     for arm, path in cases:
         name = arm.topology().name
-        print(f"  threads bench: {name} ({path}) ...", file=sys.stderr, flush=True)
-        q, qd, u = _states(arm, N_THREADS_BATCH)
-        x = np.concatenate([q, qd], axis=1)
-        t, res = {}, {}
-        for nt in (1, 2):
-            cm = CompiledModel(arm, assembly=path, say=quiet, threads=nt)
-            res[nt] = cm.forward_dynamics(q, qd, u)
-            fd = _wall_best(lambda: cm.forward_dynamics(q, qd, u)) / N_THREADS_BATCH * 1e6
-            rk = _wall_best(lambda: cm.rk4_hold(x, u, H_STEP, 4)) / N_THREADS_BATCH / 4 * 1e6
-            t[nt] = (fd, rk)
-        rows.append((name, path, t, bool(np.array_equal(res[1], res[2]))))
+        cms = {nt: CompiledModel(arm, assembly=path, say=quiet, threads=nt) for nt in (1, 2)}
+        for n in (N_THREADS_BATCH, 10 * N_THREADS_BATCH):
+            print(f"  threads bench: {name} ({path}), {n} states ...", file=sys.stderr, flush=True)
+            q, qd, u = _states(arm, n)
+            x = np.concatenate([q, qd], axis=1)
+            t, res = {}, {}
+            for nt, cm in cms.items():
+                res[nt] = (cm.forward_dynamics(q, qd, u), cm.rk4_hold(x, u, H_STEP, 4)[0])
+                fd = _wall_best(lambda: cm.forward_dynamics(q, qd, u)) / n * 1e6
+                rk = _wall_best(lambda: cm.rk4_hold(x, u, H_STEP, 4)) / n / 4 * 1e6
+                t[nt] = (fd, rk)
+            same = all(np.array_equal(a, b) for a, b in zip(res[1], res[2]))
+            rows.append((name, path, n, t, same))
     load = os.getloadavg()
     lines = [
         THREADS_HEADER,
         "",
-        f"One call over {N_THREADS_BATCH} states (`CompiledModel.forward_dynamics`; `rk4_hold`, 4 RK4 steps per "
-        f"state), threads = 1 and 2 in the same run; µs of wall time per state (per state and step for RK4), "
-        f"best of {REPS}. Load average over 1, 5, 15 min at the end of the run: {load[0]:.1f}, {load[1]:.1f}, "
+        "One call over n states (`CompiledModel.forward_dynamics`; `rk4_hold`, 4 RK4 steps per state), "
+        f"threads = 1 and 2 in the same run; µs of wall time per state (per state and step for RK4), best of "
+        f"{REPS}. Load average over 1, 5, 15 min at the end of the run: {load[0]:.1f}, {load[1]:.1f}, "
         f"{load[2]:.1f} on {os.cpu_count()} cores shared with other jobs: the second thread competes for a "
-        "core, so the ratio is a lower bound of the quiet machine's.",
+        "core (and waits for the scheduler to start it), so the ratio is a lower bound of a quiet machine's.",
         "",
-        "| model | path | fd, 1 thread | fd, 2 threads | fd 1 / 2 | RK4, 1 thread | RK4, 2 threads | RK4 1 / 2 "
-        "| results bit-identical |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| model | path | states | fd, 1 thread | fd, 2 threads | fd 1 / 2 | RK4, 1 thread | RK4, 2 threads "
+        "| RK4 1 / 2 | results bit-identical |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, path, t, same in rows:
+    for name, path, n, t, same in rows:
         lines.append(
-            f"| {name} | {path} | {t[1][0]:.3f} | {t[2][0]:.3f} | {t[1][0] / t[2][0]:.2f} | {t[1][1]:.3f} "
+            f"| {name} | {path} | {n} | {t[1][0]:.3f} | {t[2][0]:.3f} | {t[1][0] / t[2][0]:.2f} | {t[1][1]:.3f} "
             f"| {t[2][1]:.3f} | {t[1][1] / t[2][1]:.2f} | {'yes' if same else 'NO'} |"
         )
     section = "\n".join(lines) + "\n"

@@ -413,6 +413,7 @@ def test_auto_assembly_is_a_function_of_the_topology(name, want, monkeypatch):
     assert choose_assembly(name, "noc") == "noc"
 
 
+@pytest.mark.slow
 def test_the_shipped_scenarios_keep_their_path():
     """Every shipped scenario's arm is on the path it had before the rule (all symbolic: one link, or
     two links without stiffening and nq <= 6), so their outputs and reports do not move."""
