@@ -40,6 +40,7 @@ __all__ = [
     "load_library",
     "model_directory",
     "runtime_sources",
+    "threads_for",
 ]
 
 STATUS = {
@@ -83,7 +84,8 @@ def default_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _threads_for(threads: int, n: int) -> int:
+def threads_for(threads: int, n: int) -> int:
+    """The threads a batch of ``n`` evaluations gets: at most ``threads``, one per ``MIN_ROWS_PER_THREAD``."""
     return max(1, min(threads, n // MIN_ROWS_PER_THREAD))
 
 
@@ -314,7 +316,7 @@ class CompiledModel:
             self.lib.ptr(pp),
             stride,
             self.lib.ptr(out),
-            _threads_for(self.threads, n),
+            threads_for(self.threads, n),
         )
         if bad:
             raise SimulationError(f"forward dynamics: the mass matrix of row {bad - 1} is not positive definite")
@@ -354,7 +356,7 @@ class CompiledModel:
             int(substeps),
             self.lib.ptr(ee) if ee is not None else ffi.NULL,
             ffi.cast("int *", ffi.from_buffer(status)),
-            min(n, _threads_for(self.threads, 4 * int(substeps) * n)),  # 4 evaluations per row and step
+            min(n, threads_for(self.threads, 4 * int(substeps) * n)),  # 4 evaluations per row and step
         )
         return x, status, ee
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..app.guards import load_checked, validate_input
 from ..app.scenario import Scenario, ScenarioError
-from ..backends.compiled import CompiledModel
+from ..backends.compiled import CompiledModel, threads_for
 from ..model.stability import RK4_MARGIN, fastest_linear_rate
 
 __all__ = ["DEFAULT_WEIGHTS", "OBSERVATIONS", "TASKS", "BatchStepper", "FlexArmTask", "action_array"]
@@ -325,7 +325,8 @@ class BatchStepper:
         self.EE = np.zeros((n, 4))
         self.status = np.zeros(n, dtype=np.intc)
         lib, ffi = cm.lib, cm.lib.ffi
-        self.fn = lib.fn("rk4_hold_batch")
+        # the rows on the model's threads (bit-identical to one thread: runtime/backends/compiled.py)
+        self.fn = lib.fn("rk4_hold_batch_threads")
         self._p = cm.p
         self.args = (
             n,
@@ -337,6 +338,7 @@ class BatchStepper:
             task.substeps,
             lib.ptr(self.EE),
             ffi.cast("int *", ffi.from_buffer(self.status)),
+            min(n, threads_for(cm.threads, 4 * task.substeps * n)),
         )
 
     def step(self, a: np.ndarray) -> None:
