@@ -238,6 +238,19 @@ def test_casadi_recursion_equals_the_c_recursion(name, rng):
         assert np.array_equal(xdot[rec.nq:], got)
         other = np.array(dense["forward_dynamics"](q[k], qd[k], u[k], p)).ravel()
         assert np.abs(got - other).max() <= max(TOL, _solve_bound(M[k])) * np.abs(other).max()
+    # the inverse dynamics (recursive Newton-Euler) on SX against the C one: the same operations
+    from flexlink.runtime.model.numeric import NumericModel
+
+    nm = NumericModel(arm)
+    qdd = rng.normal(size=q.shape)
+    scale = _id_scale(nm, q, qd, qdd)
+    out = np.empty(rec.nq)
+    for k in range(len(q)):
+        got = np.array(f["inverse_dynamics"](q[k], qd[k], qdd[k], p)).ravel()
+        rec.fn("inverse_dynamics")(rec.ptr(q[k]), rec.ptr(qd[k]), rec.ptr(np.ascontiguousarray(qdd[k])), rec.ptr(p),
+                                   rec.ptr(out))
+        _id_check(got[None], out[None], scale[k:k + 1], rec.nq)
+    assert "inverse_dynamics" not in dense
 
 
 # ------------------------------------------------------------------ the brute-force Lagrangian, r = 3, 4

@@ -105,6 +105,11 @@ def assemble_functions(mod: ModuleType) -> dict[str, Any]:
         fns[sd] = ca.Function(
             f"{mod.NAME}_{sd}", [ca.vertcat(q, qd), u, p], [ca.vertcat(qd, qdd)], ["x", "u", "p"], ["xdot"]
         )
+    for key, fn in getattr(mod, "INVERSE", {}).items():  # the recursive path's M q'' + F (Newton-Euler)
+        qdd = ca.SX.sym("qdd", NQ)
+        fns[key] = ca.Function(
+            f"{mod.NAME}_{key}", [q, qd, qdd, p], [ca.vertcat(*fn(q, qd, qdd, p))], ["q", "qd", "qdd", "p"], ["out"]
+        )
     Mr, Fr = mod.RIGID_TERMS(qr, qdr, p_rigid)
     tau = _matrix(ca, Mr, NU, NU) @ qdd_r + ca.vertcat(*Fr)
     fns["rigid_inverse_dynamics"] = ca.Function(

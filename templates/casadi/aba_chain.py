@@ -135,3 +135,57 @@ def _recursive_forward_dynamics(q, qd, u, p):
 
 
 FORWARD = {"forward_dynamics": _recursive_forward_dynamics}
+
+
+def _rnea(c, q, qd, qdd, p):
+    """M q'' + F (K q left out; a list, q order) by the recursive Newton-Euler sweeps, the same algorithm
+    as flx_rnea in templates/c/aba_chain.c (docs/recursive.md)."""
+    r = c["r"]
+    g = p[c["ig"]]
+    links = c["links"]
+    z, zd, zdd = _z_of_q(c, p, q), _z_of_q(c, p, qd), _z_of_q(c, p, qdd)
+    gs, Js = [], []
+    vb, bdd = [0, 0], [0, 0]
+    for i, L in enumerate(links):
+        pl = _slice(p, L)
+        no, nb = 1 + L["n"], 3 + L["n"]
+        x = [z[L["zo"] + k] for k in range(no)]
+        xd = [zd[L["zo"] + k] for k in range(no)]
+        xdd = [zdd[L["zo"] + k] for k in range(no)]
+        M, h = L["body"](pl, g, x, [vb[0], vb[1], *xd])
+        w = [bdd[0], bdd[1], *xdd]
+        gs.append([h[k] + sum(M[k * nb + m] * w[m] for m in range(nb)) for k in range(nb)])
+        if i + 1 < r:
+            _, J, a = L["tip"](pl, x, xd)
+            Js.append(J)
+            vb = [vb[0] + sum(J[k] * xd[k] for k in range(no)), vb[1] + sum(J[no + k] * xd[k] for k in range(no))]
+            bdd = [bdd[0] + a[0] + sum(J[k] * xdd[k] for k in range(no)),
+                   bdd[1] + a[1] + sum(J[no + k] * xdd[k] for k in range(no))]
+    Qz = [0] * c["nq"]
+    f = [0, 0]
+    for i in range(r - 1, -1, -1):
+        L = links[i]
+        no = 1 + L["n"]
+        for k in range(no):
+            s = gs[i][2 + k]
+            if i + 1 < r:
+                s = s + Js[i][k] * f[0] + Js[i][no + k] * f[1]
+            Qz[L["zo"] + k] = s
+        f = [f[0] + gs[i][0], f[1] + gs[i][1]]
+    out = _Pt(c, p, Qz)
+    for i, L in enumerate(links):
+        pl = _slice(p, L)
+        out[i] = out[i] + pl[L["icj"]] * qd[i]
+        for j in range(L["n"]):
+            s = 0
+            for k in range(L["n"]):
+                s = s + _K(L, pl, j, k) * qd[L["lo"] + k]
+            out[L["lo"] + j] = out[L["lo"] + j] + pl[L["ibeta"]] * s
+    return out
+
+
+def _recursive_inverse_dynamics(q, qd, qdd, p):
+    return _rnea(CHAIN, q, qd, qdd, p)
+
+
+INVERSE = {"inverse_dynamics": _recursive_inverse_dynamics}
