@@ -318,7 +318,7 @@ def small_main():
         "Target (issue 28): at r = 2 the chosen path no slower than the symbolic path for 2 and 3 modes per "
         f"link, with and without stiffening (fd and RK4 step): **{'met' if ok else 'not met'}**",
     ]
-    section = "\n".join(lines) + "\n"
+    section = "\n".join(lines) + "\n\n"  # a blank line before the next section
     print(section)
     write_section(SMALL_HEADER, section)
 
@@ -375,7 +375,7 @@ def threads_main():
             f"| {name} | {path} | {n} | {t[1][0]:.3f} | {t[2][0]:.3f} | {t[1][0] / t[2][0]:.2f} | {t[1][1]:.3f} "
             f"| {t[2][1]:.3f} | {t[1][1] / t[2][1]:.2f} | {'yes' if same else 'NO'} |"
         )
-    section = "\n".join(lines) + "\n"
+    section = "\n".join(lines) + "\n\n"  # a blank line before the next section
     print(section)
     write_section(THREADS_HEADER, section)
 
