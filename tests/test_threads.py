@@ -82,3 +82,19 @@ def test_thread_count_default_and_setting(monkeypatch):
             default_threads()
     monkeypatch.delenv("FLEXLINK_THREADS")
     assert default_threads() >= 1
+
+
+@pytest.mark.parametrize("var, value", [("FLEXLINK_THREADS", "two"), ("FLEXLINK_THREADS", "0"),
+                                        ("FLEXLINK_ASSEMBLY", "fast")])
+def test_a_bad_environment_setting_is_one_line_exit_2(var, value, tmp_path, monkeypatch, capsys):
+    """A run on the compiled backend refuses a bad $FLEXLINK_THREADS / $FLEXLINK_ASSEMBLY as bad input:
+    one line naming the variable, exit 2, nothing written."""
+    from conftest import ROOT
+    from flexlink.runtime.app.cli import main
+
+    monkeypatch.setenv(var, value)
+    out = tmp_path / "out"
+    assert main(["simulate", str(ROOT / "scenarios" / "ch2_ex3.toml"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [err[0]] and err[0].startswith(f"flexlink: {var}: ") and repr(value) in err[0]
+    assert not out.exists()

@@ -53,6 +53,7 @@ def select(
             )
         return Selection("numeric")
     fallback = "The closed loop runs through CasADi's interpreter." if closed_loop else "Using the numeric path."
+    _check_environment(arm)
     try:
         require_compiler()
         require_cache()  # an unusable cache directory: one line (c) or the numeric path (auto)
@@ -65,3 +66,18 @@ def select(
         if requested == "c":
             raise BackendUnavailable(f"--backend c: {exc}") from None
         return Selection("numeric", note=f"{exc} {fallback}")
+
+
+def _check_environment(arm: Arm) -> None:
+    """``$FLEXLINK_THREADS`` and ``$FLEXLINK_ASSEMBLY``, when set, as one-line input errors (exit 2)."""
+    import os
+
+    from .compiled import default_threads
+    from .library import choose_assembly
+
+    try:
+        default_threads()
+        if os.environ.get("FLEXLINK_ASSEMBLY"):
+            choose_assembly(arm.topology())
+    except ValueError as exc:
+        raise BackendUnavailable(str(exc).replace("assembly:", "FLEXLINK_ASSEMBLY:", 1)) from None
