@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .brent import brent_root
+
 __all__ = [
     "ModeShapes",
     "beam_fe_frequencies",
@@ -98,8 +100,6 @@ def _find_roots(fun, n: int, start_top: float) -> np.ndarray:
     uniform with a step far below the asymptotic root spacing (pi in bL), so no root is skipped; the
     caller cross-checks the count against a finite-element model.
     """
-    from scipy.optimize import brentq
-
     top = start_top
     for _ in range(MAX_ROOT_DOUBLINGS + 1):  # bounded: the scan grid grows with top
         grid = np.concatenate([np.geomspace(1e-5, 0.5, 600), np.arange(0.5, top, 2e-3)])
@@ -120,7 +120,7 @@ def _find_roots(fun, n: int, start_top: float) -> np.ndarray:
             f"modes: only {idx.size} of {n} clamped-mass eigenvalues found below bL = {top / 2:.4g} "
             "(the tip load, length, mass_per_length or EI are too extreme for the family)"
         )
-    roots = [brentq(fun, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15, maxiter=200) for i in idx[:n]]
+    roots = [brent_root(fun, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15, maxiter=200) for i in idx[:n]]
     return np.asarray(roots)
 
 
@@ -179,7 +179,7 @@ def clamped_mass_modes(
     bL = _find_roots(f, n, start_top=(n + 2) * np.pi)
     if check:
         # Independent count check: cubic Hermite beam elements (upper bounds, converge as h^4).
-        fe = beam_fe_frequencies(L, rho, EI, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n)
+        fe = _clamped_fe_frequencies(L, rho, EI, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n)
         analytic = (bL / L) ** 2 * np.sqrt(EI / rho)
         if not np.allclose(analytic, fe, rtol=1e-3):
             raise ValueError(
@@ -252,6 +252,49 @@ def beam_fe_frequencies(
     """
     from scipy.linalg import eigh
 
+    K, M = _beam_fe_pencil(L, rho, EI, tip_mass, tip_inertia, n_elements, hub_inertia)
+    w2 = eigh(K, M, eigvals_only=True)
+    w2 = np.sort(w2)
+    if hub_inertia is not None:
+        w2 = w2[1:]  # drop the rigid-body mode (omega = 0)
+    return np.sqrt(np.abs(w2[:count]))
+
+
+def _clamped_fe_frequencies(
+    L: float, rho: float, EI: float, tip_mass: float, tip_inertia: float, n_elements: int, count: int
+) -> np.ndarray:
+    """``beam_fe_frequencies`` of the clamped beam by numpy alone, for the clamped-mass family's check.
+
+    The lowest frequencies are the largest eigenvalues ``mu = 1 / w^2`` of the inverse pencil
+    ``M - mu K``, reduced with the Cholesky factor ``K = R R^T`` to the symmetric ``R^-1 M R^-T`` after a
+    diagonal scaling (``D = diag(M)^-1/2`` on both sides: it moves no eigenvalue).  Computed eigenvalues
+    of a Cholesky-reduced pencil ``(A, B)`` are exact for a perturbation of norm ``~ n eps |A| |B^-1|``
+    (Golub & Van Loan, sec. 8.7), which for ``(M, K)`` is small against the large ``mu`` of the low modes:
+    a relative error of ``n eps |DMD| |(DKD)^-1| / mu_i`` (at most 2e-8 on the shipped links, 1e-12 on
+    most; tests/test_startup.py computes it), where the direct pencil ``K - w^2 M`` solved by
+    ``scipy.linalg.eigh`` carries ``n eps cond(M) w_max^2 / w_i^2``.  Far inside the check's
+    ``rtol = 1e-3`` either way, and a run on a compiled model does not import scipy.linalg for it.
+    """
+    K, M = _beam_fe_pencil(L, rho, EI, tip_mass, tip_inertia, n_elements, None)
+    d = 1.0 / np.sqrt(np.diag(M))
+    K, M = d[:, None] * K * d, d[:, None] * M * d
+    R = np.linalg.cholesky(K)  # the clamped beam's stiffness is positive definite
+    A = np.linalg.solve(R, M)  # R^-1 M
+    T = np.linalg.solve(R, A.T)  # R^-1 (R^-1 M)^T = R^-1 M R^-T, M being symmetric
+    mu = np.linalg.eigvalsh(0.5 * (T + T.T))[::-1]  # descending: the lowest frequencies first
+    return 1.0 / np.sqrt(mu[:count])
+
+
+def _beam_fe_pencil(
+    L: float,
+    rho: float,
+    EI: float,
+    tip_mass: float,
+    tip_inertia: float,
+    n_elements: int,
+    hub_inertia: float | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Stiffness and mass matrices ``(K, M)`` of ``beam_fe_frequencies``'s beam, constrained dofs removed."""
     ne = n_elements
     h = L / ne
     ke = (
@@ -293,11 +336,7 @@ def beam_fe_frequencies(
     else:
         M[1, 1] += hub_inertia
         keep = np.arange(1, ndof)
-    w2 = eigh(K[np.ix_(keep, keep)], M[np.ix_(keep, keep)], eigvals_only=True)
-    w2 = np.sort(w2)
-    if hub_inertia is not None:
-        w2 = w2[1:]  # drop the rigid-body mode (omega = 0)
-    return np.sqrt(np.abs(w2[:count]))
+    return K[np.ix_(keep, keep)], M[np.ix_(keep, keep)]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -369,8 +408,6 @@ def _bounded_roots(fun, n: int, top: float, points_per_unit: int = 64) -> np.nda
     """The first ``n`` sign changes of ``fun`` on ``(0, top]``: one fixed grid (log-spaced below 0.5,
     uniform above, ``points_per_unit`` per unit of ``bL``, far below the root spacing of ~pi), refined by
     Brent's method.  Never loops: too few sign changes is an error, not a reason to widen the grid."""
-    from scipy.optimize import brentq
-
     grid = np.concatenate(
         [
             np.geomspace(1e-4, 0.5, 200, endpoint=False),
@@ -383,7 +420,7 @@ def _bounded_roots(fun, n: int, top: float, points_per_unit: int = 64) -> np.nda
         raise RuntimeError(f"slewing modes: found {idx.size} roots below bL = {top:.3g}, {n} needed")
     return np.array(
         [
-            brentq(
+            brent_root(
                 lambda y: float(fun(np.array([y]))[0]),
                 grid[i],
                 grid[i + 1],

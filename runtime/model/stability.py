@@ -40,8 +40,6 @@ def fastest_linear_rate(arm: Arm, q0: ArrayLike | None = None) -> float:
     planner's ``plan.analysis.fastest_rate_at_equilibria`` is another quantity (the eigenvalues of
     the generated state derivative linearised at static equilibria, holding torque included).
     """
-    from scipy.linalg import eigvals
-
     model = numeric_model(arm)
     n = model.nq
     q = np.zeros(n) if q0 is None else np.asarray(q0, float).copy()
@@ -53,7 +51,7 @@ def fastest_linear_rate(arm: Arm, q0: ArrayLike | None = None) -> float:
     )
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(M, K), -np.linalg.solve(M, D)]])
     with np.errstate(all="ignore"):
-        s = eigvals(A)
+        s = np.linalg.eigvals(A)  # LAPACK's geev, as scipy.linalg.eigvals (no scipy import on a run's path)
     s = s[np.isfinite(s)]
     return float(np.abs(s).max()) if s.size else 0.0
 
