@@ -179,7 +179,7 @@ def clamped_mass_modes(
     bL = _find_roots(f, n, start_top=(n + 2) * np.pi)
     if check:
         # Independent count check: cubic Hermite beam elements (upper bounds, converge as h^4).
-        fe = _clamped_fe_frequencies(L, rho, EI, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n)
+        fe, _ = _clamped_fe_frequencies(L, rho, EI, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n)
         analytic = (bL / L) ** 2 * np.sqrt(EI / rho)
         if not np.allclose(analytic, fe, rtol=1e-3):
             raise ValueError(
@@ -262,27 +262,40 @@ def beam_fe_frequencies(
 
 def _clamped_fe_frequencies(
     L: float, rho: float, EI: float, tip_mass: float, tip_inertia: float, n_elements: int, count: int
-) -> np.ndarray:
-    """``beam_fe_frequencies`` of the clamped beam by numpy alone, for the clamped-mass family's check.
+) -> tuple[np.ndarray, np.ndarray]:
+    """``beam_fe_frequencies`` of the clamped beam by numpy alone, for the clamped-mass family's check,
+    with a bound on each frequency's relative rounding error: ``(frequencies, bounds)``.
 
-    The lowest frequencies are the largest eigenvalues ``mu = 1 / w^2`` of the inverse pencil
-    ``M - mu K``, reduced with the Cholesky factor ``K = R R^T`` to the symmetric ``R^-1 M R^-T`` after a
-    diagonal scaling (``D = diag(M)^-1/2`` on both sides: it moves no eigenvalue).  Computed eigenvalues
-    of a Cholesky-reduced pencil ``(A, B)`` are exact for a perturbation of norm ``~ n eps |A| |B^-1|``
-    (Golub & Van Loan, sec. 8.7), which for ``(M, K)`` is small against the large ``mu`` of the low modes:
-    a relative error of ``n eps |DMD| |(DKD)^-1| / mu_i`` (at most 2e-8 on the shipped links, 1e-12 on
-    most; tests/test_startup.py computes it), where the direct pencil ``K - w^2 M`` solved by
-    ``scipy.linalg.eigh`` carries ``n eps cond(M) w_max^2 / w_i^2``.  Far inside the check's
-    ``rtol = 1e-3`` either way, and a run on a compiled model does not import scipy.linalg for it.
+    After a diagonal scaling (``D = diag(M)^-1/2`` on both sides: it moves no eigenvalue, and leaves
+    ``M`` with condition ``kappa`` of order 10) the pencil is reduced twice with Cholesky factors: the
+    direct ``K - w^2 M`` with ``M = C C^T`` to ``C^-1 K C^-T``, and the inverse ``M - K / w^2`` with
+    ``K = R R^T`` to ``R^-1 M R^-T``.  A backward-stable reduction and symmetric eigensolver leave an
+    absolute error of about ``3 ndof eps cond(factor)`` times the reduced matrix's largest eigenvalue
+    (Golub & Van Loan, sec. 8.7): relatively ``3 ndof eps sqrt(kappa) w_max^2 / w_i^2`` on ``w_i^2``
+    the direct way (good for the high modes) and ``3 ndof eps sqrt(kappa w_max^2 / w_1^2) w_i^2 / w_1^2``
+    the inverse way (good for the low ones; ``cond(R)^2 = cond(DKD) <= kappa w_max^2 / w_1^2``).  Each
+    frequency is taken from the way with the smaller bound (halved for the square root).  On the shipped
+    links that bound is at most 1e-4 (1e-6 but on an 8-mode link), far inside the check's ``rtol = 1e-3``, and a run on a compiled
+    model does not import scipy.linalg for that yes/no comparison (tests/test_startup.py holds the
+    frequencies to their bounds against 40-digit arithmetic).
     """
     K, M = _beam_fe_pencil(L, rho, EI, tip_mass, tip_inertia, n_elements, None)
     d = 1.0 / np.sqrt(np.diag(M))
     K, M = d[:, None] * K * d, d[:, None] * M * d
+    m = np.linalg.eigvalsh(M)
+    kappa = m[-1] / m[0]
+    C = np.linalg.cholesky(M)
+    S = np.linalg.solve(C, np.linalg.solve(C, K).T)  # C^-1 (C^-1 K)^T = C^-1 K C^-T, K being symmetric
+    lam = np.linalg.eigvalsh(0.5 * (S + S.T))  # w^2, ascending
     R = np.linalg.cholesky(K)  # the clamped beam's stiffness is positive definite
-    A = np.linalg.solve(R, M)  # R^-1 M
-    T = np.linalg.solve(R, A.T)  # R^-1 (R^-1 M)^T = R^-1 M R^-T, M being symmetric
-    mu = np.linalg.eigvalsh(0.5 * (T + T.T))[::-1]  # descending: the lowest frequencies first
-    return 1.0 / np.sqrt(mu[:count])
+    T = np.linalg.solve(R, np.linalg.solve(R, M).T)  # R^-1 M R^-T
+    mu = np.linalg.eigvalsh(0.5 * (T + T.T))[::-1]  # 1 / w^2, descending
+    unit = 3.0 * K.shape[0] * np.finfo(float).eps
+    w2 = lam[:count]
+    direct = unit * np.sqrt(kappa) * lam[-1] / w2
+    inverse = unit * np.sqrt(kappa * lam[-1] / lam[0]) * w2 / lam[0]
+    best = np.where(direct <= inverse, w2, 1.0 / mu[:count])
+    return np.sqrt(best), 0.5 * np.minimum(direct, inverse)
 
 
 def _beam_fe_pencil(
