@@ -1,16 +1,18 @@
 """Start-up of a warm `flexlink simulate scenarios/ch2_ex3.toml`: before and after, in one run.
 
-BEFORE is a checkout of another revision (default: the merge base of HEAD and main), exported with
-`git archive` into a temporary directory; AFTER is this working tree.  Each runs the same command in
-fresh interpreters (`PYTHONPATH` and the working directory set to its tree), once to warm the
-compiled-model cache, then five times interleaved (before, after, after --no-plot, ...); the table
-gives the best of five wall times and their ratios.  One `python -X importtime` run of each says
-which heavy modules it loaded and their cumulative import time.  The floor rows time an interpreter
-that only imports numpy, and numpy with scipy.optimize and scipy.linalg (the mode shapes' root
-finding and eigenproblems need them on every run).  The section goes into bench/STARTUP.md; nothing
-is asserted.
+BEFORE is a checkout of one or more other revisions (default: the merge base of HEAD and main;
+``--base`` may be given several times), exported with `git archive` into a temporary directory;
+AFTER is this working tree.  Each runs the same command in fresh interpreters (`PYTHONPATH` and the
+working directory set to its tree, bytecode caching on), once to warm the compiled-model cache and
+the bytecode caches, then seven times interleaved (before, after, after --no-plot, ...); the table
+gives the best and the median of seven wall times and their ratios.  One `python -X importtime` run
+of each says which heavy modules it loaded and their cumulative import time, and lists the largest
+top-level imports of the last variant (what start-up still spends).  The floor rows time an
+interpreter that only imports numpy, and numpy with scipy.optimize and scipy.linalg (what a run
+needed before the mode roots and their check went to numpy).  The section goes into
+bench/STARTUP.md; nothing is asserted.
 
-    python bench/startup.py [--base REV] [--before DIR]
+    python bench/startup.py [--base REV ...] [--before DIR]
 """
 
 import argparse
@@ -34,15 +36,19 @@ HEADER = "### Start-up of a warm `flexlink simulate scenarios/ch2_ex3.toml`"
 SCENARIO = "scenarios/ch2_ex3.toml"
 HEAVY = [
     "numpy",
+    "scipy",
     "scipy.linalg",
     "scipy.optimize",
+    "scipy.sparse",
+    "scipy.spatial",
     "scipy.signal",
+    "numpy.f2py",
     "sympy",
     "matplotlib",
     "flexlink.runtime.control",
     "casadi",
 ]
-REPEAT = 5
+REPEAT = 7
 
 
 def _export(rev: str, into: Path) -> Path:
@@ -60,6 +66,7 @@ def _cmd(tree: Path, out: Path, extra=(), importtime=False):
 def _env(tree: Path) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(tree)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # an installed package has its bytecode compiled
     return env
 
 
@@ -77,7 +84,7 @@ def _imports(cmd, tree: Path) -> dict:
     """``{module: cumulative import time (s)}`` of the heavy modules one run loaded, and ``"total"``:
     the sum over the top-level imports."""
     err = subprocess.run(cmd, cwd=tree, env=_env(tree), check=True, capture_output=True, text=True).stderr
-    cumulative, total = {}, 0.0
+    cumulative, total, top = {}, 0.0, []
     for line in err.splitlines():
         if not line.startswith("import time:") or "|" not in line:
             continue
@@ -90,37 +97,43 @@ def _imports(cmd, tree: Path) -> dict:
         name = name.strip()
         if depth == 0:
             total += us / 1e6
+            top.append((us / 1e6, name))
         for m in HEAVY:  # a package and its sub-modules: the largest cumulative (the outermost import)
             if name == m or name.startswith(m + "."):
                 cumulative[m] = max(cumulative.get(m, 0.0), us / 1e6)
-    return {"total": total, **cumulative}
+    return {"total": total, "top": sorted(top, reverse=True), **cumulative}
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--base", help="the BEFORE revision (default: git merge-base HEAD main)")
+    ap.add_argument("--base", action="append", help="a BEFORE revision (default: git merge-base HEAD main)")
     ap.add_argument("--before", type=Path, help="an existing checkout to use as BEFORE instead")
     args = ap.parse_args()
-    rev = args.base or subprocess.run(["git", "-C", str(ROOT), "merge-base", "HEAD", "main"], check=True,
-                                      capture_output=True, text=True).stdout.strip()
+    revs = args.base or [subprocess.run(["git", "-C", str(ROOT), "merge-base", "HEAD", "main"], check=True,
+                                        capture_output=True, text=True).stdout.strip()]
+    revs = [subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short=7", r], check=True,
+                           capture_output=True, text=True).stdout.strip() for r in revs]
     with tempfile.TemporaryDirectory(prefix="flexlink-startup-") as tmp:
         tmp = Path(tmp)
+        variants = {}
         if args.before is not None:
-            before, rev = args.before.resolve(), f"{args.before}"
+            revs = [f"{args.before}"]
+            variants["before"] = (args.before.resolve(), ())
         else:
-            (tmp / "before").mkdir()
-            before = _export(rev, tmp / "before")
-        variants = {
-            "before": (before, ()),
-            "after": (ROOT, ()),
-            "after --no-plot": (ROOT, ("--no-plot",)),
-        }
+            for r in revs:
+                (tmp / r).mkdir()
+                variants[f"before {r}"] = (_export(r, tmp / r), ())
+                if "--no-plot" in (tmp / r / "runtime" / "app" / "cli.py").read_text():  # the flag is newer
+                    variants[f"before {r} --no-plot"] = (tmp / r, ("--no-plot",))
+        first = next(iter(variants))
+        variants["after"] = (ROOT, ())
+        variants["after --no-plot"] = (ROOT, ("--no-plot",))
         outs = {name: tmp / ("out_" + name.replace(" ", "_").replace("--", "")) for name in variants}
         for name, (tree, extra) in variants.items():  # warm: the compiled model built and cached
             _wall(_cmd(tree, outs[name], extra), tree)
-        same = {f: (outs["before"] / f).read_bytes() == (outs["after"] / f).read_bytes()
+        same = {f: (outs[first] / f).read_bytes() == (outs["after"] / f).read_bytes()
                 for f in ("timeseries.csv", "geometry.json")}
-        summaries = [json.loads((outs[n] / "summary.json").read_text()) for n in ("before", "after")]
+        summaries = [json.loads((outs[n] / "summary.json").read_text()) for n in (first, "after")]
         for s in summaries:
             s.pop("wall_time_s"), s.pop("model_hash")  # the machine's time; the codegen sources' hash
         same["summary.json (without wall_time_s, model_hash)"] = summaries[0] == summaries[1]
@@ -137,7 +150,9 @@ def main():
                    for name, (tree, extra) in variants.items()}
     load = os.getloadavg()[0]
     best = {name: min(w for w, _ in v) for name, v in walls.items()}
+    best['before'] = best[first]
     cpu = {name: min(c for _, c in v) for name, v in walls.items()}
+    cpu['before'] = cpu[first]
     lines = [
         HEADER + "\n\n",
         f"Measured by `python bench/startup.py` on {time.strftime('%Y-%m-%d')}: {platform.machine()}, "
@@ -145,10 +160,10 @@ def main():
         f"Python {platform.python_version()}; load average {load:.1f} at the end (a shared machine: the "
         "ratios, measured interleaved in the same run, are what carries over, the CPU time's more than the "
         "wall time's). BEFORE is "
-        f"`{rev[:12]}`, AFTER this tree. Wall time of the whole command in a fresh interpreter (imports, "
+        + ", ".join(f"`{r}`" for r in revs) + f" (the ratios are to `{first}`), AFTER this tree. Wall time of the whole command in a fresh interpreter (imports, "
         f"loading the scenario, the run, writing the outputs), warm compiled-model cache, best of {REPEAT}:\n\n",
-        "| command | best wall time (s) | median wall (s) | wall, after / before | best CPU time (s) | "
-        "CPU, after / before |\n|---|---:|---:|---:|---:|---:|\n",
+        "| command | best wall time (s) | median wall (s) | best wall / first's | best CPU time (s) | "
+        "CPU / first's |\n|---|---:|---:|---:|---:|---:|\n",
     ]
     for name, v in [*walls.items(), *((f"floor: {k}", f) for k, f in floors.items())]:
         w = min(x for x, _ in v)
@@ -163,6 +178,16 @@ def main():
     for name, imp in imports.items():
         cells = [f"{imp[m]:.3f}" if m in imp else "-" for m in HEAVY]
         lines.append(f"| {name} | {imp['total']:.3f} | " + " | ".join(cells) + " |\n")
+    for name in ("after --no-plot", "after"):
+        lines.append(f"\nThe largest top-level imports of `{name}` (cumulative, s; their sum "
+                     f"{imports[name]['total']:.3f}): "
+                     + ", ".join(f"`{m}` {t:.3f}" for t, m in imports[name]["top"][:12]) + ".\n")
+    med = {name: sorted(x for x, _ in v)[len(v) // 2] for name, v in walls.items()}
+    figure = med["after"] - med["after --no-plot"]
+    mpl = imports["after"].get("matplotlib", 0.0)
+    lines.append(f"\nThe figure (`plot.png`) costs {figure:.3f} s of wall time (median with it less median "
+                 f"without): matplotlib's import {mpl:.3f} s of it (under `-X importtime`), drawing and saving "
+                 f"the rest, about {max(figure - mpl, 0.0):.3f} s.\n")
     lines.append("\nOutputs, before against after: "
                  + ", ".join(f"{k} {'byte-equal' if v else 'DIFFERENT'}" for k, v in same.items()) + ".\n")
     section = "".join(lines)
