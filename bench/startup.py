@@ -104,6 +104,51 @@ def _imports(cmd, tree: Path) -> dict:
     return {"total": total, "top": sorted(top, reverse=True), **cumulative}
 
 
+PHASES = """
+import json, sys, time
+t = [time.perf_counter()]
+from flexlink.runtime.app.guards import load_checked
+from flexlink.runtime.app.run import run_scenario
+from flexlink.runtime.app.view import desired_end_effector, write_geometry
+t.append(time.perf_counter())
+sc = load_checked(sys.argv[1])
+t.append(time.perf_counter())
+run = run_scenario(sc, "auto", say=lambda msg: None)
+t.append(time.perf_counter())
+out = run._write_tables(sys.argv[2], plot=False)
+t.append(time.perf_counter())
+res = run.result
+write_geometry(out, run.plant or sc.arm, res.t, res.q, res.ee, desired_end_effector(run))
+t.append(time.perf_counter())
+import matplotlib.figure
+t.append(time.perf_counter())
+run._write_tables(sys.argv[3], plot=True)
+t.append(time.perf_counter())
+print(json.dumps([b - a for a, b in zip(t, t[1:])]))
+"""
+PHASE_NAMES = [
+    "imports (the CLI's modules, numpy)",
+    "load and check the scenario (the arm: mode roots, FE check, modal integrals)",
+    "the run (backend selection, loading the compiled model, 625 RK4 steps, checks)",
+    "timeseries.csv and summary.json",
+    "geometry.json",
+    "import matplotlib.figure",
+    "draw and save plot.png (with the tables again)",
+]
+
+
+def _phases(tree: Path, tmp: Path) -> list:
+    """Seconds of each of PHASE_NAMES in one fresh interpreter (``after`` only: the app functions it
+    calls are this tree's), and the whole process's wall time as the last entry."""
+    a, b = tmp / "phase_a", tmp / "phase_b"
+    a.mkdir(exist_ok=True)
+    b.mkdir(exist_ok=True)
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", PHASES, SCENARIO, str(a), str(b)], cwd=tree, env=_env(tree),
+                         check=True, capture_output=True, text=True).stdout
+    return [*json.loads(out.strip().splitlines()[-1]), time.perf_counter() - t0]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", action="append", help="a BEFORE revision (default: git merge-base HEAD main)")
@@ -148,6 +193,7 @@ def main():
                 floors[key].append(_wall(cmd, ROOT))
         imports = {name: _imports(_cmd(tree, outs[name], extra, importtime=True), tree)
                    for name, (tree, extra) in variants.items()}
+        phases = [_phases(ROOT, tmp) for _ in range(REPEAT)]
     load = os.getloadavg()[0]
     best = {name: min(w for w, _ in v) for name, v in walls.items()}
     best['before'] = best[first]
@@ -188,6 +234,10 @@ def main():
     lines.append(f"\nThe figure (`plot.png`) costs {figure:.3f} s of wall time (median with it less median "
                  f"without): matplotlib's import {mpl:.3f} s of it (under `-X importtime`), drawing and saving "
                  f"the rest, about {max(figure - mpl, 0.0):.3f} s.\n")
+    lines.append(f"\nWhere AFTER's time goes: one fresh interpreter timing each phase in-process "
+                 f"(`PHASES` in bench/startup.py; median of {REPEAT}, s):\n\n| phase | median (s) |\n|---|---:|\n")
+    for i, name in enumerate([*PHASE_NAMES, "the whole process (interpreter start-up included)"]):
+        lines.append(f"| {name} | {sorted(p[i] for p in phases)[len(phases) // 2]:.3f} |\n")
     lines.append("\nOutputs, before against after: "
                  + ", ".join(f"{k} {'byte-equal' if v else 'DIFFERENT'}" for k, v in same.items()) + ".\n")
     section = "".join(lines)

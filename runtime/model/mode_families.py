@@ -260,6 +260,11 @@ def beam_fe_frequencies(
     return np.sqrt(np.abs(w2[:count]))
 
 
+# the direct reduction is computed only when a bound of the inverse one exceeds this: two orders of
+# magnitude inside the check's rtol = 1e-3, so the check's verdict cannot hang on the rounding
+FE_CHECK_SECOND_WAY = 1e-5
+
+
 def _clamped_fe_frequencies(
     L: float, rho: float, EI: float, tip_mass: float, tip_inertia: float, n_elements: int, count: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -267,35 +272,40 @@ def _clamped_fe_frequencies(
     with a bound on each frequency's relative rounding error: ``(frequencies, bounds)``.
 
     After a diagonal scaling (``D = diag(M)^-1/2`` on both sides: it moves no eigenvalue, and leaves
-    ``M`` with condition ``kappa`` of order 10) the pencil is reduced twice with Cholesky factors: the
-    direct ``K - w^2 M`` with ``M = C C^T`` to ``C^-1 K C^-T``, and the inverse ``M - K / w^2`` with
-    ``K = R R^T`` to ``R^-1 M R^-T``.  A backward-stable reduction and symmetric eigensolver leave an
-    absolute error of about ``3 ndof eps cond(factor)`` times the reduced matrix's largest eigenvalue
-    (Golub & Van Loan, sec. 8.7): relatively ``3 ndof eps sqrt(kappa) w_max^2 / w_i^2`` on ``w_i^2``
-    the direct way (good for the high modes) and ``3 ndof eps sqrt(kappa w_max^2 / w_1^2) w_i^2 / w_1^2``
-    the inverse way (good for the low ones; ``cond(R)^2 = cond(DKD) <= kappa w_max^2 / w_1^2``).  Each
-    frequency is taken from the way with the smaller bound (halved for the square root).  On the shipped
-    links that bound is at most 1e-4 (1e-6 but on an 8-mode link), far inside the check's ``rtol = 1e-3``, and a run on a compiled
-    model does not import scipy.linalg for that yes/no comparison (tests/test_startup.py holds the
-    frequencies to their bounds against 40-digit arithmetic).
+    ``M`` with condition ``kappa`` of order 10) the pencil is reduced with Cholesky factors: the inverse
+    ``M - K / w^2`` with ``K = R R^T`` to ``R^-1 M R^-T`` and, only when the low modes' bound below is
+    not small enough for all ``count`` modes, also the direct ``K - w^2 M`` with ``M = C C^T`` to
+    ``C^-1 K C^-T``.  A backward-stable reduction and symmetric eigensolver leave an absolute error of
+    about ``3 ndof eps cond(factor)`` times the reduced matrix's largest eigenvalue (Golub & Van Loan,
+    sec. 8.7): relatively ``3 ndof eps sqrt(kappa) w_max^2 / w_i^2`` on ``w_i^2`` the direct way (good
+    for the high modes) and ``3 ndof eps sqrt(kappa w_max^2 / w_1^2) w_i^2 / w_1^2`` the inverse way
+    (good for the low ones; ``cond(R)^2 = cond(DKD) <= kappa w_max^2 / w_1^2``).  ``kappa`` and
+    ``w_max^2`` enter through upper bounds that cost no eigenproblem (``kappa <= |DMD|_1 |(DMD)^-1|_1``,
+    ``w_max^2 <= |DKD|_1 |(DMD)^-1|_1``, the 1-norm bounding the 2-norm of a symmetric matrix).  Each
+    frequency comes from the way with the smaller bound (halved for the square root).  On the shipped
+    links that bound is at most 1e-5 (1.2e-4 on an 8-mode link), far inside the check's
+    ``rtol = 1e-3``, and a run on a compiled model does not import scipy.linalg for that yes/no
+    comparison (tests/test_startup.py holds the frequencies to their bounds against 40-digit arithmetic).
     """
     K, M = _beam_fe_pencil(L, rho, EI, tip_mass, tip_inertia, n_elements, None)
     d = 1.0 / np.sqrt(np.diag(M))
     K, M = d[:, None] * K * d, d[:, None] * M * d
-    m = np.linalg.eigvalsh(M)
-    kappa = m[-1] / m[0]
-    C = np.linalg.cholesky(M)
-    S = np.linalg.solve(C, np.linalg.solve(C, K).T)  # C^-1 (C^-1 K)^T = C^-1 K C^-T, K being symmetric
-    lam = np.linalg.eigvalsh(0.5 * (S + S.T))  # w^2, ascending
-    R = np.linalg.cholesky(K)  # the clamped beam's stiffness is positive definite
-    T = np.linalg.solve(R, np.linalg.solve(R, M).T)  # R^-1 M R^-T
-    mu = np.linalg.eigvalsh(0.5 * (T + T.T))[::-1]  # 1 / w^2, descending
+    inv_m = np.abs(np.linalg.inv(M)).sum(axis=0).max()  # |(DMD)^-1|_1
+    kappa = np.abs(M).sum(axis=0).max() * inv_m
+    lam_max = np.abs(K).sum(axis=0).max() * inv_m
     unit = 3.0 * K.shape[0] * np.finfo(float).eps
-    w2 = lam[:count]
-    direct = unit * np.sqrt(kappa) * lam[-1] / w2
-    inverse = unit * np.sqrt(kappa * lam[-1] / lam[0]) * w2 / lam[0]
-    best = np.where(direct <= inverse, w2, 1.0 / mu[:count])
-    return np.sqrt(best), 0.5 * np.minimum(direct, inverse)
+    R = np.linalg.cholesky(K)  # the clamped beam's stiffness is positive definite
+    T = np.linalg.solve(R, np.linalg.solve(R, M).T)  # R^-1 (R^-1 M)^T = R^-1 M R^-T, M being symmetric
+    w2 = 1.0 / np.linalg.eigvalsh(0.5 * (T + T.T))[::-1][:count]  # from mu = 1 / w^2, descending
+    bound = unit * np.sqrt(kappa * lam_max / w2[0]) * w2 / w2[0]
+    if np.any(bound > FE_CHECK_SECOND_WAY):
+        C = np.linalg.cholesky(M)
+        S = np.linalg.solve(C, np.linalg.solve(C, K).T)  # C^-1 K C^-T
+        lam = np.linalg.eigvalsh(0.5 * (S + S.T))[:count]  # w^2, ascending
+        direct = unit * np.sqrt(kappa) * lam_max / lam
+        w2 = np.where(direct < bound, lam, w2)
+        bound = np.minimum(direct, bound)
+    return np.sqrt(w2), 0.5 * bound
 
 
 def _beam_fe_pencil(
