@@ -214,6 +214,7 @@ def _clamped_links():
     return out
 
 
+@pytest.mark.slow  # the first user of _shipped_arms: it loads every shipped scenario (their modes, their checks)
 def test_brent_root_is_scipys_brentq_bit_for_bit():
     """The same doubles as ``scipy.optimize.brentq`` (same steps, same arithmetic order): on every
     sign change the clamped-mass scan finds for the shipped links, on the slewing family's equation
@@ -292,6 +293,7 @@ def test_clamped_fe_check_within_its_bound_of_the_exact_pencil():
         assert np.all(bound < 1e-4), (name, bound)  # the bound is a useful one
 
 
+@pytest.mark.slow  # scipy's and numpy's FE frequencies of every shipped link at 80 to 192 dofs
 def test_clamped_fe_check_verdict_does_not_depend_on_the_solver():
     """On every shipped clamped link at the check's discretization: the analytic roots pass the check
     (rtol = 1e-3) with the numpy frequencies' disagreement plus their bound, so they pass it with the
