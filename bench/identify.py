@@ -26,9 +26,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import flexlink  # noqa: E402
-from flexlink.runtime.app.identify import identify  # noqa: E402
+from flexlink.runtime.app.scenario import parse_scenario  # noqa: E402
+from flexlink.runtime.identify.api import identify as _identify  # noqa: E402
 from flexlink.runtime.app.scenario import load_scenario, parse_arm  # noqa: E402
 from flexlink.runtime.app.sweep import apply_override  # noqa: E402
+
+
+def identify(raw, *args, **kw):
+    """``flexlink.identify`` on a raw scenario dict."""
+    return _identify(parse_scenario(raw), *args, **kw)
 
 # arm.hub_inertia (1.2e-4 kg m^2, 0.02% of the shoulder's inertia) was the fifth parameter of the first
 # run: the data cannot see it and it ran to 0; link 2's tip inertia (0.01 kg m^2) is seen by the elbow

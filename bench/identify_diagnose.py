@@ -33,11 +33,18 @@ sys.path.insert(0, str(ROOT / "bench"))
 sys.path.insert(0, str(ROOT / "tests"))
 
 import flexlink  # noqa: E402
-from flexlink.runtime.app.identify import _builder, identify, parse_fit  # noqa: E402
+from flexlink.runtime.app.scenario import parse_scenario  # noqa: E402
+from flexlink.runtime.identify.api import arm_builder, parse_fit  # noqa: E402
+from flexlink.runtime.identify.api import identify as _identify  # noqa: E402
 from flexlink.runtime.app.scenario import parse_arm  # noqa: E402
 from flexlink.runtime.identify.experiment import experiment  # noqa: E402
 from flexlink.runtime.identify.intervals import _profile_point  # noqa: E402
 from flexlink.runtime.identify.problem import OutputErrorProblem, phi_bounds  # noqa: E402
+
+
+def identify(raw, *args, **kw):
+    """``flexlink.identify`` on a raw scenario dict."""
+    return _identify(parse_scenario(raw), *args, **kw)
 
 
 def coverage(s0, n, T, given, profile):
@@ -87,9 +94,9 @@ def record(fs, seed=1):
 
 
 def _problem(raw, data, paths, noise, step):
-    params = parse_fit(paths, raw)
     arm = parse_arm(raw["arm"])
-    prob = OutputErrorProblem(_builder(raw, params), params, [experiment(data, arm, np.zeros(2 * arm.nq), "d")], step, "c")
+    params = parse_fit(paths, arm)
+    prob = OutputErrorProblem(arm_builder(arm, params), params, [experiment(data, arm, np.zeros(2 * arm.nq), "d")], step, "c")
     prob.sd = dict(noise)
     return prob, params
 

@@ -61,7 +61,7 @@ _API = {
     "LinearModel": ("flexlink.runtime.model.linearize", "LinearModel"),
     "state_names": ("flexlink.runtime.model.linearize", "state_names"),
     "sweep": ("flexlink.runtime.app.sweep", "sweep"),
-    "identify": ("flexlink.runtime.app.identify", "identify"),
+    "identify": ("flexlink.runtime.identify.api", "identify"),
 }
 
 # the same names, written out (sorted): a type checker and ``from flexlink import *`` read the literal list
@@ -99,11 +99,11 @@ __all__ = [
 if TYPE_CHECKING:  # what a type checker sees for each lazily imported name (never run)
     from flexlink.runtime import casadi_functions, compiled_model, load_model
     from flexlink.runtime.app.api import simulate
-    from flexlink.runtime.app.identify import identify
     from flexlink.runtime.app.run import Run, run_scenario
     from flexlink.runtime.app.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
     from flexlink.runtime.app.sweep import sweep
     from flexlink.runtime.backends.select import BackendUnavailable
+    from flexlink.runtime.identify.api import identify
     from flexlink.runtime.model.analysis import frequencies, transmission_zeros
     from flexlink.runtime.model.arm import Arm, Link
     from flexlink.runtime.model.linearize import LinearModel, linearize, state_names

@@ -22,7 +22,8 @@ LAYER = {
     "control": 3,  # IMC / RLC, output redefinition, the exported controller
     "verify": 3,  # independent oracles (FE, numpy twins): they must not reuse what they check
     # identification: the model, the CasADi backend, the build cache; nothing of the controllers or the
-    # FE oracles (the CLI, the CSV reader and the scenario paths that name its parameters are app's)
+    # FE oracles; it takes a parsed scenario (reading the scenario file, the CLI, writing the outputs and
+    # the plot are app's)
     "identify": 3,
     # motion planning: the problem, its RK4 and Radau transcriptions, warm starts, the rigid baseline and
     # the replay through the plant (sim); parsing [optimize] and writing the outputs are app's

@@ -13,8 +13,8 @@ import pytest
 
 import flexlink
 from flexlink.runtime.app.cli import main
-from flexlink.runtime.app.identify import identify
 from flexlink.runtime.app.scenario import parse_scenario
+from flexlink.runtime.identify.api import identify as _identify
 from flexlink.runtime.identify.fit import IDENTIFIABILITY_THRESHOLD
 from flexlink.runtime.identify.sensitivity import SensitivityModel, fine_grid
 from flexlink.runtime.model.parameters import parameter_vector
@@ -39,6 +39,11 @@ def _clean(raw=RAW, T=1.0):
     res = flexlink.simulate(arm, {"type": "table", "t": t, "tau": tau[:, None]}, t[-1], dt=raw["simulation"]["dt"],
                             output_dt=1 / FS, backend="numeric")
     return {"t": t, "tau_1": tau, "theta_1": res.q[:, 0], "tip_w_1": (res.q @ arm.tip_matrix().T)[:, 0]}
+
+
+def identify(raw, *args, **kw):
+    """``flexlink.identify`` on a raw scenario dict (parsed as a scenario file is)."""
+    return _identify(parse_scenario(raw), *args, **kw)
 
 
 def _noisy(clean, seed):
