@@ -9,7 +9,8 @@
 2. Coverage: 40 seeded records of the one-link arm of tests/test_identify.py, three parameters from a
    guess 30% off, noise estimated: how often each true value is inside its 95% interval.
 
-    PYTHONPATH=. python bench/identify.py [--trials 40] [--skip-naive]
+    PYTHONPATH=. python bench/identify.py [--trials 40] [--skip-naive] [--skip-coverage]
+    PYTHONPATH=. python bench/identify.py --coverage-only [--trials N] [--seed0 S]   # only that section
 """
 from __future__ import annotations
 
@@ -101,7 +102,7 @@ def naive_fit(guess, data):
     return time.perf_counter() - t0, dict(zip(PATHS, np.exp(sol.x))), int(sol.nfev), sol.status
 
 
-def coverage(trials):
+def coverage(trials, seed0=1000):
     sys.path.insert(0, str(ROOT / "tests"))
     import test_identify as T
     clean = T._clean()
@@ -109,7 +110,7 @@ def coverage(trials):
     guess = T._guess({"EI": 1.3, "tip_mass": 0.7, "damping_ratio": 1.3})
     covered = {p: 0 for p in truth}
     converged = 0
-    for seed in range(1000, 1000 + trials):
+    for seed in range(seed0, seed0 + trials):
         res = identify(guess, T._noisy(clean, seed), list(truth), engine="c")
         converged += res.status == "converged"
         for p, v in truth.items():
@@ -120,8 +121,14 @@ def coverage(trials):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--trials", type=int, default=40)
+    ap.add_argument("--seed0", type=int, default=1000)
     ap.add_argument("--skip-naive", action="store_true")
+    ap.add_argument("--skip-coverage", action="store_true")
+    ap.add_argument("--coverage-only", action="store_true", help="only the one-link coverage section")
     args = ap.parse_args()
+    if args.coverage_only:
+        coverage_section(args.trials, args.seed0)
+        return
     from scipy.stats import binom
     lines = ["# flexlink identify: speed and interval coverage", "",
              "Written by `bench/identify.py` (one run; times on the machine that ran it, the two fits in the "
@@ -160,20 +167,45 @@ def main():
                      f"{'yes' if lo < truth[p] < hi else 'NO'} |")
     if res.warnings:
         lines += ["", "Warnings: " + "; ".join(res.warnings)]
-    n = args.trials
-    covered, conv = coverage(n)
-    lines += ["", f"## Coverage: {n} seeded records, one link, three parameters from 30% off", "",
-              "The arm, torque and noise of tests/test_identify.py (1 s at 200 Hz, theta_1 and tip_w_1 with "
-              "about 1% noise, the noise estimated from the residuals); seeds 1000..; first guess EI x 1.3, "
-              "tip_mass x 0.7, damping_ratio x 1.3.", "",
-              f"Converged: {conv} of {n}.", "",
-              "| parameter | true value inside the 95% interval | fraction | P(count <= this) if the coverage were 95% |",
-              "|---|---|---|---|"]
+    md = ROOT / "bench" / "IDENTIFY.md"
+    text = md.read_text() if md.exists() else ""
+    rest = text[text.index("\n## Coverage") + 1:] if "\n## Coverage" in text else ""
+    md.write_text("\n".join(lines) + "\n\n" + rest)
+    print("\n".join(lines))
+    if not args.skip_coverage:
+        coverage_section(args.trials, 1000)
+
+
+def _replace_section(header: str, body: str) -> None:
+    """The ``## `` section of bench/IDENTIFY.md starting with ``header`` replaced (appended if absent)."""
+    md = ROOT / "bench" / "IDENTIFY.md"
+    text = md.read_text()
+    if header in text:
+        a = text.index(header)
+        b = text.find("\n## ", a + 1)
+        text = text[:a] + body + (text[b + 1:] if b >= 0 else "")
+    else:
+        text = text.rstrip("\n") + "\n\n" + body
+    md.write_text(text)
+
+
+def coverage_section(n: int, seed0: int) -> None:
+    from scipy.stats import binom
+
+    covered, conv = coverage(n, seed0)
+    header = f"## Coverage: {n} seeded records (seeds {seed0}..{seed0 + n - 1}), one link"
+    lines = [header + ", three parameters from 30% off", "",
+             "The arm, torque and noise of tests/test_identify.py (1 s at 200 Hz, theta_1 and tip_w_1 with "
+             "about 1% noise, the noise estimated from the residuals); first guess EI x 1.3, "
+             "tip_mass x 0.7, damping_ratio x 1.3.", "",
+             f"Converged: {conv} of {n}.", "",
+             "| parameter | true value inside the 95% interval | fraction | P(count <= this) if the coverage were 95% |",
+             "|---|---|---|---|"]
     for p, k in covered.items():
         lines.append(f"| {p} | {k} of {n} | {k / n:.3f} | {binom.cdf(k, n, 0.95):.3f} |")
     lines += ["", "The target coverage (at least 90% of the trials inside the 95% interval): " + ("met" if all(k >= math.ceil(0.9 * n) for k in covered.values())
-                                              else "NOT met") + " for every parameter.", ""]
-    (ROOT / "bench" / "IDENTIFY.md").write_text("\n".join(lines))
+                                              else "NOT met") + " for every parameter.", "", ""]
+    _replace_section(header, "\n".join(lines))
     print("\n".join(lines))
 
 

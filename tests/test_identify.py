@@ -385,3 +385,26 @@ def test_nyquist_warning_names_the_record_sampled_below_twice_the_fastest_mode()
     assert nyquist_warning(arm, [ok]) is None
     w = nyquist_warning(arm, [ok, slow])
     assert w is not None and "slow.csv" in w and "fast.csv" not in w and "49.16 Hz" in w
+
+
+@pytest.mark.slow
+def test_check_modes_warns_when_one_more_mode_moves_an_estimate(clean):
+    """Records of the two-mode arm fitted with one mode: EI is biased by the missing mode, and the refit
+    with one more mode (the records' own model) moves it far beyond its interval: the warning names it.
+    Fitted with the records' own two modes, the refit with three moves EI by a fraction of its interval
+    (the third mode changes the samples by much less than the noise): no warning."""
+    data = _noisy(clean, 4)
+    one = copy.deepcopy(RAW)
+    one["arm"]["link"][0]["modes"] = 1
+    res = identify(one, data, ["arm.link.1.EI"], noise=NOISE, engine="casadi", continuation=False, check_modes=True)
+    mc = res.mode_check
+    assert mc["modes"] == [2] and mc["status"] == "converged"
+    # the two-mode refit recovers the truth (12.0) within its own interval's reach; the one-mode estimate
+    # sits outside it, so the shift is many times the interval
+    assert abs(mc["estimates"]["arm.link.1.EI"] / 12.0 - 1) < 0.01
+    assert mc["shift"]["arm.link.1.EI"] > 1
+    assert any(w.startswith("mode truncation:") and "arm.link.1.EI" in w for w in res.warnings), res.warnings
+    res2 = identify(RAW, data, ["arm.link.1.EI"], noise=NOISE, engine="casadi", continuation=False)
+    assert not any(w.startswith("mode truncation:") for w in res2.warnings)
+    with pytest.raises(flexlink.ScenarioError, match="--check-modes: not with --fit-initial"):
+        identify(RAW, data, ["arm.link.1.EI"], noise=NOISE, engine="casadi", check_modes=True, fit_initial="q")

@@ -146,6 +146,11 @@ def add_identify_parser(sub):
         choices=("wald", "profile"),
         help="95%% intervals from the Gauss-Newton covariance (wald) or the likelihood ratio (profile)",
     )
+    y.add_argument(
+        "--check-modes",
+        action="store_true",
+        help="refit with one more mode per link; warn when that moves an estimate beyond its interval",
+    )
     y.add_argument("--max-iter", type=int, default=100, help="residual evaluations per stage (default 100)")
     y.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     y.add_argument("--out", required=True)

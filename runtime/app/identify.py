@@ -109,6 +109,7 @@ def cli_identify(args) -> int:
         fit_initial=getattr(args, "fit_initial", None),
         modal=getattr(args, "modal", None),
         modal_order=getattr(args, "modal_order", None),
+        check_modes=getattr(args, "check_modes", False),
         say=say,
     )
     write_identify(args.out, res, [str(d) for d in args.data], [str(v) for v in (args.validate or [])])
@@ -121,6 +122,8 @@ def cli_identify(args) -> int:
         "ci95": res.ci95,
         "residual_rms": res.residual_rms,
     }
+    if res.mode_check:
+        show["mode_check"] = res.mode_check
     if res.modal:
         show["modal"] = {"era": res.modal["era"], "model": res.modal["model"]}
     print(json.dumps(jsonable(show), indent=2))

@@ -44,6 +44,7 @@ __all__ = [
     "parse_fit",
     "parse_noise",
     "read_data",
+    "refit_with_more_modes",
     "summary",
 ]
 
@@ -272,6 +273,74 @@ def arm_builder(arm: Arm, params: Sequence[Parameter]) -> Callable[[Sequence[flo
     return build
 
 
+def _one_more_mode(arm: Arm) -> Arm | None:
+    """``arm`` with one more assumed mode on every flexible link (``None`` when a link's modes are the
+    user's own shapes, which cannot be extended)."""
+    if any(lk.modes and lk.mode_family == "user" for lk in arm.links):
+        return None
+    links = [replace(lk, modes=lk.modes + 1) if lk.modes else lk for lk in arm.links]
+    return Arm(links, gravity=arm.gravity, hub_inertia=arm.hub_inertia, model=arm.model)
+
+
+def _grown_state(x0: np.ndarray, arm: Arm, bigger: Arm) -> np.ndarray:
+    """A state of ``arm`` as one of ``bigger`` (same joints, each link's extra modal coordinates 0)."""
+    out = []
+    for half in (x0[: arm.nq], x0[arm.nq :]):
+        parts, at = [half[: arm.r]], arm.r
+        for m, mb in zip(arm.modes, bigger.modes):
+            parts += [half[at : at + m], np.zeros(mb - m)]
+            at += m
+        out.append(np.concatenate(parts))
+    return np.concatenate(out)
+
+
+def refit_with_more_modes(
+    arm: Arm,
+    params: Sequence[Parameter],
+    res: FitResult,
+    noise: dict[str, float],
+    max_step: float,
+    engine: str,
+    max_iter: int,
+) -> dict | None:
+    """The truncation check: the same fit on ``arm`` with one more mode per flexible link, started at
+    ``res``'s estimates (the same records, noise and step).  Returns ``{"modes": the bigger arm's modes,
+    "estimates": its estimates, "shift": path -> |estimate with one more mode - estimate| over the
+    distance from the estimate to the end of its 95% interval on that side}`` (a shift above 1: the
+    estimate with one more mode lies outside the reported interval) and appends a warning for each such
+    quantity to ``res.warnings``; ``None`` when no mode can be added (user shapes)."""
+    bigger = _one_more_mode(arm)
+    if bigger is None:
+        res.warnings.append("--check-modes: a link's modes are the user's own shapes; no mode can be added")
+        return None
+    start = [replace(p, guess=res.estimates[p.path]) for p in params]
+    exps = [replace(e, x0=_grown_state(e.x0, arm, bigger)) for e in res.experiments]
+    rk = rk4_step(arm_builder(bigger, start)([p.guess for p in start]), None, max_step, lambda m: None)
+    more = fit_records(
+        arm_builder(bigger, start),
+        start,
+        exps,
+        noise,
+        max_step=rk,
+        engine=engine,
+        max_iter=max_iter,
+        continuation=False,
+    )
+    shift = {}
+    for p in params:
+        a, b = res.estimates[p.path], more.estimates[p.path]
+        lo, hi = res.ci95[p.path]
+        reach = (hi - a) if b >= a else (a - lo)
+        shift[p.path] = float(abs(b - a) / reach) if reach > 0 else float("inf")
+        if shift[p.path] > 1:
+            res.warnings.append(
+                f"mode truncation: adding a mode per link ({'-'.join(map(str, bigger.modes))}) moves {p.path} "
+                f"by {shift[p.path]:.3g} x its interval ({a:.6g} -> {b:.6g}): the fit with modes per link "
+                f"{'-'.join(map(str, arm.modes))} is biased by the missing ones; fit with more modes"
+            )
+    return {"modes": list(bigger.modes), "status": more.status, "estimates": more.estimates, "shift": shift}
+
+
 def identify(
     scenario,
     data,
@@ -286,6 +355,7 @@ def identify(
     fit_initial: str | None = None,
     modal=None,
     modal_order: int | None = None,
+    check_modes: bool = False,
     say: Callable[[str], None] = lambda m: None,
 ) -> FitResult:
     """Fit the parameters named by ``fit`` (scenario paths, ``"PATH=LO:HI"`` for bounds) of
@@ -300,7 +370,9 @@ def identify(
     angles, then each link's modal coordinates); ``modal``: free-vibration records (their part after
     the last nonzero torque) for ERA frequencies and damping ratios beside the fitted model's
     (``res.modal``), ``modal_order`` the realisation's order (default: two per flexible mode of the
-    model and two per joint).
+    model and two per joint); ``check_modes``: refit with one more mode per flexible link from the
+    estimates and warn when that moves an estimate beyond its interval (``res.mode_check``; about one
+    more fit; not with ``fit_initial``).
 
     Returns a ``FitResult``: ``estimates``, ``std_errors``, ``ci95``, ``correlation``, ``residual_rms``
     (per column), ``residual_rms_validation``, ``iterations``, ``status``, ``warnings``; ``identified``
@@ -327,6 +399,8 @@ def identify(
     max_step = rk4_step(arm0, initial_q, dt, say)
     if intervals not in INTERVAL_METHODS:
         raise InputError(f"--intervals: must be one of {', '.join(INTERVAL_METHODS)}, got {intervals!r}")
+    if check_modes and fit_initial:
+        raise InputError("--check-modes: not with --fit-initial (the extra modes' initial states are not fitted)")
     eng = choose_engine(engine, say)
     res = fit_records(
         build,
@@ -352,6 +426,10 @@ def identify(
     alias = nyquist_warning(arm_hat, exps)
     if alias:
         res.warnings.append(alias)
+    if check_modes:
+        say("identify: the same fit with one more mode per link (--check-modes)")
+        noise_used = {c: res.noise_sd[c] for c in res.noise_sd if c in noise}
+        res.mode_check = refit_with_more_modes(arm_hat, params, res, noise_used, max_step, eng, max_iter)
     res.validation_experiments = vals
     res.scenario_name = name
     res.engine = eng

@@ -70,6 +70,7 @@ class FitResult:
     interval_method: str = "wald"
     ci95_wald: dict[str, list[float]] | None = None
     modal: dict | None = None  # ERA of free-vibration records beside the fitted model's modes
+    mode_check: dict | None = None  # the fit with one more mode per link (``api.refit_with_more_modes``)
 
     def summary(self) -> dict:
         """The JSON-ready part (no arrays)."""
@@ -93,6 +94,7 @@ class FitResult:
             "interval_method",
             "ci95_wald",
             "modal",
+            "mode_check",
         )
         return {k: getattr(self, k) for k in keys}
 
