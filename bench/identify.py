@@ -169,7 +169,9 @@ def main():
         lines += ["", "Warnings: " + "; ".join(res.warnings)]
     md = ROOT / "bench" / "IDENTIFY.md"
     text = md.read_text() if md.exists() else ""
-    rest = text[text.index("\n## Coverage") + 1:] if "\n## Coverage" in text else ""
+    # the speed section is replaced; every section after it (coverage, diagnosis) is kept
+    at = text.find("\n## ", text.find("## Speed") + 1) if "## Speed" in text else -1
+    rest = text[at + 1:] if at >= 0 else text
     md.write_text("\n".join(lines) + "\n\n" + rest)
     print("\n".join(lines))
     if not args.skip_coverage:

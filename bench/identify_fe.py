@@ -80,13 +80,20 @@ def main() -> None:
     data, fe_wall = fe_record(a.record, a.elements)
     truth = {p: float(raw_arm(2)["arm"]["link"][int(p.split(".")[2]) - 1]["EI"]) for p in PATHS}
     rows = []
-    for m in (int(x) for x in a.modes.split(",")):
+    modes = [int(x) for x in a.modes.split(",")]
+    with open(ROOT / "bench" / "identify_fe_record.csv", "w") as fh:  # the record, for the command line
+        cols = list(data)
+        fh.write(",".join(cols) + "\n")
+        for row in zip(*(data[c] for c in cols)):
+            fh.write(",".join(f"{v:.17g}" for v in row) + "\n")
+    for m in modes:
         guess = raw_arm(m)
         for p, f in zip(PATHS, FACTORS):
             guess["arm"]["link"][int(p.split(".")[2]) - 1]["EI"] = truth[p] * f
         t0 = time.perf_counter()
-        res = identify(parse_scenario(guess), data, PATHS, engine="c")
-        rows.append({"modes": m, "status": res.status, "time_s": time.perf_counter() - t0,
+        # the fit with the fewest modes also runs the truncation check (one more mode per link)
+        res = identify(parse_scenario(guess), data, PATHS, engine="c", check_modes=m == min(modes))
+        rows.append({"modes": m, "status": res.status, "time_s": time.perf_counter() - t0, "mode_check": res.mode_check,
                      "estimates": res.estimates, "ci95": res.ci95, "residual_rms": res.residual_rms,
                      "errors_percent": {p: 100 * (res.estimates[p] / truth[p] - 1) for p in PATHS},
                      "warnings": res.warnings})
@@ -105,7 +112,16 @@ def main() -> None:
         lines.append(f"| {r['modes']} | {r['status']} | {e[PATHS[0]]:.5g} ({r['errors_percent'][PATHS[0]]:+.2f}%) | "
                      f"{e[PATHS[1]]:.5g} ({r['errors_percent'][PATHS[1]]:+.2f}%) | "
                      f"{r['ci95'][PATHS[1]][0]:.5g} .. {r['ci95'][PATHS[1]][1]:.5g} | {r['residual_rms']['tip_w_2']:.3g} |")
-    lines += ["", f"The FE model's EI: {truth[PATHS[0]]:g} N m^2 for both links.", ""]
+    lines += ["", f"The FE model's EI: {truth[PATHS[0]]:g} N m^2 for both links. The intervals are those of a "
+              "noise-free record (the noise level estimated from the residual, which is the model's own error), so "
+              "they are narrow, and the truncation check of the fit with the fewest modes (identify's "
+              "`check_modes`, `--check-modes` on the command line) says:", ""]
+    for r in rows:
+        if r["mode_check"]:
+            lines.append(f"- {r['modes']} modes per link, refit with {r['mode_check']['modes']}: shift over the interval "
+                         + ", ".join(f"{p} {v:.3g}" for p, v in r["mode_check"]["shift"].items()))
+            lines += [f"  - warning: {w}" for w in r["warnings"] if w.startswith("mode truncation")]
+    lines.append("")
     write_section("### Two-link EI from the FE model", "\n".join(lines) + "\n", ROOT / "bench" / "IDENTIFY.md")
 
 
