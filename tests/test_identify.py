@@ -262,6 +262,8 @@ def test_cli_refuses_text_in_a_cell_and_bad_paths(tmp_path, clean, capsys):
         (["--data", str(f), "--fit", "arm.link.1.EI", "--modal", str(f), "--modal-order", "1"],
          "--modal-order: must be a whole number >= 2"),
         (["--data", str(f), "--fit", "arm.link.1.EI", "--modal", str(f)], "d.csv: 0 samples after the last nonzero"),
+        (["--data", str(f), "--fit", "arm.link.1.EI", "--check-modes", "--fit-initial"],
+         "--check-modes: not with --fit-initial"),
     ]
     for extra, needle in cases:
         out = tmp_path / "o"
