@@ -82,6 +82,12 @@ def test_sensitivities_are_the_derivative_of_the_simulated_samples(clean):
     # arm does not amplify it, so ~400 eps ~ 1e-13 relative; 1e-10 leaves a factor 1000 for the orders
     for c, j in (("theta_1", 0), ("tip_w_1", 1)):
         assert np.max(np.abs(Y[:, j] - clean[c])) <= 1e-10 * np.max(np.abs(clean[c]))
+    # the numpy path (joint angles, tip deflections: linear in the state) against CasADi's output map,
+    # which the end-effector columns take: the same products summed in the same order, so equal to rounding
+    Yc, dYc = sm.outputs(X[idx], S[idx], p, P, ["theta_1", "tip_w_1", "ee_x"])
+    for j in range(2):
+        assert np.max(np.abs(Yc[:, j] - Y[:, j])) <= 4 * np.finfo(float).eps * np.max(np.abs(Y[:, j]))
+        assert np.max(np.abs(dYc[:, j] - dY[:, j])) <= 4 * np.finfo(float).eps * np.max(np.abs(dY[:, j]))
     d = 1e-5  # central differences in p along P: truncation ~ d^2 |y'''| ~ 1e-10, rounding eps/d ~ 2e-11 (relative)
     Yp, _ = sm.outputs(sm.simulate(np.zeros(sm.nx), np.zeros((sm.nx, 1)), h, u, p + d * P[:, 0], P)[0][idx],
                        S[idx], p + d * P[:, 0], P, ["theta_1", "tip_w_1"])

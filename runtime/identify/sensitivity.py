@@ -100,6 +100,7 @@ class SensitivityModel:
         dy = ca.jtimes(y, ca.vertcat(x, p), ca.vertcat(S, P))
         self._out = ca.Function("flexid_out", [x, S, p, P], [y, dy])
         self.columns = output_columns(arm)
+        self._mapped: dict[int, object] = {}
         self._c = _compiled_driver(self.name, self.k) if engine == "c" else None
 
     # ------------------------------------------------------------------ simulation
@@ -118,9 +119,17 @@ class SensitivityModel:
         return X, S
 
     def outputs(self, X, S, p, P, columns: Sequence[str]):
-        """``(Y (N, c), dY (N, c, k))`` of the named columns at the states ``X (N, nx)``, ``S (N, nx, k)``."""
+        """``(Y (N, c), dY (N, c, k))`` of the named columns at the states ``X (N, nx)``, ``S (N, nx, k)``.
+
+        The joint angles, their rates and the tip deflections are linear in the state (``tip_w_i`` the
+        sum over link ``i``'s modes of ``phiL_ij lambda_ij``), so they and their derivatives along
+        ``(S, P)`` are formed here in numpy; only the end effector's columns go through CasADi."""
+        if not any(c in ("ee_x", "ee_y") for c in columns):
+            return self._linear_outputs(np.asarray(X), np.asarray(S), np.asarray(p), np.asarray(P), columns)
         N = X.shape[0]
-        f = self._out.map(N)
+        f = self._mapped.get(N)
+        if f is None:  # building the map costs about as much as a call: one per record length
+            f = self._mapped[N] = self._out.map(N)
         # map's inputs are horizontally stacked: column block n of Sm is sample n's (nx, k)
         Sm = np.asarray(S).transpose(1, 0, 2).reshape(self.nx, N * self.k)
         Y, dY = f(X.T, Sm, p, np.tile(np.asarray(P).reshape(self.np, self.k), (1, N)))
@@ -128,6 +137,26 @@ class SensitivityModel:
         dY = np.array(dY).reshape(len(self.columns), N, self.k).transpose(1, 0, 2)
         sel = [self.columns.index(c) for c in columns]
         return Y[:, sel], dY[:, sel, :]
+
+    def _linear_outputs(self, X, S, p, P, columns: Sequence[str]):
+        P = P.reshape(self.np, self.k)
+        Y = np.empty((X.shape[0], len(columns)))
+        dY = np.empty((X.shape[0], len(columns), self.k))
+        for n, c in enumerate(columns):
+            kind, i = c.rsplit("_", 1)
+            i = int(i) - 1
+            if kind in ("theta", "dtheta"):
+                j = i if kind == "theta" else self.nq + i
+                Y[:, n], dY[:, n, :] = X[:, j], S[:, j, :]
+                continue
+            off = self.r + sum(self.modes[:i])  # tip_w: link i's modal coordinates
+            y = np.zeros(X.shape[0])
+            dy = np.zeros((X.shape[0], self.k))
+            for j, a in enumerate(self._phiL[i]):
+                y = y + p[a] * X[:, off + j]
+                dy = dy + X[:, off + j, None] * P[a][None, :] + p[a] * S[:, off + j, :]
+            Y[:, n], dY[:, n, :] = y, dy
+        return Y, dY
 
 
 @cache
