@@ -9,7 +9,10 @@ sampled at 1 kHz, no noise added (the residual is the model's own error, and the
 estimated from it).  The fit starts 30% off (EI_1 x 1.3, EI_2 x 0.7).  Writes the section
 "### Two-link EI from the FE model" of bench/IDENTIFY.md and bench/identify_fe.json.
 
-    PYTHONPATH=. nice -n 10 python bench/identify_fe.py [--record 1.0] [--elements 8] [--modes 2,3]
+    PYTHONPATH=. nice -n 10 python bench/identify_fe.py [--record 1.0] [--elements 8] [--modes 2,3,4] [--reuse]
+
+``--reuse``: fit the record of the last run (bench/identify_fe_record.csv, with its settings from
+bench/identify_fe.json) instead of running the FE model again.
 """
 
 from __future__ import annotations
@@ -27,7 +30,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from _sections import write_section  # noqa: E402
 from flexlink.runtime.app.scenario import load_scenario, parse_scenario  # noqa: E402
 from flexlink.runtime.identify.api import identify  # noqa: E402
 from flexlink.runtime.verify.fe import simulate_fe  # noqa: E402
@@ -35,6 +37,21 @@ from flexlink.runtime.verify.fe import simulate_fe  # noqa: E402
 PATHS = ["arm.link.1.EI", "arm.link.2.EI"]
 FACTORS = [1.3, 0.7]
 FS, DT = 1000.0, 5e-4
+
+
+def write_section(header: str, section: str, path: Path) -> None:
+    """The section of ``path`` from ``header`` to the next ``## `` or ``### `` header replaced by
+    ``section`` (appended when ``header`` is not there yet)."""
+    import re
+
+    text = path.read_text()
+    if header in text:
+        a = text.index(header)
+        m = re.compile(r"^#{2,3} ", re.M).search(text, a + len(header))
+        text = text[:a] + section + (text[m.start():] if m else "")
+    else:
+        text = text.rstrip("\n") + "\n\n" + section
+    path.write_text(text)
 
 
 def raw_arm(modes: int) -> dict:
@@ -75,17 +92,26 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--record", type=float, default=1.0)
     ap.add_argument("--elements", type=int, default=8)
-    ap.add_argument("--modes", default="2,3")
+    ap.add_argument("--modes", default="2,3,4")
+    ap.add_argument("--reuse", action="store_true")
     a = ap.parse_args()
-    data, fe_wall = fe_record(a.record, a.elements)
+    if a.reuse:
+        from flexlink.runtime.identify.api import read_data
+
+        last = json.loads((ROOT / "bench" / "identify_fe.json").read_text())
+        a.record, a.elements, fe_wall = last["record"], last["elements"], last["fe_wall_s"]
+        data = read_data(ROOT / "bench" / "identify_fe_record.csv", parse_scenario(raw_arm(2)).arm)
+    else:
+        data, fe_wall = fe_record(a.record, a.elements)
     truth = {p: float(raw_arm(2)["arm"]["link"][int(p.split(".")[2]) - 1]["EI"]) for p in PATHS}
     rows = []
     modes = [int(x) for x in a.modes.split(",")]
-    with open(ROOT / "bench" / "identify_fe_record.csv", "w") as fh:  # the record, for the command line
-        cols = list(data)
-        fh.write(",".join(cols) + "\n")
-        for row in zip(*(data[c] for c in cols)):
-            fh.write(",".join(f"{v:.17g}" for v in row) + "\n")
+    if not a.reuse:
+        with open(ROOT / "bench" / "identify_fe_record.csv", "w") as fh:  # the record, for the command line
+            cols = list(data)
+            fh.write(",".join(cols) + "\n")
+            for row in zip(*(data[c] for c in cols)):
+                fh.write(",".join(f"{v:.17g}" for v in row) + "\n")
     for m in modes:
         guess = raw_arm(m)
         for p, f in zip(PATHS, FACTORS):
