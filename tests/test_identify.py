@@ -13,8 +13,8 @@ import pytest
 
 import flexlink
 from flexlink.runtime.app.cli import main
-from flexlink.runtime.app.identify import identify
 from flexlink.runtime.app.scenario import parse_scenario
+from flexlink.runtime.identify.api import identify as _identify
 from flexlink.runtime.identify.fit import IDENTIFIABILITY_THRESHOLD
 from flexlink.runtime.identify.sensitivity import SensitivityModel, fine_grid
 from flexlink.runtime.model.parameters import parameter_vector
@@ -39,6 +39,11 @@ def _clean(raw=RAW, T=1.0):
     res = flexlink.simulate(arm, {"type": "table", "t": t, "tau": tau[:, None]}, t[-1], dt=raw["simulation"]["dt"],
                             output_dt=1 / FS, backend="numeric")
     return {"t": t, "tau_1": tau, "theta_1": res.q[:, 0], "tip_w_1": (res.q @ arm.tip_matrix().T)[:, 0]}
+
+
+def identify(raw, *args, **kw):
+    """``flexlink.identify`` on a raw scenario dict (parsed as a scenario file is)."""
+    return _identify(parse_scenario(raw), *args, **kw)
 
 
 def _noisy(clean, seed):
@@ -77,6 +82,12 @@ def test_sensitivities_are_the_derivative_of_the_simulated_samples(clean):
     # arm does not amplify it, so ~400 eps ~ 1e-13 relative; 1e-10 leaves a factor 1000 for the orders
     for c, j in (("theta_1", 0), ("tip_w_1", 1)):
         assert np.max(np.abs(Y[:, j] - clean[c])) <= 1e-10 * np.max(np.abs(clean[c]))
+    # the numpy path (joint angles, tip deflections: linear in the state) against CasADi's output map,
+    # which the end-effector columns take: the same products summed in the same order, so equal to rounding
+    Yc, dYc = sm.outputs(X[idx], S[idx], p, P, ["theta_1", "tip_w_1", "ee_x"])
+    for j in range(2):
+        assert np.max(np.abs(Yc[:, j] - Y[:, j])) <= 4 * np.finfo(float).eps * np.max(np.abs(Y[:, j]))
+        assert np.max(np.abs(dYc[:, j] - dY[:, j])) <= 4 * np.finfo(float).eps * np.max(np.abs(dY[:, j]))
     d = 1e-5  # central differences in p along P: truncation ~ d^2 |y'''| ~ 1e-10, rounding eps/d ~ 2e-11 (relative)
     Yp, _ = sm.outputs(sm.simulate(np.zeros(sm.nx), np.zeros((sm.nx, 1)), h, u, p + d * P[:, 0], P)[0][idx],
                        S[idx], p + d * P[:, 0], P, ["theta_1", "tip_w_1"])
@@ -257,6 +268,8 @@ def test_cli_refuses_text_in_a_cell_and_bad_paths(tmp_path, clean, capsys):
         (["--data", str(f), "--fit", "arm.link.1.EI", "--modal", str(f), "--modal-order", "1"],
          "--modal-order: must be a whole number >= 2"),
         (["--data", str(f), "--fit", "arm.link.1.EI", "--modal", str(f)], "d.csv: 0 samples after the last nonzero"),
+        (["--data", str(f), "--fit", "arm.link.1.EI", "--check-modes", "--fit-initial"],
+         "--check-modes: not with --fit-initial"),
     ]
     for extra, needle in cases:
         out = tmp_path / "o"
@@ -380,3 +393,26 @@ def test_nyquist_warning_names_the_record_sampled_below_twice_the_fastest_mode()
     assert nyquist_warning(arm, [ok]) is None
     w = nyquist_warning(arm, [ok, slow])
     assert w is not None and "slow.csv" in w and "fast.csv" not in w and "49.16 Hz" in w
+
+
+@pytest.mark.slow
+def test_check_modes_warns_when_one_more_mode_moves_an_estimate(clean):
+    """Records of the two-mode arm fitted with one mode: EI is biased by the missing mode, and the refit
+    with one more mode (the records' own model) moves it far beyond its interval: the warning names it.
+    Fitted with the records' own two modes, the refit with three moves EI by a fraction of its interval
+    (the third mode changes the samples by much less than the noise): no warning."""
+    data = _noisy(clean, 4)
+    one = copy.deepcopy(RAW)
+    one["arm"]["link"][0]["modes"] = 1
+    res = identify(one, data, ["arm.link.1.EI"], noise=NOISE, engine="casadi", continuation=False, check_modes=True)
+    mc = res.mode_check
+    assert mc["modes"] == [2] and mc["status"] == "converged"
+    # the two-mode refit recovers the truth (12.0) within its own interval's reach; the one-mode estimate
+    # sits outside it, so the shift is many times the interval
+    assert abs(mc["estimates"]["arm.link.1.EI"] / 12.0 - 1) < 0.01
+    assert mc["shift"]["arm.link.1.EI"] > 1
+    assert any(w.startswith("mode truncation:") and "arm.link.1.EI" in w for w in res.warnings), res.warnings
+    res2 = identify(RAW, data, ["arm.link.1.EI"], noise=NOISE, engine="casadi", continuation=False)
+    assert not any(w.startswith("mode truncation:") for w in res2.warnings)
+    with pytest.raises(flexlink.ScenarioError, match="--check-modes: not with --fit-initial"):
+        identify(RAW, data, ["arm.link.1.EI"], noise=NOISE, engine="casadi", check_modes=True, fit_initial="q")
