@@ -167,3 +167,45 @@ def test_verify_fe_element_flag(tmp_path):
     code = main(["verify-fe", str(ROOT / "scenarios" / "spin_up.toml"), "--out", str(tmp_path / "b"),
                  "--element", "quadratic"])
     assert code == 2 and not (tmp_path / "b").exists()
+
+
+@pytest.mark.slow
+def test_euler_bernoulli_fe_section_has_the_models_frequency():
+    """Why the stiffened model's hub angle drifts from the FE's on ch2 Ex3 (reports/gaps.md section 7):
+    the FE's default section (height 0.03 L) adds rotary inertia, shear and axial compliance, which lower
+    the arm's second mode at the final pose by 3e-3 relative; with those removed (x 0.01, x 100, x 100)
+    the FE frequency is the Euler-Bernoulli model's. The bound 5e-4: the model's own change from 4 to 8
+    modes in that mode is 5e-4 relative (mode truncation), and the FE's from 8 to 16 quadratic elements
+    6e-5; the default section must be farther off than 4 times that bound."""
+    from dataclasses import dataclass
+
+    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.verify.fe import FESection, build_arm
+
+    @dataclass(frozen=True)
+    class EulerBernoulli(FESection):
+        def parameters(self, L, rho, EI):
+            p = super().parameters(L, rho, EI)
+            p["crossSectionInertia"] *= 1e-2
+            p["shearStiffness"] *= 1e2
+            p["axialStiffness"] *= 1e2
+            return p
+
+    sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
+    pose = [0.785, -0.785]
+    arm = sc.arm.with_links(modes=8, geometric_stiffening=True)
+    nm = NumericModel(arm)
+    q = np.zeros(nm.Kq.shape[0])
+    q[:2] = pose
+    w = np.sqrt(np.sort(np.abs(np.linalg.eigvals(np.linalg.solve(nm.mass_matrix(q)[0], nm.Kq)).real)))
+    model = w[w > 1.0][:2]
+
+    def fe(section):
+        mb = build_arm(sc.arm, 8, pose, section=section, element="quadratic").mbs
+        w2 = np.abs(np.array(mb.ComputeODE2Eigenvalues(ignoreAlgebraicEquations=False)[0], float))
+        w = np.sqrt(np.sort(w2))
+        return w[w > 1.0][:2]
+
+    eb, default = fe(EulerBernoulli()), fe(FESection())
+    assert np.all(np.abs(eb / model - 1) < 5e-4), (eb, model)
+    assert abs(default[1] / model[1] - 1) > 4 * 5e-4, (default, model)

@@ -325,13 +325,17 @@ def simulate_fe(
     spectral_radius: float = 0.9,
     record_nodes: bool = False,
     element: str = "linear",
+    modified_newton: bool = True,
+    newton_tolerance: float = 1e-6,
 ) -> dict[str, np.ndarray]:
     """Generalized-alpha run; returns relative joint angles, tip positions, end-effector position and
     velocity and the tip deflections (distance of each tip from its link's base tangent), at ``t_out``;
     ``base_angle`` and ``tip_angle`` (N, r) are the absolute angles of each link's cross-section at its
     base and at its tip (rad), from which other joint-angle conventions can be built; with
     ``record_nodes`` also ``nodes``, every node's position ``(N, r, nodes per link, 2)``. ``element``: the
-    element kind (``ELEMENTS``, see ``build_arm``)."""
+    element kind (``ELEMENTS``, see ``build_arm``). ``modified_newton`` (the Jacobian kept over a step's
+    iterations) and ``newton_tolerance`` (relative) set the solver's Newton iteration: a section much
+    stiffer axially or in shear than the default needs the full Newton."""
     exu = require_exudyn()
     model = build_arm(arm, elements, q0, torque, section, record_nodes=record_nodes, element=element)
     s = _settings(exu)
@@ -339,9 +343,9 @@ def simulate_fe(
     s.timeIntegration.numberOfSteps = steps
     s.timeIntegration.endTime = steps * dt
     s.timeIntegration.generalizedAlpha.spectralRadius = spectral_radius
-    s.timeIntegration.newton.useModifiedNewton = True
+    s.timeIntegration.newton.useModifiedNewton = modified_newton
     s.timeIntegration.verboseMode = 0
-    s.timeIntegration.newton.relativeTolerance = 1e-6
+    s.timeIntegration.newton.relativeTolerance = newton_tolerance
     s.solution.sensors.writePeriod = dt
     s.linearSolver.solverType = exu.LinearSolverType.EigenSparse
     start = time.perf_counter()
