@@ -5,7 +5,7 @@ scenario files' `reference` tables or are quoted, with their place in the thesis
 carries them."""
 import sys
 import warnings
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,14 @@ TOLERANCES: list = [
     Tolerance(0.05, "A difference of two FE runs: Newton's stopping error, summed over the run's steps.", column=c)
     for c in ("change theta (rad)", "change ee (m)")
 ]
+# the hub-offset rows run the FE at Newton tolerance 1e-4 (section 7's rows (a)): a step's correction is at
+# most 3 rad/s x 5e-5 s = 1.5e-4 rad, its stopping error 1e-4 of that; summed as a random walk over the 10000
+# steps, 100 x 1.5e-8 = 1.5e-6 rad, 0.015 of the smallest such number printed (1.0e-4 rad); twice that, 0.03
+TOLERANCES += [
+    Tolerance(0.03, "FE runs at Newton tolerance 1e-4: its stopping error, summed over the run's steps.",
+              line_contains=c)
+    for c in ("| (a) ", "from the Euler-Bernoulli FE")
+]
 
 from flexlink.runtime.app.run import run_scenario  # noqa: E402
 from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
@@ -38,7 +46,7 @@ from flexlink.runtime.model.arm import Arm  # noqa: E402
 from flexlink.runtime.model.numeric import NumericModel, rigid_end_effector  # noqa: E402
 from flexlink.runtime.sim.simulate import (deviation_index, open_loop_input, rigid_inverse_dynamics_torque,  # noqa: E402
                                   run_open_loop)
-from flexlink.runtime.verify.fe import simulate_fe  # noqa: E402
+from flexlink.runtime.verify.fe import FESection, build_arm, simulate_fe  # noqa: E402
 from flexlink.runtime.verify.verify_fe import memo_torque  # noqa: E402
 
 # ch2 Ex3's FE: 16 two-node elements per link at 0.2 ms, the resolution reports/fe.md converges to
@@ -749,6 +757,190 @@ def fe_and_model():
         out += rows
     for name in MODEL_ARMS:
         out += model_verdict(name, errs[name], runs[name])
+    out += hub_offset(scs, runs, ts)
+    return out
+
+
+# ============================================================= item 7: the hub offset
+# Each hypothesis for the ~5e-4 rad hub (shoulder) difference between the stiffened 4-mode model and the
+# converged FE (ch2 Ex3): one change, run on the FE's reference mesh and step unless it is the step. The
+# FE's beam physics the model lacks are removed by factors of 100 (rotary inertia x 0.01, shear and axial
+# stiffness x 100): x 1000 moves the answers by 1e-5 rad more but makes the Newton iteration cut its step
+# ten times as often (40 s a run instead of 4 s). A section 100 times stiffer does not meet the default
+# relative Newton tolerance 1e-6 (the residual's floor rises with EA / EI), so those rows use 1e-4, and the
+# control row shows what the looser tolerance alone does.
+HUB_FACTOR, HUB_NEWTON = 100.0, 1e-4
+HUB_ELEMENTS, HUB_DT = CONV_ELEMENTS["quadratic"][-1], CONV_DT / 2
+HUB_MODES = 4
+
+
+@dataclass(frozen=True)
+class ScaledSection(FESection):
+    """The default section with its rotary inertia, shear and axial stiffness scaled."""
+
+    rotary: float = 1.0
+    shear: float = 1.0
+    axial: float = 1.0
+
+    def parameters(self, L, rho, EI):
+        p = super().parameters(L, rho, EI)
+        p["crossSectionInertia"] *= self.rotary
+        p["shearStiffness"] *= self.shear
+        p["axialStiffness"] *= self.axial
+        return p
+
+
+def fe_second_frequency(arm, q, section):
+    """The FE arm's second nonzero free frequency (Hz) at the pose ``q`` (its linearization)."""
+    mb = build_arm(arm, HUB_ELEMENTS, q, section=section, element="quadratic").mbs
+    w = np.sqrt(np.sort(np.abs(np.array(mb.ComputeODE2Eigenvalues(ignoreAlgebraicEquations=False)[0], float))))
+    return float(w[w > 1.0][1] / (2 * np.pi))   # above 1 rad/s: the two rigid (joint) modes are ~0
+
+
+def model_second_frequency(arm, q):
+    nm = NumericModel(arm)
+    qq = np.zeros(nm.Kq.shape[0])
+    qq[:arm.r] = q
+    w2 = np.linalg.eigvals(np.linalg.solve(nm.mass_matrix(qq)[0], nm.Kq)).real
+    w = np.sqrt(np.sort(np.abs(w2)))
+    return float(w[w > 1.0][1] / (2 * np.pi))
+
+
+def hub_offset(scs, runs, ts):
+    sc = scs["ch2_ex3"]
+    tau, br = open_loop_input(sc.input, sc.arm)
+    T, t = sc.simulation.t_final, ts["ch2_ex3"]
+    ref = runs["ch2_ex3"]["quadratic", HUB_ELEMENTS, HUB_DT]
+    end = ref["theta"][-1]
+    model_arm = sc.arm.with_links(modes=HUB_MODES, geometric_stiffening=True)
+
+    def model(arm, dt=MODEL_DT):
+        r = run_open_loop(NumericModel(arm), tau, T, method="rk4", dt=dt, output_dt=CONV_OUT, breakpoints=br)
+        return np.stack([np.interp(t, r.t, r.q[:, i]) for i in range(arm.r)], axis=1)
+
+    def fe(arm=sc.arm, dt=HUB_DT, **kw):
+        return simulate_fe(arm, memo_torque(tau, dt, T), T, dt, HUB_ELEMENTS, t, element="quadratic", **kw)
+
+    base_m = model(model_arm)
+    f2_m = model_second_frequency(model_arm, end)
+    sec0 = FESection()
+    f2_fe = fe_second_frequency(sc.arm, end, sec0)
+    rows = []
+
+    def row(group, label, th_m, th_f, f2f="", f2m=""):
+        e = np.abs(th_m - th_f).max(axis=0)
+        rows.append((group, label, e))
+        f = f"{f2f:.2f} / {f2m:.2f}" if f2f != "" else ""
+        return f"| {group} | {label} | {e[0]:.2e} | {e[1]:.2e} | {f} |"
+
+    out = ["### The hub offset: each hypothesis", "",
+           f"ch2_ex3, the model with {HUB_MODES} modes per link, stiffened (RK4, {MODEL_DT * 1e3:.1f} ms) against "
+           f"the FE reference above ({HUB_ELEMENTS} quadratic elements per link, {HUB_DT * 1e3:.2f} ms); each row "
+           "changes one thing in the FE, the model or both, and gives the largest joint-angle differences over the "
+           "run and the arm's second free frequency at the final pose, FE / model (the frequency of the "
+           "difference: its spectrum peaks there). The FE's section is a solid one of height "
+           f"{sec0.slenderness} L (Poisson {sec0.poisson}): a Simo-Reissner beam with the cross-section's rotary "
+           "inertia, shear flexibility and axial stretch; the model's links are Euler-Bernoulli and inextensible. "
+           f"Rows (a) scale those by {1 / HUB_FACTOR:g} (inertia) and {HUB_FACTOR:g} (stiffnesses) at Newton "
+           f"tolerance {HUB_NEWTON:g}.", "",
+           "| hypothesis | change | shoulder theta_1 (rad) | elbow theta_2 (rad) | 2nd frequency at the end, FE / model (Hz) |",
+           "|---|---|---|---|---|"]
+    say("hub offset: FE variants")
+    out.append(row("-", "none (the table above's 4-mode stiffened row)", base_m, ref["theta"], f2_fe, f2_m))
+    out.append(row("(a) control", f"FE Newton tolerance {HUB_NEWTON:g} alone", base_m,
+                   fe(newton_tolerance=HUB_NEWTON)["theta"]))
+    variants = [("rotary inertia x 0.01", ScaledSection(rotary=1 / HUB_FACTOR)),
+                ("shear stiffness x 100", ScaledSection(shear=HUB_FACTOR)),
+                ("axial stiffness x 100", ScaledSection(axial=HUB_FACTOR)),
+                ("all three (an Euler-Bernoulli, inextensible FE beam)",
+                 ScaledSection(rotary=1 / HUB_FACTOR, shear=HUB_FACTOR, axial=HUB_FACTOR))]
+    for lab, sec in variants:
+        say(f"hub offset: {lab}")
+        out.append(row("(a) beam physics", f"FE {lab}", base_m,
+                       fe(section=sec, newton_tolerance=HUB_NEWTON)["theta"], fe_second_frequency(sc.arm, end, sec), f2_m))
+    eb = variants[-1][1]
+    # (b) the hub: both sides carry the same rigid hub inertia on the joint, the torque on it (in the FE the
+    # hub is the beam's first node: no offset, no separate body); its influence: the hub inertia x 10 in both
+    big_hub = replace(sc.arm, hub_inertia=10 * sc.arm.hub_inertia)
+    say("hub offset: hub inertia x 10")
+    out.append(row("(b) the hub", f"hub inertia x 10 ({10 * sc.arm.hub_inertia:g} kg m^2) in both",
+                   model(big_hub.with_links(modes=HUB_MODES, geometric_stiffening=True)), fe(arm=big_hub)["theta"]))
+    # (c) the reading: the FE's hub node rotation is its cross-section's; the model's theta is the beam's
+    # tangent. The FE's centreline tangent at the first node, from the first quadratic element's nodes
+    say("hub offset: the FE's tangent")
+    fn = fe(record_nodes=True)
+    p = fn["nodes"][:, 0]
+    d = -3 * p[:, 0] + 4 * p[:, 1] - p[:, 2]
+    tangent = np.arctan2(d[:, 1], d[:, 0])
+    th_tan = np.c_[tangent, fn["theta"][:, 1:]]
+    gap_read = float(np.abs(tangent - fn["base_angle"][:, 0]).max())
+    out.append(row("(c) the reading", "FE shoulder as the centreline's tangent at the hub (not the node's rotation)",
+                   base_m, th_tan))
+    # (d) the integrator
+    say("hub offset: the FE integrator")
+    out.append(row("(d) the integrator", "FE spectral radius 1.0 (no numerical damping; 0.9 above)", base_m,
+                   fe(spectral_radius=1.0)["theta"]))
+    out.append(row("(d) the integrator", f"FE step halved again ({HUB_DT / 2 * 1e3:.3f} ms)", base_m,
+                   fe(dt=HUB_DT / 2)["theta"]))
+    # (e) gravity, initial deflection
+    q0 = sc.simulation.initial_q
+    straight = q0 is None or not np.any(np.asarray(q0, float)[sc.arm.r:])
+    out.append(f"| (e) gravity, initial deflection | none to remove: gravity {sc.arm.gravity:g} m/s^2, both start "
+               f"{'straight at rest' if straight else 'deflected'} | | | |")
+    # (f) the model's modes and step
+    say("hub offset: the model's modes")
+    m5 = sc.arm.with_links(modes=HUB_MODES + 1, geometric_stiffening=True)
+    # 5 modes: the arm's highest frequency is 1.9e4 rad/s at rest (more in motion, stiffened); at 1e-4 s RK4
+    # leaves its stable range and the run fails, at 5e-5 s (0.9 x 1.9e4) it does not. 6 modes (2.9e4 rad/s,
+    # the clamped-mass mass matrix's condition number past 1e11) leaves the model's range at 5e-5 s too
+    out.append(row("(f) the model", f"{HUB_MODES + 1} modes per link (RK4 0.05 ms)", model(m5, dt=MODEL_DT / 4),
+                   ref["theta"], f2_fe, model_second_frequency(m5, end)))
+    out.append(row("(f) the model", f"{HUB_MODES} modes, RK4 at 0.1 ms", model(model_arm, dt=MODEL_DT / 2), ref["theta"]))
+    # the decisive row on the three-link arm too
+    say("hub offset: three_link Euler-Bernoulli FE")
+    s3 = scs["three_link"]
+    tau3, br3 = open_loop_input(s3.input, s3.arm)
+    a3 = s3.arm.with_links(modes=HUB_MODES, geometric_stiffening=True)
+    r3 = run_open_loop(NumericModel(a3), tau3, T, method="rk4", dt=MODEL_DT, output_dt=CONV_OUT, breakpoints=br3)
+    m3 = np.stack([np.interp(ts["three_link"], r3.t, r3.q[:, i]) for i in range(a3.r)], axis=1)
+    ref3 = runs["three_link"]["quadratic", HUB_ELEMENTS, HUB_DT]["theta"]
+    eb3 = simulate_fe(s3.arm, memo_torque(tau3, HUB_DT, T), T, HUB_DT, HUB_ELEMENTS, ts["three_link"],
+                      element="quadratic", section=eb, newton_tolerance=HUB_NEWTON)["theta"]
+    e3 = [float(np.abs(m3[:, 0] - x[:, 0]).max()) for x in (ref3, eb3)]
+    r3s = runs["three_link"]
+    floor3 = max(float(np.abs(r3s["quadratic", HUB_ELEMENTS, CONV_DT]["theta"]
+                              - r3s["quadratic", CONV_ELEMENTS["quadratic"][-2], CONV_DT]["theta"]).max()),
+                 float(np.abs(r3s["quadratic", HUB_ELEMENTS, CONV_DT]["theta"] - ref3).max()))
+    # the verdict from the numbers
+    base_e = rows[0][2][0]
+    fin, half = runs["ch2_ex3"]["quadratic", HUB_ELEMENTS, CONV_DT], ref
+    prev = runs["ch2_ex3"]["quadratic", CONV_ELEMENTS["quadratic"][-2], CONV_DT]
+    floor_th = max(float(np.abs(fin["theta"] - prev["theta"]).max()), float(np.abs(half["theta"] - fin["theta"]).max()))
+    by = {lab: e[0] for _, lab, e in rows}
+    eb_e = by[f"FE {variants[-1][0]}"]
+    singles = [(lab, by[f"FE {lab}"]) for lab, _ in variants[:3]]
+    others = [(g, lab, e[0]) for g, lab, e in rows[1:] if not g.startswith("(a) beam")]
+    closed = eb_e < floor_th
+    out += ["", f"On the three-link arm, the same 4-mode stiffened model's shoulder: {e3[0]:.2e} rad from the FE "
+            f"reference, {e3[1]:.2e} from the Euler-Bernoulli FE (all three changes).", "",
+            "Verdict on the hub offset: **" + ("explained" if closed else "open") + ".** "
+            f"The offset ({base_e:.1e} rad) is not a steady offset but the drift in phase of the arm's second "
+            f"mode, {f2_fe:.2f} Hz in the FE and {f2_m:.2f} "
+            "Hz in the model at the final pose: the FE's beam is softer in that mode by its cross-section's rotary "
+            "inertia, shear flexibility and axial stretch, which the model does not have. Each alone brings the "
+            "shoulder to " + ", ".join(f"{e:.1e}" for _, e in singles) + " rad (" + ", ".join(lab for lab, _ in singles)
+            + f"); all three together to {eb_e:.1e} rad"
+            + (f", below the FE's own uncertainty ({floor_th:.1e} rad)" if closed else
+               f", not below the FE's own uncertainty ({floor_th:.1e} rad)")
+            + f", and the FE's second frequency to that of the model. On the three-link arm the same change takes "
+            f"the shoulder from {e3[0]:.1e} to {e3[1]:.1e} rad ("
+            + ("below" if e3[1] < floor3 else "near, not below,")
+            + f" that FE's uncertainty {floor3:.1e} rad). The other hypotheses leave it between "
+            f"{min(e for *_, e in others):.1e} and {max(e for *_, e in others):.1e} rad: "
+            + "; ".join(f"{lab.split(' (')[0]} {e:.1e}" for _, lab, e in others)
+            + f" rad (the FE's node rotation and its centreline tangent at the hub differ by {gap_read:.1e} rad at "
+            "most, the shear angle). The model is the Euler-Bernoulli, inextensible beam it is meant to be; the "
+            "difference is the thin beam's physics beyond that, of the order (h / L)^2 in the frequencies.", ""]
     return out
 
 
