@@ -1,7 +1,7 @@
 """The layers of runtime/ import one way, and nothing imports in a circle.
 
-Layers, bottom to top: model < {schema, backends} < sim < {control, verify, identify, plan, studies} < app
-< envs. `codegen/` (the symbolic
+Layers, bottom to top: model < {schema, backends} < sim < {control, verify, identify, plan, studies} < view
+< app < envs. `codegen/` (the symbolic
 derivation) never imports `runtime/`. `control` and `verify` stand side by side and do not import each
 other: the verification layer holds independent oracles (the FE model, the numpy twin of the closed
 loop), which must not reuse the code they check. The package facade `runtime/__init__.py` and
@@ -30,8 +30,12 @@ LAYER = {
     # grids and Monte Carlo: dotted paths on plain dicts, the cases, their execution on Dask, the result
     # table; app passes the functions that check and run one case
     "studies": 3,
-    "app": 4,  # parsing, the commands, writing outputs and plots
-    "envs": 5,  # Gymnasium environments, built from a scenario file validated as every command does
+    # what a person looks at: the figures (PNG), geometry.json, the HTML viewer and the GIF, drawn from
+    # arrays, a run's files and the model's geometry; nothing here parses or runs a scenario, so the
+    # floors that write a run's directory call down into it
+    "view": 4,
+    "app": 5,  # parsing, the commands, writing outputs
+    "envs": 6,  # Gymnasium environments, built from a scenario file validated as every command does
 }
 
 

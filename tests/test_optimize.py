@@ -199,7 +199,7 @@ def test_plan_geometry_for_the_viewer(effort_run, tmp_path):
     effector of the replay), the rigid quintic's arm beside it, and the plots; `flexlink view` draws it."""
     import json
 
-    from flexlink.runtime.app.view import load_run, write_view
+    from flexlink.runtime.view.viewer import load_run, write_view
     out, _ = effort_run
     geo = json.loads((out / "geometry.json").read_text())
     C = np.asarray(geo["centreline"])

@@ -99,7 +99,7 @@ def test_run_study_on_an_in_process_cluster():
 @pytest.mark.slow  # matplotlib: 3-6 s on this machine
 def test_monte_carlo_plots_compare_the_varied_paths_values(tmp_path):
     pytest.importorskip("matplotlib")
-    from flexlink.runtime.app.sweep import plot_monte_carlo
+    from flexlink.runtime.view.plots import plot_monte_carlo
 
     rng = np.random.default_rng(0)
     rows = []

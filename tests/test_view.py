@@ -146,7 +146,7 @@ def test_simulate_writes_geometry_json(run_dir):
 
 def test_long_runs_are_strided_in_the_file(tmp_path):
     """More samples than ``max_samples``: evenly strided, first and last kept, ``rows`` naming them."""
-    from flexlink.runtime.app.view import write_geometry
+    from flexlink.runtime.view.viewer import write_geometry
     arm = random_arm(np.random.default_rng(5), (1, 1))
     t = np.linspace(0.0, 1.0, 101)
     q = 0.01 * np.sin(np.outer(t, np.arange(1, arm.nq + 1)))

@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from flexlink.runtime.app.cli import main
-from flexlink.runtime.app.view import write_gif
+from flexlink.runtime.view.viewer import write_gif
 
 FIG = ROOT / "docs" / "figures"
 # (command, scenario, its options, figure name, time shown (s), deflection magnification)

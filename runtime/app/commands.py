@@ -103,7 +103,7 @@ def _with_view(write: Callable[[str], object]) -> Callable[[str], None]:
     def both(out_dir):
         from pathlib import Path
 
-        from .view import write_view
+        from ..view.viewer import write_view
 
         write(out_dir)
         write_view(out_dir, Path(out_dir) / "view.html")
@@ -113,7 +113,7 @@ def _with_view(write: Callable[[str], object]) -> Callable[[str], None]:
 
 def cmd_view(args: argparse.Namespace) -> int:
     """``flexlink view RUN_DIR [--out FILE.html] [--gif FILE]``: the run drawn in one HTML page."""
-    from .view import check_file_out, write_gif, write_view
+    from ..view.viewer import check_file_out, write_gif, write_view
 
     if args.gif is not None:
         check_file_out(args.gif, "--gif")  # both targets checked before anything is written
@@ -175,9 +175,9 @@ def cmd_verify_fe(args: argparse.Namespace) -> int:
     from ..model.limits import check_size
     from ..verify.fe import FEUnavailable
     from ..verify.verify_fe import verify
+    from ..view.viewer import fe_geometry
     from .outdir import atomic_output
     from .run import fe_model_runner
-    from .view import fe_geometry
 
     check_out(args)
     if args.elements is not None and args.elements < 1:

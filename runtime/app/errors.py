@@ -18,6 +18,9 @@ import sys
 import traceback
 import warnings
 
+# the two exception types are the model layer's (the floors that raise them sit below this one)
+from ..model.errors import RunError, UsageError
+
 __all__ = [
     "EXIT_FAILED",
     "EXIT_INPUT",
@@ -36,14 +39,6 @@ REPORT_HINT = (
     "this is a bug in flexlink; please report it with the scenario file and the command "
     "(FLEXLINK_DEBUG=1 shows the traceback)"
 )
-
-
-class UsageError(Exception):
-    """A bad command line (exit 2)."""
-
-
-class RunError(Exception):
-    """A run that started and failed (exit 1); the message says why and what to try."""
 
 
 def one_line(text) -> str:

@@ -165,62 +165,6 @@ def replay_scenario(raw_arm: dict, plan: Plan, t_final: float, dt: float, name: 
     return "\n".join(lines)
 
 
-def _plot(path, runs: dict, duration, r, title):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(3, 1, figsize=(10, 10), sharex=True)
-    styles = {"optimised": "-", "rigid quintic": "--"}
-    for label, (res, W) in runs.items():
-        ls = styles.get(label, ":")
-        for i in range(r):
-            ax[0].plot(res.t, res.tau[:, i], ls, label=f"tau_{i + 1} {label}")
-            ax[1].plot(res.t, res.q[:, i], ls, label=f"theta_{i + 1} {label}")
-            ax[2].plot(res.t, 1e3 * (res.q @ W.T)[:, i], ls, label=f"w_{i + 1} {label}")
-    ax[0].set(ylabel="N m", title="joint torques")
-    ax[1].set(ylabel="rad", title="relative joint angles")
-    ax[2].set(ylabel="mm", xlabel="t (s)", title="link tip deflections (base frame)")
-    for a in ax:
-        a.axvline(duration, color="k", lw=0.8, alpha=0.5)
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7, ncol=2)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def _write_plan_geometry(out, arm, run, base, W, name):
-    """``geometry.json`` of the replayed plan (``flexlink view DIR``) at up to 1000 of the RK4 replay's
-    samples, with the rigid quintic's arm beside it (its state linearly interpolated to those times) and
-    the torque / tip-deflection plots."""
-    from .view import frame_indices, write_geometry
-
-    r = arm.r
-    k = frame_indices(run.t.size, 1000)  # the replay's fine samples, evenly strided: a file of a few MB
-    t, q, tau, ee = run.t[k], run.q[k], run.tau[k], run.ee[k]
-    series = [
-        {
-            "title": "joint torques (plan)",
-            "unit": "N m",
-            "names": [f"tau_{i + 1}" for i in range(r)],
-            "values": list(tau[:, :r].T),
-        }
-    ]
-    w, names, compare = [q @ W.T], [f"plan w_{i + 1}" for i in range(r)], None
-    if base is not None:
-        qb = np.column_stack([np.interp(t, base.t, base.q[:, j]) for j in range(base.q.shape[1])])
-        compare = {"rigid quintic": (arm, qb)}
-        w.append(qb @ W.T)
-        names += [f"quintic w_{i + 1}" for i in range(r)]
-    series.append(
-        {"title": "tip deflections", "unit": "m", "names": names, "values": list(np.concatenate(w, axis=1).T)}
-    )
-    write_geometry(out, arm, t, q, ee, compare=compare, series=series, name=name)
-
-
 def _failed_replay_summary(plan: Plan, spec: OptimizeSpec, exc: Exception) -> dict:
     """The summary of a plan whose replay blew up (a failed plan's best iterate may not replay)."""
     return {
@@ -346,13 +290,16 @@ def run_optimize(sc, out_dir, say=None, show_progress=True, baseline=True) -> di
         base = replay_rigid_quintic(cm, spec.initial, spec.final, plan.duration, t_final, s.initial_q, dt)
         _add_baseline(summary, arm, plan, spec, base)
         runs["rigid quintic"] = (base, W)
-    _plot(
+    from ..view.plots import plot_plan
+    from ..view.viewer import write_plan_geometry
+
+    plot_plan(
         out / "plot.png",
         runs,
         plan.duration,
         arm.r,
         f"{sc.name}: {spec.objective}-optimal rest-to-rest plan vs rigid inverse-dynamics quintic",
     )
-    _write_plan_geometry(out, arm, run_rk4, runs.get("rigid quintic", (None,))[0], W, f"{sc.name}: plan")
+    write_plan_geometry(out, arm, run_rk4, runs.get("rigid quintic", (None,))[0], W, f"{sc.name}: plan")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

@@ -47,43 +47,11 @@ def write_run(out_dir, res: SimulationResult, arm, summary: dict, title: str = "
     head = timeseries_header(modes) + [f"tau_{i + 1}" for i in range(r)] + [f"tip_w_{i + 1}" for i in range(r)]
     np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(head), comments="", fmt="%.10g")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if plot:
+    if plot:  # the figure module (and matplotlib) imported only to draw
+        from ..view.plots import plot_run
+
         plot_run(out / "plot.png", res, len(modes), title)
     return out
-
-
-def _figure(rows: int, cols: int, **kw):
-    """``(Figure, axes)`` drawn off screen: matplotlib's ``Figure`` without pyplot (no GUI backend,
-    no global figure registry to close), imported only here, when a figure is asked for."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=kw.pop("figsize"))
-    return fig, fig.subplots(rows, cols, **kw)
-
-
-def plot_run(path, res: SimulationResult, r: int, title: str = ""):
-    fig, ax = _figure(2, 2, figsize=(11, 7.5))
-    for i in range(r):
-        ax[0, 0].plot(res.t, res.q[:, i], label=f"theta_{i + 1}")
-    ax[0, 0].set(xlabel="t (s)", ylabel="relative joint angle (rad)", title="joint angles")
-    ax[0, 0].legend()
-    ax[0, 1].plot(res.ee[:, 0], res.ee[:, 1], label="flexible end-effector")
-    ax[0, 1].plot(res.shadow[:, 0], res.shadow[:, 1], "--", label="rigid shadow")
-    ax[0, 1].set(xlabel="X (m)", ylabel="Y (m)", title="end-effector path")
-    ax[0, 1].axis("equal")
-    ax[0, 1].legend()
-    ax[1, 0].plot(res.t, res.deviation * 1e3)
-    ax[1, 0].set(xlabel="t (s)", ylabel="|D| (mm)", title="deviation from the rigid shadow")
-    for i in range(res.tau.shape[1]):
-        ax[1, 1].plot(res.t, res.tau[:, i], label=f"tau_{i + 1}")
-    ax[1, 1].set(xlabel="t (s)", ylabel="N m", title="joint torques")
-    ax[1, 1].legend()
-    for a in ax.flat:
-        a.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
 
 
 def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "", plot: bool = True) -> Path:
@@ -102,27 +70,10 @@ def write_redefinition_run(out_dir, run, arm, summary: dict, title: str = "", pl
         fmt="%.10g",
         header="t,y_desired,y_redefined,y,error,tau,tau_feedforward",
     )
-    if not plot:
-        return out
-    fig, ax = _figure(3, 1, figsize=(9, 9), sharex=True)
-    ax[0].plot(t, run.y_desired, label="desired y_d")
-    ax[0].plot(t, run.y_redefined, "--", label="redefined y~_d")
-    ax[0].plot(t, run.y, ":", label="actual y")
-    ax[0].set(ylabel="tip displacement (m)", title="tip arc displacement")
-    ax[0].legend()
-    ax[1].plot(t, (run.y - run.y_desired) * 1e3)
-    ax[1].set(ylabel="y - y_d (mm)", title="tracking error")
-    ax[2].plot(t, run.result.tau[:, 0], label="total torque")
-    ax[2].plot(t, run.tau_ff, "--", label="feedforward (inversion)")
-    ax[2].set(xlabel="t (s)", ylabel="N m", title="hub torque")
-    ax[2].legend()
-    for a in ax:
-        a.grid(alpha=0.3)
-        a.axvline(summary.get("trajectory_end", t[-1]), color="k", lw=0.6, alpha=0.5)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(out / "tracking.png", dpi=110)
+    if plot:
+        from ..view.plots import plot_redefinition
+
+        plot_redefinition(out / "tracking.png", run, summary, title)
     return out
 
 
@@ -169,27 +120,10 @@ def write_controller_run(
     )
     if getattr(run, "samples", None) is not None:  # sampled data: what the controller read and returned
         write_samples(out / "samples.csv", run.samples, r)
-    if not plot:
-        return out
-    fig, ax = _figure(2, 2, figsize=(11, 7.5))
-    for i in range(r):
-        ax[0, 0].plot(run.t, run.r_d[:, i], label=f"r_d_{i + 1}")
-        ax[0, 0].plot(run.t, run.r[:, i], "--", label=f"r_{i + 1}")
-        ax[0, 1].plot(run.t, e[:, i], label=f"error_{i + 1}")
-        ax[1, 1].plot(run.t, run.tau[:, i], label=f"tau_{i + 1}")
-    ax[0, 0].set(xlabel="t (s)", ylabel="rad", title="outputs (chord angles) and desired")
-    ax[0, 1].set(xlabel="t (s)", ylabel="rad", title="tracking error r - r_d")
-    ax[1, 1].set(xlabel="t (s)", ylabel="N m", title="joint torques")
-    ax[1, 0].plot(res.ee[:, 0], res.ee[:, 1], label="end effector")
-    ax[1, 0].set(xlabel="X (m)", ylabel="Y (m)", title="end-effector path")
-    ax[1, 0].axis("equal")
-    for a in ax.flat:
-        a.grid(alpha=0.3)
-        a.legend(fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(out / "tracking.png", dpi=110)
+    if plot:
+        from ..view.plots import plot_controller
+
+        plot_controller(out / "tracking.png", res, run, title)
     return out
 
 
@@ -209,6 +143,8 @@ def write_prescribed_run(out_dir, pr: PrescribedResult, arm, summary: dict, titl
         raise FloatingPointError("non-finite values in a prescribed-motion result")
     np.savetxt(out / "timeseries.csv", data, delimiter=",", header=",".join(head), comments="", fmt="%.10g")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if plot:
+    if plot:  # the figure module (and matplotlib) imported only to draw
+        from ..view.plots import plot_run
+
         plot_run(out / "plot.png", res, arm.r, title)
     return out

@@ -40,9 +40,9 @@ class Run:
 
     def write(self, out_dir, plot: bool = True) -> Path:
         """``timeseries.csv``, ``summary.json``, ``plot.png`` (+ ``tracking.*`` for controllers) and
-        ``geometry.json`` (the drawn arm, ``flexlink.runtime.app.view``); ``plot=False`` writes every
+        ``geometry.json`` (the drawn arm, ``flexlink.runtime.view.viewer``); ``plot=False`` writes every
         file but the figures (``plot.png``, ``tracking.png``) and never imports matplotlib."""
-        from .view import desired_end_effector, write_geometry
+        from ..view.viewer import desired_end_effector, write_geometry
 
         out = self._write_tables(out_dir, plot)
         res = self.result

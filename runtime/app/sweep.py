@@ -24,8 +24,6 @@ from copy import deepcopy
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ..model.limits import check_size
 from ..studies import StudyResult, check_chunk_size, flatten_summary, run_study
 from ..studies.paths import apply_override, get_path, parse_perturb, parse_vary
@@ -46,10 +44,6 @@ __all__ = [
 ]
 
 SweepResult = StudyResult  # the name this module has always returned
-
-# bookkeeping fields of a run's summary that are not results (left out of the plots, kept in the table)
-BOOKKEEPING = {"wall_time_s", "steps", "final_time", "trajectory_end", "case"}
-
 
 # --------------------------------------------------------------------------- what a case is, and runs
 
@@ -214,155 +208,6 @@ def sweep(
 # ------------------------------------------------------------------------------------------ outputs
 
 
-def _metrics(frame, varied: Sequence[str]) -> list[str]:
-    ok = frame[frame["status"] == "ok"]
-    out = []
-    for c in frame.columns:
-        if c in varied or c in BOOKKEEPING or c in ("status", "message", "sample"):
-            continue
-        col = ok[c]
-        if col.dtype.kind not in "fi" or col.dtype == bool:
-            continue
-        v = col.to_numpy(dtype=float)
-        if v.size == 0 or not np.all(np.isfinite(v)) or np.ptp(v) == 0:
-            continue
-        out.append(c)
-    return out
-
-
-def _numeric(frame, c) -> bool:
-    return frame[c].dtype.kind in "fi" and frame[c].dtype != bool
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _panels(plt, n: int, height: float = 3.2):
-    """A figure with ``n`` panels, three to a row."""
-    ncol = min(3, n)
-    nrow = math.ceil(n / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, height * nrow), squeeze=False)
-    for ax in list(axes.flat)[n:]:
-        ax.axis("off")
-    return fig, list(axes.flat)[:n]
-
-
-def _save(plt, fig, directory: Path, fname: str, title: str, files: list[str]) -> None:
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(directory / fname, dpi=100)
-    plt.close(fig)
-    files.append(fname)
-
-
-def _key(key) -> tuple:
-    return key if isinstance(key, tuple) else (key,)
-
-
-def _file(prefix: str, path: str) -> str:
-    return f"{prefix}_{path.replace('.', '_')}.png"
-
-
-def plot_grid(directory: Path, frame: Any, varied: Sequence[str]) -> list[str]:
-    """One figure per varied path: every metric against it, one line per point of the other paths."""
-    plt = _pyplot()
-    metrics = _metrics(frame, varied)
-    ok = frame[frame["status"] == "ok"]
-    files: list[str] = []
-    for p in varied:
-        if not metrics:
-            break
-        others = [q for q in varied if q != p]
-        fig, axes = _panels(plt, len(metrics))
-        groups = list(ok.groupby(others)) if others else [((), ok)]
-        for ax, m in zip(axes, metrics):
-            for key, g in groups[:12]:
-                g = g.sort_values(p)
-                lab = ", ".join(
-                    f"{q}={v:.4g}" if isinstance(v, float) else f"{q}={v}" for q, v in zip(others, _key(key))
-                )
-                ax.plot(g[p].astype(str) if not _numeric(ok, p) else g[p], g[m], "o-", ms=3, label=lab or None)
-            ax.set(xlabel=p, ylabel=m)
-            ax.grid(alpha=0.3)
-        if others and len(groups) <= 12:
-            axes[0].legend(fontsize=6)
-        title = f"metrics against {p}" + (f" (one line per {', '.join(others)})" if others else "")
-        _save(plt, fig, directory, _file("vs", p), title, files)
-    return files
-
-
-def _comparison(plt, directory: Path, ok, metrics: list[str], varied: Sequence[str], p: str, values: list):
-    """Each metric at ``p = values[1:]`` against its value at ``p = values[0]`` on the same sampled
-    cases (the same draws and the same point of the other varied paths): ``compare_<p>.png``."""
-    keys = [q for q in varied if q != p] + ["sample"]
-    base = ok[ok[p] == values[0]].set_index(keys)
-    fig, axes = _panels(plt, len(metrics), 3.6)
-    for ax, m in zip(axes, metrics):
-        lo, hi = np.inf, -np.inf
-        for v in values[1:]:
-            other = ok[ok[p] == v].set_index(keys)
-            common = base.index.intersection(other.index)
-            x, y = base.loc[common, m], other.loc[common, m]
-            ax.scatter(x, y, s=6, alpha=0.6, label=f"{p}={v}")
-            lo, hi = min(lo, x.min(), y.min()), max(hi, x.max(), y.max())
-        ax.plot([lo, hi], [lo, hi], "k--", lw=0.8, label="equal")
-        ax.set(xlabel=f"{m} at {p}={values[0]}", ylabel=m)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
-    title = f"{p}: each value against {values[0]} on the same sampled cases (below the dashed line: smaller)"
-    files: list[str] = []
-    _save(plt, fig, directory, _file("compare", p), title, files)
-    return files
-
-
-def plot_monte_carlo(directory: Path, frame: Any, varied: Sequence[str], perturbed: Sequence[str]) -> list[str]:
-    """The distribution of each metric (one histogram per grid point, up to six), each varied path's
-    values compared on common samples (a path of 2 to 6 values), each metric against each sampled
-    value."""
-    plt = _pyplot()
-    metrics = _metrics(frame, list(varied) + list(perturbed))
-    ok = frame[frame["status"] == "ok"]
-    files: list[str] = []
-    groups = list(ok.groupby(list(varied))) if varied else [((), ok)]
-
-    def label(key) -> str:
-        return ", ".join(f"{q}={v}" for q, v in zip(varied, _key(key)))
-
-    if not metrics:
-        return files
-    fig, axes = _panels(plt, len(metrics))
-    for ax, m in zip(axes, metrics):
-        bins = np.linspace(ok[m].min(), ok[m].max(), 31)
-        for key, g in groups[:6]:
-            ax.hist(g[m], bins=bins, alpha=0.55, label=label(key) or None)
-        ax.set(xlabel=m, ylabel="cases")
-        ax.grid(alpha=0.3)
-    if varied:
-        axes[0].legend(fontsize=7)
-    _save(plt, fig, directory, "histograms.png", "Monte Carlo: distribution of each metric", files)
-    for p in varied:
-        values = list(dict.fromkeys(ok[p]))  # in the order of the --vary values
-        if 2 <= len(values) <= 6:
-            files += _comparison(plt, directory, ok, metrics, varied, p, values)
-    for p in perturbed:
-        fig, axes = _panels(plt, len(metrics))
-        for ax, m in zip(axes, metrics):
-            for key, g in groups[:6]:
-                ax.scatter(g[p], g[m], s=5, alpha=0.6, label=label(key) or None)
-            ax.set(xlabel=p, ylabel=m)
-            ax.grid(alpha=0.3)
-        if varied:
-            axes[0].legend(fontsize=7)
-        _save(plt, fig, directory, _file("vs", p), f"metrics against the sampled {p}", files)
-    return files
-
-
 def write_sweep(out: str | Path, res: SweepResult) -> Path:
     """``out/`` with results.csv, results.parquet, summary.json and the plots, written the way every
     command writes its ``--out`` (``outdir.atomic_output``: a temporary sibling renamed into place)."""
@@ -374,6 +219,8 @@ def write_sweep(out: str | Path, res: SweepResult) -> Path:
         frame.to_parquet(tmp / "results.parquet", index=False)
         varied = list(meta["vary"])
         perturbed = list(meta["perturb"])
+        from ..view.plots import plot_grid, plot_monte_carlo
+
         if meta["kind"] == "grid":
             plots = plot_grid(tmp, frame, varied)
         else:

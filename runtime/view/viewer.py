@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from ..model.errors import UsageError
 from ..model.geometry import DEFAULT_POINTS, centrelines, rigid_joints, stations
-from .errors import UsageError
-from .view_page import MAX_FRAMES, frame_indices, render_html
+from .page import MAX_FRAMES, frame_indices, render_html
 
 __all__ = [
     "GEOMETRY",
@@ -36,6 +36,7 @@ __all__ = [
     "render_html",
     "write_geometry",
     "write_gif",
+    "write_plan_geometry",
     "write_view",
 ]
 
@@ -192,6 +193,33 @@ def fe_geometry(sc) -> Callable[[Path, Any, dict], None]:
         )
 
     return write
+
+
+def write_plan_geometry(out: Path, arm: Any, run: Any, base: Any, W: np.ndarray, name: str) -> None:
+    """``geometry.json`` of the replayed plan (``flexlink view DIR``) at up to 1000 of the RK4 replay's
+    samples, with the rigid quintic's arm beside it (its state linearly interpolated to those times) and
+    the torque / tip-deflection plots."""
+    r = arm.r
+    k = frame_indices(run.t.size, 1000)  # the replay's fine samples, evenly strided: a file of a few MB
+    t, q, tau, ee = run.t[k], run.q[k], run.tau[k], run.ee[k]
+    series = [
+        {
+            "title": "joint torques (plan)",
+            "unit": "N m",
+            "names": [f"tau_{i + 1}" for i in range(r)],
+            "values": list(tau[:, :r].T),
+        }
+    ]
+    w, names, compare = [q @ W.T], [f"plan w_{i + 1}" for i in range(r)], None
+    if base is not None:
+        qb = np.column_stack([np.interp(t, base.t, base.q[:, j]) for j in range(base.q.shape[1])])
+        compare = {"rigid quintic": (arm, qb)}
+        w.append(qb @ W.T)
+        names += [f"quintic w_{i + 1}" for i in range(r)]
+    series.append(
+        {"title": "tip deflections", "unit": "m", "names": names, "values": list(np.concatenate(w, axis=1).T)}
+    )
+    write_geometry(out, arm, t, q, ee, compare=compare, series=series, name=name)
 
 
 # ---------------------------------------------------------------------------------------- reading
