@@ -19,7 +19,7 @@ sys.path.insert(0, str(ROOT))
 
 def bench_kind(kind: str, batches: int) -> dict:
     from flexlink.runtime.app.export_controller import export_controller
-    from flexlink.runtime.app.guards import load_checked
+    from flexlink.runtime.scenario.guards import load_checked
     sc = load_checked(ROOT / "scenarios" / "ch6_tf4.toml")
     sc.input = dict(sc.input, controller=kind)
     with tempfile.TemporaryDirectory() as tmp:

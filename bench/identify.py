@@ -27,8 +27,8 @@ sys.path.insert(0, str(ROOT))
 
 import flexlink  # noqa: E402
 from flexlink.runtime.app.identify import identify  # noqa: E402
-from flexlink.runtime.app.scenario import load_scenario, parse_arm  # noqa: E402
-from flexlink.runtime.app.sweep import apply_override  # noqa: E402
+from flexlink.runtime.scenario.parse import load_scenario, parse_arm  # noqa: E402
+from flexlink.runtime.scenario.sweep import apply_override  # noqa: E402
 
 # arm.hub_inertia (1.2e-4 kg m^2, 0.02% of the shoulder's inertia) was the fifth parameter of the first
 # run: the data cannot see it and it ran to 0; link 2's tip inertia (0.01 kg m^2) is seen by the elbow
@@ -64,7 +64,7 @@ def two_link_record(seed=1):
 
 
 def _get(raw, path):
-    from flexlink.runtime.app.sweep import get_path
+    from flexlink.runtime.scenario.sweep import get_path
     return get_path(raw, path)
 
 

@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 import flexlink  # noqa: E402
 from flexlink.runtime.app.identify import _builder, identify, parse_fit  # noqa: E402
-from flexlink.runtime.app.scenario import parse_arm  # noqa: E402
+from flexlink.runtime.scenario.parse import parse_arm  # noqa: E402
 from flexlink.runtime.identify.experiment import experiment  # noqa: E402
 from flexlink.runtime.identify.intervals import _profile_point  # noqa: E402
 from flexlink.runtime.identify.problem import OutputErrorProblem, phi_bounds  # noqa: E402

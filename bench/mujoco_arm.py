@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from _sections import write_section  # noqa: E402
 
-from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import load_scenario  # noqa: E402
 from flexlink.runtime.backends.compiled import CompiledModel  # noqa: E402
 from flexlink.runtime.sim.simulate import rigid_inverse_dynamics_torque, run_open_loop_compiled  # noqa: E402
 

@@ -22,10 +22,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from flexlink.runtime.app.optimize import parse_optimize, run_optimize  # noqa: E402
+from flexlink.runtime.scenario.optimize import parse_optimize, run_optimize  # noqa: E402
 from flexlink.runtime.plan import plan_motion  # noqa: E402
 from flexlink.runtime.plan.problem import JIT_FLAGS  # noqa: E402
-from flexlink.runtime.app.scenario import parse_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import parse_scenario  # noqa: E402
 
 ARM = """
 [arm]

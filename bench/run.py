@@ -21,7 +21,7 @@ sys.path.insert(0, str(ROOT))
 
 from flexlink.runtime.backends.compiled import CompiledModel  # noqa: E402
 from flexlink.runtime.model.numeric import NumericModel  # noqa: E402
-from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import load_scenario  # noqa: E402
 from flexlink.runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled  # noqa: E402
 
 
@@ -250,7 +250,7 @@ def closed_loop_table():
     step against the plant alone (the same arm in the C simulation loop, RK4 at the same dt, free
     vibration, output every 10 steps), before and after the lean graph, all in this run."""
     import warnings
-    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.scenario.controllers import parse_controller_input
     from flexlink.runtime.control.imc import design, run_controller
     from flexlink.runtime.verify.imc_numpy import numeric_closed_loop
     sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")

@@ -26,9 +26,9 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from flexlink.runtime.app.run import run_scenario  # noqa: E402
-from flexlink.runtime.app.scenario import parse_scenario  # noqa: E402
-from flexlink.runtime.app.sweep import apply_override, check_case, run_sweep  # noqa: E402
+from flexlink.runtime.scenario.run import run_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import parse_scenario  # noqa: E402
+from flexlink.runtime.scenario.sweep import apply_override, check_case, run_sweep  # noqa: E402
 from flexlink.runtime.studies import cases  # noqa: E402
 
 

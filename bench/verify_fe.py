@@ -20,8 +20,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from flexlink.runtime.app.run import fe_model_runner  # noqa: E402
-from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.scenario.run import fe_model_runner  # noqa: E402
+from flexlink.runtime.scenario.parse import load_scenario  # noqa: E402
 from flexlink.runtime.verify.fe import simulate_fe  # noqa: E402
 from flexlink.runtime.verify.verify_fe import memo_torque  # noqa: E402
 

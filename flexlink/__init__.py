@@ -38,12 +38,12 @@ if not (_HERE / "runtime").is_dir() and (_HERE.parent / "runtime" / "__init__.py
 _API = {
     "Arm": ("flexlink.runtime.model.arm", "Arm"),
     "Link": ("flexlink.runtime.model.arm", "Link"),
-    "Scenario": ("flexlink.runtime.app.scenario", "Scenario"),
-    "ScenarioError": ("flexlink.runtime.app.scenario", "ScenarioError"),
-    "load_scenario": ("flexlink.runtime.app.scenario", "load_scenario"),
-    "parse_scenario": ("flexlink.runtime.app.scenario", "parse_scenario"),
-    "Run": ("flexlink.runtime.app.run", "Run"),
-    "run_scenario": ("flexlink.runtime.app.run", "run_scenario"),
+    "Scenario": ("flexlink.runtime.scenario.parse", "Scenario"),
+    "ScenarioError": ("flexlink.runtime.scenario.parse", "ScenarioError"),
+    "load_scenario": ("flexlink.runtime.scenario.parse", "load_scenario"),
+    "parse_scenario": ("flexlink.runtime.scenario.parse", "parse_scenario"),
+    "Run": ("flexlink.runtime.scenario.run", "Run"),
+    "run_scenario": ("flexlink.runtime.scenario.run", "run_scenario"),
     "SimulationResult": ("flexlink.runtime.sim.simulate", "SimulationResult"),
     "NumericModel": ("flexlink.runtime.model.numeric", "NumericModel"),
     "parameter_vector": ("flexlink.runtime.model.parameters", "parameter_vector"),
@@ -54,7 +54,7 @@ _API = {
     "load_model": ("flexlink.runtime", "load_model"),
     "casadi_functions": ("flexlink.runtime", "casadi_functions"),
     "BackendUnavailable": ("flexlink.runtime.backends.select", "BackendUnavailable"),
-    "simulate": ("flexlink.runtime.app.api", "simulate"),
+    "simulate": ("flexlink.runtime.scenario.api", "simulate"),
     "rhs": ("flexlink.runtime.sim.dynamics", "rhs"),
     "simulate_policy": ("flexlink.runtime.sim.dynamics", "simulate_policy"),
     "linearize": ("flexlink.runtime.model.linearize", "linearize"),
@@ -98,10 +98,7 @@ __all__ = [
 
 if TYPE_CHECKING:  # what a type checker sees for each lazily imported name (never run)
     from flexlink.runtime import casadi_functions, compiled_model, load_model
-    from flexlink.runtime.app.api import simulate
     from flexlink.runtime.app.identify import identify
-    from flexlink.runtime.app.run import Run, run_scenario
-    from flexlink.runtime.app.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
     from flexlink.runtime.app.sweep import sweep
     from flexlink.runtime.backends.select import BackendUnavailable
     from flexlink.runtime.model.analysis import frequencies, transmission_zeros
@@ -109,6 +106,9 @@ if TYPE_CHECKING:  # what a type checker sees for each lazily imported name (nev
     from flexlink.runtime.model.linearize import LinearModel, linearize, state_names
     from flexlink.runtime.model.numeric import NumericModel
     from flexlink.runtime.model.parameters import parameter_names, parameter_vector
+    from flexlink.runtime.scenario.api import simulate
+    from flexlink.runtime.scenario.parse import Scenario, ScenarioError, load_scenario, parse_scenario
+    from flexlink.runtime.scenario.run import Run, run_scenario
     from flexlink.runtime.sim.dynamics import rhs, simulate_policy
     from flexlink.runtime.sim.simulate import SimulationResult
 

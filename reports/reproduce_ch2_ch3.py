@@ -20,11 +20,11 @@ from flexlink.runtime.model.analysis import (frequencies, linear_second_order, l
                               transmission_zeros)
 from flexlink.runtime.model.arm import Arm  # noqa: E402
 from flexlink.runtime.control.inversion import closed_loop_matrix  # noqa: E402
-from flexlink.runtime.app.controllers import parse_redefinition_input  # noqa: E402
+from flexlink.runtime.scenario.controllers import parse_redefinition_input  # noqa: E402
 from flexlink.runtime.model.modes import beam_fe_frequencies  # noqa: E402
 from flexlink.runtime.app.errors import RunError  # noqa: E402
-from flexlink.runtime.app.run import run_scenario  # noqa: E402
-from flexlink.runtime.app.scenario import ScenarioError, load_scenario  # noqa: E402
+from flexlink.runtime.scenario.run import run_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import ScenarioError, load_scenario  # noqa: E402
 from flexlink.runtime.sim.simulate import deviation_index  # noqa: E402
 
 # every number is compared to one unit in its last printed digit (reports/_report.py)

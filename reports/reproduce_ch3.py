@@ -17,9 +17,9 @@ from _report import Tolerance, out_dir, write_report  # noqa: E402
 from flexlink.runtime.model.analysis import canonical_order, linear_state_space, transmission_zeros  # noqa: E402
 from flexlink.runtime.model.arm import Arm  # noqa: E402
 from flexlink.runtime.control.inversion import closed_loop_matrix  # noqa: E402
-from flexlink.runtime.app.controllers import parse_redefinition_input  # noqa: E402
-from flexlink.runtime.app.run import run_scenario  # noqa: E402
-from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.scenario.controllers import parse_redefinition_input  # noqa: E402
+from flexlink.runtime.scenario.run import run_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import load_scenario  # noqa: E402
 
 OUT = out_dir()
 FIG = OUT / "figures"

@@ -22,10 +22,10 @@ TOLERANCES: list = []
 
 from flexlink.codegen.chain import Topology  # noqa: E402
 from flexlink.runtime.model.analysis import frequencies  # noqa: E402
-from flexlink.runtime.app.controllers import parse_controller_input  # noqa: E402
+from flexlink.runtime.scenario.controllers import parse_controller_input  # noqa: E402
 from flexlink.runtime.control.imc import build_closed_loop, design  # noqa: E402
-from flexlink.runtime.app.run import run_scenario  # noqa: E402
-from flexlink.runtime.app.scenario import ScenarioError, load_scenario  # noqa: E402
+from flexlink.runtime.scenario.run import run_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import ScenarioError, load_scenario  # noqa: E402
 from flexlink.runtime.control.errors import DesignError  # noqa: E402
 from flexlink.runtime.model.parameters import parameter_vector  # noqa: E402
 

@@ -20,9 +20,9 @@ TOLERANCES: list = []
 from flexlink.runtime.model.analysis import frequencies  # noqa: E402
 from flexlink.runtime.verify.fe import cantilever_frequencies, free_frequencies, simulate_fe  # noqa: E402
 from flexlink.runtime.model.numeric import NumericModel  # noqa: E402
-from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import load_scenario  # noqa: E402
 from flexlink.runtime.sim.simulate import open_loop_input, run_open_loop  # noqa: E402
-from flexlink.runtime.app.run import fe_model_runner  # noqa: E402
+from flexlink.runtime.scenario.run import fe_model_runner  # noqa: E402
 from flexlink.runtime.verify.verify_fe import memo_torque, verify  # noqa: E402
 
 

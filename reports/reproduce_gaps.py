@@ -31,8 +31,8 @@ TOLERANCES: list = [
     for c in ("change theta (rad)", "change ee (m)")
 ]
 
-from flexlink.runtime.app.run import run_scenario  # noqa: E402
-from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.scenario.run import run_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import load_scenario  # noqa: E402
 from flexlink.runtime.model.analysis import transmission_zeros  # noqa: E402
 from flexlink.runtime.model.arm import Arm  # noqa: E402
 from flexlink.runtime.model.numeric import NumericModel, rigid_end_effector  # noqa: E402

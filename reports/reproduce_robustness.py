@@ -1,7 +1,7 @@
 """Writes reports/robustness.md and reports/figures/robustness_*.png: the ch6 arm (thesis section 6.4)
 under IMC and RLC when the simulated arm differs from the one the controller is designed on (model
 error): each link's EI and the payload mass drawn independently, uniformly within +-20 %.  Every number
-in the report is computed here, by `flexlink.runtime.app.sweep` on a local Dask cluster.
+in the report is computed here, by `flexlink.runtime.scenario.sweep` on a local Dask cluster.
 
     PYTHONPATH=$PWD .venv/bin/python reports/reproduce_robustness.py [--samples N] [--workers N]
 """
@@ -31,7 +31,8 @@ SEED = 20261215
 
 import numpy as np  # noqa: E402
 
-from flexlink.runtime.app.sweep import apply_override, run_sweep, write_sweep  # noqa: E402
+from flexlink.runtime.app.sweep import write_sweep  # noqa: E402
+from flexlink.runtime.scenario.sweep import apply_override, run_sweep  # noqa: E402
 from flexlink.runtime.studies.execute import local_cluster  # noqa: E402
 
 METRICS = [("max_abs_error_1", "max abs e1 (rad)"), ("max_abs_error_2", "max abs e2 (rad)"),

@@ -21,8 +21,8 @@ OUT = out_dir()
 # every number is compared to one unit in its last printed digit (reports/_report.py)
 TOLERANCES: list = []
 
-from flexlink.runtime.app.run import run_scenario  # noqa: E402
-from flexlink.runtime.app.scenario import ScenarioError, load_scenario  # noqa: E402
+from flexlink.runtime.scenario.run import run_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import ScenarioError, load_scenario  # noqa: E402
 from flexlink.runtime.control.errors import DesignError  # noqa: E402
 
 SCENARIOS = ("ch4_ex1", "ch5", "ch6_tf3", "ch6_tf4")

@@ -22,7 +22,7 @@ from flexlink.runtime.model.arm import Arm, Link  # noqa: E402
 from flexlink.runtime.verify.fe_prescribed import cantilever_frequencies_gravity, simulate_fe_prescribed  # noqa: E402
 from flexlink.runtime.model.numeric import NumericModel  # noqa: E402
 from flexlink.runtime.sim.prescribed import SpinUp, held_joint_frequencies, run_prescribed, tip_deflections  # noqa: E402
-from flexlink.runtime.app.scenario import load_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import load_scenario  # noqa: E402
 
 OMEGAS = (4.0, 6.0, 10.0)
 T_FINAL = 20.0

@@ -27,8 +27,8 @@ def test_simulate_validates_like_the_scenario_file():
 
 def test_simulate_is_the_scenario_run():
     """The same arm and input from Python (numpy values) and from the TOML file give the same run."""
-    from flexlink.runtime.app.run import run_scenario
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.run import run_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     ref = run_scenario(sc, "c", say=lambda m: None).result
     s = sc.simulation
@@ -41,7 +41,7 @@ def test_simulate_is_the_scenario_run():
 
 
 def test_result_object():
-    from flexlink.runtime.app.output import timeseries_header
+    from flexlink.runtime.scenario.output import timeseries_header
     arm = two_link()
     res = flexlink.simulate(arm, {"type": "bang_bang", "amplitude": [0.5, 0.1], "switch": [0.05, 0.05],
                                   "stop": [0.1, 0.1]}, t_final=0.2, dt=5e-4, output_dt=1e-2, backend="numeric")
@@ -216,8 +216,8 @@ def test_renamed_progress_keywords_still_work_with_a_deprecation_warning():
     together are refused."""
     import warnings
 
-    from flexlink.runtime.app.run import run_scenario
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.run import run_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
 
     arm = two_link()
     new, old = [], []

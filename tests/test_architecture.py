@@ -1,7 +1,7 @@
 """The layers of runtime/ import one way, and nothing imports in a circle.
 
 Layers, bottom to top: model < {schema, backends} < sim < {control, verify, identify, plan, studies} < view
-< app < envs. `codegen/` (the symbolic
+< scenario < {app, envs}. `codegen/` (the symbolic
 derivation) never imports `runtime/`. `control` and `verify` stand side by side and do not import each
 other: the verification layer holds independent oracles (the FE model, the numpy twin of the closed
 loop), which must not reuse the code they check. The package facade `runtime/__init__.py` and
@@ -25,17 +25,26 @@ LAYER = {
     # FE oracles (the CLI, the CSV reader and the scenario paths that name its parameters are app's)
     "identify": 3,
     # motion planning: the problem, its RK4 and Radau transcriptions, warm starts, the rigid baseline and
-    # the replay through the plant (sim); parsing [optimize] and writing the outputs are app's
+    # the replay through the plant (sim); parsing [optimize] and writing the outputs are the scenario layer's
     "plan": 3,
     # grids and Monte Carlo: dotted paths on plain dicts, the cases, their execution on Dask, the result
-    # table; app passes the functions that check and run one case
+    # table; the scenario layer passes the functions that check and run one case
     "studies": 3,
     # what a person looks at: the figures (PNG), geometry.json, the HTML viewer and the GIF, drawn from
     # arrays, a run's files and the model's geometry; nothing here parses or runs a scenario, so the
-    # floors that write a run's directory call down into it
+    # floor that writes a run's directory calls down into it
     "view": 4,
-    "app": 5,  # parsing, the commands, writing outputs
-    "envs": 6,  # Gymnasium environments, built from a scenario file validated as every command does
+    # a scenario from its TOML to a run: parsing against the schema, the controller registry, the
+    # whole-file guards, run_scenario / Run, flexlink.simulate, [optimize] and the cases of a sweep.
+    # Run.write writes the run's files (output.py: the CSV and summary.json writers, beside it because a
+    # library run writes its directory without the command line; the figures it asks view for)
+    "scenario": 5,
+    # the command line: argparse, the commands, one-line errors and exit codes, the atomic --out
+    # directory, and the commands' thin halves (sweep's output directory, identify, export, generate)
+    "app": 6,
+    # Gymnasium environments, built from a scenario file validated as every command does (the scenario
+    # layer's guards); beside app, and neither imports the other
+    "envs": 6,
 }
 
 
@@ -136,11 +145,11 @@ def test_checker_sees_a_planted_upward_import(tmp_path, monkeypatch):
     for d in ("runtime", "codegen"):
         shutil.copytree(ROOT / d, tmp_path / d)
     planted = tmp_path / "runtime" / "model" / "arm.py"
-    planted.write_text(planted.read_text() + "\nfrom ..app.scenario import ScenarioError\n")
+    planted.write_text(planted.read_text() + "\nfrom ..scenario.parse import ScenarioError\n")
     monkeypatch.setattr(__import__(__name__), "ROOT", tmp_path)
     try:
         test_no_upward_or_sideways_imports()
     except AssertionError as exc:
-        assert "flexlink.runtime.model.arm (model) -> flexlink.runtime.app.scenario (app)" in str(exc)
+        assert "flexlink.runtime.model.arm (model) -> flexlink.runtime.scenario.parse (scenario)" in str(exc)
     else:
         raise AssertionError("the planted upward import was not reported")

@@ -15,7 +15,7 @@ pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc").split()
 
 @pytest.fixture(scope="module")
 def ch2_ex3():
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.backends.compiled import CompiledModel
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     return sc, CompiledModel(sc.arm)

@@ -8,7 +8,7 @@ import pytest
 
 from conftest import ROOT
 from flexlink.runtime.app.cli import main
-from flexlink.runtime.app.output import timeseries_header
+from flexlink.runtime.scenario.output import timeseries_header
 
 # a gentle move (tip deflections ~10% of the links: these 1-EI links would swing past their length,
 # outside the model's range, under ten times the angles in 0.2 s)
@@ -129,8 +129,8 @@ def test_frequencies_and_zeros_json(tmp_path, capsys):
 def test_large_tip_deflection_is_flagged(amplitude, warned):
     """Past 10% of a link's length the assumed-mode (small-deflection) model is flagged, with the
     largest ratio per link in the summary."""
-    from flexlink.runtime.app.run import run_scenario
-    from flexlink.runtime.app.scenario import parse_scenario
+    from flexlink.runtime.scenario.run import run_scenario
+    from flexlink.runtime.scenario.parse import parse_scenario
     raw = {"arm": {"hub_inertia": 0.01, "link": [{"length": 1.0, "mass_per_length": 1.0, "EI": 2.0, "modes": 1,
                                                   "tip_mass": 0.1}]},
            "input": {"type": "bang_bang", "amplitude": [amplitude], "switch": [0.3], "stop": [0.6]},
@@ -145,8 +145,8 @@ def test_large_tip_deflection_is_flagged(amplitude, warned):
 
 def test_foreshortening_note_only_for_a_link_without_stiffening():
     """The note names geometric_stiffening only where it is off: a stiffened link deflecting as much gets none."""
-    from flexlink.runtime.app.run import run_scenario
-    from flexlink.runtime.app.scenario import parse_scenario
+    from flexlink.runtime.scenario.run import run_scenario
+    from flexlink.runtime.scenario.parse import parse_scenario
 
     link = {"length": 1.0, "mass_per_length": 1.0, "EI": 2.0, "modes": 1, "tip_mass": 0.1}
     notes = {}
@@ -182,7 +182,7 @@ def test_design_prints_the_design_without_simulating(capsys):
                                       ("poly1", None), ("poly23", None), ("poly", None), ("cubic", None), (7, None)])
 def test_one_polynomial_rule(kind, ok):
     """Rest-to-rest paths are 'quintic' or polyN with N odd in 3..21, for every input that takes one."""
-    from flexlink.runtime.app.scenario import ScenarioError, polynomial_order
+    from flexlink.runtime.scenario.parse import ScenarioError, polynomial_order
     if ok:
         assert polynomial_order("input.path", kind) == ok
     else:

@@ -163,7 +163,7 @@ def test_rigid_inverse_dynamics_in_c_equals_numeric(rng):
 
 def _scenario_runs(path, method="rk4", **override):
     from flexlink.runtime.backends.compiled import CompiledModel
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
     sc = load_scenario(path)
     s = sc.simulation
@@ -207,7 +207,7 @@ def test_c_loop_table_input_and_adaptive(tmp_path):
     # 16x margin; an error estimate 1000x too lenient would put it 40x over.  The error must also
     # shrink in proportion to rtol (measured: 750x over three decades; required: 300x).
     from flexlink.runtime.backends.compiled import CompiledModel
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.sim.simulate import open_loop_input, run_open_loop, run_open_loop_compiled
     sc = load_scenario(f)
     tau, breaks = open_loop_input(sc.input, sc.arm)
@@ -258,7 +258,7 @@ def test_c_loop_conserves_energy():
 
 def test_c_loop_reports_divergence():
     from flexlink.runtime.backends.compiled import CompiledModel, SimulationError
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     cm = CompiledModel(sc.arm)
     with pytest.raises(SimulationError, match="blew up at t = .*(non-finite|indefinite)"):

@@ -81,7 +81,7 @@ def test_docs_and_api_docstrings_stand_alone():
 
 
 def test_init_template_parses_and_runs(tmp_path):
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
     path = tmp_path / "mine.toml"
     cmd = [sys.executable, "-m", "flexlink", "init", str(path)]
     p = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)

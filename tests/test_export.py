@@ -31,7 +31,7 @@ ALLOCATORS = {"malloc", "calloc", "realloc", "free", "aligned_alloc", "posix_mem
 
 
 def _scenario(t_final, **inp):
-    from flexlink.runtime.app.guards import load_checked
+    from flexlink.runtime.scenario.guards import load_checked
     sc = load_checked(SCEN)
     sc = copy.deepcopy(sc)
     sc.simulation.t_final = t_final
@@ -54,7 +54,7 @@ def exported(tmp_path_factory):
 @pytest.fixture(scope="module")
 def sampled():
     """ch6 t_f = 4, IMC at 1 kHz, over the first second (1001 samples)."""
-    from flexlink.runtime.app.run import run_scenario
+    from flexlink.runtime.scenario.run import run_scenario
     return run_scenario(_scenario(1.0, sample_time=TS), "c", say=_quiet)
 
 
@@ -89,7 +89,7 @@ def test_exported_sources_compile_strict_without_allocator(exported, tmp_path):
 
 
 def test_replay_equals_the_sampled_simulation_bit_for_bit(exported, sampled, tmp_path):
-    from flexlink.runtime.app.output import write_samples
+    from flexlink.runtime.scenario.output import write_samples
     out, _ = exported
     log = sampled.detail.samples
     assert log.t.size == 1001 and np.all(log.status == 0)
@@ -142,7 +142,7 @@ def test_software_in_the_loop_on_the_generated_plant(exported, sampled, tmp_path
 
 
 def test_zero_order_hold_delay_noise_and_quantisation(sampled):
-    from flexlink.runtime.app.run import run_scenario
+    from flexlink.runtime.scenario.run import run_scenario
     run, log = sampled.detail, sampled.detail.samples
     # output rows every 1 ms = every sample: the torque applied over [t_k, t_k+1) is the step's u_k
     assert np.array_equal(run.tau, log.u)
@@ -185,7 +185,7 @@ def test_return_codes(sampled):
 @pytest.mark.slow
 def test_ch6_imc_at_1khz_tracks_within_1_5x_of_the_continuous_loop():
     """The move takes 4 s; 5 s covers it and the settling (the 10 s run is in reports/sampled.md)."""
-    from flexlink.runtime.app.run import run_scenario
+    from flexlink.runtime.scenario.run import run_scenario
     cont = run_scenario(_scenario(5.0), "c", say=_quiet).summary
     samp = run_scenario(_scenario(5.0, sample_time=TS), "c", say=_quiet).summary
     assert max(samp["max_abs_error"]) <= 1.5 * max(cont["max_abs_error"])
@@ -194,8 +194,8 @@ def test_ch6_imc_at_1khz_tracks_within_1_5x_of_the_continuous_loop():
 
 @pytest.mark.slow  # six scenario loads: ~7 s on the loaded machine
 def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys):
-    from flexlink.runtime.app.guards import load_checked
-    from flexlink.runtime.app.scenario import ScenarioError
+    from flexlink.runtime.scenario.guards import load_checked
+    from flexlink.runtime.scenario.parse import ScenarioError
     text = SCEN.read_text()
     cases = {"sample_time = 1.5e-4": "input.sample_time: must be a whole multiple of simulation.dt",
              "sample_time = 1e-3\ndelay_samples = 2": "input.delay_samples: must be 0 or 1",
@@ -225,8 +225,8 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys):
 def test_output_redefinition_sampled_data_holds_its_torque():
     """The output-redefinition law (Python, not exported) sampled at 1 kHz on ch3 Ex1: the torque is
     constant over each sample and changes at the samples."""
-    from flexlink.runtime.app.guards import load_checked
-    from flexlink.runtime.app.run import run_scenario
+    from flexlink.runtime.scenario.guards import load_checked
+    from flexlink.runtime.scenario.run import run_scenario
     sc = load_checked(ROOT / "scenarios" / "ch3_ex1.toml")
     sc.simulation.t_final, sc.simulation.output_dt = 3.0, sc.simulation.dt   # dt = 0.5 ms: two rows per sample
     sc.input = dict(sc.input, sample_time=1e-3)

@@ -34,7 +34,7 @@ def test_stiff_fe_arm_follows_the_rigid_path():
     mass distribution, torque signs and angle conventions agree with the plant's."""
     from flexlink.runtime.verify.fe import FESection
     from flexlink.runtime.model.paths import RestToRest
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.sim.simulate import open_loop_input
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     arm = sc.arm.with_links(EI=166.7e4)
@@ -49,8 +49,8 @@ def test_stiff_fe_arm_follows_the_rigid_path():
 
 def test_ch2_ex3_model_and_fe_agree_to_the_thesis_order():
     """Thesis section 2.5: max differences 0.0054 / 0.0308 rad, 6.3e-4 m (10-element ANSYS)."""
-    from flexlink.runtime.app.scenario import load_scenario
-    from flexlink.runtime.app.run import fe_model_runner
+    from flexlink.runtime.scenario.parse import load_scenario
+    from flexlink.runtime.scenario.run import fe_model_runner
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     t = np.arange(0, 0.5 + 1e-9, 4e-3)
     model, tau = fe_model_runner(sc, say=lambda m: None)(t)
@@ -76,7 +76,7 @@ def test_gravity_swing_agrees_with_the_plant():
     """Unactuated ch2 arm released in gravity (-Y): the FE and the assumed-mode plant fall together,
     which checks the gravity sign and the mass distribution of both."""
     from flexlink.runtime.sim.simulate import run_open_loop
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     arm = type(sc.arm)(sc.arm.links, 9.81, sc.arm.hub_inertia)
     t = np.linspace(0, 0.3, 31)
@@ -92,8 +92,8 @@ def test_verify_refines_until_both_checks_pass(tmp_path):
     summary's ``converged`` is that same test, read off its own convergence table."""
     pytest.importorskip("exudyn")
     import dataclasses
-    from flexlink.runtime.app.run import fe_model_runner
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.run import fe_model_runner
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.verify.verify_fe import verify
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
     sc.simulation = dataclasses.replace(sc.simulation, t_final=0.05, output_dt=5e-3)
@@ -137,7 +137,7 @@ def test_quadratic_element_matches_beam_theory_with_few_elements():
 def test_quadratic_element_converges_faster_on_the_moving_arm():
     """ch2 Ex3's first 0.1 s: the quadratic element at 4 elements per link is nearer its own 8-element
     answer than the linear element at 16 is to the same (the reference), in the joint angles."""
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.sim.simulate import open_loop_input
     from flexlink.runtime.verify.verify_fe import memo_torque
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")

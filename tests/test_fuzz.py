@@ -485,8 +485,8 @@ class Stats:
 @pytest.mark.slow
 def test_parser_fuzz(tmp_path):
     """The scenario parser and whole-file validation (what every command runs first)."""
-    from flexlink.runtime.app.guards import load_checked
-    from flexlink.runtime.app.scenario import ScenarioError
+    from flexlink.runtime.scenario.guards import load_checked
+    from flexlink.runtime.scenario.parse import ScenarioError
 
     marker = tmp_path / "PROBE_RAN"
     stats = Stats()
@@ -524,7 +524,7 @@ class _Scheduler:
             from flexlink.runtime.studies.execute import local_cluster
             self.cluster = local_cluster(1)
             with Client(self.cluster) as c:  # the worker's imports once, outside any case's time limit
-                c.run(lambda: __import__("flexlink.runtime.app.run"))
+                c.run(lambda: __import__("flexlink.runtime.scenario.run"))
         return self.cluster.scheduler_address
 
     def close(self):

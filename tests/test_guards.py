@@ -2,7 +2,7 @@
 
 The guards: RK4's step against the fastest rate (open loop, the IMC/RLC closed loop, the output
 redefinition's closed loop), the size limits and value ranges (``flexlink.runtime.model.limits``), the
-whole-file validation every command runs first (``flexlink.runtime.app.guards.load_checked``), the formula
+whole-file validation every command runs first (``flexlink.runtime.scenario.guards.load_checked``), the formula
 whitelist (``flexlink.runtime.model.safe_expr``) and the output directory (``flexlink.runtime.app.outdir``).  Each test
 checks both sides of a boundary (accepted just inside, refused just outside), so an off-by-one, an
 inverted comparison or a dropped check changes one of the two answers.  tests/MUTATION.md lists the
@@ -46,7 +46,7 @@ BEYOND_RK4 = 2.9
 
 
 def _open(dt=1e-3, integrator="rk4", **sim):
-    from flexlink.runtime.app.scenario import parse_scenario
+    from flexlink.runtime.scenario.parse import parse_scenario
     raw = tomllib.loads(SMALL)
     raw["simulation"].update(dt=dt, integrator=integrator, **sim)
     return parse_scenario(raw, "guards")
@@ -54,8 +54,8 @@ def _open(dt=1e-3, integrator="rk4", **sim):
 
 # ----------------------------------------------------------------------------- RK4 step, open loop
 def test_open_loop_rk4_step_refused_just_beyond_the_margin_accepted_just_inside():
-    from flexlink.runtime.app.guards import check_step_size
-    from flexlink.runtime.app.scenario import ScenarioError
+    from flexlink.runtime.scenario.guards import check_step_size
+    from flexlink.runtime.scenario.parse import ScenarioError
     from flexlink.runtime.model.stability import RK4_MARGIN, fastest_linear_rate
 
     assert 2.0 <= RK4_MARGIN < RK4_REAL_AXIS  # a margin inside RK4's region, not beyond it
@@ -113,8 +113,8 @@ def _imc_rate(sc, spec):
 
 
 def test_closed_loop_imc_rk4_step_refused_just_beyond_the_margin(monkeypatch):
-    from flexlink.runtime.app.controllers import controller_entry
-    from flexlink.runtime.app.guards import load_checked
+    from flexlink.runtime.scenario.controllers import controller_entry
+    from flexlink.runtime.scenario.guards import load_checked
     from flexlink.runtime.control import imc
     from flexlink.runtime.control.errors import DesignError
     from flexlink.runtime.model.stability import RK4_MARGIN
@@ -137,7 +137,7 @@ def test_closed_loop_imc_rk4_step_refused_just_beyond_the_margin(monkeypatch):
 
 
 def _redefinition(dt):
-    from flexlink.runtime.app.scenario import parse_scenario
+    from flexlink.runtime.scenario.parse import parse_scenario
     raw = tomllib.loads((ROOT / "scenarios" / "ch3_ex1.toml").read_text())
     raw["simulation"]["dt"] = dt
     raw["simulation"].pop("output_dt", None)
@@ -145,10 +145,10 @@ def _redefinition(dt):
 
 
 def test_closed_loop_redefinition_rk4_step_refused_up_front(monkeypatch):
-    from flexlink.runtime.app.controllers import controller_entry
-    from flexlink.runtime.app.guards import check_redefinition_step
-    from flexlink.runtime.app.run import run_scenario
-    from flexlink.runtime.app.scenario import ScenarioError
+    from flexlink.runtime.scenario.controllers import controller_entry
+    from flexlink.runtime.scenario.guards import check_redefinition_step
+    from flexlink.runtime.scenario.run import run_scenario
+    from flexlink.runtime.scenario.parse import ScenarioError
     from flexlink.runtime.control import redefinition
     from flexlink.runtime.model.stability import RK4_MARGIN, fastest_linear_rate
 
@@ -180,8 +180,8 @@ def test_too_large_dt_exits_2_open_and_closed_loop(tmp_path, capsys):
     f.write_text(SMALL.replace("dt = 1e-3", f"dt = {BEYOND_RK4 / rate!r}"))
     g = tmp_path / "red.toml"
     sc = _redefinition(5e-4)
-    from flexlink.runtime.app.controllers import controller_entry
-    from flexlink.runtime.app.guards import check_redefinition_step
+    from flexlink.runtime.scenario.controllers import controller_entry
+    from flexlink.runtime.scenario.guards import check_redefinition_step
     spec = controller_entry(sc.input).parse(sc.input, sc.arm)
     r2 = check_redefinition_step(sc, spec["kp"], spec["kd"])
     g.write_text((ROOT / "scenarios" / "ch3_ex1.toml").read_text().replace("dt = 5e-4", f"dt = {BEYOND_RK4 / r2!r}")
@@ -234,7 +234,7 @@ def test_check_range_is_inclusive_at_both_ends():
 
 def test_limits_in_the_scenario_are_checked_at_their_value(tmp_path):
     """The scenario's own counts at the limit (accepted) and one past it (refused, naming the field)."""
-    from flexlink.runtime.app.scenario import LimitError, parse_scenario
+    from flexlink.runtime.scenario.parse import LimitError, parse_scenario
     from flexlink.runtime.model.limits import LIMITS
 
     raw = tomllib.loads(SMALL)
@@ -253,8 +253,8 @@ def test_limits_in_the_scenario_are_checked_at_their_value(tmp_path):
 
 
 def test_redefinition_counts_are_limited_up_front():
-    from flexlink.runtime.app.guards import validate_input
-    from flexlink.runtime.app.scenario import LimitError, parse_scenario
+    from flexlink.runtime.scenario.guards import validate_input
+    from flexlink.runtime.scenario.parse import LimitError, parse_scenario
     from flexlink.runtime.model.limits import LIMITS
 
     base = tomllib.loads((ROOT / "scenarios" / "ch3_ex1.toml").read_text())
@@ -268,8 +268,8 @@ def test_redefinition_counts_are_limited_up_front():
 
 
 def test_optimize_counts_are_limited_before_the_plan():
-    from flexlink.runtime.app.optimize import parse_optimize
-    from flexlink.runtime.app.scenario import LimitError, parse_scenario
+    from flexlink.runtime.scenario.optimize import parse_optimize
+    from flexlink.runtime.scenario.parse import LimitError, parse_scenario
     from flexlink.runtime.model.limits import LIMITS
 
     raw = tomllib.loads((ROOT / "scenarios" / "optimize_flexible.toml").read_text())
@@ -286,8 +286,8 @@ def test_optimize_counts_are_limited_before_the_plan():
 def test_load_checked_validates_the_controller_table(tmp_path):
     """Every command's first step: a bad controller setting in an otherwise valid file is refused by
     ``load_checked`` (``load_scenario`` alone leaves the controller to the run)."""
-    from flexlink.runtime.app.guards import load_checked
-    from flexlink.runtime.app.scenario import LimitError, ScenarioError, load_scenario
+    from flexlink.runtime.scenario.guards import load_checked
+    from flexlink.runtime.scenario.parse import LimitError, ScenarioError, load_scenario
     from flexlink.runtime.model.limits import LIMITS
 
     text = (ROOT / "scenarios" / "ch5.toml").read_text()
@@ -321,7 +321,7 @@ def test_fastest_rate_is_the_largest_eigenvalue_of_the_linear_model():
     sc = _open()
     raw = tomllib.loads(SMALL)
     raw["arm"]["link"][0]["damping_ratio"] = 0.05
-    from flexlink.runtime.app.scenario import parse_scenario
+    from flexlink.runtime.scenario.parse import parse_scenario
     for arm in (sc.arm, parse_scenario(raw, "d").arm):
         A, _, _ = linear_state_space(Arm(arm.links, 0.0, arm.hub_inertia, "linear"))
         ref = float(np.abs(np.linalg.eigvals(A)).max())

@@ -14,7 +14,7 @@ if compiler() is None:
 
 import flexlink.gym  # noqa: E402,F401  (registers flexlink/FlexArm-v0)
 from flexlink.gym import FlexArmEnv, FlexArmVectorEnv  # noqa: E402
-from flexlink.runtime.app.scenario import ScenarioError  # noqa: E402
+from flexlink.runtime.scenario.parse import ScenarioError  # noqa: E402
 from flexlink.runtime.model.stability import RK4_MARGIN  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -14,7 +14,7 @@ import pytest
 import flexlink
 from flexlink.runtime.app.cli import main
 from flexlink.runtime.app.identify import identify
-from flexlink.runtime.app.scenario import parse_scenario
+from flexlink.runtime.scenario.parse import parse_scenario
 from flexlink.runtime.identify.fit import IDENTIFIABILITY_THRESHOLD
 from flexlink.runtime.identify.sensitivity import SensitivityModel, fine_grid
 from flexlink.runtime.model.parameters import parameter_vector

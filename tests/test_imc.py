@@ -59,7 +59,7 @@ def test_generated_terms_equal_the_numeric_formulas(model_name, linear, rng):
 
 
 def _ch4_arm():
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
     return load_scenario(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml").arm
 
 
@@ -142,8 +142,8 @@ def test_mass_matrix_identities_6_4(rng, modes):
 
 
 def _ch4_setup(kind="imc", t_final=0.05):
-    from flexlink.runtime.app.controllers import parse_controller_input
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.controllers import parse_controller_input
+    from flexlink.runtime.scenario.parse import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -185,8 +185,8 @@ def test_scheduled_two_link_loop_equals_the_numpy_twin():
     """ch6's two-link arm with the fast gains scheduled over the elbow (14 points), the elbow
     started between two schedule points: the generated C loop and the numpy twin (its own
     interpolation, plant and law) agree, so the C loop looks its gains up at the right angle."""
-    from flexlink.runtime.app.controllers import parse_controller_input
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.controllers import parse_controller_input
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.control.imc import design, run_controller
     from flexlink.runtime.verify.imc_numpy import numeric_closed_loop
     sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
@@ -214,8 +214,8 @@ def test_gain_schedule_interpolates_the_design_at_each_angle():
     the linear blend of the two neighbours.  A reversed or shifted table fails both."""
     import casadi as ca
     from scipy.linalg import solve_continuous_are
-    from flexlink.runtime.app.controllers import parse_controller_input
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.controllers import parse_controller_input
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.control.imc import _interp, design
     sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
     with warnings.catch_warnings():

@@ -12,7 +12,7 @@ from conftest import ROOT, random_arm
 from flexlink.runtime.model.analysis import linear_state_space, rosenbrock_zeros
 from flexlink.runtime.model.arm import Arm
 from flexlink.runtime.control.inversion import IllConditionedWarning, internal_dynamics, redefine
-from flexlink.runtime.app.scenario import load_scenario
+from flexlink.runtime.scenario.parse import load_scenario
 from flexlink.runtime.model.trajectories import PiecewiseAcceleration, PolynomialPath
 
 
@@ -22,7 +22,7 @@ def _linear(arm):
 
 def _ex(n):
     sc = load_scenario(ROOT / "scenarios" / f"ch3_ex{n}.toml")
-    from flexlink.runtime.app.controllers import parse_redefinition_input
+    from flexlink.runtime.scenario.controllers import parse_redefinition_input
     spec = parse_redefinition_input(sc.input, sc.arm)
     inv = Arm(sc.arm.with_links(modes=spec["inversion_modes"]).links, 0.0, sc.arm.hub_inertia, "linear")
     dyn = internal_dynamics(*linear_state_space(inv))

@@ -97,8 +97,8 @@ def test_fused_controller_terms_are_the_summed_ones():
     eps expansion against the sum of one per argument (ch6's arm, random states): the same
     derivatives, summed in another order, so 1e-12 of each output's size."""
     import casadi as ca  # noqa: F401
-    from flexlink.runtime.app.controllers import parse_controller_input
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.controllers import parse_controller_input
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.backends.casadi_backend import casadi_functions
     from flexlink.runtime.control.manifold import controller_terms
     from flexlink.runtime.model.parameters import parameter_vector

@@ -11,8 +11,8 @@ from conftest import ROOT
 
 
 def _ch6(t_final, q0, qd0):
-    from flexlink.runtime.app.controllers import parse_controller_input
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.controllers import parse_controller_input
+    from flexlink.runtime.scenario.parse import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch6_tf3.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -103,7 +103,7 @@ def test_output_times_are_the_sampling_grid_and_the_final_time():
 @pytest.fixture(scope="module")
 def ch2_ex3_run():
     """A 50 ms numeric-path run of the Chapter 2 Example 3 arm (two links, two modes each)."""
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.model.numeric import NumericModel
     from flexlink.runtime.sim.simulate import open_loop_input, run_open_loop
     sc = load_scenario(ROOT / "scenarios" / "ch2_ex3.toml")
@@ -192,8 +192,8 @@ def test_redefinition_integrals_by_quadrature(m, tau):
 
 
 def _ch3_ex1_redefinition():
-    from flexlink.runtime.app.controllers import parse_redefinition_input
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.controllers import parse_redefinition_input
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.control.inversion import internal_dynamics, redefine
     from flexlink.runtime.model.analysis import linear_state_space
     from flexlink.runtime.model.arm import Arm
@@ -259,8 +259,8 @@ def test_first_order_plant_diagnostic_runs_the_loop():
     loop on the Chapter 4 one-link arm: measured identical to the full plant there to the last bit
     (bound 1e-9 of the motion); a wrong first-order plant would not be."""
     import warnings
-    from flexlink.runtime.app.controllers import parse_controller_input
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.controllers import parse_controller_input
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.control.imc import run_controller
     sc = load_scenario(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml")
     with warnings.catch_warnings():

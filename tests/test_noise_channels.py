@@ -8,8 +8,8 @@ from conftest import ROOT
 
 
 def _setup():
-    from flexlink.runtime.app.controllers import parse_controller_input
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.controllers import parse_controller_input
+    from flexlink.runtime.scenario.parse import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "ch4_ex1_clamped_mass_lqr.toml")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -16,7 +16,7 @@ import pytest
 
 from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
 from flexlink.runtime.app.cli import main
-from flexlink.runtime.app.scenario import parse_scenario
+from flexlink.runtime.scenario.parse import parse_scenario
 
 ARM = """
 [arm]
@@ -71,14 +71,14 @@ def _scenario(text, name="t"):
 
 @pytest.fixture(scope="module")
 def effort_run(tmp_path_factory):
-    from flexlink.runtime.app.optimize import run_optimize
+    from flexlink.runtime.scenario.optimize import run_optimize
     out = tmp_path_factory.mktemp("effort")
     return out, run_optimize(_scenario(EFFORT, "effort"), out, show_progress=False)
 
 
 @pytest.fixture(scope="module")
 def time_run(tmp_path_factory):
-    from flexlink.runtime.app.optimize import run_optimize
+    from flexlink.runtime.scenario.optimize import run_optimize
     out = tmp_path_factory.mktemp("time")
     return out, run_optimize(_scenario(TIME, "time"), out, show_progress=False)
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
-from flexlink.runtime.app.scenario import parse_scenario
+from flexlink.runtime.scenario.parse import parse_scenario
 
 LINK = """
 [arm]
@@ -36,7 +36,7 @@ torque_limit = [5.0]
 
 
 def _run(tmp_path_factory, name, **kw):
-    from flexlink.runtime.app.optimize import run_optimize
+    from flexlink.runtime.scenario.optimize import run_optimize
     text = LINK.format(**{"g": 0.0, "initial": 0.0, "extra": "", **kw})
     sc = parse_scenario(tomllib.loads(text), name)
     out = tmp_path_factory.mktemp(name)
@@ -97,7 +97,7 @@ def test_radau_collocation_plan_is_followed_and_keeps_its_bounds(tmp_path_factor
     import sys
     sys.path.insert(0, str(ROOT / "tests"))
     from test_optimize import EFFORT
-    from flexlink.runtime.app.optimize import run_optimize
+    from flexlink.runtime.scenario.optimize import run_optimize
     text = EFFORT.replace('compile = "none"', 'compile = "none"\ntranscription = "radau"')
     out = tmp_path_factory.mktemp("radau")
     s = run_optimize(parse_scenario(tomllib.loads(text), "radau"), out, show_progress=False)
@@ -122,9 +122,9 @@ def test_radau_collocation_plan_is_followed_and_keeps_its_bounds(tmp_path_factor
 def test_explicit_substeps_beyond_rk4_stability_are_refused():
     """``substeps`` set by hand is held to the step bound every other RK4 run is held to
     (``stability.RK4_MARGIN`` of the fastest linearised mode), before any NLP is built."""
-    from flexlink.runtime.app.optimize import parse_optimize
+    from flexlink.runtime.scenario.optimize import parse_optimize
     from flexlink.runtime.plan import plan_motion
-    from flexlink.runtime.app.scenario import ScenarioError
+    from flexlink.runtime.scenario.parse import ScenarioError
     sc = parse_scenario(tomllib.loads(LINK.format(g=0.0, initial=0.0, extra="substeps = 1")), "t")
     spec = parse_optimize(sc.raw["optimize"], sc.arm)
     with pytest.raises(ScenarioError, match=r"optimize\.substeps: 1 sub-steps per interval give h \|s\|"):

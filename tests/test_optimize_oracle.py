@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
-from flexlink.runtime.app.scenario import ScenarioError, parse_scenario
+from flexlink.runtime.scenario.parse import ScenarioError, parse_scenario
 
 sys.path.insert(0, str(ROOT / "tests"))
 from test_optimize import TIME  # noqa: E402
@@ -18,7 +18,7 @@ from test_optimize_constraints import LINK  # noqa: E402
 
 
 def _spec(text, name="t"):
-    from flexlink.runtime.app.optimize import parse_optimize
+    from flexlink.runtime.scenario.optimize import parse_optimize
     sc = parse_scenario(tomllib.loads(text), name)
     return sc, parse_optimize(sc.raw["optimize"], sc.arm)
 
@@ -138,7 +138,7 @@ def test_minimum_time_with_radau(tmp_path):
     transcriptions resolve the same dynamics: RK4 at h |lambda| <= 0.25, Radau within its damping
     budget, each to well under 1e-3 of the motion), shorter than the shortest admissible rigid
     quintic, within the torque limits, and the replay lands."""
-    from flexlink.runtime.app.optimize import run_optimize
+    from flexlink.runtime.scenario.optimize import run_optimize
     from flexlink.runtime.plan import quintic_min_duration
     text = TIME.replace('compile = "none"', 'compile = "none"\ntranscription = "radau"')
     sc = parse_scenario(tomllib.loads(text), "time_radau")

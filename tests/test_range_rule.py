@@ -9,8 +9,8 @@ import pytest
 
 from conftest import ROOT
 from flexlink.runtime.app.errors import RunError
-from flexlink.runtime.app.run import run_scenario
-from flexlink.runtime.app.scenario import load_scenario
+from flexlink.runtime.scenario.run import run_scenario
+from flexlink.runtime.scenario.parse import load_scenario
 from flexlink.runtime.model.numeric import INDEFINITE, ModelRangeError, NumericModel
 from flexlink.runtime.model.stability import range_violation
 

@@ -14,8 +14,8 @@ pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc").split()
 
 
 def test_redefinition_on_the_nonlinear_c_plant_equals_the_numeric_plant():
-    from flexlink.runtime.app.controllers import parse_redefinition_input
-    from flexlink.runtime.app.scenario import load_scenario
+    from flexlink.runtime.scenario.controllers import parse_redefinition_input
+    from flexlink.runtime.scenario.parse import load_scenario
     from flexlink.runtime.backends.compiled import CompiledModel
     from flexlink.runtime.control.redefinition import run_output_redefinition
     from flexlink.runtime.model.arm import Arm

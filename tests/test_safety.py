@@ -89,7 +89,7 @@ def test_user_shape_injection_never_runs(tmp_path, probe):
 def test_bad_shapes_name_the_field(tmp_path, shape, says):
     text = SMALL.format(t_final=0.02, output_dt=0.01).replace(
         "modes = 1", f'modes = 1\nmode_family = "user"\nshapes = [{json.dumps(shape)}]')
-    from flexlink.runtime.app.scenario import ScenarioError, load_scenario
+    from flexlink.runtime.scenario.parse import ScenarioError, load_scenario
     with pytest.raises(ScenarioError, match=r"^arm\.link\[1\]\.shapes\[1\]: ") as exc:
         load_scenario(scenario(tmp_path, text))
     assert says in str(exc.value)
@@ -130,7 +130,7 @@ def test_limits_refused_up_front_with_the_number(tmp_path, capsys, change, field
 
 def test_allow_large_lifts_a_size_limit(tmp_path):
     from flexlink.runtime.model.limits import LIMITS, set_allow_large
-    from flexlink.runtime.app.scenario import LimitError, load_scenario
+    from flexlink.runtime.scenario.parse import LimitError, load_scenario
     f = scenario(tmp_path, SMALL.format(t_final=0.02, output_dt=0.01).replace("modes = 1", "modes = 9"))
     assert LIMITS["modes_per_link"].value == 8
     with pytest.raises(LimitError):
@@ -171,7 +171,7 @@ def test_blowup_message_names_time_coordinates_and_step():
 
     from flexlink.runtime.backends.compiled import SimulationError
     from flexlink.runtime.backends.select import select
-    from flexlink.runtime.app.guards import load_checked
+    from flexlink.runtime.scenario.guards import load_checked
     from flexlink.runtime.sim.simulate import run_open_loop_compiled
     import tempfile
     with tempfile.TemporaryDirectory() as d:

@@ -21,9 +21,9 @@ def _raw(name):
 
 def _parse_all(raw):
     """Every parser a scenario meets before a run: the scenario, its controller, its plan."""
-    from flexlink.runtime.app.controllers import controller_entry
-    from flexlink.runtime.app.optimize import parse_optimize
-    from flexlink.runtime.app.scenario import parse_scenario
+    from flexlink.runtime.scenario.controllers import controller_entry
+    from flexlink.runtime.scenario.optimize import parse_optimize
+    from flexlink.runtime.scenario.parse import parse_scenario
     sc = parse_scenario(raw)
     if sc.input["type"] == "controller":
         controller_entry(raw["input"]).parse(raw["input"], sc.arm)
@@ -85,7 +85,7 @@ def test_range_limits_are_the_models():
 
 def test_schema_defaults_are_the_models():
     """The defaults the model layer keeps for Python callers are the schema's (one source each)."""
-    from flexlink.runtime.app.scenario import Simulation
+    from flexlink.runtime.scenario.parse import Simulation
     from flexlink.runtime.control.imc import PLANT_FACTOR_KEYS
     from flexlink.runtime.model.arm import Link
     link = {f.name: f.default for f in dataclasses.fields(Link)}
@@ -136,7 +136,7 @@ def test_each_parser_accepts_exactly_its_tables_keys(name, path, table, where):
 
 
 def test_table_input_and_its_cross_field_rules():
-    from flexlink.runtime.app.scenario import parse_scenario
+    from flexlink.runtime.scenario.parse import parse_scenario
     raw = _raw("ch2_ex1.toml")
     raw["input"] = {"type": "table", "t": [0.0, 0.5, 1.0], "tau": [[1.0, 0.5], [0.0, 0.0], [-1.0, -0.5]]}
     sc = parse_scenario(copy.deepcopy(raw))

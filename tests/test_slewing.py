@@ -12,7 +12,7 @@ from flexlink.runtime.model.analysis import frequencies, linear_state_space, tra
 from flexlink.runtime.model.arm import Arm, Link
 from flexlink.runtime.control.inversion import closed_loop_matrix
 from flexlink.runtime.model.modes import beam_fe_frequencies, clamped_mass_modes, modal_integrals, slewing_modes
-from flexlink.runtime.app.scenario import ScenarioError, load_scenario, parse_scenario
+from flexlink.runtime.scenario.parse import ScenarioError, load_scenario, parse_scenario
 
 CASES = [  # (L, rho, EI, I_h, m_t, J_t)
     (0.7, 0.9, 12.0, 0.01, 2.0, 0.01),
@@ -146,7 +146,7 @@ def test_ch3_ex2_fast_root_and_zeros_on_the_slewing_family():
 
 
 def _controller(name, kind, **spec_changes):
-    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.scenario.controllers import parse_controller_input
     from flexlink.runtime.control.imc import controller_metrics, run_controller
     from flexlink.runtime.model.numeric import NumericModel
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
@@ -207,7 +207,7 @@ def test_bad_observer_placement_names_the_field():
     raw = load_scenario(ROOT / "scenarios" / "ch4_ex1.toml").raw
     raw["input"]["fast"]["observer_placement"] = "magic"
     sc = parse_scenario(raw)
-    from flexlink.runtime.app.controllers import parse_controller_input
+    from flexlink.runtime.scenario.controllers import parse_controller_input
     with pytest.raises(ScenarioError, match="input.fast.observer_placement"):
         parse_controller_input(sc.input, sc.arm)
 

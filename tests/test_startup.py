@@ -77,8 +77,8 @@ def test_numeric_model_built_once_per_arm(tmp_path, monkeypatch):
     """Load, run and write ch2 Ex3 (the step-size guard, the parameter vector of the compiled model or
     the numeric path, the rigid counterpart's input torques, the deflection check, the drawing):
     ``NumericModel.__init__`` runs once for the scenario's arm and once for its rigid counterpart."""
-    from flexlink.runtime.app.guards import load_checked
-    from flexlink.runtime.app.run import run_scenario
+    from flexlink.runtime.scenario.guards import load_checked
+    from flexlink.runtime.scenario.run import run_scenario
     from flexlink.runtime.model import numeric
 
     built = []
@@ -111,7 +111,7 @@ def test_numeric_model_is_shared_not_stale():
     its own model, whose matrices differ where the change says."""
     import numpy as np
 
-    from flexlink.runtime.app.guards import load_checked
+    from flexlink.runtime.scenario.guards import load_checked
     from flexlink.runtime.model.numeric import NumericModel, numeric_model
 
     arm = load_checked(SCENARIO).arm

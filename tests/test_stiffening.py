@@ -169,7 +169,7 @@ def test_spin_up_against_fe_bounded():
 
 def test_spin_up_without_stiffening_diverges_cleanly(tmp_path):
     """Omega = 10 rad/s without stiffening: the run stops, says so, and writes no NaN."""
-    from flexlink.runtime.app.output import write_prescribed_run
+    from flexlink.runtime.scenario.output import write_prescribed_run
     from flexlink.runtime.sim.prescribed import prescribed_summary, run_prescribed
     arm = _spin_arm(False)
     spec = {"joint": 1, "profile": "spin_up", "omega": 10.0, "ramp_time": 15.0}
@@ -204,7 +204,7 @@ def test_prescribed_motion_follows_profile_and_integrators_agree():
 
 
 def test_prescribed_input_errors_name_the_field():
-    from flexlink.runtime.app.scenario import ScenarioError, parse_scenario
+    from flexlink.runtime.scenario.parse import ScenarioError, parse_scenario
     base = {"arm": {"link": [{"length": 1.0, "mass_per_length": 1.0, "EI": 1.0}]}}
     for inp, field in [({"type": "prescribed_motion", "profile": "spin"}, "input.profile"),
                        ({"type": "prescribed_motion", "profile": "spin_up", "omega": 1.0}, "input.ramp_time"),
@@ -268,7 +268,7 @@ def test_prescribed_reduced_equations_are_the_full_model(rng):
     gives back the profile's acceleration and the reduced equations' accelerations (an algebraic
     identity, up to two solves' rounding: 8 nq^1.5 eps cond(M) of the accelerations, cond(M) at each
     sample, 1e4..1e5 here)."""
-    from flexlink.runtime.app.scenario import parse_prescribed_input
+    from flexlink.runtime.scenario.parse import parse_prescribed_input
     from flexlink.runtime.sim.prescribed import SpinUp, _reduced_rhs, run_prescribed
     arm = gs_arm(rng, (1, 2), (True, True))
     nm = NumericModel(arm)

@@ -10,7 +10,8 @@ import pytest
 
 from conftest import ROOT
 from flexlink.runtime.app.cli import main
-from flexlink.runtime.app.sweep import apply_override, get_path, parse_vary, sweep
+from flexlink.runtime.app.sweep import sweep
+from flexlink.runtime.scenario.sweep import apply_override, get_path, parse_vary
 from flexlink.runtime.studies import local_cluster
 
 pytest.importorskip("distributed")
@@ -161,8 +162,8 @@ def test_bad_path_exits_2_naming_it_before_anything_runs(tmp_path, capsys, spec,
 
 def test_plant_factors_model_error(tmp_path, capsys):
     """[input.plant_factors]: the simulated arm differs, the controller keeps the scenario's arm."""
-    from flexlink.runtime.app.run import run_scenario
-    from flexlink.runtime.app.scenario import parse_scenario
+    from flexlink.runtime.scenario.run import run_scenario
+    from flexlink.runtime.scenario.parse import parse_scenario
     raw = apply_override(load("ch4_ex1.toml"), "simulation.t_final", 0.3)
 
     def run(r):
@@ -252,7 +253,7 @@ def _fake_sweep_result():
             "workers": 1, "vary": {"arm.link.1.EI": [1.0, 2.0]}, "perturb": {}}
     frame = pd.DataFrame({"case": [1, 2], "arm.link.1.EI": [1.0, 2.0], "m": [0.1, 0.3], "status": ["ok", "ok"],
                           "message": ["", ""]})
-    from flexlink.runtime.app.sweep import SweepResult
+    from flexlink.runtime.scenario.sweep import SweepResult
     return SweepResult(frame, meta)
 
 
@@ -261,7 +262,7 @@ def test_second_run_on_the_same_out_behaves_as_simulate(tmp_path, capsys, monkey
     """``optimize`` and ``sweep`` write through ``outdir.atomic_output``: the marker, a second run
     replacing the first whole, a failing run leaving the previous output, a foreign directory refused.
     (The plan / the cases are stubbed: what is tested is the door, not the solve.)"""
-    import flexlink.runtime.app.optimize as opt
+    import flexlink.runtime.scenario.optimize as opt
     import flexlink.runtime.app.sweep as sw
     from flexlink.runtime.app.outdir import MARKER
 

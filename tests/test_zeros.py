@@ -2,7 +2,7 @@
 import numpy as np
 
 from flexlink.runtime.model.analysis import linear_state_space, rosenbrock_zeros, transmission_zeros
-from flexlink.runtime.app.scenario import load_scenario
+from flexlink.runtime.scenario.parse import load_scenario
 from conftest import ROOT
 
 

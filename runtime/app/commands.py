@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 from .errors import UsageError
 
 if TYPE_CHECKING:
-    from .scenario import Scenario
+    from ..scenario.parse import Scenario
 
 __all__ = [
     "check_out",
@@ -55,7 +55,7 @@ def check_out(args: argparse.Namespace) -> None:
 def load(args: argparse.Namespace) -> Scenario:
     """The scenario, validated as a whole (every command), within the documented limits."""
     from ..model.limits import set_allow_large
-    from .guards import load_checked
+    from ..scenario.guards import load_checked
 
     set_allow_large(getattr(args, "allow_large", False))
     return load_checked(args.scenario)
@@ -81,7 +81,7 @@ def say(message: str) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .run import run_scenario
+    from ..scenario.run import run_scenario
 
     check_out(args)
     sc = load(args)
@@ -150,7 +150,7 @@ def cmd_frequencies(args: argparse.Namespace) -> int:
 
 def cmd_zeros(args: argparse.Namespace) -> int:
     from ..model.analysis import transmission_zeros
-    from .scenario import ScenarioError
+    from ..scenario.parse import ScenarioError
 
     sc = load(args)
     if sc.arm.r != 1:
@@ -173,11 +173,11 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 def cmd_verify_fe(args: argparse.Namespace) -> int:
     from ..model.limits import check_size
+    from ..scenario.run import fe_model_runner
     from ..verify.fe import FEUnavailable
     from ..verify.verify_fe import verify
     from ..view.viewer import fe_geometry
     from .outdir import atomic_output
-    from .run import fe_model_runner
 
     check_out(args)
     if args.elements is not None and args.elements < 1:
@@ -230,7 +230,7 @@ def cmd_init(args: argparse.Namespace) -> int:
 
 def cmd_optimize(args: argparse.Namespace) -> int:
     from ..backends.select import select
-    from .optimize import parse_optimize, run_optimize
+    from ..scenario.optimize import parse_optimize, run_optimize
 
     check_out(args)
     sc = load(args)
@@ -256,8 +256,8 @@ def cmd_design(args: argparse.Namespace) -> int:
 
     from ..control.errors import DesignError
     from ..control.summary import design_lines, inversion_summary, manifold_summary
-    from .controllers import controller_entry
-    from .scenario import ScenarioError
+    from ..scenario.controllers import controller_entry
+    from ..scenario.parse import ScenarioError
 
     sc = load(args)
     if sc.input.get("type") != "controller":

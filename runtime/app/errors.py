@@ -48,8 +48,8 @@ def one_line(text) -> str:
 
 def _input_types():
     from ..backends.select import BackendUnavailable
+    from ..scenario.parse import ScenarioError
     from .outdir import OutputError
-    from .scenario import ScenarioError
 
     return (ScenarioError, UsageError, OutputError, BackendUnavailable)
 

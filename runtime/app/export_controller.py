@@ -8,9 +8,9 @@ import math
 import warnings
 from pathlib import Path
 
-from .controllers import controller_entry
+from ..scenario.controllers import controller_entry
+from ..scenario.parse import ScenarioError
 from .errors import UsageError
-from .scenario import ScenarioError
 
 __all__ = ["EXPORTABLE", "export_controller"]
 
@@ -22,8 +22,8 @@ def export_controller(sc, out, sample_time=None, say=None) -> dict:
     from ..control.errors import DesignError
     from ..control.export import STATUS_CODES, export_sources, plan, sil_context
     from ..control.imc import design
+    from ..scenario.run import _topology_and_assembly
     from .outdir import atomic_output
-    from .run import _topology_and_assembly
 
     if sc.input.get("type") != "controller":
         raise ScenarioError('input.type: export-controller needs a closed-loop scenario (type = "controller")')

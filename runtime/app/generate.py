@@ -25,7 +25,7 @@ def cli_generate(args) -> int:
 def check_model_file(p: Path) -> None:
     """A models/*.toml file: ``modes = [n1, ...]`` (whole numbers within the limits), ``gravity`` a bool."""
     from ..model.limits import check_size
-    from .scenario import ScenarioError, tomllib
+    from ..scenario.parse import ScenarioError, tomllib
 
     try:
         raw = tomllib.loads(p.read_text(encoding="utf-8"))

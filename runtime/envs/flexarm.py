@@ -21,7 +21,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..app.scenario import ScenarioError
+from ..scenario.parse import ScenarioError
 from .task import DEFAULT_WEIGHTS, OBSERVATIONS, TASKS, BatchStepper, FlexArmTask, action_array
 
 __all__ = ["DEFAULT_WEIGHTS", "OBSERVATIONS", "TASKS", "FlexArmEnv", "FlexArmTask", "FlexArmVectorEnv"]

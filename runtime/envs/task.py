@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from ..app.guards import load_checked, validate_input
-from ..app.scenario import Scenario, ScenarioError
 from ..backends.compiled import CompiledModel
 from ..model.stability import RK4_MARGIN, fastest_linear_rate
+from ..scenario.guards import load_checked, validate_input
+from ..scenario.parse import Scenario, ScenarioError
 
 __all__ = ["DEFAULT_WEIGHTS", "OBSERVATIONS", "TASKS", "BatchStepper", "FlexArmTask", "action_array"]
 

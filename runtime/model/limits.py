@@ -31,7 +31,7 @@ OVERRIDE_HINT = "--allow-large runs it anyway"
 
 class InputError(ValueError):
     """A user mistake in what a run was asked to do; the message names the field
-    (``arm.link[2].EI: ...``).  The application layer's ``ScenarioError`` is this error."""
+    (``arm.link[2].EI: ...``).  The scenario layer's ``ScenarioError`` is this error."""
 
 
 class LimitError(InputError):

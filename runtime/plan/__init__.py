@@ -1,8 +1,8 @@
 """Motion planning on the flexible model: the rest-to-rest problem, its RK4 (multiple shooting) and
 Radau IIA transcriptions, constraints, warm starts, the rigid baseline and the replay.
 
-A layer below ``app``: it imports only ``model``, ``backends`` and ``sim`` (and the derivation's
-``codegen.chain`` for a model's name).  It never validates a scenario: ``app.optimize`` parses the
+A layer below ``scenario``: it imports only ``model``, ``backends`` and ``sim`` (and the derivation's
+``codegen.chain`` for a model's name).  It never validates a scenario: ``scenario.optimize`` parses the
 ``[optimize]`` table and hands the checked values down (``problem.PlanSpec`` says which it reads).
 
 Modules: ``problem`` (the spec, the ``Plan``, the transcription's size), ``analysis`` (static

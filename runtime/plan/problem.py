@@ -92,7 +92,7 @@ JIT_FLAGS = tuple(os.environ.get("FLEXLINK_OPTIMIZE_CFLAGS", "-O1 -ffp-contract=
 
 
 class PlanSpec(Protocol):
-    """What the planner reads of a validated ``[optimize]`` table (the application layer's
+    """What the planner reads of a validated ``[optimize]`` table (the scenario layer's
     ``OptimizeSpec`` has these fields; the planner never validates, it is handed checked values)."""
 
     objective: str

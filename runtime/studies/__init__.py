@@ -1,7 +1,7 @@
 """Studies: many runs of one scenario (parameter grids, Monte Carlo) and their result table.
 
 The layer works on plain scenario dicts and never parses or runs a scenario itself: what checks a
-case and what runs one are the caller's (``flexlink.runtime.app.sweep`` passes its own, module-level
+case and what runs one are the caller's (``flexlink.runtime.scenario.sweep`` passes its own, module-level
 functions, so that Dask can send them to worker processes by reference).
 
 - ``paths``: dotted scenario paths on dicts (``get_path``, ``apply_override``) and the ``--vary`` /

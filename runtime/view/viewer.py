@@ -50,7 +50,7 @@ MAX_GEOMETRY_SAMPLES = 20_000  # geometry.json holds at most this many (~1.3 MB 
 
 
 def desired_end_effector(run) -> np.ndarray | None:
-    """``(N, 2)`` desired end-effector positions of a ``flexlink.runtime.app.run.Run`` at its output times, or
+    """``(N, 2)`` desired end-effector positions of a ``flexlink.runtime.scenario.run.Run`` at its output times, or
     None when the run has no desired path: the rigid kinematics of ``r_d`` (IMC / RLC), of the planned
     joint path (``rigid_inverse_dynamics``), or the desired tip arc (output redefinition)."""
     from ..model.numeric import rigid_end_effector

@@ -95,7 +95,7 @@ MODULES = {
                "tests/test_safety.py::test_unusable_cache_one_line_or_numeric_fallback",
                "tests/test_safety.py::test_read_only_cache", "tests/test_safety.py::test_no_compiler"], 120, 8),
     # the guards that protect users: each tested at its boundary in tests/test_guards.py
-    "guards": ("runtime/app/guards.py",
+    "guards": ("runtime/scenario/guards.py",
                ["tests/test_guards.py", "tests/test_safety.py::test_rk4_step_against_the_fastest_mode_up_front",
                 "tests/test_safety.py::test_limits_refused_up_front_with_the_number"], 120, 10),
     "stability": ("runtime/model/stability.py",

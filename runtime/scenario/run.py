@@ -19,7 +19,7 @@ from ..backends.select import select
 from ..model.deprecated import renamed_keyword
 from ..model.numeric import numeric_model
 from ..sim.simulate import SimulationResult, open_loop_input, run_open_loop, run_open_loop_compiled
-from .scenario import Scenario, ScenarioError
+from .parse import Scenario, ScenarioError
 
 __all__ = ["Run", "fe_model_runner", "model_hash", "open_loop_runner", "run_scenario"]
 
@@ -169,7 +169,7 @@ def _prescribed(sc: Scenario, backend, on_progress, say) -> Run:
         }
     )
     if pr.diverged:  # the one rule (runtime.model.stability.RANGE_RULE): a failed run, nothing written
-        from .errors import RunError
+        from ..model.errors import RunError
 
         raise RunError(
             f"{pr.message}; nothing written (runtime.sim.prescribed.run_prescribed returns the run up to there)"
@@ -178,8 +178,8 @@ def _prescribed(sc: Scenario, backend, on_progress, say) -> Run:
 
 
 def _open_loop(sc: Scenario, backend, on_progress, say) -> Run:
+    from ..model.errors import RunError
     from ..model.stability import blowup_message
-    from .errors import RunError
     from .guards import check_step_size
 
     check_step_size(sc)  # RK4's step against the arm's fastest mode, before any work
@@ -320,8 +320,8 @@ def _deflection_check(run: Run) -> Run:
     """``max_tip_deflection_ratio`` in the summary (largest tip deflection over link length, per link)
     and a note when it passes 10%: the assumed-mode model is a small-deflection model. A run that
     left the model's range (``flexlink.runtime.model.stability.RANGE_RULE``, at any output sample) fails."""
+    from ..model.errors import RunError
     from ..model.stability import RANGE_RULE, range_violation, tip_deflections
-    from .errors import RunError
 
     arm = run.scenario.arm
     bad = range_violation(arm, run.result.q, run.result.t)

@@ -16,7 +16,7 @@ import numpy as np
 from ..model.limits import check_size
 from ..model.stability import RK4_MARGIN, blowup_message, fastest_linear_rate
 from .controllers import controller_entry
-from .scenario import ScenarioError, load_scenario
+from .parse import ScenarioError, load_scenario
 
 __all__ = [
     "blowup_message",

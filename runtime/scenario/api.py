@@ -14,8 +14,8 @@ import numpy as np
 
 from ..sim.dynamics import simulate_policy
 from ..sim.simulate import SimulationResult
+from .parse import Scenario, ScenarioError, parse_input, parse_simulation
 from .run import run_scenario
-from .scenario import Scenario, ScenarioError, parse_input, parse_simulation
 
 __all__ = ["simulate"]
 

@@ -7,7 +7,8 @@ planning layer (``flexlink.runtime.plan``: the problem, the RK4 and Radau IIA tr
 start, the rigid baseline and the replay; the reasoning behind the transcriptions is in
 ``plan.problem``), and writes what a run produces (docs/outputs.md): ``torques.csv``, the replay
 scenario ``replay.toml`` (the plan's torque table, replayed as written), ``summary.json``,
-``plot.png`` and ``geometry.json``.
+``plot.png`` and ``geometry.json`` (the figure and the geometry drawn by ``flexlink.runtime.view``).
+The command (``flexlink optimize``: ``--out`` written atomically) is ``flexlink.runtime.app.commands``'s.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from ..plan import Plan, plan_motion, quintic_min_duration, residual_metrics
 from ..plan.replay import REPLAY_RTOL, replay, replay_rigid_quintic, replay_timing, torque_table
 from ..schema import check_table, validate
 from ..schema import tables as T
-from .scenario import ScenarioError, arm_sizes
+from .parse import ScenarioError, arm_sizes
 
 __all__ = [
     "OptimizeSpec",
@@ -257,7 +258,7 @@ def run_optimize(sc, out_dir, say=None, show_progress=True, baseline=True) -> di
     """Plan, write ``torques.csv``, ``replay.toml``, replay it (RK4 and adaptive, in C), compare with
     the rigid quintic of the same duration, write ``summary.json`` and ``plot.png``; returns the summary."""
     from ..backends.compiled import CompiledModel
-    from .scenario import load_scenario
+    from .parse import load_scenario
 
     say = say or (lambda m: None)
     arm = sc.arm

@@ -17,7 +17,7 @@ import numpy as np
 from ..model.trajectories import PiecewiseAcceleration, PolynomialPath
 from ..schema import check_table, polynomial_order, validate
 from ..schema import tables as T
-from .scenario import ScenarioError, arm_sizes
+from .parse import ScenarioError, arm_sizes
 
 if TYPE_CHECKING:  # the control layer is imported only by a scenario whose input is a controller
     from ..control.imc import ControllerSpec
