@@ -27,10 +27,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import flexlink  # noqa: E402
-from flexlink.runtime.app.scenario import parse_scenario  # noqa: E402
 from flexlink.runtime.identify.api import identify as _identify  # noqa: E402
-from flexlink.runtime.app.scenario import load_scenario, parse_arm  # noqa: E402
-from flexlink.runtime.app.sweep import apply_override  # noqa: E402
+from flexlink.runtime.scenario.parse import load_scenario, parse_arm, parse_scenario  # noqa: E402
+from flexlink.runtime.scenario.sweep import apply_override  # noqa: E402
 
 
 def identify(raw, *args, **kw):
@@ -71,7 +70,7 @@ def two_link_record(seed=1):
 
 
 def _get(raw, path):
-    from flexlink.runtime.app.sweep import get_path
+    from flexlink.runtime.scenario.sweep import get_path
     return get_path(raw, path)
 
 

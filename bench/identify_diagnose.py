@@ -40,10 +40,9 @@ sys.path.insert(0, str(ROOT / "bench"))
 sys.path.insert(0, str(ROOT / "tests"))
 
 import flexlink  # noqa: E402
-from flexlink.runtime.app.scenario import parse_scenario  # noqa: E402
 from flexlink.runtime.identify.api import arm_builder, parse_fit  # noqa: E402
 from flexlink.runtime.identify.api import identify as _identify  # noqa: E402
-from flexlink.runtime.app.scenario import parse_arm  # noqa: E402
+from flexlink.runtime.scenario.parse import parse_arm, parse_scenario  # noqa: E402
 from flexlink.runtime.identify.experiment import experiment  # noqa: E402
 from flexlink.runtime.identify.intervals import _profile_point  # noqa: E402
 from flexlink.runtime.identify.problem import OutputErrorProblem, phi_bounds  # noqa: E402

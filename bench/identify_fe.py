@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from flexlink.runtime.app.scenario import load_scenario, parse_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import load_scenario, parse_scenario  # noqa: E402
 from flexlink.runtime.identify.api import identify  # noqa: E402
 from flexlink.runtime.verify.fe import simulate_fe  # noqa: E402
 

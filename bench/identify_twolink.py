@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 import flexlink  # noqa: E402
-from flexlink.runtime.app.scenario import load_scenario, parse_scenario  # noqa: E402
+from flexlink.runtime.scenario.parse import load_scenario, parse_scenario  # noqa: E402
 from flexlink.runtime.identify.api import identify  # noqa: E402
 
 PATHS = ["arm.link.1.EI", "arm.link.2.EI", "arm.link.2.tip_mass", "arm.link.1.joint_damping", "arm.link.2.joint_damping"]

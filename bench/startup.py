@@ -107,9 +107,9 @@ def _imports(cmd, tree: Path) -> dict:
 PHASES = """
 import json, sys, time
 t = [time.perf_counter()]
-from flexlink.runtime.app.guards import load_checked
-from flexlink.runtime.app.run import run_scenario
-from flexlink.runtime.app.view import desired_end_effector, write_geometry
+from flexlink.runtime.scenario.guards import load_checked
+from flexlink.runtime.scenario.run import run_scenario
+from flexlink.runtime.view.viewer import desired_end_effector, write_geometry
 t.append(time.perf_counter())
 sc = load_checked(sys.argv[1])
 t.append(time.perf_counter())

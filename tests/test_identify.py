@@ -13,8 +13,8 @@ import pytest
 
 import flexlink
 from flexlink.runtime.app.cli import main
-from flexlink.runtime.app.scenario import parse_scenario
 from flexlink.runtime.identify.api import identify as _identify
+from flexlink.runtime.scenario.parse import parse_scenario
 from flexlink.runtime.identify.fit import IDENTIFIABILITY_THRESHOLD
 from flexlink.runtime.identify.sensitivity import SensitivityModel, fine_grid
 from flexlink.runtime.model.parameters import parameter_vector

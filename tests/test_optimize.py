@@ -16,7 +16,7 @@ import pytest
 
 from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
 from flexlink.runtime.app.cli import main
-from flexlink.runtime.app.scenario import parse_scenario
+from flexlink.runtime.scenario.parse import parse_scenario
 
 ARM = """
 [arm]
@@ -71,14 +71,14 @@ def _scenario(text, name="t"):
 
 @pytest.fixture(scope="module")
 def effort_run(tmp_path_factory):
-    from flexlink.runtime.app.optimize import run_optimize
+    from flexlink.runtime.scenario.optimize import run_optimize
     out = tmp_path_factory.mktemp("effort")
     return out, run_optimize(_scenario(EFFORT, "effort"), out, show_progress=False)
 
 
 @pytest.fixture(scope="module")
 def time_run(tmp_path_factory):
-    from flexlink.runtime.app.optimize import run_optimize
+    from flexlink.runtime.scenario.optimize import run_optimize
     out = tmp_path_factory.mktemp("time")
     return out, run_optimize(_scenario(TIME, "time"), out, show_progress=False)
 
@@ -199,7 +199,7 @@ def test_plan_geometry_for_the_viewer(effort_run, tmp_path):
     effector of the replay), the rigid quintic's arm beside it, and the plots; `flexlink view` draws it."""
     import json
 
-    from flexlink.runtime.app.view import load_run, write_view
+    from flexlink.runtime.view.viewer import load_run, write_view
     out, _ = effort_run
     geo = json.loads((out / "geometry.json").read_text())
     C = np.asarray(geo["centreline"])

@@ -432,7 +432,7 @@ def test_the_shipped_scenarios_keep_their_path():
     two links without stiffening and nq <= 6), so their outputs and reports do not move."""
     import glob
 
-    from flexlink.runtime.app.guards import load_checked
+    from flexlink.runtime.scenario.guards import load_checked
     from flexlink.runtime.backends.library import choose_assembly
 
     from conftest import ROOT

@@ -18,6 +18,9 @@ import sys
 import traceback
 import warnings
 
+# the two exception types are the model layer's (the floors that raise them sit below this one)
+from ..model.errors import RunError, UsageError
+
 __all__ = [
     "EXIT_FAILED",
     "EXIT_INPUT",
@@ -38,14 +41,6 @@ REPORT_HINT = (
 )
 
 
-class UsageError(Exception):
-    """A bad command line (exit 2)."""
-
-
-class RunError(Exception):
-    """A run that started and failed (exit 1); the message says why and what to try."""
-
-
 def one_line(text) -> str:
     text = " ".join(str(text).split())
     return text if len(text) <= 2000 else text[:1997] + "..."
@@ -53,8 +48,8 @@ def one_line(text) -> str:
 
 def _input_types():
     from ..backends.select import BackendUnavailable
+    from ..scenario.parse import ScenarioError
     from .outdir import OutputError
-    from .scenario import ScenarioError
 
     return (ScenarioError, UsageError, OutputError, BackendUnavailable)
 

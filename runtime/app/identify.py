@@ -14,14 +14,14 @@ import numpy as np
 
 from ..identify.api import identify, jsonable, summary
 from ..identify.fit import FitResult
-from .scenario import ScenarioError
+from ..scenario.parse import ScenarioError
 
 __all__ = ["cli_identify", "identified_toml", "write_identify"]
 
 
 def identified_toml(res: FitResult, sources: Sequence[str] = ()) -> str:
     """The scenario with the estimates written in (the writer ``optimize`` uses for replay.toml)."""
-    from .optimize import _toml_table, _toml_value
+    from ..scenario.optimize import _toml_table, _toml_value
 
     raw = res.identified
     if raw is None:
@@ -90,7 +90,7 @@ def cli_identify(args) -> int:
     """``flexlink identify`` (see ``flexlink.runtime.app.cli``)."""
     import sys
 
-    from .guards import load_checked
+    from ..scenario.guards import load_checked
     from .outdir import check_out
 
     check_out(args.out)

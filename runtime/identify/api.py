@@ -247,13 +247,13 @@ def _load_records(data, arm: Arm, x0: np.ndarray, flag: str = "--data") -> list[
     return out
 
 
-def arm_builder(arm: Arm, params: Sequence[Parameter]) -> Callable[[Sequence[float]], Arm]:
+def arm_builder(arm: Arm, params: Sequence[Parameter]) -> Callable[[Sequence[float] | np.ndarray], Arm]:
     """``values -> Arm``: ``arm`` with the parameters' fields set to ``values``, each value checked
     as the scenario parser checks it (the schema's key and range), each link a ``dataclasses.replace``
     of the parsed one (so the ``Link`` and ``Arm`` checks run again)."""
     where = [_split(p.path) for p in params]
 
-    def build(values: Sequence[float]) -> Arm:
+    def build(values: Sequence[float] | np.ndarray) -> Arm:
         links, hub = list(arm.links), arm.hub_inertia
         for (i, key), v in zip(where, values):
             decl = T.ARM[key] if i is None else T.LINK[key]

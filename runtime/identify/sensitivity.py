@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from functools import cache, lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -100,7 +101,7 @@ class SensitivityModel:
         dy = ca.jtimes(y, ca.vertcat(x, p), ca.vertcat(S, P))
         self._out = ca.Function("flexid_out", [x, S, p, P], [y, dy])
         self.columns = output_columns(arm)
-        self._mapped: dict[int, object] = {}
+        self._mapped: dict[int, Any] = {}
         self._c = _compiled_driver(self.name, self.k) if engine == "c" else None
 
     # ------------------------------------------------------------------ simulation
@@ -143,8 +144,8 @@ class SensitivityModel:
         Y = np.empty((X.shape[0], len(columns)))
         dY = np.empty((X.shape[0], len(columns), self.k))
         for n, c in enumerate(columns):
-            kind, i = c.rsplit("_", 1)
-            i = int(i) - 1
+            kind, index = c.rsplit("_", 1)
+            i = int(index) - 1
             if kind in ("theta", "dtheta"):
                 j = i if kind == "theta" else self.nq + i
                 Y[:, n], dY[:, n, :] = X[:, j], S[:, j, :]
