@@ -29,7 +29,8 @@ from flexlink.runtime.verify.verify_fe import memo_torque, verify  # noqa: E402
 def main():
     out = ["# Assumed-mode model against nonlinear finite elements (Exudyn)", "",
            "Made by `reports/reproduce_fe.py`. FE: geometrically exact 2D beams "
-           "(Simo-Reissner), thin section (height 0.03 L), generalized-alpha (spectral radius 0.9); the "
+           "(Simo-Reissner, 2-node linear elements: this report's numbers predate the 3-node default of "
+           "`verify-fe`; gaps.md section 7 compares the two), thin section (height 0.03 L), generalized-alpha (spectral radius 0.9); the "
            "elements per link double and the step halves until two runs agree to 1e-3 rad. Model: the "
            "assumed-mode plant (2 clamped-mass modes per link), RK4 at the scenario's step.", ""]
     out += ["## ch2 (thesis section 2.5)", "",
@@ -39,7 +40,7 @@ def main():
     for name in ("ch2_ex3", "ch2_ex1"):
         sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
         print(f"  {name} ...", file=sys.stderr, flush=True)
-        s = verify(sc, tempfile.mkdtemp(), fe_model_runner(sc, say=lambda m: None), max_elements=16,
+        s = verify(sc, tempfile.mkdtemp(), fe_model_runner(sc, say=lambda m: None), max_elements=16, element="linear",
                    say=lambda m: print("   ", m, file=sys.stderr))
         out.append(f"| {name} | {s['fe_elements']} | {', '.join(f'{x:.4f}' for x in s['max_abs_dtheta'])} "
                    f"| {s['max_abs_dee']:.2e} | {', '.join(f'{x:.4f}' for x in s['max_abs_dvee_xy'])} "

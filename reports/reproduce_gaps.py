@@ -740,9 +740,10 @@ def fe_and_model():
             f"the step moves the quadratic answer {dt_q:.1e} rad")
     out += ["", "Verdict on the element: **the quadratic element converges; the linear one does not at these meshes.** "
             + "; ".join(verdict) + ". The FE reference below is the quadratic element at "
-            f"{qe[-1]} elements per link and {CONV_DT / 2 * 1e3:.2f} ms. The default of `flexlink verify-fe` is still "
-            "the linear element (changing it changes reports/fe.md and section 1 above); "
-            "`simulate_fe(..., element=\"quadratic\")` selects the other.", ""]
+            f"{qe[-1]} elements per link and {CONV_DT / 2 * 1e3:.2f} ms. `flexlink verify-fe` and `verify` "
+            "now mesh with the quadratic element by default (`--element linear` selects the other; a "
+            "prescribed-motion comparison has the linear one only); reports/fe.md and section 1 above keep "
+            "the linear element they were made with.", ""]
     # the model against the converged FE
     out += ["The model (numeric path, RK4 at "
             f"{MODEL_DT * 1e3:.1f} ms, clamped-mass modes) with 2, 3 and 4 modes per link, `geometric_stiffening` "

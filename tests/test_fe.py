@@ -1,4 +1,5 @@
 """The nonlinear FE model (Exudyn) against analytic beam results and against the assumed-mode plant."""
+import json
 import subprocess
 import sys
 
@@ -167,6 +168,11 @@ def test_verify_fe_element_flag(tmp_path):
     code = main(["verify-fe", str(ROOT / "scenarios" / "spin_up.toml"), "--out", str(tmp_path / "b"),
                  "--element", "quadratic"])
     assert code == 2 and not (tmp_path / "b").exists()
+    # without --element an open-loop comparison meshes with the quadratic element (the one that converges)
+    short = tmp_path / "short.toml"
+    short.write_text((ROOT / "scenarios" / "ch2_ex3.toml").read_text().replace("t_final = 0.5", "t_final = 0.02"))
+    assert main(["verify-fe", str(short), "--out", str(tmp_path / "c"), "--elements", "2"]) == 0
+    assert json.loads((tmp_path / "c" / "summary.json").read_text())["fe_element"] == "quadratic"
 
 
 @pytest.mark.slow

@@ -241,9 +241,10 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
     v.add_argument("--elements", type=int, default=None)
     v.add_argument(
         "--element",
-        default="linear",
+        default=None,
         choices=("linear", "quadratic"),
-        help="the FE beam element: 2-node linear or 3-node quadratic (converges much faster; docs/limits.md)",
+        help="the FE beam element: 3-node quadratic (the default: it converges with few elements) or "
+        "2-node linear (the only one for prescribed motion, and its default); docs/limits.md",
     )
     v.add_argument("--backend", default="auto", choices=BACKENDS, help="the assumed-mode model's backend")
     v.set_defaults(func=cmd_verify_fe)

@@ -190,7 +190,7 @@ def cmd_verify_fe(args: argparse.Namespace) -> int:
             if sc.input["type"] == "prescribed_motion":
                 from ..verify.verify_prescribed import verify_prescribed
 
-                if args.element != "linear":
+                if args.element not in (None, "linear"):
                     raise UsageError("--element: a prescribed-motion comparison meshes with the linear element only")
 
                 try:
@@ -205,7 +205,7 @@ def cmd_verify_fe(args: argparse.Namespace) -> int:
                     args.elements,
                     say=say,
                     on_result=fe_geometry(sc),
-                    element=args.element,
+                    element=args.element or "quadratic",
                 )
     except FEUnavailable as exc:
         raise UsageError(f"verify-fe: {exc}")

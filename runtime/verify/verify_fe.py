@@ -59,7 +59,7 @@ def verify(
     max_elements: int = 32,
     say=print,
     on_result: Callable | None = None,
-    element: str = "linear",
+    element: str = "quadratic",
 ) -> dict:
     """The open-loop scenario ``sc`` (``arm``, ``simulation``, ``name``) on the FE model beside the
     assumed-mode model; ``model_run(t_out) -> (SimulationResult, tau(t))`` runs the latter (the

@@ -57,7 +57,9 @@ def plot_run(path: Path, res: SimulationResult, r: int, title: str = "") -> None
         a.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    # fixed margins for this fixed 2 x 2 layout of short labels: tight_layout would measure every
+    # text's extent first, a second rendering that costs about as much as the saved one
+    fig.subplots_adjust(left=0.075, right=0.985, bottom=0.07, top=0.91 if title else 0.95, wspace=0.22, hspace=0.32)
     fig.savefig(path, dpi=110)
 
 
