@@ -274,7 +274,7 @@ def test_clamped_fe_check_within_its_bound_of_the_exact_pencil():
     within the rounding bound it returns with them (derived in its docstring)."""
     import mpmath
 
-    from flexlink.runtime.model.mode_families import _beam_fe_pencil, _clamped_fe_frequencies
+    from flexlink.runtime.model.beam_fe import _beam_fe_pencil, _clamped_fe_frequencies
 
     mpmath.mp.dps = 40
     seen = set()

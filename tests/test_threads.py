@@ -4,7 +4,6 @@ one-thread call (no tolerance), including the failing rows' report."""
 
 import numpy as np
 import pytest
-
 from conftest import random_arm
 
 
@@ -72,7 +71,7 @@ def test_threads_report_the_first_failing_row(rng):
 
 
 def test_thread_count_default_and_setting(monkeypatch):
-    from flexlink.runtime.backends.compiled import default_threads
+    from flexlink.runtime.backends.threads import default_threads
 
     monkeypatch.setenv("FLEXLINK_THREADS", "3")
     assert default_threads() == 3
@@ -90,6 +89,7 @@ def test_a_bad_environment_setting_is_one_line_exit_2(var, value, tmp_path, monk
     """A run on the compiled backend refuses a bad $FLEXLINK_THREADS / $FLEXLINK_ASSEMBLY as bad input:
     one line naming the variable, exit 2, nothing written."""
     from conftest import ROOT
+
     from flexlink.runtime.app.cli import main
 
     monkeypatch.setenv(var, value)

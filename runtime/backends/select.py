@@ -72,8 +72,8 @@ def _check_environment(arm: Arm) -> None:
     """``$FLEXLINK_THREADS`` and ``$FLEXLINK_ASSEMBLY``, when set, as one-line input errors (exit 2)."""
     import os
 
-    from .compiled import default_threads
     from .library import choose_assembly
+    from .threads import default_threads
 
     try:
         default_threads()

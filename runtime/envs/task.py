@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ..backends.compiled import CompiledModel, threads_for
+from ..backends.compiled import CompiledModel
+from ..backends.threads import threads_for
 from ..model.stability import RK4_MARGIN, fastest_linear_rate
 from ..scenario.guards import load_checked, validate_input
 from ..scenario.parse import Scenario, ScenarioError
