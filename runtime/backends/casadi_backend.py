@@ -14,7 +14,6 @@ from numpy.typing import ArrayLike
 
 from .build import build_extension
 from .library import _topology, model_directory
-from .spd import spd_solve
 
 if TYPE_CHECKING:  # casadi is imported where it is used
     import casadi
@@ -42,14 +41,46 @@ def _matrix(ca, entries, n, m):
     return out
 
 
+def _spd_solve(ca, Ml, rhs, n):
+    """``M^-1 b`` for a symmetric positive definite ``M`` given by its lower triangle (row-major entries
+    ``Ml``): Cholesky on SX, the algorithm of the C runtime.  CasADi's default SX ``solve`` is a QR
+    factorization without pivoting, which on an ill-conditioned mass matrix (many links, high modes:
+    cond(M) ~ 1e9) loses digits the Cholesky keeps."""
+    L = [[0] * n for _ in range(n)]
+    for j in range(n):
+        d = Ml[j * n + j]
+        for k in range(j):
+            d = d - L[j][k] * L[j][k]
+        d = ca.sqrt(d)
+        L[j][j] = d
+        for i in range(j + 1, n):
+            s = Ml[i * n + j]
+            for k in range(j):
+                s = s - L[i][k] * L[j][k]
+            L[i][j] = s / d
+    y: list[Any] = []
+    for i in range(n):
+        s = rhs[i]
+        for k in range(i):
+            s = s - L[i][k] * y[k]
+        y.append(s / L[i][i])
+    x = [0] * n
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s = s - L[k][i] * x[k]
+        x[i] = s / L[i][i]
+    return ca.vertcat(*x)
+
+
 _SQUARE = ("mass_matrix", "stiffness", "abs_mass_matrix", "abs_stiffness")
 _INPUT = ("input_matrix", "abs_input_matrix")
 
 
 def assemble_functions(mod: ModuleType) -> dict[str, Any]:
     """``{name: casadi.Function}`` of a generated CasADi module (its math: ``BATCH``, ``TERMS``,
-    ``RIGID_TERMS`` and the sizes): dense SX matrices, forward dynamics by ``spd.spd_solve`` (LDL^T, the
-    closed loop's SX solver), or by the module's ``FORWARD`` functions where it has them."""
+    ``RIGID_TERMS`` and the sizes): dense SX matrices, forward dynamics by a Cholesky solve on SX, or by
+    the module's ``FORWARD`` functions where it has them."""
     import casadi as ca
 
     NQ, NU = mod.NQ, mod.NU
@@ -68,7 +99,7 @@ def assemble_functions(mod: ModuleType) -> dict[str, Any]:
             qdd = ca.vertcat(*own[key](q, qd, u, p))
         else:
             Ml, rhs = terms(q, qd, u, p)
-            qdd = spd_solve(ca, _matrix(ca, Ml, NQ, NQ), ca.vertcat(*rhs))  # Ml: the lower triangle
+            qdd = _spd_solve(ca, Ml, rhs, NQ)
         fns[key] = ca.Function(f"{mod.NAME}_{key}", [q, qd, u, p], [qdd], [a, b, "u", "p"], ["qdd"])
         sd = key.replace("forward_dynamics", "state_derivative")
         fns[sd] = ca.Function(
