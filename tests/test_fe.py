@@ -168,11 +168,14 @@ def test_verify_fe_element_flag(tmp_path):
     code = main(["verify-fe", str(ROOT / "scenarios" / "spin_up.toml"), "--out", str(tmp_path / "b"),
                  "--element", "quadratic"])
     assert code == 2 and not (tmp_path / "b").exists()
-    # without --element an open-loop comparison meshes with the quadratic element (the one that converges)
+    # without --element an open-loop comparison meshes with the quadratic element (the one that converges);
+    # t_final 0.0205 s is off the 0.8 ms output grid, so the model's last row is t_final itself (the FE
+    # once had one row less there: an internal error)
     short = tmp_path / "short.toml"
-    short.write_text((ROOT / "scenarios" / "ch2_ex3.toml").read_text().replace("t_final = 0.5", "t_final = 0.02"))
+    short.write_text((ROOT / "scenarios" / "ch2_ex3.toml").read_text().replace("t_final = 0.5", "t_final = 0.0205"))
     assert main(["verify-fe", str(short), "--out", str(tmp_path / "c"), "--elements", "2"]) == 0
     assert json.loads((tmp_path / "c" / "summary.json").read_text())["fe_element"] == "quadratic"
+    assert (tmp_path / "c" / "comparison.csv").read_text().splitlines()[-1].startswith("0.0205,")
 
 
 @pytest.mark.slow

@@ -276,8 +276,11 @@ def test_verify_fe_writes_the_fe_beam_beside_the_model(tmp_path):
     cmp_ = csv_columns(out / "comparison.csv")
     (fe,) = geo["compare"]
     nodes = np.asarray(fe["centreline"])
-    ne = json.loads((out / "summary.json").read_text())["fe_elements"]
-    assert fe["label"] == f"FE beam ({ne} elements per link)" and nodes.shape == (cmp_["t"].size, 2, ne + 1, 2)
+    summary = json.loads((out / "summary.json").read_text())
+    ne = summary["fe_elements"]
+    per_link = {"linear": ne + 1, "quadratic": 2 * ne + 1}[summary["fe_element"]]  # a 3-node element's mid node
+    assert summary["fe_element"] == "quadratic"  # verify-fe's default
+    assert fe["label"] == f"FE beam ({ne} elements per link)" and nodes.shape == (cmp_["t"].size, 2, per_link, 2)
     for k, col in enumerate(("ee_x_fe", "ee_y_fe")):  # the same sensor data, both files rounded
         assert np.all(np.abs(nodes[:, -1, -1, k] - cmp_[col]) <= csv_rounding(cmp_[col]) + 0.5e-10 + 4 * EPS)
     C = np.asarray(geo["centreline"])

@@ -76,6 +76,9 @@ def verify(
     step = s.output_dt or s.dt
     t_out = np.arange(int(np.floor(s.t_final / step + 1e-9)) + 1) * step
     model, tau = model_run(t_out)
+    # the FE is sampled at the model's own output times: they end at t_final also when t_final is off
+    # the output grid (then one row more than t_out); on the grid they are t_out exactly
+    t_out = np.asarray(model.t, dtype=float)
     theta_m = model.q[:, : arm.r]
     q0 = s.initial_q
     dt0 = fe_dt or min(s.dt, 1e-3)
