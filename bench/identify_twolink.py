@@ -28,27 +28,13 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import flexlink  # noqa: E402
 from flexlink.runtime.scenario.parse import load_scenario, parse_scenario  # noqa: E402
+from _sections import write_section  # noqa: E402
 from flexlink.runtime.identify.api import identify  # noqa: E402
 
 PATHS = ["arm.link.1.EI", "arm.link.2.EI", "arm.link.2.tip_mass", "arm.link.1.joint_damping", "arm.link.2.joint_damping"]
 FACTORS = [1.3, 0.7, 1.3, 1.3, 0.7]
 NOISE = {"theta_1": 1e-3, "theta_2": 1e-3, "tip_w_1": 1e-4, "tip_w_2": 2e-4}
 FS, DT = 1000.0, 5e-4
-
-
-def write_section(header: str, section: str, path: Path) -> None:
-    """The section of ``path`` from ``header`` to the next ``## `` or ``### `` header replaced by
-    ``section`` (appended when ``header`` is not there yet)."""
-    import re
-
-    text = path.read_text()
-    if header in text:
-        a = text.index(header)
-        m = re.compile(r"^#{2,3} ", re.M).search(text, a + len(header))
-        text = text[:a] + section + (text[m.start():] if m else "")
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
 
 
 def truth_raw() -> dict:
