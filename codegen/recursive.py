@@ -39,11 +39,17 @@ def render_recursive_model(topology: Topology, model_hash: str, source: str) -> 
     texts[f"{name}.c"] = env.get_template(RECURSIVE_TEMPLATES[0]).render(
         base=texts[f"{name}.c"], name=name, r=topology.r
     )
-    texts[f"{name}.cdef"] += (
+    inverse = (
         "/* recursive path: the inverse dynamics M q'' + F (K q left out), recursive Newton-Euler, O(r) */\n"
         f"void {name}_inverse_dynamics(const double *q, const double *qd, const double *qdd, const double *p, "
         "double *out);\n"
     )
+    texts[f"{name}.cdef"] += inverse
+    # declared in the header too: cffi's stub includes it and calls the function (undeclared, C99 compilers
+    # warn of an implicit declaration and newer ones refuse it)
+    header = texts[f"{name}.h"]
+    guard = header.rindex("#endif")
+    texts[f"{name}.h"] = header[:guard] + inverse + "\n" + header[guard:]
     # the CasADi module: the scalable path's, with the same recursion on SX as its forward dynamics
     texts[f"{name}_casadi.py"] += env.get_template(RECURSIVE_TEMPLATES[2]).render()
     return texts

@@ -43,8 +43,11 @@ __all__ = [
     "require_compiler",
 ]
 
-# -g0: no debug information in generated code (Python's own CFLAGS carry -g; it only adds compile time)
-FLAGS = ("-O2", "-std=c99", "-fno-math-errno", "-g0")
+# -g0: no debug information in generated code (Python's own CFLAGS carry -g; it only adds compile time);
+# -Werror=implicit-function-declaration: a function called without a declaration in scope (cffi's stub
+# calls every function of the cdef through the model's header) is an error here, as in newer compilers,
+# instead of a warning lost in a build log (the recursive path's inverse dynamics once was one)
+FLAGS = ("-O2", "-std=c99", "-fno-math-errno", "-g0", "-Werror=implicit-function-declaration")
 
 # a sink for one-line progress messages ("compiling ...")
 Say = Callable[[str], None]

@@ -181,98 +181,124 @@ long FL(rk4_hold_batch)(long n, double *x, const double *u, const double *p, lon
 }
 
 /* ------------------------------------------------------------------ the batches on several threads
- * The rows are split into `threads` contiguous chunks, one per thread (the caller's thread runs the
- * first); every row is computed by the same code as in the one-thread call and no row depends on
- * another, so the results are bit-identical to it whatever the number of threads.  A thread that
- * cannot be started has its chunk run on the caller's thread.  Without POSIX threads: one thread. */
-#if !defined(_WIN32)
+ * The rows are dealt out in blocks of FLEXLINK_BLOCK_ROWS from a shared counter: each thread (the
+ * caller's among them) takes the next block when it has finished its last, so a core that runs slower
+ * (a busy sibling hyperthread, a shared cloud host, a small core) does fewer rows instead of holding
+ * the others up at the join, as an even split would.  Every row is computed by the same code as in the
+ * one-thread call and no row depends on another, so the results are bit-identical to it whatever the
+ * number of threads or the order the blocks are taken in.  A thread that cannot be started leaves its
+ * share to the others.  Without POSIX threads (or the GCC/Clang atomic builtins): one thread. */
+#if !defined(_WIN32) && (defined(__GNUC__) || defined(__clang__))
 #include <pthread.h>
 #define FLEXLINK_HAVE_THREADS 1
 #endif
 #define FLEXLINK_MAX_THREADS 256
+/* rows per block: the counter is touched once per block (a few ns against a block's microseconds) */
+#define FLEXLINK_BLOCK_ROWS 64
 
 typedef struct {
-    long lo, hi, p_stride, substeps, result;
+    long n, p_stride, substeps;
     const double *q, *qd, *u, *p;
     double *out, *ee, h;
     int *status;
-} FL(chunk);
+    long next;  /* the first row of the next block not yet taken (atomic when threaded) */
+} FL(batch);
 
-static void *FL(fd_chunk)(void *arg)
-{
-    FL(chunk) *c = (FL(chunk) *)arg;
-    c->result = FL(fd_rows)(c->lo, c->hi, c->q, c->qd, c->u, c->p, c->p_stride, c->out);
-    return NULL;
-}
+typedef struct {
+    FL(batch) *b;
+    long result;  /* fd: 0 or 1 + the first failing row of this thread's blocks; rk4: its failed rows */
+} FL(worker);
 
-static void *FL(rk4_chunk)(void *arg)
-{
-    FL(chunk) *c = (FL(chunk) *)arg;
-    c->result = FL(rk4_rows)(c->lo, c->hi, c->out, c->u, c->p, c->p_stride, c->h, c->substeps, c->ee, c->status);
-    return NULL;
-}
-
-/* run work over the chunks of c[0 .. nt) */
-static void FL(run_chunks)(void *(*work)(void *), FL(chunk) *c, int nt)
+/* the next block [*lo, *hi) of b's rows, or 0 when none is left */
+static int FL(take)(FL(batch) *b, long *lo, long *hi)
 {
 #ifdef FLEXLINK_HAVE_THREADS
-    pthread_t tid[FLEXLINK_MAX_THREADS];
-    int started[FLEXLINK_MAX_THREADS];
-    for (int t = 1; t < nt; ++t)
-        started[t] = pthread_create(&tid[t], NULL, work, &c[t]) == 0;
-    work(&c[0]);
-    for (int t = 1; t < nt; ++t) {
-        if (started[t])
-            pthread_join(tid[t], NULL);
-        else
-            work(&c[t]);
-    }
+    const long k = __atomic_fetch_add(&b->next, (long)FLEXLINK_BLOCK_ROWS, __ATOMIC_RELAXED);
 #else
-    for (int t = 0; t < nt; ++t)
-        work(&c[t]);
+    const long k = b->next;
+    b->next += FLEXLINK_BLOCK_ROWS;
 #endif
+    if (k >= b->n)
+        return 0;
+    *lo = k;
+    *hi = k + FLEXLINK_BLOCK_ROWS < b->n ? k + FLEXLINK_BLOCK_ROWS : b->n;
+    return 1;
 }
 
-static int FL(split)(long n, int threads, FL(chunk) *c, const FL(chunk) *proto)
+static void *FL(fd_work)(void *arg)
+{
+    FL(worker) *w = (FL(worker) *)arg;
+    FL(batch) *b = w->b;
+    long lo, hi;
+    w->result = 0;
+    while (FL(take)(b, &lo, &hi)) {
+        const long bad = FL(fd_rows)(lo, hi, b->q, b->qd, b->u, b->p, b->p_stride, b->out);
+        if (bad && (!w->result || bad < w->result))
+            w->result = bad;
+    }
+    return NULL;
+}
+
+static void *FL(rk4_work)(void *arg)
+{
+    FL(worker) *w = (FL(worker) *)arg;
+    FL(batch) *b = w->b;
+    long lo, hi;
+    w->result = 0;
+    while (FL(take)(b, &lo, &hi))
+        w->result += FL(rk4_rows)(lo, hi, b->out, b->u, b->p, b->p_stride, b->h, b->substeps, b->ee, b->status);
+    return NULL;
+}
+
+/* run work on `threads` threads (the caller's is one) over b's rows; the workers' results in w */
+static int FL(run_workers)(void *(*work)(void *), FL(batch) *b, FL(worker) *w, int threads)
 {
     int nt = threads < 1 ? 1 : threads;
     if (nt > FLEXLINK_MAX_THREADS)
         nt = FLEXLINK_MAX_THREADS;
-    if (nt > n)
-        nt = n < 1 ? 1 : (int)n;
-    for (int t = 0; t < nt; ++t) {
-        c[t] = *proto;
-        c[t].lo = n * t / nt;
-        c[t].hi = n * (t + 1) / nt;
-        c[t].result = 0;
-    }
+    for (int t = 0; t < nt; ++t)
+        w[t].b = b, w[t].result = 0;
+#ifdef FLEXLINK_HAVE_THREADS
+    pthread_t tid[FLEXLINK_MAX_THREADS];
+    int started[FLEXLINK_MAX_THREADS];
+    for (int t = 1; t < nt; ++t)
+        started[t] = pthread_create(&tid[t], NULL, work, &w[t]) == 0;
+    work(&w[0]);
+    for (int t = 1; t < nt; ++t)
+        if (started[t])
+            pthread_join(tid[t], NULL);
+#else
+    nt = 1;
+    work(&w[0]);
+#endif
     return nt;
 }
 
 long FL(forward_dynamics_batch_threads)(long n, const double *q, const double *qd, const double *u, const double *p,
                                         long p_stride, double *qdd, int threads)
 {
-    FL(chunk) c[FLEXLINK_MAX_THREADS], proto = {0};
-    proto.q = q, proto.qd = qd, proto.u = u, proto.p = p, proto.p_stride = p_stride, proto.out = qdd;
-    const int nt = FL(split)(n, threads, c, &proto);
-    FL(run_chunks)(FL(fd_chunk), c, nt);
-    for (int t = 0; t < nt; ++t)  /* the chunks in row order: the first failing row overall */
-        if (c[t].result)
-            return c[t].result;
-    return 0;
+    FL(batch) b = {0};
+    FL(worker) w[FLEXLINK_MAX_THREADS];
+    b.n = n, b.q = q, b.qd = qd, b.u = u, b.p = p, b.p_stride = p_stride, b.out = qdd;
+    const int nt = FL(run_workers)(FL(fd_work), &b, w, threads);
+    long first = 0;  /* the first failing row overall, whichever thread computed it */
+    for (int t = 0; t < nt; ++t)
+        if (w[t].result && (!first || w[t].result < first))
+            first = w[t].result;
+    return first;
 }
 
 long FL(rk4_hold_batch_threads)(long n, double *x, const double *u, const double *p, long p_stride, double h,
                                 long substeps, double *ee, int *status, int threads)
 {
-    FL(chunk) c[FLEXLINK_MAX_THREADS], proto = {0};
-    proto.out = x, proto.u = u, proto.p = p, proto.p_stride = p_stride, proto.h = h, proto.substeps = substeps;
-    proto.ee = ee, proto.status = status;
-    const int nt = FL(split)(n, threads, c, &proto);
-    FL(run_chunks)(FL(rk4_chunk), c, nt);
+    FL(batch) b = {0};
+    FL(worker) w[FLEXLINK_MAX_THREADS];
+    b.n = n, b.out = x, b.u = u, b.p = p, b.p_stride = p_stride, b.h = h, b.substeps = substeps;
+    b.ee = ee, b.status = status;
+    const int nt = FL(run_workers)(FL(rk4_work), &b, w, threads);
     long failed = 0;
     for (int t = 0; t < nt; ++t)
-        failed += c[t].result;
+        failed += w[t].result;
     return failed;
 }
 
