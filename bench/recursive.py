@@ -328,13 +328,64 @@ THREADS_HEADER = "### Batched forward dynamics on several threads (bench/recursi
 N_THREADS_BATCH = 10000
 
 
-def _wall_best(f):
-    best = np.inf
-    for _ in range(REPS):
-        t = time.perf_counter()
-        f()
-        best = min(best, time.perf_counter() - t)
-    return best
+PAIRS_SECONDS = 6.0  # wall time per model, size and call for the interleaved pairs
+
+
+def _interleaved(one, two, seconds=PAIRS_SECONDS):
+    """Ratios 1 thread / 2 threads from calls interleaved as 1, 2, 1 (the two one-thread calls averaged)
+    for ``seconds`` of wall time: a machine whose speed drifts (a shared cloud host, a busy sibling
+    hyperthread) slows both sides of a pair alike.  Returns (median ratio, 25%, 75%, pairs, the best
+    one-thread and two-thread times)."""
+    ratios, t1, t2 = [], [], []
+    t_end = time.perf_counter() + seconds
+    while time.perf_counter() < t_end or len(ratios) < 3:
+        a = time.perf_counter()
+        one()
+        b = time.perf_counter()
+        two()
+        c = time.perf_counter()
+        one()
+        d = time.perf_counter()
+        mean_one = (b - a + d - c) / 2
+        ratios.append(mean_one / (c - b))
+        t1.append(mean_one)
+        t2.append(c - b)
+    q = np.quantile(ratios, [0.5, 0.25, 0.75])
+    return float(q[0]), float(q[1]), float(q[2]), len(ratios), min(t1), min(t2)
+
+
+def _two_processes_ratio(n):
+    """The machine's own parallel capacity on this kernel: the aggregate speed of TWO processes each running
+    the one-thread batched forward dynamics (r = 10, n states) at the same time against ONE alone, nothing
+    shared between them (2.0 on two free cores).  Each process times its calls for PAIRS_SECONDS, starting
+    together; runs alone, together, alone, and the two alone runs are averaged."""
+    import subprocess
+
+    code = (
+        "import sys, time, numpy as np\n"
+        f"sys.path.insert(0, {str(Path(__file__).resolve().parent)!r}); sys.path.insert(0, {str(ROOT)!r})\n"
+        "import recursive as R\n"
+        "from flexlink.runtime.backends.compiled import CompiledModel\n"
+        "arm = R._arm(10); n = int(sys.argv[1]); t0 = float(sys.argv[2])\n"
+        "cm = CompiledModel(arm, assembly='recursive', say=lambda m: None, threads=1)\n"
+        "q, qd, u = R._states(arm, n)\n"
+        "while time.time() < t0: pass\n"
+        "ts = []\n"
+        f"while time.time() < t0 + {PAIRS_SECONDS}:\n"
+        "    a = time.perf_counter(); cm.forward_dynamics(q, qd, u); ts.append(time.perf_counter() - a)\n"
+        "print(np.median(ts[1:]) / n)\n"
+    )
+
+    def run(k):
+        t0 = time.time() + 3.0  # after the processes' start-up
+        ps = [subprocess.Popen([sys.executable, "-c", code, str(n), repr(t0)], stdout=subprocess.PIPE, text=True)
+              for _ in range(k)]
+        return [float(p.communicate()[0]) for p in ps]
+
+    alone = run(1)[0]
+    together = run(2)
+    alone = (alone + run(1)[0]) / 2
+    return sum(alone / t for t in together)
 
 
 def threads_main():
@@ -348,33 +399,43 @@ def threads_main():
             print(f"  threads bench: {name} ({path}), {n} states ...", file=sys.stderr, flush=True)
             q, qd, u = _states(arm, n)
             x = np.concatenate([q, qd], axis=1)
-            t, res = {}, {}
-            for nt, cm in cms.items():
-                res[nt] = (cm.forward_dynamics(q, qd, u), cm.rk4_hold(x, u, H_STEP, 4)[0])
-                fd = _wall_best(lambda: cm.forward_dynamics(q, qd, u)) / n * 1e6
-                rk = _wall_best(lambda: cm.rk4_hold(x, u, H_STEP, 4)) / n / 4 * 1e6
-                t[nt] = (fd, rk)
+            res = {nt: (cm.forward_dynamics(q, qd, u), cm.rk4_hold(x, u, H_STEP, 4)[0]) for nt, cm in cms.items()}
             same = all(np.array_equal(a, b) for a, b in zip(res[1], res[2]))
-            rows.append((name, path, n, t, same))
+            fd = _interleaved(lambda: cms[1].forward_dynamics(q, qd, u), lambda: cms[2].forward_dynamics(q, qd, u))
+            rk = _interleaved(lambda: cms[1].rk4_hold(x, u, H_STEP, 4), lambda: cms[2].rk4_hold(x, u, H_STEP, 4))
+            rows.append((name, path, n, fd, rk, same))
+    print("  threads bench: two processes at once (r = 10) ...", file=sys.stderr, flush=True)
+    capacity = {n: _two_processes_ratio(n) for n in (N_THREADS_BATCH, 10 * N_THREADS_BATCH)}
     load = os.getloadavg()
     lines = [
         THREADS_HEADER,
         "",
-        "One call over n states (`CompiledModel.forward_dynamics`; `rk4_hold`, 4 RK4 steps per state), "
-        f"threads = 1 and 2 in the same run; µs of wall time per state (per state and step for RK4), best of "
-        f"{REPS}. Load average over 1, 5, 15 min at the end of the run: {load[0]:.1f}, {load[1]:.1f}, "
-        f"{load[2]:.1f} on {os.cpu_count()} cores shared with other jobs: the second thread competes for a "
-        "core (and waits for the scheduler to start it), so the ratio is a lower bound of a quiet machine's.",
+        "One call over n states (`CompiledModel.forward_dynamics`; `rk4_hold`, 4 RK4 steps per state) on 1 and "
+        "2 threads, the rows dealt out to the threads in blocks of 64. The calls are interleaved 1, 2, 1 "
+        f"thread(s) for {PAIRS_SECONDS:g} s per model, size and call, and each pair gives the ratio of the "
+        "one-thread time to the two-thread time: the table gives the median ratio, its quartiles, and the "
+        "µs per state of the best call of each (per state and step for RK4). "
+        f"Load average over 1, 5, 15 min at the end of the run: {load[0]:.1f}, {load[1]:.1f}, {load[2]:.1f} "
+        f"on {os.cpu_count()} cores.",
         "",
-        "| model | path | states | fd, 1 thread | fd, 2 threads | fd 1 / 2 | RK4, 1 thread | RK4, 2 threads "
-        "| RK4 1 / 2 | results bit-identical |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| model | path | states | fd 1 / 2 threads, median (quartiles) | fd µs, 1 / 2 threads | RK4 1 / 2 threads, "
+        "median (quartiles) | RK4 µs, 1 / 2 threads | pairs (fd, RK4) | bit-identical |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, path, n, t, same in rows:
+    for name, path, n, fd, rk, same in rows:
         lines.append(
-            f"| {name} | {path} | {n} | {t[1][0]:.3f} | {t[2][0]:.3f} | {t[1][0] / t[2][0]:.2f} | {t[1][1]:.3f} "
-            f"| {t[2][1]:.3f} | {t[1][1] / t[2][1]:.2f} | {'yes' if same else 'NO'} |"
+            f"| {name} | {path} | {n} | **{fd[0]:.2f}** ({fd[1]:.2f}-{fd[2]:.2f}) | {fd[4] / n * 1e6:.3f} / "
+            f"{fd[5] / n * 1e6:.3f} | **{rk[0]:.2f}** ({rk[1]:.2f}-{rk[2]:.2f}) | {rk[4] / n / 4 * 1e6:.3f} / "
+            f"{rk[5] / n / 4 * 1e6:.3f} | {fd[3]}, {rk[3]} | {'yes' if same else 'NO'} |"
         )
+    lines += [
+        "",
+        "The machine's own ceiling, in the same run: two separate processes, each running the one-thread "
+        "forward dynamics of the r = 10 arm at the same time, nothing shared, against one process alone "
+        "(aggregate speed; 2.00 on two free cores): "
+        + ", ".join(f"{capacity[n]:.2f} at {n} states" for n in capacity)
+        + ". A thread ratio at that figure is as parallel as this machine lets any two jobs be.",
+    ]
     section = "\n".join(lines) + "\n\n"  # a blank line before the next section
     print(section)
     write_section(THREADS_HEADER, section)
