@@ -50,7 +50,7 @@ FLEXLINK_BATCH_FUNCTIONS(FLEXLINK_DECLARE_BATCH)
  * [x, y, vx, vy] after the interval (rows of 4).  Returns the number of failed rows. */
 long FL(rk4_hold_batch)(long n, double *x, const double *u, const double *p, long p_stride, double h,
                             long substeps, double *ee, int *status);
-/* the same two on `threads` threads (rows split into contiguous chunks): bit-identical results */
+/* the same two on `threads` threads (rows taken in blocks from a shared counter): bit-identical results */
 long FL(forward_dynamics_batch_threads)(long n, const double *q, const double *qd, const double *u, const double *p,
                                         long p_stride, double *qdd, int threads);
 long FL(rk4_hold_batch_threads)(long n, double *x, const double *u, const double *p, long p_stride, double h,
