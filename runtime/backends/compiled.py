@@ -11,7 +11,7 @@ Every evaluation takes single states ``(nq,)`` or batches ``(N, nq)`` and runs o
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -375,13 +375,17 @@ class CompiledModel:
         return out
 
     # ------------------------------------------------------------------ simulation
-    def input_struct(self, spec: dict[str, Any]) -> tuple[Any, list[np.ndarray]]:
-        """A ``flexlink_input`` for an ``[input]`` table (validated), with the arrays it points to."""
+    def input_struct(
+        self, spec: dict[str, Any], p_rigid: np.ndarray | None = None, into: Any = None
+    ) -> tuple[Any, list[np.ndarray]]:
+        """A ``flexlink_input`` for an ``[input]`` table (validated), with the arrays it points to.
+        ``p_rigid``: the rigid counterpart's parameters (default: this arm's); ``into``: a struct to
+        fill (an element of a ``flexlink_input[]``) instead of a new one."""
         ffi, r = self.lib.ffi, self.r
         kind = spec["type"]
         if kind not in KINDS:
             raise ValueError(f"input.type {kind!r} is not an open-loop input")
-        s = ffi.new("flexlink_input *")
+        s = ffi.new("flexlink_input *") if into is None else into
         s.kind = KINDS[kind]
         keep = []
 
@@ -404,7 +408,8 @@ class CompiledModel:
             s.u = arr(
                 np.concatenate([init, np.broadcast_to(spec["final"], (r,)), np.broadcast_to(spec["duration"], (r,))])
             )
-            s.n, s.c, s.p_rigid = c.size, arr(c), self.lib.ptr(self.p_rigid)
+            s.n, s.c = c.size, arr(c)
+            s.p_rigid = self.lib.ptr(self.p_rigid) if p_rigid is None else arr(p_rigid)
         return s, keep
 
     def simulate(
@@ -482,3 +487,109 @@ class CompiledModel:
         if on_progress:
             on_progress(1.0)
         return X, U, int(steps[0])
+
+    def simulate_batch(
+        self,
+        spec: dict | Sequence[dict],
+        t_final: float,
+        t_out,
+        x0: ArrayLike | None = None,
+        p: ArrayLike | None = None,
+        method: str = "rk4",
+        dt: float = 1e-3,
+        rtol: float = 1e-8,
+        atol: float = 1e-10,
+        breakpoints=(),
+        on_progress: Callable[[float], None] | None = None,
+        p_rigid: ArrayLike | None = None,
+        threads: int | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``n`` whole open-loop runs in C on ``threads`` threads (default ``self.threads``); returns
+        ``(X (n, n_out, 2 nq), U (n, n_out, r), steps (n,), status (n,))``.
+
+        Row ``k`` is ``simulate`` of ``spec`` (one ``[input]`` table for all rows, or one per row),
+        ``x0[k]`` (``(n, 2 nq)``; None: rest), ``p[k]`` (``(n, np)``; None: this arm's) and, for the
+        ``rigid_inverse_dynamics`` input, ``p_rigid[k]`` (``(n, np_rigid)``; None: this arm's), bit for
+        bit.  ``status[k]``: 0, or the code of the row's failure (``STATUS``; the row's outputs past
+        its failure are undefined); a failed row does not stop the others.  The C batch is called on
+        chunks of ``4 x threads`` rows: ``on_progress(fraction of rows done)`` after each, and a Ctrl-C
+        stops between chunks (KeyboardInterrupt)."""
+        ffi = self.lib.ffi
+        nx, npar = 2 * self.nq, self.lib.np
+        specs = [spec] if isinstance(spec, dict) else list(spec)
+        n = None if len(specs) == 1 else len(specs)
+        for name, a in (("x0", x0), ("p", p), ("p_rigid", p_rigid)):
+            if a is not None:
+                rows = np.shape(a)[0] if np.ndim(a) == 2 else None
+                if rows is None:
+                    raise ValueError(f"{name}: expected one row per run (a 2-D array), got shape {np.shape(a)}")
+                if n is not None and rows != n:
+                    raise ValueError(f"{name}: {rows} rows, but {n} runs")
+                n = rows
+        if n is None:
+            raise ValueError("simulate_batch: give x0, p or a list of input tables (one row per run)")
+        x0 = np.zeros((n, nx)) if x0 is None else _rows(x0, nx, "x0")
+        pp = np.broadcast_to(self.p, (n, npar)) if p is None else _rows(p, npar, "p")
+        pp = np.ascontiguousarray(pp)
+        if pp.shape[0] != n or x0.shape[0] != n:
+            raise ValueError(f"x0 and p: expected {n} rows")
+        if p_rigid is not None:
+            p_rigid = _rows(p_rigid, self.lib.np_rigid, "p_rigid")
+        if len(specs) not in (1, n):
+            raise ValueError(f"spec: expected one input table or {n}, got {len(specs)}")
+        if method not in ("rk4", "adaptive"):
+            raise ValueError(f"integrator must be 'rk4' or 'adaptive', got {method!r}")
+        t_out = np.ascontiguousarray(np.asarray(t_out, float))
+        breaks = np.ascontiguousarray(np.sort(np.asarray(list(breakpoints), float)))
+        per_row = len(specs) > 1 or p_rigid is not None
+        structs = ffi.new("flexlink_input[]", n if per_row else 1)
+        keep = []
+        for k in range(n if per_row else 1):
+            _, kept = self.input_struct(
+                specs[k if len(specs) > 1 else 0], None if p_rigid is None else p_rigid[k], into=structs[k]
+            )
+            keep.append(kept)
+        n_out = t_out.size
+        X = np.empty((n, n_out, nx))
+        U = np.empty((n, n_out, self.r))
+        steps = np.zeros(n, dtype=f"i{ffi.sizeof('long')}")  # C long
+        t_fail = np.zeros(n)
+        status = np.zeros(n, dtype=np.intc)
+        nt = threads if threads is not None else self.threads
+        if not isinstance(nt, int) or nt < 1:
+            raise ValueError(f"threads: expected a positive integer, got {nt!r}")
+        chunk = 4 * nt  # rows per C call: a Ctrl-C and the progress bar wait at most one chunk's runs
+        fn, ptr = self.lib.fn("simulate_batch_threads"), self.lib.ptr
+        long_p = ffi.cast("long *", ffi.from_buffer(steps))
+        int_p = ffi.cast("int *", ffi.from_buffer(status))
+        in_stride = 1 if per_row else 0
+        for lo in range(0, n, chunk):
+            m = min(chunk, n - lo)
+            fn(
+                m,
+                structs + lo * in_stride,
+                in_stride,
+                ptr(pp[lo]),
+                npar,
+                ptr(x0[lo]),
+                nx,
+                float(t_final),
+                0 if method == "rk4" else 1,
+                float(dt),
+                float(rtol),
+                float(atol),
+                ptr(breaks) if breaks.size else ffi.NULL,
+                breaks.size,
+                ptr(t_out),
+                n_out,
+                ptr(X[lo]),
+                ptr(U[lo]),
+                long_p + lo,
+                ptr(t_fail[lo:]),
+                int_p + lo,
+                min(nt, m),
+            )
+            if on_progress:
+                on_progress((lo + m) / n)
+        del keep
+        return X, U, steps, status

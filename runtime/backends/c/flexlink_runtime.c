@@ -201,6 +201,8 @@ typedef struct {
     const double *q, *qd, *u, *p;
     double *out, *ee, h;
     int *status;
+    long block;       /* rows per block (0: FLEXLINK_BLOCK_ROWS) */
+    const void *ctx;  /* the whole-run batch's arguments (FL(sim_args)) */
     long next;  /* the first row of the next block not yet taken (atomic when threaded) */
 } FL(batch);
 
@@ -212,16 +214,17 @@ typedef struct {
 /* the next block [*lo, *hi) of b's rows, or 0 when none is left */
 static int FL(take)(FL(batch) *b, long *lo, long *hi)
 {
+    const long block = b->block > 0 ? b->block : FLEXLINK_BLOCK_ROWS;
 #ifdef FLEXLINK_HAVE_THREADS
-    const long k = __atomic_fetch_add(&b->next, (long)FLEXLINK_BLOCK_ROWS, __ATOMIC_RELAXED);
+    const long k = __atomic_fetch_add(&b->next, block, __ATOMIC_RELAXED);
 #else
     const long k = b->next;
-    b->next += FLEXLINK_BLOCK_ROWS;
+    b->next += block;
 #endif
     if (k >= b->n)
         return 0;
     *lo = k;
-    *hi = k + FLEXLINK_BLOCK_ROWS < b->n ? k + FLEXLINK_BLOCK_ROWS : b->n;
+    *hi = k + block < b->n ? k + block : b->n;
     return 1;
 }
 
@@ -593,4 +596,62 @@ int FL(simulate)(const flexlink_input *in, const double *p, const double *x0, do
                                    steps, t_fail, progress)
                    : FLEXLINK_BAD_ARGUMENT;
     return FLEXLINK_BAD_ARGUMENT;
+}
+
+
+/* ------------------------------------------------------------------ whole runs on several threads
+ * Row k is exactly FL(simulate) of in[k * in_stride], p + k p_stride, x0 + k x0_stride (progress NULL:
+ * the loops only read it to report), into x_out + k n_out nx, u_out + k n_out r, steps[k], t_fail[k];
+ * status[k] its status.  The input structs, p, x0, the breakpoints and t_out are only read, and every
+ * row writes its own outputs, so the rows run on any thread in any order with the same results.  A row
+ * is a whole run (thousands of steps): the rows are dealt out one at a time. */
+typedef struct {
+    const flexlink_input *in;
+    long in_stride, p_stride, x0_stride, n_breaks, n_out;
+    const double *p, *x0, *breaks, *t_out;
+    double t_final, dt, rtol, atol;
+    int method;
+    double *x_out, *u_out, *t_fail;
+    long *steps;
+    int *status;
+} FL(sim_args);
+
+static void *FL(sim_work)(void *arg)
+{
+    FL(worker) *w = (FL(worker) *)arg;
+    FL(batch) *b = w->b;
+    const FL(sim_args) *a = (const FL(sim_args) *)b->ctx;
+    long lo, hi;
+    w->result = 0;
+    while (FL(take)(b, &lo, &hi))
+        for (long k = lo; k < hi; ++k) {
+            const int st = FL(simulate)(a->in + k * a->in_stride, a->p + k * a->p_stride, a->x0 + k * a->x0_stride,
+                                        a->t_final, a->method, a->dt, a->rtol, a->atol, a->breaks, a->n_breaks,
+                                        a->t_out, a->n_out, a->x_out + k * a->n_out * FLEXLINK_NX,
+                                        a->u_out + k * a->n_out * FLEXLINK_NU, a->steps + k, a->t_fail + k, NULL);
+            a->status[k] = st;
+            if (st != FLEXLINK_OK)
+                ++w->result;
+        }
+    return NULL;
+}
+
+long FL(simulate_batch_threads)(long n, const flexlink_input *in, long in_stride, const double *p, long p_stride,
+                                const double *x0, long x0_stride, double t_final, int method, double dt, double rtol,
+                                double atol, const double *breaks, long n_breaks, const double *t_out, long n_out,
+                                double *x_out, double *u_out, long *steps, double *t_fail, int *status, int threads)
+{
+    FL(sim_args) a;
+    a.in = in, a.in_stride = in_stride, a.p = p, a.p_stride = p_stride, a.x0 = x0, a.x0_stride = x0_stride;
+    a.t_final = t_final, a.method = method, a.dt = dt, a.rtol = rtol, a.atol = atol;
+    a.breaks = breaks, a.n_breaks = n_breaks, a.t_out = t_out, a.n_out = n_out;
+    a.x_out = x_out, a.u_out = u_out, a.steps = steps, a.t_fail = t_fail, a.status = status;
+    FL(batch) b = {0};
+    FL(worker) w[FLEXLINK_MAX_THREADS];
+    b.n = n, b.block = 1, b.ctx = &a;
+    const int nt = FL(run_workers)(FL(sim_work), &b, w, threads);
+    long failed = 0;
+    for (int t = 0; t < nt; ++t)
+        failed += w[t].result;
+    return failed;
 }

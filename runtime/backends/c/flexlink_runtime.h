@@ -68,4 +68,14 @@ int FL(simulate)(const flexlink_input *in, const double *p, const double *x0, do
                      const double *t_out, long n_out, double *x_out, double *u_out, long *steps,
                      double *t_fail, flexlink_progress progress);
 
+/* n whole runs at once on `threads` threads: row k is FL(simulate) of the input in[k in_stride], the
+ * parameters p + k p_stride and the initial state x0 + k x0_stride (strides 0: shared), progress NULL,
+ * into x_out (n x n_out x 2 nq), u_out (n x n_out x r), steps[k], t_fail[k]; status[k] its status.
+ * Rows are dealt out one at a time; results bit-identical to FL(simulate) row by row.  Returns the
+ * number of rows whose status is not FLEXLINK_OK. */
+long FL(simulate_batch_threads)(long n, const flexlink_input *in, long in_stride, const double *p, long p_stride,
+                                const double *x0, long x0_stride, double t_final, int method, double dt, double rtol,
+                                double atol, const double *breaks, long n_breaks, const double *t_out, long n_out,
+                                double *x_out, double *u_out, long *steps, double *t_fail, int *status, int threads);
+
 #endif
