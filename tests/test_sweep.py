@@ -227,7 +227,8 @@ def test_sweep_case_limit_counts_the_product_and_allow_large_lifts_it(tmp_path, 
     def no_cluster(*a, **k):
         raise RunError("cluster stub reached with the cases built")
     monkeypatch.setattr(ex, "local_cluster", no_cluster)
-    argv = ["sweep", str(ROOT / "scenarios" / "ch2_ex3.toml"), *args, "--out", str(tmp_path / "o")]
+    # --batch off: these open-loop cases would otherwise run batched in this process, not on the cluster
+    argv = ["sweep", str(ROOT / "scenarios" / "ch2_ex3.toml"), *args, "--batch", "off", "--out", str(tmp_path / "o")]
     code = main(argv)
     err = capsys.readouterr().err
     if n <= 12:

@@ -278,6 +278,13 @@ exit status: 0 success, 2 invalid input (one line naming the field), 1 a run tha
         "--chunk-size", type=int, default=None, help="cases per Dask task (default: about 4 tasks per worker)"
     )
     w.add_argument("--backend", default="auto", choices=BACKENDS, help="as for simulate")
+    w.add_argument(
+        "--batch",
+        default="auto",
+        choices=("auto", "off"),
+        help="auto: open-loop cases on one compiled model, without --workers/--scheduler, run as one "
+        "batched C call on threads in this process; off: always Dask",
+    )
     w.add_argument("--out", required=True)
     w.set_defaults(func=cmd_sweep)
     ex = _add_export_controller(sub)

@@ -33,11 +33,13 @@ def sweep(
     chunk_size: int | None = None,
     show_progress: bool = False,
     out: str | Path | None = None,
+    batch: str = "auto",
 ) -> Any:
     """Run a grid (``vary={PATH: values | "START:STOP:COUNT" | "v1,v2"}``) and/or a Monte-Carlo set
     (``perturb={PATH: "normal:0.1" | "uniform:0.2"}``, ``samples``, ``seed``) of ``scenario`` (a file or
     a raw scenario dict) on ``client`` (default: a LocalCluster of ``workers`` processes, or the
-    cluster at ``scheduler``).  Returns a pandas DataFrame, one row per case (``.attrs["summary"]``
+    cluster at ``scheduler``; ``batch="auto"``: a local study of open-loop runs on one compiled model as
+    one batched C call on threads, see ``run_sweep``).  Returns a pandas DataFrame, one row per case (``.attrs["summary"]``
     holds the sweep's summary); with ``out`` it also writes the output directory."""
     res = run_sweep(
         scenario,
@@ -51,6 +53,7 @@ def sweep(
         backend,
         chunk_size,
         show_progress,
+        batch,
     )
     if out is not None:
         write_sweep(out, res)
@@ -107,10 +110,20 @@ def cli_sweep(args: Any) -> int:
             backend=args.backend,
             chunk_size=args.chunk_size,
             show_progress=True,
+            batch=getattr(args, "batch", "auto"),
         )
     except KeyboardInterrupt:
         print("flexlink: sweep interrupted; the pending cases were cancelled and the cluster closed", file=sys.stderr)
         return 130
     write_sweep(args.out, res)
-    print(json.dumps({k: res.meta[k] for k in ("cases", "failed", "wall_time_s", "scheduler", "workers")}, indent=2))
+    print(
+        json.dumps(
+            {
+                k: res.meta[k]
+                for k in ("cases", "failed", "wall_time_s", "execution", "scheduler", "workers")
+                if k in res.meta
+            },
+            indent=2,
+        )
+    )
     return 0

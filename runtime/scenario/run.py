@@ -21,7 +21,15 @@ from ..model.numeric import numeric_model
 from ..sim.simulate import SimulationResult, open_loop_input, run_open_loop, run_open_loop_compiled
 from .parse import Scenario, ScenarioError
 
-__all__ = ["Run", "fe_model_runner", "model_hash", "open_loop_runner", "run_scenario"]
+__all__ = [
+    "Run",
+    "deflection_check",
+    "fe_model_runner",
+    "model_hash",
+    "open_loop_run",
+    "open_loop_runner",
+    "run_scenario",
+]
 
 
 @dataclass
@@ -194,14 +202,20 @@ def _open_loop(sc: Scenario, backend, on_progress, say) -> Run:
         raise RunError(
             blowup_message(sc.arm, getattr(exc, "what", "the state became non-finite"), t_fail, s.dt, s.integrator)
         ) from None
+    return open_loop_run(sc, res, name)
+
+
+def open_loop_run(sc: Scenario, res: SimulationResult, backend_name: str) -> Run:
+    """The ``Run`` of an open-loop result and its summary (``_open_loop``'s, and the batched sweep's:
+    one function, so both give the same numbers); ``backend_name`` is the selected backend's name."""
     summary = res.summary()
     summary.update(
         {
             "model_hash": model_hash(sc.arm),
-            "backend": name,
+            "backend": backend_name,
             "scenario": sc.name,
             "integrator": sc.simulation.integrator,
-            **_assembly(sc.arm, name),
+            **_assembly(sc.arm, backend_name),
             "max_abs_torque": np.abs(res.tau).max(axis=0).tolist(),
             "energy_final": float(res.energy[-1]),
         }
@@ -316,7 +330,7 @@ DEFLECTION_WARNING = 0.10  # tip deflection / link length beyond which the assum
 FORESHORTENING_NOTE = 0.01
 
 
-def _deflection_check(run: Run) -> Run:
+def deflection_check(run: Run) -> Run:
     """``max_tip_deflection_ratio`` in the summary (largest tip deflection over link length, per link)
     and a note when it passes 10%: the assumed-mode model is a small-deflection model. A run that
     left the model's range (``flexlink.runtime.model.stability.RANGE_RULE``, at any output sample) fails."""
@@ -380,14 +394,14 @@ def run_scenario(
     if sc.input["type"] == "prescribed_motion":
         return _prescribed(sc, backend, on_progress, say)
     if sc.input["type"] != "controller":
-        return _deflection_check(_open_loop(sc, backend, on_progress, say))
+        return deflection_check(_open_loop(sc, backend, on_progress, say))
     # the control layer is imported only for a controller: an open-loop run never loads it
     from ..control.errors import DesignError
     from .controllers import controller_entry
 
     try:
         entry = controller_entry(sc.input)
-        return _deflection_check(
+        return deflection_check(
             _FAMILIES[entry.family](sc, entry, backend, on_progress, say, spec_overrides, diagnostics)
         )
     except DesignError as exc:

@@ -24,11 +24,14 @@ from copy import deepcopy
 from pathlib import Path
 from typing import Any
 
-from ..studies import StudyResult, check_chunk_size, flatten_summary, run_study
+import numpy as np
+
+from ..studies import StudyResult, cases, check_chunk_size, flatten_summary, run_chunk, run_study, study_result
 from ..studies.paths import apply_override, get_path, parse_perturb, parse_vary
 from .parse import Scenario, ScenarioError, parse_scenario
 
 __all__ = [
+    "BATCH_MODES",
     "SweepResult",
     "apply_override",
     "check_case",
@@ -114,6 +117,138 @@ def _count(vary: Sequence, samples: int | None) -> int:
     return math.prod(len(parse_vary(v)[1]) for v in vary) * (samples or 1)
 
 
+# --------------------------------------------------------------------------- many runs in one C call
+
+BATCH_MODES = ("auto", "off")
+
+
+def _quiet(message: str) -> None:
+    """``say`` of the cases (``run_case``'s: the notes of a build or a fallback are not shown)."""
+
+
+def _batch_settings(sc: Scenario, sel: Any) -> tuple | None:
+    """What the cases of one batched call must share (the model library, the run's settings), or None
+    when the case cannot run in a batch (a closed loop, a prescribed motion, the numeric backend)."""
+    from ..sim.simulate import open_loop_input
+
+    if sc.input["type"] in ("controller", "prescribed_motion") or sel.compiled is None:
+        return None
+    s = sc.simulation
+    # the C loop reads breakpoints on the adaptive integrator only (RK4 steps straight through them)
+    breaks = tuple(open_loop_input(sc.input, sc.arm)[1]) if s.integrator == "adaptive" else ()
+    return (id(sel.compiled.lib), s.t_final, s.integrator, s.dt, s.rtol, s.atol, s.output_dt, breaks)
+
+
+def _batched_study(
+    raws: list[dict], name: str, backend: str, expected: tuple, on_progress: Any
+) -> tuple[list[dict[str, Any]], dict[str, Any]] | None:
+    """The cases' rows by ONE batched C run (``CompiledModel.simulate_batch``, in chunks, on threads),
+    or None when the cases cannot share one (then they go to Dask).  Each case is parsed as
+    ``run_case`` parses it and checked as ``run_scenario`` checks it; its summary is ``open_loop_run``'s
+    and ``deflection_check``'s, so the rows are ``run_case``'s bit for bit (timings aside).  A case that
+    fails anywhere is run again by ``run_case`` alone, so its message is exactly the per-case one."""
+    from ..backends.select import select
+    from ..sim.simulate import compiled_result, initial_state, output_times
+    from .guards import check_step_size
+    from .run import deflection_check, open_loop_run
+
+    parsed: dict[int, tuple[Scenario, Any]] = {}
+    again: list[int] = []  # cases that failed before the batch: run alone (their own message)
+    key = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for i, raw in enumerate(raws):
+            try:
+                sc = parse_scenario(raw, name)
+                if sc.input["type"] in ("controller", "prescribed_motion"):
+                    return None
+                check_step_size(sc)
+                sel = select(sc.arm, backend, say=_quiet)
+            except Exception:  # noqa: BLE001 -- the case is run alone below and fails with its own message
+                again.append(i)
+                continue
+            k = _batch_settings(sc, sel)
+            if k is None or (key is not None and k != key):
+                return None  # not one batch: Dask as for any study
+            key = key or k
+            parsed[i] = (sc, sel.compiled)
+    rows: list[dict[str, Any]] = []
+    n, done = len(raws), 0
+    wall = 0.0
+    threads = 1
+    if parsed:
+        order = sorted(parsed)
+        models = [parsed[i][1] for i in order]
+        base = models[0]
+        s = parsed[order[0]][0].simulation
+        t_out = output_times(s.t_final, s.dt, s.output_dt)
+        x0 = np.array(
+            [
+                initial_state(base.nq, parsed[i][0].simulation.initial_q, parsed[i][0].simulation.initial_qd)
+                for i in order
+            ]
+        )
+
+        def progress(frac: float) -> None:
+            if on_progress is not None:
+                on_progress(round(frac * len(order)), 0)
+
+        threads = base.threads
+        t0 = time.perf_counter()
+        X, U, steps, status = base.simulate_batch(
+            [parsed[i][0].input for i in order],
+            s.t_final,
+            t_out,
+            x0,
+            np.array([m.p for m in models]),
+            s.integrator,
+            s.dt,
+            s.rtol,
+            s.atol,
+            key[-1],
+            progress,
+            p_rigid=np.array([m.p_rigid for m in models]),
+        )
+        wall = time.perf_counter() - t0
+        per_case = wall / len(order)  # a case's share of the batch (the summary's wall_time_s)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for j, i in enumerate(order):
+                if status[j] != 0:
+                    again.append(i)
+                    continue
+                sc, model = parsed[i]
+                try:
+                    res = compiled_result(model, t_out, X[j], U[j], int(steps[j]), per_case)
+                    run = deflection_check(open_loop_run(sc, res, "c"))
+                except Exception:  # noqa: BLE001 -- run alone below: its own message
+                    again.append(i)
+                    continue
+                rows.append({"case": i, **flatten_summary(run.summary), "status": "ok", "message": ""})
+        done = len(rows)
+    failed = 0
+    for i in sorted(again):
+        t0 = time.perf_counter()
+        rows.extend(run_chunk(run_case, [(i, raws[i], name)], (backend,), expected))
+        wall += time.perf_counter() - t0
+        done += 1
+        failed += rows[-1]["status"] != "ok"
+        if on_progress is not None:
+            on_progress(done, failed)
+    if on_progress is not None and not again:
+        on_progress(n, 0)
+    chunk = 4 * threads
+    execution = {
+        "scheduler": None,
+        "workers": 1,
+        "threads": threads,
+        "chunks": math.ceil(len(parsed) / chunk) if parsed else 0,
+        "chunk_size": chunk,
+        "rerun_alone": len(again),
+    }
+    return rows, execution
+
+
 def run_sweep(
     scenario: str | Path | dict,
     vary: dict | Sequence = (),
@@ -126,8 +261,18 @@ def run_sweep(
     backend: str = "auto",
     chunk_size: int | None = None,
     show_progress: bool = False,
+    batch: str = "auto",
 ) -> SweepResult:
-    """Validate all cases, run them on Dask, return the table and the run's metadata."""
+    """Validate all cases, run them, return the table and the run's metadata.
+
+    ``batch="auto"`` (default): a study run locally (no ``client``, ``scheduler`` or ``workers``) whose
+    cases are all open-loop runs on the compiled backend sharing one model and the same
+    ``[simulation]`` settings -- differing in the arm's parameters, the initial state or the
+    ``[input]``'s values -- runs in this process as ONE batched C call on threads
+    (``metadata["execution"] = "batched threads"``); anything else on Dask (``"dask"``), as with
+    ``batch="off"``.  The table is the same either way (timings aside)."""
+    if batch not in BATCH_MODES:
+        raise ScenarioError(f"--batch: must be one of {', '.join(BATCH_MODES)}, got {batch!r}")
     if isinstance(vary, dict):
         vary = list(vary.items())
     if isinstance(perturb, dict):
@@ -142,6 +287,31 @@ def run_sweep(
             bar.total = bar.total or _count(vary, samples)
             bar.show(done, failed)
 
+    built = None
+    if batch == "auto" and client is None and scheduler is None and workers is None:
+        t_start = time.perf_counter()
+        built = cases(raw, name, check_case, vary, perturb, samples, seed)
+        t_run = time.perf_counter()  # as on Dask: the run's time from here (the cases' parsing included)
+        out = _batched_study(built[0], name, backend, _expected_failures(), on_progress)
+        if out is not None:
+            rows, execution = out
+            end = time.perf_counter()
+            res = study_result(
+                rows,
+                built[1],
+                name,
+                vary,
+                perturb,
+                samples,
+                seed,
+                end - t_run,
+                end - t_start,
+                "batched threads",
+                execution,
+            )
+            res.meta["backend"] = backend
+            res.frame.attrs["summary"] = res.meta
+            return res
     res = run_study(
         raw,
         name,
@@ -158,6 +328,7 @@ def run_sweep(
         workers=workers,
         chunk_size=chunk_size,
         on_progress=on_progress,
+        built=built,
     )
     res.meta["backend"] = backend
     res.frame.attrs["summary"] = res.meta

@@ -25,7 +25,9 @@ if TYPE_CHECKING:  # pandas and matplotlib are imported where they are used
 
 __all__ = [
     "SimulationResult",
+    "compiled_result",
     "deviation_index",
+    "initial_state",
     "integrate",
     "open_loop_input",
     "rigid_inverse_dynamics_torque",
@@ -374,6 +376,20 @@ def _result(model, t_out, X, tau, steps, wall) -> SimulationResult:
     return SimulationResult(
         t_out, q, qd, tau, ee, ee_v, model.shadow(q), model.energy(q, qd), steps, wall, modes=tuple(model.arm.modes)
     )
+
+
+def initial_state(nq: int, q0: ArrayLike | None, qd0: ArrayLike | None) -> np.ndarray:
+    """``x0 = [q0; qd0]`` (zeros where not given): the initial state every open-loop run starts from."""
+    return _initial_state(nq, q0, qd0)
+
+
+def compiled_result(
+    model: CompiledModel, t_out: np.ndarray, X: np.ndarray, U: np.ndarray, steps: int, wall: float
+) -> SimulationResult:
+    """The ``SimulationResult`` of a compiled run's sampled states ``X`` and torques ``U``, its outputs
+    through ``model``'s batched functions: ``run_open_loop_compiled``'s, for runs made elsewhere
+    (``CompiledModel.simulate_batch``)."""
+    return _result(model, t_out, X, U, steps, wall)
 
 
 def run_open_loop(

@@ -13,7 +13,7 @@ functions, so that Dask can send them to worker processes by reference).
 """
 
 from .cases import cases
-from .execute import check_chunk_size, local_cluster, run_chunk, run_study
+from .execute import check_chunk_size, local_cluster, run_chunk, run_study, study_result
 from .paths import apply_override, get_path, parse_perturb, parse_vary
 from .table import StudyResult, flatten_summary
 
@@ -29,4 +29,5 @@ __all__ = [
     "parse_vary",
     "run_chunk",
     "run_study",
+    "study_result",
 ]

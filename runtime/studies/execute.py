@@ -21,7 +21,7 @@ from .cases import CheckCase, cases
 from .paths import parse_perturb, parse_vary
 from .table import StudyResult, result_frame
 
-__all__ = ["RunCase", "check_chunk_size", "local_cluster", "run_chunk", "run_study"]
+__all__ = ["RunCase", "check_chunk_size", "local_cluster", "run_chunk", "run_study", "study_result"]
 
 # (raw scenario dict, name, *case_args) -> the run's results as one flat row; raises if the run fails
 RunCase = Callable[..., dict[str, Any]]
@@ -99,15 +99,17 @@ def run_study(
     workers: int | None = None,
     chunk_size: int | None = None,
     on_progress: Callable[[int, int], None] | None = None,
+    built: tuple[list[dict], list[dict[str, Any]]] | None = None,
 ) -> StudyResult:
     """Check all cases (``cases``), run them on Dask (``client``; default: a ``LocalCluster`` of
     ``workers`` processes, or the cluster at ``scheduler``), return the table and the study's
     metadata.  ``on_progress(cases_done, cases_failed)`` is called as each chunk comes back.  A
-    cluster made here is closed on the way out; on an interruption the pending tasks are cancelled."""
+    cluster made here is closed on the way out; on an interruption the pending tasks are cancelled.
+    ``built``: the ``(raws, labels)`` that ``cases`` already returned for these arguments."""
     from distributed import Client, as_completed
 
     check_chunk_size(chunk_size)
-    raws, labels = cases(raw, name, check_case, vary, perturb, samples, seed)
+    raws, labels = built if built is not None else cases(raw, name, check_case, vary, perturb, samples, seed)
     n = len(raws)
     cluster = own_client = None
     t_start = time.perf_counter()
@@ -145,18 +147,38 @@ def run_study(
             own_client.close()
         if cluster is not None:
             cluster.close()
+    execution = {"scheduler": address, "workers": n_workers, "chunks": len(chunks), "chunk_size": cs}
+    return study_result(
+        rows, labels, name, vary, perturb, samples, seed, wall, time.perf_counter() - t_start, "dask", execution
+    )
+
+
+def study_result(
+    rows: list[dict[str, Any]],
+    labels: list[dict[str, Any]],
+    name: str,
+    vary: Sequence,
+    perturb: Sequence,
+    samples: int | None,
+    seed: int,
+    wall: float,
+    total: float,
+    how: str,
+    execution: dict[str, Any],
+) -> StudyResult:
+    """The table of ``rows`` and the study's metadata: what was varied, how many cases failed, the
+    times, ``execution`` (``how``: "dask" or "batched threads") and its details (``execution``:
+    scheduler, workers, chunks, chunk_size)."""
     frame = result_frame(rows, labels)
     meta = {
         "scenario": name,
         "kind": "monte_carlo" if perturb else "grid",
-        "cases": n,
-        "failed": failed,
+        "cases": len(rows),
+        "failed": sum(r["status"] != "ok" for r in rows),
         "wall_time_s": wall,
-        "total_time_s": time.perf_counter() - t_start,
-        "scheduler": address,
-        "workers": n_workers,
-        "chunks": len(chunks),
-        "chunk_size": cs,
+        "total_time_s": total,
+        **execution,
+        "execution": how,
         "vary": {p: v for p, v in (parse_vary(x) for x in vary)},
         "perturb": {p: f"{d}:{r:g}" for p, d, r in (parse_perturb(x) for x in perturb)},
         "samples": samples,
