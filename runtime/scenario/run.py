@@ -205,13 +205,14 @@ def _open_loop(sc: Scenario, backend, on_progress, say) -> Run:
     return open_loop_run(sc, res, name)
 
 
-def open_loop_run(sc: Scenario, res: SimulationResult, backend_name: str) -> Run:
+def open_loop_run(sc: Scenario, res: SimulationResult, backend_name: str, hash_: str | None = None) -> Run:
     """The ``Run`` of an open-loop result and its summary (``_open_loop``'s, and the batched sweep's:
-    one function, so both give the same numbers); ``backend_name`` is the selected backend's name."""
+    one function, so both give the same numbers); ``backend_name`` is the selected backend's name,
+    ``hash_`` the arm's ``model_hash`` when the caller has it (the batched sweep: one per model)."""
     summary = res.summary()
     summary.update(
         {
-            "model_hash": model_hash(sc.arm),
+            "model_hash": model_hash(sc.arm) if hash_ is None else hash_,
             "backend": backend_name,
             "scenario": sc.name,
             "integrator": sc.simulation.integrator,

@@ -150,7 +150,7 @@ def _batched_study(
     from ..backends.select import select
     from ..sim.simulate import compiled_result, initial_state, output_times
     from .guards import check_step_size
-    from .run import deflection_check, open_loop_run
+    from .run import deflection_check, model_hash, open_loop_run
 
     parsed: dict[int, tuple[Scenario, Any]] = {}
     again: list[int] = []  # cases that failed before the batch: run alone (their own message)
@@ -174,7 +174,7 @@ def _batched_study(
             parsed[i] = (sc, sel.compiled)
     rows: list[dict[str, Any]] = []
     n, done = len(raws), 0
-    wall = 0.0
+    wall = batch_call = 0.0
     threads = 1
     if parsed:
         order = sorted(parsed)
@@ -209,8 +209,9 @@ def _batched_study(
             progress,
             p_rigid=np.array([m.p_rigid for m in models]),
         )
-        wall = time.perf_counter() - t0
+        wall = batch_call = time.perf_counter() - t0
         per_case = wall / len(order)  # a case's share of the batch (the summary's wall_time_s)
+        mh = None
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             for j, i in enumerate(order):
@@ -220,7 +221,9 @@ def _batched_study(
                 sc, model = parsed[i]
                 try:
                     res = compiled_result(model, t_out, X[j], U[j], int(steps[j]), per_case)
-                    run = deflection_check(open_loop_run(sc, res, "c"))
+                    if mh is None:  # the cases share one library: one topology and assembly, one hash
+                        mh = model_hash(sc.arm)
+                    run = deflection_check(open_loop_run(sc, res, "c", mh))
                 except Exception:  # noqa: BLE001 -- run alone below: its own message
                     again.append(i)
                     continue
@@ -245,6 +248,7 @@ def _batched_study(
         "chunks": math.ceil(len(parsed) / chunk) if parsed else 0,
         "chunk_size": chunk,
         "rerun_alone": len(again),
+        "batch_call_s": batch_call,  # the batched C runs alone (the rest of wall_time_s: parsing, outputs)
     }
     return rows, execution
 
