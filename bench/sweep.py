@@ -105,7 +105,7 @@ def main():
     n = a.cases_per_axis
     raw = tomllib.loads((ROOT / "scenarios" / "ch2_ex3.toml").read_text())
     load = []
-    grid = {"vary": [("arm.link.2.tip_mass", f"0.5:2.5:{n}"), ("arm.link.1.EI", f"120.0:180.0:{n}"),
+    grid = {"vary": [("arm.link.2.tip_mass", f"0.5:2.5:{n}"), ("arm.link.1.EI", f"120.0:170.0:{n}"),
                      ("input.duration", f"0.4:0.6:{n}")]}
     out = bench("Grid: tip mass x EI x motion time, 0.5 s runs (625 RK4 steps)", raw, "ch2_ex3", grid, a.rounds, load)
     mc_raw = tomllib.loads((ROOT / "scenarios" / "ch2_ex3.toml").read_text())

@@ -26,7 +26,7 @@ def _raw(t_final=0.2):
     return raw
 
 
-def test_batched_table_equals_the_dask_table_with_failing_cases():
+def test_batched_table_equals_the_dask_table_with_failing_cases(monkeypatch):
     kw = dict(
         vary={"arm.link.2.tip_mass": [1.0, 2.0], "simulation.initial_qd.4": [0.0, 0.5, 1e4],
               "arm.link.2.EI": [166.7, 1e5]},
@@ -44,6 +44,16 @@ def test_batched_table_equals_the_dask_table_with_failing_cases():
     blown = bad[(bad["arm.link.2.EI"] == 166.7)]
     assert len(blown) == 2 and blown["message"].str.contains("the integration blew up").all()
     assert a.meta["failed"] == b.meta["failed"] == 8 and a.meta["rerun_alone"] == 8
+    # in blocks of 5 cases per batched call (the memory bound made small): the same table
+    import flexlink.runtime.scenario.sweep as sw
+
+    t_out = int(0.2 / 8e-4) + 1
+    monkeypatch.setattr(sw, "BLOCK_BYTES", 5 * t_out * (12 + 2) * 8)
+    monkeypatch.setenv("FLEXLINK_THREADS", "1")  # C calls of 4 x 1 runs
+    c = run_sweep(_raw(), batch="auto", **kw)
+    assert c.meta["threads"] == 1
+    assert c.meta["chunks"] == 3  # 12 cases - 6 refused = 6 in blocks of 5 (calls of 4 + 1) and 1
+    pd.testing.assert_frame_equal(c.frame.drop(columns=TIMING), fb, check_exact=True)
     # the varied values reached the runs: four different results
     assert ok["deviation_index"].nunique() == 4 and ok["energy_final"].nunique() == 4
 

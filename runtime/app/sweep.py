@@ -113,7 +113,10 @@ def cli_sweep(args: Any) -> int:
             batch=getattr(args, "batch", "auto"),
         )
     except KeyboardInterrupt:
-        print("flexlink: sweep interrupted; the pending cases were cancelled and the cluster closed", file=sys.stderr)
+        print(
+            "flexlink: sweep interrupted; the pending cases were cancelled and any cluster started for it closed",
+            file=sys.stderr,
+        )
         return 130
     write_sweep(args.out, res)
     print(

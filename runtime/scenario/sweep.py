@@ -120,6 +120,8 @@ def _count(vary: Sequence, samples: int | None) -> int:
 # --------------------------------------------------------------------------- many runs in one C call
 
 BATCH_MODES = ("auto", "off")
+# the batched path's sampled states and torques in memory at once (bytes): a block of cases per call
+BLOCK_BYTES = 64 * 2**20
 
 
 def _quiet(message: str) -> None:
@@ -174,79 +176,84 @@ def _batched_study(
             parsed[i] = (sc, sel.compiled)
     rows: list[dict[str, Any]] = []
     n, done = len(raws), 0
-    wall = batch_call = 0.0
-    threads = 1
-    if parsed:
-        order = sorted(parsed)
-        models = [parsed[i][1] for i in order]
-        base = models[0]
+    batch_call = 0.0
+    threads = calls = 0
+    order = sorted(parsed)
+    if order:
+        base = parsed[order[0]][1]
+        threads = base.threads
         s = parsed[order[0]][0].simulation
         t_out = output_times(s.t_final, s.dt, s.output_dt)
-        x0 = np.array(
-            [
-                initial_state(base.nq, parsed[i][0].simulation.initial_q, parsed[i][0].simulation.initial_qd)
-                for i in order
-            ]
-        )
-
-        def progress(frac: float) -> None:
-            if on_progress is not None:
-                on_progress(round(frac * len(order)), 0)
-
-        threads = base.threads
-        t0 = time.perf_counter()
-        X, U, steps, status = base.simulate_batch(
-            [parsed[i][0].input for i in order],
-            s.t_final,
-            t_out,
-            x0,
-            np.array([m.p for m in models]),
-            s.integrator,
-            s.dt,
-            s.rtol,
-            s.atol,
-            key[-1],
-            progress,
-            p_rigid=np.array([m.p_rigid for m in models]),
-        )
-        wall = batch_call = time.perf_counter() - t0
-        per_case = wall / len(order)  # a case's share of the batch (the summary's wall_time_s)
+        # cases per batched call: the sampled states and torques of a block stay under BLOCK_BYTES
+        per_row = t_out.size * (2 * base.nq + base.r) * 8
+        block = max(1, min(len(order), BLOCK_BYTES // per_row))
         mh = None
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            for j, i in enumerate(order):
-                if status[j] != 0:
-                    again.append(i)
-                    continue
-                sc, model = parsed[i]
-                try:
-                    res = compiled_result(model, t_out, X[j], U[j], int(steps[j]), per_case)
-                    if mh is None:  # the cases share one library: one topology and assembly, one hash
-                        mh = model_hash(sc.arm)
-                    run = deflection_check(open_loop_run(sc, res, "c", mh))
-                except Exception:  # noqa: BLE001 -- run alone below: its own message
-                    again.append(i)
-                    continue
-                rows.append({"case": i, **flatten_summary(run.summary), "status": "ok", "message": ""})
+        for lo in range(0, len(order), block):
+            part = order[lo : lo + block]
+            models = [parsed[i][1] for i in part]
+
+            def progress(frac: float, lo: int = lo, m: int = len(part)) -> None:
+                if on_progress is not None:
+                    on_progress(lo + round(frac * m), 0)
+
+            x0 = np.array(
+                [
+                    initial_state(base.nq, parsed[i][0].simulation.initial_q, parsed[i][0].simulation.initial_qd)
+                    for i in part
+                ]
+            )
+            t0 = time.perf_counter()
+            X, U, steps, status = base.simulate_batch(
+                [parsed[i][0].input for i in part],
+                s.t_final,
+                t_out,
+                x0,
+                np.array([m.p for m in models]),
+                s.integrator,
+                s.dt,
+                s.rtol,
+                s.atol,
+                key[-1],
+                progress,
+                p_rigid=np.array([m.p_rigid for m in models]),
+            )
+            took = time.perf_counter() - t0
+            batch_call += took
+            calls += math.ceil(len(part) / (4 * threads))
+            per_case = took / len(part)  # a case's share of the batched call (its summary's wall_time_s)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                for j, i in enumerate(part):
+                    if status[j] != 0:
+                        again.append(i)
+                        continue
+                    sc, model = parsed[i]
+                    try:
+                        res = compiled_result(model, t_out, X[j], U[j], int(steps[j]), per_case)
+                        if mh is None:  # the cases share one library: one topology and assembly, one hash
+                            mh = model_hash(sc.arm)
+                        run = deflection_check(open_loop_run(sc, res, "c", mh))
+                    except Exception:  # noqa: BLE001 -- run alone below: its own message
+                        again.append(i)
+                        continue
+                    rows.append({"case": i, **flatten_summary(run.summary), "status": "ok", "message": ""})
+            del X, U
         done = len(rows)
     failed = 0
     for i in sorted(again):
-        t0 = time.perf_counter()
         rows.extend(run_chunk(run_case, [(i, raws[i], name)], (backend,), expected))
-        wall += time.perf_counter() - t0
         done += 1
         failed += rows[-1]["status"] != "ok"
         if on_progress is not None:
             on_progress(done, failed)
     if on_progress is not None and not again:
         on_progress(n, 0)
-    chunk = 4 * threads
     execution = {
         "scheduler": None,
         "workers": 1,
         "threads": threads,
-        "chunks": math.ceil(len(parsed) / chunk) if parsed else 0,
-        "chunk_size": chunk,
+        "chunks": calls,  # the C calls (CompiledModel.simulate_batch's chunks)
+        "chunk_size": 4 * threads,
         "rerun_alone": len(again),
         "batch_call_s": batch_call,  # the batched C runs alone (the rest of wall_time_s: parsing, outputs)
     }
