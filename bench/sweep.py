@@ -93,6 +93,7 @@ def bench(title, raw, name, kw, rounds, load):
     lines += ["", f"Batched, 2 threads, over the serial loop (run): {s / b2:.2f}x; over 2 Dask workers: {d2 / b2:.2f}x; "
               f"2 threads over 1 (run): {b1 / b2:.2f}x, the C call alone: {c1 / c2:.2f}x. The C call is "
               f"{100 * c2 / b2:.0f}% of the batched run (2 threads); the rest is parsing the cases and their outputs.", ""]
+    print("\n".join(lines), flush=True)
     return lines
 
 
@@ -107,11 +108,11 @@ def main():
     load = []
     grid = {"vary": [("arm.link.2.tip_mass", f"0.5:2.5:{n}"), ("arm.link.1.EI", f"120.0:170.0:{n}"),
                      ("input.duration", f"0.4:0.6:{n}")]}
-    out = bench("Grid: tip mass x EI x motion time, 0.5 s runs (625 RK4 steps)", raw, "ch2_ex3", grid, a.rounds, load)
+    out = bench("Grid: tip mass 0.5-2.5 kg x link 1 EI 120-170 N m^2 x motion time 0.4-0.6 s, 0.5 s runs (625 RK4 steps)", raw, "ch2_ex3", grid, a.rounds, load)
     mc_raw = tomllib.loads((ROOT / "scenarios" / "ch2_ex3.toml").read_text())
     mc_raw["simulation"]["t_final"] = 5.0
     mc_raw["simulation"]["initial_q"] = [0.1, -0.1, 0.0, 0.0, 0.0, 0.0]
-    mc = {"perturb": [("arm.link.1.EI", "normal:0.1"), ("simulation.initial_q.1", "normal:0.2"),
+    mc = {"perturb": [("arm.link.1.EI", "uniform:0.05"), ("simulation.initial_q.1", "normal:0.2"),
                       ("simulation.initial_q.2", "normal:0.2")], "samples": a.samples, "seed": 1}
     out += bench("Monte Carlo: EI and the initial joint angles, 5 s runs (6250 RK4 steps)", mc_raw, "ch2_ex3_mc", mc,
                  a.rounds, load)
@@ -121,7 +122,16 @@ def main():
              f"best of {a.rounds} interleaved rounds, every way of running in each round). The compiled 2-link, "
              "2+2-mode model of thesis ch2 Example 3; one BLAS thread per process everywhere (the serial loop too). "
              "Each case is parsed from its modified scenario (mode shapes, modal integrals, the rigid counterpart) "
-             "on every path.", "", *out]
+             "on every path.", "",
+             "Where the time goes: every path parses every case (the mode shapes need a beam FE eigenproblem per "
+             "link, then modal integrals and the rigid counterpart) and checks RK4's step against the arm's fastest "
+             "mode (a linearization) before it runs; that is the same work on every path and is what is left of "
+             "the batched run besides the \"C call\" column. The batched path saves the per-case overhead of a run "
+             "(the model hash, one C call and its Python around it per case) and deals the C runs out to the "
+             "threads; it cannot win more than the C runs cost. A 2-thread speed-up needs a free second core: on "
+             "this shared machine the other jobs often hold it (see the load), so compare the 1- and 2-thread rows "
+             "with that in mind. Dask gains nothing here for the same reason and pays its task and transfer "
+             "overhead.", "", *out]
     text = "\n".join(lines)
     print(text)
     (ROOT / "bench" / "SWEEP.md").write_text(text)

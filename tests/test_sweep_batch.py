@@ -46,9 +46,10 @@ def test_batched_table_equals_the_dask_table_with_failing_cases(monkeypatch):
     assert a.meta["failed"] == b.meta["failed"] == 8 and a.meta["rerun_alone"] == 8
     # in blocks of 5 cases per batched call (the memory bound made small): the same table
     import flexlink.runtime.scenario.sweep as sw
+    from flexlink.runtime.sim.simulate import output_times
 
-    t_out = int(0.2 / 8e-4) + 1
-    monkeypatch.setattr(sw, "BLOCK_BYTES", 5 * t_out * (12 + 2) * 8)
+    n_out = output_times(0.2, 8e-4, 8e-4).size
+    monkeypatch.setattr(sw, "BLOCK_BYTES", 5 * n_out * (12 + 2) * 8)  # 5 cases' states (12) and torques (2)
     monkeypatch.setenv("FLEXLINK_THREADS", "1")  # C calls of 4 x 1 runs
     c = run_sweep(_raw(), batch="auto", **kw)
     assert c.meta["threads"] == 1
