@@ -246,8 +246,8 @@ def _batched_study(
         failed += rows[-1]["status"] != "ok"
         if on_progress is not None:
             on_progress(done, failed)
-    if on_progress is not None and not again:
-        on_progress(n, 0)
+    if on_progress is not None and not again and not order:
+        on_progress(n, 0)  # nothing ran (no case): the bar still ends
     execution = {
         "scheduler": None,
         "workers": 1,
