@@ -180,6 +180,7 @@ def _batched_study(
     threads = calls = 0
     order = sorted(parsed)
     if order:
+        assert key is not None  # set by the first parsed case
         base = parsed[order[0]][1]
         threads = base.threads
         s = parsed[order[0]][0].simulation
