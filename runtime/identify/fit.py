@@ -99,6 +99,15 @@ class FitResult:
         return {k: getattr(self, k) for k in keys}
 
 
+# continuation: each stage fits STAGE_GROWTH times the previous one's prefix, the first SHORTEST_STAGE
+# of the records (1/8, 1/4, 1/2, all)
+STAGE_GROWTH = 2.0
+# a fit has converged when one more Gauss-Newton step predicts less than this decrease of the cost in
+# noise units (0.5 chi-square): 1e-3 of the cost change that moves an estimate by ~0.04 standard errors
+PREDICTED_DECREASE_TOL = 1e-3
+SHORTEST_STAGE = 1 / 8
+
+
 def _solve(prob: OutputErrorProblem, phi, bounds, max_iter: int):
     """Trust-region reflective least squares in ``z = phi - phi_start``: starting at ``z = 0`` makes
     scipy's first trust radius 1 (one log unit, a factor e, for the log-scaled quantities) instead of
@@ -140,15 +149,55 @@ def _estimate_sd(resid: dict[str, np.ndarray], k: int) -> dict[str, float]:
 
 
 def _first_weights(experiments: Sequence[Experiment], noise: dict[str, float], columns: list[str]) -> dict[str, float]:
-    """The first noise levels: the given one, else the column's own spread (refined by ``fit``)."""
+    """The first noise levels: the given one, else the spread of the column's second differences
+    (refined by ``fit``'s reweighting).
+
+    For white noise of standard deviation ``s`` the second difference ``y[n+1] - 2 y[n] + y[n-1]``
+    has variance ``6 s^2``; a signal sampled fast against its content adds only ``(omega dt)^4`` of its
+    own variance (``omega dt = 0.13`` for 20 Hz at 1 kHz: 3e-4 of it), so the first weights are within
+    a few per cent of the noise's and the continuation runs on the weights the fit ends with.  (The
+    column's own spread, used before, weighted a column by its signal instead: on bench/identify.py's
+    two-link record the angles 140-280 times too lightly against the tip deflections, and the fits
+    from the truth and from 30% off ended in different minima.)  Capped at the column's spread (a
+    signal with content near the Nyquist frequency)."""
     sd = {}
     for c in columns:
         if c in noise:
             sd[c] = float(noise[c])
-        else:
-            v = np.concatenate([e.columns[c] for e in experiments if c in e.columns])
-            sd[c] = float(np.std(v)) or float(np.max(np.abs(v))) or 1.0
+            continue
+        v = [e.columns[c] for e in experiments if c in e.columns]
+        spread = float(np.std(np.concatenate(v))) or float(np.max(np.abs(np.concatenate(v)))) or 1.0
+        d2 = np.concatenate([np.diff(x, 2) for x in v if x.size > 2] or [np.zeros(0)])
+        rough = float(np.sqrt(np.mean(d2**2) / 6.0)) if d2.size else 0.0
+        sd[c] = min(rough, spread) if rough > 0 else spread
     return sd
+
+
+def _best_start(
+    prob: OutputErrorProblem, candidates: list[tuple[str, np.ndarray]]
+) -> tuple[tuple[str, np.ndarray], int]:
+    """The start of a continuation stage: of the first guess and every earlier stage's end, the one
+    with the lowest cost on the stage's prefix (the last stage's end unless another is strictly
+    lower), and the residual evaluations spent choosing.  A stage on a short prefix can fit the noise
+    into directions that prefix hardly determines and carry the estimate out of the basin the longer
+    prefix's minimum is in; starting from a point the longer prefix fits better never loses that basin
+    when one of the candidates is in it (from the truth: the first guess is)."""
+    if len(candidates) == 1:
+        return candidates[0], 0
+    best, best_cost = candidates[-1], math.inf
+    spent = 0
+    for cand in [*candidates[:-1], candidates[-1]]:  # the last one last: the stage's first call is then cached
+        try:
+            r = prob.evaluate(cand[1])[0]
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            r = None
+        spent += 1
+        cost = 0.5 * float(r @ r) if r is not None else math.inf
+        if cost < best_cost or (cand is candidates[-1] and cost <= best_cost):
+            best, best_cost = cand, cost
+    if best is not candidates[-1]:
+        prob.evaluate(best[1])  # cached for the stage's first call
+    return best, spent
 
 
 def _stage(prob: OutputErrorProblem, phi, bounds, max_iter: int, fraction: float, **extra):
@@ -163,6 +212,72 @@ def _stage(prob: OutputErrorProblem, phi, bounds, max_iter: int, fraction: float
         **extra,
     }
     return res, stage
+
+
+INTERVAL_DISAGREEMENT = 0.2  # a profile end this fraction of the Wald interval's width from the Wald end
+
+
+def _interval_disagreement(wald_ci: dict[str, list[float]], profile_ci: dict[str, list[float]]) -> list[str]:
+    """A warning naming the quantities whose profile-likelihood interval ends lie more than
+    ``INTERVAL_DISAGREEMENT`` of the Wald interval's width from the Wald ends: the cost is not
+    quadratic over the interval there, and the Wald standard error and correlations understate or
+    overstate the uncertainty."""
+    off = []
+    for path, (lo, hi) in wald_ci.items():
+        plo, phi_ = profile_ci[path]
+        width = hi - lo
+        shift = max(abs(plo - lo), abs(phi_ - hi))
+        if not math.isfinite(shift) or shift > INTERVAL_DISAGREEMENT * width:
+            off.append(f"{path} (Wald {lo:.6g} .. {hi:.6g}, profile {plo:.6g} .. {phi_:.6g})")
+    if not off:
+        return []
+    return [
+        "the Wald and profile-likelihood intervals disagree by more than "
+        f"{100 * INTERVAL_DISAGREEMENT:g}% of the Wald width for " + "; ".join(off) + ": the reported "
+        "ci95 is the profile one; the standard errors and correlations are the Wald approximation"
+    ]
+
+
+def _status(
+    res, stages: list[dict], r: np.ndarray, J: np.ndarray, s2: float, max_iter: int
+) -> tuple[str, str, list[str]]:
+    """``(status, message, warnings)`` of the whole fit, not only of its last least-squares run.
+
+    ``converged`` needs the last run to have met a stopping test AND the Gauss-Newton step at the end
+    to predict a cost decrease below ``PREDICTED_DECREASE_TOL`` noise units (``0.5 r' J (J'J)^+ J' r /
+    s2``: what one more step would gain, in the chi-square units the intervals are drawn in);
+    otherwise ``max_iterations`` (the last run stopped at its limit) or ``not_converged``.  A stage
+    that stopped at its evaluation limit before a later one converged is named in the warnings and the
+    message (the later stage started from where it stopped)."""
+    stopped = [i for i, st in enumerate(stages) if st["status"] == 0]
+    step = np.linalg.lstsq(J, -r, rcond=None)[0] if J.size else np.zeros(0)
+    predicted = 0.5 * float(np.sum((J @ step) ** 2)) / max(s2, 1e-300) if J.size else 0.0
+    if res.status < 0:
+        status = "failed"
+    elif res.status == 0:
+        status = "max_iterations"
+    elif predicted > PREDICTED_DECREASE_TOL:
+        status = "not_converged"
+    else:
+        status = "converged"
+    message = f"{res.message} (the last of {len(stages)} stages); Gauss-Newton predicted decrease {predicted:.2e}"
+    notes = []
+    if stopped:
+        names = ", ".join(
+            f"{i + 1} ({100 * stages[i]['fraction']:.1f}% of the data{', reweighted' if stages[i].get('reweighted') else ''})"
+            for i in stopped
+        )
+        notes.append(
+            f"stage {names} stopped at its limit of {max_iter} evaluations; the next stage started from there "
+            "(raise max_iter / --max-iter if the estimates differ from another start's)"
+        )
+        message += f"; stages at their evaluation limit: {', '.join(str(i + 1) for i in stopped)}"
+    if status == "not_converged":
+        notes.append(
+            f"the fit stopped where one more Gauss-Newton step predicts a cost decrease of {predicted:.3g} "
+            f"noise units (> {PREDICTED_DECREASE_TOL:g}): not at a minimum"
+        )
+    return status, message, notes
 
 
 def fit(
@@ -202,17 +317,25 @@ def fit(
     n_full = [e.t.size for e in experiments]
     fractions = [1.0]
     if continuation:
-        while min(n_full) * fractions[0] / 2 >= min_window and len(fractions) < 4:
-            fractions.insert(0, fractions[0] / 2)
+        while min(n_full) * fractions[0] / STAGE_GROWTH >= min_window and fractions[
+            0
+        ] / STAGE_GROWTH >= SHORTEST_STAGE * (1 - 1e-9):
+            fractions.insert(0, fractions[0] / STAGE_GROWTH)
     stages: list[dict] = []
     iterations, res = 0, None
+    candidates = [("the first guess", phi)]
     for frac in fractions:
         prob.n_use = [max(min(n, min_window), math.ceil(frac * n)) for n in n_full]
         prob._cache, prob._size = None, None
-        res, stage = _stage(prob, phi, bounds, max_iter, frac)
+        start, spent = _best_start(prob, candidates)
+        iterations += spent
+        res, stage = _stage(prob, start[1], bounds, max_iter, frac)
+        if start is not candidates[-1]:
+            stage["started_from"] = start[0]
         phi = res.x
         iterations += int(res.nfev)
         stages.append(stage)
+        candidates.append((f"stage {len(stages)}", phi))
         say(
             f"identify: stage {len(stages)}/{len(fractions)} ({100 * frac:.1f}% of the data): "
             f"{res.nfev} evaluations, cost {res.cost:.6g}"
@@ -234,7 +357,8 @@ def fit(
     prob._cache = None
     r, J, preds = prob.evaluate(phi, full=True)
     w = wald(prob, phi, r, J)
-    status = "converged" if res.status > 0 else ("max_iterations" if res.status == 0 else "failed")
+    status, message, notes = _status(res, stages, r, J, w.s2, max_iter)
+    w.warnings.extend(notes)
     out = FitResult(
         w.estimates,
         w.std_errors,
@@ -245,7 +369,7 @@ def fit(
         {},
         0,
         status,
-        str(res.message),
+        message,
         w.s2,
         w.samples,
         w.warnings,
@@ -256,6 +380,7 @@ def fit(
         ci95, spent = profile_intervals(prob, phi, r, w, bounds, max_iter)
         iterations += spent
         out.ci95_wald, out.ci95 = out.ci95, ci95
+        out.warnings.extend(_interval_disagreement(out.ci95_wald, ci95))
         out.interval_method = "profile"
         prob._cache = None
         r, J, preds = prob.evaluate(phi, full=True)
