@@ -178,14 +178,15 @@ def _best_start(
 ) -> tuple[tuple[str, np.ndarray], int]:
     """The start of a continuation stage: of the first guess and every earlier stage's end, the one
     with the lowest cost on the stage's prefix (the last stage's end unless another is strictly
-    lower), and the residual evaluations spent choosing.  A stage on a short prefix can fit the noise
+    lower), and the residual evaluations spent choosing that the stage's own count does not hold
+    (its first evaluation, at the start, is served from the cache the choice leaves).  A stage on a short prefix can fit the noise
     into directions that prefix hardly determines and carry the estimate out of the basin the longer
     prefix's minimum is in; starting from a point the longer prefix fits better never loses that basin
     when one of the candidates is in it (from the truth: the first guess is)."""
     if len(candidates) == 1:
         return candidates[0], 0
     best, best_cost = candidates[-1], math.inf
-    spent = 0
+    spent = -1  # the evaluation at the chosen start is counted by the stage
     for cand in [*candidates[:-1], candidates[-1]]:  # the last one last: the stage's first call is then cached
         try:
             r = prob.evaluate(cand[1])[0]
@@ -197,6 +198,7 @@ def _best_start(
             best, best_cost = cand, cost
     if best is not candidates[-1]:
         prob.evaluate(best[1])  # cached for the stage's first call
+        spent += 1
     return best, spent
 
 
