@@ -95,3 +95,28 @@ def test_appendix_2_vi_free_hub_frequencies():
     arm2 = Arm([Link(0.5, 0.78, 166.7, 2, tip_mass=2.0, tip_inertia=0.01)], hub_inertia=1.2e-4)
     got2 = 2 * np.pi * np.array(frequencies(arm2)["free_hz"])
     assert np.all(got2 >= ref[:2] * (1 - 1e-9))
+
+
+def test_clamped_mass_roots_are_kept_per_geometry_not_per_EI(monkeypatch):
+    """The clamped-mass roots and their FE check hold no EI: arms that differ only in EI (a sweep's or
+    identify's) find them once, and they are the numbers a fresh computation gives, bit for bit; the
+    check still refuses at any EI what it refuses at one (its frequencies scale as sqrt(EI))."""
+    from flexlink.runtime.model import mode_families as mf
+
+    monkeypatch.setattr(mf, "_ROOTS_CACHE", {})
+    calls = []
+    real = mf._find_roots
+    monkeypatch.setattr(mf, "_find_roots", lambda *a, **k: calls.append(1) or real(*a, **k))
+    first = mf.clamped_mass_modes(0.5, 0.78, 166.7, 3, 2.0, 0.01)
+    for EI in (100.0, 200.0, 3.3e3):
+        again = mf.clamped_mass_modes(0.5, 0.78, EI, 3, 2.0, 0.01)
+        assert np.array_equal(again.betas, first.betas)
+    assert len(calls) == 1
+    monkeypatch.setattr(mf, "_ROOTS_CACHE", {})
+    fresh = mf.clamped_mass_modes(0.5, 0.78, 3.3e3, 3, 2.0, 0.01)
+    assert np.array_equal(fresh.betas, first.betas) and len(calls) == 2
+    # the check's verdict at other EIs equals a direct FE evaluation's at that EI
+    for EI in (1e-2, 166.7, 1e6):
+        fe, _ = mf._clamped_fe_frequencies(0.5, 0.78, EI, 2.0, 0.01, n_elements=40, count=3)
+        analytic = first.betas**2 * np.sqrt(EI / 0.78)
+        assert np.allclose(analytic, fe, rtol=1e-3)

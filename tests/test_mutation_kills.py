@@ -53,8 +53,12 @@ def test_finite_element_cross_check_failure_names_both_first_frequencies(monkeyp
     good = modes.clamped_mass_modes(L, rho, EI, 3, 2.0, 0.01)
     analytic = good.betas**2 * np.sqrt(EI / rho)
     fake = 1.1 * analytic * np.array([1.0, 2.0, 3.0])
-    # the clamped family's check: the frequencies and their rounding bounds (numpy's, no scipy import)
-    monkeypatch.setattr(modes, "_clamped_fe_frequencies", lambda *a, **k: (fake, np.zeros(3)))
+    # the clamped family's check: the frequencies and their rounding bounds (numpy's, no scipy import),
+    # asked for at EI = 1 (they scale as sqrt(EI)) and kept per link geometry: a cache emptied here
+    monkeypatch.setattr(modes, "_ROOTS_CACHE", {})
+    monkeypatch.setattr(
+        modes, "_clamped_fe_frequencies", lambda L_, rho_, EI_, *a, **k: (fake * np.sqrt(EI_ / EI), np.zeros(3))
+    )
     with pytest.raises(ValueError, match=rf"\({analytic[0]:.6g} vs {fake[0]:.6g} rad/s first\)"):
         modes.clamped_mass_modes(L, rho, EI, 3, 2.0, 0.01)
 

@@ -167,6 +167,38 @@ def _clamped_mass_evaluator(betas, L, rho, tip_mass, tip_inertia):
     return evaluate
 
 
+# The roots and the FE check of the clamped-mass family, per (L, rho, tip load, n): neither depends on
+# EI (the characteristic equation holds no EI; the FE stiffness is EI times that of EI = 1, so its
+# frequencies scale as sqrt(EI), like the analytic ones), so a study that varies EI, an initial state or
+# an input (a sweep's cases, identify's iterations) finds them once.  The roots are the same numbers
+# as without the cache; the check's frequencies differ from a direct evaluation at the given EI by
+# rounding only (about 1e-15 relative against the check's rtol of 1e-3).
+_ROOTS_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_ROOTS_CACHE_SIZE = 512
+
+
+def _clamped_mass_roots(
+    L: float, rho: float, tip_mass: float, tip_inertia: float, n: int, check: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(bL, FE frequencies at EI = 1)`` of the first ``n`` clamped-mass modes (copies; the FE ones
+    empty unless ``check``)."""
+    key = (L, rho, tip_mass, tip_inertia, n, check)
+    hit = _ROOTS_CACHE.get(key)
+    if hit is None:
+
+        def f(Y):
+            return characteristic_determinant(Y, rho, L, tip_mass, tip_inertia)
+
+        bL = _find_roots(f, n, start_top=(n + 2) * np.pi)
+        fe = np.zeros(0)
+        if check:
+            fe, _ = _clamped_fe_frequencies(L, rho, 1.0, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n)
+        if len(_ROOTS_CACHE) >= _ROOTS_CACHE_SIZE:
+            _ROOTS_CACHE.pop(next(iter(_ROOTS_CACHE)))  # the oldest entry
+        hit = _ROOTS_CACHE[key] = (bL, fe)
+    return hit[0].copy(), hit[1].copy()
+
+
 def clamped_mass_modes(
     L: float, rho: float, EI: float, n: int, tip_mass: float = 0.0, tip_inertia: float = 0.0, check: bool = True
 ) -> ModeShapes:
@@ -174,13 +206,10 @@ def clamped_mass_modes(
     if n == 0:
         return ModeShapes(L, 0, lambda x, k: np.zeros((0, np.size(x))), "clamped-mass", np.zeros(0))
 
-    def f(Y):
-        return characteristic_determinant(Y, rho, L, tip_mass, tip_inertia)
-
-    bL = _find_roots(f, n, start_top=(n + 2) * np.pi)
+    bL, fe_unit = _clamped_mass_roots(float(L), float(rho), float(tip_mass), float(tip_inertia), int(n), bool(check))
     if check:
         # Independent count check: cubic Hermite beam elements (upper bounds, converge as h^4).
-        fe, _ = _clamped_fe_frequencies(L, rho, EI, tip_mass, tip_inertia, n_elements=max(40, 12 * n), count=n)
+        fe = fe_unit * np.sqrt(EI)
         analytic = (bL / L) ** 2 * np.sqrt(EI / rho)
         if not np.allclose(analytic, fe, rtol=1e-3):
             raise ValueError(

@@ -20,6 +20,7 @@ Every shape is normalized to ``phi(L) = 1`` (when ``phi(L) != 0``).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,8 +77,17 @@ class ModalIntegrals:
         return int(self.a.size)
 
 
-def _gauss_nodes(L: float, panels: int, order: int):
+@functools.lru_cache(maxsize=8)
+def _legendre(order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights on [-1, 1] (numpy's, computed once per order: read-only)."""
     xg, wg = np.polynomial.legendre.leggauss(order)
+    xg.flags.writeable = False
+    wg.flags.writeable = False
+    return xg, wg
+
+
+def _gauss_nodes(L: float, panels: int, order: int):
+    xg, wg = _legendre(order)
     edges = np.linspace(0.0, L, panels + 1)
     h = np.diff(edges)
     x = (edges[:-1, None] + 0.5 * h[:, None] * (xg[None, :] + 1.0)).ravel()
