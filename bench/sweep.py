@@ -38,7 +38,8 @@ from flexlink.runtime.studies import cases  # noqa: E402
 
 HOWS = [("plain serial loop (this process)", "serial", 1), ("LocalCluster, 1 worker", "dask", 1),
         ("LocalCluster, 2 workers", "dask", 2), ("batched C call, 1 thread", "batch", 1),
-        ("batched C call, 2 threads", "batch", 2)]
+        ("batched C call, 2 threads", "batch", 2),
+        ("LocalCluster, 2 workers, each chunk one batched call", "dask_batched", 2)]
 
 
 def _one(how, n, raw, name, raws, kw):
@@ -50,8 +51,8 @@ def _one(how, n, raw, name, raws, kw):
         t = time.perf_counter() - t0
         return t, t, None, np.array(dev)
     t0 = time.perf_counter()
-    if how == "dask":
-        res = run_sweep(raw, workers=n, batch="off", **kw)
+    if how in ("dask", "dask_batched"):
+        res = run_sweep(raw, workers=n, batch="off" if how == "dask" else "auto", **kw)
         assert res.meta["execution"] == "dask" and res.meta["workers"] == n
     else:
         os.environ["FLEXLINK_THREADS"] = str(n)  # the threads of the CompiledModel each case selects
@@ -88,11 +89,13 @@ def bench(title, raw, name, kw, rounds, load):
         lines.append(f"| {label} | {t_run:.2f} | {total / t_run:.0f} | {t_tot:.2f} | "
                      f"{'-' if t_c is None else f'{t_c:.2f}'} | {'-' if same is None else ('yes' if same else 'NO')} |")
     b = {k: v[0] for k, v in best.items()}
-    s, d2, b1, b2 = (b[HOWS[i][0]] for i in (0, 2, 3, 4))
+    s, d2, b1, b2, db = (b[HOWS[i][0]] for i in (0, 2, 3, 4, 5))
     c1, c2 = best[HOWS[3][0]][2], best[HOWS[4][0]][2]
     lines += ["", f"Batched, 2 threads, over the serial loop (run): {s / b2:.2f}x; over 2 Dask workers: {d2 / b2:.2f}x; "
               f"2 threads over 1 (run): {b1 / b2:.2f}x, the C call alone: {c1 / c2:.2f}x. The C call is "
-              f"{100 * c2 / b2:.0f}% of the batched run (2 threads); the rest is parsing the cases and their outputs.", ""]
+              f"{100 * c2 / b2:.0f}% of the batched run (2 threads); the rest is parsing the cases and their outputs. "
+              f"2 Dask workers with batched chunks over the serial loop (run): {s / db:.2f}x; over 2 Dask workers "
+              f"case by case: {d2 / db:.2f}x.", ""]
     print("\n".join(lines), flush=True)
     return lines
 

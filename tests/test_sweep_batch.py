@@ -59,6 +59,20 @@ def test_batched_table_equals_the_dask_table_with_failing_cases(monkeypatch):
     assert ok["deviation_index"].nunique() == 4 and ok["energy_final"].nunique() == 4
 
 
+def test_dask_chunks_run_batched_with_the_same_table():
+    """On Dask with ``batch="auto"`` each worker runs its chunk as one batched call (a chunk of 3 with
+    a failing case and a refused one): the table is the one of the case-by-case chunks, exactly."""
+    kw = dict(vary={"arm.link.2.tip_mass": [1.0, 2.0], "simulation.initial_qd.4": [0.0, 1e4],
+                    "arm.link.2.EI": [166.7, 1e5]}, workers=1, chunk_size=3)
+    a = run_sweep(_raw(), batch="auto", **kw)
+    b = run_sweep(_raw(), batch="off", **kw)
+    assert a.meta["execution"] == b.meta["execution"] == "dask"
+    assert a.meta["batched_chunks"] and not b.meta["batched_chunks"]
+    fa, fb = a.frame.drop(columns=TIMING), b.frame.drop(columns=TIMING)
+    pd.testing.assert_frame_equal(fa, fb, check_exact=True)
+    assert (fa["status"] == "ok").sum() == 2 and fa["case"].tolist() == list(range(1, 9))
+
+
 def test_a_study_that_is_not_one_batch_goes_to_dask(monkeypatch):
     """Cases with different [simulation] settings (here dt) cannot share one batched call: Dask runs
     them (its cluster stubbed: what is tested is the choice, not the run)."""

@@ -142,7 +142,7 @@ def _batch_settings(sc: Scenario, sel: Any) -> tuple | None:
 
 
 def _batched_study(
-    raws: list[dict], name: str, backend: str, expected: tuple, on_progress: Any
+    raws: list[dict], name: str, backend: str, expected: tuple, on_progress: Any, run_one: Any = None
 ) -> tuple[list[dict[str, Any]], dict[str, Any]] | None:
     """The cases' rows by ONE batched C run (``CompiledModel.simulate_batch``, in chunks, on threads),
     or None when the cases cannot share one (then they go to Dask).  Each case is parsed as
@@ -242,7 +242,7 @@ def _batched_study(
         done = len(rows)
     failed = 0
     for i in sorted(again):
-        rows.extend(run_chunk(run_case, [(i, raws[i], name)], (backend,), expected))
+        rows.extend(run_chunk(run_one or run_case, [(i, raws[i], name)], (backend,), expected))
         done += 1
         failed += rows[-1]["status"] != "ok"
         if on_progress is not None:
@@ -259,6 +259,25 @@ def _batched_study(
         "batch_call_s": batch_call,  # the batched C runs alone (the rest of wall_time_s: parsing, outputs)
     }
     return rows, execution
+
+
+def run_chunk_batched(
+    run_one: Any, chunk: list[tuple[int, dict, str]], case_args: tuple = (), expected: tuple = ()
+) -> list[dict[str, Any]]:
+    """Worker side of a Dask study with ``batch="auto"``: the chunk's cases as one batched C call
+    (``_batched_study``; on the threads ``$FLEXLINK_THREADS`` gives, 1 in a ``LocalCluster``'s
+    single-threaded workers) when they can share one, else one by one (``run_chunk``); the rows are
+    ``run_chunk``'s either way, timings aside."""
+    if not chunk:
+        return []
+    backend = case_args[0] if case_args else "auto"
+    out = _batched_study([raw for _, raw, _ in chunk], chunk[0][2], backend, expected, None, run_one)
+    if out is None:
+        return run_chunk(run_one, chunk, case_args, expected)
+    rows = out[0]
+    for row in rows:
+        row["case"] = chunk[row["case"]][0]  # the chunk's positions back to the study's case numbers
+    return sorted(rows, key=lambda r: r["case"])
 
 
 def run_sweep(
@@ -341,7 +360,10 @@ def run_sweep(
         chunk_size=chunk_size,
         on_progress=on_progress,
         built=built,
+        chunk_runner=run_chunk_batched if batch == "auto" else None,
     )
+    # each chunk a batched C call when its cases can share one (run_chunk_batched), else case by case
+    res.meta["batched_chunks"] = batch == "auto"
     res.meta["backend"] = backend
     res.frame.attrs["summary"] = res.meta
     return res

@@ -41,6 +41,7 @@ def local_cluster(workers: int | None = None) -> Any:
         "OMP_NUM_THREADS": "1",
         "OPENBLAS_NUM_THREADS": "1",
         "MKL_NUM_THREADS": "1",
+        "FLEXLINK_THREADS": "1",  # the batched C calls too: the workers are the parallelism
     }
     return LocalCluster(
         n_workers=n,
@@ -100,12 +101,15 @@ def run_study(
     chunk_size: int | None = None,
     on_progress: Callable[[int, int], None] | None = None,
     built: tuple[list[dict], list[dict[str, Any]]] | None = None,
+    chunk_runner: Callable[..., list[dict[str, Any]]] | None = None,
 ) -> StudyResult:
     """Check all cases (``cases``), run them on Dask (``client``; default: a ``LocalCluster`` of
     ``workers`` processes, or the cluster at ``scheduler``), return the table and the study's
     metadata.  ``on_progress(cases_done, cases_failed)`` is called as each chunk comes back.  A
     cluster made here is closed on the way out; on an interruption the pending tasks are cancelled.
-    ``built``: the ``(raws, labels)`` that ``cases`` already returned for these arguments."""
+    ``built``: the ``(raws, labels)`` that ``cases`` already returned for these arguments;
+    ``chunk_runner``: what a worker runs a chunk with (``run_chunk``'s signature; module-level), default
+    ``run_chunk``."""
     from distributed import Client, as_completed
 
     check_chunk_size(chunk_size)
@@ -125,7 +129,8 @@ def run_study(
         cs = chunk_size or max(1, min(100, math.ceil(n / (4 * max(n_workers, 1)))))
         chunks = [[(i, raws[i], name) for i in range(a, min(a + cs, n))] for a in range(0, n, cs)]
         t_run = time.perf_counter()
-        futures = [client.submit(run_chunk, run_case, ch, case_args, expected, pure=False) for ch in chunks]
+        runner = chunk_runner or run_chunk
+        futures = [client.submit(runner, run_case, ch, case_args, expected, pure=False) for ch in chunks]
         rows: list[dict[str, Any]] = []
         done = failed = 0
         for fut in as_completed(futures):
