@@ -76,14 +76,20 @@ def _best(f):
     return best
 
 
-def flexlink_times(cm, arm):
+def _once(f):
+    t = time.process_time()
+    f()
+    return time.process_time() - t
+
+
+def flexlink_timers(cm, arm):
+    """Two timers (each one repetition, µs per state): the batched C call and one call from Python."""
     q, qd, u = _states(arm, N_TIME)
     lib = cm.lib
     out = np.empty_like(q)
     f = lib.fn("forward_dynamics_batch")
     args = (q.shape[0], lib.ptr(q), lib.ptr(qd), lib.ptr(u), lib.ptr(cm.p), 0, lib.ptr(out))
     assert f(*args) == 0  # every state solved
-    batched = _best(lambda: f(*args)) / N_TIME * 1e6
     q1, qd1, u1 = q[0].copy(), qd[0].copy(), u[0].copy()
     k = 20000
 
@@ -91,10 +97,15 @@ def flexlink_times(cm, arm):
         for _ in range(k):
             cm.forward_dynamics(q1, qd1, u1)
 
-    return batched, _best(single) / k * 1e6
+    def batched():
+        return _once(lambda: f(*args)) / N_TIME * 1e6
+
+    batched.arrays = (q, qd, u, out)  # the arrays behind the pointers in args live as long as the timer
+    return batched, lambda: _once(single) / k * 1e6
 
 
-def pinocchio_times(r):
+def pinocchio_timers(r):
+    """Pinocchio's two timers, as ``flexlink_timers``: its batched ABA with one thread and one call."""
     import pinocchio as pin
 
     model = pin.Model()
@@ -117,7 +128,7 @@ def pinocchio_times(r):
     Q, V, T = (np.asfortranarray(rng.normal(size=(r, N_TIME))) for _ in range(3))
     A = np.asfortranarray(np.zeros((r, N_TIME)))
     pool = pin.ModelPool(model, 1)
-    batched = _best(lambda: pin.abaInParallel(1, pool, Q, V, T, A)) / N_TIME * 1e6
+    pin.abaInParallel(1, pool, Q, V, T, A)
     # the batch is the same algorithm as one call: check a few columns
     for k in range(3):
         a = pin.aba(model, data, Q[:, k].copy(), V[:, k].copy(), T[:, k].copy())
@@ -129,7 +140,7 @@ def pinocchio_times(r):
         for _ in range(k):
             pin.aba(model, data, q1, v1, t1)
 
-    return batched, _best(single) / k * 1e6
+    return (lambda: _once(lambda: pin.abaInParallel(1, pool, Q, V, T, A)) / N_TIME * 1e6, lambda: _once(single) / k * 1e6)
 
 
 def _rel(a, b):
@@ -137,8 +148,12 @@ def _rel(a, b):
 
 
 def main():
+    """Every timer of the section is made first, then run once per round for REPS rounds (best of the
+    rounds): the host's speed drifts over a run, and interleaving gives every path and arm the same
+    stretches of it, so the ratios within the table hold although the absolute times move."""
     rows = []
     quiet = lambda msg: None  # noqa: E731
+    timers = {}
     for r in LINKS:
         arm = _arm(r)
         paths = ["symbolic", "noc", "recursive"] if r <= 2 else ["noc", "recursive"]
@@ -151,7 +166,7 @@ def main():
             if path == "noc":
                 cm_noc = cm
             fds[path] = cm.forward_dynamics(qa, qda, ua)
-            row[path] = flexlink_times(cm, arm)
+            timers[(r, path)] = flexlink_timers(cm, arm)
         row["agree"] = "; ".join(f"{_rel(fds['recursive'], fds[p]):.1e} ({p})" for p in paths if p != "recursive")
         # the recursion's backward error in the scalable path's M q'' = b (independent of cond(M)), and cond(M)
         k = 200
@@ -163,18 +178,26 @@ def main():
         row["backward"] = float((res / scale).max())
         row["cond"] = float(np.median(np.linalg.cond(M)))
         print(f"  recursive bench: r = {r}, rigid recursive and Pinocchio ...", file=sys.stderr, flush=True)
-        row["rigid"] = flexlink_times(CompiledModel(_arm(r, 0), assembly="recursive", say=quiet), _arm(r, 0))
-        row["pin"] = pinocchio_times(r)
+        timers[(r, "rigid")] = flexlink_timers(CompiledModel(_arm(r, 0), assembly="recursive", say=quiet), _arm(r, 0))
+        timers[(r, "pin")] = pinocchio_timers(r)
         rows.append(row)
-        print(f"    {row}", file=sys.stderr, flush=True)
-    # geometric stiffening on the recursive path: its cost against the linear model's, same run
-    gs_rows = []
+    # geometric stiffening on the recursive path: its cost against the linear model's, same rounds
     for r in (2, 10):
         print(f"  recursive bench: r = {r}, geometric stiffening ...", file=sys.stderr, flush=True)
         arm = _arm(r, stiffening=True)
-        cm = CompiledModel(arm, assembly="recursive", say=quiet)
-        t = flexlink_times(cm, arm)[0]
-        gs_rows.append((r, t, next(w for w in rows if w["r"] == r)["recursive"][0]))
+        timers[(r, "gs")] = flexlink_timers(CompiledModel(arm, assembly="recursive", say=quiet), arm)
+    best = {key: [np.inf, np.inf] for key in timers}
+    for rnd in range(REPS):
+        print(f"  recursive bench: timing round {rnd + 1}/{REPS} ...", file=sys.stderr, flush=True)
+        for key, pair in timers.items():
+            for j, fn in enumerate(pair):
+                best[key][j] = min(best[key][j], fn())
+    for row in rows:
+        for key in ("symbolic", "noc", "recursive", "rigid", "pin"):
+            if (row["r"], key) in best:
+                row[key] = tuple(best[(row["r"], key)])
+        print(f"    {row}", file=sys.stderr, flush=True)
+    gs_rows = [(r, best[(r, "gs")][0], best[(r, "recursive")][0]) for r in (2, 10)]
     by = {w["r"]: w for w in rows}
     rec = {r: by[r]["recursive"][0] for r in LINKS}
     import pinocchio
@@ -183,7 +206,7 @@ def main():
         HEADER,
         "",
         f"Forward dynamics per state, {MODES} modes per link (nq = 3 r), no gravity; µs of CPU time, best of "
-        f"{REPS}. *Batched*: one C call over {N_TIME} states (Pinocchio {pinocchio.__version__}: `abaInParallel` "
+        f"{REPS} rounds, each round timing every path and arm once (interleaved). *Batched*: one C call over {N_TIME} states (Pinocchio {pinocchio.__version__}: `abaInParallel` "
         "with one thread, its rigid chain of r revolute joints); *one call*: one state from Python "
         "(`CompiledModel.forward_dynamics`; `pinocchio.aba`), the binding's overhead included. "
         f"Load average at the end of the run: {os.getloadavg()[0]:.1f} (2 cores, shared).",
