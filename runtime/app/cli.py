@@ -151,6 +151,14 @@ def add_identify_parser(sub):
         action="store_true",
         help="refit with one more mode per link; warn when that moves an estimate beyond its interval",
     )
+    y.add_argument(
+        "--starts",
+        type=int,
+        default=1,
+        metavar="N",
+        help="N fits: the scenario's values, then N-1 seeded draws within 0.7..1/0.7 of them; the best is reported",
+    )
+    y.add_argument("--seed", type=int, default=0, help="the seed of --starts' draws (default 0)")
     y.add_argument("--max-iter", type=int, default=100, help="residual evaluations per stage (default 100)")
     y.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     y.add_argument("--out", required=True)

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..identify.api import identify, jsonable, summary
 from ..identify.fit import FitResult
+from ..identify.starts import check_starts
 from ..scenario.parse import ScenarioError
 
 __all__ = ["cli_identify", "identified_toml", "write_identify"]
@@ -96,6 +97,7 @@ def cli_identify(args) -> int:
     check_out(args.out)
     if args.max_iter < 1:
         raise ScenarioError(f"--max-iter: must be a whole number >= 1, got {args.max_iter}")
+    starts = check_starts(getattr(args, "starts", 1))
     say = (lambda m: None) if args.quiet else (lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
     res = identify(
         load_checked(args.scenario),
@@ -110,6 +112,8 @@ def cli_identify(args) -> int:
         modal=getattr(args, "modal", None),
         modal_order=getattr(args, "modal_order", None),
         check_modes=getattr(args, "check_modes", False),
+        starts=starts,
+        seed=getattr(args, "seed", 0),
         say=say,
     )
     write_identify(args.out, res, [str(d) for d in args.data], [str(v) for v in (args.validate or [])])
@@ -122,6 +126,8 @@ def cli_identify(args) -> int:
         "ci95": res.ci95,
         "residual_rms": res.residual_rms,
     }
+    if res.starts:
+        show["starts"] = [{k: st[k] for k in ("start", "cost", "lr_to_best", "status")} for st in res.starts]
     if res.mode_check:
         show["mode_check"] = res.mode_check
     if res.modal:

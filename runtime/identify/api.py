@@ -34,6 +34,7 @@ from .fit import INTERVAL_METHODS, Experiment, FitResult, Parameter, predict
 from .fit import fit as fit_records
 from .modal import compare_modes, free_part, nyquist_warning, realisation_order
 from .sensitivity import output_columns
+from .starts import check_starts, compare_starts, start_points
 
 __all__ = [
     "FITTABLE",
@@ -356,6 +357,8 @@ def identify(
     modal=None,
     modal_order: int | None = None,
     check_modes: bool = False,
+    starts: int = 1,
+    seed: int = 0,
     say: Callable[[str], None] = lambda m: None,
 ) -> FitResult:
     """Fit the parameters named by ``fit`` (scenario paths, ``"PATH=LO:HI"`` for bounds) of
@@ -372,7 +375,10 @@ def identify(
     (``res.modal``), ``modal_order`` the realisation's order (default: two per flexible mode of the
     model and two per joint); ``check_modes``: refit with one more mode per flexible link from the
     estimates and warn when that moves an estimate beyond its interval (``res.mode_check``; about one
-    more fit; not with ``fit_initial``).
+    more fit; not with ``fit_initial``); ``starts``: the number of fits, the first from the scenario's
+    values, the others from draws (seeded by ``seed``) in the log-box 0.7 .. 1/0.7 times them (bounds
+    respected); the best (lowest negative log-likelihood) is the result, every start's fit is in
+    ``res.starts`` and a warning names a start that ended in another minimum (``starts`` module).
 
     Returns a ``FitResult``: ``estimates``, ``std_errors``, ``ci95``, ``correlation``, ``residual_rms``
     (per column), ``residual_rms_validation``, ``iterations``, ``status``, ``warnings``; ``identified``
@@ -401,19 +407,34 @@ def identify(
         raise InputError(f"--intervals: must be one of {', '.join(INTERVAL_METHODS)}, got {intervals!r}")
     if check_modes and fit_initial:
         raise InputError("--check-modes: not with --fit-initial (the extra modes' initial states are not fitted)")
+    n_starts = check_starts(starts)
     eng = choose_engine(engine, say)
-    res = fit_records(
-        build,
-        fitted,
-        exps,
-        noise,
-        max_step=max_step,
-        engine=eng,
-        max_iter=max_iter,
-        continuation=continuation,
-        intervals=intervals,
-        say=say,
-    )
+    points = start_points(fitted, n_starts, seed)
+    fits = []
+    for k, ps in enumerate(points):
+        if n_starts > 1:
+            say(f"identify: start {k + 1} of {n_starts}")
+        # every start on the same RK4 step (the first guess's): their costs are of the same model
+        fits.append(
+            fit_records(
+                build,
+                ps,
+                exps,
+                noise,
+                max_step=max_step,
+                engine=eng,
+                max_iter=max_iter,
+                continuation=continuation,
+                intervals=intervals,
+                say=say,
+            )
+        )
+    res = fits[0]
+    if n_starts > 1:
+        best, table, notes = compare_starts(fits, points, exps, noise)
+        res = fits[best]
+        res.starts = table
+        res.warnings.extend(notes)
     if vals:
         res.residual_rms_validation, res.validation_predictions = predict(
             build, params, res.estimates, vals, max_step, eng

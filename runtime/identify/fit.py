@@ -71,6 +71,7 @@ class FitResult:
     ci95_wald: dict[str, list[float]] | None = None
     modal: dict | None = None  # ERA of free-vibration records beside the fitted model's modes
     mode_check: dict | None = None  # the fit with one more mode per link (``api.refit_with_more_modes``)
+    starts: list[dict] | None = None  # every start's fit when there were several (``identify(starts=N)``)
 
     def summary(self) -> dict:
         """The JSON-ready part (no arrays)."""
@@ -96,7 +97,10 @@ class FitResult:
             "modal",
             "mode_check",
         )
-        return {k: getattr(self, k) for k in keys}
+        out = {k: getattr(self, k) for k in keys}
+        if self.starts is not None:  # only with several starts: one start's summary.json is unchanged
+            out["starts"] = self.starts
+        return out
 
 
 # continuation: each stage fits STAGE_GROWTH times the previous one's prefix, the first SHORTEST_STAGE
