@@ -8,7 +8,10 @@ units of the given noise: 2 x (cost(truth) - cost(fit)) is chi-square with 5 deg
 the fit is at the global minimum and the model is regular; negative: the fit stopped in a minimum
 worse than the truth), and whether the truth is inside each fit's 95% intervals.
 
-    PYTHONPATH=. python bench/identify_basins.py [--seeds 100,101,...] [--estimated]
+    PYTHONPATH=. python bench/identify_basins.py [--seeds 100,101,...] [--estimated] [--skip-starts]
+
+``--skip-starts``: without the 4-start column (about 6x the time of the rest), printed only: the
+section of bench/IDENTIFY.md is written only by a full run.
 """
 from __future__ import annotations
 
@@ -49,6 +52,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", default="bench,100,101,102,103,104,105,106,107,108,109,110,111,112,113")
     ap.add_argument("--estimated", action="store_true", help="noise estimated by the fit (default: given)")
+    ap.add_argument("--skip-starts", action="store_true", help="no 4-start column; print, do not write IDENTIFY.md")
     args = ap.parse_args()
     raw, guess, data, truth = B.two_link_record()
     clean = clean_record(raw, data)
@@ -67,7 +71,8 @@ def main():
                 d[c] = clean[c] + sd * rng.standard_normal(n)
         c_truth = 0.5 * sum(float(np.sum(((d[c] - clean[c]) / sd) ** 2)) for c, sd in B.NOISE2.items())
         fits = {}
-        for name, start, k in (("truth", raw, 1), ("30% off", guess, 1), ("30% off, 4 starts", guess, n_starts)):
+        runs = (("truth", raw, 1), ("30% off", guess, 1), ("30% off, 4 starts", guess, n_starts))
+        for name, start, k in runs[:2] if args.skip_starts else runs:
             t0 = time.perf_counter()
             r = B.identify(start, d, B.PATHS, noise=noise, engine="c", starts=k)
             if name in wall:
@@ -98,8 +103,12 @@ def main():
         a, b = fits["truth"], fits["30% off"]
         gap = max(abs(a.estimates[p] - b.estimates[p]) / a.std_errors[p] for p in B.PATHS)
         agree += gap < 0.1
-        rows[-2] = rows[-2][:-1] + f" (apart: {gap:.3g} SE) |"
+        rows[-1 if args.skip_starts else -2] = rows[-1 if args.skip_starts else -2][:-1] + f" (apart: {gap:.3g} SE) |"
     elapsed = time.perf_counter() - t_all
+    if args.skip_starts:
+        print(f"both starts at the same point: {agree} of {len(seeds)}; fits above the truth's cost: {worse} "
+              f"of {2 * len(seeds)}; wall from 30% off {wall['30% off']:.0f} s; all {elapsed:.0f} s")
+        return
     header = "### Two-link record: fits from the truth and from 30% off (bench/identify_basins.py)"
     k = len(seeds)
     lines = [
