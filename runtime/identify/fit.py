@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model.arm import Arm
-from .hold import HOLD_BOUND, held, relative_se
 from .intervals import IDENTIFIABILITY_THRESHOLD, INTERVAL_METHODS, profile_intervals, wald
 from .problem import FD_STEP, Experiment, OutputErrorProblem, Parameter, phi_bounds
 
@@ -113,33 +112,26 @@ PREDICTED_DECREASE_TOL = 1e-3
 SHORTEST_STAGE = 1 / 8
 
 
-def _solve(prob: OutputErrorProblem, phi, bounds, max_iter: int, hold: Sequence[int] = ()):
+def _solve(prob: OutputErrorProblem, phi, bounds, max_iter: int):
     """Trust-region reflective least squares in ``z = phi - phi_start``: starting at ``z = 0`` makes
     scipy's first trust radius 1 (one log unit, a factor e, for the log-scaled quantities) instead of
-    ``|phi_start|``, and ``x_scale = 1`` keeps the region measured in those units.  The unknowns in
-    ``hold`` stay at their start values (``z`` has only the others)."""
+    ``|phi_start|``, and ``x_scale = 1`` keeps the region measured in those units."""
     from scipy.optimize import least_squares
 
     lo, hi = bounds
     phi = np.minimum(np.maximum(np.asarray(phi, float), lo), hi)  # a first guess outside its bounds starts on them
-    free = np.array([j for j in range(phi.size) if j not in set(hold)], int)
-
-    def full(z: np.ndarray) -> np.ndarray:
-        x = phi.copy()
-        x[free] = phi[free] + z
-        return x
 
     def fun(z: np.ndarray) -> np.ndarray:
-        return prob.evaluate(full(z))[0]
+        return prob.evaluate(phi + z)[0]
 
     def jac(z: np.ndarray) -> np.ndarray:
-        return prob.evaluate(full(z))[1][:, free]
+        return prob.evaluate(phi + z)[1]
 
     res = least_squares(
         fun,
-        np.zeros(free.size),
+        np.zeros_like(phi),
         jac=jac,
-        bounds=(lo[free] - phi[free], hi[free] - phi[free]),
+        bounds=(lo - phi, hi - phi),
         method="trf",
         x_scale=1.0,
         max_nfev=max_iter,
@@ -147,7 +139,7 @@ def _solve(prob: OutputErrorProblem, phi, bounds, max_iter: int, hold: Sequence[
         ftol=1e-12,
         gtol=1e-10,
     )
-    res.x = full(res.x)
+    res.x = phi + res.x
     return res
 
 
@@ -214,28 +206,18 @@ def _best_start(
     return best, spent
 
 
-def _stage(prob: OutputErrorProblem, phi, bounds, max_iter: int, fraction: float, hold: Sequence[int] = (), **extra):
-    """One least-squares run from ``phi`` on the records' current prefixes (the unknowns in ``hold``
-    kept at their values), and its line in ``stages``."""
-    res = _solve(prob, phi, bounds, max_iter, hold)
+def _stage(prob: OutputErrorProblem, phi, bounds, max_iter: int, fraction: float, **extra):
+    """One least-squares run from ``phi`` on the records' current prefixes, and its line in ``stages``."""
+    res = _solve(prob, phi, bounds, max_iter)
     stage = {
         "fraction": fraction,
         "samples": int(sum(prob.n_use)),
-        "held": [prob.params[j].path for j in sorted(hold)],
         "evaluations": int(res.nfev),
         "status": int(res.status),
         "cost": float(res.cost),
         **extra,
     }
     return res, stage
-
-
-def _holdable(prob: OutputErrorProblem, phi: np.ndarray) -> tuple[list[int], int]:
-    """The unknowns a stage may hold (``hold``): the log-scaled physical quantities the whole record
-    determines to ``HOLD_BOUND`` at the first guess ``phi``, and the one residual evaluation spent."""
-    J = prob.evaluate(phi)[1]
-    se = relative_se(J, range(prob.k))
-    return [j for j in prob.phys if prob.log[j] and se[j] <= HOLD_BOUND], 1
 
 
 INTERVAL_DISAGREEMENT = 0.2  # a profile end this fraction of the Wald interval's width from the Wald end
@@ -316,7 +298,6 @@ def fit(
     min_window: int = 40,
     intervals: str = "wald",
     say: Callable[[str], None] = lambda m: None,
-    hold: bool = True,
 ) -> FitResult:
     """Fit ``params`` (the values ``build_arm`` turns into an ``Arm``) to ``experiments``.
 
@@ -324,8 +305,7 @@ def fit(
     ``max_step``: the longest RK4 step (a longer sample interval is split); ``engine``: ``"casadi"`` or
     ``"c"``; ``max_iter``: residual evaluations per stage; ``continuation``: fit growing prefixes of
     the records (1/8, 1/4, 1/2, all) while the shortest stage keeps ``min_window`` samples;
-    ``intervals``: ``"wald"`` (``phi +- t se``) or ``"profile"`` (likelihood ratio, ``intervals.profile_intervals``);
-    ``hold``: each stage but the last holds the quantities its prefix does not determine (``hold``).
+    ``intervals``: ``"wald"`` (``phi +- t se``) or ``"profile"`` (likelihood ratio, ``intervals.profile_intervals``).
 
     One piece (~100 lines): the continuation stages, the reweighting and the intervals run in order on
     one problem whose weights and record prefixes each step leaves for the next.
@@ -350,17 +330,12 @@ def fit(
     stages: list[dict] = []
     iterations, res = 0, None
     candidates = [("the first guess", phi)]
-    holdable: list[int] = []
-    if hold and len(fractions) > 1:  # what a stage may hold: what the whole record determines (``hold``)
-        holdable, spent = _holdable(prob, phi)
-        iterations += spent
-    for i, frac in enumerate(fractions):
+    for frac in fractions:
         prob.n_use = [max(min(n, min_window), math.ceil(frac * n)) for n in n_full]
         prob._cache, prob._size = None, None
         start, spent = _best_start(prob, candidates)
         iterations += spent
-        held_here = held(prob.evaluate(start[1])[1], holdable) if holdable and i < len(fractions) - 1 else []
-        res, stage = _stage(prob, start[1], bounds, max_iter, frac, held_here)
+        res, stage = _stage(prob, start[1], bounds, max_iter, frac)
         if start is not candidates[-1]:
             stage["started_from"] = start[0]
         phi = res.x
