@@ -22,6 +22,10 @@ class NumericIMC:
         self.KP = np.broadcast_to(np.asarray(KP, float), (self.r,)).copy()
         self.KD = np.broadcast_to(np.asarray(KD, float), (self.r,)).copy()
         self.mu = float(mu)
+        # exp(A_i s) of each joint's error flow, per (joint, s): the flow is evaluated at the same ten
+        # offsets s at every state (h10_derivatives' stencil), so each matrix exponential is computed once
+        # per instance instead of ten times per right-hand side (it was 90% of a closed-loop step)
+        self._flow_exp: dict[tuple[int, float], np.ndarray] = {}
         self.KLL = self.nm.Kq[self.r :, self.r :]
         self.W = self.nm.W()[:, self.r :]
 
@@ -42,7 +46,9 @@ class NumericIMC:
         e0, de0 = th - rd[:, 0], dth - rd[:, 1]
         e, de = np.empty(self.r), np.empty(self.r)
         for i in range(self.r):
-            E = expm(np.array([[0.0, 1.0], [-self.KP[i], -self.KD[i]]]) * s)
+            E = self._flow_exp.get((i, s))
+            if E is None:
+                E = self._flow_exp[(i, s)] = expm(np.array([[0.0, 1.0], [-self.KP[i], -self.KD[i]]]) * s)
             e[i], de[i] = E @ [e0[i], de0[i]]
         # the desired trajectory's Taylor polynomial: exact for every derivative this flow needs
         fac = [1, 1, 2, 6, 24]
