@@ -26,12 +26,14 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check codegen runtime flexlink
 	$(BIN)/mypy -p flexlink
 
+# the tests spread over the machine's cores (pytest-xdist, one worker per core): they share nothing but
+# the compiled-model cache, which is safe for concurrent builds (tests/test_compiled.py checks it)
 test: $(STAMP) lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
 
 # the quick tests (everything not marked slow); the whole suite stays in `make test` and CI
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -n auto -m "not slow"
 
 demo: $(STAMP)
 	$(BIN)/flexlink simulate scenarios/ch2_ex3.toml --out out/ch2_ex3
