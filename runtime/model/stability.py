@@ -46,9 +46,10 @@ def fastest_linear_rate(arm: Arm, q0: ArrayLike | None = None) -> float:
     M = model.mass_matrix(q)[0]
     K = model.Kq
     eps = 1e-6
-    D = np.stack(
-        [(model.terms(q, eps * e)[1][0] - model.terms(q, -eps * e)[1][0]) / (2 * eps) for e in np.eye(n)], axis=1
-    )
+    # the 2 n bias evaluations of the central differences in one batched call (rows +eps e_k, then -eps e_k)
+    E = eps * np.eye(n)
+    F = model.terms(np.tile(q, (2 * n, 1)), np.vstack([E, -E]))[1]
+    D = ((F[:n] - F[n:]) / (2 * eps)).T
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(M, K), -np.linalg.solve(M, D)]])
     with np.errstate(all="ignore"):
         s = np.linalg.eigvals(A)  # LAPACK's geev, as scipy.linalg.eigvals (no scipy import on a run's path)
