@@ -114,6 +114,7 @@ class PlanSpec(Protocol):
     max_duration: float | None
     time_effort_weight: float
     transcription: str
+    dynamics: str
     collocation_degree: int
     collocation_h_omega: float | None
     elements: int | None
@@ -173,7 +174,9 @@ def choose_discretisation(spec: PlanSpec, omega: float, say: Callable[[str], Non
         m = max(1, math.ceil(omega * T_max / N / spec.rk4_h_omega)) if omega > 0 else 1
     h_omega = omega * T_max / (N * m)
     method = spec.transcription
-    if method == "auto":
+    if method == "auto" and spec.dynamics == "inverse":
+        method = "radau"  # the implicit equations are collocated; RK4 shooting needs the forward dynamics
+    elif method == "auto":
         method = "rk4" if N * m <= RK4_MAX_SUBSTEPS or spec.substeps is not None else "radau"
     from ..model.stability import RK4_MARGIN
 

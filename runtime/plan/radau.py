@@ -130,7 +130,18 @@ def state_scale(A: np.ndarray, nq: int, r: int) -> np.ndarray:
 
 
 def build_radau(
-    fx: Any, X: Any, U: Any, Hk: Any, N: int, K: int, d: int, nx: int, r: int, point: Any = None, S: Any = None
+    fx: Any,
+    X: Any,
+    U: Any,
+    Hk: Any,
+    N: int,
+    K: int,
+    d: int,
+    nx: int,
+    r: int,
+    point: Any = None,
+    S: Any = None,
+    inverse: bool = False,
 ) -> tuple:
     """The collocation part of the NLP.
 
@@ -141,7 +152,13 @@ def build_radau(
     states ``S x`` (MX symbol, ``nx x (N K d)``, the extra decision variables), ``XS`` the physical
     states at every collocation point (for the path constraints), ``continuity`` the intervals'
     end states minus ``X[:, 1:]`` (scaled) and ``defects`` the scaled collocation equations
-    (``nx d x N K``); both zero at a solution."""
+    (``nx d x N K``); both zero at a solution.
+
+    ``inverse``: ``fx(x, qdd, u)`` (and ``point``) is instead the implicit residual
+    ``M q'' + F + K q - B u`` (``plan.solve.inverse_point_function``), and at each point the
+    equations are ``q'(tau_j) = qd`` and ``h_e`` times that residual at ``qdd = qd'(tau_j)`` (the
+    rate rows in units of a generalised impulse, ``M`` times the forward rows): linear in the
+    collocation states' derivative, no ``M`` solve."""
     import casadi as ca
 
     tau, C = radau_matrices(d)
@@ -169,7 +186,13 @@ def build_radau(
         for k in range(d):
             xp = xp + C[k + 1, j] * Zs[:, k]
         uj = u0 + (s0 + tau[j] / K) * (u1 - u0)
-        res.append(xp - he * Sd * fx(Zs[:, j] / Sd, uj))  # scaled state units
+        if inverse:
+            nq = nx // 2
+            xj = Zs[:, j] / Sd
+            kin = xp[:nq] - he * Sd[:nq] * xj[nq:]  # the forward rows' first half: q' = qd, scaled
+            res.append(ca.vertcat(kin, he * fx(xj, xp[nq:] / (he * Sd[nq:]), uj)))
+        else:
+            res.append(xp - he * Sd * fx(Zs[:, j] / Sd, uj))  # scaled state units
     element = ca.Function("radau_element", [x0, Zs, u0, u1, s0, H], [ca.vertcat(*res)])
     E = N * K
     Z = ca.MX.sym("Z", nx, E * d)

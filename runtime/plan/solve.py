@@ -37,7 +37,7 @@ from .problem import (
 from .shooting import rk4_interval
 from .warmstart import initial_guess, start_duration
 
-__all__ = ["OracleBuildFailed", "plan_motion", "point_function"]
+__all__ = ["OracleBuildFailed", "inverse_point_function", "plan_motion", "point_function"]
 
 
 class _StdoutToStderr:
@@ -74,6 +74,27 @@ def point_function(ca: Any, fsd: Any, p: Any, nx: int, r: int, opts: dict | None
     xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", r)
     try:
         return ca.Function("flexlink_point", [xs, us], [fsd(xs, us, p)], opts or {})
+    except RuntimeError as exc:
+        if opts:
+            raise OracleBuildFailed(str(exc).strip().splitlines()[-1][:200]) from None
+        raise
+
+
+def inverse_point_function(ca: Any, arm: Any, p: Any, opts: dict | None = None) -> Any:
+    """The implicit equations of motion at ONE point, ``g(x, qdd, u) = M q'' + F + K q - B u`` with the
+    parameters ``p`` folded in, from the recursive path's inverse dynamics (Newton-Euler sweeps: its
+    ``M q'' + F`` holds Coriolis, gravity, joint and modal damping; ``K q`` and ``B u`` are added
+    here, ``tests/test_optimize_inverse.py`` checks ``g(x, f(x, u), u) = 0``); with JIT ``opts``
+    compiled to C like ``point_function``."""
+    from ..backends.casadi_backend import casadi_functions
+
+    fns = casadi_functions(model_name(arm), "recursive")
+    nq, r = arm.nq, arm.r
+    xs, a, us = ca.SX.sym("x", 2 * nq), ca.SX.sym("qdd", nq), ca.SX.sym("u", r)
+    q, qd = xs[:nq], xs[nq:]
+    res = fns["inverse_dynamics"](q, qd, a, p) + fns["stiffness"](q, qd, p) @ q - fns["input_matrix"](q, qd, p) @ us
+    try:
+        return ca.Function("flexlink_inverse_point", [xs, a, us], [res], opts or {})
     except RuntimeError as exc:
         if opts:
             raise OracleBuildFailed(str(exc).strip().splitlines()[-1][:200]) from None
@@ -193,8 +214,13 @@ def _transcribe(ca, arm, spec, disc, fns, fx, p, shoot, point_opts, compile_c, e
         from .radau import build_radau, state_scale
 
         Sx = state_scale(state_matrix(arm, q0, tau0), nq, r)
-        point = point_function(ca, fns["state_derivative"], p, nx, r, point_opts) if compile_c else None
-        Z, XS, continuity, defects = build_radau(fx, X, U, Hk, N, disc.K, disc.d, nx, r, point, Sx)
+        inverse = spec.dynamics == "inverse"
+        if inverse:  # the implicit equations, from the recursive path's Newton-Euler sweeps
+            point = inverse_point_function(ca, arm, p, point_opts) if compile_c else None
+            fx = inverse_point_function(ca, arm, p)
+        else:
+            point = point_function(ca, fns["state_derivative"], p, nx, r, point_opts) if compile_c else None
+        Z, XS, continuity, defects = build_radau(fx, X, U, Hk, N, disc.K, disc.d, nx, r, point, Sx, inverse)
         con.add(ca, continuity, 0.0, 0.0)
         con.add(ca, defects, 0.0, 0.0)  # collocation equations
     add_path_constraints(ca, con, spec, arm, fns, p, XS, U, Hk)
@@ -263,6 +289,7 @@ def _read_back(arm, spec, disc, nlp_x, nlp_g, sol, st, timing, hessian, compile_
         stats={
             "timers_cpu_s": {k[7:]: float(v) for k, v in st.items() if k.startswith("t_proc_")},
             "transcription": disc.method,
+            "dynamics": spec.dynamics,
             "warm_start": "rk4 shooting" if warm is not None else "rigid quintic",
             "warm_start_duration": float(warm.duration) if warm is not None else None,
             "elements": disc.K,
@@ -319,6 +346,11 @@ def _plan_motion(arm, spec: PlanSpec, show_progress, say, make_dir, allow_c: boo
         + (f"{disc.m} RK4 sub-steps" if disc.method == "rk4" else f"{disc.K} Radau elements x {disc.d} points")
         + f", {nlp['x'].shape[0]} variables, {nlp['g'].shape[0]} constraints, "
         f"{hessian} Hessian, oracle {'compiled to C (CasADi JIT)' if compile_c else 'interpreted (SX/MX VM)'}"
+        + (
+            ", inverse dynamics (recursive Newton-Euler) at the collocation points"
+            if spec.dynamics == "inverse"
+            else ""
+        )
     )
     try:
         solver = ca.nlpsol("flexlink_optimize", "ipopt", nlp, opts)  # compiles the oracle's derivatives

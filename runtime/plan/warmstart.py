@@ -49,7 +49,8 @@ def start_duration(
     warm = None
     if disc.method == "radau" and minimum_time and spec.substeps is None and disc.N * disc.m <= RK4_MAX_SUBSTEPS:
         say("minimum time on Radau: first RK4 shooting of the same problem, as the start")
-        warm = solve(replace(cast(Any, spec), transcription="rk4", hessian="auto"))  # a dataclass at run time
+        # the RK4 start integrates the forward dynamics whatever the Radau problem collocates
+        warm = solve(replace(cast(Any, spec), transcription="rk4", hessian="auto", dynamics="forward"))
         if warm.success:
             T0 = float(warm.duration)
         else:

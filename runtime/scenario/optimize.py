@@ -55,6 +55,7 @@ class OptimizeSpec:
     max_duration: float | None = None
     time_effort_weight: float = 1e-3
     transcription: str = "auto"
+    dynamics: str = "forward"
     collocation_degree: int = 5
     collocation_h_omega: float | None = None  # None: from the damping budget (element_h_omega)
     elements: int | None = None
@@ -75,6 +76,7 @@ def parse_optimize(raw, arm) -> OptimizeSpec:
             if key in raw:
                 raise ScenarioError(f"optimize.{key}: only with objective = 'time'")
     s = OptimizeSpec(**v)
+    _check_dynamics(s)
     _check_counts(s)
     if s.objective == "time":
         s.min_duration = s.min_duration or 0.1 * s.duration
@@ -85,6 +87,23 @@ def parse_optimize(raw, arm) -> OptimizeSpec:
                 f"[min_duration, max_duration] = [{s.min_duration:g}, {s.max_duration:g}]"
             )
     return s
+
+
+def _check_dynamics(s) -> None:
+    """``dynamics = "inverse"`` is a collocation of the implicit equations: RK4 shooting (asked for,
+    or implied under ``"auto"`` by ``substeps``) integrates the forward dynamics and cannot use it."""
+    if s.dynamics != "inverse":
+        return
+    if s.transcription == "rk4":
+        raise ScenarioError(
+            "optimize.dynamics: 'inverse' needs transcription = 'radau' or 'auto' "
+            "(RK4 shooting integrates the forward dynamics)"
+        )
+    if s.transcription == "auto" and s.substeps is not None:
+        raise ScenarioError(
+            "optimize.substeps: implies RK4 shooting under transcription = 'auto', which dynamics = 'inverse' "
+            "cannot use (leave substeps out or set transcription = 'radau')"
+        )
 
 
 def _check_counts(s) -> None:
@@ -178,6 +197,7 @@ def _failed_replay_summary(plan: Plan, spec: OptimizeSpec, exc: Exception) -> di
         "success": False,
         "replay_error": str(exc),
         "transcription": plan.stats["transcription"],
+        "dynamics": plan.stats["dynamics"],
     }
 
 
@@ -228,6 +248,7 @@ def _summary(arm, plan: Plan, spec: OptimizeSpec, run_rk4, run_ad, dt: float, co
         "omega_max": plan.omega_max,
         "h_omega": plan.stats["h_omega"],
         "transcription": plan.stats["transcription"],
+        "dynamics": plan.stats["dynamics"],
         "warm_start": plan.stats["warm_start"],
         "warm_start_duration": plan.stats["warm_start_duration"],
         "elements_per_interval": plan.stats["elements"],

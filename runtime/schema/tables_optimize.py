@@ -207,6 +207,16 @@ OPTIMIZE = Table(
             default="auto",
             choices=("auto", "rk4", "radau"),
         ),
+        Key(
+            "dynamics",
+            "choice",
+            '`"forward"`: the collocation enforces `x\' = f(x, tau)` (the state derivative, through `M^-1`); '
+            '`"inverse"`: Radau only, it enforces `q\' = qd` and the recursive inverse dynamics '
+            "`M q'' + F + K q = B tau` at every collocation point (no `M` solve; needs `transcription = "
+            '"radau"` or `"auto"`, which then always takes Radau)',
+            default="forward",
+            choices=("forward", "inverse"),
+        ),
         Key("collocation_degree", "whole", "Radau points per element", default=5, low=1, high=9),
         Key(
             "collocation_h_omega",
