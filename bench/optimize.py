@@ -1,9 +1,10 @@
 """Benchmark of ``flexlink optimize``: solve time against the number of intervals and the modes per
 link (1 and 2), with ipopt's oracle functions interpreted by CasADi's virtual machine (the plain SX
 formulation) and compiled to C (CasADi JIT with the system compiler), in the same run; plus the
-replay evidence of the two planning scenarios.  Writes ``bench/OPTIMIZE.md``.
+replay evidence of the two planning scenarios; and (``--cases dynamics``) ``dynamics = "forward"``
+against ``"inverse"`` on Radau problems.  Writes ``bench/OPTIMIZE.md``.
 
-    PYTHONPATH=. python bench/optimize.py [--cases timing,evidence] [--out bench/OPTIMIZE.md]
+    PYTHONPATH=. python bench/optimize.py [--cases timing,evidence,dynamics] [--out bench/OPTIMIZE.md]
 
 Times: wall clock and the process's CPU time of the ipopt solve (ipopt and the oracle run in this
 process, single-threaded; on a shared machine the CPU time is the comparable number).  The build
@@ -120,6 +121,89 @@ def evidence(rows, out_root, say=print, names=("optimize_ch2_ex3", "optimize_ch2
         say("   " + json.dumps(rows[-1]))
 
 
+ARM4 = """
+[arm]
+gravity = 0.0
+hub_inertia = 1.2e-4
+""" + "".join("""
+[[arm.link]]
+length = 0.25
+mass_per_length = 0.78
+EI = 5.0
+modes = 1
+tip_mass = {m}
+tip_inertia = 1e-4
+""".format(m=m) for m in (0.01, 0.01, 0.01, 0.1)) + """
+[optimize]
+objective = "effort"
+final = [0.4, -0.3, 0.3, -0.2]
+duration = 0.5
+intervals = {N}
+torque_limit = [20.0, 10.0, 5.0, 2.0]
+compile = "none"
+transcription = "radau"
+"""
+
+
+def _dynamics_cases(names):
+    """``(label, scenario text or path, rounds)`` of the forward-against-inverse section: the timing
+    grid's light arm (1 mode per link, 20 intervals, Radau, interpreted), a 4-link arm with one mode
+    per link, and the shipped scenarios that use Radau (one round each: minutes per solve)."""
+    light = ARM.format(EI=5.0, n=1, T=0.4, N=20, hw=0.5, compile="none", hessian="auto", payload=0.2,
+                       payload_inertia=1e-3, limits="[50.0, 20.0]", transcription="radau", max_iter=500)
+    cases = [("light arm, 1 mode/link, 20 intervals", light, 2),
+             ("4 links, 1 mode/link, 10 intervals", ARM4.format(N=10), 2)]
+    cases += [(name, ROOT / "scenarios" / f"{name}.toml", 1) for name in names]
+    return cases
+
+
+def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None):
+    """``dynamics = "forward"`` against ``"inverse"`` on the same problems, rounds interleaved (F, I,
+    F, I): build time, iterations, solve CPU per iteration and in all, and how far the two optima and
+    their replays (``run_optimize``: RK4 and adaptive through the C plant) are apart."""
+    import numpy as np
+
+    for label, src, rounds in _dynamics_cases(names):
+        text = src.read_text() if isinstance(src, Path) else src
+        raw = tomllib.loads(text)
+        lim = np.array(raw["optimize"]["torque_limit"], float)
+        got = {}
+        for k in range(rounds):
+            for dyn in ("forward", "inverse"):
+                raw["optimize"]["dynamics"] = dyn
+                sc = parse_scenario(json.loads(json.dumps(raw)), f"dyn_{dyn}")
+                say(f"dynamics: {label}, {dyn}, round {k + 1}/{rounds}")
+                out = Path(out_root) / "dynamics" / label.split(",")[0].replace(" ", "_") / dyn
+                s = run_optimize(sc, out, say=lambda m: say("   " + m), show_progress=False)
+                tau = np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1)[:, 1:]
+                row = {"case": label, "dynamics": dyn, "round": k + 1, "n_variables": s["n_variables"],
+                       "compile": s["compile"], "hessian": s["hessian"], "build_s": s["build_time_s"],
+                       "iterations": s["iterations"], "solve_s": s["solve_time_s"], "solve_cpu_s": s["solve_cpu_s"],
+                       "cpu_per_iter_ms": 1e3 * s["solve_cpu_s"] / max(1, s["iterations"]), "status": s["status"],
+                       "objective": s["objective"], "residual_vibration": s["residual_vibration"],
+                       "quintic_residual_vibration": s.get("rigid_quintic", {}).get("residual_vibration"),
+                       "final_abs_error": s["final_abs_error"], "tolerance": raw["optimize"].get("tolerance", 1e-8)}
+                got.setdefault(dyn, []).append((row, tau))
+                rows.append(row)
+                say("   " + json.dumps(row))
+                if path is not None:
+                    with open(path, "a") as fh:
+                        fh.write(json.dumps(row) + "\n")
+        (f, tf), (i, ti) = got["forward"][-1], got["inverse"][-1]
+        q = f["quintic_residual_vibration"] or float("nan")
+        best = {d: min(r["build_s"] for r, _ in got[d]) for d in got}
+        cpu = {d: min(r["solve_cpu_s"] for r, _ in got[d]) for d in got}
+        per = {d: min(r["cpu_per_iter_ms"] for r, _ in got[d]) for d in got}
+        rows.append({"case": label, "dynamics": "inverse / forward", "build_s": best["inverse"] / best["forward"],
+                     "iterations": i["iterations"] / max(1, f["iterations"]),
+                     "solve_cpu_s": cpu["inverse"] / cpu["forward"],
+                     "cpu_per_iter_ms": per["inverse"] / per["forward"],
+                     "max_dtau_over_limit": float(np.max(np.abs(tf - ti) / lim)),
+                     "objective_rel_diff": abs(f["objective"] - i["objective"]) / abs(f["objective"]),
+                     "vibration_diff_over_quintic": abs(f["residual_vibration"] - i["residual_vibration"]) / q})
+        say("   " + json.dumps(rows[-1]))
+
+
 def _fmt(v):
     if v is None:
         return ""
@@ -130,7 +214,7 @@ def _fmt(v):
     return str(v)
 
 
-def write(path, timing_rows, evidence_rows, meta, notes=()):
+def write(path, timing_rows, evidence_rows, meta, notes=(), dynamics_rows=()):
     lines = ["# `flexlink optimize` benchmark", "",
              f"Generated by `bench/optimize.py` ({meta}).", ""]
     if notes:
@@ -163,6 +247,26 @@ def write(path, timing_rows, evidence_rows, meta, notes=()):
         for r in evidence_rows:
             lines.append("| " + " | ".join(_fmt(r.get(k)) for k in keys) + " |")
         lines.append("")
+    if dynamics_rows:
+        lines += ["## `dynamics`: forward against inverse (Radau)", "",
+                  '`dynamics = "forward"` collocates the state derivative (`M^-1` through the model\'s forward dynamics: a '
+                  'Cholesky solve on the symbolic path, the articulated-body recursion on the recursive one); `"inverse"` '
+                  "collocates `q' = qd` and the recursive Newton-Euler `M q'' + F + K q = B tau` (no solve). Same start "
+                  "(the rigid quintic's torques and the plant's response), same variables and constraints. Rounds "
+                  "interleaved (forward, inverse, forward, inverse) in one run; the `inverse / forward` rows are ratios "
+                  "of the best round of each (build_s, solve_cpu_s, cpu_per_iter_ms) and of the last round's "
+                  "iterations. `max_dtau_over_limit`: max over knots and joints of |tau_F - tau_I| / torque_limit; "
+                  "`objective_rel_diff`: |J_F - J_I| / J_F; `vibration_diff_over_quintic`: the replays' residual "
+                  "vibration difference over the rigid quintic's (ipopt's `tol` is 1e-8 in every case).", "",
+                  "| case | dynamics | round | variables | oracle | Hessian | build_s | iterations | solve_s | "
+                  "solve_cpu_s | cpu_per_iter_ms | status | objective | residual_vibration | max_dtau_over_limit | "
+                  "objective_rel_diff | vibration_diff_over_quintic |", "|" + "---|" * 17]
+        for r in dynamics_rows:
+            lines.append("| " + " | ".join(_fmt(r.get(k)) for k in (
+                "case", "dynamics", "round", "n_variables", "compile", "hessian", "build_s", "iterations", "solve_s",
+                "solve_cpu_s", "cpu_per_iter_ms", "status", "objective", "residual_vibration", "max_dtau_over_limit",
+                "objective_rel_diff", "vibration_diff_over_quintic")) + " |")
+        lines.append("")
     Path(path).write_text("\n".join(lines))
 
 
@@ -174,6 +278,8 @@ def main(argv=None):
     ap.add_argument("--modes", default="1,2")
     ap.add_argument("--intervals", default="10,20")
     ap.add_argument("--scenarios", default="optimize_ch2_ex3,optimize_ch2_ex3_1mode,optimize_flexible")
+    ap.add_argument("--dynamics-scenarios", default="optimize_ch2_ex3",
+                    help="shipped Radau scenarios of the dynamics section (comma-separated; empty: none)")
     ap.add_argument("--compiles", default="none,c")
     ap.add_argument("--transcriptions", default="rk4", help="rk4,radau")
     ap.add_argument("--hessians", default="auto", help="auto,exact,limited-memory")
@@ -185,13 +291,19 @@ def main(argv=None):
     cases = set(args.cases.split(","))
     t0 = time.time()
     say = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
-    trows, erows, notes = [], [], []
+    trows, erows, drows, notes = [], [], [], []
     json_path = Path(args.out).with_suffix(".json")
+    old_meta = None
     if json_path.is_file():  # keep the section not run this time
         old = json.loads(json_path.read_text())
         trows = [] if "timing" in cases else old.get("timing", [])
         erows = [] if "evidence" in cases else old.get("evidence", [])
+        drows = [] if "dynamics" in cases else old.get("dynamics", [])
         notes = old.get("notes", [])
+        old_meta = old.get("meta")
+        if old_meta is None and Path(args.out).is_file():  # the page's own line, from before "meta" was kept
+            first = Path(args.out).read_text().split("Generated by `bench/optimize.py` (", 1)
+            old_meta = first[1].split(").\n", 1)[0] if len(first) == 2 else None
     try:
         if "timing" in cases:
             jl = Path(args.runs) / "timing_rows.jsonl"
@@ -206,10 +318,20 @@ def main(argv=None):
                        rk4_modes=tuple(int(x) for x in args.rk4_modes.split(",")))
         if "evidence" in cases:
             evidence(erows, Path(args.runs), say=say, names=tuple(args.scenarios.split(",")), reuse=args.reuse)
+        if "dynamics" in cases:
+            jd = Path(args.runs) / "dynamics_rows.jsonl"
+            jd.parent.mkdir(parents=True, exist_ok=True)
+            dynamics(drows, Path(args.runs), say=say, names=tuple(x for x in args.dynamics_scenarios.split(",") if x),
+                     path=jd)
     finally:
-        meta = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()) + f", {time.time() - t0:.0f} s wall"
-        write(args.out, trows, erows, meta, notes)
-        json_path.write_text(json.dumps({"timing": trows, "evidence": erows, "notes": notes}, indent=1) + "\n")
+        run = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()) + f", {time.time() - t0:.0f} s wall"
+        if old_meta and not {"timing", "evidence"} & cases:  # only the dynamics section was run
+            meta = f"{old_meta}; the dynamics section {run}"
+        else:
+            meta = run
+        write(args.out, trows, erows, meta, notes, drows)
+        json_path.write_text(json.dumps({"timing": trows, "evidence": erows, "dynamics": drows, "notes": notes,
+                                         "meta": meta}, indent=1) + "\n")
     print(Path(args.out).read_text())
 
 
