@@ -147,14 +147,14 @@ transcription = "radau"
 
 def _dynamics_cases(names):
     """``(label, scenario text or path, rounds)`` of the forward-against-inverse section: the timing
-    grid's light arm (1 mode per link, 20 intervals, Radau, interpreted), a 4-link arm with one mode
-    per link, and the shipped scenarios that use Radau (one round each: minutes per solve)."""
+    grid's light arm (1 mode per link, 20 intervals, Radau, interpreted; two rounds), the shipped
+    scenarios that use Radau and a 4-link arm with one mode per link (one round each: minutes per
+    solve on a shared machine)."""
     light = ARM.format(EI=5.0, n=1, T=0.4, N=20, hw=0.5, compile="none", hessian="auto", payload=0.2,
                        payload_inertia=1e-3, limits="[50.0, 20.0]", transcription="radau", max_iter=500)
-    cases = [("light arm, 1 mode/link, 20 intervals", light, 2),
-             ("4 links, 1 mode/link, 10 intervals", ARM4.format(N=10), 2)]
+    cases = [("light arm, 1 mode/link, 20 intervals", light, 2)]
     cases += [(name, ROOT / "scenarios" / f"{name}.toml", 1) for name in names]
-    return cases
+    return cases + [("4 links, 1 mode/link, 10 intervals", ARM4.format(N=10), 1)]
 
 
 def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None):
@@ -163,6 +163,15 @@ def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None):
     their replays (``run_optimize``: RK4 and adaptive through the C plant) are apart."""
     import numpy as np
 
+    import flexlink.runtime.scenario.optimize as command
+
+    plans = []
+
+    def keep(*a, **kw):  # run_optimize's plan_motion, the Plan kept for its CPU timers
+        plans.append(plan_motion(*a, **kw))
+        return plans[-1]
+
+    command.plan_motion = keep
     for label, src, rounds in _dynamics_cases(names):
         text = src.read_text() if isinstance(src, Path) else src
         raw = tomllib.loads(text)
@@ -182,7 +191,9 @@ def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None):
                        "cpu_per_iter_ms": 1e3 * s["solve_cpu_s"] / max(1, s["iterations"]), "status": s["status"],
                        "objective": s["objective"], "residual_vibration": s["residual_vibration"],
                        "quintic_residual_vibration": s.get("rigid_quintic", {}).get("residual_vibration"),
-                       "final_abs_error": s["final_abs_error"], "tolerance": raw["optimize"].get("tolerance", 1e-8)}
+                       "final_abs_error": s["final_abs_error"], "tolerance": raw["optimize"].get("tolerance", 1e-8),
+                       "oracle_cpu_s": sum(plans[-1].stats["timers_cpu_s"].get(k, 0.0) for k in (
+                           "nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l"))}
                 got.setdefault(dyn, []).append((row, tau))
                 rows.append(row)
                 say("   " + json.dumps(row))
@@ -194,10 +205,12 @@ def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None):
         best = {d: min(r["build_s"] for r, _ in got[d]) for d in got}
         cpu = {d: min(r["solve_cpu_s"] for r, _ in got[d]) for d in got}
         per = {d: min(r["cpu_per_iter_ms"] for r, _ in got[d]) for d in got}
+        orc = {d: min(r["oracle_cpu_s"] / max(1, r["iterations"]) for r, _ in got[d]) for d in got}
         rows.append({"case": label, "dynamics": "inverse / forward", "build_s": best["inverse"] / best["forward"],
                      "iterations": i["iterations"] / max(1, f["iterations"]),
                      "solve_cpu_s": cpu["inverse"] / cpu["forward"],
                      "cpu_per_iter_ms": per["inverse"] / per["forward"],
+                     "oracle_cpu_s": orc["inverse"] / orc["forward"],
                      "max_dtau_over_limit": float(np.max(np.abs(tf - ti) / lim)),
                      "objective_rel_diff": abs(f["objective"] - i["objective"]) / abs(f["objective"]),
                      "vibration_diff_over_quintic": abs(f["residual_vibration"] - i["residual_vibration"]) / q})
@@ -254,17 +267,18 @@ def write(path, timing_rows, evidence_rows, meta, notes=(), dynamics_rows=()):
                   "collocates `q' = qd` and the recursive Newton-Euler `M q'' + F + K q = B tau` (no solve). Same start "
                   "(the rigid quintic's torques and the plant's response), same variables and constraints. Rounds "
                   "interleaved (forward, inverse, forward, inverse) in one run; the `inverse / forward` rows are ratios "
-                  "of the best round of each (build_s, solve_cpu_s, cpu_per_iter_ms) and of the last round's "
-                  "iterations. `max_dtau_over_limit`: max over knots and joints of |tau_F - tau_I| / torque_limit; "
+                  "of the best round of each (build_s, solve_cpu_s, cpu_per_iter_ms; oracle_cpu_s: the NLP functions' "
+                  "CPU per iteration) and of the last round's iterations. `max_dtau_over_limit`: max over knots and joints of |tau_F - tau_I| / torque_limit; "
                   "`objective_rel_diff`: |J_F - J_I| / J_F; `vibration_diff_over_quintic`: the replays' residual "
                   "vibration difference over the rigid quintic's (ipopt's `tol` is 1e-8 in every case).", "",
                   "| case | dynamics | round | variables | oracle | Hessian | build_s | iterations | solve_s | "
-                  "solve_cpu_s | cpu_per_iter_ms | status | objective | residual_vibration | max_dtau_over_limit | "
-                  "objective_rel_diff | vibration_diff_over_quintic |", "|" + "---|" * 17]
+                  "solve_cpu_s | oracle_cpu_s | cpu_per_iter_ms | status | objective | residual_vibration | "
+                  "max_dtau_over_limit | objective_rel_diff | vibration_diff_over_quintic |", "|" + "---|" * 18]
         for r in dynamics_rows:
             lines.append("| " + " | ".join(_fmt(r.get(k)) for k in (
                 "case", "dynamics", "round", "n_variables", "compile", "hessian", "build_s", "iterations", "solve_s",
-                "solve_cpu_s", "cpu_per_iter_ms", "status", "objective", "residual_vibration", "max_dtau_over_limit",
+                "solve_cpu_s", "oracle_cpu_s", "cpu_per_iter_ms", "status", "objective", "residual_vibration",
+                "max_dtau_over_limit",
                 "objective_rel_diff", "vibration_diff_over_quintic")) + " |")
         lines.append("")
     Path(path).write_text("\n".join(lines))

@@ -216,11 +216,12 @@ def choose_discretisation(spec: PlanSpec, omega: float, say: Callable[[str], Non
     return Discretisation(method, N, m, K, d, omega, T_max, h_omega)
 
 
-def n_variables(disc: Discretisation, nx: int, r: int) -> int:
+def n_variables(disc: Discretisation, nx: int, r: int, inverse: bool = False) -> int:
     """The NLP's decision variables without the duration: knot states and torques, and with Radau
-    every collocation state."""
+    every collocation state (``inverse``: and the ``nq`` accelerations at each point)."""
     N, K, d = disc.N, disc.K, disc.d
-    return nx * (N + 1) + r * (N + 1) + (nx * N * K * d if disc.method == "radau" else 0)
+    per_point = nx + nx // 2 if inverse else nx
+    return nx * (N + 1) + r * (N + 1) + (per_point * N * K * d if disc.method == "radau" else 0)
 
 
 def check_plan_size(disc: Discretisation, n_vars: int) -> None:
