@@ -157,10 +157,37 @@ def _dynamics_cases(names):
     return cases + [("4 links, 1 mode/link, 10 intervals", ARM4.format(N=10), 1)]
 
 
-def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None):
+def _dynamics_dir(out_root, label, dyn):
+    return Path(out_root) / "dynamics" / label.split(",")[0].replace(" ", "_") / dyn
+
+
+def _ratio_row(label, got, out_root, lim):
+    """The ``inverse / forward`` row of one case from its runs' rows (``got[dyn]``, in round order)
+    and the last round's ``torques.csv`` of each."""
+    import numpy as np
+
+    f, i = got["forward"][-1], got["inverse"][-1]
+    tf, ti = (np.loadtxt(_dynamics_dir(out_root, label, d) / "torques.csv", delimiter=",", skiprows=1)[:, 1:]
+              for d in ("forward", "inverse"))
+    q = f["quintic_residual_vibration"] or float("nan")
+
+    def best(key, per_iter=False):
+        b = {d: min(r[key] / (max(1, r["iterations"]) if per_iter else 1) for r in got[d]) for d in got}
+        return b["inverse"] / b["forward"]
+
+    return {"case": label, "dynamics": "inverse / forward", "build_s": best("build_s"),
+            "iterations": i["iterations"] / max(1, f["iterations"]), "solve_cpu_s": best("solve_cpu_s"),
+            "cpu_per_iter_ms": best("cpu_per_iter_ms"), "oracle_cpu_s": best("oracle_cpu_s", per_iter=True),
+            "max_dtau_over_limit": float(np.max(np.abs(tf - ti) / lim)),
+            "objective_rel_diff": abs(f["objective"] - i["objective"]) / abs(f["objective"]),
+            "vibration_diff_over_quintic": abs(f["residual_vibration"] - i["residual_vibration"]) / q}
+
+
+def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None, reuse=False):
     """``dynamics = "forward"`` against ``"inverse"`` on the same problems, rounds interleaved (F, I,
     F, I): build time, iterations, solve CPU per iteration and in all, and how far the two optima and
-    their replays (``run_optimize``: RK4 and adaptive through the C plant) are apart."""
+    their replays (``run_optimize``: RK4 and adaptive through the C plant) are apart.  ``reuse``: the
+    rows already in ``path`` (an interrupted run's) are kept and only the missing runs are made."""
     import numpy as np
 
     import flexlink.runtime.scenario.optimize as command
@@ -172,19 +199,26 @@ def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None):
         return plans[-1]
 
     command.plan_motion = keep
+    done = []
+    if reuse and path is not None and Path(path).is_file():
+        done = [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
     for label, src, rounds in _dynamics_cases(names):
         text = src.read_text() if isinstance(src, Path) else src
         raw = tomllib.loads(text)
         lim = np.array(raw["optimize"]["torque_limit"], float)
-        got = {}
+        got: dict = {}
         for k in range(rounds):
             for dyn in ("forward", "inverse"):
+                old = [r for r in done if r["case"] == label and r["dynamics"] == dyn and r["round"] == k + 1]
+                if old:
+                    got.setdefault(dyn, []).append(old[0])
+                    rows.append(old[0])
+                    continue
                 raw["optimize"]["dynamics"] = dyn
                 sc = parse_scenario(json.loads(json.dumps(raw)), f"dyn_{dyn}")
                 say(f"dynamics: {label}, {dyn}, round {k + 1}/{rounds}")
-                out = Path(out_root) / "dynamics" / label.split(",")[0].replace(" ", "_") / dyn
+                out = _dynamics_dir(out_root, label, dyn)
                 s = run_optimize(sc, out, say=lambda m: say("   " + m), show_progress=False)
-                tau = np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1)[:, 1:]
                 row = {"case": label, "dynamics": dyn, "round": k + 1, "n_variables": s["n_variables"],
                        "compile": s["compile"], "hessian": s["hessian"], "build_s": s["build_time_s"],
                        "iterations": s["iterations"], "solve_s": s["solve_time_s"], "solve_cpu_s": s["solve_cpu_s"],
@@ -194,26 +228,13 @@ def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None):
                        "final_abs_error": s["final_abs_error"], "tolerance": raw["optimize"].get("tolerance", 1e-8),
                        "oracle_cpu_s": sum(plans[-1].stats["timers_cpu_s"].get(k, 0.0) for k in (
                            "nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l"))}
-                got.setdefault(dyn, []).append((row, tau))
+                got.setdefault(dyn, []).append(row)
                 rows.append(row)
                 say("   " + json.dumps(row))
                 if path is not None:
                     with open(path, "a") as fh:
                         fh.write(json.dumps(row) + "\n")
-        (f, tf), (i, ti) = got["forward"][-1], got["inverse"][-1]
-        q = f["quintic_residual_vibration"] or float("nan")
-        best = {d: min(r["build_s"] for r, _ in got[d]) for d in got}
-        cpu = {d: min(r["solve_cpu_s"] for r, _ in got[d]) for d in got}
-        per = {d: min(r["cpu_per_iter_ms"] for r, _ in got[d]) for d in got}
-        orc = {d: min(r["oracle_cpu_s"] / max(1, r["iterations"]) for r, _ in got[d]) for d in got}
-        rows.append({"case": label, "dynamics": "inverse / forward", "build_s": best["inverse"] / best["forward"],
-                     "iterations": i["iterations"] / max(1, f["iterations"]),
-                     "solve_cpu_s": cpu["inverse"] / cpu["forward"],
-                     "cpu_per_iter_ms": per["inverse"] / per["forward"],
-                     "oracle_cpu_s": orc["inverse"] / orc["forward"],
-                     "max_dtau_over_limit": float(np.max(np.abs(tf - ti) / lim)),
-                     "objective_rel_diff": abs(f["objective"] - i["objective"]) / abs(f["objective"]),
-                     "vibration_diff_over_quintic": abs(f["residual_vibration"] - i["residual_vibration"]) / q})
+        rows.append(_ratio_row(label, got, out_root, lim))
         say("   " + json.dumps(rows[-1]))
 
 
@@ -300,7 +321,8 @@ def main(argv=None):
     ap.add_argument("--max-iter", type=int, default=500)
     ap.add_argument("--rk4-modes", default="1,2", help="modes per link for which RK4 rows are run")
     ap.add_argument("--reuse", action="store_true", help="evidence from summaries already in --runs, timing rows "
-                                                          "from --runs/timing_rows.jsonl (appended row by row)")
+                                                          "from --runs/timing_rows.jsonl (appended row by row), "
+                                                          "dynamics runs from --runs/dynamics_rows.jsonl")
     args = ap.parse_args(argv)
     cases = set(args.cases.split(","))
     t0 = time.time()
@@ -336,7 +358,7 @@ def main(argv=None):
             jd = Path(args.runs) / "dynamics_rows.jsonl"
             jd.parent.mkdir(parents=True, exist_ok=True)
             dynamics(drows, Path(args.runs), say=say, names=tuple(x for x in args.dynamics_scenarios.split(",") if x),
-                     path=jd)
+                     path=jd, reuse=args.reuse)
     finally:
         run = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()) + f", {time.time() - t0:.0f} s wall"
         if old_meta and not {"timing", "evidence"} & cases:  # only the dynamics section was run
