@@ -183,11 +183,13 @@ def _ratio_row(label, got, out_root, lim):
             "vibration_diff_over_quintic": abs(f["residual_vibration"] - i["residual_vibration"]) / q}
 
 
-def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None, reuse=False):
+def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None, reuse=False, cpu_cap=5.0):
     """``dynamics = "forward"`` against ``"inverse"`` on the same problems, rounds interleaved (F, I,
     F, I): build time, iterations, solve CPU per iteration and in all, and how far the two optima and
     their replays (``run_optimize``: RK4 and adaptive through the C plant) are apart.  ``reuse``: the
-    rows already in ``path`` (an interrupted run's) are kept and only the missing runs are made."""
+    rows already in ``path`` (an interrupted run's) are kept and only the missing runs are made.
+    ``cpu_cap``: an inverse run stops (ipopt's ``max_cpu_time``) at that many times the CPU time of
+    the forward solve of its round (at least 60 s), so a slow one is recorded as such."""
     import numpy as np
 
     import flexlink.runtime.scenario.optimize as command
@@ -215,7 +217,11 @@ def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None, 
                     rows.append(old[0])
                     continue
                 raw["optimize"]["dynamics"] = dyn
-                sc = parse_scenario(json.loads(json.dumps(raw)), f"dyn_{dyn}")
+                run_raw = json.loads(json.dumps(raw))
+                if dyn == "inverse" and cpu_cap:
+                    cap = max(60.0, cpu_cap * got["forward"][-1]["solve_cpu_s"])
+                    run_raw["optimize"].setdefault("ipopt", {})["max_cpu_time"] = cap
+                sc = parse_scenario(run_raw, f"dyn_{dyn}")
                 say(f"dynamics: {label}, {dyn}, round {k + 1}/{rounds}")
                 out = _dynamics_dir(out_root, label, dyn)
                 s = run_optimize(sc, out, say=lambda m: say("   " + m), show_progress=False)
@@ -226,6 +232,7 @@ def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None, 
                        "objective": s["objective"], "residual_vibration": s["residual_vibration"],
                        "quintic_residual_vibration": s.get("rigid_quintic", {}).get("residual_vibration"),
                        "final_abs_error": s["final_abs_error"], "tolerance": raw["optimize"].get("tolerance", 1e-8),
+                       "max_cpu_time": run_raw["optimize"].get("ipopt", {}).get("max_cpu_time"),
                        "oracle_cpu_s": sum(plans[-1].stats["timers_cpu_s"].get(k, 0.0) for k in (
                            "nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l"))}
                 got.setdefault(dyn, []).append(row)
@@ -291,7 +298,9 @@ def write(path, timing_rows, evidence_rows, meta, notes=(), dynamics_rows=()):
                   "of the best round of each (build_s, solve_cpu_s, cpu_per_iter_ms; oracle_cpu_s: the NLP functions' "
                   "CPU per iteration) and of the last round's iterations. `max_dtau_over_limit`: max over knots and joints of |tau_F - tau_I| / torque_limit; "
                   "`objective_rel_diff`: |J_F - J_I| / J_F; `vibration_diff_over_quintic`: the replays' residual "
-                  "vibration difference over the rigid quintic's (ipopt's `tol` is 1e-8 in every case).", "",
+                  "vibration difference over the rigid quintic's (ipopt's `tol` is 1e-8 in every case). An inverse run is "
+                  "stopped (ipopt's `max_cpu_time`) at 5 times its round's forward solve CPU (at least 60 s): a "
+                  "status other than `Solve_Succeeded` there means it had not converged by then.", "",
                   "| case | dynamics | round | variables | oracle | Hessian | build_s | iterations | solve_s | "
                   "solve_cpu_s | oracle_cpu_s | cpu_per_iter_ms | status | objective | residual_vibration | "
                   "max_dtau_over_limit | objective_rel_diff | vibration_diff_over_quintic |", "|" + "---|" * 18]
@@ -315,6 +324,8 @@ def main(argv=None):
     ap.add_argument("--scenarios", default="optimize_ch2_ex3,optimize_ch2_ex3_1mode,optimize_flexible")
     ap.add_argument("--dynamics-scenarios", default="optimize_ch2_ex3",
                     help="shipped Radau scenarios of the dynamics section (comma-separated; empty: none)")
+    ap.add_argument("--dynamics-cpu-cap", type=float, default=5.0,
+                    help="an inverse run stops at this many times its round's forward solve CPU (0: no cap)")
     ap.add_argument("--compiles", default="none,c")
     ap.add_argument("--transcriptions", default="rk4", help="rk4,radau")
     ap.add_argument("--hessians", default="auto", help="auto,exact,limited-memory")
@@ -358,7 +369,7 @@ def main(argv=None):
             jd = Path(args.runs) / "dynamics_rows.jsonl"
             jd.parent.mkdir(parents=True, exist_ok=True)
             dynamics(drows, Path(args.runs), say=say, names=tuple(x for x in args.dynamics_scenarios.split(",") if x),
-                     path=jd, reuse=args.reuse)
+                     path=jd, reuse=args.reuse, cpu_cap=args.dynamics_cpu_cap)
     finally:
         run = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()) + f", {time.time() - t0:.0f} s wall"
         if old_meta and not {"timing", "evidence"} & cases:  # only the dynamics section was run

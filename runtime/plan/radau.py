@@ -162,7 +162,7 @@ def build_radau(
     point's nonlinear rows involve only that point's ``q, qd, V``: the Jacobian and the Lagrangian's
     Hessian stay as sparse as the forward transcription's (with ``qd'(tau_j)`` put into the residual
     directly, ``M(q_j)`` would couple every point of an element: a dense ``nx d`` Hessian block per
-    element, measured 4x the forward's solve time on scenarios/optimize_ch2_ex3.toml).  Then
+    element: 850 s against the forward's 202 s wall on scenarios/optimize_ch2_ex3.toml).  Then
     ``guess(X, Zx)`` (a Function) gives the ``V`` rows of a start point from its knot and collocation
     states (``Zx`` scaled, ``nx x (N K d)``); ``None`` for the forward transcription."""
     import casadi as ca
