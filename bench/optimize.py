@@ -145,16 +145,16 @@ transcription = "radau"
 """
 
 
-def _dynamics_cases(names):
+def _dynamics_cases(names, four_links=False):
     """``(label, scenario text or path, rounds)`` of the forward-against-inverse section: the timing
     grid's light arm (1 mode per link, 20 intervals, Radau, interpreted; two rounds), the shipped
-    scenarios that use Radau and a 4-link arm with one mode per link (one round each: minutes per
-    solve on a shared machine)."""
+    scenarios that use Radau and (``four_links``) a 4-link arm with one mode per link (one round
+    each: minutes per solve on a shared machine)."""
     light = ARM.format(EI=5.0, n=1, T=0.4, N=20, hw=0.5, compile="none", hessian="auto", payload=0.2,
                        payload_inertia=1e-3, limits="[50.0, 20.0]", transcription="radau", max_iter=500)
     cases = [("light arm, 1 mode/link, 20 intervals", light, 2)]
     cases += [(name, ROOT / "scenarios" / f"{name}.toml", 1) for name in names]
-    return cases + [("4 links, 1 mode/link, 10 intervals", ARM4.format(N=10), 1)]
+    return cases + ([("4 links, 1 mode/link, 10 intervals", ARM4.format(N=10), 1)] if four_links else [])
 
 
 def _dynamics_dir(out_root, label, dyn):
@@ -183,7 +183,8 @@ def _ratio_row(label, got, out_root, lim):
             "vibration_diff_over_quintic": abs(f["residual_vibration"] - i["residual_vibration"]) / q}
 
 
-def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None, reuse=False, cpu_cap=5.0):
+def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None, reuse=False, cpu_cap=10.0,
+             four_links=False):
     """``dynamics = "forward"`` against ``"inverse"`` on the same problems, rounds interleaved (F, I,
     F, I): build time, iterations, solve CPU per iteration and in all, and how far the two optima and
     their replays (``run_optimize``: RK4 and adaptive through the C plant) are apart.  ``reuse``: the
@@ -204,7 +205,7 @@ def dynamics(rows, out_root, say=print, names=("optimize_ch2_ex3",), path=None, 
     done = []
     if reuse and path is not None and Path(path).is_file():
         done = [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
-    for label, src, rounds in _dynamics_cases(names):
+    for label, src, rounds in _dynamics_cases(names, four_links):
         text = src.read_text() if isinstance(src, Path) else src
         raw = tomllib.loads(text)
         lim = np.array(raw["optimize"]["torque_limit"], float)
@@ -299,15 +300,16 @@ def write(path, timing_rows, evidence_rows, meta, notes=(), dynamics_rows=()):
                   "CPU per iteration) and of the last round's iterations. `max_dtau_over_limit`: max over knots and joints of |tau_F - tau_I| / torque_limit; "
                   "`objective_rel_diff`: |J_F - J_I| / J_F; `vibration_diff_over_quintic`: the replays' residual "
                   "vibration difference over the rigid quintic's (ipopt's `tol` is 1e-8 in every case). An inverse run is "
-                  "stopped (ipopt's `max_cpu_time`) at 5 times its round's forward solve CPU (at least 60 s): a "
-                  "status other than `Solve_Succeeded` there means it had not converged by then.", "",
+                  "stopped (ipopt's `max_cpu_time`, the column) at a multiple of its round's forward solve CPU (at "
+                  "least 60 s): a status other than `Solve_Succeeded` there means it had not converged by then.", "",
                   "| case | dynamics | round | variables | oracle | Hessian | build_s | iterations | solve_s | "
-                  "solve_cpu_s | oracle_cpu_s | cpu_per_iter_ms | status | objective | residual_vibration | "
-                  "max_dtau_over_limit | objective_rel_diff | vibration_diff_over_quintic |", "|" + "---|" * 18]
+                  "solve_cpu_s | oracle_cpu_s | cpu_per_iter_ms | max_cpu_time | status | objective | "
+                  "residual_vibration | max_dtau_over_limit | objective_rel_diff | vibration_diff_over_quintic |",
+                  "|" + "---|" * 19]
         for r in dynamics_rows:
             lines.append("| " + " | ".join(_fmt(r.get(k)) for k in (
                 "case", "dynamics", "round", "n_variables", "compile", "hessian", "build_s", "iterations", "solve_s",
-                "solve_cpu_s", "oracle_cpu_s", "cpu_per_iter_ms", "status", "objective", "residual_vibration",
+                "solve_cpu_s", "oracle_cpu_s", "cpu_per_iter_ms", "max_cpu_time", "status", "objective", "residual_vibration",
                 "max_dtau_over_limit",
                 "objective_rel_diff", "vibration_diff_over_quintic")) + " |")
         lines.append("")
@@ -324,7 +326,8 @@ def main(argv=None):
     ap.add_argument("--scenarios", default="optimize_ch2_ex3,optimize_ch2_ex3_1mode,optimize_flexible")
     ap.add_argument("--dynamics-scenarios", default="optimize_ch2_ex3",
                     help="shipped Radau scenarios of the dynamics section (comma-separated; empty: none)")
-    ap.add_argument("--dynamics-cpu-cap", type=float, default=5.0,
+    ap.add_argument("--dynamics-4-links", action="store_true", help="the dynamics section's 4-link case too")
+    ap.add_argument("--dynamics-cpu-cap", type=float, default=10.0,
                     help="an inverse run stops at this many times its round's forward solve CPU (0: no cap)")
     ap.add_argument("--compiles", default="none,c")
     ap.add_argument("--transcriptions", default="rk4", help="rk4,radau")
@@ -369,7 +372,7 @@ def main(argv=None):
             jd = Path(args.runs) / "dynamics_rows.jsonl"
             jd.parent.mkdir(parents=True, exist_ok=True)
             dynamics(drows, Path(args.runs), say=say, names=tuple(x for x in args.dynamics_scenarios.split(",") if x),
-                     path=jd, reuse=args.reuse, cpu_cap=args.dynamics_cpu_cap)
+                     path=jd, reuse=args.reuse, cpu_cap=args.dynamics_cpu_cap, four_links=args.dynamics_4_links)
     finally:
         run = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()) + f", {time.time() - t0:.0f} s wall"
         if old_meta and not {"timing", "evidence"} & cases:  # only the dynamics section was run

@@ -164,7 +164,7 @@ def test_inverse_transcription_reaches_the_forward_optimum(tmp_path):
     # The two NLPs have the same variables, objective and feasible set (the inverse rows are M times
     # the forward ones), so the same KKT points; each solve stops within ipopt's scaled KKT error tol,
     # a distance of about kappa tol from the optimum, kappa the reduced KKT system's conditioning
-    # (measured: 0.22 tol in the torques, 9e-11 relative in the effort).  Factor 100: kappa up to 100.
+    # (measured: 2.9 tol in the torques, 5e-10 relative in the effort).  Factor 100: kappa up to 100.
     bound = 100 * tol
     assert np.abs(tf[:, 1:] - ti[:, 1:]).max() / np.array([5.0, 2.0]).max() <= bound
     assert abs(sf["objective"] - si["objective"]) / sf["objective"] <= bound

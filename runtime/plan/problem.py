@@ -216,12 +216,11 @@ def choose_discretisation(spec: PlanSpec, omega: float, say: Callable[[str], Non
     return Discretisation(method, N, m, K, d, omega, T_max, h_omega)
 
 
-def n_variables(disc: Discretisation, nx: int, r: int, inverse: bool = False) -> int:
+def n_variables(disc: Discretisation, nx: int, r: int) -> int:
     """The NLP's decision variables without the duration: knot states and torques, and with Radau
-    every collocation state (``inverse``: and the ``nq`` accelerations at each point)."""
+    every collocation state."""
     N, K, d = disc.N, disc.K, disc.d
-    per_point = nx + nx // 2 if inverse else nx
-    return nx * (N + 1) + r * (N + 1) + (per_point * N * K * d if disc.method == "radau" else 0)
+    return nx * (N + 1) + r * (N + 1) + (nx * N * K * d if disc.method == "radau" else 0)
 
 
 def check_plan_size(disc: Discretisation, n_vars: int) -> None:

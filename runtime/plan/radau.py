@@ -155,74 +155,64 @@ def build_radau(
     (``nx d x N K``); both zero at a solution.
 
     ``inverse``: ``fx(x, qdd, u)`` (and ``point``) is instead the implicit residual
-    ``M q'' + F + K q - B u`` (``plan.solve.inverse_point_function``), and the accelerations are
-    decision variables too: ``Z`` gains ``nq`` rows, ``V = h_e q''`` at each point, and the equations
-    at each point are ``q'(tau_j) = qd``, ``qd'(tau_j) = V`` (both linear in ``Z``) and ``h_e`` times
-    the residual at ``qdd = V / h_e`` (``M V + h_e (F + K q - B u)``).  No ``M`` solve, and each
-    point's nonlinear rows involve only that point's ``q, qd, V``: the Jacobian and the Lagrangian's
-    Hessian stay as sparse as the forward transcription's (with ``qd'(tau_j)`` put into the residual
-    directly, ``M(q_j)`` would couple every point of an element: a dense ``nx d`` Hessian block per
-    element: 850 s against the forward's 202 s wall on scenarios/optimize_ch2_ex3.toml).  Then
-    ``guess(X, Zx)`` (a Function) gives the ``V`` rows of a start point from its knot and collocation
-    states (``Zx`` scaled, ``nx x (N K d)``); ``None`` for the forward transcription."""
+    ``M q'' + F + K q - B u`` (``plan.solve.inverse_point_function``), and at each point the
+    equations are ``q'(tau_j) = qd`` and ``h_e`` times that residual at ``qdd = qd'(tau_j)`` (the
+    rate rows in units of a generalised impulse, ``M`` times the forward rows): linear in the
+    collocation states' derivative, no ``M`` solve.  (``M(q_j)`` then multiplies the derivative of
+    the element's polynomial, which couples the element's points in the Hessian.  Making the
+    accelerations decision variables instead, ``V = h_e q''`` per point with linear rows
+    ``qd'(tau_j) = V``, keeps the nonlinear rows point-local, but on scenarios/optimize_ch2_ex3.toml
+    ipopt then spent 79 s CPU per iteration against the forward transcription's 1.6 s, in its own
+    linear algebra on the larger KKT system (8 iterations in 632 s): not used.)"""
     import casadi as ca
 
     tau, C = radau_matrices(d)
     S = np.ones(nx) if S is None else np.asarray(S, float)
     Sd = ca.DM(S)
-    nq = nx // 2
-    nz = nx + nq if inverse else nx  # the rows of Z: the scaled state, and with inverse V = h_e q''
     # SX symbols for an inline element, MX ones (below) for calls to a compiled point function
-    sym: Any = ca.SX
+    x0: Any = ca.SX.sym("x0", nx)
+    Zs: Any = ca.SX.sym("Z", nx, d)
+    u0: Any = ca.SX.sym("u0", r)
+    u1: Any = ca.SX.sym("u1", r)
+    s0: Any = ca.SX.sym("s0")
+    H: Any = ca.SX.sym("H")
     if point is not None:
         # compiled oracle: only the state derivative at ONE point (and the derivatives CasADi takes
         # of it) goes to C; the element is an MX graph of calls to it.  Compiling the whole element
         # (d state derivatives) and its Hessian instead took 170-740 s of compiling per problem.
         fx = point
-        sym = ca.MX
-    x0, Zs = sym.sym("x0", nx), sym.sym("Z", nz, d)
-    u0, u1 = sym.sym("u0", r), sym.sym("u1", r)
-    s0, H = sym.sym("s0"), sym.sym("H")
+        x0, Zs = ca.MX.sym("x0", nx), ca.MX.sym("Z", nx, d)
+        u0, u1 = ca.MX.sym("u0", r), ca.MX.sym("u1", r)
+        s0, H = ca.MX.sym("s0"), ca.MX.sym("H")
     he = H / K
-    Zse = Zs[:nx, :] if inverse else Zs  # the element's scaled states
-    res, rates = [], []
+    res = []
     for j in range(d):
         xp = C[0, j] * Sd * x0  # x0 physical (a knot or an element end / S)
         for k in range(d):
-            xp = xp + C[k + 1, j] * Zse[:, k]
+            xp = xp + C[k + 1, j] * Zs[:, k]
         uj = u0 + (s0 + tau[j] / K) * (u1 - u0)
         if inverse:
-            xj, Vj = Zse[:, j] / Sd, Zs[nx:, j]
+            nq = nx // 2
+            xj = Zs[:, j] / Sd
             kin = xp[:nq] - he * Sd[:nq] * xj[nq:]  # the forward rows' first half: q' = qd, scaled
-            res.append(ca.vertcat(kin, xp[nq:] - Sd[nq:] * Vj, he * fx(xj, Vj / he, uj)))
-            rates.append(xp[nq:] / Sd[nq:])
+            res.append(ca.vertcat(kin, he * fx(xj, xp[nq:] / (he * Sd[nq:]), uj)))
         else:
             res.append(xp - he * Sd * fx(Zs[:, j] / Sd, uj))  # scaled state units
     element = ca.Function("radau_element", [x0, Zs, u0, u1, s0, H], [ca.vertcat(*res)])
     E = N * K
-    Z = ca.MX.sym("Z", nz, E * d)
+    Z = ca.MX.sym("Z", nx, E * d)
+    elem_end = Z[:, d - 1 :: d]  # nx x E, scaled
     Sm = ca.DM(S)
-
-    def starts_of(Xk, Zx):  # each element's start: a knot state or the previous element's end
-        elem_end = Zx[:, d - 1 :: d]  # nx x E, scaled
-        out = []
-        for k in range(N):
-            out.append(Xk[:, k])
-            if K > 1:
-                out.append(elem_end[:, k * K : (k + 1) * K - 1] / ca.repmat(Sm, 1, K - 1))
-        return ca.horzcat(*out)  # nx x E
-
+    starts = []
+    for k in range(N):
+        starts.append(X[:, k])
+        if K > 1:
+            starts.append(elem_end[:, k * K : (k + 1) * K - 1] / ca.repmat(Sm, 1, K - 1))
+    starts = ca.horzcat(*starts)  # nx x E
     U0 = ca.horzcat(*[ca.repmat(U[:, k], 1, K) for k in range(N)])
     U1 = ca.horzcat(*[ca.repmat(U[:, k + 1], 1, K) for k in range(N)])
     S0 = ca.DM(np.tile(np.arange(K) / K, N)).T
-    Zx = Z[:nx, :] if inverse else Z  # the scaled collocation states
-    defects = element.map(E)(starts_of(X, Zx), Z, U0, U1, S0, ca.repmat(Hk, 1, E))
-    continuity = Zx[:, d - 1 :: d][:, K - 1 :: K] - X[:, 1:] * ca.repmat(Sm, 1, N)
-    XS = Zx / ca.repmat(Sm, 1, E * d)
-    guess = None
-    if inverse:
-        Xg, Zg = ca.MX.sym("X", nx, N + 1), ca.MX.sym("Zx", nx, E * d)
-        el_rates = ca.Function("radau_rates", [x0, Zs], [ca.horzcat(*rates)])  # qd'(tau_j), nq x d
-        Vg = el_rates.map(E)(starts_of(Xg, Zg), ca.vertcat(Zg, ca.MX.zeros(nq, E * d)))
-        guess = ca.Function("radau_v_guess", [Xg, Zg], [Vg])
-    return Z, XS, continuity, defects, guess
+    defects = element.map(E)(starts, Z, U0, U1, S0, ca.repmat(Hk, 1, E))
+    continuity = elem_end[:, K - 1 :: K] - X[:, 1:] * ca.repmat(Sm, 1, N)
+    XS = Z / ca.repmat(Sm, 1, E * d)
+    return Z, XS, continuity, defects

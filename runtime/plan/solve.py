@@ -193,7 +193,6 @@ class _NLP:
     lim: np.ndarray
     Tvar: Any
     Sx: np.ndarray | None
-    v_guess: Any = None  # dynamics = "inverse": the V rows of Z from a start point's states
 
 
 def _transcribe(ca, arm, spec, disc, fns, fx, p, shoot, point_opts, compile_c, eq) -> _NLP:
@@ -207,7 +206,7 @@ def _transcribe(ca, arm, spec, disc, fns, fx, p, shoot, point_opts, compile_c, e
     T = Tvar if Tvar is not None else spec.duration
     Hk = T / N
     con = Constraints()
-    Z, Sx, v_guess = None, None, None
+    Z, Sx = None, None
     if disc.method == "rk4":
         XS = shoot(X[:, :N], U[:, :N], U[:, 1:], ca.repmat(Hk, 1, N))  # nx x (N m)
         con.add(ca, XS[:, disc.m - 1 :: disc.m] - X[:, 1:], 0.0, 0.0)  # continuity
@@ -221,7 +220,7 @@ def _transcribe(ca, arm, spec, disc, fns, fx, p, shoot, point_opts, compile_c, e
             fx = inverse_point_function(ca, arm, p)
         else:
             point = point_function(ca, fns["state_derivative"], p, nx, r, point_opts) if compile_c else None
-        Z, XS, continuity, defects, v_guess = build_radau(fx, X, U, Hk, N, disc.K, disc.d, nx, r, point, Sx, inverse)
+        Z, XS, continuity, defects = build_radau(fx, X, U, Hk, N, disc.K, disc.d, nx, r, point, Sx, inverse)
         con.add(ca, continuity, 0.0, 0.0)
         con.add(ca, defects, 0.0, 0.0)  # collocation equations
     add_path_constraints(ca, con, spec, arm, fns, p, XS, U, Hk)
@@ -232,16 +231,7 @@ def _transcribe(ca, arm, spec, disc, fns, fx, p, shoot, point_opts, compile_c, e
         w.append(ca.vec(Z))
         b.lbw.append(-np.inf * np.ones(Z.numel()))
         b.ubw.append(np.inf * np.ones(Z.numel()))
-    return _NLP(w, J, con, b.lbw, b.ubw, b.x0, b.lim, Tvar, Sx, v_guess)
-
-
-def _with_v_guess(v_guess: Any, Xw: np.ndarray, Zw: np.ndarray, nx: int, N: int) -> np.ndarray:
-    """The collocation block of the start point with the ``V`` rows (``dynamics = "inverse"``) that
-    make its rate rows hold: ``V_j = qd'(tau_j)`` of the guessed collocation polynomial."""
-    Xg = np.reshape(Xw, (nx, N + 1), order="F")
-    Zx = np.reshape(Zw, (nx, -1), order="F")
-    V = np.array(v_guess(Xg, Zx))
-    return np.vstack([Zx, V]).ravel(order="F")
+    return _NLP(w, J, con, b.lbw, b.ubw, b.x0, b.lim, Tvar, Sx)
 
 
 def _solver_options(spec: PlanSpec, disc: Discretisation, hessian: str, show_progress: bool) -> dict:
@@ -328,7 +318,7 @@ def _plan_motion(arm, spec: PlanSpec, show_progress, say, make_dir, allow_c: boo
     eq = (static_equilibrium(arm, spec.initial), static_equilibrium(arm, spec.final))
     omega = fastest_rate_at_equilibria(arm, list(eq))
     disc = choose_discretisation(spec, omega, say)
-    n_vars = n_variables(disc, nx, r, spec.dynamics == "inverse")
+    n_vars = n_variables(disc, nx, r)
     check_plan_size(disc, n_vars)  # the automatic sub-steps / elements too, before building
     compile_c = _use_compiler(spec, disc, n_vars, allow_c, say)
     point_opts = _jit_options(make_dir) if compile_c else {}
@@ -347,8 +337,6 @@ def _plan_motion(arm, spec: PlanSpec, show_progress, say, make_dir, allow_c: boo
 
     T0, warm = start_duration(arm, spec, disc, minimum_time, solve_rk4, say)
     w0 = initial_guess(arm, spec, disc, T0, warm, interval, nlp_parts.x0, nlp_parts.lim, nlp_parts.Sx, minimum_time)
-    if nlp_parts.v_guess is not None:  # inverse: V = h_e q'' at the points, from the guessed states
-        w0[-1] = _with_v_guess(nlp_parts.v_guess, w0[0], w0[-1], 2 * arm.nq, disc.N)
     hessian = choose_hessian(spec, disc, minimum_time)
     opts = _solver_options(spec, disc, hessian, show_progress)
     con = nlp_parts.con
