@@ -376,7 +376,7 @@ def main(argv=None):
     finally:
         run = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()) + f", {time.time() - t0:.0f} s wall"
         if old_meta and not {"timing", "evidence"} & cases:  # only the dynamics section was run
-            meta = f"{old_meta}; the dynamics section {run}"
+            meta = f"{old_meta.split('; the dynamics section')[0]}; the dynamics section {run}"
         else:
             meta = run
         write(args.out, trows, erows, meta, notes, drows)
