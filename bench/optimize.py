@@ -376,7 +376,8 @@ def main(argv=None):
     finally:
         run = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()) + f", {time.time() - t0:.0f} s wall"
         if old_meta and not {"timing", "evidence"} & cases:  # only the dynamics section was run
-            meta = f"{old_meta.split('; the dynamics section')[0]}; the dynamics section {run}"
+            kept = " (--reuse: the runs of earlier invocations kept)" if args.reuse else ""
+            meta = f"{old_meta.split('; the dynamics section')[0]}; the dynamics section {run}{kept}"
         else:
             meta = run
         write(args.out, trows, erows, meta, notes, drows)
