@@ -27,31 +27,32 @@ from ..model.limits import InputError
 from .problem import OutputErrorProblem
 from .sensitivity import SensitivityModel, fine_grid
 
-__all__ = ["MIN_SAMPLES_PER_UNKNOWN", "SegmentProblem", "check_segments", "segment_start"]
+__all__ = ["MIN_SAMPLES_PER_UNKNOWN", "SegmentProblem", "check_segment_length", "check_segments", "segment_start"]
 
 # a segment must have at least this many samples per unknown it adds to the problem (its physical
 # quantities' share and its own initial state): fewer leave its initial state barely determined
 MIN_SAMPLES_PER_UNKNOWN = 2
 
 
-def check_segments(segments, n_samples: Sequence[int], n_phys: int, nx: int) -> int:
-    """``segments`` as an int >= 0 whose shortest segment holds ``MIN_SAMPLES_PER_UNKNOWN`` samples
-    per unknown of a segment (``n_phys + nx``), else an ``InputError`` naming ``--segments``."""
+def check_segments(segments) -> int:
+    """``segments`` as an int >= 0, else an ``InputError`` naming ``--segments``."""
     ok = isinstance(segments, (int, np.integer)) and not isinstance(segments, bool) and segments >= 0
     if not ok:
         raise InputError(f"--segments: must be a whole number >= 0 (0: no segmented stage), got {segments!r}")
-    k = int(segments)
-    if k == 0:
-        return 0
+    return int(segments)
+
+
+def check_segment_length(K: int, n_samples: Sequence[int], n_phys: int, nx: int) -> None:
+    """An ``InputError`` when the shortest record's segments hold fewer than ``MIN_SAMPLES_PER_UNKNOWN``
+    samples per unknown of a segment (``n_phys`` fitted quantities and its ``nx`` initial states)."""
     need = MIN_SAMPLES_PER_UNKNOWN * (n_phys + nx)
-    shortest = min(n_samples) // k
+    shortest = min(n_samples) // K if K else need
     if shortest < need:
         raise InputError(
-            f"--segments: {k} segments leave {shortest} samples in the shortest record's segments, fewer "
+            f"--segments: {K} segments leave {shortest} samples in each of the shortest record's, fewer "
             f"than {need} ({MIN_SAMPLES_PER_UNKNOWN} x the {n_phys + nx} unknowns of a segment: "
-            f"{n_phys} fitted quantities and the {nx} initial states); use at most {min(n_samples) // need}"
+            f"{n_phys} fitted quantities, {nx} initial states; at most {min(n_samples) // need} segments)"
         )
-    return k
 
 
 class SegmentProblem:
