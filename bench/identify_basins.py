@@ -52,7 +52,6 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", default="bench,100,101,102,103,104,105,106,107,108,109,110,111,112,113")
     ap.add_argument("--estimated", action="store_true", help="noise estimated by the fit (default: given)")
-    ap.add_argument("--segments", type=int, default=0, help="identify(segments=K): the segmented first stage")
     ap.add_argument("--skip-starts", action="store_true", help="no 4-start column; print, do not write IDENTIFY.md")
     args = ap.parse_args()
     raw, guess, data, truth = B.two_link_record()
@@ -75,7 +74,7 @@ def main():
         runs = (("truth", raw, 1), ("30% off", guess, 1), ("30% off, 4 starts", guess, n_starts))
         for name, start, k in runs[:2] if args.skip_starts else runs:
             t0 = time.perf_counter()
-            r = B.identify(start, d, B.PATHS, noise=noise, engine="c", starts=k, segments=args.segments)
+            r = B.identify(start, d, B.PATHS, noise=noise, engine="c", starts=k)
             if name in wall:
                 wall[name] += time.perf_counter() - t0
             fits[name] = r

@@ -159,13 +159,6 @@ def add_identify_parser(sub):
         help="N fits: the scenario's values, then N-1 seeded draws within 0.7..1/0.7 of them; the best is reported",
     )
     y.add_argument("--seed", type=int, default=0, help="the seed of --starts' draws (default 0)")
-    y.add_argument(
-        "--segments",
-        type=int,
-        default=0,
-        metavar="K",
-        help="a first stage on K segments per record, each from its own fitted initial state (default 0: none)",
-    )
     y.add_argument("--max-iter", type=int, default=100, help="residual evaluations per stage (default 100)")
     y.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     y.add_argument("--out", required=True)

@@ -14,7 +14,6 @@ import numpy as np
 
 from ..identify.api import identify, jsonable, summary
 from ..identify.fit import FitResult
-from ..identify.segments import check_segments
 from ..identify.starts import check_starts
 from ..scenario.parse import ScenarioError
 
@@ -99,7 +98,6 @@ def cli_identify(args) -> int:
     if args.max_iter < 1:
         raise ScenarioError(f"--max-iter: must be a whole number >= 1, got {args.max_iter}")
     starts = check_starts(getattr(args, "starts", 1))
-    segments = check_segments(getattr(args, "segments", 0))
     say = (lambda m: None) if args.quiet else (lambda m: print(f"flexlink: {m}", file=sys.stderr, flush=True))
     res = identify(
         load_checked(args.scenario),
@@ -116,7 +114,6 @@ def cli_identify(args) -> int:
         check_modes=getattr(args, "check_modes", False),
         starts=starts,
         seed=getattr(args, "seed", 0),
-        segments=segments,
         say=say,
     )
     write_identify(args.out, res, [str(d) for d in args.data], [str(v) for v in (args.validate or [])])

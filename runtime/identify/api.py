@@ -33,7 +33,6 @@ from .experiment import choose_engine, experiment, initial_state, initial_unknow
 from .fit import INTERVAL_METHODS, Experiment, FitResult, Parameter, predict
 from .fit import fit as fit_records
 from .modal import compare_modes, free_part, nyquist_warning, realisation_order
-from .segments import check_segment_length, check_segments
 from .sensitivity import output_columns
 from .starts import check_starts, compare_starts, start_points
 
@@ -360,7 +359,6 @@ def identify(
     check_modes: bool = False,
     starts: int = 1,
     seed: int = 0,
-    segments: int = 0,
     say: Callable[[str], None] = lambda m: None,
 ) -> FitResult:
     """Fit the parameters named by ``fit`` (scenario paths, ``"PATH=LO:HI"`` for bounds) of
@@ -410,8 +408,6 @@ def identify(
     if check_modes and fit_initial:
         raise InputError("--check-modes: not with --fit-initial (the extra modes' initial states are not fitted)")
     n_starts = check_starts(starts)
-    n_segments = check_segments(segments)
-    check_segment_length(n_segments, [e.t.size for e in exps], len(params), 2 * arm.nq)
     eng = choose_engine(engine, say)
     points = start_points(fitted, n_starts, seed)
     fits = []
@@ -430,7 +426,6 @@ def identify(
                 max_iter=max_iter,
                 continuation=continuation,
                 intervals=intervals,
-                segments=n_segments,
                 say=say,
             )
         )

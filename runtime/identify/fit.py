@@ -15,7 +15,6 @@ converged fit, and the fit repeated with those weights until they settle.
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -25,7 +24,6 @@ import numpy as np
 from ..model.arm import Arm
 from .intervals import IDENTIFIABILITY_THRESHOLD, INTERVAL_METHODS, profile_intervals, wald
 from .problem import FD_STEP, Experiment, OutputErrorProblem, Parameter, phi_bounds
-from .segments import segment_start
 
 # the problem's types and the interval constants are re-exported: ``fit``'s arguments and options
 __all__ = [
@@ -299,7 +297,6 @@ def fit(
     continuation: bool = True,
     min_window: int = 40,
     intervals: str = "wald",
-    segments: int = 0,
     say: Callable[[str], None] = lambda m: None,
 ) -> FitResult:
     """Fit ``params`` (the values ``build_arm`` turns into an ``Arm``) to ``experiments``.
@@ -333,14 +330,6 @@ def fit(
     stages: list[dict] = []
     iterations, res = 0, None
     candidates = [("the first guess", phi)]
-    if segments:
-        phi_seg, stage = segment_start(prob, phi, bounds, segments, max_step, engine, max_iter)
-        iterations += stage["evaluations"]
-        stages.append(stage)
-        candidates.append(("the segments", phi_seg))
-        say(f"identify: {segments} segments per record: {stage['evaluations']} evaluations, cost {stage['cost']:.6g}")
-        if os.environ.get("FLEXLINK_SEGMENT_MODE", "a") == "a":
-            fractions = [1.0]
     for frac in fractions:
         prob.n_use = [max(min(n, min_window), math.ceil(frac * n)) for n in n_full]
         prob._cache, prob._size = None, None
