@@ -8,6 +8,7 @@ nav:
   - Home: index.md
   - Describe your own arm: own-arm.md
   - Fit your arm: identify.md
+  - Plan a motion: optimize.md
   - Scenario reference: scenario.md
   - Coordinates: coordinates.md
   - The derivation: derivation.md
