@@ -6,6 +6,7 @@ project venv's dependencies through a ``.pth`` line (a plain path line: the edit
 ``.pth`` finder there is not run, so the source tree is not importable), and driven from a directory
 outside the checkout.
 """
+import fcntl
 import os
 import re
 import subprocess
@@ -32,7 +33,12 @@ def _run(args, cwd, env, check=True):
 def installed(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("install")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
-    build = _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-w", tmp / "wheel", ROOT], tmp, env)
+    # one wheel build of the checkout at a time: setuptools writes build/ and *.egg-info in the source
+    # tree, so two builds at once (the test files spread over the cores, `pytest -n`) break each other
+    (ROOT / "build").mkdir(exist_ok=True)
+    with open(ROOT / "build" / "wheel.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        build = _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-w", tmp / "wheel", ROOT], tmp, env)
     wheel = next((tmp / "wheel").glob("flexlink-*.whl"))
     venv = tmp / "venv"
     _run([getattr(sys, "_base_executable", sys.executable), "-m", "venv", "--without-pip", venv], tmp, env)
