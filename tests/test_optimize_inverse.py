@@ -12,39 +12,11 @@ from conftest import ROOT  # noqa: F401  (puts the repository on sys.path)
 from flexlink.runtime.app.cli import main
 from flexlink.runtime.scenario.parse import parse_scenario
 
-ARM = """
-[arm]
-gravity = 0.0
-hub_inertia = 1.2e-4
-[[arm.link]]
-length = 0.5
-mass_per_length = 0.78
-EI = 5.0
-modes = 1
-tip_mass = 0.01
-tip_inertia = 1.2e-4
-[[arm.link]]
-length = 0.5
-mass_per_length = 0.78
-EI = 5.0
-modes = 1
-tip_mass = 0.2
-tip_inertia = 1e-3
-"""
+from test_optimize import ARM
+from test_optimize import EFFORT as FORWARD_EFFORT
 
 # tests/test_optimize.py's effort problem (torque, rate and deflection bounds active), by Radau
-EFFORT = ARM + """
-[optimize]
-objective = "effort"
-final = [0.785, -0.785]
-duration = 0.8
-intervals = 10
-torque_limit = [5.0, 2.0]
-torque_rate_limit = [30.0, 15.0]
-deflection_limit = [0.045, 0.03]
-compile = "none"
-transcription = "radau"
-"""
+EFFORT = FORWARD_EFFORT + 'transcription = "radau"\n'
 
 # gravity, joint and modal damping and geometric stiffening: every term of F, and K q
 LOADED = """
